@@ -1,0 +1,61 @@
+# maxloop — firmware-in-the-loop testbed for the walking robot Max.
+# Every user-facing target does its own set-up on a fresh machine.
+
+PYTHON      ?= python3
+VENV        := .venv
+VPY         := $(VENV)/bin/python
+BUILD       := build
+export MAXLOOP_CACHE ?= $(HOME)/.cache/maxloop
+
+# ---- firmware sources shared by every target -------------------------------
+FW_SRC      := $(wildcard firmware/src/*.c)
+FW_HDR      := $(wildcard firmware/src/*.h)
+HOST_BSP    := $(wildcard firmware/bsp/host/*.c)
+HOST_HDR    := $(wildcard firmware/bsp/host/*.h)
+CFLAGS_FW   := -std=c99 -Wall -Wextra -Werror -pedantic -O2 -fPIC \
+               -Ifirmware/src -Ifirmware/bsp/host
+SAN_FLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+
+LIB         := $(BUILD)/host/libmaxloop.so
+LIB_SAN     := $(BUILD)/host/libmaxloop_san.so
+
+.PHONY: all venv lib firmware test sim bench clean help
+
+all: lib
+
+help:
+	@echo "make sim       walk the default robot, print the gait report, write runs/<time>/"
+	@echo "make firmware  build the PIC16F877 image and print its resource report"
+	@echo "make test      everything: set-up, libraries, PIC image, pytest"
+	@echo "make bench     simulation speed against bare pymunk"
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml tools/bootstrap_venv.sh
+	PYTHON=$(PYTHON) tools/bootstrap_venv.sh
+	@touch $@
+
+lib: $(LIB) $(LIB_SAN)
+
+$(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_FW) -shared -o $@ $(FW_SRC) $(HOST_BSP)
+
+$(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_FW) $(SAN_FLAGS) -O1 -shared -o $@ $(FW_SRC) $(HOST_BSP)
+
+firmware:
+	tools/pic/build_firmware.sh
+
+test: venv lib firmware
+	$(VPY) -m pytest -n 2 -q
+
+sim: venv lib
+	$(VENV)/bin/maxloop sim
+
+bench: venv lib
+	$(VPY) -m sim.bench
+
+clean:
+	rm -rf $(BUILD)
