@@ -5,6 +5,8 @@ import argparse
 import importlib
 import sys
 
+from host.errors import UserError
+
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.
 COMMAND_MODULES: tuple[str, ...] = ()
@@ -23,7 +25,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as err:
+        print(f"maxloop {args.command}: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"maxloop {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
