@@ -1,0 +1,184 @@
+"""The telemetry codec: byte layout, CRC, streaming, resynchronisation, statistics."""
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host import telemetry as tm
+from host.telemetry import Decoder, Frame, decode_all, encode, make_frame
+
+
+def _frames(n: int, seed: int = 1, seq0: int = 0) -> list[Frame]:
+    rng = random.Random(seed)
+    return [
+        make_frame(
+            seq=(seq0 + k) & 0xFF,
+            tick_ms=20 * k + 7,
+            encoder_counts=tuple(rng.randint(-32768, 32767) for _ in range(4)),
+            gyro_x16=rng.randint(0, 1023 * 16),
+            inputs=rng.randint(0, 0x37), valves=rng.randint(0, 15),
+            state=rng.randint(0, 9), fault=rng.randint(0, 5), step_count=rng.randint(0, 65535),
+            encoder_errors=tuple(rng.randint(0, 255) for _ in range(4)),
+            valve_counts=tuple(rng.randint(0, 255) for _ in range(4)),
+            flags=rng.randint(0, 7),
+        )
+        for k in range(n)
+    ]
+
+
+def test_crc_check_value_is_the_documented_one():
+    assert tm.crc16_ccitt_false(b"123456789") == 0x29B1
+
+
+def test_encoder_puts_every_field_at_its_documented_offset():
+    f = make_frame(version=0x12, seq=0xC3, tick_ms=0x11223344,
+                   encoder_counts=(0x0102, -2, 0x7FFF, -32768), gyro_x16=0xABCD,
+                   inputs=0x33, valves=0x0F, state=7, fault=3, step_count=0x0506,
+                   encoder_errors=(1, 2, 3, 255), valve_counts=(9, 8, 7, 6), flags=0x05)
+    b = encode(f)
+    assert len(b) == 37
+    assert b[0:3] == bytes([0xA5, 0x5A, 32])
+    assert b[3] == 1 and b[4] == 0x12 and b[5] == 0xC3
+    assert b[6:10] == bytes([0x44, 0x33, 0x22, 0x11])
+    assert b[10:18] == bytes([0x02, 0x01, 0xFE, 0xFF, 0xFF, 0x7F, 0x00, 0x80])
+    assert b[18:20] == bytes([0xCD, 0xAB])
+    assert list(b[20:24]) == [0x33, 0x0F, 7, 3]
+    assert b[24:26] == bytes([0x06, 0x05])
+    assert list(b[26:30]) == [1, 2, 3, 255]
+    assert list(b[30:34]) == [9, 8, 7, 6]
+    assert b[34] == 0x05
+    crc = tm.crc16_ccitt_false(b[2:35])
+    assert b[35] == crc & 0xFF and b[36] == crc >> 8
+
+
+def test_round_trip_of_extreme_values():
+    frames = _frames(200, seed=3)
+    got, stats = decode_all(b"".join(map(encode, frames)))
+    assert got == frames
+    assert stats.frames == 200 and stats.crc_failures == 0 and stats.bytes_skipped == 0
+    assert stats.sequence_gaps == 0 and stats.frames_lost == 0
+
+
+def test_one_byte_at_a_time_gives_the_same_frames():
+    frames = _frames(20)
+    d = Decoder()
+    got = [f for byte in b"".join(map(encode, frames)) for f in d.feed(bytes([byte]))]
+    assert got == frames and d.pending == 0
+
+
+@pytest.mark.parametrize("byte", range(37))
+def test_every_single_bit_flip_is_rejected_and_the_next_frame_found(byte):
+    before, victim, after = _frames(3, seed=byte)
+    for bit in range(8):
+        bad = bytearray(encode(victim))
+        bad[byte] ^= 1 << bit
+        got, stats = decode_all(encode(before) + bytes(bad) + encode(after))
+        assert got == [before, after]
+        assert stats.bytes_skipped == 37
+        assert stats.sequence_gaps == 1 and stats.frames_lost == 1
+
+
+def test_sync_pattern_inside_a_payload_does_not_mislead_after_garbage():
+    # encoder counts 0x5AA5, 0x0020 put "A5 5A 20 00" inside the payload
+    f = make_frame(seq=1, encoder_counts=(0x5AA5, 0x20, 0x5AA5, 0x20))
+    g = make_frame(seq=2)
+    raw = encode(f)
+    assert tm.SYNC + bytes([32]) in raw[3:]
+    got, stats = decode_all(b"\xa5\x5a\x20\x01" + raw + encode(g))
+    assert got == [f, g]
+    assert stats.bytes_skipped == 4
+
+
+def test_sequence_wrap_is_not_a_gap_and_a_lost_frame_is():
+    frames = _frames(300, seq0=250)
+    got, stats = decode_all(b"".join(map(encode, frames)))
+    assert got == frames and stats.sequence_gaps == 0
+    kept = frames[:10] + frames[13:]
+    _, stats = decode_all(b"".join(map(encode, kept)))
+    assert stats.sequence_gaps == 1 and stats.frames_lost == 3
+
+
+def test_a_split_sync_across_chunks_is_kept():
+    f = make_frame(seq=9)
+    raw = b"\x00\x11" + encode(f)
+    d = Decoder()
+    assert d.feed(raw[:3]) == []          # ends in 0xA5
+    assert d.pending == 1
+    assert d.feed(raw[3:]) == [f]
+
+
+def test_frame_properties():
+    f = make_frame(version=0x21, tick_ms=1500, gyro_x16=8200, inputs=0x07)
+    assert f.version_str == "2.1" and f.time_s == 1.5 and f.gyro_adc == 512.5
+    assert f.outer and f.inner and f.start
+
+
+# ---- property: injected damage --------------------------------------------------------
+
+_damage = st.lists(
+    st.one_of(
+        st.tuples(st.just("flip"), st.integers(0, 10**6), st.integers(0, 7)),
+        st.tuples(st.just("drop"), st.integers(0, 10**6), st.integers(1, 40)),
+        st.tuples(st.just("garbage"), st.integers(0, 10**6), st.binary(min_size=1, max_size=80)),
+    ),
+    max_size=8,
+)
+
+
+def _apply(stream: bytes, ops) -> tuple[bytes, list[int]]:
+    """Damage `stream`; returns the bytes and, per byte, its original index (-1: garbage)."""
+    data = list(stream)
+    origin = list(range(len(stream)))
+    for kind, pos, arg in ops:
+        pos = pos % (len(data) + 1)
+        if kind == "flip" and pos < len(data):
+            data[pos] ^= 1 << arg        # origin kept: _intact compares the byte values
+        elif kind == "drop":
+            del data[pos:pos + arg]
+            del origin[pos:pos + arg]
+        elif kind == "garbage":
+            data[pos:pos] = list(arg)
+            origin[pos:pos] = [-1] * len(arg)
+    return bytes(data), origin
+
+
+def _intact(stream: bytes, damaged: bytes, origin: list[int], n_frames: int) -> list[int]:
+    """Indices of frames whose 37 bytes all survive, unchanged and contiguous."""
+    where = {o: k for k, o in enumerate(origin) if o >= 0}
+    out = []
+    for f in range(n_frames):
+        s = f * tm.FRAME_LEN
+        k = where.get(s)
+        if (k is not None
+                and origin[k:k + tm.FRAME_LEN] == list(range(s, s + tm.FRAME_LEN))
+                and damaged[k:k + tm.FRAME_LEN] == stream[s:s + tm.FRAME_LEN]):
+            out.append(f)
+    return out
+
+
+@settings(max_examples=300, derandomize=True, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(ops=_damage, cuts=st.lists(st.integers(0, 2000), max_size=12), seed=st.integers(0, 99))
+def test_damaged_stream_yields_exactly_the_intact_frames(ops, cuts, seed):
+    frames = _frames(30, seed=seed)
+    stream = b"".join(map(encode, frames))
+    damaged, origin = _apply(stream, ops)
+    decoder = Decoder()
+    got: list[Frame] = []
+    edges = sorted({c % (len(damaged) + 1) for c in cuts} | {0, len(damaged)})
+    for a, b in zip(edges, edges[1:]):
+        got.extend(decoder.feed(damaged[a:b]))
+    decoder.finish()
+    # no corrupt frame: what comes out is original frames, in order (garbage may happen to
+    # rebuild a damaged frame byte for byte, which is then a correct frame)
+    index = {f: k for k, f in enumerate(frames)}
+    ks = [index.get(f, -1) for f in got]
+    assert -1 not in ks and ks == sorted(set(ks))
+    # resynchronised at the first intact frame after every damage: none of them is missed
+    assert set(_intact(stream, damaged, origin, len(frames))) <= set(ks)
+    s = decoder.stats
+    assert s.bytes_in == len(damaged)
+    assert s.bytes_skipped + tm.FRAME_LEN * s.frames == s.bytes_in
