@@ -1,0 +1,130 @@
+"""Incremental quadrature encoders: joint angles -> A/B pin levels at every firmware fast tick.
+
+An encoder of `counts_per_rev` counts (4x counting: every edge of A and of B is one count)
+turns a joint angle into an integer count, `floor(angle * counts_per_rev / 2 pi)`, and the
+count into the two channel levels by its value modulo 4:
+
+    count mod 4 :   0    1    2    3
+    A B         :  0 0  1 0  1 1  0 1      (A leads B while the angle increases)
+
+Between two physics steps the angle is interpolated linearly at the firmware's fast ticks, so a
+joint that moves by at most one count per tick shows every edge; one that moves further within
+a tick changes A and B together, which the firmware rightly counts as a missed edge.
+
+The pin byte of the firmware holds encoder i on bits 2i (A) and 2i+1 (B). The 2-D model has
+three joints for four encoders: the left and right outer knee encoders see the same joint.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+# (A, B) levels as a 2-bit field, A in the low bit, indexed by count mod 4.
+QUADRATURE_AB: tuple[int, int, int, int] = (0b00, 0b01, 0b11, 0b10)
+
+# Pin-byte bit shift of each encoder (docs/architecture.md, "Encoders").
+ENCODER_NAMES: tuple[str, ...] = ("hip", "inner_knee", "left_outer_knee", "right_outer_knee")
+# Which joint each encoder sees: 0 hip interleg, 1 inner knee, 2 outer knee.
+ENCODER_JOINT: tuple[int, ...] = (0, 1, 2, 2)
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    """Resolution of the four joint encoders (all alike on Max)."""
+
+    counts_per_rev: int  # after 4x counting
+
+    @property
+    def counts_per_rad(self) -> float:
+        return self.counts_per_rev / TWO_PI
+
+
+def angle_to_count(angle_rad: float, params: EncoderParams) -> int:
+    """The count an ideal encoder shows at this angle (zero count at zero angle)."""
+    return math.floor(angle_rad * params.counts_per_rad)
+
+
+def pin_byte(joint_counts: tuple[int, int, int]) -> int:
+    """The firmware's encoder pin byte for the three joint counts (hip, inner knee, outer knee)."""
+    byte = 0
+    for shift, joint in enumerate(ENCODER_JOINT):
+        byte |= QUADRATURE_AB[joint_counts[joint] & 3] << (2 * shift)
+    return byte
+
+
+class QuadratureEncoders:
+    """The four encoders of Max, producing one pin byte per firmware fast tick.
+
+    `pins(angles)` is called once per physics step with the joint angles at the end of the
+    step; it returns a uint8 array of `ticks_per_step` pin bytes, the last one at the step's
+    end. The array is owned by this object and overwritten by the next call.
+    """
+
+    def __init__(self, params: EncoderParams, ticks_per_step: int,
+                 angles_rad: tuple[float, float, float]) -> None:
+        if ticks_per_step < 1:
+            raise ValueError(f"ticks_per_step must be >= 1, got {ticks_per_step}")
+        self.params = params
+        self.ticks_per_step = ticks_per_step
+        self._k = params.counts_per_rad
+        # Field of each joint in the pin byte, indexed by count mod 4: the outer-knee joint
+        # drives two encoders, so its field covers both of them.
+        self._fields = [[0] * 4 for _ in range(3)]
+        for shift, joint in enumerate(ENCODER_JOINT):
+            for phase in range(4):
+                self._fields[joint][phase] |= QUADRATURE_AB[phase] << (2 * shift)
+        # One constant array per pin byte: a step in which no count changes (most of them)
+        # costs a lookup, not an allocation.
+        self._constant = [np.full(ticks_per_step, b, dtype=np.uint8) for b in range(256)]
+        self._buffer = np.zeros(ticks_per_step, dtype=np.uint8)
+        self._x = [a * self._k for a in angles_rad]  # real-valued counts at the last step
+        self._counts = [math.floor(x) for x in self._x]
+        self.initial_counts: tuple[int, int, int] = tuple(self._counts)  # type: ignore[assignment]
+
+    @property
+    def counts(self) -> tuple[int, int, int]:
+        """The ideal joint counts at the end of the last step (hip, inner knee, outer knee)."""
+        return tuple(self._counts)  # type: ignore[return-value]
+
+    def byte(self) -> int:
+        f = self._fields
+        c = self._counts
+        return f[0][c[0] & 3] | f[1][c[1] & 3] | f[2][c[2] & 3]
+
+    def pins(self, angles_rad: tuple[float, float, float]) -> np.ndarray:
+        """Pin bytes for the fast ticks of the step that ends at these joint angles."""
+        k = self._k
+        x0 = self._x
+        c0 = self._counts
+        x1 = [angles_rad[0] * k, angles_rad[1] * k, angles_rad[2] * k]
+        c1 = [math.floor(x1[0]), math.floor(x1[1]), math.floor(x1[2])]
+        self._x = x1
+        if c1 == c0:
+            return self._constant[self.byte()]
+        n = self.ticks_per_step
+        buf = self._buffer
+        buf[:] = self.byte()
+        for j in range(3):
+            a, b = c0[j], c1[j]
+            if a == b:
+                continue
+            field = self._fields[j]
+            d = x1[j] - x0[j]
+            # The count at 0-based tick t is floor(x0 + d (t + 1) / n); find the tick at
+            # which it first reaches each count on the way from a to b.
+            if b > a:
+                for m in range(a + 1, b + 1):
+                    t = math.ceil((m - x0[j]) * n / d) - 1
+                    t = 0 if t < 0 else (n - 1 if t > n - 1 else t)
+                    buf[t:] ^= field[(m - 1) & 3] ^ field[m & 3]
+            else:
+                for m in range(a - 1, b - 1, -1):
+                    t = math.floor((m + 1 - x0[j]) * n / d)
+                    t = 0 if t < 0 else (n - 1 if t > n - 1 else t)
+                    buf[t:] ^= field[(m + 1) & 3] ^ field[m & 3]
+        self._counts = c1
+        return buf

@@ -1,0 +1,46 @@
+"""A foot switch: closed while the foot's contact normal force holds it down.
+
+The switch closes when the normal force rises above `close_force_n` and opens when it falls
+below `open_force_n` (a little hysteresis, as a real lever switch has). After every change the
+contacts may bounce for `bounce_s`: during that time each sample reads a random level from a
+seeded generator, then the switch settles. `bounce_s = 0` gives a clean switch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FootSwitchParams:
+    close_force_n: float
+    open_force_n: float
+    bounce_s: float
+
+
+class FootSwitch:
+    """One foot switch; `update(force_n, t_s)` once per physics step returns the level."""
+
+    def __init__(self, params: FootSwitchParams, rng: np.random.Generator,
+                 closed: bool = False) -> None:
+        self.params = params
+        self._rng = rng
+        self.settled = closed       # the switch's level without bounce
+        self.closed = closed        # what the firmware's pin reads
+        self._bounce_until_s = -1.0
+
+    def update(self, force_n: float, t_s: float) -> bool:
+        p = self.params
+        if self.settled:
+            if force_n < p.open_force_n:
+                self.settled = False
+                self._bounce_until_s = t_s + p.bounce_s
+        elif force_n > p.close_force_n:
+            self.settled = True
+            self._bounce_until_s = t_s + p.bounce_s
+        if t_s < self._bounce_until_s:
+            self.closed = bool(self._rng.integers(2))
+        else:
+            self.closed = self.settled
+        return self.closed

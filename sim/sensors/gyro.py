@@ -1,0 +1,67 @@
+"""The body's rate gyro and the PIC's 10-bit ADC that reads it.
+
+The sensor gives an analog voltage `null_v + sensitivity_v_per_rad_s * rate`, saturating at
+`range_rad_s` either way, plus white noise of `noise_v_rms` drawn from a seeded generator.
+The ADC converts 0..`adc_vref_v` into `floor(v / vref * 2**bits)`, clipped to 0..2**bits - 1,
+as the PIC16F877's successive-approximation converter does with Vref+ = `adc_vref_v`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_NOISE_BLOCK = 4096  # normal deviates drawn at a time: one numpy call per 4 s of walking
+
+
+@dataclass(frozen=True)
+class GyroParams:
+    null_v: float                   # output at zero rate
+    sensitivity_v_per_rad_s: float  # positive: forward pitch (see docs/sim.md) raises the voltage
+    range_rad_s: float              # the sensor saturates beyond +-range
+    noise_v_rms: float              # white output noise, per sample
+    adc_vref_v: float               # ADC full scale
+    adc_bits: int                   # 10 on the PIC16F877
+
+    @property
+    def adc_max_code(self) -> int:
+        return (1 << self.adc_bits) - 1
+
+    def code_to_rate_rad_s(self, code: float) -> float:
+        """The rate a (mean) ADC code stands for, at the middle of its quantisation step."""
+        volts = (code + 0.5) * self.adc_vref_v / (1 << self.adc_bits)
+        return (volts - self.null_v) / self.sensitivity_v_per_rad_s
+
+
+class Gyro:
+    """One rate gyro feeding one ADC channel; `update(rate)` once per physics step."""
+
+    def __init__(self, params: GyroParams, rng: np.random.Generator) -> None:
+        self.params = params
+        self._rng = rng
+        self._noise: list[float] = []
+        self._next = 0
+        self._lo = params.null_v - params.sensitivity_v_per_rad_s * params.range_rad_s
+        self._hi = params.null_v + params.sensitivity_v_per_rad_s * params.range_rad_s
+        self._scale = (1 << params.adc_bits) / params.adc_vref_v
+        self.volts = params.null_v
+        self.code = self._convert(params.null_v)
+
+    def _convert(self, volts: float) -> int:
+        code = int(volts * self._scale // 1)
+        top = self.params.adc_max_code
+        return 0 if code < 0 else (top if code > top else code)
+
+    def update(self, rate_rad_s: float) -> int:
+        """Sample the sensor at this body rate; returns the ADC code (also kept in `code`)."""
+        p = self.params
+        if self._next >= len(self._noise):
+            self._noise = (self._rng.standard_normal(_NOISE_BLOCK) * p.noise_v_rms).tolist()
+            self._next = 0
+        volts = p.null_v + p.sensitivity_v_per_rad_s * rate_rad_s
+        volts = self._lo if volts < self._lo else (self._hi if volts > self._hi else volts)
+        volts += self._noise[self._next]
+        self._next += 1
+        self.volts = volts
+        self.code = self._convert(volts)
+        return self.code
