@@ -1,0 +1,349 @@
+"""The CO2 supply: canister, two regulator stages, relief, and the gas each valve action draws.
+
+The chain, as on the robot (SPEC "Actuation"):
+
+    canister (5.8 MPa while liquid remains) -> stage 1 (1.2 MPa) -> stage 2 (0.6 MPa, one per valve)
+        -> FRONT / BACK valve -> two muscles + dead volume      (vented to the 0.24 MPa relief)
+        -> LATCH_OUTER / LATCH_INNER valve -> two latch cylinders (vented to the atmosphere)
+
+CO2 is an ideal gas at one fixed temperature T with specific gas constant R = 188.9 J/(kg K),
+so a volume V at absolute pressure p holds m = p V / (R T). All pressures are absolute.
+
+- Canister: while liquid is left it sits at the saturation pressure; once the gas left would
+  fit the canister as vapour at that pressure (m <= p_sat V_can / (R T)) the liquid is gone
+  and the pressure falls with the mass, p = m R T / V_can.
+- Regulators: ideal, without droop; each delivers min(set point, its inlet pressure). When
+  the canister falls below 0.6 MPa the delivered pressure falls with it, the muscles fill to
+  less and get weaker.
+- A muscle line (its muscles and the tubing/valve dead volume) draws, while its valve is open,
+  exactly the gas needed to raise its content p V / (R T); its volume grows as the muscles
+  contract (ideal McKibben braid). A closed valve vents the line to the relief: no draw.
+- A latch-cylinder stroke draws bore x stroke at the delivered pressure per cylinder, once per
+  switch-on of its valve; the cylinder vents to the atmosphere.
+
+The pneumatics (sim/pneumatics.py) owns the muscle pressures; it asks `delivered_pressure_pa`
+for the pressure an open valve fills towards and calls `GasSystem.update` after each step.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from host.errors import UserError
+
+R_CO2_J_PER_KG_K = 188.9
+"""Specific gas constant of CO2: R_universal 8.314 J/(mol K) / M 0.04401 kg/mol."""
+
+MPA_TO_PA = 1.0e6
+CM3_TO_M3 = 1.0e-6
+L_TO_M3 = 1.0e-3
+
+# McKibben braid: a muscle stops pulling when its fibres reach this angle (cos^2 = 1/3).
+_NEUTRAL_BRAID_COS = 1.0 / math.sqrt(3.0)
+
+DEFAULT_CONFIG = Path(__file__).parent / "config" / "max.toml"
+
+VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = 0, 1, 2, 3
+MUSCLE_VALVES = (VALVE_FRONT, VALVE_BACK)
+LATCH_VALVES = (VALVE_LATCH_OUTER, VALVE_LATCH_INNER)
+
+
+@dataclass(frozen=True)
+class GasParams:
+    """Supply and gas-path figures, from `[pneumatics]`, `[muscles]` and `[gas]` of max.toml."""
+
+    temperature_k: float
+    canister_co2_kg: float
+    canister_volume_m3: float
+    saturation_pa: float
+    stage1_pa: float
+    stage2_pa: float
+    relief_pa: float
+    atmosphere_pa: float
+    muscles_per_valve: int
+    muscle_extended_length_m: float
+    muscle_extended_diameter_m: float
+    extension_range: float
+    cylinders_per_valve: int
+    cylinder_bore_m: float
+    cylinder_stroke_m: float
+    dead_volume_m3: float
+
+    def __post_init__(self) -> None:
+        positive = {
+            "gas.temperature_k": self.temperature_k,
+            "pneumatics.canister_co2_g": self.canister_co2_kg,
+            "gas.canister_volume_l": self.canister_volume_m3,
+            "gas.atmosphere_mpa": self.atmosphere_pa,
+            "gas.muscle_extended_length_m": self.muscle_extended_length_m,
+            "gas.muscle_extended_diameter_m": self.muscle_extended_diameter_m,
+            "gas.cylinder_bore_m": self.cylinder_bore_m,
+            "gas.cylinder_stroke_m": self.cylinder_stroke_m,
+        }
+        for key, value in positive.items():
+            if not value > 0.0:
+                raise UserError(f"parameter {key} = {value} must be positive",
+                                "set it to a positive value in the parameter file")
+        if self.dead_volume_m3 < 0.0:
+            raise UserError(f"parameter gas.dead_volume_cm3 = {self.dead_volume_m3 / CM3_TO_M3} "
+                            "is negative", "set it to zero or more")
+        if not (self.saturation_pa >= self.stage1_pa >= self.stage2_pa > self.relief_pa
+                > self.atmosphere_pa):
+            raise UserError(
+                "pressures must fall along the gas path: canister >= stage 1 >= stage 2 > relief "
+                f"> atmosphere, got {self.saturation_pa / MPA_TO_PA}, {self.stage1_pa / MPA_TO_PA}, "
+                f"{self.stage2_pa / MPA_TO_PA}, {self.relief_pa / MPA_TO_PA}, "
+                f"{self.atmosphere_pa / MPA_TO_PA} MPa",
+                "correct [pneumatics] and gas.atmosphere_mpa in the parameter file")
+        if not 0.0 < self.extension_range < 1.0 - _NEUTRAL_BRAID_COS:
+            raise UserError(f"parameter muscles.extension_range = {self.extension_range} is outside "
+                            f"0..{1.0 - _NEUTRAL_BRAID_COS:.3f} (an ideal McKibben braid)",
+                            "set it to the usable contraction fraction, e.g. 0.30")
+        if self.muscles_per_valve < 1 or self.cylinders_per_valve < 0:
+            raise UserError("gas.muscles_per_valve must be >= 1 and gas.cylinders_per_valve >= 0",
+                            "correct the [gas] section of the parameter file")
+
+    # ---- derived figures --------------------------------------------------------------
+    @property
+    def rt_j_per_kg(self) -> float:
+        """R T: the p V a kilogram of CO2 occupies (J/kg)."""
+        return R_CO2_J_PER_KG_K * self.temperature_k
+
+    @property
+    def liquid_gone_below_kg(self) -> float:
+        """Canister content at which the last liquid has boiled: vapour at saturation fills it."""
+        return self.saturation_pa * self.canister_volume_m3 / self.rt_j_per_kg
+
+    @property
+    def usable_co2_kg(self) -> float:
+        """Gas that leaves the canister before it can no longer hold the stage-2 pressure."""
+        return max(0.0, self.canister_co2_kg - self.stage2_pa * self.canister_volume_m3
+                   / self.rt_j_per_kg)
+
+    @property
+    def extended_braid_cos(self) -> float:
+        """cos of the fibre angle at full extension: the braid reaches the neutral angle
+        (54.7 deg) at the full `extension_range` contraction."""
+        return _NEUTRAL_BRAID_COS / (1.0 - self.extension_range)
+
+    @property
+    def muscle_extended_volume_m3(self) -> float:
+        d = self.muscle_extended_diameter_m
+        return 0.25 * math.pi * d * d * self.muscle_extended_length_m
+
+    def muscle_volume_m3(self, contraction: float) -> float:
+        """Inner volume of one muscle at `contraction` = 1 - length / extended length.
+
+        Ideal braid of fixed fibre length b: L = b cos(a), V = L (b^2 - L^2) / (4 pi n^2), so
+        V / V_ext = (1 - e) (1 - (1 - e)^2 c^2) / (1 - c^2) with c = cos(a) at full extension.
+        """
+        e = min(max(contraction, 0.0), self.extension_range)
+        c2 = self.extended_braid_cos ** 2
+        s = 1.0 - e
+        return self.muscle_extended_volume_m3 * s * (1.0 - s * s * c2) / (1.0 - c2)
+
+    def line_volume_m3(self, contraction: float) -> float:
+        """Gas volume behind one muscle valve: its muscles plus the dead volume."""
+        return self.muscles_per_valve * self.muscle_volume_m3(contraction) + self.dead_volume_m3
+
+    @property
+    def cylinder_volume_m3(self) -> float:
+        """Swept volume of one latch cylinder: bore area x stroke."""
+        r = 0.5 * self.cylinder_bore_m
+        return math.pi * r * r * self.cylinder_stroke_m
+
+    def co2_kg(self, pressure_pa: float, volume_m3: float) -> float:
+        """Ideal gas: the CO2 mass in `volume_m3` at absolute `pressure_pa`."""
+        return pressure_pa * volume_m3 / self.rt_j_per_kg
+
+    def with_dead_volume_cm3(self, dead_volume_cm3: float) -> "GasParams":
+        """A copy with another dead volume (the one calibrated figure)."""
+        from dataclasses import replace
+        return replace(self, dead_volume_m3=dead_volume_cm3 * CM3_TO_M3)
+
+    def with_stage2_mpa(self, stage2_mpa: float) -> "GasParams":
+        from dataclasses import replace
+        return replace(self, stage2_pa=stage2_mpa * MPA_TO_PA)
+
+
+def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:
+    """Build GasParams from the parsed max.toml (sections pneumatics, muscles, gas)."""
+    try:
+        pn, mu, gas = cfg["pneumatics"], cfg["muscles"], cfg["gas"]
+        return GasParams(
+            temperature_k=float(gas["temperature_k"]),
+            canister_co2_kg=float(pn["canister_co2_g"]) * 1e-3,
+            canister_volume_m3=float(gas["canister_volume_l"]) * L_TO_M3,
+            saturation_pa=float(pn["canister_pressure_mpa"]) * MPA_TO_PA,
+            stage1_pa=float(pn["stage1_mpa"]) * MPA_TO_PA,
+            stage2_pa=float(pn["stage2_mpa"]) * MPA_TO_PA,
+            relief_pa=float(pn["relief_mpa"]) * MPA_TO_PA,
+            atmosphere_pa=float(gas["atmosphere_mpa"]) * MPA_TO_PA,
+            muscles_per_valve=int(gas["muscles_per_valve"]),
+            muscle_extended_length_m=float(gas["muscle_extended_length_m"]),
+            muscle_extended_diameter_m=float(gas["muscle_extended_diameter_m"]),
+            extension_range=float(mu["extension_range"]),
+            cylinders_per_valve=int(gas["cylinders_per_valve"]),
+            cylinder_bore_m=float(gas["cylinder_bore_m"]),
+            cylinder_stroke_m=float(gas["cylinder_stroke_m"]),
+            dead_volume_m3=float(gas["dead_volume_cm3"]) * CM3_TO_M3,
+        )
+    except KeyError as err:
+        raise UserError(f"parameter file lacks {err} needed by the gas model",
+                        "copy the [pneumatics], [muscles] and [gas] sections from "
+                        "sim/config/max.toml") from None
+    except (TypeError, ValueError) as err:
+        raise UserError(f"a gas parameter is not a number: {err}",
+                        "correct the [gas] section of the parameter file") from None
+
+
+def load_gas_params(path: Path | None = None) -> GasParams:
+    """Read GasParams from a max.toml-style file (default: sim/config/max.toml)."""
+    path = DEFAULT_CONFIG if path is None else Path(path)
+    try:
+        with open(path, "rb") as fh:
+            cfg = tomllib.load(fh)
+    except OSError as err:
+        raise UserError(f"cannot read parameter file {path}: {err.strerror}",
+                        "give the path of an existing max.toml-style file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise UserError(f"parameter file {path} is not valid TOML: {err}",
+                        "fix the syntax at the line named") from None
+    return gas_params_from_config(cfg)
+
+
+def isothermal_exergy_j(mass_kg: float, p_from_pa: float, p_to_pa: float,
+                        temperature_k: float) -> float:
+    """Work an ideal gas can do expanding isothermally from p_from to p_to:
+    m R T ln(p_from / p_to); zero when there is no pressure to spend."""
+    if mass_kg <= 0.0 or p_from_pa <= p_to_pa:
+        return 0.0
+    return mass_kg * R_CO2_J_PER_KG_K * temperature_k * math.log(p_from_pa / p_to_pa)
+
+
+class Supply:
+    """The canister and its two regulator stages: mass left, pressures, gas handed out."""
+
+    def __init__(self, params: GasParams, co2_kg: float | None = None) -> None:
+        self.params = params
+        self.co2_left_kg = params.canister_co2_kg if co2_kg is None else float(co2_kg)
+        if self.co2_left_kg < 0.0:
+            raise ValueError("canister content cannot be negative")
+        self.initial_co2_kg = self.co2_left_kg
+        self.drawn_kg = 0.0
+        self.exergy_j = 0.0
+        self.shortfall_kg = 0.0   # asked for but not there (empty canister)
+        self._refresh()
+
+    def _refresh(self) -> None:
+        p = self.params
+        vapour_pa = self.co2_left_kg * p.rt_j_per_kg / p.canister_volume_m3
+        self._canister_pa = min(p.saturation_pa, vapour_pa)
+        self._delivered_pa = min(p.stage2_pa, min(p.stage1_pa, self._canister_pa))
+        self._log_ratio = (math.log(self._delivered_pa / p.relief_pa)
+                           if self._delivered_pa > p.relief_pa else 0.0)
+
+    @property
+    def canister_pressure_pa(self) -> float:
+        return self._canister_pa
+
+    @property
+    def stage1_pressure_pa(self) -> float:
+        return min(self.params.stage1_pa, self._canister_pa)
+
+    @property
+    def delivered_pressure_pa(self) -> float:
+        """What a second stage hands an open valve: 0.6 MPa, or less once the canister fails."""
+        return self._delivered_pa
+
+    @property
+    def liquid_left(self) -> bool:
+        return self.co2_left_kg > self.params.liquid_gone_below_kg
+
+    @property
+    def holding_regulation(self) -> bool:
+        return self._delivered_pa >= self.params.stage2_pa
+
+    def draw(self, mass_kg: float) -> float:
+        """Take `mass_kg` of CO2 (or what is left); returns the mass actually taken. The gas
+        is booked with the exergy of its expansion from the delivered to the relief pressure."""
+        if mass_kg <= 0.0:
+            return 0.0
+        taken = min(mass_kg, self.co2_left_kg)
+        self.shortfall_kg += mass_kg - taken
+        self.exergy_j += taken * self.params.rt_j_per_kg * self._log_ratio
+        self.co2_left_kg -= taken
+        self.drawn_kg += taken
+        self._refresh()
+        return taken
+
+
+class GasSystem:
+    """Supply plus the four valve paths; fed the valve byte, muscle pressures and contractions.
+
+    `update` is the one hook the pneumatics calls after each of its steps. It draws, for each
+    open muscle valve, the rise of the gas content of that line since the last call, and for
+    each latch valve that has just switched on, one stroke of its cylinders.
+    """
+
+    def __init__(self, params: GasParams, co2_kg: float | None = None) -> None:
+        self.params = params
+        self.supply = Supply(params, co2_kg)
+        self._line_gas_kg: list[float] | None = None   # set by the first update
+        self._valves = 0
+        self.switch_on_counts = [0, 0, 0, 0]
+        self.drawn_by_valve_kg = [0.0, 0.0, 0.0, 0.0]
+        self._stroke_kg_per_pa = (params.cylinders_per_valve * params.cylinder_volume_m3
+                                  / params.rt_j_per_kg)
+
+    @property
+    def delivered_pressure_pa(self) -> float:
+        return self.supply.delivered_pressure_pa
+
+    @property
+    def started(self) -> bool:
+        return self._line_gas_kg is not None
+
+    def start(self, valves: int, front_pressure_pa: float, back_pressure_pa: float,
+              front_contraction: float, back_contraction: float) -> None:
+        """Record the launch state: what the lines hold then was paid for before the run."""
+        p = self.params
+        self._line_gas_kg = [p.co2_kg(front_pressure_pa, p.line_volume_m3(front_contraction)),
+                             p.co2_kg(back_pressure_pa, p.line_volume_m3(back_contraction))]
+        self._valves = valves
+
+    def update(self, valves: int, front_pressure_pa: float, back_pressure_pa: float,
+               front_contraction: float, back_contraction: float) -> float:
+        """Account one pneumatics step; returns the CO2 drawn in it (kg).
+
+        Without a `start` before, the first call only records the state (draws nothing)."""
+        p = self.params
+        if self._line_gas_kg is None:
+            self.start(valves, front_pressure_pa, back_pressure_pa, front_contraction,
+                       back_contraction)
+            return 0.0
+        rising = valves & ~self._valves
+        self._valves = valves
+        drawn = 0.0
+        if rising:
+            for bit in range(4):
+                if rising >> bit & 1:
+                    self.switch_on_counts[bit] += 1
+            for bit in LATCH_VALVES:
+                if rising >> bit & 1:
+                    got = self.supply.draw(self._stroke_kg_per_pa
+                                           * self.supply.delivered_pressure_pa)
+                    self.drawn_by_valve_kg[bit] += got
+                    drawn += got
+        for i, (pressure, contraction) in enumerate(((front_pressure_pa, front_contraction),
+                                                     (back_pressure_pa, back_contraction))):
+            gas = pressure * p.line_volume_m3(contraction) / p.rt_j_per_kg
+            if valves >> i & 1 and gas > self._line_gas_kg[i]:
+                got = self.supply.draw(gas - self._line_gas_kg[i])
+                self.drawn_by_valve_kg[i] += got
+                drawn += got
+            self._line_gas_kg[i] = gas
+        return drawn
