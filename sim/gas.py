@@ -78,7 +78,7 @@ class GasParams:
             "pneumatics.canister_co2_g": self.canister_co2_kg,
             "gas.canister_volume_l": self.canister_volume_m3,
             "gas.atmosphere_mpa": self.atmosphere_pa,
-            "gas.muscle_extended_length_m": self.muscle_extended_length_m,
+            "muscle extended length": self.muscle_extended_length_m,
             "gas.muscle_extended_diameter_m": self.muscle_extended_diameter_m,
             "gas.cylinder_bore_m": self.cylinder_bore_m,
             "gas.cylinder_stroke_m": self.cylinder_stroke_m,
@@ -183,7 +183,9 @@ def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:
             relief_pa=float(pn["relief_mpa"]) * MPA_TO_PA,
             atmosphere_pa=float(gas["atmosphere_mpa"]) * MPA_TO_PA,
             muscles_per_valve=int(gas["muscles_per_valve"]),
-            muscle_extended_length_m=float(gas["muscle_extended_length_m"]),
+            # the travel between the two +-limit stops is the extension range of the length
+            muscle_extended_length_m=2.0 * float(mu["moment_arm_m"])
+            * float(mu["leg_to_body_limit_rad"]) / float(mu["extension_range"]),
             muscle_extended_diameter_m=float(gas["muscle_extended_diameter_m"]),
             extension_range=float(mu["extension_range"]),
             cylinders_per_valve=int(gas["cylinders_per_valve"]),
@@ -198,6 +200,11 @@ def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:
     except (TypeError, ValueError) as err:
         raise UserError(f"a gas parameter is not a number: {err}",
                         "correct the [gas] section of the parameter file") from None
+
+
+def gas_params_of(max_params: Any) -> GasParams:
+    """GasParams from an already loaded sim.params.MaxParams (its raw TOML sections)."""
+    return gas_params_from_config(max_params.raw)
 
 
 def load_gas_params(path: Path | None = None) -> GasParams:
