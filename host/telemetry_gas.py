@@ -1,0 +1,137 @@
+"""CO2 spent by a recorded run, estimated from its telemetry alone (real robot or simulation).
+
+What a frame tells (docs/telemetry.md): the valve byte at its sampling instant, the per-valve
+switch-on counters (u8, wrapping), the hip encoder count and the step count. From these the
+estimate replays the same gas account as the plant (sim/gas.py):
+
+- latch cylinders: one stroke of bore x stroke per cylinder at every switch-on the counters
+  show (a latch pulse may be shorter than the 20 ms frame period, the counter still sees it);
+- muscles: the pressure of each muscle line follows its valve with the first-order fill
+  (fitted time constant), a valve change seen between two frames is placed half-way; the
+  muscle contraction comes from the hip encoder: with the bisecting hip the outer legs are at
+  alpha = -interleg / 2 from the body. The line draws the rise of its p V / (R T) while open.
+
+The encoder is incremental, so the interleg angle at count zero is not in the frames; unless
+given, it is taken as the mean count over the run (the interleg angle swings symmetrically
+about zero while walking). A muscle valve switch-on the counters show but the valve bits never
+do (a pulse shorter than a frame) is reported as `unseen_muscle_switch_ons`, not costed.
+At the first frame both muscles are taken at the relief pressure (the recording starts at
+reset or launch); switch-ons before the first frame are not in the counters' differences.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+from host.errors import UserError
+from host.telemetry import Frame
+from sim.gas import LATCH_VALVES, GasParams, GasSystem, gas_params_of
+
+SUBSTEPS_PER_FRAME = 20        # pressure integration steps between two frames
+_FRONT_BACK = 0b0011
+
+
+@dataclass(frozen=True)
+class TelemetryGasEstimate:
+    frames: int
+    duration_s: float
+    steps: int                                 # from the frames' step counter
+    switch_ons: tuple[int, int, int, int]      # per valve, from the wrapping counters
+    unseen_muscle_switch_ons: int
+    co2_by_valve_mg: tuple[float, float, float, float]
+    co2_mg: float
+    co2_per_step_mg: float | None
+    hip_zero_count: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+def _wrapped_delta(new: int, old: int, modulus: int) -> int:
+    return (new - old) % modulus
+
+
+def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: float,
+                 counts_per_rev: int, muscles: Any, hip_zero_count: float | None = None,
+                 co2_kg: float | None = None) -> TelemetryGasEstimate:
+    """Replay the gas account of `frames` (in order). `muscles` is a sim.muscle.MuscleModel
+    (its `contractions(alpha)` maps leg-to-body angle to the two contractions)."""
+    if len(frames) < 2:
+        raise UserError(f"{len(frames)} telemetry frame(s): too few to estimate the gas spent",
+                        "record at least two frames (0.04 s) of the run")
+    if fill_time_constant_s <= 0.0:
+        raise ValueError("fill time constant must be positive")
+    if hip_zero_count is None:
+        hip_zero_count = sum(f.encoder_counts[0] for f in frames) / len(frames)
+    rad_per_count = 2.0 * math.pi / counts_per_rev
+
+    def contractions(frame: Frame) -> tuple[float, float]:
+        interleg = (frame.encoder_counts[0] - hip_zero_count) * rad_per_count
+        return muscles.contractions(-0.5 * interleg)
+
+    system = GasSystem(gas, co2_kg)
+    relief = gas.relief_pa
+    # Muscles are taken at the relief pressure at the first frame, also one whose valve is
+    # open: a recording starts at reset or launch, before that fill has been paid.
+    pressures = [relief, relief]
+    c_prev = contractions(frames[0])
+    system.start(frames[0].valves & _FRONT_BACK, pressures[0], pressures[1], *c_prev)
+    counts = [0, 0, 0, 0]
+    seen_muscle_ons = 0
+    latch_kg = [0.0, 0.0]
+    stroke_kg_per_pa = gas.cylinders_per_valve * gas.cylinder_volume_m3 / gas.rt_j_per_kg
+    for prev, cur in zip(frames, frames[1:]):
+        dt_s = _wrapped_delta(cur.tick_ms, prev.tick_ms, 1 << 32) / 1000.0
+        deltas = [_wrapped_delta(cur.valve_counts[b], prev.valve_counts[b], 256)
+                  for b in range(4)]
+        for b in range(4):
+            counts[b] += deltas[b]
+        seen_muscle_ons += bin(cur.valves & ~prev.valves & _FRONT_BACK).count("1")
+        for j, bit in enumerate(LATCH_VALVES):
+            for _ in range(deltas[bit]):
+                latch_kg[j] += system.supply.draw(stroke_kg_per_pa
+                                                  * system.delivered_pressure_pa)
+        c_cur = contractions(cur)
+        n = SUBSTEPS_PER_FRAME
+        k = 1.0 - math.exp(-dt_s / n / fill_time_constant_s) if dt_s > 0 else 0.0
+        for s in range(1, n + 1):
+            valves = (prev.valves if 2 * s <= n else cur.valves) & _FRONT_BACK
+            for i in (0, 1):
+                target = system.delivered_pressure_pa if valves >> i & 1 else relief
+                pressures[i] += (target - pressures[i]) * k
+            w = s / n
+            system.update(valves, pressures[0], pressures[1],
+                          c_prev[0] + w * (c_cur[0] - c_prev[0]),
+                          c_prev[1] + w * (c_cur[1] - c_prev[1]))
+        c_prev = c_cur
+    by_valve = list(system.drawn_by_valve_kg)
+    for j, bit in enumerate(LATCH_VALVES):
+        by_valve[bit] += latch_kg[j]
+    total = system.supply.drawn_kg
+    steps = _wrapped_delta(frames[-1].step_count, frames[0].step_count, 1 << 16)
+    return TelemetryGasEstimate(
+        frames=len(frames),
+        duration_s=_wrapped_delta(frames[-1].tick_ms, frames[0].tick_ms, 1 << 32) / 1000.0,
+        steps=steps,
+        switch_ons=tuple(counts),  # type: ignore[arg-type]
+        unseen_muscle_switch_ons=max(0, counts[0] + counts[1] - seen_muscle_ons),
+        co2_by_valve_mg=tuple(m * 1e6 for m in by_valve),  # type: ignore[arg-type]
+        co2_mg=total * 1e6,
+        co2_per_step_mg=total * 1e6 / steps if steps > 0 else None,
+        hip_zero_count=hip_zero_count,
+    )
+
+
+def estimate_co2_for(frames: Sequence[Frame], max_params: Any,
+                     hip_zero_count: float | None = None) -> TelemetryGasEstimate:
+    """`estimate_co2` with every figure taken from a loaded sim.params.MaxParams."""
+    from sim.muscle import MuscleModel
+    try:
+        counts_per_rev = int(max_params.raw["sensors_model"]["encoder"]["counts_per_rev"])
+    except (KeyError, TypeError, ValueError):
+        raise UserError("parameter file lacks [sensors_model.encoder] counts_per_rev",
+                        "copy that section from sim/config/max.toml") from None
+    return estimate_co2(frames, gas_params_of(max_params),
+                        max_params.muscle_fit.fill_time_constant_s, counts_per_rev,
+                        MuscleModel.from_params(max_params), hip_zero_count)
