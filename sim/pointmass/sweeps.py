@@ -1,0 +1,173 @@
+"""Parameter studies: continuation of the period-one gait, and the attractor the walker
+actually settles on (period one, two, more, or a fall) as the hip spring k is lowered."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from sim.pointmass.cycle import Gait, NoCycle, gait
+from sim.pointmass.params import PointMassParams
+from sim.pointmass.stepmap import step
+
+SWEEPABLE = ("hip_spring", "body_mass", "body_length", "foot_mass", "slope_rad")
+PERIOD_TOL = 1e-9      # |z_n - z_{n-p}| below which the attractor has period p (map accuracy ~1e-10)
+MAX_PERIOD = 32
+
+
+@dataclass(frozen=True)
+class Attractor:
+    """What the walker settles on after `transient` steps from a start state."""
+
+    period: int | None            # 1, 2, 4...; None when aperiodic (up to MAX_PERIOD) or fallen
+    fell: str | None              # fall reason, or None
+    theta0_samples: tuple[float, ...]  # theta0 of the recorded steps (bifurcation diagram)
+    last_state: tuple[float, float, float]
+
+
+def _period(zs: np.ndarray) -> int | None:
+    for q in range(1, min(MAX_PERIOD, len(zs) - 2) + 1):
+        if all(np.max(np.abs(zs[-j] - zs[-j - q])) < PERIOD_TOL for j in (1, 2)):
+            return q
+    return None
+
+
+def attractor(z0, p: PointMassParams, transient: int = 150, record: int = 64,
+              max_steps: int = 800) -> Attractor:
+    """Iterate the map: `transient` steps, then windows of `record` steps until the orbit
+    repeats with some period (or max_steps is reached: period None, aperiodic/slow)."""
+    z = np.asarray(z0, float)
+    zs: list[np.ndarray] = []
+    for n in range(max_steps):
+        if z[0] <= 0.0:
+            return Attractor(None, "no forward step", tuple(), tuple(z))
+        s = step(z, p)
+        if not s.ok:
+            return Attractor(None, s.fall, tuple(), tuple(z))
+        z = s.z1
+        if n >= transient:
+            zs.append(z)
+            if len(zs) == record:
+                period = _period(np.array(zs))
+                if period is not None or n + record >= max_steps:
+                    break
+                zs = []
+    arr = np.array(zs)
+    return Attractor(_period(arr), None, tuple(float(v) for v in arr[:, 0]), tuple(float(v) for v in arr[-1]))
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    value: float
+    gait: Gait | None           # period-one gait by continuation (stable or not); None if lost
+    attractor: Attractor | None
+
+    def as_dict(self) -> dict:
+        return {"value": self.value,
+                "period_one": self.gait.as_dict() if self.gait else None,
+                "attractor": asdict(self.attractor) if self.attractor else None}
+
+
+def continue_gait(p: PointMassParams, name: str, values, z_start,
+                  with_attractor: bool = False,
+                  progress: Callable[[int], None] | None = None) -> list[SweepPoint]:
+    """Follow the period-one gait as parameter `name` runs through `values` (warm-started
+    Newton); optionally also iterate the map to find the attractor at each value."""
+    if name not in SWEEPABLE:
+        raise ValueError(f"cannot sweep {name}; choose one of {SWEEPABLE}")
+    z_cycle = np.asarray(z_start, float)
+    z_attr = z_cycle.copy()
+    out = []
+    for v in values:
+        q = p.replace(**{name: float(v)})
+        g = None
+        if z_cycle is not None:
+            try:
+                g = gait(z_cycle, q)
+                z_cycle = g.state
+            except NoCycle:
+                z_cycle = None
+        a = None
+        if with_attractor:
+            start = z_attr if z_attr is not None else z_cycle
+            if start is not None:
+                # nudge off an unstable cycle so the iteration reveals the attractor
+                a = attractor(np.asarray(start) * (1.0 + 1e-4), q)
+                z_attr = np.array(a.last_state) if a.fell is None else None
+        out.append(SweepPoint(float(v), g, a))
+        if progress:
+            progress(1)
+    return out
+
+
+@dataclass(frozen=True)
+class KSweep:
+    points: list[SweepPoint]
+    k_period_one_lost: float | None    # max |multiplier| crosses 1 (refined)
+    lost_multiplier: complex | None    # the multiplier that leaves the unit circle there
+    k_lowest_walking: float | None     # lowest k (refined) at which the iteration still walks
+    k_first_fall: float | None         # just below it the walker falls
+    periods_seen: dict[int | None, list[float]]
+
+    def as_dict(self) -> dict:
+        return {
+            "k_period_one_lost": self.k_period_one_lost,
+            "lost_multiplier": None if self.lost_multiplier is None else
+            [float(self.lost_multiplier.real), float(self.lost_multiplier.imag)],
+            "k_lowest_walking": self.k_lowest_walking,
+            "k_first_fall": self.k_first_fall,
+            "periods_seen": {str(k): v for k, v in self.periods_seen.items()},
+            "points": [pt.as_dict() for pt in self.points],
+        }
+
+
+def _max_mult(p: PointMassParams, k: float, z) -> float:
+    return gait(z, p.replace(hip_spring=k)).max_multiplier
+
+
+def sweep_k(p: PointMassParams, z_start, k_values, refine: bool = True,
+            progress: Callable[[int], None] | None = None) -> KSweep:
+    """Lower the hip spring through k_values (descending): track the period-one gait and its
+    multipliers, find the attractor at each k, and locate where period one loses stability
+    and below which no walking attractor is found."""
+    pts = continue_gait(p, "hip_spring", k_values, z_start, with_attractor=True, progress=progress)
+    k_lost, lost_mult = None, None
+    for a, b in zip(pts, pts[1:]):
+        if a.gait and b.gait and a.gait.stable and not b.gait.stable:
+            k_lost = b.value
+            if refine:
+                try:
+                    k_lost = brentq(lambda k: _max_mult(p, k, a.gait.state) - 1.0, b.value, a.value, xtol=1e-5)
+                except (ValueError, NoCycle):
+                    pass
+            try:
+                lost_mult = gait(a.gait.state, p.replace(hip_spring=k_lost)).multipliers[0]
+            except NoCycle:
+                lost_mult = b.gait.multipliers[0]
+            break
+        if a.gait and b.gait is None and a.gait.stable:
+            k_lost = b.value
+            break
+    k_walk, k_fall = None, None
+    for a, b in zip(pts, pts[1:]):
+        if a.attractor and a.attractor.fell is None and (b.attractor is None or b.attractor.fell):
+            k_walk, k_fall = a.value, b.value
+            if refine:
+                z = np.array(a.attractor.last_state)
+                lo, hi = b.value, a.value
+                for _ in range(8):
+                    mid = 0.5 * (lo + hi)
+                    at = attractor(z, p.replace(hip_spring=mid))
+                    if at.fell is None:
+                        hi, z = mid, np.array(at.last_state)
+                    else:
+                        lo = mid
+                k_walk, k_fall = hi, lo
+            break
+    periods: dict[int | None, list[float]] = {}
+    for pt in pts:
+        if pt.attractor and pt.attractor.fell is None:
+            periods.setdefault(pt.attractor.period, []).append(pt.value)
+    return KSweep(pts, k_lost, lost_mult, k_walk, k_fall, periods)
