@@ -1,0 +1,81 @@
+"""The floor: a rigid polyline y(x) that tests can shape (level, steps, slope, random).
+
+The robot walks towards +x starting near x = 0. The floor is a chain of static pymunk segments
+through the points (x_m[i], y_m[i]); `height_at(x)` interpolates it for the metrics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+FLOOR_COLLISION_TYPE = 1
+_START_X_M = -20.0
+_END_X_M = 2000.0
+
+
+@dataclass(frozen=True)
+class Floor:
+    x_m: tuple[float, ...]
+    y_m: tuple[float, ...]
+    name: str = "level"
+
+    def __post_init__(self) -> None:
+        if len(self.x_m) != len(self.y_m) or len(self.x_m) < 2:
+            raise ValueError("a floor needs at least two points and equal x, y lengths")
+        if any(b <= a for a, b in zip(self.x_m, self.x_m[1:])):
+            raise ValueError("floor x_m must increase strictly")
+
+    # ---- shapes ----------------------------------------------------------------------------
+    @classmethod
+    def level(cls, height_m: float = 0.0) -> "Floor":
+        return cls((_START_X_M, _END_X_M), (height_m, height_m), "level")
+
+    @classmethod
+    def steps(cls, edges_x_m: list[float] | tuple[float, ...],
+              rises_m: list[float] | tuple[float, ...]) -> "Floor":
+        """Level floor with a vertical step of rises_m[i] (negative = down) at edges_x_m[i]."""
+        if len(edges_x_m) != len(rises_m):
+            raise ValueError("one rise per step edge")
+        xs, ys, h = [_START_X_M], [0.0], 0.0
+        for x, rise in sorted(zip(edges_x_m, rises_m)):
+            xs += [x, x + 1e-4]  # vertical within 0.1 mm: x must increase strictly
+            ys += [h, h + rise]
+            h += rise
+        xs.append(_END_X_M)
+        ys.append(h)
+        return cls(tuple(xs), tuple(ys), "steps")
+
+    @classmethod
+    def slope(cls, angle_rad: float, start_x_m: float = 0.5) -> "Floor":
+        """Level up to start_x_m, then rising at angle_rad (negative = downhill)."""
+        end_y = (_END_X_M - start_x_m) * float(np.tan(angle_rad))
+        return cls((_START_X_M, start_x_m, _END_X_M), (0.0, 0.0, end_y), "slope")
+
+    @classmethod
+    def random(cls, seed: int, amplitude_m: float = 0.005, spacing_m: float = 0.1,
+               start_x_m: float = 0.5, length_m: float = 200.0) -> "Floor":
+        """Level up to start_x_m, then heights uniform in +-amplitude_m every spacing_m."""
+        rng = np.random.default_rng(seed)
+        n = int(length_m / spacing_m)
+        xs = start_x_m + spacing_m * np.arange(1, n + 1)
+        ys = rng.uniform(-amplitude_m, amplitude_m, n)
+        return cls((_START_X_M, start_x_m, *xs.tolist(), _END_X_M),
+                   (0.0, 0.0, *ys.tolist(), float(ys[-1])), f"random(seed={seed})")
+
+    # ---- queries ---------------------------------------------------------------------------
+    def height_at(self, x_m: float) -> float:
+        return float(np.interp(x_m, self.x_m, self.y_m))
+
+    def add_to(self, space: pymunk.Space, friction: float, elasticity: float) -> list[pymunk.Segment]:
+        segments = []
+        pts = list(zip(self.x_m, self.y_m))
+        for a, b in zip(pts, pts[1:]):
+            seg = pymunk.Segment(space.static_body, a, b, 0.0)
+            seg.friction = friction
+            seg.elasticity = elasticity
+            seg.collision_type = FLOOR_COLLISION_TYPE
+            segments.append(seg)
+        space.add(*segments)
+        return segments

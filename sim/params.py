@@ -1,0 +1,291 @@
+"""Max's parameters: frozen dataclasses loaded from `sim/config/max.toml`, every value checked.
+
+The TOML starts as a copy of the published `reference/max.toml` and adds the model's own
+sections (`[muscle_fit]`, `[foot_arc]`, `[knee]`, `[latch]`, `[chain]`, `[contact]`, `[physics]`,
+`[launch_push]`, `[launch_standing]`). Each section maps to one dataclass below; each field
+states its unit in its name and its admissible range in its metadata. A missing key, a value of
+the wrong type or out of range raises `UserError` naming the file, the section and the key.
+
+Sections this module does not know (for example `[gas]`, `[gyro]`) are kept in
+`MaxParams.raw`; other modules parse them with `parse_section(params.raw, name, cls, source)`
+and get the same checks.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping, TypeVar, get_type_hints
+
+from host.errors import UserError
+
+DEFAULT_PARAMS_PATH = Path(__file__).resolve().parent / "config" / "max.toml"
+
+
+# ---- admissible ranges, carried in field metadata -------------------------------------------
+def positive() -> Any:
+    return field(metadata={"min": 0.0, "strict": True})
+
+
+def nonneg() -> Any:
+    return field(metadata={"min": 0.0, "strict": False})
+
+
+def anyval() -> Any:
+    return field(metadata={})
+
+
+def between(lo: float, hi: float) -> Any:
+    return field(metadata={"min": lo, "max": hi, "strict": False})
+
+
+# ---- the published sections -------------------------------------------------------------------
+@dataclass(frozen=True)
+class BodyParams:
+    mass_kg: float = positive()
+    inertia_kgm2: float = positive()       # about its own centre of mass
+    length_m: float = positive()
+    com_above_hip_m: float = anyval()
+    com_forward_m: float = anyval()        # THE tuning knob of the study; 0 by default
+
+
+@dataclass(frozen=True)
+class ThighParams:
+    mass_kg: float = positive()
+    inertia_kgm2: float = positive()
+    length_m: float = positive()
+    com_below_hip_m: float = anyval()
+    com_forward_m: float = anyval()
+
+
+@dataclass(frozen=True)
+class ShankParams:
+    mass_kg: float = positive()
+    inertia_kgm2: float = positive()
+    length_m: float = positive()
+    com_below_knee_m: float = anyval()
+    com_forward_m: float = anyval()
+
+
+@dataclass(frozen=True)
+class FootParams:
+    radius_m: float = positive()
+    forward_offset_m: float = anyval()
+
+
+@dataclass(frozen=True)
+class MusclesParams:
+    count: int = positive()
+    moment_arm_m: float = positive()
+    leg_to_body_limit_rad: float = positive()
+    extension_range: float = between(0.0, 1.0)
+    fill_time_constant_s: float = positive()   # published; the fitted one is in [muscle_fit]
+
+
+@dataclass(frozen=True)
+class PneumaticsParams:
+    canister_co2_g: float = positive()
+    canister_pressure_mpa: float = positive()
+    canister_full_mass_kg: float = positive()
+    stage1_mpa: float = positive()
+    stage2_mpa: float = positive()
+    relief_mpa: float = positive()
+    valves: int = positive()
+    latch_cylinders: int = positive()
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    step_length_m: float = positive()
+    step_frequency_hz: float = positive()
+    speed_m_s: float = positive()
+    nominal_clearance_m: float = nonneg()
+    body_pitch_max_rad: float = positive()
+    interleg_peak_rad: float = positive()
+    interleg_at_heelstrike_rad: float = positive()
+    knee_extended_after_swing_start_s: float = positive()
+    specific_resistance: float = nonneg()
+
+
+@dataclass(frozen=True)
+class EndStateParams:
+    interleg_rad: float = anyval()
+    interleg_rate_rad_s: float = anyval()
+    body_rate_rad_s: float = anyval()
+
+
+# ---- the model's own sections -----------------------------------------------------------------
+@dataclass(frozen=True)
+class MuscleFitParams:
+    """The five uncertain muscle figures (SPEC "Actuation"), fitted by tools/fit_muscles.py."""
+    stiffness_per_mpa_n_m: float = positive()    # N/m of stretch per MPa of gauge-free pressure
+    end_stiffness_n_m: float = positive()        # extra N/m beyond maximal extension
+    preload_m: float = nonneg()                  # stretch of each muscle with leg along body
+    end_damping_n_s_m: float = nonneg()          # N s/m while beyond maximal extension
+    fill_time_constant_s: float = positive()     # first-order fill and vent
+
+
+@dataclass(frozen=True)
+class FootArcParams:
+    half_angle_rad: float = between(0.05, 1.5)   # the arc spans +-this about the shank axis
+    vertices: int = between(3, 200)              # polygon points along the arc
+
+
+@dataclass(frozen=True)
+class KneeParams:
+    max_flexion_rad: float = positive()          # the knee's mechanical flexion limit
+    latch_catch_rad: float = positive()          # latch engages when flexion is below this
+
+
+@dataclass(frozen=True)
+class LatchParams:
+    cylinder_delay_s: float = nonneg()           # valve change -> latch released / re-armed
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """One chain: stiffness and damping on the angle it transmits, total free play."""
+    straight_stiffness_nm_rad: float = positive()
+    straight_damping_nms_rad: float = nonneg()
+    straight_slack_rad: float = nonneg()
+    crossed_stiffness_nm_rad: float = positive()
+    crossed_damping_nms_rad: float = nonneg()
+    crossed_slack_rad: float = nonneg()
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    friction: float = nonneg()
+    elasticity: float = between(0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    step_s: float = between(1e-5, 1e-3)
+    gravity_m_s2: float = nonneg()
+    solver_iterations: int = positive()
+    collision_slop_m: float = nonneg()
+
+
+@dataclass(frozen=True)
+class LaunchParams:
+    """An initial state: stance leg, leg angles, rates, which muscle is high.
+
+    Angles are forward positive (clockwise, the robot walking towards +x), so a stance leg
+    just after heel strike, its foot ahead of the hip, has a negative angle (docs/plant.md).
+    """
+    stance: str = anyval()                       # "inner" or "outer"
+    stance_leg_angle_rad: float = anyval()
+    swing_leg_angle_rad: float = anyval()
+    stance_leg_rate_rad_s: float = anyval()
+    swing_leg_rate_rad_s: float = anyval()
+    swing_knee_flexion_rad: float = nonneg()
+    swing_knee_rate_rad_s: float = anyval()
+    valves: int = between(0, 15)
+
+
+@dataclass(frozen=True)
+class MaxParams:
+    body: BodyParams
+    thigh: ThighParams
+    shank: ShankParams
+    foot: FootParams
+    muscles: MusclesParams
+    pneumatics: PneumaticsParams
+    gait: GaitParams
+    end_state_sim: EndStateParams
+    muscle_fit: MuscleFitParams
+    foot_arc: FootArcParams
+    knee: KneeParams
+    latch: LatchParams
+    chain: ChainParams
+    contact: ContactParams
+    physics: PhysicsParams
+    launch_push: LaunchParams
+    launch_standing: LaunchParams
+    source: str
+    raw: Mapping[str, Any] = field(repr=False, compare=False)
+
+    def replace(self, **sections: Any) -> "MaxParams":
+        """A copy with whole sections replaced, e.g. p.replace(body=replace(p.body, ...))."""
+        return dataclasses.replace(self, **sections)
+
+
+T = TypeVar("T")
+
+
+def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
+    fix = "edit the parameter file; see docs/plant.md for units and ranges"
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UserError(f"{where} must be a number, got {value!r}", fix)
+        value = float(value)
+        if not math.isfinite(value):
+            raise UserError(f"{where} must be finite, got {value!r}", fix)
+    elif typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise UserError(f"{where} must be an integer, got {value!r}", fix)
+    elif typ is str:
+        if not isinstance(value, str):
+            raise UserError(f"{where} must be a string, got {value!r}", fix)
+        return value
+    lo, hi = meta.get("min"), meta.get("max")
+    if lo is not None:
+        if meta.get("strict") and not value > lo:
+            raise UserError(f"{where} must be > {lo:g}, got {value!r}", fix)
+        if not meta.get("strict") and not value >= lo:
+            raise UserError(f"{where} must be >= {lo:g}, got {value!r}", fix)
+    if hi is not None and not value <= hi:
+        raise UserError(f"{where} must be <= {hi:g}, got {value!r}", fix)
+    return value
+
+
+def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str = "params") -> T:
+    """Build dataclass `cls` from table `[name]` of `raw`, checking every key."""
+    table = raw.get(name)
+    if not isinstance(table, Mapping):
+        raise UserError(f"{source}: section [{name}] is missing",
+                        f"add [{name}] to {source} (copy it from sim/config/max.toml)")
+    hints = get_type_hints(cls)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        where = f"{source}: [{name}] {f.name}"
+        if f.name not in table:
+            raise UserError(f"{where} is missing",
+                            f"add `{f.name} = ...` to [{name}] (see sim/config/max.toml)")
+        values[f.name] = _check_value(table[f.name], hints[f.name], f.metadata, where)
+    return cls(**values)
+
+
+def params_from_mapping(raw: Mapping[str, Any], source: str = "params") -> MaxParams:
+    hints = get_type_hints(MaxParams)
+    sections = {f.name: parse_section(raw, f.name, hints[f.name], source)
+                for f in dataclasses.fields(MaxParams) if f.name not in ("source", "raw")}
+    p = MaxParams(**sections, source=source, raw=MappingProxyType(dict(raw)))
+    for launch in ("launch_push", "launch_standing"):
+        if getattr(p, launch).stance not in ("inner", "outer"):
+            raise UserError(f"{source}: [{launch}] stance must be \"inner\" or \"outer\"",
+                            "set stance = \"inner\" or stance = \"outer\"")
+    if p.pneumatics.relief_mpa >= p.pneumatics.stage2_mpa:
+        raise UserError(f"{source}: [pneumatics] relief_mpa must be below stage2_mpa",
+                        "the relief pressure is the de-energised muscle pressure (0.24 MPa)")
+    return p
+
+
+def load_params(path: Path | str | None = None) -> MaxParams:
+    """Load and check the parameter file (default: sim/config/max.toml)."""
+    path = Path(path) if path is not None else DEFAULT_PARAMS_PATH
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise UserError(f"cannot read parameter file {path}: {err.strerror}",
+                        "pass an existing file, e.g. --params sim/config/max.toml") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise UserError(f"parameter file {path} is not valid TOML: {err}",
+                        "fix the syntax at the line named") from None
+    return params_from_mapping(raw, str(path))

@@ -1,0 +1,279 @@
+"""Max as a pymunk model: body, outer and inner thigh and shank, arc feet, knees, latches,
+chain-driven bisecting hip and hip muscles, on a floor.
+
+Conventions (docs/plant.md): x forward (the robot walks to +x), y up. Pymunk's own angles are
+counter-clockwise; everything this module reports uses one sense of rotation, clockwise =
+forward positive: body pitch (0 upright, + leaning forward), thigh angles (0 hanging, + with
+the knee ahead of the hip and the foot behind), their rates, the gyro's rate. Knee angles are
+flexion, >= 0, 0 at the hyperextension stop. The interleg angle is inner minus outer leg.
+
+`step(dt_s)` applies the muscle and chain torques as explicit force elements, advances the
+pneumatics and takes one pymunk step; it is kept lean (no allocation, few look-ups).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import pymunk
+
+from sim.chain import ChainLinkage
+from sim.floor import FLOOR_COLLISION_TYPE, Floor
+from sim.launch import BodyState, InitialState
+from sim.muscle import MuscleModel
+from sim.params import MaxParams
+from sim.pneumatics import Pneumatics
+
+FOOT_OUTER_COLLISION_TYPE = 2
+FOOT_INNER_COLLISION_TYPE = 3
+ROBOT_GROUP = 1
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The state metrics need. Absolute angles clockwise = forward positive (docs/plant.md)."""
+    t_s: float
+    hip_x_m: float
+    hip_y_m: float
+    hip_height_m: float            # above the floor straight below the hip
+    hip_vx_m_s: float
+    body_angle_rad: float          # pitch, 0 upright, forward positive
+    body_rate_rad_s: float         # forward positive (what the gyro senses)
+    outer_leg_angle_rad: float     # thigh, 0 hanging, forward positive (knee ahead of hip)
+    inner_leg_angle_rad: float
+    outer_leg_rate_rad_s: float
+    inner_leg_rate_rad_s: float
+    interleg_rad: float            # inner minus outer leg angle (the hip encoder's angle)
+    outer_knee_rad: float          # flexion >= 0, 0 at the hyperextension stop
+    inner_knee_rad: float
+    outer_foot_x_m: float          # lowest point of the foot arc
+    outer_foot_y_m: float
+    inner_foot_x_m: float
+    inner_foot_y_m: float
+    outer_foot_height_m: float     # lowest point above the floor straight below it
+    inner_foot_height_m: float
+    outer_force_n: float           # contact normal force on the floor
+    inner_force_n: float
+    bisection_error_rad: float     # body pitch minus the legs' bisector (forward positive)
+    chain_torque_nm: float
+    p_front_mpa: float
+    p_back_mpa: float
+    outer_latched: bool
+    inner_latched: bool
+    valves: int
+
+
+class Robot:
+    """The plant. See module text for conventions; docs/plant.md for the physics."""
+
+    def __init__(self, params: MaxParams, floor: Floor, state: InitialState, *,
+                 muscles_on: bool = True, chain_on: bool = True, floor_on: bool = True) -> None:
+        p = self.params = params
+        self.floor = floor
+        self.t_s = 0.0
+        self.muscles_on, self.chain_on = muscles_on, chain_on
+        space = self.space = pymunk.Space()
+        space.gravity = (0.0, -p.physics.gravity_m_s2)
+        space.iterations = p.physics.solver_iterations
+        space.collision_slop = p.physics.collision_slop_m
+        self._r_foot = p.foot.radius_m
+        lt, ls = p.thigh.length_m, p.shank.length_m
+        flt = pymunk.ShapeFilter(group=ROBOT_GROUP)
+        fr, el = p.contact.friction, p.contact.elasticity
+
+        def make(mass, inertia, cog, st: BodyState) -> pymunk.Body:
+            b = pymunk.Body(mass, inertia)
+            b.center_of_gravity = cog
+            b.angle = st.angle_rad          # before position: pymunk turns about the cog
+            b.position = (st.x_m, st.y_m)
+            cx, cy = cog
+            c, s = math.cos(st.angle_rad), math.sin(st.angle_rad)
+            rx, ry = c * cx - s * cy, s * cx + c * cy       # cog offset in the world
+            b.velocity = (st.vx_m_s - st.rate_rad_s * ry, st.vy_m_s + st.rate_rad_s * rx)
+            b.angular_velocity = st.rate_rad_s
+            space.add(b)
+            return b
+
+        def link_shape(b: pymunk.Body, a, bpt) -> None:
+            seg = pymunk.Segment(b, a, bpt, 0.01)
+            seg.filter, seg.friction, seg.elasticity = flt, fr, el
+            space.add(seg)
+
+        bd, th, sh = p.body, p.thigh, p.shank
+        self.body = make(bd.mass_kg, bd.inertia_kgm2, (bd.com_forward_m, bd.com_above_hip_m), state.body)
+        link_shape(self.body, (0.0, 0.05), (0.0, bd.length_m))
+        self.outer_thigh = make(th.mass_kg, th.inertia_kgm2, (th.com_forward_m, -th.com_below_hip_m), state.outer_thigh)
+        self.inner_thigh = make(th.mass_kg, th.inertia_kgm2, (th.com_forward_m, -th.com_below_hip_m), state.inner_thigh)
+        self.outer_shank = make(sh.mass_kg, sh.inertia_kgm2, (sh.com_forward_m, -sh.com_below_knee_m), state.outer_shank)
+        self.inner_shank = make(sh.mass_kg, sh.inertia_kgm2, (sh.com_forward_m, -sh.com_below_knee_m), state.inner_shank)
+        for thigh in (self.outer_thigh, self.inner_thigh):
+            link_shape(thigh, (0.0, -0.05), (0.0, -lt))
+        self._foot_centre = (p.foot.forward_offset_m, -(ls - p.foot.radius_m))
+        self._arc_half = p.foot_arc.half_angle_rad
+        self.outer_foot = self._foot(self.outer_shank, FOOT_OUTER_COLLISION_TYPE, flt, fr, el)
+        self.inner_foot = self._foot(self.inner_shank, FOOT_INNER_COLLISION_TYPE, flt, fr, el)
+
+        hip = self.body.position
+        space.add(pymunk.PivotJoint(self.body, self.outer_thigh, hip),
+                  pymunk.PivotJoint(self.body, self.inner_thigh, hip))
+        for thigh, shank in ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)):
+            space.add(pymunk.PivotJoint(thigh, shank, thigh.local_to_world((0.0, -lt))))
+        # knee: shank.angle - thigh.angle = -flexion in [-max_flexion, 0]; latched: [0, 0]
+        self._max_flex = p.knee.max_flexion_rad
+        self._catch = p.knee.latch_catch_rad
+        self.outer_knee = pymunk.RotaryLimitJoint(self.outer_thigh, self.outer_shank, -self._max_flex, 0.0)
+        self.inner_knee = pymunk.RotaryLimitJoint(self.inner_thigh, self.inner_shank, -self._max_flex, 0.0)
+        space.add(self.outer_knee, self.inner_knee)
+        self.outer_latched = self.inner_latched = False
+        if state.outer_knee_latched:
+            self._latch(self.outer_knee, True)
+            self.outer_latched = True
+        if state.inner_knee_latched:
+            self._latch(self.inner_knee, True)
+            self.inner_latched = True
+
+        self.floor_segments = floor.add_to(space, fr, el) if floor_on else []
+        self.muscle = MuscleModel.from_params(p)
+        self.chain = ChainLinkage.from_params(p)
+        self.pneumatics = Pneumatics(p, state.valves)
+        self._last_dt_s = p.physics.step_s
+
+    def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
+        """The arc foot: a convex polygon of arc_vertices points on the arc and its chord.
+
+        Only an arc of +-half_angle about the shank axis exists: knee flexion turns it away
+        from the floor, which is what gives the swing foot its clearance."""
+        cx, cy = self._foot_centre
+        h, n, r = self._arc_half, self.params.foot_arc.vertices, self._r_foot
+        pts = [(cx + r * math.cos(-0.5 * math.pi - h + 2.0 * h * k / (n - 1)),
+                cy + r * math.sin(-0.5 * math.pi - h + 2.0 * h * k / (n - 1))) for k in range(n)]
+        c = pymunk.Poly(shank, pts)
+        c.filter, c.friction, c.elasticity, c.collision_type = flt, fr, el, ctype
+        self.space.add(c)
+        return c
+
+    def _latch(self, knee: pymunk.RotaryLimitJoint, on: bool) -> None:
+        knee.min = 0.0 if on else -self._max_flex
+
+    # ---- inputs and the step ------------------------------------------------------------
+    def set_valves(self, valves_bitmask: int) -> None:
+        self.pneumatics.set_valves(valves_bitmask, self.t_s)
+
+    def step(self, dt_s: float) -> None:
+        """Force elements, pneumatics, one pymunk step of dt_s (<= 1 ms), latches."""
+        b, o, i = self.body, self.outer_thigh, self.inner_thigh
+        pa, pv = b.angle, b.angular_velocity
+        oa, ov = o.angle, o.angular_velocity
+        ia, iv = i.angle, i.angular_velocity
+        pn = self.pneumatics
+        pn.step(dt_s, self.t_s)
+        tm = self.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if self.muscles_on else 0.0
+        tc = self.chain.torque_nm(oa + ia - 2.0 * pa, ov + iv - 2.0 * pv) if self.chain_on else 0.0
+        o.torque = tm - tc
+        i.torque = -tc
+        b.torque = 2.0 * tc - tm
+        self.space.step(dt_s)
+        self.t_s += dt_s
+        self._last_dt_s = dt_s
+        # knee latches: released while the cylinder is pressurised, catch at full extension
+        if self.outer_latched:
+            if pn.outer_cylinder_on:
+                self.outer_knee.min = -self._max_flex
+                self.outer_latched = False
+        elif not pn.outer_cylinder_on and o.angle - self.outer_shank.angle < self._catch:
+            self.outer_knee.min = 0.0
+            self.outer_latched = True
+        if self.inner_latched:
+            if pn.inner_cylinder_on:
+                self.inner_knee.min = -self._max_flex
+                self.inner_latched = False
+        elif not pn.inner_cylinder_on and i.angle - self.inner_shank.angle < self._catch:
+            self.inner_knee.min = 0.0
+            self.inner_latched = True
+
+    # ---- what sensors and metrics read --------------------------------------------------
+    def joint_angles_rad(self) -> tuple[float, float, float]:
+        """(hip interleg = inner minus outer leg angle, inner knee flexion, outer knee flexion).
+
+        Leg angles forward (clockwise) positive, so interleg = outer pymunk angle - inner."""
+        oa, ia = self.outer_thigh.angle, self.inner_thigh.angle
+        return oa - ia, ia - self.inner_shank.angle, oa - self.outer_shank.angle
+
+    def body_rate_rad_s(self) -> float:
+        """Upper-body pitch rate, forward positive."""
+        return -self.body.angular_velocity
+
+    def foot_normal_force_n(self) -> tuple[float, float]:
+        """(outer, inner) normal contact force of each foot on the floor, N (>= 0)."""
+        return self._normal_force(self.outer_foot), self._normal_force(self.inner_foot)
+
+    def _normal_force(self, foot: pymunk.Circle) -> float:
+        total = [0.0]
+
+        def add(arb: pymunk.Arbiter) -> None:
+            if foot in arb.shapes:
+                imp = arb.total_impulse
+                n = arb.normal
+                total[0] += abs(imp.x * n.x + imp.y * n.y)
+
+        foot.body.each_arbiter(add)
+        return total[0] / self._last_dt_s
+
+    def muscle_contractions(self) -> tuple[float, float]:
+        """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/muscle.py)."""
+        return self.muscle.contractions(self.outer_thigh.angle - self.body.angle)
+
+    def bisection_error_rad(self) -> float:
+        """Body pitch minus the pitch of the legs' bisector (forward positive)."""
+        return 0.5 * (self.outer_thigh.angle + self.inner_thigh.angle) - self.body.angle
+
+    def foot_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Lowest point of each foot arc in the world, (outer, inner)."""
+        r, h = self._r_foot, self._arc_half
+        out = []
+        for shank in (self.outer_shank, self.inner_shank):
+            c = shank.local_to_world(self._foot_centre)
+            a = shank.angle
+            phi = min(max(-0.5 * math.pi - a, -0.5 * math.pi - h), -0.5 * math.pi + h)
+            w = a + phi
+            out.append((c.x + r * math.cos(w), c.y + r * math.sin(w)))
+        return out[0], out[1]
+
+    def energy_j(self) -> float:
+        """Kinetic + gravitational + chain elastic energy (muscle springs excluded)."""
+        g = self.params.physics.gravity_m_s2
+        e = 0.0
+        for bd in (self.body, self.outer_thigh, self.inner_thigh, self.outer_shank, self.inner_shank):
+            v = bd.velocity
+            e += 0.5 * bd.mass * (v.x * v.x + v.y * v.y) + 0.5 * bd.moment * bd.angular_velocity ** 2
+            e += bd.mass * g * bd.local_to_world(bd.center_of_gravity).y
+        if self.chain_on:
+            e += self.chain.energy_j(self.outer_thigh.angle + self.inner_thigh.angle - 2.0 * self.body.angle)
+        return e
+
+    def snapshot(self) -> Snapshot:
+        b, o, i = self.body, self.outer_thigh, self.inner_thigh
+        (ox, oy), (ix, iy) = self.foot_points()
+        fl, pn = self.floor, self.pneumatics
+        hip = b.position
+        ba, oa, ia = b.angle, o.angle, i.angle
+        bv, ov, iv = b.angular_velocity, o.angular_velocity, i.angular_velocity
+        fo, fi = self.foot_normal_force_n()
+        e = oa + ia - 2.0 * ba
+        return Snapshot(
+            t_s=self.t_s, hip_x_m=hip.x, hip_y_m=hip.y, hip_height_m=hip.y - fl.height_at(hip.x),
+            hip_vx_m_s=o.velocity_at_local_point((0.0, 0.0)).x,
+            body_angle_rad=-ba, body_rate_rad_s=-bv,
+            outer_leg_angle_rad=-oa, inner_leg_angle_rad=-ia,
+            outer_leg_rate_rad_s=-ov, inner_leg_rate_rad_s=-iv,
+            interleg_rad=oa - ia,
+            outer_knee_rad=oa - self.outer_shank.angle,
+            inner_knee_rad=ia - self.inner_shank.angle,
+            outer_foot_x_m=ox, outer_foot_y_m=oy, inner_foot_x_m=ix, inner_foot_y_m=iy,
+            outer_foot_height_m=oy - fl.height_at(ox), inner_foot_height_m=iy - fl.height_at(ix),
+            outer_force_n=fo, inner_force_n=fi,
+            bisection_error_rad=0.5 * e,
+            chain_torque_nm=self.chain.torque_nm(e, ov + iv - 2.0 * bv),
+            p_front_mpa=pn.p_front_mpa, p_back_mpa=pn.p_back_mpa,
+            outer_latched=self.outer_latched, inner_latched=self.inner_latched,
+            valves=pn.valves)
