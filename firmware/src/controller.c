@@ -1,0 +1,184 @@
+/* controller.c - the gait state machine.
+ *
+ *                 START                    launch_delay_ms elapsed:
+ *   +------+    (rising)    +--------+     side = OUTER if only the outer switch is closed,
+ *   | IDLE |--------------->| LAUNCH |---- else INNER; do that side's heel-strike action ---+
+ *   +------+                +--------+                                                    |
+ *     ^  ^  START                | START: back to IDLE                                    |
+ *     |  +-----------------------+                                                        |
+ *     |                                                                                   v
+ *     |  START    +--------------+   OUTER strike: BACK on, FRONT off,   +--------------+
+ *     +-----------| INNER_STANCE |-------- pulse LATCH_INNER ----------->| OUTER_STANCE |
+ *     |  (stop)   | FRONT on     |<------- INNER strike: FRONT on, ------| BACK on      |
+ *     |           +--------------+         BACK off, pulse LATCH_OUTER   +--------------+
+ *     |                  |  no strike for step_timeout_ms, or both           |
+ *     |                  |  switches closed for double_support_max_ms        |
+ *     |  START           v                                                   |
+ *     +------------ +-------+ <-------------------------------------------- +
+ *                   | FAULT |  all four valves off, pulses cut, fault code kept
+ *                   +-------+
+ *
+ * A "strike" is a rising edge of a debounced switch. Only the foot that is not in stance can
+ * strike: a repeated edge of the stance foot (a rocking foot) is ignored. The launch action
+ * is the heel-strike action of the chosen side but is not counted as a step. */
+#include "controller.h"
+#include "fwconfig.h"
+#include "params.h"
+
+static struct {
+    uint8_t state;
+    uint8_t fault;
+    uint8_t muscles;           /* VALVE_FRONT or VALVE_BACK or 0 */
+    uint16_t latch_outer_ms;   /* remaining release-pulse ticks */
+    uint16_t latch_inner_ms;
+    uint16_t timer_ms;         /* LAUNCH: since START; walking: since the last strike */
+    uint16_t both_closed_ms;   /* consecutive ticks with both switches closed */
+    uint16_t step_count;
+} ctl;
+
+void controller_reset(void)
+{
+    ctl.state = STATE_IDLE;
+    ctl.fault = FAULT_NONE;
+    ctl.muscles = 0u;
+    ctl.latch_outer_ms = 0u;
+    ctl.latch_inner_ms = 0u;
+    ctl.timer_ms = 0u;
+    ctl.both_closed_ms = 0u;
+    ctl.step_count = 0u;
+}
+
+static void go_safe(uint8_t state, uint8_t fault)
+{
+    ctl.state = state;
+    ctl.fault = fault;
+    ctl.muscles = 0u;
+    ctl.latch_outer_ms = 0u;
+    ctl.latch_inner_ms = 0u;
+    ctl.timer_ms = 0u;
+    ctl.both_closed_ms = 0u;
+}
+
+/* The two valve actions of SPEC "Control". The muscle switch-over is one assignment, so
+ * FRONT and BACK are never on in the same tick. */
+static void inner_strike_action(void)
+{
+    ctl.muscles = VALVE_FRONT;
+    ctl.latch_outer_ms = params_active.latch_pulse_ms;
+    ctl.state = STATE_INNER_STANCE;
+    ctl.timer_ms = 0u;
+}
+
+static void outer_strike_action(void)
+{
+    ctl.muscles = VALVE_BACK;
+    ctl.latch_inner_ms = params_active.latch_pulse_ms;
+    ctl.state = STATE_OUTER_STANCE;
+    ctl.timer_ms = 0u;
+}
+
+void controller_tick(uint8_t level, uint8_t rising)
+{
+    uint8_t launch_now = 0u;
+
+    /* Pulses started on an earlier tick run down first, so a pulse started this tick is
+     * on for exactly latch_pulse_ms ticks, this one included. */
+    if (ctl.latch_outer_ms != 0u)
+        ctl.latch_outer_ms--;
+    if (ctl.latch_inner_ms != 0u)
+        ctl.latch_inner_ms--;
+
+    switch (ctl.state) {
+    case STATE_IDLE:
+        if ((rising & IN_START) != 0u) {
+            ctl.state = STATE_LAUNCH;
+            ctl.timer_ms = 0u;
+            launch_now = (uint8_t)(params_active.launch_delay_ms == 0u);
+        }
+        break;
+
+    case STATE_LAUNCH:
+        if ((rising & IN_START) != 0u) {
+            go_safe(STATE_IDLE, FAULT_NONE); /* a second press cancels the launch */
+            break;
+        }
+        ctl.timer_ms++;
+        launch_now = (uint8_t)(ctl.timer_ms >= params_active.launch_delay_ms);
+        break;
+
+    case STATE_INNER_STANCE:
+    case STATE_OUTER_STANCE:
+        if ((rising & IN_START) != 0u) {
+            go_safe(STATE_IDLE, FAULT_NONE); /* operator stop */
+            break;
+        }
+        if (ctl.state == STATE_INNER_STANCE && (rising & IN_OUTER) != 0u) {
+            outer_strike_action();
+            ctl.step_count++;
+        } else if (ctl.state == STATE_OUTER_STANCE && (rising & IN_INNER) != 0u) {
+            inner_strike_action();
+            ctl.step_count++;
+        } else {
+            ctl.timer_ms++;
+            if (ctl.timer_ms >= params_active.step_timeout_ms) {
+                go_safe(STATE_FAULT, FAULT_NO_HEEL_STRIKE);
+                break;
+            }
+        }
+        if ((level & (IN_OUTER | IN_INNER)) == (IN_OUTER | IN_INNER)) {
+            ctl.both_closed_ms++;
+            if (ctl.both_closed_ms >= params_active.double_support_max_ms)
+                go_safe(STATE_FAULT, FAULT_SWITCHES_STUCK);
+        } else {
+            ctl.both_closed_ms = 0u;
+        }
+        break;
+
+    default: /* STATE_FAULT, and any corrupted code: stay safe */
+        if (ctl.state != STATE_FAULT)
+            go_safe(STATE_FAULT, ctl.fault);
+        if ((rising & IN_START) != 0u)
+            go_safe(STATE_IDLE, FAULT_NONE);
+        break;
+    }
+
+    if (launch_now) {
+        /* The foot on the ground is the stance foot; standing on both (or neither), the
+         * inner leg is taken as stance and the outer legs are swung first. */
+        if ((level & (IN_OUTER | IN_INNER)) == IN_OUTER)
+            outer_strike_action();
+        else
+            inner_strike_action();
+        ctl.both_closed_ms = 0u;
+    }
+}
+
+uint8_t controller_valves(void)
+{
+    uint8_t v = ctl.muscles;
+    if (ctl.latch_outer_ms != 0u)
+        v |= VALVE_LATCH_OUTER;
+    if (ctl.latch_inner_ms != 0u)
+        v |= VALVE_LATCH_INNER;
+    return v;
+}
+
+uint8_t controller_state(void)
+{
+    return ctl.state;
+}
+
+uint8_t controller_fault(void)
+{
+    return ctl.fault;
+}
+
+uint16_t controller_step_count(void)
+{
+    return ctl.step_count;
+}
+
+uint8_t controller_ram_bytes(void)
+{
+    return (uint8_t)sizeof ctl;
+}

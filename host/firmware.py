@@ -1,0 +1,515 @@
+"""ctypes binding of the host firmware library (`build/host/libmaxloop.so`).
+
+The C API is `firmware/bsp/host/maxloop_host.h`. Every function gets `argtypes` and `restype`,
+and the two structure mirrors below are checked field by field against the library's own
+`sizeof`/`offsetof` when it is loaded, so a stale library is a clear error rather than memory
+corruption.
+
+    from host.firmware import Firmware
+    fw = Firmware()
+    fw.set_inputs(outer=False, inner=True, start=True)
+    fw.run(10_000)                  # one second of fast ticks
+    fw.state, fw.valves, fw.read_uart()
+
+The library holds one firmware (its state is static, as on the chip). A second `Firmware`
+created while another is alive loads a private copy of the library file, so instances never
+share state.
+"""
+from __future__ import annotations
+
+import ctypes as C
+import dataclasses
+import enum
+import os
+import shutil
+import tempfile
+import threading
+import weakref
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host.errors import UserError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
+SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
+
+API_VERSION = 1
+
+# Signal bits (docs/architecture.md "Signals").
+IN_OUTER, IN_INNER, IN_START = 0x01, 0x02, 0x04
+VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = 0x01, 0x02, 0x04, 0x08
+VALVE_NAMES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")
+FLAG_PARAM_REFUSED, FLAG_PARAM_DEFAULTS, FLAG_UART_OVERFLOW = 0x01, 0x02, 0x04
+
+
+class State(enum.IntEnum):
+    """Controller state codes (telemetry byte 22); names checked against the library."""
+
+    IDLE = 0
+    LAUNCH = 1
+    INNER_STANCE = 2
+    OUTER_STANCE = 3
+    FAULT = 4
+
+
+class Fault(enum.IntEnum):
+    """Fault codes (telemetry byte 23); names checked against the library."""
+
+    NONE = 0
+    NO_HEEL_STRIKE = 1
+    SWITCHES_STUCK = 2
+
+
+class _Params(C.Structure):
+    _fields_ = [
+        ("latch_pulse_ms", C.c_uint16),
+        ("step_timeout_ms", C.c_uint16),
+        ("double_support_max_ms", C.c_uint16),
+        ("launch_delay_ms", C.c_uint16),
+        ("debounce_ms", C.c_uint8),
+        ("gyro_avg_samples", C.c_uint8),
+    ]
+
+
+class _Outputs(C.Structure):
+    _fields_ = [
+        ("tick_ms", C.c_uint32),
+        ("fast_ticks", C.c_uint32),
+        ("uart_rx_dropped", C.c_uint32),
+        ("encoder_counts", C.c_int16 * 4),
+        ("step_count", C.c_uint16),
+        ("ram_bytes", C.c_uint16),
+        ("encoder_errors", C.c_uint8 * 4),
+        ("valve_switch_ons", C.c_uint8 * 4),
+        ("valves", C.c_uint8),
+        ("state", C.c_uint8),
+        ("fault", C.c_uint8),
+        ("flags", C.c_uint8),
+        ("inputs", C.c_uint8),
+        ("uart_queued", C.c_uint8),
+        ("reserved", C.c_uint8 * 2),
+    ]
+
+
+# mirror -> (struct id in the C API, C type name)
+_STRUCT_IDS = {_Outputs: (0, "ml_outputs_t"), _Params: (1, "params_t")}
+
+
+@dataclass(frozen=True)
+class FirmwareParams:
+    """The firmware's tunable parameters (params_t); all times in 1 ms control ticks."""
+
+    latch_pulse_ms: int
+    step_timeout_ms: int
+    double_support_max_ms: int
+    launch_delay_ms: int
+    debounce_ms: int
+    gyro_avg_samples: int
+
+    def _to_c(self) -> _Params:
+        return _Params(*(getattr(self, f.name) for f in dataclasses.fields(self)))
+
+    @classmethod
+    def _from_c(cls, p: _Params) -> FirmwareParams:
+        return cls(*(getattr(p, name) for name, _ in _Params._fields_))
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """A snapshot of everything the firmware exposes after a run."""
+
+    tick_ms: int
+    fast_ticks: int
+    valves: int
+    state: State
+    fault: Fault
+    flags: int
+    inputs: int
+    step_count: int
+    encoder_counts: tuple[int, int, int, int]
+    encoder_errors: tuple[int, int, int, int]
+    valve_switch_ons: tuple[int, int, int, int]
+    uart_queued: int
+    uart_rx_dropped: int
+    ram_bytes: int
+
+
+class LibraryMismatch(UserError):
+    """The shared library does not match this binding (stale build)."""
+
+
+class ParameterRefused(UserError, ValueError):
+    """The firmware refused a parameter block; the active parameters are unchanged."""
+
+    def __init__(self, field: str, value: int, low: int, high: int, extra: str = "") -> None:
+        self.field, self.value, self.low, self.high = field, value, low, high
+        super().__init__(
+            f"firmware parameter {field}={value} is outside its range {low}..{high}{extra}",
+            f"choose {field} within {low}..{high}{extra}",
+        )
+
+
+# --- loading ------------------------------------------------------------------------------
+
+_claims_lock = threading.Lock()
+_claimed: set[str] = set()  # library files in use by a live Firmware
+
+
+def _declare(lib: C.CDLL) -> None:
+    u8, u32, i32 = C.c_uint8, C.c_uint32, C.c_int32
+    pp, po = C.POINTER(_Params), C.POINTER(_Outputs)
+    sig: dict[str, tuple[list[Any], Any]] = {
+        "ml_api_version": ([], u32),
+        "ml_firmware_version": ([], u8),
+        "ml_fast_tick_hz": ([], u32),
+        "ml_control_tick_hz": ([], u32),
+        "ml_struct_size": ([u32], u32),
+        "ml_field_offset": ([u32, u32], i32),
+        "ml_state_name": ([u32], C.c_char_p),
+        "ml_fault_name": ([u32], C.c_char_p),
+        "ml_reset": ([pp], None),
+        "ml_set_inputs": ([u32, u32, u32], None),
+        "ml_run": ([u32], u32),
+        "ml_run_pins": ([C.c_void_p, u32], u32),
+        "ml_step_pins": ([C.c_void_p, u32, u32, u32], u32),
+        "ml_status": ([], u32),
+        "ml_get_outputs": ([po], None),
+        "ml_read_uart": ([C.c_void_p, u32], u32),
+        "ml_get_params": ([pp], None),
+        "ml_default_params": ([pp], None),
+        "ml_param_limits": ([pp, pp], None),
+        "ml_set_params": ([pp], u32),
+        "ml_params_validate": ([pp], u32),
+        "ml_params_checksum": ([pp], u32),
+    }
+    for name, (argtypes, restype) in sig.items():
+        try:
+            fn = getattr(lib, name)
+        except AttributeError:
+            raise LibraryMismatch(
+                f"{lib._name} has no function {name}", "rebuild it: make lib"
+            ) from None
+        fn.argtypes = argtypes
+        fn.restype = restype
+
+
+def _check_layout(lib: C.CDLL) -> None:
+    fix = "rebuild the library (make lib) and keep host/firmware.py in step with maxloop_host.h"
+    api = lib.ml_api_version()
+    if api != API_VERSION:
+        raise LibraryMismatch(f"{lib._name} has API version {api}, binding expects {API_VERSION}", fix)
+    for struct, (sid, cname) in _STRUCT_IDS.items():
+        size = lib.ml_struct_size(sid)
+        if size != C.sizeof(struct):
+            raise LibraryMismatch(
+                f"{cname} is {size} bytes in the library, {C.sizeof(struct)} in the binding",
+                fix,
+            )
+        for index, (name, _) in enumerate(struct._fields_):
+            offset = lib.ml_field_offset(sid, index)
+            if offset != getattr(struct, name).offset:
+                raise LibraryMismatch(
+                    f"{cname}.{name} is at offset {offset} in the library, "
+                    f"{getattr(struct, name).offset} in the binding",
+                    fix,
+                )
+        if lib.ml_field_offset(sid, len(struct._fields_)) != -1:
+            raise LibraryMismatch(f"{cname} has more fields in the library", fix)
+    for enum_type, name_fn in ((State, lib.ml_state_name), (Fault, lib.ml_fault_name)):
+        for member in enum_type:
+            c_name = name_fn(member.value).decode()
+            if c_name != member.name:
+                raise LibraryMismatch(
+                    f"{enum_type.__name__} code {member.value} is {c_name} in the library, "
+                    f"{member.name} in the binding",
+                    fix,
+                )
+        if name_fn(len(enum_type)).decode() != "?":
+            raise LibraryMismatch(f"the library has more {enum_type.__name__} codes", fix)
+
+
+def _release(path: str, private_dir: str | None) -> None:
+    with _claims_lock:
+        _claimed.discard(path)
+    if private_dir is not None:
+        shutil.rmtree(private_dir, ignore_errors=True)
+
+
+# --- the driver ---------------------------------------------------------------------------
+
+
+class Firmware:
+    """One firmware instance on the host board, driven tick by tick.
+
+    Fast ticks run at `fast_tick_hz` (the PIC's timer ISR); every `fast_tick_hz //
+    control_tick_hz`-th is followed by one 1 kHz control tick. The parameters a reset
+    starts from live in this object (the board's "EEPROM"); `set_params` changes the running
+    firmware and, if accepted, that stored block too.
+    """
+
+    def __init__(self, sanitized: bool = False, library: str | os.PathLike[str] | None = None) -> None:
+        path = Path(library) if library is not None else (
+            SANITIZED_LIBRARY_PATH if sanitized else LIBRARY_PATH
+        )
+        if not path.is_file():
+            raise UserError(f"firmware library {path} is not built", "run: make lib")
+        real = str(path.resolve())
+        private_dir: str | None = None
+        with _claims_lock:
+            if real in _claimed:
+                # dlopen of the same file shares its static state: use a private copy.
+                private_dir = tempfile.mkdtemp(prefix="maxloop-fw-")
+                load = str(Path(private_dir) / path.name)
+                shutil.copyfile(real, load)
+            else:
+                load = real
+            _claimed.add(load)
+        self._finalizer = weakref.finalize(self, _release, load, private_dir)
+        try:
+            self._lib = C.CDLL(load)
+            _declare(self._lib)
+            _check_layout(self._lib)
+        except OSError as err:
+            self._finalizer()
+            hint = " (a sanitized library must be loaded with LD_PRELOAD of libasan/libubsan)" if sanitized else ""
+            raise UserError(f"cannot load {path}: {err}{hint}", "run: make lib") from None
+        except Exception:
+            self._finalizer()
+            raise
+        self.library_path = path
+        self.fast_tick_hz: int = self._lib.ml_fast_tick_hz()
+        self.control_tick_hz: int = self._lib.ml_control_tick_hz()
+        self.firmware_version: int = self._lib.ml_firmware_version()
+        c = _Params()
+        self._lib.ml_default_params(C.byref(c))
+        self.default_params = FirmwareParams._from_c(c)
+        lo, hi = _Params(), _Params()
+        self._lib.ml_param_limits(C.byref(lo), C.byref(hi))
+        self.param_limits: dict[str, tuple[int, int]] = {
+            name: (getattr(lo, name), getattr(hi, name)) for name, _ in _Params._fields_
+        }
+        self._stored: FirmwareParams | None = self.default_params
+        self._inputs = 0
+        self._pins = 0
+        self._adc = 512
+        self._status = 0
+        self._rx = (C.c_uint8 * 4096)()
+        self.reset()
+
+    # -- reset and inputs --
+
+    def reset(self, *, eeprom_blank: bool = False) -> None:
+        """Power-on reset from the stored parameters (or a blank EEPROM: defaults + flag)."""
+        if eeprom_blank:
+            self._lib.ml_reset(None)
+        else:
+            assert self._stored is not None
+            c = self._stored._to_c()
+            self._lib.ml_reset(C.byref(c))
+        self._inputs, self._pins, self._adc = 0, 0, 512
+        self._status = self._lib.ml_status()
+
+    def set_inputs(
+        self,
+        *,
+        outer: bool | None = None,
+        inner: bool | None = None,
+        start: bool | None = None,
+        encoder_pins: int | None = None,
+        gyro_adc: int | None = None,
+    ) -> None:
+        """Set switch, button, encoder-pin and ADC inputs; an argument left None is kept."""
+        bits = self._inputs
+        for value, bit in ((outer, IN_OUTER), (inner, IN_INNER), (start, IN_START)):
+            if value is not None:
+                bits = (bits | bit) if value else (bits & ~bit)
+        if encoder_pins is not None:
+            if not 0 <= int(encoder_pins) <= 255:
+                raise ValueError(f"encoder_pins must be a byte 0..255, got {encoder_pins}")
+            self._pins = int(encoder_pins)
+        if gyro_adc is not None:
+            if not 0 <= int(gyro_adc) <= 1023:
+                raise ValueError(f"gyro_adc must be a 10-bit code 0..1023, got {gyro_adc}")
+            self._adc = int(gyro_adc)
+        self._inputs = bits
+        self._lib.ml_set_inputs(bits, self._pins, self._adc)
+
+    @property
+    def inputs(self) -> int:
+        """The raw input byte last set (IN_OUTER | IN_INNER | IN_START)."""
+        return self._inputs
+
+    # -- running --
+
+    def run(self, ticks: int) -> int:
+        """Run `ticks` fast ticks with the current inputs; returns the valves byte."""
+        if ticks < 0:
+            raise ValueError(f"ticks must be >= 0, got {ticks}")
+        while ticks > 0:
+            n = min(ticks, 0xFFFF_FFFF)
+            self._status = self._lib.ml_run(n)
+            ticks -= n
+        return self._status & 0xFF
+
+    def run_control_ticks(self, ms: int) -> int:
+        """Run `ms` control ticks (ms * fast_tick_hz/control_tick_hz fast ticks)."""
+        return self.run(ms * (self.fast_tick_hz // self.control_tick_hz))
+
+    def run_pins(
+        self,
+        pins: np.ndarray,
+        *,
+        outer: bool | None = None,
+        inner: bool | None = None,
+        start: bool | None = None,
+        gyro_adc: int | None = None,
+    ) -> int:
+        """One fast tick per element of `pins` (numpy uint8, encoder pin byte per tick).
+
+        The plant's hot path: one C call runs the whole batch. Switch and ADC inputs given
+        here are applied first, in the same call. Returns the valves byte after the batch;
+        `valves`, `state` and `fault` are then available without another call.
+        """
+        if not isinstance(pins, np.ndarray) or pins.dtype != np.uint8 or pins.ndim != 1:
+            pins = np.asarray(pins)
+            if pins.dtype != np.uint8 or pins.ndim != 1:
+                raise TypeError(f"pins must be a 1-D numpy uint8 array, got {pins.dtype} {pins.shape}")
+        if not pins.flags.c_contiguous:
+            pins = np.ascontiguousarray(pins)
+        n = pins.shape[0]
+        if outer is None and inner is None and start is None and gyro_adc is None:
+            self._status = self._lib.ml_run_pins(pins.ctypes.data, n)
+        else:
+            bits = self._inputs
+            for value, bit in ((outer, IN_OUTER), (inner, IN_INNER), (start, IN_START)):
+                if value is not None:
+                    bits = (bits | bit) if value else (bits & ~bit)
+            if gyro_adc is not None:
+                if not 0 <= gyro_adc <= 1023:
+                    raise ValueError(f"gyro_adc must be a 10-bit code 0..1023, got {gyro_adc}")
+                self._adc = int(gyro_adc)
+            self._inputs = bits
+            self._status = self._lib.ml_step_pins(pins.ctypes.data, n, bits, self._adc)
+        if n:
+            self._pins = int(pins[-1])
+        return self._status & 0xFF
+
+    # -- outputs --
+
+    @property
+    def valves(self) -> int:
+        """Valve byte: VALVE_FRONT | VALVE_BACK | VALVE_LATCH_OUTER | VALVE_LATCH_INNER."""
+        return self._status & 0xFF
+
+    @property
+    def state(self) -> State:
+        return State((self._status >> 8) & 0xFF)
+
+    @property
+    def fault(self) -> Fault:
+        return Fault((self._status >> 16) & 0xFF)
+
+    @property
+    def flags(self) -> int:
+        return (self._status >> 24) & 0xFF
+
+    def outputs(self) -> Outputs:
+        o = _Outputs()
+        self._lib.ml_get_outputs(C.byref(o))
+        return Outputs(
+            tick_ms=o.tick_ms,
+            fast_ticks=o.fast_ticks,
+            valves=o.valves,
+            state=State(o.state),
+            fault=Fault(o.fault),
+            flags=o.flags,
+            inputs=o.inputs,
+            step_count=o.step_count,
+            encoder_counts=tuple(o.encoder_counts),  # type: ignore[arg-type]
+            encoder_errors=tuple(o.encoder_errors),  # type: ignore[arg-type]
+            valve_switch_ons=tuple(o.valve_switch_ons),  # type: ignore[arg-type]
+            uart_queued=o.uart_queued,
+            uart_rx_dropped=o.uart_rx_dropped,
+            ram_bytes=o.ram_bytes,
+        )
+
+    @property
+    def step_count(self) -> int:
+        return self.outputs().step_count
+
+    @property
+    def encoder_counts(self) -> tuple[int, int, int, int]:
+        return self.outputs().encoder_counts
+
+    @property
+    def encoder_errors(self) -> tuple[int, int, int, int]:
+        return self.outputs().encoder_errors
+
+    @property
+    def tick_ms(self) -> int:
+        return self.outputs().tick_ms
+
+    def read_uart(self) -> bytes:
+        """All bytes that have fully arrived on the host side of the UART since the last call."""
+        chunks = []
+        while True:
+            n = self._lib.ml_read_uart(self._rx, len(self._rx))
+            chunks.append(bytes(self._rx[:n]))
+            if n < len(self._rx):
+                return b"".join(chunks)
+
+    # -- parameters --
+
+    @property
+    def params(self) -> FirmwareParams:
+        c = _Params()
+        self._lib.ml_get_params(C.byref(c))
+        return FirmwareParams._from_c(c)
+
+    def set_params(self, params: FirmwareParams | None = None, **changes: int) -> FirmwareParams:
+        """Change the running parameters (the current ones with `changes` applied).
+
+        An out-of-range value raises ParameterRefused; the firmware then keeps its parameters
+        and raises telemetry flag bit0. Returns the parameters now active.
+        """
+        base = params if params is not None else self.params
+        try:
+            new = dataclasses.replace(base, **changes)
+        except TypeError as err:
+            raise ValueError(f"unknown firmware parameter: {err}") from None
+        for name, ctype in _Params._fields_:
+            value = getattr(new, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
+                raise TypeError(f"{name} must be an integer, got {value!r}")
+            if not 0 <= value < 1 << (8 * C.sizeof(ctype)):
+                low, high = self.param_limits[name]
+                raise ParameterRefused(name, int(value), low, high)
+        bad = self._lib.ml_set_params(C.byref(new._to_c()))
+        self._status = self._lib.ml_status()
+        if bad:
+            name = _Params._fields_[bad - 1][0]
+            low, high = self.param_limits[name]
+            extra = ", a power of two" if name == "gyro_avg_samples" else ""
+            raise ParameterRefused(name, int(getattr(new, name)), low, high, extra)
+        self._stored = new
+        return new
+
+    def params_checksum(self, params: FirmwareParams) -> int:
+        """The EEPROM block checksum the PIC stores after the parameters (CRC-16/CCITT-FALSE)."""
+        return int(self._lib.ml_params_checksum(C.byref(params._to_c())))
+
+    def params_valid(self, params: FirmwareParams) -> bool:
+        return self._lib.ml_params_validate(C.byref(params._to_c())) == 0
+
+    @property
+    def ram_bytes(self) -> int:
+        """Host sizeof of all firmware/src state (the PIC needs about the same)."""
+        return self.outputs().ram_bytes
+
+    def close(self) -> None:
+        """Release the library file claim (the mapping itself stays until exit)."""
+        self._finalizer()

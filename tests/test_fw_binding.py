@@ -1,0 +1,80 @@
+"""The ctypes binding and the host library agree on layout, rates and identity."""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+from host import firmware as fwmod
+from host.errors import UserError
+from host.firmware import Fault, Firmware, State
+
+
+def test_library_reports_the_documented_tick_rates(fw):
+    # docs/firmware.md: 10 kHz fast tick, 1 kHz control tick derived from it.
+    assert fw.fast_tick_hz == 10_000
+    assert fw.control_tick_hz == 1_000
+    assert fw.fast_tick_hz % fw.control_tick_hz == 0
+
+
+def test_reset_state_is_idle_safe_and_zeroed(fw):
+    o = fw.outputs()
+    assert (o.state, o.fault, o.valves, o.flags) == (State.IDLE, Fault.NONE, 0, 0)
+    assert o.tick_ms == 0 and o.fast_ticks == 0 and o.step_count == 0
+    assert o.encoder_counts == (0, 0, 0, 0) and o.encoder_errors == (0, 0, 0, 0)
+    assert fw.read_uart() == b""
+
+
+def test_ten_fast_ticks_make_one_control_tick(fw):
+    fw.run(9)
+    assert fw.tick_ms == 0
+    fw.run(1)
+    assert fw.tick_ms == 1
+    fw.run(10 * 999)
+    assert fw.outputs().fast_ticks == 10_000 and fw.tick_ms == 1000
+
+
+def test_firmware_state_fits_the_pic_ram_budget(fw):
+    # PIC16F877: 368 bytes of RAM in total, shared with SDCC's stack frames and the BSP.
+    assert 0 < fw.ram_bytes <= 160
+
+
+def test_a_layout_mismatch_is_a_clear_error(monkeypatch):
+    class Wrong(ctypes.Structure):
+        _fields_ = fwmod._Params._fields_[:-1]  # one field short
+
+    monkeypatch.setattr(fwmod, "_STRUCT_IDS", {fwmod._Outputs: (0, "ml_outputs_t"), Wrong: (1, "params_t")})
+    with pytest.raises(fwmod.LibraryMismatch, match="params_t has more fields"):
+        Firmware()
+
+
+def test_a_missing_library_names_the_fix(tmp_path):
+    with pytest.raises(UserError) as err:
+        Firmware(library=tmp_path / "nope.so")
+    assert "make lib" in str(err.value)
+
+
+def test_two_live_instances_do_not_share_state():
+    a, b = Firmware(), Firmware()
+    a.set_inputs(inner=True, start=True)
+    a.run_control_ticks(50)
+    assert a.state == State.INNER_STANCE
+    b.run_control_ticks(50)
+    assert b.state == State.IDLE and b.outputs().tick_ms == 50 and a.outputs().tick_ms == 50
+    a.close()
+    b.close()
+
+
+def test_run_pins_rejects_a_non_uint8_array(fw):
+    with pytest.raises(TypeError, match="uint8"):
+        fw.run_pins(np.zeros(10, dtype=np.int64))
+
+
+def test_run_pins_takes_inputs_in_the_same_call(fw):
+    pins = np.zeros(10 * 10, dtype=np.uint8)
+    valves = fw.run_pins(pins, inner=True, start=True)
+    # START and INNER debounced after 5 control ticks -> launch: FRONT + LATCH_OUTER.
+    assert valves == fwmod.VALVE_FRONT | fwmod.VALVE_LATCH_OUTER
+    assert fw.state == State.INNER_STANCE
+    assert fw.outputs().fast_ticks == 100
