@@ -16,10 +16,15 @@ per-step figures are the differences over the steady steps divided by their numb
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
-from sim.gas import GasSystem
+import numpy as np
+
+from sim.gas import GasParams, GasSystem
+
+MPA = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -116,3 +121,85 @@ REFERENCE_KEYS = {
     "canister_life_min": "walking_time_per_canister_min",
 }
 """summary.json key -> key of the same figure in the `[energy]` reference section."""
+
+
+def model_weight_n(max_params: Any) -> float:
+    """Weight of the 2-D model: body plus both thighs and shanks, times gravity."""
+    p = max_params
+    mass_kg = p.body.mass_kg + 2.0 * (p.thigh.mass_kg + p.shank.mass_kg)
+    return mass_kg * p.physics.gravity_m_s2
+
+
+class PlantEnergyMeter:
+    """Wires the gas account and the muscle work to the plant; call `after_step` after each
+    `Robot.step`. It reads the valve byte and muscle pressures of the pneumatics, the
+    leg-to-body angle and rate, draws gas, books the muscles' positive power, and hands the
+    second stage's delivered pressure back to the pneumatics (it falls when the canister
+    fails)."""
+
+    # cumulative truth-trace columns this meter provides (docs/gas.md)
+    COLUMNS = ("co2_drawn_mg", "exergy_j", "muscle_work_j", "supply_mpa", "canister_co2_g")
+
+    def __init__(self, robot: Any, gas_params: GasParams, co2_kg: float | None = None) -> None:
+        self.gas = GasSystem(gas_params, co2_kg)
+        self.ledger = EnergyLedger(self.gas)
+        self._muscle = robot.muscle
+        self._pn = robot.pneumatics
+        self._outer, self._body = robot.outer_thigh, robot.body
+        self._supply_mpa = self._pn.supply_mpa
+        self._feed_supply()
+        pn = self._pn
+        self.gas.start(pn.valves, pn.p_front_mpa * MPA, pn.p_back_mpa * MPA,
+                       *self._muscle.contractions(self._outer.angle - self._body.angle))
+
+    def _feed_supply(self) -> None:
+        delivered_mpa = self.gas.delivered_pressure_pa / MPA
+        if delivered_mpa != self._supply_mpa:
+            self._supply_mpa = delivered_mpa
+            self._pn.set_supply_mpa(delivered_mpa)
+
+    def after_step(self, dt_s: float) -> None:
+        pn, mu = self._pn, self._muscle
+        o, b = self._outer, self._body
+        alpha = o.angle - b.angle
+        rate = o.angular_velocity - b.angular_velocity
+        pf, pb = pn.p_front_mpa, pn.p_back_mpa
+        cf, cb = mu.contractions(alpha)
+        self.gas.update(pn.valves, pf * MPA, pb * MPA, cf, cb)
+        # FRONT shortens at arm x rate, BACK at minus that (sim/muscle.py geometry)
+        r = mu.arm_m
+        v = r * rate
+        ff = mu.force_n(mu.preload_m - r * alpha, -v, pf)
+        fb = mu.force_n(mu.preload_m + r * alpha, v, pb)
+        if ff * v > 0.0:
+            self.ledger.muscle_work_j += ff * v * dt_s
+        if -fb * v > 0.0:
+            self.ledger.muscle_work_j -= fb * v * dt_s
+        if self.gas.supply.co2_left_kg < self._fails_below_kg:
+            self._feed_supply()
+
+    @property
+    def _fails_below_kg(self) -> float:
+        p = self.gas.params
+        return p.stage2_pa * p.canister_volume_m3 / p.rt_j_per_kg
+
+    def row(self) -> tuple[float, float, float, float, float]:
+        """Current values of COLUMNS."""
+        s = self.gas.supply
+        return (s.drawn_kg * 1e6, s.exergy_j, self.ledger.muscle_work_j,
+                s.delivered_pressure_pa / MPA, s.co2_left_kg * 1e3)
+
+
+def energy_from_trace(truth: Mapping[str, np.ndarray], heel_strike_rows: Sequence[int],
+                      weight_n: float, usable_co2_kg: float,
+                      skip_steps: int = 0) -> EnergyReport | None:
+    """Per-step energy over the steps after `skip_steps`, from the cumulative truth columns
+    (COLUMNS of PlantEnergyMeter) at the heel-strike rows of sim.gait."""
+    marks = [EnergyMark(time_s=float(truth["t_s"][i]), hip_x_m=float(truth["hip_x_m"][i]),
+                        co2_kg=float(truth["co2_drawn_mg"][i]) * 1e-6,
+                        exergy_j=float(truth["exergy_j"][i]),
+                        muscle_work_j=float(truth["muscle_work_j"][i]))
+             for i in heel_strike_rows]
+    if len(marks) - skip_steps < 2:
+        skip_steps = 0
+    return energy_report(marks, weight_n, usable_co2_kg, skip_steps)

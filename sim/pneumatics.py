@@ -25,7 +25,8 @@ FRONT, BACK, LATCH_OUTER, LATCH_INNER = 1, 2, 4, 8
 
 
 class Pneumatics:
-    def __init__(self, p: MaxParams, valves: int = 0, t_s: float = 0.0) -> None:
+    def __init__(self, p: MaxParams, valves: int = 0, p_front_mpa: float | None = None,
+                 p_back_mpa: float | None = None) -> None:
         self.supply_mpa = p.pneumatics.stage2_mpa
         self.relief_mpa = p.pneumatics.relief_mpa
         self.tau_s = p.muscle_fit.fill_time_constant_s
@@ -33,11 +34,11 @@ class Pneumatics:
         self._dt_s = -1.0
         self._gain = 0.0
         self.valves = valves & 15
-        # start settled: pressures and cylinders as if the valves had been so for long
-        self.p_front_mpa = self.supply_mpa if valves & FRONT else self.relief_mpa
-        self.p_back_mpa = self.supply_mpa if valves & BACK else self.relief_mpa
-        self._target_front = self.p_front_mpa
-        self._target_back = self.p_back_mpa
+        # pressures as given (a launch state), else settled on the valves; cylinders settled
+        self._target_front = self.supply_mpa if valves & FRONT else self.relief_mpa
+        self._target_back = self.supply_mpa if valves & BACK else self.relief_mpa
+        self.p_front_mpa = self._target_front if p_front_mpa is None else p_front_mpa
+        self.p_back_mpa = self._target_back if p_back_mpa is None else p_back_mpa
         self.outer_cylinder_on = bool(valves & LATCH_OUTER)
         self.inner_cylinder_on = bool(valves & LATCH_INNER)
         self._outer_switch_t = math.inf      # time at which the cylinder follows its valve
@@ -45,6 +46,15 @@ class Pneumatics:
         self.events: list[tuple[float, str, str]] = []
         self.fills_front = self.fills_back = 0
         self.latch_strokes_outer = self.latch_strokes_inner = 0
+
+    def set_supply_mpa(self, supply_mpa: float) -> None:
+        """The pressure the second stage can deliver now (sim/gas.py: it falls below 0.6 MPa
+        when the canister fails); open muscle valves fill towards it from here on."""
+        self.supply_mpa = supply_mpa
+        if self.valves & FRONT:
+            self._target_front = supply_mpa
+        if self.valves & BACK:
+            self._target_back = supply_mpa
 
     def set_valves(self, valves: int, t_s: float) -> None:
         valves &= 15

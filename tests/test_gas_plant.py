@@ -1,0 +1,75 @@
+"""The gas account wired to the plant (sim.robot + sim.pneumatics) through PlantEnergyMeter,
+with the valves set by hand: no walking needed."""
+from __future__ import annotations
+
+import pytest
+
+from sim.energy import PlantEnergyMeter
+from sim.floor import Floor
+from sim.gas import gas_params_of
+from sim.launch import initial_state
+from sim.params import load_params
+from sim.pneumatics import BACK, FRONT, LATCH_OUTER
+from sim.robot import Robot
+
+P = load_params()
+G = gas_params_of(P)
+
+
+def run(robot: Robot, meter: PlantEnergyMeter, valves: int, duration_s: float) -> None:
+    robot.set_valves(valves)
+    dt = P.physics.step_s
+    for _ in range(round(duration_s / dt)):
+        robot.step(dt)
+        meter.after_step(dt)
+
+
+def line_gas_kg(robot: Robot) -> tuple[float, float]:
+    cf, cb = robot.muscle_contractions()
+    pn = robot.pneumatics
+    return (G.co2_kg(pn.p_front_mpa * 1e6, G.line_volume_m3(cf)),
+            G.co2_kg(pn.p_back_mpa * 1e6, G.line_volume_m3(cb)))
+
+
+def make(co2_kg: float | None = None, valves: int = 0) -> tuple[Robot, PlantEnergyMeter]:
+    st = initial_state(P, "standing")
+    robot = Robot(P, Floor.level(), st)
+    robot.set_valves(valves)
+    return robot, PlantEnergyMeter(robot, G, co2_kg)
+
+
+def test_no_gas_while_the_valves_are_shut_and_every_gram_is_accounted() -> None:
+    robot, meter = make()
+    run(robot, meter, 0, 0.3)
+    assert meter.gas.supply.drawn_kg == 0.0
+    run(robot, meter, FRONT | LATCH_OUTER, 0.4)
+    run(robot, meter, BACK, 0.4)
+    s = meter.gas.supply
+    assert s.drawn_kg > 0.0
+    assert s.drawn_kg == pytest.approx(G.canister_co2_kg - s.co2_left_kg, rel=1e-12)
+    assert sum(meter.gas.drawn_by_valve_kg) == pytest.approx(s.drawn_kg, rel=1e-9)
+    assert meter.gas.switch_on_counts == [1, 1, 1, 0]
+
+
+def test_a_fill_draws_at_least_the_rise_of_the_line_content() -> None:
+    robot, meter = make()
+    run(robot, meter, 0, 0.05)
+    before = line_gas_kg(robot)[0]
+    run(robot, meter, FRONT, 0.6)
+    after = line_gas_kg(robot)[0]
+    drawn = meter.gas.drawn_by_valve_kg[0]
+    # equal if the muscle only ever grew while filling; more if it was squeezed and refilled
+    assert drawn >= (after - before) * (1 - 1e-9)
+    assert drawn == pytest.approx(after - before, rel=0.10)
+    assert robot.pneumatics.p_front_mpa > 0.9 * G.stage2_pa / 1e6
+
+
+def test_a_failing_canister_lowers_the_pressure_the_muscles_reach() -> None:
+    fails_below_kg = G.stage2_pa * G.canister_volume_m3 / G.rt_j_per_kg
+    robot, meter = make(co2_kg=0.7 * fails_below_kg)
+    assert robot.pneumatics.supply_mpa == pytest.approx(0.7 * G.stage2_pa / 1e6, rel=1e-6)
+    run(robot, meter, 0, 1.5)                  # vent whatever the launch state held
+    run(robot, meter, FRONT, 1.5)
+    reached = robot.pneumatics.p_front_mpa
+    assert reached < 0.7 * G.stage2_pa / 1e6
+    assert reached == pytest.approx(meter.gas.delivered_pressure_pa / 1e6, rel=0.05)
