@@ -1,0 +1,122 @@
+"""`maxloop log`: record the telemetry stream of the robot or the simulation.
+
+    maxloop log --port /dev/ttyUSB0 --out runs/robot-1
+    maxloop log --port /dev/pts/7 --out runs/sim-pty --duration 30
+
+Ctrl-C (or SIGTERM), an unplugged device and a full disk all end the recording with every
+byte received so far on disk and the files valid (docs/logging.md).
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from pathlib import Path
+from types import FrameType
+
+import serial
+from rich.console import Console
+from rich.table import Table
+
+from host.errors import UserError
+from host.link import DEFAULT_BAUD, open_port
+from host.recorder import META_NAME, RAW_NAME, Recorder, record
+from host.units import load_units
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "log", help="record telemetry from a serial port (robot or simulation pty)",
+        description="Record the 50 Hz telemetry stream: raw bytes, decoded CSV and metadata "
+                    "JSON in DIR. Stop with Ctrl-C.")
+    p.add_argument("--port", required=True,
+                   help="serial device (/dev/ttyUSB0), the pty printed by `maxloop sim "
+                        "--serve-pty`, or a pyserial URL")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help="line rate (default 57600)")
+    p.add_argument("--out", required=True, type=Path, help="recording directory to create")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S seconds of wall-clock time")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="stop after N good frames")
+    p.add_argument("--params", type=Path, default=None,
+                   help="parameter file for the units of the CSV (default sim/config/max.toml)")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=run)
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM set a flag; the read loop sees it within one read timeout."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old: dict[int, object] = {}
+
+    def __enter__(self) -> "_StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)  # type: ignore[arg-type]
+
+    def __call__(self) -> bool:
+        return self.requested
+
+
+def run(args: argparse.Namespace) -> int:
+    console = Console(stderr=True)
+    out: Path = args.out
+    if (out / RAW_NAME).exists() or (out / META_NAME).exists():
+        raise UserError(f"{out} already holds a recording",
+                        "give a new directory to --out (recordings are never overwritten)")
+    units = load_units(args.params)
+    port = open_port(args.port, args.baud)
+    try:
+        try:
+            recorder = Recorder(out, args.port, args.baud, units)
+        except OSError as err:
+            raise UserError(f"cannot write the recording into {out}: {err}",
+                            "choose a directory you can write, on a disk with free space")
+        console.print(f"recording [bold]{args.port}[/] at {args.baud} baud into "
+                      f"[bold]{out}[/] - Ctrl-C to stop")
+        live = sys.stderr.isatty() and not args.quiet
+        last = [0.0]
+
+        def progress(rec: Recorder) -> None:
+            if live and time.monotonic() - last[0] > 0.5:
+                last[0] = time.monotonic()
+                s = rec.decoder.stats
+                console.print(f"  {rec.elapsed_s:7.1f} s  {s.frames} frames  "
+                              f"{s.crc_failures} CRC failures  {s.frames_lost} lost",
+                              end="\r", highlight=False)
+
+        with _StopFlag() as stop:
+            reason = record(port, recorder, stop=stop, max_s=args.duration,
+                            max_frames=args.frames, on_progress=progress,
+                            disconnect_errors=(serial.SerialException, OSError))
+    finally:
+        port.close()
+    meta = recorder.metadata(True)
+    _print_summary(Console(), meta, out)
+    return 1 if reason.startswith("disk full") else 0
+
+
+def _print_summary(console: Console, meta: dict, out: Path) -> None:
+    s = meta["stats"]
+    t = Table(title=f"recording {out}", show_header=False)
+    t.add_column("what")
+    t.add_column("value", justify="right")
+    t.add_row("ended", str(meta["end_reason"]))
+    t.add_row("duration", f"{meta['duration_s']:.1f} s")
+    t.add_row("firmware version", str(meta["firmware_version"]))
+    t.add_row("bytes received", str(s["bytes_in"]))
+    t.add_row("frames", str(s["frames"]))
+    t.add_row("CRC failures", str(s["crc_failures"]))
+    t.add_row("bytes skipped", str(s["bytes_skipped"]))
+    t.add_row("sequence gaps / frames lost", f"{s['sequence_gaps']} / {s['frames_lost']}")
+    console.print(t)

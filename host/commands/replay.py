@@ -1,0 +1,101 @@
+"""`maxloop replay DIR`: summary and plots of a recording or a simulation run.
+
+    maxloop replay runs/robot-1              # a `maxloop log` recording
+    maxloop replay runs/20261213-021500      # a `maxloop sim` run: plant truth overlaid
+
+Prints the summary (heel strikes from the foot-switch bits, step frequency, error counters,
+frame loss), writes DIR/replay.json and DIR/telemetry.png (docs/logging.md).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from host.errors import UserError
+from host.plots import plot_traces
+from host.replay import angles_and_rate, load_recording, read_meta, summarize
+from host.sim_truth import load_truth
+from host.units import load_units
+
+SUMMARY_NAME = "replay.json"
+PLOT_NAME = "telemetry.png"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "replay", help="summarise and plot a telemetry recording or simulation run",
+        description="Decode DIR/telemetry.bin, print a summary, write replay.json and "
+                    "telemetry.png; a simulation run's ground truth is overlaid.")
+    p.add_argument("dir", type=Path, help="recording directory (maxloop log) or runs/<time>/")
+    p.add_argument("--params", type=Path, default=None,
+                   help="parameter file for units (default: the run's own, else "
+                        "sim/config/max.toml)")
+    p.add_argument("--window", type=float, default=10.0, metavar="S",
+                   help="plot the last S seconds (default 10; 0 = all)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="where to write replay.json and telemetry.png (default DIR)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    directory: Path = args.dir
+    if not directory.is_dir():
+        raise UserError(f"{directory} is not a directory",
+                        "give a recording directory (maxloop log --out) or a runs/<time>/ "
+                        "directory of maxloop sim")
+    traces, stats = load_recording(directory)
+    meta = read_meta(directory)
+    units = load_units(args.params)
+    truth = load_truth(directory)
+    if truth is not None:
+        units = units.zeroed_at(truth.angles_at_reset_rad)
+    summary = summarize(traces, stats, meta)
+    angles, rate = angles_and_rate(traces, units)
+    out = args.out or directory
+    out.mkdir(parents=True, exist_ok=True)
+    png = plot_traces(traces, angles, rate, out / PLOT_NAME,
+                      truth=truth.for_plot() if truth is not None else None,
+                      window_s=args.window or None,
+                      title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
+    if truth is not None:
+        summary["truth_comparison"] = truth.compare(traces, units)
+    (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
+    _print(Console(), summary, directory, png, out / SUMMARY_NAME)
+    return 0
+
+
+def _print(console: Console, s: dict, directory: Path, png: Path, js: Path) -> None:
+    t = Table(title=f"replay {directory}", show_header=False)
+    t.add_column("what")
+    t.add_column("value", justify="right")
+    d = s["decoder"]
+    t.add_row("frames", str(s["frames"]))
+    t.add_row("duration", f"{s['duration_s']:.2f} s")
+    t.add_row("firmware version", ", ".join(s["firmware_versions"]))
+    hs = s["heel_strikes"]
+    t.add_row("heel strikes (outer + inner)", f"{hs['total']} ({hs['outer']} + {hs['inner']})")
+    sf = s["step_frequency_hz"]
+    t.add_row("step frequency", f"{sf:.3f} steps/s" if sf is not None else "-")
+    fs = s["firmware_step_count"]
+    t.add_row("firmware step count", f"{fs['first']} -> {fs['last']}")
+    t.add_row("frames lost (sequence / time)",
+              f"{s['frames_lost_by_sequence']} / {s['frames_lost_by_time']} "
+              f"({100 * s['frame_loss_fraction']:.3f} %)")
+    t.add_row("CRC failures / bytes skipped", f"{d['crc_failures']} / {d['bytes_skipped']}")
+    t.add_row("encoder errors", " ".join(str(v) for v in s["encoder_errors"].values()))
+    t.add_row("valve switch-ons", " ".join(f"{k}={v}" for k, v in s["valve_switch_ons"].items()))
+    t.add_row("states seen", ", ".join(s["states_seen"]))
+    t.add_row("faults seen", ", ".join(s["faults_seen"]) or "none")
+    flags = [k for k, v in s["flags_seen"].items() if v]
+    t.add_row("flags seen", ", ".join(flags) or "none")
+    if "truth_comparison" in s:
+        c = s["truth_comparison"]
+        t.add_row("max angle error vs truth",
+                  f"{c['angle_error_max_counts']:.3f} counts ({c['angle_error_max_rad']:.2e} rad)")
+        t.add_row("max body-rate error vs truth", f"{c['rate_error_max_rad_s']:.4f} rad/s")
+    console.print(t)
+    console.print(f"wrote {js} and {png}")

@@ -1,0 +1,161 @@
+"""The serial link: one way for host tools to read telemetry from the robot or the simulation.
+
+- `open_port(url, baud)`: a real port (`/dev/ttyUSB0`), a pseudo-terminal (`/dev/pts/7`) or
+  any pyserial URL (`loop://` for tests). A port that cannot be opened is a UserError.
+- `PtyServer`: a pseudo-terminal whose device path any serial program can open (pyserial,
+  miniterm, `maxloop log`); the simulation writes the firmware's UART bytes to it.
+- `UartPacer`: writes bytes the way the UART sends them: one byte per 10 bit times (8N1), no
+  earlier than the simulated instant the firmware queued them, and - in real-time mode - at
+  that instant on the wall clock; or as fast as the reader takes them.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import select
+import time
+import tty
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import serial
+
+from host.errors import UserError
+
+DEFAULT_BAUD = 57600
+BITS_PER_BYTE = 10          # 8N1: start bit, 8 data bits, stop bit
+
+
+def open_port(url: str, baud: int = DEFAULT_BAUD, timeout_s: float = 0.1) -> serial.SerialBase:
+    """Open a serial port or pyserial URL for reading; a failure is one clear UserError."""
+    try:
+        return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s)
+    except (serial.SerialException, OSError, ValueError) as err:
+        raise UserError(
+            f"cannot open serial port {url!r} at {baud} baud: {err}",
+            "check the device path (ls /dev/ttyUSB* /dev/ttyACM*), that the robot is plugged "
+            "in and that you may use it (group 'dialout'); for the simulation start "
+            "`maxloop sim --serve-pty` and pass the path it prints",
+        ) from None
+
+
+class ByteSink(Protocol):
+    """Where the pacer puts bytes: write as many as possible now, return how many."""
+
+    def write_some(self, data: bytes, block: bool) -> int: ...
+
+
+class PtyServer:
+    """The master side of a pseudo-terminal; readers open `path` (the slave side).
+
+    The slave is put in raw mode at once, so no byte is translated or echoed even before a
+    reader has configured the line, and it is held open here, so readers may come and go
+    without hanging the line up. Data written while nobody reads waits in the kernel's buffer
+    (a few kB); once that is full, real-time writes are dropped (counted in `bytes_dropped`),
+    as a real UART keeps sending whether or not anyone listens.
+    """
+
+    def __init__(self) -> None:
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        self.path: str = os.ttyname(self._slave)
+        self.bytes_written = 0
+        self.bytes_dropped = 0
+
+    def fileno(self) -> int:
+        return self._master
+
+    def write_some(self, data: bytes, block: bool, timeout_s: float = 5.0) -> int:
+        """Write `data`; with block=False drop what the buffer cannot take now; with block=True
+        wait (up to timeout_s without progress) for a reader to make room."""
+        done = 0
+        while done < len(data):
+            try:
+                n = os.write(self._master, data[done:])
+            except BlockingIOError:
+                n = 0
+            except OSError as err:
+                if err.errno == errno.EIO:          # line hung up
+                    n = 0
+                else:
+                    raise
+            done += n
+            self.bytes_written += n
+            if done == len(data):
+                break
+            if not block:
+                self.bytes_dropped += len(data) - done
+                break
+            if n == 0:
+                _, ready, _ = select.select([], [self._master], [], timeout_s)
+                if not ready:
+                    raise UserError(
+                        f"nobody is reading the pseudo-terminal {self.path} "
+                        f"({len(data) - done} bytes waiting for {timeout_s:g} s)",
+                        "start the reader (for example `maxloop log --port "
+                        f"{self.path} --out DIR`) or run without --fast so bytes are paced "
+                        "in real time and dropped when nobody listens",
+                    )
+        return done
+
+    def close(self) -> None:
+        for fd in (self._slave, self._master):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def __enter__(self) -> "PtyServer":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class UartPacer:
+    """Send firmware UART bytes to a sink with the UART's timing.
+
+    `send(data, t_s)`: `data` was queued by the firmware at simulated time `t_s`. Byte k leaves
+    at max(t_s, end of the previous byte) + 10 bit times. In real-time mode the call sleeps
+    until the wall clock (scaled by `speed`) reaches each byte's departure, writing in bursts
+    of at most `burst_s`; with realtime=False it writes at once and waits for the reader.
+    """
+
+    sink: ByteSink
+    baud: int = DEFAULT_BAUD
+    realtime: bool = True
+    speed: float = 1.0                      # simulated seconds per wall second
+    burst_s: float = 0.002
+    line_free_s: float = 0.0                # simulated time the line is free again
+    _wall0: float | None = field(default=None, repr=False)
+    _t0_s: float = field(default=0.0, repr=False)
+
+    @property
+    def byte_time_s(self) -> float:
+        return BITS_PER_BYTE / self.baud
+
+    def send(self, data: bytes, t_s: float) -> None:
+        if not data:
+            return
+        start_s = max(t_s, self.line_free_s)
+        self.line_free_s = start_s + len(data) * self.byte_time_s
+        if not self.realtime:
+            self.sink.write_some(data, block=True)
+            return
+        if self._wall0 is None:
+            self._wall0, self._t0_s = time.monotonic(), start_s
+        byte_s = self.byte_time_s
+        i = 0
+        while i < len(data):
+            # bytes whose transmission is complete by now + burst_s go out in one write
+            now_sim = self._t0_s + (time.monotonic() - self._wall0) * self.speed
+            due = int((now_sim + self.burst_s - start_s) / byte_s)
+            if due <= i:
+                wait_sim = start_s + (i + 1) * byte_s - now_sim
+                time.sleep(max(wait_sim / self.speed, 0.0))
+                continue
+            j = min(due, len(data))
+            self.sink.write_some(data[i:j], block=False)
+            i = j

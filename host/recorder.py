@@ -1,0 +1,303 @@
+"""Record a telemetry stream to disk: raw bytes, decoded CSV, metadata JSON.
+
+A recording directory holds (docs/logging.md):
+
+    telemetry.bin    every byte received, in order (decode it again with host.telemetry)
+    telemetry.csv    one row per good frame, counts and physical units
+    log.json         start and end time, port, baud, firmware version, decoder statistics,
+                     why the recording ended, the sizes of the two files above
+
+The files are valid whenever the recording stops, however it stops: bytes are written in
+whole rows from in-memory buffers with os.write, the metadata is replaced atomically (written
+to a temporary file, then renamed), and if the disk fills up each file is cut back to the
+last size that was completely written. Ctrl-C is turned into a stop request by the command
+(host/commands/log.py) so it never lands in the middle of a write.
+"""
+from __future__ import annotations
+
+import errno
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable, Protocol
+
+from host.telemetry import ENCODER_NAMES, VALVE_NAMES, Decoder, Frame
+from host.units import Units
+
+RAW_NAME = "telemetry.bin"
+CSV_NAME = "telemetry.csv"
+META_NAME = "log.json"
+LOG_FORMAT = "maxloop-log 1"
+
+CSV_COLUMNS: tuple[str, ...] = (
+    "host_time_s", "seq", "tick_ms", "time_s", "version",
+    *(f"{n}_count" for n in ENCODER_NAMES),
+    *(f"{n}_rad" for n in ENCODER_NAMES),
+    "gyro_x16", "gyro_adc", "body_rate_rad_s",
+    "inputs", "outer", "inner", "start", "outer_raw", "inner_raw",
+    "valves", *VALVE_NAMES,
+    "state", "fault", "step_count",
+    *(f"{n}_errors" for n in ENCODER_NAMES),
+    *(f"{n}_switch_ons" for n in VALVE_NAMES),
+    "flags",
+)
+
+_DISK_ERRNOS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
+
+
+class DiskFull(Exception):
+    """Writing failed for lack of space (ENOSPC, EFBIG, EDQUOT)."""
+
+
+def csv_row(frame: Frame, host_time_s: float, units: Units) -> str:
+    c = frame.encoder_counts
+    angles = [float(a) for a in units.angles_rad(c)]
+    i, v = frame.inputs, frame.valves
+    cells: list[object] = [
+        f"{host_time_s:.4f}", frame.seq, frame.tick_ms, f"{frame.tick_ms / 1000:.3f}",
+        frame.version_str, *c, *(f"{a:.6f}" for a in angles),
+        frame.gyro_x16, f"{frame.gyro_x16 / 16:.4f}",
+        f"{float(units.gyro.rate_rad_s(frame.gyro_x16)):.5f}",
+        i, i & 1, (i >> 1) & 1, (i >> 2) & 1, (i >> 4) & 1, (i >> 5) & 1,
+        v, v & 1, (v >> 1) & 1, (v >> 2) & 1, (v >> 3) & 1,
+        frame.state, frame.fault, frame.step_count,
+        *frame.encoder_errors, *frame.valve_counts, frame.flags,
+    ]
+    return ",".join(map(str, cells)) + "\n"
+
+
+class _File:
+    """An append-only file written from a buffer; `good` is the size known to be complete.
+
+    With rows=True the file is cut only at line ends (a CSV never ends in half a row);
+    `lines` counts the complete lines on disk."""
+
+    def __init__(self, path: Path, rows: bool = False) -> None:
+        self.path = path
+        self.rows = rows
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self.buf = bytearray()
+        self.good = 0
+        self.lines = 0
+
+    def flush(self) -> None:
+        view = memoryview(self.buf)
+        done = 0
+        try:
+            while done < len(view):
+                done += os.write(self.fd, view[done:])
+        except OSError as err:
+            if err.errno not in _DISK_ERRNOS:
+                raise
+            # keep what reached the disk, up to the last whole row
+            keep = done if not self.rows else bytes(view[:done]).rfind(b"\n") + 1
+            self._account(view[:keep])
+            view.release()
+            self.cut_back()
+            raise DiskFull(f"{self.path.name}: {os.strerror(err.errno)}") from None
+        self._account(view)
+        view.release()
+        self.buf.clear()
+
+    def _account(self, written: memoryview) -> None:
+        self.good += len(written)
+        if self.rows:
+            self.lines += bytes(written).count(b"\n")
+
+    def cut_back(self) -> None:
+        """Drop whatever did not completely reach the disk: the file ends at a whole row."""
+        self.buf.clear()
+        try:
+            os.ftruncate(self.fd, self.good)
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        try:
+            os.fsync(self.fd)
+        except OSError:
+            pass
+        os.close(self.fd)
+
+
+class Reader(Protocol):
+    def read(self, size: int = 1) -> bytes: ...
+
+
+@dataclass
+class Recorder:
+    """Writes one recording directory; feed it chunks with add(), end it with close()."""
+
+    out_dir: Path
+    port: str
+    baud: int
+    units: Units
+    flush_every_s: float = 0.25
+    meta_every_s: float = 2.0
+    decoder: Decoder = field(default_factory=Decoder)
+    frames: int = 0
+    versions: list[str] = field(default_factory=list)
+    end_reason: str = ""
+    _raw: _File = field(init=False, repr=False)
+    _csv: _File = field(init=False, repr=False)
+    _t0: float = field(init=False, repr=False)
+    _last_flush: float = field(init=False, repr=False)
+    _last_meta: float = field(init=False, repr=False)
+    _started_utc: str = field(init=False, repr=False)
+    _closed: bool = field(default=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.out_dir = Path(self.out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._raw = _File(self.out_dir / RAW_NAME)
+        self._csv = _File(self.out_dir / CSV_NAME, rows=True)
+        self._csv.buf += (",".join(CSV_COLUMNS) + "\n").encode()
+        self._t0 = self._last_flush = self._last_meta = time.monotonic()
+        self._started_utc = _utc_now()
+        self._csv.flush()
+        self.write_meta()
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def add(self, chunk: bytes) -> list[Frame]:
+        """Take a chunk of received bytes; returns the frames it completed. May raise DiskFull."""
+        host_s = self.elapsed_s
+        self._raw.buf += chunk
+        frames = self.decoder.feed(chunk)
+        if frames:
+            rows = "".join(csv_row(f, host_s, self.units) for f in frames)
+            self._csv.buf += rows.encode()
+            self.frames += len(frames)
+            for f in frames:
+                if f.version_str not in self.versions:
+                    self.versions.append(f.version_str)
+        self.tick()
+        return frames
+
+    def tick(self) -> None:
+        """Periodic work: flush the buffers, refresh the metadata. May raise DiskFull."""
+        now = time.monotonic()
+        if now - self._last_flush >= self.flush_every_s:
+            self.flush()
+        if now - self._last_meta >= self.meta_every_s:
+            self._last_meta = now
+            self.write_meta()
+
+    def flush(self) -> None:
+        """Write both buffers out; DiskFull if either could not be written completely."""
+        self._last_flush = time.monotonic()
+        failed: list[str] = []
+        for f in (self._raw, self._csv):
+            try:
+                f.flush()
+            except DiskFull as err:
+                failed.append(str(err))
+        if failed:
+            raise DiskFull("; ".join(failed))
+
+    def metadata(self, complete: bool) -> dict[str, object]:
+        return {
+            "format": LOG_FORMAT,
+            "complete": complete,
+            "end_reason": self.end_reason or None,
+            "start_time_utc": self._started_utc,
+            "end_time_utc": _utc_now() if complete else None,
+            "duration_s": round(self.elapsed_s, 3),
+            "port": self.port,
+            "baud": self.baud,
+            "firmware_version": self.versions[0] if self.versions else None,
+            "firmware_versions_seen": list(self.versions),
+            "params": self.units.source,
+            "files": {
+                "raw": RAW_NAME, "raw_bytes": self._raw.good,
+                "csv": CSV_NAME, "csv_bytes": self._csv.good,
+                "csv_rows": max(self._csv.lines - 1, 0),
+                "csv_columns": list(CSV_COLUMNS),
+            },
+            "stats": self.decoder.stats.as_dict(),
+        }
+
+    def write_meta(self, complete: bool = False) -> bool:
+        """Replace log.json atomically; False if the disk refused (the old one stays)."""
+        path = self.out_dir / META_NAME
+        tmp = path.with_suffix(".json.tmp")
+        try:
+            tmp.write_text(json.dumps(self.metadata(complete), indent=2) + "\n")
+            os.replace(tmp, path)
+            return True
+        except OSError as err:
+            if err.errno not in _DISK_ERRNOS:
+                raise
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+            return False
+
+    def close(self, reason: str) -> dict[str, object]:
+        """End the recording: flush what fits, cut back what does not, final metadata."""
+        if self._closed:
+            return self.metadata(True)
+        self._closed = True
+        self.end_reason = reason
+        try:
+            self.flush()
+        except DiskFull:
+            self.end_reason = f"{reason}; disk full" if "disk full" not in reason else reason
+            self._raw.cut_back()
+            self._csv.cut_back()
+        # the decoder's tail can never become a frame once the stream has ended
+        self.decoder.finish()
+        self._raw.close()
+        self._csv.close()
+        meta = self.metadata(True)
+        self.write_meta(complete=True)
+        return meta
+
+
+def _utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def record(port: Reader, recorder: Recorder, *, stop: Callable[[], bool] = lambda: False,
+           max_s: float | None = None, max_frames: int | None = None,
+           on_progress: Callable[[Recorder], None] | None = None,
+           disconnect_errors: tuple[type[BaseException], ...] = (OSError,)) -> str:
+    """Read from `port` into `recorder` until told to stop; returns why it stopped.
+
+    Ends on stop() (Ctrl-C), max_s, max_frames, a read error (device unplugged) or a full
+    disk. The recorder is closed in every case (files flushed and valid)."""
+    reason = "stopped"
+    try:
+        while True:
+            if stop():
+                reason = "interrupted"
+                break
+            try:
+                chunk = port.read(4096)
+            except disconnect_errors as err:
+                reason = "device disconnected"
+                break
+            if chunk:
+                recorder.add(chunk)
+            else:
+                recorder.tick()
+            if on_progress is not None:
+                on_progress(recorder)
+            if max_frames is not None and recorder.frames >= max_frames:
+                reason = f"{max_frames} frames recorded"
+                break
+            if max_s is not None and recorder.elapsed_s >= max_s:
+                reason = f"{max_s:g} s recorded"
+                break
+    except DiskFull as err:
+        reason = f"disk full ({err})"
+        recorder._raw.cut_back()
+        recorder._csv.cut_back()
+    recorder.close(reason)
+    return reason

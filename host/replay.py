@@ -1,0 +1,157 @@
+"""Read a recording (or a simulation run) back: decoded traces, a summary, plots.
+
+Works on any directory with a `telemetry.bin`: one written by `maxloop log`, or a simulation
+run `runs/<timestamp>/` written by `maxloop sim`; in the latter the plant's ground truth
+(docs/sim.md) is overlaid on the plots.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from host.errors import UserError
+from host.recorder import META_NAME, RAW_NAME
+from host.telemetry import (ENCODER_NAMES, FAULT_NAMES, IN_INNER, IN_OUTER, STATE_NAMES,
+                            TELEMETRY_PERIOD_MS, VALVE_NAMES, DecoderStats, Frame, decode_all)
+from host.units import Units
+
+
+@dataclass(frozen=True)
+class Traces:
+    """Decoded frames as arrays, one entry per good frame."""
+
+    seq: np.ndarray               # uint8 as int
+    tick_ms: np.ndarray           # int64
+    counts: np.ndarray            # (n, 4) int
+    gyro_x16: np.ndarray
+    inputs: np.ndarray
+    valves: np.ndarray
+    state: np.ndarray
+    fault: np.ndarray
+    step_count: np.ndarray
+    encoder_errors: np.ndarray    # (n, 4)
+    valve_counts: np.ndarray      # (n, 4), wrapping at 256
+    flags: np.ndarray
+    versions: tuple[str, ...]
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.tick_ms / 1000.0
+
+    def __len__(self) -> int:
+        return len(self.tick_ms)
+
+
+def traces_from_frames(frames: list[Frame]) -> Traces:
+    def col(name: str) -> np.ndarray:
+        return np.array([getattr(f, name) for f in frames], dtype=np.int64)
+
+    def col4(name: str) -> np.ndarray:
+        return np.array([getattr(f, name) for f in frames], dtype=np.int64).reshape(-1, 4)
+
+    versions: list[str] = []
+    for f in frames:
+        if f.version_str not in versions:
+            versions.append(f.version_str)
+    return Traces(
+        seq=col("seq"), tick_ms=col("tick_ms"), counts=col4("encoder_counts"),
+        gyro_x16=col("gyro_x16"), inputs=col("inputs"), valves=col("valves"),
+        state=col("state"), fault=col("fault"), step_count=col("step_count"),
+        encoder_errors=col4("encoder_errors"), valve_counts=col4("valve_counts"),
+        flags=col("flags"), versions=tuple(versions),
+    )
+
+
+def load_recording(directory: Path) -> tuple[Traces, DecoderStats]:
+    raw = Path(directory) / RAW_NAME
+    if not raw.is_file():
+        raise UserError(f"{directory} has no {RAW_NAME}",
+                        "give a directory written by `maxloop log` or `maxloop sim`")
+    frames, stats = decode_all(raw.read_bytes())
+    if not frames:
+        raise UserError(f"{raw} holds {stats.bytes_in} bytes but not one good telemetry frame",
+                        "check the baud rate of the recording and that the device sends "
+                        "maxloop telemetry (docs/telemetry.md)")
+    return traces_from_frames(frames), stats
+
+
+def rising_edges(bits: np.ndarray) -> np.ndarray:
+    """Indices where a 0/1 trace goes from 0 to 1."""
+    b = bits.astype(bool)
+    return np.flatnonzero(~b[:-1] & b[1:]) + 1
+
+
+def unwrap_u8(counter: np.ndarray) -> np.ndarray:
+    """A wrapping 8-bit counter as a running total (assumes < 256 counts between frames)."""
+    d = np.diff(counter, prepend=counter[:1]) & 0xFF
+    return counter[0] + np.cumsum(d)
+
+
+def summarize(tr: Traces, stats: DecoderStats, meta: dict | None = None) -> dict:
+    """The replay summary: a dict a program can read (replay.json) and a person (a table)."""
+    t = tr.time_s
+    outer = (tr.inputs & IN_OUTER) != 0
+    inner = (tr.inputs & IN_INNER) != 0
+    strikes_outer = rising_edges(outer)
+    strikes_inner = rising_edges(inner)
+    strikes = np.sort(np.concatenate([strikes_outer, strikes_inner]))
+    step_hz = None
+    if len(strikes) >= 2:
+        span = t[strikes[-1]] - t[strikes[0]]
+        step_hz = (len(strikes) - 1) / span if span > 0 else None
+    dtick = np.diff(tr.tick_ms)
+    # frame loss from time: a gap of k periods means k - 1 frames missing
+    period = TELEMETRY_PERIOD_MS
+    tick_lost = int(np.sum(np.maximum(np.rint(dtick / period).astype(np.int64) - 1, 0)))
+    resets = int(np.sum(dtick < 0))
+    expected = len(tr) + tick_lost
+    switch_ons = [int(unwrap_u8(tr.valve_counts[:, k])[-1] - tr.valve_counts[0, k])
+                  for k in range(4)]
+    states = sorted(set(tr.state.tolist()))
+    faults = sorted(set(tr.fault.tolist()) - {0})
+    flags_seen = int(np.bitwise_or.reduce(tr.flags))
+    return {
+        "frames": len(tr),
+        "duration_s": round(float(t[-1] - t[0]), 3),
+        "first_tick_ms": int(tr.tick_ms[0]),
+        "last_tick_ms": int(tr.tick_ms[-1]),
+        "firmware_versions": list(tr.versions),
+        "decoder": stats.as_dict(),
+        "frames_lost_by_sequence": stats.frames_lost,
+        "frames_lost_by_time": tick_lost,
+        "frame_loss_fraction": round(tick_lost / expected, 6) if expected else 0.0,
+        "firmware_resets": resets,
+        "heel_strikes": {"outer": len(strikes_outer), "inner": len(strikes_inner),
+                         "total": len(strikes)},
+        "step_frequency_hz": step_hz,
+        "firmware_step_count": {"first": int(tr.step_count[0]), "last": int(tr.step_count[-1])},
+        "encoder_errors": {n: int(tr.encoder_errors[-1, k]) for k, n in enumerate(ENCODER_NAMES)},
+        "valve_switch_ons": dict(zip(VALVE_NAMES, switch_ons)),
+        "states_seen": [STATE_NAMES.get(s, f"code {s}") for s in states],
+        "faults_seen": [FAULT_NAMES.get(f, f"code {f}") for f in faults],
+        "final_state": STATE_NAMES.get(int(tr.state[-1]), f"code {int(tr.state[-1])}"),
+        "flags_seen": {"param_refused": bool(flags_seen & 1), "params_defaulted": bool(flags_seen & 2),
+                       "uart_overflow": bool(flags_seen & 4)},
+        "recording": meta,
+    }
+
+
+def read_meta(directory: Path) -> dict | None:
+    path = Path(directory) / META_NAME
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise UserError(f"{path} is not valid JSON: {err}",
+                        "the recording's bytes are in telemetry.bin; move the bad log.json aside "
+                        "and replay again") from None
+
+
+def angles_and_rate(tr: Traces, units: Units) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 4) joint angles in rad and (n,) body rate in rad/s."""
+    angles = np.column_stack(units.angles_rad([tr.counts[:, k] for k in range(4)]))
+    return angles, np.asarray(units.gyro.rate_rad_s(tr.gyro_x16))
