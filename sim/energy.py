@@ -1,4 +1,4 @@
-"""Energy accounting of a walk: CO2, its exergy, the muscles' positive work, cost of transport.
+"""Energy accounting of a walk: CO2, its exergy, the muscles' work, cost of transport.
 
 Per run the ledger keeps running totals; at each heel strike the loop marks them, and the
 per-step figures are the differences over the steady steps divided by their number:
@@ -7,16 +7,18 @@ per-step figures are the differences over the steady steps divided by their numb
 - Exergy per step (J): each milligram drawn is booked at the pressure it left the regulator
   with, as the isothermal expansion work down to the relief pressure,
   E = m R T ln(p_supply / p_relief)  (208 mg, 293.15 K, 0.6 -> 0.24 MPa: 10.55 J).
-- Muscle work per step (J): the positive mechanical work of each muscle group, the time
-  integral of max(0, F v) with F the muscle tension and v its shortening speed. Negative
-  work (a muscle stretched while pulling) is not subtracted: it is not given back as gas.
+- Muscle work per step (J): the net positive mechanical work the muscles deliver to the
+  legs, the time integral of F v summed over both muscle groups (F tension, v shortening
+  speed). A muscle is a spring: while it is stretched it stores work it gives back when it
+  shortens, and that cycling is no net delivery; what remains over a step is the work the
+  pressure changes put in (it makes up the impact and damping losses). The gross positive
+  work, the integral of max(0, F v) per group, is booked too (`muscle_positive_work_j`).
 - Specific cost of transport: energy / (weight x distance), distance the hip's travel.
 - Canister life: the usable gas (until the canister can no longer hold the second-stage
   pressure) divided by the gas per step; in minutes at the measured step period.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping, Sequence
 
@@ -36,6 +38,7 @@ class EnergyMark:
     co2_kg: float
     exergy_j: float
     muscle_work_j: float
+    muscle_positive_work_j: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,7 @@ class EnergyReport:
     co2_per_step_mg: float
     exergy_per_step_j: float
     muscle_work_per_step_j: float
+    muscle_positive_work_per_step_j: float
     cost_of_transport: float
     mechanical_cost_of_transport: float
     canister_life_steps: float
@@ -58,22 +62,25 @@ class EnergyReport:
 
 
 class EnergyLedger:
-    """Running totals for one run: the gas system's account plus the muscles' positive work."""
+    """Running totals for one run: the gas system's account plus the muscles' work."""
 
     def __init__(self, gas: GasSystem) -> None:
         self.gas = gas
-        self.muscle_work_j = 0.0
+        self.muscle_work_j = 0.0            # net: the integral of F v over both groups
+        self.muscle_positive_work_j = 0.0   # gross: the integral of max(0, F v) per group
         self.marks: list[EnergyMark] = []
 
     def add_muscle_power(self, power_w: float, dt_s: float) -> None:
         """Book one muscle group's mechanical power over dt (tension x shortening speed)."""
+        self.muscle_work_j += power_w * dt_s
         if power_w > 0.0:
-            self.muscle_work_j += power_w * dt_s
+            self.muscle_positive_work_j += power_w * dt_s
 
     def mark(self, time_s: float, hip_x_m: float) -> EnergyMark:
         """Record the totals now (call at each heel strike)."""
         m = EnergyMark(time_s=time_s, hip_x_m=hip_x_m, co2_kg=self.gas.supply.drawn_kg,
-                       exergy_j=self.gas.supply.exergy_j, muscle_work_j=self.muscle_work_j)
+                       exergy_j=self.gas.supply.exergy_j, muscle_work_j=self.muscle_work_j,
+                       muscle_positive_work_j=self.muscle_positive_work_j)
         self.marks.append(m)
         return m
 
@@ -90,6 +97,7 @@ def energy_report(marks: Sequence[EnergyMark], weight_n: float, usable_co2_kg: f
     co2 = (last.co2_kg - first.co2_kg) / steps
     exergy = (last.exergy_j - first.exergy_j) / steps
     work = (last.muscle_work_j - first.muscle_work_j) / steps
+    gross = (last.muscle_positive_work_j - first.muscle_positive_work_j) / steps
     distance = abs(last.hip_x_m - first.hip_x_m)
     period = (last.time_s - first.time_s) / steps
     nan = float("nan")
@@ -99,6 +107,7 @@ def energy_report(marks: Sequence[EnergyMark], weight_n: float, usable_co2_kg: f
         co2_per_step_mg=co2 * 1e6,
         exergy_per_step_j=exergy,
         muscle_work_per_step_j=work,
+        muscle_positive_work_per_step_j=gross,
         cost_of_transport=exergy * steps / (weight_n * distance) if distance > 0 else nan,
         mechanical_cost_of_transport=work * steps / (weight_n * distance) if distance > 0 else nan,
         canister_life_steps=life_steps,
@@ -133,12 +142,13 @@ def model_weight_n(max_params: Any) -> float:
 class PlantEnergyMeter:
     """Wires the gas account and the muscle work to the plant; call `after_step` after each
     `Robot.step`. It reads the valve byte and muscle pressures of the pneumatics, the
-    leg-to-body angle and rate, draws gas, books the muscles' positive power, and hands the
+    leg-to-body angle and rate, draws gas, books the muscles' power, and hands the
     second stage's delivered pressure back to the pneumatics (it falls when the canister
     fails)."""
 
     # cumulative truth-trace columns this meter provides (docs/gas.md)
-    COLUMNS = ("co2_drawn_mg", "exergy_j", "muscle_work_j", "supply_mpa", "canister_co2_g")
+    COLUMNS = ("co2_drawn_mg", "exergy_j", "muscle_work_j", "muscle_positive_work_j",
+               "supply_mpa", "canister_co2_g")
 
     def __init__(self, robot: Any, gas_params: GasParams, co2_kg: float | None = None) -> None:
         self.gas = GasSystem(gas_params, co2_kg)
@@ -171,10 +181,13 @@ class PlantEnergyMeter:
         v = r * rate
         ff = mu.force_n(mu.preload_m - r * alpha, -v, pf)
         fb = mu.force_n(mu.preload_m + r * alpha, v, pb)
-        if ff * v > 0.0:
-            self.ledger.muscle_work_j += ff * v * dt_s
-        if -fb * v > 0.0:
-            self.ledger.muscle_work_j -= fb * v * dt_s
+        ledger = self.ledger
+        pf, pb = ff * v * dt_s, -fb * v * dt_s
+        ledger.muscle_work_j += pf + pb
+        if pf > 0.0:
+            ledger.muscle_positive_work_j += pf
+        if pb > 0.0:
+            ledger.muscle_positive_work_j += pb
         if self.gas.supply.co2_left_kg < self._fails_below_kg:
             self._feed_supply()
 
@@ -183,10 +196,10 @@ class PlantEnergyMeter:
         p = self.gas.params
         return p.stage2_pa * p.canister_volume_m3 / p.rt_j_per_kg
 
-    def row(self) -> tuple[float, float, float, float, float]:
+    def row(self) -> tuple[float, float, float, float, float, float]:
         """Current values of COLUMNS."""
-        s = self.gas.supply
-        return (s.drawn_kg * 1e6, s.exergy_j, self.ledger.muscle_work_j,
+        s, led = self.gas.supply, self.ledger
+        return (s.drawn_kg * 1e6, s.exergy_j, led.muscle_work_j, led.muscle_positive_work_j,
                 s.delivered_pressure_pa / MPA, s.co2_left_kg * 1e3)
 
 
@@ -198,7 +211,8 @@ def energy_from_trace(truth: Mapping[str, np.ndarray], heel_strike_rows: Sequenc
     marks = [EnergyMark(time_s=float(truth["t_s"][i]), hip_x_m=float(truth["hip_x_m"][i]),
                         co2_kg=float(truth["co2_drawn_mg"][i]) * 1e-6,
                         exergy_j=float(truth["exergy_j"][i]),
-                        muscle_work_j=float(truth["muscle_work_j"][i]))
+                        muscle_work_j=float(truth["muscle_work_j"][i]),
+                        muscle_positive_work_j=float(truth["muscle_positive_work_j"][i]))
              for i in heel_strike_rows]
     if len(marks) - skip_steps < 2:
         skip_steps = 0

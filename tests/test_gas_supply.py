@@ -165,11 +165,12 @@ def test_energy_report_from_marks() -> None:
     assert energy_report(marks[:2], 98.1, 0.45, skip_steps=1) is None
 
 
-def test_ledger_books_only_positive_muscle_work() -> None:
+def test_ledger_books_net_and_gross_positive_muscle_work() -> None:
     ledger = EnergyLedger(GasSystem(P))
     for power in (2.0, -3.0, 1.0):
         ledger.add_muscle_power(power, 0.5)
-    assert ledger.muscle_work_j == pytest.approx(1.5)
+    assert ledger.muscle_work_j == pytest.approx(0.0)          # net
+    assert ledger.muscle_positive_work_j == pytest.approx(1.5)  # gross positive
 
 
 def test_bad_pressure_order_is_a_user_error() -> None:
