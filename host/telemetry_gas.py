@@ -57,17 +57,35 @@ def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: 
                  co2_kg: float | None = None) -> TelemetryGasEstimate:
     """Replay the gas account of `frames` (in order). `muscles` is a sim.muscle.MuscleModel
     (its `contractions(alpha)` maps leg-to-body angle to the two contractions)."""
-    if len(frames) < 2:
-        raise UserError(f"{len(frames)} telemetry frame(s): too few to estimate the gas spent",
+    return estimate_co2_arrays(
+        [f.tick_ms for f in frames], [f.valves for f in frames],
+        [f.encoder_counts[0] for f in frames], [f.valve_counts for f in frames],
+        [f.step_count for f in frames], gas, fill_time_constant_s, counts_per_rev, muscles,
+        hip_zero_count, co2_kg)
+
+
+def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
+                        hip_counts: Sequence[int], valve_counts: Sequence[Sequence[int]],
+                        step_count: Sequence[int], gas: GasParams, fill_time_constant_s: float,
+                        counts_per_rev: int, muscles: Any, hip_zero_count: float | None = None,
+                        co2_kg: float | None = None) -> TelemetryGasEstimate:
+    """`estimate_co2` on per-frame columns (as host.replay.Traces holds them)."""
+    n_frames = len(tick_ms)
+    if n_frames < 2:
+        raise UserError(f"{n_frames} telemetry frame(s): too few to estimate the gas spent",
                         "record at least two frames (0.04 s) of the run")
     if fill_time_constant_s <= 0.0:
         raise ValueError("fill time constant must be positive")
+    ticks = [int(x) for x in tick_ms]
+    vbits = [int(x) for x in valves]
+    hips = [int(x) for x in hip_counts]
+    vcounts = [[int(c) for c in row] for row in valve_counts]
     if hip_zero_count is None:
-        hip_zero_count = sum(f.encoder_counts[0] for f in frames) / len(frames)
+        hip_zero_count = sum(hips) / n_frames
     rad_per_count = 2.0 * math.pi / counts_per_rev
 
-    def contractions(frame: Frame) -> tuple[float, float]:
-        interleg = (frame.encoder_counts[0] - hip_zero_count) * rad_per_count
+    def contractions(k: int) -> tuple[float, float]:
+        interleg = (hips[k] - hip_zero_count) * rad_per_count
         return muscles.contractions(-0.5 * interleg)
 
     system = GasSystem(gas, co2_kg)
@@ -75,33 +93,32 @@ def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: 
     # Muscles are taken at the relief pressure at the first frame, also one whose valve is
     # open: a recording starts at reset or launch, before that fill has been paid.
     pressures = [relief, relief]
-    c_prev = contractions(frames[0])
-    system.start(frames[0].valves & _FRONT_BACK, pressures[0], pressures[1], *c_prev)
+    c_prev = contractions(0)
+    system.start(vbits[0] & _FRONT_BACK, pressures[0], pressures[1], *c_prev)
     counts = [0, 0, 0, 0]
     seen_muscle_ons = 0
     latch_kg = [0.0, 0.0]
     stroke_kg_per_pa = gas.cylinders_per_valve * gas.cylinder_volume_m3 / gas.rt_j_per_kg
-    for prev, cur in zip(frames, frames[1:]):
-        dt_s = _wrapped_delta(cur.tick_ms, prev.tick_ms, 1 << 32) / 1000.0
-        deltas = [_wrapped_delta(cur.valve_counts[b], prev.valve_counts[b], 256)
-                  for b in range(4)]
+    n = SUBSTEPS_PER_FRAME
+    for k in range(1, n_frames):
+        dt_s = _wrapped_delta(ticks[k], ticks[k - 1], 1 << 32) / 1000.0
+        deltas = [_wrapped_delta(vcounts[k][b], vcounts[k - 1][b], 256) for b in range(4)]
         for b in range(4):
             counts[b] += deltas[b]
-        seen_muscle_ons += bin(cur.valves & ~prev.valves & _FRONT_BACK).count("1")
+        seen_muscle_ons += bin(vbits[k] & ~vbits[k - 1] & _FRONT_BACK).count("1")
         for j, bit in enumerate(LATCH_VALVES):
             for _ in range(deltas[bit]):
                 latch_kg[j] += system.supply.draw(stroke_kg_per_pa
                                                   * system.delivered_pressure_pa)
-        c_cur = contractions(cur)
-        n = SUBSTEPS_PER_FRAME
-        k = 1.0 - math.exp(-dt_s / n / fill_time_constant_s) if dt_s > 0 else 0.0
+        c_cur = contractions(k)
+        gain = 1.0 - math.exp(-dt_s / n / fill_time_constant_s) if dt_s > 0 else 0.0
         for s in range(1, n + 1):
-            valves = (prev.valves if 2 * s <= n else cur.valves) & _FRONT_BACK
+            v = (vbits[k - 1] if 2 * s <= n else vbits[k]) & _FRONT_BACK
             for i in (0, 1):
-                target = system.delivered_pressure_pa if valves >> i & 1 else relief
-                pressures[i] += (target - pressures[i]) * k
+                target = system.delivered_pressure_pa if v >> i & 1 else relief
+                pressures[i] += (target - pressures[i]) * gain
             w = s / n
-            system.update(valves, pressures[0], pressures[1],
+            system.update(v, pressures[0], pressures[1],
                           c_prev[0] + w * (c_cur[0] - c_prev[0]),
                           c_prev[1] + w * (c_cur[1] - c_prev[1]))
         c_prev = c_cur
@@ -109,10 +126,10 @@ def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: 
     for j, bit in enumerate(LATCH_VALVES):
         by_valve[bit] += latch_kg[j]
     total = system.supply.drawn_kg
-    steps = _wrapped_delta(frames[-1].step_count, frames[0].step_count, 1 << 16)
+    steps = _wrapped_delta(int(step_count[-1]), int(step_count[0]), 1 << 16)
     return TelemetryGasEstimate(
-        frames=len(frames),
-        duration_s=_wrapped_delta(frames[-1].tick_ms, frames[0].tick_ms, 1 << 32) / 1000.0,
+        frames=n_frames,
+        duration_s=_wrapped_delta(ticks[-1], ticks[0], 1 << 32) / 1000.0,
         steps=steps,
         switch_ons=tuple(counts),  # type: ignore[arg-type]
         unseen_muscle_switch_ons=max(0, counts[0] + counts[1] - seen_muscle_ons),
@@ -126,12 +143,29 @@ def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: 
 def estimate_co2_for(frames: Sequence[Frame], max_params: Any,
                      hip_zero_count: float | None = None) -> TelemetryGasEstimate:
     """`estimate_co2` with every figure taken from a loaded sim.params.MaxParams."""
+    return estimate_co2_from_traces(_FramesAsTraces(frames), max_params, hip_zero_count)
+
+
+class _FramesAsTraces:
+    def __init__(self, frames: Sequence[Frame]) -> None:
+        self.tick_ms = [f.tick_ms for f in frames]
+        self.valves = [f.valves for f in frames]
+        self.counts = [f.encoder_counts for f in frames]
+        self.valve_counts = [f.valve_counts for f in frames]
+        self.step_count = [f.step_count for f in frames]
+
+
+def estimate_co2_from_traces(traces: Any, max_params: Any,
+                             hip_zero_count: float | None = None) -> TelemetryGasEstimate:
+    """The estimate for a host.replay.Traces (columns tick_ms, valves, counts, valve_counts,
+    step_count), every figure from a loaded sim.params.MaxParams."""
     from sim.muscle import MuscleModel
     try:
         counts_per_rev = int(max_params.raw["sensors_model"]["encoder"]["counts_per_rev"])
     except (KeyError, TypeError, ValueError):
         raise UserError("parameter file lacks [sensors_model.encoder] counts_per_rev",
                         "copy that section from sim/config/max.toml") from None
-    return estimate_co2(frames, gas_params_of(max_params),
-                        max_params.muscle_fit.fill_time_constant_s, counts_per_rev,
-                        MuscleModel.from_params(max_params), hip_zero_count)
+    return estimate_co2_arrays(
+        traces.tick_ms, traces.valves, [row[0] for row in traces.counts], traces.valve_counts,
+        traces.step_count, gas_params_of(max_params), max_params.muscle_fit.fill_time_constant_s,
+        counts_per_rev, MuscleModel.from_params(max_params), hip_zero_count)
