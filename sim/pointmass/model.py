@@ -81,6 +81,14 @@ def stance_rhs(t: float, x, p: PointMassParams) -> list[float]:
     return [thd, phd, (m22 * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det]
 
 
+def velocities(x, p: PointMassParams) -> dict[str, np.ndarray]:
+    """Velocities of hip, body and swing foot in the slope frame (stance foot at rest)."""
+    jh, jb, jf = _jacobians(float(x[0]), float(x[1]), p.body_length)
+    qd = np.array([x[2], x[3]], dtype=float)
+    return {name: np.array([[j[0], j[1]], [j[2], j[3]]]) @ qd
+            for name, j in (("hip", jh), ("body", jb), ("swing_foot", jf))}
+
+
 def mass_matrix(x, p: PointMassParams) -> np.ndarray:
     """2x2 stance-phase mass matrix M(q)."""
     jh, jb, jf = _jacobians(float(x[0]), float(x[1]), p.body_length)

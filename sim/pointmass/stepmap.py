@@ -73,8 +73,10 @@ def step(z0, p: PointMassParams, *, trajectory: bool = False):
     def done(z1=None, t=0.0, xm=None, xp=None, info=None, fall=None):
         s = Step(z0, z1, t, xm, xp, info, fall)
         if trajectory:
-            ts = np.concatenate([r.t for r in samples]) if samples else np.array([0.0])
-            xs = np.concatenate([r.y for r in samples], axis=1) if samples else x0[:, None]
+            ts = [np.linspace(r.t[0], r.t[-1], 120) for r in samples]
+            xs = [r.sol(t) for r, t in zip(samples, ts)]
+            ts = np.concatenate(ts) if ts else np.array([0.0])
+            xs = np.concatenate(xs, axis=1) if xs else x0[:, None]
             return s, (ts, xs)
         return s
 
@@ -83,7 +85,7 @@ def step(z0, p: PointMassParams, *, trajectory: bool = False):
     # phase 1: until the stance leg passes the normal; stopping first means falling back
     mid = _event(lambda t, x, p: x[0], -1.0)
     stop = _event(lambda t, x, p: x[2], +1.0)
-    r1 = _integrate(p, x0, 0.0, [mid, stop])
+    r1 = _integrate(p, x0, 0.0, [mid, stop], trajectory)
     samples.append(r1)
     if r1.t_events[1].size:
         return done(t=float(r1.t_events[1][0]), fall="falls backward (stopped before mid-stance)")
@@ -94,7 +96,7 @@ def step(z0, p: PointMassParams, *, trajectory: bool = False):
     strike = _event(lambda t, x, p: x[1] - 2.0 * x[0], +1.0)
     fallen = _event(lambda t, x, p: x[0] + FALLEN_THETA_RAD, -1.0)
     back = _event(lambda t, x, p: x[2], +1.0)
-    r2 = _integrate(p, x1, t1, [strike, fallen, back])
+    r2 = _integrate(p, x1, t1, [strike, fallen, back], trajectory)
     samples.append(r2)
     if r2.t_events[0].size:
         t_hs, xm = float(r2.t_events[0][0]), np.array(r2.y_events[0][0])

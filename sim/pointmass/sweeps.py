@@ -13,6 +13,10 @@ from sim.pointmass.params import PointMassParams
 from sim.pointmass.stepmap import step
 
 SWEEPABLE = ("hip_spring", "body_mass", "body_length", "foot_mass", "slope_rad")
+# Largest continuation step per parameter: bigger jumps can land Newton on the other
+# period-one branch (there are two, a long and a short step, as in the simplest walker).
+MAX_CONTINUATION_STEP = {"hip_spring": 0.02, "body_mass": 0.05, "body_length": 0.05,
+                         "foot_mass": 0.02, "slope_rad": 0.005}
 PERIOD_TOL = 1e-9      # |z_n - z_{n-p}| below which the attractor has period p (map accuracy ~1e-10)
 MAX_PERIOD = 32
 
@@ -80,15 +84,18 @@ def continue_gait(p: PointMassParams, name: str, values, z_start,
     z_cycle = np.asarray(z_start, float)
     z_attr = z_cycle.copy()
     out = []
+    v_prev = None
     for v in values:
         q = p.replace(**{name: float(v)})
         g = None
         if z_cycle is not None:
+            n_sub = int(np.ceil(abs(v - v_prev) / MAX_CONTINUATION_STEP[name])) if v_prev is not None else 1
             try:
-                g = gait(z_cycle, q)
-                z_cycle = g.state
+                for u in np.linspace(v_prev, v, n_sub + 1)[1:] if v_prev is not None else [v]:
+                    g = gait(z_cycle, p.replace(**{name: float(u)}))
+                    z_cycle = g.state
             except NoCycle:
-                z_cycle = None
+                z_cycle, g = None, None
         a = None
         if with_attractor:
             start = z_attr if z_attr is not None else z_cycle
@@ -97,6 +104,7 @@ def continue_gait(p: PointMassParams, name: str, values, z_start,
                 a = attractor(np.asarray(start) * (1.0 + 1e-4), q)
                 z_attr = np.array(a.last_state) if a.fell is None else None
         out.append(SweepPoint(float(v), g, a))
+        v_prev = v
         if progress:
             progress(1)
     return out
