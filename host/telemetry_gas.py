@@ -169,3 +169,24 @@ def estimate_co2_from_traces(traces: Any, max_params: Any,
         traces.tick_ms, traces.valves, [row[0] for row in traces.counts], traces.valve_counts,
         traces.step_count, gas_params_of(max_params), max_params.muscle_fit.fill_time_constant_s,
         counts_per_rev, MuscleModel.from_params(max_params), hip_zero_count)
+
+
+def replay_section(traces: Any, params_path: Any = None, truth: Any = None) -> dict[str, Any]:
+    """The `co2_estimate` section of `maxloop replay`'s summary: the estimate, and for a
+    simulation run the plant's own account beside it (truth column `co2_drawn_mg`)."""
+    from sim.params import load_params
+    params = load_params(params_path)
+    zero = None
+    k = params.raw.get("sensors_model", {}).get("encoder", {}).get("counts_per_rev")
+    at_reset = getattr(truth, "angles_at_reset_rad", None)
+    if at_reset is not None and k:
+        # counts are zeroed at reset: interleg 0 is where the count is -floor(angle0 k / 2 pi)
+        zero = -math.floor(at_reset[0] * k / (2.0 * math.pi))
+    est = estimate_co2_from_traces(traces, params, zero)
+    out = est.as_dict()
+    plant_mg = getattr(truth, "co2_drawn_mg", None) if truth is not None else None
+    if plant_mg is not None:
+        out["plant_co2_mg"] = float(plant_mg)
+        out["estimate_error"] = (est.co2_mg - float(plant_mg)) / float(plant_mg) \
+            if plant_mg else None
+    return out

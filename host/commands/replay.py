@@ -19,6 +19,7 @@ from host.errors import UserError
 from host.plots import plot_traces
 from host.replay import angles_and_rate, load_recording, read_meta, summarize
 from host.sim_truth import load_truth
+from host.telemetry_gas import replay_section
 from host.units import load_units
 
 SUMMARY_NAME = "replay.json"
@@ -63,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
                       title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
     if truth is not None:
         summary["truth_comparison"] = truth.compare(traces, units)
+    summary["co2_estimate"] = replay_section(traces, args.params, truth)   # docs/gas.md
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
     _print(Console(), summary, directory, png, out / SUMMARY_NAME)
     return 0
@@ -90,6 +92,11 @@ def _print(console: Console, s: dict, directory: Path, png: Path, js: Path) -> N
     t.add_row("valve switch-ons", " ".join(f"{k}={v}" for k, v in s["valve_switch_ons"].items()))
     t.add_row("states seen", ", ".join(s["states_seen"]))
     t.add_row("faults seen", ", ".join(s["faults_seen"]) or "none")
+    gas = s["co2_estimate"]
+    per_step = gas["co2_per_step_mg"]
+    t.add_row("CO2 spent (from valve events)",
+              f"{gas['co2_mg']:.0f} mg" + (f", {per_step:.0f} mg/step" if per_step else "")
+              + (f" (plant {gas['plant_co2_mg']:.0f} mg)" if "plant_co2_mg" in gas else ""))
     flags = [k for k, v in s["flags_seen"].items() if v]
     t.add_row("flags seen", ", ".join(flags) or "none")
     if "truth_comparison" in s:
