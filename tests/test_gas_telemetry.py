@@ -107,3 +107,29 @@ def test_idle_frames_cost_nothing_and_too_few_frames_are_a_user_error() -> None:
     assert est.co2_mg == 0.0 and est.co2_per_step_mg is None
     with pytest.raises(UserError, match="too few"):
         estimate_co2(frames[:1], P, TAU_S, CPR, Muscles())
+
+
+def test_maxloop_replay_reports_the_estimate(tmp_path) -> None:
+    """`maxloop replay` on a recording of the synthetic walk: its co2_estimate is the
+    estimator's figure, which agrees with the plant's account as above."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from host.telemetry import encode
+    from host.telemetry_gas import estimate_co2_for
+    from sim.params import load_params
+
+    gas, frames, _ = synthetic_walk(steps=8, hip_offset_counts=40)
+    (tmp_path / "telemetry.bin").write_bytes(b"".join(encode(f) for f in frames))
+    repo = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+                          cwd=repo, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads((tmp_path / "replay.json").read_text())["co2_estimate"]
+    assert got["co2_mg"] == pytest.approx(estimate_co2_for(frames, load_params()).co2_mg,
+                                          rel=1e-9)
+    assert got["switch_ons"] == [(a - b) % 256 for a, b in zip(frames[-1].valve_counts,
+                                                               frames[0].valve_counts)]
+    assert "CO2 spent" in proc.stdout
