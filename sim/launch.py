@@ -34,6 +34,8 @@ class InitialState:
     inner_thigh: BodyState
     inner_shank: BodyState
     valves: int
+    p_front_mpa: float
+    p_back_mpa: float
     outer_knee_latched: bool
     inner_knee_latched: bool
 
@@ -73,9 +75,9 @@ def state_from_launch(p: MaxParams, lp: LaunchParams, kind: str) -> InitialState
     latched_swing = q <= p.knee.latch_catch_rad
     if lp.stance == "inner":
         return InitialState(kind, "inner", body, swing_thigh, swing_shank, stance_thigh,
-                            stance_shank, lp.valves, latched_swing, True)
+                            stance_shank, lp.valves, lp.p_front_mpa, lp.p_back_mpa, latched_swing, True)
     return InitialState(kind, "outer", body, stance_thigh, stance_shank, swing_thigh,
-                        swing_shank, lp.valves, True, latched_swing)
+                        swing_shank, lp.valves, lp.p_front_mpa, lp.p_back_mpa, True, latched_swing)
 
 
 def initial_state(p: MaxParams, kind: str = "push") -> InitialState:

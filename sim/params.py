@@ -185,6 +185,8 @@ class LaunchParams:
     swing_knee_flexion_rad: float = nonneg()
     swing_knee_rate_rad_s: float = anyval()
     valves: int = between(0, 15)
+    p_front_mpa: float = positive()              # muscle pressures at the launch (absolute)
+    p_back_mpa: float = positive()
 
 
 @dataclass(frozen=True)

@@ -135,7 +135,7 @@ class Robot:
         self.floor_segments = floor.add_to(space, fr, el) if floor_on else []
         self.muscle = MuscleModel.from_params(p)
         self.chain = ChainLinkage.from_params(p)
-        self.pneumatics = Pneumatics(p, state.valves)
+        self.pneumatics = Pneumatics(p, state.valves, state.p_front_mpa, state.p_back_mpa)
         self._last_dt_s = p.physics.step_s
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:

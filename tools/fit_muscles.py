@@ -31,7 +31,7 @@ from sim.robot import Robot  # noqa: E402
 
 FORCE_THRESHOLD_N = 5.0
 REARM_S = 0.15          # a switch must stay open this long before its next closing counts
-PULSE_S = 0.10
+PULSE_S = 0.06         # firmware default latch_pulse_ms
 
 
 @dataclass
