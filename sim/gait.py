@@ -6,8 +6,11 @@ angles share one sense of rotation, positive forward: clockwise for a walker wal
 down and positive rotated forward (its knee ahead of the hip, its foot behind). Knee angles
 are flexion, positive bent.
 
-- A **heel strike** is a touch-down (normal force rising above `contact_force_n`) of a foot
-  at least `min_step_length_m` ahead of the other foot; that foot becomes the stance foot.
+- A **heel strike** is a touch-down (normal force rising above `contact_force_n`) of the
+  swing foot at least `min_step_length_m` ahead of the stance foot; it becomes the stance
+  foot. A stance foot bouncing back onto the floor is no step. When the weight passes to the
+  swing foot without a heel strike (it alone touches the floor for `stance_switch_s`), it
+  becomes the stance foot silently.
 - A **scuff** is the swing foot touching the floor in mid-swing (while |interleg| is below
   `clearance_window_fraction` of its value at the step's start), or touching down less than
   `min_step_length_m` ahead of the stance foot.
@@ -154,6 +157,7 @@ class StepTracker:
         self.fall_index: int | None = None
         self.stopped_s: float | None = None
         self._last_event_s = 0.0
+        self._alone_since_s: float | None = None
 
     def update(self, i: int, t_s: float, force_outer_n: float, force_inner_n: float,
                x_outer_m: float, x_inner_m: float, hip_height_m: float) -> None:
@@ -165,14 +169,27 @@ class StepTracker:
             # the floor there has not struck it
             self.stance = 0 if force_outer_n >= force_inner_n else 1
         for f in (0, 1):
-            if now[f] and not self.in_contact[f] and not fresh:
+            # only the swing foot can strike: a stance foot that bounces or rocks back onto
+            # the floor has not taken a step
+            if now[f] and not self.in_contact[f] and not fresh and f != self.stance:
                 x_f, x_g = (x_outer_m, x_inner_m) if f == 0 else (x_inner_m, x_outer_m)
                 if x_f - x_g >= p.min_step_length_m:
                     self.heel_strikes.append(HeelStrike(i, t_s, FEET[f], x_f))
                     self.stance = f
                     self._last_event_s = t_s
-                elif f != self.stance:
+                    self._alone_since_s = None
+                else:
                     self.touchdown_scuffs.append(Scuff(t_s, FEET[f], "short_touchdown"))
+        # the weight passed to the other foot without a heel strike (after a scuff, or a
+        # wrong guess at the start): it is the stance foot once it has stood alone a while
+        if self.stance is not None and now[1 - self.stance] and not now[self.stance]:
+            if self._alone_since_s is None:
+                self._alone_since_s = t_s
+            elif t_s - self._alone_since_s >= p.stance_switch_s:
+                self.stance = 1 - self.stance
+                self._alone_since_s = None
+        else:
+            self._alone_since_s = None
         self.in_contact[0], self.in_contact[1] = now
         if self.fall_index is None and hip_height_m < p.fall_hip_height_m:
             self.fall_index = i

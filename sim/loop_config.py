@@ -37,6 +37,7 @@ class CosimParams:
 class GaitMetricParams:
     contact_force_n: float          # truth: a foot touches the floor above this normal force
     min_step_length_m: float        # a touch-down closer than this ahead of the stance foot is a scuff
+    stance_switch_s: float          # the swing foot alone on the floor this long becomes the stance foot
     fall_hip_height_m: float        # hip lower than this above the floor: fallen
     knee_collapse_rad: float        # stance knee flexed beyond this before a fall: knee collapse
     knee_flexed_rad: float          # swing knee counts as flexed beyond this

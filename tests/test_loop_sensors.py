@@ -43,11 +43,13 @@ class ReferenceDecoder:
         self.prev = pins
 
 
-def brute_force_pins(x0: list[float], x1: list[float], n: int) -> list[int]:
-    """Pin byte at each tick from the interpolation formula, tick by tick."""
+def brute_force_pins(x0: list[float], x1: list[float], n: int, origin) -> list[int]:
+    """Pin byte at each tick from the interpolation formula, tick by tick; the pins read 00
+    at the origin counts."""
     out = []
     for t in range(n):
-        counts = [math.floor(a + (b - a) * (t + 1) / n) for a, b in zip(x0, x1)]
+        counts = [(math.floor(a + (b - a) * (t + 1) / n) if t < n - 1 else math.floor(b)) - o
+                  for a, b, o in zip(x0, x1, origin)]
         byte = 0
         for shift, joint in enumerate(ENCODER_JOINT):
             byte |= QUADRATURE_AB[counts[joint] & 3] << (2 * shift)
@@ -71,7 +73,7 @@ def test_encoder_pins_match_the_interpolation_tick_by_tick(start, moves):
         new = [a + f * TICKS / k for a, f in zip(angles, frac)]
         pins = enc.pins(tuple(new))
         x_new = [a * k for a in new]
-        assert list(pins) == brute_force_pins(x, x_new, TICKS)
+        assert list(pins) == brute_force_pins(x, x_new, TICKS, enc.initial_counts)
         x, angles = x_new, new
 
 
@@ -113,6 +115,13 @@ def test_outer_knee_drives_both_outer_knee_encoders():
         for byte in enc.pins((0.0, 0.0, -step * 3 / PARAMS.counts_per_rad)):
             dec.tick(int(byte))
     assert dec.counts == [0, 0, -147, -147]
+
+
+def test_the_pins_read_00_at_the_start_and_the_zero_angles_round_down():
+    enc = QuadratureEncoders(PARAMS, TICKS, (0.3, -0.2, 0.01))
+    assert enc.byte() == 0
+    for zero, angle in zip(enc.zero_rad, (0.3, -0.2, 0.01)):
+        assert 0 <= angle - zero < 1 / PARAMS.counts_per_rad
 
 
 def test_a_step_with_no_count_change_returns_a_constant_pin_array():

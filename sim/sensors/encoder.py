@@ -13,6 +13,12 @@ a tick changes A and B together, which the firmware rightly counts as a missed e
 
 The pin byte of the firmware holds encoder i on bits 2i (A) and 2i+1 (B). The 2-D model has
 three joints for four encoders: the left and right outer knee encoders see the same joint.
+
+Incremental encoders know no absolute angle: the firmware counts from 0 at its reset, when
+the pins read 00. The model places each encoder's code wheel so that it reads 00 at the
+starting pose (phase = count - initial count), so the firmware's count equals the plant's
+count since the start, and `zero_rad` (the starting angle rounded down to a count) turns a
+decoded count back into an angle within one count of the truth.
 """
 from __future__ import annotations
 
@@ -48,14 +54,6 @@ def angle_to_count(angle_rad: float, params: EncoderParams) -> int:
     return math.floor(angle_rad * params.counts_per_rad)
 
 
-def pin_byte(joint_counts: tuple[int, int, int]) -> int:
-    """The firmware's encoder pin byte for the three joint counts (hip, inner knee, outer knee)."""
-    byte = 0
-    for shift, joint in enumerate(ENCODER_JOINT):
-        byte |= QUADRATURE_AB[joint_counts[joint] & 3] << (2 * shift)
-    return byte
-
-
 class QuadratureEncoders:
     """The four encoders of Max, producing one pin byte per firmware fast tick.
 
@@ -71,19 +69,30 @@ class QuadratureEncoders:
         self.params = params
         self.ticks_per_step = ticks_per_step
         self._k = params.counts_per_rad
-        # Field of each joint in the pin byte, indexed by count mod 4: the outer-knee joint
-        # drives two encoders, so its field covers both of them.
+        self._x = [a * self._k for a in angles_rad]  # real-valued counts at the last step
+        self._counts = [math.floor(x) for x in self._x]
+        self.initial_counts: tuple[int, int, int] = tuple(self._counts)  # type: ignore[assignment]
+        # Field of each joint in the pin byte, indexed by its count mod 4 and giving the A/B
+        # levels of (count - initial count) mod 4; the outer-knee joint drives two encoders,
+        # so its field covers both of them.
         self._fields = [[0] * 4 for _ in range(3)]
         for shift, joint in enumerate(ENCODER_JOINT):
+            origin = self.initial_counts[joint]
             for phase in range(4):
-                self._fields[joint][phase] |= QUADRATURE_AB[phase] << (2 * shift)
+                ab = QUADRATURE_AB[(phase - origin) & 3]
+                self._fields[joint][phase] |= ab << (2 * shift)
         # One constant array per pin byte: a step in which no count changes (most of them)
         # costs a lookup, not an allocation.
         self._constant = [np.full(ticks_per_step, b, dtype=np.uint8) for b in range(256)]
         self._buffer = np.zeros(ticks_per_step, dtype=np.uint8)
-        self._x = [a * self._k for a in angles_rad]  # real-valued counts at the last step
-        self._counts = [math.floor(x) for x in self._x]
-        self.initial_counts: tuple[int, int, int] = tuple(self._counts)  # type: ignore[assignment]
+        # Addresses for a C caller: one per constant array, and the buffer's.
+        self.addresses = [a.ctypes.data for a in self._constant]
+        self.buffer_address = self._buffer.ctypes.data
+
+    @property
+    def zero_rad(self) -> tuple[float, float, float]:
+        """The angle each joint's count 0 stands for (hip, inner knee, outer knee)."""
+        return tuple(c / self._k for c in self.initial_counts)  # type: ignore[return-value]
 
     @property
     def counts(self) -> tuple[int, int, int]:
@@ -97,6 +106,16 @@ class QuadratureEncoders:
 
     def pins(self, angles_rad: tuple[float, float, float]) -> np.ndarray:
         """Pin bytes for the fast ticks of the step that ends at these joint angles."""
+        constant = self._advance(angles_rad)
+        return self._buffer if constant < 0 else self._constant[constant]
+
+    def pins_address(self, angles_rad: tuple[float, float, float]) -> int:
+        """The same as `pins`, as the address of the uint8 array (for one C call)."""
+        constant = self._advance(angles_rad)
+        return self.buffer_address if constant < 0 else self.addresses[constant]
+
+    def _advance(self, angles_rad: tuple[float, float, float]) -> int:
+        """Move to the step's end; the constant pin byte of the step, or -1 (see the buffer)."""
         k = self._k
         x0 = self._x
         c0 = self._counts
@@ -104,7 +123,7 @@ class QuadratureEncoders:
         c1 = [math.floor(x1[0]), math.floor(x1[1]), math.floor(x1[2])]
         self._x = x1
         if c1 == c0:
-            return self._constant[self.byte()]
+            return self.byte()
         n = self.ticks_per_step
         buf = self._buffer
         buf[:] = self.byte()
@@ -113,18 +132,30 @@ class QuadratureEncoders:
             if a == b:
                 continue
             field = self._fields[j]
-            d = x1[j] - x0[j]
-            # The count at 0-based tick t is floor(x0 + d (t + 1) / n); find the tick at
-            # which it first reaches each count on the way from a to b.
+            xa, d = x0[j], x1[j] - x0[j]
+            last = n - 1
+
+            def count_at(t: int) -> int:
+                # the count at 0-based tick t; the last tick is the step's end exactly
+                return b if t >= last else math.floor(xa + d * (t + 1) / n)
+
+            # For each count on the way from a to b, the first tick that shows it: estimated
+            # in closed form, then settled against count_at so rounding cannot disagree.
             if b > a:
                 for m in range(a + 1, b + 1):
-                    t = math.ceil((m - x0[j]) * n / d) - 1
-                    t = 0 if t < 0 else (n - 1 if t > n - 1 else t)
+                    t = min(max(math.ceil((m - xa) * n / d) - 1, 0), last)
+                    while t > 0 and count_at(t - 1) >= m:
+                        t -= 1
+                    while t < last and count_at(t) < m:
+                        t += 1
                     buf[t:] ^= field[(m - 1) & 3] ^ field[m & 3]
             else:
                 for m in range(a - 1, b - 1, -1):
-                    t = math.floor((m + 1 - x0[j]) * n / d)
-                    t = 0 if t < 0 else (n - 1 if t > n - 1 else t)
+                    t = min(max(math.floor((m + 1 - xa) * n / d), 0), last)
+                    while t > 0 and count_at(t - 1) <= m:
+                        t -= 1
+                    while t < last and count_at(t) > m:
+                        t += 1
                     buf[t:] ^= field[(m + 1) & 3] ^ field[m & 3]
         self._counts = c1
-        return buf
+        return -1
