@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from sim.gas import GasParams, GasSystem
+from sim.gas import GasParams, GasSystem, gas_params_of
 
 MPA = 1.0e6
 
@@ -217,3 +217,61 @@ def energy_from_trace(truth: Mapping[str, np.ndarray], heel_strike_rows: Sequenc
     if len(marks) - skip_steps < 2:
         skip_steps = 0
     return energy_report(marks, weight_n, usable_co2_kg, skip_steps)
+
+
+class GasObserver:
+    """The gas and energy account as an observer of sim.cosim.Cosim (its Observer hooks):
+    meters every physics step, marks every heel strike, and gives summary.json its energy
+    keys (SUMMARY_KEYS at the top level, the details under "energy")."""
+
+    def __init__(self, co2_kg: float | None = None) -> None:
+        self.co2_kg = co2_kg
+        self.meter: PlantEnergyMeter | None = None
+        self._strike_marks: dict[float, EnergyMark] = {}
+        self._weight_n = 0.0
+        self._supply_min_mpa = float("inf")
+
+    def on_start(self, cosim: Any) -> None:
+        params = cosim.params
+        self.gas_params = gas_params_of(params)
+        self.meter = PlantEnergyMeter(cosim.robot, self.gas_params, self.co2_kg)
+        self._weight_n = model_weight_n(params)
+        self._dt_s = cosim.dt_s
+        self._after_step = self.meter.after_step
+        self._reference = dict(params.raw.get("energy", {}))
+
+    def on_step(self, cosim: Any) -> None:
+        self._after_step(self._dt_s)
+
+    def on_heel_strike(self, cosim: Any, strike: Any) -> None:
+        body = cosim.robot.body
+        self._strike_marks[strike.t_s] = self.meter.ledger.mark(strike.t_s, body.position.x)
+
+    def report(self, gait: Any) -> EnergyReport | None:
+        """Per-step figures over the gait's steady steps (the heel strikes it kept)."""
+        marks = [self._strike_marks[h.t_s] for h in gait.heel_strikes
+                 if h.t_s in self._strike_marks]
+        skip = gait.steady_skip_steps if len(marks) - 1 > gait.steady_skip_steps else 0
+        return energy_report(marks, self._weight_n, self.gas_params.usable_co2_kg, skip)
+
+    def summary(self, result: Any) -> dict[str, Any]:
+        rep = self.report(result.gait)
+        s = self.meter.gas.supply
+        out: dict[str, Any] = {k: (getattr(rep, k) if rep is not None else None)
+                               for k in SUMMARY_KEYS}
+        out["energy"] = {
+            "per_step": rep.as_dict() if rep is not None else None,
+            "co2_total_mg": s.drawn_kg * 1e6,
+            "exergy_total_j": s.exergy_j,
+            "muscle_work_total_j": self.meter.ledger.muscle_work_j,
+            "canister_start_g": s.initial_co2_kg * 1e3,
+            "canister_left_g": s.co2_left_kg * 1e3,
+            "supply_end_mpa": s.delivered_pressure_pa / MPA,
+            "regulation_held": s.holding_regulation,
+            "valve_switch_ons": list(self.meter.gas.switch_on_counts),
+            "co2_by_valve_mg": [m * 1e6 for m in self.meter.gas.drawn_by_valve_kg],
+            "dead_volume_cm3": self.gas_params.dead_volume_m3 * 1e6,
+            "temperature_k": self.gas_params.temperature_k,
+            "reference": {k: self._reference.get(v) for k, v in REFERENCE_KEYS.items()},
+        }
+        return out

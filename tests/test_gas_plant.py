@@ -73,3 +73,34 @@ def test_a_failing_canister_lowers_the_pressure_the_muscles_reach() -> None:
     reached = robot.pneumatics.p_front_mpa
     assert reached < 0.7 * G.stage2_pa / 1e6
     assert reached == pytest.approx(meter.gas.delivered_pressure_pa / 1e6, rel=0.05)
+
+
+def test_gas_observer_reports_the_steady_steps_it_was_shown() -> None:
+    """The cosim observer hooks on a hand-driven robot: fills alternate as in walking, a
+    'heel strike' every 0.8 s; the per-step figures are the differences between them."""
+    from types import SimpleNamespace
+
+    from sim.energy import SUMMARY_KEYS, GasObserver
+
+    robot = Robot(P, Floor.level(), initial_state(P, "standing"))
+    cosim = SimpleNamespace(params=P, robot=robot, dt_s=P.physics.step_s)
+    obs = GasObserver()
+    obs.on_start(cosim)
+    strikes = []
+    for k in range(6):
+        robot.set_valves(FRONT | LATCH_OUTER if k % 2 == 0 else BACK)
+        for _ in range(800):
+            robot.step(cosim.dt_s)
+            obs.on_step(cosim)
+        strikes.append(SimpleNamespace(t_s=robot.t_s))
+        obs.on_heel_strike(cosim, strikes[-1])
+    gait = SimpleNamespace(heel_strikes=tuple(strikes), steady_skip_steps=1)
+    out = obs.summary(SimpleNamespace(gait=gait))
+    assert set(SUMMARY_KEYS) <= set(out)
+    marks = obs.meter.ledger.marks
+    per_step_mg = (marks[-1].co2_kg - marks[1].co2_kg) * 1e6 / 4
+    assert out["co2_per_step_mg"] == pytest.approx(per_step_mg)
+    assert out["exergy_per_step_j"] == pytest.approx(
+        (marks[-1].exergy_j - marks[1].exergy_j) / 4)
+    assert out["energy"]["co2_total_mg"] == pytest.approx(obs.meter.gas.supply.drawn_kg * 1e6)
+    assert out["energy"]["reference"]["co2_per_step_mg"] == 208.0
