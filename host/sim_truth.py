@@ -1,12 +1,137 @@
-"""The plant's ground truth of a simulation run, for replay's overlay and comparison.
+"""The plant's ground truth of a simulation run, beside its decoded telemetry.
 
-Filled in once the run directory's truth trace format (docs/sim.md) is fixed; until then no
-directory is recognised as a simulation run.
+A directory is a simulation run if it holds `truth.npz` (columns of docs/sim.md, one row per
+physics step) and `run.json` (the run's metadata, with `encoder_zero_rad` and `gyro`). The
+truth is compared with every decoded frame at the frame's own sampling instant:
+
+- joint angles: the frame of control tick T against the truth row with tick_ms = T (the end
+  of the physics step in which the firmware ran tick T); the error in encoder counts;
+- body rate: the frame carries the mean ADC code of control ticks T - n + 1 .. T
+  (n = gyro_avg_samples, docs/telemetry.md), so it is compared with the mean of the truth's
+  body rate over the same ticks;
+- frame loss: every 20th tick of the run must have its frame.
 """
 from __future__ import annotations
 
+import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 
-def load_truth(directory: Path):  # noqa: ANN201 - typed when the trace format lands
-    return None
+from host.errors import UserError
+from host.plots import Truth
+from host.replay import Traces
+from host.telemetry import TELEMETRY_PERIOD_MS
+from host.units import Units
+
+TRUTH_NAME = "truth.npz"
+RUN_META_NAME = "run.json"
+JOINTS = ("hip", "inner_knee", "outer_knee")
+# truth column of each encoder's joint (two outer-knee encoders, one 2-D joint)
+ENCODER_TRUTH = ("interleg_rad", "inner_knee_rad", "outer_knee_rad", "outer_knee_rad")
+
+
+@dataclass(frozen=True)
+class SimTruth:
+    columns: dict[str, np.ndarray]
+    meta: dict
+
+    @property
+    def reset_counts(self) -> tuple[int, int, int, int]:
+        """The ideal count of each encoder's joint at the firmware's reset."""
+        zero = self.meta["encoder_zero_rad"]
+        k = self.meta["encoder_counts_per_rev"] / (2.0 * math.pi)
+        c = [int(round(zero[j] * k)) for j in JOINTS]
+        return (c[0], c[1], c[2], c[2])
+
+    @property
+    def angles_at_reset_rad(self) -> tuple[float, float, float, float]:
+        """Angle of each encoder's joint at reset: the middle of the count it then showed."""
+        k = self.meta["encoder_counts_per_rev"] / (2.0 * math.pi)
+        return tuple((c + 0.5) / k for c in self.reset_counts)  # type: ignore[return-value]
+
+    @property
+    def co2_drawn_mg(self) -> float | None:
+        col = self.columns.get("co2_drawn_mg")
+        return float(col[-1]) if col is not None and len(col) else None
+
+    def units(self, base: Units) -> Units:
+        """`base` with the zero counts of this run (the firmware counts from 0 at reset)."""
+        return base.zeroed_at(self.angles_at_reset_rad)
+
+    def for_plot(self) -> Truth:
+        c = self.columns
+        return Truth(time_s=c["tick_ms"] / 1000.0,
+                     joints_rad={"hip": c["interleg_rad"], "inner_knee": c["inner_knee_rad"],
+                                 "outer_knee": c["outer_knee_rad"]},
+                     body_rate_rad_s=c["body_rate_rad_s"])
+
+    def compare(self, tr: Traces, units: Units) -> dict:
+        """Decoded frames against the plant: angle and rate errors, frames missing."""
+        c = self.columns
+        row_of_tick = {int(t): i for i, t in enumerate(c["tick_ms"])}
+        rows = np.array([row_of_tick.get(int(t), -1) for t in tr.tick_ms])
+        ok = rows >= 0
+        r = rows[ok]
+        angle_err_counts = np.empty((int(ok.sum()), 4))
+        for e in range(4):
+            dec = np.asarray(units.encoders[e].angle_rad(tr.counts[ok, e]))
+            angle_err_counts[:, e] = (dec - c[ENCODER_TRUTH[e]][r]) / units.encoders[e].rad_per_count
+        n_avg = int(self.meta.get("firmware_params", {}).get("gyro_avg_samples", 1))
+        rate = c["body_rate_rad_s"]
+        csum = np.concatenate([[0.0], np.cumsum(rate)])
+        lo = np.maximum(r - n_avg + 1, 0)
+        window_mean = (csum[r + 1] - csum[lo]) / (r + 1 - lo)
+        rate_err = np.asarray(units.gyro.rate_rad_s(tr.gyro_x16[ok])) - window_mean
+        g = self.meta.get("gyro", {})
+        sigma = g.get("noise_v_rms", 0.0) / units.gyro.sensitivity_v_per_rad_s
+        last_tick = int(c["tick_ms"][-1])
+        expected = last_tick // TELEMETRY_PERIOD_MS
+        # the last frame may still be on the wire when the run stops (6.4 ms of 20)
+        received = set(int(t) for t in tr.tick_ms)
+        missing = [t for t in range(TELEMETRY_PERIOD_MS, last_tick + 1, TELEMETRY_PERIOD_MS)
+                   if t not in received]
+        in_flight = [t for t in missing if t > last_tick - TELEMETRY_PERIOD_MS]
+        a = np.abs(angle_err_counts)
+        return {
+            "frames_compared": int(ok.sum()),
+            "frames_without_truth_row": int((~ok).sum()),
+            "frames_expected": expected,
+            "frames_missing": len(missing) - len(in_flight),
+            "frames_in_flight_at_end": len(in_flight),
+            "angle_error_max_counts": float(a.max()) if a.size else 0.0,
+            "angle_error_max_counts_per_encoder": [float(v) for v in a.max(axis=0)] if a.size else [],
+            "angle_error_mean_counts": float(angle_err_counts.mean()) if a.size else 0.0,
+            "angle_error_max_rad": float(max((a[:, e].max() * units.encoders[e].rad_per_count
+                                              for e in range(4)), default=0.0)) if a.size else 0.0,
+            "rate_error_max_rad_s": float(np.abs(rate_err).max()) if rate_err.size else 0.0,
+            "rate_error_mean_rad_s": float(rate_err.mean()) if rate_err.size else 0.0,
+            "rate_error_rms_rad_s": float(np.sqrt(np.mean(rate_err ** 2))) if rate_err.size else 0.0,
+            "rate_tolerance_rad_s": units.gyro.rad_s_per_code + 3.0 * sigma,
+            "gyro_avg_samples": n_avg,
+        }
+
+
+def load_truth(directory: Path) -> SimTruth | None:
+    """The run's truth, or None if the directory is not a simulation run."""
+    directory = Path(directory)
+    path, meta_path = directory / TRUTH_NAME, directory / RUN_META_NAME
+    if not path.is_file():
+        return None
+    if not meta_path.is_file():
+        raise UserError(f"{directory} has {TRUTH_NAME} but no {RUN_META_NAME}",
+                        "replay a complete `maxloop sim` run directory")
+    try:
+        with np.load(path) as data:
+            columns = {k: data[k] for k in data.files if not k.startswith("_")}
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as err:
+        raise UserError(f"cannot read the simulation truth in {directory}: {err}",
+                        "replay a complete `maxloop sim` run directory") from None
+    needed = {"tick_ms", "interleg_rad", "inner_knee_rad", "outer_knee_rad", "body_rate_rad_s"}
+    if needed - set(columns) or "encoder_zero_rad" not in meta:
+        raise UserError(f"{path} lacks {sorted(needed - set(columns)) or 'encoder_zero_rad'}",
+                        "replay a run written by this version of `maxloop sim`")
+    return SimTruth(columns=columns, meta=meta)

@@ -6,7 +6,9 @@ invents bytes, so the decoder finds frames by three checks in turn:
 
 1. the two sync bytes 0xA5 0x5A,
 2. the length byte (32 payload bytes for format 1),
-3. the CRC-16/CCITT-FALSE over length + payload.
+3. the CRC-16/CCITT-FALSE over length + payload,
+
+and then reads only format 1 (a good frame of another format is skipped whole and counted).
 
 A candidate that fails a check is abandoned by one byte only, so a true frame starting inside
 a corrupt one is still found: after any damage the decoder is back in step at the first intact
@@ -158,6 +160,7 @@ class DecoderStats:
     crc_failures   candidates with sync and length right but a wrong CRC
     bytes_skipped  bytes that belong to no good frame (garbage, damaged frames); bytes still
                    buffered waiting for the rest of a frame are counted by `pending`
+    unsupported_frames  frames with a good CRC but a format other than 1 (skipped whole)
     sequence_gaps  places where the sequence number did not go up by one
     frames_lost    frames missing at those places, from the sequence number (mod 256)
     """
@@ -168,11 +171,12 @@ class DecoderStats:
     bytes_skipped: int = 0
     sequence_gaps: int = 0
     frames_lost: int = 0
+    unsupported_frames: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return {k: getattr(self, k) for k in
                 ("bytes_in", "frames", "crc_failures", "bytes_skipped", "sequence_gaps",
-                 "frames_lost")}
+                 "frames_lost", "unsupported_frames")}
 
 
 @dataclass
@@ -224,6 +228,12 @@ class Decoder:
                 self.stats.crc_failures += 1
                 i += 1
                 skipped += 1
+                continue
+            if buf[i + 3] != FORMAT:
+                # a good frame of another format: not ours to read (docs/telemetry.md)
+                self.stats.unsupported_frames += 1
+                skipped += FRAME_LEN
+                i = end
                 continue
             frame = _parse(buf, i)
             self._count_sequence(frame.seq)

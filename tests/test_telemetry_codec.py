@@ -182,3 +182,24 @@ def test_damaged_stream_yields_exactly_the_intact_frames(ops, cuts, seed):
     s = decoder.stats
     assert s.bytes_in == len(damaged)
     assert s.bytes_skipped + tm.FRAME_LEN * s.frames == s.bytes_in
+
+
+def test_the_documented_example_frame_decodes_to_its_table():
+    # docs/telemetry.md, "Example frame"
+    raw = bytes.fromhex("a5 5a 20 01 10 02 3c 00 00 00 05 00 fd ff 00 00 00 00 80 25"
+                        "22 05 02 00 00 00 00 00 00 00 01 00 01 00 00 93 a6")
+    (f,), stats = decode_all(raw)
+    assert stats.crc_failures == 0
+    assert (f.seq, f.tick_ms, f.encoder_counts, f.gyro_x16) == (2, 60, (5, -3, 0, 0), 9600)
+    assert (f.inputs, f.valves, f.state, f.fault, f.step_count) == (0x22, 0x05, 2, 0, 0)
+    assert f.valve_counts == (1, 0, 1, 0) and f.flags == 0 and f.version_str == "1.0"
+    assert encode(f) == raw
+
+
+def test_a_good_frame_of_another_format_is_skipped_whole():
+    other = bytearray(encode(make_frame(format=2, seq=1)))
+    good = make_frame(seq=2)
+    got, stats = decode_all(bytes(other) + encode(good))
+    assert got == [good]
+    assert stats.unsupported_frames == 1 and stats.crc_failures == 0
+    assert stats.bytes_skipped == 37

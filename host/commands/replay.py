@@ -50,10 +50,13 @@ def run(args: argparse.Namespace) -> int:
                         "directory of maxloop sim")
     traces, stats = load_recording(directory)
     meta = read_meta(directory)
-    units = load_units(args.params)
     truth = load_truth(directory)
+    params = args.params
+    if params is None and truth is not None and Path(truth.meta.get("params_source", "")).is_file():
+        params = Path(truth.meta["params_source"])     # the run's own parameter file
+    units = load_units(params)
     if truth is not None:
-        units = units.zeroed_at(truth.angles_at_reset_rad)
+        units = truth.units(units)
     summary = summarize(traces, stats, meta)
     angles, rate = angles_and_rate(traces, units)
     out = args.out or directory
@@ -64,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                       title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
     if truth is not None:
         summary["truth_comparison"] = truth.compare(traces, units)
-    summary["co2_estimate"] = replay_section(traces, args.params, truth)   # docs/gas.md
+    summary["co2_estimate"] = replay_section(traces, params, truth)   # docs/gas.md
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
     _print(Console(), summary, directory, png, out / SUMMARY_NAME)
     return 0
