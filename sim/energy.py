@@ -157,6 +157,9 @@ class PlantEnergyMeter:
         self._pn = robot.pneumatics
         self._outer, self._body = robot.outer_thigh, robot.body
         self._supply_mpa = self._pn.supply_mpa
+        self._supply = self.gas.supply
+        self._fails_below_kg = (gas_params.stage2_pa * gas_params.canister_volume_m3
+                                / gas_params.rt_j_per_kg)
         self._feed_supply()
         pn = self._pn
         self.gas.start(pn.valves, pn.p_front_mpa * MPA, pn.p_back_mpa * MPA,
@@ -188,13 +191,8 @@ class PlantEnergyMeter:
             ledger.muscle_positive_work_j += pf
         if pb > 0.0:
             ledger.muscle_positive_work_j += pb
-        if self.gas.supply.co2_left_kg < self._fails_below_kg:
+        if self._supply.co2_left_kg < self._fails_below_kg:
             self._feed_supply()
-
-    @property
-    def _fails_below_kg(self) -> float:
-        p = self.gas.params
-        return p.stage2_pa * p.canister_volume_m3 / p.rt_j_per_kg
 
     def row(self) -> tuple[float, float, float, float, float, float]:
         """Current values of COLUMNS."""

@@ -305,6 +305,14 @@ class GasSystem:
         self.drawn_by_valve_kg = [0.0, 0.0, 0.0, 0.0]
         self._stroke_kg_per_pa = (params.cylinders_per_valve * params.cylinder_volume_m3
                                   / params.rt_j_per_kg)
+        # line gas = p (A s (1 - s^2 c^2) + D), s = 1 - contraction: line_volume_m3 / (R T)
+        # folded into constants, for the per-step cost
+        c2 = params.extended_braid_cos ** 2
+        self._a = (params.muscles_per_valve * params.muscle_extended_volume_m3
+                   / (1.0 - c2) / params.rt_j_per_kg)
+        self._c2 = c2
+        self._d = params.dead_volume_m3 / params.rt_j_per_kg
+        self._s_min = 1.0 - params.extension_range
 
     @property
     def delivered_pressure_pa(self) -> float:
@@ -327,7 +335,6 @@ class GasSystem:
         """Account one pneumatics step; returns the CO2 drawn in it (kg).
 
         Without a `start` before, the first call only records the state (draws nothing)."""
-        p = self.params
         if self._line_gas_kg is None:
             self.start(valves, front_pressure_pa, back_pressure_pa, front_contraction,
                        back_contraction)
@@ -345,12 +352,22 @@ class GasSystem:
                                            * self.supply.delivered_pressure_pa)
                     self.drawn_by_valve_kg[bit] += got
                     drawn += got
-        for i, (pressure, contraction) in enumerate(((front_pressure_pa, front_contraction),
-                                                     (back_pressure_pa, back_contraction))):
-            gas = pressure * p.line_volume_m3(contraction) / p.rt_j_per_kg
-            if valves >> i & 1 and gas > self._line_gas_kg[i]:
-                got = self.supply.draw(gas - self._line_gas_kg[i])
-                self.drawn_by_valve_kg[i] += got
-                drawn += got
-            self._line_gas_kg[i] = gas
+        a, c2, d, s_min = self._a, self._c2, self._d, self._s_min
+        line = self._line_gas_kg
+        s = 1.0 - front_contraction
+        s = s_min if s < s_min else (1.0 if s > 1.0 else s)
+        gas = front_pressure_pa * (a * s * (1.0 - s * s * c2) + d)
+        if valves & 1 and gas > line[0]:
+            got = self.supply.draw(gas - line[0])
+            self.drawn_by_valve_kg[0] += got
+            drawn += got
+        line[0] = gas
+        s = 1.0 - back_contraction
+        s = s_min if s < s_min else (1.0 if s > 1.0 else s)
+        gas = back_pressure_pa * (a * s * (1.0 - s * s * c2) + d)
+        if valves & 2 and gas > line[1]:
+            got = self.supply.draw(gas - line[1])
+            self.drawn_by_valve_kg[1] += got
+            drawn += got
+        line[1] = gas
         return drawn
