@@ -222,8 +222,11 @@ class GasObserver:
     meters every physics step, marks every heel strike, and gives summary.json its energy
     keys (SUMMARY_KEYS at the top level, the details under "energy")."""
 
-    def __init__(self, co2_kg: float | None = None) -> None:
+    def __init__(self, co2_kg: float | None = None, gas_params: GasParams | None = None) -> None:
+        """`co2_kg`: canister content at the start (default full); `gas_params`: instead of
+        the run's parameter file (tools/calibrate_gas.py meters one walk several ways)."""
         self.co2_kg = co2_kg
+        self._gas_params_override = gas_params
         self.meter: PlantEnergyMeter | None = None
         self._strike_marks: dict[float, EnergyMark] = {}
         self._weight_n = 0.0
@@ -231,7 +234,7 @@ class GasObserver:
 
     def on_start(self, cosim: Any) -> None:
         params = cosim.params
-        self.gas_params = gas_params_of(params)
+        self.gas_params = self._gas_params_override or gas_params_of(params)
         self.meter = PlantEnergyMeter(cosim.robot, self.gas_params, self.co2_kg)
         self._weight_n = model_weight_n(params)
         self._dt_s = cosim.dt_s
