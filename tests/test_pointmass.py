@@ -199,3 +199,27 @@ def test_bad_parameter_file_is_a_user_error(tmp_path):
     bad.write_text("[parameters]\nfoot_mass = 0.1\n")
     with pytest.raises(UserError):
         load_params(bad)
+
+
+def _closed_form_rhs(x, p):
+    """The explicit Lagrange equations written out in docs/pointmass.md (section 2)."""
+    th, ph, thd, phd = x
+    mf, mb, lb, k, gam = p.foot_mass, p.body_mass, p.body_length, p.hip_spring, p.slope_rad
+    psi = ph / 2 - th
+    a = 1 + mb * (lb ** 2 + 2 * lb * np.cos(ph / 2)) + 2 * mf * (1 - np.cos(ph))
+    b = -mb * (lb ** 2 + lb * np.cos(ph / 2)) / 2 - mf * (1 - np.cos(ph))
+    c = mb * lb ** 2 / 4 + mf
+    da = -mb * lb * np.sin(ph / 2) + 2 * mf * np.sin(ph)
+    db = mb * lb * np.sin(ph / 2) / 4 - mf * np.sin(ph)
+    r1 = (1 + mf) * np.sin(th - gam) - mb * lb * np.sin(psi + gam) - mf * np.sin(th - ph - gam) \
+        - da * thd * phd - db * phd ** 2
+    r2 = mb * lb * np.sin(psi + gam) / 2 + mf * np.sin(th - ph - gam) - k * ph + da * thd ** 2 / 2
+    return np.linalg.solve([[a, b], [b, c]], [r1, r2])
+
+
+def test_model_matches_the_documented_equations(params):
+    p = params.replace(hip_spring=0.3, body_mass=0.5, body_length=0.7, foot_mass=0.15)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        x = np.concatenate([rng.uniform(-0.6, 0.6, 2), rng.uniform(-1.0, 1.0, 2)])
+        assert np.allclose(stance_rhs(0.0, x, p)[2:], _closed_form_rhs(x, p), rtol=1e-12, atol=1e-12)

@@ -54,11 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--cells", type=int, nargs="+", default=[20], metavar="N",
                    help="cells per axis: one number for all three, or three (default 20)")
     p.add_argument("--theta0", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                   help="theta0 range (default 0.25 0.60)")
+                   help="theta0 range (default 0.20 0.80)")
     p.add_argument("--theta0-rate", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                   help="theta0_rate range (default -0.65 -0.15)")
+                   help="theta0_rate range (default -0.90 -0.10)")
     p.add_argument("--phi0-rate", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                   help="phi0_rate range (default -0.60 0.80)")
+                   help="phi0_rate range (default -0.80 1.40)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--no-uniform-error", action="store_true",
                    help="skip the search for the largest uniform relative error")
@@ -284,6 +284,7 @@ def _basin(args) -> int:
     t.add_column("value", justify="right")
     t.add_row("grid", f"{cells[0]}x{cells[1]}x{cells[2]} over theta0 {rng[0]}, theta0_rate {rng[1]}, phi0_rate {rng[2]}")
     t.add_row("cells in the basin", f"{int(b.in_basin.sum())} of {grid.size} ({100 * b.fraction:.1f} %)")
+    t.add_row("basin volume (rad^3/time^2)", f"{b.volume:.4f}")
     t.add_row("fixed point's cell in the basin", "yes" if b.contains(g.state) else "NO")
     t.add_row("periodic cell groups found", str(len(b.groups)))
     if eps is not None:
@@ -295,7 +296,7 @@ def _basin(args) -> int:
                             "grid": {"theta0": grid.theta0, "theta0_rate": grid.theta0_rate,
                                      "phi0_rate": grid.phi0_rate},
                             "cells_in_basin": int(b.in_basin.sum()), "cells": grid.size,
-                            "fraction": b.fraction, "uniform_relative_error": eps,
+                            "fraction": b.fraction, "volume": b.volume, "uniform_relative_error": eps,
                             "in_basin": b.in_basin.astype(int).tolist()})
     return 0
 
@@ -353,7 +354,7 @@ def _sweep_k(args) -> int:
             cyc = ("-", "-", "-", "-")
         a = pt.attractor
         if a is None or a.fell:
-            att = "falls" if a is None else f"falls: {a.fell}"
+            att = "falls" if a is None else a.fell.split(" (")[0]
         elif a.period is None:
             att = "walks, aperiodic"
         else:

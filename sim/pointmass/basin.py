@@ -28,9 +28,9 @@ AXES = ("theta0_rad", "theta0_rate", "phi0_rate")
 class BasinGrid:
     """Cell grid: (low, high, cells) per axis of (theta0, theta0_rate, phi0_rate)."""
 
-    theta0: tuple[float, float, int] = (0.25, 0.60, 20)
-    theta0_rate: tuple[float, float, int] = (-0.65, -0.15, 20)
-    phi0_rate: tuple[float, float, int] = (-0.60, 0.80, 20)
+    theta0: tuple[float, float, int] = (0.20, 0.80, 20)
+    theta0_rate: tuple[float, float, int] = (-0.90, -0.10, 20)
+    phi0_rate: tuple[float, float, int] = (-0.80, 1.40, 20)
 
     @property
     def axes(self) -> tuple[tuple[float, float, int], ...]:
@@ -43,6 +43,11 @@ class BasinGrid:
     @property
     def size(self) -> int:
         return int(np.prod(self.shape))
+
+    @property
+    def cell_volume(self) -> float:
+        """Volume of one cell in (rad, rad/time, rad/time) units."""
+        return float(np.prod([(hi - lo) / n for lo, hi, n in self.axes]))
 
     def centres(self, axis: int) -> np.ndarray:
         lo, hi, n = self.axes[axis]
@@ -86,6 +91,11 @@ class Basin:
     @property
     def fraction(self) -> float:
         return float(self.in_basin.mean())
+
+    @property
+    def volume(self) -> float:
+        """Basin volume in state units (cells in the basin times the cell volume)."""
+        return float(self.in_basin.sum()) * self.grid.cell_volume
 
     def contains(self, z) -> bool:
         c = self.grid.cell_of(z)

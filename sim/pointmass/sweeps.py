@@ -19,6 +19,7 @@ MAX_CONTINUATION_STEP = {"hip_spring": 0.02, "body_mass": 0.05, "body_length": 0
                          "foot_mass": 0.02, "slope_rad": 0.005}
 PERIOD_TOL = 1e-9      # |z_n - z_{n-p}| below which the attractor has period p (map accuracy ~1e-10)
 MAX_PERIOD = 32
+SETTLING_DISTANCE = 1e-3   # still converging onto a stable period-one cycle within this
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,11 @@ def continue_gait(p: PointMassParams, name: str, values, z_start,
             if start is not None:
                 # nudge off an unstable cycle so the iteration reveals the attractor
                 a = attractor(np.asarray(start) * (1.0 + 1e-4), q)
+                if (a.fell is None and a.period is None and g is not None and g.stable
+                        and np.max(np.abs(np.array(a.last_state) - g.state)) < SETTLING_DISTANCE):
+                    # near a stable period-one cycle whose multiplier is close to the unit
+                    # circle the orbit is still converging (linearly) when the window ends
+                    a = Attractor(1, None, a.theta0_samples, a.last_state)
                 z_attr = np.array(a.last_state) if a.fell is None else None
         out.append(SweepPoint(float(v), g, a))
         v_prev = v
