@@ -49,19 +49,42 @@ class PtyServer:
     """The master side of a pseudo-terminal; readers open `path` (the slave side).
 
     The slave is put in raw mode at once, so no byte is translated or echoed even before a
-    reader has configured the line, and it is held open here, so readers may come and go
-    without hanging the line up. Data written while nobody reads waits in the kernel's buffer
-    (a few kB); once that is full, real-time writes are dropped (counted in `bytes_dropped`),
-    as a real UART keeps sending whether or not anyone listens.
+    reader has configured the line, and then closed: the kernel reports a hang-up on the
+    master while no reader has the slave open, which is how `reader_connected` knows. Bytes
+    written while nobody reads wait in the kernel's buffer (a few kB; a reader that opens the
+    line with pyserial discards them); once it is full, non-blocking writes are dropped
+    (counted in `bytes_dropped`), as a real UART keeps sending whether or not anyone listens.
     """
 
+    READER_SETUP_S = 0.25       # time a new reader gets to configure and flush its line
+
     def __init__(self) -> None:
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
+        self._master, slave = os.openpty()
+        tty.setraw(slave)
+        self.path: str = os.ttyname(slave)
+        os.close(slave)
         os.set_blocking(self._master, False)
-        self.path: str = os.ttyname(self._slave)
+        self._poll = select.poll()
+        self._poll.register(self._master, select.POLLOUT)
         self.bytes_written = 0
         self.bytes_dropped = 0
+
+    @property
+    def reader_connected(self) -> bool:
+        """True while some process has the slave side open."""
+        return not any(ev & select.POLLHUP for _, ev in self._poll.poll(0))
+
+    def wait_for_reader(self, timeout_s: float | None = None) -> None:
+        """Block until a reader opens the line (then give it READER_SETUP_S to set it up)."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not self.reader_connected:
+            if deadline is not None and time.monotonic() > deadline:
+                raise UserError(f"nobody opened the pseudo-terminal {self.path} within "
+                                f"{timeout_s:g} s",
+                                f"start the reader, e.g. `maxloop log --port {self.path} "
+                                "--out DIR`, while the simulation waits")
+            time.sleep(0.02)
+        time.sleep(self.READER_SETUP_S)
 
     def fileno(self) -> int:
         return self._master
@@ -100,11 +123,10 @@ class PtyServer:
         return done
 
     def close(self) -> None:
-        for fd in (self._slave, self._master):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+        try:
+            os.close(self._master)
+        except OSError:
+            pass
 
     def __enter__(self) -> "PtyServer":
         return self
@@ -159,3 +181,35 @@ class UartPacer:
             j = min(due, len(data))
             self.sink.write_some(data[i:j], block=False)
             i = j
+
+
+class PtySink:
+    """A co-simulation observer (sim/cosim.py) that serves the firmware's UART on a pty.
+
+    `maxloop sim --serve-pty` creates one, prints `path`, waits for a reader, and runs; every
+    chunk the loop drains from the firmware's UART (`on_uart(data, t_s)`: bytes that had fully
+    arrived by simulated time t_s) is sent through a UartPacer: in real time (the simulation
+    then runs no faster than the robot would), or, with realtime=False, as fast as the reader
+    takes it (a slow reader slows the simulation; no byte is lost).
+    """
+
+    def __init__(self, *, realtime: bool = True, speed: float = 1.0,
+                 baud: int = DEFAULT_BAUD) -> None:
+        self.pty = PtyServer()
+        self.path = self.pty.path
+        self.pacer = UartPacer(self.pty, baud=baud, realtime=realtime, speed=speed)
+
+    def wait_for_reader(self, timeout_s: float | None = None) -> None:
+        self.pty.wait_for_reader(timeout_s)
+
+    def on_uart(self, data: bytes, t_s: float) -> None:
+        # the bytes arrived back to back, the last one complete at t_s
+        self.pacer.send(data, t_s - len(data) * self.pacer.byte_time_s)
+
+    def summary(self, result: object = None) -> dict:
+        return {"telemetry_pty": {
+            "path": self.path, "realtime": self.pacer.realtime, "speed": self.pacer.speed,
+            "bytes_written": self.pty.bytes_written, "bytes_dropped": self.pty.bytes_dropped}}
+
+    def close(self) -> None:
+        self.pty.close()

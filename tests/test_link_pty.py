@@ -121,3 +121,20 @@ def test_realtime_pacer_does_not_send_before_the_bytes_are_due():
     last_due_s = (19 * 0.02 + 37 * BITS_PER_BYTE / 57600) / 4.0
     assert sum(n for _, n in sink.log) == len(raw)
     assert sink.log[-1][0] >= last_due_s - p.burst_s / 4.0
+
+
+def test_the_server_knows_when_a_reader_has_the_line_open():
+    with PtyServer() as pty:
+        assert not pty.reader_connected
+        with pytest.raises(UserError, match="nobody opened"):
+            pty.wait_for_reader(timeout_s=0.1)
+        port = serial.Serial(pty.path, 57600, timeout=0.2)
+        assert pty.reader_connected
+        pty.wait_for_reader(timeout_s=1.0)       # returns at once (plus the set-up pause)
+        port.close()
+        assert not pty.reader_connected
+        # a second reader gets the bytes written after it opened
+        port = serial.Serial(pty.path, 57600, timeout=0.5)
+        pty.write_some(b"\xa5\x5a after", block=True)
+        assert _read_exactly(port, 8, timeout_s=2) == b"\xa5\x5a after"
+        port.close()
