@@ -179,6 +179,7 @@ def _declare(lib: C.CDLL) -> None:
         "ml_status": ([], u32),
         "ml_get_outputs": ([po], None),
         "ml_read_uart": ([C.c_void_p, u32], u32),
+        "ml_uart_hold": ([u32], None),
         "ml_get_params": ([pp], None),
         "ml_default_params": ([pp], None),
         "ml_param_limits": ([pp, pp], None),
@@ -302,8 +303,15 @@ class Firmware:
 
     # -- reset and inputs --
 
-    def reset(self, *, eeprom_blank: bool = False) -> None:
-        """Power-on reset from the stored parameters (or a blank EEPROM: defaults + flag)."""
+    def reset(self, *, eeprom_blank: bool = False, stored: FirmwareParams | None = None) -> None:
+        """Power-on reset from the stored parameter block ("EEPROM").
+
+        `stored` replaces the stored block first (as if written by another firmware: an
+        out-of-range block is refused at start-up, flags bit0+bit1, defaults in use);
+        `eeprom_blank` models a blank or corrupt EEPROM (defaults, flag bit1).
+        """
+        if stored is not None:
+            self._stored = stored
         if eeprom_blank:
             self._lib.ml_reset(None)
         else:
@@ -461,6 +469,10 @@ class Firmware:
             chunks.append(bytes(self._rx[:n]))
             if n < len(self._rx):
                 return b"".join(chunks)
+
+    def hold_uart(self, hold: bool) -> None:
+        """Hold the UART transmitter (like a deasserted CTS); for tests of queue overflow."""
+        self._lib.ml_uart_hold(1 if hold else 0)
 
     # -- parameters --
 

@@ -18,6 +18,7 @@ static struct {
     uint16_t adc;
     uint32_t fast_ticks;
     /* UART shift register */
+    uint8_t tx_hold;
     uint8_t tx_busy;
     uint8_t tx_byte;
     uint32_t tx_units;
@@ -31,7 +32,7 @@ static struct {
 static void uart_tick(void)
 {
     if (!host.tx_busy) {
-        if (uartq_count() == 0u)
+        if (host.tx_hold || uartq_count() == 0u)
             return;
         host.tx_byte = uartq_pop();
         host.tx_busy = 1u;
@@ -48,7 +49,7 @@ static void uart_tick(void)
     host.rx_head++;
     host.tx_busy = 0u;
     /* back-to-back characters: the next one starts where this one ended */
-    if (uartq_count() != 0u) {
+    if (!host.tx_hold && uartq_count() != 0u) {
         host.tx_byte = uartq_pop();
         host.tx_busy = 1u;
         host.tx_units -= CHAR_UNITS;
@@ -162,6 +163,7 @@ void ml_reset(const params_t *stored)
     host.pins = 0u;
     host.adc = 512u;
     host.fast_ticks = 0u;
+    host.tx_hold = 0u;
     host.tx_busy = 0u;
     host.tx_units = 0u;
     host.rx_head = 0u;
@@ -220,6 +222,11 @@ void ml_get_outputs(ml_outputs_t *out)
     out->uart_queued = uartq_count();
     out->reserved[0] = 0u;
     out->reserved[1] = 0u;
+}
+
+void ml_uart_hold(uint32_t hold)
+{
+    host.tx_hold = (uint8_t)(hold != 0u);
 }
 
 uint32_t ml_read_uart(uint8_t *buf, uint32_t cap)

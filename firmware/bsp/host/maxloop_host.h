@@ -79,6 +79,10 @@ uint32_t ml_run_pins(const uint8_t *pins, uint32_t n);
 uint32_t ml_status(void);
 void ml_get_outputs(ml_outputs_t *out);
 
+/* Hold the UART transmitter (hold != 0), as a deasserted CTS would: nothing leaves the
+ * firmware's queue until released. For tests of the queue-overflow path. */
+void ml_uart_hold(uint32_t hold);
+
 /* Copy up to cap received bytes into buf; returns how many. */
 uint32_t ml_read_uart(uint8_t *buf, uint32_t cap);
 

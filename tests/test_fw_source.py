@@ -1,0 +1,75 @@
+"""The firmware source obeys the PIC's rules: strict C99 with no warning, no float, no heap,
+no recursion, no function pointer, and the call depths the 8-level hardware stack allows."""
+from __future__ import annotations
+
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SRC = REPO / "firmware" / "src"
+SOURCES = sorted(SRC.glob("*.c"))
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wshadow",
+          "-Wstrict-prototypes", "-Wmissing-prototypes", f"-I{SRC}"]
+
+
+def _code_without_comments(path: Path) -> str:
+    text = path.read_text()
+    text = re.sub(r"/\*.*?\*/", " ", text, flags=re.S)
+    return re.sub(r"//[^\n]*", " ", text)
+
+
+@pytest.mark.parametrize("path", SOURCES + sorted(SRC.glob("*.h")), ids=lambda p: p.name)
+def test_no_float_heap_stdio_or_hardware_in_the_portable_source(path):
+    code = _code_without_comments(path)
+    for token in ("float", "double", "malloc", "calloc", "free", "printf", "stdio.h",
+                  "stdlib.h", "string.h", "maxloop_host.h", "pic16f877"):
+        assert not re.search(rf"\b{re.escape(token)}\b", code), f"{path.name} uses {token}"
+    # the only standard headers the firmware may use
+    for inc in re.findall(r"#include\s*<([^>]+)>", code):
+        assert inc in ("stdint.h", "stddef.h"), f"{path.name} includes <{inc}>"
+
+
+def test_the_firmware_compiles_without_warning_even_with_conversion_checks(tmp_path):
+    for src in SOURCES:
+        proc = subprocess.run(["gcc", *STRICT, "-O2", "-c", str(src), "-o",
+                               str(tmp_path / (src.stem + ".o"))], capture_output=True, text=True)
+        assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
+def _call_graph(tmp_path: Path) -> tuple[dict[str, set[str]], set[str]]:
+    """Callees of every function, and the set of functions defined in firmware/src."""
+    graph: dict[str, set[str]] = {}
+    defined: set[str] = set()
+    for src in SOURCES:
+        subprocess.run(["gcc", *STRICT, "-O0", "-fcallgraph-info", "-c", str(src), "-o",
+                        str(tmp_path / (src.stem + ".o"))], check=True, cwd=tmp_path)
+        text = (tmp_path / (src.stem + ".ci")).read_text()
+        for node, rest in re.findall(r'node: \{ title: "([^"]+)"([^\n]*)', text):
+            graph.setdefault(node.rsplit(":", 1)[-1], set())
+            if "shape : ellipse" not in rest:  # gcc marks declared-only functions so
+                defined.add(node.rsplit(":", 1)[-1])
+        for a, b in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
+            graph.setdefault(a.rsplit(":", 1)[-1], set()).add(b.rsplit(":", 1)[-1])
+    return graph, defined
+
+
+def _depth(graph: dict[str, set[str]], fn: str, path: tuple[str, ...] = ()) -> int:
+    assert fn not in path, f"recursion: {' -> '.join(path + (fn,))}"
+    return 1 + max((_depth(graph, callee, path + (fn,)) for callee in graph.get(fn, ())), default=0)
+
+
+def test_call_depths_fit_the_pic_hardware_stack(tmp_path):
+    """8 levels shared by main's calls and the interrupt: entry points called from main may
+    nest 4 deep (themselves included), the ISR's entry point 2 deep."""
+    graph, defined = _call_graph(tmp_path)
+    called = set().union(*graph.values())
+    assert not any("indirect" in c for c in called), "function pointer call"
+    assert called <= defined, f"calls outside firmware/src: {called - defined}"
+    assert len(defined) > 40
+    assert _depth(graph, "app_fast_tick") <= 2
+    for entry in ("app_init", "app_control_tick", "app_set_params", "params_checksum"):
+        assert _depth(graph, entry) <= 4, entry
+    assert _depth(graph, "app_control_tick") == 4  # -> telemetry_send -> put8 -> crc16_update
