@@ -26,14 +26,15 @@ import numpy as np
 
 from host.errors import UserError
 from host.firmware import Firmware, State
-from sim.floor import Floor
+from sim.floor import FLOOR_COLLISION_TYPE, Floor
 from sim.gait import GaitResult, StepTracker, analyse
 from sim.launch import initial_state
 from sim.loop_config import LoopConfig
 from sim.params import MaxParams
 from sim.robot import Robot
 from sim.sensors import FootSwitch, Gyro, QuadratureEncoders
-from sim.trace import FloorHeight, TruthRecorder
+from sim.sensors.contact import FootForces
+from sim.trace import FloorHeight, FootGeometry, TruthRecorder
 
 IN_OUTER, IN_INNER, IN_START = 0x01, 0x02, 0x04
 ALL_VALVES = 0x0F
@@ -96,8 +97,11 @@ class Cosim:
         self.gyro = Gyro(sens.gyro, gyro_rng)
         self.switches = (FootSwitch(sens.foot_switch, outer_rng),
                          FootSwitch(sens.foot_switch, inner_rng))
+        self.foot_forces = FootForces(self.robot.space, self.robot.outer_foot,
+                                      self.robot.inner_foot, FLOOR_COLLISION_TYPE)
         self.floor_height = FloorHeight(self.floor.x_m, self.floor.y_m)
-        self.truth = TruthRecorder(self.floor_height, self.encoders.initial_counts,
+        self.truth = TruthRecorder(self.floor_height, FootGeometry.of(params),
+                                   self.encoders.initial_counts,
                                    1.0 / self.fw.control_tick_hz)
         self.tracker = StepTracker(loop.gait)
         self.observers = list(observers or [])
@@ -122,12 +126,12 @@ class Cosim:
         pn = robot.pneumatics
         dt, n_ticks, mask = self.dt_s, self.ticks_per_step, self.valve_mask
         # The firmware's batch entry point, called directly: one C call per physics step
-        # (Firmware.run_pins does the same with argument checks; see docs/sim.md).
+        # (Firmware.run_pins does the same after checking its arguments; see docs/sim.md).
         step_pins = fw._lib.ml_step_pins
-        pins_address = enc.pins_address
-        joint_angles, body_rate, foot_forces = (robot.joint_angles_rad, robot.body_rate_rad_s,
-                                                robot.foot_normal_force_n)
-        foot_points = robot.foot_points
+        pins_bytes = enc.pins_bytes
+        joint_angles, body_rate = robot.joint_angles_rad, robot.body_rate_rad_s
+        take_forces = self.foot_forces.take
+        foot_x = self._foot_x
         uart_every = max(1, int(round(self.loop.cosim.uart_read_every_s / dt)))
         start_steps = max(1, int(round(self.loop.cosim.start_press_s / dt)))
         settle_steps = int(round(self.loop.cosim.settle_after_fall_s / dt))
@@ -135,44 +139,51 @@ class Cosim:
         on_step = [o.on_step for o in self.observers if hasattr(o, "on_step")]
         on_uart = [o.on_uart for o in self.observers if hasattr(o, "on_uart")]
         on_strike = [o.on_heel_strike for o in self.observers if hasattr(o, "on_heel_strike")]
-        for o in self.observers:
-            if hasattr(o, "on_start"):
-                o.on_start(self)
+        if self.steps_run == 0:
+            for o in self.observers:
+                if hasattr(o, "on_start"):
+                    o.on_start(self)
         target_steps = max_steps if max_steps is not None else 1 << 62
-        n_max = int(round(max_time_s / dt))
+        k = self.steps_run
+        n_max = k + int(round(max_time_s / dt))
         valves, fw_state, fw_valves = self.valves, self.fw_state, self.fw_valves
         idle = int(State.IDLE)
         strikes_seen = len(tracker.heel_strikes)
         stop_at = n_max
-        k = self.steps_run
         wall0 = time.perf_counter()
         while k < stop_at:
+            # plant
             robot.step(dt)
             k += 1
             t = robot.t_s
+            # sensors
             angles = joint_angles()
-            f_outer, f_inner = foot_forces()
+            f_outer, f_inner = take_forces(dt)
             inputs = ((IN_OUTER if sw_outer.update(f_outer, t) else 0)
                       | (IN_INNER if sw_inner.update(f_inner, t) else 0)
                       | (IN_START if k <= start_steps else 0))
-            adc = gyro.update(body_rate())
-            status = step_pins(pins_address(angles), n_ticks, inputs, adc)
+            rate = body_rate()
+            adc = gyro.update(rate)
+            # firmware: the step's fast ticks in one call
+            status = step_pins(pins_bytes(angles), n_ticks, inputs, adc)
             fw_valves = status & 0xFF
             fw_state = (status >> 8) & 0xFF
+            # valves back to the plant (the operator holds the robot until the launch)
             if fw_state != idle or k > start_steps:
                 new_valves = fw_valves & mask
                 if new_valves != valves:
                     valves = new_valves
                     robot.set_valves(valves)
-            (ox, oy), (ix, iy) = foot_points()
+            # ground truth and the online step tracker
             hip = body.position
-            c = enc._counts
-            record((t, hip.x, hip.y, body.angle, body.angular_velocity, outer.angle,
-                    outer.angular_velocity, inner.angle, inner.angular_velocity,
-                    outer_shank.angle, inner_shank.angle, ox, oy, ix, iy, f_outer, f_inner,
-                    pn.p_front_mpa, pn.p_back_mpa, robot.outer_latched, robot.inner_latched,
-                    valves, fw_valves, inputs, adc, c[0], c[1], c[2], fw_state))
-            tracker.update(k - 1, t, f_outer, f_inner, ox, ix, hip.y - floor_h(hip.x))
+            ok, ik = outer_shank.position, inner_shank.position
+            c = enc.last_counts
+            record((t, hip.x, hip.y, angles[0], angles[1], angles[2], body.angle, outer.angle,
+                    rate, outer.angular_velocity, inner.angular_velocity, ok.x, ok.y, ik.x, ik.y,
+                    f_outer, f_inner, pn.p_front_mpa, pn.p_back_mpa, robot.outer_latched,
+                    robot.inner_latched, valves, fw_valves, inputs, adc, c[0], c[1], c[2],
+                    fw_state))
+            tracker.update(k - 1, t, f_outer, f_inner, hip.y - floor_h(hip.x), foot_x)
             for cb in on_step:
                 cb(self)
             if len(tracker.heel_strikes) != strikes_seen:
@@ -187,7 +198,8 @@ class Cosim:
                     self.uart += data
                     for cb in on_uart:
                         cb(data, t)
-            if stop_at == n_max and (tracker.fall_index is not None or tracker.stopped_s is not None):
+            if stop_at == n_max and (tracker.fall_index is not None
+                                     or tracker.stopped_s is not None):
                 stop_at = min(n_max, k + settle_steps)
             if progress is not None and k % progress_every == 0:
                 progress(t, tracker.steps)
@@ -207,6 +219,10 @@ class Cosim:
         gait = analyse(truth, self.loop.gait)
         return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=self.meta(),
                          wall_s=wall, sim_s=sim_s, observers=self.observers)
+
+    def _foot_x(self) -> tuple[float, float]:
+        (ox, _), (ix, _) = self.robot.foot_points()
+        return ox, ix
 
     def meta(self) -> dict:
         """What a reader of the run needs besides the trace (run.json)."""

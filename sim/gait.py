@@ -21,16 +21,17 @@ are flexion, positive bent.
   extension time runs from the heel strike that starts it (swing start) until the swing knee,
   having flexed beyond `knee_flexed_rad`, is back below `knee_extended_rad`.
 - A **fall** is the hip lower than `fall_hip_height_m` above the floor. It is classified by
-  what came before it: a scuff within `scuff_window_s` -> "foot_scuff"; else a stance knee
-  bent beyond `knee_collapse_rad` within that window -> "knee_collapse"; else "forward" if the
-  hip is ahead of the stance foot, "backward" if behind.
+  what came before it in the failing step (since the last heel strike, and at least the last
+  `scuff_window_s`): a scuff -> "foot_scuff"; else a loaded stance knee bent beyond
+  `knee_collapse_rad` -> "knee_collapse"; else "forward" if the hip is ahead of the stance
+  foot, "backward" if behind.
 - The walker has **stopped** if no heel strike comes for `stall_timeout_s`.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -160,7 +161,9 @@ class StepTracker:
         self._alone_since_s: float | None = None
 
     def update(self, i: int, t_s: float, force_outer_n: float, force_inner_n: float,
-               x_outer_m: float, x_inner_m: float, hip_height_m: float) -> None:
+               hip_height_m: float, foot_x: Callable[[], tuple[float, float]]) -> None:
+        """One sample: time, normal forces, hip height; `foot_x()` gives the feet's (outer,
+        inner) forward positions and is called only at a touch-down."""
         p = self.p
         now = (force_outer_n > p.contact_force_n, force_inner_n > p.contact_force_n)
         fresh = self.stance is None
@@ -172,6 +175,7 @@ class StepTracker:
             # only the swing foot can strike: a stance foot that bounces or rocks back onto
             # the floor has not taken a step
             if now[f] and not self.in_contact[f] and not fresh and f != self.stance:
+                x_outer_m, x_inner_m = foot_x()
                 x_f, x_g = (x_outer_m, x_inner_m) if f == 0 else (x_inner_m, x_outer_m)
                 if x_f - x_g >= p.min_step_length_m:
                     self.heel_strikes.append(HeelStrike(i, t_s, FEET[f], x_f))
@@ -221,7 +225,7 @@ def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams) -> GaitRe
     fo, fi, xo, xi = (a.tolist() for a in (force[0], force[1], foot_x[0], foot_x[1]))
     hh, tl = hip_h.tolist(), t.tolist()
     for i in range(n):
-        tracker.update(i, tl[i], fo[i], fi[i], xo[i], xi[i], hh[i])
+        tracker.update(i, tl[i], fo[i], fi[i], hh[i], lambda i=i: (xo[i], xi[i]))
     fall_i = tracker.fall_index
     end_i = fall_i if fall_i is not None else n
     strikes = [h for h in tracker.heel_strikes if h.index < end_i]
@@ -284,12 +288,13 @@ def _classify_fall(truth: Mapping[str, np.ndarray], params: GaitMetricParams, fa
                    tracker: StepTracker, scuffs: list[Scuff]) -> str:
     t = truth["t_s"]
     t_fall = float(t[fall_i])
-    since = t_fall - params.scuff_window_s
+    strikes = [h for h in tracker.heel_strikes if h.index <= fall_i]
+    # the failing step (since the last heel strike), or scuff_window_s if that is longer
+    since = min(t_fall - params.scuff_window_s, strikes[-1].t_s if strikes else float(t[0]))
     if any(since <= s.t_s <= t_fall for s in scuffs):
         return "foot_scuff"
     i_from = int(np.searchsorted(t, since))
     # the stance foot at the fall: the last heel strike's foot (or the loaded foot at start)
-    strikes = [h for h in tracker.heel_strikes if h.index <= fall_i]
     stance = FEET.index(strikes[-1].foot) if strikes else (
         0 if truth["outer_force_n"][0] >= truth["inner_force_n"][0] else 1)
     knee = truth[f"{FEET[stance]}_knee_rad"][i_from:fall_i + 1]

@@ -43,7 +43,7 @@ class GaitMetricParams:
     knee_flexed_rad: float          # swing knee counts as flexed beyond this
     knee_extended_rad: float        # and as extended again below this
     clearance_window_fraction: float  # clearance measured while |interleg| < this x its heel-strike value
-    scuff_window_s: float           # a scuff this long before a fall makes it a scuff fall
+    scuff_window_s: float           # a fall looks back at least this far (and to the last heel strike) for its cause
     stall_timeout_s: float          # no heel strike for this long: the walker has stopped
     steady_skip_steps: int          # steps after the launch left out of the steady-gait figures
 

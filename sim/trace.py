@@ -8,12 +8,16 @@ conventions (x forward, y up; absolute angles clockwise = forward positive; knee
 from __future__ import annotations
 
 import bisect
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
 from host.errors import UserError
+
+if TYPE_CHECKING:
+    from sim.params import MaxParams
 
 # name: unit, meaning. The order is the file's order.
 TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
@@ -54,14 +58,43 @@ TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
     "fw_state": ("1", "firmware controller state code (docs/telemetry.md)"),
 }
 
-# Layout of the raw tuple the loop appends (pymunk angles: counter-clockwise).
+# Layout of the raw tuple the loop appends: the joint angles the encoders saw, pymunk's own
+# (counter-clockwise) body and outer-thigh angles, the rates, the knee axles' positions.
 RAW_FIELDS = (
-    "t_s", "hip_x_m", "hip_y_m", "body_a", "body_w", "outer_a", "outer_w", "inner_a", "inner_w",
-    "outer_shank_a", "inner_shank_a", "outer_foot_x_m", "outer_foot_y_m", "inner_foot_x_m",
-    "inner_foot_y_m", "outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
+    "t_s", "hip_x_m", "hip_y_m", "hip_a", "inner_knee_a", "outer_knee_a", "body_a", "outer_a",
+    "body_rate", "outer_w", "inner_w", "outer_knee_x", "outer_knee_y", "inner_knee_x",
+    "inner_knee_y", "outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
     "outer_latched", "inner_latched", "valves", "fw_valves", "inputs", "gyro_adc",
     "c_hip", "c_inner_knee", "c_outer_knee", "fw_state",
 )
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """Where a foot's arc sits on its shank (docs/plant.md): a circle of `radius_m` centred at
+    shank-local (forward_offset, -(shank length - radius)) from the knee, of which the foot is
+    the arc within `half_angle_rad` of straight down the shank."""
+
+    centre_x_m: float
+    centre_y_m: float
+    radius_m: float
+    half_angle_rad: float
+
+    @classmethod
+    def of(cls, params: "MaxParams") -> "FootGeometry":
+        return cls(params.foot.forward_offset_m, -(params.shank.length_m - params.foot.radius_m),
+                   params.foot.radius_m, params.foot_arc.half_angle_rad)
+
+    def lowest_points(self, knee_x: np.ndarray, knee_y: np.ndarray,
+                      shank_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, y) of the lowest point of the arc, from the knee and pymunk shank angle:
+        the point straight below the centre, or the arc's end when that is off the arc."""
+        c, s = np.cos(shank_a), np.sin(shank_a)
+        cx = knee_x + c * self.centre_x_m - s * self.centre_y_m
+        cy = knee_y + s * self.centre_x_m + c * self.centre_y_m
+        down = -0.5 * np.pi
+        w = shank_a + np.clip(down - shank_a, down - self.half_angle_rad, down + self.half_angle_rad)
+        return cx + self.radius_m * np.cos(w), cy + self.radius_m * np.sin(w)
 
 
 class FloorHeight:
@@ -88,11 +121,12 @@ class FloorHeight:
 class TruthRecorder:
     """Collects one raw tuple per physics step; converts to named columns at the end."""
 
-    def __init__(self, floor_height: FloorHeight, encoder_origin: tuple[int, int, int],
-                 control_tick_s: float) -> None:
+    def __init__(self, floor_height: FloorHeight, feet: FootGeometry,
+                 encoder_origin: tuple[int, int, int], control_tick_s: float) -> None:
         self.rows: list[tuple] = []
         self.append = self.rows.append           # the hot loop calls this directly
         self._floor = floor_height
+        self._feet = feet
         self._origin = encoder_origin
         self._tick_s = control_tick_s
 
@@ -103,24 +137,28 @@ class TruthRecorder:
         raw = np.array(self.rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS))
         r = {name: raw[:, k] for k, name in enumerate(RAW_FIELDS)}
         fh = self._floor.many
+        # pymunk angles (counter-clockwise) of every link from what was recorded
+        body_a, outer_a = r["body_a"], r["outer_a"]
+        inner_a = outer_a - r["hip_a"]                       # hip angle = outer - inner
+        outer_shank_a = outer_a - r["outer_knee_a"]           # knee flexion = thigh - shank
+        inner_shank_a = inner_a - r["inner_knee_a"]
         c: dict[str, np.ndarray] = {}
         c["t_s"] = r["t_s"]
         c["tick_ms"] = np.rint(r["t_s"] / self._tick_s).astype(np.int64)
         c["hip_x_m"], c["hip_y_m"] = r["hip_x_m"], r["hip_y_m"]
         c["hip_height_m"] = r["hip_y_m"] - fh(r["hip_x_m"])
-        c["body_angle_rad"], c["body_rate_rad_s"] = -r["body_a"], -r["body_w"]
-        c["outer_leg_angle_rad"], c["inner_leg_angle_rad"] = -r["outer_a"], -r["inner_a"]
+        c["body_angle_rad"], c["body_rate_rad_s"] = -body_a, r["body_rate"]
+        c["outer_leg_angle_rad"], c["inner_leg_angle_rad"] = -outer_a, -inner_a
         c["outer_leg_rate_rad_s"], c["inner_leg_rate_rad_s"] = -r["outer_w"], -r["inner_w"]
-        c["interleg_rad"] = r["outer_a"] - r["inner_a"]
-        c["outer_knee_rad"] = r["outer_a"] - r["outer_shank_a"]
-        c["inner_knee_rad"] = r["inner_a"] - r["inner_shank_a"]
+        c["interleg_rad"] = r["hip_a"]
+        c["outer_knee_rad"], c["inner_knee_rad"] = r["outer_knee_a"], r["inner_knee_a"]
+        for foot, shank_a in (("outer", outer_shank_a), ("inner", inner_shank_a)):
+            c[f"{foot}_foot_x_m"], c[f"{foot}_foot_y_m"] = self._feet.lowest_points(
+                r[f"{foot}_knee_x"], r[f"{foot}_knee_y"], shank_a)
         for foot in ("outer", "inner"):
-            c[f"{foot}_foot_x_m"] = r[f"{foot}_foot_x_m"]
-            c[f"{foot}_foot_y_m"] = r[f"{foot}_foot_y_m"]
-        for foot in ("outer", "inner"):
-            c[f"{foot}_foot_height_m"] = r[f"{foot}_foot_y_m"] - fh(r[f"{foot}_foot_x_m"])
+            c[f"{foot}_foot_height_m"] = c[f"{foot}_foot_y_m"] - fh(c[f"{foot}_foot_x_m"])
         c["outer_force_n"], c["inner_force_n"] = r["outer_force_n"], r["inner_force_n"]
-        c["bisection_error_rad"] = 0.5 * (r["outer_a"] + r["inner_a"]) - r["body_a"]
+        c["bisection_error_rad"] = 0.5 * (outer_a + inner_a) - body_a
         c["p_front_mpa"], c["p_back_mpa"] = r["p_front_mpa"], r["p_back_mpa"]
         for name in ("outer_latched", "inner_latched", "valves", "fw_valves", "inputs",
                      "gyro_adc", "fw_state"):

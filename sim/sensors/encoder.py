@@ -57,9 +57,10 @@ def angle_to_count(angle_rad: float, params: EncoderParams) -> int:
 class QuadratureEncoders:
     """The four encoders of Max, producing one pin byte per firmware fast tick.
 
-    `pins(angles)` is called once per physics step with the joint angles at the end of the
-    step; it returns a uint8 array of `ticks_per_step` pin bytes, the last one at the step's
-    end. The array is owned by this object and overwritten by the next call.
+    `pins_bytes(angles)` is called once per physics step with the joint angles at the end of
+    the step; it returns `ticks_per_step` pin bytes (a `bytes` object, which ctypes hands to C
+    as a pointer), the last one at the step's end. `pins(angles)` gives the same as a numpy
+    uint8 array.
     """
 
     def __init__(self, params: EncoderParams, ticks_per_step: int,
@@ -70,8 +71,8 @@ class QuadratureEncoders:
         self.ticks_per_step = ticks_per_step
         self._k = params.counts_per_rad
         self._x = [a * self._k for a in angles_rad]  # real-valued counts at the last step
-        self._counts = [math.floor(x) for x in self._x]
-        self.initial_counts: tuple[int, int, int] = tuple(self._counts)  # type: ignore[assignment]
+        self.last_counts = [math.floor(x) for x in self._x]
+        self.initial_counts: tuple[int, int, int] = tuple(self.last_counts)  # type: ignore[assignment]
         # Field of each joint in the pin byte, indexed by its count mod 4 and giving the A/B
         # levels of (count - initial count) mod 4; the outer-knee joint drives two encoders,
         # so its field covers both of them.
@@ -81,13 +82,10 @@ class QuadratureEncoders:
             for phase in range(4):
                 ab = QUADRATURE_AB[(phase - origin) & 3]
                 self._fields[joint][phase] |= ab << (2 * shift)
-        # One constant array per pin byte: a step in which no count changes (most of them)
-        # costs a lookup, not an allocation.
-        self._constant = [np.full(ticks_per_step, b, dtype=np.uint8) for b in range(256)]
-        self._buffer = np.zeros(ticks_per_step, dtype=np.uint8)
-        # Addresses for a C caller: one per constant array, and the buffer's.
-        self.addresses = [a.ctypes.data for a in self._constant]
-        self.buffer_address = self._buffer.ctypes.data
+        # One pin byte repeated for a whole step, per byte value: a step in which no count
+        # changes (most of them) costs a lookup.
+        self._byte = [bytes([b]) for b in range(256)]
+        self._constant = [bytes([b]) * ticks_per_step for b in range(256)]
 
     @property
     def zero_rad(self) -> tuple[float, float, float]:
@@ -97,43 +95,37 @@ class QuadratureEncoders:
     @property
     def counts(self) -> tuple[int, int, int]:
         """The ideal joint counts at the end of the last step (hip, inner knee, outer knee)."""
-        return tuple(self._counts)  # type: ignore[return-value]
+        return tuple(self.last_counts)  # type: ignore[return-value]
 
     def byte(self) -> int:
+        """The pin byte at the end of the last step."""
         f = self._fields
-        c = self._counts
+        c = self.last_counts
         return f[0][c[0] & 3] | f[1][c[1] & 3] | f[2][c[2] & 3]
 
     def pins(self, angles_rad: tuple[float, float, float]) -> np.ndarray:
         """Pin bytes for the fast ticks of the step that ends at these joint angles."""
-        constant = self._advance(angles_rad)
-        return self._buffer if constant < 0 else self._constant[constant]
+        return np.frombuffer(self.pins_bytes(angles_rad), dtype=np.uint8)
 
-    def pins_address(self, angles_rad: tuple[float, float, float]) -> int:
-        """The same as `pins`, as the address of the uint8 array (for one C call)."""
-        constant = self._advance(angles_rad)
-        return self.buffer_address if constant < 0 else self.addresses[constant]
-
-    def _advance(self, angles_rad: tuple[float, float, float]) -> int:
-        """Move to the step's end; the constant pin byte of the step, or -1 (see the buffer)."""
+    def pins_bytes(self, angles_rad: tuple[float, float, float]) -> bytes:
+        """The same as `pins`, as bytes (the hot path: no numpy)."""
         k = self._k
         x0 = self._x
-        c0 = self._counts
+        c0 = self.last_counts
         x1 = [angles_rad[0] * k, angles_rad[1] * k, angles_rad[2] * k]
         c1 = [math.floor(x1[0]), math.floor(x1[1]), math.floor(x1[2])]
         self._x = x1
         if c1 == c0:
-            return self.byte()
+            return self._constant[self.byte()]
         n = self.ticks_per_step
-        buf = self._buffer
-        buf[:] = self.byte()
+        last = n - 1
+        events: list[tuple[int, int]] = []     # (tick, XOR of the pin byte from that tick on)
         for j in range(3):
             a, b = c0[j], c1[j]
             if a == b:
                 continue
             field = self._fields[j]
             xa, d = x0[j], x1[j] - x0[j]
-            last = n - 1
 
             def count_at(t: int) -> int:
                 # the count at 0-based tick t; the last tick is the step's end exactly
@@ -148,7 +140,7 @@ class QuadratureEncoders:
                         t -= 1
                     while t < last and count_at(t) < m:
                         t += 1
-                    buf[t:] ^= field[(m - 1) & 3] ^ field[m & 3]
+                    events.append((t, field[(m - 1) & 3] ^ field[m & 3]))
             else:
                 for m in range(a - 1, b - 1, -1):
                     t = min(max(math.floor((m + 1 - xa) * n / d), 0), last)
@@ -156,6 +148,16 @@ class QuadratureEncoders:
                         t -= 1
                     while t < last and count_at(t) > m:
                         t += 1
-                    buf[t:] ^= field[(m + 1) & 3] ^ field[m & 3]
-        self._counts = c1
-        return -1
+                    events.append((t, field[(m + 1) & 3] ^ field[m & 3]))
+        events.sort()
+        byte, one = self.byte(), self._byte
+        parts = []
+        start = 0
+        for t, flip in events:
+            if t > start:
+                parts.append(one[byte] * (t - start))
+                start = t
+            byte ^= flip
+        parts.append(one[byte] * (n - start))
+        self.last_counts = c1
+        return b"".join(parts)

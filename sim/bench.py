@@ -1,0 +1,95 @@
+"""`make bench`: how fast the closed loop runs, beside bare pymunk stepping the same bodies.
+
+Three figures, each in simulated seconds per wall-clock second, measured in one run on one
+core, from the same initial state:
+
+- closed loop: `Cosim.run` (plant with its force elements, sensors, firmware through ctypes,
+  valves, truth recording and the online step tracker) at the configured physics step;
+- plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
+- bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
+  firmware, sensors or force elements.
+
+The ratio bare / closed loop says how much the loop costs on top of pymunk itself.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+from rich.console import Console
+from rich.table import Table
+
+from sim.cosim import Cosim
+from sim.floor import Floor
+from sim.launch import initial_state
+from sim.loop_config import load_loop_config
+from sim.params import load_params
+from sim.robot import Robot
+
+REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
+RATIO_TARGET = 3.0        # and within 3x of bare pymunk
+
+
+def bench_closed_loop(sim_s: float, seed: int = 0) -> tuple[float, float, int]:
+    """(simulated s per wall s, wall s, steps walked) of the full loop."""
+    params, loop = load_params(), load_loop_config()
+    cosim = Cosim(params, loop, seed=seed)
+    t0 = time.perf_counter()
+    result = cosim.run(max_time_s=sim_s)
+    wall = time.perf_counter() - t0    # includes the trace conversion and gait analysis
+    return result.sim_s / result.wall_s, wall, len(result.gait.steps)
+
+
+def bench_plant(sim_s: float, bare: bool) -> float:
+    params, loop = load_params(), load_loop_config()
+    dt = loop.cosim.physics_step_s
+    robot = Robot(params, Floor.level(), initial_state(params, "push"),
+                  muscles_on=not bare, chain_on=not bare)
+    n = int(round(sim_s / dt))
+    if bare:
+        step = robot.space.step
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step(dt)
+    else:
+        step = robot.step
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step(dt)
+    return n * dt / (time.perf_counter() - t0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sim.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--sim-s", type=float, default=20.0, help="simulated seconds per figure")
+    args = ap.parse_args(argv)
+    console = Console()
+    with console.status("benchmarking (one core)..."):
+        loop_x, loop_wall, steps = bench_closed_loop(args.sim_s)
+        plant_x = bench_plant(args.sim_s, bare=False)
+        bare_x = bench_plant(args.sim_s, bare=True)
+    dt_ms = load_loop_config().cosim.physics_step_s * 1e3
+    table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps")
+    table.add_column("what")
+    table.add_column("x real time", justify="right")
+    table.add_column("us per step", justify="right")
+    table.add_column("target", justify="right")
+    for name, x, target in (("closed loop (firmware + sensors + plant)", loop_x, f">= {REAL_TIME_TARGET:g}"),
+                            ("plant only (force elements + pymunk)", plant_x, ""),
+                            ("bare pymunk, same bodies", bare_x, "")):
+        table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
+    ratio = bare_x / loop_x
+    table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
+    console.print(table)
+    console.print(f"closed loop incl. trace conversion and gait analysis: {args.sim_s / loop_wall:.1f}x "
+                  f"real time; {steps} steps walked")
+    ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
+    console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
+                  + ("[/green]" if ok_rt else "[/red]") + ", "
+                  + ("[green]" if ok_ratio else "[red]") + f"ratio target {'met' if ok_ratio else 'missed'}"
+                  + ("[/green]" if ok_ratio else "[/red]"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

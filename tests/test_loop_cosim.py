@@ -1,0 +1,121 @@
+"""The lockstep loop: determinism, sensors against the plant, firmware against the sensors."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from host.telemetry import decode_all
+from sim.cosim import Cosim
+from sim.floor import FLOOR_COLLISION_TYPE, Floor
+from sim.launch import initial_state
+from sim.loop_config import load_loop_config
+from sim.params import load_params
+from sim.robot import Robot
+from sim.sensors.contact import FootForces
+from sim.trace import FootGeometry
+
+PARAMS = load_params()
+LOOP = load_loop_config()
+RUN_S = 3.0
+
+
+@pytest.fixture(scope="module")
+def run_a():
+    return Cosim(PARAMS, LOOP, seed=5).run(max_time_s=RUN_S)
+
+
+def test_identical_seed_and_parameters_give_identical_runs(run_a):
+    again = Cosim(PARAMS, LOOP, seed=5).run(max_time_s=RUN_S)
+    for name, column in run_a.truth.items():
+        assert np.array_equal(column, again.truth[name]), name
+    assert run_a.uart == again.uart
+
+
+def test_another_seed_changes_only_the_sensor_noise_path():
+    a = Cosim(PARAMS, LOOP, seed=5).run(max_time_s=0.2)
+    b = Cosim(PARAMS, LOOP, seed=6).run(max_time_s=0.2)
+    assert not np.array_equal(a.truth["gyro_adc"], b.truth["gyro_adc"])
+    # the gyro is not in the control path: the plant's motion is the same
+    assert np.array_equal(a.truth["hip_x_m"], b.truth["hip_x_m"])
+
+
+def test_the_firmware_runs_in_the_plant_time(run_a):
+    truth = run_a.truth
+    assert len(truth["t_s"]) == int(round(RUN_S / LOOP.cosim.physics_step_s))
+    assert run_a.meta["firmware_end"]["tick_ms"] == truth["tick_ms"][-1] == round(RUN_S * 1000)
+
+
+def test_the_firmware_counts_exactly_what_the_encoders_show(run_a):
+    truth = run_a.truth
+    frames, stats = decode_all(run_a.uart)
+    assert stats.crc_failures == 0 and len(frames) >= RUN_S * 50 - 2
+    row = {int(t): i for i, t in enumerate(truth["tick_ms"])}
+    moved = set()
+    for f in frames:
+        i = row[f.tick_ms]
+        ideal = (truth["enc_hip"][i], truth["enc_inner_knee"][i], truth["enc_outer_knee"][i],
+                 truth["enc_outer_knee"][i])
+        assert f.encoder_counts == ideal, f.tick_ms
+        assert f.encoder_errors == (0, 0, 0, 0)
+        moved |= {k for k, c in enumerate(f.encoder_counts) if c != 0}
+    assert moved == {0, 1, 2, 3}          # every encoder saw the walk
+    # and a count is the joint angle to within one count
+    k = LOOP.sensors.encoder.counts_per_rad
+    zero = run_a.meta["encoder_zero_rad"]
+    decoded = zero["hip"] + truth["enc_hip"] / k
+    assert np.all((truth["interleg_rad"] - decoded >= -1e-12) & (truth["interleg_rad"] - decoded < 1 / k))
+
+
+def test_the_switch_bits_follow_the_foot_forces(run_a):
+    truth, sw = run_a.truth, LOOP.sensors.foot_switch
+    for bit, foot in ((1, "outer"), (2, "inner")):
+        closed = (truth["inputs"] & bit) != 0
+        force = truth[f"{foot}_force_n"]
+        assert not np.any(closed & (force < sw.open_force_n))
+        assert not np.any(~closed & (force > sw.close_force_n))
+
+
+def test_the_launch_hands_the_valves_to_the_firmware(run_a):
+    truth = run_a.truth
+    walking = np.flatnonzero(truth["fw_state"] != 0)
+    assert walking.size and truth["t_s"][walking[0]] <= 0.02
+    # from then on the plant gets exactly the firmware's valves
+    assert np.array_equal(truth["valves"][walking[0]:], truth["fw_valves"][walking[0]:])
+    assert truth["valves"][walking[0]] == 5          # inner stance: FRONT + LATCH_OUTER
+
+
+def test_a_valve_mask_keeps_masked_valves_from_the_plant():
+    res = Cosim(PARAMS, LOOP, seed=1, valve_mask=0b0011).run(max_time_s=1.5)
+    t = res.truth
+    walking = np.flatnonzero(t["fw_state"] != 0)[0]
+    assert np.all(t["valves"][walking:] & 0b1100 == 0)
+    assert np.any(t["fw_valves"][walking:] & 0b1100)    # the firmware did pulse the latches
+
+
+def test_contact_forces_and_foot_points_agree_with_the_plant():
+    robot = Robot(PARAMS, Floor.level(), initial_state(PARAMS, "push"))
+    forces = FootForces(robot.space, robot.outer_foot, robot.inner_foot, FLOOR_COLLISION_TYPE)
+    feet = FootGeometry.of(PARAMS)
+    dt = LOOP.cosim.physics_step_s
+    touched = 0
+    for _ in range(1500):
+        robot.step(dt)
+        mine, plant = forces.take(dt), robot.foot_normal_force_n()
+        assert mine == pytest.approx(plant, abs=1e-9)
+        touched += mine[0] > 0
+        for shank, point in zip((robot.outer_shank, robot.inner_shank), robot.foot_points()):
+            x, y = feet.lowest_points(np.array([shank.position.x]), np.array([shank.position.y]),
+                                      np.array([shank.angle]))
+            assert (x[0], y[0]) == pytest.approx(point, abs=1e-12)
+    assert touched > 0
+
+
+@pytest.mark.parametrize("floor", [Floor.level(0.01), Floor.steps([1.0, 2.0], [0.02, -0.03]),
+                                   Floor.slope(0.05), Floor.random(3)])
+def test_the_loops_floor_height_is_the_floors(floor):
+    from sim.trace import FloorHeight
+    fh = FloorHeight(floor.x_m, floor.y_m)
+    for x in np.linspace(-1.0, 30.0, 777):
+        assert fh(float(x)) == pytest.approx(floor.height_at(float(x)), abs=1e-12)
+    xs = np.linspace(-1.0, 30.0, 50)
+    assert fh.many(xs) == pytest.approx([floor.height_at(float(x)) for x in xs], abs=1e-12)
