@@ -146,17 +146,128 @@ def gait_figures(w: WalkResult, skip: int = 4) -> dict[str, float]:
     }
 
 
+# ---- the fit ---------------------------------------------------------------------------------
+FIGURES = ("stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m", "end_damping_n_s_m",
+           "fill_time_constant_s")
+BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (1e4, 1e6),
+          "preload_m": (0.01, 0.08), "end_damping_n_s_m": (50.0, 1e4),
+          "fill_time_constant_s": (0.05, 0.5), "com_forward_m": (-0.03, 0.03)}
+FIT_WALK_S = 20.0
+FIT_SKIP_STEPS = 6
+
+
+def with_figures(p: MaxParams, x: dict[str, float]) -> MaxParams:
+    fit = dataclasses.replace(p.muscle_fit, **{k: v for k, v in x.items() if k in FIGURES})
+    body = p.body
+    if "com_forward_m" in x:
+        body = dataclasses.replace(body, com_forward_m=x["com_forward_m"])
+    return p.replace(muscle_fit=fit, body=body)
+
+
+def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> float:
+    """Squared gait error in units of the issue's tolerances; a fall costs more than any miss."""
+    need = int(duration_s * p.gait.step_frequency_hz * 0.8)
+    c = 0.0
+    if g["fell"] or g["steps"] < need or "step_length_m" not in g:
+        c += 100.0 + 100.0 * max(0, need - g["steps"]) / need
+        if "step_length_m" not in g:
+            return c + 100.0
+    ref, end = p.gait, p.end_state_sim
+    terms = [
+        ((g["step_length_m"] - ref.step_length_m) / 0.035),
+        ((g["step_frequency_hz"] - ref.step_frequency_hz) / 0.12),
+        ((g["speed_m_s"] - ref.speed_m_s) / 0.05),
+        ((g["interleg_at_heelstrike_rad"] - ref.interleg_at_heelstrike_rad) / 0.05),
+        ((g["body_rate_rad_s"] - end.body_rate_rad_s) / 0.25),
+        ((g["knee_extension_s"] - ref.knee_extended_after_swing_start_s) / 0.15
+         if math.isfinite(g["knee_extension_s"]) else 5.0),
+        0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6),
+        max(0.0, g["pitch_max_rad"] - ref.body_pitch_max_rad) / 0.05,
+        max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
+        g["step_length_sd_m"] / 0.02,
+    ]
+    return c + float(sum(t * t for t in terms))
+
+
+def evaluate(p: MaxParams, x: dict[str, float], launch: str = "push") -> tuple[float, dict]:
+    q = with_figures(p, x)
+    g = gait_figures(walk(q, FIT_WALK_S, launch), skip=FIT_SKIP_STEPS)
+    return cost(q, g), g
+
+
+def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: int = 1,
+        log=print) -> dict[str, float]:
+    """Random search over the log-box, then Nelder-Mead from the best point."""
+    from scipy.optimize import minimize
+
+    lo = np.log([BOUNDS[n][0] if n != "com_forward_m" else 1.0 for n in names])
+    hi = np.log([BOUNDS[n][1] if n != "com_forward_m" else 1.0 for n in names])
+
+    def decode(z: np.ndarray) -> dict[str, float]:
+        out = {}
+        for k, n in enumerate(names):
+            if n == "com_forward_m":
+                a, b = BOUNDS[n]
+                out[n] = float(np.clip(z[k], a, b))
+            else:
+                out[n] = float(np.exp(np.clip(z[k], lo[k], hi[k])))
+        return out
+
+    def encode(x: dict[str, float]) -> np.ndarray:
+        return np.array([x[n] if n == "com_forward_m" else math.log(x[n]) for n in names])
+
+    start = {n: (getattr(p.muscle_fit, n) if n in FIGURES else p.body.com_forward_m) for n in names}
+    best_x, (best_c, best_g) = start, evaluate(p, start)
+    log(f"start {start} cost {best_c:.2f}")
+    rng = np.random.default_rng(seed)
+    for _ in range(samples):
+        z = rng.uniform(lo, hi)
+        for k, n in enumerate(names):
+            if n == "com_forward_m":
+                z[k] = rng.uniform(*BOUNDS[n])
+        x = decode(z)
+        c, g = evaluate(p, x)
+        if c < best_c:
+            best_x, best_c, best_g = x, c, g
+            log(f"sample {x} cost {c:.2f}")
+
+    def f(z: np.ndarray) -> float:
+        c, g = evaluate(p, decode(z))
+        return c
+
+    res = minimize(f, encode(best_x), method="Nelder-Mead",
+                   options={"maxfev": maxfev, "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": None})
+    x = decode(res.x)
+    c, g = evaluate(p, x)
+    if c > best_c:
+        x, c, g = best_x, best_c, best_g
+    log(f"best {x} cost {c:.2f}")
+    log(f"gait {g}")
+    return x
+
+
 def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--walk", type=float, default=15.0)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--walk", type=float, default=15.0, help="walk this long with the file's values")
     ap.add_argument("--launch", default="push")
+    ap.add_argument("--fit", action="store_true", help="run the fit")
+    ap.add_argument("--with-com", action="store_true", help="also fit the body's fore-aft CoM")
+    ap.add_argument("--samples", type=int, default=60)
+    ap.add_argument("--maxfev", type=int, default=150)
     args = ap.parse_args()
     p = load_params()
+    if args.fit:
+        names = FIGURES + (("com_forward_m",) if args.with_com else ())
+        fit(p, names, args.samples, args.maxfev, log=lambda m: print(m, flush=True))
+        return 0
     w = walk(p, args.walk, args.launch)
     for h in w.strikes[:12]:
         print(f"t={h.t_s:6.3f} {h.foot:5s} x={h.x_m:6.3f} il={h.interleg_rad:+.3f} "
               f"ilr={h.interleg_rate_rad_s:+.3f} br={h.body_rate_rad_s:+.3f} knee={h.knee_catch_s:.3f}")
-    print("fell" if w.fell else "walking", f"at t={w.t_end_s:.2f}", gait_figures(w))
+    g = gait_figures(w, FIT_SKIP_STEPS)
+    print("fell" if w.fell else "walking", f"at t={w.t_end_s:.2f}", g)
+    if "step_length_m" in g:
+        print("cost", round(cost(p, g, args.walk), 2))
     return 0
 
 
