@@ -1,0 +1,106 @@
+"""`maxloop sim` (= `make sim`): walk the default robot in closed loop and report.
+
+Walks Max with the real firmware for about a minute of simulated time (or `--steps N`),
+shows a progress bar, prints the gait figures beside the study's, and writes
+`runs/<timestamp>/`: summary.json, run.json, steps.csv, truth.npz, telemetry.bin and PNG
+plots (docs/sim.md).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from host.errors import UserError
+
+DEFAULT_SECONDS = 60.0
+RUNS_DIR = Path("runs")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("sim", help="walk the simulated robot in closed loop and report",
+                              description=__doc__)
+    p.add_argument("--steps", type=int, default=None, metavar="N",
+                   help="stop after N complete steps (default: walk for --seconds)")
+    p.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help=f"simulated time limit (default {DEFAULT_SECONDS:g} s, or enough for --steps)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--launch", choices=("push", "standing"), default="push",
+                   help="initial state: a push near the cycle, or standing (default push)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="run directory (default runs/<timestamp>)")
+    p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
+                   help="also write summary.json here")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Walk, report, write the run directory."""
+    from sim.cosim import Cosim
+    from sim.loop_config import load_loop_config
+    from sim.params import load_params
+    from sim.report import build_summary, gait_table, write_run
+
+    console = Console()
+    if args.steps is not None and args.steps < 1:
+        raise UserError(f"--steps {args.steps} is not a number of steps", "give --steps 1 or more")
+    if args.seconds is not None and args.seconds <= 0:
+        raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
+    params = load_params(args.params)
+    loop = load_loop_config(args.params)
+    if args.seconds is not None:
+        max_s = args.seconds
+    elif args.steps is not None:
+        # room for the steps at half the reference frequency, plus the launch
+        max_s = 10.0 + 2.0 * args.steps / params.gait.step_frequency_hz
+    else:
+        max_s = DEFAULT_SECONDS
+    out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
+    observers = make_observers(args, params, console)
+    cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, observers=observers)
+
+    with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
+                  TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
+                  TimeElapsedColumn(), console=console, transient=False) as bar:
+        total = float(args.steps) if args.steps is not None else max_s
+        task = bar.add_task("walk", total=total, t=0.0, steps=0)
+
+        def progress(t_s: float, steps: int) -> None:
+            done = steps if args.steps is not None else t_s
+            bar.update(task, completed=min(done, total), t=t_s, steps=steps)
+
+        result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
+    summary = build_summary(result)
+    console.print(gait_table(summary, params))
+    try:
+        written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
+        if args.summary_json is not None:
+            args.summary_json.parent.mkdir(parents=True, exist_ok=True)
+            args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
+            written.append(args.summary_json)
+    except OSError as err:
+        raise UserError(f"cannot write the run to {out_dir}: {err}",
+                        "give a writable --out directory") from None
+    console.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
+                  f"({result.speed_x_real_time:.0f}x real time); firmware "
+                  f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
+                  f"{summary['firmware']['step_count']} steps counted")
+    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
+    for obs in observers:
+        if hasattr(obs, "close"):
+            obs.close()
+    return 0   # a fall is a result (summary.json "fell"), not a command error
+
+
+def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:
+    """The run's observers (sim/cosim.py `Observer`): each gets the loop's events and may add
+    a section to summary.json. Gas accounting and the telemetry pty plug in here."""
+    observers: list = []
+    return observers

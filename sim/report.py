@@ -1,0 +1,150 @@
+"""The run's report: summary.json from mergeable sections, the gait table, the run directory.
+
+summary.json is one flat-ish dict built from sections, each a dict of documented keys
+(docs/sim.md): the gait section (`GaitResult.summary()`), the run section (seed, launch,
+speed...), and one section per observer that has `summary(result)` (gas accounting, the
+telemetry pty...). A later section may add keys, never silently replace one.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from rich.table import Table
+
+from sim.cosim import RunResult
+from sim.params import MaxParams
+from sim.trace import save_truth
+
+
+def merge_sections(sections: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """Merge summary sections; a key given twice with different values is a bug, not a merge."""
+    out: dict[str, Any] = {}
+    for section in sections:
+        for key, value in section.items():
+            if key in out and out[key] != value:
+                raise ValueError(f"summary key {key!r} given twice ({out[key]!r}, {value!r})")
+            out[key] = value
+    return out
+
+
+def run_section(result: RunResult) -> dict[str, Any]:
+    fw = result.meta["firmware_end"]
+    return {
+        "seed": result.meta["seed"],
+        "launch": result.meta["launch"],
+        "floor": result.meta["floor"],
+        "simulated_s": round(result.sim_s, 6),
+        "wall_s": round(result.wall_s, 3),
+        "x_real_time": round(result.speed_x_real_time, 2),
+        "firmware": {"state": fw["state"], "fault": fw["fault"], "step_count": fw["step_count"],
+                     "encoder_errors": fw["encoder_errors"]},
+    }
+
+
+def build_summary(result: RunResult, extra: Iterable[Mapping[str, Any]] = ()) -> dict[str, Any]:
+    sections: list[Mapping[str, Any]] = [result.gait.summary(), run_section(result)]
+    for obs in result.observers:
+        if hasattr(obs, "summary"):
+            sections.append(obs.summary(result))
+    sections.extend(extra)
+    return merge_sections(sections)
+
+
+# (label, summary key path, reference (section, field) in MaxParams, unit, digits)
+GAIT_ROWS: tuple[tuple[str, str, tuple[str, str] | None, str, int], ...] = (
+    ("steps walked", "steps", None, "", 0),
+    ("step length", "step_length_m", ("gait", "step_length_m"), "m", 3),
+    ("step frequency", "step_frequency_hz", ("gait", "step_frequency_hz"), "Hz", 2),
+    ("speed", "speed_m_s", ("gait", "speed_m_s"), "m/s", 3),
+    ("min swing-foot clearance", "min_clearance_m", ("gait", "nominal_clearance_m"), "m", 4),
+    ("body pitch, largest |angle|", "body_pitch_max_rad", ("gait", "body_pitch_max_rad"), "rad", 3),
+    ("interleg at heel strike", "interleg_at_heelstrike_rad", ("gait", "interleg_at_heelstrike_rad"), "rad", 3),
+    ("end state: interleg", "end_state.interleg_rad", ("end_state_sim", "interleg_rad"), "rad", 3),
+    ("end state: interleg rate", "end_state.interleg_rate_rad_s", ("end_state_sim", "interleg_rate_rad_s"), "rad/s", 3),
+    ("end state: body rate", "end_state.body_rate_rad_s", ("end_state_sim", "body_rate_rad_s"), "rad/s", 3),
+    ("swing start -> knee extended", "knee_extension_s", ("gait", "knee_extended_after_swing_start_s"), "s", 3),
+    ("largest bisection error", "bisection_error_max_rad", None, "rad", 4),
+)
+
+
+def lookup(summary: Mapping[str, Any], dotted: str) -> Any:
+    value: Any = summary
+    for part in dotted.split("."):
+        value = value.get(part) if isinstance(value, Mapping) else None
+    return value
+
+
+def _fmt(value: Any, digits: int) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    return f"{value:.{digits}f}"
+
+
+def gait_table(summary: Mapping[str, Any], params: MaxParams,
+               extra_rows: Iterable[tuple[str, Any, Any, str, int]] = ()) -> Table:
+    """The gait figures beside the study's; `extra_rows` (label, value, reference, unit,
+    digits) let other sections (gas) add their lines."""
+    steady = summary.get("steady_steps", 0)
+    table = Table(title=f"gait (steady: {steady} steps after the first "
+                        f"{summary.get('steps', 0) - steady})")
+    table.add_column("figure")
+    table.add_column("simulated", justify="right")
+    table.add_column("reference", justify="right")
+    table.add_column("unit")
+    for label, key, ref, unit, digits in GAIT_ROWS:
+        ref_value = getattr(getattr(params, ref[0]), ref[1]) if ref else None
+        table.add_row(label, _fmt(lookup(summary, key), digits), _fmt(ref_value, digits), unit)
+    for label, value, ref_value, unit, digits in extra_rows:
+        table.add_row(label, _fmt(value, digits), _fmt(ref_value, digits), unit)
+    fell = summary.get("fell")
+    table.add_row("fell", "[red]yes: " + str(summary.get("fall_kind")) + f" at {summary.get('fall_time_s'):.2f} s[/red]"
+                  if fell else "no", "no", "")
+    return table
+
+
+def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],
+              params: MaxParams, plots: bool = True) -> list[Path]:
+    """Write the run directory; returns the files written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    p = out_dir / "summary.json"
+    p.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    written.append(p)
+    p = out_dir / "run.json"
+    p.write_text(json.dumps(result.meta, indent=2, default=_json_default) + "\n")
+    written.append(p)
+    p = out_dir / "telemetry.bin"
+    p.write_bytes(result.uart)
+    written.append(p)
+    p = out_dir / "truth.npz"
+    save_truth(p, result.truth)
+    written.append(p)
+    p = out_dir / "steps.csv"
+    rows = result.gait.steps_as_dicts()
+    with p.open("w", newline="") as fh:
+        if rows:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    written.append(p)
+    if plots:
+        from sim.plots import plot_stick_strip, plot_traces
+        written.append(plot_traces(out_dir / "traces.png", result, params))
+        written.append(plot_stick_strip(out_dir / "stick.png", result, params))
+    return written
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "item"):
+        return value.item()
+    if isinstance(value, (set, tuple)):
+        return list(value)
+    raise TypeError(f"not JSON serialisable: {value!r}")
