@@ -34,8 +34,7 @@ def plot_traces(tr: Traces, angles_rad: np.ndarray, rate_rad_s: np.ndarray, out_
     ts = t[sel]
     fig, axes = plt.subplots(4, 1, figsize=(11, 10), sharex=True)
     ax = axes[0]
-    for k in (0,):
-        ax.step(ts, angles_rad[sel, k], where="post", label=f"{ENCODER_NAMES[k]} (telemetry)")
+    ax.step(ts, angles_rad[sel, 0], where="post", label=f"{ENCODER_NAMES[0]} (telemetry)")
     ax.set_ylabel("interleg angle [rad]")
     ax = axes[1]
     for k in (1, 2, 3):

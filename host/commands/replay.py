@@ -105,7 +105,7 @@ def _print(console: Console, s: dict, directory: Path, png: Path, js: Path) -> N
     if "truth_comparison" in s:
         c = s["truth_comparison"]
         t.add_row("max angle error vs truth",
-                  f"{c['angle_error_max_counts']:.3f} counts ({c['angle_error_max_rad']:.2e} rad)")
+                  f"{c['angle_error_max_counts']:.4f} counts ({c['angle_error_max_rad']:.2e} rad)")
         t.add_row("max body-rate error vs truth", f"{c['rate_error_max_rad_s']:.4f} rad/s")
     console.print(t)
     console.print(f"wrote {js} and {png}")
