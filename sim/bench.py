@@ -42,7 +42,7 @@ def bench_closed_loop(sim_s: float, seed: int = 0) -> tuple[float, float, int]:
 
 def bench_plant(sim_s: float, bare: bool) -> float:
     params, loop = load_params(), load_loop_config()
-    dt = loop.cosim.physics_step_s
+    dt = params.physics.step_s
     robot = Robot(params, Floor.level(), initial_state(params, "push"),
                   muscles_on=not bare, chain_on=not bare)
     n = int(round(sim_s / dt))
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         loop_x, loop_wall, steps = bench_closed_loop(args.sim_s)
         plant_x = bench_plant(args.sim_s, bare=False)
         bare_x = bench_plant(args.sim_s, bare=True)
-    dt_ms = load_loop_config().cosim.physics_step_s * 1e3
+    dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps")
     table.add_column("what")
     table.add_column("x real time", justify="right")

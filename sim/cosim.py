@@ -1,6 +1,6 @@
 """The lockstep co-simulation: the real firmware walking the pymunk Max.
 
-One physics step of `physics_step_s`, wired like this:
+One physics step of `[physics] step_s` (at most 1 ms), wired like this:
 
     robot.step(dt)                                  plant: force elements + pymunk
         |-- joint angles ---> encoders ----------> pin byte per fast tick  --+
@@ -70,7 +70,10 @@ class Cosim:
                  firmware: Firmware | None = None, firmware_params: dict | None = None,
                  valve_mask: int = ALL_VALVES, observers: list | None = None) -> None:
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
-        self.dt_s = loop.cosim.physics_step_s
+        self.dt_s = params.physics.step_s
+        if not 0.0 < self.dt_s <= 1e-3:
+            raise UserError(f"{params.source}: [physics] step_s = {self.dt_s} is not in (0, 1 ms]",
+                            "use a physics step of at most 0.001 s")
         self.floor = floor if floor is not None else Floor.level()
         try:
             start = initial_state(params, launch)
@@ -87,7 +90,7 @@ class Cosim:
             raise UserError(
                 f"physics step {self.dt_s} s is not a whole number of firmware fast ticks "
                 f"({self.fw.fast_tick_hz} Hz)",
-                f"choose [cosim] physics_step_s as a multiple of {1 / self.fw.fast_tick_hz:g} s")
+                f"choose [physics] step_s as a multiple of {1 / self.fw.fast_tick_hz:g} s")
         self.valve_mask = valve_mask & ALL_VALVES
         sens = loop.sensors
         gyro_rng, outer_rng, inner_rng = (np.random.default_rng(s) for s in

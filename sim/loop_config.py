@@ -27,7 +27,6 @@ class SensorParams:
 
 @dataclass(frozen=True)
 class CosimParams:
-    physics_step_s: float      # fixed physics step, at most 1 ms
     uart_read_every_s: float   # how often the loop drains the firmware's UART queue
     start_press_s: float       # how long the START button is held at the launch
     settle_after_fall_s: float # simulated time kept after a detected fall, then the run stops
@@ -68,7 +67,6 @@ _RULES: dict[str, tuple[type, float, bool]] = {
     "close_force_n": (float, 0.0, False),
     "open_force_n": (float, 0.0, True),
     "bounce_s": (float, 0.0, True),
-    "physics_step_s": (float, 0.0, False),
     "uart_read_every_s": (float, 0.0, False),
     "start_press_s": (float, 0.0, True),
     "settle_after_fall_s": (float, 0.0, True),
@@ -117,9 +115,6 @@ def loop_config_from_dict(doc: dict[str, Any], source: str = "<dict>") -> LoopCo
         raise UserError(f"{source}: [sensors_model.foot_switch] open_force_n > close_force_n",
                         "the switch must open at a force no higher than the one that closes it")
     cosim = _build(CosimParams, doc, "cosim", source)
-    if cosim.physics_step_s > 1e-3:
-        raise UserError(f"{source}: [cosim] physics_step_s = {cosim.physics_step_s} is above 1 ms",
-                        "use a physics step of at most 0.001 s")
     return LoopConfig(
         sensors=SensorParams(
             encoder=_build(EncoderParams, doc, "sensors_model.encoder", source),

@@ -1,8 +1,12 @@
 """The lockstep loop: determinism, sensors against the plant, firmware against the sensors."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+
+from host.errors import UserError
 
 from host.telemetry import decode_all
 from sim.cosim import Cosim
@@ -41,7 +45,7 @@ def test_another_seed_changes_only_the_sensor_noise_path():
 
 def test_the_firmware_runs_in_the_plant_time(run_a):
     truth = run_a.truth
-    assert len(truth["t_s"]) == int(round(RUN_S / LOOP.cosim.physics_step_s))
+    assert len(truth["t_s"]) == int(round(RUN_S / PARAMS.physics.step_s))
     assert run_a.meta["firmware_end"]["tick_ms"] == truth["tick_ms"][-1] == round(RUN_S * 1000)
 
 
@@ -96,7 +100,7 @@ def test_contact_forces_and_foot_points_agree_with_the_plant():
     robot = Robot(PARAMS, Floor.level(), initial_state(PARAMS, "push"))
     forces = FootForces(robot.space, robot.outer_foot, robot.inner_foot, FLOOR_COLLISION_TYPE)
     feet = FootGeometry.of(PARAMS)
-    dt = LOOP.cosim.physics_step_s
+    dt = PARAMS.physics.step_s
     touched = 0
     for _ in range(1500):
         robot.step(dt)
@@ -119,3 +123,12 @@ def test_the_loops_floor_height_is_the_floors(floor):
         assert fh(float(x)) == pytest.approx(floor.height_at(float(x)), abs=1e-12)
     xs = np.linspace(-1.0, 30.0, 50)
     assert fh.many(xs) == pytest.approx([floor.height_at(float(x)) for x in xs], abs=1e-12)
+
+
+@pytest.mark.parametrize("step_s,words", [(0.002, "is not in (0, 1 ms]"),
+                                          (0.00015, "not a whole number of firmware fast ticks")])
+def test_a_physics_step_the_loop_cannot_keep_in_lockstep_is_refused(step_s, words):
+    params = PARAMS.replace(physics=dataclasses.replace(PARAMS.physics, step_s=step_s))
+    with pytest.raises(UserError) as err:
+        Cosim(params, LOOP)
+    assert words in str(err.value)

@@ -194,7 +194,7 @@ def _default_doc() -> dict:
 def test_default_loop_config_loads():
     cfg = load_loop_config()
     assert cfg.sensors.encoder.counts_per_rev == 2000
-    assert cfg.cosim.physics_step_s <= 1e-3
+    assert cfg.cosim.uart_read_every_s > 0
 
 
 @pytest.mark.parametrize("section,key,value,words", [
@@ -215,8 +215,8 @@ def test_a_bad_sensor_value_names_its_key(section, key, value, words):
     assert words in str(err.value) and "test.toml" in str(err.value)
 
 
-def test_a_physics_step_above_one_millisecond_is_refused():
+def test_an_unknown_key_is_named():
     doc = _default_doc()
-    doc["cosim"]["physics_step_s"] = 0.002
-    with pytest.raises(UserError, match="physics_step_s"):
+    doc["cosim"]["physics_step_s"] = 0.001     # lives in [physics] step_s
+    with pytest.raises(UserError, match=r"\[cosim\] has unknown key\(s\) \['physics_step_s'\]"):
         loop_config_from_dict(doc, "test.toml")
