@@ -276,3 +276,21 @@ class GasObserver:
             "reference": {k: self._reference.get(v) for k, v in REFERENCE_KEYS.items()},
         }
         return out
+
+
+# (label, summary key, unit, digits) of the energy lines in `maxloop sim`'s table
+TABLE_ROWS: tuple[tuple[str, str, str, int], ...] = (
+    ("CO2 per step", "co2_per_step_mg", "mg", 1),
+    ("exergy per step (0.6 -> 0.24 MPa)", "exergy_per_step_j", "J", 2),
+    ("muscle work per step (net)", "muscle_work_per_step_j", "J", 2),
+    ("cost of transport (exergy)", "cost_of_transport", "", 3),
+    ("cost of transport (mechanical)", "mechanical_cost_of_transport", "", 4),
+    ("walking time per canister", "canister_life_min", "min", 1),
+)
+
+
+def energy_table_rows(summary: Mapping[str, Any]) -> list[tuple[str, Any, Any, str, int]]:
+    """Rows (label, value, reference, unit, digits) for sim.report.gait_table."""
+    ref = (summary.get("energy") or {}).get("reference") or {}
+    return [(label, summary.get(key), ref.get(key), unit, digits)
+            for label, key, unit, digits in TABLE_ROWS]

@@ -38,6 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
                    help="also write summary.json here")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--canister-g", type=float, default=None, metavar="G",
+                   help="CO2 left in the canister at the start (default: full; docs/gas.md)")
     p.set_defaults(func=run)
 
 
@@ -78,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
 
         result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
     summary = build_summary(result)
-    console.print(gait_table(summary, params))
+    from sim.energy import energy_table_rows
+    console.print(gait_table(summary, params, extra_rows=energy_table_rows(summary)))
     try:
         written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
         if args.summary_json is not None:
@@ -102,5 +105,9 @@ def run(args: argparse.Namespace) -> int:
 def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:
     """The run's observers (sim/cosim.py `Observer`): each gets the loop's events and may add
     a section to summary.json. Gas accounting and the telemetry pty plug in here."""
-    observers: list = []
+    from sim.energy import GasObserver
+    if args.canister_g is not None and args.canister_g < 0:
+        raise UserError(f"--canister-g {args.canister_g} is not a mass of CO2",
+                        "give the grams left in the canister, 0 or more")
+    observers: list = [GasObserver(None if args.canister_g is None else args.canister_g * 1e-3)]
     return observers
