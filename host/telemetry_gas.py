@@ -8,8 +8,11 @@ estimate replays the same gas account as the plant (sim/gas.py):
   show (a latch pulse may be shorter than the 20 ms frame period, the counter still sees it);
 - muscles: the pressure of each muscle line follows its valve with the first-order fill
   (fitted time constant), a valve change seen between two frames is placed half-way; the
-  muscle contraction comes from the hip encoder: with the bisecting hip the outer legs are at
-  alpha = -interleg / 2 from the body. The line draws the rise of its p V / (R T) while open.
+  muscle contraction comes from the hip encoder. With the bisecting hip the body is at the
+  mean of the leg angles, so the outer legs are half the interleg angle (inner minus outer,
+  forward positive, docs/plant.md) behind the body; in sim.muscle's counter-clockwise
+  leg-to-body angle that is alpha = +interleg / 2. The line draws the rise of its p V / (R T)
+  while open.
 
 The encoder is incremental, so the interleg angle at count zero is not in the frames; unless
 given, it is taken as the mean count over the run (the interleg angle swings symmetrically
@@ -54,22 +57,23 @@ def _wrapped_delta(new: int, old: int, modulus: int) -> int:
 
 def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: float,
                  counts_per_rev: int, muscles: Any, hip_zero_count: float | None = None,
-                 co2_kg: float | None = None) -> TelemetryGasEstimate:
+                 co2_kg: float | None = None, hip_sign: int = 1) -> TelemetryGasEstimate:
     """Replay the gas account of `frames` (in order). `muscles` is a sim.muscle.MuscleModel
     (its `contractions(alpha)` maps leg-to-body angle to the two contractions)."""
     return estimate_co2_arrays(
         [f.tick_ms for f in frames], [f.valves for f in frames],
         [f.encoder_counts[0] for f in frames], [f.valve_counts for f in frames],
         [f.step_count for f in frames], gas, fill_time_constant_s, counts_per_rev, muscles,
-        hip_zero_count, co2_kg)
+        hip_zero_count, co2_kg, hip_sign)
 
 
 def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
                         hip_counts: Sequence[int], valve_counts: Sequence[Sequence[int]],
                         step_count: Sequence[int], gas: GasParams, fill_time_constant_s: float,
                         counts_per_rev: int, muscles: Any, hip_zero_count: float | None = None,
-                        co2_kg: float | None = None) -> TelemetryGasEstimate:
-    """`estimate_co2` on per-frame columns (as host.replay.Traces holds them)."""
+                        co2_kg: float | None = None, hip_sign: int = 1) -> TelemetryGasEstimate:
+    """`estimate_co2` on per-frame columns (as host.replay.Traces holds them). `hip_sign` is
+    the hip encoder's mounting sign (+1: the count rises with the interleg angle)."""
     n_frames = len(tick_ms)
     if n_frames < 2:
         raise UserError(f"{n_frames} telemetry frame(s): too few to estimate the gas spent",
@@ -82,11 +86,11 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
     vcounts = [[int(c) for c in row] for row in valve_counts]
     if hip_zero_count is None:
         hip_zero_count = sum(hips) / n_frames
-    rad_per_count = 2.0 * math.pi / counts_per_rev
+    rad_per_count = hip_sign * 2.0 * math.pi / counts_per_rev
 
     def contractions(k: int) -> tuple[float, float]:
         interleg = (hips[k] - hip_zero_count) * rad_per_count
-        return muscles.contractions(-0.5 * interleg)
+        return muscles.contractions(0.5 * interleg)
 
     system = GasSystem(gas, co2_kg)
     relief = gas.relief_pa
@@ -141,9 +145,11 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
 
 
 def estimate_co2_for(frames: Sequence[Frame], max_params: Any,
-                     hip_zero_count: float | None = None) -> TelemetryGasEstimate:
+                     hip_zero_count: float | None = None,
+                     hip_sign: int = 1) -> TelemetryGasEstimate:
     """`estimate_co2` with every figure taken from a loaded sim.params.MaxParams."""
-    return estimate_co2_from_traces(_FramesAsTraces(frames), max_params, hip_zero_count)
+    return estimate_co2_from_traces(_FramesAsTraces(frames), max_params, hip_zero_count,
+                                    hip_sign)
 
 
 class _FramesAsTraces:
@@ -156,7 +162,8 @@ class _FramesAsTraces:
 
 
 def estimate_co2_from_traces(traces: Any, max_params: Any,
-                             hip_zero_count: float | None = None) -> TelemetryGasEstimate:
+                             hip_zero_count: float | None = None,
+                             hip_sign: int = 1) -> TelemetryGasEstimate:
     """The estimate for a host.replay.Traces (columns tick_ms, valves, counts, valve_counts,
     step_count), every figure from a loaded sim.params.MaxParams."""
     from sim.muscle import MuscleModel
@@ -168,21 +175,23 @@ def estimate_co2_from_traces(traces: Any, max_params: Any,
     return estimate_co2_arrays(
         traces.tick_ms, traces.valves, [row[0] for row in traces.counts], traces.valve_counts,
         traces.step_count, gas_params_of(max_params), max_params.muscle_fit.fill_time_constant_s,
-        counts_per_rev, MuscleModel.from_params(max_params), hip_zero_count)
+        counts_per_rev, MuscleModel.from_params(max_params), hip_zero_count, None, hip_sign)
 
 
 def replay_section(traces: Any, params_path: Any = None, truth: Any = None) -> dict[str, Any]:
     """The `co2_estimate` section of `maxloop replay`'s summary: the estimate, and for a
-    simulation run the plant's own account beside it (truth column `co2_drawn_mg`)."""
+    simulation run the plant's own account beside it. The hip encoder's sign comes from the
+    parameter file's telemetry units; its zero, for a simulation run, from the run's reset
+    pose, else from the mean count (a walk swings symmetrically about interleg zero)."""
+    from host.units import load_units
     from sim.params import load_params
     params = load_params(params_path)
+    units = load_units(params_path)
     zero = None
-    k = params.raw.get("sensors_model", {}).get("encoder", {}).get("counts_per_rev")
-    at_reset = getattr(truth, "angles_at_reset_rad", None)
-    if at_reset is not None and k:
-        # counts are zeroed at reset: interleg 0 is where the count is -floor(angle0 k / 2 pi)
-        zero = -math.floor(at_reset[0] * k / (2.0 * math.pi))
-    est = estimate_co2_from_traces(traces, params, zero)
+    if truth is not None:
+        units = truth.units(units)
+        zero = units.encoders[0].zero_count
+    est = estimate_co2_from_traces(traces, params, zero, units.encoders[0].sign)
     out = est.as_dict()
     plant_mg = getattr(truth, "co2_drawn_mg", None) if truth is not None else None
     if plant_mg is not None:

@@ -66,7 +66,7 @@ def synthetic_walk(steps: int, hip_offset_counts: int, counter_start: int = 250)
                 counters[b] = (counters[b] + 1) % 256
         prev_valves = valves
         if tick % 20 == 7:
-            interleg = -2.0 * alpha
+            interleg = 2.0 * alpha          # inner minus outer leg, forward positive
             frames.append(make_frame(
                 seq=len(frames) % 256, tick_ms=tick, valves=valves, step_count=step,
                 encoder_counts=(math.floor(interleg * CPR / (2 * math.pi)) + hip_offset_counts,
