@@ -3,7 +3,7 @@
 Input: the truth columns of docs/sim.md (`sim.trace`), one row per physics step. Absolute
 angles share one sense of rotation, positive forward: clockwise for a walker walking towards
 +x. Body pitch is 0 upright and positive leaning forward; a thigh angle is 0 hanging straight
-down and positive rotated forward (its knee ahead of the hip, its foot behind). Knee angles
+down and positive rotated forward (clockwise, which puts its knee and foot behind the hip). Knee angles
 are flexion, positive bent.
 
 - A **heel strike** is a touch-down (normal force rising above `contact_force_n`) of the

@@ -28,7 +28,7 @@ TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
     "hip_height_m": ("m", "hip above the floor straight below it"),
     "body_angle_rad": ("rad", "upper-body pitch, 0 upright, forward positive"),
     "body_rate_rad_s": ("rad/s", "upper-body pitch rate, forward positive (what the gyro senses)"),
-    "outer_leg_angle_rad": ("rad", "outer thigh, 0 hanging, forward positive (knee ahead of hip)"),
+    "outer_leg_angle_rad": ("rad", "outer thigh, 0 hanging, forward (clockwise) positive: + puts knee and foot behind the hip"),
     "inner_leg_angle_rad": ("rad", "inner thigh, same convention"),
     "outer_leg_rate_rad_s": ("rad/s", "outer thigh rate, forward positive"),
     "inner_leg_rate_rad_s": ("rad/s", "inner thigh rate, forward positive"),
