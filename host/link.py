@@ -10,9 +10,12 @@
 """
 from __future__ import annotations
 
+import array
 import errno
+import fcntl
 import os
 import select
+import termios
 import time
 import tty
 from dataclasses import dataclass, field
@@ -122,6 +125,30 @@ class PtyServer:
                     )
         return done
 
+    def drain(self, timeout_s: float = 2.0) -> bool:
+        """Wait until a connected reader has read everything written (closing the master
+        side throws away what the reader has not read yet). True if drained."""
+        if not self.reader_connected:
+            return True
+        try:
+            fd = os.open(self.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return False
+        try:
+            deadline = time.monotonic() + timeout_s
+            waiting = array.array("i", [0])
+            while time.monotonic() < deadline:
+                fcntl.ioctl(fd, termios.FIONREAD, waiting, True)
+                if waiting[0] == 0:
+                    time.sleep(0.05)            # bytes still in the kernel's flip buffer
+                    fcntl.ioctl(fd, termios.FIONREAD, waiting, True)
+                    if waiting[0] == 0:
+                        return True
+                time.sleep(0.01)
+            return False
+        finally:
+            os.close(fd)
+
     def close(self) -> None:
         try:
             os.close(self._master)
@@ -212,4 +239,6 @@ class PtySink:
             "bytes_written": self.pty.bytes_written, "bytes_dropped": self.pty.bytes_dropped}}
 
     def close(self) -> None:
+        """Let the reader take the last bytes, then hang up (the reader sees a disconnect)."""
+        self.pty.drain()
         self.pty.close()

@@ -124,6 +124,8 @@ class _File:
 
 
 class Reader(Protocol):
+    """A pyserial port, or anything with read(n) that waits at most a short timeout."""
+
     def read(self, size: int = 1) -> bytes: ...
 
 
@@ -279,8 +281,10 @@ def record(port: Reader, recorder: Recorder, *, stop: Callable[[], bool] = lambd
                 reason = "interrupted"
                 break
             try:
-                chunk = port.read(4096)
-            except disconnect_errors as err:
+                # read what is there (or wait one timeout for a byte): a larger read would
+                # gather bytes inside pyserial, and lose them if the device goes away
+                chunk = port.read(getattr(port, "in_waiting", 0) or 1)
+            except disconnect_errors:
                 reason = "device disconnected"
                 break
             if chunk:

@@ -73,7 +73,7 @@ def _check_valid_recording(out: Path, sent: bytes, csv_may_be_short: bool = Fals
     raw = (out / "telemetry.bin").read_bytes()
     assert meta["complete"] is True
     assert meta["files"]["raw_bytes"] == len(raw)
-    assert raw in sent                        # a contiguous piece of the stream, unaltered
+    assert sent.startswith(raw)               # the stream from the start, unaltered
     frames, stats = decode_all(raw)
     with (out / "telemetry.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -112,11 +112,14 @@ def test_unplugged_device_ends_the_recording_with_valid_files(tmp_path):
     _wait_for(out / "log.json")
     with _Feeder(pty, speed=4.0) as feeder:
         time.sleep(0.8)
+    assert pty.drain()                        # the logger has read every byte sent
     pty.close()                               # the cable is pulled
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
     meta = _check_valid_recording(out, bytes(feeder.sent))
     assert meta["end_reason"] == "device disconnected"
+    # nothing received is lost at the disconnect
+    assert (out / "telemetry.bin").read_bytes() == bytes(feeder.sent)
 
 
 def _limit_file_size() -> None:

@@ -40,6 +40,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--canister-g", type=float, default=None, metavar="G",
                    help="CO2 left in the canister at the start (default: full; docs/gas.md)")
+    p.add_argument("--serve-pty", action="store_true",
+                   help="serve the firmware's UART on a pseudo-terminal (prints its path, waits "
+                        "for a reader, paces bytes in real time; docs/logging.md)")
+    p.add_argument("--fast", action="store_true",
+                   help="with --serve-pty: write as fast as the reader reads, not in real time")
+    p.add_argument("--reader-timeout", type=float, default=120.0, metavar="S",
+                   help="with --serve-pty: how long to wait for a reader (default 120 s)")
     p.set_defaults(func=run)
 
 
@@ -110,4 +117,18 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
         raise UserError(f"--canister-g {args.canister_g} is not a mass of CO2",
                         "give the grams left in the canister, 0 or more")
     observers: list = [GasObserver(None if args.canister_g is None else args.canister_g * 1e-3)]
+    if getattr(args, "serve_pty", False):
+        from host.link import PtySink
+        sink = PtySink(realtime=not args.fast)
+        # plain print: scripts read the path from this line
+        print(f"telemetry pty: {sink.path}", flush=True)
+        console.print(f"waiting up to {args.reader_timeout:g} s for a reader, e.g. "
+                      f"`maxloop log --port {sink.path} --out DIR`; bytes paced "
+                      + ("as fast as it reads" if args.fast else "in real time"))
+        try:
+            sink.wait_for_reader(args.reader_timeout)
+        except BaseException:
+            sink.close()
+            raise
+        observers.append(sink)
     return observers
