@@ -3,7 +3,7 @@
 Targets from `[energy]` of sim/config/max.toml (the study, Sect. VII-D): 208 mg of CO2 per step
 (the dead volume is calibrated to it: within 10 %); exergy per step, cost of transport and
 minutes per canister are predictions (within 15 %). The telemetry estimate of a simulated run
-agrees with the plant's own account; a walk on a failing canister ends in a detected fall.
+agrees with the plant's own account; a walk to an empty canister ends in a detected fall.
 """
 from __future__ import annotations
 
@@ -82,12 +82,17 @@ def test_telemetry_estimate_agrees_with_the_plant_account(walk) -> None:
     assert est.co2_mg == pytest.approx(plant_mg, rel=0.02)
 
 
-def test_walk_on_a_failing_canister_ends_in_a_detected_fall() -> None:
+def test_walk_to_an_empty_canister_ends_in_a_detected_fall() -> None:
+    """Start 2 g above the point where the canister can no longer hold 0.6 MPa (about ten
+    steps' worth): the robot walks, the supply sags, the hip action weakens, it falls, and
+    the run ends cleanly with the fall detected (the full canister walks on: see above)."""
     g = gas_params_of(P)
     fails_below_kg = g.stage2_pa * g.canister_volume_m3 / g.rt_j_per_kg
-    gas = GasObserver(co2_kg=0.8 * fails_below_kg)      # 0.48 MPa at the start, falling
-    result = Cosim(P, load_loop_config(), observers=[gas]).run(max_time_s=60.0)
+    gas = GasObserver(co2_kg=fails_below_kg + 2e-3)
+    result = Cosim(P, load_loop_config(), observers=[gas]).run(max_time_s=120.0)
     s = gas.summary(result)
     assert result.gait.fell, "walked on with a failing supply"
-    assert s["energy"]["supply_end_mpa"] < 0.8 * g.stage2_pa / 1e6
-    assert s["energy"]["canister_left_g"] >= 0.0
+    assert len(result.gait.steps) >= 10                      # it walked while it could
+    assert not s["energy"]["regulation_held"]
+    assert s["energy"]["supply_end_mpa"] < 0.9 * g.stage2_pa / 1e6
+    assert 0.0 <= s["energy"]["canister_left_g"] < fails_below_kg * 1e3
