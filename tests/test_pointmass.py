@@ -189,6 +189,17 @@ def test_cli_floquet_json(tmp_path):
     assert data["stable"] and max(data["moduli"]) < 1.0
 
 
+def test_cli_slope_sweep_steeper_slope_gives_longer_steps(tmp_path):
+    out = tmp_path / "s.json"
+    assert main(["pointmass", "sweep", "--param", "slope_rad", "--from", "0.070", "--to", "0.075",
+                 "--steps", "2", "--json", str(out)]) == 0
+    pts = json.loads(out.read_text())["points"]
+    lengths = [pt["period_one"]["step_length"] for pt in pts]
+    assert lengths[1] > lengths[0]
+    for pt in pts:   # every periodic gait pays exactly the slope's specific resistance
+        assert pt["period_one"]["specific_resistance"] == pytest.approx(sin(pt["value"]), rel=1e-6)
+
+
 def test_cli_bad_parameter_is_a_user_error(capsys):
     assert main(["pointmass", "cycle", "--set", "hip_sprung=0.3"]) == 2
     assert "fix:" in capsys.readouterr().err

@@ -135,7 +135,7 @@ def _default_gait(args, p: PointMassParams):
 
 
 @contextmanager
-def _progress(total: int, label: str):
+def _progress(total: int | None, label: str):
     with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=console, transient=True) as prog:
         task = prog.add_task(label, total=total)
@@ -277,7 +277,7 @@ def _basin(args) -> int:
         b = basin(p, g.state, grid, workers=args.workers, progress=adv)
     eps = None
     if not args.no_uniform_error:
-        with _progress(100, "uniform relative error") as adv:
+        with _progress(None, "uniform relative error (levels tried)") as adv:
             eps = uniform_relative_error(p, g.state, workers=args.workers, progress=adv)
     t = Table(title="Basin of attraction (simple cell mapping)")
     t.add_column("figure")
