@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Build the PIC16F877 image from firmware/src + firmware/bsp/pic16f877 and check it against the
+# chip's budgets. Called by `make firmware`. Output in build/pic16f877/:
+#   maxloop.hex (for a programmer), maxloop.cod (for gpsim), maxloop.map, resources.json.
+# Fails (exit 1, one message) when the toolchain cannot be had, a file does not compile, or a
+# budget is exceeded.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+
+OUT=build/pic16f877
+OBJ=$OUT/obj
+LKR=/usr/share/gputils/lkr/16f877_g.lkr
+
+SDCC_PREFIX=$(tools/pic/setup_toolchain.sh | tail -n1) || exit 1
+SDCC=$SDCC_PREFIX/bin/sdcc
+LIBSDCC=$SDCC_PREFIX/lib/pic14/libsdcc.lib
+[ -f "$LKR" ] || { echo "maxloop: gputils' linker script $LKR is missing (apt-get install gputils)" >&2; exit 1; }
+
+rm -rf "$OBJ"
+mkdir -p "$OBJ"
+SOURCES=(firmware/src/*.c firmware/bsp/pic16f877/*.c)
+OBJECTS=()
+for src in "${SOURCES[@]}"; do
+  name=$(basename "$src" .c)
+  case $src in firmware/bsp/*) name=bsp_$name ;; esac
+  if ! SDCC_PIC14_SPLIT_LOCALS=1 "$SDCC" -mpic14 -p16f877 --std-c99 --no-warn-non-free \
+        -Ifirmware/src -Ifirmware/bsp/pic16f877 -c "$src" -o "$OBJ/$name.o" >"$OBJ/$name.log" 2>&1; then
+    cat "$OBJ/$name.log" >&2
+    echo "maxloop: SDCC (pic14) could not compile $src (messages above)" >&2
+    exit 1
+  fi
+  # SDCC warnings are errors here too: the same source must stay clean on both compilers.
+  if grep -qi 'warning' "$OBJ/$name.log"; then
+    cat "$OBJ/$name.log" >&2
+    echo "maxloop: SDCC (pic14) warns on $src (messages above); fix it as gcc -Werror would" >&2
+    exit 1
+  fi
+  OBJECTS+=("$OBJ/$name.o")
+done
+
+if ! gplink -q -m -c -s "$LKR" -o "$OUT/maxloop.hex" "${OBJECTS[@]}" "$LIBSDCC" >"$OBJ/link.log" 2>&1; then
+  cat "$OBJ/link.log" >&2
+  echo "maxloop: gplink could not link the PIC image (messages above)" >&2
+  exit 1
+fi
+
+python3 tools/pic/resources.py --build "$OUT"

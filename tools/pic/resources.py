@@ -1,0 +1,396 @@
+"""Resource report of the linked PIC16F877 image, checked against the chip's budgets.
+
+Everything is taken from the build's own outputs, not estimated:
+  program words  - the words the .hex image fills in program memory (0x0000-0x1FFF);
+  RAM bytes      - the distinct general-purpose file-register addresses the .map gives to
+                   data sections (SFRs excluded, overlaid sections counted once);
+  EEPROM bytes   - the parameter block the board reads (params_t + its 2-byte checksum);
+  call depth     - the longest chain of CALLs in the disassembled image (library routines
+                   included), from the reset vector and from the interrupt vector; the
+                   worst case is the deepest main-context chain + 1 (the interrupt's own
+                   return address) + the deepest chain inside the ISR, against 8 levels;
+  ISR cycles     - measured in gpsim: the interrupt's instruction cycles from its first
+                   instruction to the end of RETFIE, plus the 2-cycle jump to the vector,
+                   over fast ticks in which every encoder moves, reverses or misses an edge;
+                   against the fast-tick period;
+  control tick   - also measured: the main loop's worst control tick (interrupts included),
+                   against the control-tick period.
+
+Also checked: no function is reachable from both main and the ISR (SDCC's pic14 code keeps
+locals in static registers, so such a function would be corrupted), and no initialised data
+exists (the board's startup does not copy any).
+
+Standard library only (runs before the venv exists). Usage: resources.py --build DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import re
+import subprocess
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from host.gpsim import GpsimError, GpsimScript, TCY_HZ  # noqa: E402
+
+PROGRAM_WORDS = 8192
+RAM_BYTES = 368
+EEPROM_BYTES = 256
+STACK_LEVELS = 8
+# General-purpose RAM of the 16F877 (data sheet fig. 2-3); 0x70-0x7F is mirrored in all banks.
+GPR_RANGES = ((0x020, 0x07F), (0x0A0, 0x0EF), (0x110, 0x16F), (0x190, 0x1EF))
+
+
+def fail(msg: str) -> None:
+    print(f"maxloop: {msg}", file=sys.stderr)
+    sys.exit(1)
+
+
+def header_int(path: Path, name: str) -> int:
+    m = re.search(rf"#define\s+{name}\s+\(?(\d+)u?l?\)?", path.read_text())
+    if not m:
+        fail(f"cannot find #define {name} in {path}")
+    return int(m.group(1))
+
+
+# ---- image --------------------------------------------------------------------------------
+
+def hex_words(hex_path: Path) -> dict[int, int]:
+    """Intel hex (INHX32) -> {word address: word}."""
+    mem: dict[int, int] = {}
+    base = 0
+    for line in hex_path.read_text().split():
+        n, addr, kind = int(line[1:3], 16), int(line[3:7], 16), int(line[7:9], 16)
+        data = bytes.fromhex(line[9:9 + 2 * n])
+        if kind == 4:
+            base = int.from_bytes(data, "big") << 16
+        elif kind == 0:
+            for i in range(n):
+                a = base + addr + i
+                mem[a // 2] = mem.get(a // 2, 0) | (data[i] << (8 * (a & 1)))
+    return mem
+
+
+@dataclass
+class MapInfo:
+    sections: list[tuple[str, str, int, int]]   # name, type, address, size in bytes
+    symbols: dict[str, tuple[int, str]]          # name -> (address, location)
+
+
+def parse_map(map_path: Path) -> MapInfo:
+    text = map_path.read_text()
+    sections = []
+    for m in re.finditer(r"^\s*(\S+)\s+(code|romdata|udata|idata|udata_ovr|udata_shr|udata_acs)"
+                         r"\s+0x([0-9a-f]+)\s+(program|data)\s+0x([0-9a-f]+)\s*$", text, re.M):
+        sections.append((m.group(1), m.group(2), int(m.group(3), 16), int(m.group(5), 16)))
+    symbols = {}
+    for m in re.finditer(r"^\s*(\S+)\s+0x([0-9a-f]+)\s+(program|data)\s+(extern|static)\s", text, re.M):
+        symbols.setdefault(m.group(1), (int(m.group(2), 16), m.group(3)))
+    return MapInfo(sections, symbols)
+
+
+def ram_used(info: MapInfo) -> tuple[int, list[str]]:
+    used: set[int] = set()
+    idata = []
+    for name, kind, addr, size in info.sections:
+        if kind in ("udata", "idata", "udata_ovr", "udata_shr"):
+            if kind == "idata" and size:
+                idata.append(name)
+            for a in range(addr, addr + size):
+                if any(lo <= a <= hi for lo, hi in GPR_RANGES):
+                    used.add(a)
+    return len(used), idata
+
+
+# ---- call graph ---------------------------------------------------------------------------
+
+_DASM = re.compile(r"^([0-9a-f]+):\s+[0-9a-f]{4}\s+(\w+)\s*(.*)$")
+
+
+def disassemble(hex_path: Path) -> dict[int, tuple[str, str]]:
+    out = subprocess.run(["gpdasm", "-p16f877", str(hex_path)], capture_output=True, text=True)
+    if out.returncode != 0:
+        fail(f"gpdasm could not disassemble {hex_path}: {out.stderr.strip()}")
+    code = {}
+    for line in out.stdout.splitlines():
+        m = _DASM.match(line.strip())
+        if m and int(m.group(1), 16) < PROGRAM_WORDS:
+            code[int(m.group(1), 16)] = (m.group(2).lower(), m.group(3).strip())
+    return code
+
+
+@dataclass
+class CallGraph:
+    names: dict[int, str]
+    calls: dict[int, set[int]]      # entry -> entries it CALLs
+    tails: dict[int, set[int]]      # entry -> entries it reaches by GOTO or by falling through
+
+    def depth(self, entry: int, seen: tuple[int, ...] = ()) -> int:
+        """Return addresses pushed by the deepest chain starting in `entry` (0 = no CALL)."""
+        if entry in seen:
+            fail(f"recursion in the call graph through {self.names.get(entry, hex(entry))}")
+        seen = seen + (entry,)
+        d = 0
+        for c in self.calls.get(entry, ()):
+            d = max(d, 1 + self.depth(c, seen))
+        for t in self.tails.get(entry, ()):
+            d = max(d, self.depth(t, seen))
+        return d
+
+    def chain(self, entry: int) -> list[str]:
+        """The deepest chain's function names, for the report."""
+        best: list[str] = [self.names.get(entry, hex(entry))]
+        best_d = -1
+        for c in self.calls.get(entry, ()):
+            d = 1 + self.depth(c)
+            if d > best_d:
+                best_d, best = d, [best[0]] + self.chain(c)
+        for t in self.tails.get(entry, ()):
+            d = self.depth(t)
+            if d > best_d:
+                best_d, best = d, [best[0]] + self.chain(t)
+        return best
+
+    def reachable(self, entry: int) -> set[int]:
+        out, todo = set(), [entry]
+        while todo:
+            e = todo.pop()
+            if e not in out:
+                out.add(e)
+                todo += list(self.calls.get(e, ())) + list(self.tails.get(e, ()))
+        return out
+
+
+def call_graph(code: dict[int, tuple[str, str]], info: MapInfo) -> CallGraph:
+    # CALL and GOTO carry 11 address bits; the page (bits 11-12) comes from PCLATH<4:3>.
+    # SDCC sets PCLATH with bcf/bsf PCLATH,3/4 (PAGESEL) right before a CALL or GOTO to
+    # another page and restores the current page after a CALL, so other GOTOs stay in theirs.
+    def target(addr: int) -> int:
+        op, args = code[addr]
+        page = addr & 0x1800
+        if op in ("call", "goto"):
+            settled: set[int] = set()   # the nearest write of each PCLATH bit counts
+            for back in (1, 2, 3):
+                prev = code.get(addr - back)
+                if prev is None or prev[0] not in ("bcf", "bsf"):
+                    break
+                reg, bit = [int(x, 16) for x in prev[1].split(",")]
+                if reg == 0x0A and bit in (3, 4) and bit not in settled:
+                    settled.add(bit)
+                    mask = 1 << (bit + 8)
+                    page = (page | mask) if prev[0] == "bsf" else (page & ~mask)
+        return page | (int(args, 16) & 0x07FF)
+
+    targets = {0x0000, 0x0004}
+    for addr, (op, args) in code.items():
+        if op == "call":
+            targets.add(target(addr))
+    sections = {addr: name for name, kind, addr, size in info.sections if kind == "code" and addr < PROGRAM_WORDS}
+    entries = sorted(targets | set(sections))
+    names = {}
+    by_addr: dict[int, list[str]] = {}
+    for name, (addr, loc) in info.symbols.items():
+        if loc == "program":
+            by_addr.setdefault(addr, []).append(name)
+    for e in entries:
+        cands = [n for n in by_addr.get(e, []) if not re.match(r"^_S_|^_\d+_DS_$|^END_OF", n)]
+        names[e] = sorted(cands, key=len)[0] if cands else sections.get(e, f"0x{e:04x}")
+
+    def owner(a: int) -> int:
+        lo, hi = 0, len(entries) - 1
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if entries[mid] <= a:
+                lo = mid
+            else:
+                hi = mid - 1
+        return entries[lo]
+
+    calls: dict[int, set[int]] = {}
+    tails: dict[int, set[int]] = {}
+    for addr in sorted(code):
+        op, args = code[addr]
+        f = owner(addr)
+        if op == "call":
+            calls.setdefault(f, set()).add(owner(target(addr)))
+        elif op == "goto":
+            t = owner(target(addr))
+            if t != f:
+                tails.setdefault(f, set()).add(t)
+    # Falling through from one entry's code into the next (a CALL target inside a routine).
+    for i, e in enumerate(entries[:-1]):
+        nxt = entries[i + 1]
+        last = max((a for a in code if e <= a < nxt), default=None)
+        if last is not None and code[last][0] not in ("return", "retlw", "retfie", "goto") \
+                and last + 1 == nxt and nxt not in sections:
+            tails.setdefault(e, set()).add(nxt)
+    return CallGraph(names, calls, tails)
+
+
+# ---- timing in gpsim ----------------------------------------------------------------------
+
+def encoder_waves(ticks: int, period: int, start: int, seed: int) -> dict[str, tuple[int, list]]:
+    """PORTD levels changing once per fast tick: per encoder forward, backward, both channels
+    (a missed edge) or still, chosen at random, so the ISR meets every branch mix."""
+    rng = random.Random(seed)
+    fwd = [0, 1, 3, 2]
+    state = [0, 0, 0, 0]
+    levels = []
+    for k in range(ticks):
+        for i in range(4):
+            move = rng.choice(("fwd", "back", "both", "fwd", "back", "both", "still"))
+            if k < ticks // 4:
+                move = ("fwd", "back", "both")[(k // 8) % 3]   # uniform stretches first
+            p = fwd.index(state[i])
+            if move == "fwd":
+                state[i] = fwd[(p + 1) % 4]
+            elif move == "back":
+                state[i] = fwd[(p - 1) % 4]
+            elif move == "both":
+                state[i] = fwd[(p + 2) % 4]
+        levels.append(sum(s << (2 * i) for i, s in enumerate(state)))
+    waves = {}
+    for bit in range(8):
+        edges, prev = [], 0
+        for k, v in enumerate(levels):
+            b = (v >> bit) & 1
+            if b != prev:
+                edges.append((start + k * period, b))
+                prev = b
+        waves[f"portd{bit}"] = (0, edges)
+    return waves
+
+
+def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: int) -> dict:
+    """ISR and control-tick cycles in gpsim. Breakpoints on the ISR's first instruction
+    (0x0004) and on its RETFIE bracket every interrupt; writes to ADCON0 (GO, the control
+    tick's first act) and PORTC (the valves, its last) bracket every control tick."""
+    retfie = info.symbols.get("END_OF_INTERRUPT", (None,))[0]
+    if retfie is None:
+        fail("the map has no END_OF_INTERRUPT symbol: cannot find the ISR's RETFIE")
+    ticks = 2000
+    start = 20_000 + fast_tick_tcy // 2
+    script = GpsimScript(cod).analog("porta0", 2.5)
+    for pin, (init, edges) in encoder_waves(ticks, fast_tick_tcy, start, seed=877).items():
+        script.wave(pin, init, edges)
+    script.log_writes(0x07, 0x1F)
+    script.run_to(start)
+    script.break_at(0x0004, retfie)
+    script.run_stops(2 * ticks)
+    try:
+        res = script.execute(timeout_s=240)
+    except GpsimError as exc:
+        fail(f"could not time the image in gpsim: {exc}")
+    isr = []
+    entry = None
+    for stop in res.stops:
+        if stop.address == 0x0004:
+            entry = stop.cycle
+        elif entry is not None:
+            # From the end of the interrupted instruction to the end of RETFIE: the last
+            # instruction before the break (1 cycle) and RETFIE (2 cycles). The 2-cycle jump
+            # to the vector is inside that span.
+            isr.append(stop.cycle + 1 + 2 - (entry + 1))
+            entry = None
+    if len(isr) < ticks - 1:
+        fail(f"gpsim saw {len(isr)} complete interrupts for {ticks} fast ticks: the timer ISR does not run")
+    adcon = [w.cycle for w in res.writes_to(0x1F)]
+    portc = [w.cycle for w in res.writes_to(0x07)]
+    ticks_measured = []
+    j = 0
+    for c in portc:
+        while j + 1 < len(adcon) and adcon[j + 1] < c:
+            j += 1
+        if adcon and adcon[j] < c and c - adcon[j] < 10 * control_tcy:
+            ticks_measured.append(c - adcon[j])
+    return {
+        "isr_cycles_worst": max(isr),
+        "isr_cycles_mean": round(sum(isr) / len(isr), 1),
+        "isr_samples": len(isr),
+        "control_tick_cycles_worst": max(ticks_measured) if ticks_measured else None,
+        "control_ticks_measured": len(ticks_measured),
+    }
+
+
+# ---- report -------------------------------------------------------------------------------
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--build", type=Path, required=True, help="build/pic16f877")
+    ap.add_argument("--no-timing", action="store_true", help="skip the gpsim measurements")
+    args = ap.parse_args()
+    out = args.build
+    hex_path, map_path, cod = out / "maxloop.hex", out / "maxloop.map", out / "maxloop.cod"
+    for p in (hex_path, map_path, cod):
+        if not p.is_file():
+            fail(f"{p} is missing: the link did not produce it")
+
+    mem = hex_words(hex_path)
+    words = sum(1 for a in mem if a < PROGRAM_WORDS)
+    info = parse_map(map_path)
+    ram, idata = ram_used(info)
+    if idata:
+        fail(f"initialised data {idata}: the board's startup (startup.c) does not copy it; "
+             "set the value in the module's *_reset function instead")
+    ee = header_int(ROOT / "firmware/src/params.h", "PARAMS_SIZE_BYTES") + 2
+    fast_hz = header_int(ROOT / "firmware/src/fwconfig.h", "FAST_TICK_HZ")
+    control_hz = header_int(ROOT / "firmware/src/fwconfig.h", "CONTROL_TICK_HZ")
+    fast_tcy, control_tcy = TCY_HZ // fast_hz, TCY_HZ // control_hz
+
+    graph = call_graph(disassemble(hex_path), info)
+    main_entry = 0x0000
+    depth_main = graph.depth(main_entry)
+    depth_isr = graph.depth(0x0004)
+    shared = (graph.reachable(main_entry) & graph.reachable(0x0004))
+    if shared:
+        fail("functions reachable from both main and the ISR (their static locals would be "
+             f"corrupted): {sorted(graph.names.get(e, hex(e)) for e in shared)}")
+    stack = depth_main + 1 + depth_isr
+
+    report = {
+        "program_words": words, "program_words_max": PROGRAM_WORDS,
+        "ram_bytes": ram, "ram_bytes_max": RAM_BYTES,
+        "eeprom_bytes": ee, "eeprom_bytes_max": EEPROM_BYTES,
+        "stack_levels": stack, "stack_levels_max": STACK_LEVELS,
+        "stack_main_depth": depth_main, "stack_isr_depth": depth_isr,
+        "stack_main_chain": graph.chain(main_entry), "stack_isr_chain": graph.chain(0x0004),
+        "fast_tick_hz": fast_hz, "fast_tick_cycles": fast_tcy,
+        "control_tick_cycles": control_tcy,
+    }
+    if not args.no_timing:
+        report.update(measure_timing(cod, info, fast_tcy, control_tcy))
+    (out / "resources.json").write_text(json.dumps(report, indent=2) + "\n")
+
+    rows = [
+        ("program memory", f"{words} words", f"{PROGRAM_WORDS}", words <= PROGRAM_WORDS),
+        ("RAM", f"{ram} bytes", f"{RAM_BYTES}", ram <= RAM_BYTES),
+        ("EEPROM", f"{ee} bytes", f"{EEPROM_BYTES}", ee <= EEPROM_BYTES),
+        ("call stack", f"{stack} levels (main {depth_main} + interrupt 1 + ISR {depth_isr})",
+         f"{STACK_LEVELS}", stack <= STACK_LEVELS),
+    ]
+    if "isr_cycles_worst" in report:
+        isr = report["isr_cycles_worst"]
+        rows.append(("ISR worst case", f"{isr} cycles ({100 * isr / fast_tcy:.0f} % of the tick)",
+                     f"{fast_tcy}", isr < fast_tcy))
+        ct = report["control_tick_cycles_worst"]
+        if ct is None:
+            fail("gpsim saw no control tick: the main loop does not run")
+        rows.append(("control tick worst case", f"{ct} cycles", f"{control_tcy}", ct < control_tcy))
+    print(f"PIC16F877 image {hex_path}  (details: {out / 'resources.json'})")
+    for name, used, budget, ok in rows:
+        print(f"  {name:<24} {used:<48} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")
+    print(f"  deepest chain: {' > '.join(report['stack_main_chain'])} + ISR "
+          f"{' > '.join(report['stack_isr_chain'])}")
+    over = [r[0] for r in rows if not r[3]]
+    if over:
+        fail("the PIC image exceeds its budget: " + ", ".join(over))
+
+
+if __name__ == "__main__":
+    main()
