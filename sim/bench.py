@@ -9,7 +9,8 @@ core, from the same initial state:
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements.
 
-The ratio bare / closed loop says how much the loop costs on top of pymunk itself.
+The ratio bare / closed loop says how much the loop costs on top of pymunk itself. The
+machine is shared, so each figure is the best of `--repeat` runs, taken in turn.
 """
 from __future__ import annotations
 
@@ -30,10 +31,14 @@ REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 
 
-def bench_closed_loop(sim_s: float, seed: int = 0) -> tuple[float, float, int]:
+def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False) -> tuple[float, float, int]:
     """(simulated s per wall s, wall s, steps walked) of the full loop."""
     params, loop = load_params(), load_loop_config()
-    cosim = Cosim(params, loop, seed=seed)
+    observers = []
+    if gas:
+        from sim.energy import GasObserver
+        observers.append(GasObserver(None))
+    cosim = Cosim(params, loop, seed=seed, observers=observers)
     t0 = time.perf_counter()
     result = cosim.run(max_time_s=sim_s)
     wall = time.perf_counter() - t0    # includes the trace conversion and gait analysis
@@ -62,21 +67,31 @@ def bench_plant(sim_s: float, bare: bool) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sim.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--sim-s", type=float, default=20.0, help="simulated seconds per figure")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best counts")
     args = ap.parse_args(argv)
     console = Console()
-    with console.status("benchmarking (one core)..."):
-        loop_x, loop_wall, steps = bench_closed_loop(args.sim_s)
-        plant_x = bench_plant(args.sim_s, bare=False)
-        bare_x = bench_plant(args.sim_s, bare=True)
+    loop_x = gas_x = plant_x = bare_x = 0.0
+    loop_wall, steps = float("inf"), 0
+    with console.status("benchmarking (one core)...") as status:
+        for rep in range(args.repeat):
+            status.update(f"benchmarking (one core), run {rep + 1} of {args.repeat}...")
+            x, wall, steps = bench_closed_loop(args.sim_s)
+            loop_x, loop_wall = max(loop_x, x), min(loop_wall, wall)
+            gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
+            plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
+            bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
     dt_ms = load_params().physics.step_s * 1e3
-    table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps")
+    table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
+                        f"best of {args.repeat}")
     table.add_column("what")
     table.add_column("x real time", justify="right")
     table.add_column("us per step", justify="right")
     table.add_column("target", justify="right")
-    for name, x, target in (("closed loop (firmware + sensors + plant)", loop_x, f">= {REAL_TIME_TARGET:g}"),
-                            ("plant only (force elements + pymunk)", plant_x, ""),
-                            ("bare pymunk, same bodies", bare_x, "")):
+    for name, x, target in (
+            ("closed loop (firmware + sensors + plant + truth)", loop_x, f">= {REAL_TIME_TARGET:g}"),
+            ("  the same + gas accounting (as make sim)", gas_x, ""),
+            ("plant only (force elements + pymunk)", plant_x, ""),
+            ("bare pymunk, same bodies", bare_x, "")):
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
