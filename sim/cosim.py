@@ -43,8 +43,9 @@ ALL_VALVES = 0x0F
 class Observer(Protocol):
     """Something that watches the run (gas accounting, a telemetry pty...). Optional hooks:
     `on_start(cosim)`, `on_step(cosim)` (every physics step: keep it cheap),
-    `on_uart(data: bytes, t_s: float)`, `on_heel_strike(cosim, strike)`, and
-    `summary(result) -> dict` merged into summary.json."""
+    `on_uart(data: bytes, t_s: float)`, `on_heel_strike(cosim, strike)`,
+    `summary(result) -> dict` merged into summary.json, and `truth_columns() -> dict` of
+    arrays (one value per physics step, named in sim/trace.py) added to the truth trace."""
 
 
 @dataclass
@@ -219,6 +220,9 @@ class Cosim:
         if progress is not None:
             progress(robot.t_s, tracker.steps)
         truth = self.truth.columns()
+        for o in self.observers:        # columns an observer adds (the gas account)
+            if hasattr(o, "truth_columns"):
+                truth.update(o.truth_columns())
         gait = analyse(truth, self.loop.gait)
         return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=self.meta(),
                          wall_s=wall, sim_s=sim_s, observers=self.observers)

@@ -233,6 +233,8 @@ class GasObserver:
         self._supply_min_mpa = float("inf")
 
     def on_start(self, cosim: Any) -> None:
+        if self.meter is not None:          # a further run() of the same cosim: carry on
+            return
         params = cosim.params
         self.gas_params = self._gas_params_override or gas_params_of(params)
         self.meter = PlantEnergyMeter(cosim.robot, self.gas_params, self.co2_kg)
@@ -240,9 +242,20 @@ class GasObserver:
         self._dt_s = cosim.dt_s
         self._after_step = self.meter.after_step
         self._reference = dict(params.raw.get("energy", {}))
+        self._rows: list[tuple[float, float, float, float]] = []
+        supply, ledger = self.meter.gas.supply, self.meter.ledger
+        self._row = lambda: (supply.drawn_kg * 1e6, supply.exergy_j, ledger.muscle_work_j,
+                             supply.delivered_pressure_pa * 1e-6)
 
     def on_step(self, cosim: Any) -> None:
         self._after_step(self._dt_s)
+        self._rows.append(self._row())
+
+    def truth_columns(self) -> dict[str, np.ndarray]:
+        """Per physics step, cumulative: the TRUTH_COLUMNS of the gas account (sim/trace.py)."""
+        rows = np.array(self._rows, dtype=np.float64).reshape(-1, 4)
+        return {"co2_drawn_mg": rows[:, 0], "exergy_j": rows[:, 1],
+                "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3]}
 
     def on_heel_strike(self, cosim: Any, strike: Any) -> None:
         body = cosim.robot.body

@@ -58,6 +58,15 @@ TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
     "fw_state": ("1", "firmware controller state code (docs/telemetry.md)"),
 }
 
+# Columns observers add (Cosim observers' `truth_columns()`), when they are in the run.
+OBSERVER_COLUMNS: dict[str, tuple[str, str]] = {
+    # the gas observer (sim/energy.py GasObserver, docs/gas.md)
+    "co2_drawn_mg": ("mg", "CO2 drawn from the canister since the start, cumulative"),
+    "exergy_j": ("J", "exergy of that gas (isothermal, delivered -> relief pressure), cumulative"),
+    "muscle_work_j": ("J", "net mechanical work of the muscles, cumulative"),
+    "supply_mpa": ("MPa", "pressure the second stage delivers (0.6 until the canister fails)"),
+}
+
 # Layout of the raw tuple the loop appends: the joint angles the encoders saw, pymunk's own
 # (counter-clockwise) body and outer-thigh angles, the rates, the knee axles' positions.
 RAW_FIELDS = (
@@ -169,7 +178,8 @@ class TruthRecorder:
 
 
 def save_truth(path: Path, columns: Mapping[str, np.ndarray]) -> None:
-    units = np.array([f"{k}:{TRUTH_COLUMNS[k][0]}" for k in columns])
+    known = {**TRUTH_COLUMNS, **OBSERVER_COLUMNS}
+    units = np.array([f"{k}:{known[k][0]}" for k in columns])
     np.savez_compressed(path, _units=units, **columns)
 
 

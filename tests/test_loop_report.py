@@ -9,7 +9,7 @@ import pytest
 
 from host.cli import main
 from sim.report import merge_sections
-from sim.trace import TRUTH_COLUMNS, load_truth
+from sim.trace import OBSERVER_COLUMNS, TRUTH_COLUMNS, load_truth
 
 DOC = (Path(__file__).resolve().parents[1] / "docs" / "sim.md").read_text()
 REQUIRED = ("steps", "fell", "step_length_m", "step_frequency_hz", "speed_m_s", "min_clearance_m",
@@ -54,7 +54,7 @@ def test_maxloop_sim_writes_the_run_directory(sim_run):
         assert value is not None or dotted == "min_clearance_m", dotted
         assert f"`{dotted}`" in DOC or f"`{dotted.split('.')[0]}." in DOC, dotted
     truth = load_truth(run_dir / "truth.npz")
-    assert list(truth) == list(TRUTH_COLUMNS)
+    assert list(truth) == list(TRUTH_COLUMNS) + list(OBSERVER_COLUMNS)   # + the gas account
     assert np.all(np.diff(truth["t_s"]) > 0)
     # every frame of the firmware's UART is in telemetry.bin
     meta = json.loads((run_dir / "run.json").read_text())
