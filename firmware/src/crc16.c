@@ -3,10 +3,9 @@
 
 uint16_t crc16_update(uint16_t crc, uint8_t byte)
 {
-    /* The shift form of the 0x1021 polynomial: four XORs per byte instead of an 8-step
-     * bit loop, which matters on the PIC (a frame is 33 bytes inside one control tick). */
-    uint8_t x = (uint8_t)(crc >> 8) ^ byte;
-    x ^= (uint8_t)(x >> 4);
-    return (uint16_t)((uint16_t)(crc << 8) ^ (uint16_t)((uint16_t)x << 12) ^
-                      (uint16_t)((uint16_t)x << 5) ^ (uint16_t)x);
+    uint8_t hi = (uint8_t)(crc >> 8);
+    uint8_t lo = (uint8_t)crc;
+    uint8_t x;
+    CRC16_STEP(hi, lo, byte, x);
+    return (uint16_t)(((uint16_t)hi << 8) | lo);
 }

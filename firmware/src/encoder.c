@@ -8,7 +8,10 @@
 #include "fwconfig.h"
 
 static struct {
-    volatile uint16_t count[ENCODER_COUNT]; /* unsigned: wraps without UB; read as int16 */
+    /* The count of encoder i is hi[i]:lo[i], two's complement. Kept as bytes so the ISR
+     * steps them with 8-bit increments (SDCC's 16-bit ++ on a volatile is ~2x longer). */
+    volatile uint8_t lo[ENCODER_COUNT];
+    volatile uint8_t hi[ENCODER_COUNT];
     volatile uint8_t errors[ENCODER_COUNT];
     uint8_t prev_pins;                      /* pin byte of the previous fast tick */
 } enc;
@@ -17,49 +20,78 @@ void encoder_reset(uint8_t pins)
 {
     uint8_t i;
     for (i = 0u; i < ENCODER_COUNT; i++) {
-        enc.count[i] = 0u;
+        enc.lo[i] = 0u;
+        enc.hi[i] = 0u;
         enc.errors[i] = 0u;
     }
     enc.prev_pins = pins;
 }
 
-/* One decoder. A single-channel change is forward exactly when the old A level equals the
- * new B level (s: 0->1, 1->3, 3->2, 2->0); both channels changing is a missed edge. */
-#define ENCODER_STEP(i, a_bit, b_bit)                                                   \
-    if ((changed & (uint8_t)((a_bit) | (b_bit))) != 0u) {                               \
-        if ((changed & (uint8_t)((a_bit) | (b_bit))) == (uint8_t)((a_bit) | (b_bit))) { \
-            if (enc.errors[i] != 255u)                                                  \
-                enc.errors[i]++;                                                        \
-        } else if (((prev & (a_bit)) == 0u) == ((pins & (b_bit)) == 0u)) {              \
-            enc.count[i]++;                                                             \
-        } else {                                                                        \
-            enc.count[i]--;                                                             \
-        }                                                                               \
+/* One decoder. `both` is the encoder's two pin bits, `a_bit` its A bit. A single-channel
+ * change is forward exactly when the old A level equals the new B level (s: 0->1, 1->3,
+ * 3->2, 2->0), i.e. when its bit of `back` is clear; both channels changing is a missed
+ * edge. All 8-bit but the one 16-bit step. */
+#define ENCODER_STEP(i, both, a_bit)                \
+    c = (uint8_t)(changed & (both));                \
+    if (c != 0u) {                                  \
+        if (c == (both)) {                          \
+            if (enc.errors[i] != 255u)              \
+                enc.errors[i]++;                    \
+        } else if ((back & (a_bit)) != 0u) {        \
+            if (enc.lo[i] == 0u)                    \
+                enc.hi[i]--;                        \
+            enc.lo[i]--;                            \
+        } else {                                    \
+            enc.lo[i]++;                            \
+            if (enc.lo[i] == 0u)                    \
+                enc.hi[i]++;                        \
+        }                                           \
     }
 
 void encoder_fast_tick(uint8_t pins)
 {
     uint8_t prev = enc.prev_pins;
     uint8_t changed = (uint8_t)(pins ^ prev);
+    uint8_t back;
+    uint8_t c;
     if (changed == 0u)
         return; /* nearly every tick: nothing moved */
-    ENCODER_STEP(0u, 0x01u, 0x02u)
-    ENCODER_STEP(1u, 0x04u, 0x08u)
-    ENCODER_STEP(2u, 0x10u, 0x20u)
-    ENCODER_STEP(3u, 0x40u, 0x80u)
+    /* bit 2i: old A of encoder i differs from its new B, i.e. a step backwards */
+    back = (uint8_t)(prev ^ (uint8_t)(pins >> 1));
+    ENCODER_STEP(0u, 0x03u, 0x01u)
+    ENCODER_STEP(1u, 0x0Cu, 0x04u)
+    ENCODER_STEP(2u, 0x30u, 0x10u)
+    ENCODER_STEP(3u, 0xC0u, 0x40u)
     enc.prev_pins = pins;
 }
 
+/* On the PIC the ISR may update a count between the two byte reads of a 16-bit load.
+ * Two equal consecutive reads cannot both be torn (edges are >= 100 us apart). One case per
+ * encoder: a constant index is direct addressing; a variable one costs SDCC ~300 cycles. */
+#define READ_COUNT(i)                   \
+    do {                                \
+        a = (uint16_t)(((uint16_t)enc.hi[i] << 8) | enc.lo[i]); \
+        b = (uint16_t)(((uint16_t)enc.hi[i] << 8) | enc.lo[i]); \
+    } while (a != b)
+
 int16_t encoder_count(uint8_t i)
 {
-    /* On the PIC the ISR may update a count between the two byte reads of a 16-bit load.
-     * Two equal consecutive reads cannot both be torn (edges are >= 100 us apart). */
     uint16_t a;
     uint16_t b;
-    do {
-        a = enc.count[i];
-        b = enc.count[i];
-    } while (a != b);
+    switch (i) {
+    case 0u:
+        READ_COUNT(0u);
+        break;
+    case 1u:
+        READ_COUNT(1u);
+        break;
+    case 2u:
+        READ_COUNT(2u);
+        break;
+    default:
+        READ_COUNT(3u);
+        break;
+    }
     return (int16_t)a;
 }
 

@@ -15,23 +15,24 @@ void switches_reset(void)
     sw.differ[2] = 0u;
 }
 
+/* One input, unrolled with a constant index (direct addressing on the PIC). */
+#define DEBOUNCE_STEP(i, mask)                          \
+    if (((raw ^ sw.level) & (mask)) != 0u) {            \
+        sw.differ[i]++;                                 \
+        if (sw.differ[i] >= debounce_ms) {              \
+            sw.level ^= (mask);                         \
+            sw.differ[i] = 0u;                          \
+        }                                               \
+    } else {                                            \
+        sw.differ[i] = 0u;                              \
+    }
+
 uint8_t switches_tick(uint8_t raw, uint8_t debounce_ms)
 {
     uint8_t before = sw.level;
-    uint8_t mask = 0x01u;
-    uint8_t i;
-    for (i = 0u; i < 3u; i++) {
-        if (((raw ^ sw.level) & mask) != 0u) {
-            sw.differ[i]++;
-            if (sw.differ[i] >= debounce_ms) {
-                sw.level ^= mask;
-                sw.differ[i] = 0u;
-            }
-        } else {
-            sw.differ[i] = 0u;
-        }
-        mask = (uint8_t)(mask << 1);
-    }
+    DEBOUNCE_STEP(0u, IN_OUTER)
+    DEBOUNCE_STEP(1u, IN_INNER)
+    DEBOUNCE_STEP(2u, IN_START)
     return (uint8_t)(sw.level & (uint8_t)~before);
 }
 

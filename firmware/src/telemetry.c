@@ -1,9 +1,9 @@
-/* telemetry.c - frame assembly. The CRC is updated as each byte is queued, so a frame costs
- * one pass over its 35 CRC'd bytes and no frame buffer in RAM. */
+/* telemetry.c - payload assembly. Every store uses a constant index so SDCC addresses the
+ * buffer directly; the CRC is left to the transmitter (uartq.c). Payload index k is frame
+ * offset k + 3. */
 #include "telemetry.h"
 #include "app.h"
 #include "controller.h"
-#include "crc16.h"
 #include "encoder.h"
 #include "fwconfig.h"
 #include "gyro.h"
@@ -12,73 +12,61 @@
 static struct {
     uint8_t seq;
     uint8_t overflowed;
-    uint16_t crc;
 } tel;
 
 void telemetry_reset(void)
 {
     tel.seq = 0u;
     tel.overflowed = 0u;
-    tel.crc = CRC16_INIT;
 }
 
-static void put8(uint8_t b)
-{
-    tel.crc = crc16_update(tel.crc, b);
-    uartq_push(b);
-}
-
-/* Little-endian, low byte first; a macro so the call depth stays at four below main. */
-#define PUT16(w)                          \
-    do {                                  \
-        put8((uint8_t)(w));               \
-        put8((uint8_t)((uint16_t)(w) >> 8)); \
+#define P uartq_payload
+/* little-endian 16-bit store at payload index k */
+#define PUT16(k, w)                                \
+    do {                                           \
+        uint16_t w_ = (uint16_t)(w);               \
+        P[k] = (uint8_t)w_;                        \
+        P[(k) + 1u] = (uint8_t)(w_ >> 8);          \
     } while (0)
 
 void telemetry_send(void)
 {
     uint32_t t;
-    uint16_t w;
-    uint8_t i;
     uint8_t seq = tel.seq;
     tel.seq++;
-    if (uartq_free() < TELEMETRY_FRAME_BYTES) {
+    if (uartq_busy()) {
         tel.overflowed = 1u;
         (void)gyro_take_mean_x16(); /* keep the average aligned to frame periods */
         return;
     }
-    uartq_push(TELEMETRY_SYNC0);
-    uartq_push(TELEMETRY_SYNC1);
-    tel.crc = CRC16_INIT;
-    put8(TELEMETRY_PAYLOAD_BYTES);
-    put8(TELEMETRY_FORMAT);
-    put8(FW_VERSION_BYTE);
-    put8(seq);
+    P[0] = TELEMETRY_FORMAT;
+    P[1] = FW_VERSION_BYTE;
+    P[2] = seq;
     t = app_tick_ms();
-    put8((uint8_t)t);
-    put8((uint8_t)(t >> 8));
-    put8((uint8_t)(t >> 16));
-    put8((uint8_t)(t >> 24));
-    for (i = 0u; i < ENCODER_COUNT; i++) {
-        w = (uint16_t)encoder_count(i);
-        PUT16(w);
-    }
-    w = gyro_take_mean_x16();
-    PUT16(w);
-    put8(app_inputs_byte());
-    put8(app_valves());
-    put8(controller_state());
-    put8(controller_fault());
-    w = controller_step_count();
-    PUT16(w);
-    for (i = 0u; i < ENCODER_COUNT; i++)
-        put8(encoder_errors(i));
-    for (i = 0u; i < 4u; i++)
-        put8(app_valve_switch_ons(i));
-    put8(app_flags());
-    w = tel.crc;   /* CRC over LEN and payload, sent low byte first */
-    uartq_push((uint8_t)w);
-    uartq_push((uint8_t)(w >> 8));
+    P[3] = (uint8_t)t;
+    P[4] = (uint8_t)(t >> 8);
+    P[5] = (uint8_t)(t >> 16);
+    P[6] = (uint8_t)(t >> 24);
+    PUT16(7u, encoder_count(0u));
+    PUT16(9u, encoder_count(1u));
+    PUT16(11u, encoder_count(2u));
+    PUT16(13u, encoder_count(3u));
+    PUT16(15u, gyro_take_mean_x16());
+    P[17] = app_inputs_byte();
+    P[18] = app_valves();
+    P[19] = controller_state();
+    P[20] = controller_fault();
+    PUT16(21u, controller_step_count());
+    P[23] = encoder_errors(0u);
+    P[24] = encoder_errors(1u);
+    P[25] = encoder_errors(2u);
+    P[26] = encoder_errors(3u);
+    P[27] = app_valve_switch_ons(0u);
+    P[28] = app_valve_switch_ons(1u);
+    P[29] = app_valve_switch_ons(2u);
+    P[30] = app_valve_switch_ons(3u);
+    P[31] = app_flags();
+    uartq_send();
 }
 
 uint8_t telemetry_overflowed(void)
