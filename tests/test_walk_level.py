@@ -104,3 +104,10 @@ def test_without_the_latch_pulse_the_swing_foot_scuffs():
     assert gait.fell and gait.fall.kind == "foot_scuff"
     assert gait.scuffs[0].t_s < gait.fall.t_s
     assert len(gait.steps) <= 2
+
+
+@pytest.mark.xfail(strict=True, reason="measured 0 steps, fall at 1.13 s: from [launch_standing] the "
+                   "outer swing foot, knee straight, touches down beside the stance foot at 0.24 s")
+def test_a_launch_from_standing_walks_ten_steps():
+    result = Cosim(PARAMS, LOOP, seed=0, launch="standing").run(max_time_s=20.0, max_steps=10)
+    assert not result.gait.fell and len(result.gait.steps) >= 10
