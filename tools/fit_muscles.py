@@ -1,9 +1,10 @@
 """Fit the five uncertain muscle figures so the default gait matches the reference.
 
-Run: .venv/bin/python tools/fit_muscles.py [--walk] [--fit]
+Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]] [--standin]
 
-The robot is driven by a tiny stand-in of the firmware's valve logic (SPEC "Control"), here
-and only here: on the INNER heel strike FRONT high / BACK low and a LATCH_OUTER pulse; on the
+The walks run the real closed loop (sim/cosim.py: the firmware library in lockstep with the
+plant) unless --standin is given; then a tiny Python stand-in of the firmware's valve logic
+(SPEC "Control"), here and only here, drives the valves: on the INNER heel strike FRONT high / BACK low and a LATCH_OUTER pulse; on the
 OUTER heel strike BACK high / FRONT low and a LATCH_INNER pulse. A heel strike is the rising
 edge of a foot's contact force above a threshold. The gait figures are measured from the heel
 strikes; the cost is the squared error to [gait] and [end_state_sim], each scaled by the
@@ -149,8 +150,8 @@ def gait_figures(w: WalkResult, skip: int = 4) -> dict[str, float]:
 # ---- the fit ---------------------------------------------------------------------------------
 FIGURES = ("stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m", "end_damping_n_s_m",
            "fill_time_constant_s")
-BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (1e4, 1e6),
-          "preload_m": (0.01, 0.08), "end_damping_n_s_m": (50.0, 1e4),
+BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (5e3, 1e6),
+          "preload_m": (0.002, 0.08), "end_damping_n_s_m": (5.0, 1e4),
           "fill_time_constant_s": (0.05, 0.5), "com_forward_m": (-0.03, 0.03)}
 FIT_WALK_S = 20.0
 FIT_SKIP_STEPS = 6
@@ -189,14 +190,50 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
     return c + float(sum(t * t for t in terms))
 
 
+def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict[str, float]:
+    """The same figures from the real loop: sim/cosim.py with the firmware library."""
+    from sim.cosim import Cosim
+    from sim.loop_config import load_loop_config
+
+    run = Cosim(p, load_loop_config(), launch=launch).run(max_time_s=duration_s)
+    st = run.gait.steps[FIT_SKIP_STEPS:]
+    g: dict = {"steps": len(run.gait.steps), "fell": run.gait.fell}
+    if len(st) < 4:
+        return g
+    s = run.gait.summary()
+    lengths = [m.length_m for m in st]
+    durations = [m.duration_s for m in st]
+    g.update({
+        "step_length_m": float(np.mean(lengths)),
+        "step_frequency_hz": float(1.0 / np.mean(durations)),
+        "speed_m_s": float(np.mean([m.speed_m_s for m in st])),
+        "interleg_at_heelstrike_rad": float(np.mean([m.end_interleg_rad for m in st])),
+        "interleg_rate_rad_s": float(np.mean([m.end_interleg_rate_rad_s for m in st])),
+        "body_rate_rad_s": float(np.mean([m.end_body_rate_rad_s for m in st])),
+        "knee_extension_s": float(np.nanmean([m.knee_extension_s for m in st])),
+        "step_length_sd_m": float(np.std(lengths)),
+        "pitch_max_rad": float(max(max(abs(m.body_pitch_min_rad), abs(m.body_pitch_max_rad)) for m in st)),
+        "min_clearance_m": float(min(m.min_clearance_m for m in st)),
+        "bisection_max_rad": float(max(m.bisection_error_max_rad for m in st)),
+        "summary": s,
+    })
+    return g
+
+
+USE_FIRMWARE = True
+
+
 def evaluate(p: MaxParams, x: dict[str, float], launch: str = "push") -> tuple[float, dict]:
     q = with_figures(p, x)
-    g = gait_figures(walk(q, FIT_WALK_S, launch), skip=FIT_SKIP_STEPS)
+    if USE_FIRMWARE:
+        g = walk_firmware(q, FIT_WALK_S, launch)
+    else:
+        g = gait_figures(walk(q, FIT_WALK_S, launch), skip=FIT_SKIP_STEPS)
     return cost(q, g), g
 
 
 def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: int = 1,
-        log=print) -> dict[str, float]:
+        log=print, start: dict[str, float] | None = None) -> dict[str, float]:
     """Random search over the log-box, then Nelder-Mead from the best point."""
     from scipy.optimize import minimize
 
@@ -216,7 +253,8 @@ def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: i
     def encode(x: dict[str, float]) -> np.ndarray:
         return np.array([x[n] if n == "com_forward_m" else math.log(x[n]) for n in names])
 
-    start = {n: (getattr(p.muscle_fit, n) if n in FIGURES else p.body.com_forward_m) for n in names}
+    start = {n: (getattr(p.muscle_fit, n) if n in FIGURES else p.body.com_forward_m)
+             for n in names} | {k: v for k, v in (start or {}).items() if k in names}
     best_x, (best_c, best_g) = start, evaluate(p, start)
     log(f"start {start} cost {best_c:.2f}")
     rng = np.random.default_rng(seed)
@@ -254,11 +292,25 @@ def main() -> int:
     ap.add_argument("--with-com", action="store_true", help="also fit the body's fore-aft CoM")
     ap.add_argument("--samples", type=int, default=60)
     ap.add_argument("--maxfev", type=int, default=150)
+    ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
+    ap.add_argument("--standin", action="store_true",
+                    help="use the Python stand-in of the valve logic instead of the firmware loop")
     args = ap.parse_args()
+    global USE_FIRMWARE
+    USE_FIRMWARE = not args.standin
     p = load_params()
     if args.fit:
         names = FIGURES + (("com_forward_m",) if args.with_com else ())
-        fit(p, names, args.samples, args.maxfev, log=lambda m: print(m, flush=True))
+        import json
+        fit(p, names, args.samples, args.maxfev, log=lambda m: print(m, flush=True),
+            start=json.loads(args.start) if args.start else None)
+        return 0
+    if USE_FIRMWARE:
+        g = walk_firmware(p, args.walk, args.launch)
+        g.pop("summary", None)
+        print(g)
+        if "step_length_m" in g:
+            print("cost", round(cost(p, g, args.walk), 2))
         return 0
     w = walk(p, args.walk, args.launch)
     for h in w.strikes[:12]:
