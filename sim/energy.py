@@ -146,10 +146,6 @@ class PlantEnergyMeter:
     second stage's delivered pressure back to the pneumatics (it falls when the canister
     fails)."""
 
-    # cumulative truth-trace columns this meter provides (docs/gas.md)
-    COLUMNS = ("co2_drawn_mg", "exergy_j", "muscle_work_j", "muscle_positive_work_j",
-               "supply_mpa", "canister_co2_g")
-
     def __init__(self, robot: Any, gas_params: GasParams, co2_kg: float | None = None) -> None:
         self.gas = GasSystem(gas_params, co2_kg)
         self.ledger = EnergyLedger(self.gas)
@@ -194,28 +190,6 @@ class PlantEnergyMeter:
         if self._supply.co2_left_kg < self._fails_below_kg:
             self._feed_supply()
 
-    def row(self) -> tuple[float, float, float, float, float, float]:
-        """Current values of COLUMNS."""
-        s, led = self.gas.supply, self.ledger
-        return (s.drawn_kg * 1e6, s.exergy_j, led.muscle_work_j, led.muscle_positive_work_j,
-                s.delivered_pressure_pa / MPA, s.co2_left_kg * 1e3)
-
-
-def energy_from_trace(truth: Mapping[str, np.ndarray], heel_strike_rows: Sequence[int],
-                      weight_n: float, usable_co2_kg: float,
-                      skip_steps: int = 0) -> EnergyReport | None:
-    """Per-step energy over the steps after `skip_steps`, from the cumulative truth columns
-    (COLUMNS of PlantEnergyMeter) at the heel-strike rows of sim.gait."""
-    marks = [EnergyMark(time_s=float(truth["t_s"][i]), hip_x_m=float(truth["hip_x_m"][i]),
-                        co2_kg=float(truth["co2_drawn_mg"][i]) * 1e-6,
-                        exergy_j=float(truth["exergy_j"][i]),
-                        muscle_work_j=float(truth["muscle_work_j"][i]),
-                        muscle_positive_work_j=float(truth["muscle_positive_work_j"][i]))
-             for i in heel_strike_rows]
-    if len(marks) - skip_steps < 2:
-        skip_steps = 0
-    return energy_report(marks, weight_n, usable_co2_kg, skip_steps)
-
 
 class GasObserver:
     """The gas and energy account as an observer of sim.cosim.Cosim (its Observer hooks):
@@ -252,7 +226,7 @@ class GasObserver:
         self._rows.append(self._row())
 
     def truth_columns(self) -> dict[str, np.ndarray]:
-        """Per physics step, cumulative: the TRUTH_COLUMNS of the gas account (sim/trace.py)."""
+        """Per physics step, cumulative: the OBSERVER_COLUMNS of the gas account (sim/trace.py)."""
         rows = np.array(self._rows, dtype=np.float64).reshape(-1, 4)
         return {"co2_drawn_mg": rows[:, 0], "exergy_j": rows[:, 1],
                 "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3]}
