@@ -9,8 +9,10 @@ core, from the same initial state:
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements.
 
-The ratio bare / closed loop says how much the loop costs on top of pymunk itself. The
-machine is shared, so each figure is the best of `--repeat` runs, taken in turn.
+The ratio bare / closed loop says how much the loop costs on top of pymunk itself. Times are
+the CPU time of the benchmarking thread ("on one core": other processes on a shared machine
+do not count), each figure the best of `--repeat` runs taken in turn; the closed loop's
+wall-clock figure is printed beside it.
 """
 from __future__ import annotations
 
@@ -32,17 +34,15 @@ RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False) -> tuple[float, float, int]:
-    """(simulated s per wall s, wall s, steps walked) of the full loop."""
+    """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop."""
     params, loop = load_params(), load_loop_config()
     observers = []
     if gas:
         from sim.energy import GasObserver
         observers.append(GasObserver(None))
     cosim = Cosim(params, loop, seed=seed, observers=observers)
-    t0 = time.perf_counter()
     result = cosim.run(max_time_s=sim_s)
-    wall = time.perf_counter() - t0    # includes the trace conversion and gait analysis
-    return result.sim_s / result.wall_s, wall, len(result.gait.steps)
+    return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
 
 def bench_plant(sim_s: float, bare: bool) -> float:
@@ -53,15 +53,15 @@ def bench_plant(sim_s: float, bare: bool) -> float:
     n = int(round(sim_s / dt))
     if bare:
         step = robot.space.step
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(n):
             step(dt)
     else:
         step = robot.step
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(n):
             step(dt)
-    return n * dt / (time.perf_counter() - t0)
+    return n * dt / (time.thread_time() - t0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,19 +70,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best counts")
     args = ap.parse_args(argv)
     console = Console()
-    loop_x = gas_x = plant_x = bare_x = 0.0
-    loop_wall, steps = float("inf"), 0
+    loop_x = loop_wall_x = gas_x = plant_x = bare_x = 0.0
+    steps = 0
     with console.status("benchmarking (one core)...") as status:
         for rep in range(args.repeat):
             status.update(f"benchmarking (one core), run {rep + 1} of {args.repeat}...")
-            x, wall, steps = bench_closed_loop(args.sim_s)
-            loop_x, loop_wall = max(loop_x, x), min(loop_wall, wall)
+            x, x_wall, steps = bench_closed_loop(args.sim_s)
+            loop_x, loop_wall_x = max(loop_x, x), max(loop_wall_x, x_wall)
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
     dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
-                        f"best of {args.repeat}")
+                        f"CPU time of one core, best of {args.repeat}")
     table.add_column("what")
     table.add_column("x real time", justify="right")
     table.add_column("us per step", justify="right")
@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
     console.print(table)
-    console.print(f"closed loop incl. trace conversion and gait analysis: {args.sim_s / loop_wall:.1f}x "
-                  f"real time; {steps} steps walked")
+    console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
+                  f"(machine load counts here); {steps} steps walked")
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
                   + ("[/green]" if ok_rt else "[/red]") + ", "

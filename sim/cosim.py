@@ -54,13 +54,18 @@ class RunResult:
     uart: bytes
     gait: GaitResult
     meta: dict
-    wall_s: float
+    wall_s: float          # wall-clock time of the loop
     sim_s: float
     observers: list = field(default_factory=list)
+    cpu_s: float = 0.0     # CPU time of the loop's thread (on one core; the load of others aside)
 
     @property
     def speed_x_real_time(self) -> float:
         return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    @property
+    def speed_x_real_time_cpu(self) -> float:
+        return self.sim_s / self.cpu_s if self.cpu_s > 0 else float("inf")
 
 
 class Cosim:
@@ -154,7 +159,7 @@ class Cosim:
         idle = int(State.IDLE)
         strikes_seen = len(tracker.heel_strikes)
         stop_at = n_max
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.thread_time()
         while k < stop_at:
             # plant
             robot.step(dt)
@@ -207,7 +212,7 @@ class Cosim:
                 stop_at = min(n_max, k + settle_steps)
             if progress is not None and k % progress_every == 0:
                 progress(t, tracker.steps)
-        wall = time.perf_counter() - wall0
+        wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
         data = fw.read_uart()
         if data:
             self.uart += data
@@ -225,7 +230,7 @@ class Cosim:
                 truth.update(o.truth_columns())
         gait = analyse(truth, self.loop.gait)
         return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=self.meta(),
-                         wall_s=wall, sim_s=sim_s, observers=self.observers)
+                         wall_s=wall, sim_s=sim_s, observers=self.observers, cpu_s=cpu)
 
     def _foot_x(self) -> tuple[float, float]:
         (ox, _), (ix, _) = self.robot.foot_points()

@@ -40,6 +40,7 @@ def run_section(result: RunResult) -> dict[str, Any]:
         "simulated_s": round(result.sim_s, 6),
         "wall_s": round(result.wall_s, 3),
         "x_real_time": round(result.speed_x_real_time, 2),
+        "x_real_time_cpu": round(result.speed_x_real_time_cpu, 2),
         "firmware": {"state": fw["state"], "fault": fw["fault"], "step_count": fw["step_count"],
                      "encoder_errors": fw["encoder_errors"]},
     }

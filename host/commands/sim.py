@@ -99,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"cannot write the run to {out_dir}: {err}",
                         "give a writable --out directory") from None
     console.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
-                  f"({result.speed_x_real_time:.0f}x real time); firmware "
+                  f"({result.speed_x_real_time:.0f}x real time; {result.speed_x_real_time_cpu:.0f}x "
+                  f"by CPU time); firmware "
                   f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
                   f"{summary['firmware']['step_count']} steps counted")
     console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
