@@ -2,9 +2,11 @@
 
 Encoder i (0 hip, 1 inner knee, 2 left outer knee, 3 right outer knee) of `counts_per_rev`
 counts per revolution (after 4x counting), mounted with `sign` (+1: the count rises with the
-joint angle of docs/plant.md) and showing `zero_count` when the joint is at angle zero:
+joint angle of docs/plant.md) and showing `zero_count` when the joint is at angle zero. A
+count stands for a whole step of angles; it is read at the middle of its step, so the angle is
+never more than half a count from the truth:
 
-    angle_rad = sign * (count - zero_count) * 2 pi / counts_per_rev
+    angle_rad = sign * (count - zero_count + 0.5) * 2 pi / counts_per_rev
 
 The firmware zeroes its counts at reset, so `zero_count` is minus the count the joint had at
 reset: 0 if the robot is reset in its zero pose; for a simulation run it follows from the
@@ -51,8 +53,9 @@ class EncoderUnits:
         return 2.0 * math.pi / self.counts_per_rev
 
     def angle_rad(self, count: Any) -> Any:
-        """Joint angle for a count (a number or a numpy array)."""
-        return self.sign * (np.asarray(count, dtype=float) - self.zero_count) * self.rad_per_count
+        """Joint angle for a count (a number or a numpy array), at the middle of its step."""
+        c = np.asarray(count, dtype=float) - self.zero_count + 0.5
+        return self.sign * c * self.rad_per_count
 
 
 @dataclass(frozen=True)

@@ -58,7 +58,7 @@ def test_sim_pty_to_log_to_replay(tmp_path):
     r = json.loads((run_dir / "replay.json").read_text())
     c = r["truth_comparison"]
     assert c["frames_missing"] == 0 and c["frames_compared"] == len(frames)
-    assert c["angle_error_max_counts"] < 1.0
+    assert c["angle_error_max_counts"] <= 0.5 + 1e-6
     assert c["rate_error_max_rad_s"] <= c["rate_tolerance_rad_s"]
     # replay of the recording (no truth there) tells the same story from the frames alone
     rep = subprocess.run([*CLI, "replay", str(log_dir)], cwd=REPO, capture_output=True,

@@ -64,8 +64,9 @@ def test_decoded_joint_angles_equal_the_plant_within_one_count(walk):
     r, frames, stats, truth, units = walk
     cmp = truth.compare(traces_from_frames(frames), units)
     assert cmp["angle_error_max_counts"] < 1.0, cmp
-    # quantisation, not offset: the mean error is about half a count (floor)
-    assert -0.75 < cmp["angle_error_mean_counts"] < -0.25
+    # read at the middle of its count, a count is never more than half a count off; 1e-6 of
+    # a count (3 nrad) allows for rounding where a knee rests exactly on a count edge at its stop
+    assert cmp["angle_error_max_counts"] <= 0.5 + 1e-6, cmp
 
 
 def test_decoded_body_rate_within_quantisation_plus_three_sigma(walk):

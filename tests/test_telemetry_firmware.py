@@ -3,7 +3,8 @@
 The firmware is driven directly (no plant) with encoder pin levels from known joint-angle
 trajectories and ADC codes from a known body rate through the gyro model of the parameter
 file (`[sensors_model.gyro]`, with its seeded noise). Decoding and unit conversion must give
-back those angles to within one encoder count and the rate to within one ADC step plus three
+back those angles to within one encoder count (half a count, read at the middle of the count)
+and the rate to within one ADC step plus three
 standard deviations of the set noise; no frame may be lost; and the same bytes must survive a
 real pseudo-terminal.
 """
@@ -110,10 +111,10 @@ def test_decoded_angles_equal_the_true_angles_within_one_count(driven):
         for enc, j in enumerate((0, 1, 2, 2)):
             err_counts = (true[j] - float(got[enc])) / u.encoders[enc].rad_per_count
             worst = max(worst, abs(err_counts))
-            # floor quantisation: the true angle lies in [decoded, decoded + 1 count)
-            assert 0.0 <= err_counts < 1.0, (f.tick_ms, enc, err_counts)
+            # the true angle lies in the count's step, read at its middle: within half a count
+            assert abs(err_counts) <= 0.5 + 1e-9, (f.tick_ms, enc, err_counts)
         assert f.encoder_errors == (0, 0, 0, 0)
-    assert worst > 0.5                         # the comparison is at count resolution
+    assert worst > 0.4                         # the comparison is at count resolution
 
 
 def test_decoded_body_rate_within_quantisation_plus_three_sigma(driven):

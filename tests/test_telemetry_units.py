@@ -26,8 +26,8 @@ def test_default_units_are_the_plants_sensor_numbers():
     assert all(e.counts_per_rev == cpr and e.sign == 1 and e.zero_count == 0 for e in u.encoders)
     g = doc["sensors_model"]["gyro"]
     assert (u.gyro.null_v, u.gyro.sensitivity_v_per_rad_s) == (g["null_v"], g["sensitivity_v_per_rad_s"])
-    # a quarter revolution
-    assert u.encoders[0].angle_rad(cpr // 4) == pytest.approx(math.pi / 2)
+    # a quarter revolution, read at the middle of its count
+    assert u.encoders[0].angle_rad(cpr // 4) == pytest.approx((cpr // 4 + 0.5) * 2 * math.pi / cpr)
 
 
 def test_rate_conversion_agrees_with_the_plants_gyro_model():
@@ -48,12 +48,14 @@ def test_sign_zero_and_resolution_per_encoder():
     u = units_from_dict(_doc(encoder_sign=[1, -1, 1, 1], encoder_zero_count=[10, 0, -5, 0],
                              encoder_counts_per_rev=[2000, 4000, 2000, 1000]))
     a = u.angles_rad([10, 100, -5, 250])
-    assert float(a[0]) == 0.0
-    assert float(a[1]) == pytest.approx(-100 * 2 * math.pi / 4000)
-    assert float(a[2]) == 0.0
-    assert float(a[3]) == pytest.approx(math.pi / 2)
+    half = [0.5 * 2 * math.pi / c for c in (2000, 4000, 2000, 1000)]   # half a count, rad
+    assert float(a[0]) == pytest.approx(half[0])
+    assert float(a[1]) == pytest.approx(-100 * 2 * math.pi / 4000 - half[1])
+    assert float(a[2]) == pytest.approx(half[2])
+    assert float(a[3]) == pytest.approx(math.pi / 2 + half[3])
     # arrays convert element-wise
-    assert np.allclose(u.encoders[0].angle_rad(np.array([10, 510])), [0.0, math.pi / 2])
+    assert np.allclose(u.encoders[0].angle_rad(np.array([10, 510])),
+                       [half[0], math.pi / 2 + half[0]])
 
 
 def test_zeroed_at_puts_the_reset_pose_at_count_zero():
@@ -62,9 +64,9 @@ def test_zeroed_at_puts_the_reset_pose_at_count_zero():
     pose = [0.3, 0.01, -0.2, -0.2]
     z = u.zeroed_at(pose)
     for e, a in zip(z.encoders, pose):
-        # the firmware shows 0 at reset; the angle then decodes to the floor of the pose
+        # the firmware shows 0 at reset; the angle then decodes to within half a count
         assert e.zero_count == -math.floor(a * k)
-        assert 0 <= a - float(e.angle_rad(0)) < e.rad_per_count
+        assert abs(a - float(e.angle_rad(0))) <= 0.5 * e.rad_per_count
 
 
 def test_gyro_null_override():
