@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import pymunk
+from pymunk._chipmunk_cffi import lib as _cp
 
 from sim.chain import ChainLinkage
 from sim.floor import FLOOR_COLLISION_TYPE, Floor
@@ -137,6 +138,15 @@ class Robot:
         self.chain = ChainLinkage.from_params(p)
         self.pneumatics = Pneumatics(p, state.valves, state.p_front_mpa, state.p_back_mpa)
         self._last_dt_s = p.physics.step_s
+        # foot contact impulses, summed by pymunk's post-solve callbacks during each step
+        self._impulse = [0.0, 0.0]
+        space.on_collision(FOOT_OUTER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
+                           post_solve=self._post_solve, data=0)
+        space.on_collision(FOOT_INNER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
+                           post_solve=self._post_solve, data=1)
+        # raw Chipmunk handles for the per-step path (pymunk's properties wrap these calls)
+        self._ptr = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
+                     self.outer_shank._body, self.inner_shank._body)
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
         """The arc foot: a convex polygon of arc_vertices points on the arc and its chord.
@@ -152,6 +162,10 @@ class Robot:
         self.space.add(c)
         return c
 
+    def _post_solve(self, arb: pymunk.Arbiter, space: pymunk.Space, which: int) -> None:
+        imp, n = arb.total_impulse, arb.normal
+        self._impulse[which] += abs(imp.x * n.x + imp.y * n.y)
+
     def _latch(self, knee: pymunk.RotaryLimitJoint, on: bool) -> None:
         knee.min = 0.0 if on else -self._max_flex
 
@@ -161,17 +175,20 @@ class Robot:
 
     def step(self, dt_s: float) -> None:
         """Force elements, pneumatics, one pymunk step of dt_s (<= 1 ms), latches."""
-        b, o, i = self.body, self.outer_thigh, self.inner_thigh
-        pa, pv = b.angle, b.angular_velocity
-        oa, ov = o.angle, o.angular_velocity
-        ia, iv = i.angle, i.angular_velocity
+        pb, po, pi, pos, pis = self._ptr
+        get_a, get_w, set_t = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodySetTorque
+        pa, pv = get_a(pb), get_w(pb)
+        oa, ov = get_a(po), get_w(po)
+        ia, iv = get_a(pi), get_w(pi)
         pn = self.pneumatics
         pn.step(dt_s, self.t_s)
         tm = self.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if self.muscles_on else 0.0
         tc = self.chain.torque_nm(oa + ia - 2.0 * pa, ov + iv - 2.0 * pv) if self.chain_on else 0.0
-        o.torque = tm - tc
-        i.torque = -tc
-        b.torque = 2.0 * tc - tm
+        set_t(po, tm - tc)
+        set_t(pi, -tc)
+        set_t(pb, 2.0 * tc - tm)
+        imp = self._impulse
+        imp[0] = imp[1] = 0.0
         self.space.step(dt_s)
         self.t_s += dt_s
         self._last_dt_s = dt_s
@@ -180,14 +197,14 @@ class Robot:
             if pn.outer_cylinder_on:
                 self.outer_knee.min = -self._max_flex
                 self.outer_latched = False
-        elif not pn.outer_cylinder_on and o.angle - self.outer_shank.angle < self._catch:
+        elif not pn.outer_cylinder_on and get_a(po) - get_a(pos) < self._catch:
             self.outer_knee.min = 0.0
             self.outer_latched = True
         if self.inner_latched:
             if pn.inner_cylinder_on:
                 self.inner_knee.min = -self._max_flex
                 self.inner_latched = False
-        elif not pn.inner_cylinder_on and i.angle - self.inner_shank.angle < self._catch:
+        elif not pn.inner_cylinder_on and get_a(pi) - get_a(pis) < self._catch:
             self.inner_knee.min = 0.0
             self.inner_latched = True
 
@@ -196,28 +213,19 @@ class Robot:
         """(hip interleg = inner minus outer leg angle, inner knee flexion, outer knee flexion).
 
         Leg angles forward (clockwise) positive, so interleg = outer pymunk angle - inner."""
-        oa, ia = self.outer_thigh.angle, self.inner_thigh.angle
-        return oa - ia, ia - self.inner_shank.angle, oa - self.outer_shank.angle
+        get_a = _cp.cpBodyGetAngle
+        _, po, pi, pos, pis = self._ptr
+        oa, ia = get_a(po), get_a(pi)
+        return oa - ia, ia - get_a(pis), oa - get_a(pos)
 
     def body_rate_rad_s(self) -> float:
         """Upper-body pitch rate, forward positive."""
-        return -self.body.angular_velocity
+        return -_cp.cpBodyGetAngularVelocity(self._ptr[0])
 
     def foot_normal_force_n(self) -> tuple[float, float]:
-        """(outer, inner) normal contact force of each foot on the floor, N (>= 0)."""
-        return self._normal_force(self.outer_foot), self._normal_force(self.inner_foot)
-
-    def _normal_force(self, foot: pymunk.Circle) -> float:
-        total = [0.0]
-
-        def add(arb: pymunk.Arbiter) -> None:
-            if foot in arb.shapes:
-                imp = arb.total_impulse
-                n = arb.normal
-                total[0] += abs(imp.x * n.x + imp.y * n.y)
-
-        foot.body.each_arbiter(add)
-        return total[0] / self._last_dt_s
+        """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
+        imp, dt = self._impulse, self._last_dt_s
+        return imp[0] / dt, imp[1] / dt
 
     def muscle_contractions(self) -> tuple[float, float]:
         """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/muscle.py)."""
@@ -230,13 +238,16 @@ class Robot:
     def foot_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """Lowest point of each foot arc in the world, (outer, inner)."""
         r, h = self._r_foot, self._arc_half
+        fx, fy = self._foot_centre
+        get_a, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetPosition
+        cos, sin, down = math.cos, math.sin, -0.5 * math.pi
         out = []
-        for shank in (self.outer_shank, self.inner_shank):
-            c = shank.local_to_world(self._foot_centre)
-            a = shank.angle
-            phi = min(max(-0.5 * math.pi - a, -0.5 * math.pi - h), -0.5 * math.pi + h)
-            w = a + phi
-            out.append((c.x + r * math.cos(w), c.y + r * math.sin(w)))
+        for ptr in self._ptr[3:]:
+            a, p = get_a(ptr), get_p(ptr)
+            c, s = cos(a), sin(a)
+            # the arc point whose direction from the centre is closest to straight down
+            w = a + min(max(down - a, down - h), down + h)
+            out.append((p.x + c * fx - s * fy + r * cos(w), p.y + s * fx + c * fy + r * sin(w)))
         return out[0], out[1]
 
     def energy_j(self) -> float:
