@@ -125,12 +125,14 @@ class GpsimScript:
                 raise ValueError(f"{pin}: edge cycles must increase ({cycle} after {last})")
             last = cycle
             data.append(f"{int(cycle)}, {1 if level else 0}")
+        if not data:
+            # A stimulus with no data drives 0 whatever its initial state: give it one point.
+            data.append(f"1, {1 if initial else 0}")
         lines = ["stimulus asynchronous_stimulus", f"initial_state {1 if initial else 0}",
                  "start_cycle 0"]
-        if data:
-            # gpsim reads a long data list fine when it is spread over several lines.
-            chunks = [", ".join(data[i:i + 16]) for i in range(0, len(data), 16)]
-            lines.append("{ " + ",\n".join(chunks) + " }")
+        # gpsim reads a long data list fine when it is spread over several lines.
+        chunks = [", ".join(data[i:i + 16]) for i in range(0, len(data), 16)]
+        lines.append("{ " + ",\n".join(chunks) + " }")
         lines += [f"name {stim}", "end", f"node {net}", f"attach {net} {pin} {stim}"]
         self._setup += lines
         return self
