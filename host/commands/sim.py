@@ -33,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state: a push near the cycle, or standing (default push)")
+    p.add_argument("--floor", default="level", metavar="SPEC",
+                   help="level (default) | step:X_M:RISE_M (negative rise: a step down) | "
+                        "slope:ANGLE_RAD[:START_X_M] | random:SEED[:AMPLITUDE_M]")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default runs/<timestamp>)")
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
@@ -73,7 +76,9 @@ def run(args: argparse.Namespace) -> int:
         max_s = DEFAULT_SECONDS
     out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
     observers = make_observers(args, params, console)
-    cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, observers=observers)
+    floor = parse_floor(args.floor)
+    cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
+                  observers=observers)
 
     with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
                   TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
@@ -108,6 +113,27 @@ def run(args: argparse.Namespace) -> int:
         if hasattr(obs, "close"):
             obs.close()
     return 0   # a fall is a result (summary.json "fell"), not a command error
+
+
+def parse_floor(spec: str) -> "Floor":
+    """The floor of a --floor SPEC (see the option's help)."""
+    from sim.floor import Floor
+
+    kind, _, rest = spec.partition(":")
+    fix = "use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M]"
+    try:
+        values = [float(v) for v in rest.split(":")] if rest else []
+        if kind == "level" and not values:
+            return Floor.level()
+        if kind == "step" and len(values) == 2:
+            return Floor.steps([values[0]], [values[1]])
+        if kind == "slope" and len(values) in (1, 2):
+            return Floor.slope(*values)
+        if kind == "random" and len(values) in (1, 2) and values[0].is_integer():
+            return Floor.random(int(values[0]), *values[1:])
+    except ValueError as err:
+        raise UserError(f"--floor {spec}: {err}", fix) from None
+    raise UserError(f"--floor {spec} is not a floor", fix)
 
 
 def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:
