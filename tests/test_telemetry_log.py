@@ -182,3 +182,16 @@ def test_replay_counts_steps_and_losses_of_a_known_stream(tmp_path):
     assert s["heel_strikes"]["total"] == 19
     assert s["step_frequency_hz"] == pytest.approx(1 / 0.6, rel=1e-9)
     assert (tmp_path / "telemetry.png").stat().st_size > 10_000
+
+
+def test_frames_limit_ends_the_recording(tmp_path):
+    out = tmp_path / "rec"
+    with PtyServer() as pty:
+        proc = _start_log(out, pty.path, "--frames", "40")
+        _wait_for(out / "log.json")
+        with _Feeder(pty, speed=10.0) as feeder:
+            _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        meta = _check_valid_recording(out, bytes(feeder.sent))
+    assert meta["end_reason"] == "40 frames recorded"
+    assert meta["stats"]["frames"] >= 40

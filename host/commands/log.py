@@ -120,3 +120,9 @@ def _print_summary(console: Console, meta: dict, out: Path) -> None:
     t.add_row("bytes skipped", str(s["bytes_skipped"]))
     t.add_row("sequence gaps / frames lost", f"{s['sequence_gaps']} / {s['frames_lost']}")
     console.print(t)
+    if s["frames"] == 0:
+        hint = ("bytes arrived but not one good frame: check --baud (57600) and that the device "
+                "sends maxloop telemetry" if s["bytes_in"] else
+                "no byte arrived: check that the robot is powered and sending, or that the "
+                "simulation serves this pty")
+        console.print(f"[yellow]warning:[/] {hint}")
