@@ -91,20 +91,36 @@ def test_frames_carry_the_outputs_of_their_sampling_tick():
     assert any(f.encoder_counts != (0, 0, 0, 0) for f in frames)
 
 
-@pytest.mark.parametrize("n", [1, 4, 16])
-def test_gyro_field_is_16_times_the_mean_of_the_last_n_adc_codes(fw, n):
-    fw.set_params(gyro_avg_samples=n)
-    rng = np.random.default_rng(n)
-    codes = rng.integers(0, 1024, size=200)
+def _frames_for_codes(fw, codes):
     for code in codes:
         fw.set_inputs(gyro_adc=int(code))
         fw.run(10)
     fw.run(100)
-    frames, _ = decode_frames(fw.read_uart())
+    return decode_frames(fw.read_uart())[0]
+
+
+@pytest.mark.parametrize("n", [1, 4, 16])
+def test_gyro_field_is_16_times_the_mean_of_the_last_n_adc_codes(fw, n):
+    fw.set_params(gyro_avg_samples=n)
+    fw.reset()  # start from the stored block: n in force from the first period
+    codes = np.random.default_rng(n).integers(0, 1024, size=200)
+    frames = _frames_for_codes(fw, codes)
     assert len(frames) == 10
     for f in frames:
         window = codes[f.tick_ms - n : f.tick_ms]  # ticks tick_ms-n+1 .. tick_ms
         assert f.gyro_x16 == int(window.sum()) * 16 // n
+
+
+def test_a_live_gyro_averaging_change_applies_from_the_next_period(fw):
+    codes = np.random.default_rng(9).integers(0, 1024, size=200)
+    for code in codes[:30]:                 # mid-way through the second period
+        fw.set_inputs(gyro_adc=int(code))
+        fw.run(10)
+    fw.set_params(gyro_avg_samples=2)
+    frames = _frames_for_codes(fw, codes[30:])
+    by_tick = {f.tick_ms: f.gyro_x16 for f in frames}
+    assert by_tick[40] == int(codes[24:40].sum())          # still 16 samples (x16/16)
+    assert by_tick[60] == int(codes[58:60].sum()) * 8      # 2 samples from then on
 
 
 def test_a_full_queue_drops_whole_frames_and_raises_the_flag(fw):

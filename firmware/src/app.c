@@ -28,8 +28,10 @@ void app_init(const params_t *stored, uint8_t encoder_pins)
     params_defaults(&params_active);
     if (stored == 0) {
         app.flags = FLAG_PARAM_DEFAULTS;
-    } else if (params_apply(stored) != 0u) {
+    } else if (params_validate(stored) != 0u) {
         app.flags = (uint8_t)(FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS);
+    } else {
+        params_copy_to_active(stored);
     }
     app.tick_ms = 0u;
     app.fast_div = 0u;
@@ -96,11 +98,13 @@ void app_control_tick(uint8_t inputs, uint16_t adc_code)
 
 uint8_t app_set_params(const params_t *p)
 {
-    uint8_t bad = params_apply(p);
-    if (bad != 0u)
+    uint8_t bad = params_validate(p);
+    if (bad != 0u) {
         app.flags |= FLAG_PARAM_REFUSED;
-    else
+    } else {
+        params_copy_to_active(p);
         app.flags &= (uint8_t)~FLAG_PARAM_DEFAULTS;
+    }
     return bad;
 }
 
@@ -136,11 +140,4 @@ uint8_t app_valve_switch_ons(uint8_t valve_index)
 uint8_t app_ram_bytes(void)
 {
     return (uint8_t)sizeof app;
-}
-
-uint16_t app_total_ram_bytes(void)
-{
-    return (uint16_t)((uint16_t)app_ram_bytes() + params_ram_bytes() + encoder_ram_bytes() +
-                      switches_ram_bytes() + controller_ram_bytes() + gyro_ram_bytes() +
-                      uartq_ram_bytes() + telemetry_ram_bytes());
 }

@@ -37,6 +37,5 @@ uint8_t app_inputs_byte(void);   /* debounced bits 0-2, raw OUTER/INNER bits 4-5
 uint8_t app_flags(void);
 uint8_t app_valve_switch_ons(uint8_t valve_index);
 uint8_t app_ram_bytes(void);       /* this module */
-uint16_t app_total_ram_bytes(void); /* all firmware/src modules together */
 
 #endif

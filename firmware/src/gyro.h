@@ -1,5 +1,6 @@
 /* gyro.h - rate-gyro ADC averaging: one mean per telemetry frame over the last
- * params_active.gyro_avg_samples control ticks of the frame period. */
+ * params_active.gyro_avg_samples control ticks of the frame period (the value in force at
+ * the period's start). */
 #ifndef GYRO_H
 #define GYRO_H
 

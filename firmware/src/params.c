@@ -4,30 +4,6 @@
 
 params_t params_active;
 
-/* Defaults. Step period of the reference gait is 1/1.2 Hz = 833 ms, so a 2 s timeout is a
- * missed step and a half; microswitch bounce is typically 1-3 ms, so 5 ms debounce. */
-#define DEF_LATCH_PULSE_MS 60u
-#define DEF_STEP_TIMEOUT_MS 2000u
-#define DEF_DOUBLE_SUPPORT_MAX_MS 400u
-#define DEF_LAUNCH_DELAY_MS 0u
-#define DEF_DEBOUNCE_MS 5u
-#define DEF_GYRO_AVG_SAMPLES 16u
-
-/* Ranges (inclusive). A pulse must outlast the latch cylinder's fill yet end well before the
- * swing knee extends (~0.5 s); timeouts below one step would fault a walking robot. */
-#define MIN_LATCH_PULSE_MS 5u
-#define MAX_LATCH_PULSE_MS 400u
-#define MIN_STEP_TIMEOUT_MS 300u
-#define MAX_STEP_TIMEOUT_MS 10000u
-#define MIN_DOUBLE_SUPPORT_MAX_MS 20u
-#define MAX_DOUBLE_SUPPORT_MAX_MS 5000u
-#define MIN_LAUNCH_DELAY_MS 0u
-#define MAX_LAUNCH_DELAY_MS 5000u
-#define MIN_DEBOUNCE_MS 1u
-#define MAX_DEBOUNCE_MS 50u
-#define MIN_GYRO_AVG_SAMPLES 1u
-#define MAX_GYRO_AVG_SAMPLES 16u   /* must fit in one 20-tick telemetry period */
-
 void params_defaults(params_t *p)
 {
     p->latch_pulse_ms = DEF_LATCH_PULSE_MS;
@@ -36,22 +12,6 @@ void params_defaults(params_t *p)
     p->launch_delay_ms = DEF_LAUNCH_DELAY_MS;
     p->debounce_ms = DEF_DEBOUNCE_MS;
     p->gyro_avg_samples = DEF_GYRO_AVG_SAMPLES;
-}
-
-void params_limits(params_t *lo, params_t *hi)
-{
-    lo->latch_pulse_ms = MIN_LATCH_PULSE_MS;
-    hi->latch_pulse_ms = MAX_LATCH_PULSE_MS;
-    lo->step_timeout_ms = MIN_STEP_TIMEOUT_MS;
-    hi->step_timeout_ms = MAX_STEP_TIMEOUT_MS;
-    lo->double_support_max_ms = MIN_DOUBLE_SUPPORT_MAX_MS;
-    hi->double_support_max_ms = MAX_DOUBLE_SUPPORT_MAX_MS;
-    lo->launch_delay_ms = MIN_LAUNCH_DELAY_MS;
-    hi->launch_delay_ms = MAX_LAUNCH_DELAY_MS;
-    lo->debounce_ms = MIN_DEBOUNCE_MS;
-    hi->debounce_ms = MAX_DEBOUNCE_MS;
-    lo->gyro_avg_samples = MIN_GYRO_AVG_SAMPLES;
-    hi->gyro_avg_samples = MAX_GYRO_AVG_SAMPLES;
 }
 
 uint8_t params_validate(const params_t *p)
@@ -77,18 +37,14 @@ uint8_t params_validate(const params_t *p)
     return 0u;
 }
 
-uint8_t params_apply(const params_t *p)
+void params_copy_to_active(const params_t *p)
 {
     const uint8_t *src = (const uint8_t *)p;
     uint8_t *dst = (uint8_t *)&params_active;
-    uint8_t bad = params_validate(p);
     uint8_t i;
-    if (bad == 0u) {
-        /* Byte copy rather than struct assignment: older SDCC pic14 ports lack the latter. */
-        for (i = 0u; i < PARAMS_SIZE_BYTES; i++)
-            dst[i] = src[i];
-    }
-    return bad;
+    /* Byte copy rather than struct assignment: older SDCC pic14 ports lack the latter. */
+    for (i = 0u; i < PARAMS_SIZE_BYTES; i++)
+        dst[i] = src[i];
 }
 
 uint16_t params_checksum(const params_t *p)

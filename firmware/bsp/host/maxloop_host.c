@@ -6,6 +6,9 @@
 #include "controller.h"
 #include "encoder.h"
 #include "fwconfig.h"
+#include "gyro.h"
+#include "switches.h"
+#include "telemetry.h"
 #include "uartq.h"
 
 /* UART timing in units where one fast tick is ML_UART_BAUD and one bit is FAST_TICK_HZ:
@@ -213,7 +216,9 @@ void ml_get_outputs(ml_outputs_t *out)
         out->valve_switch_ons[i] = app_valve_switch_ons(i);
     }
     out->step_count = controller_step_count();
-    out->ram_bytes = app_total_ram_bytes();
+    out->ram_bytes = (uint16_t)(app_ram_bytes() + params_ram_bytes() + encoder_ram_bytes() +
+                                switches_ram_bytes() + controller_ram_bytes() +
+                                gyro_ram_bytes() + uartq_ram_bytes() + telemetry_ram_bytes());
     out->valves = app_valves();
     out->state = controller_state();
     out->fault = controller_fault();
@@ -252,7 +257,18 @@ void ml_default_params(params_t *p)
 
 void ml_param_limits(params_t *lo, params_t *hi)
 {
-    params_limits(lo, hi);
+    lo->latch_pulse_ms = MIN_LATCH_PULSE_MS;
+    hi->latch_pulse_ms = MAX_LATCH_PULSE_MS;
+    lo->step_timeout_ms = MIN_STEP_TIMEOUT_MS;
+    hi->step_timeout_ms = MAX_STEP_TIMEOUT_MS;
+    lo->double_support_max_ms = MIN_DOUBLE_SUPPORT_MAX_MS;
+    hi->double_support_max_ms = MAX_DOUBLE_SUPPORT_MAX_MS;
+    lo->launch_delay_ms = MIN_LAUNCH_DELAY_MS;
+    hi->launch_delay_ms = MAX_LAUNCH_DELAY_MS;
+    lo->debounce_ms = MIN_DEBOUNCE_MS;
+    hi->debounce_ms = MAX_DEBOUNCE_MS;
+    lo->gyro_avg_samples = MIN_GYRO_AVG_SAMPLES;
+    hi->gyro_avg_samples = MAX_GYRO_AVG_SAMPLES;
 }
 
 uint32_t ml_set_params(const params_t *p)
