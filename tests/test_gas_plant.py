@@ -104,3 +104,9 @@ def test_gas_observer_reports_the_steady_steps_it_was_shown() -> None:
         (marks[-1].exergy_j - marks[1].exergy_j) / 4)
     assert out["energy"]["co2_total_mg"] == pytest.approx(obs.meter.gas.supply.drawn_kg * 1e6)
     assert out["energy"]["reference"]["co2_per_step_mg"] == 208.0
+
+
+def test_a_negative_canister_content_is_a_user_error(capsys) -> None:
+    from host.cli import main
+    assert main(["sim", "--steps", "2", "--canister-g", "-5", "--no-plots"]) == 2
+    assert "--canister-g -5.0 is not a mass of CO2" in capsys.readouterr().err
