@@ -30,9 +30,12 @@ BITS_PER_BYTE = 10          # 8N1: start bit, 8 data bits, stop bit
 
 
 def open_port(url: str, baud: int = DEFAULT_BAUD, timeout_s: float = 0.1) -> serial.SerialBase:
-    """Open a serial port or pyserial URL for reading; a failure is one clear UserError."""
+    """Open a serial port or pyserial URL for reading; a failure is one clear UserError.
+
+    The port is locked for this process (two readers of one line would each get only part of
+    the bytes)."""
     try:
-        return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s)
+        return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s, exclusive=True)
     except (serial.SerialException, OSError, ValueError) as err:
         raise UserError(
             f"cannot open serial port {url!r} at {baud} baud: {err}",

@@ -138,3 +138,13 @@ def test_the_server_knows_when_a_reader_has_the_line_open():
         pty.write_some(b"\xa5\x5a after", block=True)
         assert _read_exactly(port, 8, timeout_s=2) == b"\xa5\x5a after"
         port.close()
+
+
+def test_a_second_reader_of_one_line_is_refused_clearly():
+    with PtyServer() as pty:
+        first = open_port(pty.path)
+        try:
+            with pytest.raises(UserError, match="cannot open serial port"):
+                open_port(pty.path)
+        finally:
+            first.close()
