@@ -406,10 +406,7 @@ def _sweep(args) -> int:
     start = getattr(p, args.param)
     values = np.linspace(args.v_from, args.v_to, args.steps)
     lead = np.linspace(start, args.v_from, 11)      # continue from the file's value to the start
-    try:
-        pre = continue_gait(p, args.param, lead, g.state)
-    except UserError:
-        raise
+    pre = continue_gait(p, args.param, lead, g.state)
     if pre[-1].gait is None:
         raise UserError(f"no period-one gait at {args.param}={args.v_from}",
                         "start the sweep nearer the file's value")

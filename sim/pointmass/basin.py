@@ -133,7 +133,10 @@ def _pmap(fn, jobs: list, workers: int, progress: Callable[[int], None] | None):
 
 
 def default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    """All cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
 
 
 def cell_images(p: PointMassParams, grid: BasinGrid, workers: int | None = None,
@@ -145,7 +148,7 @@ def cell_images(p: PointMassParams, grid: BasinGrid, workers: int | None = None,
     jobs = [(p, c) for c in _chunks(centres, chunk)]
     succ = np.full(grid.size, SINK, dtype=np.int64)
     k = 0
-    for images in _pmap(_images, jobs, workers, (lambda n: None)):
+    for images in _pmap(_images, jobs, workers, None):
         for img in images:
             succ[k] = SINK if img is None else grid.cell_of(img)
             k += 1

@@ -17,6 +17,7 @@ SWEEPABLE = ("hip_spring", "body_mass", "body_length", "foot_mass", "slope_rad")
 # period-one branch (there are two, a long and a short step, as in the simplest walker).
 MAX_CONTINUATION_STEP = {"hip_spring": 0.02, "body_mass": 0.05, "body_length": 0.05,
                          "foot_mass": 0.02, "slope_rad": 0.005}
+MAX_STATE_JUMP = 0.1       # a continuation step that moves the fixed point more has left the branch
 PERIOD_TOL = 1e-9      # |z_n - z_{n-p}| below which the attractor has period p (map accuracy ~1e-10)
 MAX_PERIOD = 32
 SETTLING_DISTANCE = 1e-3   # still converging onto a stable period-one cycle within this
@@ -75,6 +76,31 @@ class SweepPoint:
                 "attractor": asdict(self.attractor) if self.attractor else None}
 
 
+def _continue_to(p: PointMassParams, name: str, v_from: float | None, v_to: float, z) -> Gait | None:
+    """Period-one gait at name = v_to by continuation from v_from (where the cycle is z), in
+    steps of at most MAX_CONTINUATION_STEP, halved (down to 1/16) when Newton fails."""
+    if v_from is None:
+        try:
+            return gait(z, p.replace(**{name: v_to}))
+        except NoCycle:
+            return None
+    h_max = MAX_CONTINUATION_STEP[name]
+    h, u, g = h_max, v_from, None
+    while abs(v_to - u) > 1e-15:
+        nxt = v_to if abs(v_to - u) <= h else u + np.sign(v_to - u) * h
+        try:
+            g = gait(z, p.replace(**{name: float(nxt)}))
+            if np.max(np.abs(g.state - z)) > MAX_STATE_JUMP:
+                raise NoCycle("jumped to another branch")
+        except NoCycle:
+            if h < h_max / 16:
+                return None
+            h *= 0.5
+            continue
+        u, z = nxt, g.state
+    return g
+
+
 def continue_gait(p: PointMassParams, name: str, values, z_start,
                   with_attractor: bool = False,
                   progress: Callable[[int], None] | None = None) -> list[SweepPoint]:
@@ -90,23 +116,18 @@ def continue_gait(p: PointMassParams, name: str, values, z_start,
         q = p.replace(**{name: float(v)})
         g = None
         if z_cycle is not None:
-            n_sub = int(np.ceil(abs(v - v_prev) / MAX_CONTINUATION_STEP[name])) if v_prev is not None else 1
-            try:
-                for u in np.linspace(v_prev, v, n_sub + 1)[1:] if v_prev is not None else [v]:
-                    g = gait(z_cycle, p.replace(**{name: float(u)}))
-                    z_cycle = g.state
-            except NoCycle:
-                z_cycle, g = None, None
+            g = _continue_to(p, name, v_prev, float(v), z_cycle)
+            z_cycle = None if g is None else g.state
         a = None
         if with_attractor:
             start = z_attr if z_attr is not None else z_cycle
             if start is not None:
                 # nudge off an unstable cycle so the iteration reveals the attractor
                 a = attractor(np.asarray(start) * (1.0 + 1e-4), q)
-                if (a.fell is None and a.period is None and g is not None and g.stable
+                if (a.fell is None and a.period != 1 and g is not None and g.stable
                         and np.max(np.abs(np.array(a.last_state) - g.state)) < SETTLING_DISTANCE):
-                    # near a stable period-one cycle whose multiplier is close to the unit
-                    # circle the orbit is still converging (linearly) when the window ends
+                    # near a stable period-one cycle whose multiplier is close to -1 the
+                    # orbit still alternates, converging linearly, when the window ends
                     a = Attractor(1, None, a.theta0_samples, a.last_state)
                 z_attr = np.array(a.last_state) if a.fell is None else None
         out.append(SweepPoint(float(v), g, a))
