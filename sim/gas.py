@@ -21,8 +21,10 @@ so a volume V at absolute pressure p holds m = p V / (R T). All pressures are ab
 - A latch-cylinder stroke draws bore x stroke at the delivered pressure per cylinder, once per
   switch-on of its valve; the cylinder vents to the atmosphere.
 
-The pneumatics (sim/pneumatics.py) owns the muscle pressures; it asks `delivered_pressure_pa`
-for the pressure an open valve fills towards and calls `GasSystem.update` after each step.
+The pneumatics (sim/pneumatics.py) owns the muscle pressures. The hook between them is
+sim.energy.PlantEnergyMeter: after each plant step it calls `GasSystem.update` with the valve
+byte, the two muscle pressures and contractions, and hands `delivered_pressure_pa` to
+`Pneumatics.set_supply_mpa` once the canister can no longer hold 0.6 MPa.
 """
 from __future__ import annotations
 
@@ -243,15 +245,19 @@ class Supply:
         self.drawn_kg = 0.0
         self.exergy_j = 0.0
         self.shortfall_kg = 0.0   # asked for but not there (empty canister)
+        self._saturated = False
         self._refresh()
 
     def _refresh(self) -> None:
         p = self.params
+        if self._saturated and self.co2_left_kg > p.liquid_gone_below_kg:
+            return                      # liquid left: every pressure as it was
         vapour_pa = self.co2_left_kg * p.rt_j_per_kg / p.canister_volume_m3
         self._canister_pa = min(p.saturation_pa, vapour_pa)
         self._delivered_pa = min(p.stage2_pa, min(p.stage1_pa, self._canister_pa))
         self._log_ratio = (math.log(self._delivered_pa / p.relief_pa)
                            if self._delivered_pa > p.relief_pa else 0.0)
+        self._saturated = self._canister_pa >= p.saturation_pa
 
     @property
     def canister_pressure_pa(self) -> float:
@@ -291,9 +297,10 @@ class Supply:
 class GasSystem:
     """Supply plus the four valve paths; fed the valve byte, muscle pressures and contractions.
 
-    `update` is the one hook the pneumatics calls after each of its steps. It draws, for each
-    open muscle valve, the rise of the gas content of that line since the last call, and for
-    each latch valve that has just switched on, one stroke of its cylinders.
+    `update` is called after each pneumatics step (sim.energy.PlantEnergyMeter does it for
+    the plant). It draws, for each open muscle valve, the rise of the gas content of that line
+    since the last call, and for each latch valve that has just switched on, one stroke of
+    its cylinders.
     """
 
     def __init__(self, params: GasParams, co2_kg: float | None = None) -> None:
