@@ -70,50 +70,54 @@ def csv_row(frame: Frame, host_time_s: float, units: Units) -> str:
 
 
 class _File:
-    """An append-only file written from a buffer; `good` is the size known to be complete.
+    """An append-only file written from a buffer.
 
-    With rows=True the file is cut only at line ends (a CSV never ends in half a row);
-    `lines` counts the complete lines on disk."""
+    `good` is the size known to be complete: everything written (raw bytes), or up to the last
+    line end (rows=True: a CSV never ends in half a row). `lines` counts the complete lines."""
 
     def __init__(self, path: Path, rows: bool = False) -> None:
         self.path = path
         self.rows = rows
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self.buf = bytearray()
+        self.written = 0
         self.good = 0
         self.lines = 0
 
     def flush(self) -> None:
-        view = memoryview(self.buf)
-        done = 0
-        try:
-            while done < len(view):
-                done += os.write(self.fd, view[done:])
-        except OSError as err:
-            if err.errno not in _DISK_ERRNOS:
-                raise
-            # keep what reached the disk, up to the last whole row
-            keep = done if not self.rows else bytes(view[:done]).rfind(b"\n") + 1
-            self._account(view[:keep])
-            view.release()
-            self.cut_back()
-            raise DiskFull(f"{self.path.name}: {os.strerror(err.errno)}") from None
-        self._account(view)
-        view.release()
-        self.buf.clear()
+        """Write the buffer out; on a full disk cut back to `good` and raise DiskFull."""
+        while self.buf:
+            try:
+                n = os.write(self.fd, self.buf)
+            except OSError as err:
+                if err.errno not in _DISK_ERRNOS:
+                    raise
+                self.cut_back()
+                raise DiskFull(f"{self.path.name}: {os.strerror(err.errno)}") from None
+            self._account(bytes(self.buf[:n]))
+            del self.buf[:n]          # trimmed as it goes: an interrupted flush never repeats
 
-    def _account(self, written: memoryview) -> None:
-        self.good += len(written)
-        if self.rows:
-            self.lines += bytes(written).count(b"\n")
+    def _account(self, chunk: bytes) -> None:
+        base = self.written
+        self.written += len(chunk)
+        if not self.rows:
+            self.good = self.written
+            return
+        end = chunk.rfind(b"\n")
+        if end >= 0:
+            self.good = base + end + 1
+            self.lines += chunk.count(b"\n")
 
     def cut_back(self) -> None:
-        """Drop whatever did not completely reach the disk: the file ends at a whole row."""
+        """Drop whatever did not completely reach the disk: the file ends at `good`."""
         self.buf.clear()
-        try:
-            os.ftruncate(self.fd, self.good)
-        except OSError:
-            pass
+        if self.written != self.good:
+            try:
+                os.ftruncate(self.fd, self.good)
+                os.lseek(self.fd, self.good, os.SEEK_SET)
+                self.written = self.good
+            except OSError:
+                pass
 
     def close(self) -> None:
         try:
@@ -303,5 +307,7 @@ def record(port: Reader, recorder: Recorder, *, stop: Callable[[], bool] = lambd
         reason = f"disk full ({err})"
         recorder._raw.cut_back()
         recorder._csv.cut_back()
+    except KeyboardInterrupt:      # callers without a stop flag (the command installs one)
+        reason = "interrupted"
     recorder.close(reason)
     return reason
