@@ -23,17 +23,17 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
+from pymunk._chipmunk_cffi import lib as _cp
 
 from host.errors import UserError
 from host.firmware import Firmware, State
-from sim.floor import FLOOR_COLLISION_TYPE, Floor
+from sim.floor import Floor
 from sim.gait import GaitResult, StepTracker, analyse
 from sim.launch import initial_state
 from sim.loop_config import LoopConfig
 from sim.params import MaxParams
 from sim.robot import Robot
 from sim.sensors import FootSwitch, Gyro, QuadratureEncoders
-from sim.sensors.contact import FootForces
 from sim.trace import FloorHeight, FootGeometry, TruthRecorder
 
 IN_OUTER, IN_INNER, IN_START = 0x01, 0x02, 0x04
@@ -106,8 +106,6 @@ class Cosim:
         self.gyro = Gyro(sens.gyro, gyro_rng)
         self.switches = (FootSwitch(sens.foot_switch, outer_rng),
                          FootSwitch(sens.foot_switch, inner_rng))
-        self.foot_forces = FootForces(self.robot.space, self.robot.outer_foot,
-                                      self.robot.inner_foot, FLOOR_COLLISION_TYPE)
         self.floor_height = FloorHeight(self.floor.x_m, self.floor.y_m)
         self.truth = TruthRecorder(self.floor_height, FootGeometry.of(params),
                                    self.encoders.initial_counts,
@@ -130,8 +128,12 @@ class Cosim:
         sw_outer, sw_inner = self.switches
         tracker, record = self.tracker, self.truth.append
         floor_h = self.floor_height
-        body, outer, inner = robot.body, robot.outer_thigh, robot.inner_thigh
-        outer_shank, inner_shank = robot.outer_shank, robot.inner_shank
+        # The truth record reads the bodies through Chipmunk's own accessors (as Robot.step
+        # does): a pymunk property builds a Python object per read, these do not.
+        get_a, get_w, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetPosition
+        p_body, p_outer, p_inner, p_outer_shank, p_inner_shank = (
+            b._body for b in (robot.body, robot.outer_thigh, robot.inner_thigh,
+                              robot.outer_shank, robot.inner_shank))
         pn = robot.pneumatics
         dt, n_ticks, mask = self.dt_s, self.ticks_per_step, self.valve_mask
         # The firmware's batch entry point, called directly: one C call per physics step
@@ -139,7 +141,7 @@ class Cosim:
         step_pins = fw._lib.ml_step_pins
         pins_bytes = enc.pins_bytes
         joint_angles, body_rate = robot.joint_angles_rad, robot.body_rate_rad_s
-        take_forces = self.foot_forces.take
+        foot_forces = robot.foot_normal_force_n
         foot_x = self._foot_x
         uart_every = max(1, int(round(self.loop.cosim.uart_read_every_s / dt)))
         start_steps = max(1, int(round(self.loop.cosim.start_press_s / dt)))
@@ -167,7 +169,7 @@ class Cosim:
             t = robot.t_s
             # sensors
             angles = joint_angles()
-            f_outer, f_inner = take_forces(dt)
+            f_outer, f_inner = foot_forces()
             inputs = ((IN_OUTER if sw_outer.update(f_outer, t) else 0)
                       | (IN_INNER if sw_inner.update(f_inner, t) else 0)
                       | (IN_START if k <= start_steps else 0))
@@ -184,11 +186,10 @@ class Cosim:
                     valves = new_valves
                     robot.set_valves(valves)
             # ground truth and the online step tracker
-            hip = body.position
-            ok, ik = outer_shank.position, inner_shank.position
+            hip, ok, ik = get_p(p_body), get_p(p_outer_shank), get_p(p_inner_shank)
             c = enc.last_counts
-            record((t, hip.x, hip.y, angles[0], angles[1], angles[2], body.angle, outer.angle,
-                    rate, outer.angular_velocity, inner.angular_velocity, ok.x, ok.y, ik.x, ik.y,
+            record((t, hip.x, hip.y, angles[0], angles[1], angles[2], get_a(p_body),
+                    get_a(p_outer), rate, get_w(p_outer), get_w(p_inner), ok.x, ok.y, ik.x, ik.y,
                     f_outer, f_inner, pn.p_front_mpa, pn.p_back_mpa, robot.outer_latched,
                     robot.inner_latched, valves, fw_valves, inputs, adc, c[0], c[1], c[2],
                     fw_state))

@@ -10,12 +10,11 @@ from host.errors import UserError
 
 from host.telemetry import decode_all
 from sim.cosim import Cosim
-from sim.floor import FLOOR_COLLISION_TYPE, Floor
+from sim.floor import Floor
 from sim.launch import initial_state
 from sim.loop_config import load_loop_config
 from sim.params import load_params
 from sim.robot import Robot
-from sim.sensors.contact import FootForces
 from sim.trace import FootGeometry
 
 PARAMS = load_params()
@@ -96,22 +95,40 @@ def test_a_valve_mask_keeps_masked_valves_from_the_plant():
     assert np.any(t["fw_valves"][walking:] & 0b1100)    # the firmware did pulse the latches
 
 
-def test_contact_forces_and_foot_points_agree_with_the_plant():
+def test_the_recorded_foot_points_are_the_plants():
     robot = Robot(PARAMS, Floor.level(), initial_state(PARAMS, "push"))
-    forces = FootForces(robot.space, robot.outer_foot, robot.inner_foot, FLOOR_COLLISION_TYPE)
     feet = FootGeometry.of(PARAMS)
     dt = PARAMS.physics.step_s
-    touched = 0
     for _ in range(1500):
         robot.step(dt)
-        mine, plant = forces.take(dt), robot.foot_normal_force_n()
-        assert mine == pytest.approx(plant, abs=1e-9)
-        touched += mine[0] > 0
         for shank, point in zip((robot.outer_shank, robot.inner_shank), robot.foot_points()):
             x, y = feet.lowest_points(np.array([shank.position.x]), np.array([shank.position.y]),
                                       np.array([shank.angle]))
             assert (x[0], y[0]) == pytest.approx(point, abs=1e-12)
-    assert touched > 0
+
+
+def test_the_truth_columns_are_the_plants_own_figures():
+    """Each truth row, rebuilt from the raw record, equals the plant's snapshot at that step."""
+    cosim = Cosim(PARAMS, LOOP, seed=3)
+    snaps = []
+
+    class Snap:
+        def on_step(self, c):
+            if len(c.truth) % 97 == 0:
+                snaps.append((len(c.truth) - 1, c.robot.snapshot()))
+
+    cosim.observers.append(Snap())
+    truth = cosim.run(max_time_s=1.5).truth
+    assert len(snaps) > 10
+    for row, snap in snaps:
+        for name in ("hip_x_m", "hip_height_m", "body_angle_rad", "body_rate_rad_s",
+                     "outer_leg_angle_rad", "inner_leg_angle_rad", "outer_leg_rate_rad_s",
+                     "inner_leg_rate_rad_s", "interleg_rad", "outer_knee_rad", "inner_knee_rad",
+                     "outer_foot_x_m", "inner_foot_height_m", "outer_force_n", "inner_force_n",
+                     "bisection_error_rad", "p_front_mpa", "p_back_mpa"):
+            assert truth[name][row] == pytest.approx(getattr(snap, name), abs=1e-9), name
+        assert truth["outer_latched"][row] == snap.outer_latched
+        assert truth["valves"][row] == snap.valves
 
 
 @pytest.mark.parametrize("floor", [Floor.level(0.01), Floor.steps([1.0, 2.0], [0.02, -0.03]),
