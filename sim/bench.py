@@ -7,7 +7,10 @@ core, from the same initial state:
   valves, truth recording and the online step tracker) at the configured physics step;
 - plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
-  firmware, sensors or force elements.
+  firmware, sensors or force elements (without its chains and muscles the robot collapses
+  onto the floor, so this is pymunk with the same bodies, not with the same motion);
+- pymunk inside the walk: the time `Space.step` itself takes in an instrumented closed-loop
+  run, i.e. pymunk with the same bodies *and* the same motion.
 
 The ratio bare / closed loop says how much the loop costs on top of pymunk itself. Times are
 the CPU time of the benchmarking thread ("on one core": other processes on a shared machine
@@ -45,6 +48,31 @@ def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False) -> tuple[f
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
 
+class _TimedSpace:
+    """Stands in for the robot's space and times its `step` (CPU time of this thread)."""
+
+    def __init__(self, space) -> None:
+        self._space, self.cpu_s = space, 0.0
+
+    def step(self, dt: float) -> None:
+        t0 = time.thread_time()
+        self._space.step(dt)
+        self.cpu_s += time.thread_time() - t0
+
+    def __getattr__(self, name: str):
+        return getattr(self._space, name)
+
+
+def bench_pymunk_in_loop(sim_s: float) -> float:
+    """Simulated s per CPU s of Space.step alone, inside a walking closed loop."""
+    params, loop = load_params(), load_loop_config()
+    cosim = Cosim(params, loop, seed=0)
+    timed = _TimedSpace(cosim.robot.space)
+    cosim.robot.space = timed
+    result = cosim.run(max_time_s=sim_s)
+    return result.sim_s / timed.cpu_s
+
+
 def bench_plant(sim_s: float, bare: bool) -> float:
     params, loop = load_params(), load_loop_config()
     dt = params.physics.step_s
@@ -70,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best counts")
     args = ap.parse_args(argv)
     console = Console()
-    loop_x = loop_wall_x = gas_x = plant_x = bare_x = 0.0
+    loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
     steps = 0
     with console.status("benchmarking (one core)...") as status:
         for rep in range(args.repeat):
@@ -80,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
+            inloop_x = max(inloop_x, bench_pymunk_in_loop(args.sim_s))
     dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
                         f"CPU time of one core, best of {args.repeat}")
@@ -91,10 +120,12 @@ def main(argv: list[str] | None = None) -> int:
             ("closed loop (firmware + sensors + plant + truth)", loop_x, f">= {REAL_TIME_TARGET:g}"),
             ("  the same + gas accounting (as make sim)", gas_x, ""),
             ("plant only (force elements + pymunk)", plant_x, ""),
-            ("bare pymunk, same bodies", bare_x, "")):
+            ("bare pymunk, same bodies", bare_x, ""),
+            ("pymunk's own step inside the walk", inloop_x, "")):
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
+    table.add_row("ratio pymunk in the walk / closed loop", f"{inloop_x / loop_x:.2f}", "", "")
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")
