@@ -37,7 +37,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
 SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
 
-API_VERSION = 1
+API_VERSION = 2
 
 # Signal bits (docs/architecture.md "Signals").
 IN_OUTER, IN_INNER, IN_START = 0x01, 0x02, 0x04
@@ -171,7 +171,7 @@ def _declare(lib: C.CDLL) -> None:
         "ml_field_offset": ([u32, u32], i32),
         "ml_state_name": ([u32], C.c_char_p),
         "ml_fault_name": ([u32], C.c_char_p),
-        "ml_reset": ([pp], None),
+        "ml_reset": ([pp, u32], None),
         "ml_set_inputs": ([u32, u32, u32], None),
         "ml_run": ([u32], u32),
         "ml_run_pins": ([C.c_void_p, u32], u32),
@@ -303,22 +303,32 @@ class Firmware:
 
     # -- reset and inputs --
 
-    def reset(self, *, eeprom_blank: bool = False, stored: FirmwareParams | None = None) -> None:
+    def reset(
+        self,
+        *,
+        eeprom_blank: bool = False,
+        stored: FirmwareParams | None = None,
+        encoder_pins: int = 0,
+    ) -> None:
         """Power-on reset from the stored parameter block ("EEPROM").
 
         `stored` replaces the stored block first (as if written by another firmware: an
         out-of-range block is refused at start-up, flags bit0+bit1, defaults in use);
-        `eeprom_blank` models a blank or corrupt EEPROM (defaults, flag bit1).
+        `eeprom_blank` models a blank or corrupt EEPROM (defaults, flag bit1);
+        `encoder_pins` is the pin byte at power-on, the encoders' zero position.
+        Switches open, ADC 512.
         """
+        if not 0 <= int(encoder_pins) <= 255:
+            raise ValueError(f"encoder_pins must be a byte 0..255, got {encoder_pins}")
         if stored is not None:
             self._stored = stored
         if eeprom_blank:
-            self._lib.ml_reset(None)
+            self._lib.ml_reset(None, int(encoder_pins))
         else:
             assert self._stored is not None
             c = self._stored._to_c()
-            self._lib.ml_reset(C.byref(c))
-        self._inputs, self._pins, self._adc = 0, 0, 512
+            self._lib.ml_reset(C.byref(c), int(encoder_pins))
+        self._inputs, self._pins, self._adc = 0, int(encoder_pins), 512
         self._status = self._lib.ml_status()
 
     def set_inputs(

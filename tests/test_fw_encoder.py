@@ -96,3 +96,12 @@ def test_counts_wrap_as_signed_16_bit(fw):
     counts = np.stack([c, -c, np.zeros_like(c), np.zeros_like(c)], axis=1)
     fw.run_pins(quadrature_pins(counts))
     assert fw.outputs().encoder_counts == (40_000 - 65_536, 65_536 - 40_000, 0, 0)
+
+
+def test_the_pins_at_reset_are_the_zero_position(fw):
+    start = np.array([[137, -6, 2, 3]], dtype=np.int64)        # any joint pose at power-on
+    fw.reset(encoder_pins=int(quadrature_pins(start)[0]))
+    path = start + np.arange(1, 11)[:, None] * np.array([1, -1, 0, 1])
+    fw.run_pins(quadrature_pins(path))
+    o = fw.outputs()
+    assert o.encoder_counts == (10, -10, 0, 10) and o.encoder_errors == (0, 0, 0, 0)

@@ -160,10 +160,10 @@ const char *ml_fault_name(uint32_t fault)
     return fault < FAULT_COUNT ? fault_names[fault] : "?";
 }
 
-void ml_reset(const params_t *stored)
+void ml_reset(const params_t *stored, uint32_t encoder_pins)
 {
     host.inputs = 0u;
-    host.pins = 0u;
+    host.pins = (uint8_t)encoder_pins;
     host.adc = 512u;
     host.fast_ticks = 0u;
     host.tx_hold = 0u;

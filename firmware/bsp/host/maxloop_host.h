@@ -15,7 +15,7 @@
 #include <stdint.h>
 #include "params.h"
 
-#define ML_API_VERSION 1u
+#define ML_API_VERSION 2u
 #define ML_UART_BAUD 57600u
 #define ML_HOST_RX_BYTES 65536u   /* host receive buffer; oldest bytes dropped when full */
 
@@ -58,9 +58,10 @@ int32_t ml_field_offset(uint32_t struct_id, uint32_t field);  /* -1 past the las
 const char *ml_state_name(uint32_t state);            /* "?" for an unknown code */
 const char *ml_fault_name(uint32_t fault);
 
-/* Power-on reset. stored: the "EEPROM" parameter block, or NULL for a blank EEPROM. Inputs
- * go to 0 (switches open, pins 0, ADC 512), the UART and receive buffer are emptied. */
-void ml_reset(const params_t *stored);
+/* Power-on reset. stored: the "EEPROM" parameter block, or NULL for a blank EEPROM.
+ * encoder_pins: the pin levels at power-on (the encoders' zero position). Switches open, ADC
+ * 512; the UART and the receive buffer are emptied. */
+void ml_reset(const params_t *stored, uint32_t encoder_pins);
 
 /* inputs: IN_OUTER | IN_INNER | IN_START bits; pins: encoder pin byte; adc: 0..1023
  * (larger values are clamped to 1023, as a 10-bit converter would). */
