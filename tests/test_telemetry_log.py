@@ -195,3 +195,21 @@ def test_frames_limit_ends_the_recording(tmp_path):
         meta = _check_valid_recording(out, bytes(feeder.sent))
     assert meta["end_reason"] == "40 frames recorded"
     assert meta["stats"]["frames"] >= 40
+
+
+def test_replay_of_a_one_frame_recording_still_summarises(tmp_path):
+    (tmp_path / "telemetry.bin").write_bytes(b"junk" + _frame_bytes(5) + b"\xa5\x5a")
+    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "replay.json").read_text())
+    assert s["frames"] == 1 and s["decoder"]["bytes_skipped"] == 6
+    assert s["heel_strikes"]["total"] == 0 and s["step_frequency_hz"] is None
+
+
+def test_replay_of_garbage_is_one_clear_message(tmp_path):
+    (tmp_path / "telemetry.bin").write_bytes(bytes(range(256)) * 4)
+    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "not one good telemetry frame" in proc.stderr and "Traceback" not in proc.stderr

@@ -67,7 +67,11 @@ def run(args: argparse.Namespace) -> int:
                       title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
     if truth is not None:
         summary["truth_comparison"] = truth.compare(traces, units)
-    summary["co2_estimate"] = replay_section(traces, params, truth)   # docs/gas.md
+    try:
+        summary["co2_estimate"] = replay_section(traces, params, truth)   # docs/gas.md
+    except UserError as err:
+        # a recording too short for the gas estimate is still worth its summary
+        summary["co2_estimate"] = {"error": str(err.cause)}
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
     _print(Console(), summary, directory, png, out / SUMMARY_NAME)
     return 0
@@ -96,10 +100,13 @@ def _print(console: Console, s: dict, directory: Path, png: Path, js: Path) -> N
     t.add_row("states seen", ", ".join(s["states_seen"]))
     t.add_row("faults seen", ", ".join(s["faults_seen"]) or "none")
     gas = s["co2_estimate"]
-    per_step = gas["co2_per_step_mg"]
-    t.add_row("CO2 spent (from valve events)",
-              f"{gas['co2_mg']:.0f} mg" + (f", {per_step:.0f} mg/step" if per_step else "")
-              + (f" (plant {gas['plant_co2_mg']:.0f} mg)" if "plant_co2_mg" in gas else ""))
+    if "error" in gas:
+        t.add_row("CO2 spent (from valve events)", f"- ({gas['error']})")
+    else:
+        per_step = gas["co2_per_step_mg"]
+        t.add_row("CO2 spent (from valve events)",
+                  f"{gas['co2_mg']:.0f} mg" + (f", {per_step:.0f} mg/step" if per_step else "")
+                  + (f" (plant {gas['plant_co2_mg']:.0f} mg)" if "plant_co2_mg" in gas else ""))
     flags = [k for k, v in s["flags_seen"].items() if v]
     t.add_row("flags seen", ", ".join(flags) or "none")
     if "truth_comparison" in s:
