@@ -130,6 +130,7 @@ class CallGraph:
     names: dict[int, str]
     calls: dict[int, set[int]]      # entry -> entries it CALLs
     tails: dict[int, set[int]]      # entry -> entries it reaches by GOTO or by falling through
+    sites: dict[int, list[tuple[int, int]]]   # entry -> (address, callee) of each CALL in it
 
     def depth(self, entry: int, seen: tuple[int, ...] = ()) -> int:
         """Return addresses pushed by the deepest chain starting in `entry` (0 = no CALL)."""
@@ -214,11 +215,13 @@ def call_graph(code: dict[int, tuple[str, str]], info: MapInfo) -> CallGraph:
 
     calls: dict[int, set[int]] = {}
     tails: dict[int, set[int]] = {}
+    sites: dict[int, list[tuple[int, int]]] = {}
     for addr in sorted(code):
         op, args = code[addr]
         f = owner(addr)
         if op == "call":
             calls.setdefault(f, set()).add(owner(target(addr)))
+            sites.setdefault(f, []).append((addr, owner(target(addr))))
         elif op == "goto":
             t = owner(target(addr))
             if t != f:
@@ -230,7 +233,7 @@ def call_graph(code: dict[int, tuple[str, str]], info: MapInfo) -> CallGraph:
         if last is not None and code[last][0] not in ("return", "retlw", "retfie", "goto") \
                 and last + 1 == nxt and nxt not in sections:
             tails.setdefault(e, set()).add(nxt)
-    return CallGraph(names, calls, tails)
+    return CallGraph(names, calls, tails, sites)
 
 
 # ---- timing in gpsim ----------------------------------------------------------------------
@@ -267,6 +270,20 @@ def encoder_waves(ticks: int, period: int, start: int, seed: int) -> dict[str, t
     return waves
 
 
+def isr_durations(stops) -> list[int]:
+    """Cycles of each interrupt bracketed by a stop at 0x0004 and one at its RETFIE: from the
+    end of the interrupted instruction to the end of RETFIE, i.e. the last instruction before
+    the RETFIE stop (1 cycle) and RETFIE (2). The 2-cycle jump to the vector is inside."""
+    out, entry = [], None
+    for stop in stops:
+        if stop.address == 0x0004:
+            entry = stop.cycle
+        elif entry is not None:
+            out.append(stop.cycle + 1 + 2 - (entry + 1))
+            entry = None
+    return out
+
+
 def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: int) -> dict:
     """ISR and control-tick cycles in gpsim. Breakpoints on the ISR's first instruction
     (0x0004) and on its RETFIE bracket every interrupt; writes to ADCON0 (GO, the control
@@ -287,19 +304,15 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
         res = script.execute(timeout_s=240)
     except GpsimError as exc:
         fail(f"could not time the image in gpsim: {exc}")
-    isr = []
-    entry = None
-    for stop in res.stops:
-        if stop.address == 0x0004:
-            entry = stop.cycle
-        elif entry is not None:
-            # From the end of the interrupted instruction to the end of RETFIE: the last
-            # instruction before the break (1 cycle) and RETFIE (2 cycles). The 2-cycle jump
-            # to the vector is inside that span.
-            isr.append(stop.cycle + 1 + 2 - (entry + 1))
-            entry = None
+    isr = isr_durations(res.stops)
     if len(isr) < ticks - 1:
         fail(f"gpsim saw {len(isr)} complete interrupts for {ticks} fast ticks: the timer ISR does not run")
+    # The common case for comparison: no encoder moves.
+    quiet = GpsimScript(cod).run_to(50_000).break_at(0x0004, retfie).run_stops(40)
+    try:
+        isr_idle = isr_durations(quiet.execute(timeout_s=60).stops)
+    except GpsimError as exc:
+        fail(f"could not time the image in gpsim: {exc}")
     adcon = [w.cycle for w in res.writes_to(0x1F)]
     portc = [w.cycle for w in res.writes_to(0x07)]
     ticks_measured = []
@@ -313,6 +326,7 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
         "isr_cycles_worst": max(isr),
         "isr_cycles_mean": round(sum(isr) / len(isr), 1),
         "isr_samples": len(isr),
+        "isr_cycles_idle": max(isr_idle) if isr_idle else None,
         "control_tick_cycles_worst": max(ticks_measured) if ticks_measured else None,
         "control_ticks_measured": len(ticks_measured),
     }
@@ -344,22 +358,44 @@ def main() -> None:
     fast_tcy, control_tcy = TCY_HZ // fast_hz, TCY_HZ // control_hz
 
     graph = call_graph(disassemble(hex_path), info)
-    main_entry = 0x0000
-    depth_main = graph.depth(main_entry)
     depth_isr = graph.depth(0x0004)
-    shared = (graph.reachable(main_entry) & graph.reachable(0x0004))
+    shared = (graph.reachable(0x0000) & graph.reachable(0x0004))
     if shared:
         fail("functions reachable from both main and the ISR (their static locals would be "
              f"corrupted): {sorted(graph.names.get(e, hex(e)) for e in shared)}")
-    stack = depth_main + 1 + depth_isr
+    # Interrupts are enabled by timer_init (INTCON = GIE | PEIE), which main calls once after
+    # its set-up: calls main makes before it run with interrupts off and need no ISR room.
+    by_name = {n: e for e, n in graph.names.items()}
+    main_entry = by_name.get("_main")
+    ti = info.symbols.get("_timer_init", (None,))[0]
+    if main_entry is None or ti is None:
+        fail("cannot find _main and _timer_init in the image's symbols")
+    sites = sorted(graph.sites.get(main_entry, []))
+    if ti in graph.names:   # a function of its own: interrupts go on at the call to it
+        on_at = next((a for a, callee in sites if callee == ti), None)
+    else:                   # SDCC inlined it (a static function called once): its address
+        on_at = ti
+    if on_at is None:
+        fail("main does not call timer_init: cannot tell when interrupts are enabled")
+    before = [c for a, c in sites if a < on_at]
+    after = [c for a, c in sites if a >= on_at]
+    depth_init = max((1 + graph.depth(c) for c in before), default=0)
+    depth_main = max((1 + graph.depth(c) for c in after), default=0)
+    stack = max(depth_init, depth_main + 1 + depth_isr)
+
+    def chain_of(callees: list[int]) -> list[str]:
+        best = max(callees, key=lambda c: graph.depth(c), default=None)
+        return ["_main"] + (graph.chain(best) if best is not None else [])
 
     report = {
         "program_words": words, "program_words_max": PROGRAM_WORDS,
         "ram_bytes": ram, "ram_bytes_max": RAM_BYTES,
         "eeprom_bytes": ee, "eeprom_bytes_max": EEPROM_BYTES,
         "stack_levels": stack, "stack_levels_max": STACK_LEVELS,
-        "stack_main_depth": depth_main, "stack_isr_depth": depth_isr,
-        "stack_main_chain": graph.chain(main_entry), "stack_isr_chain": graph.chain(0x0004),
+        "stack_init_depth": depth_init, "stack_main_depth": depth_main,
+        "stack_isr_depth": depth_isr,
+        "stack_init_chain": chain_of(before), "stack_main_chain": chain_of(after),
+        "stack_isr_chain": graph.chain(0x0004),
         "fast_tick_hz": fast_hz, "fast_tick_cycles": fast_tcy,
         "control_tick_cycles": control_tcy,
     }
@@ -371,12 +407,14 @@ def main() -> None:
         ("program memory", f"{words} words", f"{PROGRAM_WORDS}", words <= PROGRAM_WORDS),
         ("RAM", f"{ram} bytes", f"{RAM_BYTES}", ram <= RAM_BYTES),
         ("EEPROM", f"{ee} bytes", f"{EEPROM_BYTES}", ee <= EEPROM_BYTES),
-        ("call stack", f"{stack} levels (main {depth_main} + interrupt 1 + ISR {depth_isr})",
+        ("call stack", f"{stack} levels (main loop {depth_main} + interrupt 1 + ISR {depth_isr}; "
+                       f"set-up {depth_init})",
          f"{STACK_LEVELS}", stack <= STACK_LEVELS),
     ]
     if "isr_cycles_worst" in report:
         isr = report["isr_cycles_worst"]
-        rows.append(("ISR worst case", f"{isr} cycles ({100 * isr / fast_tcy:.0f} % of the tick)",
+        rows.append(("ISR worst case", f"{isr} cycles ({100 * isr / fast_tcy:.0f} % of the tick; "
+                                       f"{report['isr_cycles_idle']} with no encoder moving)",
                      f"{fast_tcy}", isr < fast_tcy))
         ct = report["control_tick_cycles_worst"]
         if ct is None:
@@ -384,9 +422,10 @@ def main() -> None:
         rows.append(("control tick worst case", f"{ct} cycles", f"{control_tcy}", ct < control_tcy))
     print(f"PIC16F877 image {hex_path}  (details: {out / 'resources.json'})")
     for name, used, budget, ok in rows:
-        print(f"  {name:<24} {used:<48} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")
-    print(f"  deepest chain: {' > '.join(report['stack_main_chain'])} + ISR "
+        print(f"  {name:<24} {used:<58} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")
+    print(f"  deepest chains: {' > '.join(report['stack_main_chain'])}, interrupted by "
           f"{' > '.join(report['stack_isr_chain'])}")
+    print(f"                  set-up (interrupts off): {' > '.join(report['stack_init_chain'])}")
     over = [r[0] for r in rows if not r[3]]
     if over:
         fail("the PIC image exceeds its budget: " + ", ".join(over))

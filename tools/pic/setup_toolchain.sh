@@ -54,10 +54,6 @@ for d in "$CACHE"/sdcc-*/; do
   if have_sdcc "$d"; then echo "$d"; exit 0; fi
 done
 
-if [ "$(id -u)" != 0 ] && ! apt-get source --help >/dev/null 2>&1; then
-  die "apt-get source is not available" "run as root: apt-get install -y dpkg-dev"
-fi
-
 # apt-get source needs deb-src entries; derive them from the machine's own deb entries.
 SRC_LIST=/etc/apt/sources.list.d/maxloop-deb-src.sources
 if ! grep -rqs '^Types:.*deb-src' /etc/apt/sources.list.d/ && \
@@ -74,56 +70,67 @@ if ! grep -rqs '^Types:.*deb-src' /etc/apt/sources.list.d/ && \
   apt-get update -q >>"$LOG" 2>&1 || die "apt-get update failed after adding deb-src" "see $LOG"
 fi
 
+# One build at a time per cache (two `make firmware` at once would share the tree).
+exec 9>"$CACHE/.toolchain.lock"
+flock 9
+
+for d in "$CACHE"/sdcc-*/; do   # another process may have finished it while we waited
+  d=${d%/}
+  case $d in *-src) continue ;; esac
+  if have_sdcc "$d"; then echo "$d"; exit 0; fi
+done
+
 SRC_ROOT=$CACHE/sdcc-src
-mkdir -p "$SRC_ROOT"
-SRC_DIR=$(find "$SRC_ROOT" -maxdepth 1 -mindepth 1 -type d -name 'sdcc-*' | head -n1)
-if [ -z "$SRC_DIR" ]; then
-  echo "maxloop: fetching the sdcc source package (log: $LOG)" >&2
-  (cd "$SRC_ROOT" && apt-get source -q sdcc) >>"$LOG" 2>&1 \
-    || die "apt-get source sdcc failed" "see $LOG"
-  SRC_DIR=$(find "$SRC_ROOT" -maxdepth 1 -mindepth 1 -type d -name 'sdcc-*' | head -n1)
-  [ -n "$SRC_DIR" ] || die "apt-get source sdcc left no source tree in $SRC_ROOT" "see $LOG"
-fi
-VERSION=${SRC_DIR##*/sdcc-}
-PREFIX=$CACHE/sdcc-$VERSION
 JOBS=$(nproc 2>/dev/null || echo 2)
 
+fetch_source() {  # a complete, freshly unpacked source tree in $SRC_ROOT
+  rm -rf "$SRC_ROOT"
+  mkdir -p "$SRC_ROOT"
+  echo "maxloop: fetching the sdcc source package (log: $LOG)" >&2
+  (cd "$SRC_ROOT" && apt-get source -q sdcc) >>"$LOG" 2>&1 || return 1
+  SRC_DIR=$(find "$SRC_ROOT" -maxdepth 1 -mindepth 1 -type d -name 'sdcc-*' | head -n1)
+  [ -n "$SRC_DIR" ] || return 1
+  touch "$SRC_ROOT/.unpacked"
+}
+
+build_sdcc() {  # configure, build and install SDCC (pic14 only) and its pic14 libsdcc
+  VERSION=${SRC_DIR##*/sdcc-}
+  PREFIX=$CACHE/sdcc-$VERSION
+  echo "maxloop: building SDCC $VERSION with the pic14 port into $PREFIX (a few minutes; log: $LOG)" >&2
+  (
+    set -e
+    cd "$SRC_DIR"
+    # Every port except pic14 off, and the parts we do not need.
+    DISABLE=$(./configure --help | grep -o -- '--disable-[a-z0-9_]*-port' | grep -v -- '--disable-pic14-port' | sort -u)
+    ./configure --prefix="$PREFIX" $DISABLE --disable-ucsim --disable-sdcdb --disable-non-free
+    make -j"$JOBS"
+    make install
+    # The pic14 runtime library (multiply, divide, generic pointers...), built by the
+    # tree's own makefiles for the 16F877's core; installed as lib/pic14/libsdcc.lib.
+    export PATH=$PREFIX/bin:$PATH
+    cd device/lib/pic14
+    [ -f Makefile ] || ./configure --prefix="$PREFIX" CC="$PREFIX/bin/sdcc" ARCH=16f877
+    make -C libsdcc/regular
+    lib=$(find libsdcc/regular -name 'libsdcc.a' -o -name 'libsdcc.lib' | head -n1)
+    [ -n "$lib" ]
+    mkdir -p "$PREFIX/lib/pic14"
+    cp "$lib" "$PREFIX/lib/pic14/libsdcc.lib"
+    "$PREFIX/bin/sdcc" -mpic14 -p16f877 --version
+  ) >>"$LOG" 2>&1
+}
+
 T0=$(date +%s)
-if [ ! -f "$PREFIX/.maxloop-sdcc-built" ]; then
-echo "maxloop: building SDCC $VERSION with the pic14 port into $PREFIX (a few minutes; log: $LOG)" >&2
-(
-  set -e
-  cd "$SRC_DIR"
-  # Every port except pic14 off, and the parts we do not need.
-  DISABLE=$(./configure --help | grep -o -- '--disable-[a-z0-9_]*-port' | grep -v -- '--disable-pic14-port' | sort -u)
-  ./configure --prefix="$PREFIX" $DISABLE --disable-ucsim --disable-sdcdb --disable-non-free
-  make -j"$JOBS"
-  make install
-  touch "$PREFIX/.maxloop-sdcc-built"
-) >>"$LOG" 2>&1 || die "the SDCC build failed" "see the end of $LOG"
+SRC_DIR=$(find "$SRC_ROOT" -maxdepth 1 -mindepth 1 -type d -name 'sdcc-*' 2>/dev/null | head -n1 || true)
+if [ -z "$SRC_DIR" ] || [ ! -f "$SRC_ROOT/.unpacked" ]; then
+  fetch_source || die "apt-get source sdcc failed" "see $LOG"
 fi
-
-# The pic14 runtime library (multiply, divide, generic pointers...), built for the 16F877's
-# core by the source tree's own makefiles; installed as lib/pic14/libsdcc.lib.
-LIBDIR=$SRC_DIR/device/lib/pic14/libsdcc/regular
-[ -d "$LIBDIR" ] || die "the sdcc source has no $LIBDIR" "this SDCC version is not supported"
-(
-  set -e
-  export PATH=$PREFIX/bin:$PATH
-  cd "$SRC_DIR/device/lib/pic14"
-  if [ ! -f Makefile ]; then
-    ./configure --prefix="$PREFIX" CC="$PREFIX/bin/sdcc" ARCH=16f877 || true
-  fi
-  cd libsdcc/regular
-  make
-) >>"$LOG" 2>&1 || die "building the pic14 runtime library (libsdcc) failed" "see the end of $LOG"
-LIBSDCC=$(find "$LIBDIR" -name 'libsdcc.a' -o -name 'libsdcc.lib' | head -n1)
-[ -n "$LIBSDCC" ] || die "the pic14 libsdcc build produced no libsdcc.lib" "see the end of $LOG"
-mkdir -p "$PREFIX/lib/pic14"
-cp "$LIBSDCC" "$PREFIX/lib/pic14/libsdcc.lib"
-
-"$PREFIX/bin/sdcc" -mpic14 -p16f877 --version >>"$LOG" 2>&1 \
-  || die "the built sdcc does not run for pic14" "see $LOG"
+if ! build_sdcc; then
+  # A tree left half-built by an interrupted run can fail where a fresh one works: once more
+  # from a clean unpack before giving up.
+  echo "maxloop: the SDCC build failed; retrying once from a fresh source tree" >&2
+  fetch_source || die "apt-get source sdcc failed" "see $LOG"
+  build_sdcc || die "the SDCC build failed (pic14 port)" "see the end of $LOG"
+fi
 echo "built in $(( $(date +%s) - T0 )) s" >"$PREFIX/.maxloop-complete"
 echo "maxloop: SDCC $VERSION ready in $(( $(date +%s) - T0 )) s" >&2
 echo "$PREFIX"
