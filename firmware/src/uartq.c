@@ -43,6 +43,8 @@ uint8_t uartq_pop(void)
 {
     uint8_t pos = q.pos;
     uint8_t b;
+    if (q.queued == q.sent)
+        return 0u;   /* nothing to send: a stray call must not shift the next frame */
     if (pos == 0u) {
         b = UARTQ_SYNC0;
     } else if (pos == 1u) {

@@ -28,7 +28,7 @@ void uartq_reset(void);
 uint8_t uartq_busy(void);      /* producer: 1 while a frame is still being sent */
 void uartq_send(void);         /* producer: frame uartq_payload and start sending it */
 uint8_t uartq_count(void);     /* consumer: bytes of the current frame still to send */
-uint8_t uartq_pop(void);       /* consumer: the next byte; only when uartq_count() != 0 */
+uint8_t uartq_pop(void);       /* consumer: the next byte (0, and no effect, when idle) */
 uint8_t uartq_ram_bytes(void);
 
 #endif
