@@ -127,7 +127,7 @@ class Cosim:
         robot, fw, enc, gyro = self.robot, self.fw, self.encoders, self.gyro
         sw_outer, sw_inner = self.switches
         tracker, record = self.tracker, self.truth.append
-        floor_h = self.floor_height
+        floor_h = self.floor_height.height
         # The truth record reads the bodies through Chipmunk's own accessors (as Robot.step
         # does): a pymunk property builds a Python object per read, these do not.
         get_a, get_w, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetPosition
@@ -229,7 +229,8 @@ class Cosim:
         for o in self.observers:        # columns an observer adds (the gas account)
             if hasattr(o, "truth_columns"):
                 truth.update(o.truth_columns())
-        gait = analyse(truth, self.loop.gait)
+        # the online tracker has seen every row of the trace: the analysis reuses its events
+        gait = analyse(truth, self.loop.gait, tracker=self.tracker)
         return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=self.meta(),
                          wall_s=wall, sim_s=sim_s, observers=self.observers, cpu_s=cpu)
 

@@ -207,8 +207,12 @@ class StepTracker:
         return max(0, len(self.heel_strikes) - 1)
 
 
-def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams) -> GaitResult:
-    """All gait figures of a run from its truth trace (columns of docs/sim.md)."""
+def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams,
+            tracker: StepTracker | None = None) -> GaitResult:
+    """All gait figures of a run from its truth trace (columns of docs/sim.md).
+
+    `tracker`: a StepTracker that has already been fed every row of this trace (the loop's
+    online one); without it the trace is replayed through a new one."""
     t = truth["t_s"]
     n = len(t)
     force = (truth["outer_force_n"], truth["inner_force_n"])
@@ -221,11 +225,12 @@ def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams) -> GaitRe
     pitch, body_rate = truth["body_angle_rad"], truth["body_rate_rad_s"]
     bis = np.abs(truth["bisection_error_rad"])
 
-    tracker = StepTracker(params)
-    fo, fi, xo, xi = (a.tolist() for a in (force[0], force[1], foot_x[0], foot_x[1]))
-    hh, tl = hip_h.tolist(), t.tolist()
-    for i in range(n):
-        tracker.update(i, tl[i], fo[i], fi[i], hh[i], lambda i=i: (xo[i], xi[i]))
+    if tracker is None:
+        tracker = StepTracker(params)
+        fo, fi, xo, xi = (a.tolist() for a in (force[0], force[1], foot_x[0], foot_x[1]))
+        hh, tl = hip_h.tolist(), t.tolist()
+        for i in range(n):
+            tracker.update(i, tl[i], fo[i], fi[i], hh[i], lambda i=i: (xo[i], xi[i]))
     fall_i = tracker.fall_index
     end_i = fall_i if fall_i is not None else n
     strikes = [h for h in tracker.heel_strikes if h.index < end_i]

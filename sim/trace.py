@@ -112,6 +112,9 @@ class FloorHeight:
     def __init__(self, x_m: tuple[float, ...], y_m: tuple[float, ...]) -> None:
         self._x = list(x_m)
         self._y = list(y_m)
+        flat = all(y == self._y[0] for y in self._y)
+        # `height(x)`: the hot loop's call; a level floor needs no search
+        self.height = (lambda x, h=self._y[0]: h) if flat else self.__call__
 
     def __call__(self, x: float) -> float:
         xs, ys = self._x, self._y

@@ -149,3 +149,17 @@ def test_a_physics_step_the_loop_cannot_keep_in_lockstep_is_refused(step_s, word
     with pytest.raises(UserError) as err:
         Cosim(params, LOOP)
     assert words in str(err.value)
+
+
+def test_the_loops_online_step_tracker_agrees_with_a_replay_of_the_trace(run_a):
+    from sim.gait import analyse
+    replay = analyse(run_a.truth, LOOP.gait)
+    assert [h.index for h in replay.heel_strikes] == [h.index for h in run_a.gait.heel_strikes]
+    assert len(replay.heel_strikes) >= 2
+    online, offline = run_a.gait.summary(), replay.summary()
+    assert online.keys() == offline.keys()
+    for key, value in online.items():
+        if isinstance(value, float):     # landing points: plant's foot_points vs the record's
+            assert offline[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        else:
+            assert offline[key] == value, key

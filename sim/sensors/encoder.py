@@ -113,44 +113,50 @@ class QuadratureEncoders:
         x0 = self._x
         c0 = self.last_counts
         x1 = [angles_rad[0] * k, angles_rad[1] * k, angles_rad[2] * k]
-        c1 = [math.floor(x1[0]), math.floor(x1[1]), math.floor(x1[2])]
+        floor = math.floor
+        c1 = [floor(x1[0]), floor(x1[1]), floor(x1[2])]
         self._x = x1
         if c1 == c0:
             return self._constant[self.byte()]
         n = self.ticks_per_step
         last = n - 1
+        ceil = math.ceil
         events: list[tuple[int, int]] = []     # (tick, XOR of the pin byte from that tick on)
         for j in range(3):
             a, b = c0[j], c1[j]
             if a == b:
                 continue
             field = self._fields[j]
-            xa, d = x0[j], x1[j] - x0[j]
-
-            def count_at(t: int) -> int:
-                # the count at 0-based tick t; the last tick is the step's end exactly
-                return b if t >= last else math.floor(xa + d * (t + 1) / n)
-
-            # For each count on the way from a to b, the first tick that shows it: estimated
-            # in closed form, then settled against count_at so rounding cannot disagree.
+            xa = x0[j]
+            d = x1[j] - xa
+            # The count at 0-based tick t < last is floor(xa + d (t + 1) / n), at the last
+            # tick it is b. For each count on the way from a to b, the first tick showing
+            # it: estimated in closed form, then settled against that formula so that
+            # rounding cannot disagree with it.
             if b > a:
                 for m in range(a + 1, b + 1):
-                    t = min(max(math.ceil((m - xa) * n / d) - 1, 0), last)
-                    while t > 0 and count_at(t - 1) >= m:
+                    t = ceil((m - xa) * n / d) - 1
+                    t = 0 if t < 0 else (last if t > last else t)
+                    while t > 0 and floor(xa + d * t / n) >= m:
                         t -= 1
-                    while t < last and count_at(t) < m:
+                    while t < last and floor(xa + d * (t + 1) / n) < m:
                         t += 1
                     events.append((t, field[(m - 1) & 3] ^ field[m & 3]))
             else:
                 for m in range(a - 1, b - 1, -1):
-                    t = min(max(math.floor((m + 1 - xa) * n / d), 0), last)
-                    while t > 0 and count_at(t - 1) <= m:
+                    t = floor((m + 1 - xa) * n / d)
+                    t = 0 if t < 0 else (last if t > last else t)
+                    while t > 0 and floor(xa + d * t / n) <= m:
                         t -= 1
-                    while t < last and count_at(t) > m:
+                    while t < last and floor(xa + d * (t + 1) / n) > m:
                         t += 1
                     events.append((t, field[(m + 1) & 3] ^ field[m & 3]))
-        events.sort()
         byte, one = self.byte(), self._byte
+        self.last_counts = c1
+        if len(events) == 1:                   # the common case: one edge in the step
+            t, flip = events[0]
+            return one[byte] * t + one[byte ^ flip] * (n - t)
+        events.sort()
         parts = []
         start = 0
         for t, flip in events:
@@ -159,5 +165,4 @@ class QuadratureEncoders:
                 start = t
             byte ^= flip
         parts.append(one[byte] * (n - start))
-        self.last_counts = c1
         return b"".join(parts)

@@ -44,6 +44,7 @@ class Gyro:
         self._lo = params.null_v - params.sensitivity_v_per_rad_s * params.range_rad_s
         self._hi = params.null_v + params.sensitivity_v_per_rad_s * params.range_rad_s
         self._scale = (1 << params.adc_bits) / params.adc_vref_v
+        self._top = params.adc_max_code
         self.volts = params.null_v
         self.code = self._convert(params.null_v)
 
@@ -63,5 +64,7 @@ class Gyro:
         volts += self._noise[self._next]
         self._next += 1
         self.volts = volts
-        self.code = self._convert(volts)
-        return self.code
+        # int() truncates towards zero where floor would not, but both clip to code 0 there
+        code = int(volts * self._scale)
+        self.code = code = 0 if code < 0 else (self._top if code > self._top else code)
+        return code
