@@ -1,22 +1,23 @@
 /* controller.c - the gait state machine.
  *
- *                 START                    launch_delay_ms elapsed:
- *   +------+    (rising)    +--------+     side = OUTER if only the outer switch is closed,
- *   | IDLE |--------------->| LAUNCH |---- else INNER; do that side's heel-strike action ---+
- *   +------+                +--------+                                                    |
- *     ^  ^  START                | START: back to IDLE                                    |
- *     |  +-----------------------+                                                        |
- *     |                                                                                   v
- *     |  START    +--------------+   OUTER strike: BACK on, FRONT off,   +--------------+
- *     +-----------| INNER_STANCE |-------- pulse LATCH_INNER ----------->| OUTER_STANCE |
- *     |  (stop)   | FRONT on     |<------- INNER strike: FRONT on, ------| BACK on      |
- *     |           +--------------+         BACK off, pulse LATCH_OUTER   +--------------+
- *     |                  |  no strike for step_timeout_ms, or both           |
- *     |                  |  switches closed for double_support_max_ms        |
- *     |  START           v                                                   |
- *     +------------ +-------+ <-------------------------------------------- +
- *                   | FAULT |  all four valves off, pulses cut, fault code kept
- *                   +-------+
+ *   +------+  START   +--------+  after launch_delay_ms: the heel-strike action of the
+ *   | IDLE |--------->| LAUNCH |  side on the ground (OUTER if only the outer switch is
+ *   +------+<---------+--------+  closed, else INNER); not counted as a step
+ *    ^   ^    START       |                                                  |
+ *    |   |          INNER |                                            OUTER |
+ *    |   |                v                                                  v
+ *    |   |  START  +--------------+  OUTER strike: BACK on, FRONT off,  +--------------+
+ *    |   +---------| INNER_STANCE |------- pulse LATCH_INNER ---------->| OUTER_STANCE |
+ *    |   | (stop)  | FRONT on     |<------ INNER strike: FRONT on, -----| BACK on      |
+ *    |   |         +--------------+        BACK off, pulse LATCH_OUTER  +--------------+
+ *    |   |                |                                               |     |
+ *    |   +----------------|------------------- START (stop) --------------------+
+ *    |                    |  no strike for step_timeout_ms, or both       |
+ *    |                    |  switches closed for double_support_max_ms    |
+ *    |  START             v                                               |
+ *    +---------------+-------+ <--------------------------------------------+
+ *                    | FAULT |  all four valves off, pulses cut, fault code kept
+ *                    +-------+
  *
  * A "strike" is a rising edge of a debounced switch. Only the foot that is not in stance can
  * strike: a repeated edge of the stance foot (a rocking foot) is ignored. The launch action
