@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from host.link import PtyServer, UartPacer
+from host.errors import UserError
+from host.link import PtyServer
 from host.recorder import CSV_COLUMNS
 from host.telemetry import decode_all, encode, make_frame
 
@@ -43,20 +44,26 @@ def _wait_for(path: Path, timeout_s: float = 20.0) -> None:
 
 
 class _Feeder:
-    """Writes frames to a pty in real time from a thread until stopped."""
+    """Writes frames to a pty from a thread, `speed` times the robot's 50 frames/s, until
+    stopped or until nobody reads. Writes wait for the reader (never drop), so `sent` is
+    exactly what went onto the line, however loaded the machine is."""
 
     def __init__(self, pty: PtyServer, speed: float = 1.0) -> None:
         self.pty, self.sent, self._stop = pty, bytearray(), threading.Event()
-        self._pacer = UartPacer(pty, realtime=True, speed=speed)
+        self._period_s = 0.02 / speed
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self) -> None:
         k = 0
         while not self._stop.is_set():
             b = _frame_bytes(k)
-            self._pacer.send(b, 0.02 * k)
-            self.sent += b
+            try:
+                n = self.pty.write_some(b, block=True, timeout_s=0.5)
+            except UserError:                 # the reader has gone (disk full, stopped)
+                return
+            self.sent += b[:n]
             k += 1
+            time.sleep(self._period_s)
 
     def __enter__(self) -> "_Feeder":
         self.thread.start()
