@@ -119,9 +119,13 @@ def pic_script(script, total_ms: int, t0: int) -> GpsimScript:
     return gs.log_writes(PORTC, TXREG, T2CON)
 
 
-def timer_start_cycle() -> int:
-    """The cycle at which the image starts Timer2 (the same in every run: init is fixed)."""
-    res = GpsimScript(COD).log_writes(T2CON).run_to(200_000).execute(timeout_s=60)
+def timer_start_cycle(eeprom: bytes | None = None) -> int:
+    """The cycle at which the image starts Timer2 (the same in every run with the same
+    EEPROM: the set-up's path depends only on it)."""
+    gs = GpsimScript(COD).log_writes(T2CON)
+    if eeprom is not None:
+        gs.eeprom(eeprom)
+    res = gs.run_to(200_000).execute(timeout_s=60)
     starts = [w.cycle for w in res.writes_to(T2CON) if w.value & 0x04]
     assert starts, "the image never starts Timer2"
     return starts[0]
@@ -295,3 +299,42 @@ def test_eeprom_block_is_used_after_reset_and_a_corrupt_one_gives_defaults(t0):
         assert [v for _, v in events] == [v for _, v in host.valve_events]
         assert abs(latch_inner_pulse_ticks(events) - want_pulse) < 1.0
         assert host.frames[-1].flags == want_flags
+
+
+# ---- faults -------------------------------------------------------------------------------
+
+# Short timeouts from the EEPROM so both faults happen in well under a second: a launch, one
+# strike, both feet then kept down (stuck after double_support_max_ms), START to clear the
+# fault, a second launch and no strike at all (a fall after step_timeout_ms).
+FAULT_PARAMS = pic_eeprom.EepromParams(latch_pulse_ms=60, step_timeout_ms=300,
+                                       double_support_max_ms=100, launch_delay_ms=0,
+                                       debounce_ms=5, gyro_avg_samples=16)
+FAULT_SCRIPT = (
+    (0, IN_OUTER), (20, IN_OUTER | IN_START), (40, IN_OUTER),
+    (200, IN_OUTER | IN_INNER),                               # strike, then both stay down
+    (400, IN_OUTER | IN_INNER | IN_START), (420, IN_OUTER | IN_INNER),   # clear the fault
+    (430, IN_INNER),
+    (460, IN_INNER | IN_START), (480, IN_INNER),              # launch again, then no strike
+)
+FAULT_MS = 880
+
+
+def test_fault_paths_reach_the_safe_state_on_the_pins():
+    block = pic_eeprom.block(FAULT_PARAMS)
+    t1 = timer_start_cycle(block)
+    host = run_host(FAULT_SCRIPT, FAULT_MS, stored=FAULT_PARAMS)
+    gs = pic_script(FAULT_SCRIPT, FAULT_MS, t1)
+    gs.eeprom(block)
+    res = gs.run_to(t1 + CONTROL_TCY * FAULT_MS + 1000).execute()
+    events = pic_valve_events(res, t1)
+    assert [v for _, v in events] == [v for _, v in host.valve_events]
+    for (tick_pic, v), (tick_host, _) in zip(events, host.valve_events):
+        assert tick_host <= tick_pic < tick_host + 1, f"valves {v:#04x}: PIC at tick {tick_pic:.3f}, host {tick_host}"
+    frames = complete(decode_all(res.uart_bytes)[0], FAULT_MS)
+    assert frames == complete(host.frames, FAULT_MS)
+    faults = [f.fault for f in frames]
+    assert 2 in faults and faults[-1] == 1                    # stuck switches, then a fall
+    assert frames[-1].valves == 0 and frames[-1].state == 4   # safe: all valves off, FAULT
+    # The fall is declared step_timeout_ms after the second launch's valve action.
+    launch = next(t for t, v in events if t > 460 and v != 0)
+    assert events[-1][1] == 0 and abs(events[-1][0] - launch - FAULT_PARAMS.step_timeout_ms) <= 1
