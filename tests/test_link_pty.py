@@ -43,9 +43,9 @@ def test_a_port_that_cannot_be_opened_is_one_user_error():
 
 
 def test_pty_round_trip_is_byte_exact_in_fast_mode():
-    # 2000 frames (74 kB) is more than the kernel's pty buffer: the writer must wait for the
-    # reader (flow control), and not one byte may be lost, changed or reordered.
-    frames, raw = _stream(2000)
+    # 4000 frames (148 kB) is more than the kernel's pty buffers (~68 kB): the writer must
+    # wait for the reader (flow control), and not one byte may be lost, changed or reordered.
+    frames, raw = _stream(4000)
     with PtyServer() as pty:
         port = serial.Serial(pty.path, 57600, timeout=0.2)
         got = bytearray()
@@ -78,7 +78,7 @@ def test_pty_line_is_raw_even_before_the_reader_configures_it():
 
 def test_realtime_writes_never_block_when_nobody_reads():
     # like a real UART with no listener: the kernel buffer fills, the rest is dropped
-    _, raw = _stream(3000)
+    _, raw = _stream(6000)                    # 222 kB, more than the kernel's buffers
     with PtyServer() as pty:
         pacer = UartPacer(pty, realtime=True, speed=1e6)
         t0 = time.monotonic()
