@@ -33,7 +33,8 @@ segments = st.lists(
 )
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     launch_first=st.booleans(),
     segs=segments,
@@ -45,6 +46,8 @@ segments = st.lists(
 def test_random_inputs_keep_the_valve_invariants(
     fw, launch_first, segs, pulse, debounce, timeout, double
 ):
+    if os.environ.get("MAXLOOP_FW_SANITIZED") == "1":
+        assert fw.library_path == SANITIZED_LIBRARY_PATH  # the subprocess re-run below
     fw.reset()
     fw.set_params(latch_pulse_ms=pulse, debounce_ms=debounce, step_timeout_ms=timeout,
                   double_support_max_ms=double)
@@ -105,15 +108,36 @@ print("RESULT " + json.dumps(seen))
 """
 
 
-@pytest.mark.parametrize("seed", [1, 2])
-def test_sanitized_build_runs_random_driving_without_a_report(seed):
+def _sanitizer_env() -> dict[str, str]:
     assert b"__asan_init" in SANITIZED_LIBRARY_PATH.read_bytes()  # it is instrumented
     env = dict(os.environ)
     env.update(
         LD_PRELOAD=_sanitizer_runtime(),
         ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=86",  # CPython's own leaks
         UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=87",
+        # every Python buffer handed to the library from malloc, so ASan guards it too
+        PYTHONMALLOC="malloc",
     )
+    return env
+
+
+def test_the_property_test_passes_on_the_sanitized_build():
+    """The hypothesis test above, re-run against ASan/UBSan: no report, same invariants."""
+    env = _sanitizer_env()
+    env["MAXLOOP_FW_SANITIZED"] = "1"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "tests/test_fw_properties.py", "-q", "-p", "no:xdist",
+         "-p", "no:cacheprovider", "-k", "test_random_inputs_keep_the_valve_invariants"],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-3000:]
+    assert "1 passed" in proc.stdout
+    assert "runtime error" not in output and "AddressSanitizer" not in output
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_sanitized_build_runs_random_driving_without_a_report(seed):
+    env = _sanitizer_env()
     proc = subprocess.run([sys.executable, "-c", DRIVER, str(seed), "40000"], cwd=REPO,
                           env=env, capture_output=True, text=True, timeout=300)
     report = proc.stderr[-3000:]
@@ -131,3 +155,25 @@ def test_the_exercise_driver_is_deterministic():
 
     a, b = Firmware(), Firmware()
     assert exercise(a, 5, 5000) == exercise(b, 5, 5000)
+
+
+OVERFLOW = """
+import ctypes, sys
+sys.path.insert(0, "tests")
+from host.firmware import Firmware
+fw = Firmware(sanitized=True)
+fw.run(10 * 100)                       # two frames received: 74 bytes waiting
+small = ctypes.create_string_buffer(8)
+fw._lib.ml_read_uart(small, 1000)      # the caller lies about the buffer size
+print("NOT CAUGHT")
+"""
+
+
+def test_the_sanitizer_run_would_catch_a_memory_error():
+    """Negative control: the same set-up reports a heap overflow the library is made to do,
+    so a clean run above means something."""
+    proc = subprocess.run([sys.executable, "-c", OVERFLOW], cwd=REPO, env=_sanitizer_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 86, proc.stderr[-2000:]
+    assert "heap-buffer-overflow" in proc.stderr and "ml_read_uart" in proc.stderr
+    assert "NOT CAUGHT" not in proc.stdout
