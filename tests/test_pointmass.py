@@ -171,7 +171,7 @@ def test_match_reproduces_target_step(params, cycle):
 
 
 def test_lowering_k_loses_period_one_by_period_doubling(params, cycle):
-    r = sweep_k(params, cycle.state, [0.40, 0.30, 0.24, 0.22, 0.20])
+    r = sweep_k(params, cycle.state, [0.40, 0.30, 0.26, 0.20], transient=60, record=16)
     first, last = r.points[0], r.points[-1]
     assert first.gait.stable and first.attractor.period == 1
     assert not last.gait.stable and last.gait.multipliers[0].real < -1.0

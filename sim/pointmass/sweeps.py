@@ -103,7 +103,8 @@ def _continue_to(p: PointMassParams, name: str, v_from: float | None, v_to: floa
 
 def continue_gait(p: PointMassParams, name: str, values, z_start,
                   with_attractor: bool = False,
-                  progress: Callable[[int], None] | None = None) -> list[SweepPoint]:
+                  progress: Callable[[int], None] | None = None,
+                  transient: int = 150, record: int = 64) -> list[SweepPoint]:
     """Follow the period-one gait as parameter `name` runs through `values` (warm-started
     Newton); optionally also iterate the map to find the attractor at each value."""
     if name not in SWEEPABLE:
@@ -123,7 +124,7 @@ def continue_gait(p: PointMassParams, name: str, values, z_start,
             start = z_attr if z_attr is not None else z_cycle
             if start is not None:
                 # nudge off an unstable cycle so the iteration reveals the attractor
-                a = attractor(np.asarray(start) * (1.0 + 1e-4), q)
+                a = attractor(np.asarray(start) * (1.0 + 1e-4), q, transient, record)
                 if (a.fell is None and a.period != 1 and g is not None and g.stable
                         and np.max(np.abs(np.array(a.last_state) - g.state)) < SETTLING_DISTANCE):
                     # near a stable period-one cycle whose multiplier is close to -1 the
@@ -163,11 +164,13 @@ def _max_mult(p: PointMassParams, k: float, z) -> float:
 
 
 def sweep_k(p: PointMassParams, z_start, k_values, refine: bool = True,
-            progress: Callable[[int], None] | None = None) -> KSweep:
+            progress: Callable[[int], None] | None = None,
+            transient: int = 150, record: int = 64) -> KSweep:
     """Lower the hip spring through k_values (descending): track the period-one gait and its
     multipliers, find the attractor at each k, and locate where period one loses stability
     and below which no walking attractor is found."""
-    pts = continue_gait(p, "hip_spring", k_values, z_start, with_attractor=True, progress=progress)
+    pts = continue_gait(p, "hip_spring", k_values, z_start, with_attractor=True, progress=progress,
+                        transient=transient, record=record)
     k_lost, lost_mult = None, None
     for a, b in zip(pts, pts[1:]):
         if a.gait and b.gait and a.gait.stable and not b.gait.stable:
