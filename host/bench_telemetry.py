@@ -42,11 +42,12 @@ def _rate(data: bytes, chunk: int) -> tuple[float, int]:
     frames = 0
     for _ in range(3):
         d = Decoder()
-        t0 = time.perf_counter()
+        # CPU time of this process: the figure stays meaningful on a shared, busy machine
+        t0 = time.process_time()
         n = 0
         for i in range(0, len(data), chunk):
             n += len(d.feed(data[i:i + chunk]))
-        dt = time.perf_counter() - t0
+        dt = time.process_time() - t0
         best = max(best, n / dt)
         frames = n
     return best, frames
@@ -90,7 +91,7 @@ def pacing(sim_s: float = 10.0, speed: float = 5.0) -> np.ndarray:
 def main() -> None:
     clean = _stream(FRAMES)
     damaged = _stream(FRAMES, damaged_fraction=0.01)
-    print(f"telemetry decoder, {FRAMES} frames of {FRAME_LEN} bytes (best of 3)")
+    print(f"telemetry decoder, {FRAMES} frames of {FRAME_LEN} bytes (best of 3, per CPU second)")
     print(f"{'stream':>10} {'chunk B':>8} {'frames/s':>12} {'x robot rate':>13}")
     for name, data in (("clean", clean), ("1% damaged", damaged)):
         for chunk in (37, 512, 4096):
