@@ -533,5 +533,7 @@ class Firmware:
         return self.outputs().ram_bytes
 
     def close(self) -> None:
-        """Release the library file claim (the mapping itself stays until exit)."""
+        """Release the library file claim (the mapping itself stays until exit). The object
+        is unusable afterwards: a later Firmware may reuse the same library state."""
         self._finalizer()
+        self._lib = None  # type: ignore[assignment]
