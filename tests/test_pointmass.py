@@ -200,6 +200,20 @@ def test_cli_slope_sweep_steeper_slope_gives_longer_steps(tmp_path):
         assert pt["period_one"]["specific_resistance"] == pytest.approx(sin(pt["value"]), rel=1e-6)
 
 
+def test_cli_basin_small_grid(tmp_path):
+    out = tmp_path / "b.json"
+    assert main(["pointmass", "basin", "--cells", "4", "--theta0", "0.30", "0.46", "--theta0-rate",
+                 "-0.45", "-0.25", "--phi0-rate", "-0.10", "0.25", "--workers", "1",
+                 "--no-uniform-error", "--json", str(out), "--plot", str(tmp_path / "b.png")]) == 0
+    data = json.loads(out.read_text())
+    cells = np.array(data["in_basin"])
+    assert cells.shape == (4, 4, 4) and cells.sum() == data["cells_in_basin"]
+    idx = tuple(int((z - lo) / (hi - lo) * n) for z, (lo, hi, n) in
+                zip(data["fixed_point"], (data["grid"][a] for a in ("theta0", "theta0_rate", "phi0_rate"))))
+    assert idx == (2, 1, 1) and cells[idx] == 1      # the fixed point's own cell is in the basin
+    assert (tmp_path / "b.png").stat().st_size > 0
+
+
 def test_cli_bad_parameter_is_a_user_error(capsys):
     assert main(["pointmass", "cycle", "--set", "hip_sprung=0.3"]) == 2
     assert "fix:" in capsys.readouterr().err
