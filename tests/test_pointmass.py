@@ -180,6 +180,7 @@ def test_lowering_k_loses_period_one_by_period_doubling(params, cycle):
     unstable = [pt.value for pt in r.points if not pt.gait.stable]
     assert max(unstable) < r.k_period_one_lost < min(stable)
     assert r.lost_multiplier.real == pytest.approx(-1.0, abs=2e-3)
+    assert r.k_lowest_periodic == 0.20 and r.k_lowest_walking is None   # nothing fell on this grid
 
 
 def test_cli_floquet_json(tmp_path):

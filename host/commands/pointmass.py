@@ -366,6 +366,8 @@ def _sweep_k(args) -> int:
     s.add_column("k", justify="right")
     s.add_row("period one loses stability" + (f" (multiplier {_fmt_mult(r.lost_multiplier)})" if r.lost_multiplier is not None else ""),
               "-" if r.k_period_one_lost is None else f"{r.k_period_one_lost:.4f}")
+    s.add_row("lowest swept k with a stable periodic gait",
+              "-" if r.k_lowest_periodic is None else f"{r.k_lowest_periodic:.4f}")
     s.add_row("lowest k at which the walker still walks",
               "-" if r.k_lowest_walking is None else f"{r.k_lowest_walking:.4f}")
     s.add_row("periods seen", ", ".join(f"{'aperiodic' if q is None else q}: k {min(v):.3f}..{max(v):.3f}"

@@ -147,6 +147,12 @@ class KSweep:
     k_first_fall: float | None         # just below it the walker falls
     periods_seen: dict[int | None, list[float]]
 
+    @property
+    def k_lowest_periodic(self) -> float | None:
+        """Lowest swept k whose attractor is a stable periodic gait (any period)."""
+        ks = [k for q, v in self.periods_seen.items() if q is not None for k in v]
+        return min(ks) if ks else None
+
     def as_dict(self) -> dict:
         return {
             "k_period_one_lost": self.k_period_one_lost,
@@ -154,6 +160,7 @@ class KSweep:
             [float(self.lost_multiplier.real), float(self.lost_multiplier.imag)],
             "k_lowest_walking": self.k_lowest_walking,
             "k_first_fall": self.k_first_fall,
+            "k_lowest_periodic": self.k_lowest_periodic,
             "periods_seen": {str(k): v for k, v in self.periods_seen.items()},
             "points": [pt.as_dict() for pt in self.points],
         }
