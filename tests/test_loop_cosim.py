@@ -163,3 +163,15 @@ def test_the_loops_online_step_tracker_agrees_with_a_replay_of_the_trace(run_a):
             assert offline[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
         else:
             assert offline[key] == value, key
+
+
+def test_with_bouncing_switches_the_firmware_still_counts_each_heel_strike_once():
+    bouncy = dataclasses.replace(LOOP.sensors.foot_switch, bounce_s=0.003)
+    loop = dataclasses.replace(LOOP, sensors=dataclasses.replace(LOOP.sensors, foot_switch=bouncy))
+    res = Cosim(PARAMS, loop, seed=4).run(max_time_s=12.0, max_steps=8)
+    raw = res.truth["inputs"] & 3
+    toggles = np.count_nonzero(np.diff(raw) != 0)
+    assert toggles > 4 * len(res.gait.heel_strikes)      # the switches did bounce
+    assert not res.gait.fell and len(res.gait.steps) == 8
+    counted = res.meta["firmware_end"]["step_count"]
+    assert len(res.gait.heel_strikes) - 1 <= counted <= len(res.gait.heel_strikes)

@@ -49,7 +49,9 @@ def test_the_default_walker_takes_200_consecutive_steps(walk):
     assert walk["steps"] >= STEPS
     # the firmware saw every one of them and never faulted
     fw = walk.fw
-    assert fw["fault"] == "NONE" and fw["step_count"] >= STEPS
+    assert fw["fault"] == "NONE"
+    # one count per heel strike (the last may still be in its debounce when the run stops)
+    assert len(walk.gait.heel_strikes) - 1 <= fw["step_count"] <= len(walk.gait.heel_strikes)
     assert fw["encoder_errors"] == [0, 0, 0, 0]
 
 
