@@ -6,8 +6,9 @@ alpha > 0 has the outer legs forward of the body). Each muscle acts on a 60 mm a
     FRONT stretch  d_f = preload - arm * alpha     pulls the outer legs forward
     BACK  stretch  d_b = preload + arm * alpha     pulls them back
 
-A muscle is a spring whose stiffness is proportional to its pressure, F = k_p * p * d, that can
-only pull (F >= 0). Beyond maximal extension (the leg more than `limit` from the body on the
+A muscle is a spring whose stiffness is proportional to its pressure, F = k_p * (p - p0) * d,
+that can only pull (F >= 0); p0 = `[muscle_model] force_zero_mpa` says which pressure scale
+the published figures are on (0: they are gauge pressures; 0.1013: absolute). Beyond maximal extension (the leg more than `limit` from the body on the
 side that stretches it, d > preload + arm * limit) it adds a much stiffer spring and a strong
 damper: the two groups together are the +-0.35 rad leg-to-body extension stops.
 The torque on the outer legs is arm * (F_f - F_b); the body gets the opposite.
@@ -28,6 +29,7 @@ class MuscleModel:
     preload_m: float
     end_damping_n_s_m: float
     extended_length_m: float      # muscle length at maximal extension
+    force_zero_mpa: float = 0.0   # pressure at which a muscle stops pulling (gauge zero)
 
     @classmethod
     def from_params(cls, p: MaxParams) -> "MuscleModel":
@@ -37,11 +39,12 @@ class MuscleModel:
                    end_stiffness_n_m=f.end_stiffness_n_m, preload_m=f.preload_m,
                    end_damping_n_s_m=f.end_damping_n_s_m,
                    extended_length_m=2.0 * m.moment_arm_m * m.leg_to_body_limit_rad
-                   / m.extension_range)
+                   / m.extension_range,
+                   force_zero_mpa=p.muscle_model.force_zero_mpa)
 
     def force_n(self, stretch_m: float, stretch_rate_m_s: float, pressure_mpa: float) -> float:
         """Pull of one muscle group (N, >= 0) at this stretch, stretch rate and pressure."""
-        f = self.stiffness_per_mpa_n_m * pressure_mpa * stretch_m
+        f = self.stiffness_per_mpa_n_m * (pressure_mpa - self.force_zero_mpa) * stretch_m
         over = stretch_m - (self.preload_m + self.arm_m * self.limit_rad)
         if over > 0.0:
             f += self.end_stiffness_n_m * over + self.end_damping_n_s_m * stretch_rate_m_s
@@ -65,8 +68,10 @@ class MuscleModel:
 
     def hip_stiffness_nm_rad(self, p_front_mpa: float, p_back_mpa: float) -> float:
         """Small-angle stiffness about alpha with both muscles in their linear range."""
-        return self.arm_m ** 2 * self.stiffness_per_mpa_n_m * (p_front_mpa + p_back_mpa)
+        z = 2.0 * self.force_zero_mpa
+        return self.arm_m ** 2 * self.stiffness_per_mpa_n_m * (p_front_mpa + p_back_mpa - z)
 
     def equilibrium_rad(self, p_front_mpa: float, p_back_mpa: float) -> float:
         """alpha where the two groups balance (both in their linear range)."""
-        return self.preload_m * (p_front_mpa - p_back_mpa) / (self.arm_m * (p_front_mpa + p_back_mpa))
+        z = 2.0 * self.force_zero_mpa
+        return self.preload_m * (p_front_mpa - p_back_mpa) / (self.arm_m * (p_front_mpa + p_back_mpa - z))

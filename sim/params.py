@@ -1,7 +1,7 @@
 """Max's parameters: frozen dataclasses loaded from `sim/config/max.toml`, every value checked.
 
 The TOML starts as a copy of the published `reference/max.toml` and adds the model's own
-sections (`[muscle_fit]`, `[foot_arc]`, `[knee]`, `[latch]`, `[chain]`, `[contact]`, `[physics]`,
+sections (`[muscle_fit]`, `[muscle_model]`, `[foot_arc]`, `[knee]`, `[latch]`, `[chain]`, `[contact]`, `[physics]`,
 `[launch_push]`, `[launch_standing]`). Each section maps to one dataclass below; each field
 states its unit in its name and its admissible range in its metadata. A missing key, a value of
 the wrong type or out of range raises `UserError` naming the file, the section and the key.
@@ -129,6 +129,11 @@ class MuscleFitParams:
 
 
 @dataclass(frozen=True)
+class MuscleModelParams:
+    force_zero_mpa: float = between(0.0, 0.2)    # pressure at which the muscle force vanishes
+
+
+@dataclass(frozen=True)
 class FootArcParams:
     half_angle_rad: float = between(0.05, 1.5)   # the arc spans +-this about the shank axis
     vertices: int = between(3, 200)              # polygon points along the arc
@@ -200,6 +205,7 @@ class MaxParams:
     gait: GaitParams
     end_state_sim: EndStateParams
     muscle_fit: MuscleFitParams
+    muscle_model: MuscleModelParams
     foot_arc: FootArcParams
     knee: KneeParams
     latch: LatchParams

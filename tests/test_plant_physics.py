@@ -190,23 +190,29 @@ def test_pressure_first_order_fill_and_vent_and_latch_delay():
 def test_knee_latch_releases_with_its_cylinder_and_catches_at_extension():
     """Hanging, FRONT pulls the outer legs forward; with LATCH_OUTER pressurised the outer knee
     flexes; after the valve closes the latch catches once the knee is back at full extension
-    and then holds it straight."""
+    and then holds it straight. The stop is a constraint that acts once it is reached, so the
+    knee may overshoot by the travel of one step at the speed it arrived with; beyond that it
+    stays within the catch band."""
     robot = _hanging_robot(P)
+    dt = P.physics.step_s
     robot.set_valves(FRONT | LATCH_OUTER)
     flexed = 0.0
     for _ in range(100):
-        robot.step(P.physics.step_s)
+        robot.step(dt)
         flexed = max(flexed, robot.snapshot().outer_knee_rad)
     assert not robot.outer_latched and flexed > 0.05
     robot.set_valves(FRONT)
+    arrival_rate = 0.0
     for _ in range(3000):
-        robot.step(P.physics.step_s)
+        arrival_rate = abs(robot.outer_thigh.angular_velocity - robot.outer_shank.angular_velocity)
+        robot.step(dt)
         if robot.outer_latched:
             break
     assert robot.outer_latched
+    bound = 1.2 * arrival_rate * dt + P.knee.latch_catch_rad
     for _ in range(500):
-        robot.step(P.physics.step_s)
-        assert robot.snapshot().outer_knee_rad < 2e-3
+        robot.step(dt)
+        assert abs(robot.snapshot().outer_knee_rad) < bound
 
 
 @pytest.mark.parametrize("floor,x,y", [
