@@ -17,8 +17,8 @@ REPO = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "host.cli"]
 
 
-def _serve(run_dir: Path, *extra: str) -> tuple[subprocess.Popen, str]:
-    sim = subprocess.Popen([*CLI, "sim", "--serve-pty", "--seconds", "4", "--no-plots",
+def _serve(run_dir: Path, *extra: str, seconds: float = 4.0) -> tuple[subprocess.Popen, str]:
+    sim = subprocess.Popen([*CLI, "sim", "--serve-pty", "--seconds", str(seconds), "--no-plots",
                             "--reader-timeout", "60", "--out", str(run_dir), *extra],
                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -67,6 +67,23 @@ def test_sim_pty_to_log_to_replay(tmp_path):
     rl = json.loads((log_dir / "replay.json").read_text())
     assert rl["heel_strikes"] == r["heel_strikes"] and rl["heel_strikes"]["total"] >= 2
     assert rl["frames_lost_by_time"] == 0 and "truth_comparison" not in rl
+
+
+def test_real_time_serving_loses_nothing_with_a_reader(tmp_path):
+    # the default pacing: 1.5 s of walking takes 1.5 s, and the reader still gets every byte
+    run_dir, log_dir = tmp_path / "run", tmp_path / "log"
+    sim, path = _serve(run_dir, seconds=1.5)
+    log = subprocess.run([*CLI, "log", "--port", path, "--out", str(log_dir), "--quiet"],
+                         cwd=REPO, capture_output=True, text=True, timeout=120)
+    _, sim_err = sim.communicate(timeout=120)
+    assert sim.returncode == 0, sim_err
+    assert log.returncode == 0, log.stderr
+    sent = (run_dir / "telemetry.bin").read_bytes()
+    assert len(sent) >= 70 * 37
+    assert (log_dir / "telemetry.bin").read_bytes() == sent
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["telemetry_pty"]["realtime"] is True
+    assert summary["telemetry_pty"]["bytes_dropped"] == 0
 
 
 def test_sim_without_reader_times_out_with_one_message(tmp_path):
