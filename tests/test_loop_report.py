@@ -25,7 +25,8 @@ def test_merging_sections_refuses_a_key_given_twice_with_different_values():
 
 
 def test_every_truth_column_is_documented():
-    for name, (unit, _) in TRUTH_COLUMNS.items():
+    from sim.trace import OBSERVER_COLUMNS
+    for name, (unit, _) in {**TRUTH_COLUMNS, **OBSERVER_COLUMNS}.items():
         assert f"| `{name}` | {unit} |" in DOC, name
 
 
