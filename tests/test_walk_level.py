@@ -59,12 +59,12 @@ def test_step_length(walk):
     assert walk["step_length_m"] == pytest.approx(0.35, abs=0.035)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 1.04 Hz: the plant's gait (issue 4 fit, H4a) is slower than the study's")
+@pytest.mark.xfail(strict=True, reason="measured 1.05 Hz: the fitted plant (issue 4 fit) steps slower than the study")
 def test_step_frequency(walk):
     assert walk["step_frequency_hz"] == pytest.approx(1.2, abs=0.12)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 0.338 m/s: slower steps of about the right length (H4a's fit)")
+@pytest.mark.xfail(strict=True, reason="measured 0.339 m/s: slower and slightly shorter steps (0.322 m) than the study")
 def test_speed(walk):
     assert walk["speed_m_s"] == pytest.approx(0.42, abs=0.05)
 
@@ -109,7 +109,7 @@ def test_without_the_latch_pulse_the_swing_foot_scuffs():
 
 
 @pytest.mark.xfail(strict=True, reason="measured 0 steps, fall at 1.13 s: from [launch_standing] the "
-                   "outer swing foot, knee straight, touches down beside the stance foot at 0.24 s")
+                   "outer swing foot, knee straight, touches down beside the stance foot at 0.23 s")
 def test_a_launch_from_standing_walks_ten_steps():
     result = Cosim(PARAMS, LOOP, seed=0, launch="standing").run(max_time_s=20.0, max_steps=10)
     assert not result.gait.fell and len(result.gait.steps) >= 10
