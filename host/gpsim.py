@@ -3,7 +3,7 @@
 A `GpsimScript` collects what a run needs - pin waveforms at exact instruction cycles, an
 analog voltage, EEPROM bytes, registers whose writes are logged, the USART receiver on RC6 -
 and a sequence of steps (run to a cycle, reset, write EEPROM). `execute()` writes one gpsim
-command file, runs `gpsim -i -c` on it (no GUI, no interaction: about 10x faster than real
+command file, runs `gpsim -i -c` on it (no GUI, no interaction: about 5x faster than real
 time), and returns what happened: every logged register write with its cycle and program
 counter, and the bytes the USART module received.
 
