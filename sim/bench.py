@@ -74,7 +74,7 @@ def bench_pymunk_in_loop(sim_s: float) -> float:
 
 
 def bench_plant(sim_s: float, bare: bool) -> float:
-    params, loop = load_params(), load_loop_config()
+    params = load_params()
     dt = params.physics.step_s
     robot = Robot(params, Floor.level(), initial_state(params, "push"),
                   muscles_on=not bare, chain_on=not bare)

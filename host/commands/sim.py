@@ -11,11 +11,15 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from host.errors import UserError
+
+if TYPE_CHECKING:
+    from sim.floor import Floor
 
 DEFAULT_SECONDS = 60.0
 RUNS_DIR = Path("runs")
