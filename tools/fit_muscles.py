@@ -284,6 +284,28 @@ def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: i
     return x
 
 
+# The joint fit of the five muscle figures and the body's fore-aft CoM (--fit --with-com, the
+# firmware loop): every gait figure of the reference within its tolerance (docs/plant.md).
+COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "preload_m": 0.006128,
+               "end_damping_n_s_m": 50.57, "fill_time_constant_s": 0.2081, "com_forward_m": 0.00258}
+
+
+def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
+    """Copy the parameter file with `values` replaced (first occurrence of each key in its
+    section: [muscle_fit] for the muscle figures, [body] for com_forward_m)."""
+    import re
+
+    text = src.read_text(encoding="utf-8")
+    for key, value in values.items():
+        section = "body" if key == "com_forward_m" else "muscle_fit"
+        start = text.index(f"[{section}]")
+        m = re.compile(rf"^{key} = [^#\n]*", re.M).search(text, start)
+        if m is None:
+            raise SystemExit(f"{src}: no {key} in [{section}]")
+        text = text[:m.start()] + f"{key} = {value!r} " + text[m.end():]
+    dst.write_text(text, encoding="utf-8")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--walk", type=float, default=15.0, help="walk this long with the file's values")
@@ -293,11 +315,20 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=60)
     ap.add_argument("--maxfev", type=int, default=150)
     ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
+    ap.add_argument("--write-com-variant", metavar="PATH", default="",
+                    help="write a copy of sim/config/max.toml with the CoM-variant figures")
     ap.add_argument("--standin", action="store_true",
                     help="use the Python stand-in of the valve logic instead of the firmware loop")
     args = ap.parse_args()
     global USE_FIRMWARE
     USE_FIRMWARE = not args.standin
+    if args.write_com_variant:
+        from sim.params import DEFAULT_PARAMS_PATH
+
+        write_variant(DEFAULT_PARAMS_PATH, Path(args.write_com_variant), COM_VARIANT)
+        load_params(args.write_com_variant)           # it must still load and check
+        print(f"wrote {args.write_com_variant}: {COM_VARIANT}")
+        return 0
     p = load_params()
     if args.fit:
         names = FIGURES + (("com_forward_m",) if args.with_com else ())

@@ -1,0 +1,67 @@
+"""The muscle fit (tools/fit_muscles.py): what the fitted figures give in the closed loop.
+
+The default file keeps the published body CoM (0 fore-aft); its gait is checked, against the
+issue's tolerances, by tests/test_walk_level.py. Here: the joint fit of the five muscle
+figures with a +2.6 mm fore-aft body CoM (`COM_VARIANT`, docs/plant.md "Muscle fit") walks
+the reference gait, every figure within the issue's tolerance, with the real firmware."""
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim.cosim import Cosim
+from sim.loop_config import load_loop_config
+from sim.params import DEFAULT_PARAMS_PATH, load_params
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _fit_tool():
+    spec = importlib.util.spec_from_file_location("fit_muscles", ROOT / "tools" / "fit_muscles.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("fit_muscles", mod)
+    spec.loader.exec_module(sys.modules["fit_muscles"])
+    mod = sys.modules["fit_muscles"]
+    return mod
+
+
+@pytest.fixture(scope="module")
+def variant_gait(tmp_path_factory):
+    tool = _fit_tool()
+    path = tmp_path_factory.mktemp("variant") / "max_com.toml"
+    tool.write_variant(DEFAULT_PARAMS_PATH, path, tool.COM_VARIANT)
+    p = load_params(path)
+    assert p.body.com_forward_m == tool.COM_VARIANT["com_forward_m"]
+    run = Cosim(p, load_loop_config(path)).run(max_time_s=40.0)
+    return p, run.gait
+
+
+def test_variant_keeps_walking(variant_gait):
+    _, gait = variant_gait
+    assert not gait.fell and len(gait.steps) >= 45 and not gait.scuffs
+
+
+def test_variant_matches_the_reference_gait(variant_gait):
+    p, gait = variant_gait
+    s = gait.summary()
+    ref, end = p.gait, p.end_state_sim
+    assert s["step_length_m"] == pytest.approx(ref.step_length_m, abs=0.035)
+    assert s["step_frequency_hz"] == pytest.approx(ref.step_frequency_hz, abs=0.12)
+    assert s["speed_m_s"] == pytest.approx(ref.speed_m_s, abs=0.05)
+    assert s["interleg_at_heelstrike_rad"] == pytest.approx(ref.interleg_at_heelstrike_rad, abs=0.05)
+    assert s["end_state"]["body_rate_rad_s"] == pytest.approx(end.body_rate_rad_s, abs=0.25)
+    assert s["knee_extension_s"] == pytest.approx(ref.knee_extended_after_swing_start_s, abs=0.15)
+    assert s["body_pitch_max_rad"] <= 0.2
+    assert s["min_clearance_m"] >= 0.002
+    assert s["bisection_error_max_rad"] < 0.01
+
+
+def test_written_variant_differs_only_in_the_six_figures(tmp_path):
+    tool = _fit_tool()
+    path = tmp_path / "v.toml"
+    tool.write_variant(DEFAULT_PARAMS_PATH, path, tool.COM_VARIANT)
+    a, b = load_params(), load_params(path)
+    assert a.replace(body=b.body, muscle_fit=b.muscle_fit, source=b.source) == b
