@@ -231,3 +231,27 @@ def test_random_floor_is_seeded_and_bounded():
     assert a == b and a != c
     assert max(abs(v) for v in a.y_m) <= 0.005
     assert a.height_at(0.0) == 0.0
+
+
+def test_push_launch_state_rolls_on_its_stance_foot_with_the_body_on_the_bisector():
+    """The launch state: stance (inner) foot on the floor at x = 0 with its contact point at
+    rest (rolling), the body on the bisector, angles in the documented forward-positive sense."""
+    lp = P.launch_push
+    robot = Robot(P, Floor.level(), initial_state(P, "push"))
+    s = robot.snapshot()
+    assert s.inner_foot_x_m == pytest.approx(0.0, abs=1e-9)
+    assert s.inner_foot_height_m == pytest.approx(0.0, abs=1e-9)
+    assert s.outer_foot_height_m > -1e-3
+    assert s.inner_leg_angle_rad == pytest.approx(lp.stance_leg_angle_rad)
+    assert s.outer_leg_angle_rad == pytest.approx(lp.swing_leg_angle_rad)
+    assert s.interleg_rad == pytest.approx(s.inner_leg_angle_rad - s.outer_leg_angle_rad)
+    assert s.bisection_error_rad == pytest.approx(0.0, abs=1e-12)
+    assert s.body_angle_rad == pytest.approx(0.5 * (s.inner_leg_angle_rad + s.outer_leg_angle_rad))
+    assert s.body_rate_rad_s == pytest.approx(0.5 * (lp.stance_leg_rate_rad_s + lp.swing_leg_rate_rad_s))
+    assert robot.joint_angles_rad()[0] == pytest.approx(s.interleg_rad)
+    # contact point of the rolling foot at rest; the hip moves forward
+    shank = robot.inner_shank
+    v = shank.velocity_at_world_point((s.inner_foot_x_m, s.inner_foot_y_m))
+    assert math.hypot(v.x, v.y) < 1e-9
+    assert s.hip_vx_m_s > 0.3
+    assert (s.p_front_mpa, s.p_back_mpa) == (lp.p_front_mpa, lp.p_back_mpa)
