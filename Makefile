@@ -56,6 +56,7 @@ sim: venv lib
 
 bench: venv lib
 	$(VPY) -m sim.bench
+	$(VPY) -m host.bench_telemetry
 
 clean:
 	rm -rf $(BUILD)
