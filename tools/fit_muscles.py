@@ -154,6 +154,7 @@ BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (5e3, 1e6),
           "preload_m": (0.002, 0.08), "end_damping_n_s_m": (5.0, 1e4),
           "fill_time_constant_s": (0.05, 0.5), "com_forward_m": (-0.03, 0.03)}
 FIT_WALK_S = 20.0
+HINGE = False
 FIT_SKIP_STEPS = 6
 
 
@@ -187,6 +188,9 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
         max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
         g["step_length_sd_m"] / 0.02,
     ]
+    if HINGE:
+        # inside 70 % of every tolerance costs nothing: aim at passing all of them
+        return c + float(sum(max(0.0, abs(t) - 0.7) ** 2 for t in terms))
     return c + float(sum(t * t for t in terms))
 
 
@@ -317,11 +321,14 @@ def main() -> int:
     ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max.toml with the CoM-variant figures")
+    ap.add_argument("--hinge", action="store_true",
+                    help="cost only what lies beyond 70 %% of each tolerance (aim at passing all)")
     ap.add_argument("--standin", action="store_true",
                     help="use the Python stand-in of the valve logic instead of the firmware loop")
     args = ap.parse_args()
-    global USE_FIRMWARE
+    global USE_FIRMWARE, HINGE
     USE_FIRMWARE = not args.standin
+    HINGE = args.hinge
     if args.write_com_variant:
         from sim.params import DEFAULT_PARAMS_PATH
 
