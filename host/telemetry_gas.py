@@ -46,6 +46,7 @@ class TelemetryGasEstimate:
     co2_mg: float
     co2_per_step_mg: float | None
     hip_zero_count: float
+    firmware_resets: int = 0                   # the clock went back: counted from 0 again
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -104,12 +105,25 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
     latch_kg = [0.0, 0.0]
     stroke_kg_per_pa = gas.cylinders_per_valve * gas.cylinder_volume_m3 / gas.rt_j_per_kg
     n = SUBSTEPS_PER_FRAME
+    resets = 0
+    steps = 0
     for k in range(1, n_frames):
-        dt_s = _wrapped_delta(ticks[k], ticks[k - 1], 1 << 32) / 1000.0
-        deltas = [_wrapped_delta(vcounts[k][b], vcounts[k - 1][b], 256) for b in range(4)]
+        prev_bits = vbits[k - 1]
+        if ticks[k] < ticks[k - 1] and ticks[k - 1] - ticks[k] < 1 << 31:
+            # the firmware was reset in between: its clock and counters start again from 0
+            # with the valves shut; what happened before the reset is not in the frames
+            resets += 1
+            prev_bits = 0
+            dt_s = ticks[k] / 1000.0
+            deltas = list(vcounts[k])
+            steps += int(step_count[k])
+        else:
+            dt_s = _wrapped_delta(ticks[k], ticks[k - 1], 1 << 32) / 1000.0
+            deltas = [_wrapped_delta(vcounts[k][b], vcounts[k - 1][b], 256) for b in range(4)]
+            steps += _wrapped_delta(int(step_count[k]), int(step_count[k - 1]), 1 << 16)
         for b in range(4):
             counts[b] += deltas[b]
-        seen_muscle_ons += bin(vbits[k] & ~vbits[k - 1] & _FRONT_BACK).count("1")
+        seen_muscle_ons += bin(vbits[k] & ~prev_bits & _FRONT_BACK).count("1")
         for j, bit in enumerate(LATCH_VALVES):
             for _ in range(deltas[bit]):
                 latch_kg[j] += system.supply.draw(stroke_kg_per_pa
@@ -117,7 +131,7 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
         c_cur = contractions(k)
         gain = 1.0 - math.exp(-dt_s / n / fill_time_constant_s) if dt_s > 0 else 0.0
         for s in range(1, n + 1):
-            v = (vbits[k - 1] if 2 * s <= n else vbits[k]) & _FRONT_BACK
+            v = (prev_bits if 2 * s <= n else vbits[k]) & _FRONT_BACK
             for i in (0, 1):
                 target = system.delivered_pressure_pa if v >> i & 1 else relief
                 pressures[i] += (target - pressures[i]) * gain
@@ -130,7 +144,6 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
     for j, bit in enumerate(LATCH_VALVES):
         by_valve[bit] += latch_kg[j]
     total = system.supply.drawn_kg
-    steps = _wrapped_delta(int(step_count[-1]), int(step_count[0]), 1 << 16)
     return TelemetryGasEstimate(
         frames=n_frames,
         duration_s=_wrapped_delta(ticks[-1], ticks[0], 1 << 32) / 1000.0,
@@ -141,6 +154,7 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
         co2_mg=total * 1e6,
         co2_per_step_mg=total * 1e6 / steps if steps > 0 else None,
         hip_zero_count=hip_zero_count,
+        firmware_resets=resets,
     )
 
 

@@ -133,3 +133,24 @@ def test_maxloop_replay_reports_the_estimate(tmp_path) -> None:
     assert got["switch_ons"] == [(a - b) % 256 for a, b in zip(frames[-1].valve_counts,
                                                                frames[0].valve_counts)]
     assert "CO2 spent" in proc.stdout
+
+
+def test_a_firmware_reset_mid_recording_counts_on_from_zero() -> None:
+    """Two recordings glued together, the second after a reset (clock, counters and step
+    count from 0): the estimate is the sum of the two estimates."""
+    from dataclasses import replace
+
+    _, first, muscles = synthetic_walk(steps=6, hip_offset_counts=0)
+    _, second, _ = synthetic_walk(steps=6, hip_offset_counts=0, counter_start=0)
+    both = first + [replace(f, seq=(f.seq + len(first)) % 256) for f in second]
+    zero = 0.0
+    est = [estimate_co2(fr, P, TAU_S, CPR, muscles, hip_zero_count=zero)
+           for fr in (first, second, both)]
+    assert est[2].firmware_resets == 1
+    assert est[2].steps == est[0].steps + est[1].steps + second[0].step_count
+    assert est[2].switch_ons == tuple(a + b + c for a, b, c in zip(
+        est[0].switch_ons, est[1].switch_ons, second[0].valve_counts))
+    # the second part's first latch stroke (counted since reset) is in the glued estimate
+    one_stroke_mg = est[0].co2_by_valve_mg[VALVE_LATCH_OUTER] / est[0].switch_ons[VALVE_LATCH_OUTER]
+    assert est[2].co2_mg == pytest.approx(est[0].co2_mg + est[1].co2_mg + one_stroke_mg,
+                                          rel=0.02)
