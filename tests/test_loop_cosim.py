@@ -169,9 +169,13 @@ def test_with_bouncing_switches_the_firmware_still_counts_each_heel_strike_once(
     bouncy = dataclasses.replace(LOOP.sensors.foot_switch, bounce_s=0.003)
     loop = dataclasses.replace(LOOP, sensors=dataclasses.replace(LOOP.sensors, foot_switch=bouncy))
     res = Cosim(PARAMS, loop, seed=4).run(max_time_s=12.0, max_steps=8)
-    raw = res.truth["inputs"] & 3
-    toggles = np.count_nonzero(np.diff(raw) != 0)
-    assert toggles > 4 * len(res.gait.heel_strikes)      # the switches did bounce
+    # the switches did bounce: level pulses shorter than the firmware's 5 ms debounce
+    short = 0
+    for bit in (1, 2):
+        level = (res.truth["inputs"] & bit) != 0
+        edges = np.flatnonzero(np.diff(level.astype(np.int8)) != 0)
+        short += np.count_nonzero(np.diff(edges) < 5)
+    assert short >= len(res.gait.heel_strikes) / 2
     assert not res.gait.fell and len(res.gait.steps) == 8
     counted = res.meta["firmware_end"]["step_count"]
     assert len(res.gait.heel_strikes) - 1 <= counted <= len(res.gait.heel_strikes)
