@@ -64,7 +64,7 @@ def test_step_frequency(walk):
     assert walk["step_frequency_hz"] == pytest.approx(1.2, abs=0.12)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 0.337 m/s: slower and slightly shorter steps (0.321 m) than the study")
+@pytest.mark.xfail(strict=True, reason="measured 0.339 m/s: slower and slightly shorter steps (0.322 m) than the study")
 def test_speed(walk):
     assert walk["speed_m_s"] == pytest.approx(0.42, abs=0.05)
 
