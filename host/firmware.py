@@ -250,6 +250,14 @@ class Firmware:
     control_tick_hz`-th is followed by one 1 kHz control tick. The parameters a reset
     starts from live in this object (the board's "EEPROM"); `set_params` changes the running
     firmware and, if accepted, that stored block too.
+
+    `step_pins_raw(pins, n, inputs, adc_code) -> status` is the library's `ml_step_pins`
+    itself, for a caller's hot path (the co-simulation's once-per-physics-step call): no
+    argument checks and no Python wrapper, so no cost beyond the ctypes call. `pins` is any
+    buffer of at least `n` encoder pin bytes (`bytes` or a C-contiguous uint8 array), `inputs`
+    the IN_* byte, `adc_code` 0..1023; the status word packs valves (bits 0-7), state (8-15),
+    fault (16-23) and flags (24-31). It bypasses this object's cached status: call
+    `refresh_status()` afterwards before reading `valves`, `state`, `fault` or `flags`.
     """
 
     def __init__(self, sanitized: bool = False, library: str | os.PathLike[str] | None = None) -> None:
@@ -299,6 +307,7 @@ class Firmware:
         self._adc = 512
         self._status = 0
         self._rx = (C.c_uint8 * 4096)()
+        self.step_pins_raw = self._lib.ml_step_pins
         self.reset()
 
     # -- reset and inputs --
@@ -417,6 +426,10 @@ class Firmware:
         return self._status & 0xFF
 
     # -- outputs --
+
+    def refresh_status(self) -> None:
+        """Re-read the status word (`valves`, `state`, `fault`, `flags`) after `step_pins_raw`."""
+        self._status = self._lib.ml_status()
 
     @property
     def valves(self) -> int:
@@ -537,3 +550,4 @@ class Firmware:
         is unusable afterwards: a later Firmware may reuse the same library state."""
         self._finalizer()
         self._lib = None  # type: ignore[assignment]
+        self.step_pins_raw = None  # type: ignore[assignment]

@@ -26,7 +26,7 @@ import numpy as np
 from pymunk._chipmunk_cffi import lib as _cp
 
 from host.errors import UserError
-from host.firmware import Firmware, State
+from host.firmware import IN_INNER, IN_OUTER, IN_START, Firmware, State
 from sim.floor import Floor
 from sim.gait import GaitResult, StepTracker, analyse
 from sim.launch import initial_state
@@ -36,7 +36,6 @@ from sim.robot import Robot
 from sim.sensors import FootSwitch, Gyro, QuadratureEncoders
 from sim.trace import FloorHeight, FootGeometry, TruthRecorder
 
-IN_OUTER, IN_INNER, IN_START = 0x01, 0x02, 0x04
 ALL_VALVES = 0x0F
 
 
@@ -136,9 +135,8 @@ class Cosim:
                               robot.outer_shank, robot.inner_shank))
         pn = robot.pneumatics
         dt, n_ticks, mask = self.dt_s, self.ticks_per_step, self.valve_mask
-        # The firmware's batch entry point, called directly: one C call per physics step
-        # (Firmware.run_pins does the same after checking its arguments; see docs/sim.md).
-        step_pins = fw._lib.ml_step_pins
+        # One C call per physics step, without run_pins's argument checks (docs/sim.md).
+        step_pins = fw.step_pins_raw
         pins_bytes = enc.pins_bytes
         joint_angles, body_rate = robot.joint_angles_rad, robot.body_rate_rad_s
         foot_forces = robot.foot_normal_force_n
@@ -214,6 +212,7 @@ class Cosim:
             if progress is not None and k % progress_every == 0:
                 progress(t, tracker.steps)
         wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
+        fw.refresh_status()
         data = fw.read_uart()
         if data:
             self.uart += data

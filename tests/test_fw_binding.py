@@ -78,3 +78,26 @@ def test_run_pins_takes_inputs_in_the_same_call(fw):
     assert valves == fwmod.VALVE_FRONT | fwmod.VALVE_LATCH_OUTER
     assert fw.state == State.INNER_STANCE
     assert fw.outputs().fast_ticks == 100
+
+
+def test_step_pins_raw_runs_the_same_ticks_as_run_pins():
+    # The hot path's raw entry point is ml_step_pins itself: the same inputs give the same
+    # firmware, tick for tick, as the checked run_pins; the cached status follows on refresh.
+    rng = np.random.default_rng(1)
+    pins = rng.integers(0, 256, 10 * 40, dtype=np.uint8)
+    checked, raw = Firmware(), Firmware()
+    try:
+        for k in range(40):
+            chunk = pins[10 * k:10 * (k + 1)]
+            inner, adc = k >= 3, 400 + k
+            checked.run_pins(chunk, inner=inner, start=True, gyro_adc=adc)
+            status = raw.step_pins_raw(chunk.tobytes(), 10,
+                                       (fwmod.IN_INNER if inner else 0) | fwmod.IN_START, adc)
+            assert status & 0xFF == checked.valves
+        raw.refresh_status()
+        assert raw.state == checked.state == State.INNER_STANCE
+        assert raw.outputs() == checked.outputs()
+        assert raw.read_uart() == checked.read_uart()
+    finally:
+        checked.close()
+        raw.close()
