@@ -28,16 +28,14 @@ Where the numbers come from (one parameter file, default sim/config/max.toml):
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from host.config_file import DEFAULT_PARAMS_PATH, read_toml
 from host.errors import UserError
-
-DEFAULT_PARAMS_PATH = Path(__file__).resolve().parent.parent / "sim" / "config" / "max.toml"
 N_ENCODERS = 4
 GYRO_SCALE = 16
 
@@ -169,12 +167,4 @@ def units_from_dict(doc: dict[str, Any], source: str = "<dict>") -> Units:
 def load_units(path: Path | str | None = None) -> Units:
     """Units from a parameter file (default sim/config/max.toml)."""
     path = Path(path) if path is not None else DEFAULT_PARAMS_PATH
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise UserError(f"parameter file {path} not found",
-                        "give an existing file, e.g. sim/config/max.toml") from None
-    except tomllib.TOMLDecodeError as err:
-        raise UserError(f"parameter file {path} is not valid TOML: {err}",
-                        "fix the syntax at the line named") from None
-    return units_from_dict(doc, str(path))
+    return units_from_dict(read_toml(path), str(path))

@@ -7,15 +7,13 @@ raises `UserError` naming the file, the section and the key.
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from host.config_file import DEFAULT_PARAMS_PATH, read_toml
 from host.errors import UserError
 from sim.sensors import EncoderParams, FootSwitchParams, GyroParams
-
-DEFAULT_PARAMS_PATH = Path(__file__).parent / "config" / "max.toml"
 
 
 @dataclass(frozen=True)
@@ -128,12 +126,4 @@ def loop_config_from_dict(doc: dict[str, Any], source: str = "<dict>") -> LoopCo
 def load_loop_config(path: Path | None = None) -> LoopConfig:
     """Read the loop's sections from a parameter file (default `sim/config/max.toml`)."""
     path = Path(path) if path is not None else DEFAULT_PARAMS_PATH
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise UserError(f"parameter file {path} not found",
-                        "give an existing file, e.g. sim/config/max.toml") from None
-    except tomllib.TOMLDecodeError as err:
-        raise UserError(f"parameter file {path} is not valid TOML: {err}",
-                        "fix the syntax at the line named") from None
-    return loop_config_from_dict(doc, str(path))
+    return loop_config_from_dict(read_toml(path), str(path))

@@ -14,15 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, TypeVar, get_type_hints
 
+from host.config_file import DEFAULT_PARAMS_PATH, read_toml
 from host.errors import UserError
-
-DEFAULT_PARAMS_PATH = Path(__file__).resolve().parent / "config" / "max.toml"
 
 
 # ---- admissible ranges, carried in field metadata -------------------------------------------
@@ -286,14 +284,4 @@ def params_from_mapping(raw: Mapping[str, Any], source: str = "params") -> MaxPa
 def load_params(path: Path | str | None = None) -> MaxParams:
     """Load and check the parameter file (default: sim/config/max.toml)."""
     path = Path(path) if path is not None else DEFAULT_PARAMS_PATH
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise UserError(f"cannot read parameter file {path}: {err.strerror}",
-                        "pass an existing file, e.g. --params sim/config/max.toml") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise UserError(f"parameter file {path} is not valid TOML: {err}",
-                        "fix the syntax at the line named") from None
-    return params_from_mapping(raw, str(path))
+    return params_from_mapping(read_toml(path), str(path))

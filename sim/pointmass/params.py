@@ -6,12 +6,12 @@ gravity 1, time in sqrt(leg / g). Angles in radians.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from host.config_file import read_toml
 from host.errors import UserError
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "pointmass.toml"
@@ -83,15 +83,7 @@ def validated(p: PointMassParams) -> PointMassParams:
 
 
 def _read(path: Path) -> dict:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise UserError(f"point-mass parameter file {path} not found",
-                        f"pass an existing file, or use the default {DEFAULT_CONFIG_PATH}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise UserError(f"point-mass parameter file {path} is not valid TOML: {err}",
-                        "fix the syntax of the file") from None
+    return read_toml(path, what="point-mass parameter file", example=DEFAULT_CONFIG_PATH)
 
 
 def _section(data: dict, name: str, keys: tuple[str, ...], path: Path) -> dict[str, float]:
