@@ -48,6 +48,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{directory} is not a directory",
                         "give a recording directory (maxloop log --out) or a runs/<time>/ "
                         "directory of maxloop sim")
+    if args.window < 0:
+        raise UserError(f"--window {args.window:g} is not a duration",
+                        "give --window 0 (all) or a positive number of seconds")
     traces, stats = load_recording(directory)
     meta = read_meta(directory)
     truth = load_truth(directory)
@@ -60,11 +63,15 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(traces, stats, meta)
     angles, rate = angles_and_rate(traces, units)
     out = args.out or directory
-    out.mkdir(parents=True, exist_ok=True)
-    png = plot_traces(traces, angles, rate, out / PLOT_NAME,
-                      truth=truth.for_plot() if truth is not None else None,
-                      window_s=args.window or None,
-                      title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        png = plot_traces(traces, angles, rate, out / PLOT_NAME,
+                          truth=truth.for_plot() if truth is not None else None,
+                          window_s=args.window or None,
+                          title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
+    except OSError as err:
+        raise UserError(f"cannot write the replay into {out}: {err.strerror}",
+                        "give a writable --out directory") from None
     if truth is not None:
         summary["truth_comparison"] = truth.compare(traces, units)
     try:
@@ -72,7 +79,11 @@ def run(args: argparse.Namespace) -> int:
     except UserError as err:
         # a recording too short for the gas estimate is still worth its summary
         summary["co2_estimate"] = {"error": str(err.cause)}
-    (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
+    try:
+        (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
+    except OSError as err:
+        raise UserError(f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
+                        "give a writable --out directory, on a disk with free space") from None
     _print(Console(), summary, directory, png, out / SUMMARY_NAME)
     return 0
 
