@@ -110,6 +110,8 @@ def _get(table: dict[str, Any], key: str, where: str) -> Any:
 def _number(value: Any, where: str, positive: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise UserError(f"{where} = {value!r} is not a number", "give a number")
+    if not math.isfinite(value):
+        raise UserError(f"{where} = {value!r} is not a finite number", "give a finite number")
     if positive and value <= 0:
         raise UserError(f"{where} = {value!r} must be > 0", "give a positive number")
     return float(value)

@@ -7,6 +7,7 @@ raises `UserError` naming the file, the section and the key.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -95,6 +96,8 @@ def _build(cls: type, doc: dict[str, Any], dotted: str, source: str) -> Any:
             raise UserError(f"{where} = {value!r} is not a number", f"give a {kind.__name__}")
         if kind is int and not isinstance(value, int):
             raise UserError(f"{where} = {value!r} is not a whole number", "give an integer")
+        if not math.isfinite(value):    # TOML allows nan and inf; no comparison below catches nan
+            raise UserError(f"{where} = {value!r} is not a finite number", f"give a finite {kind.__name__}")
         if value < lowest or (value == lowest and not inclusive):
             bound = ">=" if inclusive else ">"
             raise UserError(f"{where} = {value!r} is out of range", f"it must be {bound} {lowest}")

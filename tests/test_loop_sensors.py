@@ -201,6 +201,7 @@ def test_default_loop_config_loads():
     ("gyro", "null_v", None, "null_v is missing"),
     ("gyro", "noise_v_rms", -0.1, "noise_v_rms = -0.1 is out of range"),
     ("gyro", "adc_bits", 9.5, "adc_bits = 9.5 is not a whole number"),
+    ("gyro", "noise_v_rms", float("nan"), "noise_v_rms = nan is not a finite number"),
     ("encoder", "counts_per_rev", "2000", "is not a number"),
     ("foot_switch", "open_force_n", 9.0, "open_force_n > close_force_n"),
 ])
