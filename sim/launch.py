@@ -81,7 +81,8 @@ def state_from_launch(p: MaxParams, lp: LaunchParams, kind: str) -> InitialState
 
 
 def initial_state(p: MaxParams, kind: str = "push") -> InitialState:
-    """kind "push": near the limit cycle just after heel strike; "standing": legs almost parallel."""
+    """kind "push": near the limit cycle just after heel strike; "standing": legs almost
+    parallel, the moment the operator lets go (FRONT filled, outer knee bent: docs/plant.md)."""
     if kind == "push":
         return state_from_launch(p, p.launch_push, kind)
     if kind == "standing":

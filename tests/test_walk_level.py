@@ -108,8 +108,15 @@ def test_without_the_latch_pulse_the_swing_foot_scuffs():
     assert len(gait.steps) <= 2
 
 
-@pytest.mark.xfail(strict=True, reason="measured 0 steps, fall at 1.13 s: from [launch_standing] the "
-                   "outer swing foot, knee straight, touches down beside the stance foot at 0.23 s")
-def test_a_launch_from_standing_walks_ten_steps():
-    result = Cosim(PARAMS, LOOP, seed=0, launch="standing").run(max_time_s=20.0, max_steps=10)
-    assert not result.gait.fell and len(result.gait.steps) >= 10
+def test_a_launch_from_standing_walks_ten_steps_and_walks_on():
+    """[launch_standing]: legs almost parallel, FRONT filled while held, the outer knee bent."""
+    result = Cosim(PARAMS, LOOP, seed=0, launch="standing").run(max_time_s=30.0, max_steps=20)
+    gait = result.gait
+    assert not gait.fell, f"fell: {gait.fall}"
+    assert gait.stopped_s is None
+    assert len(gait.steps) >= 10
+    # it walks on after the tenth step, into the default walker's gait
+    assert len(gait.steps) >= 20
+    later = gait.steps[10:]
+    assert sum(s.length_m for s in later) / len(later) == pytest.approx(0.35, abs=0.035)
+    assert result.meta["firmware_end"]["fault"] == "NONE"
