@@ -64,10 +64,6 @@ class GpsimResult:
         return [w for w in self.writes if w.address == address]
 
 
-def ms_to_cycles(ms: float) -> int:
-    return round(ms * TCY_HZ / 1000.0)
-
-
 def find_gpsim() -> str | None:
     return shutil.which("gpsim")
 

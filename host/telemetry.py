@@ -25,7 +25,7 @@ from __future__ import annotations
 import binascii
 import struct
 from dataclasses import dataclass, field, fields
-from typing import Iterable, Iterator
+from typing import Iterable
 
 SYNC = b"\xa5\x5a"
 PAYLOAD_LEN = 32
@@ -266,10 +266,3 @@ def decode_all(data: bytes | bytearray | Iterable[bytes]) -> tuple[list[Frame], 
         frames.extend(decoder.feed(chunk))
     decoder.finish()
     return frames, decoder.stats
-
-
-def iter_frames(chunks: Iterable[bytes], decoder: Decoder | None = None) -> Iterator[Frame]:
-    """Frames from a stream of chunks, as they complete."""
-    decoder = decoder or Decoder()
-    for chunk in chunks:
-        yield from decoder.feed(chunk)

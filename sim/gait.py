@@ -79,10 +79,6 @@ class StepMetrics:
     knee_extension_s: float               # nan when the swing knee did not flex and re-extend
     bisection_error_max_rad: float
 
-    @property
-    def frequency_hz(self) -> float:
-        return 1.0 / self.duration_s
-
 
 @dataclass(frozen=True)
 class GaitResult:

@@ -65,13 +65,3 @@ class MuscleModel:
         is beyond a stop."""
         r, lim, length = self.arm_m, self.limit_rad, self.extended_length_m
         return r * (alpha_rad + lim) / length, r * (lim - alpha_rad) / length
-
-    def hip_stiffness_nm_rad(self, p_front_mpa: float, p_back_mpa: float) -> float:
-        """Small-angle stiffness about alpha with both muscles in their linear range."""
-        z = 2.0 * self.force_zero_mpa
-        return self.arm_m ** 2 * self.stiffness_per_mpa_n_m * (p_front_mpa + p_back_mpa - z)
-
-    def equilibrium_rad(self, p_front_mpa: float, p_back_mpa: float) -> float:
-        """alpha where the two groups balance (both in their linear range)."""
-        z = 2.0 * self.force_zero_mpa
-        return self.preload_m * (p_front_mpa - p_back_mpa) / (self.arm_m * (p_front_mpa + p_back_mpa - z))

@@ -12,7 +12,6 @@ from fw_support import (
     FRAME_BYTES,
     crc16_ccitt_false,
     decode_frames,
-    launch,
     quadrature_pins,
 )
 from host.firmware import FLAG_UART_OVERFLOW, Firmware

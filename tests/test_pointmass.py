@@ -12,7 +12,7 @@ from host.errors import UserError
 from sim.pointmass.basin import BasinGrid, _box_points, basin, converges
 from sim.pointmass.cycle import gait
 from sim.pointmass.match import match
-from sim.pointmass.model import (heel_strike, kinetic_energy, positions, potential_energy,
+from sim.pointmass.model import (kinetic_energy, positions, potential_energy,
                                  stance_rhs, velocities, energy)
 from sim.pointmass.params import load_params, load_reference_cycle
 from sim.pointmass.stepmap import step, walk

@@ -334,7 +334,6 @@ def _sweep_k(args) -> int:
         raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step} is empty",
                         "give 0 <= --to < --from and --step > 0")
     if k0 != p.hip_spring:
-        from sim.pointmass.cycle import gait
         from sim.pointmass.sweeps import continue_gait
         pts = continue_gait(p, "hip_spring", np.linspace(p.hip_spring, k0, 11), g.state)
         if pts[-1].gait is None:

@@ -18,7 +18,7 @@ from itertools import product
 import numpy as np
 
 from sim.pointmass.params import PointMassParams
-from sim.pointmass.stepmap import step, walk
+from sim.pointmass.stepmap import step
 
 SINK = -1
 AXES = ("theta0_rad", "theta0_rate", "phi0_rate")

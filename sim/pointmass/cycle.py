@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from math import sin
 
 import numpy as np
 
@@ -126,8 +125,3 @@ def gait(z_guess, p: PointMassParams, period: int = 1) -> Gait:
         multipliers=tuple(complex(m) for m in mult),
         old_foot_liftoff_rate=float(min(s.impact["old_stance_foot_rate_normal"] for s in steps)),
     )
-
-
-def slope_resistance(p: PointMassParams) -> float:
-    """The specific resistance a periodic gait must have: sin(gamma)."""
-    return sin(p.slope_rad)

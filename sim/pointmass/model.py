@@ -34,11 +34,6 @@ def positions(x: np.ndarray, p: PointMassParams) -> dict[str, np.ndarray]:
     return {"stance_foot": np.zeros(2), "hip": hip, "body": body, "swing_foot": swing}
 
 
-def swing_foot_height(theta: float, phi: float) -> float:
-    """Height of the swing foot above the slope: cos(theta) - cos(theta - phi)."""
-    return cos(theta) - cos(theta - phi)
-
-
 def _jacobians(th: float, ph: float, lb: float):
     """Jacobians d(position)/d(theta, phi) of hip, body and swing foot, as 4-tuples
     (dx/dtheta, dx/dphi, dy/dtheta, dy/dphi)."""

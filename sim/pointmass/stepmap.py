@@ -109,12 +109,6 @@ def step(z0, p: PointMassParams, *, trajectory: bool = False):
     return done(t=float(r2.t[-1]), fall="no heel strike within the time limit")
 
 
-def step_map(z0, p: PointMassParams) -> np.ndarray | None:
-    """z0 -> z1, or None when the walker falls during the step."""
-    s = step(z0, p)
-    return s.z1
-
-
 def walk(z0, p: PointMassParams, n_steps: int) -> tuple[np.ndarray, str | None]:
     """Iterate the map; returns the states (n+1 rows, fewer if it fell) and the fall reason."""
     zs = [np.asarray(z0, dtype=float)]
