@@ -32,11 +32,10 @@ from sim.gait import GaitResult, StepTracker, analyse
 from sim.launch import initial_state
 from sim.loop_config import LoopConfig
 from sim.params import MaxParams
+from sim.pneumatics import ALL_VALVES
 from sim.robot import Robot
 from sim.sensors import FootSwitch, Gyro, QuadratureEncoders
 from sim.trace import FloorHeight, FootGeometry, TruthRecorder
-
-ALL_VALVES = 0x0F
 
 
 class Observer(Protocol):

@@ -22,6 +22,7 @@ import math
 from sim.params import MaxParams
 
 FRONT, BACK, LATCH_OUTER, LATCH_INNER = 1, 2, 4, 8
+ALL_VALVES = FRONT | BACK | LATCH_OUTER | LATCH_INNER
 
 
 class Pneumatics:
@@ -33,7 +34,7 @@ class Pneumatics:
         self.delay_s = p.latch.cylinder_delay_s
         self._dt_s = -1.0
         self._gain = 0.0
-        self.valves = valves & 15
+        self.valves = valves & ALL_VALVES
         # pressures as given (a launch state), else settled on the valves; cylinders settled
         self._target_front = self.supply_mpa if valves & FRONT else self.relief_mpa
         self._target_back = self.supply_mpa if valves & BACK else self.relief_mpa
@@ -57,7 +58,7 @@ class Pneumatics:
             self._target_back = supply_mpa
 
     def set_valves(self, valves: int, t_s: float) -> None:
-        valves &= 15
+        valves &= ALL_VALVES
         changed = valves ^ self.valves
         if not changed:
             return
