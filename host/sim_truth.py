@@ -131,7 +131,13 @@ def load_truth(directory: Path) -> SimTruth | None:
         raise UserError(f"cannot read the simulation truth in {directory}: {err}",
                         "replay a complete `maxloop sim` run directory") from None
     needed = {"tick_ms", "interleg_rad", "inner_knee_rad", "outer_knee_rad", "body_rate_rad_s"}
-    if needed - set(columns) or "encoder_zero_rad" not in meta:
-        raise UserError(f"{path} lacks {sorted(needed - set(columns)) or 'encoder_zero_rad'}",
+    if needed - set(columns):
+        raise UserError(f"{path} lacks {sorted(needed - set(columns))}",
+                        "replay a run written by this version of `maxloop sim`")
+    meta_needed = {"encoder_zero_rad", "encoder_counts_per_rev"}
+    if not isinstance(meta, dict) or meta_needed - set(meta):
+        what = f"lacks {sorted(meta_needed - set(meta))}" if isinstance(meta, dict) \
+            else "is not a JSON object"
+        raise UserError(f"{meta_path} {what}",
                         "replay a run written by this version of `maxloop sim`")
     return SimTruth(columns=columns, meta=meta)

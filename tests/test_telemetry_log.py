@@ -220,3 +220,17 @@ def test_replay_of_garbage_is_one_clear_message(tmp_path):
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "not one good telemetry frame" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("run_json,words", [("[1]", "run.json is not a JSON object"),
+                                            ('{"encoder_zero_rad": {}}', "encoder_counts_per_rev")])
+def test_replay_of_a_run_with_a_damaged_run_json_is_one_clear_message(tmp_path, run_json, words):
+    import numpy as np
+    cols = ("tick_ms", "interleg_rad", "inner_knee_rad", "outer_knee_rad", "body_rate_rad_s")
+    np.savez(tmp_path / "truth.npz", **{c: np.zeros(3) for c in cols})
+    (tmp_path / "run.json").write_text(run_json)
+    (tmp_path / "telemetry.bin").write_bytes(_frame_bytes(1))
+    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert words in proc.stderr and "Traceback" not in proc.stderr
