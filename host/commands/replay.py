@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from rich.console import Console
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{directory} is not a directory",
                         "give a recording directory (maxloop log --out) or a runs/<time>/ "
                         "directory of maxloop sim")
-    if args.window < 0:
+    if not (math.isfinite(args.window) and args.window >= 0):
         raise UserError(f"--window {args.window:g} is not a duration",
                         "give --window 0 (all) or a positive number of seconds")
     traces, stats = load_recording(directory)

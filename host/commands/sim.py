@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     if args.steps is not None and args.steps < 1:
         raise UserError(f"--steps {args.steps} is not a number of steps", "give --steps 1 or more")
-    if args.seconds is not None and args.seconds <= 0:
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
     params = load_params(args.params)
     loop = load_loop_config(args.params)
@@ -79,43 +80,45 @@ def run(args: argparse.Namespace) -> int:
     else:
         max_s = DEFAULT_SECONDS
     out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
+    floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
     observers = make_observers(args, params, console)
-    floor = parse_floor(args.floor)
-    cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
-                  observers=observers)
-
-    with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
-                  TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
-                  TimeElapsedColumn(), console=console, transient=False) as bar:
-        total = float(args.steps) if args.steps is not None else max_s
-        task = bar.add_task("walk", total=total, t=0.0, steps=0)
-
-        def progress(t_s: float, steps: int) -> None:
-            done = steps if args.steps is not None else t_s
-            bar.update(task, completed=min(done, total), t=t_s, steps=steps)
-
-        result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
-    summary = build_summary(result)
-    from sim.energy import energy_table_rows
-    console.print(gait_table(summary, params, extra_rows=energy_table_rows(summary)))
     try:
-        written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
-        if args.summary_json is not None:
-            args.summary_json.parent.mkdir(parents=True, exist_ok=True)
-            args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
-            written.append(args.summary_json)
-    except OSError as err:
-        raise UserError(f"cannot write the run to {out_dir}: {err}",
-                        "give a writable --out directory") from None
-    console.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
-                  f"({result.speed_x_real_time:.0f}x real time; {result.speed_x_real_time_cpu:.0f}x "
-                  f"by CPU time); firmware "
-                  f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
-                  f"{summary['firmware']['step_count']} steps counted")
-    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
-    for obs in observers:
-        if hasattr(obs, "close"):
-            obs.close()
+        cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
+                      observers=observers)
+
+        with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
+                      TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
+                      TimeElapsedColumn(), console=console, transient=False) as bar:
+            total = float(args.steps) if args.steps is not None else max_s
+            task = bar.add_task("walk", total=total, t=0.0, steps=0)
+
+            def progress(t_s: float, steps: int) -> None:
+                done = steps if args.steps is not None else t_s
+                bar.update(task, completed=min(done, total), t=t_s, steps=steps)
+
+            result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
+        summary = build_summary(result)
+        from sim.energy import energy_table_rows
+        console.print(gait_table(summary, params, extra_rows=energy_table_rows(summary)))
+        try:
+            written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
+            if args.summary_json is not None:
+                args.summary_json.parent.mkdir(parents=True, exist_ok=True)
+                args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
+                written.append(args.summary_json)
+        except OSError as err:
+            raise UserError(f"cannot write the run to {out_dir}: {err}",
+                            "give a writable --out directory") from None
+        console.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
+                      f"({result.speed_x_real_time:.0f}x real time; {result.speed_x_real_time_cpu:.0f}x "
+                      f"by CPU time); firmware "
+                      f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
+                      f"{summary['firmware']['step_count']} steps counted")
+        console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
+    finally:
+        for obs in observers:       # the telemetry pty, if any
+            if hasattr(obs, "close"):
+                obs.close()
     return 0   # a fall is a result (summary.json "fell"), not a command error
 
 
@@ -144,7 +147,7 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
     """The run's observers (sim/cosim.py `Observer`): each gets the loop's events and may add
     a section to summary.json. Gas accounting and the telemetry pty plug in here."""
     from sim.energy import GasObserver
-    if args.canister_g is not None and args.canister_g < 0:
+    if args.canister_g is not None and not (math.isfinite(args.canister_g) and args.canister_g >= 0):
         raise UserError(f"--canister-g {args.canister_g} is not a mass of CO2",
                         "give the grams left in the canister, 0 or more")
     observers: list = [GasObserver(None if args.canister_g is None else args.canister_g * 1e-3)]
