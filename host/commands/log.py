@@ -9,6 +9,7 @@ byte received so far on disk and the files valid (docs/logging.md).
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -74,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
     if (out / RAW_NAME).exists() or (out / META_NAME).exists():
         raise UserError(f"{out} already holds a recording",
                         "give a new directory to --out (recordings are never overwritten)")
+    if args.baud <= 0:
+        raise UserError(f"--baud {args.baud} is not a line rate", "give the robot's rate, e.g. --baud 57600")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UserError(f"--duration {args.duration} is not a duration", "give a positive --duration")
+    if args.frames is not None and args.frames < 1:
+        raise UserError(f"--frames {args.frames} is not a number of frames", "give --frames 1 or more")
     units = load_units(args.params)
     port = open_port(args.port, args.baud)
     try:
