@@ -19,7 +19,7 @@ from rich.table import Table
 from host import pic_eeprom
 from host.errors import UserError
 
-BUILD = Path("build/pic16f877")
+BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pic_eeprom.EepromParams))
 
 
@@ -43,7 +43,11 @@ def _report(args: argparse.Namespace) -> int:
     path = args.build / "resources.json"
     if not path.is_file():
         raise UserError(f"no resource report at {path}", "run `make firmware` first")
-    rep = json.loads(path.read_text())
+    try:
+        rep = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise UserError(f"cannot read the resource report {path}: {err}",
+                        "rebuild it: make firmware") from None
     table = Table(title=f"PIC16F877 image ({args.build})")
     for col in ("resource", "used", "budget", "share"):
         table.add_column(col, justify="right" if col != "resource" else "left")
@@ -73,7 +77,10 @@ def _eeprom(args: argparse.Namespace) -> int:
                             "rebuild the host library (make lib): it is older than this tool")
     finally:
         fw.close()
-    args.out.write_text(pic_eeprom.eeprom_hex(block))
+    try:
+        args.out.write_text(pic_eeprom.eeprom_hex(block))
+    except OSError as err:
+        raise UserError(f"cannot write {args.out}: {err.strerror}", "give a writable --out path") from None
     table = Table(title=f"EEPROM parameter block -> {args.out}")
     table.add_column("field")
     table.add_column("value", justify="right")
