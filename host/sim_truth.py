@@ -25,6 +25,7 @@ from host.plots import Truth
 from host.replay import Traces
 from host.telemetry import TELEMETRY_PERIOD_MS
 from host.units import Units
+from sim.trace import load_truth as read_truth_columns
 
 TRUTH_NAME = "truth.npz"
 RUN_META_NAME = "run.json"
@@ -123,12 +124,11 @@ def load_truth(directory: Path) -> SimTruth | None:
     if not meta_path.is_file():
         raise UserError(f"{directory} has {TRUTH_NAME} but no {RUN_META_NAME}",
                         "replay a complete `maxloop sim` run directory")
+    columns = read_truth_columns(path)
     try:
-        with np.load(path) as data:
-            columns = {k: data[k] for k in data.files if not k.startswith("_")}
         meta = json.loads(meta_path.read_text())
     except (OSError, ValueError) as err:
-        raise UserError(f"cannot read the simulation truth in {directory}: {err}",
+        raise UserError(f"cannot read the run's metadata {meta_path}: {err}",
                         "replay a complete `maxloop sim` run directory") from None
     needed = {"tick_ms", "interleg_rad", "inner_knee_rad", "outer_knee_rad", "body_rate_rad_s"}
     if needed - set(columns):
