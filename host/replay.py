@@ -14,8 +14,9 @@ import numpy as np
 
 from host.errors import UserError
 from host.recorder import META_NAME, RAW_NAME
-from host.telemetry import (ENCODER_NAMES, FAULT_NAMES, IN_INNER, IN_OUTER, STATE_NAMES,
-                            TELEMETRY_PERIOD_MS, VALVE_NAMES, DecoderStats, Frame, decode_all)
+from host.telemetry import (ENCODER_NAMES, F_PARAM_REFUSED, F_PARAMS_DEFAULTED, F_UART_OVERFLOW,
+                            FAULT_NAMES, IN_INNER, IN_OUTER, STATE_NAMES, TELEMETRY_PERIOD_MS,
+                            VALVE_NAMES, DecoderStats, Frame, decode_all)
 from host.units import Units
 
 
@@ -133,8 +134,9 @@ def summarize(tr: Traces, stats: DecoderStats, meta: dict | None = None) -> dict
         "states_seen": [STATE_NAMES.get(s, f"code {s}") for s in states],
         "faults_seen": [FAULT_NAMES.get(f, f"code {f}") for f in faults],
         "final_state": STATE_NAMES.get(int(tr.state[-1]), f"code {int(tr.state[-1])}"),
-        "flags_seen": {"param_refused": bool(flags_seen & 1), "params_defaulted": bool(flags_seen & 2),
-                       "uart_overflow": bool(flags_seen & 4)},
+        "flags_seen": {"param_refused": bool(flags_seen & F_PARAM_REFUSED),
+                       "params_defaulted": bool(flags_seen & F_PARAMS_DEFAULTED),
+                       "uart_overflow": bool(flags_seen & F_UART_OVERFLOW)},
         "recording": meta,
     }
 
