@@ -154,6 +154,7 @@ class PlantEnergyMeter:
         self._outer, self._body = robot.outer_thigh, robot.body
         self._supply_mpa = self._pn.supply_mpa
         self._supply = self.gas.supply
+        self._book = self.ledger.add_muscle_power
         self._fails_below_kg = (gas_params.stage2_pa * gas_params.canister_volume_m3
                                 / gas_params.rt_j_per_kg)
         self._feed_supply()
@@ -180,13 +181,9 @@ class PlantEnergyMeter:
         v = r * rate
         ff = mu.force_n(mu.preload_m - r * alpha, -v, pf)
         fb = mu.force_n(mu.preload_m + r * alpha, v, pb)
-        ledger = self.ledger
-        pf, pb = ff * v * dt_s, -fb * v * dt_s
-        ledger.muscle_work_j += pf + pb
-        if pf > 0.0:
-            ledger.muscle_positive_work_j += pf
-        if pb > 0.0:
-            ledger.muscle_positive_work_j += pb
+        book = self._book
+        book(ff * v, dt_s)
+        book(-fb * v, dt_s)
         if self._supply.co2_left_kg < self._fails_below_kg:
             self._feed_supply()
 

@@ -49,7 +49,6 @@ _NEUTRAL_BRAID_COS = 1.0 / math.sqrt(3.0)
 DEFAULT_CONFIG = Path(__file__).parent / "config" / "max.toml"
 
 VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = 0, 1, 2, 3
-MUSCLE_VALVES = (VALVE_FRONT, VALVE_BACK)
 LATCH_VALVES = (VALVE_LATCH_OUTER, VALVE_LATCH_INNER)
 
 
@@ -244,7 +243,6 @@ class Supply:
         self.initial_co2_kg = self.co2_left_kg
         self.drawn_kg = 0.0
         self.exergy_j = 0.0
-        self.shortfall_kg = 0.0   # asked for but not there (empty canister)
         self._saturated = False
         self._refresh()
 
@@ -255,17 +253,11 @@ class Supply:
         vapour_pa = self.co2_left_kg * p.rt_j_per_kg / p.canister_volume_m3
         self._canister_pa = min(p.saturation_pa, vapour_pa)
         self._delivered_pa = min(p.stage2_pa, min(p.stage1_pa, self._canister_pa))
-        self._log_ratio = (math.log(self._delivered_pa / p.relief_pa)
-                           if self._delivered_pa > p.relief_pa else 0.0)
         self._saturated = self._canister_pa >= p.saturation_pa
 
     @property
     def canister_pressure_pa(self) -> float:
         return self._canister_pa
-
-    @property
-    def stage1_pressure_pa(self) -> float:
-        return min(self.params.stage1_pa, self._canister_pa)
 
     @property
     def delivered_pressure_pa(self) -> float:
@@ -286,8 +278,9 @@ class Supply:
         if mass_kg <= 0.0:
             return 0.0
         taken = min(mass_kg, self.co2_left_kg)
-        self.shortfall_kg += mass_kg - taken
-        self.exergy_j += taken * self.params.rt_j_per_kg * self._log_ratio
+        p = self.params
+        self.exergy_j += isothermal_exergy_j(taken, self._delivered_pa, p.relief_pa,
+                                             p.temperature_k)
         self.co2_left_kg -= taken
         self.drawn_kg += taken
         self._refresh()

@@ -39,6 +39,9 @@ def test_gas_constant_and_exergy_of_the_reference_step() -> None:
     assert e == pytest.approx(208e-6 * 188.9 * P.temperature_k * math.log(2.5))
     assert e == pytest.approx(10.6, rel=0.01)          # the study's 10.6 J per step
     assert isothermal_exergy_j(1e-3, 0.2e6, 0.24e6, P.temperature_k) == 0.0
+    s = Supply(P)
+    s.draw(208e-6)                        # the supply books what it hands out by that formula
+    assert s.exergy_j == pytest.approx(e, rel=1e-12)
 
 
 @settings(max_examples=40, deadline=None)
