@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -162,12 +162,7 @@ class GasParams:
 
     def with_dead_volume_cm3(self, dead_volume_cm3: float) -> "GasParams":
         """A copy with another dead volume (the one calibrated figure)."""
-        from dataclasses import replace
         return replace(self, dead_volume_m3=dead_volume_cm3 * CM3_TO_M3)
-
-    def with_stage2_mpa(self, stage2_mpa: float) -> "GasParams":
-        from dataclasses import replace
-        return replace(self, stage2_pa=stage2_mpa * MPA_TO_PA)
 
 
 def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:

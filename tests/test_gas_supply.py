@@ -87,7 +87,7 @@ def test_longer_fill_pulse_costs_more_as_the_ideal_gas_law_says(t1_s, t2_s) -> N
 def test_higher_supply_pressure_costs_more_in_proportion_to_the_pressure_rise() -> None:
     costs = {}
     for stage2_mpa in (0.6, 0.7, 0.8):
-        gas = GasSystem(P.with_stage2_mpa(stage2_mpa))
+        gas = GasSystem(replace(P, stage2_pa=stage2_mpa * 1e6))
         fill(gas, 1 << VALVE_BACK, 3.0, [P.relief_pa, P.relief_pa])   # 12 time constants
         costs[stage2_mpa] = gas.supply.drawn_kg
     for hi in (0.7, 0.8):
