@@ -32,6 +32,10 @@ def nonneg() -> Any:
     return field(metadata={"min": 0.0, "strict": False})
 
 
+def at_least(lo: float) -> Any:
+    return field(metadata={"min": lo, "strict": False})
+
+
 def anyval() -> Any:
     return field(metadata={})
 
@@ -224,7 +228,7 @@ T = TypeVar("T")
 
 
 def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
-    fix = "edit the parameter file; see docs/plant.md for units and ranges"
+    fix = "edit the parameter file (units and ranges: docs/plant.md, docs/sim.md)"
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise UserError(f"{where} must be a number, got {value!r}", fix)
@@ -249,12 +253,21 @@ def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> A
     return value
 
 
-def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str = "params") -> T:
-    """Build dataclass `cls` from table `[name]` of `raw`, checking every key."""
-    table = raw.get(name)
+def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str = "params", *,
+                  reject_unknown: bool = False) -> T:
+    """Build dataclass `cls` from table `[name]` of `raw` (a dotted name for a sub-table, e.g.
+    "sensors_model.gyro"), checking every key; `reject_unknown`: a key `cls` lacks is an error."""
+    table: Any = raw
+    for part in name.split("."):
+        table = table.get(part) if isinstance(table, Mapping) else None
     if not isinstance(table, Mapping):
         raise UserError(f"{source}: section [{name}] is missing",
                         f"add [{name}] to {source} (copy it from sim/config/max.toml)")
+    if reject_unknown:
+        unknown = set(table) - {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        if unknown:
+            raise UserError(f"{source}: [{name}] has unknown key(s) {sorted(unknown)}",
+                            "remove or correct them (see docs/sim.md)")
     hints = get_type_hints(cls)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):

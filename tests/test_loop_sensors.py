@@ -199,10 +199,12 @@ def test_default_loop_config_loads():
 
 @pytest.mark.parametrize("section,key,value,words", [
     ("gyro", "null_v", None, "null_v is missing"),
-    ("gyro", "noise_v_rms", -0.1, "noise_v_rms = -0.1 is out of range"),
-    ("gyro", "adc_bits", 9.5, "adc_bits = 9.5 is not a whole number"),
-    ("gyro", "noise_v_rms", float("nan"), "noise_v_rms = nan is not a finite number"),
-    ("encoder", "counts_per_rev", "2000", "is not a number"),
+    ("gyro", "noise_v_rms", -0.1, "noise_v_rms must be >= 0, got -0.1"),
+    ("gyro", "adc_bits", 9.5, "adc_bits must be an integer, got 9.5"),
+    ("gyro", "noise_v_rms", float("nan"), "noise_v_rms must be finite, got nan"),
+    ("encoder", "counts_per_rev", "2000", "must be an integer, got '2000'"),
+    ("encoder", "counts_per_rev", 3, "counts_per_rev must be >= 4, got 3"),
+    ("foot_switch", "close_force_n", 0.0, "close_force_n must be > 0, got 0.0"),
     ("foot_switch", "open_force_n", 9.0, "open_force_n > close_force_n"),
 ])
 def test_a_bad_sensor_value_names_its_key(section, key, value, words):

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.params import at_least
+
 TWO_PI = 2.0 * math.pi
 
 # (A, B) levels as a 2-bit field, A in the low bit, indexed by count mod 4.
@@ -42,7 +44,7 @@ ENCODER_JOINT: tuple[int, ...] = (0, 1, 2, 2)
 class EncoderParams:
     """Resolution of the four joint encoders (all alike on Max)."""
 
-    counts_per_rev: int  # after 4x counting
+    counts_per_rev: int = at_least(4)  # after 4x counting
 
     @property
     def counts_per_rad(self) -> float:

@@ -11,12 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.params import nonneg, positive
+
 
 @dataclass(frozen=True)
 class FootSwitchParams:
-    close_force_n: float
-    open_force_n: float
-    bounce_s: float
+    close_force_n: float = positive()
+    open_force_n: float = nonneg()
+    bounce_s: float = nonneg()
 
 
 class FootSwitch:

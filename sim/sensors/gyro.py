@@ -11,17 +11,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.params import at_least, nonneg, positive
+
 _NOISE_BLOCK = 4096  # normal deviates drawn at a time: one numpy call per 4 s of walking
 
 
 @dataclass(frozen=True)
 class GyroParams:
-    null_v: float                   # output at zero rate
-    sensitivity_v_per_rad_s: float  # positive: forward pitch (see docs/sim.md) raises the voltage
-    range_rad_s: float              # the sensor saturates beyond +-range
-    noise_v_rms: float              # white output noise, per sample
-    adc_vref_v: float               # ADC full scale
-    adc_bits: int                   # 10 on the PIC16F877
+    null_v: float = nonneg()                    # output at zero rate
+    sensitivity_v_per_rad_s: float = positive() # positive: forward pitch (see docs/sim.md) raises the voltage
+    range_rad_s: float = positive()             # the sensor saturates beyond +-range
+    noise_v_rms: float = nonneg()               # white output noise, per sample
+    adc_vref_v: float = positive()              # ADC full scale
+    adc_bits: int = at_least(1)                 # 10 on the PIC16F877
 
     @property
     def adc_max_code(self) -> int:
