@@ -34,9 +34,8 @@ TWO_PI = 2.0 * math.pi
 # (A, B) levels as a 2-bit field, A in the low bit, indexed by count mod 4.
 QUADRATURE_AB: tuple[int, int, int, int] = (0b00, 0b01, 0b11, 0b10)
 
-# Pin-byte bit shift of each encoder (docs/architecture.md, "Encoders").
-ENCODER_NAMES: tuple[str, ...] = ("hip", "inner_knee", "left_outer_knee", "right_outer_knee")
-# Which joint each encoder sees: 0 hip interleg, 1 inner knee, 2 outer knee.
+# Which joint encoder i (pin-byte bits 2i, 2i+1: hip, inner knee, left and right outer knee;
+# docs/architecture.md "Encoders") sees: 0 hip interleg, 1 inner knee, 2 outer knee.
 ENCODER_JOINT: tuple[int, ...] = (0, 1, 2, 2)
 
 
