@@ -21,7 +21,6 @@ from sim.pointmass.params import PointMassParams
 from sim.pointmass.stepmap import step
 
 SINK = -1
-AXES = ("theta0_rad", "theta0_rate", "phi0_rate")
 
 
 @dataclass(frozen=True)
