@@ -28,6 +28,11 @@ from sim.pneumatics import Pneumatics
 FOOT_OUTER_COLLISION_TYPE = 2
 FOOT_INNER_COLLISION_TYPE = 3
 ROBOT_GROUP = 1
+# Collision segments along the body and the thighs (radius; distance of their hip end from
+# the hip), so that a fallen robot's links rest on the floor. The robot's own shapes share one
+# group and never collide with each other. Model geometry, not a published figure.
+LINK_SHAPE_RADIUS_M = 0.01
+LINK_SHAPE_HIP_GAP_M = 0.05
 
 
 @dataclass(frozen=True)
@@ -96,19 +101,19 @@ class Robot:
             return b
 
         def link_shape(b: pymunk.Body, a, bpt) -> None:
-            seg = pymunk.Segment(b, a, bpt, 0.01)
+            seg = pymunk.Segment(b, a, bpt, LINK_SHAPE_RADIUS_M)
             seg.filter, seg.friction, seg.elasticity = flt, fr, el
             space.add(seg)
 
         bd, th, sh = p.body, p.thigh, p.shank
         self.body = make(bd.mass_kg, bd.inertia_kgm2, (bd.com_forward_m, bd.com_above_hip_m), state.body)
-        link_shape(self.body, (0.0, 0.05), (0.0, bd.length_m))
+        link_shape(self.body, (0.0, LINK_SHAPE_HIP_GAP_M), (0.0, bd.length_m))
         self.outer_thigh = make(th.mass_kg, th.inertia_kgm2, (th.com_forward_m, -th.com_below_hip_m), state.outer_thigh)
         self.inner_thigh = make(th.mass_kg, th.inertia_kgm2, (th.com_forward_m, -th.com_below_hip_m), state.inner_thigh)
         self.outer_shank = make(sh.mass_kg, sh.inertia_kgm2, (sh.com_forward_m, -sh.com_below_knee_m), state.outer_shank)
         self.inner_shank = make(sh.mass_kg, sh.inertia_kgm2, (sh.com_forward_m, -sh.com_below_knee_m), state.inner_shank)
         for thigh in (self.outer_thigh, self.inner_thigh):
-            link_shape(thigh, (0.0, -0.05), (0.0, -lt))
+            link_shape(thigh, (0.0, -LINK_SHAPE_HIP_GAP_M), (0.0, -lt))
         self._foot_centre = (p.foot.forward_offset_m, -(ls - p.foot.radius_m))
         self._arc_half = p.foot_arc.half_angle_rad
         self.outer_foot = self._foot(self.outer_shank, FOOT_OUTER_COLLISION_TYPE, flt, fr, el)
