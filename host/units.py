@@ -36,6 +36,8 @@ import numpy as np
 
 from host.config_file import DEFAULT_PARAMS_PATH, read_toml
 from host.errors import UserError
+from sim.params import parse_section
+from sim.sensors import EncoderParams, GyroParams
 N_ENCODERS = 4
 GYRO_SCALE = 16
 
@@ -100,20 +102,11 @@ class Units:
         return replace(self, encoders=encs)  # type: ignore[arg-type]
 
 
-def _get(table: dict[str, Any], key: str, where: str) -> Any:
-    if key not in table:
-        raise UserError(f"{where}: key {key!r} is missing",
-                        "add it as in sim/config/max.toml (see docs/telemetry.md, 'Units')")
-    return table[key]
-
-
-def _number(value: Any, where: str, positive: bool = True) -> float:
+def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise UserError(f"{where} = {value!r} is not a number", "give a number")
     if not math.isfinite(value):
         raise UserError(f"{where} = {value!r} is not a finite number", "give a finite number")
-    if positive and value <= 0:
-        raise UserError(f"{where} = {value!r} must be > 0", "give a positive number")
     return float(value)
 
 
@@ -130,33 +123,22 @@ def _four_ints(value: Any, where: str, allowed: set[int] | None = None) -> list[
 
 def units_from_dict(doc: dict[str, Any], source: str = "<dict>") -> Units:
     """Build the units from a parsed parameter file (see the module docstring)."""
-    try:
-        enc = doc["sensors_model"]["encoder"]
-        gyr = doc["sensors_model"]["gyro"]
-    except (KeyError, TypeError):
-        raise UserError(f"{source}: sections [sensors_model.encoder] and [sensors_model.gyro] "
-                        "are needed to convert telemetry", "add them as in sim/config/max.toml"
-                        ) from None
+    # the plant's own sensor sections, checked as the simulation checks them
+    enc = parse_section(doc, "sensors_model.encoder", EncoderParams, source, reject_unknown=True)
+    gyr = parse_section(doc, "sensors_model.gyro", GyroParams, source, reject_unknown=True)
     tu = doc.get("telemetry_units", {})
     w = f"{source}: [telemetry_units]"
-    cpr_default = _get(enc, "counts_per_rev", f"{source}: [sensors_model.encoder]")
-    cprs = _four_ints(tu.get("encoder_counts_per_rev", [cpr_default] * N_ENCODERS),
+    cprs = _four_ints(tu.get("encoder_counts_per_rev", [enc.counts_per_rev] * N_ENCODERS),
                       f"{w} encoder_counts_per_rev")
     if any(c < 4 for c in cprs):
         raise UserError(f"{w} encoder_counts_per_rev = {cprs}: fewer than 4 counts per rev",
                         "give the counts per revolution after 4x counting")
     signs = _four_ints(tu.get("encoder_sign", [1] * N_ENCODERS), f"{w} encoder_sign", {1, -1})
     zeros = _four_ints(tu.get("encoder_zero_count", [0] * N_ENCODERS), f"{w} encoder_zero_count")
-    g = f"{source}: [sensors_model.gyro]"
-    null_v = _number(tu["gyro_null_v"], f"{w} gyro_null_v", positive=False) \
-        if "gyro_null_v" in tu else _number(_get(gyr, "null_v", g), f"{g} null_v", False)
-    gyro = GyroUnits(
-        null_v=null_v,
-        sensitivity_v_per_rad_s=_number(_get(gyr, "sensitivity_v_per_rad_s", g),
-                                        f"{g} sensitivity_v_per_rad_s"),
-        adc_vref_v=_number(_get(gyr, "adc_vref_v", g), f"{g} adc_vref_v"),
-        adc_bits=int(_number(_get(gyr, "adc_bits", g), f"{g} adc_bits")),
-    )
+    null_v = _number(tu["gyro_null_v"], f"{w} gyro_null_v") \
+        if "gyro_null_v" in tu else gyr.null_v
+    gyro = GyroUnits(null_v=null_v, sensitivity_v_per_rad_s=gyr.sensitivity_v_per_rad_s,
+                     adc_vref_v=gyr.adc_vref_v, adc_bits=gyr.adc_bits)
     unknown = set(tu) - {"encoder_counts_per_rev", "encoder_sign", "encoder_zero_count",
                          "gyro_null_v"}
     if unknown:

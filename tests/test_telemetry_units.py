@@ -96,3 +96,15 @@ def test_missing_sensor_section_is_a_clear_error(tmp_path):
         load_units(p)
     with pytest.raises(UserError, match="not found"):
         load_units(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("key,value,words", [("adc_bits", 9.5, "adc_bits must be an integer"),
+                                             ("adc_vref_v", 0.0, "adc_vref_v must be > 0")])
+def test_the_decoder_checks_the_sensor_sections_as_the_plant_does(key, value, words):
+    # one set of numbers for the plant and the decoder, checked by one rule: a value the
+    # simulation refuses cannot silently become a decoding unit (9.5 bits was read as 9)
+    doc = _doc()
+    doc["sensors_model"]["gyro"][key] = value
+    with pytest.raises(UserError) as err:
+        units_from_dict(doc, "max.toml")
+    assert words in err.value.cause and "[sensors_model.gyro]" in err.value.cause
