@@ -129,9 +129,7 @@ class Cosim:
         # The truth record reads the bodies through Chipmunk's own accessors (as Robot.step
         # does): a pymunk property builds a Python object per read, these do not.
         get_a, get_w, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetPosition
-        p_body, p_outer, p_inner, p_outer_shank, p_inner_shank = (
-            b._body for b in (robot.body, robot.outer_thigh, robot.inner_thigh,
-                              robot.outer_shank, robot.inner_shank))
+        p_body, p_outer, p_inner, p_outer_shank, p_inner_shank = robot.chipmunk_bodies
         pn = robot.pneumatics
         dt, n_ticks, mask = self.dt_s, self.ticks_per_step, self.valve_mask
         # One C call per physics step, without run_pins's argument checks (docs/sim.md).

@@ -149,8 +149,10 @@ class Robot:
                            post_solve=self._post_solve, data=0)
         space.on_collision(FOOT_INNER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
                            post_solve=self._post_solve, data=1)
-        # raw Chipmunk handles for the per-step path (pymunk's properties wrap these calls)
-        self._ptr = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
+        # raw Chipmunk handles (body, outer thigh, inner thigh, outer shank, inner shank) for
+        # per-step reads, here and in the co-simulation's truth record: pymunk's properties
+        # wrap the same calls but build a Python object per read
+        self.chipmunk_bodies = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
                      self.outer_shank._body, self.inner_shank._body)
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
@@ -180,7 +182,7 @@ class Robot:
 
     def step(self, dt_s: float) -> None:
         """Force elements, pneumatics, one pymunk step of dt_s (<= 1 ms), latches."""
-        pb, po, pi, pos, pis = self._ptr
+        pb, po, pi, pos, pis = self.chipmunk_bodies
         get_a, get_w, set_t = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodySetTorque
         pa, pv = get_a(pb), get_w(pb)
         oa, ov = get_a(po), get_w(po)
@@ -219,13 +221,13 @@ class Robot:
 
         Leg angles forward (clockwise) positive, so interleg = outer pymunk angle - inner."""
         get_a = _cp.cpBodyGetAngle
-        _, po, pi, pos, pis = self._ptr
+        _, po, pi, pos, pis = self.chipmunk_bodies
         oa, ia = get_a(po), get_a(pi)
         return oa - ia, ia - get_a(pis), oa - get_a(pos)
 
     def body_rate_rad_s(self) -> float:
         """Upper-body pitch rate, forward positive."""
-        return -_cp.cpBodyGetAngularVelocity(self._ptr[0])
+        return -_cp.cpBodyGetAngularVelocity(self.chipmunk_bodies[0])
 
     def foot_normal_force_n(self) -> tuple[float, float]:
         """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
@@ -247,7 +249,7 @@ class Robot:
         get_a, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetPosition
         cos, sin, down = math.cos, math.sin, -0.5 * math.pi
         out = []
-        for ptr in self._ptr[3:]:
+        for ptr in self.chipmunk_bodies[3:]:
             a, p = get_a(ptr), get_p(ptr)
             c, s = cos(a), sin(a)
             # the arc point whose direction from the centre is closest to straight down
