@@ -153,7 +153,7 @@ class Robot:
         # per-step reads, here and in the co-simulation's truth record: pymunk's properties
         # wrap the same calls but build a Python object per read
         self.chipmunk_bodies = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
-                     self.outer_shank._body, self.inner_shank._body)
+                                self.outer_shank._body, self.inner_shank._body)
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
         """The arc foot: a convex polygon of arc_vertices points on the arc and its chord.
