@@ -338,3 +338,40 @@ def test_fault_paths_reach_the_safe_state_on_the_pins():
     # The fall is declared step_timeout_ms after the second launch's valve action.
     launch = next(t for t, v in events if t > 460 and v != 0)
     assert events[-1][1] == 0 and abs(events[-1][0] - launch - FAULT_PARAMS.step_timeout_ms) <= 1
+
+
+# ---- telemetry under sustained encoder motion ---------------------------------------------
+
+def test_frames_keep_their_period_under_sustained_maximum_encoder_motion(t0):
+    """All four encoders at the rated maximum (one edge per encoder per fast tick, the
+    resource report's worst case) for 600 ms: the ISR then takes up to 56 % of the processor,
+    and the frames must still leave every 20 ms with consecutive sequence numbers. (Before
+    the main loop also tested TRMT, gpsim lost a TXIF under such load and telemetry stopped.)"""
+    ms = 600
+    gray = (0, 1, 3, 2)
+    gs = pic_script((), ms, t0)
+    for enc in range(4):
+        direction = 1 if enc % 2 == 0 else -1
+        levels = [gray[(direction * k) % 4] for k in range(10 * ms)]
+        for ch in range(2):
+            edges, level = [], 0
+            for k, v in enumerate(levels):
+                b = (v >> ch) & 1
+                if b != level:
+                    edges.append((t0 + FAST_TCY * k + FAST_TCY // 2, b))
+                    level = b
+            gs.wave(f"portd{2 * enc + ch}", 0, edges)
+    res = gs.run_to(t0 + CONTROL_TCY * ms + 1000).execute()
+    frames, stats = decode_all(res.uart_bytes)
+    assert stats.crc_failures == 0 and stats.bytes_skipped == 0 and stats.sequence_gaps == 0
+    assert len(complete(frames, ms)) == ms // 20 - 1, f"{len(frames)} frames in {ms} ms"
+    assert [f.seq for f in frames] == [i % 256 for i in range(len(frames))]
+    assert [f.tick_ms for f in frames] == [20 * (i + 1) for i in range(len(frames))]
+    assert frames[-1].flags == 0x02                       # defaults, no UART overflow
+    counts = frames[-1].encoder_counts
+    assert all(abs(c) >= 10 * (frames[-1].tick_ms - 1) for c in counts), counts
+    tx = res.writes_to(TXREG)
+    starts = [tx[i].cycle for i in range(0, len(tx), 37)]
+    assert all(tx[i].value == 0xA5 for i in range(0, len(tx), 37))
+    periods_ms = np.diff(starts) / CONTROL_TCY
+    assert np.all(np.abs(periods_ms - 20.0) <= 0.2), f"frame periods {periods_ms.min():.3f}..{periods_ms.max():.3f} ms"

@@ -37,18 +37,6 @@ static struct {
     uint16_t step_count;
 } ctl;
 
-void controller_reset(void)
-{
-    ctl.state = STATE_IDLE;
-    ctl.fault = FAULT_NONE;
-    ctl.muscles = 0u;
-    ctl.latch_outer_ms = 0u;
-    ctl.latch_inner_ms = 0u;
-    ctl.timer_ms = 0u;
-    ctl.both_closed_ms = 0u;
-    ctl.step_count = 0u;
-}
-
 static void go_safe(uint8_t state, uint8_t fault)
 {
     ctl.state = state;
@@ -58,6 +46,12 @@ static void go_safe(uint8_t state, uint8_t fault)
     ctl.latch_inner_ms = 0u;
     ctl.timer_ms = 0u;
     ctl.both_closed_ms = 0u;
+}
+
+void controller_reset(void)
+{
+    go_safe(STATE_IDLE, FAULT_NONE);
+    ctl.step_count = 0u;
 }
 
 /* The two valve actions of SPEC "Control". The muscle switch-over is one assignment, so

@@ -13,8 +13,10 @@ Everything is taken from the build's own outputs, not estimated:
                    instruction to the end of RETFIE, plus the 2-cycle jump to the vector,
                    over fast ticks in which every encoder moves, reverses or misses an edge;
                    against the fast-tick period;
-  control tick   - also measured: the main loop's worst control tick (interrupts included),
-                   against the control-tick period.
+  control tick   - also measured: the main loop's worst control tick, wall clock from its
+                   ADC start to its valve write (the interrupts inside it included), and the
+                   worst busy share of a control period (that tick plus every other
+                   interrupt of the same 1 ms), both against the control-tick period.
 
 Also checked: no function is reachable from both main and the ISR (SDCC's pic14 code keeps
 locals in static registers, so such a function would be corrupted), and no initialised data
@@ -270,6 +272,18 @@ def encoder_waves(ticks: int, period: int, start: int, seed: int) -> dict[str, t
     return waves
 
 
+def isr_entries(stops) -> list[tuple[int, int]]:
+    """(entry cycle, cycles) of each complete interrupt, as isr_durations counts them."""
+    out, entry = [], None
+    for stop in stops:
+        if stop.address == 0x0004:
+            entry = stop.cycle
+        elif entry is not None:
+            out.append((entry, stop.cycle + 1 + 2 - (entry + 1)))
+            entry = None
+    return out
+
+
 def isr_durations(stops) -> list[int]:
     """Cycles of each interrupt bracketed by a stop at 0x0004 and one at its RETFIE: from the
     end of the interrupted instruction to the end of RETFIE, i.e. the last instruction before
@@ -316,12 +330,18 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
     adcon = [w.cycle for w in res.writes_to(0x1F)]
     portc = [w.cycle for w in res.writes_to(0x07)]
     ticks_measured = []
+    busy = []   # per control period: the tick's wall cycles + the interrupts outside it
+    entries = isr_entries(res.stops)
     j = 0
     for c in portc:
         while j + 1 < len(adcon) and adcon[j + 1] < c:
             j += 1
         if adcon and adcon[j] < c and c - adcon[j] < 10 * control_tcy:
-            ticks_measured.append(c - adcon[j])
+            a = adcon[j]
+            ticks_measured.append(c - a)
+            if entries and entries[0][0] <= a and a + control_tcy <= entries[-1][0]:
+                outside = sum(n for e, n in entries if c < e < a + control_tcy)
+                busy.append(c - a + outside)
     return {
         "isr_cycles_worst": max(isr),
         "isr_cycles_mean": round(sum(isr) / len(isr), 1),
@@ -329,6 +349,8 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
         "isr_cycles_idle": max(isr_idle) if isr_idle else None,
         "control_tick_cycles_worst": max(ticks_measured) if ticks_measured else None,
         "control_ticks_measured": len(ticks_measured),
+        "control_period_busy_cycles_worst": max(busy) if busy else None,
+        "control_period_busy_cycles_mean": round(sum(busy) / len(busy), 1) if busy else None,
     }
 
 
@@ -419,7 +441,14 @@ def main() -> None:
         ct = report["control_tick_cycles_worst"]
         if ct is None:
             fail("gpsim saw no control tick: the main loop does not run")
-        rows.append(("control tick worst case", f"{ct} cycles", f"{control_tcy}", ct < control_tcy))
+        rows.append(("control tick worst case", f"{ct} cycles wall clock (its interrupts included)",
+                     f"{control_tcy}", ct < control_tcy))
+        bz = report["control_period_busy_cycles_worst"]
+        if bz is None:
+            fail("gpsim saw no whole control period under encoder load")
+        rows.append(("busy per control period", f"{bz} cycles worst, {report['control_period_busy_cycles_mean']:.0f} mean "
+                     f"(tick + every ISR; main loop keeps {control_tcy - bz} for the UART)",
+                     f"{control_tcy}", bz < control_tcy))
     print(f"PIC16F877 image {hex_path}  (details: {out / 'resources.json'})")
     for name, used, budget, ok in rows:
         print(f"  {name:<24} {used:<58} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")

@@ -77,6 +77,17 @@ static void timer_init(void)
     INTCON = (uint8_t)(INTCON_GIE | INTCON_PEIE);
 }
 
+/* TXREG can take a byte: TXIF set, or the shift register empty (TRMT). On the chip TRMT set
+ * means TXREG is empty or is loaded into the shift register in the next cycle, long before
+ * uartq_pop returns, so the second test changes nothing there. gpsim (0.31) can lose the
+ * TXREG-to-shift-register transfer of a byte written just as the previous one ends: TXIF then
+ * stays clear with the shift register idle (TXSTA 0x26, PIR1 0x40) and, without the TRMT test,
+ * telemetry stops for good (seen with encoder motion, which moves the main loop's timing). */
+static uint8_t uart_ready(void)
+{
+    return (uint8_t)((PIR1 & PIR1_TXIF) != 0u || (TXSTA & TXSTA_TRMT) != 0u);
+}
+
 /* One 1 kHz control tick. The ADC result is the conversion started one tick ago (19 us of
  * the 1000), so no cycle is spent waiting for it. */
 static void control_tick(void)
@@ -101,7 +112,7 @@ void main(void)
         __asm clrwdt __endasm;
         while (app_control_due())
             control_tick();
-        if ((PIR1 & PIR1_TXIF) != 0u && uartq_count() != 0u)
+        if (uart_ready() && uartq_count() != 0u)
             TXREG = uartq_pop();
     }
 }

@@ -63,6 +63,7 @@ extern __sfr __at(0x18D) EECON2;
 /* TXSTA / RCSTA */
 #define TXSTA_TXEN 0x20u
 #define TXSTA_BRGH 0x04u
+#define TXSTA_TRMT 0x02u   /* transmit shift register empty (read only) */
 #define RCSTA_SPEN 0x80u
 /* ADCON0: ADCS1:0 = bits 7-6, CHS2:0 = bits 5-3, GO/DONE = bit 2, ADON = bit 0 */
 #define ADCON0_ADCS_FOSC32 0x80u
