@@ -345,8 +345,9 @@ def test_fault_paths_reach_the_safe_state_on_the_pins():
 def test_frames_keep_their_period_under_sustained_maximum_encoder_motion(t0):
     """All four encoders at the rated maximum (one edge per encoder per fast tick, the
     resource report's worst case) for 600 ms: the ISR then takes up to 56 % of the processor,
-    and the frames must still leave every 20 ms with consecutive sequence numbers. (Before
-    the main loop also tested TRMT, gpsim lost a TXIF under such load and telemetry stopped.)"""
+    and the frames must still leave every 20 ms with consecutive sequence numbers. (With the
+    main loop writing TXREG on TXIF, gpsim's transmitter wedged at some code alignments, e.g.
+    once controller_reset called go_safe, and telemetry stopped; board.c waits for TRMT.)"""
     ms = 600
     gray = (0, 1, 3, 2)
     gs = pic_script((), ms, t0)

@@ -77,15 +77,17 @@ static void timer_init(void)
     INTCON = (uint8_t)(INTCON_GIE | INTCON_PEIE);
 }
 
-/* TXREG can take a byte: TXIF set, or the shift register empty (TRMT). On the chip TRMT set
- * means TXREG is empty or is loaded into the shift register in the next cycle, long before
- * uartq_pop returns, so the second test changes nothing there. gpsim (0.31) can lose the
- * TXREG-to-shift-register transfer of a byte written just as the previous one ends: TXIF then
- * stays clear with the shift register idle (TXSTA 0x26, PIR1 0x40) and, without the TRMT test,
- * telemetry stops for good (seen with encoder motion, which moves the main loop's timing). */
+/* The USART can take the next byte: its shift register is empty (TRMT). Writing TXREG only
+ * then gives up the second byte of buffering (TXIF alone would allow a write while a byte is
+ * still shifting out): a 37-byte frame takes 6.5 ms of its 20, 12 ms under the worst-case
+ * encoder load (docs/pic.md). It avoids a race in gpsim (0.31), where the image is tested: a
+ * byte written to TXREG within a cycle of the previous byte's last bit is never moved into
+ * the shift register, TXIF stays clear with the shift register idle (TXSTA 0x26, PIR1 0x40)
+ * and, with a TXIF test, telemetry stopped for good. On the chip TRMT set means TXREG is
+ * empty (a waiting byte is loaded in the next cycle), so the test is right there too. */
 static uint8_t uart_ready(void)
 {
-    return (uint8_t)((PIR1 & PIR1_TXIF) != 0u || (TXSTA & TXSTA_TRMT) != 0u);
+    return (uint8_t)((TXSTA & TXSTA_TRMT) != 0u);
 }
 
 /* One 1 kHz control tick. The ADC result is the conversion started one tick ago (19 us of
