@@ -121,3 +121,18 @@ def test_eeprom_file_matches_gpasm_data_eeprom_and_the_firmware_checksum(tmp_pat
         "    list p=16f877\n    org 0x2100\n    de " + ",".join(f"{b:#04x}" for b in block) + "\n    end\n")
     subprocess.run(["gpasm", "ee.asm"], cwd=tmp_path, check=True, capture_output=True)
     assert pic_eeprom.eeprom_hex(block).split() == (tmp_path / "ee.hex").read_text().split()
+
+
+def test_control_period_busy_cycles_add_the_interrupts_outside_the_tick():
+    # Ticks at 1000 and 6000 (ADCON0 written twice each, as the board's read-modify-write
+    # does), interrupts of 100 cycles every 500: three inside each tick (its wall time
+    # includes them), the other seven of its control period outside it.
+    adcon = [1000, 1002, 6000, 6002]
+    portc = [2500, 7500]
+    entries = [(k * 500 + 10, 100) for k in range(30)]
+    ticks, busy = resources.control_ticks(adcon, portc, entries, 5000)
+    assert ticks == [1498, 1498]
+    assert busy == [1498 + 7 * 100, 1498 + 7 * 100]
+    # A period the interrupt record does not cover is not judged.
+    ticks, busy = resources.control_ticks(adcon, portc, entries[:12], 5000)
+    assert ticks == [1498, 1498] and busy == []

@@ -298,6 +298,26 @@ def isr_durations(stops) -> list[int]:
     return out
 
 
+def control_ticks(adcon: list[int], portc: list[int], entries: list[tuple[int, int]],
+                  control_tcy: int) -> tuple[list[int], list[int]]:
+    """Each control tick's wall cycles (from the last ADCON0 write before its PORTC write to
+    that write: the interrupts inside it included) and, for each tick whose whole control
+    period the interrupt record covers, the period's busy cycles: the tick's wall cycles plus
+    every interrupt that starts after the tick and inside the same control period."""
+    ticks, busy = [], []
+    j = 0
+    for c in portc:
+        while j + 1 < len(adcon) and adcon[j + 1] < c:
+            j += 1
+        if adcon and adcon[j] < c and c - adcon[j] < 10 * control_tcy:
+            a = adcon[j]
+            ticks.append(c - a)
+            if entries and entries[0][0] <= a and a + control_tcy <= entries[-1][0]:
+                outside = sum(n for e, n in entries if c < e < a + control_tcy)
+                busy.append(c - a + outside)
+    return ticks, busy
+
+
 def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: int) -> dict:
     """ISR and control-tick cycles in gpsim. Breakpoints on the ISR's first instruction
     (0x0004) and on its RETFIE bracket every interrupt; writes to ADCON0 (GO, the control
@@ -329,19 +349,7 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
         fail(f"could not time the image in gpsim: {exc}")
     adcon = [w.cycle for w in res.writes_to(0x1F)]
     portc = [w.cycle for w in res.writes_to(0x07)]
-    ticks_measured = []
-    busy = []   # per control period: the tick's wall cycles + the interrupts outside it
-    entries = isr_entries(res.stops)
-    j = 0
-    for c in portc:
-        while j + 1 < len(adcon) and adcon[j + 1] < c:
-            j += 1
-        if adcon and adcon[j] < c and c - adcon[j] < 10 * control_tcy:
-            a = adcon[j]
-            ticks_measured.append(c - a)
-            if entries and entries[0][0] <= a and a + control_tcy <= entries[-1][0]:
-                outside = sum(n for e, n in entries if c < e < a + control_tcy)
-                busy.append(c - a + outside)
+    ticks_measured, busy = control_ticks(adcon, portc, isr_entries(res.stops), control_tcy)
     return {
         "isr_cycles_worst": max(isr),
         "isr_cycles_mean": round(sum(isr) / len(isr), 1),
