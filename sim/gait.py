@@ -72,12 +72,16 @@ class StepMetrics:
     min_clearance_m: float
     body_pitch_min_rad: float
     body_pitch_max_rad: float
-    interleg_at_heelstrike_rad: float     # = end_interleg_rad
-    end_interleg_rad: float
+    end_interleg_rad: float               # just before heel strike: the interleg at heel strike
     end_interleg_rate_rad_s: float
     end_body_rate_rad_s: float
     knee_extension_s: float               # nan when the swing knee did not flex and re-extend
     bisection_error_max_rad: float
+
+    @property
+    def interleg_at_heelstrike_rad(self) -> float:
+        """The study's "interleg angle at heel strike" is the end-state interleg angle."""
+        return self.end_interleg_rad
 
 
 @dataclass(frozen=True)
@@ -266,7 +270,6 @@ def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams,
             min_clearance_m=clearance,
             body_pitch_min_rad=float(pitch[i0:i1].min()),
             body_pitch_max_rad=float(pitch[i0:i1].max()),
-            interleg_at_heelstrike_rad=float(leg[st][end] - leg[sw][end]),
             end_interleg_rad=float(leg[st][end] - leg[sw][end]),
             end_interleg_rate_rad_s=float(leg_rate[st][end] - leg_rate[sw][end]),
             end_body_rate_rad_s=float(body_rate[end]),
