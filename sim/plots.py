@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -12,6 +13,9 @@ import numpy as np  # noqa: E402
 
 from sim.cosim import RunResult  # noqa: E402
 from sim.params import MaxParams  # noqa: E402
+
+if TYPE_CHECKING:
+    from sim.sweep import SweepResult
 
 
 def _window(result: RunResult, n_steps: int) -> tuple[int, int]:
@@ -109,6 +113,58 @@ def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: i
     ax.set_title(f"one step, t = {t0:.2f} .. {t1:.2f} s (figures spread {spacing} m apart; "
                  "green outer leg, red inner leg)", fontsize=10)
     ax.set_xticks([])
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# The panels of a sweep plot: (summary key, label with unit).
+SWEEP_PANELS = (("speed_m_s", "speed [m/s]"), ("step_frequency_hz", "step frequency [Hz]"),
+                ("step_length_m", "step length [m]"),
+                ("interleg_at_heelstrike_rad", "interleg at heel strike [rad]"))
+SWEEP_MAX_LINES = 8
+
+
+def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
+    """Gait figures against the first swept parameter, one line per value of the others.
+
+    Shaded: the reference value and the issue's tolerance. Red crosses: walks that fell (at
+    their steady-gait figures when they had any)."""
+    from sim.report import GAIT_TOLERANCES
+
+    first, rest = result.axes[0], result.axes[1:]
+    lines: dict[tuple, list[dict]] = {}
+    for row in result.rows:
+        lines.setdefault(tuple(row[a.name] for a in rest), []).append(row)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for ax, (key, label) in zip(axes.flat, SWEEP_PANELS):
+        if key in GAIT_TOLERANCES:
+            (section, name), tol = GAIT_TOLERANCES[key]
+            ref = getattr(getattr(params, section), name)
+            ax.axhspan(ref - tol, ref + tol, color="0.9")
+            ax.axhline(ref, color="0.6", ls=":")
+        for n, (others, rows) in enumerate(list(lines.items())[:SWEEP_MAX_LINES]):
+            name = ", ".join(f"{a.name}={v:g}" for a, v in zip(rest, others)) or None
+            x = [r[first.name] for r in rows]
+            y = [np.nan if r[key] is None else r[key] for r in rows]
+            ax.plot(x, y, "o-", color=f"C{n}", ms=4, label=name)
+            fell = [(xi, yi) for xi, yi, r in zip(x, y, rows) if r["fell"]]
+            if fell:
+                fx, fy = zip(*fell)
+                fy = [ax.get_ylim()[0] if math.isnan(v) else v for v in fy]
+                ax.plot(fx, fy, "x", color="C3", ms=9, mew=2)
+        ax.set_ylabel(label)
+    for ax in axes[1]:
+        ax.set_xlabel(first.name)
+    if rest:
+        axes[0][0].legend(fontsize=7, loc="best")
+    more = len(lines) - SWEEP_MAX_LINES
+    s = result.settings
+    fig.suptitle(f"sweep of {first.name}: {s['seconds']:g} s walks, seed {s['seed']}, "
+                 f"{s['launch']} launch, {s['floor']} floor (grey: reference and tolerance; "
+                 f"red x: fell)" + (f"; {more} more lines not drawn" if more > 0 else ""),
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

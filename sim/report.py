@@ -71,6 +71,17 @@ GAIT_ROWS: tuple[tuple[str, str, tuple[str, str] | None, str, int], ...] = (
     ("largest bisection error", "bisection_error_max_rad", None, "rad", 4),
 )
 
+# The issue's tolerance on each reference figure of the steady gait (issue 4; the closed-loop
+# tests state the same numbers): summary key -> (reference (section, field), +- tolerance).
+GAIT_TOLERANCES: dict[str, tuple[tuple[str, str], float]] = {
+    "step_length_m": (("gait", "step_length_m"), 0.035),
+    "step_frequency_hz": (("gait", "step_frequency_hz"), 0.12),
+    "speed_m_s": (("gait", "speed_m_s"), 0.05),
+    "interleg_at_heelstrike_rad": (("gait", "interleg_at_heelstrike_rad"), 0.05),
+    "end_state.body_rate_rad_s": (("end_state_sim", "body_rate_rad_s"), 0.25),
+    "knee_extension_s": (("gait", "knee_extended_after_swing_start_s"), 0.15),
+}
+
 
 def lookup(summary: Mapping[str, Any], dotted: str) -> Any:
     value: Any = summary

@@ -21,6 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim.params import MaxParams, load_params  # noqa: E402
+from sim.report import GAIT_TOLERANCES  # noqa: E402
 
 FIGURES = ("stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m", "end_damping_n_s_m",
            "fill_time_constant_s")
@@ -49,13 +50,18 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
         if "step_length_m" not in g:
             return c + 100.0
     ref, end = p.gait, p.end_state_sim
+
+    def miss(figure: str, summary_key: str) -> float:
+        (section, name), tolerance = GAIT_TOLERANCES[summary_key]
+        return (g[figure] - getattr(getattr(p, section), name)) / tolerance
+
     terms = [
-        ((g["step_length_m"] - ref.step_length_m) / 0.035),
-        ((g["step_frequency_hz"] - ref.step_frequency_hz) / 0.12),
-        ((g["speed_m_s"] - ref.speed_m_s) / 0.05),
-        ((g["interleg_at_heelstrike_rad"] - ref.interleg_at_heelstrike_rad) / 0.05),
-        ((g["body_rate_rad_s"] - end.body_rate_rad_s) / 0.25),
-        ((g["knee_extension_s"] - ref.knee_extended_after_swing_start_s) / 0.15
+        miss("step_length_m", "step_length_m"),
+        miss("step_frequency_hz", "step_frequency_hz"),
+        miss("speed_m_s", "speed_m_s"),
+        miss("interleg_at_heelstrike_rad", "interleg_at_heelstrike_rad"),
+        miss("body_rate_rad_s", "end_state.body_rate_rad_s"),
+        (miss("knee_extension_s", "knee_extension_s")
          if math.isfinite(g["knee_extension_s"]) else 5.0),
         0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6),
         max(0.0, g["pitch_max_rad"] - ref.body_pitch_max_rad) / 0.05,

@@ -1,0 +1,260 @@
+"""Parameter studies: walk the closed loop once per value of one or more parameters.
+
+A sweep axis is a parameter and its values, written as on the command line:
+
+    body.com_forward_m=-0.002:0.003:6      six values from -2 mm to +3 mm (ends included)
+    foot.forward_offset_m=0.005,0.01,0.015 a list
+    firmware.debounce_ms=1,5,15            a firmware parameter (host/firmware.FirmwareParams)
+
+Any number in the parameter file can be swept by its dotted path (`[section] key`, or
+`[section.sub] key` as `section.sub.key`); the changed document goes through the same loader
+and checks as the file itself, so a value out of range is refused with the key named.
+Several axes make a grid (every combination). Each point is one walk of the real firmware
+with the plant (sim/cosim.py), all with the same seed, so points differ only by the
+parameter. The walks run in parallel worker processes (docs/sweep.md).
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import os
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from host.errors import UserError
+from sim.floor import Floor
+
+FIRMWARE_PREFIX = "firmware."
+# The gait figures a sweep records per point (summary.json keys, docs/sim.md).
+FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "steady_steps", "step_length_m",
+           "step_frequency_hz", "speed_m_s", "interleg_at_heelstrike_rad",
+           "end_state.interleg_rate_rad_s", "end_state.body_rate_rad_s", "body_pitch_max_rad",
+           "min_clearance_m", "knee_extension_s", "bisection_error_max_rad")
+SETTING_FIX = ("write --set SECTION.KEY=V1,V2,... or --set SECTION.KEY=START:STOP:COUNT "
+               "(e.g. --set body.com_forward_m=-0.002:0.003:6; docs/sweep.md)")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept parameter: its dotted name and the values it takes."""
+
+    name: str
+    values: tuple[float, ...]
+
+    @property
+    def is_firmware(self) -> bool:
+        return self.name.startswith(FIRMWARE_PREFIX)
+
+
+def parse_axis(setting: str) -> Axis:
+    """`NAME=V1,V2,...` or `NAME=START:STOP:COUNT` (COUNT values, both ends included)."""
+    name, eq, spec = setting.partition("=")
+    name, spec = name.strip(), spec.strip()
+    if not eq or not name or not spec or "." not in name:
+        raise UserError(f"--set {setting!r} is not a parameter and its values", SETTING_FIX)
+    try:
+        if ":" in spec:
+            parts = spec.split(":")
+            if len(parts) != 3:
+                raise ValueError("a range is START:STOP:COUNT")
+            start, stop = float(parts[0]), float(parts[1])
+            count = int(parts[2])
+            if count < 1:
+                raise ValueError("COUNT must be 1 or more")
+            # rounded to 12 significant digits: 0.001, not 0.0010000000000000005
+            values = [start] if count == 1 else [float(f"{start + (stop - start) * k / (count - 1):.12g}")
+                                                  for k in range(count)]
+        else:
+            values = [float(v) for v in spec.split(",")]
+    except ValueError as err:
+        raise UserError(f"--set {setting!r}: {err}", SETTING_FIX) from None
+    if not all(math.isfinite(v) for v in values):
+        raise UserError(f"--set {setting!r}: every value must be a finite number", SETTING_FIX)
+    return Axis(name, tuple(values))
+
+
+def grid(axes: Sequence[Axis]) -> list[dict[str, float]]:
+    """Every combination of the axes' values, the last axis varying fastest."""
+    names = [a.name for a in axes]
+    if len(set(names)) != len(names):
+        raise UserError(f"a parameter is swept twice: {names}", "give each --set once")
+    return [dict(zip(names, combo)) for combo in itertools.product(*(a.values for a in axes))]
+
+
+def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dict, dict[str, int]]:
+    """(parameter document with the point's values, firmware parameter changes).
+
+    A name must already be a number in the document (or a firmware parameter): a sweep
+    changes values, it does not add keys."""
+    from host.firmware import FirmwareParams
+
+    out = copy.deepcopy(dict(doc))
+    firmware: dict[str, int] = {}
+    fw_names = [f.name for f in dataclasses.fields(FirmwareParams)]
+    for name, value in point.items():
+        if name.startswith(FIRMWARE_PREFIX):
+            key = name[len(FIRMWARE_PREFIX):]
+            if key not in fw_names:
+                raise UserError(f"--set {name}: the firmware has no parameter {key!r}",
+                                f"choose one of {', '.join(FIRMWARE_PREFIX + n for n in fw_names)}")
+            if not float(value).is_integer():
+                raise UserError(f"--set {name}={value:g}: firmware parameters are whole "
+                                "milliseconds or counts", "give integer values")
+            firmware[key] = int(value)
+            continue
+        *path, key = name.split(".")
+        table: Any = out
+        for part in path:
+            table = table.get(part) if isinstance(table, dict) else None
+        section = ".".join(path)
+        if not isinstance(table, dict):
+            raise UserError(f"--set {name}: the parameter file has no section [{section}]",
+                            "name a section of sim/config/max.toml (docs/plant.md, docs/sim.md)")
+        old = table.get(key)
+        if isinstance(old, bool) or not isinstance(old, (int, float)):
+            known = sorted(k for k, v in table.items()
+                           if isinstance(v, (int, float)) and not isinstance(v, bool))
+            raise UserError(f"--set {name}: [{section}] has no number {key!r}",
+                            f"numbers in [{section}]: {', '.join(known) or 'none'}")
+        if isinstance(old, int) and not float(value).is_integer():
+            raise UserError(f"--set {name}={value:g}: [{section}] {key} is an integer",
+                            "give integer values")
+        table[key] = int(value) if isinstance(old, int) else float(value)
+    return out, firmware
+
+
+def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
+                 source: str) -> None:
+    """Refuse the sweep before any walk if one of its points is not a valid parameter set."""
+    from host.firmware import Firmware, ParameterRefused
+    from sim.loop_config import loop_config_from_dict
+    from sim.params import params_from_mapping
+
+    fw = None
+    try:
+        for point in points:
+            changed, firmware = apply_point(doc, point)
+            where = f"{source} with " + ", ".join(f"{k}={v:g}" for k, v in point.items())
+            params_from_mapping(changed, where)
+            loop_config_from_dict(changed, where)
+            if firmware:
+                fw = fw or Firmware()
+                try:
+                    fw.set_params(**firmware)
+                except ParameterRefused as err:     # names the field and its range
+                    raise UserError(f"{where}: the firmware refuses it: {err.cause}",
+                                    err.fix) from None
+    finally:
+        if fw is not None:      # before the workers start: each loads its own library
+            fw.close()
+
+
+@dataclass(frozen=True)
+class WalkSpec:
+    """Everything one worker needs for one point (picklable)."""
+
+    doc: Mapping[str, Any]
+    source: str
+    point: Mapping[str, float]
+    seconds: float
+    seed: int
+    launch: str
+    floor: Floor
+
+
+def walk_point(spec: WalkSpec) -> dict[str, Any]:
+    """One walk: the point's values, then the figures of FIGURES (None where undefined)."""
+    from sim.cosim import Cosim
+    from sim.loop_config import loop_config_from_dict
+    from sim.params import params_from_mapping
+    from sim.report import lookup
+
+    changed, firmware = apply_point(spec.doc, spec.point)
+    params = params_from_mapping(changed, spec.source)
+    loop = loop_config_from_dict(changed, spec.source)
+    cosim = Cosim(params, loop, seed=spec.seed, launch=spec.launch,
+                  floor=spec.floor, firmware_params=firmware or None)
+    summary = cosim.run(max_time_s=spec.seconds).gait.summary()
+    row: dict[str, Any] = dict(spec.point)
+    for key in FIGURES:
+        row[key] = lookup(summary, key)
+    return row
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    axes: tuple[Axis, ...]
+    rows: tuple[dict[str, Any], ...]      # one per point walked, in grid order
+    settings: Mapping[str, Any]           # params source, seconds, seed, launch, floor
+    points: int                           # points in the grid
+    complete: bool                        # False: interrupted, `rows` is the walked prefix
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops handing out walks and keeps the rows."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, seconds: float,
+              seed: int = 0, launch: str = "push", floor: Floor | None = None,
+              jobs: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> SweepResult:
+    """Walk every point of the grid (in `jobs` worker processes; 1: in this process).
+
+    Ctrl-C stops the sweep: the result then holds the points walked so far."""
+    points = grid(axes)
+    check_points(doc, points, source)
+    floor = floor if floor is not None else Floor.level()
+    specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor) for p in points]
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(specs)))
+    rows: list[dict[str, Any]] = []
+    complete = True
+    try:
+        if jobs == 1:
+            for spec in specs:
+                rows.append(walk_point(spec))
+                if progress:
+                    progress(len(rows), len(specs))
+        else:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint) as pool:
+                try:
+                    for row in pool.map(walk_point, specs):
+                        rows.append(row)
+                        if progress:
+                            progress(len(rows), len(specs))
+                except KeyboardInterrupt:
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise
+    except KeyboardInterrupt:
+        complete = False
+    settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
+                "floor": floor.name}
+    return SweepResult(tuple(axes), tuple(rows), settings, len(specs), complete)
+
+
+def write_sweep(out_dir: Path, result: SweepResult) -> list[Path]:
+    """sweep.csv (one row per point) and sweep.json (settings, axes, rows); docs/sweep.md."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "sweep.csv"
+    columns = [a.name for a in result.axes] + list(FIGURES)
+    with csv_path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        for row in result.rows:
+            writer.writerow({k: ("" if row[k] is None else row[k]) for k in columns})
+    json_path = out_dir / "sweep.json"
+    json_path.write_text(json.dumps({
+        "settings": dict(result.settings),
+        "points": result.points,
+        "complete": result.complete,
+        "axes": [{"name": a.name, "values": list(a.values)} for a in result.axes],
+        "rows": list(result.rows),
+    }, indent=2) + "\n")
+    return [csv_path, json_path]

@@ -1,0 +1,159 @@
+"""Parameter sweeps (`maxloop sweep`, sim/sweep.py): settings, refusals, walks, files."""
+from __future__ import annotations
+
+import csv
+import json
+import signal
+
+import pytest
+
+from host.cli import main
+from host.config_file import DEFAULT_PARAMS_PATH, read_toml
+from host.errors import UserError
+from sim.floor import Floor
+from sim.sweep import FIGURES, Axis, apply_point, check_points, grid, parse_axis, run_sweep
+
+DOC = read_toml(DEFAULT_PARAMS_PATH)
+SOURCE = str(DEFAULT_PARAMS_PATH)
+
+
+def test_a_setting_is_a_list_or_a_range_with_both_ends():
+    assert parse_axis("body.mass_kg=7,8.5,9") == Axis("body.mass_kg", (7.0, 8.5, 9.0))
+    assert parse_axis("foot.radius_m=0.2:0.3:3").values == pytest.approx((0.2, 0.25, 0.3))
+    assert parse_axis("foot.radius_m=0.2:0.3:1").values == (0.2,)
+    assert parse_axis(" firmware.debounce_ms = 1,5 ").is_firmware
+
+
+@pytest.mark.parametrize("setting", ["body.mass_kg", "mass_kg=1", "body.mass_kg=", "=1",
+                                     "body.mass_kg=1:2", "body.mass_kg=1:2:0", "body.mass_kg=a,b",
+                                     "body.mass_kg=1:2:x", "body.mass_kg=nan", "body.mass_kg=1,inf"])
+def test_a_malformed_setting_is_refused_with_the_syntax(setting):
+    with pytest.raises(UserError) as err:
+        parse_axis(setting)
+    assert "START:STOP:COUNT" in err.value.fix
+
+
+def test_several_axes_make_every_combination_and_a_name_twice_is_refused():
+    points = grid([parse_axis("body.mass_kg=7,8"), parse_axis("firmware.debounce_ms=1,5,9")])
+    assert len(points) == 6
+    assert points[0] == {"body.mass_kg": 7.0, "firmware.debounce_ms": 1.0}
+    assert points[-1] == {"body.mass_kg": 8.0, "firmware.debounce_ms": 9.0}
+    with pytest.raises(UserError, match="twice"):
+        grid([parse_axis("body.mass_kg=7"), parse_axis("body.mass_kg=8")])
+
+
+def test_a_point_changes_only_its_values_in_a_copy_of_the_document():
+    changed, firmware = apply_point(DOC, {"body.com_forward_m": 0.002,
+                                          "sensors_model.foot_switch.close_force_n": 7.0,
+                                          "sensors_model.encoder.counts_per_rev": 4000.0,
+                                          "firmware.latch_pulse_ms": 90.0})
+    assert changed["body"]["com_forward_m"] == 0.002
+    assert changed["sensors_model"]["foot_switch"]["close_force_n"] == 7.0
+    assert changed["sensors_model"]["encoder"]["counts_per_rev"] == 4000
+    assert isinstance(changed["sensors_model"]["encoder"]["counts_per_rev"], int)
+    assert firmware == {"latch_pulse_ms": 90}
+    assert DOC["body"]["com_forward_m"] == 0.0          # the loaded file is untouched
+    assert changed["body"]["mass_kg"] == DOC["body"]["mass_kg"]
+
+
+@pytest.mark.parametrize("point, words", [
+    ({"nosuch.key": 1.0}, "no section [nosuch]"),
+    ({"body.nosuch_m": 1.0}, "no number 'nosuch_m'"),
+    ({"launch_push.stance": 1.0}, "no number 'stance'"),           # a string is not swept
+    ({"sensors_model.encoder.counts_per_rev": 2000.5}, "is an integer"),
+    ({"firmware.nosuch_ms": 1.0}, "no parameter 'nosuch_ms'"),
+    ({"firmware.debounce_ms": 2.5}, "whole"),
+])
+def test_a_name_that_is_not_a_number_of_the_file_is_refused_by_name(point, words):
+    with pytest.raises(UserError) as err:
+        apply_point(DOC, point)
+    assert words in err.value.cause and err.value.fix
+
+
+def test_a_value_out_of_range_is_refused_before_any_walk_naming_the_key():
+    with pytest.raises(UserError) as err:
+        check_points(DOC, [{"body.com_forward_m": 0.0}, {"body.mass_kg": -1.0}], SOURCE)
+    assert "[body] mass_kg must be > 0" in err.value.cause
+    assert "body.mass_kg=-1" in err.value.cause
+    with pytest.raises(UserError) as err:
+        check_points(DOC, [{"firmware.debounce_ms": 100000.0}], SOURCE)
+    assert "debounce_ms" in err.value.cause and "refuses" in err.value.cause
+    with pytest.raises(UserError, match="open_force_n"):      # a loop-config rule, too
+        check_points(DOC, [{"sensors_model.foot_switch.open_force_n": 9.0}], SOURCE)
+
+
+@pytest.mark.slow
+def test_moving_the_body_com_forward_makes_the_default_walker_faster():
+    """The study's speed knob (SPEC "Sensitivity"), in two walks run by two workers: measured
+    0.294 m/s at -1 mm and 0.372 m/s at +1 mm (docs/plant.md, "Why the default is slow")."""
+    result = run_sweep(DOC, SOURCE, [parse_axis("body.com_forward_m=-0.001,0.001")],
+                       seconds=20.0, jobs=2)
+    back, front = result.rows
+    assert result.complete and result.points == 2
+    assert not back["fell"] and not front["fell"]
+    assert front["speed_m_s"] > back["speed_m_s"] + 0.05
+    assert front["step_length_m"] > back["step_length_m"]
+    assert set(FIGURES) <= set(back)
+
+
+@pytest.mark.slow
+def test_a_point_that_cannot_walk_is_a_result_not_an_error():
+    # a 5 cm step up in its way: the sweep records the fall like any other figure
+    result = run_sweep(DOC, SOURCE, [parse_axis("firmware.latch_pulse_ms=60")], seconds=6.0,
+                       jobs=1, floor=Floor.steps([0.15], [0.05]))
+    (row,) = result.rows
+    assert row["fell"] and row["fall_kind"]
+
+
+@pytest.mark.slow
+def test_the_command_writes_csv_json_and_plot(tmp_path, capsys):
+    out = tmp_path / "sw"
+    code = main(["sweep", "--set", "body.com_forward_m=0,0.001", "--seconds", "12", "--jobs", "1",
+                 "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "reference" in text and "body.com_forward_m" in text
+    rows = list(csv.DictReader((out / "sweep.csv").open()))
+    assert [r["body.com_forward_m"] for r in rows] == ["0.0", "0.001"]
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["complete"] and doc["points"] == 2
+    assert doc["axes"] == [{"name": "body.com_forward_m", "values": [0.0, 0.001]}]
+    assert doc["settings"]["seconds"] == 12.0 and doc["settings"]["floor"] == "level"
+    assert float(rows[1]["speed_m_s"]) == doc["rows"][1]["speed_m_s"]
+    assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--set", "body.mass_kg=1:2:300"], "--max-walks"),
+    (["--set", "body.mass_kg=8", "--seconds", "0"], "--seconds"),
+    (["--set", "body.mass_kg=8", "--jobs", "0"], "--jobs"),
+    (["--set", "body.mass_kg=8", "--floor", "hills"], "not a floor"),
+    (["--set", "body.mass_kg=8", "--params", "/nonexistent.toml"], "file not found"),
+    (["--set", "body.mass_kg=-8"], "mass_kg must be > 0"),
+])
+def test_bad_command_lines_get_one_clear_message(argv, words, tmp_path, capsys):
+    code = main(["sweep", *argv, "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert words in err and "fix:" in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_walks_already_done(monkeypatch):
+    import sim.sweep as sweep
+
+    calls = {"n": 0}
+    real = sweep.walk_point
+
+    def walk_then_interrupt(spec):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            signal.raise_signal(signal.SIGINT)
+        return real(spec)
+
+    monkeypatch.setattr(sweep, "walk_point", walk_then_interrupt)
+    result = run_sweep(DOC, SOURCE, [parse_axis("body.com_forward_m=0,0.001,0.002")],
+                       seconds=3.0, jobs=1)
+    assert not result.complete and result.points == 3
+    assert [r["body.com_forward_m"] for r in result.rows] == [0.0]
