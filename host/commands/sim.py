@@ -48,6 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--canister-g", type=float, default=None, metavar="G",
                    help="CO2 left in the canister at the start (default: full; docs/gas.md)")
+    p.add_argument("--dissipation", action="store_true",
+                   help="also account where the energy goes: heel strikes, chain damping, knee "
+                        "stops (doubles the run time; docs/sim.md)")
     p.add_argument("--serve-pty", action="store_true",
                    help="serve the firmware's UART on a pseudo-terminal (prints its path, waits "
                         "for a reader, paces bytes in real time; docs/logging.md)")
@@ -98,8 +101,12 @@ def run(args: argparse.Namespace) -> int:
 
             result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
         summary = build_summary(result)
+        from sim.dissipation import dissipation_table_rows
         from sim.energy import energy_table_rows
-        console.print(gait_table(summary, params, extra_rows=energy_table_rows(summary)))
+        rows = energy_table_rows(summary)
+        if args.dissipation:
+            rows += dissipation_table_rows(summary)
+        console.print(gait_table(summary, params, extra_rows=rows))
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
             if args.summary_json is not None:
@@ -151,6 +158,9 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
         raise UserError(f"--canister-g {args.canister_g} is not a mass of CO2",
                         "give the grams left in the canister, 0 or more")
     observers: list = [GasObserver(None if args.canister_g is None else args.canister_g * 1e-3)]
+    if getattr(args, "dissipation", False):
+        from sim.dissipation import DissipationObserver
+        observers.append(DissipationObserver())
     if getattr(args, "serve_pty", False):
         from host.link import PtySink
         sink = PtySink(realtime=not args.fast)

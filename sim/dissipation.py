@@ -1,0 +1,124 @@
+"""Where the walker's mechanical energy goes: a per-step dissipation account (an observer).
+
+On level floor a steady gait gains no energy over a step, so the muscles' net work equals
+what is lost. This observer of sim.cosim.Cosim splits that loss every physics step:
+
+    E = kinetic + gravitational energy of the five bodies + elastic energy of the chains
+    dE = W_muscles - D_chain - L
+
+- W_muscles: the muscle torque of the step (constant over it: an explicit force element)
+  times the change of the outer-leg-to-body angle;
+- D_chain: the chains' damping loss: minus their work on the bodies, minus the gain of their
+  elastic energy;
+- L: the rest, which pymunk's contacts and joints take. It is booked to the event of its
+  step: a **heel strike** (a foot's normal force rose through `[gait_metrics]
+  contact_force_n` within the last HEEL_STRIKE_WINDOW_STEPS steps), a **knee stop** (a knee
+  latch caught at full extension, i.e. the knee hit its stop, within KNEE_WINDOW_STEPS
+  steps), or **rolling** (everything else: the rolling contacts and the integrator; small on
+  a good run, and either sign).
+
+`summary()` gives the per-step figures over the gait's steady steps (summary.json
+"dissipation", docs/sim.md). It costs about as much per step as the loop itself, so it runs
+only when asked for (`maxloop sim --dissipation`).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+HEEL_STRIKE_WINDOW_STEPS = 6     # an impact's contact settles within a few 1 ms steps
+KNEE_WINDOW_STEPS = 3
+KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "chain_damping_loss_j",
+        "rolling_loss_j")
+
+
+class DissipationObserver:
+    """The energy account of one run (see the module text)."""
+
+    def __init__(self) -> None:
+        self.totals = dict.fromkeys(KEYS, 0.0)
+        self._marks: dict[float, dict[str, float]] = {}
+
+    # ---- Observer hooks (sim/cosim.py) ------------------------------------------------------
+    def on_start(self, cosim: Any) -> None:
+        r = self.robot = cosim.robot
+        self._bodies = (r.body, r.outer_thigh, r.inner_thigh, r.outer_shank, r.inner_shank)
+        self._g = r.params.physics.gravity_m_s2
+        self._contact_n = cosim.loop.gait.contact_force_n
+        self._prev = self._state()
+        self._strike_left = self._knee_left = 0
+
+    def on_step(self, cosim: Any) -> None:
+        r, prev = self.robot, self._prev
+        now = self._state()
+        pa, oa, ia, pv, ov, iv, energy, chain_energy, forces, latched = prev
+        # the torques of this step, from its starting state (as Robot.step applied them);
+        # the pneumatics had already advanced, so their pressures are the ones read now
+        pn = r.pneumatics
+        tm = r.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if r.muscles_on else 0.0
+        tc = r.chain.torque_nm(oa + ia - 2.0 * pa, ov + iv - 2.0 * pv) if r.chain_on else 0.0
+        d_p, d_o, d_i = now[0] - pa, now[1] - oa, now[2] - ia
+        w_muscle = tm * (d_o - d_p)
+        w_chain = -tc * (d_o + d_i - 2.0 * d_p)
+        # the chains' work on the bodies is minus their elastic gain minus their damping loss
+        chain_loss = -(w_chain + (now[7] - chain_energy))
+        # dE = W_muscles - D_chain - L, with E including the chains' elastic energy
+        loss = w_muscle - chain_loss - (now[6] - energy)
+        if any(f0 < self._contact_n <= f1 for f0, f1 in zip(forces, now[8])):
+            self._strike_left = HEEL_STRIKE_WINDOW_STEPS
+        if any(not was and is_ for was, is_ in zip(latched, now[9])):
+            self._knee_left = KNEE_WINDOW_STEPS
+        t = self.totals
+        if self._strike_left > 0:
+            self._strike_left -= 1
+            t["heel_strike_loss_j"] += loss
+        elif self._knee_left > 0:
+            self._knee_left -= 1
+            t["knee_stop_loss_j"] += loss
+        else:
+            t["rolling_loss_j"] += loss
+        t["muscle_work_j"] += w_muscle
+        t["chain_damping_loss_j"] += chain_loss
+        self._prev = now
+
+    def on_heel_strike(self, cosim: Any, strike: Any) -> None:
+        self._marks[strike.t_s] = dict(self.totals)
+
+    def summary(self, result: Any) -> dict[str, Any]:
+        gait = result.gait
+        marks = [self._marks[h.t_s] for h in gait.heel_strikes if h.t_s in self._marks]
+        skip = gait.steady_skip_steps if len(marks) - 1 > gait.steady_skip_steps else 0
+        marks = marks[skip:]
+        steps = len(marks) - 1
+        per_step = ({k.replace("_j", "_per_step_j"): (marks[-1][k] - marks[0][k]) / steps
+                     for k in KEYS} if steps > 0 else None)
+        return {"dissipation": {"steps": max(steps, 0), "per_step": per_step,
+                                "total": dict(self.totals)}}
+
+    # ---- the state the account differences -------------------------------------------------
+    def _state(self) -> tuple:
+        r, g = self.robot, self._g
+        energy = 0.0
+        for b in self._bodies:
+            v = b.velocity
+            energy += (0.5 * b.mass * (v.x * v.x + v.y * v.y) + 0.5 * b.moment * b.angular_velocity ** 2
+                       + b.mass * g * b.local_to_world(b.center_of_gravity).y)
+        body, outer, inner = self._bodies[:3]
+        pa, oa, ia = body.angle, outer.angle, inner.angle
+        chain_energy = r.chain.energy_j(oa + ia - 2.0 * pa) if r.chain_on else 0.0
+        return (pa, oa, ia, body.angular_velocity, outer.angular_velocity,
+                inner.angular_velocity, energy + chain_energy, chain_energy,
+                r.foot_normal_force_n(), (r.outer_latched, r.inner_latched))
+
+
+# (label, per-step key, digits) of the lines `maxloop sim --dissipation` adds to its table
+TABLE_ROWS = (("energy in: muscle work per step", "muscle_work_per_step_j", 3),
+              ("  lost at heel strikes", "heel_strike_loss_per_step_j", 3),
+              ("  lost in the chains' damping", "chain_damping_loss_per_step_j", 3),
+              ("  lost at the knee stops", "knee_stop_loss_per_step_j", 3),
+              ("  lost rolling (contacts, integrator)", "rolling_loss_per_step_j", 3))
+
+
+def dissipation_table_rows(summary: dict[str, Any]) -> list[tuple[str, Any, Any, str, int]]:
+    """Rows (label, value, reference, unit, digits) for sim.report.gait_table."""
+    per_step = (summary.get("dissipation") or {}).get("per_step") or {}
+    return [(label, per_step.get(key), None, "J", digits) for label, key, digits in TABLE_ROWS]

@@ -1,0 +1,129 @@
+"""The dissipation account (sim/dissipation.py): it closes, and it finds the walker's losses."""
+from __future__ import annotations
+
+import dataclasses
+from types import SimpleNamespace
+
+import pymunk
+import pytest
+
+from sim.cosim import Cosim
+from sim.dissipation import DissipationObserver
+from sim.energy import GasObserver
+from sim.floor import Floor
+from sim.launch import state_from_launch
+from sim.loop_config import load_loop_config
+from sim.params import load_params
+from sim.pneumatics import BACK, FRONT
+
+P = load_params()
+LOOP = load_loop_config()
+
+
+def test_off_the_floor_the_muscles_and_chain_damping_explain_every_joule():
+    """Max hung by its hip from a frictionless pin, no floor, the knees latched: nothing but
+    the muscles and the chain dampers changes its mechanical energy (the pin and the latched
+    knees are workless), so the part booked to contacts stays at the integrator's error, here
+    under 1 % of the muscle work moved back and forth. Valves switch twice, the muscles work
+    both ways (the chain torque and its elastic energy change all the time)."""
+    from sim.robot import Robot
+
+    lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=-0.3, swing_leg_angle_rad=0.3,
+                             stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
+                             swing_knee_flexion_rad=0.0, valves=0)
+    robot = Robot(P, Floor.level(), state_from_launch(P, lp, "test"), floor_on=False)
+    robot.space.add(pymunk.PivotJoint(robot.space.static_body, robot.body, robot.body.position))
+    cosim = SimpleNamespace(robot=robot, loop=LOOP)
+    account = DissipationObserver()
+    account.on_start(cosim)
+    moved, worst = 0.0, 0.0
+    for k in range(3000):
+        if k == 200:
+            robot.set_valves(FRONT)
+        if k == 1500:
+            robot.set_valves(BACK)
+        before = account.totals["muscle_work_j"]
+        robot.step(P.physics.step_s)
+        account.on_step(cosim)
+        moved += abs(account.totals["muscle_work_j"] - before)
+        worst = max(worst, abs(account.totals["rolling_loss_j"]))
+    t = account.totals
+    assert moved > 0.5                                   # the muscles really worked
+    assert t["chain_damping_loss_j"] > 0.0               # a damper only takes
+    assert t["heel_strike_loss_j"] == t["knee_stop_loss_j"] == 0.0
+    assert worst < 0.01 * moved
+
+
+@pytest.fixture(scope="module")
+def walk():
+    account, gas = DissipationObserver(), GasObserver()
+    result = Cosim(P, LOOP, observers=[account, gas]).run(max_time_s=30.0)
+    return result, account.summary(result)["dissipation"], gas.summary(result)
+
+
+@pytest.mark.slow
+def test_a_steady_step_loses_what_the_muscles_put_in(walk):
+    """A limit cycle on level floor gains nothing per step: the named losses add up to the
+    muscles' net work, with at most 10 % left to the rolling contacts and the integrator.
+    Measured (default walker): 0.531 J in; heel strikes 0.215, chains 0.220, knees 0.118,
+    rolling -0.022 J."""
+    result, d, _ = walk
+    assert not result.gait.fell and d["steps"] >= 15
+    s = d["per_step"]
+    named = s["heel_strike_loss_per_step_j"] + s["chain_damping_loss_per_step_j"] + s["knee_stop_loss_per_step_j"]
+    assert named + s["rolling_loss_per_step_j"] == pytest.approx(s["muscle_work_per_step_j"], rel=0.02)
+    assert abs(s["rolling_loss_per_step_j"]) < 0.1 * s["muscle_work_per_step_j"]
+    for key in ("heel_strike_loss_per_step_j", "chain_damping_loss_per_step_j", "knee_stop_loss_per_step_j"):
+        assert s[key] > 0.05, key                        # each a real loss of the gait
+
+
+@pytest.mark.slow
+def test_the_account_and_the_gas_ledger_agree_on_the_muscle_work(walk):
+    """Two integrations of the same muscle force (per step from its starting state here, the
+    gas account's own in sim/energy.py): within 2 %."""
+    _, d, gas = walk
+    assert d["per_step"]["muscle_work_per_step_j"] == pytest.approx(gas["muscle_work_per_step_j"], rel=0.02)
+
+
+def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
+    """Max hung by its hip, the outer knee bent 0.6 rad and free: the shank swings down, hits
+    the hyperextension stop (inelastic) and the latch catches. That loss is a knee-stop loss.
+    pymunk's limit joint is soft: the knee overshoots the stop by ~6 mrad and the correction
+    gives some energy back over the next ~20 ms, outside the 3 ms window, so it lands in
+    "rolling" (measured: knee stop 0.074 J, rolling -0.014 J; the chain dampers take 0.098 J
+    of the ringing the impact excites). Asserted: the stop's loss is more than three times
+    what is left unexplained."""
+    from sim.robot import Robot
+
+    lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=0.0, swing_leg_angle_rad=0.0,
+                             stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
+                             swing_knee_flexion_rad=0.6, valves=0)
+    robot = Robot(P, Floor.level(), state_from_launch(P, lp, "test"), floor_on=False,
+                  muscles_on=False)
+    robot.space.add(pymunk.PivotJoint(robot.space.static_body, robot.body, robot.body.position))
+    assert not robot.outer_latched
+    cosim = SimpleNamespace(robot=robot, loop=LOOP)
+    account = DissipationObserver()
+    account.on_start(cosim)
+    for _ in range(1000):
+        robot.step(P.physics.step_s)
+        account.on_step(cosim)
+    t = account.totals
+    assert robot.outer_latched                           # it reached the stop and caught
+    assert t["knee_stop_loss_j"] > 0.02                  # shank ~0.7 kg falling ~5 cm
+    assert abs(t["rolling_loss_j"]) < t["knee_stop_loss_j"] / 3.0
+
+
+@pytest.mark.slow
+def test_maxloop_sim_dissipation_adds_the_account_to_summary_and_table(tmp_path, capsys):
+    import json
+
+    from host.cli import main
+
+    assert main(["sim", "--steps", "4", "--dissipation", "--no-plots", "--out", str(tmp_path / "r")]) == 0
+    assert "lost at heel strikes" in capsys.readouterr().out
+    d = json.loads((tmp_path / "r" / "summary.json").read_text())["dissipation"]
+    assert d["steps"] >= 3
+    assert set(d["per_step"]) == {"muscle_work_per_step_j", "heel_strike_loss_per_step_j",
+                                  "knee_stop_loss_per_step_j", "chain_damping_loss_per_step_j",
+                                  "rolling_loss_per_step_j"}
