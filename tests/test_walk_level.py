@@ -59,12 +59,14 @@ def test_step_length(walk):
     assert walk["step_length_m"] == pytest.approx(0.35, abs=0.035)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 1.05 Hz: the fitted plant (issue 4 fit) steps slower than the study")
+@pytest.mark.xfail(strict=True, reason="measured 1.05 Hz at the published CoM; the five muscle figures trade "
+                   "frequency against step length (docs/plant.md, 'Why the default is slow')")
 def test_step_frequency(walk):
     assert walk["step_frequency_hz"] == pytest.approx(1.2, abs=0.12)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 0.339 m/s: slower and slightly shorter steps (0.322 m) than the study")
+@pytest.mark.xfail(strict=True, reason="measured 0.339 m/s at the published CoM; no set of the five muscle "
+                   "figures walks upright faster than 0.346 m/s (docs/plant.md, 'Why the default is slow')")
 def test_speed(walk):
     assert walk["speed_m_s"] == pytest.approx(0.42, abs=0.05)
 

@@ -1,6 +1,6 @@
 """Fit the five uncertain muscle figures so the default gait matches the reference.
 
-Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]]
+Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]] [--fastest N]
 
 Every walk is the real closed loop (sim/cosim.py: the firmware library in lockstep with the
 plant); the gait figures are those of sim/gait.py over the steps after the first few. The
@@ -162,6 +162,38 @@ def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: i
     return x
 
 
+def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print) -> list[tuple]:
+    """Random samples of the five figures in the fit's log box, each a 20 s walk: the fastest
+    walkers that keep their body pitch within the issue's 0.2 rad (an upper bound on what the
+    muscle figures alone can give at this body CoM; docs/plant.md, "Why the default is slow")."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.log([BOUNDS[n][0] for n in FIGURES]), np.log([BOUNDS[n][1] for n in FIGURES])
+    points = [dict(zip(FIGURES, map(float, np.exp(rng.uniform(lo, hi))))) for _ in range(samples)]
+    walked = []
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for x, g in zip(points, pool.map(_walk_figures, [(p.source, x) for x in points])):
+            if "step_length_m" in g and not g["fell"]:
+                walked.append((g["speed_m_s"], x, g))
+    upright = sorted((w for w in walked if w[2]["pitch_max_rad"] <= 0.2), key=lambda w: -w[0])
+    leaning = sorted((w for w in walked if w[2]["pitch_max_rad"] > 0.2), key=lambda w: -w[0])
+    log(f"{samples} samples: {len(walked)} walked 20 s without falling, {len(upright)} of them "
+        f"with |body pitch| <= 0.2 rad")
+    for label, group in (("upright", upright[:5]), ("leaning (pitch > 0.2 rad)", leaning[:3])):
+        for v, x, g in group:
+            log(f"  {label}: {v:.3f} m/s, {g['step_frequency_hz']:.3f} Hz, {g['step_length_m']:.3f} m, "
+                f"pitch {g['pitch_max_rad']:.3f} rad  " + ", ".join(f"{k} {x[k]:.4g}" for k in FIGURES))
+    return upright
+
+
+def _walk_figures(args: tuple) -> dict:
+    source, x = args                 # the parameter file's path: MaxParams does not pickle
+    g = walk_firmware(with_figures(load_params(source), x), FIT_WALK_S)
+    g.pop("summary", None)
+    return g
+
+
 # The joint fit of the five muscle figures and the body's fore-aft CoM (--fit --with-com, the
 # firmware loop): every gait figure of the reference within its tolerance (docs/plant.md).
 COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "preload_m": 0.006128,
@@ -195,6 +227,8 @@ def main() -> int:
     ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max.toml with the CoM-variant figures")
+    ap.add_argument("--fastest", type=int, default=0, metavar="N",
+                    help="N random samples of the five figures: the fastest walkers found")
     ap.add_argument("--hinge", action="store_true",
                     help="cost only what lies beyond 70 %% of each tolerance (aim at passing all)")
     args = ap.parse_args()
@@ -208,6 +242,9 @@ def main() -> int:
         print(f"wrote {args.write_com_variant}: {COM_VARIANT}")
         return 0
     p = load_params()
+    if args.fastest:
+        fastest(p, args.fastest, log=lambda m: print(m, flush=True))
+        return 0
     if args.fit:
         names = FIGURES + (("com_forward_m",) if args.with_com else ())
         import json
