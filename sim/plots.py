@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -129,8 +130,8 @@ SWEEP_MAX_LINES = 8
 def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
     """Gait figures against the first swept parameter, one line per value of the others.
 
-    Shaded: the reference value and the issue's tolerance. Red crosses: walks that fell (at
-    their steady-gait figures when they had any)."""
+    Shaded: the reference value and the issue's tolerance. Crosses: walks that fell (red) or
+    stopped (orange), at their steady-gait figures when they had any."""
     from sim.report import GAIT_TOLERANCES
 
     first, rest = result.axes[0], result.axes[1:]
@@ -149,22 +150,25 @@ def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
             x = [r[first.name] for r in rows]
             y = [np.nan if r[key] is None else r[key] for r in rows]
             ax.plot(x, y, "o-", color=f"C{n}", ms=4, label=name)
-            fell = [(xi, yi) for xi, yi, r in zip(x, y, rows) if r["fell"]]
-            if fell:
-                fx, fy = zip(*fell)
-                fy = [ax.get_ylim()[0] if math.isnan(v) else v for v in fy]
-                ax.plot(fx, fy, "x", color="C3", ms=9, mew=2)
+            for ended, colour in (("fell", "C3"), ("stopped_time_s", "C1")):
+                marks = [(xi, yi) for xi, yi, r in zip(x, y, rows)
+                         if r[ended] and (ended == "fell" or not r["fell"])]
+                if marks:
+                    fx, fy = zip(*marks)
+                    fy = [ax.get_ylim()[0] if math.isnan(v) else v for v in fy]
+                    ax.plot(fx, fy, "x", color=colour, ms=9, mew=2)
         ax.set_ylabel(label)
     for ax in axes[1]:
         ax.set_xlabel(first.name)
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(6))
     if rest:
         axes[0][0].legend(fontsize=7, loc="best")
     more = len(lines) - SWEEP_MAX_LINES
     s = result.settings
     fig.suptitle(f"sweep of {first.name}: {s['seconds']:g} s walks, seed {s['seed']}, "
-                 f"{s['launch']} launch, {s['floor']} floor (grey: reference and tolerance; "
-                 f"red x: fell)" + (f"; {more} more lines not drawn" if more > 0 else ""),
-                 fontsize=9)
+                 f"{s['launch']} launch, floor: {s['floor']}\n"
+                 f"grey: reference and tolerance; x: fell (red), stopped (orange)"
+                 + (f"; {more} more lines not drawn" if more > 0 else ""), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -5,6 +5,7 @@ A sweep axis is a parameter and its values, written as on the command line:
     body.com_forward_m=-0.002:0.003:6      six values from -2 mm to +3 mm (ends included)
     foot.forward_offset_m=0.005,0.01,0.015 a list
     firmware.debounce_ms=1,5,15            a firmware parameter (host/firmware.FirmwareParams)
+    floor.step_m=-0.01:0.01:5              the floor: a step (or slope_rad, random_m) 3 m ahead
 
 Any number in the parameter file can be swept by its dotted path (`[section] key`, or
 `[section.sub] key` as `section.sub.key`); the changed document goes through the same loader
@@ -32,8 +33,18 @@ from host.errors import UserError
 from sim.floor import Floor
 
 FIRMWARE_PREFIX = "firmware."
+FLOOR_PREFIX = "floor."
+# Floors a sweep can vary, each by one number; the change starts FLOOR_START_X_M ahead of the
+# launch, where the walker is in its steady gait (about 9 steps in).
+FLOOR_START_X_M = 3.0
+FLOOR_AXES: dict[str, Callable[[float, int], Floor]] = {
+    "floor.step_m": lambda rise_m, seed: Floor.steps([FLOOR_START_X_M], [rise_m]),
+    "floor.slope_rad": lambda angle_rad, seed: Floor.slope(angle_rad, FLOOR_START_X_M),
+    "floor.random_m": lambda amplitude_m, seed: (Floor.random(seed, amplitude_m, start_x_m=FLOOR_START_X_M)
+                                                  if amplitude_m > 0 else Floor.level()),
+}
 # The gait figures a sweep records per point (summary.json keys, docs/sim.md).
-FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "steady_steps", "step_length_m",
+FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "stopped_time_s", "steady_steps", "step_length_m",
            "step_frequency_hz", "speed_m_s", "interleg_at_heelstrike_rad",
            "end_state.interleg_rate_rad_s", "end_state.body_rate_rad_s", "body_pitch_max_rad",
            "min_clearance_m", "knee_extension_s", "bisection_error_max_rad")
@@ -99,6 +110,16 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
     firmware: dict[str, int] = {}
     fw_names = [f.name for f in dataclasses.fields(FirmwareParams)]
     for name, value in point.items():
+        if name.startswith(FLOOR_PREFIX):
+            if name not in FLOOR_AXES:
+                raise UserError(f"--set {name}: no such floor", f"choose one of {', '.join(FLOOR_AXES)}")
+            if name == "floor.random_m" and value < 0.0:
+                raise UserError(f"--set {name}={value:g}: an amplitude is not negative",
+                                "give amplitudes of 0 or more (metres)")
+            if name == "floor.slope_rad" and abs(value) >= 0.5:
+                raise UserError(f"--set {name}={value:g}: not a floor a walker could stand on",
+                                "give slopes within +-0.5 rad")
+            continue
         if name.startswith(FIRMWARE_PREFIX):
             key = name[len(FIRMWARE_PREFIX):]
             if key not in fw_names:
@@ -130,6 +151,14 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
     return out, firmware
 
 
+def floor_of(point: Mapping[str, float], floor: Floor, seed: int) -> Floor:
+    """The point's floor: `floor` unless the point sweeps one of FLOOR_AXES."""
+    for name, value in point.items():
+        if name in FLOOR_AXES:
+            return FLOOR_AXES[name](value, seed)
+    return floor
+
+
 def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
                  source: str) -> None:
     """Refuse the sweep before any walk if one of its points is not a valid parameter set."""
@@ -137,6 +166,8 @@ def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
     from sim.loop_config import loop_config_from_dict
     from sim.params import params_from_mapping
 
+    if points and sum(name.startswith(FLOOR_PREFIX) for name in points[0]) > 1:
+        raise UserError("a sweep can vary one floor at a time", "give one --set floor.*")
     fw = None
     try:
         for point in points:
@@ -212,7 +243,11 @@ def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, seco
     points = grid(axes)
     check_points(doc, points, source)
     floor = floor if floor is not None else Floor.level()
-    specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor) for p in points]
+    if floor.name != "level" and any(a.name.startswith(FLOOR_PREFIX) for a in axes):
+        raise UserError(f"a floor is both given ({floor.name}) and swept",
+                        "leave --floor at level when you --set floor.*")
+    specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed))
+             for p in points]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(specs)))
     rows: list[dict[str, Any]] = []
     complete = True
@@ -234,8 +269,9 @@ def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, seco
                     raise
     except KeyboardInterrupt:
         complete = False
+    swept = [a.name for a in axes if a.name.startswith(FLOOR_PREFIX)]
     settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
-                "floor": floor.name}
+                "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept else floor.name}
     return SweepResult(tuple(axes), tuple(rows), settings, len(specs), complete)
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import signal
 
 import pytest
@@ -157,3 +158,40 @@ def test_ctrl_c_keeps_the_walks_already_done(monkeypatch):
                        seconds=3.0, jobs=1)
     assert not result.complete and result.points == 3
     assert [r["body.com_forward_m"] for r in result.rows] == [0.0]
+
+
+def test_floor_axes_build_their_floor_3_m_ahead_and_refuse_nonsense():
+    from sim.sweep import FLOOR_START_X_M, floor_of
+
+    level = Floor.level()
+    step = floor_of({"floor.step_m": -0.01}, level, seed=0)
+    assert step.height_at(FLOOR_START_X_M - 0.01) == 0.0
+    assert step.height_at(FLOOR_START_X_M + 0.01) == pytest.approx(-0.01)
+    slope = floor_of({"floor.slope_rad": -0.01}, level, seed=0)
+    assert slope.height_at(FLOOR_START_X_M + 1.0) == pytest.approx(-0.01, rel=1e-3)
+    rough = floor_of({"floor.random_m": 0.002}, level, seed=4)
+    assert rough == floor_of({"floor.random_m": 0.002}, level, seed=4)     # seeded
+    assert max(abs(y) for y in rough.y_m) <= 0.002
+    assert floor_of({"floor.random_m": 0.0}, level, seed=4) == level
+    assert floor_of({"body.mass_kg": 8.0}, level, seed=0) is level
+    for point, words in (({"floor.bumps": 1.0}, "no such floor"),
+                         ({"floor.random_m": -0.001}, "not negative"),
+                         ({"floor.slope_rad": 0.7}, "+-0.5 rad")):
+        with pytest.raises(UserError, match=re.escape(words)):
+            apply_point(DOC, point)
+    with pytest.raises(UserError, match="one floor at a time"):
+        check_points(DOC, grid([parse_axis("floor.step_m=0.01"), parse_axis("floor.slope_rad=0")]), SOURCE)
+    with pytest.raises(UserError, match="both given"):
+        run_sweep(DOC, SOURCE, [parse_axis("floor.step_m=0.01")], seconds=1.0,
+                  floor=Floor.slope(0.01))
+
+
+@pytest.mark.slow
+def test_a_floor_sweep_finds_the_step_the_default_walker_cannot_take():
+    """Measured (docs/plant.md, "What does not reach its target"): a 2 mm step up is walked,
+    a 5 mm step up trips the swing foot."""
+    result = run_sweep(DOC, SOURCE, [parse_axis("floor.step_m=0.002,0.005")], seconds=16.0, jobs=2)
+    small, large = result.rows
+    assert not small["fell"] and small["steps"] >= 14
+    assert large["fell"] and large["fall_kind"] == "foot_scuff"
+    assert result.settings["floor"].startswith("swept: floor.step_m")

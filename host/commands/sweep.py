@@ -114,7 +114,7 @@ def sweep_table(result: Any, params: Any) -> Table:
         table.add_column(axis.name, justify="right")
     for _, heading, _ in COLUMNS:
         table.add_column(heading, justify="right")
-    table.add_column("fell")
+    table.add_column("fell / stopped")
     ref_row = ["reference"] + [""] * (len(result.axes) - 1)
     for key, _, digits in COLUMNS:
         tol = GAIT_TOLERANCES.get(key)
@@ -123,8 +123,12 @@ def sweep_table(result: Any, params: Any) -> Table:
     for row in result.rows:
         cells = [f"{row[a.name]:g}" for a in result.axes]
         cells += [_cell(row, key, digits, params) for key, _, digits in COLUMNS]
-        cells.append(f"[red]{row['fall_kind']} at {row['fall_time_s']:.1f} s[/red]"
-                     if row["fell"] else "no")
+        if row["fell"]:
+            cells.append(f"[red]{row['fall_kind']} at {row['fall_time_s']:.1f} s[/red]")
+        elif row["stopped_time_s"] is not None:
+            cells.append(f"[yellow]stopped at {row['stopped_time_s']:.1f} s[/yellow]")
+        else:
+            cells.append("no")
         table.add_row(*cells)
     return table
 
