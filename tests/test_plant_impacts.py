@@ -1,0 +1,120 @@
+"""pymunk's heel and knee strikes against the ideal plastic impact of the five-link model
+(sim/impact.py): the model's impact losses are the published robot's, not the solver's."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sim.cosim import Cosim
+from sim.dissipation import DissipationObserver
+from sim.impact import BODY, INNER_SHANK, INNER_THIGH, OUTER_SHANK, OUTER_THIGH, plastic_impact, rigid_state
+from sim.loop_config import load_loop_config
+from sim.params import load_params
+
+P = load_params()
+LOOP = load_loop_config()
+WINDOW_STEPS = 50          # an impact and the chain ringing it excites settle within 50 ms
+
+
+class ImpactWatch(DissipationObserver):
+    """The dissipation account, plus the rigid state just before each heel strike and knee
+    strike and the energy lost in the WINDOW_STEPS physics steps from it."""
+
+    def on_start(self, cosim):
+        super().on_start(cosim)
+        self.before = rigid_state(self.robot)
+        self.events: list[dict] = []
+        self._open: list[dict] = []
+
+    def on_step(self, cosim):
+        r = self.robot
+        forces, latched = self._prev[8], self._prev[9]
+        lost_before = self._lost()
+        super().on_step(cosim)
+        now_forces, now_latched = r.foot_normal_force_n(), (r.outer_latched, r.inner_latched)
+        for e in self._open:
+            e["steps_left"] -= 1
+        for k in (0, 1):
+            if forces[k] < self._contact_n <= now_forces[k]:
+                self._open.append({"kind": "heel", "leg": k, "state": self.before,
+                                   "lost_from": lost_before, "steps_left": WINDOW_STEPS, "t": r.t_s})
+            if not latched[k] and now_latched[k]:
+                self._open.append({"kind": "knee", "leg": k, "state": self.before,
+                                   "lost_from": lost_before, "steps_left": WINDOW_STEPS, "t": r.t_s})
+        for e in [e for e in self._open if e["steps_left"] == 0]:
+            e["pymunk_loss_j"] = self._lost() - e["lost_from"]
+            self.events.append(e)
+            self._open.remove(e)
+        self.before = rigid_state(r)
+
+    def _lost(self) -> float:
+        t = self.totals
+        return t["heel_strike_loss_j"] + t["knee_stop_loss_j"] + t["chain_damping_loss_j"] + t["rolling_loss_j"]
+
+
+@pytest.fixture(scope="module")
+def watched():
+    watch = ImpactWatch()
+    result = Cosim(P, LOOP, observers=[watch]).run(max_time_s=20.0)
+    assert not result.gait.fell
+    steady_from = result.gait.steady[0].start_s
+    return [e for e in watch.events if e["t"] > steady_from]
+
+
+def test_an_ideal_impact_keeps_its_constraints_never_gains_energy_and_is_a_projection():
+    watch = ImpactWatch()
+    Cosim(P, LOOP, observers=[watch]).run(max_time_s=3.0)
+    s = watch.before                      # mid-step: the inner leg stands, the outer swings
+    for feet in ((True, False), (False, True), (True, True)):
+        for bisecting in (True, False):
+            hit = plastic_impact(s, feet_on_floor=feet, bisecting=bisecting)
+            w = hit.velocity_after.reshape(5, 3)[:, 2]
+            assert hit.loss_j >= -1e-12
+            assert w[OUTER_THIGH] == pytest.approx(w[OUTER_SHANK], abs=1e-9)      # knees locked
+            assert w[INNER_THIGH] == pytest.approx(w[INNER_SHANK], abs=1e-9)
+            if bisecting:
+                assert w[OUTER_THIGH] + w[INNER_THIGH] == pytest.approx(2 * w[BODY], abs=1e-9)
+            for k in (0, 1):
+                if feet[k]:
+                    assert np.allclose(hit.foot_velocity_after_m_s[k], 0.0, atol=1e-9)
+            # a second impact with the same constraints finds nothing left to take
+            after = SimpleNamespace(**{f: getattr(s, f) for f in s.__dataclass_fields__})
+            after.velocity_m_s = hit.velocity_after.reshape(5, 3)[:, :2]
+            after.omega_rad_s = w
+            again = plastic_impact(type(s)(**vars(after)), feet_on_floor=feet, bisecting=bisecting)
+            assert again.loss_j == pytest.approx(0.0, abs=1e-9)
+    # both feet held with both knees locked leaves the linkage no motion at all
+    assert plastic_impact(s, feet_on_floor=(True, True)).energy_after_j == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
+    """Ideal: the new stance foot fixed, both knees locked, the bisecting constraint, the old
+    stance foot free (it lifts off: its point moves up after the impact, as in the study).
+    pymunk: all the robot loses in the 50 ms from the step before contact, the heel strike
+    itself and the ringing of the compliant chains it excites. Measured: 0.29..0.33 J ideal,
+    2..5 % more in pymunk."""
+    heels = [e for e in watched if e["kind"] == "heel"]
+    assert len(heels) >= 8
+    for e in heels:
+        feet = (e["leg"] == 0, e["leg"] == 1)
+        ideal = plastic_impact(e["state"], feet_on_floor=feet)
+        assert ideal.foot_velocity_after_m_s[1 - e["leg"]][1] > 0.05      # old foot lifts off
+        assert 0.2 < ideal.loss_j < 0.4
+        assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.10), e["t"]
+
+
+@pytest.mark.slow
+def test_pymunk_knee_strikes_lose_what_the_ideal_impact_loses(watched):
+    """Ideal: the swing knee locks, the stance foot stays on the floor, bisecting constraint.
+    Measured: 0.20..0.22 J ideal, pymunk within 1 %."""
+    knees = [e for e in watched if e["kind"] == "knee"]
+    assert len(knees) >= 8
+    for e in knees:
+        stance = 1 - e["leg"]
+        feet = (stance == 0, stance == 1)
+        ideal = plastic_impact(e["state"], feet_on_floor=feet)
+        assert 0.1 < ideal.loss_j < 0.3
+        assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.10), e["t"]
