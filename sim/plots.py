@@ -173,3 +173,37 @@ def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_stability(path: Path, walks: list, results: list) -> Path:
+    """Deviation of the end state from the fixed point, stride by stride, for every launch
+    (log scale, in units of the reference tolerances), beside the decay the largest estimated
+    multiplier predicts; one panel per section (sim/stability.py)."""
+    from sim.stability import END_STATE_SCALE, NOISE_FLOOR_FACTOR, SKIP_STRIDES, stride_states
+
+    fig, axes = plt.subplots(1, len(results), figsize=(11, 4.2), sharey=True)
+    for ax, m in zip(np.atleast_1d(axes), results):
+        starts = []
+        for w in walks:
+            x = stride_states(w, m.section)
+            if len(x) == 0:
+                continue
+            e = np.linalg.norm((x - m.fixed_point) / END_STATE_SCALE, axis=1)
+            ax.semilogy(np.arange(len(e)), e, color="C3" if w.fell else "C0", lw=0.8, alpha=0.7)
+            if not w.fell and len(e) > SKIP_STRIDES:
+                starts.append(e[SKIP_STRIDES])
+        ax.axhline(NOISE_FLOOR_FACTOR * m.noise, color="0.5", ls=":", lw=1)
+        if starts:
+            k = np.arange(SKIP_STRIDES, SKIP_STRIDES + 7)
+            ax.semilogy(k, np.median(starts) * m.largest ** (k - SKIP_STRIDES), "k--", lw=1.5,
+                        label=f"largest multiplier {m.largest:.2f}")
+            ax.legend(fontsize=8, loc="upper right")
+        ax.set_title(f"heel strikes of the {m.section} foot", fontsize=10)
+        ax.set_xlabel("stride")
+    np.atleast_1d(axes)[0].set_ylabel("|end-state deviation| (reference tolerances)")
+    fig.suptitle("recovery from perturbed launches (blue: walked on, red: fell; dotted: fit's "
+                 "noise floor)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -228,7 +228,7 @@ class SweepResult:
     complete: bool                        # False: interrupted, `rows` is the walked prefix
 
 
-def _ignore_sigint() -> None:
+def ignore_sigint() -> None:
     """Workers leave Ctrl-C to the parent, which stops handing out walks and keeps the rows."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -258,7 +258,7 @@ def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, seco
                 if progress:
                     progress(len(rows), len(specs))
         else:
-            with ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint) as pool:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=ignore_sigint) as pool:
                 try:
                     for row in pool.map(walk_point, specs):
                         rows.append(row)

@@ -1,0 +1,120 @@
+"""`maxloop stability`: is the walker's cycle stable, and how quickly does it recover?
+
+Walks the closed loop from `--launches` push launches scattered around the default one
+(stance-leg rate +-15 %, swing-leg rate +-30 %, swing-leg angle +-0.03 rad, times --spread),
+in parallel, and estimates the Floquet multipliers of the stride-to-stride map of the end
+states just before heel strike, as the study does (sim/stability.py, docs/stability.md).
+Writes `runs/stability-<timestamp>/` with stability.json and stability.png.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from host.errors import UserError
+
+RUNS_DIR = Path("runs")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("stability", help="Floquet multipliers of the walker from perturbed launches",
+                              description=__doc__)
+    p.add_argument("--launches", type=int, default=16, metavar="N", help="perturbed launches (default 16)")
+    p.add_argument("--spread", type=float, default=1.0, metavar="X",
+                   help="scale of the launch scatter (default 1)")
+    p.add_argument("--seconds", type=float, default=40.0, metavar="S",
+                   help="simulated time of each walk (default 40 s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the launch scatter (default 0)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="walks run at once (default: one per CPU core)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default runs/stability-<timestamp>)")
+    p.add_argument("--no-plots", action="store_true", help="skip stability.png")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from host.config_file import DEFAULT_PARAMS_PATH, read_toml
+    from sim.params import params_from_mapping
+    from sim.stability import estimate, launch_points, walk_launches
+
+    if args.launches < 2:
+        raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
+    if not (math.isfinite(args.spread) and args.spread > 0):
+        raise UserError(f"--spread {args.spread} is not a scale", "give a positive --spread, e.g. 1")
+    if not (math.isfinite(args.seconds) and args.seconds >= 10):
+        raise UserError(f"--seconds {args.seconds} is too short for a map of strides",
+                        "give --seconds 10 or more (default 40)")
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
+    source = args.params or DEFAULT_PARAMS_PATH
+    doc = read_toml(source)
+    params = params_from_mapping(doc, str(source))
+    out_dir = args.out or RUNS_DIR / time.strftime("stability-%Y%m%d-%H%M%S")
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=140)
+    points = launch_points(doc, args.launches, args.spread, args.seed)
+    with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
+        task = bar.add_task("walks", total=len(points))
+        walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
+                              progress=lambda done, total: bar.update(task, completed=done))
+    fell = sum(w.fell for w in walks)
+    results = [estimate(walks, section, seed=args.seed) for section in ("outer", "inner")]
+
+    ref = params.end_state_sim
+    table = Table(title=f"stride map at heel strikes: {len(walks)} launches (spread {args.spread:g}), "
+                        f"{fell} fell")
+    for col in ("section (heel strike of)", "interleg rad", "interleg rate rad/s", "body rate rad/s",
+                "|multipliers|", "largest, 5..95 %", "stride pairs"):
+        table.add_column(col, justify="right")
+    table.add_row("reference (sim)", f"{ref.interleg_rad:.3f}", f"{ref.interleg_rate_rad_s:.3f}",
+                  f"{ref.body_rate_rad_s:.3f}", "inside unit circle", "", "", style="dim")
+    for m in results:
+        mags = ", ".join(f"{abs(e):.2f}" for e in m.eigenvalues)
+        verdict = "" if m.stable else " [red]unstable[/red]"
+        table.add_row(m.section, *(f"{v:.3f}" for v in m.fixed_point), mags + verdict,
+                      f"{m.largest_spread[0]:.2f}..{m.largest_spread[1]:.2f}", str(m.strides))
+    console.print(table)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        written = [out_dir / "stability.json"]
+        written[0].write_text(json.dumps(stability_json(args, walks, results, fell), indent=2) + "\n")
+        if not args.no_plots:
+            from sim.plots import plot_stability
+            written.append(plot_stability(out_dir / "stability.png", walks, results))
+    except OSError as err:
+        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    return 0
+
+
+def stability_json(args: argparse.Namespace, walks, results, fell: int) -> dict:
+    return {
+        "settings": {"params": str(args.params or "sim/config/max.toml"), "launches": args.launches,
+                     "spread": args.spread, "seconds": args.seconds, "seed": args.seed},
+        "fell": fell,
+        "launches": [{"launch": dict(w.launch), "steps": len(w.swing_feet), "fell": w.fell} for w in walks],
+        "sections": [{
+            "section": m.section,
+            "fixed_point": {"interleg_rad": m.fixed_point[0], "interleg_rate_rad_s": m.fixed_point[1],
+                            "body_rate_rad_s": m.fixed_point[2]},
+            "multipliers": [{"re": e.real, "im": e.imag, "abs": abs(e)} for e in m.eigenvalues],
+            "largest_abs": m.largest,
+            "largest_abs_5_95": list(m.largest_spread),
+            "stable": m.stable,
+            "stride_pairs": m.strides,
+            "walks_used": m.walks,
+            "noise_scaled_rms": m.noise,
+        } for m in results],
+    }
