@@ -19,6 +19,14 @@ if TYPE_CHECKING:
     from sim.sweep import SweepResult
 
 
+def _save(fig: "plt.Figure", path: Path) -> Path:
+    """Lay out, write the PNG, free the figure."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _window(result: RunResult, n_steps: int) -> tuple[int, int]:
     """Rows of `n_steps` steady steps (or whatever the run has)."""
     t = result.truth["t_s"]
@@ -67,10 +75,7 @@ def plot_traces(path: Path, result: RunResult, params: MaxParams, n_steps: int =
                 a.axvline(h.t_s, color="C3" if h.foot == "inner" else "C2", lw=0.6, alpha=0.6)
     fig.suptitle("Max in closed loop (dotted: the study's figures; lines: heel strikes, "
                  "green outer, red inner)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: int = 10) -> Path:
@@ -114,10 +119,7 @@ def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: i
     ax.set_title(f"one step, t = {t0:.2f} .. {t1:.2f} s (figures spread {spacing} m apart; "
                  "green outer leg, red inner leg)", fontsize=10)
     ax.set_xticks([])
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 # The panels of a sweep plot: (summary key, label with unit).
@@ -169,10 +171,7 @@ def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
                  f"{s['launch']} launch, floor: {s['floor']}\n"
                  f"grey: reference and tolerance; x: fell (red), stopped (orange)"
                  + (f"; {more} more lines not drawn" if more > 0 else ""), fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_stability(path: Path, walks: list, results: list) -> Path:
@@ -203,7 +202,4 @@ def plot_stability(path: Path, walks: list, results: list) -> Path:
     np.atleast_1d(axes)[0].set_ylabel("|end-state deviation| (reference tolerances)")
     fig.suptitle("recovery from perturbed launches (blue: walked on, red: fell; dotted: fit's "
                  "noise floor)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
