@@ -40,6 +40,7 @@ END_STATE_SCALE = np.array([0.05, 0.6, 0.25])
 SCATTER = {"stance_leg_rate_rad_s": 0.15, "swing_leg_rate_rad_s": 0.30, "swing_leg_angle_rad": 0.03}
 SKIP_STRIDES = 1          # the launch stride is not on the map's domain yet
 NOISE_FLOOR_FACTOR = 3.0  # fit only deviations above 3x the settled scatter
+MIN_STRIDES = 4           # a walk's strides after the launch's, to enter the fit
 
 
 @dataclass(frozen=True)
@@ -151,11 +152,13 @@ def fit_map(series: Sequence[np.ndarray], fixed_point: np.ndarray, floor: float 
 
 def estimate(walks: Sequence[Walk], section: str, *, bootstrap: int = 200, seed: int = 0) -> Multipliers:
     """The multipliers of the stride map at `section`'s heel strikes, from walks that did not fall."""
-    series = [stride_states(w, section)[SKIP_STRIDES:] for w in walks if not w.fell]
-    series = [x for x in series if len(x) >= 4]
+    standing = [w for w in walks if not w.fell]
+    series = [stride_states(w, section)[SKIP_STRIDES:] for w in standing]
+    series = [x for x in series if len(x) >= MIN_STRIDES]
     if len(series) < 2:
-        raise UserError(f"only {len(series)} walks stayed up long enough to measure the map",
-                        "walk longer, or launch with a smaller --spread")
+        raise UserError(f"only {len(series)} of {len(walks)} walks give {MIN_STRIDES} strides "
+                        f"after the launch ({len(walks) - len(standing)} fell)",
+                        "walk longer (--seconds), or launch with a smaller --spread")
     late = np.vstack([x[len(x) // 2:] for x in series])
     fixed = np.mean(late, axis=0)
     # the noise floor: the scatter of the settled strides (sensor noise, switch timing)

@@ -55,7 +55,7 @@ def test_the_map_fit_finds_a_growing_mode_too():
 
 def test_too_few_walks_or_strides_is_a_clear_error():
     walks = _synthetic_walks(np.diag([0.5, 0.3, 0.1]), walks=1)
-    with pytest.raises(UserError, match="walks stayed up"):
+    with pytest.raises(UserError, match="strides after the launch"):
         estimate(walks, "outer")
 
 
@@ -83,8 +83,9 @@ def test_the_default_walker_is_stable_and_recovers_from_scattered_launches():
 def test_bad_command_lines_get_one_clear_message(tmp_path, capsys):
     for argv, words in ((["--launches", "1"], "--launches"), (["--spread", "0"], "--spread"),
                         (["--seconds", "5"], "--seconds"), (["--jobs", "0"], "--jobs"),
+                        (["--out", "/proc/nowhere"], "cannot write"),
                         (["--params", "/nonexistent.toml"], "file not found")):
-        assert main(["stability", *argv, "--out", str(tmp_path / "x")]) == 2
+        assert main(["stability", "--out", str(tmp_path / "x"), *argv]) == 2
         err = capsys.readouterr().err
         assert words in err and "fix:" in err and "Traceback" not in err
     assert not (tmp_path / "x").exists()

@@ -131,9 +131,10 @@ def test_the_command_writes_csv_json_and_plot(tmp_path, capsys):
     (["--set", "body.mass_kg=8", "--floor", "hills"], "not a floor"),
     (["--set", "body.mass_kg=8", "--params", "/nonexistent.toml"], "file not found"),
     (["--set", "body.mass_kg=-8"], "mass_kg must be > 0"),
+    (["--set", "body.mass_kg=8", "--out", "/proc/nowhere"], "cannot write"),   # before any walk
 ])
 def test_bad_command_lines_get_one_clear_message(argv, words, tmp_path, capsys):
-    code = main(["sweep", *argv, "--out", str(tmp_path / "x")])
+    code = main(["sweep", "--out", str(tmp_path / "x"), *argv])
     err = capsys.readouterr().err
     assert code == 2
     assert words in err and "fix:" in err and "Traceback" not in err

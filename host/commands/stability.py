@@ -18,9 +18,11 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from host.commands.sweep import _make_out_dir
 from host.errors import UserError
 
 RUNS_DIR = Path("runs")
+MIN_SECONDS = 15.0      # five strides per section after the launch's at ~1 Hz
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,15 +53,16 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
     if not (math.isfinite(args.spread) and args.spread > 0):
         raise UserError(f"--spread {args.spread} is not a scale", "give a positive --spread, e.g. 1")
-    if not (math.isfinite(args.seconds) and args.seconds >= 10):
+    if not (math.isfinite(args.seconds) and args.seconds >= MIN_SECONDS):
         raise UserError(f"--seconds {args.seconds} is too short for a map of strides",
-                        "give --seconds 10 or more (default 40)")
+                        f"give --seconds {MIN_SECONDS:g} or more (default 40)")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
     out_dir = args.out or RUNS_DIR / time.strftime("stability-%Y%m%d-%H%M%S")
+    _make_out_dir(out_dir)            # before the walks: an unwritable place fails now
     console = Console()
     if not console.is_terminal:
         console = Console(width=140)

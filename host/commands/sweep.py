@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from host.commands.sim import parse_floor
     from host.config_file import DEFAULT_PARAMS_PATH, read_toml
     from sim.params import params_from_mapping
-    from sim.sweep import grid, parse_axis, run_sweep, write_sweep
+    from sim.sweep import check_points, grid, parse_axis, run_sweep, write_sweep
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     floor = parse_floor(args.floor)
     out_dir = args.out or RUNS_DIR / time.strftime("sweep-%Y%m%d-%H%M%S")
 
+    check_points(doc, grid(axes), str(source))     # a bad value fails before anything is written
+    _make_out_dir(out_dir)            # before the walks: an unwritable place fails now, not after
     console = Console()
     if not console.is_terminal:       # a log file or a pipe: room for every column
         console = Console(width=160)
@@ -102,6 +104,14 @@ def run(args: argparse.Namespace) -> int:
                       "(written above)[/yellow]")
         return 130
     return 0
+
+
+def _make_out_dir(out_dir: Path) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"cannot write to {out_dir}: {err.strerror}",
+                        "give a writable --out directory") from None
 
 
 def sweep_table(result: Any, params: Any) -> Table:
