@@ -47,7 +47,8 @@ FLOOR_AXES: dict[str, Callable[[float, int], Floor]] = {
 FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "stopped_time_s", "steady_steps", "step_length_m",
            "step_frequency_hz", "speed_m_s", "interleg_at_heelstrike_rad",
            "end_state.interleg_rate_rad_s", "end_state.body_rate_rad_s", "body_pitch_max_rad",
-           "min_clearance_m", "knee_extension_s", "bisection_error_max_rad")
+           "min_clearance_m", "knee_extension_s", "bisection_error_max_rad",
+           "co2_per_step_mg", "cost_of_transport", "canister_life_min")
 SETTING_FIX = ("write --set SECTION.KEY=V1,V2,... or --set SECTION.KEY=START:STOP:COUNT "
                "(e.g. --set body.com_forward_m=-0.002:0.003:6; docs/sweep.md)")
 
@@ -204,15 +205,16 @@ def walk_point(spec: WalkSpec) -> dict[str, Any]:
     """One walk: the point's values, then the figures of FIGURES (None where undefined)."""
     from sim.cosim import Cosim
     from sim.loop_config import loop_config_from_dict
+    from sim.energy import GasObserver
     from sim.params import params_from_mapping
-    from sim.report import lookup
+    from sim.report import build_summary, lookup
 
     changed, firmware = apply_point(spec.doc, spec.point)
     params = params_from_mapping(changed, spec.source)
     loop = loop_config_from_dict(changed, spec.source)
-    cosim = Cosim(params, loop, seed=spec.seed, launch=spec.launch,
-                  floor=spec.floor, firmware_params=firmware or None)
-    summary = cosim.run(max_time_s=spec.seconds).gait.summary()
+    cosim = Cosim(params, loop, seed=spec.seed, launch=spec.launch, floor=spec.floor,
+                  firmware_params=firmware or None, observers=[GasObserver()])
+    summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
     row: dict[str, Any] = dict(spec.point)
     for key in FIGURES:
         row[key] = lookup(summary, key)

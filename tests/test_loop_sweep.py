@@ -98,6 +98,17 @@ def test_moving_the_body_com_forward_makes_the_default_walker_faster():
 
 
 @pytest.mark.slow
+def test_each_walk_books_its_gas_and_a_higher_supply_pressure_costs_more():
+    """CO2 per muscle fill goes with the pressure swing (0.5 - 0.24 against 0.7 - 0.24 MPa);
+    measured 157 and 259 mg per step (208 at the default 0.6 MPa, the calibrated figure)."""
+    result = run_sweep(DOC, SOURCE, [parse_axis("pneumatics.stage2_mpa=0.5,0.7")], seconds=20.0, jobs=2)
+    low, high = result.rows
+    assert 120.0 < low["co2_per_step_mg"] < 200.0
+    assert high["co2_per_step_mg"] > 1.4 * low["co2_per_step_mg"]
+    assert high["canister_life_min"] < low["canister_life_min"]
+
+
+@pytest.mark.slow
 def test_a_point_that_cannot_walk_is_a_result_not_an_error():
     # a 5 cm step up in its way: the sweep records the fall like any other figure
     result = run_sweep(DOC, SOURCE, [parse_axis("firmware.latch_pulse_ms=60")], seconds=6.0,

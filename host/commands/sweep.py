@@ -31,7 +31,7 @@ COLUMNS = (("steps", "steps", 0), ("step_length_m", "step m", 3),
            ("interleg_at_heelstrike_rad", "interleg rad", 3),
            ("end_state.body_rate_rad_s", "body rate rad/s", 2),
            ("body_pitch_max_rad", "|pitch| rad", 3), ("min_clearance_m", "clear mm", 1),
-           ("knee_extension_s", "knee s", 3))
+           ("knee_extension_s", "knee s", 3), ("co2_per_step_mg", "CO2 mg/step", 0))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -126,9 +126,15 @@ def sweep_table(result: Any, params: Any) -> Table:
         table.add_column(heading, justify="right")
     table.add_column("fell / stopped")
     ref_row = ["reference"] + [""] * (len(result.axes) - 1)
+    energy_ref = params.raw.get("energy", {})
     for key, _, digits in COLUMNS:
         tol = GAIT_TOLERANCES.get(key)
-        ref_row.append(f"{getattr(getattr(params, tol[0][0]), tol[0][1]):.{digits}f}" if tol else "")
+        if tol:
+            ref_row.append(f"{getattr(getattr(params, tol[0][0]), tol[0][1]):.{digits}f}")
+        elif key in energy_ref:                 # [energy] of the reference: CO2 per step
+            ref_row.append(f"{energy_ref[key]:.{digits}f}")
+        else:
+            ref_row.append("")
     table.add_row(*ref_row, "", style="dim")
     for row in result.rows:
         cells = [f"{row[a.name]:g}" for a in result.axes]
