@@ -22,15 +22,14 @@ A multiplier of the stride map is the square of the step-to-step one for a symme
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from host.errors import UserError
-from sim.sweep import ignore_sigint, apply_point
+from sim.sweep import check_points, cosim_at
+from sim.workers import map_walks
 
 END_STATE = ("end_interleg_rad", "end_interleg_rate_rad_s", "end_body_rate_rad_s")
 # Each end-state component in units of its reference tolerance (issue 4: +-0.05 rad,
@@ -70,14 +69,8 @@ def launch_points(doc: Mapping[str, Any], launches: int, spread: float, seed: in
 
 def walk_launch(args: tuple) -> Walk:
     """Worker: one closed-loop walk from a changed push launch (picklable arguments)."""
-    from sim.cosim import Cosim
-    from sim.loop_config import loop_config_from_dict
-    from sim.params import params_from_mapping
-
     doc, source, point, seconds = args
-    changed, _ = apply_point(doc, point)
-    result = Cosim(params_from_mapping(changed, source), loop_config_from_dict(changed, source),
-                   launch="push").run(max_time_s=seconds)
+    result = cosim_at(doc, source, point, launch="push").run(max_time_s=seconds)
     steps = result.gait.steps
     x = np.array([[getattr(s, k) for k in END_STATE] for s in steps]).reshape(-1, 3)
     return Walk(dict(point), x, tuple(s.swing_foot for s in steps), result.gait.fell)
@@ -86,27 +79,10 @@ def walk_launch(args: tuple) -> Walk:
 def walk_launches(doc: Mapping[str, Any], source: str, points: Sequence[Mapping[str, float]],
                   seconds: float, jobs: int | None = None,
                   progress: Callable[[int, int], None] | None = None) -> list[Walk]:
-    from sim.params import params_from_mapping
-
-    for point in points:             # refuse a bad file or launch before any walk
-        params_from_mapping(apply_point(doc, point)[0], source)
+    """One walk per launch point (sim/workers.py), each point checked before any walks."""
+    check_points(doc, points, source)
     args = [(dict(doc), source, p, seconds) for p in points]
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(args)))
-    walks: list[Walk] = []
-    if jobs == 1:
-        mapped = map(walk_launch, args)
-    else:
-        pool = ProcessPoolExecutor(max_workers=jobs, initializer=ignore_sigint)
-        mapped = pool.map(walk_launch, args)
-    try:
-        for w in mapped:
-            walks.append(w)
-            if progress:
-                progress(len(walks), len(args))
-    finally:
-        if jobs > 1:
-            pool.shutdown(cancel_futures=True)
-    return walks
+    return list(map_walks(walk_launch, args, jobs, progress))
 
 
 @dataclass(frozen=True)

@@ -22,26 +22,25 @@ import dataclasses
 import itertools
 import json
 import math
-import os
-import signal
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from host.errors import UserError
 from sim.floor import Floor
+from sim.workers import map_walks
 
 FIRMWARE_PREFIX = "firmware."
 FLOOR_PREFIX = "floor."
 # Floors a sweep can vary, each by one number; the change starts FLOOR_START_X_M ahead of the
 # launch, where the walker is in its steady gait (about 9 steps in).
 FLOOR_START_X_M = 3.0
-FLOOR_AXES: dict[str, Callable[[float, int], Floor]] = {
-    "floor.step_m": lambda rise_m, seed: Floor.steps([FLOOR_START_X_M], [rise_m]),
-    "floor.slope_rad": lambda angle_rad, seed: Floor.slope(angle_rad, FLOOR_START_X_M),
-    "floor.random_m": lambda amplitude_m, seed: (Floor.random(seed, amplitude_m, start_x_m=FLOOR_START_X_M)
-                                                  if amplitude_m > 0 else Floor.level()),
+# name -> (the floor of a value and a seed, smallest and largest value a walker could meet)
+FLOOR_AXES: dict[str, tuple[Callable[[float, int], Floor], float, float]] = {
+    "floor.step_m": (lambda rise_m, seed: Floor.steps([FLOOR_START_X_M], [rise_m]), -0.2, 0.2),
+    "floor.slope_rad": (lambda angle_rad, seed: Floor.slope(angle_rad, FLOOR_START_X_M), -0.5, 0.5),
+    "floor.random_m": (lambda amplitude_m, seed: (Floor.random(seed, amplitude_m, start_x_m=FLOOR_START_X_M)
+                                                   if amplitude_m > 0 else Floor.level()), 0.0, 0.05),
 }
 # The gait figures a sweep records per point (summary.json keys, docs/sim.md).
 FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "stopped_time_s", "steady_steps", "step_length_m",
@@ -59,10 +58,6 @@ class Axis:
 
     name: str
     values: tuple[float, ...]
-
-    @property
-    def is_firmware(self) -> bool:
-        return self.name.startswith(FIRMWARE_PREFIX)
 
 
 def parse_axis(setting: str) -> Axis:
@@ -114,12 +109,10 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
         if name.startswith(FLOOR_PREFIX):
             if name not in FLOOR_AXES:
                 raise UserError(f"--set {name}: no such floor", f"choose one of {', '.join(FLOOR_AXES)}")
-            if name == "floor.random_m" and value < 0.0:
-                raise UserError(f"--set {name}={value:g}: an amplitude is not negative",
-                                "give amplitudes of 0 or more (metres)")
-            if name == "floor.slope_rad" and abs(value) >= 0.5:
-                raise UserError(f"--set {name}={value:g}: not a floor a walker could stand on",
-                                "give slopes within +-0.5 rad")
+            _, lo, hi = FLOOR_AXES[name]
+            if not lo <= value <= hi:
+                raise UserError(f"--set {name}={value:g}: not a floor a walker could meet",
+                                f"give {name} within {lo:g}..{hi:g}")
             continue
         if name.startswith(FIRMWARE_PREFIX):
             key = name[len(FIRMWARE_PREFIX):]
@@ -156,7 +149,7 @@ def floor_of(point: Mapping[str, float], floor: Floor, seed: int) -> Floor:
     """The point's floor: `floor` unless the point sweeps one of FLOOR_AXES."""
     for name, value in point.items():
         if name in FLOOR_AXES:
-            return FLOOR_AXES[name](value, seed)
+            return FLOOR_AXES[name][0](value, seed)
     return floor
 
 
@@ -201,19 +194,24 @@ class WalkSpec:
     floor: Floor
 
 
-def walk_point(spec: WalkSpec) -> dict[str, Any]:
-    """One walk: the point's values, then the figures of FIGURES (None where undefined)."""
+def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float], **cosim_kw: Any):
+    """The closed loop (sim.cosim.Cosim) of the document with the point's values applied."""
     from sim.cosim import Cosim
     from sim.loop_config import loop_config_from_dict
-    from sim.energy import GasObserver
     from sim.params import params_from_mapping
+
+    changed, firmware = apply_point(doc, point)
+    return Cosim(params_from_mapping(changed, source), loop_config_from_dict(changed, source),
+                 firmware_params=firmware or None, **cosim_kw)
+
+
+def walk_point(spec: WalkSpec) -> dict[str, Any]:
+    """One walk: the point's values, then the figures of FIGURES (None where undefined)."""
+    from sim.energy import GasObserver
     from sim.report import build_summary, lookup
 
-    changed, firmware = apply_point(spec.doc, spec.point)
-    params = params_from_mapping(changed, spec.source)
-    loop = loop_config_from_dict(changed, spec.source)
-    cosim = Cosim(params, loop, seed=spec.seed, launch=spec.launch, floor=spec.floor,
-                  firmware_params=firmware or None, observers=[GasObserver()])
+    cosim = cosim_at(spec.doc, spec.source, spec.point, seed=spec.seed, launch=spec.launch,
+                     floor=spec.floor, observers=[GasObserver()])
     summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
     row: dict[str, Any] = dict(spec.point)
     for key in FIGURES:
@@ -230,51 +228,45 @@ class SweepResult:
     complete: bool                        # False: interrupted, `rows` is the walked prefix
 
 
-def ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which stops handing out walks and keeps the rows."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+class Sweep:
+    """A grid of walks, every point checked when it is made (a bad value is refused before
+    anything walks or is written); `run()` walks them."""
+
+    def __init__(self, doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *,
+                 seconds: float, seed: int = 0, launch: str = "push",
+                 floor: Floor | None = None) -> None:
+        points = grid(axes)
+        check_points(doc, points, source)
+        floor = floor if floor is not None else Floor.level()
+        swept = [a.name for a in axes if a.name.startswith(FLOOR_PREFIX)]
+        if swept and floor.name != "level":
+            raise UserError(f"a floor is both given ({floor.name}) and swept",
+                            "leave --floor at level when you --set floor.*")
+        self.axes = tuple(axes)
+        self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed))
+                      for p in points]
+        self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
+                         "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept
+                         else floor.name}
+
+    def run(self, jobs: int | None = None,
+            progress: Callable[[int, int], None] | None = None) -> SweepResult:
+        """Walk every point (sim/workers.py). Ctrl-C stops the sweep: the result then holds
+        the points walked so far."""
+        rows: list[dict[str, Any]] = []
+        try:
+            for row in map_walks(walk_point, self.specs, jobs, progress):
+                rows.append(row)
+        except KeyboardInterrupt:
+            pass
+        return SweepResult(self.axes, tuple(rows), self.settings, len(self.specs),
+                           complete=len(rows) == len(self.specs))
 
 
-def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, seconds: float,
-              seed: int = 0, launch: str = "push", floor: Floor | None = None,
-              jobs: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> SweepResult:
-    """Walk every point of the grid (in `jobs` worker processes; 1: in this process).
-
-    Ctrl-C stops the sweep: the result then holds the points walked so far."""
-    points = grid(axes)
-    check_points(doc, points, source)
-    floor = floor if floor is not None else Floor.level()
-    if floor.name != "level" and any(a.name.startswith(FLOOR_PREFIX) for a in axes):
-        raise UserError(f"a floor is both given ({floor.name}) and swept",
-                        "leave --floor at level when you --set floor.*")
-    specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed))
-             for p in points]
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(specs)))
-    rows: list[dict[str, Any]] = []
-    complete = True
-    try:
-        if jobs == 1:
-            for spec in specs:
-                rows.append(walk_point(spec))
-                if progress:
-                    progress(len(rows), len(specs))
-        else:
-            with ProcessPoolExecutor(max_workers=jobs, initializer=ignore_sigint) as pool:
-                try:
-                    for row in pool.map(walk_point, specs):
-                        rows.append(row)
-                        if progress:
-                            progress(len(rows), len(specs))
-                except KeyboardInterrupt:
-                    pool.shutdown(wait=True, cancel_futures=True)
-                    raise
-    except KeyboardInterrupt:
-        complete = False
-    swept = [a.name for a in axes if a.name.startswith(FLOOR_PREFIX)]
-    settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
-                "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept else floor.name}
-    return SweepResult(tuple(axes), tuple(rows), settings, len(specs), complete)
+def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, jobs: int | None = None,
+              progress: Callable[[int, int], None] | None = None, **settings: Any) -> SweepResult:
+    """Sweep(doc, source, axes, **settings).run(jobs, progress)."""
+    return Sweep(doc, source, axes, **settings).run(jobs, progress)
 
 
 def write_sweep(out_dir: Path, result: SweepResult) -> list[Path]:

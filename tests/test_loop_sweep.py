@@ -22,7 +22,7 @@ def test_a_setting_is_a_list_or_a_range_with_both_ends():
     assert parse_axis("body.mass_kg=7,8.5,9") == Axis("body.mass_kg", (7.0, 8.5, 9.0))
     assert parse_axis("foot.radius_m=0.2:0.3:3").values == pytest.approx((0.2, 0.25, 0.3))
     assert parse_axis("foot.radius_m=0.2:0.3:1").values == (0.2,)
-    assert parse_axis(" firmware.debounce_ms = 1,5 ").is_firmware
+    assert parse_axis(" firmware.debounce_ms = 1,5 ") == Axis("firmware.debounce_ms", (1.0, 5.0))
 
 
 @pytest.mark.parametrize("setting", ["body.mass_kg", "mass_kg=1", "body.mass_kg=", "=1",
@@ -187,8 +187,8 @@ def test_floor_axes_build_their_floor_3_m_ahead_and_refuse_nonsense():
     assert floor_of({"floor.random_m": 0.0}, level, seed=4) == level
     assert floor_of({"body.mass_kg": 8.0}, level, seed=0) is level
     for point, words in (({"floor.bumps": 1.0}, "no such floor"),
-                         ({"floor.random_m": -0.001}, "not negative"),
-                         ({"floor.slope_rad": 0.7}, "+-0.5 rad")):
+                         ({"floor.random_m": -0.001}, "within 0..0.05"),
+                         ({"floor.slope_rad": 0.7}, "within -0.5..0.5")):
         with pytest.raises(UserError, match=re.escape(words)):
             apply_point(DOC, point)
     with pytest.raises(UserError, match="one floor at a time"):

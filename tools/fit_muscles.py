@@ -166,16 +166,15 @@ def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print)
     """Random samples of the five figures in the fit's log box, each a 20 s walk: the fastest
     walkers that keep their body pitch within the issue's 0.2 rad (an upper bound on what the
     muscle figures alone can give at this body CoM; docs/plant.md, "Why the default is slow")."""
-    from concurrent.futures import ProcessPoolExecutor
+    from sim.workers import map_walks
 
     rng = np.random.default_rng(seed)
     lo, hi = np.log([BOUNDS[n][0] for n in FIGURES]), np.log([BOUNDS[n][1] for n in FIGURES])
     points = [dict(zip(FIGURES, map(float, np.exp(rng.uniform(lo, hi))))) for _ in range(samples)]
     walked = []
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for x, g in zip(points, pool.map(_walk_figures, [(p.source, x) for x in points])):
-            if "step_length_m" in g and not g["fell"]:
-                walked.append((g["speed_m_s"], x, g))
+    for x, g in zip(points, map_walks(_walk_figures, [(p.source, x) for x in points], jobs)):
+        if "step_length_m" in g and not g["fell"]:
+            walked.append((g["speed_m_s"], x, g))
     upright = sorted((w for w in walked if w[2]["pitch_max_rad"] <= 0.2), key=lambda w: -w[0])
     leaning = sorted((w for w in walked if w[2]["pitch_max_rad"] > 0.2), key=lambda w: -w[0])
     log(f"{samples} samples: {len(walked)} walked 20 s without falling, {len(upright)} of them "

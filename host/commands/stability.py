@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from host.commands.sweep import _make_out_dir
+from host.outdir import make_out_dir
 from host.errors import UserError
 
 RUNS_DIR = Path("runs")
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
     out_dir = args.out or RUNS_DIR / time.strftime("stability-%Y%m%d-%H%M%S")
-    _make_out_dir(out_dir)            # before the walks: an unwritable place fails now
+    make_out_dir(out_dir)            # before the walks: an unwritable place fails now
     console = Console()
     if not console.is_terminal:
         console = Console(width=140)

@@ -22,6 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from host.errors import UserError
+from host.outdir import make_out_dir
 
 DEFAULT_SECONDS = 30.0
 DEFAULT_MAX_WALKS = 200
@@ -63,14 +64,14 @@ def run(args: argparse.Namespace) -> int:
     from host.commands.sim import parse_floor
     from host.config_file import DEFAULT_PARAMS_PATH, read_toml
     from sim.params import params_from_mapping
-    from sim.sweep import check_points, grid, parse_axis, run_sweep, write_sweep
+    from sim.sweep import Sweep, parse_axis, write_sweep
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     axes = [parse_axis(s) for s in args.settings]
-    walks = len(grid(axes))
+    walks = math.prod(len(a.values) for a in axes)
     if walks > args.max_walks:
         raise UserError(f"the grid has {walks} walks, more than --max-walks {args.max_walks}",
                         "give fewer values, or raise --max-walks")
@@ -80,17 +81,16 @@ def run(args: argparse.Namespace) -> int:
     floor = parse_floor(args.floor)
     out_dir = args.out or RUNS_DIR / time.strftime("sweep-%Y%m%d-%H%M%S")
 
-    check_points(doc, grid(axes), str(source))     # a bad value fails before anything is written
-    _make_out_dir(out_dir)            # before the walks: an unwritable place fails now, not after
+    sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
+                  launch=args.launch, floor=floor)   # a bad value fails before anything is written
+    make_out_dir(out_dir)             # before the walks: an unwritable place fails now, not after
     console = Console()
     if not console.is_terminal:       # a log file or a pipe: room for every column
         console = Console(width=160)
     with Progress(TextColumn("[bold]sweeping[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task("sweep", total=walks)
-        result = run_sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
-                           launch=args.launch, floor=floor, jobs=args.jobs,
-                           progress=lambda done, total: bar.update(task, completed=done))
+        result = sweep.run(args.jobs, progress=lambda done, total: bar.update(task, completed=done))
     console.print(sweep_table(result, params))
     try:
         written = write_sweep(out_dir, result)
@@ -106,14 +106,6 @@ def run(args: argparse.Namespace) -> int:
                       "(written above)[/yellow]")
         return 130
     return 0
-
-
-def _make_out_dir(out_dir: Path) -> None:
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise UserError(f"cannot write to {out_dir}: {err.strerror}",
-                        "give a writable --out directory") from None
 
 
 def sweep_table(result: Any, params: Any) -> Table:
