@@ -23,7 +23,7 @@ only when asked for (`maxloop sim --dissipation`).
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 HEEL_STRIKE_WINDOW_STEPS = 6     # an impact's contact settles within a few 1 ms steps
 KNEE_WINDOW_STEPS = 3
@@ -31,18 +31,30 @@ KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "chain_dampin
         "rolling_loss_j")
 
 
+class AccountState(NamedTuple):
+    """What the account differences from one physics step to the next (pymunk angles)."""
+
+    body_rad: float
+    outer_rad: float
+    inner_rad: float
+    energy_j: float               # kinetic + gravitational + chain elastic (Robot.energy_j)
+    chain_energy_j: float
+    foot_forces_n: tuple[float, float]
+    latched: tuple[bool, bool]    # (outer, inner) knee latches
+
+
 class DissipationObserver:
-    """The energy account of one run (see the module text)."""
+    """The energy account of one run (see the module text). After each step,
+    `last_events` says which foot struck and which knee latch caught in it, (outer, inner)."""
 
     def __init__(self) -> None:
         self.totals = dict.fromkeys(KEYS, 0.0)
         self._marks: dict[float, dict[str, float]] = {}
+        self.last_events: tuple[tuple[bool, bool], tuple[bool, bool]] = ((False, False), (False, False))
 
     # ---- Observer hooks (sim/cosim.py) ------------------------------------------------------
     def on_start(self, cosim: Any) -> None:
-        r = self.robot = cosim.robot
-        self._bodies = (r.body, r.outer_thigh, r.inner_thigh, r.outer_shank, r.inner_shank)
-        self._g = r.params.physics.gravity_m_s2
+        self.robot = cosim.robot
         self._contact_n = cosim.loop.gait.contact_force_n
         self._prev = self._state()
         self._strike_left = self._knee_left = 0
@@ -50,22 +62,20 @@ class DissipationObserver:
     def on_step(self, cosim: Any) -> None:
         r, prev = self.robot, self._prev
         now = self._state()
-        pa, oa, ia, pv, ov, iv, energy, chain_energy, forces, latched = prev
-        # the torques of this step, from its starting state (as Robot.step applied them);
-        # the pneumatics had already advanced, so their pressures are the ones read now
-        pn = r.pneumatics
-        tm = r.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if r.muscles_on else 0.0
-        tc = r.chain.torque_nm(oa + ia - 2.0 * pa, ov + iv - 2.0 * pv) if r.chain_on else 0.0
-        d_p, d_o, d_i = now[0] - pa, now[1] - oa, now[2] - ia
-        w_muscle = tm * (d_o - d_p)
-        w_chain = -tc * (d_o + d_i - 2.0 * d_p)
+        # the torques Robot.step held over this step, times the angles they turned through
+        d_p, d_o, d_i = now.body_rad - prev.body_rad, now.outer_rad - prev.outer_rad, now.inner_rad - prev.inner_rad
+        w_muscle = r.muscle_torque_nm * (d_o - d_p)
+        w_chain = -r.chain_torque_nm * (d_o + d_i - 2.0 * d_p)
         # the chains' work on the bodies is minus their elastic gain minus their damping loss
-        chain_loss = -(w_chain + (now[7] - chain_energy))
+        chain_loss = -(w_chain + (now.chain_energy_j - prev.chain_energy_j))
         # dE = W_muscles - D_chain - L, with E including the chains' elastic energy
-        loss = w_muscle - chain_loss - (now[6] - energy)
-        if any(f0 < self._contact_n <= f1 for f0, f1 in zip(forces, now[8])):
+        loss = w_muscle - chain_loss - (now.energy_j - prev.energy_j)
+        struck = tuple(f0 < self._contact_n <= f1 for f0, f1 in zip(prev.foot_forces_n, now.foot_forces_n))
+        caught = tuple(not was and is_ for was, is_ in zip(prev.latched, now.latched))
+        self.last_events = (struck, caught)
+        if any(struck):
             self._strike_left = HEEL_STRIKE_WINDOW_STEPS
-        if any(not was and is_ for was, is_ in zip(latched, now[9])):
+        if any(caught):
             self._knee_left = KNEE_WINDOW_STEPS
         t = self.totals
         if self._strike_left > 0:
@@ -94,20 +104,12 @@ class DissipationObserver:
         return {"dissipation": {"steps": max(steps, 0), "per_step": per_step,
                                 "total": dict(self.totals)}}
 
-    # ---- the state the account differences -------------------------------------------------
-    def _state(self) -> tuple:
-        r, g = self.robot, self._g
-        energy = 0.0
-        for b in self._bodies:
-            v = b.velocity
-            energy += (0.5 * b.mass * (v.x * v.x + v.y * v.y) + 0.5 * b.moment * b.angular_velocity ** 2
-                       + b.mass * g * b.local_to_world(b.center_of_gravity).y)
-        body, outer, inner = self._bodies[:3]
-        pa, oa, ia = body.angle, outer.angle, inner.angle
+    def _state(self) -> AccountState:
+        r = self.robot
+        pa, oa, ia = r.body.angle, r.outer_thigh.angle, r.inner_thigh.angle
         chain_energy = r.chain.energy_j(oa + ia - 2.0 * pa) if r.chain_on else 0.0
-        return (pa, oa, ia, body.angular_velocity, outer.angular_velocity,
-                inner.angular_velocity, energy + chain_energy, chain_energy,
-                r.foot_normal_force_n(), (r.outer_latched, r.inner_latched))
+        return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(),
+                            (r.outer_latched, r.inner_latched))
 
 
 # (label, per-step key, digits) of the lines `maxloop sim --dissipation` adds to its table

@@ -142,6 +142,8 @@ class Robot:
         self.muscle = MuscleModel.from_params(p)
         self.chain = ChainLinkage.from_params(p)
         self.pneumatics = Pneumatics(p, state.valves, state.p_front_mpa, state.p_back_mpa)
+        # the force elements' torques over the last step: muscles on the outer legs, chain T
+        self.muscle_torque_nm = self.chain_torque_nm = 0.0
         self._last_dt_s = p.physics.step_s
         # foot contact impulses, summed by pymunk's post-solve callbacks during each step
         self._impulse = [0.0, 0.0]
@@ -194,6 +196,7 @@ class Robot:
         set_t(po, tm - tc)
         set_t(pi, -tc)
         set_t(pb, 2.0 * tc - tm)
+        self.muscle_torque_nm, self.chain_torque_nm = tm, tc    # held for the step (sim/dissipation.py)
         imp = self._impulse
         imp[0] = imp[1] = 0.0
         self.space.step(dt_s)

@@ -64,14 +64,14 @@ def walk():
 @pytest.mark.slow
 def test_a_steady_step_loses_what_the_muscles_put_in(walk):
     """A limit cycle on level floor gains nothing per step: the named losses add up to the
-    muscles' net work, with at most 10 % left to the rolling contacts and the integrator.
-    Measured (default walker): 0.531 J in; heel strikes 0.215, chains 0.220, knees 0.118,
-    rolling -0.022 J."""
+    muscles' net work (measured: to 3e-5 of it; asserted 0.5 %, the strides' energy scatter),
+    with at most 10 % left to the rolling contacts and the integrator. Measured (default
+    walker): 0.531 J in; heel strikes 0.215, chains 0.220, knees 0.118, rolling -0.022 J."""
     result, d, _ = walk
     assert not result.gait.fell and d["steps"] >= 15
     s = d["per_step"]
     named = s["heel_strike_loss_per_step_j"] + s["chain_damping_loss_per_step_j"] + s["knee_stop_loss_per_step_j"]
-    assert named + s["rolling_loss_per_step_j"] == pytest.approx(s["muscle_work_per_step_j"], rel=0.02)
+    assert named + s["rolling_loss_per_step_j"] == pytest.approx(s["muscle_work_per_step_j"], rel=0.005)
     assert abs(s["rolling_loss_per_step_j"]) < 0.1 * s["muscle_work_per_step_j"]
     for key in ("heel_strike_loss_per_step_j", "chain_damping_loss_per_step_j", "knee_stop_loss_per_step_j"):
         assert s[key] > 0.05, key                        # each a real loss of the gait
@@ -80,9 +80,9 @@ def test_a_steady_step_loses_what_the_muscles_put_in(walk):
 @pytest.mark.slow
 def test_the_account_and_the_gas_ledger_agree_on_the_muscle_work(walk):
     """Two integrations of the same muscle force (per step from its starting state here, the
-    gas account's own in sim/energy.py): within 2 %."""
+    gas account's own in sim/energy.py): measured 0.4 % apart, asserted 1 %."""
     _, d, gas = walk
-    assert d["per_step"]["muscle_work_per_step_j"] == pytest.approx(gas["muscle_work_per_step_j"], rel=0.02)
+    assert d["per_step"]["muscle_work_per_step_j"] == pytest.approx(gas["muscle_work_per_step_j"], rel=0.01)
 
 
 def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():

@@ -30,19 +30,15 @@ class ImpactWatch(DissipationObserver):
 
     def on_step(self, cosim):
         r = self.robot
-        forces, latched = self._prev[8], self._prev[9]
         lost_before = self._lost()
         super().on_step(cosim)
-        now_forces, now_latched = r.foot_normal_force_n(), (r.outer_latched, r.inner_latched)
         for e in self._open:
             e["steps_left"] -= 1
-        for k in (0, 1):
-            if forces[k] < self._contact_n <= now_forces[k]:
-                self._open.append({"kind": "heel", "leg": k, "state": self.before,
-                                   "lost_from": lost_before, "steps_left": WINDOW_STEPS, "t": r.t_s})
-            if not latched[k] and now_latched[k]:
-                self._open.append({"kind": "knee", "leg": k, "state": self.before,
-                                   "lost_from": lost_before, "steps_left": WINDOW_STEPS, "t": r.t_s})
+        for kind, legs in zip(("heel", "knee"), self.last_events):     # (struck, caught)
+            for k in (0, 1):
+                if legs[k]:
+                    self._open.append({"kind": kind, "leg": k, "state": self.before,
+                                       "lost_from": lost_before, "steps_left": WINDOW_STEPS, "t": r.t_s})
         for e in [e for e in self._open if e["steps_left"] == 0]:
             e["pymunk_loss_j"] = self._lost() - e["lost_from"]
             self.events.append(e)
@@ -94,8 +90,8 @@ def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
     """Ideal: the new stance foot fixed, both knees locked, the bisecting constraint, the old
     stance foot free (it lifts off: its point moves up after the impact, as in the study).
     pymunk: all the robot loses in the 50 ms from the step before contact, the heel strike
-    itself and the ringing of the compliant chains it excites. Measured: 0.29..0.33 J ideal,
-    2..5 % more in pymunk."""
+    itself and the ringing of the compliant chains it excites. Measured: 0.29..0.32 J ideal,
+    2.5..4.3 % more in pymunk (never less: the solver only adds loss)."""
     heels = [e for e in watched if e["kind"] == "heel"]
     assert len(heels) >= 8
     for e in heels:
@@ -103,13 +99,14 @@ def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
         ideal = plastic_impact(e["state"], feet_on_floor=feet)
         assert ideal.foot_velocity_after_m_s[1 - e["leg"]][1] > 0.05      # old foot lifts off
         assert 0.2 < ideal.loss_j < 0.4
-        assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.10), e["t"]
+        # the solver's iterated impulses and the chains' ringing: measured 2.5..4.3 % over
+        assert ideal.loss_j <= e["pymunk_loss_j"] <= 1.07 * ideal.loss_j, e["t"]
 
 
 @pytest.mark.slow
 def test_pymunk_knee_strikes_lose_what_the_ideal_impact_loses(watched):
     """Ideal: the swing knee locks, the stance foot stays on the floor, bisecting constraint.
-    Measured: 0.20..0.22 J ideal, pymunk within 1 %."""
+    Measured: 0.20..0.22 J ideal, pymunk within 0.5 %."""
     knees = [e for e in watched if e["kind"] == "knee"]
     assert len(knees) >= 8
     for e in knees:
@@ -117,4 +114,4 @@ def test_pymunk_knee_strikes_lose_what_the_ideal_impact_loses(watched):
         feet = (stance == 0, stance == 1)
         ideal = plastic_impact(e["state"], feet_on_floor=feet)
         assert 0.1 < ideal.loss_j < 0.3
-        assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.10), e["t"]
+        assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.02), e["t"]
