@@ -134,7 +134,7 @@ def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
 
     Shaded: the reference value and the issue's tolerance. Crosses: walks that fell (red) or
     stopped (orange), at their steady-gait figures when they had any."""
-    from sim.report import GAIT_TOLERANCES
+    from sim.report import reference_of
 
     first, rest = result.axes[0], result.axes[1:]
     lines: dict[tuple, list[dict]] = {}
@@ -142,9 +142,8 @@ def plot_sweep(path: Path, result: "SweepResult", params: MaxParams) -> Path:
         lines.setdefault(tuple(row[a.name] for a in rest), []).append(row)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
     for ax, (key, label) in zip(axes.flat, SWEEP_PANELS):
-        if key in GAIT_TOLERANCES:
-            (section, name), tol = GAIT_TOLERANCES[key]
-            ref = getattr(getattr(params, section), name)
+        if (band := reference_of(params, key)) is not None:
+            ref, tol = band
             ax.axhspan(ref - tol, ref + tol, color="0.9")
             ax.axhline(ref, color="0.6", ls=":")
         for n, (others, rows) in enumerate(list(lines.items())[:SWEEP_MAX_LINES]):

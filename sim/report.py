@@ -83,6 +83,14 @@ GAIT_TOLERANCES: dict[str, tuple[tuple[str, str], float]] = {
 }
 
 
+def reference_of(params: MaxParams, key: str) -> tuple[float, float] | None:
+    """(reference value, the issue's tolerance) of a summary key of GAIT_TOLERANCES, else None."""
+    if key not in GAIT_TOLERANCES:
+        return None
+    (section, name), tolerance = GAIT_TOLERANCES[key]
+    return getattr(getattr(params, section), name), tolerance
+
+
 def lookup(summary: Mapping[str, Any], dotted: str) -> Any:
     value: Any = summary
     for part in dotted.split("."):

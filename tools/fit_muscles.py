@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim.params import MaxParams, load_params  # noqa: E402
-from sim.report import GAIT_TOLERANCES  # noqa: E402
+from sim.report import reference_of  # noqa: E402
 
 FIGURES = ("stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m", "end_damping_n_s_m",
            "fill_time_constant_s")
@@ -52,8 +52,8 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
     ref, end = p.gait, p.end_state_sim
 
     def miss(figure: str, summary_key: str) -> float:
-        (section, name), tolerance = GAIT_TOLERANCES[summary_key]
-        return (g[figure] - getattr(getattr(p, section), name)) / tolerance
+        ref, tolerance = reference_of(p, summary_key)
+        return (g[figure] - ref) / tolerance
 
     terms = [
         miss("step_length_m", "step_length_m"),

@@ -15,7 +15,7 @@ import argparse
 import math
 import time
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -110,8 +110,10 @@ def run(args: argparse.Namespace) -> int:
 
 def sweep_table(result: Any, params: Any) -> Table:
     """One row per walk; a figure outside the issue's tolerance of the reference in red."""
-    from sim.report import GAIT_TOLERANCES
+    from sim.report import reference_of
 
+    refs = {key: reference_of(params, key) for key, _, _ in COLUMNS}
+    energy_ref = params.raw.get("energy", {})          # [energy] of the reference: CO2 per step
     table = Table(title=f"{len(result.rows)} walks of {result.settings['seconds']:g} s "
                         f"(figures over the steady steps)")
     for axis in result.axes:
@@ -120,19 +122,13 @@ def sweep_table(result: Any, params: Any) -> Table:
         table.add_column(heading, justify="right")
     table.add_column("fell / stopped")
     ref_row = ["reference"] + [""] * (len(result.axes) - 1)
-    energy_ref = params.raw.get("energy", {})
     for key, _, digits in COLUMNS:
-        tol = GAIT_TOLERANCES.get(key)
-        if tol:
-            ref_row.append(f"{getattr(getattr(params, tol[0][0]), tol[0][1]):.{digits}f}")
-        elif key in energy_ref:                 # [energy] of the reference: CO2 per step
-            ref_row.append(f"{energy_ref[key]:.{digits}f}")
-        else:
-            ref_row.append("")
+        ref = refs[key][0] if refs[key] else energy_ref.get(key)
+        ref_row.append("" if ref is None else f"{ref:.{digits}f}")
     table.add_row(*ref_row, "", style="dim")
     for row in result.rows:
         cells = [f"{row[a.name]:g}" for a in result.axes]
-        cells += [_cell(row, key, digits, params) for key, _, digits in COLUMNS]
+        cells += [_cell(row[key], key, digits, refs[key]) for key, _, digits in COLUMNS]
         if row["fell"]:
             cells.append(f"[red]{row['fall_kind']} at {row['fall_time_s']:.1f} s[/red]")
         elif row["stopped_time_s"] is not None:
@@ -143,17 +139,13 @@ def sweep_table(result: Any, params: Any) -> Table:
     return table
 
 
-def _cell(row: Mapping[str, Any], key: str, digits: int, params: Any) -> str:
-    from sim.report import GAIT_TOLERANCES
-
-    value = row[key]
+def _cell(value: Any, key: str, digits: int, ref: tuple[float, float] | None) -> str:
+    """A figure; red when it lies outside `ref` = (reference, tolerance)."""
     if value is None:
         return "-"
     if key == "min_clearance_m":
         return f"{1e3 * value:.{digits}f}"
     text = f"{value:.{digits}f}"
-    if key in GAIT_TOLERANCES:
-        (section, name), tol = GAIT_TOLERANCES[key]
-        ok = abs(value - getattr(getattr(params, section), name)) <= tol
-        return text if ok else f"[red]{text}[/red]"
+    if ref is not None and abs(value - ref[0]) > ref[1]:
+        return f"[red]{text}[/red]"
     return text
