@@ -31,17 +31,23 @@ def _serve(run_dir: Path, *extra: str, seconds: float = 4.0) -> tuple[subprocess
     raise AssertionError("no pty path printed")
 
 
-def test_sim_pty_to_log_to_replay(tmp_path):
-    run_dir, log_dir = tmp_path / "run", tmp_path / "log"
-    sim, path = _serve(run_dir, "--fast")
+def _serve_and_log(run_dir: Path, log_dir: Path, *extra: str, seconds: float = 4.0) -> bytes:
+    """Serve a walk on a pty, record it with `maxloop log` until the hang-up; both must exit 0.
+    Returns the bytes the firmware sent (the run's telemetry.bin)."""
+    sim, path = _serve(run_dir, *extra, seconds=seconds)
     log = subprocess.run([*CLI, "log", "--port", path, "--out", str(log_dir), "--quiet"],
                          cwd=REPO, capture_output=True, text=True, timeout=120)
-    sim_out, sim_err = sim.communicate(timeout=120)
+    _, sim_err = sim.communicate(timeout=120)
     assert sim.returncode == 0, sim_err
     assert log.returncode == 0, log.stderr
+    return (run_dir / "telemetry.bin").read_bytes()
+
+
+def test_sim_pty_to_log_to_replay(tmp_path):
+    run_dir, log_dir = tmp_path / "run", tmp_path / "log"
+    sent = _serve_and_log(run_dir, log_dir, "--fast")
 
     # the logger got every byte the firmware sent, and saw the simulation end as a hang-up
-    sent = (run_dir / "telemetry.bin").read_bytes()
     assert (log_dir / "telemetry.bin").read_bytes() == sent
     meta = json.loads((log_dir / "log.json").read_text())
     assert meta["end_reason"] == "device disconnected"
@@ -72,13 +78,7 @@ def test_sim_pty_to_log_to_replay(tmp_path):
 def test_real_time_serving_loses_nothing_with_a_reader(tmp_path):
     # the default pacing: 1.5 s of walking takes 1.5 s, and the reader still gets every byte
     run_dir, log_dir = tmp_path / "run", tmp_path / "log"
-    sim, path = _serve(run_dir, seconds=1.5)
-    log = subprocess.run([*CLI, "log", "--port", path, "--out", str(log_dir), "--quiet"],
-                         cwd=REPO, capture_output=True, text=True, timeout=120)
-    _, sim_err = sim.communicate(timeout=120)
-    assert sim.returncode == 0, sim_err
-    assert log.returncode == 0, log.stderr
-    sent = (run_dir / "telemetry.bin").read_bytes()
+    sent = _serve_and_log(run_dir, log_dir, seconds=1.5)
     assert len(sent) >= 70 * 37
     assert (log_dir / "telemetry.bin").read_bytes() == sent
     summary = json.loads((run_dir / "summary.json").read_text())

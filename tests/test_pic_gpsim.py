@@ -201,6 +201,18 @@ def test_pic_frames_equal_host_frames(walk):
 
 # ---- encoders -----------------------------------------------------------------------------
 
+def _pin_edges(levels, bit: int, t0: int) -> list[tuple[int, int]]:
+    """(cycle, level) edges of one pin of a per-fast-tick pin byte sequence, each set half a
+    fast tick before fast tick k + 1 samples it (it fires at t0 + 500 (k + 1) plus latency)."""
+    edges, level = [], 0
+    for k, v in enumerate(levels):
+        b = (int(v) >> bit) & 1
+        if b != level:
+            edges.append((t0 + FAST_TCY * k + FAST_TCY // 2, b))
+            level = b
+    return edges
+
+
 def quadrature_pins(rng: np.random.Generator, fast_ticks: int) -> np.ndarray:
     """Encoder pin bytes per fast tick: each encoder walks its Gray sequence at its own
     random speed and direction (at most one edge per two fast ticks), encoder 3 also skips
@@ -226,14 +238,7 @@ def test_quadrature_counts_match_the_host_build(t0):
     host = run_host((), ms, pins_per_fast_tick=pins, blank=True)
     gs = pic_script((), ms, t0)
     for bit in range(8):
-        edges, level = [], 0
-        for k, v in enumerate(pins):
-            b = (int(v) >> bit) & 1
-            if b != level:
-                # fast tick k + 1 samples it (it fires at t0 + 500 (k + 1) plus latency)
-                edges.append((t0 + FAST_TCY * k + FAST_TCY // 2, b))
-                level = b
-        gs.wave(f"portd{bit}", 0, edges)
+        gs.wave(f"portd{bit}", 0, _pin_edges(pins, bit, t0))
     res = gs.run_to(t0 + CONTROL_TCY * ms + 1000).execute()
     frames, stats = decode_all(res.uart_bytes)
     assert stats.crc_failures == 0 and frames
@@ -355,13 +360,7 @@ def test_frames_keep_their_period_under_sustained_maximum_encoder_motion(t0):
         direction = 1 if enc % 2 == 0 else -1
         levels = [gray[(direction * k) % 4] for k in range(10 * ms)]
         for ch in range(2):
-            edges, level = [], 0
-            for k, v in enumerate(levels):
-                b = (v >> ch) & 1
-                if b != level:
-                    edges.append((t0 + FAST_TCY * k + FAST_TCY // 2, b))
-                    level = b
-            gs.wave(f"portd{2 * enc + ch}", 0, edges)
+            gs.wave(f"portd{2 * enc + ch}", 0, _pin_edges(levels, ch, t0))
     res = gs.run_to(t0 + CONTROL_TCY * ms + 1000).execute()
     frames, stats = decode_all(res.uart_bytes)
     assert stats.crc_failures == 0 and stats.bytes_skipped == 0 and stats.sequence_gaps == 0
