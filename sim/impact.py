@@ -16,6 +16,7 @@ Velocities are world-frame (vx, vy, omega) per body, counter-clockwise positive 
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,16 +43,17 @@ class RigidState:
         return float(0.5 * np.sum(self.mass_kg * np.sum(self.velocity_m_s ** 2, axis=1))
                      + 0.5 * np.sum(self.moment_kgm2 * self.omega_rad_s ** 2))
 
+    def with_velocities(self, v: np.ndarray) -> "RigidState":
+        """The same bodies moving with v = (vx, vy, omega) per body in turn, (15,)."""
+        per_body = v.reshape(5, 3)
+        return dataclasses.replace(self, velocity_m_s=per_body[:, :2], omega_rad_s=per_body[:, 2])
+
 
 def rigid_state(robot) -> RigidState:
     """The plant's bodies (sim/robot.Robot) as a RigidState."""
     bodies = (robot.body, robot.outer_thigh, robot.inner_thigh, robot.outer_shank, robot.inner_shank)
-    com, vel = [], []
-    for b in bodies:
-        c = b.local_to_world(b.center_of_gravity)
-        v = b.velocity_at_world_point(c)
-        com.append((c.x, c.y))
-        vel.append((v.x, v.y))
+    com = [tuple(b.local_to_world(b.center_of_gravity)) for b in bodies]
+    vel = [tuple(b.velocity) for b in bodies]          # pymunk: of the centre of gravity
     lt = robot.params.thigh.length_m
     knees = [t.local_to_world((0.0, -lt)) for t in (robot.outer_thigh, robot.inner_thigh)]
     return RigidState(
@@ -125,11 +127,10 @@ def plastic_impact(s: RigidState, *, feet_on_floor: tuple[bool, bool],
     impulse = np.linalg.lstsq(a, j @ v, rcond=None)[0]     # lstsq: redundant rows are harmless
     v_after = v - m_inv * (j.T @ impulse)
     after = v_after.reshape(5, 3)
-    energy_after = float(0.5 * np.sum(s.mass_kg * np.sum(after[:, :2] ** 2, axis=1))
-                         + 0.5 * np.sum(s.moment_kgm2 * after[:, 2] ** 2))
     feet_v = []
     for k, shank in enumerate((OUTER_SHANK, INNER_SHANK)):
         r = s.feet_m[k] - s.com_m[shank]
         w = after[shank, 2]
         feet_v.append((after[shank, 0] - w * r[1], after[shank, 1] + w * r[0]))
-    return ImpactResult(s.kinetic_energy_j, energy_after, v_after, np.array(feet_v))
+    return ImpactResult(s.kinetic_energy_j, s.with_velocities(v_after).kinetic_energy_j, v_after,
+                        np.array(feet_v))

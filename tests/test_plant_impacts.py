@@ -2,8 +2,6 @@
 (sim/impact.py): the model's impact losses are the published robot's, not the solver's."""
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
@@ -76,10 +74,8 @@ def test_an_ideal_impact_keeps_its_constraints_never_gains_energy_and_is_a_proje
                 if feet[k]:
                     assert np.allclose(hit.foot_velocity_after_m_s[k], 0.0, atol=1e-9)
             # a second impact with the same constraints finds nothing left to take
-            after = SimpleNamespace(**{f: getattr(s, f) for f in s.__dataclass_fields__})
-            after.velocity_m_s = hit.velocity_after.reshape(5, 3)[:, :2]
-            after.omega_rad_s = w
-            again = plastic_impact(type(s)(**vars(after)), feet_on_floor=feet, bisecting=bisecting)
+            again = plastic_impact(s.with_velocities(hit.velocity_after), feet_on_floor=feet,
+                                   bisecting=bisecting)
             assert again.loss_j == pytest.approx(0.0, abs=1e-9)
     # both feet held with both knees locked leaves the linkage no motion at all
     assert plastic_impact(s, feet_on_floor=(True, True)).energy_after_j == pytest.approx(0.0, abs=1e-9)
