@@ -110,10 +110,11 @@ def stride_states(walk: Walk, section: str) -> np.ndarray:
     return walk.end_states[mask]
 
 
-def fit_map(series: Sequence[np.ndarray], fixed_point: np.ndarray, floor: float = 0.0) -> np.ndarray:
-    """Least-squares A of e_{k+1} = A e_k over all series (deviations scaled as END_STATE_SCALE),
-    from the pairs whose e_k is larger than `floor` (scaled norm): pairs in the noise carry no
-    information on A and pull it towards zero."""
+def fit_map(series: Sequence[np.ndarray], fixed_point: np.ndarray,
+            floor: float = 0.0) -> tuple[np.ndarray, int]:
+    """(A, pairs used): least squares of e_{k+1} = A e_k over all series (deviations scaled as
+    END_STATE_SCALE), from the pairs whose e_k is larger than `floor` (scaled norm): pairs in
+    the noise carry no information on A and pull it towards zero."""
     before, after = [], []
     for x in series:
         e = (x - fixed_point) / END_STATE_SCALE
@@ -123,7 +124,7 @@ def fit_map(series: Sequence[np.ndarray], fixed_point: np.ndarray, floor: float 
     b, a = np.vstack(before), np.vstack(after)
     if len(b) < 6:
         raise UserError(f"only {len(b)} stride pairs to fit the map", "walk longer or from more launches")
-    return np.linalg.lstsq(b, a, rcond=None)[0].T
+    return np.linalg.lstsq(b, a, rcond=None)[0].T, len(b)
 
 
 def estimate(walks: Sequence[Walk], section: str, *, bootstrap: int = 200, seed: int = 0) -> Multipliers:
@@ -140,18 +141,17 @@ def estimate(walks: Sequence[Walk], section: str, *, bootstrap: int = 200, seed:
     # the noise floor: the scatter of the settled strides (sensor noise, switch timing)
     noise = float(np.sqrt(np.mean(np.sum(((late - fixed) / END_STATE_SCALE) ** 2, axis=1))))
     floor = NOISE_FLOOR_FACTOR * noise
-    eig = _sorted_eig(fit_map(series, fixed, floor))
+    a, pairs = fit_map(series, fixed, floor)
+    eig = _sorted_eig(a)
     rng = np.random.default_rng(seed)
     largest = []
     for _ in range(bootstrap):
         pick = [series[i] for i in rng.integers(0, len(series), len(series))]
         try:
-            largest.append(abs(_sorted_eig(fit_map(pick, fixed, floor))[0]))
+            largest.append(abs(_sorted_eig(fit_map(pick, fixed, floor)[0])[0]))
         except (UserError, np.linalg.LinAlgError):
             continue
     lo, hi = (np.percentile(largest, [5, 95]) if largest else (math.nan, math.nan))
-    pairs = sum(int(np.sum(np.linalg.norm((x[:-1] - fixed) / END_STATE_SCALE, axis=1) > floor))
-                for x in series)
     return Multipliers(section, fixed, eig, (float(lo), float(hi)), pairs, len(series), noise)
 
 

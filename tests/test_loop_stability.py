@@ -49,7 +49,9 @@ def test_the_map_fit_finds_a_growing_mode_too():
     the growing mode."""
     walks = _synthetic_walks(np.diag([1.15, 0.3, 0.1]), strides=10)
     series = [stride_states(w, "outer") for w in walks]
-    eig = np.linalg.eigvals(fit_map(series, np.array([0.52, -1.4, 1.25])))
+    a, pairs = fit_map(series, np.array([0.52, -1.4, 1.25]))
+    assert pairs == 12 * 9                                  # every stride pair of 12 walks
+    eig = np.linalg.eigvals(a)
     assert max(abs(eig)) == pytest.approx(1.15, abs=0.03)
 
 
