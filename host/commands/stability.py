@@ -90,9 +90,9 @@ def run(args: argparse.Namespace) -> int:
                       f"{m.largest_spread[0]:.2f}..{m.largest_spread[1]:.2f}", str(m.strides))
     console.print(table)
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        written = [out_dir / "stability.json"]
-        written[0].write_text(json.dumps(stability_json(args, walks, results, fell), indent=2) + "\n")
+        written = [out_dir / "stability.json"]       # out_dir was made before the walks
+        written[0].write_text(json.dumps(stability_json(args, str(source), walks, results, fell),
+                                         indent=2) + "\n")
         if not args.no_plots:
             from sim.plots import plot_stability
             written.append(plot_stability(out_dir / "stability.png", walks, results))
@@ -102,9 +102,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def stability_json(args: argparse.Namespace, walks, results, fell: int) -> dict:
+def stability_json(args: argparse.Namespace, source: str, walks, results, fell: int) -> dict:
     return {
-        "settings": {"params": str(args.params or "sim/config/max.toml"), "launches": args.launches,
+        "settings": {"params": source, "launches": args.launches,
                      "spread": args.spread, "seconds": args.seconds, "seed": args.seed},
         "fell": fell,
         "launches": [{"launch": dict(w.launch), "steps": len(w.swing_feet), "fell": w.fell} for w in walks],
