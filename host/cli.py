@@ -5,7 +5,7 @@ import argparse
 import importlib
 import sys
 
-from host.errors import UserError
+from core.errors import UserError
 
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.

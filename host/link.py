@@ -23,7 +23,7 @@ from typing import Protocol
 
 import serial
 
-from host.errors import UserError
+from core.errors import UserError
 
 DEFAULT_BAUD = 57600
 BITS_PER_BYTE = 10          # 8N1: start bit, 8 data bits, stop bit
@@ -214,7 +214,7 @@ class UartPacer:
 
 
 class PtySink:
-    """A co-simulation observer (sim/cosim.py) that serves the firmware's UART on a pty.
+    """A co-simulation observer (sim/loop/cosim.py) that serves the firmware's UART on a pty.
 
     `maxloop sim --serve-pty` creates one, prints `path`, waits for a reader, and runs; every
     chunk the loop drains from the firmware's UART (`on_uart(data, t_s)`: bytes that had fully

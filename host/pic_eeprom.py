@@ -43,7 +43,7 @@ def checksum(data: bytes) -> int:
 
 def block(params: object) -> bytes:
     """The EEPROM bytes for `params` (an EepromParams or anything with the same fields,
-    such as host.firmware.FirmwareParams). Range checks are the firmware's."""
+    such as binding.firmware.FirmwareParams). Range checks are the firmware's."""
     values = tuple(getattr(params, name) for name in EepromParams.__dataclass_fields__)
     body = struct.pack(_LAYOUT, *values)
     return body + struct.pack("<H", checksum(body))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.errors import UserError
+from core.errors import UserError
 from host.recorder import META_NAME, RAW_NAME
 from host.telemetry import (ENCODER_NAMES, F_PARAM_REFUSED, F_PARAMS_DEFAULTED, F_UART_OVERFLOW,
                             FAULT_NAMES, IN_INNER, IN_OUTER, STATE_NAMES, TELEMETRY_PERIOD_MS,

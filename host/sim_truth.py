@@ -20,12 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from host.errors import UserError
+from core.errors import UserError
 from host.plots import Truth
 from host.replay import Traces
 from host.telemetry import TELEMETRY_PERIOD_MS
 from host.units import Units
-from sim.trace import load_truth as read_truth_columns
+from sim.loop.trace import load_truth as read_truth_columns
 
 TRUTH_NAME = "truth.npz"
 RUN_META_NAME = "run.json"

@@ -2,7 +2,7 @@
 
 What a frame tells (docs/telemetry.md): the valve byte at its sampling instant, the per-valve
 switch-on counters (u8, wrapping), the hip encoder count and the step count. From these the
-estimate replays the same gas account as the plant (sim/gas.py):
+estimate replays the same gas account as the plant (sim/plant/gas.py):
 
 - latch cylinders: one stroke of bore x stroke per cylinder at every switch-on the counters
   show (a latch pulse may be shorter than the 20 ms frame period, the counter still sees it);
@@ -10,7 +10,7 @@ estimate replays the same gas account as the plant (sim/gas.py):
   (fitted time constant), a valve change seen between two frames is placed half-way; the
   muscle contraction comes from the hip encoder. With the bisecting hip the body is at the
   mean of the leg angles, so the outer legs are half the interleg angle (inner minus outer,
-  forward positive, docs/plant.md) behind the body; in sim.muscle's counter-clockwise
+  forward positive, docs/plant.md) behind the body; in sim.plant.muscle's counter-clockwise
   leg-to-body angle that is alpha = +interleg / 2. The line draws the rise of its p V / (R T)
   while open.
 
@@ -27,9 +27,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-from host.errors import UserError
+from core.errors import UserError
 from host.telemetry import Frame
-from sim.gas import LATCH_VALVES, GasParams, GasSystem, gas_params_of
+from sim.plant.gas import LATCH_VALVES, GasParams, GasSystem, gas_params_of
 
 SUBSTEPS_PER_FRAME = 20        # pressure integration steps between two frames
 _FRONT_BACK = 0b0011
@@ -59,7 +59,7 @@ def _wrapped_delta(new: int, old: int, modulus: int) -> int:
 def estimate_co2(frames: Sequence[Frame], gas: GasParams, fill_time_constant_s: float,
                  counts_per_rev: int, muscles: Any, hip_zero_count: float | None = None,
                  co2_kg: float | None = None, hip_sign: int = 1) -> TelemetryGasEstimate:
-    """Replay the gas account of `frames` (in order). `muscles` is a sim.muscle.MuscleModel
+    """Replay the gas account of `frames` (in order). `muscles` is a sim.plant.muscle.MuscleModel
     (its `contractions(alpha)` maps leg-to-body angle to the two contractions)."""
     return estimate_co2_arrays(
         [f.tick_ms for f in frames], [f.valves for f in frames],
@@ -161,7 +161,7 @@ def estimate_co2_arrays(tick_ms: Sequence[int], valves: Sequence[int],
 def estimate_co2_for(frames: Sequence[Frame], max_params: Any,
                      hip_zero_count: float | None = None,
                      hip_sign: int = 1) -> TelemetryGasEstimate:
-    """`estimate_co2` with every figure taken from a loaded sim.params.MaxParams."""
+    """`estimate_co2` with every figure taken from a loaded sim.plant.params.MaxParams."""
     return estimate_co2_from_traces(_FramesAsTraces(frames), max_params, hip_zero_count,
                                     hip_sign)
 
@@ -179,8 +179,8 @@ def estimate_co2_from_traces(traces: Any, max_params: Any,
                              hip_zero_count: float | None = None,
                              hip_sign: int = 1) -> TelemetryGasEstimate:
     """The estimate for a host.replay.Traces (columns tick_ms, valves, counts, valve_counts,
-    step_count), every figure from a loaded sim.params.MaxParams."""
-    from sim.muscle import MuscleModel
+    step_count), every figure from a loaded sim.plant.params.MaxParams."""
+    from sim.plant.muscle import MuscleModel
     try:
         counts_per_rev = int(max_params.raw["sensors_model"]["encoder"]["counts_per_rev"])
     except (KeyError, TypeError, ValueError):
@@ -198,7 +198,7 @@ def replay_section(traces: Any, params_path: Any = None, truth: Any = None) -> d
     parameter file's telemetry units; its zero, for a simulation run, from the run's reset
     pose, else from the mean count (a walk swings symmetrically about interleg zero)."""
     from host.units import load_units
-    from sim.params import load_params
+    from sim.plant.params import load_params
     params = load_params(params_path)
     units = load_units(params_path)
     zero = None

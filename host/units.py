@@ -34,10 +34,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-from host.errors import UserError
-from sim.params import parse_section
-from sim.sensors import EncoderParams, GyroParams
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from core.config import parse_section
+from sim.plant.sensors import EncoderParams, GyroParams
 N_ENCODERS = 4
 GYRO_SCALE = 16
 
@@ -94,7 +94,7 @@ class Units:
         """These units with zero counts for a firmware reset at the given joint angles.
 
         The firmware counts from 0 at reset; an encoder showing floor(angle * counts/rad)
-        (sim/sensors/encoder.py) then reads count - floor(angle_at_reset * counts/rad)."""
+        (sim/plant/sensors/encoder.py) then reads count - floor(angle_at_reset * counts/rad)."""
         encs = tuple(
             replace(e, zero_count=-math.floor(e.sign * a / e.rad_per_count))
             for e, a in zip(self.encoders, angles_at_reset_rad)

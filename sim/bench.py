@@ -25,12 +25,12 @@ import time
 from rich.console import Console
 from rich.table import Table
 
-from sim.cosim import Cosim
-from sim.floor import Floor
-from sim.launch import initial_state
-from sim.loop_config import load_loop_config
-from sim.params import load_params
-from sim.robot import Robot
+from sim.loop.cosim import Cosim
+from sim.plant.floor import Floor
+from sim.loop.launch import initial_state
+from sim.loop.config import load_loop_config
+from sim.plant.params import load_params
+from sim.plant.robot import Robot
 
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
@@ -41,7 +41,7 @@ def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False) -> tuple[f
     params, loop = load_params(), load_loop_config()
     observers = []
     if gas:
-        from sim.energy import GasObserver
+        from sim.plant.energy import GasObserver
         observers.append(GasObserver(None))
     cosim = Cosim(params, loop, seed=seed, observers=observers)
     result = cosim.run(max_time_s=sim_s)

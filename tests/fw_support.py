@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.firmware import Firmware, State
+from binding.firmware import Firmware, State
 
 FAST_PER_CONTROL = 10
 

@@ -6,9 +6,9 @@ import ctypes
 import numpy as np
 import pytest
 
-from host import firmware as fwmod
-from host.errors import UserError
-from host.firmware import Fault, Firmware, State
+from binding import firmware as fwmod
+from core.errors import UserError
+from binding.firmware import Fault, Firmware, State
 
 
 def test_library_reports_the_documented_tick_rates(fw):

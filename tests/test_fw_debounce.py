@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fw_support import control_ticks, launch
-from host.firmware import VALVE_BACK, State
+from binding.firmware import VALVE_BACK, State
 
 
 def _apply_levels(fw, foot: str, levels) -> list[int]:

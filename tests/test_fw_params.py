@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from fw_support import decode_frames
-from host.firmware import (
+from binding.firmware import (
     FLAG_PARAM_DEFAULTS,
     FLAG_PARAM_REFUSED,
     FirmwareParams,

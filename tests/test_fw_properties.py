@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from host.firmware import (
+from binding.firmware import (
     SANITIZED_LIBRARY_PATH,
     VALVE_BACK,
     VALVE_FRONT,
@@ -98,7 +98,7 @@ DRIVER = """
 import json, sys
 sys.path.insert(0, "tests")
 from fw_support import exercise
-from host.firmware import Firmware
+from binding.firmware import Firmware
 fw = Firmware(sanitized=True)
 maps = open("/proc/self/maps").read()
 seen = exercise(fw, seed=int(sys.argv[1]), control_ticks_total=int(sys.argv[2]))
@@ -160,7 +160,7 @@ def test_the_exercise_driver_is_deterministic():
 OVERFLOW = """
 import ctypes, sys
 sys.path.insert(0, "tests")
-from host.firmware import Firmware
+from binding.firmware import Firmware
 fw = Firmware(sanitized=True)
 fw.run(10 * 100)                       # two frames received: 74 bytes waiting
 small = ctypes.create_string_buffer(8)

@@ -1,16 +1,16 @@
-"""The gas account wired to the plant (sim.robot + sim.pneumatics) through PlantEnergyMeter,
+"""The gas account wired to the plant (sim.plant.robot + sim.plant.pneumatics) through PlantEnergyMeter,
 with the valves set by hand: no walking needed."""
 from __future__ import annotations
 
 import pytest
 
-from sim.energy import PlantEnergyMeter
-from sim.floor import Floor
-from sim.gas import gas_params_of
-from sim.launch import initial_state
-from sim.params import load_params
-from sim.pneumatics import BACK, FRONT, LATCH_OUTER
-from sim.robot import Robot
+from sim.plant.energy import PlantEnergyMeter
+from sim.plant.floor import Floor
+from sim.plant.gas import gas_params_of
+from sim.loop.launch import initial_state
+from sim.plant.params import load_params
+from sim.plant.pneumatics import BACK, FRONT, LATCH_OUTER
+from sim.plant.robot import Robot
 
 P = load_params()
 G = gas_params_of(P)
@@ -80,7 +80,7 @@ def test_gas_observer_reports_the_steady_steps_it_was_shown() -> None:
     'heel strike' every 0.8 s; the per-step figures are the differences between them."""
     from types import SimpleNamespace
 
-    from sim.energy import SUMMARY_KEYS, GasObserver
+    from sim.plant.energy import SUMMARY_KEYS, GasObserver
 
     robot = Robot(P, Floor.level(), initial_state(P, "standing"))
     cosim = SimpleNamespace(params=P, robot=robot, dt_s=P.physics.step_s)

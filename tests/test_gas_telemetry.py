@@ -11,10 +11,10 @@ import math
 
 import pytest
 
-from host.errors import UserError
+from core.errors import UserError
 from host.telemetry import make_frame
 from host.telemetry_gas import estimate_co2
-from sim.gas import (VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER, GasSystem,
+from sim.plant.gas import (VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER, GasSystem,
                      load_gas_params)
 
 P = load_gas_params()
@@ -119,7 +119,7 @@ def test_maxloop_replay_reports_the_estimate(tmp_path) -> None:
 
     from host.telemetry import encode
     from host.telemetry_gas import estimate_co2_for
-    from sim.params import load_params
+    from sim.plant.params import load_params
 
     gas, frames, _ = synthetic_walk(steps=8, hip_offset_counts=40)
     (tmp_path / "telemetry.bin").write_bytes(b"".join(encode(f) for f in frames))

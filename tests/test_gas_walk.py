@@ -1,4 +1,4 @@
-"""The gas bill of the walking robot, in closed loop (firmware + plant, sim.cosim).
+"""The gas bill of the walking robot, in closed loop (firmware + plant, sim.loop.cosim).
 
 Targets from `[energy]` of sim/config/max.toml (the study, Sect. VII-D): 208 mg of CO2 per step
 (the dead volume is calibrated to it: within 10 %); exergy per step, cost of transport and
@@ -13,11 +13,11 @@ import pytest
 
 from host.telemetry import decode_all
 from host.telemetry_gas import estimate_co2_for
-from sim.cosim import Cosim
-from sim.energy import GasObserver
-from sim.gas import gas_params_of
-from sim.loop_config import load_loop_config
-from sim.params import load_params
+from sim.loop.cosim import Cosim
+from sim.plant.energy import GasObserver
+from sim.plant.gas import gas_params_of
+from sim.loop.config import load_loop_config
+from sim.plant.params import load_params
 
 pytestmark = pytest.mark.slow
 

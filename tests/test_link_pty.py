@@ -8,7 +8,7 @@ import time
 import pytest
 import serial
 
-from host.errors import UserError
+from core.errors import UserError
 from host.link import BITS_PER_BYTE, PtyServer, UartPacer, open_port
 from host.telemetry import Decoder, encode, make_frame
 

@@ -12,7 +12,7 @@ import pytest
 
 from host.telemetry import decode_all
 
-pytest.importorskip("sim.cosim")
+pytest.importorskip("sim.loop.cosim")
 REPO = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "host.cli"]
 

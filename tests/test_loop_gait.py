@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from sim.gait import analyse
-from sim.loop_config import load_loop_config
+from sim.loop.gait import analyse
+from sim.loop.config import load_loop_config
 
 GAIT = load_loop_config().gait
 DT = 1e-3

@@ -1,4 +1,4 @@
-"""Floquet multipliers of the closed loop from perturbed launches (sim/stability.py)."""
+"""Floquet multipliers of the closed loop from perturbed launches (sim/studies/stability.py)."""
 from __future__ import annotations
 
 import json
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from host.cli import main
-from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-from host.errors import UserError
-from sim.stability import (END_STATE_SCALE, Walk, estimate, fit_map, launch_points, stride_states,
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from sim.studies.stability import (END_STATE_SCALE, Walk, estimate, fit_map, launch_points, stride_states,
                            walk_launches)
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)

@@ -1,4 +1,4 @@
-"""Parameter sweeps (`maxloop sweep`, sim/sweep.py): settings, refusals, walks, files."""
+"""Parameter sweeps (`maxloop sweep`, sim/studies/sweep.py): settings, refusals, walks, files."""
 from __future__ import annotations
 
 import csv
@@ -9,10 +9,10 @@ import signal
 import pytest
 
 from host.cli import main
-from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-from host.errors import UserError
-from sim.floor import Floor
-from sim.sweep import FIGURES, Axis, apply_point, check_points, grid, parse_axis, run_sweep
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from sim.plant.floor import Floor
+from sim.studies.sweep import FIGURES, Axis, apply_point, check_points, grid, parse_axis, run_sweep
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)
 SOURCE = str(DEFAULT_PARAMS_PATH)
@@ -154,7 +154,7 @@ def test_bad_command_lines_get_one_clear_message(argv, words, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_ctrl_c_keeps_the_walks_already_done(monkeypatch):
-    import sim.sweep as sweep
+    import sim.studies.sweep as sweep
 
     calls = {"n": 0}
     real = sweep.walk_point
@@ -173,7 +173,7 @@ def test_ctrl_c_keeps_the_walks_already_done(monkeypatch):
 
 
 def test_floor_axes_build_their_floor_3_m_ahead_and_refuse_nonsense():
-    from sim.sweep import FLOOR_START_X_M, floor_of
+    from sim.studies.sweep import FLOOR_START_X_M, floor_of
 
     level = Floor.level()
     step = floor_of({"floor.step_m": -0.01}, level, seed=0)

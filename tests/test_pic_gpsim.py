@@ -1,6 +1,6 @@
 """The PIC16F877 image (build/pic16f877/maxloop.cod) run in gpsim against the host build.
 
-The same input script drives both: the host library through host.firmware, and the PIC's
+The same input script drives both: the host library through binding.firmware, and the PIC's
 pins through gpsim stimuli at exact instruction cycles (foot switches active low on
 RB0-RB2, encoder channels on RD0-RD7, the gyro at 2.5 V on AN0). What the PIC does is read
 back from its pins and its UART: PORTC writes (the valves), TXREG writes (with their cycles)
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from host import pic_eeprom
-from host.firmware import Firmware
+from binding.firmware import Firmware
 from host.gpsim import GpsimResult, GpsimScript, TCY_HZ
 from host.telemetry import Frame, decode_all
 

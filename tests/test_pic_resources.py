@@ -105,7 +105,7 @@ def test_the_built_image_report_is_within_budget():
 
 
 def test_eeprom_file_matches_gpasm_data_eeprom_and_the_firmware_checksum(tmp_path):
-    from host.firmware import Firmware
+    from binding.firmware import Firmware
 
     fw = Firmware()
     try:

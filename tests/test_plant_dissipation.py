@@ -1,4 +1,4 @@
-"""The dissipation account (sim/dissipation.py): it closes, and it finds the walker's losses."""
+"""The dissipation account (sim/studies/dissipation.py): it closes, and it finds the walker's losses."""
 from __future__ import annotations
 
 import dataclasses
@@ -7,14 +7,14 @@ from types import SimpleNamespace
 import pymunk
 import pytest
 
-from sim.cosim import Cosim
-from sim.dissipation import DissipationObserver
-from sim.energy import GasObserver
-from sim.floor import Floor
-from sim.launch import state_from_launch
-from sim.loop_config import load_loop_config
-from sim.params import load_params
-from sim.pneumatics import BACK, FRONT
+from sim.loop.cosim import Cosim
+from sim.studies.dissipation import DissipationObserver
+from sim.plant.energy import GasObserver
+from sim.plant.floor import Floor
+from sim.loop.launch import state_from_launch
+from sim.loop.config import load_loop_config
+from sim.plant.params import load_params
+from sim.plant.pneumatics import BACK, FRONT
 
 P = load_params()
 LOOP = load_loop_config()
@@ -26,7 +26,7 @@ def test_off_the_floor_the_muscles_and_chain_damping_explain_every_joule():
     knees are workless), so the part booked to contacts stays at the integrator's error, here
     under 1 % of the muscle work moved back and forth. Valves switch twice, the muscles work
     both ways (the chain torque and its elastic energy change all the time)."""
-    from sim.robot import Robot
+    from sim.plant.robot import Robot
 
     lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=-0.3, swing_leg_angle_rad=0.3,
                              stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
@@ -80,7 +80,7 @@ def test_a_steady_step_loses_what_the_muscles_put_in(walk):
 @pytest.mark.slow
 def test_the_account_and_the_gas_ledger_agree_on_the_muscle_work(walk):
     """Two integrations of the same muscle force (per step from its starting state here, the
-    gas account's own in sim/energy.py): measured 0.4 % apart, asserted 1 %."""
+    gas account's own in sim/plant/energy.py): measured 0.4 % apart, asserted 1 %."""
     _, d, gas = walk
     assert d["per_step"]["muscle_work_per_step_j"] == pytest.approx(gas["muscle_work_per_step_j"], rel=0.01)
 
@@ -93,7 +93,7 @@ def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
     "rolling" (measured: knee stop 0.074 J, rolling -0.014 J; the chain dampers take 0.098 J
     of the ringing the impact excites). Asserted: the stop's loss is more than three times
     what is left unexplained."""
-    from sim.robot import Robot
+    from sim.plant.robot import Robot
 
     lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=0.0, swing_leg_angle_rad=0.0,
                              stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,

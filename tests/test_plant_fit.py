@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from sim.cosim import Cosim
-from sim.loop_config import load_loop_config
-from sim.params import DEFAULT_PARAMS_PATH, load_params
+from sim.loop.cosim import Cosim
+from sim.loop.config import load_loop_config
+from sim.plant.params import DEFAULT_PARAMS_PATH, load_params
 
 ROOT = Path(__file__).resolve().parent.parent
 

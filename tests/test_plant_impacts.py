@@ -1,15 +1,15 @@
 """pymunk's heel and knee strikes against the ideal plastic impact of the five-link model
-(sim/impact.py): the model's impact losses are the published robot's, not the solver's."""
+(sim/studies/impact.py): the model's impact losses are the published robot's, not the solver's."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sim.cosim import Cosim
-from sim.dissipation import DissipationObserver
-from sim.impact import BODY, INNER_SHANK, INNER_THIGH, OUTER_SHANK, OUTER_THIGH, plastic_impact, rigid_state
-from sim.loop_config import load_loop_config
-from sim.params import load_params
+from sim.loop.cosim import Cosim
+from sim.studies.dissipation import DissipationObserver
+from sim.studies.impact import BODY, INNER_SHANK, INNER_THIGH, OUTER_SHANK, OUTER_THIGH, plastic_impact, rigid_state
+from sim.loop.config import load_loop_config
+from sim.plant.params import load_params
 
 P = load_params()
 LOOP = load_loop_config()

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from host.errors import UserError
-from sim.params import DEFAULT_PARAMS_PATH, load_params, params_from_mapping
+from core.errors import UserError
+from sim.plant.params import DEFAULT_PARAMS_PATH, load_params, params_from_mapping
 
 
 def _raw() -> dict:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from host.cli import main
-from host.errors import UserError
+from core.errors import UserError
 from sim.pointmass.basin import BasinGrid, _box_points, basin, converges
 from sim.pointmass.cycle import gait
 from sim.pointmass.match import match

@@ -22,9 +22,9 @@ from host.sim_truth import SimTruth
 from host.telemetry import decode_all
 from host.units import load_units
 
-cosim = pytest.importorskip("sim.cosim")
-from sim.loop_config import load_loop_config  # noqa: E402
-from sim.params import load_params  # noqa: E402
+cosim = pytest.importorskip("sim.loop.cosim")
+from sim.loop.config import load_loop_config  # noqa: E402
+from sim.plant.params import load_params  # noqa: E402
 
 WALK_S = 8.0
 

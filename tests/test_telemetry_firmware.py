@@ -22,7 +22,7 @@ from host.link import PtyServer, UartPacer
 from host.telemetry import TELEMETRY_PERIOD_MS, Decoder, decode_all
 from host.units import load_units
 
-firmware = pytest.importorskip("host.firmware")
+firmware = pytest.importorskip("binding.firmware")
 
 QUAD_AB = np.array([0b00, 0b01, 0b11, 0b10], dtype=np.uint8)   # count mod 4 -> (B << 1) | A
 RUN_MS = 3000
@@ -53,7 +53,7 @@ def _drive(units, seed: int = 7):
     x = _angles(t_fast) * cpr / (2 * math.pi)
     counts = np.floor(x).astype(np.int64)                  # (3, n): the ideal encoders
     joint_of = (0, 1, 2, 2)                                 # 2-D model: both outer knees alike
-    # the code wheels read 00 at the reset pose (as in sim/sensors/encoder.py): the firmware
+    # the code wheels read 00 at the reset pose (as in sim/plant/sensors/encoder.py): the firmware
     # resets with pins 00 and counts from 0
     reset_counts = np.floor(_angles(np.zeros(1)) * cpr / (2 * math.pi)).astype(np.int64)
     pins = np.zeros(t_fast.size, dtype=np.uint8)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from host.errors import UserError
+from core.errors import UserError
 from host.link import PtyServer
 from host.recorder import CSV_COLUMNS
 from host.telemetry import decode_all, encode, make_frame

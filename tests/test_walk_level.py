@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from sim.cosim import Cosim
-from sim.loop_config import load_loop_config
-from sim.params import load_params
+from sim.loop.cosim import Cosim
+from sim.loop.config import load_loop_config
+from sim.plant.params import load_params
 
 pytestmark = pytest.mark.slow
 

@@ -2,7 +2,7 @@
 
 Run: .venv/bin/python tools/calibrate_gas.py [--time S] [--write]
 
-Walks the default robot once in the closed loop (firmware + plant, sim.cosim) and meters the
+Walks the default robot once in the closed loop (firmware + plant, sim.loop.cosim) and meters the
 same walk twice, with dead volumes of 0 and 10 cm3 per muscle valve. While the regulators
 hold, the gas account does not act on the plant, and the gas per step is affine in the dead
 volume (the dead volume is filled from the relief to the muscle pressure with each fill),
@@ -20,11 +20,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim.cosim import Cosim  # noqa: E402
-from sim.energy import GasObserver  # noqa: E402
-from sim.gas import gas_params_of  # noqa: E402
-from sim.loop_config import load_loop_config  # noqa: E402
-from sim.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
+from sim.loop.cosim import Cosim  # noqa: E402
+from sim.plant.energy import GasObserver  # noqa: E402
+from sim.plant.gas import gas_params_of  # noqa: E402
+from sim.loop.config import load_loop_config  # noqa: E402
+from sim.plant.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
 
 PROBE_CM3 = (0.0, 10.0)
 

@@ -2,8 +2,8 @@
 
 Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]] [--fastest N]
 
-Every walk is the real closed loop (sim/cosim.py: the firmware library in lockstep with the
-plant); the gait figures are those of sim/gait.py over the steps after the first few. The
+Every walk is the real closed loop (sim/loop/cosim.py: the firmware library in lockstep with the
+plant); the gait figures are those of sim/loop/gait.py over the steps after the first few. The
 cost is the squared error to [gait] and [end_state_sim], each scaled by the issue's
 tolerance, plus a large penalty for falling. The search: random samples in a log box, then
 Nelder-Mead from the best (docs/plant.md, "Muscle fit").
@@ -20,8 +20,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sim.params import MaxParams, load_params  # noqa: E402
-from sim.report import reference_of  # noqa: E402
+from sim.plant.params import MaxParams, load_params  # noqa: E402
+from sim.loop.report import reference_of  # noqa: E402
 
 FIGURES = ("stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m", "end_damping_n_s_m",
            "fill_time_constant_s")
@@ -75,9 +75,9 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
 
 
 def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict[str, float]:
-    """The same figures from the real loop: sim/cosim.py with the firmware library."""
-    from sim.cosim import Cosim
-    from sim.loop_config import load_loop_config
+    """The same figures from the real loop: sim/loop/cosim.py with the firmware library."""
+    from sim.loop.cosim import Cosim
+    from sim.loop.config import load_loop_config
 
     run = Cosim(p, load_loop_config(), launch=launch).run(max_time_s=duration_s)
     st = run.gait.steps[FIT_SKIP_STEPS:]
@@ -166,7 +166,7 @@ def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print)
     """Random samples of the five figures in the fit's log box, each a 20 s walk: the fastest
     walkers that keep their body pitch within the issue's 0.2 rad (an upper bound on what the
     muscle figures alone can give at this body CoM; docs/plant.md, "Why the default is slow")."""
-    from sim.workers import map_walks
+    from sim.studies.workers import map_walks
 
     rng = np.random.default_rng(seed)
     lo, hi = np.log([BOUNDS[n][0] for n in FIGURES]), np.log([BOUNDS[n][1] for n in FIGURES])
@@ -234,7 +234,7 @@ def main() -> int:
     global HINGE
     HINGE = args.hinge
     if args.write_com_variant:
-        from sim.params import DEFAULT_PARAMS_PATH
+        from sim.plant.params import DEFAULT_PARAMS_PATH
 
         write_variant(DEFAULT_PARAMS_PATH, Path(args.write_com_variant), COM_VARIANT)
         load_params(args.write_com_variant)           # it must still load and check

@@ -3,7 +3,7 @@
 SPEC "Sensitivity the study reports": the fore-aft CoM position and the foot radius and
 offset matter; extra body mass or a higher body CoM barely do; a stronger or faster hip action
 makes the robot walk faster. Each row here sweeps one of those parameters around the default
-(`maxloop sweep`, sim/sweep.py: 30 s walks of the real firmware with the plant) and prints
+(`maxloop sweep`, sim/studies/sweep.py: 30 s walks of the real firmware with the plant) and prints
 the speed and step frequency it gives, as a Markdown table (docs/plant.md, "Why the default
 is slow", has the table of the default file and what it says).
 
@@ -17,9 +17,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from host.config_file import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
-from host.errors import UserError  # noqa: E402
-from sim.sweep import parse_axis, run_sweep  # noqa: E402
+from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
+from core.errors import UserError  # noqa: E402
+from sim.studies.sweep import parse_axis, run_sweep  # noqa: E402
 
 # (what the study says, sweep setting)
 CLAIMS = (

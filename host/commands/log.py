@@ -20,7 +20,7 @@ import serial
 from rich.console import Console
 from rich.table import Table
 
-from host.errors import UserError
+from core.errors import UserError
 from host.link import DEFAULT_BAUD, open_port
 from host.recorder import META_NAME, RAW_NAME, Recorder, record
 from host.units import load_units

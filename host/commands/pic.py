@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from host import pic_eeprom
-from host.errors import UserError
+from core.errors import UserError
 
 BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pic_eeprom.EepromParams))
@@ -65,7 +65,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _eeprom(args: argparse.Namespace) -> int:
-    from host.firmware import Firmware   # needs the host library (make lib)
+    from binding.firmware import Firmware   # needs the host library (make lib)
 
     fw = Firmware()
     try:

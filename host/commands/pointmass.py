@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from host.errors import UserError
+from core.errors import UserError
 from sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
 
 console = Console()

@@ -16,7 +16,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from host.errors import UserError
+from core.errors import UserError
 from host.plots import plot_traces
 from host.replay import angles_and_rate, load_recording, read_meta, summarize
 from host.sim_truth import load_truth

@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from host.errors import UserError
+from core.errors import UserError
 
 if TYPE_CHECKING:
-    from sim.floor import Floor
+    from sim.plant.floor import Floor
 
 DEFAULT_SECONDS = 60.0
 RUNS_DIR = Path("runs")
@@ -63,10 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Walk, report, write the run directory."""
-    from sim.cosim import Cosim
-    from sim.loop_config import load_loop_config
-    from sim.params import load_params
-    from sim.report import build_summary, gait_table, write_run
+    from sim.loop.cosim import Cosim
+    from sim.loop.config import load_loop_config
+    from sim.plant.params import load_params
+    from sim.loop.report import build_summary, gait_table, write_run
 
     console = Console()
     if args.steps is not None and args.steps < 1:
@@ -101,8 +101,8 @@ def run(args: argparse.Namespace) -> int:
 
             result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
         summary = build_summary(result)
-        from sim.dissipation import dissipation_table_rows
-        from sim.energy import energy_table_rows
+        from sim.studies.dissipation import dissipation_table_rows
+        from sim.plant.energy import energy_table_rows
         rows = energy_table_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
 
 def parse_floor(spec: str) -> "Floor":
     """The floor of a --floor SPEC (see the option's help)."""
-    from sim.floor import Floor
+    from sim.plant.floor import Floor
 
     kind, _, rest = spec.partition(":")
     fix = "use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M]"
@@ -151,15 +151,15 @@ def parse_floor(spec: str) -> "Floor":
 
 
 def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:
-    """The run's observers (sim/cosim.py `Observer`): each gets the loop's events and may add
+    """The run's observers (sim/loop/cosim.py `Observer`): each gets the loop's events and may add
     a section to summary.json. Gas accounting and the telemetry pty plug in here."""
-    from sim.energy import GasObserver
+    from sim.plant.energy import GasObserver
     if args.canister_g is not None and not (math.isfinite(args.canister_g) and args.canister_g >= 0):
         raise UserError(f"--canister-g {args.canister_g} is not a mass of CO2",
                         "give the grams left in the canister, 0 or more")
     observers: list = [GasObserver(None if args.canister_g is None else args.canister_g * 1e-3)]
     if getattr(args, "dissipation", False):
-        from sim.dissipation import DissipationObserver
+        from sim.studies.dissipation import DissipationObserver
         observers.append(DissipationObserver())
     if getattr(args, "serve_pty", False):
         from host.link import PtySink

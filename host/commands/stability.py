@@ -3,7 +3,7 @@
 Walks the closed loop from `--launches` push launches scattered around the default one
 (stance-leg rate +-15 %, swing-leg rate +-30 %, swing-leg angle +-0.03 rad, times --spread),
 in parallel, and estimates the Floquet multipliers of the stride-to-stride map of the end
-states just before heel strike, as the study does (sim/stability.py, docs/stability.md).
+states just before heel strike, as the study does (sim/studies/stability.py, docs/stability.md).
 Writes `runs/stability-<timestamp>/` with stability.json and stability.png.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from host.outdir import make_out_dir
-from host.errors import UserError
+from core.errors import UserError
 
 RUNS_DIR = Path("runs")
 MIN_SECONDS = 15.0      # five strides per section after the launch's at ~1 Hz
@@ -45,9 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-    from sim.params import params_from_mapping
-    from sim.stability import estimate, launch_points, walk_launches
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.plant.params import params_from_mapping
+    from sim.studies.stability import estimate, launch_points, walk_launches
 
     if args.launches < 2:
         raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         written[0].write_text(json.dumps(stability_json(args, str(source), walks, results, fell),
                                          indent=2) + "\n")
         if not args.no_plots:
-            from sim.plots import plot_stability
+            from sim.studies.plots import plot_stability
             written.append(plot_stability(out_dir / "stability.png", walks, results))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None

@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from host.errors import UserError
+from core.errors import UserError
 from host.outdir import make_out_dir
 
 DEFAULT_SECONDS = 30.0
@@ -62,9 +62,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from host.commands.sim import parse_floor
-    from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-    from sim.params import params_from_mapping
-    from sim.sweep import Sweep, parse_axis, write_sweep
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.plant.params import params_from_mapping
+    from sim.studies.sweep import Sweep, parse_axis, write_sweep
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         written = write_sweep(out_dir, result)
         if not args.no_plots and result.rows:
-            from sim.plots import plot_sweep
+            from sim.studies.plots import plot_sweep
             written.append(plot_sweep(out_dir / "sweep.png", result, params))
     except OSError as err:
         raise UserError(f"cannot write the sweep to {out_dir}: {err}",
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
 def sweep_table(result: Any, params: Any) -> Table:
     """One row per walk; a figure outside the issue's tolerance of the reference in red."""
-    from sim.report import reference_of
+    from sim.loop.report import reference_of
 
     refs = {key: reference_of(params, key) for key, _, _ in COLUMNS}
     energy_ref = params.raw.get("energy", {})          # [energy] of the reference: CO2 per step

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from host.config_file import read_toml
-from host.errors import UserError
+from core.config import CONFIG_DIR, read_toml
+from core.errors import UserError
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "pointmass.toml"
+DEFAULT_CONFIG_PATH = CONFIG_DIR / "pointmass.toml"
 
 _PARAM_KEYS = ("foot_mass", "body_mass", "body_length", "hip_spring", "slope_rad")
 _CYCLE_KEYS = ("theta0_rad", "phi0_rad", "theta0_rate", "phi0_rate")

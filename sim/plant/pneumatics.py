@@ -6,20 +6,20 @@ de-energised one vents them to the relief pressure (0.24 MPa). Both follow a fir
 with the fitted time constant. A latch cylinder follows its valve after a fixed delay;
 pressurised = latch released.
 
-For the gas account (sim/gas.py) this module keeps, without per-step cost:
+For the gas account (sim/plant/gas.py) this module keeps, without per-step cost:
 - `events`: a list of (t_s, kind, which) appended at every valve edge and cylinder stroke, with
   kind in "fill", "vent" (which = "front" / "back") and "latch_release", "latch_return"
   (which = "outer" / "inner");
 - counters `fills_front`, `fills_back`, `latch_strokes_outer`, `latch_strokes_inner`;
 - the state `p_front_mpa`, `p_back_mpa` at every step. The muscles' volumes depend on their
-  contraction: `Robot.muscle_contractions()` gives it (sim/muscle.py).
+  contraction: `Robot.muscle_contractions()` gives it (sim/plant/muscle.py).
 Pressures here are absolute MPa, as in the published figures.
 """
 from __future__ import annotations
 
 import math
 
-from sim.params import MaxParams
+from sim.plant.params import MaxParams
 
 FRONT, BACK, LATCH_OUTER, LATCH_INNER = 1, 2, 4, 8
 ALL_VALVES = FRONT | BACK | LATCH_OUTER | LATCH_INNER
@@ -49,7 +49,7 @@ class Pneumatics:
         self.latch_strokes_outer = self.latch_strokes_inner = 0
 
     def set_supply_mpa(self, supply_mpa: float) -> None:
-        """The pressure the second stage can deliver now (sim/gas.py: it falls below 0.6 MPa
+        """The pressure the second stage can deliver now (sim/plant/gas.py: it falls below 0.6 MPa
         when the canister fails); open muscle valves fill towards it from here on."""
         self.supply_mpa = supply_mpa
         if self.valves & FRONT:

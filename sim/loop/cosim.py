@@ -25,17 +25,17 @@ from typing import Callable, Protocol
 import numpy as np
 from pymunk._chipmunk_cffi import lib as _cp
 
-from host.errors import UserError
-from host.firmware import IN_INNER, IN_OUTER, IN_START, Firmware, State
-from sim.floor import Floor
-from sim.gait import GaitResult, StepTracker, analyse
-from sim.launch import initial_state
-from sim.loop_config import LoopConfig
-from sim.params import MaxParams
-from sim.pneumatics import ALL_VALVES
-from sim.robot import Robot
-from sim.sensors import FootSwitch, Gyro, QuadratureEncoders
-from sim.trace import FloorHeight, FootGeometry, TruthRecorder
+from core.errors import UserError
+from binding.firmware import IN_INNER, IN_OUTER, IN_START, Firmware, State
+from sim.plant.floor import Floor
+from sim.loop.gait import GaitResult, StepTracker, analyse
+from sim.loop.launch import initial_state
+from sim.loop.config import LoopConfig
+from sim.plant.params import MaxParams
+from sim.plant.pneumatics import ALL_VALVES
+from sim.plant.robot import Robot
+from sim.plant.sensors import FootSwitch, Gyro, QuadratureEncoders
+from sim.loop.trace import FloorHeight, FootGeometry, TruthRecorder
 
 
 class Observer(Protocol):
@@ -43,7 +43,7 @@ class Observer(Protocol):
     `on_start(cosim)`, `on_step(cosim)` (every physics step: keep it cheap),
     `on_uart(data: bytes, t_s: float)`, `on_heel_strike(cosim, strike)`,
     `summary(result) -> dict` merged into summary.json, and `truth_columns() -> dict` of
-    arrays (one value per physics step, named in sim/trace.py) added to the truth trace."""
+    arrays (one value per physics step, named in sim/loop/trace.py) added to the truth trace."""
 
 
 @dataclass

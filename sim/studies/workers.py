@@ -1,6 +1,6 @@
 """The walks of a study, run in worker processes: one pool, one Ctrl-C policy, one progress.
 
-Sweeps (sim/sweep.py), the stability estimate (sim/stability.py) and the muscle fit's
+Sweeps (sim/studies/sweep.py), the stability estimate (sim/studies/stability.py) and the muscle fit's
 --fastest search each walk the closed loop many times with picklable arguments. `map_walks`
 runs `fn` over them in `jobs` processes (1: in this one), yields the results in order and
 reports progress. Workers ignore Ctrl-C; the parent gets the KeyboardInterrupt, cancels the

@@ -3,7 +3,7 @@
 Per run the ledger keeps running totals; at each heel strike the loop marks them, and the
 per-step figures are the differences over the steady steps divided by their number:
 
-- CO2 per step (mg): gas drawn from the canister (sim/gas.py).
+- CO2 per step (mg): gas drawn from the canister (sim/plant/gas.py).
 - Exergy per step (J): each milligram drawn is booked at the pressure it left the regulator
   with, as the isothermal expansion work down to the relief pressure,
   E = m R T ln(p_supply / p_relief)  (208 mg, 293.15 K, 0.6 -> 0.24 MPa: 10.55 J).
@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from sim.gas import GasParams, GasSystem, gas_params_of
+from sim.plant.gas import GasParams, GasSystem, gas_params_of
 
 MPA = 1.0e6
 
@@ -176,7 +176,7 @@ class PlantEnergyMeter:
         pf, pb = pn.p_front_mpa, pn.p_back_mpa
         cf, cb = mu.contractions(alpha)
         self.gas.update(pn.valves, pf * MPA, pb * MPA, cf, cb)
-        # FRONT shortens at arm x rate, BACK at minus that (sim/muscle.py geometry)
+        # FRONT shortens at arm x rate, BACK at minus that (sim/plant/muscle.py geometry)
         r = mu.arm_m
         v = r * rate
         ff = mu.force_n(mu.preload_m - r * alpha, -v, pf)
@@ -189,7 +189,7 @@ class PlantEnergyMeter:
 
 
 class GasObserver:
-    """The gas and energy account as an observer of sim.cosim.Cosim (its Observer hooks):
+    """The gas and energy account as an observer of sim.loop.cosim.Cosim (its Observer hooks):
     meters every physics step, marks every heel strike, and gives summary.json its energy
     keys (SUMMARY_KEYS at the top level, the details under "energy")."""
 
@@ -223,7 +223,7 @@ class GasObserver:
         self._rows.append(self._row())
 
     def truth_columns(self) -> dict[str, np.ndarray]:
-        """Per physics step, cumulative: the OBSERVER_COLUMNS of the gas account (sim/trace.py)."""
+        """Per physics step, cumulative: the OBSERVER_COLUMNS of the gas account (sim/loop/trace.py)."""
         rows = np.array(self._rows, dtype=np.float64).reshape(-1, 4)
         return {"co2_drawn_mg": rows[:, 0], "exergy_j": rows[:, 1],
                 "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3]}
@@ -274,7 +274,7 @@ TABLE_ROWS: tuple[tuple[str, str, str, int], ...] = (
 
 
 def energy_table_rows(summary: Mapping[str, Any]) -> list[tuple[str, Any, Any, str, int]]:
-    """Rows (label, value, reference, unit, digits) for sim.report.gait_table."""
+    """Rows (label, value, reference, unit, digits) for sim.loop.report.gait_table."""
     ref = (summary.get("energy") or {}).get("reference") or {}
     return [(label, summary.get(key), ref.get(key), unit, digits)
             for label, key, unit, digits in TABLE_ROWS]

@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
-from host.errors import UserError
+from core.errors import UserError
 
 if TYPE_CHECKING:
-    from sim.params import MaxParams
+    from sim.plant.params import MaxParams
 
 # name: unit, meaning. The order is the file's order.
 TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
@@ -60,7 +60,7 @@ TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
 
 # Columns observers add (Cosim observers' `truth_columns()`), when they are in the run.
 OBSERVER_COLUMNS: dict[str, tuple[str, str]] = {
-    # the gas observer (sim/energy.py GasObserver, docs/gas.md)
+    # the gas observer (sim/plant/energy.py GasObserver, docs/gas.md)
     "co2_drawn_mg": ("mg", "CO2 drawn from the canister since the start, cumulative"),
     "exergy_j": ("J", "exergy of that gas (isothermal, delivered -> relief pressure), cumulative"),
     "muscle_work_j": ("J", "net mechanical work of the muscles, cumulative"),

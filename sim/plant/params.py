@@ -13,35 +13,14 @@ and get the same checks.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping, TypeVar, get_type_hints
+from typing import Any, Mapping, get_type_hints
 
-from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-from host.errors import UserError
-
-
-# ---- admissible ranges, carried in field metadata -------------------------------------------
-def positive() -> Any:
-    return field(metadata={"min": 0.0, "strict": True})
-
-
-def nonneg() -> Any:
-    return field(metadata={"min": 0.0, "strict": False})
-
-
-def at_least(lo: float) -> Any:
-    return field(metadata={"min": lo, "strict": False})
-
-
-def anyval() -> Any:
-    return field(metadata={})
-
-
-def between(lo: float, hi: float) -> Any:
-    return field(metadata={"min": lo, "max": hi, "strict": False})
+from core.config import (DEFAULT_PARAMS_PATH, anyval, between, nonneg, parse_section, positive,
+                         read_toml)
+from core.errors import UserError
 
 
 # ---- the published sections -------------------------------------------------------------------
@@ -222,61 +201,6 @@ class MaxParams:
     def replace(self, **sections: Any) -> "MaxParams":
         """A copy with whole sections replaced, e.g. p.replace(body=replace(p.body, ...))."""
         return dataclasses.replace(self, **sections)
-
-
-T = TypeVar("T")
-
-
-def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
-    fix = "edit the parameter file (units and ranges: docs/plant.md, docs/sim.md)"
-    if typ is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise UserError(f"{where} must be a number, got {value!r}", fix)
-        value = float(value)
-        if not math.isfinite(value):
-            raise UserError(f"{where} must be finite, got {value!r}", fix)
-    elif typ is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise UserError(f"{where} must be an integer, got {value!r}", fix)
-    elif typ is str:
-        if not isinstance(value, str):
-            raise UserError(f"{where} must be a string, got {value!r}", fix)
-        return value
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None:
-        if meta.get("strict") and not value > lo:
-            raise UserError(f"{where} must be > {lo:g}, got {value!r}", fix)
-        if not meta.get("strict") and not value >= lo:
-            raise UserError(f"{where} must be >= {lo:g}, got {value!r}", fix)
-    if hi is not None and not value <= hi:
-        raise UserError(f"{where} must be <= {hi:g}, got {value!r}", fix)
-    return value
-
-
-def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str = "params", *,
-                  reject_unknown: bool = False) -> T:
-    """Build dataclass `cls` from table `[name]` of `raw` (a dotted name for a sub-table, e.g.
-    "sensors_model.gyro"), checking every key; `reject_unknown`: a key `cls` lacks is an error."""
-    table: Any = raw
-    for part in name.split("."):
-        table = table.get(part) if isinstance(table, Mapping) else None
-    if not isinstance(table, Mapping):
-        raise UserError(f"{source}: section [{name}] is missing",
-                        f"add [{name}] to {source} (copy it from sim/config/max.toml)")
-    if reject_unknown:
-        unknown = set(table) - {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-        if unknown:
-            raise UserError(f"{source}: [{name}] has unknown key(s) {sorted(unknown)}",
-                            "remove or correct them (see docs/sim.md)")
-    hints = get_type_hints(cls)
-    values: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        where = f"{source}: [{name}] {f.name}"
-        if f.name not in table:
-            raise UserError(f"{where} is missing",
-                            f"add `{f.name} = ...` to [{name}] (see sim/config/max.toml)")
-        values[f.name] = _check_value(table[f.name], hints[f.name], f.metadata, where)
-    return cls(**values)
 
 
 def params_from_mapping(raw: Mapping[str, Any], source: str = "params") -> MaxParams:

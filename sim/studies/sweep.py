@@ -4,14 +4,14 @@ A sweep axis is a parameter and its values, written as on the command line:
 
     body.com_forward_m=-0.002:0.003:6      six values from -2 mm to +3 mm (ends included)
     foot.forward_offset_m=0.005,0.01,0.015 a list
-    firmware.debounce_ms=1,5,15            a firmware parameter (host/firmware.FirmwareParams)
+    firmware.debounce_ms=1,5,15            a firmware parameter (binding/firmware.FirmwareParams)
     floor.step_m=-0.01:0.01:5              the floor: a step (or slope_rad, random_m) 3 m ahead
 
 Any number in the parameter file can be swept by its dotted path (`[section] key`, or
 `[section.sub] key` as `section.sub.key`); the changed document goes through the same loader
 and checks as the file itself, so a value out of range is refused with the key named.
 Several axes make a grid (every combination). Each point is one walk of the real firmware
-with the plant (sim/cosim.py), all with the same seed, so points differ only by the
+with the plant (sim/loop/cosim.py), all with the same seed, so points differ only by the
 parameter. The walks run in parallel worker processes (docs/sweep.md).
 """
 from __future__ import annotations
@@ -26,9 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from host.errors import UserError
-from sim.floor import Floor
-from sim.workers import map_walks
+from core.errors import UserError
+from sim.plant.floor import Floor
+from sim.studies.workers import map_walks
 
 FIRMWARE_PREFIX = "firmware."
 FLOOR_PREFIX = "floor."
@@ -100,7 +100,7 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
 
     A name must already be a number in the document (or a firmware parameter): a sweep
     changes values, it does not add keys."""
-    from host.firmware import FirmwareParams
+    from binding.firmware import FirmwareParams
 
     out = copy.deepcopy(dict(doc))
     firmware: dict[str, int] = {}
@@ -156,9 +156,9 @@ def floor_of(point: Mapping[str, float], floor: Floor, seed: int) -> Floor:
 def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
                  source: str) -> None:
     """Refuse the sweep before any walk if one of its points is not a valid parameter set."""
-    from host.firmware import Firmware, ParameterRefused
-    from sim.loop_config import loop_config_from_dict
-    from sim.params import params_from_mapping
+    from binding.firmware import Firmware, ParameterRefused
+    from sim.loop.config import loop_config_from_dict
+    from sim.plant.params import params_from_mapping
 
     if points and sum(name.startswith(FLOOR_PREFIX) for name in points[0]) > 1:
         raise UserError("a sweep can vary one floor at a time", "give one --set floor.*")
@@ -195,10 +195,10 @@ class WalkSpec:
 
 
 def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float], **cosim_kw: Any):
-    """The closed loop (sim.cosim.Cosim) of the document with the point's values applied."""
-    from sim.cosim import Cosim
-    from sim.loop_config import loop_config_from_dict
-    from sim.params import params_from_mapping
+    """The closed loop (sim.loop.cosim.Cosim) of the document with the point's values applied."""
+    from sim.loop.cosim import Cosim
+    from sim.loop.config import loop_config_from_dict
+    from sim.plant.params import params_from_mapping
 
     changed, firmware = apply_point(doc, point)
     return Cosim(params_from_mapping(changed, source), loop_config_from_dict(changed, source),
@@ -207,8 +207,8 @@ def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float], **
 
 def walk_point(spec: WalkSpec) -> dict[str, Any]:
     """One walk: the point's values, then the figures of FIGURES (None where undefined)."""
-    from sim.energy import GasObserver
-    from sim.report import build_summary, lookup
+    from sim.plant.energy import GasObserver
+    from sim.loop.report import build_summary, lookup
 
     cosim = cosim_at(spec.doc, spec.source, spec.point, seed=spec.seed, launch=spec.launch,
                      floor=spec.floor, observers=[GasObserver()])
@@ -251,7 +251,7 @@ class Sweep:
 
     def run(self, jobs: int | None = None,
             progress: Callable[[int, int], None] | None = None) -> SweepResult:
-        """Walk every point (sim/workers.py). Ctrl-C stops the sweep: the result then holds
+        """Walk every point (sim/studies/workers.py). Ctrl-C stops the sweep: the result then holds
         the points walked so far."""
         rows: list[dict[str, Any]] = []
         try:

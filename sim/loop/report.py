@@ -15,9 +15,9 @@ from typing import Any, Iterable, Mapping
 
 from rich.table import Table
 
-from sim.cosim import RunResult
-from sim.params import MaxParams
-from sim.trace import save_truth
+from sim.loop.cosim import RunResult
+from sim.plant.params import MaxParams
+from sim.loop.trace import save_truth
 
 
 def merge_sections(sections: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -156,7 +156,7 @@ def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],
             writer.writerows(rows)
     written.append(p)
     if plots:
-        from sim.plots import plot_stick_strip, plot_traces
+        from sim.loop.plots import plot_stick_strip, plot_traces
         written.append(plot_traces(out_dir / "traces.png", result, params))
         written.append(plot_stick_strip(out_dir / "stick.png", result, params))
     return written

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.params import at_least, nonneg, positive
+from core.config import at_least, nonneg, positive
 
 _NOISE_BLOCK = 4096  # normal deviates drawn at a time: one numpy call per 4 s of walking
 

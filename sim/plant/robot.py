@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
-from sim.chain import ChainLinkage
-from sim.floor import FLOOR_COLLISION_TYPE, Floor
-from sim.launch import BodyState, InitialState
-from sim.muscle import MuscleModel
-from sim.params import MaxParams
-from sim.pneumatics import Pneumatics
+from sim.plant.chain import ChainLinkage
+from sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
+from sim.plant.state import BodyState, InitialState
+from sim.plant.muscle import MuscleModel
+from sim.plant.params import MaxParams
+from sim.plant.pneumatics import Pneumatics
 
 FOOT_OUTER_COLLISION_TYPE = 2
 FOOT_INNER_COLLISION_TYPE = 3
@@ -196,7 +196,7 @@ class Robot:
         set_t(po, tm - tc)
         set_t(pi, -tc)
         set_t(pb, 2.0 * tc - tm)
-        self.muscle_torque_nm, self.chain_torque_nm = tm, tc    # held for the step (sim/dissipation.py)
+        self.muscle_torque_nm, self.chain_torque_nm = tm, tc    # held for the step (sim/studies/dissipation.py)
         imp = self._impulse
         imp[0] = imp[1] = 0.0
         self.space.step(dt_s)
@@ -238,7 +238,7 @@ class Robot:
         return imp[0] / dt, imp[1] / dt
 
     def muscle_contractions(self) -> tuple[float, float]:
-        """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/muscle.py)."""
+        """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/plant/muscle.py)."""
         return self.muscle.contractions(self.outer_thigh.angle - self.body.angle)
 
     def bisection_error_rad(self) -> float:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.params import nonneg, positive
+from core.config import nonneg, positive
 
 
 @dataclass(frozen=True)

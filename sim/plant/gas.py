@@ -21,8 +21,8 @@ so a volume V at absolute pressure p holds m = p V / (R T). All pressures are ab
 - A latch-cylinder stroke draws bore x stroke at the delivered pressure per cylinder, once per
   switch-on of its valve; the cylinder vents to the atmosphere.
 
-The pneumatics (sim/pneumatics.py) owns the muscle pressures. The hook between them is
-sim.energy.PlantEnergyMeter: after each plant step it calls `GasSystem.update` with the valve
+The pneumatics (sim/plant/pneumatics.py) owns the muscle pressures. The hook between them is
+sim.plant.energy.PlantEnergyMeter: after each plant step it calls `GasSystem.update` with the valve
 byte, the two muscle pressures and contractions, and hands `delivered_pressure_pa` to
 `Pneumatics.set_supply_mpa` once the canister can no longer hold 0.6 MPa.
 """
@@ -34,7 +34,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from host.errors import UserError
+from core.config import DEFAULT_PARAMS_PATH
+from core.errors import UserError
 
 R_CO2_J_PER_KG_K = 188.9
 """Specific gas constant of CO2: R_universal 8.314 J/(mol K) / M 0.04401 kg/mol."""
@@ -46,7 +47,7 @@ L_TO_M3 = 1.0e-3
 # McKibben braid: a muscle stops pulling when its fibres reach this angle (cos^2 = 1/3).
 _NEUTRAL_BRAID_COS = 1.0 / math.sqrt(3.0)
 
-DEFAULT_CONFIG = Path(__file__).parent / "config" / "max.toml"
+DEFAULT_CONFIG = DEFAULT_PARAMS_PATH
 
 VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = 0, 1, 2, 3
 LATCH_VALVES = (VALVE_LATCH_OUTER, VALVE_LATCH_INNER)
@@ -199,7 +200,7 @@ def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:
 
 
 def gas_params_of(max_params: Any) -> GasParams:
-    """GasParams from an already loaded sim.params.MaxParams (its raw TOML sections)."""
+    """GasParams from an already loaded sim.plant.params.MaxParams (its raw TOML sections)."""
     return gas_params_from_config(max_params.raw)
 
 
@@ -285,7 +286,7 @@ class Supply:
 class GasSystem:
     """Supply plus the four valve paths; fed the valve byte, muscle pressures and contractions.
 
-    `update` is called after each pneumatics step (sim.energy.PlantEnergyMeter does it for
+    `update` is called after each pneumatics step (sim.plant.energy.PlantEnergyMeter does it for
     the plant). It draws, for each open muscle valve, the rise of the gas content of that line
     since the last call, and for each latch valve that has just switched on, one stroke of
     its cylinders.

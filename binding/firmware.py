@@ -5,7 +5,7 @@ and the two structure mirrors below are checked field by field against the libra
 `sizeof`/`offsetof` when it is loaded, so a stale library is a clear error rather than memory
 corruption.
 
-    from host.firmware import Firmware
+    from binding.firmware import Firmware
     fw = Firmware()
     fw.set_inputs(outer=False, inner=True, start=True)
     fw.run(10_000)                  # one second of fast ticks
@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from host.errors import UserError
+from core.config import REPO_ROOT
+from core.errors import UserError
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
 SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
 
@@ -199,7 +199,7 @@ def _declare(lib: C.CDLL) -> None:
 
 
 def _check_layout(lib: C.CDLL) -> None:
-    fix = "rebuild the library (make lib) and keep host/firmware.py in step with maxloop_host.h"
+    fix = "rebuild the library (make lib) and keep binding/firmware.py in step with maxloop_host.h"
     api = lib.ml_api_version()
     if api != API_VERSION:
         raise LibraryMismatch(f"{lib._name} has API version {api}, binding expects {API_VERSION}", fix)

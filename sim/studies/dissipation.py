@@ -1,7 +1,7 @@
 """Where the walker's mechanical energy goes: a per-step dissipation account (an observer).
 
 On level floor a steady gait gains no energy over a step, so the muscles' net work equals
-what is lost. This observer of sim.cosim.Cosim splits that loss every physics step:
+what is lost. This observer of sim.loop.cosim.Cosim splits that loss every physics step:
 
     E = kinetic + gravitational energy of the five bodies + elastic energy of the chains
     dE = W_muscles - D_chain - L
@@ -52,7 +52,7 @@ class DissipationObserver:
         self._marks: dict[float, dict[str, float]] = {}
         self.last_events: tuple[tuple[bool, bool], tuple[bool, bool]] = ((False, False), (False, False))
 
-    # ---- Observer hooks (sim/cosim.py) ------------------------------------------------------
+    # ---- Observer hooks (sim/loop/cosim.py) ------------------------------------------------------
     def on_start(self, cosim: Any) -> None:
         self.robot = cosim.robot
         self._contact_n = cosim.loop.gait.contact_force_n
@@ -121,6 +121,6 @@ TABLE_ROWS = (("energy in: muscle work per step", "muscle_work_per_step_j", 3),
 
 
 def dissipation_table_rows(summary: dict[str, Any]) -> list[tuple[str, Any, Any, str, int]]:
-    """Rows (label, value, reference, unit, digits) for sim.report.gait_table."""
+    """Rows (label, value, reference, unit, digits) for sim.loop.report.gait_table."""
     per_step = (summary.get("dissipation") or {}).get("per_step") or {}
     return [(label, per_step.get(key), None, "J", digits) for label, key, digits in TABLE_ROWS]

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from host.config_file import DEFAULT_PARAMS_PATH, read_toml
-from host.errors import UserError
-from sim.params import nonneg, parse_section, positive
-from sim.sensors import EncoderParams, FootSwitchParams, GyroParams
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from core.config import nonneg, parse_section, positive
+from sim.plant.sensors import EncoderParams, FootSwitchParams, GyroParams
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class LoopConfig:
 
 def _build(cls: type, doc: dict[str, Any], dotted: str, source: str) -> Any:
     """Section `[dotted]` as `cls`, every value checked against the ranges in its fields
-    (sim/params.py `parse_section`); keys `cls` does not have are errors."""
+    (sim/plant/params.py `parse_section`); keys `cls` does not have are errors."""
     return parse_section(doc, dotted, cls, source, reject_unknown=True)
 
 

@@ -1,6 +1,6 @@
 """Gait metrics from the ground-truth trace: steps, their figures, scuffs and falls.
 
-Input: the truth columns of docs/sim.md (`sim.trace`), one row per physics step. Absolute
+Input: the truth columns of docs/sim.md (`sim.loop.trace`), one row per physics step. Absolute
 angles share one sense of rotation, positive forward: clockwise for a walker walking towards
 +x. Body pitch is 0 upright and positive leaning forward; a thigh angle is 0 hanging straight
 down and positive rotated forward (clockwise, which puts its knee and foot behind the hip). Knee angles
@@ -35,7 +35,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from sim.loop_config import GaitMetricParams
+from sim.loop.config import GaitMetricParams
 
 FALL_KINDS = ("forward", "backward", "knee_collapse", "foot_scuff")
 FEET = ("outer", "inner")

@@ -1,6 +1,6 @@
 """Initial states: a manual push near the limit cycle, or standing with the legs almost parallel.
 
-An `InitialState` gives every body's pose and velocity with the stance foot rolling (its
+The `InitialState` (sim/plant/state.py) built here gives every body's pose and velocity with the stance foot rolling (its
 contact point at rest) on a level floor at height 0 at x = 0, straight latched stance knee,
 and the body on the bisector of the legs. The launch figures in the TOML are forward
 (clockwise) positive like everything the plant reports; `BodyState` holds pymunk's own
@@ -9,35 +9,8 @@ counter-clockwise angles (docs/plant.md).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
-from sim.params import LaunchParams, MaxParams
-
-
-@dataclass(frozen=True)
-class BodyState:
-    x_m: float            # position of the body's origin (hip for body and thighs, knee for shanks)
-    y_m: float
-    angle_rad: float      # pymunk angle, counter-clockwise (= minus the forward angle)
-    vx_m_s: float
-    vy_m_s: float
-    rate_rad_s: float     # pymunk, counter-clockwise
-
-
-@dataclass(frozen=True)
-class InitialState:
-    kind: str
-    stance: str           # "inner" or "outer"
-    body: BodyState
-    outer_thigh: BodyState
-    outer_shank: BodyState
-    inner_thigh: BodyState
-    inner_shank: BodyState
-    valves: int
-    p_front_mpa: float
-    p_back_mpa: float
-    outer_knee_latched: bool
-    inner_knee_latched: bool
+from sim.plant.params import LaunchParams, MaxParams
+from sim.plant.state import BodyState, InitialState
 
 
 def _rot(a: float, x: float, y: float) -> tuple[float, float]:

@@ -1,0 +1,1 @@
+"""The firmware library as Python sees it: the ctypes binding of build/host/libmaxloop.so."""

@@ -1,0 +1,118 @@
+"""Reading a TOML parameter file, with the one set of clear errors every loader shares.
+
+`read_toml(path)` returns the parsed document; a missing or unreadable file and a syntax error
+each raise `UserError` naming the file and the fix. The sections are checked by the loaders
+that own them (`sim/plant/params.py`, `sim/loop/config.py`, `host/units.py`, ...).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import field
+from pathlib import Path
+from typing import Any, Mapping, TypeVar, get_type_hints
+
+from core.errors import UserError
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = REPO_ROOT / "sim" / "config"          # the parameter files that ship with maxloop
+DEFAULT_PARAMS_PATH = CONFIG_DIR / "max.toml"      # the default robot
+
+
+def read_toml(path: Path | str, *, what: str = "parameter file",
+              example: Path | str = "sim/config/max.toml") -> dict[str, Any]:
+    """The TOML document at `path`; `what` names it in errors, `example` is a file that exists."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"cannot read {what} {path}: file not found",
+                        f"pass an existing file, e.g. --params {example}") from None
+    except OSError as err:
+        raise UserError(f"cannot read {what} {path}: {err.strerror}",
+                        f"pass a readable file, e.g. --params {example}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{what} {path} is not UTF-8 text",
+                        f"pass a TOML file, e.g. --params {example}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise UserError(f"{what} {path} is not valid TOML: {err}",
+                        "fix the syntax at the line named") from None
+
+
+# ---- admissible ranges, carried in field metadata -------------------------------------------
+def positive() -> Any:
+    return field(metadata={"min": 0.0, "strict": True})
+
+
+def nonneg() -> Any:
+    return field(metadata={"min": 0.0, "strict": False})
+
+
+def at_least(lo: float) -> Any:
+    return field(metadata={"min": lo, "strict": False})
+
+
+def anyval() -> Any:
+    return field(metadata={})
+
+
+def between(lo: float, hi: float) -> Any:
+    return field(metadata={"min": lo, "max": hi, "strict": False})
+
+
+T = TypeVar("T")
+
+
+def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> Any:
+    fix = "edit the parameter file (units and ranges: docs/plant.md, docs/sim.md)"
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UserError(f"{where} must be a number, got {value!r}", fix)
+        value = float(value)
+        if not math.isfinite(value):
+            raise UserError(f"{where} must be finite, got {value!r}", fix)
+    elif typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise UserError(f"{where} must be an integer, got {value!r}", fix)
+    elif typ is str:
+        if not isinstance(value, str):
+            raise UserError(f"{where} must be a string, got {value!r}", fix)
+        return value
+    lo, hi = meta.get("min"), meta.get("max")
+    if lo is not None:
+        if meta.get("strict") and not value > lo:
+            raise UserError(f"{where} must be > {lo:g}, got {value!r}", fix)
+        if not meta.get("strict") and not value >= lo:
+            raise UserError(f"{where} must be >= {lo:g}, got {value!r}", fix)
+    if hi is not None and not value <= hi:
+        raise UserError(f"{where} must be <= {hi:g}, got {value!r}", fix)
+    return value
+
+
+def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str = "params", *,
+                  reject_unknown: bool = False) -> T:
+    """Build dataclass `cls` from table `[name]` of `raw` (a dotted name for a sub-table, e.g.
+    "sensors_model.gyro"), checking every key; `reject_unknown`: a key `cls` lacks is an error."""
+    table: Any = raw
+    for part in name.split("."):
+        table = table.get(part) if isinstance(table, Mapping) else None
+    if not isinstance(table, Mapping):
+        raise UserError(f"{source}: section [{name}] is missing",
+                        f"add [{name}] to {source} (copy it from sim/config/max.toml)")
+    if reject_unknown:
+        unknown = set(table) - {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        if unknown:
+            raise UserError(f"{source}: [{name}] has unknown key(s) {sorted(unknown)}",
+                            "remove or correct them (see docs/sim.md)")
+    hints = get_type_hints(cls)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        where = f"{source}: [{name}] {f.name}"
+        if f.name not in table:
+            raise UserError(f"{where} is missing",
+                            f"add `{f.name} = ...` to [{name}] (see sim/config/max.toml)")
+        values[f.name] = _check_value(table[f.name], hints[f.name], f.metadata, where)
+    return cls(**values)

@@ -1,0 +1,1 @@
+"""The loop: the lockstep co-simulation, the launch, the truth trace, gait metrics, the run report."""

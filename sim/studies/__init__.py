@@ -1,0 +1,1 @@
+"""The studies built on the loop: sweeps, stability, dissipation, impacts, and their worker pool."""
