@@ -15,7 +15,7 @@ from sim.loop.launch import initial_state
 from sim.loop.config import load_loop_config
 from sim.plant.params import load_params
 from sim.plant.robot import Robot
-from sim.loop.trace import FootGeometry
+from sim.plant.geometry import FootGeometry
 
 PARAMS = load_params()
 LOOP = load_loop_config()
@@ -134,7 +134,7 @@ def test_the_truth_columns_are_the_plants_own_figures():
 @pytest.mark.parametrize("floor", [Floor.level(0.01), Floor.steps([1.0, 2.0], [0.02, -0.03]),
                                    Floor.slope(0.05), Floor.random(3)])
 def test_the_loops_floor_height_is_the_floors(floor):
-    from sim.loop.trace import FloorHeight
+    from sim.plant.floor import FloorHeight
     fh = FloorHeight(floor.x_m, floor.y_m)
     for x in np.linspace(-1.0, 30.0, 777):
         assert fh(float(x)) == pytest.approx(floor.height_at(float(x)), abs=1e-12)

@@ -20,22 +20,24 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
-from pymunk._chipmunk_cffi import lib as _cp
 
 from core.errors import UserError
-from binding.firmware import IN_INNER, IN_OUTER, IN_START, Firmware, State
+from binding.firmware import Firmware, State
 from sim.plant.floor import Floor
 from sim.loop.gait import GaitResult, StepTracker, analyse
+from sim.loop.harness import Sensors, StopRule, Valves
 from sim.loop.launch import initial_state
 from sim.loop.config import LoopConfig
 from sim.plant.params import MaxParams
 from sim.plant.pneumatics import ALL_VALVES
 from sim.plant.robot import Robot
-from sim.plant.sensors import FootSwitch, Gyro, QuadratureEncoders
-from sim.loop.trace import FloorHeight, FootGeometry, TruthRecorder
+from sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, TruthRecorder
+from sim.plant.floor import FloorHeight
+from sim.plant.geometry import FootGeometry
 
 
 class Observer(Protocol):
@@ -66,13 +68,53 @@ class RunResult:
         return self.sim_s / self.cpu_s if self.cpu_s > 0 else float("inf")
 
 
+class _Hooks:
+    """The observers' optional hooks, looked up once per run."""
+
+    def __init__(self, observers: list, cosim: "Cosim") -> None:
+        if cosim.steps_run == 0:
+            for o in observers:
+                if hasattr(o, "on_start"):
+                    o.on_start(cosim)
+        self._cosim = cosim
+        self._step = [o.on_step for o in observers if hasattr(o, "on_step")]
+        self._uart = [o.on_uart for o in observers if hasattr(o, "on_uart")]
+        self._strike = [o.on_heel_strike for o in observers if hasattr(o, "on_heel_strike")]
+        if not self._step:
+            self.on_step = lambda: None          # the hot loop's call costs nothing then
+
+    def on_step(self) -> None:
+        for cb in self._step:
+            cb(self._cosim)
+
+    def on_uart(self, data: bytes, t_s: float) -> None:
+        for cb in self._uart:
+            cb(data, t_s)
+
+    def on_heel_strike(self, strike) -> None:
+        for cb in self._strike:
+            cb(self._cosim, strike)
+
+
+class _Every:
+    """How many physics steps between the loop's periodic chores."""
+
+    def __init__(self, dt_s: float, uart_read_every_s: float) -> None:
+        self.uart_steps = max(1, int(round(uart_read_every_s / dt_s)))
+        self.progress_steps = max(1, int(round(0.1 / dt_s)))     # the progress bar: 0.1 s
+        self.chunk_steps = CHUNK_ROWS // self.progress_steps * self.progress_steps  # a truth chunk
+
+
 class Cosim:
     """One robot, one firmware, their sensors, run in lockstep."""
 
     def __init__(self, params: MaxParams, loop: LoopConfig, *, seed: int = 0,
                  launch: str = "push", floor: Floor | None = None,
                  firmware: Firmware | None = None, firmware_params: dict | None = None,
-                 valve_mask: int = ALL_VALVES, observers: list | None = None) -> None:
+                 valve_mask: int = ALL_VALVES, observers: list | None = None,
+                 truth_dir: Path | None = None) -> None:
+        """`truth_dir`: stream the truth trace to `truth_dir/truth.parts/` as the walk goes
+        (memory stays flat at any length); without it the trace stays in memory."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -96,24 +138,22 @@ class Cosim:
                 f"({self.fw.fast_tick_hz} Hz)",
                 f"choose [physics] step_s as a multiple of {1 / self.fw.fast_tick_hz:g} s")
         self.valve_mask = valve_mask & ALL_VALVES
-        sens = loop.sensors
-        gyro_rng, outer_rng, inner_rng = (np.random.default_rng(s) for s in
-                                          np.random.SeedSequence(seed).spawn(3))
-        self.encoders = QuadratureEncoders(sens.encoder, self.ticks_per_step,
-                                           self.robot.joint_angles_rad())
-        self.gyro = Gyro(sens.gyro, gyro_rng)
-        self.switches = (FootSwitch(sens.foot_switch, outer_rng),
-                         FootSwitch(sens.foot_switch, inner_rng))
+        start_steps = max(1, int(round(loop.cosim.start_press_s / self.dt_s)))
+        self.sensors = Sensors(self.robot, loop, self.ticks_per_step, seed, start_steps)
+        self.encoders, self.gyro, self.switches = (self.sensors.encoders, self.sensors.gyro,
+                                                   self.sensors.switches)
+        self.valves = Valves(self.robot, self.valve_mask, start.valves & ALL_VALVES, start_steps)
         self.floor_height = FloorHeight(self.floor.x_m, self.floor.y_m)
-        self.truth = TruthRecorder(self.floor_height, FootGeometry.of(params),
-                                   self.encoders.initial_counts,
-                                   1.0 / self.fw.control_tick_hz)
-        self.tracker = StepTracker(loop.gait)
         self.observers = list(observers or [])
+        self.truth = TruthRecorder(
+            self.floor_height, FootGeometry.of(params), self.encoders.initial_counts,
+            1.0 / self.fw.control_tick_hz,
+            parts_dir=truth_dir / PARTS_DIR_NAME if truth_dir is not None else None,
+            drains=tuple(o.drain_truth_columns for o in self.observers
+                         if hasattr(o, "drain_truth_columns")))
+        self.tracker = StepTracker(loop.gait)
         self.uart = bytearray()
-        self.valves = start.valves & ALL_VALVES     # applied to the plant
-        self.fw_valves = 0
-        self.fw_state = int(State.IDLE)
+        self.status = int(State.IDLE) << 8           # the firmware's last (state << 8 | valves)
         self.t_s = 0.0
         self.steps_run = 0
 
@@ -122,109 +162,55 @@ class Cosim:
             progress: Callable[[float, int], None] | None = None) -> RunResult:
         """Walk until `max_steps` complete steps, a fall (plus `settle_after_fall_s`), the
         walker stopping, or `max_time_s` of simulated time."""
-        robot, fw, enc, gyro = self.robot, self.fw, self.encoders, self.gyro
-        sw_outer, sw_inner = self.switches
-        tracker, record = self.tracker, self.truth.append
-        floor_h = self.floor_height.height
-        # The truth record reads the bodies through Chipmunk's own accessors (as Robot.step
-        # does): a pymunk property builds a Python object per read, these do not.
-        get_a, get_w, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetPosition
-        p_body, p_outer, p_inner, p_outer_shank, p_inner_shank = robot.chipmunk_bodies
-        pn = robot.pneumatics
-        dt, n_ticks, mask = self.dt_s, self.ticks_per_step, self.valve_mask
-        # One C call per physics step, without run_pins's argument checks (docs/sim.md).
-        step_pins = fw.step_pins_raw
-        pins_bytes = enc.pins_bytes
-        joint_angles, body_rate = robot.joint_angles_rad, robot.body_rate_rad_s
-        foot_forces = robot.foot_normal_force_n
-        foot_x = self._foot_x
-        uart_every = max(1, int(round(self.loop.cosim.uart_read_every_s / dt)))
-        start_steps = max(1, int(round(self.loop.cosim.start_press_s / dt)))
-        settle_steps = int(round(self.loop.cosim.settle_after_fall_s / dt))
-        progress_every = max(1, int(round(0.1 / dt)))
-        on_step = [o.on_step for o in self.observers if hasattr(o, "on_step")]
-        on_uart = [o.on_uart for o in self.observers if hasattr(o, "on_uart")]
-        on_strike = [o.on_heel_strike for o in self.observers if hasattr(o, "on_heel_strike")]
-        if self.steps_run == 0:
-            for o in self.observers:
-                if hasattr(o, "on_start"):
-                    o.on_start(self)
-        target_steps = max_steps if max_steps is not None else 1 << 62
-        k = self.steps_run
-        n_max = k + int(round(max_time_s / dt))
-        valves, fw_state, fw_valves = self.valves, self.fw_state, self.fw_valves
-        idle = int(State.IDLE)
-        strikes_seen = len(tracker.heel_strikes)
-        stop_at = n_max
+        plant, sensors, valves, fw_step = self.robot, self.sensors, self.valves, self.fw.step_pins_raw
+        record, tracker, floor_h, n_ticks = self.truth.append, self.tracker, self.floor_height.height, self.ticks_per_step
+        hooks = _Hooks(self.observers, self)
+        stop = StopRule(self.steps_run, self.dt_s, max_time_s, max_steps, self.loop.cosim.settle_after_fall_s)
+        every = _Every(self.dt_s, self.loop.cosim.uart_read_every_s)
+        k, dt, status, strikes = self.steps_run, self.dt_s, self.status, len(tracker.heel_strikes)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
-        while k < stop_at:
-            # plant
-            robot.step(dt)
+        while k < stop.stop_at:
             k += 1
-            t = robot.t_s
-            # sensors
-            angles = joint_angles()
-            f_outer, f_inner = foot_forces()
-            inputs = ((IN_OUTER if sw_outer.update(f_outer, t) else 0)
-                      | (IN_INNER if sw_inner.update(f_inner, t) else 0)
-                      | (IN_START if k <= start_steps else 0))
-            rate = body_rate()
-            adc = gyro.update(rate)
-            # firmware: the step's fast ticks in one call
-            status = step_pins(pins_bytes(angles), n_ticks, inputs, adc)
-            fw_valves = status & 0xFF
-            fw_state = (status >> 8) & 0xFF
-            # valves back to the plant (the operator holds the robot until the launch)
-            if fw_state != idle or k > start_steps:
-                new_valves = fw_valves & mask
-                if new_valves != valves:
-                    valves = new_valves
-                    robot.set_valves(valves)
-            # ground truth and the online step tracker
-            hip, ok, ik = get_p(p_body), get_p(p_outer_shank), get_p(p_inner_shank)
-            c = enc.last_counts
-            record((t, hip.x, hip.y, angles[0], angles[1], angles[2], get_a(p_body),
-                    get_a(p_outer), rate, get_w(p_outer), get_w(p_inner), ok.x, ok.y, ik.x, ik.y,
-                    f_outer, f_inner, pn.p_front_mpa, pn.p_back_mpa, robot.outer_latched,
-                    robot.inner_latched, valves, fw_valves, inputs, adc, c[0], c[1], c[2],
-                    fw_state))
-            tracker.update(k - 1, t, f_outer, f_inner, hip.y - floor_h(hip.x), foot_x)
-            for cb in on_step:
-                cb(self)
-            if len(tracker.heel_strikes) != strikes_seen:
-                strikes_seen = len(tracker.heel_strikes)
-                for cb in on_strike:
-                    cb(self, tracker.heel_strikes[-1])
-                if tracker.steps >= target_steps and stop_at > k:
-                    stop_at = k
-            if k % uart_every == 0:
-                data = fw.read_uart()
-                if data:
-                    self.uart += data
-                    for cb in on_uart:
-                        cb(data, t)
-            if stop_at == n_max and (tracker.fall_index is not None
-                                     or tracker.stopped_s is not None):
-                stop_at = min(n_max, k + settle_steps)
-            if progress is not None and k % progress_every == 0:
-                progress(t, tracker.steps)
-        wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
-        fw.refresh_status()
-        data = fw.read_uart()
+            state = plant.step(dt)                                   # plant: force elements + pymunk
+            inputs, pins, adc = sensors.read(k)                      # sensors -> firmware inputs
+            status = fw_step(pins, n_ticks, inputs, adc)             # firmware: the step's fast ticks
+            applied = valves.apply(status, k)                        # its valves back to the plant
+            c = sensors.counts
+            record(plant.truth_row() + (applied, status & 0xFF, inputs, adc,   # the truth row
+                                        c[0], c[1], c[2], (status >> 8) & 0xFF))
+            f_outer, f_inner = plant.foot_normal_force_n()           # the online gait tracker
+            tracker.update(k - 1, plant.t_s, f_outer, f_inner, state[2] - floor_h(state[1]), self._foot_x)
+            hooks.on_step()
+            if len(tracker.heel_strikes) != strikes:
+                strikes = len(tracker.heel_strikes)
+                hooks.on_heel_strike(tracker.heel_strikes[-1])
+                stop.after_strike(k, tracker)
+            if k % every.uart_steps == 0:
+                self._read_uart(hooks)
+            stop.check(k, tracker)
+            if k % every.progress_steps == 0:
+                if k % every.chunk_steps == 0:
+                    self.truth.flush()                               # memory does not grow
+                if progress is not None:
+                    progress(plant.t_s, tracker.steps)
+        return self._finish(k, status, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
+
+    def _read_uart(self, hooks: "_Hooks") -> None:
+        data = self.fw.read_uart()
         if data:
             self.uart += data
-            for cb in on_uart:
-                cb(data, robot.t_s)
-        self.valves, self.fw_state, self.fw_valves = valves, fw_state, fw_valves
-        sim_s = (k - self.steps_run) * dt
+            hooks.on_uart(data, self.robot.t_s)
+
+    def _finish(self, k: int, status: int, hooks: "_Hooks", progress, wall: float, cpu: float) -> RunResult:
+        self.fw.refresh_status()
+        self._read_uart(hooks)
+        self.status = status
+        sim_s = (k - self.steps_run) * self.dt_s
         self.steps_run = k
-        self.t_s = robot.t_s
+        self.t_s = self.robot.t_s
         if progress is not None:
-            progress(robot.t_s, tracker.steps)
+            progress(self.robot.t_s, self.tracker.steps)
         truth = self.truth.columns()
-        for o in self.observers:        # columns an observer adds (the gas account)
-            if hasattr(o, "truth_columns"):
-                truth.update(o.truth_columns())
         # the online tracker has seen every row of the trace: the analysis reuses its events
         gait = analyse(truth, self.loop.gait, tracker=self.tracker)
         return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=self.meta(),

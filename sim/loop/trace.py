@@ -1,23 +1,30 @@
 """The ground-truth trace of a run: what the plant really did, one row per physics step.
 
-The loop appends one raw tuple per step (pymunk's own angles and positions, read cheaply);
-`TruthRecorder.columns()` turns them into the named columns of docs/sim.md, in the plant's
-conventions (x forward, y up; absolute angles clockwise = forward positive; knee flexion >= 0).
+The loop appends one raw tuple per step: the plant's own row (`Robot.truth_row()`, named by
+`sim.plant.robot.TRUTH_ROW`: pymunk's angles, positions and rates, forces, pressures, latches)
+and the loop's (valves, inputs, ADC code, ideal encoder counts, firmware state). Every
+`CHUNK_ROWS` rows the recorder turns them into the named columns of docs/sim.md, in the
+plant's conventions (x forward, y up; absolute angles clockwise = forward positive; knee
+flexion >= 0), with the observers' columns beside them, and lets the raw rows go: memory does
+not grow with the walk. The chunks stay in memory (`TruthRecorder(parts_dir=None)`, for
+studies and tests) or are appended to one raw file per column under `parts_dir`
+(`truth.parts/`, for `maxloop sim`): readable up to the last whole chunk after a crash or
+Ctrl-C (`load_truth`), and turned into `truth.npz` one column at a time at the end.
 `save_truth` / `load_truth` write and read `truth.npz`: one array per column, plus `_units`.
 """
 from __future__ import annotations
 
-import bisect
-from dataclasses import dataclass
+import json
+import zipfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
 from core.errors import UserError
-
-if TYPE_CHECKING:
-    from sim.plant.params import MaxParams
+from sim.plant.floor import FloorHeight
+from sim.plant.geometry import FootGeometry, bisection_error_rad
+from sim.plant.robot import TRUTH_ROW
 
 # name: unit, meaning. The order is the file's order.
 TRUTH_COLUMNS: dict[str, tuple[str, str]] = {
@@ -67,130 +74,185 @@ OBSERVER_COLUMNS: dict[str, tuple[str, str]] = {
     "supply_mpa": ("MPa", "pressure the second stage delivers (0.6 until the canister fails)"),
 }
 
-# Layout of the raw tuple the loop appends: the joint angles the encoders saw, pymunk's own
-# (counter-clockwise) body and outer-thigh angles, the rates, the knee axles' positions.
-RAW_FIELDS = (
-    "t_s", "hip_x_m", "hip_y_m", "hip_a", "inner_knee_a", "outer_knee_a", "body_a", "outer_a",
-    "body_rate", "outer_w", "inner_w", "outer_knee_x", "outer_knee_y", "inner_knee_x",
-    "inner_knee_y", "outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
-    "outer_latched", "inner_latched", "valves", "fw_valves", "inputs", "gyro_adc",
-    "c_hip", "c_inner_knee", "c_outer_knee", "fw_state",
-)
-
-
-@dataclass(frozen=True)
-class FootGeometry:
-    """Where a foot's arc sits on its shank (docs/plant.md): a circle of `radius_m` centred at
-    shank-local (forward_offset, -(shank length - radius)) from the knee, of which the foot is
-    the arc within `half_angle_rad` of straight down the shank."""
-
-    centre_x_m: float
-    centre_y_m: float
-    radius_m: float
-    half_angle_rad: float
-
-    @classmethod
-    def of(cls, params: "MaxParams") -> "FootGeometry":
-        return cls(params.foot.forward_offset_m, -(params.shank.length_m - params.foot.radius_m),
-                   params.foot.radius_m, params.foot_arc.half_angle_rad)
-
-    def lowest_points(self, knee_x: np.ndarray, knee_y: np.ndarray,
-                      shank_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World (x, y) of the lowest point of the arc, from the knee and pymunk shank angle:
-        the point straight below the centre, or the arc's end when that is off the arc."""
-        c, s = np.cos(shank_a), np.sin(shank_a)
-        cx = knee_x + c * self.centre_x_m - s * self.centre_y_m
-        cy = knee_y + s * self.centre_x_m + c * self.centre_y_m
-        down = -0.5 * np.pi
-        w = shank_a + np.clip(down - shank_a, down - self.half_angle_rad, down + self.half_angle_rad)
-        return cx + self.radius_m * np.cos(w), cy + self.radius_m * np.sin(w)
-
-
-class FloorHeight:
-    """The floor's height at x, interpolated on its polyline: a cheap scalar for the hot loop."""
-
-    def __init__(self, x_m: tuple[float, ...], y_m: tuple[float, ...]) -> None:
-        self._x = list(x_m)
-        self._y = list(y_m)
-        flat = all(y == self._y[0] for y in self._y)
-        # `height(x)`: the hot loop's call; a level floor needs no search
-        self.height = (lambda x, h=self._y[0]: h) if flat else self.__call__
-
-    def __call__(self, x: float) -> float:
-        xs, ys = self._x, self._y
-        j = bisect.bisect_right(xs, x)
-        if j <= 0:
-            return ys[0]
-        if j >= len(xs):
-            return ys[-1]
-        x0, x1 = xs[j - 1], xs[j]
-        return ys[j - 1] + (ys[j] - ys[j - 1]) * (x - x0) / (x1 - x0)
-
-    def many(self, x: np.ndarray) -> np.ndarray:
-        return np.interp(x, self._x, self._y)
+# The loop's part of a row, after the plant's TRUTH_ROW.
+LOOP_ROW = ("valves", "fw_valves", "inputs", "gyro_adc", "c_hip", "c_inner_knee", "c_outer_knee",
+            "fw_state")
+RAW_FIELDS = TRUTH_ROW + LOOP_ROW
+CHUNK_ROWS = 10_000         # 10 s of walking at 1 ms: ~3 MB of raw rows at a time
+PARTS_DIR_NAME = "truth.parts"
+_INT_COLUMNS = ("tick_ms", "outer_latched", "inner_latched", "valves", "fw_valves", "inputs",
+                "gyro_adc", "fw_state", "enc_hip", "enc_inner_knee", "enc_outer_knee")
 
 
 class TruthRecorder:
-    """Collects one raw tuple per physics step; converts to named columns at the end."""
+    """Collects one raw tuple per physics step (`append`, the hot loop's call) and turns them
+    into named columns chunk by chunk (`flush`, every CHUNK_ROWS rows or when asked).
+
+    `drains`: callables that return the columns an observer has gathered since their last
+    call (one value per physics step, named in OBSERVER_COLUMNS), taken at every flush."""
 
     def __init__(self, floor_height: FloorHeight, feet: FootGeometry,
-                 encoder_origin: tuple[int, int, int], control_tick_s: float) -> None:
+                 encoder_origin: tuple[int, int, int], control_tick_s: float, *,
+                 parts_dir: Path | None = None,
+                 drains: tuple[Callable[[], dict[str, np.ndarray]], ...] = ()) -> None:
         self.rows: list[tuple] = []
         self.append = self.rows.append           # the hot loop calls this directly
         self._floor = floor_height
         self._feet = feet
         self._origin = encoder_origin
         self._tick_s = control_tick_s
+        self._drains = drains
+        self._flushed = 0
+        self._memory: dict[str, list[np.ndarray]] = {}
+        self._parts = _PartsWriter(parts_dir) if parts_dir is not None else None
 
     def __len__(self) -> int:
-        return len(self.rows)
+        return self._flushed + len(self.rows)
 
-    def columns(self) -> dict[str, np.ndarray]:
-        raw = np.array(self.rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS))
+    def flush(self) -> None:
+        """Turn the rows gathered so far into columns and store them."""
+        if not self.rows:
+            return
+        chunk = self._convert(self.rows)
+        for drain in self._drains:
+            for name, column in drain().items():
+                if len(column) != len(self.rows):
+                    raise RuntimeError(f"observer column {name} has {len(column)} rows for {len(self.rows)}")
+                chunk[name] = column
+        self._flushed += len(self.rows)
+        self.rows.clear()                        # the same list: `append` stays bound to it
+        if self._parts is not None:
+            self._parts.append(chunk)
+        else:
+            for name, column in chunk.items():
+                self._memory.setdefault(name, []).append(column)
+
+    def columns(self) -> Mapping[str, Any]:
+        """Every column so far: numpy arrays (in memory), or columns read from the parts on
+        access (on disk, `DiskColumns`)."""
+        self.flush()
+        if self._parts is not None:
+            return DiskColumns(self._parts.directory)
+        return {name: np.concatenate(chunks) for name, chunks in self._memory.items()}
+
+    def _convert(self, rows: list[tuple]) -> dict[str, np.ndarray]:
+        raw = np.array(rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS))
         r = {name: raw[:, k] for k, name in enumerate(RAW_FIELDS)}
         fh = self._floor.many
-        # pymunk angles (counter-clockwise) of every link from what was recorded
-        body_a, outer_a = r["body_a"], r["outer_a"]
-        inner_a = outer_a - r["hip_a"]                       # hip angle = outer - inner
-        outer_shank_a = outer_a - r["outer_knee_a"]           # knee flexion = thigh - shank
-        inner_shank_a = inner_a - r["inner_knee_a"]
+        body_a, outer_a, inner_a_read = r["body_a"], r["outer_thigh_a"], r["inner_thigh_a"]
+        # the joint angles as the encoders saw them (sim/plant/robot.py joint_angles_rad), and
+        # every link's angle back from them: the trace's figures are the sensors' geometry
+        hip_a = outer_a - inner_a_read
+        inner_knee_a = inner_a_read - r["inner_shank_a"]
+        outer_knee_a = outer_a - r["outer_shank_a"]
+        inner_a = outer_a - hip_a                            # hip angle = outer - inner
+        outer_shank_a = outer_a - outer_knee_a                # knee flexion = thigh - shank
+        inner_shank_a = inner_a - inner_knee_a
         c: dict[str, np.ndarray] = {}
         c["t_s"] = r["t_s"]
-        c["tick_ms"] = np.rint(r["t_s"] / self._tick_s).astype(np.int64)
-        c["hip_x_m"], c["hip_y_m"] = r["hip_x_m"], r["hip_y_m"]
-        c["hip_height_m"] = r["hip_y_m"] - fh(r["hip_x_m"])
-        c["body_angle_rad"], c["body_rate_rad_s"] = -body_a, r["body_rate"]
+        c["tick_ms"] = np.rint(r["t_s"] / self._tick_s)
+        c["hip_x_m"], c["hip_y_m"] = r["body_x"], r["body_y"]
+        c["hip_height_m"] = r["body_y"] - fh(r["body_x"])
+        c["body_angle_rad"], c["body_rate_rad_s"] = -body_a, -r["body_w"]
         c["outer_leg_angle_rad"], c["inner_leg_angle_rad"] = -outer_a, -inner_a
-        c["outer_leg_rate_rad_s"], c["inner_leg_rate_rad_s"] = -r["outer_w"], -r["inner_w"]
-        c["interleg_rad"] = r["hip_a"]
-        c["outer_knee_rad"], c["inner_knee_rad"] = r["outer_knee_a"], r["inner_knee_a"]
+        c["outer_leg_rate_rad_s"], c["inner_leg_rate_rad_s"] = -r["outer_thigh_w"], -r["inner_thigh_w"]
+        c["interleg_rad"] = hip_a
+        c["outer_knee_rad"], c["inner_knee_rad"] = outer_knee_a, inner_knee_a
         for foot, shank_a in (("outer", outer_shank_a), ("inner", inner_shank_a)):
             c[f"{foot}_foot_x_m"], c[f"{foot}_foot_y_m"] = self._feet.lowest_points(
-                r[f"{foot}_knee_x"], r[f"{foot}_knee_y"], shank_a)
+                r[f"{foot}_shank_x"], r[f"{foot}_shank_y"], shank_a)
         for foot in ("outer", "inner"):
             c[f"{foot}_foot_height_m"] = c[f"{foot}_foot_y_m"] - fh(c[f"{foot}_foot_x_m"])
         c["outer_force_n"], c["inner_force_n"] = r["outer_force_n"], r["inner_force_n"]
-        c["bisection_error_rad"] = 0.5 * (outer_a + inner_a) - body_a
+        c["bisection_error_rad"] = bisection_error_rad(body_a, outer_a, inner_a)
         c["p_front_mpa"], c["p_back_mpa"] = r["p_front_mpa"], r["p_back_mpa"]
         for name in ("outer_latched", "inner_latched", "valves", "fw_valves", "inputs",
                      "gyro_adc", "fw_state"):
-            c[name] = r[name].astype(np.int64)
-        for k, name in enumerate(("enc_hip", "enc_inner_knee", "enc_outer_knee")):
-            c[name] = r[("c_hip", "c_inner_knee", "c_outer_knee")[k]].astype(np.int64) - self._origin[k]
+            c[name] = r[name]
+        for name, raw_name, origin in zip(("enc_hip", "enc_inner_knee", "enc_outer_knee"),
+                                          ("c_hip", "c_inner_knee", "c_outer_knee"), self._origin):
+            c[name] = r[raw_name].astype(np.int64) - origin
+        for name in _INT_COLUMNS:
+            c[name] = c[name].astype(np.int64)
         return {name: c[name] for name in TRUTH_COLUMNS}
 
 
-def save_truth(path: Path, columns: Mapping[str, np.ndarray]) -> None:
+class _PartsWriter:
+    """One raw little-endian file per column under `directory`, appended chunk by chunk;
+    `columns.json` names them with their dtype. A chunk is written column after column and
+    flushed to the OS, so a crash leaves every column at least as long as the last whole chunk."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        directory.mkdir(parents=True, exist_ok=True)
+        self._files: dict[str, Any] = {}
+
+    def append(self, chunk: Mapping[str, np.ndarray]) -> None:
+        if not self._files:
+            spec = {name: column.dtype.str for name, column in chunk.items()}
+            (self.directory / "columns.json").write_text(json.dumps(spec, indent=1) + "\n")
+            self._files = {name: open(self.directory / f"{name}.bin", "ab") for name in chunk}
+        for name, column in chunk.items():
+            self._files[name].write(np.ascontiguousarray(column).tobytes())
+        for fh in self._files.values():
+            fh.flush()
+
+    def close(self) -> None:
+        for fh in self._files.values():
+            fh.close()
+
+
+class DiskColumns(Mapping[str, Any]):
+    """The columns of a `truth.parts/` directory, each read from its file when asked for (no
+    cache: memory holds at most what the caller keeps). The length is that of the shortest
+    column, i.e. the last whole chunk."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        try:
+            spec = json.loads((directory / "columns.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError) as err:
+            raise UserError(f"cannot read truth parts {directory}: {err}",
+                            "give the truth.parts of a maxloop sim run directory") from None
+        self._dtypes = {name: np.dtype(d) for name, d in spec.items()}
+        sizes = [(directory / f"{n}.bin").stat().st_size // dt.itemsize
+                 if (directory / f"{n}.bin").exists() else 0 for n, dt in self._dtypes.items()]
+        self.rows = min(sizes) if sizes else 0
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        dtype = self._dtypes[name]
+        return np.fromfile(self.directory / f"{name}.bin", dtype=dtype, count=self.rows)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._dtypes)
+
+    def __len__(self) -> int:
+        return len(self._dtypes)
+
+
+def save_truth(path: Path, columns: Mapping[str, Any]) -> None:
+    """Write truth.npz: the bytes `np.savez_compressed(path, _units=..., **columns)` writes,
+    holding one column in memory at a time (a column of `DiskColumns` is read when written)."""
     known = {**TRUTH_COLUMNS, **OBSERVER_COLUMNS}
     units = np.array([f"{k}:{known[k][0]}" for k in columns])
-    np.savez_compressed(path, _units=units, **columns)
+    # numpy's own npz writer, member by member (numpy/lib/_npyio_impl.py _savez)
+    with zipfile.ZipFile(path, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+        for name, get in [("_units", lambda: units)] + [(k, lambda k=k: columns[k]) for k in columns]:
+            with zf.open(name + ".npy", "w", force_zip64=True) as fid:
+                np.lib.format.write_array(fid, np.asanyarray(get()), allow_pickle=True)
 
 
-def load_truth(path: Path) -> dict[str, np.ndarray]:
-    """Read a `truth.npz` written by `maxloop sim`: column name -> array."""
+def load_truth(path: Path) -> Mapping[str, np.ndarray]:
+    """Read a `truth.npz` written by `maxloop sim` (column name -> array), or, where the run
+    was cut short before it was written, the `truth.parts/` beside it up to its last chunk."""
+    path = Path(path)
+    parts = path.parent / PARTS_DIR_NAME if path.suffix == ".npz" else path
+    if not path.exists() and parts.is_dir():
+        cols = DiskColumns(parts)
+        return {name: cols[name] for name in cols}
     try:
         with np.load(path) as data:
             return {k: data[k] for k in data.files if not k.startswith("_")}
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise UserError(f"cannot read truth trace {path}: {err}",
                         "give the truth.npz of a maxloop sim run directory") from None

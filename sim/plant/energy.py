@@ -222,9 +222,11 @@ class GasObserver:
         self._after_step(self._dt_s)
         self._rows.append(self._row())
 
-    def truth_columns(self) -> dict[str, np.ndarray]:
-        """Per physics step, cumulative: the OBSERVER_COLUMNS of the gas account (sim/loop/trace.py)."""
+    def drain_truth_columns(self) -> dict[str, np.ndarray]:
+        """Per physics step since the last call, cumulative: the OBSERVER_COLUMNS of the gas
+        account (sim/loop/trace.py); the trace takes them at every chunk."""
         rows = np.array(self._rows, dtype=np.float64).reshape(-1, 4)
+        self._rows.clear()
         return {"co2_drawn_mg": rows[:, 0], "exergy_j": rows[:, 1],
                 "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3]}
 

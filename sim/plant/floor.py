@@ -5,6 +5,7 @@ through the points (x_m[i], y_m[i]); `height_at(x)` interpolates it for the metr
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,3 +80,27 @@ class Floor:
             segments.append(seg)
         space.add(*segments)
         return segments
+
+
+class FloorHeight:
+    """The floor's height at x, interpolated on its polyline: a cheap scalar for the hot loop."""
+
+    def __init__(self, x_m: tuple[float, ...], y_m: tuple[float, ...]) -> None:
+        self._x = list(x_m)
+        self._y = list(y_m)
+        flat = all(y == self._y[0] for y in self._y)
+        # `height(x)`: the hot loop's call; a level floor needs no search
+        self.height = (lambda x, h=self._y[0]: h) if flat else self.__call__
+
+    def __call__(self, x: float) -> float:
+        xs, ys = self._x, self._y
+        j = bisect.bisect_right(xs, x)
+        if j <= 0:
+            return ys[0]
+        if j >= len(xs):
+            return ys[-1]
+        x0, x1 = xs[j - 1], xs[j]
+        return ys[j - 1] + (ys[j] - ys[j - 1]) * (x - x0) / (x1 - x0)
+
+    def many(self, x: np.ndarray) -> np.ndarray:
+        return np.interp(x, self._x, self._y)

@@ -8,18 +8,29 @@ the knee ahead of the hip and the foot behind), their rates, the gyro's rate. Kn
 flexion, >= 0, 0 at the hyperextension stop. The interleg angle is inner minus outer leg.
 
 `step(dt_s)` applies the muscle and chain torques as explicit force elements, advances the
-pneumatics and takes one pymunk step; it is kept lean (no allocation, few look-ups).
+pneumatics, takes one pymunk step and reads the five bodies' poses and rates back in one
+`pymunk.batch` call (`state`, see `BODY_STATE`); every reader of this step (the force elements
+of the next one, the latches, the sensors, the truth row) takes its figures from that read.
+After moving bodies by hand, call `sync()` so that `state` sees it.
+
+Torques are written through Chipmunk's own `cpBodySetTorque` (pymunk's private cffi layer):
+measured here, pymunk's public `Body.torque` setter costs 0.61 us a call against 0.21 us, and a
+`pymunk.batch.set_space_bodies` of the torques 2.1 us; three torques a step make the public
+route cost 1.2 us of a ~11 us closed-loop step (docs/architecture.md, "The hot loop").
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pymunk
+import pymunk.batch
 from pymunk._chipmunk_cffi import lib as _cp
 
 from sim.plant.chain import ChainLinkage
 from sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
+from sim.plant.geometry import FootGeometry, bisection_error_rad
 from sim.plant.state import BodyState, InitialState
 from sim.plant.muscle import MuscleModel
 from sim.plant.params import MaxParams
@@ -33,6 +44,18 @@ ROBOT_GROUP = 1
 # group and never collide with each other. Model geometry, not a published figure.
 LINK_SHAPE_RADIUS_M = 0.01
 LINK_SHAPE_HIP_GAP_M = 0.05
+
+# `Robot.state`: per body (body, outer thigh, inner thigh, outer shank, inner shank) its pymunk
+# angle (counter-clockwise, rad), origin position x, y (m; the hip for body and thighs, the knee
+# for shanks) and angular velocity (rad/s, counter-clockwise): 20 floats, body after body.
+BODY_NAMES = ("body", "outer_thigh", "inner_thigh", "outer_shank", "inner_shank")
+BODY_STATE = ("a", "x", "y", "w")
+# `Robot.truth_row()`: what the plant hands the truth trace after each step (sim/loop/trace.py).
+TRUTH_ROW = (("t_s",) + tuple(f"{b}_{q}" for b in BODY_NAMES for q in BODY_STATE)
+             + ("outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
+                "outer_latched", "inner_latched"))
+_BATCH_FIELDS = (pymunk.batch.BodyFields.ANGLE | pymunk.batch.BodyFields.POSITION
+                 | pymunk.batch.BodyFields.ANGULAR_VELOCITY)
 
 
 @dataclass(frozen=True)
@@ -115,6 +138,7 @@ class Robot:
         for thigh in (self.outer_thigh, self.inner_thigh):
             link_shape(thigh, (0.0, -LINK_SHAPE_HIP_GAP_M), (0.0, -lt))
         self._foot_centre = (p.foot.forward_offset_m, -(ls - p.foot.radius_m))
+        self.feet = FootGeometry.of(p)
         self._arc_half = p.foot_arc.half_angle_rad
         self.outer_foot = self._foot(self.outer_shank, FOOT_OUTER_COLLISION_TYPE, flt, fr, el)
         self.inner_foot = self._foot(self.inner_shank, FOOT_INNER_COLLISION_TYPE, flt, fr, el)
@@ -156,6 +180,33 @@ class Robot:
         # wrap the same calls but build a Python object per read
         self.chipmunk_bodies = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
                                 self.outer_shank._body, self.inner_shank._body)
+        self._batch = pymunk.batch.Buffer()
+        self._check_batch_layout()
+        self.state: tuple[float, ...] = ()
+        self.sync()
+
+    def _check_batch_layout(self) -> None:
+        """`state` assumes pymunk's batch record is [angle, x, y, w] and that the space lists
+        the five bodies first, in the order made: check both once."""
+        layout = pymunk.batch.get_body_layout(_BATCH_FIELDS)
+        F = pymunk.batch.BodyFields
+        if (layout[F.ANGLE][0], layout[F.POSITION][0], layout[F.ANGULAR_VELOCITY][0],
+                layout.float_stride) != (0, 1, 3, 4):
+            raise RuntimeError("pymunk.batch body layout changed: update Robot.sync")
+        ids = pymunk.batch.Buffer()
+        pymunk.batch.get_space_bodies(self.space, F.BODY_ID, ids)
+        first = list(memoryview(ids.int_buf()).cast("P"))[:5]
+        if first != [b.id for b in (self.body, self.outer_thigh, self.inner_thigh,
+                                    self.outer_shank, self.inner_shank)]:
+            raise RuntimeError("pymunk lists the robot's bodies in another order: update Robot.sync")
+
+    def sync(self) -> tuple[float, ...]:
+        """Read every body's angle, position and rate (one pymunk.batch call) into `state`."""
+        buf = self._batch
+        buf.clear()
+        pymunk.batch.get_space_bodies(self.space, _BATCH_FIELDS, buf)
+        self.state = state = tuple(memoryview(buf.float_buf()).cast("d").tolist()[:20])
+        return state
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
         """The arc foot: a convex polygon of arc_vertices points on the arc and its chord.
@@ -182,13 +233,12 @@ class Robot:
     def set_valves(self, valves_bitmask: int) -> None:
         self.pneumatics.set_valves(valves_bitmask, self.t_s)
 
-    def step(self, dt_s: float) -> None:
-        """Force elements, pneumatics, one pymunk step of dt_s (<= 1 ms), latches."""
-        pb, po, pi, pos, pis = self.chipmunk_bodies
-        get_a, get_w, set_t = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity, _cp.cpBodySetTorque
-        pa, pv = get_a(pb), get_w(pb)
-        oa, ov = get_a(po), get_w(po)
-        ia, iv = get_a(pi), get_w(pi)
+    def step(self, dt_s: float) -> tuple[float, ...]:
+        """Force elements, pneumatics, one pymunk step of dt_s (<= 1 ms), the bodies read
+        back, latches. Returns the new `state`."""
+        pb, po, pi, _, _ = self.chipmunk_bodies
+        set_t = _cp.cpBodySetTorque
+        pa, _, _, pv, oa, _, _, ov, ia, _, _, iv = self.state[:12]
         pn = self.pneumatics
         pn.step(dt_s, self.t_s)
         tm = self.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if self.muscles_on else 0.0
@@ -202,40 +252,47 @@ class Robot:
         self.space.step(dt_s)
         self.t_s += dt_s
         self._last_dt_s = dt_s
+        state = self.sync()
         # knee latches: released while the cylinder is pressurised, catch at full extension
         if self.outer_latched:
             if pn.outer_cylinder_on:
                 self.outer_knee.min = -self._max_flex
                 self.outer_latched = False
-        elif not pn.outer_cylinder_on and get_a(po) - get_a(pos) < self._catch:
+        elif not pn.outer_cylinder_on and state[4] - state[12] < self._catch:
             self.outer_knee.min = 0.0
             self.outer_latched = True
         if self.inner_latched:
             if pn.inner_cylinder_on:
                 self.inner_knee.min = -self._max_flex
                 self.inner_latched = False
-        elif not pn.inner_cylinder_on and get_a(pi) - get_a(pis) < self._catch:
+        elif not pn.inner_cylinder_on and state[8] - state[16] < self._catch:
             self.inner_knee.min = 0.0
             self.inner_latched = True
+        return state
 
     # ---- what sensors and metrics read --------------------------------------------------
     def joint_angles_rad(self) -> tuple[float, float, float]:
         """(hip interleg = inner minus outer leg angle, inner knee flexion, outer knee flexion).
 
         Leg angles forward (clockwise) positive, so interleg = outer pymunk angle - inner."""
-        get_a = _cp.cpBodyGetAngle
-        _, po, pi, pos, pis = self.chipmunk_bodies
-        oa, ia = get_a(po), get_a(pi)
-        return oa - ia, ia - get_a(pis), oa - get_a(pos)
+        st = self.state
+        oa, ia = st[4], st[8]
+        return oa - ia, ia - st[16], oa - st[12]
 
     def body_rate_rad_s(self) -> float:
         """Upper-body pitch rate, forward positive."""
-        return -_cp.cpBodyGetAngularVelocity(self.chipmunk_bodies[0])
+        return -self.state[3]
 
     def foot_normal_force_n(self) -> tuple[float, float]:
         """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
         imp, dt = self._impulse, self._last_dt_s
         return imp[0] / dt, imp[1] / dt
+
+    def truth_row(self) -> tuple:
+        """This step's figures for the truth trace, named by TRUTH_ROW."""
+        imp, dt, pn = self._impulse, self._last_dt_s, self.pneumatics
+        return ((self.t_s,) + self.state + (imp[0] / dt, imp[1] / dt, pn.p_front_mpa, pn.p_back_mpa,
+                                            self.outer_latched, self.inner_latched))
 
     def muscle_contractions(self) -> tuple[float, float]:
         """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/plant/muscle.py)."""
@@ -243,22 +300,15 @@ class Robot:
 
     def bisection_error_rad(self) -> float:
         """Body pitch minus the pitch of the legs' bisector (forward positive)."""
-        return 0.5 * (self.outer_thigh.angle + self.inner_thigh.angle) - self.body.angle
+        st = self.state
+        return bisection_error_rad(st[0], st[4], st[8])
 
     def foot_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """Lowest point of each foot arc in the world, (outer, inner)."""
-        r, h = self._r_foot, self._arc_half
-        fx, fy = self._foot_centre
-        get_a, get_p = _cp.cpBodyGetAngle, _cp.cpBodyGetPosition
-        cos, sin, down = math.cos, math.sin, -0.5 * math.pi
-        out = []
-        for ptr in self.chipmunk_bodies[3:]:
-            a, p = get_a(ptr), get_p(ptr)
-            c, s = cos(a), sin(a)
-            # the arc point whose direction from the centre is closest to straight down
-            w = a + min(max(down - a, down - h), down + h)
-            out.append((p.x + c * fx - s * fy + r * cos(w), p.y + s * fx + c * fy + r * sin(w)))
-        return out[0], out[1]
+        st = self.state
+        x, y = self.feet.lowest_points(np.array((st[13], st[17])), np.array((st[14], st[18])),
+                                       np.array((st[12], st[16])))
+        return (float(x[0]), float(y[0])), (float(x[1]), float(y[1]))
 
     def energy_j(self) -> float:
         """Kinetic + gravitational + chain elastic energy (muscle springs excluded)."""

@@ -1,0 +1,89 @@
+"""The robot's harness: which sensor feeds which firmware input, which valve bit drives the
+plant, and when the walk is over. The co-simulation (sim/loop/cosim.py) wires these parts.
+
+- `Sensors.read(k)`: after plant step k, the firmware's inputs: the switch byte (OUTER and
+  INNER foot switches, START held for the launch), one encoder pin byte per fast tick, the
+  gyro's ADC code.
+- `Valves.apply(status, k)`: the firmware's valve byte (masked) to the plant, once the
+  operator has let go of the robot (until then the plant keeps its initial valves).
+- `StopRule`: the step budget, the step target, and a fall or a stall (plus a settling time).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from binding.firmware import IN_INNER, IN_OUTER, IN_START, State
+from sim.loop.config import LoopConfig
+from sim.loop.gait import StepTracker
+from sim.plant.robot import Robot
+from sim.plant.sensors import FootSwitch, Gyro, QuadratureEncoders
+
+_IDLE = int(State.IDLE)
+
+
+class Sensors:
+    """The sensors of Max on its plant, seeded: noise of the gyro and of each switch's bounce."""
+
+    def __init__(self, robot: Robot, loop: LoopConfig, ticks_per_step: int, seed: int,
+                 start_steps: int) -> None:
+        sens = loop.sensors
+        gyro_rng, outer_rng, inner_rng = (np.random.default_rng(s) for s in
+                                          np.random.SeedSequence(seed).spawn(3))
+        self.robot = robot
+        self.encoders = QuadratureEncoders(sens.encoder, ticks_per_step, robot.joint_angles_rad())
+        self.gyro = Gyro(sens.gyro, gyro_rng)
+        self.switches = (FootSwitch(sens.foot_switch, outer_rng),
+                         FootSwitch(sens.foot_switch, inner_rng))
+        self.start_steps = start_steps
+        self.counts = self.encoders.last_counts          # the ideal counts, updated in place
+
+    def read(self, k: int) -> tuple[int, bytes, int]:
+        """(switch byte, encoder pin bytes, ADC code) after plant step k (1-based)."""
+        robot = self.robot
+        t = robot.t_s
+        f_outer, f_inner = robot.foot_normal_force_n()
+        outer, inner = self.switches
+        inputs = ((IN_OUTER if outer.update(f_outer, t) else 0)
+                  | (IN_INNER if inner.update(f_inner, t) else 0)
+                  | (IN_START if k <= self.start_steps else 0))
+        pins = self.encoders.pins_bytes(robot.joint_angles_rad())
+        self.counts = self.encoders.last_counts
+        return inputs, pins, self.gyro.update(robot.body_rate_rad_s())
+
+
+class Valves:
+    """The valve byte the plant gets: the firmware's, masked, once it has left IDLE or the
+    launch is over. `applied` is what the plant has now."""
+
+    def __init__(self, robot: Robot, mask: int, initial: int, start_steps: int) -> None:
+        self.robot, self.mask, self.start_steps = robot, mask, start_steps
+        self.applied = initial
+
+    def apply(self, status: int, k: int) -> int:
+        if (status >> 8) & 0xFF != _IDLE or k > self.start_steps:
+            new = status & self.mask
+            if new != self.applied:
+                self.applied = new
+                self.robot.set_valves(new)
+        return self.applied
+
+
+class StopRule:
+    """Walk until `max_steps` complete steps, a fall or a stall (plus `settle_s` to show it),
+    or `max_time_s`. `k` counts physics steps since the cosim was made."""
+
+    def __init__(self, k0: int, dt_s: float, max_time_s: float, max_steps: int | None,
+                 settle_s: float) -> None:
+        self.n_max = k0 + int(round(max_time_s / dt_s))
+        self.stop_at = self.n_max
+        self.target_steps = max_steps if max_steps is not None else 1 << 62
+        self.settle_steps = int(round(settle_s / dt_s))
+
+    def after_strike(self, k: int, tracker: StepTracker) -> None:
+        if tracker.steps >= self.target_steps and self.stop_at > k:
+            self.stop_at = k
+
+    def check(self, k: int, tracker: StepTracker) -> None:
+        if self.stop_at == self.n_max and (tracker.fall_index is not None
+                                           or tracker.stopped_s is not None):
+            self.stop_at = min(self.n_max, k + self.settle_steps)
