@@ -118,6 +118,7 @@ def test_chain_and_muscle_torques_are_equal_and_opposite():
     hip = robot.body.position
     robot.body.angle += 0.05          # turned about its hip pin (pymunk turns about the cog)
     robot.body.position = hip
+    robot.sync()                      # the robot reads its bodies once a step: after a hand move too
     assert abs(_angular_momentum(robot)) < 1e-12
     largest = 0.0
     for _ in range(300):

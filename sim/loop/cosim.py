@@ -178,7 +178,7 @@ class Cosim:
             c = sensors.counts
             record(plant.truth_row() + (applied, status & 0xFF, inputs, adc,   # the truth row
                                         c[0], c[1], c[2], (status >> 8) & 0xFF))
-            f_outer, f_inner = plant.foot_normal_force_n()           # the online gait tracker
+            f_outer, f_inner = sensors.forces                        # the online gait tracker
             tracker.update(k - 1, plant.t_s, f_outer, f_inner, state[2] - floor_h(state[1]), self._foot_x)
             hooks.on_step()
             if len(tracker.heel_strikes) != strikes:

@@ -35,20 +35,24 @@ class Sensors:
         self.switches = (FootSwitch(sens.foot_switch, outer_rng),
                          FootSwitch(sens.foot_switch, inner_rng))
         self.start_steps = start_steps
-        self.counts = self.encoders.last_counts          # the ideal counts, updated in place
+        self.counts = self.encoders.last_counts          # the ideal counts at the last read
+        self.forces = robot.foot_normal_force_n()        # (outer, inner) N at the last read
+        # bound once: the hot loop calls read() every physics step
+        self._forces, self._angles, self._rate = (robot.foot_normal_force_n, robot.joint_angles_rad,
+                                                  robot.body_rate_rad_s)
+        self._outer, self._inner = (s.update for s in self.switches)
+        self._pins, self._gyro = self.encoders.pins_bytes, self.gyro.update
 
     def read(self, k: int) -> tuple[int, bytes, int]:
         """(switch byte, encoder pin bytes, ADC code) after plant step k (1-based)."""
-        robot = self.robot
-        t = robot.t_s
-        f_outer, f_inner = robot.foot_normal_force_n()
-        outer, inner = self.switches
-        inputs = ((IN_OUTER if outer.update(f_outer, t) else 0)
-                  | (IN_INNER if inner.update(f_inner, t) else 0)
+        t = self.robot.t_s
+        self.forces = f_outer, f_inner = self._forces()
+        inputs = ((IN_OUTER if self._outer(f_outer, t) else 0)
+                  | (IN_INNER if self._inner(f_inner, t) else 0)
                   | (IN_START if k <= self.start_steps else 0))
-        pins = self.encoders.pins_bytes(robot.joint_angles_rad())
+        pins = self._pins(self._angles())
         self.counts = self.encoders.last_counts
-        return inputs, pins, self.gyro.update(robot.body_rate_rad_s())
+        return inputs, pins, self._gyro(self._rate())
 
 
 class Valves:

@@ -8,15 +8,17 @@ the knee ahead of the hip and the foot behind), their rates, the gyro's rate. Kn
 flexion, >= 0, 0 at the hyperextension stop. The interleg angle is inner minus outer leg.
 
 `step(dt_s)` applies the muscle and chain torques as explicit force elements, advances the
-pneumatics, takes one pymunk step and reads the five bodies' poses and rates back in one
-`pymunk.batch` call (`state`, see `BODY_STATE`); every reader of this step (the force elements
-of the next one, the latches, the sensors, the truth row) takes its figures from that read.
-After moving bodies by hand, call `sync()` so that `state` sees it.
+pneumatics, takes one pymunk step and reads the five bodies' poses and rates back once
+(`state`, see `BODY_STATE`); every reader of this step (the force elements of the next one, the
+latches, the sensors, the truth row) takes its figures from that read. After moving bodies by
+hand, call `sync()` so that `state` sees it.
 
-Torques are written through Chipmunk's own `cpBodySetTorque` (pymunk's private cffi layer):
-measured here, pymunk's public `Body.torque` setter costs 0.61 us a call against 0.21 us, and a
-`pymunk.batch.set_space_bodies` of the torques 2.1 us; three torques a step make the public
-route cost 1.2 us of a ~11 us closed-loop step (docs/architecture.md, "The hot loop").
+`sync` and the torques go through Chipmunk's own accessors (pymunk's private cffi layer), the
+one place in maxloop that does; measured here (docs/architecture.md, "The hot loop"): the
+twenty figures by `pymunk.batch.get_space_bodies` cost 2.35 us a step against 2.0 us by 15
+accessor calls; pymunk's public `Body.torque` setter 0.61 us a call against 0.21 us, and a
+`pymunk.batch.set_space_bodies` of the torques 2.1 us; the feet's contact impulses by
+`pymunk.batch.get_space_arbiters` 2.4 us against the post-solve callbacks' ~1.5 us.
 """
 from __future__ import annotations
 
@@ -25,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
-import pymunk.batch
 from pymunk._chipmunk_cffi import lib as _cp
 
 from sim.plant.chain import ChainLinkage
@@ -54,8 +55,6 @@ BODY_STATE = ("a", "x", "y", "w")
 TRUTH_ROW = (("t_s",) + tuple(f"{b}_{q}" for b in BODY_NAMES for q in BODY_STATE)
              + ("outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
                 "outer_latched", "inner_latched"))
-_BATCH_FIELDS = (pymunk.batch.BodyFields.ANGLE | pymunk.batch.BodyFields.POSITION
-                 | pymunk.batch.BodyFields.ANGULAR_VELOCITY)
 
 
 @dataclass(frozen=True)
@@ -180,32 +179,17 @@ class Robot:
         # wrap the same calls but build a Python object per read
         self.chipmunk_bodies = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
                                 self.outer_shank._body, self.inner_shank._body)
-        self._batch = pymunk.batch.Buffer()
-        self._check_batch_layout()
         self.state: tuple[float, ...] = ()
         self.sync()
 
-    def _check_batch_layout(self) -> None:
-        """`state` assumes pymunk's batch record is [angle, x, y, w] and that the space lists
-        the five bodies first, in the order made: check both once."""
-        layout = pymunk.batch.get_body_layout(_BATCH_FIELDS)
-        F = pymunk.batch.BodyFields
-        if (layout[F.ANGLE][0], layout[F.POSITION][0], layout[F.ANGULAR_VELOCITY][0],
-                layout.float_stride) != (0, 1, 3, 4):
-            raise RuntimeError("pymunk.batch body layout changed: update Robot.sync")
-        ids = pymunk.batch.Buffer()
-        pymunk.batch.get_space_bodies(self.space, F.BODY_ID, ids)
-        first = list(memoryview(ids.int_buf()).cast("P"))[:5]
-        if first != [b.id for b in (self.body, self.outer_thigh, self.inner_thigh,
-                                    self.outer_shank, self.inner_shank)]:
-            raise RuntimeError("pymunk lists the robot's bodies in another order: update Robot.sync")
-
     def sync(self) -> tuple[float, ...]:
-        """Read every body's angle, position and rate (one pymunk.batch call) into `state`."""
-        buf = self._batch
-        buf.clear()
-        pymunk.batch.get_space_bodies(self.space, _BATCH_FIELDS, buf)
-        self.state = state = tuple(memoryview(buf.float_buf()).cast("d").tolist()[:20])
+        """Read every body's angle, position and rate into `state` (BODY_NAMES x BODY_STATE)."""
+        get_a, get_p, get_w = _cp.cpBodyGetAngle, _cp.cpBodyGetPosition, _cp.cpBodyGetAngularVelocity
+        b, o, i, os_, is_ = self.chipmunk_bodies
+        pb, po, pi, pos, pis = get_p(b), get_p(o), get_p(i), get_p(os_), get_p(is_)
+        self.state = state = (get_a(b), pb.x, pb.y, get_w(b), get_a(o), po.x, po.y, get_w(o),
+                              get_a(i), pi.x, pi.y, get_w(i), get_a(os_), pos.x, pos.y, get_w(os_),
+                              get_a(is_), pis.x, pis.y, get_w(is_))
         return state
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
