@@ -18,12 +18,17 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from core.errors import UserError
+from host.outdir import make_out_dir
 
 if TYPE_CHECKING:
+    from sim.loop.cosim import Cosim
     from sim.plant.floor import Floor
 
 DEFAULT_SECONDS = 60.0
 RUNS_DIR = Path("runs")
+# --until-empty: a full canister lasts about 34 minutes of walking (docs/gas.md); the walk is
+# bounded all the same, at four hours of simulated time
+UNTIL_EMPTY_LIMIT_S = 4 * 3600.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="stop after N complete steps (default: walk for --seconds)")
     p.add_argument("--seconds", type=float, default=None, metavar="S",
                    help=f"simulated time limit (default {DEFAULT_SECONDS:g} s, or enough for --steps)")
+    p.add_argument("--until-empty", action="store_true",
+                   help="walk until the canister can no longer hold the walk (the walker falls or "
+                        f"stops as the supply pressure sinks; at most {UNTIL_EMPTY_LIMIT_S / 3600:g} h "
+                        "simulated): the canister life measured in closed loop (docs/gas.md)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
@@ -75,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
     params = load_params(args.params)
     loop = load_loop_config(args.params)
-    if args.seconds is not None:
+    if args.until_empty and (args.seconds is not None or args.steps is not None):
+        raise UserError("--until-empty walks until the gas runs out: it takes no --seconds or --steps",
+                        "drop --seconds/--steps, or drop --until-empty")
+    if args.until_empty:
+        max_s = UNTIL_EMPTY_LIMIT_S
+    elif args.seconds is not None:
         max_s = args.seconds
     elif args.steps is not None:
         # room for the steps at half the reference frequency, plus the launch
@@ -84,10 +98,11 @@ def run(args: argparse.Namespace) -> int:
         max_s = DEFAULT_SECONDS
     out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
+    make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
     observers = make_observers(args, params, console)
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
-                      observers=observers)
+                      observers=observers, truth_dir=out_dir)
 
         with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
@@ -99,14 +114,24 @@ def run(args: argparse.Namespace) -> int:
                 done = steps if args.steps is not None else t_s
                 bar.update(task, completed=min(done, total), t=t_s, steps=steps)
 
-            result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
+            try:
+                result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
+            except KeyboardInterrupt:
+                keep_interrupted(cosim, out_dir, console)
+                raise
         summary = build_summary(result)
+        if args.until_empty:
+            summary["until_empty"] = until_empty_section(summary)
         from sim.studies.dissipation import dissipation_table_rows
         from sim.plant.energy import energy_table_rows
         rows = energy_table_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         console.print(gait_table(summary, params, extra_rows=rows))
+        if args.until_empty:
+            u = summary["until_empty"]
+            console.print(f"until empty: walked {u['walked_min']} min ({u['ended']}); the steady "
+                          f"gait's gas bill predicts {u['predicted_full_canister_life_min']} min for a full canister")
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
             if args.summary_json is not None:
@@ -127,6 +152,24 @@ def run(args: argparse.Namespace) -> int:
             if hasattr(obs, "close"):
                 obs.close()
     return 0   # a fall is a result (summary.json "fell"), not a command error
+
+
+def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
+    """Ctrl-C mid-walk: keep what was recorded (the trace up to now, the telemetry bytes)."""
+    cosim.truth.flush()
+    (out_dir / "telemetry.bin").write_bytes(bytes(cosim.uart))
+    console.print(f"interrupted at {cosim.robot.t_s:.1f} s simulated: kept {out_dir}/telemetry.bin "
+                  f"and the truth trace in {out_dir}/truth.parts/ (`maxloop replay {out_dir}` reads it)")
+
+
+def until_empty_section(summary: dict) -> dict:
+    """How the walk to an empty canister ended, beside the canister life the gait predicts."""
+    end_s = summary.get("fall_time_s") or summary.get("stopped_time_s") or summary.get("duration_s")
+    return {"walked_min": round(end_s / 60.0, 3) if end_s is not None else None,
+            "ended": ("fell: " + str(summary.get("fall_kind"))) if summary.get("fell")
+            else ("stopped" if summary.get("stopped_time_s") is not None else "time limit"),
+            "supply_end_mpa": summary.get("energy", {}).get("supply_end_mpa"),
+            "predicted_full_canister_life_min": summary.get("canister_life_min")}
 
 
 def parse_floor(spec: str) -> "Floor":

@@ -223,18 +223,17 @@ def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams,
     knee = (truth["outer_knee_rad"], truth["inner_knee_rad"])
     hip_x, hip_h = truth["hip_x_m"], truth["hip_height_m"]
     pitch, body_rate = truth["body_angle_rad"], truth["body_rate_rad_s"]
-    bis = np.abs(truth["bisection_error_rad"])
+    bis = truth["bisection_error_rad"]
 
     if tracker is None:
         tracker = StepTracker(params)
-        fo, fi, xo, xi = (a.tolist() for a in (force[0], force[1], foot_x[0], foot_x[1]))
-        hh, tl = hip_h.tolist(), t.tolist()
+        fo, fi, xo, xi = (np.asarray(a).tolist() for a in (force[0], force[1], foot_x[0], foot_x[1]))
+        hh, tl = np.asarray(hip_h).tolist(), np.asarray(t).tolist()
         for i in range(n):
             tracker.update(i, tl[i], fo[i], fi[i], hh[i], lambda i=i: (xo[i], xi[i]))
     fall_i = tracker.fall_index
     end_i = fall_i if fall_i is not None else n
     strikes = [h for h in tracker.heel_strikes if h.index < end_i]
-    in_contact = (force[0] > params.contact_force_n, force[1] > params.contact_force_n)
 
     steps: list[StepMetrics] = []
     scuffs: list[Scuff] = [s for s in tracker.touchdown_scuffs
@@ -248,7 +247,7 @@ def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams,
         window = np.abs(phi) < params.clearance_window_fraction * abs(phi[0])
         if window.any():
             clearance = float(foot_h[sw][i0:i1][window].min())
-            touching = in_contact[sw][i0:i1] & window
+            touching = (force[sw][i0:i1] > params.contact_force_n) & window
             already = any(t[i0] <= s.t_s < t[i1] and s.foot == FEET[sw] for s in scuffs)
             if touching.any() and not already:
                 j = i0 + int(np.argmax(touching))
@@ -274,7 +273,7 @@ def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams,
             end_interleg_rate_rad_s=float(leg_rate[st][end] - leg_rate[sw][end]),
             end_body_rate_rad_s=float(body_rate[end]),
             knee_extension_s=ext_s,
-            bisection_error_max_rad=float(bis[i0:i1].max()),
+            bisection_error_max_rad=float(np.abs(bis[i0:i1]).max()),
         ))
     scuffs.sort(key=lambda s: s.t_s)
 
@@ -297,7 +296,7 @@ def _classify_fall(truth: Mapping[str, np.ndarray], params: GaitMetricParams, fa
     since = min(t_fall - params.scuff_window_s, strikes[-1].t_s if strikes else float(t[0]))
     if any(since <= s.t_s <= t_fall for s in scuffs):
         return "foot_scuff"
-    i_from = int(np.searchsorted(t, since))
+    i_from = int(np.searchsorted(np.asarray(t[:fall_i + 1]), since))
     # the stance foot at the fall: the last heel strike's foot (or the loaded foot at start)
     stance = FEET.index(strikes[-1].foot) if strikes else (
         0 if truth["outer_force_n"][0] >= truth["inner_force_n"][0] else 1)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -17,7 +18,7 @@ from rich.table import Table
 
 from sim.loop.cosim import RunResult
 from sim.plant.params import MaxParams
-from sim.loop.trace import save_truth
+from sim.loop.trace import DiskColumns, save_truth
 
 
 def merge_sections(sections: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -159,6 +160,8 @@ def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],
         from sim.loop.plots import plot_stick_strip, plot_traces
         written.append(plot_traces(out_dir / "traces.png", result, params))
         written.append(plot_stick_strip(out_dir / "stick.png", result, params))
+    if isinstance(result.truth, DiskColumns):       # streamed: truth.npz now holds it all
+        shutil.rmtree(result.truth.directory)
     return written
 
 

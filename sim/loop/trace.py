@@ -179,33 +179,63 @@ class TruthRecorder:
 
 class _PartsWriter:
     """One raw little-endian file per column under `directory`, appended chunk by chunk;
-    `columns.json` names them with their dtype. A chunk is written column after column and
-    flushed to the OS, so a crash leaves every column at least as long as the last whole chunk."""
+    `columns.json` names them with their dtype. Each chunk is written column after column and
+    its files closed, so a crash leaves every column at least as long as the last whole chunk.
+    A directory left by an earlier run is replaced."""
 
     def __init__(self, directory: Path) -> None:
         self.directory = directory
+        if directory.is_dir():
+            for old in directory.iterdir():
+                old.unlink()
         directory.mkdir(parents=True, exist_ok=True)
-        self._files: dict[str, Any] = {}
+        self._started = False
 
     def append(self, chunk: Mapping[str, np.ndarray]) -> None:
-        if not self._files:
+        if not self._started:
             spec = {name: column.dtype.str for name, column in chunk.items()}
             (self.directory / "columns.json").write_text(json.dumps(spec, indent=1) + "\n")
-            self._files = {name: open(self.directory / f"{name}.bin", "ab") for name in chunk}
+            self._started = True
         for name, column in chunk.items():
-            self._files[name].write(np.ascontiguousarray(column).tobytes())
-        for fh in self._files.values():
-            fh.flush()
+            with open(self.directory / f"{name}.bin", "ab") as fh:
+                fh.write(np.ascontiguousarray(column).tobytes())
 
-    def close(self) -> None:
-        for fh in self._files.values():
-            fh.close()
+
+class DiskColumn:
+    """One column of a `truth.parts/` directory, read from its file by index or slice when
+    asked (no mapping, no cache: a 34-minute walk's 2 million rows are never all in memory
+    unless a caller asks for the whole column with `np.asarray`)."""
+
+    def __init__(self, path: Path, dtype: np.dtype, rows: int) -> None:
+        self.path, self.dtype, self.rows = path, dtype, rows
+
+    def __len__(self) -> int:
+        return self.rows
+
+    def __getitem__(self, index: int | slice) -> Any:
+        if isinstance(index, slice):
+            start, stop, step = index.indices(self.rows)
+            if step != 1:
+                return self[start:stop][::step]
+            return self._read(start, max(0, stop - start))
+        i = int(index)
+        if i < 0:
+            i += self.rows
+        if not 0 <= i < self.rows:
+            raise IndexError(f"row {index} of {self.rows}")
+        return self._read(i, 1)[0]
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        whole = self._read(0, self.rows)
+        return whole if dtype is None else whole.astype(dtype)
+
+    def _read(self, start: int, count: int) -> np.ndarray:
+        return np.fromfile(self.path, dtype=self.dtype, count=count, offset=start * self.dtype.itemsize)
 
 
 class DiskColumns(Mapping[str, Any]):
-    """The columns of a `truth.parts/` directory, each read from its file when asked for (no
-    cache: memory holds at most what the caller keeps). The length is that of the shortest
-    column, i.e. the last whole chunk."""
+    """The columns of a `truth.parts/` directory (`DiskColumn` each). The length is that of
+    the shortest column, i.e. the last whole chunk."""
 
     def __init__(self, directory: Path) -> None:
         self.directory = directory
@@ -219,9 +249,8 @@ class DiskColumns(Mapping[str, Any]):
                  if (directory / f"{n}.bin").exists() else 0 for n, dt in self._dtypes.items()]
         self.rows = min(sizes) if sizes else 0
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        dtype = self._dtypes[name]
-        return np.fromfile(self.directory / f"{name}.bin", dtype=dtype, count=self.rows)
+    def __getitem__(self, name: str) -> DiskColumn:
+        return DiskColumn(self.directory / f"{name}.bin", self._dtypes[name], self.rows)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._dtypes)
@@ -249,7 +278,7 @@ def load_truth(path: Path) -> Mapping[str, np.ndarray]:
     parts = path.parent / PARTS_DIR_NAME if path.suffix == ".npz" else path
     if not path.exists() and parts.is_dir():
         cols = DiskColumns(parts)
-        return {name: cols[name] for name in cols}
+        return {name: np.asarray(cols[name]) for name in cols}
     try:
         with np.load(path) as data:
             return {k: data[k] for k in data.files if not k.startswith("_")}
