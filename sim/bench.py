@@ -12,6 +12,10 @@ core, from the same initial state:
 - pymunk inside the walk: the time `Space.step` itself takes in an instrumented closed-loop
   run, i.e. pymunk with the same bodies *and* the same motion.
 
+- cost against walk length: `maxloop sim`'s own path (gas accounting, the truth streamed to
+  the run directory, the run written) for walks of 30 s to a canister's worth, each in a
+  fresh process: CPU speed of the loop, peak resident memory, the time to write the run.
+
 The ratio bare / closed loop says how much the loop costs on top of pymunk itself. Times are
 the CPU time of the benchmarking thread ("on one core": other processes on a shared machine
 do not count), each figure the best of `--repeat` runs taken in turn; the closed loop's
@@ -92,10 +96,62 @@ def bench_plant(sim_s: float, bare: bool) -> float:
     return n * dt / (time.thread_time() - t0)
 
 
+# walk lengths for the cost-against-length table: 30 s, 5 min, and a full canister (~34 min)
+LENGTHS_S = (30.0, 300.0, 2100.0)
+MEMORY_TARGET_MB = 200.0
+
+_LENGTH_PROBE = """
+import json, resource, sys, tempfile, time
+from pathlib import Path
+from sim.loop.cosim import Cosim
+from sim.loop.config import load_loop_config
+from sim.loop.report import build_summary, write_run
+from sim.plant.energy import GasObserver
+from sim.plant.params import load_params
+params, loop = load_params(), load_loop_config()
+with tempfile.TemporaryDirectory() as out:
+    cosim = Cosim(params, loop, observers=[GasObserver(None)], truth_dir=Path(out))
+    result = cosim.run(max_time_s=float(sys.argv[1]))
+    t0 = time.perf_counter()
+    write_run(Path(out), result, build_summary(result), params, plots=False)
+    write_s = time.perf_counter() - t0
+print(json.dumps({"x_cpu": result.speed_x_real_time_cpu, "sim_s": result.sim_s, "write_s": write_s,
+                  "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                  "fell": result.gait.fell}))
+"""
+
+
+def bench_length(sim_s: float) -> dict:
+    """One walk of `sim_s` in a fresh process: its loop speed, peak memory, time to write."""
+    import json
+    import subprocess
+    import sys
+    from core.config import REPO_ROOT
+    out = subprocess.run([sys.executable, "-c", _LENGTH_PROBE, str(sim_s)], cwd=REPO_ROOT,
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def length_table(lengths: tuple[float, ...]) -> Table:
+    table = Table(title="cost against walk length (maxloop sim's path: gas accounting, truth "
+                        "streamed to disk, run written; one fresh process each)")
+    for col in ("walk", "x real time (CPU)", "peak memory", "writing the run", "walked to the end"):
+        table.add_column(col, justify="right")
+    for sim_s in lengths:
+        r = bench_length(sim_s)
+        mem = f"{r['rss_mb']:.0f} MB"
+        table.add_row(f"{sim_s:g} s", f"{r['x_cpu']:.1f}",
+                      mem if r["rss_mb"] <= MEMORY_TARGET_MB else f"[red]{mem}[/red]",
+                      f"{r['write_s']:.2f} s", "no (fell)" if r["fell"] else "yes")
+    return table
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sim.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--sim-s", type=float, default=20.0, help="simulated seconds per figure")
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best counts")
+    ap.add_argument("--lengths", default=",".join(f"{x:g}" for x in LENGTHS_S),
+                    help="walk lengths in s for the cost-against-length table ('' to skip)")
     args = ap.parse_args(argv)
     console = Console()
     loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
@@ -129,6 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")
+    lengths = tuple(float(x) for x in args.lengths.split(",") if x.strip())
+    if lengths:
+        with console.status("walking each length in a fresh process..."):
+            console.print(length_table(lengths))
+        console.print(f"memory target: at most {MEMORY_TARGET_MB:g} MB at any length")
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
                   + ("[/green]" if ok_rt else "[/red]") + ", "
