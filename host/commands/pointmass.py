@@ -23,6 +23,7 @@ from rich.table import Table
 
 from core.errors import UserError
 from sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
+from sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
 
 console = Console()
 PARAM_NAMES = ("foot_mass", "body_mass", "body_length", "hip_spring", "slope_rad")
@@ -161,20 +162,8 @@ def _write_json(path: Path | None, data: dict) -> None:
     console.print(f"wrote {path}")
 
 
-def _savefig(fig, path: Path) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-    except OSError as err:
-        raise UserError(f"cannot write {path}: {err.strerror}", "choose a writable path") from None
+def _saved(path: Path) -> None:
     console.print(f"wrote {path}")
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def _params_dict(p: PointMassParams) -> dict:
@@ -198,8 +187,6 @@ def _mult_table(g) -> Table:
 # --- subcommands ----------------------------------------------------------------------
 
 def _cycle(args) -> int:
-    from sim.pointmass.stepmap import step
-
     p = _load(args)
     ref = load_reference_cycle(args.params)
     g = _default_gait(args, p)
@@ -227,19 +214,7 @@ def _cycle(args) -> int:
         f.add_row(*r)
     console.print(f)
     if args.plot:
-        s, (ts, xs) = step(g.state, p, trajectory=True)
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(7, 4))
-        ax.plot(ts, xs[0], label="theta (stance leg)")
-        ax.plot(ts, xs[1], label="phi (interleg)")
-        ax.plot(ts, 0.5 * xs[1] - xs[0], label="psi (body)")
-        ax.plot(ts, np.cos(xs[0]) - np.cos(xs[0] - xs[1]), "--", label="swing foot height")
-        ax.axhline(0, color="k", lw=0.5)
-        ax.set_xlabel("time [sqrt(l/g)]")
-        ax.set_ylabel("angle [rad] / height [l]")
-        ax.set_title(f"one step of the period-one gait (k={p.hip_spring}, slope={p.slope_rad})")
-        ax.legend()
-        _savefig(fig, args.plot)
+        _saved(plot_step(args.plot, g.state, p))
     _write_json(args.json, {"params": _params_dict(p), "gait": g.as_dict(),
                             "table_ii": ref.__dict__})
     return 0
@@ -291,7 +266,7 @@ def _basin(args) -> int:
         t.add_row("largest uniform relative error", f"{100 * eps:.1f} % (all 26 sign combinations recover)")
     console.print(t)
     if args.plot:
-        _plot_basin(b, g.state, args.plot)
+        _saved(plot_basin(args.plot, b, g.state))
     _write_json(args.json, {"params": _params_dict(p), "fixed_point": g.state,
                             "grid": {"theta0": grid.theta0, "theta0_rate": grid.theta0_rate,
                                      "phi0_rate": grid.phi0_rate},
@@ -299,29 +274,6 @@ def _basin(args) -> int:
                             "fraction": b.fraction, "volume": b.volume, "uniform_relative_error": eps,
                             "in_basin": b.in_basin.astype(int).tolist()})
     return 0
-
-
-def _plot_basin(b, z_star, path: Path) -> None:
-    plt = _plt()
-    grid = b.grid
-    ins = b.in_basin
-    c = np.unravel_index(max(grid.cell_of(z_star), 0), grid.shape)
-    labels = ("theta0 [rad]", "theta0_rate", "phi0_rate")
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
-    for ax, (i, j, k) in zip(axes, ((0, 1, 2), (0, 2, 1), (1, 2, 0))):
-        sl = [slice(None)] * 3
-        sl[k] = c[k]
-        img = ins[tuple(sl)]
-        if i > j:
-            img = img.T
-        ext = [grid.axes[i][0], grid.axes[i][1], grid.axes[j][0], grid.axes[j][1]]
-        ax.imshow(img.T, origin="lower", extent=ext, aspect="auto", cmap="Greens", vmin=0, vmax=1.3)
-        ax.plot(z_star[i], z_star[j], "r+", ms=12, mew=2)
-        ax.set_xlabel(labels[i])
-        ax.set_ylabel(labels[j])
-        ax.set_title(f"slice {labels[k]} = {grid.centres(k)[c[k]]:.3f}")
-    fig.suptitle(f"basin of attraction (green), fixed point +, {100 * b.fraction:.1f} % of the grid")
-    _savefig(fig, path)
 
 
 def _sweep_k(args) -> int:
@@ -373,26 +325,7 @@ def _sweep_k(args) -> int:
                                         for q, v in r.periods_seen.items()))
     console.print(s)
     if args.plot:
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        for pt in r.points:
-            if pt.attractor and pt.attractor.fell is None:
-                ax.plot([pt.value] * len(pt.attractor.theta0_samples), pt.attractor.theta0_samples, "k.", ms=2)
-        kk = [pt.value for pt in r.points if pt.gait]
-        th = [pt.gait.theta0_rad for pt in r.points if pt.gait]
-        st = [pt.gait.stable for pt in r.points if pt.gait]
-        ax.plot(kk, th, "-", color="0.7", lw=1, label="period-one cycle (continued)")
-        ax.plot([k for k, s_ in zip(kk, st) if not s_], [v for v, s_ in zip(th, st) if not s_], "x",
-                color="r", ms=4, label="period one unstable")
-        if r.k_period_one_lost:
-            ax.axvline(r.k_period_one_lost, color="r", lw=0.5)
-        if r.k_lowest_walking:
-            ax.axvline(r.k_lowest_walking, color="b", lw=0.5, label="lowest k that walks")
-        ax.set_xlabel("hip spring k")
-        ax.set_ylabel("theta0 after heel strike [rad]")
-        ax.set_title("bifurcation diagram")
-        ax.legend(fontsize=8)
-        _savefig(fig, args.plot)
+        _saved(plot_bifurcation(args.plot, r))
     _write_json(args.json, {"params": _params_dict(p), **r.as_dict()})
     return 0
 

@@ -34,7 +34,7 @@ from sim.loop.launch import initial_state
 from sim.loop.config import LoopConfig
 from sim.plant.params import MaxParams
 from sim.plant.pneumatics import ALL_VALVES
-from sim.plant.robot import Robot
+from sim.plant.robot import BODY_X, BODY_Y, Robot
 from sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, TruthRecorder
 from sim.plant.floor import FloorHeight
 from sim.plant.geometry import FootGeometry
@@ -179,7 +179,7 @@ class Cosim:
             record(plant.truth_row() + (applied, status & 0xFF, inputs, adc,   # the truth row
                                         c[0], c[1], c[2], (status >> 8) & 0xFF))
             f_outer, f_inner = sensors.forces                        # the online gait tracker
-            tracker.update(k - 1, plant.t_s, f_outer, f_inner, state[2] - floor_h(state[1]), self._foot_x)
+            tracker.update(k - 1, plant.t_s, f_outer, f_inner, state[BODY_Y] - floor_h(state[BODY_X]), self._foot_x)
             hooks.on_step()
             if len(tracker.heel_strikes) != strikes:
                 strikes = len(tracker.heel_strikes)

@@ -9,7 +9,7 @@ flexion, >= 0, 0 at the hyperextension stop. The interleg angle is inner minus o
 
 `step(dt_s)` applies the muscle and chain torques as explicit force elements, advances the
 pneumatics, takes one pymunk step and reads the five bodies' poses and rates back once
-(`state`, see `BODY_STATE`); every reader of this step (the force elements of the next one, the
+(`state`, see `STATE_FIELDS`); every reader of this step (the force elements of the next one, the
 latches, the sensors, the truth row) takes its figures from that read. After moving bodies by
 hand, call `sync()` so that `state` sees it.
 
@@ -46,13 +46,18 @@ ROBOT_GROUP = 1
 LINK_SHAPE_RADIUS_M = 0.01
 LINK_SHAPE_HIP_GAP_M = 0.05
 
-# `Robot.state`: per body (body, outer thigh, inner thigh, outer shank, inner shank) its pymunk
-# angle (counter-clockwise, rad), origin position x, y (m; the hip for body and thighs, the knee
-# for shanks) and angular velocity (rad/s, counter-clockwise): 20 floats, body after body.
-BODY_NAMES = ("body", "outer_thigh", "inner_thigh", "outer_shank", "inner_shank")
-BODY_STATE = ("a", "x", "y", "w")
+# `Robot.state`, read once a step: pymunk's angle `_a` (counter-clockwise, rad) and angular
+# velocity `_w` (rad/s) of every body, and the origin position `_x`, `_y` (m) of the body (the
+# hip) and of the shanks (the knees); the thighs' origins are the hip too.
+STATE_FIELDS = ("body_a", "body_x", "body_y", "body_w", "outer_thigh_a", "outer_thigh_w",
+                "inner_thigh_a", "inner_thigh_w", "outer_shank_a", "outer_shank_x",
+                "outer_shank_y", "outer_shank_w", "inner_shank_a", "inner_shank_x",
+                "inner_shank_y", "inner_shank_w")
+(BODY_A, BODY_X, BODY_Y, BODY_W, OUTER_THIGH_A, OUTER_THIGH_W, INNER_THIGH_A, INNER_THIGH_W,
+ OUTER_SHANK_A, OUTER_SHANK_X, OUTER_SHANK_Y, OUTER_SHANK_W, INNER_SHANK_A, INNER_SHANK_X,
+ INNER_SHANK_Y, INNER_SHANK_W) = range(len(STATE_FIELDS))
 # `Robot.truth_row()`: what the plant hands the truth trace after each step (sim/loop/trace.py).
-TRUTH_ROW = (("t_s",) + tuple(f"{b}_{q}" for b in BODY_NAMES for q in BODY_STATE)
+TRUTH_ROW = (("t_s",) + STATE_FIELDS
              + ("outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
                 "outer_latched", "inner_latched"))
 
@@ -183,13 +188,12 @@ class Robot:
         self.sync()
 
     def sync(self) -> tuple[float, ...]:
-        """Read every body's angle, position and rate into `state` (BODY_NAMES x BODY_STATE)."""
+        """Read every body's angle, rate and (hip, knees) position into `state` (STATE_FIELDS)."""
         get_a, get_p, get_w = _cp.cpBodyGetAngle, _cp.cpBodyGetPosition, _cp.cpBodyGetAngularVelocity
         b, o, i, os_, is_ = self.chipmunk_bodies
-        pb, po, pi, pos, pis = get_p(b), get_p(o), get_p(i), get_p(os_), get_p(is_)
-        self.state = state = (get_a(b), pb.x, pb.y, get_w(b), get_a(o), po.x, po.y, get_w(o),
-                              get_a(i), pi.x, pi.y, get_w(i), get_a(os_), pos.x, pos.y, get_w(os_),
-                              get_a(is_), pis.x, pis.y, get_w(is_))
+        pb, pos, pis = get_p(b), get_p(os_), get_p(is_)
+        self.state = state = (get_a(b), pb.x, pb.y, get_w(b), get_a(o), get_w(o), get_a(i), get_w(i),
+                              get_a(os_), pos.x, pos.y, get_w(os_), get_a(is_), pis.x, pis.y, get_w(is_))
         return state
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
@@ -222,7 +226,7 @@ class Robot:
         back, latches. Returns the new `state`."""
         pb, po, pi, _, _ = self.chipmunk_bodies
         set_t = _cp.cpBodySetTorque
-        pa, _, _, pv, oa, _, _, ov, ia, _, _, iv = self.state[:12]
+        pa, _, _, pv, oa, ov, ia, iv = self.state[:8]
         pn = self.pneumatics
         pn.step(dt_s, self.t_s)
         tm = self.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if self.muscles_on else 0.0
@@ -242,14 +246,14 @@ class Robot:
             if pn.outer_cylinder_on:
                 self.outer_knee.min = -self._max_flex
                 self.outer_latched = False
-        elif not pn.outer_cylinder_on and state[4] - state[12] < self._catch:
+        elif not pn.outer_cylinder_on and state[OUTER_THIGH_A] - state[OUTER_SHANK_A] < self._catch:
             self.outer_knee.min = 0.0
             self.outer_latched = True
         if self.inner_latched:
             if pn.inner_cylinder_on:
                 self.inner_knee.min = -self._max_flex
                 self.inner_latched = False
-        elif not pn.inner_cylinder_on and state[8] - state[16] < self._catch:
+        elif not pn.inner_cylinder_on and state[INNER_THIGH_A] - state[INNER_SHANK_A] < self._catch:
             self.inner_knee.min = 0.0
             self.inner_latched = True
         return state
@@ -260,12 +264,12 @@ class Robot:
 
         Leg angles forward (clockwise) positive, so interleg = outer pymunk angle - inner."""
         st = self.state
-        oa, ia = st[4], st[8]
-        return oa - ia, ia - st[16], oa - st[12]
+        oa, ia = st[OUTER_THIGH_A], st[INNER_THIGH_A]
+        return oa - ia, ia - st[INNER_SHANK_A], oa - st[OUTER_SHANK_A]
 
     def body_rate_rad_s(self) -> float:
         """Upper-body pitch rate, forward positive."""
-        return -self.state[3]
+        return -self.state[BODY_W]
 
     def foot_normal_force_n(self) -> tuple[float, float]:
         """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
@@ -285,13 +289,14 @@ class Robot:
     def bisection_error_rad(self) -> float:
         """Body pitch minus the pitch of the legs' bisector (forward positive)."""
         st = self.state
-        return bisection_error_rad(st[0], st[4], st[8])
+        return bisection_error_rad(st[BODY_A], st[OUTER_THIGH_A], st[INNER_THIGH_A])
 
     def foot_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """Lowest point of each foot arc in the world, (outer, inner)."""
         st = self.state
-        x, y = self.feet.lowest_points(np.array((st[13], st[17])), np.array((st[14], st[18])),
-                                       np.array((st[12], st[16])))
+        x, y = self.feet.lowest_points(np.array((st[OUTER_SHANK_X], st[INNER_SHANK_X])),
+                                       np.array((st[OUTER_SHANK_Y], st[INNER_SHANK_Y])),
+                                       np.array((st[OUTER_SHANK_A], st[INNER_SHANK_A])))
         return (float(x[0]), float(y[0])), (float(x[1]), float(y[1]))
 
     def energy_j(self) -> float:

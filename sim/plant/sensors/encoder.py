@@ -114,11 +114,14 @@ class QuadratureEncoders:
         x0 = self._x
         c0 = self.last_counts
         x1 = [angles_rad[0] * k, angles_rad[1] * k, angles_rad[2] * k]
+        # no count changed (most steps): floor(x) == c exactly when c <= x < c + 1
+        if (c0[0] <= x1[0] < c0[0] + 1 and c0[1] <= x1[1] < c0[1] + 1
+                and c0[2] <= x1[2] < c0[2] + 1):
+            self._x = x1
+            return self._constant[self.byte()]
         floor = math.floor
         c1 = [floor(x1[0]), floor(x1[1]), floor(x1[2])]
         self._x = x1
-        if c1 == c0:
-            return self._constant[self.byte()]
         n = self.ticks_per_step
         last = n - 1
         ceil = math.ceil
