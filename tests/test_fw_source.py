@@ -70,7 +70,7 @@ def test_call_depths_fit_the_pic_hardware_stack(tmp_path):
     assert called <= defined, f"calls outside firmware/src: {called - defined}"
     assert len(defined) > 40
     assert _depth(graph, "app_fast_tick") <= 2
-    for entry in ("app_init", "app_control_tick", "app_set_params", "params_checksum"):
+    for entry in ("app_init", "app_control_tick", "params_set", "params_checksum"):
         assert _depth(graph, entry) <= 4, entry
     # the board drains the UART from its main loop or TX interrupt: keep that path a leaf
     assert _depth(graph, "uartq_pop") == 1 and _depth(graph, "uartq_count") == 1

@@ -1,41 +1,39 @@
-/* params.c - defaults and ranges of the tunable parameters (the one place they are written). */
+/* params.c - defaults, range checks and the fate of the stored block, all expanded from
+ * params_list.h. */
 #include "params.h"
 #include "crc16.h"
+#include "signals.h"
 
 params_t params_active;
 
+static uint8_t flags;   /* FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS */
+
 void params_defaults(params_t *p)
 {
-    p->latch_pulse_ms = DEF_LATCH_PULSE_MS;
-    p->step_timeout_ms = DEF_STEP_TIMEOUT_MS;
-    p->double_support_max_ms = DEF_DOUBLE_SUPPORT_MAX_MS;
-    p->launch_delay_ms = DEF_LAUNCH_DELAY_MS;
-    p->debounce_ms = DEF_DEBOUNCE_MS;
-    p->gyro_avg_samples = DEF_GYRO_AVG_SAMPLES;
+#define PARAM_DEFAULT_(name, type, def, lo, hi, unit, pow2) p->name = (def);
+    PARAMS_LIST(PARAM_DEFAULT_)
+#undef PARAM_DEFAULT_
 }
+
+/* One field. (type)(x - lo) > (type)(hi - lo) is lo <= x <= hi in one unsigned compare, so a
+ * range starting at 0 needs no always-true comparison (a -Wextra warning) and the field is
+ * read once through the pointer (each read is a library call on SDCC pic14). A power of two
+ * makes the gyro mean a shift, never a division, on the PIC. */
+#define PARAM_CHECK_(name, type, def, lo, hi, unit, pow2)                          \
+    if ((type)(p->name - (lo)) > (type)((hi) - (lo)) PARAM_POW2_##pow2(p->name))   \
+        return (uint8_t)(PARAM_INDEX_##name + 1u);
+/* Pasted on the list's 0/1, so a field without the rule has no dead test (SDCC warns). */
+#define PARAM_POW2_0(x)
+#define PARAM_POW2_1(x) || ((x) & (uint16_t)((x) - 1u)) != 0u
 
 uint8_t params_validate(const params_t *p)
 {
-    uint8_t n;
-    /* MIN_LAUNCH_DELAY_MS is 0, so only its upper bound needs a compare (no always-true
-     * comparison warning under -Wextra). */
-    if (p->latch_pulse_ms < MIN_LATCH_PULSE_MS || p->latch_pulse_ms > MAX_LATCH_PULSE_MS)
-        return 1u;
-    if (p->step_timeout_ms < MIN_STEP_TIMEOUT_MS || p->step_timeout_ms > MAX_STEP_TIMEOUT_MS)
-        return 2u;
-    if (p->double_support_max_ms < MIN_DOUBLE_SUPPORT_MAX_MS ||
-        p->double_support_max_ms > MAX_DOUBLE_SUPPORT_MAX_MS)
-        return 3u;
-    if (p->launch_delay_ms > MAX_LAUNCH_DELAY_MS)
-        return 4u;
-    if (p->debounce_ms < MIN_DEBOUNCE_MS || p->debounce_ms > MAX_DEBOUNCE_MS)
-        return 5u;
-    n = p->gyro_avg_samples;
-    /* Power of two, so the mean is a shift, never a division on the PIC. */
-    if (n < MIN_GYRO_AVG_SAMPLES || n > MAX_GYRO_AVG_SAMPLES || (n & (uint8_t)(n - 1u)) != 0u)
-        return 6u;
+    PARAMS_LIST(PARAM_CHECK_)
     return 0u;
 }
+#undef PARAM_CHECK_
+#undef PARAM_POW2_0
+#undef PARAM_POW2_1
 
 void params_copy_to_active(const params_t *p)
 {
@@ -45,6 +43,36 @@ void params_copy_to_active(const params_t *p)
     /* Byte copy rather than struct assignment: older SDCC pic14 ports lack the latter. */
     for (i = 0u; i < PARAMS_SIZE_BYTES; i++)
         dst[i] = src[i];
+}
+
+void params_init(const params_t *stored)
+{
+    flags = 0u;
+    params_defaults(&params_active);
+    if (stored == 0) {
+        flags = FLAG_PARAM_DEFAULTS;
+    } else if (params_validate(stored) != 0u) {
+        flags = (uint8_t)(FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS);
+    } else {
+        params_copy_to_active(stored);
+    }
+}
+
+uint8_t params_set(const params_t *p)
+{
+    uint8_t bad = params_validate(p);
+    if (bad != 0u) {
+        flags |= FLAG_PARAM_REFUSED;
+    } else {
+        params_copy_to_active(p);
+        flags &= (uint8_t)~FLAG_PARAM_DEFAULTS;
+    }
+    return bad;
+}
+
+uint8_t params_flags(void)
+{
+    return flags;
 }
 
 uint16_t params_checksum(const params_t *p)
@@ -59,5 +87,5 @@ uint16_t params_checksum(const params_t *p)
 
 uint8_t params_ram_bytes(void)
 {
-    return (uint8_t)sizeof params_active;
+    return (uint8_t)(sizeof params_active + sizeof flags);
 }

@@ -2,22 +2,24 @@
  * buffer directly; the CRC is left to the transmitter (uartq.c). Payload index k is frame
  * offset k + 3. */
 #include "telemetry.h"
-#include "app.h"
 #include "controller.h"
 #include "encoder.h"
 #include "fwconfig.h"
 #include "gyro.h"
+#include "params.h"
+#include "switches.h"
 #include "uartq.h"
+#include "valves.h"
 
 static struct {
     uint8_t seq;
-    uint8_t overflowed;
+    uint8_t flags;   /* FLAG_UART_OVERFLOW once a frame was dropped, else 0 */
 } tel;
 
 void telemetry_reset(void)
 {
     tel.seq = 0u;
-    tel.overflowed = 0u;
+    tel.flags = 0u;
 }
 
 #define P uartq_payload
@@ -29,31 +31,29 @@ void telemetry_reset(void)
         P[(k) + 1u] = (uint8_t)(w_ >> 8);          \
     } while (0)
 
-void telemetry_send(void)
+void telemetry_send(uint32_t tick_ms)
 {
-    uint32_t t;
     uint8_t seq = tel.seq;
     tel.seq++;
     if (uartq_busy()) {
-        tel.overflowed = 1u;
+        tel.flags = FLAG_UART_OVERFLOW;
         (void)gyro_take_mean_x16(); /* keep the average aligned to frame periods */
         return;
     }
     P[0] = TELEMETRY_FORMAT;
     P[1] = FW_VERSION_BYTE;
     P[2] = seq;
-    t = app_tick_ms();
-    P[3] = (uint8_t)t;
-    P[4] = (uint8_t)(t >> 8);
-    P[5] = (uint8_t)(t >> 16);
-    P[6] = (uint8_t)(t >> 24);
+    P[3] = (uint8_t)tick_ms;
+    P[4] = (uint8_t)(tick_ms >> 8);
+    P[5] = (uint8_t)(tick_ms >> 16);
+    P[6] = (uint8_t)(tick_ms >> 24);
     PUT16(7u, encoder_count(0u));
     PUT16(9u, encoder_count(1u));
     PUT16(11u, encoder_count(2u));
     PUT16(13u, encoder_count(3u));
     PUT16(15u, gyro_take_mean_x16());
-    P[17] = app_inputs_byte();
-    P[18] = app_valves();
+    P[17] = switches_inputs_byte();
+    P[18] = valves_byte();
     P[19] = controller_state();
     P[20] = controller_fault();
     PUT16(21u, controller_step_count());
@@ -61,17 +61,17 @@ void telemetry_send(void)
     P[24] = encoder_errors(1u);
     P[25] = encoder_errors(2u);
     P[26] = encoder_errors(3u);
-    P[27] = app_valve_switch_ons(0u);
-    P[28] = app_valve_switch_ons(1u);
-    P[29] = app_valve_switch_ons(2u);
-    P[30] = app_valve_switch_ons(3u);
-    P[31] = app_flags();
+    P[27] = valves_switch_ons(0u);
+    P[28] = valves_switch_ons(1u);
+    P[29] = valves_switch_ons(2u);
+    P[30] = valves_switch_ons(3u);
+    P[31] = (uint8_t)(params_flags() | tel.flags);   /* as telemetry_flags(), one call less deep */
     uartq_send();
 }
 
-uint8_t telemetry_overflowed(void)
+uint8_t telemetry_flags(void)
 {
-    return tel.overflowed;
+    return (uint8_t)(params_flags() | tel.flags);
 }
 
 uint8_t telemetry_ram_bytes(void)

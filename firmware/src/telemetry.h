@@ -1,7 +1,8 @@
 /* telemetry.h - the format-1 telemetry frame's payload (layout: docs/telemetry.md).
- * The frame is sampled whole at one control tick into uartq_payload; uartq frames and sends
- * it. If the previous frame is still being sent the new one is dropped, its sequence number
- * skipped and FLAG_UART_OVERFLOW raised. */
+ * The frame is sampled whole at one control tick into uartq_payload, from the accessors of
+ * the modules that own the values (encoder, gyro, switches, valves, controller, params);
+ * uartq frames and sends it. If the previous frame is still being sent the new one is
+ * dropped, its sequence number skipped and FLAG_UART_OVERFLOW raised (this module's flag). */
 #ifndef TELEMETRY_H
 #define TELEMETRY_H
 
@@ -10,8 +11,11 @@
 #define TELEMETRY_FORMAT 1u
 
 void telemetry_reset(void);
-void telemetry_send(void);           /* sample everything now and start its frame */
-uint8_t telemetry_overflowed(void);  /* 1 once any frame was dropped */
+/* Sample everything now and start its frame; tick_ms: the scheduler's control-tick count. */
+void telemetry_send(uint32_t tick_ms);
+/* The frame's flags byte as it stands: params_flags() | FLAG_UART_OVERFLOW once any frame
+ * was dropped. */
+uint8_t telemetry_flags(void);
 uint8_t telemetry_ram_bytes(void);
 
 #endif

@@ -40,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from host.gpsim import GpsimError, GpsimScript, TCY_HZ  # noqa: E402
+from host.pic_eeprom import BLOCK_BYTES  # noqa: E402  (params_t + checksum, from params_list.h)
 
 PROGRAM_WORDS = 8192
 RAM_BYTES = 368
@@ -382,7 +383,7 @@ def main() -> None:
     if idata:
         fail(f"initialised data {idata}: the board's startup (startup.c) does not copy it; "
              "set the value in the module's *_reset function instead")
-    ee = header_int(ROOT / "firmware/src/params.h", "PARAMS_SIZE_BYTES") + 2
+    ee = BLOCK_BYTES
     fast_hz = header_int(ROOT / "firmware/src/fwconfig.h", "FAST_TICK_HZ")
     control_hz = header_int(ROOT / "firmware/src/fwconfig.h", "CONTROL_TICK_HZ")
     fast_tcy, control_tcy = TCY_HZ // fast_hz, TCY_HZ // control_hz

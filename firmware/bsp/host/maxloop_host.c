@@ -7,9 +7,12 @@
 #include "encoder.h"
 #include "fwconfig.h"
 #include "gyro.h"
+#include "params.h"
+#include "signals.h"
 #include "switches.h"
 #include "telemetry.h"
 #include "uartq.h"
+#include "valves.h"
 
 /* UART timing in units where one fast tick is ML_UART_BAUD and one bit is FAST_TICK_HZ:
  * a 10-bit character (start, 8 data, stop) lasts 10 * FAST_TICK_HZ units. */
@@ -71,8 +74,8 @@ static void fast_tick(uint8_t pins)
 
 uint32_t ml_status(void)
 {
-    return (uint32_t)app_valves() | ((uint32_t)controller_state() << 8) |
-           ((uint32_t)controller_fault() << 16) | ((uint32_t)app_flags() << 24);
+    return (uint32_t)valves_byte() | ((uint32_t)controller_state() << 8) |
+           ((uint32_t)controller_fault() << 16) | ((uint32_t)telemetry_flags() << 24);
 }
 
 uint32_t ml_api_version(void)
@@ -113,13 +116,19 @@ static const uint16_t outputs_offsets[] = {
     offsetof(ml_outputs_t, reserved),
 };
 
-static const uint16_t params_offsets[] = {
-    offsetof(params_t, latch_pulse_ms),
-    offsetof(params_t, step_timeout_ms),
-    offsetof(params_t, double_support_max_ms),
-    offsetof(params_t, launch_delay_ms),
-    offsetof(params_t, debounce_ms),
-    offsetof(params_t, gyro_avg_samples),
+#define PARAM_OFFSET_(name, type, def, lo, hi, unit, pow2) offsetof(params_t, name),
+static const uint16_t params_offsets[] = {PARAMS_LIST(PARAM_OFFSET_)};
+#undef PARAM_OFFSET_
+
+static const uint16_t param_info_offsets[] = {
+    offsetof(ml_param_info_t, name),
+    offsetof(ml_param_info_t, unit),
+    offsetof(ml_param_info_t, default_value),
+    offsetof(ml_param_info_t, min_value),
+    offsetof(ml_param_info_t, max_value),
+    offsetof(ml_param_info_t, offset_bytes),
+    offsetof(ml_param_info_t, size_bytes),
+    offsetof(ml_param_info_t, power_of_two),
 };
 
 #define COUNT_OF(a) (sizeof(a) / sizeof((a)[0]))
@@ -130,6 +139,8 @@ uint32_t ml_struct_size(uint32_t struct_id)
         return sizeof(ml_outputs_t);
     if (struct_id == ML_STRUCT_PARAMS)
         return sizeof(params_t);
+    if (struct_id == ML_STRUCT_PARAM_INFO)
+        return sizeof(ml_param_info_t);
     return 0u;
 }
 
@@ -139,6 +150,8 @@ int32_t ml_field_offset(uint32_t struct_id, uint32_t field)
         return outputs_offsets[field];
     if (struct_id == ML_STRUCT_PARAMS && field < COUNT_OF(params_offsets))
         return params_offsets[field];
+    if (struct_id == ML_STRUCT_PARAM_INFO && field < COUNT_OF(param_info_offsets))
+        return param_info_offsets[field];
     return -1;
 }
 
@@ -213,17 +226,18 @@ void ml_get_outputs(ml_outputs_t *out)
     for (i = 0u; i < ENCODER_COUNT; i++) {
         out->encoder_counts[i] = encoder_count(i);
         out->encoder_errors[i] = encoder_errors(i);
-        out->valve_switch_ons[i] = app_valve_switch_ons(i);
+        out->valve_switch_ons[i] = valves_switch_ons(i);
     }
     out->step_count = controller_step_count();
     out->ram_bytes = (uint16_t)(app_ram_bytes() + params_ram_bytes() + encoder_ram_bytes() +
                                 switches_ram_bytes() + controller_ram_bytes() +
-                                gyro_ram_bytes() + uartq_ram_bytes() + telemetry_ram_bytes());
-    out->valves = app_valves();
+                                valves_ram_bytes() + gyro_ram_bytes() + uartq_ram_bytes() +
+                                telemetry_ram_bytes());
+    out->valves = valves_byte();
     out->state = controller_state();
     out->fault = controller_fault();
-    out->flags = app_flags();
-    out->inputs = app_inputs_byte();
+    out->flags = telemetry_flags();
+    out->inputs = switches_inputs_byte();
     out->uart_queued = uartq_count();
     out->reserved[0] = 0u;
     out->reserved[1] = 0u;
@@ -257,23 +271,55 @@ void ml_default_params(params_t *p)
 
 void ml_param_limits(params_t *lo, params_t *hi)
 {
-    lo->latch_pulse_ms = MIN_LATCH_PULSE_MS;
-    hi->latch_pulse_ms = MAX_LATCH_PULSE_MS;
-    lo->step_timeout_ms = MIN_STEP_TIMEOUT_MS;
-    hi->step_timeout_ms = MAX_STEP_TIMEOUT_MS;
-    lo->double_support_max_ms = MIN_DOUBLE_SUPPORT_MAX_MS;
-    hi->double_support_max_ms = MAX_DOUBLE_SUPPORT_MAX_MS;
-    lo->launch_delay_ms = MIN_LAUNCH_DELAY_MS;
-    hi->launch_delay_ms = MAX_LAUNCH_DELAY_MS;
-    lo->debounce_ms = MIN_DEBOUNCE_MS;
-    hi->debounce_ms = MAX_DEBOUNCE_MS;
-    lo->gyro_avg_samples = MIN_GYRO_AVG_SAMPLES;
-    hi->gyro_avg_samples = MAX_GYRO_AVG_SAMPLES;
+#define PARAM_LIMITS_(name, type, def, min, max, unit, pow2) \
+    lo->name = (min);                                        \
+    hi->name = (max);
+    PARAMS_LIST(PARAM_LIMITS_)
+#undef PARAM_LIMITS_
+}
+
+/* The one list (params_list.h) as a table, for the binding to build its parameters from. */
+#define PARAM_INFO_(name, type, def, min, max, unit, pow2) \
+    {#name, unit, def, min, max, offsetof(params_t, name), sizeof(type), pow2},
+static const ml_param_info_t param_table[] = {PARAMS_LIST(PARAM_INFO_)};
+#undef PARAM_INFO_
+
+uint32_t ml_param_count(void)
+{
+    return COUNT_OF(param_table);
+}
+
+int32_t ml_param_info(uint32_t i, ml_param_info_t *info)
+{
+    if (i >= COUNT_OF(param_table))
+        return -1;
+    *info = param_table[i];
+    return 0;
+}
+
+#define SIGNAL_ENTRY_(name, bit, meaning) {#name, name},
+static const struct {
+    const char *name;
+    uint8_t mask;
+} signal_table[] = {SIGNALS_ALL(SIGNAL_ENTRY_)};
+#undef SIGNAL_ENTRY_
+
+uint32_t ml_signal_count(void)
+{
+    return COUNT_OF(signal_table);
+}
+
+const char *ml_signal(uint32_t i, uint32_t *mask)
+{
+    if (i >= COUNT_OF(signal_table))
+        return 0;
+    *mask = signal_table[i].mask;
+    return signal_table[i].name;
 }
 
 uint32_t ml_set_params(const params_t *p)
 {
-    return app_set_params(p);
+    return params_set(p);
 }
 
 uint32_t ml_params_validate(const params_t *p)

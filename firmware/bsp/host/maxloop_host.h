@@ -1,5 +1,5 @@
 /* maxloop_host.h - C API of the host board (build/host/libmaxloop.so), driven by
- * host/firmware.py through ctypes. Every function is prefixed ml_.
+ * binding/firmware.py through ctypes. Every function is prefixed ml_.
  *
  * The host board is plain memory: the caller sets the inputs (switch/button byte, encoder pin
  * byte, ADC code), runs fast ticks, and reads outputs. A fast tick does exactly what the PIC's
@@ -39,9 +39,22 @@ typedef struct {
     uint8_t reserved[2];
 } ml_outputs_t;
 
+/* One entry of the parameter list (firmware/src/params_list.h), as ml_param_info gives it. */
+typedef struct {
+    const char *name;              /* the params_t field */
+    const char *unit;              /* "ms", "samples" */
+    uint32_t default_value;
+    uint32_t min_value;            /* inclusive range */
+    uint32_t max_value;
+    uint16_t offset_bytes;         /* in params_t = in the EEPROM block */
+    uint8_t size_bytes;            /* 1 or 2: uint8_t or uint16_t, little-endian */
+    uint8_t power_of_two;          /* 1: the value must also be a power of two */
+} ml_param_info_t;
+
 /* Struct ids for ml_struct_size / ml_field_offset. */
 #define ML_STRUCT_OUTPUTS 0u
 #define ML_STRUCT_PARAMS 1u
+#define ML_STRUCT_PARAM_INFO 2u
 
 /* Packed status returned by the run functions: one call gives the plant what it needs. */
 #define ML_STATUS_VALVES(s) ((uint8_t)((s) & 0xFFu))
@@ -94,6 +107,17 @@ void ml_param_limits(params_t *lo, params_t *hi);
  * FLAG_PARAM_REFUSED raised). */
 uint32_t ml_set_params(const params_t *p);
 uint32_t ml_params_validate(const params_t *p);
+
+/* The parameter list: ml_param_count() entries, index = params_t field order. ml_param_info
+ * fills *info and returns 0, or returns -1 past the last entry. */
+uint32_t ml_param_count(void);
+int32_t ml_param_info(uint32_t i, ml_param_info_t *info);
+
+/* The signal bits (firmware/src/signals.h): ml_signal_count() entries; ml_signal gives the
+ * C name ("IN_OUTER", "VALVE_FRONT", "FLAG_UART_OVERFLOW", ...) and writes its mask, or
+ * returns NULL past the last entry. */
+uint32_t ml_signal_count(void);
+const char *ml_signal(uint32_t i, uint32_t *mask);
 uint32_t ml_params_checksum(const params_t *p);
 
 #endif

@@ -8,6 +8,7 @@
 #include "fwconfig.h"
 #include "sfr.h"
 #include "uartq.h"
+#include "valves.h"
 
 /* Configuration word (0x2007): HS oscillator, watchdog on, power-up timer on, brown-out reset
  * on, low-voltage programming off (RB3 is plain I/O), no code or data protection, debugger off.
@@ -22,6 +23,9 @@ typedef char check_fast_tick_fits_tmr2[(BOARD_FAST_TICK_TCY % BOARD_TMR2_PRESCAL
                                         BOARD_FAST_TICK_TCY / BOARD_TMR2_PRESCALE <= 256ul)
                                            ? 1 : -1];
 typedef char check_control_divides[(FAST_TICK_HZ % CONTROL_TICK_HZ == 0u) ? 1 : -1];
+/* The pins are wired in signal-bit order (board.h): RB0-RB2 = IN_*, RC0-RC3 = VALVE_*. */
+typedef char check_pins_are_signal_bits[(BOARD_SWITCH_MASK == IN_MASK &&
+                                         BOARD_VALVE_MASK == VALVE_MASK) ? 1 : -1];
 
 /* Only Timer2 can interrupt, so there is no source to test. app_fast_tick is two calls deep;
  * nothing it calls is called from the main loop (tools/pic/resources.py checks that SDCC's
@@ -97,7 +101,7 @@ static void control_tick(void)
     uint16_t adc = adc_result();
     ADCON0 |= ADCON0_GO;
     app_control_tick((uint8_t)(~PORTB & BOARD_SWITCH_MASK), adc);
-    PORTC = (uint8_t)(app_valves() & BOARD_VALVE_MASK);
+    PORTC = (uint8_t)(valves_byte() & BOARD_VALVE_MASK);
 }
 
 void main(void)
