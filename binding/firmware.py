@@ -1,9 +1,16 @@
 """ctypes binding of the host firmware library (`build/host/libmaxloop.so`).
 
 The C API is `firmware/bsp/host/maxloop_host.h`. Every function gets `argtypes` and `restype`,
-and the two structure mirrors below are checked field by field against the library's own
+and the structure mirrors are checked field by field against the library's own
 `sizeof`/`offsetof` when it is loaded, so a stale library is a clear error rather than memory
 corruption.
+
+The firmware parameters are not written here: `FirmwareParams` (its fields, in params_t order)
+and its defaults and ranges are built from the table the library exports
+(`ml_param_count`/`ml_param_info`, made from `firmware/src/params_list.h`), once per process
+from the first library loaded; every later library must export the same table. The signal
+bits are `binding/signals.py`, checked against the library's own list (`ml_signal`) at every
+load. Either mismatch is a `LibraryMismatch`.
 
     from binding.firmware import Firmware
     fw = Firmware()
@@ -39,11 +46,21 @@ SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
 
 API_VERSION = 2
 
-# Signal bits (docs/architecture.md "Signals").
-IN_OUTER, IN_INNER, IN_START = 0x01, 0x02, 0x04
-VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = 0x01, 0x02, 0x04, 0x08
-VALVE_NAMES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")
-FLAG_PARAM_REFUSED, FLAG_PARAM_DEFAULTS, FLAG_UART_OVERFLOW = 0x01, 0x02, 0x04
+# Signal bits (docs/architecture.md "Signals"), re-exported under their usual names here.
+from binding import signals  # noqa: E402
+from binding.signals import (  # noqa: E402,F401
+    FLAG_PARAM_DEFAULTS,
+    FLAG_PARAM_REFUSED,
+    FLAG_UART_OVERFLOW,
+    IN_INNER,
+    IN_OUTER,
+    IN_START,
+    VALVE_BACK,
+    VALVE_FRONT,
+    VALVE_LATCH_INNER,
+    VALVE_LATCH_OUTER,
+    VALVE_NAMES,
+)
 
 
 class State(enum.IntEnum):
@@ -62,17 +79,6 @@ class Fault(enum.IntEnum):
     NONE = 0
     NO_HEEL_STRIKE = 1
     SWITCHES_STUCK = 2
-
-
-class _Params(C.Structure):
-    _fields_ = [
-        ("latch_pulse_ms", C.c_uint16),
-        ("step_timeout_ms", C.c_uint16),
-        ("double_support_max_ms", C.c_uint16),
-        ("launch_delay_ms", C.c_uint16),
-        ("debounce_ms", C.c_uint8),
-        ("gyro_avg_samples", C.c_uint8),
-    ]
 
 
 class _Outputs(C.Structure):
@@ -95,27 +101,158 @@ class _Outputs(C.Structure):
     ]
 
 
-# mirror -> (struct id in the C API, C type name)
-_STRUCT_IDS = {_Outputs: (0, "ml_outputs_t"), _Params: (1, "params_t")}
+class _ParamInfo(C.Structure):
+    """ml_param_info_t: one entry of the library's parameter table."""
+
+    _fields_ = [
+        ("name", C.c_char_p),
+        ("unit", C.c_char_p),
+        ("default_value", C.c_uint32),
+        ("min_value", C.c_uint32),
+        ("max_value", C.c_uint32),
+        ("offset_bytes", C.c_uint16),
+        ("size_bytes", C.c_uint8),
+        ("power_of_two", C.c_uint8),
+    ]
+
+
+_PARAMS_ID, _PARAM_INFO_ID = 1, 2     # struct ids in the C API (ML_STRUCT_*)
+_C_UINT = {1: C.c_uint8, 2: C.c_uint16}
 
 
 @dataclass(frozen=True)
-class FirmwareParams:
-    """The firmware's tunable parameters (params_t); all times in 1 ms control ticks."""
+class ParamSpec:
+    """One firmware parameter as the library's table gives it (times in 1 ms control ticks)."""
 
-    latch_pulse_ms: int
-    step_timeout_ms: int
-    double_support_max_ms: int
-    launch_delay_ms: int
-    debounce_ms: int
-    gyro_avg_samples: int
+    name: str
+    default: int
+    low: int               # inclusive range
+    high: int
+    unit: str
+    size_bytes: int        # 1 or 2: uint8_t or uint16_t
+    power_of_two: bool     # the value must also be a power of two
+    offset_bytes: int      # in params_t (= in the PIC's EEPROM block)
 
-    def _to_c(self) -> _Params:
-        return _Params(*(getattr(self, f.name) for f in dataclasses.fields(self)))
 
-    @classmethod
-    def _from_c(cls, p: _Params) -> FirmwareParams:
-        return cls(*(getattr(p, name) for name, _ in _Params._fields_))
+@dataclass(frozen=True)
+class _ParamModel:
+    """What the parameter table makes: the specs, the params_t mirror, FirmwareParams."""
+
+    specs: tuple[ParamSpec, ...]
+    c_struct: type[C.Structure]
+    cls: type
+
+
+def _build_model(specs: tuple[ParamSpec, ...]) -> _ParamModel:
+    c_struct = type("_Params", (C.Structure,), {
+        "_fields_": [(s.name, _C_UINT[s.size_bytes]) for s in specs],
+        "__module__": __name__,
+    })
+    names = tuple(s.name for s in specs)
+
+    def _to_c(self: Any) -> C.Structure:
+        return c_struct(*(getattr(self, n) for n in names))
+
+    def _from_c(cls: type, p: C.Structure) -> Any:
+        return cls(*(getattr(p, n) for n in names))
+
+    cls = dataclasses.make_dataclass(
+        "FirmwareParams", [(n, int) for n in names], frozen=True,
+        namespace={"_to_c": _to_c, "_from_c": classmethod(_from_c)})
+    cls.__module__ = __name__
+    cls.__doc__ = ("The firmware's tunable parameters (params_t, fields in struct order); all "
+                   "times in 1 ms control ticks. Built from the library's parameter table.")
+    return _ParamModel(specs, c_struct, cls)
+
+
+_model_lock = threading.Lock()
+_model: _ParamModel | None = None     # the process's parameter model: from the first library
+
+
+def _param_model(lib: C.CDLL | None = None) -> _ParamModel:
+    """The process's parameter model; built from `lib`'s table (or, with no library yet, the
+    default library's) the first time, and `lib`'s table checked against it afterwards."""
+    global _model
+    with _model_lock:
+        if lib is None:
+            if _model is not None:
+                return _model
+            if not LIBRARY_PATH.is_file():
+                raise UserError(f"firmware library {LIBRARY_PATH} is not built "
+                                "(the firmware parameters come from it)", "run: make lib")
+            try:
+                lib = C.CDLL(str(LIBRARY_PATH))   # only its constant table is read
+            except OSError as err:
+                raise UserError(f"cannot load {LIBRARY_PATH}: {err}", "run: make lib") from None
+        specs = _read_param_table(lib)
+        if _model is None:
+            _model = _build_model(specs)
+        elif specs != _model.specs:
+            theirs = {s.name: s for s in specs}
+            diff = [f"{s.name}: {s} here, {theirs.get(s.name)} in {lib._name}"
+                    for s in _model.specs if theirs.get(s.name) != s]
+            diff += [f"{n} only in {lib._name}" for n in theirs if n not in
+                     {s.name for s in _model.specs}]
+            raise LibraryMismatch(
+                f"{lib._name} has another parameter list than the library this process "
+                f"loaded first ({'; '.join(diff)})",
+                "rebuild every library from the same firmware/src/params_list.h: make lib")
+        return _model
+
+
+def _read_param_table(lib: C.CDLL) -> tuple[ParamSpec, ...]:
+    fix = "rebuild the library: make lib"
+    for name, argtypes, restype in (
+        ("ml_struct_size", [C.c_uint32], C.c_uint32),
+        ("ml_field_offset", [C.c_uint32, C.c_uint32], C.c_int32),
+        ("ml_param_count", [], C.c_uint32),
+        ("ml_param_info", [C.c_uint32, C.POINTER(_ParamInfo)], C.c_int32),
+    ):
+        try:
+            fn = getattr(lib, name)
+        except AttributeError:
+            raise LibraryMismatch(f"{lib._name} has no function {name}", fix) from None
+        fn.argtypes, fn.restype = argtypes, restype
+    _check_struct(lib, _ParamInfo, _PARAM_INFO_ID, "ml_param_info_t")
+    specs = []
+    for i in range(lib.ml_param_count()):
+        info = _ParamInfo()
+        if lib.ml_param_info(i, C.byref(info)) != 0:
+            raise LibraryMismatch(f"{lib._name}: parameter {i} of {lib.ml_param_count()} "
+                                  "has no entry", fix)
+        if info.size_bytes not in _C_UINT:
+            raise LibraryMismatch(f"{lib._name}: parameter {info.name!r} is "
+                                  f"{info.size_bytes} bytes; the binding knows 1 and 2", fix)
+        specs.append(ParamSpec(
+            name=info.name.decode(), default=info.default_value, low=info.min_value,
+            high=info.max_value, unit=info.unit.decode(), size_bytes=info.size_bytes,
+            power_of_two=bool(info.power_of_two), offset_bytes=info.offset_bytes))
+    if lib.ml_param_info(len(specs), C.byref(_ParamInfo())) != -1:
+        raise LibraryMismatch(f"{lib._name} has more parameters than ml_param_count says", fix)
+    return tuple(specs)
+
+
+def _struct_ids() -> dict[type[C.Structure], tuple[int, str]]:
+    """mirror -> (struct id in the C API, C type name)."""
+    ids = globals().get("_STRUCT_IDS")   # as a test may set it
+    if ids is not None:
+        return ids
+    return {_Outputs: (0, "ml_outputs_t"), _param_model().c_struct: (_PARAMS_ID, "params_t"),
+            _ParamInfo: (_PARAM_INFO_ID, "ml_param_info_t")}
+
+
+def __getattr__(name: str) -> Any:
+    """FirmwareParams, its ctypes mirror _Params, PARAMS (the specs) and _STRUCT_IDS exist once
+    a library's parameter table has been read (the default library's, if none was loaded)."""
+    if name == "FirmwareParams":
+        return _param_model().cls
+    if name == "_Params":
+        return _param_model().c_struct
+    if name == "PARAMS":
+        return _param_model().specs
+    if name == "_STRUCT_IDS":
+        return _struct_ids()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -159,9 +296,9 @@ _claims_lock = threading.Lock()
 _claimed: set[str] = set()  # library files in use by a live Firmware
 
 
-def _declare(lib: C.CDLL) -> None:
+def _declare(lib: C.CDLL, params_struct: type[C.Structure]) -> None:
     u8, u32, i32 = C.c_uint8, C.c_uint32, C.c_int32
-    pp, po = C.POINTER(_Params), C.POINTER(_Outputs)
+    pp, po = C.POINTER(params_struct), C.POINTER(_Outputs)
     sig: dict[str, tuple[list[Any], Any]] = {
         "ml_api_version": ([], u32),
         "ml_firmware_version": ([], u8),
@@ -186,6 +323,8 @@ def _declare(lib: C.CDLL) -> None:
         "ml_set_params": ([pp], u32),
         "ml_params_validate": ([pp], u32),
         "ml_params_checksum": ([pp], u32),
+        "ml_signal_count": ([], u32),
+        "ml_signal": ([u32, C.POINTER(u32)], C.c_char_p),
     }
     for name, (argtypes, restype) in sig.items():
         try:
@@ -198,28 +337,35 @@ def _declare(lib: C.CDLL) -> None:
         fn.restype = restype
 
 
+_LAYOUT_FIX = "rebuild the library (make lib) and keep binding/firmware.py in step with maxloop_host.h"
+
+
+def _check_struct(lib: C.CDLL, struct: type[C.Structure], sid: int, cname: str) -> None:
+    size = lib.ml_struct_size(sid)
+    if size != C.sizeof(struct):
+        raise LibraryMismatch(
+            f"{cname} is {size} bytes in the library, {C.sizeof(struct)} in the binding",
+            _LAYOUT_FIX,
+        )
+    for index, (name, _) in enumerate(struct._fields_):
+        offset = lib.ml_field_offset(sid, index)
+        if offset != getattr(struct, name).offset:
+            raise LibraryMismatch(
+                f"{cname}.{name} is at offset {offset} in the library, "
+                f"{getattr(struct, name).offset} in the binding",
+                _LAYOUT_FIX,
+            )
+    if lib.ml_field_offset(sid, len(struct._fields_)) != -1:
+        raise LibraryMismatch(f"{cname} has more fields in the library", _LAYOUT_FIX)
+
+
 def _check_layout(lib: C.CDLL) -> None:
-    fix = "rebuild the library (make lib) and keep binding/firmware.py in step with maxloop_host.h"
+    fix = _LAYOUT_FIX
     api = lib.ml_api_version()
     if api != API_VERSION:
         raise LibraryMismatch(f"{lib._name} has API version {api}, binding expects {API_VERSION}", fix)
-    for struct, (sid, cname) in _STRUCT_IDS.items():
-        size = lib.ml_struct_size(sid)
-        if size != C.sizeof(struct):
-            raise LibraryMismatch(
-                f"{cname} is {size} bytes in the library, {C.sizeof(struct)} in the binding",
-                fix,
-            )
-        for index, (name, _) in enumerate(struct._fields_):
-            offset = lib.ml_field_offset(sid, index)
-            if offset != getattr(struct, name).offset:
-                raise LibraryMismatch(
-                    f"{cname}.{name} is at offset {offset} in the library, "
-                    f"{getattr(struct, name).offset} in the binding",
-                    fix,
-                )
-        if lib.ml_field_offset(sid, len(struct._fields_)) != -1:
-            raise LibraryMismatch(f"{cname} has more fields in the library", fix)
+    for struct, (sid, cname) in _struct_ids().items():
+        _check_struct(lib, struct, sid, cname)
     for enum_type, name_fn in ((State, lib.ml_state_name), (Fault, lib.ml_fault_name)):
         for member in enum_type:
             c_name = name_fn(member.value).decode()
@@ -231,6 +377,24 @@ def _check_layout(lib: C.CDLL) -> None:
                 )
         if name_fn(len(enum_type)).decode() != "?":
             raise LibraryMismatch(f"the library has more {enum_type.__name__} codes", fix)
+
+
+def _check_signals(lib: C.CDLL) -> None:
+    """The library's signal list (firmware/src/signals.h) equals binding/signals.py."""
+    theirs: dict[str, int] = {}
+    mask = C.c_uint32()
+    for i in range(lib.ml_signal_count()):
+        name = lib.ml_signal(i, C.byref(mask)).decode()
+        theirs[name] = mask.value
+    ours = signals.C_NAMES
+    if theirs != ours:
+        diff = [f"{n} is {theirs[n]:#04x} in the library, {ours[n]:#04x} in Python"
+                for n in sorted(set(theirs) & set(ours)) if theirs[n] != ours[n]]
+        diff += [f"{n} only in the library" for n in sorted(set(theirs) - set(ours))]
+        diff += [f"{n} only in binding/signals.py" for n in sorted(set(ours) - set(theirs))]
+        raise LibraryMismatch(
+            f"the signal bits of {lib._name} and binding/signals.py differ: {'; '.join(diff)}",
+            "make binding/signals.py match firmware/src/signals.h, then rebuild: make lib")
 
 
 def _release(path: str, private_dir: str | None) -> None:
@@ -280,8 +444,10 @@ class Firmware:
         self._finalizer = weakref.finalize(self, _release, load, private_dir)
         try:
             self._lib = C.CDLL(load)
-            _declare(self._lib)
+            model = _param_model(self._lib)
+            _declare(self._lib, model.c_struct)
             _check_layout(self._lib)
+            _check_signals(self._lib)
         except OSError as err:
             self._finalizer()
             hint = " (a sanitized library must be loaded with LD_PRELOAD of libasan/libubsan)" if sanitized else ""
@@ -293,14 +459,14 @@ class Firmware:
         self.fast_tick_hz: int = self._lib.ml_fast_tick_hz()
         self.control_tick_hz: int = self._lib.ml_control_tick_hz()
         self.firmware_version: int = self._lib.ml_firmware_version()
-        c = _Params()
-        self._lib.ml_default_params(C.byref(c))
-        self.default_params = FirmwareParams._from_c(c)
-        lo, hi = _Params(), _Params()
-        self._lib.ml_param_limits(C.byref(lo), C.byref(hi))
+        self._params_struct = model.c_struct
+        self._params_cls = model.cls
+        self.param_specs: tuple[ParamSpec, ...] = model.specs
+        self.default_params = model.cls(*(s.default for s in model.specs))
         self.param_limits: dict[str, tuple[int, int]] = {
-            name: (getattr(lo, name), getattr(hi, name)) for name, _ in _Params._fields_
+            s.name: (s.low, s.high) for s in model.specs
         }
+        self._check_params_against_table()
         self._stored: FirmwareParams | None = self.default_params
         self._inputs = 0
         self._pins = 0
@@ -309,6 +475,18 @@ class Firmware:
         self._rx = (C.c_uint8 * 4096)()
         self.step_pins_raw = self._lib.ml_step_pins
         self.reset()
+
+    def _check_params_against_table(self) -> None:
+        """The library's defaults and limits functions agree with its table."""
+        c = self._params_struct()
+        self._lib.ml_default_params(C.byref(c))
+        lo, hi = self._params_struct(), self._params_struct()
+        self._lib.ml_param_limits(C.byref(lo), C.byref(hi))
+        if self._params_cls._from_c(c) != self.default_params or any(
+                (getattr(lo, n), getattr(hi, n)) != lim for n, lim in self.param_limits.items()):
+            raise LibraryMismatch(
+                f"{self.library_path}: ml_default_params/ml_param_limits disagree with its "
+                "parameter table", "rebuild the library: make lib")
 
     # -- reset and inputs --
 
@@ -501,9 +679,9 @@ class Firmware:
 
     @property
     def params(self) -> FirmwareParams:
-        c = _Params()
+        c = self._params_struct()
         self._lib.ml_get_params(C.byref(c))
-        return FirmwareParams._from_c(c)
+        return self._params_cls._from_c(c)
 
     def set_params(self, params: FirmwareParams | None = None, **changes: int) -> FirmwareParams:
         """Change the running parameters (the current ones with `changes` applied).
@@ -516,7 +694,7 @@ class Firmware:
             new = dataclasses.replace(base, **changes)
         except TypeError as err:
             raise ValueError(f"unknown firmware parameter: {err}") from None
-        for name, ctype in _Params._fields_:
+        for name, ctype in self._params_struct._fields_:
             value = getattr(new, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
                 raise TypeError(f"{name} must be an integer, got {value!r}")
@@ -526,9 +704,9 @@ class Firmware:
         bad = self._lib.ml_set_params(C.byref(new._to_c()))
         self._status = self._lib.ml_status()
         if bad:
-            name = _Params._fields_[bad - 1][0]
-            low, high = self.param_limits[name]
-            extra = ", a power of two" if name == "gyro_avg_samples" else ""
+            spec = self.param_specs[bad - 1]
+            name, low, high = spec.name, spec.low, spec.high
+            extra = ", a power of two" if spec.power_of_two else ""
             raise ParameterRefused(name, int(getattr(new, name)), low, high, extra)
         self._stored = new
         return new

@@ -27,6 +27,8 @@ import struct
 from dataclasses import dataclass, field, fields
 from typing import Iterable
 
+from binding import signals
+
 SYNC = b"\xa5\x5a"
 PAYLOAD_LEN = 32
 FRAME_LEN = 2 + 1 + PAYLOAD_LEN + 2          # sync, LEN, payload, CRC = 37 bytes
@@ -35,14 +37,17 @@ ENCODERS = 4
 VALVES = 4
 GYRO_SCALE = 16                              # the frame carries mean ADC code x 16
 
-# inputs byte
-IN_OUTER, IN_INNER, IN_START, IN_OUTER_RAW, IN_INNER_RAW = 0x01, 0x02, 0x04, 0x10, 0x20
-# valves byte
-V_FRONT, V_BACK, V_LATCH_OUTER, V_LATCH_INNER = 0x01, 0x02, 0x04, 0x08
-VALVE_NAMES = ("front", "back", "latch_outer", "latch_inner")
+# inputs, valves and flags bytes: the bits are binding/signals.py's (checked against the
+# firmware's signals.h whenever a library is loaded), under this codec's names.
+IN_OUTER, IN_INNER, IN_START = signals.IN_OUTER, signals.IN_INNER, signals.IN_START
+IN_OUTER_RAW, IN_INNER_RAW = signals.IN_OUTER_RAW, signals.IN_INNER_RAW
+V_FRONT, V_BACK = signals.VALVE_FRONT, signals.VALVE_BACK
+V_LATCH_OUTER, V_LATCH_INNER = signals.VALVE_LATCH_OUTER, signals.VALVE_LATCH_INNER
+VALVE_NAMES = tuple(n.lower() for n in signals.VALVE_NAMES)   # in bit order
 ENCODER_NAMES = ("hip", "inner_knee", "left_outer_knee", "right_outer_knee")
 # flags byte
-F_PARAM_REFUSED, F_PARAMS_DEFAULTED, F_UART_OVERFLOW = 0x01, 0x02, 0x04
+F_PARAM_REFUSED, F_PARAMS_DEFAULTED = signals.FLAG_PARAM_REFUSED, signals.FLAG_PARAM_DEFAULTS
+F_UART_OVERFLOW = signals.FLAG_UART_OVERFLOW
 TELEMETRY_PERIOD_MS = 20                     # one frame per 20 control ticks (50 Hz)
 
 # Controller state and fault codes (firmware/src/controller.h, tabulated in docs/telemetry.md)

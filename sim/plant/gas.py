@@ -34,6 +34,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from binding import signals
+from binding.signals import bit_number
 from core.config import DEFAULT_PARAMS_PATH
 from core.errors import UserError
 
@@ -49,8 +51,11 @@ _NEUTRAL_BRAID_COS = 1.0 / math.sqrt(3.0)
 
 DEFAULT_CONFIG = DEFAULT_PARAMS_PATH
 
-VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = 0, 1, 2, 3
+# Valve bit numbers (index of the per-valve counters), from the masks of binding/signals.py.
+VALVE_FRONT, VALVE_BACK, VALVE_LATCH_OUTER, VALVE_LATCH_INNER = (
+    bit_number(m) for m in signals.VALVES)
 LATCH_VALVES = (VALVE_LATCH_OUTER, VALVE_LATCH_INNER)
+_FRONT_MASK, _BACK_MASK = signals.VALVE_FRONT, signals.VALVE_BACK
 
 
 @dataclass(frozen=True)
@@ -339,7 +344,7 @@ class GasSystem:
         self._valves = valves
         drawn = 0.0
         if rising:
-            for bit in range(4):
+            for bit in range(len(signals.VALVES)):
                 if rising >> bit & 1:
                     self.switch_on_counts[bit] += 1
             for bit in LATCH_VALVES:
@@ -353,17 +358,17 @@ class GasSystem:
         s = 1.0 - front_contraction
         s = s_min if s < s_min else (1.0 if s > 1.0 else s)
         gas = front_pressure_pa * (a * s * (1.0 - s * s * c2) + d)
-        if valves & 1 and gas > line[0]:
+        if valves & _FRONT_MASK and gas > line[0]:
             got = self.supply.draw(gas - line[0])
-            self.drawn_by_valve_kg[0] += got
+            self.drawn_by_valve_kg[VALVE_FRONT] += got
             drawn += got
         line[0] = gas
         s = 1.0 - back_contraction
         s = s_min if s < s_min else (1.0 if s > 1.0 else s)
         gas = back_pressure_pa * (a * s * (1.0 - s * s * c2) + d)
-        if valves & 2 and gas > line[1]:
+        if valves & _BACK_MASK and gas > line[1]:
             got = self.supply.draw(gas - line[1])
-            self.drawn_by_valve_kg[1] += got
+            self.drawn_by_valve_kg[VALVE_BACK] += got
             drawn += got
         line[1] = gas
         return drawn

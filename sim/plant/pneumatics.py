@@ -1,6 +1,7 @@
 """Valves -> muscle pressures (first-order fill and vent) and knee-latch cylinders (delay).
 
-Valve bits as in docs/architecture.md: 0 FRONT, 1 BACK, 2 LATCH_OUTER, 3 LATCH_INNER.
+Valve bits as in docs/architecture.md (FRONT, BACK, LATCH_OUTER, LATCH_INNER; the masks are
+binding/signals.py's, re-exported here under their plant names).
 An energised muscle valve fills its muscles towards the second-stage pressure (0.6 MPa); a
 de-energised one vents them to the relief pressure (0.24 MPa). Both follow a first-order lag
 with the fitted time constant. A latch cylinder follows its valve after a fixed delay;
@@ -19,10 +20,12 @@ from __future__ import annotations
 
 import math
 
+from binding.signals import ALL_VALVES  # noqa: F401  (re-exported)
+from binding.signals import VALVE_BACK as BACK
+from binding.signals import VALVE_FRONT as FRONT
+from binding.signals import VALVE_LATCH_INNER as LATCH_INNER
+from binding.signals import VALVE_LATCH_OUTER as LATCH_OUTER
 from sim.plant.params import MaxParams
-
-FRONT, BACK, LATCH_OUTER, LATCH_INNER = 1, 2, 4, 8
-ALL_VALVES = FRONT | BACK | LATCH_OUTER | LATCH_INNER
 
 
 class Pneumatics:
