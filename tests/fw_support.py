@@ -2,8 +2,10 @@
 a telemetry decoder written from docs/telemetry.md alone (independent of host/telemetry.py)."""
 from __future__ import annotations
 
+import re
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -135,3 +137,21 @@ def exercise(fw: Firmware, seed: int, control_ticks_total: int) -> dict[str, int
         seen["encoder_errors"] += sum(o.encoder_errors)
         seen["frames"] += len(decode_frames(fw.read_uart())[0])
     return seen
+
+
+# docs/firmware.md, "Parameters": one table row per parameter, read here so that a parameter
+# added to firmware/src/params_list.h needs its doc line and nothing else.
+_DOC_ROW = re.compile(r"^\| `(?P<name>\w+)` \| (?P<type>u8|u16) \| (?P<default>\d+) \| "
+                      r"(?P<low>\d+)\.\.(?P<high>\d+)(?P<pow2>, a power of two)? \| "
+                      r"(?P<unit>\w+) \|", re.M)
+
+
+def documented_params() -> dict[str, dict]:
+    """name -> {size_bytes, default, low, high, power_of_two, unit} from docs/firmware.md."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "firmware.md").read_text()
+    section = text[text.index("\n## Parameters"):]
+    section = section[:section.index("\n## ", 1)]
+    return {m["name"]: {"size_bytes": 1 if m["type"] == "u8" else 2, "default": int(m["default"]),
+                        "low": int(m["low"]), "high": int(m["high"]),
+                        "power_of_two": m["pow2"] is not None, "unit": m["unit"]}
+            for m in _DOC_ROW.finditer(section)}

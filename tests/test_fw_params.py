@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from fw_support import decode_frames
+from fw_support import decode_frames, documented_params
 from binding.firmware import (
     FLAG_PARAM_DEFAULTS,
     FLAG_PARAM_REFUSED,
@@ -14,18 +14,13 @@ from binding.firmware import (
     ParameterRefused,
 )
 
-# docs/firmware.md, "Parameters"
-DOCUMENTED = {
-    "latch_pulse_ms": (60, 5, 400),
-    "step_timeout_ms": (2000, 300, 10000),
-    "double_support_max_ms": (400, 20, 5000),
-    "launch_delay_ms": (0, 0, 5000),
-    "debounce_ms": (5, 1, 50),
-    "gyro_avg_samples": (16, 1, 16),
-}
+# docs/firmware.md, "Parameters": name -> (default, low, high)
+DOCUMENTED = {name: (row["default"], row["low"], row["high"])
+              for name, row in documented_params().items()}
 
 
 def test_defaults_and_ranges_are_the_documented_ones(fw):
+    assert len(DOCUMENTED) >= 6   # the table was found and read
     assert dataclasses.asdict(fw.default_params) == {k: v[0] for k, v in DOCUMENTED.items()}
     assert fw.param_limits == {k: (v[1], v[2]) for k, v in DOCUMENTED.items()}
     assert fw.params == fw.default_params

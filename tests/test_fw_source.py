@@ -74,3 +74,41 @@ def test_call_depths_fit_the_pic_hardware_stack(tmp_path):
         assert _depth(graph, entry) <= 4, entry
     # the board drains the UART from its main loop or TX interrupt: keep that path a leaf
     assert _depth(graph, "uartq_pop") == 1 and _depth(graph, "uartq_count") == 1
+
+
+def _module_graph(tmp_path: Path) -> dict[str, set[str]]:
+    """Which firmware/src modules (file stems) call functions of which other modules."""
+    graph, _ = _call_graph(tmp_path)
+    owner: dict[str, str] = {}
+    for src in SOURCES:
+        text = (tmp_path / (src.stem + ".ci")).read_text()
+        for node, rest in re.findall(r'node: \{ title: "([^"]+)"([^\n]*)', text):
+            if "shape : ellipse" not in rest and not node.endswith(".c"):
+                owner[node.rsplit(":", 1)[-1]] = src.stem
+    modules: dict[str, set[str]] = {src.stem: set() for src in SOURCES}
+    for fn, callees in graph.items():
+        if fn in owner:
+            modules[owner[fn]] |= {owner[c] for c in callees if c in owner and owner[c] != owner[fn]}
+    return modules
+
+
+def test_app_only_schedules_and_the_modules_call_one_way(tmp_path):
+    """QP/C's rule (docs/firmware.md "Modules"): app.c calls the modules, no module calls
+    app.c (only the boards do), and the modules' calls among themselves have no circle, so
+    the telemetry frame is assembled from accessors of the modules below it."""
+    modules = _module_graph(tmp_path)
+    callers_of_app = {m for m, callees in modules.items() if "app" in callees}
+    assert callers_of_app == set(), f"{callers_of_app} call app.c"
+    assert {"telemetry", "valves", "switches", "controller", "params"} <= modules["app"]
+    assert {"valves", "switches", "controller", "params", "encoder", "gyro", "uartq"} <= modules["telemetry"]
+    done: set[str] = set()
+
+    def visit(m: str, path: tuple[str, ...]) -> None:
+        assert m not in path, f"a circle of modules: {' -> '.join(path + (m,))}"
+        if m not in done:
+            for callee in modules[m]:
+                visit(callee, path + (m,))
+            done.add(m)
+
+    for m in modules:
+        visit(m, ())

@@ -7,6 +7,7 @@
 #ifndef PARAMS_H
 #define PARAMS_H
 
+#include <stddef.h>
 #include <stdint.h>
 #include "params_list.h"
 
@@ -21,12 +22,22 @@ typedef struct {
 enum { PARAMS_LIST(PARAM_INDEX_) PARAMS_FIELD_COUNT };
 #undef PARAM_INDEX_
 
+/* The EEPROM block's parameter bytes: the sum of the field sizes (an enum constant, so that
+ * it can be used inside another expansion of the list). */
 #define PARAM_SIZE_(name, type, def, lo, hi, unit, pow2) + sizeof(type)
-#define PARAMS_SIZE_BYTES ((uint8_t)(0u PARAMS_LIST(PARAM_SIZE_)))
+enum { PARAMS_SIZE_SUM_ = 0 PARAMS_LIST(PARAM_SIZE_) };
+#undef PARAM_SIZE_
+#define PARAMS_SIZE_BYTES ((uint8_t)PARAMS_SIZE_SUM_)
 
-/* No padding: the EEPROM block is the struct's bytes (an 8-bit field before a 16-bit one
- * would pad on gcc). */
-typedef char params_check_no_padding[(sizeof(params_t) == PARAMS_SIZE_BYTES) ? 1 : -1];
+/* No padding between fields: the EEPROM block is the struct's first PARAMS_SIZE_BYTES bytes
+ * (an 8-bit field before a 16-bit one would pad on gcc and shift every later field past
+ * the sum of the sizes). Padding after the last field (an odd count of 8-bit fields) is not
+ * part of the block. */
+#define PARAM_PACKED_(name, type, def, lo, hi, unit, pow2) \
+    typedef char params_check_packed_##name[                \
+        (offsetof(params_t, name) + sizeof(type) <= PARAMS_SIZE_BYTES) ? 1 : -1];
+PARAMS_LIST(PARAM_PACKED_)
+#undef PARAM_PACKED_
 
 /* The active parameter set. Written only by params.c; read by everyone. */
 extern params_t params_active;
