@@ -38,17 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from core.config import REPO_ROOT
-from core.errors import UserError
-
-LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
-SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
-
-API_VERSION = 2
-
-# Signal bits (docs/architecture.md "Signals"), re-exported under their usual names here.
-from binding import signals  # noqa: E402
-from binding.signals import (  # noqa: E402,F401
+from binding import signals
+# The signal bits (docs/architecture.md "Signals"), re-exported here under their usual names.
+from binding.signals import (  # noqa: F401
     FLAG_PARAM_DEFAULTS,
     FLAG_PARAM_REFUSED,
     FLAG_UART_OVERFLOW,
@@ -61,6 +53,13 @@ from binding.signals import (  # noqa: E402,F401
     VALVE_LATCH_OUTER,
     VALVE_NAMES,
 )
+from core.config import REPO_ROOT
+from core.errors import UserError
+
+LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
+SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
+
+API_VERSION = 2
 
 
 class State(enum.IntEnum):
@@ -466,7 +465,11 @@ class Firmware:
         self.param_limits: dict[str, tuple[int, int]] = {
             s.name: (s.low, s.high) for s in model.specs
         }
-        self._check_params_against_table()
+        try:
+            self._check_params_against_table()
+        except Exception:
+            self._finalizer()
+            raise
         self._stored: FirmwareParams | None = self.default_params
         self._inputs = 0
         self._pins = 0

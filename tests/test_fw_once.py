@@ -188,3 +188,17 @@ except LibraryMismatch as err:
 """
     out = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True)
     assert "another parameter list" in out.stdout and "extra_ms only in" in out.stdout, out.stderr
+
+
+def test_the_documented_signal_tables_are_the_c_list():
+    """docs/architecture.md "Signals" tabulates the inputs and valves bits for people: they
+    must say what signals.h says."""
+    text = (SRC.parents[1] / "docs" / "architecture.md").read_text()
+    section = text[text.index("## Signals"):text.index("Encoders, index i")]
+    inputs = dict(re.findall(r"^\| (\d) \| (OUTER|INNER|START) ", section, re.M))
+    valves = dict(re.findall(r"^\| (\d) \| (FRONT|BACK|LATCH_OUTER|LATCH_INNER) \|", section, re.M))
+    listed = c_signals()
+    assert {f"IN_{n}": 1 << int(b) for b, n in inputs.items()} == {
+        k: v for k, v in listed.items() if k.startswith("IN_") and not k.endswith("_RAW")}
+    assert {f"VALVE_{n}": 1 << int(b) for b, n in valves.items()} == {
+        k: v for k, v in listed.items() if k.startswith("VALVE_")}
