@@ -16,9 +16,11 @@ from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
 
 from core.errors import UserError
 from host.outdir import make_out_dir
+from sim.loop.faults import parse_fault
 
 if TYPE_CHECKING:
     from sim.loop.cosim import Cosim
@@ -43,6 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         f"stops as the supply pressure sinks; at most {UNTIL_EMPTY_LIMIT_S / 3600:g} h "
                         "simulated): the canister life measured in closed loop (docs/gas.md)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="inject a fault, KIND[:KEY=VALUE,...], e.g. switch-stuck-open:foot=outer,at=5 "
+                        "(repeatable; kinds and keys: docs/faults.md)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
@@ -98,11 +103,12 @@ def run(args: argparse.Namespace) -> int:
         max_s = DEFAULT_SECONDS
     out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
+    faults = tuple(parse_fault(spec) for spec in args.inject)
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
     observers = make_observers(args, params, console)
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
-                      observers=observers, truth_dir=out_dir)
+                      observers=observers, truth_dir=out_dir, faults=faults)
 
         with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
@@ -128,6 +134,8 @@ def run(args: argparse.Namespace) -> int:
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         console.print(gait_table(summary, params, extra_rows=rows))
+        if faults:
+            console.print(fault_table(summary["faults"], summary))
         if args.until_empty:
             u = summary["until_empty"]
             console.print(f"until empty: walked {u['walked_min']} min ({u['ended']}); the steady "
@@ -160,6 +168,23 @@ def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
     (out_dir / "telemetry.bin").write_bytes(bytes(cosim.uart))
     console.print(f"interrupted at {cosim.robot.t_s:.1f} s simulated: kept {out_dir}/telemetry.bin "
                   f"and the truth trace in {out_dir}/truth.parts/ (`maxloop replay {out_dir}` reads it)")
+
+
+def fault_table(report: list[dict], summary: dict) -> Table:
+    """What was injected, whether and how fast the firmware noticed, how the walk ended."""
+    t = Table(title="injected faults")
+    for col in ("fault", "at", "detected", "after", "fault code", "firmware at the end", "valves"):
+        t.add_column(col)
+    for r in report:
+        t.add_row(r["fault"], f"{r['at_s']:g} s" if r["injected"] else "never (walk ended before)",
+                  "yes" if r["detected"] else "no",
+                  "-" if r["time_to_detect_s"] is None else f"{r['time_to_detect_s']:.3f} s",
+                  r["fault_code"] or "-", f"{r['firmware_state_end']} / {r['firmware_fault_end']}",
+                  "all off (safe)" if r["safe_state_end"] else f"0x{r['valves_end']:x}")
+    ended = (f"fell ({summary['fall_kind']}) at {summary['fall_time_s']:.2f} s" if summary.get("fell")
+             else f"walked on: {summary.get('steps')} steps")
+    t.caption = "the walk " + ended
+    return t
 
 
 def until_empty_section(summary: dict) -> dict:

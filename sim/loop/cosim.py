@@ -28,6 +28,7 @@ import numpy as np
 from core.errors import UserError
 from binding.firmware import Firmware, State
 from sim.plant.floor import Floor
+from sim.loop.faults import Faults, FaultSpec
 from sim.loop.gait import GaitResult, StepTracker, analyse
 from sim.loop.harness import Sensors, StopRule, Valves
 from sim.loop.launch import initial_state
@@ -112,9 +113,10 @@ class Cosim:
                  launch: str = "push", floor: Floor | None = None,
                  firmware: Firmware | None = None, firmware_params: dict | None = None,
                  valve_mask: int = ALL_VALVES, observers: list | None = None,
-                 truth_dir: Path | None = None) -> None:
+                 truth_dir: Path | None = None, faults: tuple[FaultSpec, ...] = ()) -> None:
         """`truth_dir`: stream the truth trace to `truth_dir/truth.parts/` as the walk goes
-        (memory stays flat at any length); without it the trace stays in memory."""
+        (memory stays flat at any length); without it the trace stays in memory. `faults`:
+        injected as the walk goes (sim/loop/faults.py)."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -152,6 +154,7 @@ class Cosim:
             drains=tuple(o.drain_truth_columns for o in self.observers
                          if hasattr(o, "drain_truth_columns")))
         self.tracker = StepTracker(loop.gait)
+        self.faults = Faults(tuple(faults), self, seed) if faults else None
         self.uart = bytearray()
         self.status = int(State.IDLE) << 8           # the firmware's last (state << 8 | valves)
         self.t_s = 0.0
@@ -164,6 +167,7 @@ class Cosim:
         walker stopping, or `max_time_s` of simulated time."""
         plant, sensors, valves, fw_step = self.robot, self.sensors, self.valves, self.fw.step_pins_raw
         record, tracker, floor_h, n_ticks = self.truth.append, self.tracker, self.floor_height.height, self.ticks_per_step
+        faults = self.faults
         hooks = _Hooks(self.observers, self)
         stop = StopRule(self.steps_run, self.dt_s, max_time_s, max_steps, self.loop.cosim.settle_after_fall_s)
         every = _Every(self.dt_s, self.loop.cosim.uart_read_every_s)
@@ -172,7 +176,11 @@ class Cosim:
         while k < stop.stop_at:
             k += 1
             state = plant.step(dt)                                   # plant: force elements + pymunk
+            if faults is not None:
+                faults.tick(k, plant.t_s)                            # faults due now act
             inputs, pins, adc = sensors.read(k)                      # sensors -> firmware inputs
+            if faults is not None:
+                inputs, pins, adc = faults.inputs(plant.t_s, inputs, pins, adc)
             status = fw_step(pins, n_ticks, inputs, adc)             # firmware: the step's fast ticks
             applied = valves.apply(status, k)                        # its valves back to the plant
             c = sensors.counts
@@ -184,6 +192,8 @@ class Cosim:
             if len(tracker.heel_strikes) != strikes:
                 strikes = len(tracker.heel_strikes)
                 hooks.on_heel_strike(tracker.heel_strikes[-1])
+                if faults is not None:
+                    faults.on_heel_strike()
                 stop.after_strike(k, tracker)
             if k % every.uart_steps == 0:
                 self._read_uart(hooks)
@@ -197,6 +207,8 @@ class Cosim:
 
     def _read_uart(self, hooks: "_Hooks") -> None:
         data = self.fw.read_uart()
+        if data and self.faults is not None:
+            data = self.faults.uart(data, self.robot.t_s)
         if data:
             self.uart += data
             hooks.on_uart(data, self.robot.t_s)
@@ -213,7 +225,10 @@ class Cosim:
         truth = self.truth.columns()
         # the online tracker has seen every row of the trace: the analysis reuses its events
         gait = analyse(truth, self.loop.gait, tracker=self.tracker)
-        return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=self.meta(),
+        meta = self.meta()
+        if self.faults is not None:
+            meta["faults"] = self.faults.report()
+        return RunResult(truth=truth, uart=bytes(self.uart), gait=gait, meta=meta,
                          wall_s=wall, sim_s=sim_s, observers=self.observers, cpu_s=cpu)
 
     def _foot_x(self) -> tuple[float, float]:

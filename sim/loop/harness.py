@@ -62,10 +62,15 @@ class Valves:
     def __init__(self, robot: Robot, mask: int, initial: int, start_steps: int) -> None:
         self.robot, self.mask, self.start_steps = robot, mask, start_steps
         self.applied = initial
+        self._on, self._keep = 0, 0xFF         # a stuck valve (sim/loop/faults.py): forced bits
+
+    def force(self, stuck_open: int, stuck_shut: int) -> None:
+        """Valves stuck open or shut from now on, whatever the firmware commands."""
+        self._on, self._keep = stuck_open, 0xFF & ~stuck_shut
 
     def apply(self, status: int, k: int) -> int:
         if (status >> 8) & 0xFF != _IDLE or k > self.start_steps:
-            new = status & self.mask
+            new = ((status & self.mask) | self._on) & self._keep
             if new != self.applied:
                 self.applied = new
                 self.robot.set_valves(new)

@@ -49,6 +49,8 @@ def run_section(result: RunResult) -> dict[str, Any]:
 
 def build_summary(result: RunResult, extra: Iterable[Mapping[str, Any]] = ()) -> dict[str, Any]:
     sections: list[Mapping[str, Any]] = [result.gait.summary(), run_section(result)]
+    if "faults" in result.meta:                 # what was injected and what the firmware did
+        sections.append({"faults": result.meta["faults"]})
     for obs in result.observers:
         if hasattr(obs, "summary"):
             sections.append(obs.summary(result))
