@@ -7,6 +7,7 @@ that own them (`sim/plant/params.py`, `sim/loop/config.py`, `host/units.py`, ...
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import tomllib
 from dataclasses import field
@@ -18,6 +19,45 @@ from core.errors import UserError
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = REPO_ROOT / "sim" / "config"          # the parameter files that ship with maxloop
 DEFAULT_PARAMS_PATH = CONFIG_DIR / "max.toml"      # the default robot
+
+
+# Every section a maxloop parameter file may hold, and the module that reads it. A section
+# not listed here is refused (a typo would otherwise change nothing and say nothing); each
+# reader refuses a key its section does not have. Add a section here and in its reader.
+FILE_SECTIONS: dict[str, str] = {
+    **{name: "sim/plant/params.py" for name in (
+        "body", "thigh", "shank", "foot", "muscles", "pneumatics", "gait", "end_state_sim",
+        "muscle_fit", "muscle_model", "foot_arc", "knee", "latch", "chain", "contact", "physics",
+        "launch_push", "launch_standing")},
+    **{name: "sim/plant/params.py (published, for reference)" for name in (
+        "overall", "sensors", "mcu", "end_state_prototype", "energy")},
+    "gas": "sim/plant/gas.py",
+    "sensors_model": "sim/loop/config.py",
+    "cosim": "sim/loop/config.py",
+    "gait_metrics": "sim/loop/config.py",
+    "telemetry_units": "host/units.py",
+}
+
+
+# No number of a parameter file is this large in its SI unit (the largest, the crystal, is 2e7 Hz):
+# a 1e300 kg body is a typo, refused here; fields with a physical range carry it (`between`).
+MAGNITUDE_LIMIT = 1e9
+
+
+def check_keys(given: Any, known: Any, where: str, source: str) -> None:
+    """Refuse keys of `given` that are not in `known`, suggesting the nearest known name."""
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        hints = [f"{key!r} -> {near[0]!r}" for key in unknown
+                 if (near := difflib.get_close_matches(key, list(known), n=1))]
+        raise UserError(f"{source}: {where} has unknown key(s) {unknown}"
+                        + (f"; did you mean {', '.join(hints)}?" if hints else ""),
+                        "remove or correct them (the file's keys: sim/config/max.toml, docs/plant.md, docs/sim.md)")
+
+
+def check_sections(doc: Mapping[str, Any], source: str) -> None:
+    """Refuse a top-level section that no maxloop module reads (FILE_SECTIONS)."""
+    check_keys(doc, FILE_SECTIONS, "the file", source)
 
 
 def read_toml(path: Path | str, *, what: str = "parameter file",
@@ -43,8 +83,9 @@ def read_toml(path: Path | str, *, what: str = "parameter file",
 
 
 # ---- admissible ranges, carried in field metadata -------------------------------------------
-def positive() -> Any:
-    return field(metadata={"min": 0.0, "strict": True})
+def positive(hi: float | None = None) -> Any:
+    """> 0 (and <= `hi` where a physical bound is known)."""
+    return field(metadata={"min": 0.0, "strict": True, **({"max": hi} if hi is not None else {})})
 
 
 def nonneg() -> Any:
@@ -74,6 +115,9 @@ def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> A
         value = float(value)
         if not math.isfinite(value):
             raise UserError(f"{where} must be finite, got {value!r}", fix)
+        if abs(value) > MAGNITUDE_LIMIT:
+            raise UserError(f"{where} = {value!r} is not a figure of a walking robot "
+                            f"(beyond +-{MAGNITUDE_LIMIT:g} in SI units)", fix)
     elif typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise UserError(f"{where} must be an integer, got {value!r}", fix)
@@ -93,9 +137,10 @@ def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> A
 
 
 def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str = "params", *,
-                  reject_unknown: bool = False) -> T:
+                  reject_unknown: bool = True) -> T:
     """Build dataclass `cls` from table `[name]` of `raw` (a dotted name for a sub-table, e.g.
-    "sensors_model.gyro"), checking every key; `reject_unknown`: a key `cls` lacks is an error."""
+    "sensors_model.gyro"), checking every key; a key `cls` lacks is an error (with the nearest
+    name), unless `reject_unknown` is False."""
     table: Any = raw
     for part in name.split("."):
         table = table.get(part) if isinstance(table, Mapping) else None
@@ -103,10 +148,7 @@ def parse_section(raw: Mapping[str, Any], name: str, cls: type[T], source: str =
         raise UserError(f"{source}: section [{name}] is missing",
                         f"add [{name}] to {source} (copy it from sim/config/max.toml)")
     if reject_unknown:
-        unknown = set(table) - {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-        if unknown:
-            raise UserError(f"{source}: [{name}] has unknown key(s) {sorted(unknown)}",
-                            "remove or correct them (see docs/sim.md)")
+        check_keys(table, [f.name for f in dataclasses.fields(cls)], f"[{name}]", source)  # type: ignore[arg-type]
     hints = get_type_hints(cls)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):

@@ -36,7 +36,7 @@ from typing import Any
 
 from binding import signals
 from binding.signals import bit_number
-from core.config import DEFAULT_PARAMS_PATH
+from core.config import DEFAULT_PARAMS_PATH, check_keys
 from core.errors import UserError
 
 R_CO2_J_PER_KG_K = 188.9
@@ -171,10 +171,17 @@ class GasParams:
         return replace(self, dead_volume_m3=dead_volume_cm3 * CM3_TO_M3)
 
 
+# The keys of [gas] (docs/gas.md).
+GAS_KEYS = ("temperature_k", "canister_volume_l", "atmosphere_mpa", "muscles_per_valve",
+            "muscle_extended_diameter_m", "cylinders_per_valve", "cylinder_bore_m",
+            "cylinder_stroke_m", "dead_volume_cm3")
+
+
 def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:
     """Build GasParams from the parsed max.toml (sections pneumatics, muscles, gas)."""
     try:
         pn, mu, gas = cfg["pneumatics"], cfg["muscles"], cfg["gas"]
+        check_keys(gas, GAS_KEYS, "[gas]", "parameter file")
         return GasParams(
             temperature_k=float(gas["temperature_k"]),
             canister_co2_kg=float(pn["canister_co2_g"]) * 1e-3,

@@ -18,35 +18,35 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, get_type_hints
 
-from core.config import (DEFAULT_PARAMS_PATH, anyval, between, nonneg, parse_section, positive,
-                         read_toml)
+from core.config import (DEFAULT_PARAMS_PATH, anyval, between, check_keys, check_sections, nonneg,
+                         parse_section, positive, read_toml)
 from core.errors import UserError
 
 
 # ---- the published sections -------------------------------------------------------------------
 @dataclass(frozen=True)
 class BodyParams:
-    mass_kg: float = positive()
+    mass_kg: float = positive(100.0)      # a walking robot's link, not a typo
     inertia_kgm2: float = positive()       # about its own centre of mass
-    length_m: float = positive()
+    length_m: float = positive(5.0)
     com_above_hip_m: float = anyval()
     com_forward_m: float = anyval()        # THE tuning knob of the study; 0 by default
 
 
 @dataclass(frozen=True)
 class ThighParams:
-    mass_kg: float = positive()
+    mass_kg: float = positive(100.0)      # a walking robot's link, not a typo
     inertia_kgm2: float = positive()
-    length_m: float = positive()
+    length_m: float = positive(5.0)
     com_below_hip_m: float = anyval()
     com_forward_m: float = anyval()
 
 
 @dataclass(frozen=True)
 class ShankParams:
-    mass_kg: float = positive()
+    mass_kg: float = positive(100.0)      # a walking robot's link, not a typo
     inertia_kgm2: float = positive()
-    length_m: float = positive()
+    length_m: float = positive(5.0)
     com_below_knee_m: float = anyval()
     com_forward_m: float = anyval()
 
@@ -203,7 +203,23 @@ class MaxParams:
         return dataclasses.replace(self, **sections)
 
 
+# Published sections kept for reference and the reports (docs/plant.md): their keys are
+# checked, their values are read where they are used.
+REFERENCE_SECTIONS: dict[str, tuple[str, ...]] = {
+    "overall": ("mass_kg", "leg_length_m", "height_m"),
+    "sensors": ("encoders", "gyro", "foot_switches", "telemetry_hz"),
+    "mcu": ("part", "program_words", "ram_bytes", "eeprom_bytes", "hardware_stack_levels", "crystal_hz"),
+    "end_state_prototype": ("interleg_rad", "interleg_rate_rad_s", "body_rate_rad_s"),
+    "energy": ("co2_per_step_mg", "walking_time_per_canister_min", "exergy_per_step_j",
+               "specific_cost_of_transport", "muscle_work_per_step_j", "mechanical_cost_of_transport"),
+}
+
+
 def params_from_mapping(raw: Mapping[str, Any], source: str = "params") -> MaxParams:
+    check_sections(raw, source)
+    for name, keys in REFERENCE_SECTIONS.items():
+        if isinstance(raw.get(name), Mapping):
+            check_keys(raw[name], keys, f"[{name}]", source)
     hints = get_type_hints(MaxParams)
     sections = {f.name: parse_section(raw, f.name, hints[f.name], source)
                 for f in dataclasses.fields(MaxParams) if f.name not in ("source", "raw")}
