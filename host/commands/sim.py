@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,6 +17,9 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from core.errors import UserError
+from host.fwrev import add_firmware_options
+from host.outdir import new_run_dir
+from host.output import add_json_option
 
 if TYPE_CHECKING:
     from sim.plant.floor import Floor
@@ -44,8 +46,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default runs/<timestamp>)")
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
-                   help="also write summary.json here")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+                   help="also write summary.json here (the same as --json PATH)")
+    add_json_option(p, "summary.json (with its gate section)")
+    add_gate_options(p)
+    add_firmware_options(p)
+    p.add_argument("--no-plots", action="store_true",
+                   help="skip the PNG plots, walk.gif and report.html")
     p.add_argument("--canister-g", type=float, default=None, metavar="G",
                    help="CO2 left in the canister at the start (default: full; docs/gas.md)")
     p.add_argument("--dissipation", action="store_true",
@@ -68,7 +74,12 @@ def run(args: argparse.Namespace) -> int:
     from sim.plant.params import load_params
     from sim.loop.report import build_summary, gait_table, write_run
 
-    console = Console()
+    from host.gate import EXIT_PASSED
+    from host.output import result_console, status_console
+    from host.fwrev import choose_firmware
+    from binding.firmware import Firmware
+
+    console, status = result_console(args, width=None), status_console(width=None)
     if args.steps is not None and args.steps < 1:
         raise UserError(f"--steps {args.steps} is not a number of steps", "give --steps 1 or more")
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
@@ -82,16 +93,19 @@ def run(args: argparse.Namespace) -> int:
         max_s = 10.0 + 2.0 * args.steps / params.gait.step_frequency_hz
     else:
         max_s = DEFAULT_SECONDS
-    out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
+    requirements = parse_gate_options(args)
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
-    observers = make_observers(args, params, console)
+    choice = choose_firmware(args, log=status.print)
+    firmware = Firmware(library=choice.library)
+    out_dir = args.out or new_run_dir(RUNS_DIR)      # never one of another run
+    observers = make_observers(args, params, status)
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
-                      observers=observers)
+                      firmware=firmware, observers=observers)
 
         with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
-                      TimeElapsedColumn(), console=console, transient=False) as bar:
+                      TimeElapsedColumn(), console=status, transient=False) as bar:
             total = float(args.steps) if args.steps is not None else max_s
             task = bar.add_task("walk", total=total, t=0.0, steps=0)
 
@@ -107,8 +121,10 @@ def run(args: argparse.Namespace) -> int:
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         console.print(gait_table(summary, params, extra_rows=rows))
+        gate, gate_error = gate_run(summary, requirements, args.allow_fall)
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
+            written += write_run_extras(args, out_dir, result, summary, params, choice, status)
             if args.summary_json is not None:
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
                 args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
@@ -116,17 +132,71 @@ def run(args: argparse.Namespace) -> int:
         except OSError as err:
             raise UserError(f"cannot write the run to {out_dir}: {err}",
                             "give a writable --out directory") from None
-        console.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
+        status.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
                       f"({result.speed_x_real_time:.0f}x real time; {result.speed_x_real_time_cpu:.0f}x "
                       f"by CPU time); firmware "
                       f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
                       f"{summary['firmware']['step_count']} steps counted")
-        console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
+        status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
     finally:
         for obs in observers:       # the telemetry pty, if any
             if hasattr(obs, "close"):
                 obs.close()
-    return 0   # a fall is a result (summary.json "fell"), not a command error
+    if gate_error is not None:      # an unknown --require name: the run is written, then exit 2
+        raise gate_error
+    from host.gate import describe
+    from host.output import emit_json
+    status.print(describe(gate))
+    emit_json(args, summary)
+    return gate.exit_code if gate is not None else EXIT_PASSED
+
+
+def add_gate_options(p: argparse.ArgumentParser) -> None:
+    """--allow-fall and --require NAME OP NUMBER (host/gate.py, docs/gate.md)."""
+    p.add_argument("--allow-fall", action="store_true",
+                   help="a fall does not fail the run (exit 0 unless a --require fails)")
+    p.add_argument("--require", action="append", default=[], metavar="EXPR",
+                   help="NAME OP NUMBER on a summary.json key, e.g. 'speed_m_s>=0.38' (OP: >= <= > < "
+                        "== !=); repeatable; exit 1 when one fails")
+
+
+def parse_gate_options(args: argparse.Namespace) -> list:
+    from host.gate import parse_requirements
+    return parse_requirements(getattr(args, "require", []))
+
+
+def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
+    """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
+    written; the gate is added to the summary as its `gate` section."""
+    from host.gate import gate_summary
+    try:
+        gate = gate_summary(summary, requirements, allow_fall)
+    except UserError as err:
+        return None, err
+    summary["gate"] = gate.as_dict()
+    return gate, None
+
+
+def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: dict, params,
+                     choice, status: Console) -> list[Path]:
+    """Beside write_run's files: the provenance in run.json, params.toml, and (unless
+    --no-plots) walk.gif and report.html (docs/provenance.md, docs/report.md)."""
+    from core.config import DEFAULT_PARAMS_PATH
+    from host.provenance import copy_params, firmware_section, provenance
+    from host.run_files import add_to_json
+
+    params_path = Path(args.params or DEFAULT_PARAMS_PATH)
+    prov = provenance(getattr(args, "argv", None),
+                      firmware=firmware_section(choice.library, choice.origin),
+                      params_path=params_path)
+    written = [copy_params(params_path, out_dir)]
+    add_to_json(out_dir / "run.json", {"provenance": prov})
+    if not args.no_plots:
+        from host.animate import write_walk_gif
+        from host.report_html import write_report
+        written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth.npz", params))
+        written.append(write_report(out_dir, params))
+    return written
 
 
 def parse_floor(spec: str) -> "Floor":

@@ -14,6 +14,9 @@ import numpy as np  # noqa: E402
 from sim.loop.cosim import RunResult  # noqa: E402
 from sim.plant.params import MaxParams  # noqa: E402
 
+# One colour per leg in every plot and the animation: outer green, inner red.
+LEG_COLOURS = {"outer": "C2", "inner": "C3"}
+
 
 def save_figure(fig: "plt.Figure", path: Path) -> Path:
     """Lay out, write the PNG, free the figure."""
@@ -53,13 +56,14 @@ def plot_traces(path: Path, result: RunResult, params: MaxParams, n_steps: int =
         ax.axhline(s * params.gait.interleg_at_heelstrike_rad, color="0.6", ls=":")
     ax.set_ylabel("interleg [rad]\n(inner - outer)")
     ax = axes[2]
-    ax.plot(t, tr["outer_knee_rad"][i0:i1], label="outer knee")
-    ax.plot(t, tr["inner_knee_rad"][i0:i1], label="inner knee")
+    for leg in ("outer", "inner"):
+        ax.plot(t, tr[f"{leg}_knee_rad"][i0:i1], color=LEG_COLOURS[leg], label=f"{leg} knee")
     ax.set_ylabel("knee flexion [rad]")
     ax.legend(loc="upper right", fontsize=8)
     ax = axes[3]
-    ax.plot(t, 1e3 * tr["outer_foot_height_m"][i0:i1], label="outer foot")
-    ax.plot(t, 1e3 * tr["inner_foot_height_m"][i0:i1], label="inner foot")
+    for leg in ("outer", "inner"):
+        ax.plot(t, 1e3 * tr[f"{leg}_foot_height_m"][i0:i1], color=LEG_COLOURS[leg],
+                label=f"{leg} foot")
     ax.axhline(1e3 * params.gait.nominal_clearance_m, color="0.6", ls=":")
     ax.set_ylim(-2, 60)
     ax.set_ylabel("foot height [mm]")
@@ -68,7 +72,7 @@ def plot_traces(path: Path, result: RunResult, params: MaxParams, n_steps: int =
     for h in result.gait.heel_strikes:
         if t[0] <= h.t_s <= t[-1]:
             for a in axes:
-                a.axvline(h.t_s, color="C3" if h.foot == "inner" else "C2", lw=0.6, alpha=0.6)
+                a.axvline(h.t_s, color=LEG_COLOURS[h.foot], lw=0.6, alpha=0.6)
     fig.suptitle("Max in closed loop (dotted: the study's figures; lines: heel strikes, "
                  "green outer, red inner)", fontsize=10)
     return save_figure(fig, path)
@@ -92,7 +96,7 @@ def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: i
         psi = tr["body_angle_rad"][i]
         ax.plot([hx + dx, hx + dx + lb * math.sin(psi)], [hy, hy + lb * math.cos(psi)],
                 color=(shade, shade, shade), lw=3)
-        for leg, colour in (("outer", "C2"), ("inner", "C3")):
+        for leg, colour in LEG_COLOURS.items():
             th = tr[f"{leg}_leg_angle_rad"][i]
             sh = th + tr[f"{leg}_knee_rad"][i]             # shank, forward positive
             kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)

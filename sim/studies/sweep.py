@@ -154,7 +154,7 @@ def floor_of(point: Mapping[str, float], floor: Floor, seed: int) -> Floor:
 
 
 def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
-                 source: str) -> None:
+                 source: str, firmware_lib: str | None = None) -> None:
     """Refuse the sweep before any walk if one of its points is not a valid parameter set."""
     from binding.firmware import Firmware, ParameterRefused
     from sim.loop.config import loop_config_from_dict
@@ -170,7 +170,7 @@ def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
             params_from_mapping(changed, where)
             loop_config_from_dict(changed, where)
             if firmware:
-                fw = fw or Firmware()
+                fw = fw or Firmware(library=firmware_lib)
                 try:
                     fw.set_params(**firmware)
                 except ParameterRefused as err:     # names the field and its range
@@ -192,15 +192,21 @@ class WalkSpec:
     seed: int
     launch: str
     floor: Floor
+    firmware_lib: str | None = None       # another host library (None: build/host/libmaxloop.so)
 
 
-def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float], **cosim_kw: Any):
-    """The closed loop (sim.loop.cosim.Cosim) of the document with the point's values applied."""
+def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float],
+             firmware_lib: str | None = None, **cosim_kw: Any):
+    """The closed loop (sim.loop.cosim.Cosim) of the document with the point's values applied,
+    running `firmware_lib` if given."""
     from sim.loop.cosim import Cosim
     from sim.loop.config import loop_config_from_dict
     from sim.plant.params import params_from_mapping
 
     changed, firmware = apply_point(doc, point)
+    if firmware_lib is not None:
+        from binding.firmware import Firmware
+        cosim_kw["firmware"] = Firmware(library=firmware_lib)
     return Cosim(params_from_mapping(changed, source), loop_config_from_dict(changed, source),
                  firmware_params=firmware or None, **cosim_kw)
 
@@ -210,7 +216,8 @@ def walk_point(spec: WalkSpec) -> dict[str, Any]:
     from sim.plant.energy import GasObserver
     from sim.loop.report import build_summary, lookup
 
-    cosim = cosim_at(spec.doc, spec.source, spec.point, seed=spec.seed, launch=spec.launch,
+    cosim = cosim_at(spec.doc, spec.source, spec.point, spec.firmware_lib, seed=spec.seed,
+                     launch=spec.launch,
                      floor=spec.floor, observers=[GasObserver()])
     summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
     row: dict[str, Any] = dict(spec.point)
@@ -234,17 +241,17 @@ class Sweep:
 
     def __init__(self, doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *,
                  seconds: float, seed: int = 0, launch: str = "push",
-                 floor: Floor | None = None) -> None:
+                 floor: Floor | None = None, firmware_lib: str | None = None) -> None:
         points = grid(axes)
-        check_points(doc, points, source)
+        check_points(doc, points, source, firmware_lib)
         floor = floor if floor is not None else Floor.level()
         swept = [a.name for a in axes if a.name.startswith(FLOOR_PREFIX)]
         if swept and floor.name != "level":
             raise UserError(f"a floor is both given ({floor.name}) and swept",
                             "leave --floor at level when you --set floor.*")
         self.axes = tuple(axes)
-        self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed))
-                      for p in points]
+        self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed),
+                               firmware_lib) for p in points]
         self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
                          "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept
                          else floor.name}

@@ -1,0 +1,147 @@
+"""walk.gif: an animation of the five-link figure from a run's truth.npz.
+
+Each frame draws the robot as it was (docs/report.md): the upper body (black), the outer leg
+(green) and the inner leg (red) with thigh, shank and arc foot, the knee as a dot that is
+filled while its latch holds and hollow while it is released, the floor, the valve state
+(the four valve names, lit while energised) and the heel strikes (a star under the foot whose
+switch just closed, for HEEL_MARK_S). The camera follows the hip. The window is the last
+`seconds` of the run (a fall, if there was one, is in it), played in real time at `fps`.
+Written with matplotlib's Pillow writer (Pillow comes with matplotlib).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Mapping
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+
+from core.errors import UserError  # noqa: E402
+from sim.loop.plots import LEG_COLOURS  # noqa: E402
+from sim.loop.trace import load_truth  # noqa: E402
+from sim.plant.params import MaxParams  # noqa: E402
+
+DEFAULT_SECONDS = 6.0
+DEFAULT_FPS = 15
+HEEL_MARK_S = 0.15
+VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")      # bits 0..3 (docs/architecture.md)
+SWITCH_BITS = {"outer": 0, "inner": 1}                       # the inputs byte
+
+
+def leg_points(tr: Mapping[str, np.ndarray], i: int, leg: str, params: MaxParams):
+    """(knee (x, y), shank end (x, y), foot arc xs, ys) of `leg` in row i (docs/plant.md
+    conventions: thigh angle clockwise from hanging, knee flexion added for the shank)."""
+    lt, ls = params.thigh.length_m, params.shank.length_m
+    r, off = params.foot.radius_m, params.foot.forward_offset_m
+    half = params.foot_arc.half_angle_rad
+    hx, hy = tr["hip_x_m"][i], tr["hip_y_m"][i]
+    th = tr[f"{leg}_leg_angle_rad"][i]
+    sh = th + tr[f"{leg}_knee_rad"][i]
+    kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)
+    down = ls - r
+    cx = kx - down * math.sin(sh) + off * math.cos(sh)
+    cy = ky - down * math.cos(sh) - off * math.sin(sh)
+    arc = np.linspace(-half, half, 16)
+    return ((kx, ky), (cx - r * math.sin(sh), cy - r * math.cos(sh)),
+            cx - r * np.sin(sh + arc), cy - r * np.cos(sh + arc))
+
+
+def frame_rows(t_s: np.ndarray, seconds: float, fps: int) -> np.ndarray:
+    """Row indices of the frames: the last `seconds` of the trace at `fps`."""
+    t1 = float(t_s[-1])
+    t0 = max(float(t_s[0]), t1 - seconds)
+    times = np.arange(t0, t1 + 1e-9, 1.0 / fps)
+    return np.clip(np.searchsorted(t_s, times), 0, len(t_s) - 1)
+
+
+def heel_strike_rows(tr: Mapping[str, np.ndarray], leg: str) -> np.ndarray:
+    """Rows where `leg`'s foot switch input closes (the firmware's heel strike)."""
+    bit = (tr["inputs"].astype(int) >> SWITCH_BITS[leg]) & 1
+    return np.flatnonzero(np.diff(bit) == 1) + 1
+
+
+def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
+                   seconds: float = DEFAULT_SECONDS, fps: int = DEFAULT_FPS) -> Path:
+    """Write the animation; returns `path`."""
+    if not (math.isfinite(seconds) and seconds > 0) or fps < 1:
+        raise UserError(f"animation of {seconds:g} s at {fps} fps", "give a positive duration and fps")
+    tr = load_truth(truth_path)
+    if len(tr.get("t_s", ())) < 2:
+        raise UserError(f"{truth_path} has no trace to animate", "give the truth.npz of a sim run")
+    t = tr["t_s"]
+    rows = frame_rows(t, seconds, fps)
+    strikes = {leg: t[heel_strike_rows(tr, leg)] for leg in SWITCH_BITS}
+    # the floor: its height under the hip and under both feet, over the whole run
+    fx = np.concatenate([tr["hip_x_m"], tr["outer_foot_x_m"], tr["inner_foot_x_m"]])
+    fy = np.concatenate([tr["hip_y_m"] - tr["hip_height_m"],
+                         tr["outer_foot_y_m"] - tr["outer_foot_height_m"],
+                         tr["inner_foot_y_m"] - tr["inner_foot_height_m"]])
+    order = np.argsort(fx)
+    fx, fy = fx[order], fy[order]
+
+    from binding.firmware import State
+
+    fig, ax = plt.subplots(figsize=(5.0, 4.2), dpi=80)
+    ax.set_aspect("equal")
+    ax.set_ylim(-0.08, 1.2)
+    ax.set_yticks([])
+    floor_line, = ax.plot([], [], color="0.3", lw=1.2)
+    body_line, = ax.plot([], [], color="k", lw=4, solid_capstyle="round")
+    artists = {}
+    for leg in ("outer", "inner"):
+        colour = LEG_COLOURS[leg]
+        artists[leg] = (ax.plot([], [], color=colour, lw=3)[0],          # thigh + shank
+                        ax.plot([], [], color=colour, lw=2)[0],          # foot arc
+                        ax.plot([], [], "o", ms=7, mec=colour, mew=2)[0],   # knee / latch
+                        ax.plot([], [], "*", ms=14, color=colour)[0])    # heel strike
+    hip_dot, = ax.plot([], [], "o", color="k", ms=5)
+    title = ax.set_title("", fontsize=9)
+    valve_texts = [ax.text(0.02 + 0.24 * k, 0.93, name, transform=ax.transAxes, fontsize=7,
+                           family="monospace", bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6"))
+                   for k, name in enumerate(VALVES)]
+    ax.text(0.98, 0.03, "green: outer leg  red: inner leg  knee dot filled: latched",
+            transform=ax.transAxes, fontsize=6, ha="right", color="0.35")
+
+    def draw(i: int):
+        hx, hy = tr["hip_x_m"][i], tr["hip_y_m"][i]
+        ax.set_xlim(hx - 0.8, hx + 0.8)
+        sel = (fx > hx - 1.0) & (fx < hx + 1.0)
+        floor_line.set_data(fx[sel], fy[sel])
+        psi = tr["body_angle_rad"][i]
+        lb = params.body.length_m
+        body_line.set_data([hx, hx + lb * math.sin(psi)], [hy, hy + lb * math.cos(psi)])
+        hip_dot.set_data([hx], [hy])
+        for leg, (limb, foot, knee, star) in artists.items():
+            (kx, ky), (ex, ey), ax_, ay_ = leg_points(tr, i, leg, params)
+            limb.set_data([hx, kx, ex], [hy, ky, ey])
+            foot.set_data(ax_, ay_)
+            knee.set_data([kx], [ky])
+            knee.set_markerfacecolor(LEG_COLOURS[leg] if tr[f"{leg}_latched"][i] else "white")
+            recent = strikes[leg][(strikes[leg] <= t[i]) & (strikes[leg] > t[i] - HEEL_MARK_S)]
+            foot_x, foot_y = tr[f"{leg}_foot_x_m"][i], tr[f"{leg}_foot_y_m"][i]
+            star.set_data(([foot_x], [foot_y - 0.03]) if len(recent) else ([], []))
+        valves = int(tr["valves"][i])
+        for k, text in enumerate(valve_texts):
+            on = bool(valves >> k & 1)
+            text.get_bbox_patch().set_facecolor("#ffd54f" if on else "white")
+            text.set_color("k" if on else "0.6")
+        try:
+            state = State(int(tr["fw_state"][i])).name
+        except ValueError:
+            state = str(int(tr["fw_state"][i]))
+        title.set_text(f"t = {t[i]:6.2f} s   x = {hx:5.2f} m   firmware {state}")
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=list(rows), blit=False)
+    try:
+        anim.save(str(path), writer=PillowWriter(fps=fps))
+    except OSError as err:
+        raise UserError(f"cannot write {path}: {err}", "give a writable directory") from None
+    finally:
+        plt.close(fig)
+    return path
