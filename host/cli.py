@@ -11,7 +11,8 @@ from core.errors import UserError
 # runs differing beyond the tolerance), 2 user error, 130 interrupted.
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.
-COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "pic")
+COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "compare",
+                                     "pic")
 
 
 class _VersionAction(argparse.Action):

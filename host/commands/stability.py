@@ -11,14 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from host.outdir import make_out_dir
+from host.fwrev import add_firmware_options
+from host.outdir import make_out_dir, new_run_dir
+from host.output import add_json_option
 from core.errors import UserError
 
 RUNS_DIR = Path("runs")
@@ -41,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/stability-<timestamp>)")
     p.add_argument("--no-plots", action="store_true", help="skip stability.png")
+    add_json_option(p, "stability.json (with its gate)")
+    add_firmware_options(p)
     p.set_defaults(func=run)
 
 
@@ -48,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
     from sim.studies.stability import estimate, launch_points, walk_launches
+    from host.fwrev import choose_firmware
+    from host.output import emit_json, result_console, status_console
 
     if args.launches < 2:
         raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
@@ -61,19 +65,26 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
-    out_dir = args.out or RUNS_DIR / time.strftime("stability-%Y%m%d-%H%M%S")
-    make_out_dir(out_dir)            # before the walks: an unwritable place fails now
-    console = Console()
-    if not console.is_terminal:
-        console = Console(width=140)
+    console, status = result_console(args, 140), status_console(140)
+    choice = choose_firmware(args, log=status.print)
+    if args.out is not None:
+        make_out_dir(args.out)       # before the walks: an unwritable place fails now
+    out_dir = args.out or new_run_dir(RUNS_DIR, "stability-")   # never another study's
     points = launch_points(doc, args.launches, args.spread, args.seed)
     with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
+                  TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("walks", total=len(points))
         walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
-                              progress=lambda done, total: bar.update(task, completed=done))
+                              progress=lambda done, total: bar.update(task, completed=done),
+                              firmware_lib=str(choice.library))
     fell = sum(w.fell for w in walks)
-    results = [estimate(walks, section, seed=args.seed) for section in ("outer", "inner")]
+    results, no_estimate = [], []
+    for section in ("outer", "inner"):
+        try:
+            results.append(estimate(walks, section, seed=args.seed))
+        except UserError as err:     # too few strides: no estimate, which fails the gate
+            no_estimate.append({"section": section, "why": err.cause, "fix": err.fix})
+            status.print(f"[red]no estimate at the {section} heel strikes: {err.cause}[/red]")
 
     ref = params.end_state_sim
     table = Table(title=f"stride map at heel strikes: {len(walks)} launches (spread {args.spread:g}), "
@@ -89,17 +100,36 @@ def run(args: argparse.Namespace) -> int:
         table.add_row(m.section, *(f"{v:.3f}" for v in m.fixed_point), mags + verdict,
                       f"{m.largest_spread[0]:.2f}..{m.largest_spread[1]:.2f}", str(m.strides))
     console.print(table)
+    doc_out = stability_json(args, str(source), walks, results, fell)
+    doc_out["no_estimate"] = no_estimate
+    doc_out["gate"] = stability_gate(results, no_estimate)
+    from host.provenance import copy_params, firmware_section, provenance
+    doc_out["provenance"] = provenance(getattr(args, "argv", None),
+                                       firmware=firmware_section(choice.library, choice.origin),
+                                       params_path=Path(source))
     try:
         written = [out_dir / "stability.json"]       # out_dir was made before the walks
-        written[0].write_text(json.dumps(stability_json(args, str(source), walks, results, fell),
-                                         indent=2) + "\n")
-        if not args.no_plots:
+        written[0].write_text(json.dumps(doc_out, indent=2) + "\n")
+        written.append(copy_params(Path(source), out_dir))
+        if not args.no_plots and results:
             from sim.studies.plots import plot_stability
             written.append(plot_stability(out_dir / "stability.png", walks, results))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
-    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
-    return 0
+    status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    gate = doc_out["gate"]
+    status.print("gate: passed (every multiplier inside the unit circle)" if gate["passed"] else
+                 "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    emit_json(args, doc_out)
+    return 0 if gate["passed"] else 1
+
+
+def stability_gate(results, no_estimate: list[dict]) -> dict:
+    """Passed when both sections have an estimate and every multiplier lies inside the unit
+    circle (largest |multiplier| < 1); docs/gate.md."""
+    failed = [f"{m.section}: largest |multiplier| {m.largest:.3f} >= 1" for m in results if not m.stable]
+    failed += [f"{n['section']}: no estimate ({n['why']})" for n in no_estimate]
+    return {"passed": not failed, "failed": failed}
 
 
 def stability_json(args: argparse.Namespace, source: str, walks, results, fell: int) -> dict:

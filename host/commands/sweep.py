@@ -13,16 +13,16 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from core.errors import UserError
-from host.outdir import make_out_dir
+from host.fwrev import add_firmware_options
+from host.outdir import make_out_dir, new_run_dir
+from host.output import add_json_option
 
 DEFAULT_SECONDS = 30.0
 DEFAULT_MAX_WALKS = 200
@@ -48,7 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed of every walk (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file the values are changed in (default sim/config/max.toml)")
-    p.add_argument("--launch", choices=("push", "standing"), default="push")
+    p.add_argument("--launch", choices=("push", "standing"), default="push",
+                   help="initial state of every walk: push (default) or standing")
     p.add_argument("--floor", default="level", metavar="SPEC", help="as for maxloop sim")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
@@ -57,6 +58,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/sweep-<timestamp>)")
     p.add_argument("--no-plots", action="store_true", help="skip sweep.png")
+    p.add_argument("--allow-fall", action="store_true",
+                   help="a walk that falls does not fail the sweep (exit 0 unless a --require fails)")
+    p.add_argument("--require", action="append", default=[], metavar="EXPR",
+                   help="NAME OP NUMBER every walk must meet, NAME a sweep.csv column "
+                        "(e.g. 'speed_m_s>=0.3'); repeatable; exit 1 when a walk fails one")
+    add_json_option(p, "sweep.json (with the gate of every walk)")
+    add_firmware_options(p)
     p.set_defaults(func=run)
 
 
@@ -64,13 +72,18 @@ def run(args: argparse.Namespace) -> int:
     from host.commands.sim import parse_floor
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
-    from sim.studies.sweep import Sweep, parse_axis, write_sweep
+    from sim.studies.sweep import FIGURES, Sweep, parse_axis, write_sweep
+    from host.fwrev import choose_firmware
+    from host.gate import check_names, parse_requirements
+    from host.output import result_console, status_console
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     axes = [parse_axis(s) for s in args.settings]
+    requirements = parse_requirements(args.require)
+    check_names(requirements, [a.name for a in axes] + list(FIGURES), "a sweep row (sweep.csv)")
     walks = math.prod(len(a.values) for a in axes)
     if walks > args.max_walks:
         raise UserError(f"the grid has {walks} walks, more than --max-walks {args.max_walks}",
@@ -79,33 +92,71 @@ def run(args: argparse.Namespace) -> int:
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))       # the unchanged file must load too
     floor = parse_floor(args.floor)
-    out_dir = args.out or RUNS_DIR / time.strftime("sweep-%Y%m%d-%H%M%S")
+    console, status = result_console(args), status_console()
+    choice = choose_firmware(args, log=status.print)
 
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
-                  launch=args.launch, floor=floor)   # a bad value fails before anything is written
-    make_out_dir(out_dir)             # before the walks: an unwritable place fails now, not after
-    console = Console()
-    if not console.is_terminal:       # a log file or a pipe: room for every column
-        console = Console(width=160)
+                  launch=args.launch, floor=floor,
+                  firmware_lib=str(choice.library))   # a bad value fails before anything is written
+    if args.out is not None:
+        make_out_dir(args.out)        # before the walks: an unwritable place fails now, not after
+    out_dir = args.out or new_run_dir(RUNS_DIR, "sweep-")    # never another sweep's
     with Progress(TextColumn("[bold]sweeping[/bold]"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
+                  TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("sweep", total=walks)
         result = sweep.run(args.jobs, progress=lambda done, total: bar.update(task, completed=done))
     console.print(sweep_table(result, params))
+    gates = gate_rows(result.rows, requirements, args.allow_fall)
     try:
         written = write_sweep(out_dir, result)
+        written += write_sweep_extras(args, out_dir, source, choice, gates)
         if not args.no_plots and result.rows:
             from sim.studies.plots import plot_sweep
             written.append(plot_sweep(out_dir / "sweep.png", result, params))
     except OSError as err:
         raise UserError(f"cannot write the sweep to {out_dir}: {err}",
                         "give a writable --out directory") from None
-    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    failed = [g for g in gates if not g["passed"]]
+    for g in failed:
+        status.print(f"[red]gate failed at {g['point']}: {g['failed']}[/red]")
+    from host.output import emit_json
+    import json as _json
+    emit_json(args, _json.loads((out_dir / "sweep.json").read_text()))
     if not result.complete:
-        console.print(f"[yellow]interrupted: {len(result.rows)} of {result.points} walks done "
-                      "(written above)[/yellow]")
+        status.print(f"[yellow]interrupted: {len(result.rows)} of {result.points} walks done "
+                     "(written above)[/yellow]")
         return 130
-    return 0
+    status.print(f"gate: {len(gates) - len(failed)} of {len(gates)} walks passed"
+                 + ("" if failed else " (passed)"))
+    return 1 if failed else 0
+
+
+def gate_rows(rows, requirements, allow_fall: bool) -> list[dict]:
+    """The gate of every walk (host/gate.py): its point, passed, and what failed."""
+    from host.gate import describe, gate_summary
+    from sim.studies.sweep import FIGURES
+    out = []
+    for row in rows:
+        gate = gate_summary(row, requirements, allow_fall, "a sweep row (sweep.csv)")
+        point = {k: v for k, v in row.items() if k not in FIGURES}
+        out.append({"point": point, "passed": gate.passed,
+                    "failed": "" if gate.passed else describe(gate).removeprefix("gate: FAILED: "),
+                    "checks": gate.as_dict()["checks"]})
+    return out
+
+
+def write_sweep_extras(args, out_dir: Path, source, choice, gates: list[dict]) -> list[Path]:
+    """The gate and the provenance into sweep.json, params.toml beside it (docs/sweep.md)."""
+    from host.provenance import copy_params, firmware_section, provenance
+    from host.run_files import add_to_json
+    prov = provenance(getattr(args, "argv", None), firmware=firmware_section(choice.library, choice.origin),
+                      params_path=Path(source))
+    add_to_json(out_dir / "sweep.json", {
+        "gate": {"passed": all(g["passed"] for g in gates), "allow_fall": args.allow_fall,
+                 "require": list(args.require), "walks": gates},
+        "provenance": prov})
+    return [copy_params(Path(source), out_dir)]
 
 
 def sweep_table(result: Any, params: Any) -> Table:

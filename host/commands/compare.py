@@ -1,0 +1,163 @@
+"""`maxloop compare`: what changed between two runs, or two firmware builds?
+
+    maxloop compare RUN_A RUN_B                                # two runs/<time>/ of maxloop sim
+    maxloop compare --firmware-rev HEAD~1 --firmware-rev HEAD  # walk both builds, then compare
+    maxloop compare --firmware-lib old.so --firmware-lib new.so --steps 30
+
+Prints the two summaries side by side with B - A against the gait tolerances, the
+step-by-step differences (steps.csv), the valve events paired, and what differs in how the
+runs were made (firmware parameters, library). With two firmware builds it first walks each
+(same seed, parameters, floor; `--no-plots`) into OUT/a and OUT/b. Exit 0 when every
+toleranced figure is within its tolerance and both or neither fell, 1 otherwise, 2 on a user
+error, 130 when interrupted (docs/compare.md).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.table import Table
+
+from core.errors import UserError
+from host.output import add_json_option
+
+RUNS_DIR = Path("runs")
+DEFAULT_SECONDS = 30.0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("compare", help="compare two runs or two firmware builds",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="*", type=Path, metavar="RUN",
+                   help="two run directories of maxloop sim (A, then B); or none with two firmwares")
+    p.add_argument("--firmware-rev", action="append", default=[], metavar="REV",
+                   help="a git revision whose firmware to build and walk; give two (A, then B)")
+    p.add_argument("--firmware-lib", action="append", default=[], type=Path, metavar="PATH",
+                   help="a host firmware library to walk; give two, or one with one --firmware-rev")
+    p.add_argument("--repo", type=Path, default=None, metavar="DIR",
+                   help="the git repository of --firmware-rev (default: this maxloop checkout)")
+    p.add_argument("--steps", type=int, default=None, metavar="N",
+                   help="each walk: stop after N steps (default: --seconds)")
+    p.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help="each walk: simulated time limit (default 30 s, or enough for --steps)")
+    p.add_argument("--seed", type=int, default=0, help="each walk: sensor-noise seed (default 0)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="each walk: parameter file (default sim/config/max.toml)")
+    p.add_argument("--launch", choices=("push", "standing"), default="push",
+                   help="each walk: initial state (default push)")
+    p.add_argument("--floor", default="level", metavar="SPEC", help="each walk: floor, as for maxloop sim")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="where the two walks go, as DIR/a and DIR/b (default runs/compare-<timestamp>)")
+    add_json_option(p, "the comparison")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from host.compare import compare_runs
+    from host.output import emit_json, result_console, status_console
+
+    console, status = result_console(args), status_console()
+    firmwares = [("--firmware-rev", r) for r in args.firmware_rev] + \
+                [("--firmware-lib", str(p)) for p in args.firmware_lib]
+    if args.runs and firmwares:
+        raise UserError("give either two run directories or two firmwares, not both",
+                        "maxloop compare RUN_A RUN_B, or maxloop compare --firmware-rev A --firmware-rev B")
+    if args.runs:
+        if len(args.runs) != 2:
+            raise UserError(f"{len(args.runs)} run directories given", "give exactly two: RUN_A RUN_B")
+        a_dir, b_dir = args.runs
+    elif len(firmwares) == 2:
+        a_dir, b_dir = walk_both(args, firmwares, status)
+    else:
+        raise UserError(f"{len(firmwares)} firmwares and no run directories given",
+                        "give RUN_A RUN_B, or two of --firmware-rev / --firmware-lib")
+    comparison = compare_runs(a_dir, b_dir)
+    for table in tables(comparison):
+        console.print(table)
+    if comparison.passed:
+        status.print("compare: within the tolerances (passed)")
+    else:
+        status.print("[red]compare: outside the tolerance: "
+                     + ", ".join(f.key for f in comparison.outside) + "[/red]")
+    emit_json(args, comparison.as_dict())
+    return 0 if comparison.passed else 1
+
+
+def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status) -> tuple[Path, Path]:
+    """Walk the two firmwares with the same settings into OUT/a and OUT/b."""
+    from host.outdir import make_out_dir, new_run_dir
+    from host.commands import sim
+
+    parser = argparse.ArgumentParser(prog="maxloop")
+    sim.register(parser.add_subparsers(dest="command", required=True))
+
+    if args.out is not None:
+        make_out_dir(args.out)
+    out = args.out or new_run_dir(RUNS_DIR, "compare-")
+    dirs = []
+    for name, (option, value) in zip(("a", "b"), firmwares):
+        argv = ["sim", "--seed", str(args.seed), "--launch", args.launch, "--floor", args.floor,
+                "--out", str(out / name), "--no-plots", "--allow-fall", option, value]
+        if args.steps is not None:
+            argv += ["--steps", str(args.steps)]
+        if args.seconds is not None:
+            argv += ["--seconds", str(args.seconds)]
+        elif args.steps is None:
+            argv += ["--seconds", str(DEFAULT_SECONDS)]
+        if args.params is not None:
+            argv += ["--params", str(args.params)]
+        if args.repo is not None and option == "--firmware-rev":
+            argv += ["--repo", str(args.repo)]
+        sim_args = parser.parse_args(argv)
+        sim_args.argv = getattr(args, "argv", None)
+        status.print(f"walking {name.upper()}: {option} {value}")
+        with contextlib.redirect_stdout(sys.stderr):     # the walk's table is status here
+            sim.run(sim_args)
+        dirs.append(out / name)
+    return dirs[0], dirs[1]
+
+
+def _v(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def tables(c) -> list[Table]:
+    figures = Table(title=f"A = {c.a}   B = {c.b}")
+    for col in ("figure", "A", "B", "B - A", "tolerance", ""):
+        figures.add_column(col, justify="left" if col in ("figure", "") else "right")
+    for f in c.figures:
+        verdict = {True: "[green]within[/green]", False: "[red]OUTSIDE[/red]", None: ""}[f.within]
+        figures.add_row(f.label, _v(f.a), _v(f.b), _v(f.diff), _v(f.tolerance), verdict)
+    out = [figures]
+    if c.settings:
+        made = Table(title="how the runs were made: what differs")
+        for col in ("setting", "A", "B"):
+            made.add_column(col)
+        for key, (va, vb) in c.settings.items():
+            made.add_row(key, _v(va), _v(vb))
+        out.append(made)
+    steps = Table(title=f"steps.csv, step k of A against step k of B: {c.steps['paired']} pairs "
+                        f"({c.steps['steps_a']} steps in A, {c.steps['steps_b']} in B)")
+    for col in ("column", "largest |B - A|", "mean B - A", "tolerance", "first step beyond"):
+        steps.add_column(col, justify="left" if col == "column" else "right")
+    for col, e in c.steps.get("columns", {}).items():
+        steps.add_row(col, _v(e["max_abs_diff"]), _v(e["mean_diff"]), _v(e.get("tolerance")),
+                      _v(e.get("first_step_beyond")))
+    out.append(steps)
+    valves = Table(title="valve events (truth.npz), k-th of A paired with k-th of B")
+    for col in ("valve", "edge", "events A", "events B", "largest |shift| s", "mean shift s"):
+        valves.add_column(col, justify="left" if col in ("valve", "edge") else "right")
+    for v in c.valves:
+        valves.add_row(v["valve"], v["edge"], str(v["events_a"]), str(v["events_b"]),
+                       _v(v["max_abs_shift_s"]), _v(v["mean_shift_s"]))
+    out.append(valves)
+    return out
