@@ -18,6 +18,8 @@ from types import FrameType
 
 import serial
 from rich.console import Console
+
+from host.output import add_json_option
 from rich.table import Table
 
 from core.errors import UserError
@@ -43,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None,
                    help="parameter file for the units of the CSV (default sim/config/max.toml)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    add_json_option(p, "the recording's metadata (meta.json)")
     p.set_defaults(func=run)
 
 
@@ -109,7 +112,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         port.close()
     meta = recorder.metadata(True)
-    _print_summary(Console(), meta, out)
+    from host.output import emit_json, result_console
+    _print_summary(result_console(args, width=None), meta, out)
+    emit_json(args, meta)
     return 1 if reason.startswith("disk full") else 0
 
 

@@ -18,6 +18,7 @@ from rich.table import Table
 
 from host import pic_eeprom
 from core.errors import UserError
+from host.output import add_json_option, emit_json, result_console
 
 BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pic_eeprom.EepromParams))
@@ -29,13 +30,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="pic_command", required=True)
     r = sub.add_parser("report", help="print build/pic16f877/resources.json as a table")
     r.add_argument("--build", type=Path, default=BUILD, help="image directory (default build/pic16f877)")
+    add_json_option(r, "the resource report, with the image's sha256")
     r.set_defaults(func=_report)
     e = sub.add_parser("eeprom", help="write the EEPROM parameter block as an Intel hex file",
                        description="Defaults of the firmware, with the given fields changed; "
                                    "every value is checked against the firmware's own ranges.")
     e.add_argument("--out", type=Path, required=True, help="hex file to write")
     for name in PARAM_FIELDS:
-        e.add_argument("--" + name.replace("_", "-"), type=int, default=None, metavar="N")
+        e.add_argument("--" + name.replace("_", "-"), type=int, default=None, metavar="N",
+                       help=f"the firmware's {name} (default: the firmware's default)")
+    add_json_option(e, "the parameter block")
     e.set_defaults(func=_eeprom)
 
 
@@ -60,7 +64,12 @@ def _report(args: argparse.Namespace) -> int:
     for label, used, budget in rows:
         if used in rep:
             table.add_row(label, str(rep[used]), str(rep[budget]), f"{100 * rep[used] / rep[budget]:.0f} %")
-    Console().print(table)
+    result_console(args, width=None).print(table)
+    hex_path = args.build / "maxloop.hex"
+    if hex_path.is_file():           # provenance of the image the report is of
+        from host.provenance import sha256_file
+        rep = {**rep, "image": str(hex_path), "image_sha256": sha256_file(hex_path)}
+    emit_json(args, rep)
     return 0
 
 
@@ -87,5 +96,7 @@ def _eeprom(args: argparse.Namespace) -> int:
     for name in PARAM_FIELDS:
         table.add_row(name, str(getattr(params, name)))
     table.add_row("bytes", block.hex(" "))
-    Console().print(table)
+    result_console(args, width=None).print(table)
+    emit_json(args, {"out": str(args.out), "params": {n: getattr(params, n) for n in PARAM_FIELDS},
+                     "bytes": block.hex()})
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -24,7 +25,8 @@ from rich.table import Table
 from core.errors import UserError
 from sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
 
-console = Console()
+console = Console()          # results; stderr while --json - holds stdout (see _with_consoles)
+status = Console(stderr=True)   # progress and "wrote ..." lines
 PARAM_NAMES = ("foot_mass", "body_mass", "body_length", "hip_spring", "slope_rad")
 
 
@@ -41,8 +43,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="parameter file (default sim/config/pointmass.toml)")
         p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                        help=f"override a parameter ({', '.join(PARAM_NAMES)}); repeatable")
-        p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the results as JSON")
-        p.set_defaults(func=func)
+        p.add_argument("--json", default=None, metavar="PATH|-",
+                       help="write the results as JSON to PATH, or to stdout with '-' (then nothing "
+                            "else goes to stdout)")
+        p.set_defaults(func=_with_consoles(func))
         return p
 
     p = add("cycle", "find the period-one gait (Newton) and its figures, compared with Table II", _cycle)
@@ -73,9 +77,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="bifurcation diagram: theta0 of the attractor against k")
 
     p = add("sweep", "follow the period-one gait through a range of one parameter", _sweep)
-    p.add_argument("--param", required=True, choices=PARAM_NAMES)
-    p.add_argument("--from", dest="v_from", type=float, required=True)
-    p.add_argument("--to", dest="v_to", type=float, required=True)
+    p.add_argument("--param", required=True, choices=PARAM_NAMES, help="the parameter to vary")
+    p.add_argument("--from", dest="v_from", type=float, required=True, help="its first value")
+    p.add_argument("--to", dest="v_to", type=float, required=True, help="its last value")
     p.add_argument("--steps", type=int, default=10, help="number of values (default 10)")
 
     p = add("match", "for a changed body, the k and slope that give a target step length and time", _match)
@@ -89,6 +93,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 # --- helpers --------------------------------------------------------------------------
+
+def _with_consoles(func):
+    """Run `func` with the results console on stdout, or on stderr under --json -."""
+    def run(args) -> int:
+        global console
+        console = Console(stderr=getattr(args, "json", None) == "-")
+        return func(args)
+    return run
+
 
 def _load(args) -> PointMassParams:
     p = load_params(args.params)
@@ -137,13 +150,13 @@ def _default_gait(args, p: PointMassParams):
 @contextmanager
 def _progress(total: int | None, label: str):
     with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  console=console, transient=True) as prog:
+                  console=status, transient=True) as prog:
         task = prog.add_task(label, total=total)
         yield lambda n=1: prog.advance(task, n)
 
 
-def _write_json(path: Path | None, data: dict) -> None:
-    if path is None:
+def _write_json(target: str | None, data: dict) -> None:
+    if target is None:
         return
     def conv(o):
         if isinstance(o, np.ndarray):
@@ -153,12 +166,17 @@ def _write_json(path: Path | None, data: dict) -> None:
         if isinstance(o, complex):
             return [o.real, o.imag]
         raise TypeError(type(o))
+    text = json.dumps(data, indent=2, default=conv) + "\n"
+    if target == "-":
+        sys.stdout.write(text)
+        return
+    path = Path(target)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=2, default=conv))
+        path.write_text(text)
     except OSError as err:
         raise UserError(f"cannot write {path}: {err.strerror}", "choose a writable path") from None
-    console.print(f"wrote {path}")
+    status.print(f"wrote {path}")
 
 
 def _savefig(fig, path: Path) -> None:

@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from core.errors import UserError
+from host.output import add_json_option
 from host.plots import plot_traces
 from host.replay import angles_and_rate, load_recording, read_meta, summarize
 from host.sim_truth import load_truth
@@ -40,6 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="plot the last S seconds (default 10; 0 = all)")
     p.add_argument("--out", type=Path, default=None,
                    help="where to write replay.json and telemetry.png (default DIR)")
+    p.add_argument("--animate", action="store_true",
+                   help="for a simulation run: also write walk.gif, the animated figure from truth.npz")
+    add_json_option(p, "replay.json")
     p.set_defaults(func=run)
 
 
@@ -85,11 +89,23 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise UserError(f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
                         "give a writable --out directory, on a disk with free space") from None
-    _print(Console(), summary, directory, png, out / SUMMARY_NAME)
+    from host.output import emit_json, result_console, status_console
+    _print(result_console(args, width=None), summary, directory, png, out / SUMMARY_NAME,
+           status_console(width=None))
+    if args.animate:
+        if not (directory / "truth.npz").is_file():
+            raise UserError(f"{directory} has no truth.npz to animate",
+                            "--animate needs a maxloop sim run directory (a recording has no plant truth)")
+        from host.animate import write_walk_gif
+        from sim.plant.params import load_params
+        gif = write_walk_gif(out / "walk.gif", directory / "truth.npz", load_params(params))
+        status_console(width=None).print(f"wrote {gif}")
+    emit_json(args, summary)
     return 0
 
 
-def _print(console: Console, s: dict, directory: Path, png: Path, js: Path) -> None:
+def _print(console: Console, s: dict, directory: Path, png: Path, js: Path,
+           status: Console | None = None) -> None:
     t = Table(title=f"replay {directory}", show_header=False)
     t.add_column("what")
     t.add_column("value", justify="right")
@@ -127,4 +143,4 @@ def _print(console: Console, s: dict, directory: Path, png: Path, js: Path) -> N
                   f"{c['angle_error_max_counts']:.4f} counts ({c['angle_error_max_rad']:.2e} rad)")
         t.add_row("max body-rate error vs truth", f"{c['rate_error_max_rad_s']:.4f} rad/s")
     console.print(t)
-    console.print(f"wrote {js} and {png}")
+    (status or console).print(f"wrote {js} and {png}")
