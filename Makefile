@@ -19,7 +19,7 @@ SAN_FLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitiz
 LIB         := $(BUILD)/host/libmaxloop.so
 LIB_SAN     := $(BUILD)/host/libmaxloop_san.so
 
-.PHONY: all venv lib firmware test sim bench clean help
+.PHONY: all venv lib firmware test sim bench clean help browser
 
 all: lib
 
@@ -31,7 +31,7 @@ help:
 
 venv: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml tools/bootstrap_venv.sh
+$(VENV)/.installed: pyproject.toml constraints.txt tools/bootstrap_venv.sh
 	PYTHON=$(PYTHON) tools/bootstrap_venv.sh
 	@touch $@
 
@@ -48,8 +48,12 @@ $(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
 firmware:
 	tools/pic/build_firmware.sh
 
-test: venv lib firmware
+test: venv lib firmware browser
 	$(VPY) -m pytest -n 2 -q
+
+# headless Chromium for the report page's test (tests/test_report_html.py)
+browser:
+	tools/setup_browser.sh
 
 sim: venv lib
 	$(VENV)/bin/maxloop sim

@@ -12,5 +12,7 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv || {
     echo "maxloop: could not create .venv. On Debian: apt-get install python3-venv" >&2; exit 1; }
 fi
-.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[dev]' || {
+# constraints.txt pins every package to the versions the stored figures were made with, so a
+# new release of numpy or pymunk does not move them (regenerate: tools/freeze_constraints.sh).
+.venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mcap]' || {
   echo "maxloop: pip could not install the Python packages (see above). Check the package index is reachable." >&2; exit 1; }

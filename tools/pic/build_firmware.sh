@@ -14,6 +14,15 @@ LKR=/usr/share/gputils/lkr/16f877_g.lkr
 SDCC_PREFIX=$(tools/pic/setup_toolchain.sh | tail -n1) || exit 1
 SDCC=$SDCC_PREFIX/bin/sdcc
 LIBSDCC=$SDCC_PREFIX/lib/pic14/libsdcc.lib
+# The SDCC release the build expects (tools/pic/sdcc.version): another release may place code
+# and data differently and change the resource figures, so it is refused, not used.
+SDCC_EXPECTED=$(tr -d '[:space:]' < tools/pic/sdcc.version)
+SDCC_GOT=$("$SDCC" --version 2>/dev/null | sed -n 's/^SDCC : [^ ]* \([0-9][0-9.]*\).*/\1/p' | head -n1)
+if [ "$SDCC_GOT" != "$SDCC_EXPECTED" ]; then
+  echo "maxloop: $SDCC is SDCC ${SDCC_GOT:-of unknown version}, the build expects $SDCC_EXPECTED (tools/pic/sdcc.version)" >&2
+  echo "  fix: remove ${SDCC_PREFIX} and run 'make firmware' to build $SDCC_EXPECTED, or, having checked the new release, write its version into tools/pic/sdcc.version" >&2
+  exit 1
+fi
 [ -f "$LKR" ] || { echo "maxloop: gputils' linker script $LKR is missing (apt-get install gputils)" >&2; exit 1; }
 
 rm -rf "$OBJ"
