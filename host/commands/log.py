@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None,
                    help="parameter file for the units of the CSV (default sim/config/max.toml)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
-    add_json_option(p, "the recording's metadata (meta.json)")
+    add_json_option(p, "the recording's metadata (log.json)")
     p.set_defaults(func=run)
 
 
