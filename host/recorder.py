@@ -273,11 +273,13 @@ def _utc_now() -> str:
 def record(port: Reader, recorder: Recorder, *, stop: Callable[[], bool] = lambda: False,
            max_s: float | None = None, max_frames: int | None = None,
            on_progress: Callable[[Recorder], None] | None = None,
-           disconnect_errors: tuple[type[BaseException], ...] = (OSError,)) -> str:
+           disconnect_errors: tuple[type[BaseException], ...] = (OSError,),
+           on_frames: Callable[[list[Frame]], None] | None = None) -> str:
     """Read from `port` into `recorder` until told to stop; returns why it stopped.
 
     Ends on stop() (Ctrl-C), max_s, max_frames, a read error (device unplugged) or a full
-    disk. The recorder is closed in every case (files flushed and valid)."""
+    disk. The recorder is closed in every case (files flushed and valid). `on_frames` gets
+    each batch of frames decoded."""
     reason = "stopped"
     try:
         while True:
@@ -292,7 +294,9 @@ def record(port: Reader, recorder: Recorder, *, stop: Callable[[], bool] = lambd
                 reason = "device disconnected"
                 break
             if chunk:
-                recorder.add(chunk)
+                frames = recorder.add(chunk)
+                if on_frames is not None and frames:
+                    on_frames(frames)        # e.g. the --udp sender (host/udp.py)
             else:
                 recorder.tick()
             if on_progress is not None:

@@ -46,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="parameter file for the units of the CSV (default sim/config/max.toml)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     add_json_option(p, "the recording's metadata (log.json)")
+    p.add_argument("--udp", default=None, metavar="HOST:PORT",
+                   help="also send every decoded frame as JSON to this UDP address "
+                        "(PlotJuggler's UDP server; docs/export.md)")
     p.set_defaults(func=run)
 
 
@@ -85,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None and args.frames < 1:
         raise UserError(f"--frames {args.frames} is not a number of frames", "give --frames 1 or more")
     units = load_units(args.params)
+    udp = None
+    if args.udp is not None:
+        from host.udp import UdpJsonSender
+        udp = UdpJsonSender(args.udp, units)
     port = open_port(args.port, args.baud)
     try:
         try:
@@ -108,9 +115,12 @@ def run(args: argparse.Namespace) -> int:
         with _StopFlag() as stop:
             reason = record(port, recorder, stop=stop, max_s=args.duration,
                             max_frames=args.frames, on_progress=progress,
-                            disconnect_errors=(serial.SerialException, OSError))
+                            disconnect_errors=(serial.SerialException, OSError),
+                            on_frames=udp.send_frames if udp else None)
     finally:
         port.close()
+        if udp is not None:
+            udp.close()
     meta = recorder.metadata(True)
     from host.output import emit_json, result_console
     _print_summary(result_console(args, width=None), meta, out)

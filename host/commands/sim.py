@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="with --serve-pty: write as fast as the reader reads, not in real time")
     p.add_argument("--reader-timeout", type=float, default=120.0, metavar="S",
                    help="with --serve-pty: how long to wait for a reader (default 120 s)")
+    p.add_argument("--udp", default=None, metavar="HOST:PORT",
+                   help="send every telemetry frame, decoded, as JSON to this UDP address "
+                        "(PlotJuggler's UDP server; docs/export.md)")
     p.set_defaults(func=run)
 
 
@@ -98,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     choice = choose_firmware(args, log=status.print)
     firmware = Firmware(library=choice.library)
     out_dir = args.out or new_run_dir(RUNS_DIR)      # never one of another run
-    observers = make_observers(args, params, status)
+    udp = udp_observer(args)           # before the pty: a bad address fails at once
+    observers = make_observers(args, params, status) + ([udp] if udp else [])
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       firmware=firmware, observers=observers)
@@ -149,6 +153,14 @@ def run(args: argparse.Namespace) -> int:
     status.print(describe(gate))
     emit_json(args, summary)
     return gate.exit_code if gate is not None else EXIT_PASSED
+
+
+def udp_observer(args: argparse.Namespace):
+    """The --udp sender (host/udp.py), an observer of the walk, or None."""
+    if getattr(args, "udp", None) is None:
+        return None
+    from host.udp import UdpJsonSender
+    return UdpJsonSender(args.udp)
 
 
 def add_gate_options(p: argparse.ArgumentParser) -> None:
