@@ -32,14 +32,31 @@ def _listener() -> socket.socket:
     return sock
 
 
-def _receive(sock: socket.socket) -> list[dict]:
-    got = []
-    sock.settimeout(0.5)
-    try:
+class _Receiver:
+    """Collects datagrams in a thread while the command runs (a socket buffer would overflow)."""
+
+    def __init__(self) -> None:
+        self.sock = _listener()
+        self.port = self.sock.getsockname()[1]
+        self.got: list[dict] = []
+        self._stop = threading.Event()
+        self.sock.settimeout(0.1)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
         while True:
-            got.append(json.loads(sock.recv(65536)))
-    except socket.timeout:
-        return got
+            try:
+                self.got.append(json.loads(self.sock.recv(65536)))
+            except socket.timeout:
+                if self._stop.is_set():
+                    return
+
+    def stop(self) -> list[dict]:
+        self._stop.set()             # then drains until the socket is quiet
+        self.thread.join(10)
+        self.sock.close()
+        return self.got
 
 
 def test_the_mcap_file_reads_back_with_the_mcap_reader(run_dir, tmp_path):
@@ -89,13 +106,11 @@ def test_export_of_a_non_run_is_a_user_error(tmp_path, capsys):
 
 
 def test_sim_sends_every_frame_as_json_over_udp(tmp_path):
-    sock = _listener()
-    port = sock.getsockname()[1]
+    rx = _Receiver()
     out = tmp_path / "r"
     assert main(["sim", "--steps", "2", "--no-plots", "--out", str(out),
-                 "--udp", f"127.0.0.1:{port}"]) == 0
-    got = _receive(sock)
-    sock.close()
+                 "--udp", f"127.0.0.1:{rx.port}"]) == 0
+    got = rx.stop()
     frames, _ = decode_all((out / "telemetry.bin").read_bytes())
     assert [g["seq"] for g in got] == [f.seq for f in frames]
     summary = json.loads((out / "summary.json").read_text())
@@ -109,8 +124,7 @@ def test_sim_sends_every_frame_as_json_over_udp(tmp_path):
 def test_log_sends_every_frame_it_records_over_udp(tmp_path):
     from host.link import PtyServer
 
-    sock = _listener()
-    port = sock.getsockname()[1]
+    rx = _Receiver()
     pty = PtyServer()
     sent = [make_frame(seq=k, tick_ms=20 * k, encoder_counts=(k, -k, 2 * k, 7)) for k in range(30)]
 
@@ -123,12 +137,11 @@ def test_log_sends_every_frame_it_records_over_udp(tmp_path):
     feeder.start()
     try:
         assert main(["log", "--port", pty.path, "--out", str(tmp_path / "rec"), "--frames", "30",
-                     "--quiet", "--udp", f"127.0.0.1:{port}"]) == 0
+                     "--quiet", "--udp", f"127.0.0.1:{rx.port}"]) == 0
     finally:
         feeder.join(10)
         pty.close()
-    got = _receive(sock)
-    sock.close()
+    got = rx.stop()
     assert [g["seq"] for g in got] == list(range(30))
     assert [g["hip_count"] for g in got] == list(range(30))
 

@@ -33,10 +33,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="*", type=Path, metavar="RUN",
                    help="two run directories of maxloop sim (A, then B); or none with two firmwares")
-    p.add_argument("--firmware-rev", action="append", default=[], metavar="REV",
+    # one list for both options, so that A and B are in the order given
+    p.add_argument("--firmware-rev", dest="firmwares", action="append", default=[], metavar="REV",
+                   type=lambda v: ("--firmware-rev", v),
                    help="a git revision whose firmware to build and walk; give two (A, then B)")
-    p.add_argument("--firmware-lib", action="append", default=[], type=Path, metavar="PATH",
-                   help="a host firmware library to walk; give two, or one with one --firmware-rev")
+    p.add_argument("--firmware-lib", dest="firmwares", action="append", default=[], metavar="PATH",
+                   type=lambda v: ("--firmware-lib", v),
+                   help="a host firmware library to walk; give two, or one and one --firmware-rev")
     p.add_argument("--repo", type=Path, default=None, metavar="DIR",
                    help="the git repository of --firmware-rev (default: this maxloop checkout)")
     p.add_argument("--steps", type=int, default=None, metavar="N",
@@ -60,8 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from host.output import emit_json, result_console, status_console
 
     console, status = result_console(args), status_console()
-    firmwares = [("--firmware-rev", r) for r in args.firmware_rev] + \
-                [("--firmware-lib", str(p)) for p in args.firmware_lib]
+    firmwares = list(args.firmwares)       # (option, value), A first
     if args.runs and firmwares:
         raise UserError("give either two run directories or two firmwares, not both",
                         "maxloop compare RUN_A RUN_B, or maxloop compare --firmware-rev A --firmware-rev B")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -246,8 +247,9 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
     if getattr(args, "serve_pty", False):
         from host.link import PtySink
         sink = PtySink(realtime=not args.fast)
-        # plain print: scripts read the path from this line
-        print(f"telemetry pty: {sink.path}", flush=True)
+        # plain print: scripts read the path from this line (on stderr when --json - has stdout)
+        print(f"telemetry pty: {sink.path}", flush=True,
+              file=sys.stderr if getattr(args, "json", None) == "-" else sys.stdout)
         console.print(f"waiting up to {args.reader_timeout:g} s for a reader, e.g. "
                       f"`maxloop log --port {sink.path} --out DIR`; bytes paced "
                       + ("as fast as it reads" if args.fast else "in real time"))
