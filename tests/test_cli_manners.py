@@ -29,6 +29,11 @@ def test_every_option_has_help_text():
     assert missing == []
 
 
+def test_every_help_page_renders():
+    for name, parser in [("maxloop", build_parser()), *_subparsers(build_parser())]:
+        assert "usage:" in parser.format_help(), name      # a stray % in a help text raises
+
+
 def test_every_command_takes_json():
     without = [name for name, parser in _subparsers(build_parser())
                if not any("--json" in a.option_strings for a in parser._actions)]
