@@ -125,3 +125,26 @@ def test_the_toolchain_is_the_named_sdcc():
                             text=True, check=True).stdout.strip().splitlines()[-1]
     out = subprocess.run([f"{prefix}/bin/sdcc", "--version"], capture_output=True, text=True).stdout
     assert f" {expected} " in out
+
+
+def test_sweep_and_stability_run_another_library_and_say_so(tmp_path):
+    other = tmp_path / "copy.so"
+    other.write_bytes(LIB.read_bytes())
+    assert main(["sweep", "--set", "firmware.debounce_ms=5", "--seconds", "5", "--jobs", "1",
+                 "--no-plots", "--out", str(tmp_path / "sw"), "--firmware-lib", str(other)]) == 0
+    fw = json.loads((tmp_path / "sw" / "sweep.json").read_text())["provenance"]["firmware"]
+    assert fw["library"] == str(other) and fw["library_sha256"] == _sha(LIB)
+    # stability: every launch falls here (spread 8), which is its gate's concern, not this test's
+    main(["stability", "--launches", "2", "--seconds", "15", "--spread", "8", "--jobs", "1",
+          "--no-plots", "--out", str(tmp_path / "st"), "--firmware-lib", str(other)])
+    doc = json.loads((tmp_path / "st" / "stability.json").read_text())
+    assert doc["provenance"]["firmware"]["library"] == str(other)
+    assert doc["provenance"]["command_line"][:2] == ["maxloop", "stability"]
+
+
+@pytest.mark.pic
+def test_the_pic_report_names_its_image_and_hash(capsys):
+    image = ROOT / "build" / "pic16f877" / "maxloop.hex"
+    assert main(["pic", "report", "--json", "-"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["image"] == str(image) and rep["image_sha256"] == _sha(image)
