@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 from core.errors import UserError  # noqa: E402
-from sim.loop.plots import LEG_COLOURS  # noqa: E402
+from sim.loop.plots import LEG_COLOURS, leg_points  # noqa: E402
 from sim.loop.trace import load_truth  # noqa: E402
 from sim.plant.params import MaxParams  # noqa: E402
 
@@ -31,24 +31,6 @@ DEFAULT_FPS = 15
 HEEL_MARK_S = 0.15
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")      # bits 0..3 (docs/architecture.md)
 SWITCH_BITS = {"outer": 0, "inner": 1}                       # the inputs byte
-
-
-def leg_points(tr: Mapping[str, np.ndarray], i: int, leg: str, params: MaxParams):
-    """(knee (x, y), shank end (x, y), foot arc xs, ys) of `leg` in row i (docs/plant.md
-    conventions: thigh angle clockwise from hanging, knee flexion added for the shank)."""
-    lt, ls = params.thigh.length_m, params.shank.length_m
-    r, off = params.foot.radius_m, params.foot.forward_offset_m
-    half = params.foot_arc.half_angle_rad
-    hx, hy = tr["hip_x_m"][i], tr["hip_y_m"][i]
-    th = tr[f"{leg}_leg_angle_rad"][i]
-    sh = th + tr[f"{leg}_knee_rad"][i]
-    kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)
-    down = ls - r
-    cx = kx - down * math.sin(sh) + off * math.cos(sh)
-    cy = ky - down * math.cos(sh) - off * math.sin(sh)
-    arc = np.linspace(-half, half, 16)
-    return ((kx, ky), (cx - r * math.sin(sh), cy - r * math.cos(sh)),
-            cx - r * np.sin(sh + arc), cy - r * np.cos(sh + arc))
 
 
 def frame_rows(t_s: np.ndarray, seconds: float, fps: int) -> np.ndarray:
@@ -104,7 +86,7 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
     valve_texts = [ax.text(0.02 + 0.24 * k, 0.93, name, transform=ax.transAxes, fontsize=7,
                            family="monospace", bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6"))
                    for k, name in enumerate(VALVES)]
-    ax.text(0.98, 0.03, "green: outer leg  red: inner leg  knee dot filled: latched",
+    ax.text(0.98, 0.86, "green: outer leg  red: inner leg  knee dot filled: latched",
             transform=ax.transAxes, fontsize=6, ha="right", color="0.35")
 
     def draw(i: int):

@@ -89,8 +89,9 @@ def firmware_section(library: Path, origin: Mapping[str, Any] | None = None,
 
 
 def provenance(argv: Sequence[str] | None, *, firmware: Mapping[str, Any] | None = None,
-               params_path: Path | None = None) -> dict[str, Any]:
-    """The provenance section (docs/provenance.md)."""
+               params_path: Path | None = None, params_copy: str | None = PARAMS_COPY) -> dict[str, Any]:
+    """The provenance section (docs/provenance.md); `params_copy` names the copy of the
+    parameter file beside the results (None: there is none)."""
     doc: dict[str, Any] = {
         "maxloop_version": maxloop_version(),
         "git": git_state(),
@@ -106,7 +107,7 @@ def provenance(argv: Sequence[str] | None, *, firmware: Mapping[str, Any] | None
         doc["firmware"] = dict(firmware)
     if params_path is not None:
         doc["params"] = {"path": str(params_path), "sha256": sha256_file(params_path),
-                         "copy": PARAMS_COPY}
+                         "copy": params_copy}
     return doc
 
 

@@ -155,9 +155,17 @@ def _progress(total: int | None, label: str):
         yield lambda n=1: prog.advance(task, n)
 
 
-def _write_json(target: str | None, data: dict) -> None:
+def _write_json(args, data: dict) -> None:
+    """The results, with their provenance (docs/provenance.md), where --json says."""
+    target = args.json
     if target is None:
         return
+    from host.provenance import provenance
+    from sim.pointmass.params import DEFAULT_CONFIG_PATH
+    params_path = Path(args.params) if args.params else DEFAULT_CONFIG_PATH
+    data = {**data, "provenance": provenance(getattr(args, "argv", None),
+                                             params_path=params_path if params_path.is_file() else None,
+                                             params_copy=None)}
     def conv(o):
         if isinstance(o, np.ndarray):
             return o.tolist()
@@ -258,7 +266,7 @@ def _cycle(args) -> int:
         ax.set_title(f"one step of the period-one gait (k={p.hip_spring}, slope={p.slope_rad})")
         ax.legend()
         _savefig(fig, args.plot)
-    _write_json(args.json, {"params": _params_dict(p), "gait": g.as_dict(),
+    _write_json(args, {"params": _params_dict(p), "gait": g.as_dict(),
                             "table_ii": ref.__dict__})
     return 0
 
@@ -269,7 +277,7 @@ def _floquet(args) -> int:
     console.print(_mult_table(g))
     console.print(f"largest |multiplier| {g.max_multiplier:.4f}: "
                   f"{'stable (all inside the unit circle)' if g.stable else 'UNSTABLE'}")
-    _write_json(args.json, {"params": _params_dict(p), "fixed_point": g.state,
+    _write_json(args, {"params": _params_dict(p), "fixed_point": g.state,
                             "multipliers": [[m.real, m.imag] for m in g.multipliers],
                             "moduli": [abs(m) for m in g.multipliers], "stable": g.stable})
     return 0
@@ -310,7 +318,7 @@ def _basin(args) -> int:
     console.print(t)
     if args.plot:
         _plot_basin(b, g.state, args.plot)
-    _write_json(args.json, {"params": _params_dict(p), "fixed_point": g.state,
+    _write_json(args, {"params": _params_dict(p), "fixed_point": g.state,
                             "grid": {"theta0": grid.theta0, "theta0_rate": grid.theta0_rate,
                                      "phi0_rate": grid.phi0_rate},
                             "cells_in_basin": int(b.in_basin.sum()), "cells": grid.size,
@@ -411,7 +419,7 @@ def _sweep_k(args) -> int:
         ax.set_title("bifurcation diagram")
         ax.legend(fontsize=8)
         _savefig(fig, args.plot)
-    _write_json(args.json, {"params": _params_dict(p), **r.as_dict()})
+    _write_json(args, {"params": _params_dict(p), **r.as_dict()})
     return 0
 
 
@@ -442,7 +450,7 @@ def _sweep(args) -> int:
         t.add_row(f"{pt.value:.4f}", f"{q.theta0_rad:.4f}", f"{q.step_length:.4f}", f"{q.step_time:.4f}",
                   f"{q.speed:.4f}", f"{q.max_multiplier:.4f}", "yes" if q.stable else "no")
     console.print(t)
-    _write_json(args.json, {"params": _params_dict(p), "param": args.param,
+    _write_json(args, {"params": _params_dict(p), "param": args.param,
                             "points": [pt.as_dict() for pt in pts]})
     return 0
 
@@ -478,6 +486,6 @@ def _match(args) -> int:
     t.add_row("multipliers", ", ".join(_fmt_mult(x) for x in m.gait.multipliers))
     t.add_row("largest |multiplier|", f"{m.gait.max_multiplier:.4f} ({'stable' if m.gait.stable else 'UNSTABLE'})")
     console.print(t)
-    _write_json(args.json, {"params": _params_dict(m.params), "body": body, "target_step_length": length,
+    _write_json(args, {"params": _params_dict(m.params), "body": body, "target_step_length": length,
                             "target_step_time": time, "gait": m.gait.as_dict()})
     return 0

@@ -78,14 +78,32 @@ def plot_traces(path: Path, result: RunResult, params: MaxParams, n_steps: int =
     return save_figure(fig, path)
 
 
+def leg_points(tr, i: int, leg: str, params: MaxParams):
+    """(knee (x, y), shank end (x, y), foot arc xs, ys) of `leg` ("outer"/"inner") in truth
+    row i: the thigh from its angle (clockwise from hanging), the shank from the knee flexion,
+    the arc foot about its centre (docs/plant.md). Used by the stick strip and walk.gif."""
+    lt, ls = params.thigh.length_m, params.shank.length_m
+    r, off = params.foot.radius_m, params.foot.forward_offset_m
+    half = params.foot_arc.half_angle_rad
+    hx, hy = tr["hip_x_m"][i], tr["hip_y_m"][i]
+    th = tr[f"{leg}_leg_angle_rad"][i]
+    sh = th + tr[f"{leg}_knee_rad"][i]             # shank, forward positive
+    kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)
+    # foot circle centre in the shank frame (forward offset, down shank - radius)
+    down = ls - r
+    cx = kx - down * math.sin(sh) + off * math.cos(sh)
+    cy = ky - down * math.cos(sh) - off * math.sin(sh)
+    arc = np.linspace(-half, half, 20)
+    return ((kx, ky), (cx - r * math.sin(sh), cy - r * math.cos(sh)),
+            cx - r * np.sin(sh + arc), cy - r * np.cos(sh + arc))
+
+
 def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: int = 10) -> Path:
     """Stick figures of the robot at `frames` instants through one steady step."""
     tr = result.truth
     i0, i1 = _window(result, 1)
     rows = np.linspace(i0, i1 - 1, frames).astype(int)
-    lt, ls, lb = params.thigh.length_m, params.shank.length_m, params.body.length_m
-    r, off = params.foot.radius_m, params.foot.forward_offset_m
-    half = params.foot_arc.half_angle_rad
+    lb = params.body.length_m
     fig, ax = plt.subplots(figsize=(12, 3.6))
     x_shift = 0.0
     spacing = 0.45
@@ -97,18 +115,9 @@ def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: i
         ax.plot([hx + dx, hx + dx + lb * math.sin(psi)], [hy, hy + lb * math.cos(psi)],
                 color=(shade, shade, shade), lw=3)
         for leg, colour in LEG_COLOURS.items():
-            th = tr[f"{leg}_leg_angle_rad"][i]
-            sh = th + tr[f"{leg}_knee_rad"][i]             # shank, forward positive
-            kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)
-            ax.plot([hx + dx, kx + dx], [hy, ky], color=colour, lw=2)
-            # foot circle centre in the shank frame (forward offset, down shank - radius)
-            down = ls - r
-            cx = kx - down * math.sin(sh) + off * math.cos(sh)
-            cy = ky - down * math.cos(sh) - off * math.sin(sh)
-            ax.plot([kx + dx, cx + dx - r * math.sin(sh)], [ky, cy - r * math.cos(sh)],
-                    color=colour, lw=2)
-            arc = np.linspace(-half, half, 20)
-            ax.plot(cx + dx - r * np.sin(sh + arc), cy - r * np.cos(sh + arc), color=colour, lw=1.5)
+            (kx, ky), (ex, ey), arc_x, arc_y = leg_points(tr, i, leg, params)
+            ax.plot([hx + dx, kx + dx, ex + dx], [hy, ky, ey], color=colour, lw=2)
+            ax.plot(arc_x + dx, arc_y, color=colour, lw=1.5)
         x_shift = hx + dx
     x0 = tr["hip_x_m"][rows[0]]
     ax.axhline(0.0, color="k", lw=0.8)
