@@ -104,10 +104,12 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
             raise UserError(f"the firmware of {rev} does not build:\n{make.stderr.strip()[-2000:]}",
                             "fix the revision's firmware, or give another --firmware-rev")
         (tmp / COMPLETE).write_text(f"{commit}\n")
+        if dest.exists() and not ((dest / COMPLETE).is_file() and lib.is_file()):
+            shutil.rmtree(dest)   # a build cut short, or its library removed: replace it
         try:
             tmp.rename(dest)
         except OSError:           # another process built the same tree meanwhile
-            if not (dest / COMPLETE).is_file():
+            if not ((dest / COMPLETE).is_file() and lib.is_file()):
                 raise
     except OSError as err:
         raise UserError(f"cannot build the firmware of {rev} in {dest}: {err}",

@@ -105,3 +105,16 @@ def test_the_same_revision_twice_is_within_the_tolerance(two_revisions, tmp_path
     doc = json.loads(js.read_text())
     assert doc["passed"] and "firmware_params.latch_pulse_ms" not in doc["settings_differ"]
     assert len(list((tmp_path / "cache" / "fw-rev").iterdir())) == 1
+
+
+def test_a_broken_cached_build_is_rebuilt(two_revisions, tmp_path, monkeypatch):
+    from host.fwrev import build_revision
+    from host.provenance import sha256_file
+
+    cache = tmp_path / "cache"
+    first = build_revision("HEAD", two_revisions, cache)
+    digest = sha256_file(first.library)
+    first.library.unlink()                       # a cache someone cleaned by hand
+    again = build_revision("HEAD", two_revisions, cache)
+    assert again.library == first.library and sha256_file(again.library) == digest
+    assert again.origin["tree"] == _git(two_revisions, "rev-parse", "HEAD^{tree}")
