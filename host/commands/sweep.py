@@ -12,6 +12,7 @@ sweep.png (docs/sweep.md).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -121,8 +122,7 @@ def run(args: argparse.Namespace) -> int:
     for g in failed:
         status.print(f"[red]gate failed at {g['point']}: {g['failed']}[/red]")
     from host.output import emit_json
-    import json as _json
-    emit_json(args, _json.loads((out_dir / "sweep.json").read_text()))
+    emit_json(args, json.loads((out_dir / "sweep.json").read_text()))
     if not result.complete:
         status.print(f"[yellow]interrupted: {len(result.rows)} of {result.points} walks done "
                      "(written above)[/yellow]")
