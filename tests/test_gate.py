@@ -133,3 +133,28 @@ def test_the_exit_codes_are_documented():
         assert f"| {code} |" in text and meaning in text, code
     readme = (DOCS.parent / "README.md").read_text()
     assert "--require" in readme and "maxloop compare" in readme and "walk.gif" in readme
+
+
+def test_stability_requirements_gate_the_estimate():
+    from host.commands.stability import stability_gate
+    from host.gate import parse_requirement
+
+    class M:      # an estimate's figures (sim.studies.stability.Multipliers)
+        def __init__(self, section, largest):
+            self.section, self.largest, self.strides, self.stable = section, largest, 40, largest < 1
+    both = [M("outer", 0.4), M("inner", 0.55)]
+    assert stability_gate(both, [])["passed"]
+    assert stability_gate(both, [], [parse_requirement("largest_abs<=0.6")])["passed"]
+    slow = stability_gate(both, [], [parse_requirement("largest_abs<=0.5")])
+    assert not slow["passed"] and "largest_abs<=0.5" in slow["failed"][0]
+    assert not stability_gate([M("outer", 1.02), M("inner", 0.5)], [])["passed"]
+    # without an estimate a requirement on it fails too, never passes by default
+    none = stability_gate([], [{"section": "outer", "why": "x"}, {"section": "inner", "why": "x"}],
+                          [parse_requirement("largest_abs<=0.6")])
+    assert not none["passed"] and len(none["failed"]) == 3
+
+
+def test_stability_refuses_an_unknown_name_before_walking(tmp_path):
+    assert main(["stability", "--launches", "2", "--seconds", "15", "--require", "largest<=1",
+                 "--out", str(tmp_path / "st")]) == 2
+    assert not (tmp_path / "st" / "stability.json").exists()

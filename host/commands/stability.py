@@ -22,6 +22,10 @@ from host.output import add_json_option
 from core.errors import UserError
 
 RUNS_DIR = Path("runs")
+# What --require may name (docs/gate.md): the largest |multiplier| of both sections, per
+# section, its stride pairs, and the launches that fell.
+REQUIRE_NAMES = ("largest_abs", "outer.largest_abs", "inner.largest_abs", "outer.stride_pairs",
+                 "inner.stride_pairs", "fell")
 MIN_SECONDS = 15.0      # five strides per section after the launch's at ~1 Hz
 
 
@@ -42,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output directory (default runs/stability-<timestamp>)")
     p.add_argument("--no-plots", action="store_true", help="skip stability.png")
     add_json_option(p, "stability.json (with its gate)")
+    p.add_argument("--require", action="append", default=[], metavar="EXPR",
+                   help="NAME OP NUMBER the estimate must meet, NAME one of "
+                        + ", ".join(REQUIRE_NAMES) + " (e.g. 'largest_abs<=0.6'); repeatable")
     add_firmware_options(p)
     p.set_defaults(func=run)
 
@@ -52,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.studies.stability import estimate, launch_points, walk_launches
     from host.fwrev import choose_firmware
     from host.output import emit_json, result_console, status_console
+    from host.gate import check_names, parse_requirements
 
     if args.launches < 2:
         raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
@@ -62,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
                         f"give --seconds {MIN_SECONDS:g} or more (default 40)")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
+    requirements = parse_requirements(args.require)
+    check_names(requirements, REQUIRE_NAMES, "the stability estimate")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
@@ -102,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(table)
     doc_out = stability_json(args, str(source), walks, results, fell)
     doc_out["no_estimate"] = no_estimate
-    doc_out["gate"] = stability_gate(results, no_estimate)
+    doc_out["gate"] = stability_gate(results, no_estimate, requirements, fell)
     from host.provenance import copy_params, firmware_section, provenance
     doc_out["provenance"] = provenance(getattr(args, "argv", None),
                                        firmware=firmware_section(choice.library, choice.origin),
@@ -124,12 +134,21 @@ def run(args: argparse.Namespace) -> int:
     return 0 if gate["passed"] else 1
 
 
-def stability_gate(results, no_estimate: list[dict]) -> dict:
-    """Passed when both sections have an estimate and every multiplier lies inside the unit
-    circle (largest |multiplier| < 1); docs/gate.md."""
+def stability_gate(results, no_estimate: list[dict], requirements=(), fell: int = 0) -> dict:
+    """Passed when both sections have an estimate, every multiplier lies inside the unit
+    circle (largest |multiplier| < 1) and every --require holds; docs/gate.md."""
+    from host.gate import check_requirement
     failed = [f"{m.section}: largest |multiplier| {m.largest:.3f} >= 1" for m in results if not m.stable]
     failed += [f"{n['section']}: no estimate ({n['why']})" for n in no_estimate]
-    return {"passed": not failed, "failed": failed}
+    figures: dict = {"fell": fell, "largest_abs": None, "outer": {"largest_abs": None, "stride_pairs": None},
+                     "inner": {"largest_abs": None, "stride_pairs": None}}
+    for m in results:
+        figures[m.section] = {"largest_abs": m.largest, "stride_pairs": m.strides}
+    if results and not no_estimate:
+        figures["largest_abs"] = max(m.largest for m in results)
+    checks = [check_requirement(figures, r, "the stability estimate") for r in requirements]
+    failed += [f"{c.what} ({c.why})" for c in checks if not c.passed]
+    return {"passed": not failed, "failed": failed, "checks": [c.as_dict() for c in checks]}
 
 
 def stability_json(args: argparse.Namespace, source: str, walks, results, fell: int) -> dict:
