@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -25,7 +26,8 @@ from core.errors import UserError
 from sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
 from sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
 
-console = Console()
+console = Console()          # results; stderr while --json - holds stdout (see _with_consoles)
+status = Console(stderr=True)   # progress and "wrote ..." lines
 PARAM_NAMES = ("foot_mass", "body_mass", "body_length", "hip_spring", "slope_rad")
 
 
@@ -42,8 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="parameter file (default sim/config/pointmass.toml)")
         p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                        help=f"override a parameter ({', '.join(PARAM_NAMES)}); repeatable")
-        p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the results as JSON")
-        p.set_defaults(func=func)
+        p.add_argument("--json", default=None, metavar="PATH|-",
+                       help="write the results as JSON to PATH, or to stdout with '-' (then nothing "
+                            "else goes to stdout)")
+        p.set_defaults(func=_with_consoles(func))
         return p
 
     p = add("cycle", "find the period-one gait (Newton) and its figures, compared with Table II", _cycle)
@@ -74,9 +78,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="bifurcation diagram: theta0 of the attractor against k")
 
     p = add("sweep", "follow the period-one gait through a range of one parameter", _sweep)
-    p.add_argument("--param", required=True, choices=PARAM_NAMES)
-    p.add_argument("--from", dest="v_from", type=float, required=True)
-    p.add_argument("--to", dest="v_to", type=float, required=True)
+    p.add_argument("--param", required=True, choices=PARAM_NAMES, help="the parameter to vary")
+    p.add_argument("--from", dest="v_from", type=float, required=True, help="its first value")
+    p.add_argument("--to", dest="v_to", type=float, required=True, help="its last value")
     p.add_argument("--steps", type=int, default=10, help="number of values (default 10)")
 
     p = add("match", "for a changed body, the k and slope that give a target step length and time", _match)
@@ -90,6 +94,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 # --- helpers --------------------------------------------------------------------------
+
+def _with_consoles(func):
+    """Run `func` with the results console on stdout, or on stderr under --json -."""
+    def run(args) -> int:
+        global console
+        console = Console(stderr=getattr(args, "json", None) == "-")
+        return func(args)
+    return run
+
 
 def _load(args) -> PointMassParams:
     p = load_params(args.params)
@@ -138,14 +151,22 @@ def _default_gait(args, p: PointMassParams):
 @contextmanager
 def _progress(total: int | None, label: str):
     with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  console=console, transient=True) as prog:
+                  console=status, transient=True) as prog:
         task = prog.add_task(label, total=total)
         yield lambda n=1: prog.advance(task, n)
 
 
-def _write_json(path: Path | None, data: dict) -> None:
-    if path is None:
+def _write_json(args, data: dict) -> None:
+    """The results, with their provenance (docs/provenance.md), where --json says."""
+    target = args.json
+    if target is None:
         return
+    from host.provenance import provenance
+    from sim.pointmass.params import DEFAULT_CONFIG_PATH
+    params_path = Path(args.params) if args.params else DEFAULT_CONFIG_PATH
+    data = {**data, "provenance": provenance(getattr(args, "argv", None),
+                                             params_path=params_path if params_path.is_file() else None,
+                                             params_copy=None)}
     def conv(o):
         if isinstance(o, np.ndarray):
             return o.tolist()
@@ -154,16 +175,21 @@ def _write_json(path: Path | None, data: dict) -> None:
         if isinstance(o, complex):
             return [o.real, o.imag]
         raise TypeError(type(o))
+    text = json.dumps(data, indent=2, default=conv) + "\n"
+    if target == "-":
+        sys.stdout.write(text)
+        return
+    path = Path(target)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=2, default=conv))
+        path.write_text(text)
     except OSError as err:
         raise UserError(f"cannot write {path}: {err.strerror}", "choose a writable path") from None
-    console.print(f"wrote {path}")
+    status.print(f"wrote {path}")
 
 
 def _saved(path: Path) -> None:
-    console.print(f"wrote {path}")
+    status.print(f"wrote {path}")
 
 
 def _params_dict(p: PointMassParams) -> dict:
@@ -215,7 +241,7 @@ def _cycle(args) -> int:
     console.print(f)
     if args.plot:
         _saved(plot_step(args.plot, g.state, p))
-    _write_json(args.json, {"params": _params_dict(p), "gait": g.as_dict(),
+    _write_json(args, {"params": _params_dict(p), "gait": g.as_dict(),
                             "table_ii": ref.__dict__})
     return 0
 
@@ -226,7 +252,7 @@ def _floquet(args) -> int:
     console.print(_mult_table(g))
     console.print(f"largest |multiplier| {g.max_multiplier:.4f}: "
                   f"{'stable (all inside the unit circle)' if g.stable else 'UNSTABLE'}")
-    _write_json(args.json, {"params": _params_dict(p), "fixed_point": g.state,
+    _write_json(args, {"params": _params_dict(p), "fixed_point": g.state,
                             "multipliers": [[m.real, m.imag] for m in g.multipliers],
                             "moduli": [abs(m) for m in g.multipliers], "stable": g.stable})
     return 0
@@ -267,7 +293,7 @@ def _basin(args) -> int:
     console.print(t)
     if args.plot:
         _saved(plot_basin(args.plot, b, g.state))
-    _write_json(args.json, {"params": _params_dict(p), "fixed_point": g.state,
+    _write_json(args, {"params": _params_dict(p), "fixed_point": g.state,
                             "grid": {"theta0": grid.theta0, "theta0_rate": grid.theta0_rate,
                                      "phi0_rate": grid.phi0_rate},
                             "cells_in_basin": int(b.in_basin.sum()), "cells": grid.size,
@@ -326,7 +352,7 @@ def _sweep_k(args) -> int:
     console.print(s)
     if args.plot:
         _saved(plot_bifurcation(args.plot, r))
-    _write_json(args.json, {"params": _params_dict(p), **r.as_dict()})
+    _write_json(args, {"params": _params_dict(p), **r.as_dict()})
     return 0
 
 
@@ -357,7 +383,7 @@ def _sweep(args) -> int:
         t.add_row(f"{pt.value:.4f}", f"{q.theta0_rad:.4f}", f"{q.step_length:.4f}", f"{q.step_time:.4f}",
                   f"{q.speed:.4f}", f"{q.max_multiplier:.4f}", "yes" if q.stable else "no")
     console.print(t)
-    _write_json(args.json, {"params": _params_dict(p), "param": args.param,
+    _write_json(args, {"params": _params_dict(p), "param": args.param,
                             "points": [pt.as_dict() for pt in pts]})
     return 0
 
@@ -393,6 +419,6 @@ def _match(args) -> int:
     t.add_row("multipliers", ", ".join(_fmt_mult(x) for x in m.gait.multipliers))
     t.add_row("largest |multiplier|", f"{m.gait.max_multiplier:.4f} ({'stable' if m.gait.stable else 'UNSTABLE'})")
     console.print(t)
-    _write_json(args.json, {"params": _params_dict(m.params), "body": body, "target_step_length": length,
+    _write_json(args, {"params": _params_dict(m.params), "body": body, "target_step_length": length,
                             "target_step_time": time, "gait": m.gait.as_dict()})
     return 0

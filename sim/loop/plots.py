@@ -14,6 +14,9 @@ import numpy as np  # noqa: E402
 from sim.loop.cosim import RunResult  # noqa: E402
 from sim.plant.params import MaxParams  # noqa: E402
 
+# One colour per leg in every plot and the animation: outer green, inner red.
+LEG_COLOURS = {"outer": "C2", "inner": "C3"}
+
 
 def save_figure(fig: "plt.Figure", path: Path) -> Path:
     """Lay out, write the PNG, free the figure."""
@@ -53,13 +56,14 @@ def plot_traces(path: Path, result: RunResult, params: MaxParams, n_steps: int =
         ax.axhline(s * params.gait.interleg_at_heelstrike_rad, color="0.6", ls=":")
     ax.set_ylabel("interleg [rad]\n(inner - outer)")
     ax = axes[2]
-    ax.plot(t, tr["outer_knee_rad"][i0:i1], label="outer knee")
-    ax.plot(t, tr["inner_knee_rad"][i0:i1], label="inner knee")
+    for leg in ("outer", "inner"):
+        ax.plot(t, tr[f"{leg}_knee_rad"][i0:i1], color=LEG_COLOURS[leg], label=f"{leg} knee")
     ax.set_ylabel("knee flexion [rad]")
     ax.legend(loc="upper right", fontsize=8)
     ax = axes[3]
-    ax.plot(t, 1e3 * tr["outer_foot_height_m"][i0:i1], label="outer foot")
-    ax.plot(t, 1e3 * tr["inner_foot_height_m"][i0:i1], label="inner foot")
+    for leg in ("outer", "inner"):
+        ax.plot(t, 1e3 * tr[f"{leg}_foot_height_m"][i0:i1], color=LEG_COLOURS[leg],
+                label=f"{leg} foot")
     ax.axhline(1e3 * params.gait.nominal_clearance_m, color="0.6", ls=":")
     ax.set_ylim(-2, 60)
     ax.set_ylabel("foot height [mm]")
@@ -68,10 +72,30 @@ def plot_traces(path: Path, result: RunResult, params: MaxParams, n_steps: int =
     for h in result.gait.heel_strikes:
         if t[0] <= h.t_s <= t[-1]:
             for a in axes:
-                a.axvline(h.t_s, color="C3" if h.foot == "inner" else "C2", lw=0.6, alpha=0.6)
+                a.axvline(h.t_s, color=LEG_COLOURS[h.foot], lw=0.6, alpha=0.6)
     fig.suptitle("Max in closed loop (dotted: the study's figures; lines: heel strikes, "
                  "green outer, red inner)", fontsize=10)
     return save_figure(fig, path)
+
+
+def leg_points(tr, i: int, leg: str, params: MaxParams):
+    """(knee (x, y), shank end (x, y), foot arc xs, ys) of `leg` ("outer"/"inner") in truth
+    row i: the thigh from its angle (clockwise from hanging), the shank from the knee flexion,
+    the arc foot about its centre (docs/plant.md). Used by the stick strip and walk.gif."""
+    lt, ls = params.thigh.length_m, params.shank.length_m
+    r, off = params.foot.radius_m, params.foot.forward_offset_m
+    half = params.foot_arc.half_angle_rad
+    hx, hy = tr["hip_x_m"][i], tr["hip_y_m"][i]
+    th = tr[f"{leg}_leg_angle_rad"][i]
+    sh = th + tr[f"{leg}_knee_rad"][i]             # shank, forward positive
+    kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)
+    # foot circle centre in the shank frame (forward offset, down shank - radius)
+    down = ls - r
+    cx = kx - down * math.sin(sh) + off * math.cos(sh)
+    cy = ky - down * math.cos(sh) - off * math.sin(sh)
+    arc = np.linspace(-half, half, 20)
+    return ((kx, ky), (cx - r * math.sin(sh), cy - r * math.cos(sh)),
+            cx - r * np.sin(sh + arc), cy - r * np.cos(sh + arc))
 
 
 def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: int = 10) -> Path:
@@ -79,9 +103,7 @@ def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: i
     tr = result.truth
     i0, i1 = _window(result, 1)
     rows = np.linspace(i0, i1 - 1, frames).astype(int)
-    lt, ls, lb = params.thigh.length_m, params.shank.length_m, params.body.length_m
-    r, off = params.foot.radius_m, params.foot.forward_offset_m
-    half = params.foot_arc.half_angle_rad
+    lb = params.body.length_m
     fig, ax = plt.subplots(figsize=(12, 3.6))
     x_shift = 0.0
     spacing = 0.45
@@ -92,19 +114,10 @@ def plot_stick_strip(path: Path, result: RunResult, params: MaxParams, frames: i
         psi = tr["body_angle_rad"][i]
         ax.plot([hx + dx, hx + dx + lb * math.sin(psi)], [hy, hy + lb * math.cos(psi)],
                 color=(shade, shade, shade), lw=3)
-        for leg, colour in (("outer", "C2"), ("inner", "C3")):
-            th = tr[f"{leg}_leg_angle_rad"][i]
-            sh = th + tr[f"{leg}_knee_rad"][i]             # shank, forward positive
-            kx, ky = hx - lt * math.sin(th), hy - lt * math.cos(th)
-            ax.plot([hx + dx, kx + dx], [hy, ky], color=colour, lw=2)
-            # foot circle centre in the shank frame (forward offset, down shank - radius)
-            down = ls - r
-            cx = kx - down * math.sin(sh) + off * math.cos(sh)
-            cy = ky - down * math.cos(sh) - off * math.sin(sh)
-            ax.plot([kx + dx, cx + dx - r * math.sin(sh)], [ky, cy - r * math.cos(sh)],
-                    color=colour, lw=2)
-            arc = np.linspace(-half, half, 20)
-            ax.plot(cx + dx - r * np.sin(sh + arc), cy - r * np.cos(sh + arc), color=colour, lw=1.5)
+        for leg, colour in LEG_COLOURS.items():
+            (kx, ky), (ex, ey), arc_x, arc_y = leg_points(tr, i, leg, params)
+            ax.plot([hx + dx, kx + dx, ex + dx], [hy, ky, ey], color=colour, lw=2)
+            ax.plot(arc_x + dx, arc_y, color=colour, lw=1.5)
         x_shift = hx + dx
     x0 = tr["hip_x_m"][rows[0]]
     ax.axhline(0.0, color="k", lw=0.8)
