@@ -7,7 +7,6 @@ import csv
 import json
 import socket
 import threading
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -13,7 +13,6 @@ import dataclasses
 import json
 from pathlib import Path
 
-from rich.console import Console
 from rich.table import Table
 
 from host import pic_eeprom
