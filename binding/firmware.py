@@ -168,6 +168,13 @@ _model_lock = threading.Lock()
 _model: _ParamModel | None = None     # the process's parameter model: from the first library
 
 
+def _shape(specs: tuple[ParamSpec, ...]) -> tuple:
+    """What two libraries in one process must share: the fields of params_t (names, sizes,
+    offsets, kinds). Defaults and ranges are each library's own (`Firmware.param_specs`): a
+    firmware revision that changes a default is what `maxloop compare --firmware-rev` runs."""
+    return tuple((s.name, s.size_bytes, s.offset_bytes, s.power_of_two) for s in specs)
+
+
 def _param_model(lib: C.CDLL | None = None) -> _ParamModel:
     """The process's parameter model; built from `lib`'s table (or, with no library yet, the
     default library's) the first time, and `lib`'s table checked against it afterwards."""
@@ -186,7 +193,7 @@ def _param_model(lib: C.CDLL | None = None) -> _ParamModel:
         specs = _read_param_table(lib)
         if _model is None:
             _model = _build_model(specs)
-        elif specs != _model.specs:
+        elif _shape(specs) != _shape(_model.specs):
             theirs = {s.name: s for s in specs}
             diff = [f"{s.name}: {s} here, {theirs.get(s.name)} in {lib._name}"
                     for s in _model.specs if theirs.get(s.name) != s]
@@ -460,10 +467,11 @@ class Firmware:
         self.firmware_version: int = self._lib.ml_firmware_version()
         self._params_struct = model.c_struct
         self._params_cls = model.cls
-        self.param_specs: tuple[ParamSpec, ...] = model.specs
-        self.default_params = model.cls(*(s.default for s in model.specs))
+        own = _read_param_table(self._lib)      # this library's defaults and ranges
+        self.param_specs: tuple[ParamSpec, ...] = own
+        self.default_params = model.cls(*(s.default for s in own))
         self.param_limits: dict[str, tuple[int, int]] = {
-            s.name: (s.low, s.high) for s in model.specs
+            s.name: (s.low, s.high) for s in own
         }
         try:
             self._check_params_against_table()

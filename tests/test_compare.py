@@ -71,10 +71,12 @@ def two_revisions(tmp_path_factory):
     _git(repo, "init", "-q")
     _git(repo, "add", "-A")
     _git(repo, "commit", "-qm", "default firmware")
-    params_h = repo / "firmware" / "src" / "params.h"
-    text = params_h.read_text()
-    assert "#define DEF_LATCH_PULSE_MS 60u" in text
-    params_h.write_text(text.replace("#define DEF_LATCH_PULSE_MS 60u", "#define DEF_LATCH_PULSE_MS 8u"))
+    # the parameter's one line in the firmware's parameter list (firmware/src/params_list.h)
+    params_list = repo / "firmware" / "src" / "params_list.h"
+    text = params_list.read_text()
+    line = next(ln for ln in text.splitlines() if "X(latch_pulse_ms," in ln)
+    assert " 60u," in line
+    params_list.write_text(text.replace(line, line.replace(" 60u,", " 8u, ", 1)))
     _git(repo, "commit", "-qam", "latch pulse 8 ms")
     return repo
 

@@ -129,12 +129,20 @@ def test_a_signal_only_one_side_has_is_a_clear_error_at_load(monkeypatch):
 
 
 def test_a_library_with_another_parameter_list_is_refused(monkeypatch):
+    """Two libraries in one process must lay params_t out alike; a field of another size is
+    refused. Defaults and ranges are each library's own: a revision that changes a default is
+    what `maxloop compare --firmware-rev` runs side by side with the current one."""
     model = fwmod._param_model()
-    changed = (dataclasses.replace(model.specs[0], default=model.specs[0].default + 1),
-               *model.specs[1:])
-    monkeypatch.setattr(fwmod, "_model", fwmod._build_model(changed))
+    first = model.specs[0]
+    resized = (dataclasses.replace(first, size_bytes=3 - first.size_bytes), *model.specs[1:])
+    monkeypatch.setattr(fwmod, "_model", fwmod._build_model(resized))
     with pytest.raises(LibraryMismatch, match="another parameter list.*latch_pulse_ms"):
         Firmware()
+    other_default = (dataclasses.replace(first, default=first.default + 1), *model.specs[1:])
+    monkeypatch.setattr(fwmod, "_model", fwmod._build_model(other_default))
+    fw = Firmware()
+    assert getattr(fw.default_params, first.name) == first.default, "the library's own default"
+    fw.close()
 
 
 def test_a_parameter_added_to_the_list_alone_reaches_python(tmp_path):

@@ -101,7 +101,8 @@ def test_until_empty_walks_until_the_gas_runs_out(tmp_path):
     hold the regulated 0.6 MPa): the walk ends by itself, long before the time limit, with
     the supply pressure fallen."""
     out = tmp_path / "empty"
-    assert main(["sim", "--until-empty", "--canister-g", "40", "--no-plots", "--out", str(out)]) == 0
+    assert main(["sim", "--until-empty", "--canister-g", "40", "--no-plots", "--allow-fall",
+                 "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     u = summary["until_empty"]
     assert u["ended"] != "time limit"

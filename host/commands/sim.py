@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -134,12 +135,16 @@ def run(args: argparse.Namespace) -> int:
             total = float(args.steps) if args.steps is not None else max_s
             task = bar.add_task("walk", total=total, t=0.0, steps=0)
 
+            ctrl_c = CtrlC()
+
             def progress(t_s: float, steps: int) -> None:
+                ctrl_c.check()
                 done = steps if args.steps is not None else t_s
                 bar.update(task, completed=min(done, total), t=t_s, steps=steps)
 
             try:
-                result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
+                with ctrl_c:
+                    result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
             except KeyboardInterrupt:
                 keep_interrupted(cosim, out_dir, status)
                 raise
@@ -242,6 +247,33 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
         written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth.npz", params))
         written.append(write_report(out_dir, params))
     return written
+
+
+class CtrlC:
+    """Ctrl-C during the walk, taken at the loop's next progress call (every 0.1 s simulated).
+
+    A KeyboardInterrupt raised where Python's handler happens to run would often land inside
+    one of pymunk's collision callbacks, whose cffi wrapper prints it and carries on: the walk
+    would ignore Ctrl-C. The handler only notes the press; `check()` raises it in the loop."""
+
+    def __init__(self) -> None:
+        self.pressed = False
+        self._old: object = None
+
+    def __enter__(self) -> "CtrlC":
+        self._old = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        signal.signal(signal.SIGINT, self._old)
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.pressed = True
+
+    def check(self) -> None:
+        if self.pressed:
+            self.pressed = False
+            raise KeyboardInterrupt
 
 
 def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
