@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from sim.plant.floor import Floor
 
 DEFAULT_SECONDS = 60.0
+DEFAULT_READER_TIMEOUT_S = 120.0
 RUNS_DIR = Path("runs")
 # --until-empty: a full canister lasts about 34 minutes of walking (docs/gas.md); the walk is
 # bounded all the same, at four hours of simulated time
@@ -77,7 +78,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "for a reader, paces bytes in real time; docs/logging.md)")
     p.add_argument("--fast", action="store_true",
                    help="with --serve-pty: write as fast as the reader reads, not in real time")
-    p.add_argument("--reader-timeout", type=float, default=120.0, metavar="S",
+    p.add_argument("--reader-timeout", type=float, default=DEFAULT_READER_TIMEOUT_S, metavar="S",
                    help="with --serve-pty: how long to wait for a reader (default 120 s)")
     p.add_argument("--udp", default=None, metavar="HOST:PORT",
                    help="send every telemetry frame, decoded, as JSON to this UDP address "
@@ -98,10 +99,7 @@ def run(args: argparse.Namespace) -> int:
     from binding.firmware import Firmware
 
     console, status = result_console(args, width=None), status_console(width=None)
-    if args.steps is not None and args.steps < 1:
-        raise UserError(f"--steps {args.steps} is not a number of steps", "give --steps 1 or more")
-    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
+    check_walk_options(args)
     params = load_params(args.params)
     loop = load_loop_config(args.params)
     if args.until_empty and (args.seconds is not None or args.steps is not None):
@@ -249,6 +247,27 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
     return written
 
 
+MAX_STEPS = 100_000            # ~28 h of walking; a canister lasts ~2150 steps
+MAX_SECONDS = 24 * 3600.0
+
+
+def check_walk_options(args: argparse.Namespace) -> None:
+    """Refuse option values no walk can have, before anything runs."""
+    if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
+        raise UserError(f"--steps {args.steps} is not a number of steps a walk can take",
+                        f"give --steps from 1 to {MAX_STEPS}")
+    if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
+        raise UserError(f"--seconds {args.seconds} is not a duration",
+                        f"give --seconds above 0, at most {MAX_SECONDS:g}")
+    if args.seed < 0:
+        raise UserError(f"--seed {args.seed} is negative", "give a seed of 0 or more")
+    if not args.serve_pty and (args.fast or args.reader_timeout != DEFAULT_READER_TIMEOUT_S):
+        raise UserError("--fast and --reader-timeout go with --serve-pty", "add --serve-pty, or drop them")
+    if not (math.isfinite(args.reader_timeout) and 0 < args.reader_timeout <= 24 * 3600):
+        raise UserError(f"--reader-timeout {args.reader_timeout} is not a time to wait",
+                        "give seconds above 0, at most a day")
+
+
 class CtrlC:
     """Ctrl-C during the walk, taken at the loop's next progress call (every 0.1 s simulated).
 
@@ -311,14 +330,30 @@ def until_empty_section(summary: dict) -> dict:
             "predicted_full_canister_life_min": summary.get("canister_life_min")}
 
 
+# What a --floor can be: the walker meets it within its 200 m floor, and a floor beyond these
+# is not one a 0.6 m leg could walk
+FLOOR_X_MAX_M = 190.0
+FLOOR_RISE_MAX_M = 0.2
+FLOOR_SLOPE_MAX_RAD = 0.5
+FLOOR_AMPLITUDE_MAX_M = 0.05
+
+
 def parse_floor(spec: str) -> "Floor":
     """The floor of a --floor SPEC (see the option's help)."""
     from sim.plant.floor import Floor
 
     kind, _, rest = spec.partition(":")
-    fix = "use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M]"
+    fix = ("use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M] "
+           f"(x within 0..{FLOOR_X_MAX_M:g} m, a rise within +-{FLOOR_RISE_MAX_M:g} m, a slope within "
+           f"+-{FLOOR_SLOPE_MAX_RAD:g} rad, an amplitude within 0..{FLOOR_AMPLITUDE_MAX_M:g} m)")
     try:
         values = [float(v) for v in rest.split(":")] if rest else []
+        ranges = {"step": ((0.0, FLOOR_X_MAX_M), (-FLOOR_RISE_MAX_M, FLOOR_RISE_MAX_M)),
+                  "slope": ((-FLOOR_SLOPE_MAX_RAD, FLOOR_SLOPE_MAX_RAD), (0.0, FLOOR_X_MAX_M)),
+                  "random": ((0.0, float(2 ** 32)), (0.0, FLOOR_AMPLITUDE_MAX_M))}.get(kind, ())
+        for value, (lo, hi) in zip(values, ranges):
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"{value:g} is outside {lo:g}..{hi:g}")
         if kind == "level" and not values:
             return Floor.level()
         if kind == "step" and len(values) == 2:
