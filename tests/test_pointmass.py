@@ -145,7 +145,7 @@ def test_clearly_falling_states_fall(params, cycle):
 
 def test_basin_contains_fixed_point_and_excludes_falls(params, cycle):
     grid = BasinGrid((0.25, 0.60, 6), (-0.65, -0.15, 6), (-0.60, 0.80, 5))
-    b = basin(params, cycle.state, grid, workers=1)
+    b = basin(params, cycle.state, grid)
     assert b.contains(cycle.state)
     assert 0.0 < b.fraction < 0.5
     falling = np.array([0.55, -0.19, cycle.phi0_rate])   # a cell centre region that falls back

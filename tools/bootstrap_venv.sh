@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv and install maxloop (editable) with its test tools.
+# Create .venv and install maxloop (editable) with its test tools and the Dask extra
+# (`cluster`: --scheduler local|tcp://..., tested by make test).
 # Idempotent: re-running only installs what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,5 +13,5 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv || {
     echo "maxloop: could not create .venv. On Debian: apt-get install python3-venv" >&2; exit 1; }
 fi
-.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[dev]' || {
+.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[dev,cluster]' || {
   echo "maxloop: pip could not install the Python packages (see above). Check the package index is reachable." >&2; exit 1; }

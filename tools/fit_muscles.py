@@ -166,7 +166,7 @@ def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print)
     """Random samples of the five figures in the fit's log box, each a 20 s walk: the fastest
     walkers that keep their body pitch within the issue's 0.2 rad (an upper bound on what the
     muscle figures alone can give at this body CoM; docs/plant.md, "Why the default is slow")."""
-    from sim.studies.workers import map_walks
+    from sim.studies.executor import map_walks
 
     rng = np.random.default_rng(seed)
     lo, hi = np.log([BOUNDS[n][0] for n in FIGURES]), np.log([BOUNDS[n][1] for n in FIGURES])

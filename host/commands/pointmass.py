@@ -60,6 +60,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--phi0-rate", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="phi0_rate range (default -0.80 1.40)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run on Dask: a LocalCluster here, or a running scheduler (docs/basin.md)")
     p.add_argument("--no-uniform-error", action="store_true",
                    help="skip the search for the largest uniform relative error")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
@@ -259,6 +261,7 @@ def _floquet(args) -> int:
 
 def _basin(args) -> int:
     from sim.pointmass.basin import BasinGrid, basin, uniform_relative_error
+    from sim.studies.executor import Executor
 
     p = _load(args)
     g = _default_gait(args, p)
@@ -273,12 +276,15 @@ def _basin(args) -> int:
     if rng[0][0] <= 0:
         raise UserError("--theta0 must be above 0 (just after heel strike theta0 > 0)", "e.g. --theta0 0.2 0.6")
     grid = BasinGrid(*(tuple((float(lo), float(hi), int(n))) for (lo, hi), n in zip(rng, cells)))
-    with _progress(grid.size, f"cell mapping {cells[0]}x{cells[1]}x{cells[2]}") as adv:
-        b = basin(p, g.state, grid, workers=args.workers, progress=adv)
     eps = None
-    if not args.no_uniform_error:
-        with _progress(None, "uniform relative error (levels tried)") as adv:
-            eps = uniform_relative_error(p, g.state, workers=args.workers, progress=adv)
+    with Executor(args.workers, args.scheduler) as ex:
+        if ex.dashboard_link:
+            console.print(f"Dask dashboard: {ex.dashboard_link}")
+        with _progress(grid.size, f"cell mapping {cells[0]}x{cells[1]}x{cells[2]}") as adv:
+            b = basin(p, g.state, grid, mapper=ex.map, progress=adv)
+        if not args.no_uniform_error:
+            with _progress(None, "uniform relative error (levels tried)") as adv:
+                eps = uniform_relative_error(p, g.state, mapper=ex.map, batch=ex.jobs, progress=adv)
     t = Table(title="Basin of attraction (simple cell mapping)")
     t.add_column("figure")
     t.add_column("value", justify="right")

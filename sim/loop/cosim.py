@@ -33,6 +33,7 @@ from sim.loop.harness import Sensors, StopRule, Valves
 from sim.loop.launch import initial_state
 from sim.loop.config import LoopConfig
 from sim.plant.params import MaxParams
+from sim.plant.state import InitialState
 from sim.plant.pneumatics import ALL_VALVES
 from sim.plant.robot import Robot
 from sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, TruthRecorder
@@ -112,9 +113,10 @@ class Cosim:
                  launch: str = "push", floor: Floor | None = None,
                  firmware: Firmware | None = None, firmware_params: dict | None = None,
                  valve_mask: int = ALL_VALVES, observers: list | None = None,
-                 truth_dir: Path | None = None) -> None:
+                 truth_dir: Path | None = None, initial: InitialState | None = None) -> None:
         """`truth_dir`: stream the truth trace to `truth_dir/truth.parts/` as the walk goes
-        (memory stays flat at any length); without it the trace stays in memory."""
+        (memory stays flat at any length); without it the trace stays in memory.
+        `initial`: start from this state instead of the `launch` of the parameter file."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -122,7 +124,7 @@ class Cosim:
                             "use a physics step of at most 0.001 s")
         self.floor = floor if floor is not None else Floor.level()
         try:
-            start = initial_state(params, launch)
+            start = initial if initial is not None else initial_state(params, launch)
         except ValueError as err:
             raise UserError(str(err), "use --launch push or --launch standing") from None
         self.robot = Robot(params, self.floor, start)

@@ -5,13 +5,12 @@ Cell mapping: the box is cut into n0 x n1 x n2 cells; each cell centre is mapped
 the cell that contains the image is the cell's successor (or the sink, when the walker falls
 or the image leaves the box). Following successors, every chain ends in the sink or in a
 periodic group of cells. The basin is every cell whose chain ends in the group that the fixed
-point's cell leads to. The step maps are independent and run on a process pool.
+point's cell leads to. The step maps are independent: a `mapper` runs them (the studies'
+executor, on a process pool or a Dask cluster).
 """
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from itertools import product
 
@@ -115,39 +114,26 @@ def _chunks(zs: np.ndarray, size: int) -> Iterable[np.ndarray]:
         yield zs[i:i + size]
 
 
-def _pmap(fn, jobs: list, workers: int, progress: Callable[[int], None] | None):
-    """Map fn over jobs (in order), on a process pool when workers > 1."""
-    if workers <= 1:
-        for job in jobs:
-            res = fn(job)
-            if progress:
-                progress(1)
-            yield res
-        return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for res in pool.map(fn, jobs):
-            if progress:
-                progress(1)
-            yield res
+# How the independent step maps are run: `mapper(fn, items)` yields fn(item) in order. The
+# default is this process; the command passes the studies' executor (sim/studies/executor.py:
+# a process pool or a Dask cluster), which this layer may not import.
+Mapper = Callable[[Callable, list], Iterable]
 
 
-def default_workers() -> int:
-    """All cores this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
+def _serial(fn: Callable, items: list) -> Iterable:
+    return map(fn, items)
 
 
-def cell_images(p: PointMassParams, grid: BasinGrid, workers: int | None = None,
+def cell_images(p: PointMassParams, grid: BasinGrid, mapper: Mapper | None = None,
                 progress: Callable[[int], None] | None = None, chunk: int = 50) -> np.ndarray:
     """One step from every cell centre; returns the successor cell of every cell.
     `progress(n)` is called with the number of cells finished."""
-    workers = default_workers() if workers is None else workers
+    mapper = mapper or _serial
     centres = grid.all_centres()
     jobs = [(p, c) for c in _chunks(centres, chunk)]
     succ = np.full(grid.size, SINK, dtype=np.int64)
     k = 0
-    for images in _pmap(_images, jobs, workers, None):
+    for images in mapper(_images, jobs):
         for img in images:
             succ[k] = SINK if img is None else grid.cell_of(img)
             k += 1
@@ -181,10 +167,10 @@ def label_cells(successor: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:
     return label, groups
 
 
-def basin(p: PointMassParams, z_star, grid: BasinGrid, workers: int | None = None,
+def basin(p: PointMassParams, z_star, grid: BasinGrid, mapper: Mapper | None = None,
           progress: Callable[[int], None] | None = None) -> Basin:
     """Cell-mapping basin of the gait with fixed point z_star."""
-    succ = cell_images(p, grid, workers, progress)
+    succ = cell_images(p, grid, mapper, progress)
     label, groups = label_cells(succ)
     z_star = np.asarray(z_star, float)
     c = grid.cell_of(z_star)
@@ -231,21 +217,21 @@ def _box_ok(args) -> bool:
 
 
 def uniform_relative_error(p: PointMassParams, z_star, *, step_eps: float = 0.01, max_eps: float = 1.0,
-                           bisections: int = 6, workers: int | None = None,
+                           bisections: int = 6, mapper: Mapper | None = None, batch: int = 1,
                            progress: Callable[[int], None] | None = None) -> float:
     """The largest eps such that for every tested eps' <= eps the walker recovers from all 26
     points z*(1 + eps' s), s in {-1,0,1}^3 (each initial condition off by up to eps' of its
     value, in any combination of signs). Scans eps in steps of step_eps, then bisects the
     first failing interval."""
     z_star = np.asarray(z_star, float)
-    workers = default_workers() if workers is None else workers
+    mapper = mapper or _serial
     levels = list(np.arange(step_eps, max_eps + 1e-12, step_eps))
     good, bad = 0.0, None
-    batch = max(1, workers)
+    batch = max(1, batch)         # levels tried at once: one per worker
     i = 0
     while i < len(levels) and bad is None:
         chunk = levels[i:i + batch]
-        results = list(_pmap(_box_ok, [(p, z_star, e) for e in chunk], workers, None))
+        results = list(mapper(_box_ok, [(p, z_star, e) for e in chunk]))
         for e, ok in zip(chunk, results):
             if progress:
                 progress(1)

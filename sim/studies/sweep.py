@@ -28,7 +28,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from core.errors import UserError
 from sim.plant.floor import Floor
-from sim.studies.workers import map_walks
+from sim.studies.executor import map_walks
 
 FIRMWARE_PREFIX = "firmware."
 FLOOR_PREFIX = "floor."
@@ -251,7 +251,7 @@ class Sweep:
 
     def run(self, jobs: int | None = None,
             progress: Callable[[int, int], None] | None = None) -> SweepResult:
-        """Walk every point (sim/studies/workers.py). Ctrl-C stops the sweep: the result then holds
+        """Walk every point (sim/studies/executor.py). Ctrl-C stops the sweep: the result then holds
         the points walked so far."""
         rows: list[dict[str, Any]] = []
         try:
