@@ -1,0 +1,248 @@
+"""`maxloop basin`: the section of the walker's basin of attraction at the end of a step (Fig. 12).
+
+Finds the closed loop's fixed point on the end-state section (the outer foot coming down for
+its heel strike), walks starts on a grid over the interleg angle and the body rate (the
+stance-leg rate at the fixed point, or at each --stance-rate), refining only where the
+outcome changes, and draws the regions (walks, falls forward by scuffing, falls backward, ...),
+the boundary, the fixed point, the line of the muscles' maximal extension and the study's end
+states. Every walk is stored as it finishes: the same command run again resumes.
+--uniform-error adds the largest relative error on all end states at once that the walker
+survives. docs/basin.md.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from core.errors import UserError
+from host.outdir import make_out_dir
+
+RUNS_DIR = Path("runs")
+STORE_NAME = "walks.jsonl"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("basin", help="basin of attraction on the end-state section (Fig. 12)",
+                              description=__doc__)
+    p.add_argument("--interleg", type=float, nargs=2, default=(0.30, 0.80), metavar=("LO", "HI"),
+                   help="interleg angle range, rad (default 0.30 0.80)")
+    p.add_argument("--body-rate", type=float, nargs=2, default=(0.0, 2.6), metavar=("LO", "HI"),
+                   help="body rate range, rad/s (default 0 2.6)")
+    p.add_argument("--grid", type=int, nargs="+", default=[40], metavar="N",
+                   help="points per axis: N, or N_INTERLEG N_BODY_RATE (default 40)")
+    p.add_argument("--coarse", type=int, default=9, metavar="C",
+                   help="points per axis of the first round; refinement does the rest (default 9)")
+    p.add_argument("--stance-rate", default=None, metavar="V[,V...]",
+                   help="stance-leg rate(s) of the section, rad/s (default: the fixed point's)")
+    p.add_argument("--strides", type=int, default=10, metavar="N",
+                   help="strides a start may take to return to the cycle (default 10)")
+    p.add_argument("--uniform-error", action="store_true",
+                   help="also find the largest uniform relative error the walker survives")
+    p.add_argument("--log", type=Path, default=None, metavar="DIR",
+                   help="draw the end states of a telemetry log (maxloop log / maxloop sim) as dots")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed of every walk (default 0)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes (default: one per CPU core)")
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run on Dask: a LocalCluster on this machine, or a running scheduler")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default runs/basin-<digest of the settings>: "
+                        "the same command resumes there)")
+    p.add_argument("--no-plots", action="store_true", help="skip basin.png")
+    p.set_defaults(func=run)
+
+
+def _section_args(args: argparse.Namespace):
+    grid = list(args.grid)
+    if len(grid) == 1:
+        grid = grid * 2
+    if len(grid) != 2:
+        raise UserError(f"--grid {' '.join(map(str, args.grid))}: give one or two numbers",
+                        "e.g. --grid 40 or --grid 40 30")
+    if min(grid) < 2 or max(grid) > 400:
+        raise UserError(f"--grid {grid[0]} {grid[1]}: each axis needs 2..400 points", "e.g. --grid 40")
+    if args.coarse < 2:
+        raise UserError(f"--coarse {args.coarse}: needs 2 or more", "e.g. --coarse 9")
+    if not 1 <= args.strides <= 200:
+        raise UserError(f"--strides {args.strides}: give 1..200", "e.g. --strides 10")
+    rates = None
+    if args.stance_rate is not None:
+        try:
+            rates = tuple(float(v) for v in args.stance_rate.split(","))
+        except ValueError:
+            raise UserError(f"--stance-rate {args.stance_rate!r} is not a list of numbers",
+                            "e.g. --stance-rate 0.54 or --stance-rate 0.4,0.54,0.7") from None
+        if not all(math.isfinite(v) for v in rates):
+            raise UserError(f"--stance-rate {args.stance_rate!r}: every value must be finite",
+                            "e.g. --stance-rate 0.54")
+    return grid, rates
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.plant.params import params_from_mapping
+    from sim.studies.basin import Section, fixed_point, map_section, uniform_error, walk_from, write_basin
+    from sim.studies.executor import Executor, Identity, ResultStore
+
+    grid, rates = _section_args(args)
+    source = args.params or DEFAULT_PARAMS_PATH
+    doc = read_toml(source)
+    params = params_from_mapping(doc, str(source))
+    identity = Identity.of(source)
+    console = Console() if Console().is_terminal else Console(width=140)
+    measured = log_end_states(args.log, source) if args.log is not None else []
+
+    with console.status("finding the fixed point (a walk from the push launch)"):
+        fixed = fixed_point(doc, str(source), seed=args.seed)
+    section = Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1],
+                      rates or (round(fixed.stance_rate_rad_s, 6),), args.coarse)
+    settings = {"study": "basin", "params": str(source), "params_sha256": identity.params_sha256,
+                "library_sha256": identity.library_sha256, "interleg_rad": list(args.interleg),
+                "body_rate_rad_s": list(args.body_rate), "grid": grid, "coarse": args.coarse,
+                "stance_rates_rad_s": list(section.stance_rates), "strides": args.strides,
+                "seed": args.seed}
+    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
+    out_dir = args.out or RUNS_DIR / f"basin-{digest}"
+    make_out_dir(out_dir)
+    store = ResultStore(out_dir / STORE_NAME, {**settings, "fixed_point": fixed.as_dict()})
+    resumed = len(store.results)
+
+    done = {"n": 0}
+    with Executor(args.jobs, args.scheduler, identity) as ex, \
+            Progress(TextColumn("[bold]{task.description}[/bold]"), BarColumn(), MofNCompleteColumn(),
+                     TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
+        console.print(f"{ex.kind}" + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
+                      + (f"; resuming: {resumed} walks already in {out_dir / STORE_NAME}" if resumed else ""))
+        task = bar.add_task("basin section", total=0)
+
+        def stream(keyed):
+            base = done["n"]
+            bar.update(task, total=base + len(keyed))
+
+            def progress(n, total):
+                bar.update(task, completed=base + n)
+            got = ex.stream(walk_from, keyed, store, progress)
+            done["n"] = base + len(keyed)
+            return got
+
+        wall0 = time.perf_counter()
+        try:
+            result = map_section(doc, str(source), section, fixed, stream=stream,
+                                 max_strides=args.strides, seed=args.seed)
+            uniform = None
+            if args.uniform_error:
+                bar.update(task, description="uniform error")
+                uniform = uniform_error(doc, str(source), fixed, stream=stream,
+                                        max_strides=args.strides, seed=args.seed)
+        except KeyboardInterrupt:
+            store.close()
+            console.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
+                          f"{out_dir / STORE_NAME}; run the same command again to resume")
+            return 130
+        wall = time.perf_counter() - wall0
+    store.close()
+
+    _print_tables(console, result, fixed, params, uniform)
+    try:
+        written = write_basin(out_dir, result, settings, uniform)
+        written.append(_write_timing(out_dir, store, wall, resumed, ex.kind, result))
+        if not args.no_plots:
+            from sim.studies.basin_plots import plot_basin
+            written.append(plot_basin(
+                out_dir / "basin.png", result,
+                max_extension_interleg_rad=2.0 * params.muscles.leg_to_body_limit_rad,
+                reference={"interleg_rad": params.end_state_sim.interleg_rad,
+                           "body_rate_rad_s": params.end_state_sim.body_rate_rad_s},
+                prototype=_prototype(doc), measured=measured))
+    except OSError as err:
+        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    return 0
+
+
+def _prototype(doc) -> dict | None:
+    proto = doc.get("end_state_prototype")
+    if not proto:
+        return None
+    return {"interleg_rad": proto["interleg_rad"], "body_rate_rad_s": proto["body_rate_rad_s"]}
+
+
+def _print_tables(console, result, fixed, params, uniform) -> None:
+    from sim.studies.basin import OUTCOMES, boundaries
+
+    ref = params.end_state_sim
+    t = Table(title="fixed point on the section (outer foot 3 mm above the floor, coming down)")
+    for col in ("", "interleg rad", "body rate rad/s", "stance-leg rate rad/s", "interleg rate rad/s"):
+        t.add_column(col, justify="right")
+    t.add_row("closed loop", f"{fixed.interleg_rad:.3f}", f"{fixed.body_rate_rad_s:.3f}",
+              f"{fixed.stance_rate_rad_s:.3f}", f"{fixed.interleg_rate_rad_s:.3f}")
+    t.add_row("study (sim, at heel strike)", f"{ref.interleg_rad:.3f}", f"{ref.body_rate_rad_s:.3f}", "",
+              f"{ref.interleg_rate_rad_s:.3f}", style="dim")
+    console.print(t)
+    s = result.section
+    for k in range(len(s.stance_rates)):
+        counts = {o: int((result.labels[k] == n).sum()) for n, o in enumerate(OUTCOMES)}
+        b = Table(title=f"section at stance-leg rate {s.stance_rates[k]:.3f} rad/s: "
+                        + ", ".join(f"{o} {c}" for o, c in counts.items() if c)
+                        + f" of {result.labels[k].size} ({int(result.walked[k].sum())} walked)")
+        for col in ("interleg rad", "walks from body rate", "to", "below it", "above it"):
+            b.add_column(col, justify="right")
+        rows = boundaries(result, k)
+        for row in rows[::max(1, len(rows) // 10)]:
+            f = (lambda v: "" if v is None else f"{v:.3f}")
+            b.add_row(f"{row['interleg_rad']:.3f}", f(row["body_rate_low"]), f(row["body_rate_high"]),
+                      row["below"] or "", row["above"] or "")
+        console.print(b)
+    if uniform is not None:
+        first = uniform["first_failure"]
+        console.print(f"largest uniform relative error: [bold]{100 * uniform['uniform_error']:.1f} %[/bold] "
+                      "(all 26 sign combinations return to the cycle); first failure at "
+                      + ("none tried" if first is None else f"{100 * first:.1f} %"))
+
+
+def _write_timing(out_dir: Path, store, wall_s: float, resumed: int, kind: str, result) -> Path:
+    """timing.json: what the section cost (apart from basin.json, which holds no times)."""
+    walks = list(store.results.values())
+    cpu = sum(w.get("cpu_s", 0.0) for w in walks)
+    sim = sum(w.get("simulated_s", 0.0) for w in walks)
+    path = out_dir / "timing.json"
+    path.write_text(json.dumps({
+        "executor": kind, "wall_s": wall_s, "walks": len(walks), "walked_this_run": len(walks) - resumed,
+        "cpu_s": cpu, "walks_per_cpu_s": len(walks) / cpu if cpu else None,
+        "simulated_s": sim, "simulated_s_per_walk": sim / len(walks) if walks else None,
+        "dense_grid": result.labels[0].size * len(result.labels),
+    }, indent=2) + "\n")
+    return path
+
+
+def log_end_states(directory: Path, params_path: Path) -> list[tuple[float, float]]:
+    """(interleg, body rate) of a telemetry log at every closing of the outer foot switch
+    with the inner leg in stance: the last frame before it (20 ms frames)."""
+    from host.replay import angles_and_rate, load_recording
+    from host.sim_truth import load_truth
+    from host.units import load_units
+    from host.telemetry import IN_OUTER
+
+    if not Path(directory).is_dir():
+        raise UserError(f"--log {directory} is not a directory",
+                        "give a directory written by maxloop log or maxloop sim")
+    traces, _ = load_recording(directory)
+    units = load_units(params_path)
+    truth = load_truth(directory)
+    if truth is not None:
+        units = truth.units(units)
+    angles, rate = angles_and_rate(traces, units)
+    outer = (traces.inputs & IN_OUTER) != 0
+    edges = [i for i in range(1, len(outer)) if outer[i] and not outer[i - 1]]
+    points = [(float(angles[i - 1, 0]), float(rate[i - 1])) for i in edges]
+    return [p for p in points if p[0] > 0.05]
