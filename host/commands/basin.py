@@ -92,9 +92,13 @@ def run(args: argparse.Namespace) -> int:
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
     from sim.studies.basin import Section, fixed_point, map_section, uniform_error, walk_from, write_basin
-    from sim.studies.executor import Executor, Identity, ResultStore
+    from sim.studies.executor import Executor, Identity, ResultStore, check_scheduler
 
     grid, rates = _section_args(args)
+    check_scheduler(args.scheduler)
+    Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1], rates or (0.0,), args.coarse)
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))

@@ -52,6 +52,13 @@ def default_jobs() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def check_scheduler(scheduler: str | None) -> None:
+    """Refuse a --scheduler that is neither `local` nor a Dask address."""
+    if scheduler is not None and scheduler != "local" and not (
+            scheduler.startswith(("tcp://", "tls://")) and len(scheduler) > 6):
+        raise UserError(f"--scheduler {scheduler!r} is not a scheduler", SCHEDULER_FIX)
+
+
 def sha256_of(path: str | os.PathLike[str]) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -160,8 +167,7 @@ class Executor:
         self._pool: Any = None
         self._client: Any = None
         self._cluster: Any = None
-        if scheduler is not None and scheduler != "local" and not scheduler.startswith(("tcp://", "tls://")):
-            raise UserError(f"--scheduler {scheduler!r} is not a scheduler", SCHEDULER_FIX)
+        check_scheduler(scheduler)
 
     @property
     def kind(self) -> str:

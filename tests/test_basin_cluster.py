@@ -1,0 +1,60 @@
+"""The studies on Dask (the `cluster` extra, installed by make venv): a LocalCluster gives the
+same walks as the process pool, and refuses a worker with another firmware library."""
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from sim.studies.basin import StartSpec, fixed_point, walk_from
+from sim.studies.endstate import EndState
+from sim.studies.executor import Executor, Identity
+
+DOC = read_toml(DEFAULT_PARAMS_PATH)
+SOURCE = str(DEFAULT_PARAMS_PATH)
+
+
+def _without_times(results: dict) -> dict:
+    return {k: {n: v for n, v in r.items() if n != "cpu_s"} for k, r in results.items()}
+
+
+def test_local_cluster_walks_exactly_as_the_process_pool():
+    fixed = fixed_point(DOC, SOURCE, seconds=16.0)
+    starts = [(0.45, 0.7), (fixed.interleg_rad, fixed.body_rate_rad_s), (0.75, 0.3), (0.35, 2.4)]
+    keyed = [(f"0:{n}:0", StartSpec(DOC, SOURCE, EndState(phi, psid, fixed.stance_rate_rad_s,
+                                                           fixed.p_front_mpa, fixed.p_back_mpa),
+                                    fixed, max_strides=3))
+             for n, (phi, psid) in enumerate(starts)]
+    ident = Identity.of(DEFAULT_PARAMS_PATH)
+    with Executor(2, identity=ident) as pool:
+        by_pool = pool.stream(walk_from, keyed)
+    with Executor(2, "local", identity=ident) as dask:
+        assert dask.kind == "Dask LocalCluster"
+        by_dask = dask.stream(walk_from, keyed)
+        ordered = list(dask.map(abs, [-3, 2, -1]))
+    assert _without_times(by_dask) == _without_times(by_pool)
+    assert {r["outcome"] for r in by_pool.values()} >= {"walks", "falls_backward"}
+    assert ordered == [3, 2, 1]
+
+
+def test_local_cluster_refuses_a_worker_with_another_library(tmp_path):
+    from binding.firmware import LIBRARY_PATH
+    lib = tmp_path / "libmaxloop.so"
+    shutil.copyfile(LIBRARY_PATH, lib)
+    ident = Identity.of(DEFAULT_PARAMS_PATH, library=lib)
+    lib.write_bytes(lib.read_bytes()[:-1])                      # not the client's any more
+    with Executor(1, "local", identity=ident) as dask:
+        with pytest.raises(UserError, match="refused.*firmware library"):
+            list(dask.map(abs, [-1]))
+
+
+def test_basin_command_on_a_local_cluster_writes_the_pool_s_files(tmp_path):
+    from host.cli import main
+    small = ["basin", "--grid", "4", "--coarse", "2", "--strides", "2", "--interleg", "0.4", "0.7",
+             "--body-rate", "0.3", "2.0", "--no-plots"]
+    assert main(small + ["--jobs", "2", "--out", str(tmp_path / "pool")]) == 0
+    assert main(small + ["--jobs", "2", "--scheduler", "local", "--out", str(tmp_path / "dask")]) == 0
+    for name in ("basin.csv", "basin.json"):
+        assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "pool" / name).read_bytes()
