@@ -9,7 +9,7 @@ from core.errors import UserError
 
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.
-COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "basin", "pic")
+COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "basin", "survival", "pic")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,176 @@
+"""`maxloop survival`: the probability of walking 20 more steps after a disturbance.
+
+Starts every walk on the cycle (the fixed point of the end-state section, scattered by its
+seed), lets a step down, a step up, a random floor or a push on the body arrive after three
+steps at --phases gait phases across one step, and counts the walks that take --steps more
+steps. Prints and plots the survival probability against the disturbance's size with its
+Wilson 90 % interval, and the largest size survived at every phase and seed. Every walk is
+stored as it finishes: the same command run again resumes. docs/basin.md.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from core.errors import UserError
+from host.outdir import make_out_dir
+
+RUNS_DIR = Path("runs")
+STORE_NAME = "walks.jsonl"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from sim.studies.survival import DISTURBANCES
+
+    p = subparsers.add_parser("survival", help="survival probability under steps, rough floors and pushes",
+                              description=__doc__)
+    p.add_argument("--disturbance", default=",".join(DISTURBANCES), metavar="KIND[,KIND...]",
+                   help=f"which disturbances (default all: {', '.join(DISTURBANCES)})")
+    p.add_argument("--sizes", action="append", default=[], metavar="KIND=V1,V2,...",
+                   help="sizes of one disturbance, SI units (m; N s for push), e.g. step_down=0,0.005,0.01")
+    p.add_argument("--phases", type=int, default=5, metavar="N", help="gait phases across one step (default 5)")
+    p.add_argument("--seeds", type=int, default=3, metavar="N",
+                   help="seeds 0..N-1: start scatter, floor heights, sensor noise (default 3)")
+    p.add_argument("--steps", type=int, default=20, metavar="N",
+                   help="steps after the disturbance that count as surviving (default 20)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run on Dask: a LocalCluster on this machine, or a running scheduler")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default runs/survival-<digest of the settings>: "
+                        "the same command resumes there)")
+    p.add_argument("--no-plots", action="store_true", help="skip survival.png")
+    p.set_defaults(func=run)
+
+
+def _sizes(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
+    from sim.studies.survival import DISTURBANCES, parse_sizes
+
+    kinds = [k.strip() for k in args.disturbance.split(",") if k.strip()]
+    unknown = [k for k in kinds if k not in DISTURBANCES]
+    if unknown or not kinds:
+        raise UserError(f"--disturbance {args.disturbance!r}: no such disturbance {unknown[0] if unknown else ''!r}",
+                        f"choose from {', '.join(DISTURBANCES)}")
+    sizes = {k: tuple(DISTURBANCES[k]["sizes"]) for k in kinds}
+    for setting in args.sizes:
+        kind, values = parse_sizes(setting)
+        if kind not in sizes:
+            raise UserError(f"--sizes {setting!r}: {kind} is not among --disturbance {args.disturbance}",
+                            f"add {kind} to --disturbance")
+        sizes[kind] = values
+    return sizes
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.plant.params import params_from_mapping
+    from sim.studies.basin import fixed_point
+    from sim.studies.executor import Executor, Identity, ResultStore, check_scheduler
+    from sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
+
+    sizes = _sizes(args)
+    check_scheduler(args.scheduler)
+    if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps <= 500:
+        raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps {args.steps}: each needs 1 or more "
+                        "(steps at most 500)", "e.g. --phases 5 --seeds 3 --steps 20")
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
+    source = args.params or DEFAULT_PARAMS_PATH
+    doc = read_toml(source)
+    params_from_mapping(doc, str(source))
+    identity = Identity.of(source)
+    seeds = list(range(args.seeds))
+    console = Console() if Console().is_terminal else Console(width=140)
+    with console.status("finding the cycle (fixed point, step length and time)"):
+        fixed = fixed_point(doc, str(source))
+        cycle = cycle_of(doc, str(source), fixed)
+    settings = {"study": "survival", "params": str(source), "params_sha256": identity.params_sha256,
+                "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
+                "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps}
+    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
+    out_dir = args.out or RUNS_DIR / f"survival-{digest}"
+    make_out_dir(out_dir)
+    cycle_doc = {"fixed_point": fixed.as_dict(), "first_strike_x_m": cycle.first_strike_x_m,
+                 "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
+    store = ResultStore(out_dir / STORE_NAME, {**settings, "cycle": cycle_doc})
+    resumed = len(store.results)
+    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps)
+    wall0 = time.perf_counter()
+    with Executor(args.jobs, args.scheduler, identity) as ex, \
+            Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),
+                     TimeElapsedColumn(), console=console) as bar:
+        console.print(ex.kind + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
+                      + (f"; resuming: {resumed} walks already in {out_dir / STORE_NAME}" if resumed else ""))
+        task = bar.add_task("walks", total=len(keyed))
+        try:
+            results = ex.stream(walk_disturbed, keyed, store,
+                                lambda n, total: bar.update(task, completed=n))
+        except KeyboardInterrupt:
+            store.close()
+            console.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
+                          f"{out_dir / STORE_NAME}; run the same command again to resume")
+            return 130
+    wall = time.perf_counter() - wall0
+    store.close()
+    found = curves(results, sizes, args.phases, seeds, args.steps)
+    _print(console, found, args)
+    try:
+        written = _write(out_dir, settings, cycle_doc, found, keyed, results)
+        cpu = sum(r["cpu_s"] for r in store.results.values())
+        timing = out_dir / "timing.json"
+        timing.write_text(json.dumps({"executor": ex.kind, "wall_s": wall, "walks": len(results),
+                                      "walked_this_run": len(results) - resumed, "cpu_s": cpu,
+                                      "walks_per_cpu_s": len(results) / cpu if cpu else None}, indent=2) + "\n")
+        written.append(timing)
+        if not args.no_plots:
+            from sim.studies.basin_plots import plot_survival
+            written.append(plot_survival(out_dir / "survival.png", found))
+    except OSError as err:
+        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    return 0
+
+
+def _print(console: Console, found, args) -> None:
+    for c in found:
+        unit, scale = c["display_unit"], c["display_scale"]
+        t = Table(title=f"{c['label']}: walks {c['steps_after']} more steps "
+                        f"({args.phases} phases x {args.seeds} seeds per size)")
+        for col in (f"size {unit}", "survived", "probability", "90 % interval", "survivors per phase"):
+            t.add_column(col, justify="right")
+        for p in c["points"]:
+            t.add_row(f"{p['size'] * scale:g}", f"{p['survived']}/{p['walks']}", f"{p['probability']:.2f}",
+                      f"{p['interval_90'][0]:.2f}..{p['interval_90'][1]:.2f}",
+                      " ".join(str(v) for v in p["survived_per_phase"]))
+        console.print(t)
+        worst = c["largest_survived_at_every_phase"]
+        line = f"largest survived at every phase and seed: {'none' if worst is None else f'{worst * scale:g} {unit}'}"
+        if c["kind"] == "push":
+            back = c["largest_backward_push_survived_at_every_phase"]
+            line += f" forward, {'none' if back is None else f'{back * scale:g} {unit}'} backward"
+        console.print(line)
+
+
+def _write(out_dir: Path, settings, cycle_doc, found, keyed, results) -> list[Path]:
+    columns = ("kind", "size", "phase", "seed", "reached", "survived", "steps_after", "fall_kind",
+               "fall_time_s", "simulated_s")
+    csv_path = out_dir / "survival.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns)
+        w.writeheader()
+        for key, _ in keyed:
+            r = results[key]
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in columns})
+    json_path = out_dir / "survival.json"
+    json_path.write_text(json.dumps({"settings": settings, "cycle": cycle_doc, "curves": found}, indent=1) + "\n")
+    return [csv_path, json_path]
