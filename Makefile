@@ -27,7 +27,7 @@ help:
 	@echo "make sim       walk the default robot, print the gait report, write runs/<time>/"
 	@echo "make firmware  build the PIC16F877 image and print its resource report"
 	@echo "make test      everything: set-up, libraries, PIC image, pytest"
-	@echo "make bench     simulation speed against bare pymunk"
+	@echo "make bench     simulation speed against bare pymunk; the studies' pool against Dask"
 
 venv: $(VENV)/.installed
 
@@ -57,6 +57,7 @@ sim: venv lib
 bench: venv lib
 	$(VPY) -m sim.bench
 	$(VPY) -m host.bench_telemetry
+	$(VPY) -m sim.studies.bench_executor
 
 clean:
 	rm -rf $(BUILD)
