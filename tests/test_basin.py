@@ -181,3 +181,21 @@ def test_bad_basin_arguments_are_one_clear_error(argv, words, capsys):
     assert _run_cli(argv + ["--out", "/tmp/maxloop-basin-refused"]) == 2
     err = capsys.readouterr().err
     assert words in err and "fix:" in err and "Traceback" not in err
+
+
+def test_end_states_read_from_a_telemetry_log_lie_on_the_walker_s_cycle(tmp_path):
+    from host.cli import main
+    from host.commands.basin import log_end_states
+
+    run = tmp_path / "run"
+    assert main(["sim", "--steps", "12", "--out", str(run), "--no-plots"]) == 0
+    points = log_end_states(run, DEFAULT_PARAMS_PATH)
+    assert len(points) >= 4                      # one per outer heel strike
+    steady = np.array(points[2:])
+    # the telemetry frame before the switch closes is up to 20 ms before the strike, at most
+    # 2 mm of foot height more than our 3 mm section: near the section's fixed point
+    # (0.537 rad, 1.19 rad/s), within an encoder count and the gyro's filtering
+    assert np.abs(steady[:, 0] - 0.53).max() < 0.04
+    assert np.abs(steady[:, 1] - 1.2).max() < 0.2
+    with pytest.raises(UserError):
+        log_end_states(tmp_path / "missing", DEFAULT_PARAMS_PATH)
