@@ -153,6 +153,16 @@ def test_basin_contains_fixed_point_and_excludes_falls(params, cycle):
     assert not b.contains(falling)
 
 
+def test_basin_on_the_studies_process_pool_is_the_serial_one(params, cycle):
+    from sim.studies.executor import Executor
+    grid = BasinGrid((0.25, 0.60, 4), (-0.65, -0.15, 4), (-0.60, 0.80, 3))
+    with Executor(2) as ex:
+        pooled = basin(params, cycle.state, grid, mapper=ex.map)
+    serial = basin(params, cycle.state, grid)
+    assert (pooled.successor == serial.successor).all() and (pooled.label == serial.label).all()
+    assert pooled.contains(cycle.state)
+
+
 def test_uniform_relative_error_box(params, cycle):
     """The walker recovers from every 2 % box point and falls from some 30 % box point."""
     z = cycle.state
