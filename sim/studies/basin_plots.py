@@ -82,7 +82,8 @@ def plot_survival(path: Path, curves: Sequence[dict[str, Any]]) -> Path:
         ax.set_xlabel(f"{curve['label']} ({curve['display_unit']})")
         ax.set_ylabel(f"P(walks {curve['steps_after']} more steps)")
         ax.grid(alpha=0.3)
-        worst = curve.get("largest_survived_at_every_phase")
-        if worst is not None:
-            ax.axvline(worst * curve["display_scale"], color="k", ls=":", lw=1)
+        for key in ("largest_survived_at_every_phase", "largest_backward_push_survived_at_every_phase"):
+            worst = curve.get(key)
+            if worst is not None:
+                ax.axvline(worst * curve["display_scale"], color="k", ls=":", lw=1)
     return save_figure(fig, path)
