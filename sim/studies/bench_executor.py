@@ -48,7 +48,10 @@ def main() -> None:
         runs.append((name, wall, cpu, clean))
         print(f"  {name:18s} wall {wall:6.1f} s   cpu {cpu:6.1f} s   {len(clean) / cpu:5.1f} walks per CPU second")
     pool_wall = 0.5 * (runs[0][1] + runs[2][1])
-    print(f"  LocalCluster / pool wall time: {runs[1][1] / pool_wall:.2f}")
+    pool_cpu = 0.5 * (runs[0][2] + runs[2][2])
+    print(f"  LocalCluster / pool wall time: {runs[1][1] / pool_wall:.2f}   CPU per walk: "
+          f"{runs[1][2] / pool_cpu:.2f}  (wall times swing with other load on a shared machine; "
+          "CPU per walk does not)")
     print(f"  identical results: {runs[0][3] == runs[1][3] == runs[2][3]}")
     walked = list(runs[0][3].values())
     sim = sum(r["simulated_s"] for r in walked) / len(walked)
