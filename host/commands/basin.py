@@ -162,12 +162,13 @@ def run(args: argparse.Namespace) -> int:
         written.append(_write_timing(out_dir, store, wall, resumed, ex.kind, result))
         if not args.no_plots:
             from sim.studies.basin_plots import plot_basin
-            written.append(plot_basin(
-                out_dir / "basin.png", result,
-                max_extension_interleg_rad=2.0 * params.muscles.leg_to_body_limit_rad,
-                reference={"interleg_rad": params.end_state_sim.interleg_rad,
-                           "body_rate_rad_s": params.end_state_sim.body_rate_rad_s},
-                prototype=_prototype(doc), measured=measured))
+            for k in range(len(section.stance_rates)):      # one figure per stance-leg rate
+                written.append(plot_basin(
+                    out_dir / ("basin.png" if k == 0 else f"basin-{k}.png"), result, k=k,
+                    max_extension_interleg_rad=2.0 * params.muscles.leg_to_body_limit_rad,
+                    reference={"interleg_rad": params.end_state_sim.interleg_rad,
+                               "body_rate_rad_s": params.end_state_sim.body_rate_rad_s},
+                    prototype=_prototype(doc), measured=measured))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
