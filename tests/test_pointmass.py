@@ -145,12 +145,22 @@ def test_clearly_falling_states_fall(params, cycle):
 
 def test_basin_contains_fixed_point_and_excludes_falls(params, cycle):
     grid = BasinGrid((0.25, 0.60, 6), (-0.65, -0.15, 6), (-0.60, 0.80, 5))
-    b = basin(params, cycle.state, grid, workers=1)
+    b = basin(params, cycle.state, grid)
     assert b.contains(cycle.state)
     assert 0.0 < b.fraction < 0.5
     falling = np.array([0.55, -0.19, cycle.phi0_rate])   # a cell centre region that falls back
     assert not step(falling, params).ok
     assert not b.contains(falling)
+
+
+def test_basin_on_the_studies_process_pool_is_the_serial_one(params, cycle):
+    from sim.studies.executor import Executor
+    grid = BasinGrid((0.25, 0.60, 4), (-0.65, -0.15, 4), (-0.60, 0.80, 3))
+    with Executor(2) as ex:
+        pooled = basin(params, cycle.state, grid, mapper=ex.map)
+    serial = basin(params, cycle.state, grid)
+    assert (pooled.successor == serial.successor).all() and (pooled.label == serial.label).all()
+    assert pooled.contains(cycle.state)
 
 
 def test_uniform_relative_error_box(params, cycle):

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv and install maxloop (editable) with its test tools.
+# Create .venv and install maxloop (editable) with its test tools and the Dask extra
+# (`cluster`: --scheduler local|tcp://..., tested by make test).
 # Idempotent: re-running only installs what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,5 +15,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 # constraints.txt pins every package to the versions the stored figures were made with, so a
 # new release of numpy or pymunk does not move them (regenerate: tools/freeze_constraints.sh).
-.venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mcap]' || {
+.venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mcap,cluster]' || {
   echo "maxloop: pip could not install the Python packages (see above). Check the package index is reachable." >&2; exit 1; }
