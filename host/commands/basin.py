@@ -18,11 +18,11 @@ import math
 import time
 from pathlib import Path
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from core.errors import UserError
+from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
 RUNS_DIR = Path("runs")
@@ -59,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output directory (default runs/basin-<digest of the settings>: "
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip basin.png")
+    add_json_option(p, "the basin document (basin.json)")
     p.set_defaults(func=run)
 
 
@@ -103,10 +104,10 @@ def run(args: argparse.Namespace) -> int:
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
     identity = Identity.of(source)
-    console = Console() if Console().is_terminal else Console(width=140)
+    console, status = result_console(args, width=140), status_console(width=140)
     measured = log_end_states(args.log, source) if args.log is not None else []
 
-    with console.status("finding the fixed point (a walk from the push launch)"):
+    with status.status("finding the fixed point (a walk from the push launch)"):
         fixed = fixed_point(doc, str(source), seed=args.seed)
     section = Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1],
                       rates or (round(fixed.stance_rate_rad_s, 6),), args.coarse)
@@ -124,8 +125,8 @@ def run(args: argparse.Namespace) -> int:
     done = {"n": 0}
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]{task.description}[/bold]"), BarColumn(), MofNCompleteColumn(),
-                     TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
-        console.print(f"{ex.kind}" + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
+                     TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
+        status.print(f"{ex.kind}" + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
                       + (f"; resuming: {resumed} walks already in {out_dir / STORE_NAME}" if resumed else ""))
         task = bar.add_task("basin section", total=0)
 
@@ -150,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
                                         max_strides=args.strides, seed=args.seed)
         except KeyboardInterrupt:
             store.close()
-            console.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
+            status.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
                           f"{out_dir / STORE_NAME}; run the same command again to resume")
             return 130
         wall = time.perf_counter() - wall0
@@ -171,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
                     prototype=_prototype(doc), measured=measured))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
-    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    emit_json(args, json.loads((out_dir / "basin.json").read_text()))
     return 0
 
 

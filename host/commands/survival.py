@@ -21,6 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
+from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
 RUNS_DIR = Path("runs")
@@ -50,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output directory (default runs/survival-<digest of the settings>: "
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip survival.png")
+    add_json_option(p, "the survival document (survival.json)")
     p.set_defaults(func=run)
 
 
@@ -90,8 +92,8 @@ def run(args: argparse.Namespace) -> int:
     params_from_mapping(doc, str(source))
     identity = Identity.of(source)
     seeds = list(range(args.seeds))
-    console = Console() if Console().is_terminal else Console(width=140)
-    with console.status("finding the cycle (fixed point, step length and time)"):
+    console, status = result_console(args, width=140), status_console(width=140)
+    with status.status("finding the cycle (fixed point, step length and time)"):
         fixed = fixed_point(doc, str(source))
         cycle = cycle_of(doc, str(source), fixed)
     settings = {"study": "survival", "params": str(source), "params_sha256": identity.params_sha256,
@@ -108,8 +110,8 @@ def run(args: argparse.Namespace) -> int:
     wall0 = time.perf_counter()
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),
-                     TimeElapsedColumn(), console=console) as bar:
-        console.print(ex.kind + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
+                     TimeElapsedColumn(), console=status) as bar:
+        status.print(ex.kind + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
                       + (f"; resuming: {resumed} walks already in {out_dir / STORE_NAME}" if resumed else ""))
         task = bar.add_task("walks", total=len(keyed))
         try:
@@ -117,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
                                 lambda n, total: bar.update(task, completed=n))
         except KeyboardInterrupt:
             store.close()
-            console.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
+            status.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
                           f"{out_dir / STORE_NAME}; run the same command again to resume")
             return 130
     wall = time.perf_counter() - wall0
@@ -137,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
             written.append(plot_survival(out_dir / "survival.png", found))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
-    console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    emit_json(args, json.loads((out_dir / "survival.json").read_text()))
     return 0
 
 
