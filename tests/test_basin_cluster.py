@@ -58,3 +58,27 @@ def test_basin_command_on_a_local_cluster_writes_the_pool_s_files(tmp_path):
     assert main(small + ["--jobs", "2", "--scheduler", "local", "--out", str(tmp_path / "dask")]) == 0
     for name in ("basin.csv", "basin.json"):
         assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "pool" / name).read_bytes()
+
+
+def test_sweep_and_stability_on_a_local_cluster_equal_the_pool(tmp_path):
+    """The one executor serves every study: a sweep and a stability estimate on a LocalCluster
+    give the pool's rows and multipliers, to the last digit."""
+    import json
+
+    from host.cli import main
+    sweep = ["sweep", "--set", "body.com_forward_m=0,0.002", "--seconds", "4", "--no-plots", "--jobs", "2"]
+    assert main(sweep + ["--out", str(tmp_path / "sp"), "--json", str(tmp_path / "sp.json")]) == 0
+    assert main(sweep + ["--scheduler", "local", "--out", str(tmp_path / "sd"),
+                         "--json", str(tmp_path / "sd.json")]) == 0
+    assert (tmp_path / "sp" / "sweep.csv").read_bytes() == (tmp_path / "sd" / "sweep.csv").read_bytes()
+    stab = ["stability", "--launches", "6", "--seconds", "16", "--no-plots", "--jobs", "2"]
+    codes = [main(stab + extra + ["--out", str(tmp_path / d), "--json", str(tmp_path / f"{d}.json")])
+             for d, extra in (("tp", []), ("td", ["--scheduler", "local"]))]
+    assert codes[0] == codes[1]
+    a, b = (json.loads((tmp_path / f"{d}.json").read_text()) for d in ("tp", "td"))
+    assert a["sections"] == b["sections"] and a["launches"] == b["launches"]
+
+
+def test_sweep_refuses_a_scheduler_it_cannot_reach():
+    from host.cli import main
+    assert main(["sweep", "--set", "body.com_forward_m=0", "--seconds", "2", "--scheduler", "nonsense"]) == 2

@@ -40,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the launch scatter (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run the walks on Dask: a LocalCluster on this machine, or a running "
+                        "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -77,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_mapping(doc, str(source))
     console, status = result_console(args, 140), status_console(140)
     choice = choose_firmware(args, log=status.print)
+    from sim.studies.executor import Identity, check_scheduler
+    check_scheduler(args.scheduler)
+    identity = Identity.of(source, library=choice.library)   # every worker must see these files
     if args.out is not None:
         make_out_dir(args.out)       # before the walks: an unwritable place fails now
     out_dir = args.out or new_run_dir(RUNS_DIR, "stability-")   # never another study's
@@ -86,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
         task = bar.add_task("walks", total=len(points))
         walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
                               progress=lambda done, total: bar.update(task, completed=done),
-                              firmware_lib=str(choice.library))
+                              firmware_lib=str(choice.library), scheduler=args.scheduler,
+                              identity=identity)
     fell = sum(w.fell for w in walks)
     results, no_estimate = [], []
     for section in ("outer", "inner"):

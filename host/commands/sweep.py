@@ -52,6 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state of every walk: push (default) or standing")
     p.add_argument("--floor", default="level", metavar="SPEC", help="as for maxloop sim")
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run the walks on Dask: a LocalCluster on this machine, or a running "
+                        "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
     p.add_argument("--max-walks", type=int, default=DEFAULT_MAX_WALKS, metavar="N",
@@ -95,6 +98,9 @@ def run(args: argparse.Namespace) -> int:
     floor = parse_floor(args.floor)
     console, status = result_console(args), status_console()
     choice = choose_firmware(args, log=status.print)
+    from sim.studies.executor import Identity, check_scheduler
+    check_scheduler(args.scheduler)
+    identity = Identity.of(source, library=choice.library)   # every worker must see these files
 
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
                   launch=args.launch, floor=floor,
@@ -105,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     with Progress(TextColumn("[bold]sweeping[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("sweep", total=walks)
-        result = sweep.run(args.jobs, progress=lambda done, total: bar.update(task, completed=done))
+        result = sweep.run(args.jobs, progress=lambda done, total: bar.update(task, completed=done),
+                           scheduler=args.scheduler, identity=identity)
     console.print(sweep_table(result, params))
     gates = gate_rows(result.rows, requirements, args.allow_fall)
     try:

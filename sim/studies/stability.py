@@ -29,7 +29,7 @@ import numpy as np
 
 from core.errors import UserError
 from sim.studies.sweep import check_points, cosim_at
-from sim.studies.executor import map_walks
+from sim.studies.executor import Identity, map_walks
 
 END_STATE = ("end_interleg_rad", "end_interleg_rate_rad_s", "end_body_rate_rad_s")
 # Each end-state component in units of its reference tolerance (issue 4: +-0.05 rad,
@@ -79,12 +79,13 @@ def walk_launch(args: tuple) -> Walk:
 def walk_launches(doc: Mapping[str, Any], source: str, points: Sequence[Mapping[str, float]],
                   seconds: float, jobs: int | None = None,
                   progress: Callable[[int, int], None] | None = None,
-                  firmware_lib: str | None = None) -> list[Walk]:
+                  firmware_lib: str | None = None, scheduler: str | None = None,
+                  identity: Identity | None = None) -> list[Walk]:
     """One walk per launch point (sim/studies/executor.py), each point checked before any walks;
     `firmware_lib` runs another host library."""
     check_points(doc, points, source, firmware_lib)
     args = [(dict(doc), source, p, seconds, firmware_lib) for p in points]
-    return list(map_walks(walk_launch, args, jobs, progress))
+    return list(map_walks(walk_launch, args, jobs, progress, scheduler=scheduler, identity=identity))
 
 
 @dataclass(frozen=True)

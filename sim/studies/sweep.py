@@ -28,7 +28,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from core.errors import UserError
 from sim.plant.floor import Floor
-from sim.studies.executor import map_walks
+from sim.studies.executor import Identity, map_walks
 
 FIRMWARE_PREFIX = "firmware."
 FLOOR_PREFIX = "floor."
@@ -257,12 +257,14 @@ class Sweep:
                          else floor.name}
 
     def run(self, jobs: int | None = None,
-            progress: Callable[[int, int], None] | None = None) -> SweepResult:
+            progress: Callable[[int, int], None] | None = None, *,
+            scheduler: str | None = None, identity: Identity | None = None) -> SweepResult:
         """Walk every point (sim/studies/executor.py). Ctrl-C stops the sweep: the result then holds
         the points walked so far."""
         rows: list[dict[str, Any]] = []
         try:
-            for row in map_walks(walk_point, self.specs, jobs, progress):
+            for row in map_walks(walk_point, self.specs, jobs, progress, scheduler=scheduler,
+                                 identity=identity):
                 rows.append(row)
         except KeyboardInterrupt:
             pass
