@@ -146,9 +146,9 @@ def read_meta(directory: Path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise UserError(f"{path} is not valid JSON: {err}",
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise UserError(f"{path} is not valid JSON text: {err}",
                         "the recording's bytes are in telemetry.bin; move the bad log.json aside "
                         "and replay again") from None
 

@@ -140,4 +140,29 @@ def load_truth(directory: Path) -> SimTruth | None:
             else "is not a JSON object"
         raise UserError(f"{meta_path} {what}",
                         "replay a run written by this version of `maxloop sim`")
+    check_meta(meta, meta_path)
     return SimTruth(columns=columns, meta=meta)
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_meta(meta: dict, path: Path) -> None:
+    """The run.json fields the replay computes with have the type and range `maxloop sim`
+    writes (docs/sim.md): a hand-edited or damaged file is one clear error, not a traceback."""
+    fix = "replay a run directory as `maxloop sim` wrote it (docs/sim.md, run.json)"
+    cpr = meta["encoder_counts_per_rev"]
+    if isinstance(cpr, bool) or not isinstance(cpr, int) or cpr < 4:
+        raise UserError(f"{path}: encoder_counts_per_rev = {cpr!r} is not a count per revolution (>= 4)", fix)
+    zero = meta["encoder_zero_rad"]
+    if not isinstance(zero, dict) or any(not _number(zero.get(j)) for j in JOINTS):
+        raise UserError(f"{path}: encoder_zero_rad = {zero!r} is not an angle (rad) per joint "
+                        f"({', '.join(JOINTS)})", fix)
+    for key, fields in (("gyro", ("noise_v_rms",)), ("firmware_params", ("gyro_avg_samples",))):
+        section = meta.get(key, {})
+        if not isinstance(section, dict) or any(f in section and not _number(section[f]) for f in fields):
+            raise UserError(f"{path}: {key} = {section!r} is not the table maxloop sim writes", fix)
+    avg = meta.get("firmware_params", {}).get("gyro_avg_samples", 1)
+    if not 1 <= avg <= 256:
+        raise UserError(f"{path}: firmware_params.gyro_avg_samples = {avg!r} is not a sample count", fix)

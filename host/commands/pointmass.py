@@ -12,6 +12,7 @@ Every subcommand takes --params FILE, --set NAME=VALUE (repeatable) and --json P
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import sys
 from contextlib import contextmanager
@@ -28,6 +29,7 @@ from sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
 
 console = Console()          # results; stderr while --json - holds stdout (see _with_consoles)
 status = Console(stderr=True)   # progress and "wrote ..." lines
+MAX_CELLS_PER_AXIS = 200       # 8 million cells: hours of step maps, a few hundred MB
 PARAM_NAMES = ("foot_mass", "body_mass", "body_length", "hip_spring", "slope_rad")
 
 
@@ -267,8 +269,8 @@ def _basin(args) -> int:
     p = _load(args)
     g = _default_gait(args, p)
     cells = args.cells * 3 if len(args.cells) == 1 else args.cells
-    if len(cells) != 3 or min(cells) < 2:
-        raise UserError(f"--cells {args.cells} must be one or three numbers >= 2", "e.g. --cells 20 or --cells 30 30 20")
+    if len(cells) != 3 or min(cells) < 2 or max(cells) > MAX_CELLS_PER_AXIS:
+        raise UserError(f"--cells {args.cells} must be one or three numbers from 2 to {MAX_CELLS_PER_AXIS}", "e.g. --cells 20 or --cells 30 30 20")
     d = BasinGrid()
     rng = [args.theta0 or d.theta0[:2], args.theta0_rate or d.theta0_rate[:2], args.phi0_rate or d.phi0_rate[:2]]
     for (lo, hi), name in zip(rng, ("--theta0", "--theta0-rate", "--phi0-rate")):
@@ -314,6 +316,10 @@ def _sweep_k(args) -> int:
     p = _load(args)
     g = _default_gait(args, p)
     k0 = p.hip_spring if args.k_from is None else args.k_from
+    if not all(math.isfinite(v) for v in (k0, args.k_to, args.k_step)) or (k0 - args.k_to) / args.k_step > 10_000:
+        raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step}: "
+                        "every value must be a finite number, and at most 10000 steps",
+                        "give finite --from, --to, --step, e.g. --to 0.1 --step 0.01")
     if args.k_step <= 0 or args.k_to >= k0 or args.k_to < 0:
         raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step} is empty",
                         "give 0 <= --to < --from and --step > 0")
@@ -369,15 +375,20 @@ def _sweep(args) -> int:
     g = _default_gait(args, p)
     if args.steps < 2:
         raise UserError("--steps must be at least 2", "e.g. --steps 10")
+    if not (math.isfinite(args.v_from) and math.isfinite(args.v_to)) or args.steps > 10_000:
+        raise UserError(f"--from {args.v_from} --to {args.v_to} --steps {args.steps}: the ends must be "
+                        "finite numbers and the steps at most 10000", "e.g. --from 0.3 --to 0.5 --steps 10")
     start = getattr(p, args.param)
     values = np.linspace(args.v_from, args.v_to, args.steps)
-    lead = np.linspace(start, args.v_from, 11)      # continue from the file's value to the start
-    pre = continue_gait(p, args.param, lead, g.state)
-    if pre[-1].gait is None:
-        raise UserError(f"no period-one gait at {args.param}={args.v_from}",
-                        "start the sweep nearer the file's value")
+    state = g.state
+    if args.v_from != start:        # continue from the file's value to the start
+        pre = continue_gait(p, args.param, np.linspace(start, args.v_from, 11), g.state)
+        if pre[-1].gait is None:
+            raise UserError(f"no period-one gait at {args.param}={args.v_from}",
+                            "start the sweep nearer the file's value")
+        state = pre[-1].gait.state
     with _progress(len(values), f"{args.param} sweep") as adv:
-        pts = continue_gait(p, args.param, values, pre[-1].gait.state, progress=adv)
+        pts = continue_gait(p, args.param, values, state, progress=adv)
     t = Table(title=f"Period-one gait against {args.param}")
     for col in (args.param, "theta0", "step length", "step time", "speed", "largest |mult|", "stable"):
         t.add_column(col, justify="right")

@@ -6,6 +6,7 @@ gravity 1, time in sqrt(leg / g). Angles in radians.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,15 +66,20 @@ class ReferenceCycle:
 
 
 def validated(p: PointMassParams) -> PointMassParams:
-    problems = []
+    problems = [f"{f.name} {getattr(p, f.name)} must be a finite number"
+                for f in dataclasses.fields(p) if isinstance(getattr(p, f.name), float)
+                and not math.isfinite(getattr(p, f.name))]
+    if problems:                      # a nan passes every comparison below, and spins a solver
+        raise UserError("bad point-mass parameters: " + "; ".join(problems),
+                        "correct the values in the parameter file or on the command line")
     if not 0.0 <= p.body_mass < 1.0:
         problems.append(f"body_mass {p.body_mass} must be in [0, 1) (the pelvis carries 1 - m_b)")
-    if p.foot_mass < 0.0:
-        problems.append(f"foot_mass {p.foot_mass} must be >= 0")
-    if p.body_length < 0.0:
-        problems.append(f"body_length {p.body_length} must be >= 0")
-    if p.hip_spring < 0.0:
-        problems.append(f"hip_spring {p.hip_spring} must be >= 0")
+    if not 0.0 <= p.foot_mass <= 10.0:
+        problems.append(f"foot_mass {p.foot_mass} must be in [0, 10] (scaled by the pelvis's)")
+    if not 0.0 <= p.body_length <= 10.0:
+        problems.append(f"body_length {p.body_length} must be in [0, 10] leg lengths")
+    if not 0.0 <= p.hip_spring <= 100.0:
+        problems.append(f"hip_spring {p.hip_spring} must be in [0, 100]")
     if not -0.5 < p.slope_rad < 0.5:
         problems.append(f"slope_rad {p.slope_rad} must be a small angle in (-0.5, 0.5) rad")
     if problems:

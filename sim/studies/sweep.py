@@ -52,6 +52,9 @@ SETTING_FIX = ("write --set SECTION.KEY=V1,V2,... or --set SECTION.KEY=START:STO
                "(e.g. --set body.com_forward_m=-0.002:0.003:6; docs/sweep.md)")
 
 
+MAX_AXIS_VALUES = 10_000      # values of one axis (a range is counted before it is made)
+
+
 @dataclass(frozen=True)
 class Axis:
     """One swept parameter: its dotted name and the values it takes."""
@@ -73,13 +76,15 @@ def parse_axis(setting: str) -> Axis:
                 raise ValueError("a range is START:STOP:COUNT")
             start, stop = float(parts[0]), float(parts[1])
             count = int(parts[2])
-            if count < 1:
-                raise ValueError("COUNT must be 1 or more")
+            if not 1 <= count <= MAX_AXIS_VALUES:
+                raise ValueError(f"COUNT must be from 1 to {MAX_AXIS_VALUES}")
             # rounded to 12 significant digits: 0.001, not 0.0010000000000000005
             values = [start] if count == 1 else [float(f"{start + (stop - start) * k / (count - 1):.12g}")
                                                   for k in range(count)]
         else:
             values = [float(v) for v in spec.split(",")]
+            if len(values) > MAX_AXIS_VALUES:
+                raise ValueError(f"at most {MAX_AXIS_VALUES} values")
     except ValueError as err:
         raise UserError(f"--set {setting!r}: {err}", SETTING_FIX) from None
     if not all(math.isfinite(v) for v in values):

@@ -1,0 +1,193 @@
+"""Bad input, every command: one message naming cause and fix, exit 2, no traceback, no hang
+(issue 16's list, each a regression test), and a property-based fuzz of the parsers."""
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+import string
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from host.cli import main
+
+DOC = read_toml(DEFAULT_PARAMS_PATH)
+
+
+def _run(argv, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err
+    return code, err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sim", "--seed", "-1"], "--seed -1"),
+    (["sim", "--floor", "random:1:nan"], "random:1:nan"),
+    (["sim", "--floor", "step:nan:0.01"], "step:nan:0.01"),
+    (["sim", "--floor", "step:3:5"], "outside"),              # a 5 m step: no floor a leg could meet
+    (["sim", "--serve-pty", "--reader-timeout", "nan"], "--reader-timeout"),
+    (["sim", "--steps", "1000000000000"], "--steps"),
+    (["sim", "--fast"], "--serve-pty"),
+    (["sim", "--inject", "push:j=nan"], "push:j=nan"),
+    (["sweep", "--set", "body.mass_kg=1:2:1000000000"], "COUNT"),
+    (["pointmass", "cycle", "--set", "hip_spring=nan"], "hip_spring nan"),
+    (["pointmass", "sweep-k", "--step", "nan"], "finite"),
+    (["pointmass", "basin", "--cells", "100000"], "--cells"),
+])
+def test_a_bad_option_is_one_message(argv, words, tmp_path, capsys):
+    code, err = _run([*argv, *(["--out", str(tmp_path / "o")] if argv[0] in ("sim", "sweep") else [])], capsys)
+    assert code == 2, err
+    assert words in err and "fix:" in err and "Traceback" not in err
+
+
+
+
+def _write_toml(path, doc) -> None:
+    def value(v):
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    lines = []
+
+    def table(name, t):
+        scalars = {k: v for k, v in t.items() if not isinstance(v, dict)}
+        if name:
+            lines.append(f"[{name}]")
+        lines.extend(f"{k} = {value(v)}" for k, v in scalars.items())
+        for k, v in t.items():
+            if isinstance(v, dict):
+                table(f"{name}.{k}" if name else k, v)
+
+    table("", doc)
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d["body"].update(masss_kg=d["body"].pop("mass_kg")), "did you mean 'masss_kg' -> 'mass_kg'"),
+    (lambda d: d.update(latchh=d.pop("latch")), "'latchh' -> 'latch'"),
+    (lambda d: d["body"].update(mass_kg=1e300), "mass_kg = 1e+300 is not a figure of a walking robot"),
+    (lambda d: d["body"].update(mass_kg=500.0), "mass_kg must be <= 100"),
+    (lambda d: d["chain"].update(straight_stiffness_nm_rad=1e300), "not a figure of a walking robot"),
+    (lambda d: d["gas"].update(dead_volum_cm3=1.0), "[gas] has unknown key"),
+    (lambda d: d["energy"].update(co2_per_stepp_mg=1.0), "[energy] has unknown key"),
+])
+def test_a_bad_parameter_file_is_one_message(edit, words, tmp_path, capsys):
+    doc = copy.deepcopy(DOC)
+    edit(doc)
+    path = tmp_path / "bad.toml"
+    _write_toml(path, doc)
+    code, err = _run(["sim", "--seconds", "1", "--params", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2, err
+    assert words in err and "fix:" in err and "Traceback" not in err
+
+
+def test_the_written_default_file_itself_walks(tmp_path, capsys):
+    """The helper above writes a loadable file: the refusals are the edits', not its."""
+    path = tmp_path / "same.toml"
+    _write_toml(path, copy.deepcopy(DOC))
+    code, err = _run(["sim", "--seconds", "1", "--params", str(path), "--no-plots",
+                      "--out", str(tmp_path / "o")], capsys)
+    assert code == 0, err
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "r"
+    assert main(["sim", "--seconds", "3", "--no-plots", "--out", str(out)]) == 0
+    return out
+
+
+def _damaged(sim_run, tmp_path, name, damage):
+    copy_dir = tmp_path / name
+    shutil.copytree(sim_run, copy_dir)
+    damage(copy_dir)
+    return copy_dir
+
+
+def _edit_run_json(**changes):
+    def damage(d):
+        meta = json.loads((d / "run.json").read_text())
+        meta.update(changes)
+        (d / "run.json").write_text(json.dumps(meta))
+    return damage
+
+
+@pytest.mark.parametrize("name, damage, words", [
+    ("truncated", lambda d: (d / "truth.npz").write_bytes((d / "truth.npz").read_bytes()[:1000]), "cannot read truth"),
+    ("empty", lambda d: (d / "truth.npz").write_bytes(b""), "cannot read truth"),
+    ("columns", lambda d: np.savez(d / "truth.npz", t_s=np.arange(3.0)), "lacks"),
+    ("counts0", _edit_run_json(encoder_counts_per_rev=0), "encoder_counts_per_rev"),
+    ("zero", _edit_run_json(encoder_zero_rad=[1]), "encoder_zero_rad"),
+    ("gyro", _edit_run_json(gyro="x"), "gyro"),
+    ("logjson", lambda d: (d / "log.json").write_bytes(b"\xff\xfe{"), "log.json"),
+])
+def test_a_damaged_run_directory_is_one_message(sim_run, tmp_path, name, damage, words, capsys):
+    d = _damaged(sim_run, tmp_path, name, damage)
+    code, err = _run(["replay", str(d), "--out", str(tmp_path / "replayed")], capsys)
+    assert code == 2, err
+    assert words in err and "fix:" in err and "Traceback" not in err
+
+
+def test_a_point_mass_sweep_from_the_file_s_own_value_walks(capsys):
+    code, err = _run(["pointmass", "sweep", "--param", "hip_spring", "--from", "0.4", "--to", "0.42",
+                      "--steps", "2"], capsys)
+    assert code == 0, err
+
+
+# ---- property-based fuzz: the parsers return or raise UserError, nothing else ---------------
+
+TEXT = st.text(alphabet=string.ascii_letters + string.digits + ":=,.-+_ eEnaif", max_size=40)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(spec=TEXT)
+def test_fuzz_option_parsers(spec):
+    from host.commands.sim import parse_floor
+    from host.gate import parse_requirements
+    from sim.loop.faults import parse_fault
+    from sim.studies.sweep import parse_axis
+
+    for parse in (parse_floor, parse_fault, parse_axis, lambda s: parse_requirements([s])):
+        try:
+            parse(spec)
+        except UserError:
+            pass
+
+
+VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**30, 10**30),
+                   st.text(max_size=5), st.booleans(), st.lists(st.integers(), max_size=3))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(section=st.sampled_from(sorted(k for k, v in DOC.items() if isinstance(v, dict))),
+       data=st.data(), value=VALUES, extra=st.booleans())
+def test_fuzz_parameter_file_loaders(section, data, value, extra):
+    """One key of the default file changed to anything (or one key added): every loader
+    either takes it or refuses it with a UserError."""
+    from sim.loop.config import loop_config_from_dict
+    from sim.plant.gas import gas_params_of
+    from sim.plant.params import params_from_mapping
+
+    doc = copy.deepcopy(DOC)
+    table = doc[section]
+    keys = [k for k, v in table.items() if not isinstance(v, dict)]
+    if extra or not keys:
+        table[data.draw(st.text(alphabet=string.ascii_lowercase + "_", min_size=1, max_size=12))] = value
+    else:
+        table[data.draw(st.sampled_from(keys))] = value
+    try:
+        params = params_from_mapping(doc, "fuzz.toml")
+        loop_config_from_dict(doc, "fuzz.toml")
+        gas_params_of(params)
+    except UserError:
+        pass
