@@ -152,3 +152,42 @@ def test_sim_reports_the_faults_in_its_summary(tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["faults"] == summary["faults"]
     assert main(["sim", "--seconds", "2", "--inject", "nosuch", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_a_fault_is_a_sweep_axis(tmp_path):
+    """`--set fault.push.j=...`: one walk per push, the push the only difference; a backward
+    push fells the walker that a forward one does not, and the rows say what the firmware saw."""
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.studies.sweep import Sweep, parse_axis
+
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    sweep = Sweep(doc, str(DEFAULT_PARAMS_PATH), [parse_axis("fault.push.j=-3,3")], seconds=9.0,
+                  faults=(parse_fault("push:at=5"),))
+    assert [s.faults[0].args["j"] for s in sweep.specs] == [-3.0, 3.0]
+    rows = sweep.run(jobs=1).rows
+    assert rows[0]["fell"] and not rows[1]["fell"]
+    assert all(r["fault_detected"] is not None for r in rows)
+    with pytest.raises(UserError):
+        Sweep(doc, str(DEFAULT_PARAMS_PATH), [parse_axis("fault.push.hz=1,2")], seconds=2.0)
+    with pytest.raises(UserError):          # a kind that needs a name cannot join by default
+        Sweep(doc, str(DEFAULT_PARAMS_PATH), [parse_axis("fault.switch-chatter.hz=50,100")], seconds=2.0)
+
+
+def test_stability_walks_take_the_injected_faults():
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.studies.stability import walk_launches
+
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    point = {"launch_push.stance_leg_rate_rad_s": PARAMS.launch_push.stance_leg_rate_rad_s}
+    healthy, broken = (walk_launches(doc, str(DEFAULT_PARAMS_PATH), [point], 8.0, jobs=1, faults=f)[0]
+                       for f in ((), (parse_fault("valve-stuck-shut:valve=latch_inner,at=3"),)))
+    assert not healthy.fell and broken.fell
+
+
+def test_the_study_commands_take_inject(tmp_path):
+    assert main(["sweep", "--set", "fault.gyro-bias.rad_s=0,1", "--seconds", "3", "--no-plots", "--jobs", "1",
+                 "--out", str(tmp_path / "s")]) == 0
+    rows = json.loads((tmp_path / "s" / "sweep.json").read_text())["rows"]
+    assert [r["fault.gyro-bias.rad_s"] for r in rows] == [0.0, 1.0]
+    for cmd in (["stability"], ["basin"], ["survival"]):
+        assert main([*cmd, "--inject", "nosuch", "--out", str(tmp_path / cmd[0])]) == 2

@@ -22,6 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
+from sim.loop.faults import parse_fault
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
@@ -53,6 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="worker processes (default: one per CPU core)")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run on Dask: a LocalCluster on this machine, or a running scheduler")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -96,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.studies.executor import Executor, Identity, ResultStore, check_scheduler
 
     grid, rates = _section_args(args)
+    faults = tuple(parse_fault(f) for f in args.inject)    # the fixed point is the healthy walker's
     check_scheduler(args.scheduler)
     Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1], rates or (0.0,), args.coarse)
     if args.jobs is not None and args.jobs < 1:
@@ -115,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
                 "library_sha256": identity.library_sha256, "interleg_rad": list(args.interleg),
                 "body_rate_rad_s": list(args.body_rate), "grid": grid, "coarse": args.coarse,
                 "stance_rates_rad_s": list(section.stance_rates), "strides": args.strides,
-                "seed": args.seed}
+                "seed": args.seed, "faults": [f.text for f in faults]}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
     out_dir = args.out or RUNS_DIR / f"basin-{digest}"
     make_out_dir(out_dir)
@@ -143,12 +147,12 @@ def run(args: argparse.Namespace) -> int:
         wall0 = time.perf_counter()
         try:
             result = map_section(doc, str(source), section, fixed, stream=stream,
-                                 max_strides=args.strides, seed=args.seed)
+                                 max_strides=args.strides, seed=args.seed, faults=faults)
             uniform = None
             if args.uniform_error:
                 bar.update(task, description="uniform error")
                 uniform = uniform_error(doc, str(source), fixed, stream=stream,
-                                        max_strides=args.strides, seed=args.seed)
+                                        max_strides=args.strides, seed=args.seed, faults=faults)
         except KeyboardInterrupt:
             store.close()
             status.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "

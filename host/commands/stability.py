@@ -20,6 +20,7 @@ from host.fwrev import add_firmware_options
 from host.outdir import make_out_dir, new_run_dir
 from host.output import add_json_option
 from core.errors import UserError
+from sim.loop.faults import parse_fault
 
 RUNS_DIR = Path("runs")
 # What --require may name (docs/gate.md): the largest |multiplier| of both sections, per
@@ -40,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the launch scatter (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run the walks on Dask: a LocalCluster on this machine, or a running "
                         "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
@@ -87,13 +90,14 @@ def run(args: argparse.Namespace) -> int:
         make_out_dir(args.out)       # before the walks: an unwritable place fails now
     out_dir = args.out or new_run_dir(RUNS_DIR, "stability-")   # never another study's
     points = launch_points(doc, args.launches, args.spread, args.seed)
+    faults = tuple(parse_fault(f) for f in args.inject)
     with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("walks", total=len(points))
         walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
                               progress=lambda done, total: bar.update(task, completed=done),
                               firmware_lib=str(choice.library), scheduler=args.scheduler,
-                              identity=identity)
+                              identity=identity, faults=faults)
     fell = sum(w.fell for w in walks)
     results, no_estimate = [], []
     for section in ("outer", "inner"):

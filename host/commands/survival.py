@@ -21,6 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
+from sim.loop.faults import parse_fault
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
@@ -45,6 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: one per core)")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run on Dask: a LocalCluster on this machine, or a running scheduler")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -81,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
 
     sizes = _sizes(args)
+    faults = tuple(parse_fault(f) for f in args.inject)
     check_scheduler(args.scheduler)
     if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps <= 500:
         raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps {args.steps}: each needs 1 or more "
@@ -98,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         cycle = cycle_of(doc, str(source), fixed)
     settings = {"study": "survival", "params": str(source), "params_sha256": identity.params_sha256,
                 "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
-                "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps}
+                "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps,
+                "faults": [f.text for f in faults]}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
     out_dir = args.out or RUNS_DIR / f"survival-{digest}"
     make_out_dir(out_dir)
@@ -106,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
     store = ResultStore(out_dir / STORE_NAME, {**settings, "cycle": cycle_doc})
     resumed = len(store.results)
-    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps)
+    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps, faults)
     wall0 = time.perf_counter()
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),

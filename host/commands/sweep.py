@@ -21,6 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
+from sim.loop.faults import parse_fault
 from host.fwrev import add_firmware_options
 from host.outdir import make_out_dir, new_run_dir
 from host.output import add_json_option
@@ -52,6 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state of every walk: push (default) or standing")
     p.add_argument("--floor", default="level", metavar="SPEC", help="as for maxloop sim")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run the walks on Dask: a LocalCluster on this machine, or a running "
                         "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
@@ -104,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
 
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
                   launch=args.launch, floor=floor,
-                  firmware_lib=str(choice.library))   # a bad value fails before anything is written
+                  firmware_lib=str(choice.library),   # a bad value fails before anything is written
+                  faults=tuple(parse_fault(f) for f in args.inject))
     if args.out is not None:
         make_out_dir(args.out)        # before the walks: an unwritable place fails now, not after
     out_dir = args.out or new_run_dir(RUNS_DIR, "sweep-")    # never another sweep's

@@ -59,6 +59,7 @@ class StartSpec:
     max_strides: int = 10
     seed: int = 0
     floor: Floor | None = None
+    faults: tuple = ()                 # injected into the walk from the start (sim/loop/faults.py)
 
 
 def _cosim(spec: StartSpec):
@@ -68,7 +69,7 @@ def _cosim(spec: StartSpec):
 
     start = start_state(params_from_mapping(spec.doc, spec.source), spec.start)
     return cosim_at(spec.doc, spec.source, {}, seed=spec.seed, floor=spec.floor, initial=start,
-                    valve_mask=ALL_VALVES & ~LATCH_OUTER)
+                    valve_mask=ALL_VALVES & ~LATCH_OUTER, faults=spec.faults)
 
 
 def fall_outcome(truth: Mapping[str, np.ndarray], gait) -> str:
@@ -304,7 +305,7 @@ def start_of(section: Section, fixed: EndState, k: int, i: int, j: int) -> EndSt
 
 def map_section(doc: Mapping[str, Any], source: str, section: Section, fixed: EndState, *,
                 stream: Callable[[list[tuple[str, StartSpec]]], dict[str, dict]],
-                max_strides: int = 10, seed: int = 0) -> BasinResult:
+                max_strides: int = 10, seed: int = 0, faults: tuple = ()) -> BasinResult:
     """The basin section: `stream(keyed specs)` walks them (an Executor's stream with its
     store) and returns key -> result."""
     from sim.plant.params import params_from_mapping
@@ -314,7 +315,8 @@ def map_section(doc: Mapping[str, Any], source: str, section: Section, fixed: En
 
     def run_batch(points):
         keyed = [(key_of(k, i, j), StartSpec(doc, source, start_of(section, fixed, k, i, j),
-                                             fixed, max_strides, seed)) for k, i, j in points]
+                                             fixed, max_strides, seed, faults=faults))
+                 for k, i, j in points]
         return stream(keyed)
 
     for k in range(len(section.stance_rates)):
@@ -341,7 +343,8 @@ def uniform_starts(fixed: EndState, eps: float) -> list[EndState]:
 def uniform_error(doc: Mapping[str, Any], source: str, fixed: EndState, *,
                   stream: Callable[[list[tuple[str, StartSpec]]], dict[str, dict]],
                   levels: Sequence[float] = (0.02, 0.05, 0.10, 0.15, 0.20, 0.30),
-                  bisections: int = 4, max_strides: int = 10, seed: int = 0) -> dict[str, Any]:
+                  bisections: int = 4, max_strides: int = 10, seed: int = 0,
+                  faults: tuple = ()) -> dict[str, Any]:
     """The largest relative error on all three end states at once from which the closed loop
     returns in every one of the 26 sign combinations: the `levels` in turn, then bisection
     of the first failing interval. Returns {"uniform_error", "levels": [{eps, returned,
@@ -351,7 +354,7 @@ def uniform_error(doc: Mapping[str, Any], source: str, fixed: EndState, *,
     def ok(eps: float) -> bool:
         starts = uniform_starts(fixed, eps)
         keyed = [(f"u:{eps:.6f}:{''.join('+0-'[1 - v] for v in s)}",
-                  StartSpec(doc, source, x, fixed, max_strides, seed))
+                  StartSpec(doc, source, x, fixed, max_strides, seed, faults=faults))
                  for s, x in zip(sign_combinations(), starts)]
         got = stream(keyed)
         failed = [k.split(":")[2] for k, _ in keyed if got[k]["outcome"] not in ("walks",)]

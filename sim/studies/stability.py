@@ -69,8 +69,8 @@ def launch_points(doc: Mapping[str, Any], launches: int, spread: float, seed: in
 
 def walk_launch(args: tuple) -> Walk:
     """Worker: one closed-loop walk from a changed push launch (picklable arguments)."""
-    doc, source, point, seconds, *lib = args       # lib: [firmware library] or []
-    result = cosim_at(doc, source, point, *lib, launch="push").run(max_time_s=seconds)
+    doc, source, point, seconds, lib, faults = args
+    result = cosim_at(doc, source, point, lib, launch="push", faults=faults).run(max_time_s=seconds)
     steps = result.gait.steps
     x = np.array([[getattr(s, k) for k in END_STATE] for s in steps]).reshape(-1, 3)
     return Walk(dict(point), x, tuple(s.swing_foot for s in steps), result.gait.fell)
@@ -80,11 +80,11 @@ def walk_launches(doc: Mapping[str, Any], source: str, points: Sequence[Mapping[
                   seconds: float, jobs: int | None = None,
                   progress: Callable[[int, int], None] | None = None,
                   firmware_lib: str | None = None, scheduler: str | None = None,
-                  identity: Identity | None = None) -> list[Walk]:
+                  identity: Identity | None = None, faults: tuple = ()) -> list[Walk]:
     """One walk per launch point (sim/studies/executor.py), each point checked before any walks;
     `firmware_lib` runs another host library."""
     check_points(doc, points, source, firmware_lib)
-    args = [(dict(doc), source, p, seconds, firmware_lib) for p in points]
+    args = [(dict(doc), source, p, seconds, firmware_lib, tuple(faults)) for p in points]
     return list(map_walks(walk_launch, args, jobs, progress, scheduler=scheduler, identity=identity))
 
 

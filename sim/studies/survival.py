@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -74,6 +74,7 @@ class SurvivalSpec:
     phase: float
     seed: int
     steps_after: int = 20
+    faults: tuple = ()                 # injected as well (sim/loop/faults.py)
 
 
 def scattered_start(fixed: EndState, seed: int, scatter: float = START_SCATTER) -> EndState:
@@ -106,7 +107,7 @@ def _cosim(spec: SurvivalSpec, floor: Floor, start: EndState):
 
     initial = start_state(params_from_mapping(spec.doc, spec.source), start)
     return cosim_at(spec.doc, spec.source, {}, seed=spec.seed, floor=floor, initial=initial,
-                    valve_mask=ALL_VALVES & ~LATCH_OUTER)
+                    valve_mask=ALL_VALVES & ~LATCH_OUTER, faults=spec.faults)
 
 
 def _launch(c) -> None:
@@ -208,11 +209,13 @@ def key_of(kind: str, size: float, phase_index: int, seed: int) -> str:
 
 
 def survival_specs(doc: Mapping[str, Any], source: str, cycle: Cycle, sizes: Mapping[str, Sequence[float]],
-                   phases: int, seeds: Sequence[int], steps_after: int) -> list[tuple[str, SurvivalSpec]]:
+                   phases: int, seeds: Sequence[int], steps_after: int,
+                   faults: tuple = ()) -> list[tuple[str, SurvivalSpec]]:
     if phases < 1 or not seeds or steps_after < 1:
         raise UserError("survival needs at least one phase, one seed and one step after",
                         "give --phases 1 or more, --seeds 1 or more, --steps 1 or more")
-    return [(key_of(kind, size, n, seed), SurvivalSpec(doc, source, cycle, kind, size, n / phases, seed, steps_after))
+    return [(key_of(kind, size, n, seed), SurvivalSpec(doc, source, cycle, kind, size, n / phases, seed, steps_after,
+                                                                faults))
             for kind, values in sizes.items() for size in values
             for n in range(phases) for seed in seeds]
 

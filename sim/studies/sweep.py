@@ -6,6 +6,8 @@ A sweep axis is a parameter and its values, written as on the command line:
     foot.forward_offset_m=0.005,0.01,0.015 a list
     firmware.debounce_ms=1,5,15            a firmware parameter (binding/firmware.FirmwareParams)
     floor.step_m=-0.01:0.01:5              the floor: a step (or slope_rad, random_m) 3 m ahead
+    fault.push.j=0:4:5                     a number of an injected fault (docs/faults.md): of the
+                                           fault --inject gave, or of KIND with its defaults
 
 Any number in the parameter file can be swept by its dotted path (`[section] key`, or
 `[section.sub] key` as `section.sub.key`); the changed document goes through the same loader
@@ -47,7 +49,9 @@ FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "stopped_time_s", "stead
            "step_frequency_hz", "speed_m_s", "interleg_at_heelstrike_rad",
            "end_state.interleg_rate_rad_s", "end_state.body_rate_rad_s", "body_pitch_max_rad",
            "min_clearance_m", "knee_extension_s", "bisection_error_max_rad",
-           "co2_per_step_mg", "cost_of_transport", "canister_life_min")
+           "co2_per_step_mg", "cost_of_transport", "canister_life_min",
+           "fault_detected", "fault_time_to_detect_s")
+FAULT_PREFIX = "fault."         # fault.KIND.KEY: a number of an injected fault (sim/loop/faults.py)
 SETTING_FIX = ("write --set SECTION.KEY=V1,V2,... or --set SECTION.KEY=START:STOP:COUNT "
                "(e.g. --set body.com_forward_m=-0.002:0.003:6; docs/sweep.md)")
 
@@ -198,6 +202,7 @@ class WalkSpec:
     launch: str
     floor: Floor
     firmware_lib: str | None = None       # another host library (None: build/host/libmaxloop.so)
+    faults: tuple = ()                    # FaultSpec of sim/loop/faults.py, the point's values applied
 
 
 def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float],
@@ -221,14 +226,42 @@ def walk_point(spec: WalkSpec) -> dict[str, Any]:
     from sim.plant.energy import GasObserver
     from sim.loop.report import build_summary, lookup
 
-    cosim = cosim_at(spec.doc, spec.source, spec.point, spec.firmware_lib, seed=spec.seed,
-                     launch=spec.launch,
-                     floor=spec.floor, observers=[GasObserver()])
+    cosim = cosim_at(spec.doc, spec.source, without_faults(spec.point), spec.firmware_lib,
+                     seed=spec.seed, launch=spec.launch, floor=spec.floor, observers=[GasObserver()],
+                     faults=spec.faults)
     summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
     row: dict[str, Any] = dict(spec.point)
     for key in FIGURES:
         row[key] = lookup(summary, key)
+    first = (summary.get("faults") or [None])[0]          # the first fault's detection
+    row["fault_detected"] = first["detected"] if first else None
+    row["fault_time_to_detect_s"] = first["time_to_detect_s"] if first else None
     return row
+
+
+def without_faults(point: Mapping[str, float]) -> dict[str, float]:
+    return {k: v for k, v in point.items() if not k.startswith(FAULT_PREFIX)}
+
+
+def faults_at(faults: Sequence[Any], point: Mapping[str, float]) -> tuple:
+    """The injected faults with the point's `fault.KIND.KEY` values applied; a kind swept but
+    not injected joins with its defaults (a UserError if it needs a name, e.g. foot=)."""
+    from sim.loop.faults import parse_fault, with_value
+
+    out = list(faults)
+    for name, value in point.items():
+        if not name.startswith(FAULT_PREFIX):
+            continue
+        kind, _, key = name[len(FAULT_PREFIX):].partition(".")
+        if not key:
+            raise UserError(f"--set {name}: a fault axis is fault.KIND.KEY", "e.g. --set fault.push.j=0:4:5")
+        where = [i for i, f in enumerate(out) if f.kind == kind]
+        if not where:
+            out.append(parse_fault(kind))
+            where = [len(out) - 1]
+        for i in where:
+            out[i] = with_value(out[i], key, value)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -246,9 +279,11 @@ class Sweep:
 
     def __init__(self, doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *,
                  seconds: float, seed: int = 0, launch: str = "push",
-                 floor: Floor | None = None, firmware_lib: str | None = None) -> None:
+                 floor: Floor | None = None, firmware_lib: str | None = None,
+                 faults: Sequence[Any] = ()) -> None:
         points = grid(axes)
-        check_points(doc, points, source, firmware_lib)
+        check_points(doc, [without_faults(p) for p in points], source, firmware_lib)
+        point_faults = [faults_at(faults, p) for p in points]     # a bad fault value fails here
         floor = floor if floor is not None else Floor.level()
         swept = [a.name for a in axes if a.name.startswith(FLOOR_PREFIX)]
         if swept and floor.name != "level":
@@ -256,8 +291,9 @@ class Sweep:
                             "leave --floor at level when you --set floor.*")
         self.axes = tuple(axes)
         self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed),
-                               firmware_lib) for p in points]
+                               firmware_lib, f) for p, f in zip(points, point_faults)]
         self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
+                         "faults": [f.text for f in faults],
                          "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept
                          else floor.name}
 
