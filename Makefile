@@ -18,14 +18,16 @@ SAN_FLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitiz
 
 LIB         := $(BUILD)/host/libmaxloop.so
 LIB_SAN     := $(BUILD)/host/libmaxloop_san.so
+PIL_LIB     := $(BUILD)/pil/libmaxloop_pil.so
 
-.PHONY: all venv lib firmware test sim bench clean help
+.PHONY: all venv lib firmware pil test sim bench clean help
 
 all: lib
 
 help:
 	@echo "make sim       walk the default robot, print the gait report, write runs/<time>/"
 	@echo "make firmware  build the PIC16F877 image and print its resource report"
+	@echo "make pil       build the gpsim shim that runs the PIC image in the loop (--target pic)"
 	@echo "make test      everything: set-up, libraries, PIC image, pytest"
 	@echo "make bench     simulation speed against bare pymunk"
 
@@ -48,7 +50,13 @@ $(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
 firmware:
 	tools/pic/build_firmware.sh
 
-test: venv lib firmware
+# The processor-in-the-loop shim: gpsim's library driven from Python (docs/pic.md, PIL).
+pil: $(PIL_LIB)
+
+$(PIL_LIB): host/pil/pil_shim.cc host/pil/pil_shim.h host/pil/build.sh tools/pic/setup_toolchain.sh
+	host/pil/build.sh
+
+test: venv lib firmware pil
 	$(VPY) -m pytest -n 2 -q
 
 sim: venv lib

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Obtain the PIC16F877 toolchain on this machine, once:
-#   - gputils (gpasm/gplink) and gpsim from the distribution's packages;
+#   - gputils (gpasm/gplink) and gpsim from the distribution's packages, with gpsim's headers
+#     and library (gpsim-dev, libglib2.0-dev) for the processor-in-the-loop shim (host/pil/);
 #   - SDCC with the pic14 port, built from the distribution's sdcc *source* package
 #     (the binary package ships without the PIC ports) and cached under
 #     ${MAXLOOP_CACHE:-~/.cache/maxloop}/sdcc-<version>/, plus its pic14 runtime libsdcc.lib.
@@ -19,8 +20,8 @@ die() {
   exit 1
 }
 
-APT_PKGS=(gputils gpsim build-essential bison flex libboost-dev texinfo zlib1g-dev
-          autoconf automake dpkg-dev)
+APT_PKGS=(gputils gpsim gpsim-dev libglib2.0-dev pkg-config build-essential bison flex
+          libboost-dev texinfo zlib1g-dev autoconf automake dpkg-dev)
 
 missing_pkgs() {
   local p out=()
@@ -38,7 +39,7 @@ if [ -n "$MISSING" ]; then
         "run as root:  apt-get update && apt-get install -y $MISSING   then run 'make firmware' again."
   fi
   echo "maxloop: installing packages: $MISSING (log: $LOG)" >&2
-  { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q $MISSING; } \
+  { apt-get update -q -o DPkg::Lock::Timeout=600 && DEBIAN_FRONTEND=noninteractive apt-get install -y -q -o DPkg::Lock::Timeout=600 $MISSING; } \
       >>"$LOG" 2>&1 || die "apt-get could not install: $MISSING" "see $LOG"
 fi
 

@@ -1,0 +1,387 @@
+// pil_shim.cc - processor in the loop: the PIC16F877 image in gpsim, driven by the plant.
+//
+// The only file of maxloop that includes gpsim's headers (gpsim's internal classes, not a
+// stable API: built against gpsim 0.31, checked at build time by host/pil/build.sh and at load
+// time by binding/pic.py). It exposes a small C API (pil_shim.h) with the shape of the host
+// library's ml_step_pins: one call per control period sets the switch pins and the gyro's
+// voltage, places one encoder pin byte per fast tick at its time in the period, runs the
+// processor for the period's cycles and returns the valve pins.
+//
+// gpsim's state is global: one processor per process, loaded once, reset to reuse.
+//
+// Time: cycle 0 is the reset. A control period is PIL_PERIOD_TCY cycles (1 ms at 5 MHz); the
+// pin byte of fast tick k of a period is on RD0-RD7 from cycle start + k * tick_tcy on, so the
+// ISR (every 500 cycles, Timer2) samples each byte once, as ml_step_pins hands them over.
+//
+// Telemetry: gpsim has no hook for transmitted bytes, so a passive stimulus on RC6 records the
+// pin's edges with their cycle and an 8N1 decoder samples each bit at its middle. The bit time
+// is the USART's own, from SPBRG and BRGH as the firmware set them.
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+#include <string>
+
+#include "breakpoints.h"
+#include "gpsim_time.h"
+#include "interface.h"
+#include "modules.h"
+#include "pic-processor.h"
+#include "eeprom.h"
+#include "sim_context.h"
+#include "stimuli.h"
+#include "trigger.h"
+
+#include "pil_shim.h"
+
+namespace {
+
+// DIP-40 pins (docs/pinout.md).
+const unsigned PIN_AN0 = 2;
+const unsigned PIN_RB[3] = {33, 34, 35};                    // OUTER, INNER, START (active low)
+const unsigned PIN_RD[8] = {19, 20, 21, 22, 27, 28, 29, 30};  // encoder pin byte bits 0-7
+const unsigned PIN_RC[4] = {15, 16, 17, 18};                // valves FRONT..LATCH_INNER
+const unsigned PIN_TX = 25;                                 // RC6/TX
+
+// SFR addresses (data sheet) for the USART's bit time.
+const unsigned SFR_SPBRG = 0x99, SFR_TXSTA = 0x98, TXSTA_BRGH = 0x04;
+
+const double VDD = 5.0;
+const double Z_DRIVE = 100.0;    // ohm: a push-pull output (switch, encoder, gyro amplifier)
+const double Z_MONITOR = 1e7;    // ohm: the telemetry receiver's input, idle-high bias
+
+// A voltage source of the shim's own on a node: what gpsim's `attach` builds for a stimulus.
+class Source : public stimulus {
+ public:
+  explicit Source(const char *name) : stimulus(name, VDD, Z_DRIVE) {
+    bDriving = true;
+    bDrivingState = true;
+    Cth = 0.0;
+  }
+  void drive(double volts) {
+    if (volts == Vth) return;
+    Vth = volts;
+    bDrivingState = volts > VDD / 2;
+    if (snode) snode->update();
+  }
+};
+
+// 8N1 receiver on the TX pin: edges in, bytes out.
+class UartMonitor : public stimulus {
+ public:
+  explicit UartMonitor(const char *name) : stimulus(name, VDD, Z_MONITOR) {
+    bDriving = false;
+    Cth = 0.0;
+  }
+  void clear() {
+    level = true;
+    in_frame = false;
+    n_out = 0;
+    framing_errors = 0;
+    edges = 0;
+  }
+  // Sample every pending bit whose instant is before `now` at the line's level then.
+  void catch_up(guint64 now) {
+    while (in_frame && next_sample < now) {
+      if (bit_index < 8) {
+        if (level) shift |= (uint8_t)(1u << bit_index);
+        bit_index++;
+        next_sample = start + (guint64)((bit_index + 1.5) * bit_tcy);
+      } else {  // stop bit
+        if (level) {
+          if (n_out < sizeof out) out[n_out++] = shift;
+        } else {
+          framing_errors++;
+        }
+        in_frame = false;
+      }
+    }
+  }
+  void set_nodeVoltage(double v) override {
+    nodeVoltage = v;
+    bool now_level = v > VDD / 2;
+    if (now_level == level) return;
+    guint64 t = get_cycles().get();
+    catch_up(t);
+    level = now_level;
+    edges++;
+    if (!in_frame && !level) {  // a start bit
+      in_frame = true;
+      start = t;
+      bit_index = 0;
+      shift = 0;
+      bit_tcy = usart_bit_tcy();
+      next_sample = start + (guint64)(1.5 * bit_tcy);
+    }
+  }
+  unsigned read(uint8_t *dst, unsigned cap) {
+    unsigned n = n_out < cap ? n_out : cap;
+    std::memcpy(dst, out, n);
+    std::memmove(out, out + n, n_out - n);
+    n_out -= n;
+    return n;
+  }
+  Processor *cpu = nullptr;
+  uint32_t framing_errors = 0;
+  uint32_t edges = 0;
+
+ private:
+  double usart_bit_tcy() {
+    unsigned spbrg = cpu->rma[SFR_SPBRG].get_value() & 0xFF;
+    bool brgh = (cpu->rma[SFR_TXSTA].get_value() & TXSTA_BRGH) != 0;
+    // baud = Fosc / ((BRGH ? 16 : 64) * (SPBRG + 1)); one cycle is 4 Fosc periods.
+    return (brgh ? 4.0 : 16.0) * (spbrg + 1);
+  }
+  bool level = true;
+  bool in_frame = false;
+  guint64 start = 0, next_sample = 0;
+  unsigned bit_index = 0;
+  uint8_t shift = 0;
+  double bit_tcy = 88.0;
+  uint8_t out[1 << 16];
+  unsigned n_out = 0;
+};
+
+// Halts the processor's run at a cycle.
+class Halt : public TriggerObject {
+ public:
+  void callback() override { get_bp().halt(); }
+};
+
+// Puts the next encoder pin byte on RD0-RD7 at its fast tick, from inside the run.
+class PinFeeder : public TriggerObject {
+ public:
+  void callback() override;
+};
+
+struct Pil {
+  Processor *cpu = nullptr;
+  Source *rb[3] = {};
+  Source *rd[8] = {};
+  Source *an0 = nullptr;
+  IOPIN *rc[4] = {};
+  UartMonitor *tx = nullptr;
+  Halt halt;
+  PinFeeder feeder;
+  const uint8_t *pins = nullptr;
+  uint32_t n_pins = 0, next_pin = 0;
+  uint32_t tick_tcy = 500;
+  guint64 period_start = 0;
+  uint8_t pin_byte = 0;
+  bool reset_ok = false;
+  unsigned status_addr[3] = {0, 0, 0};   // RAM addresses of state, fault, flags (0 = none)
+  std::string error;
+} pil;
+
+void set_pin_byte(uint8_t b) {
+  uint8_t changed = (uint8_t)(b ^ pil.pin_byte);
+  pil.pin_byte = b;
+  for (unsigned i = 0; i < 8; i++)
+    if (changed & (1u << i)) pil.rd[i]->drive((b >> i) & 1u ? VDD : 0.0);
+}
+
+void PinFeeder::callback() {
+  set_pin_byte(pil.pins[pil.next_pin]);
+  pil.next_pin++;
+  if (pil.next_pin < pil.n_pins)
+    get_cycles().set_break(pil.period_start + (guint64)pil.next_pin * pil.tick_tcy, this);
+}
+
+Source *attach_source(unsigned pin_number, const char *name) {
+  IOPIN *pin = pil.cpu->get_pin(pin_number);
+  if (!pin) return nullptr;
+  std::string node_name = std::string("ml_pil_net_") + name;
+  Stimulus_Node *node = new Stimulus_Node(node_name.c_str());
+  Source *s = new Source((std::string("ml_pil_") + name).c_str());
+  node->attach_stimulus(pin);
+  node->attach_stimulus(s);
+  node->update();
+  return s;
+}
+
+// gpsim prints to stdout (LoadProgram's messages): keep the caller's stdout clean and keep
+// the text for an error message.
+class Quiet {
+ public:
+  Quiet() {
+    std::fflush(stdout);
+    std::cout.flush();
+    saved_ = dup(1);
+    char path[] = "/tmp/maxloop-pil-XXXXXX";
+    fd_ = mkstemp(path);
+    if (fd_ >= 0) {
+      unlink(path);
+      dup2(fd_, 1);
+    }
+  }
+  std::string done() {
+    std::fflush(stdout);
+    std::cout.flush();
+    std::string text;
+    if (fd_ >= 0) {
+      char buf[4096];
+      lseek(fd_, 0, SEEK_SET);
+      ssize_t n;
+      while ((n = ::read(fd_, buf, sizeof buf)) > 0) text.append(buf, (size_t)n);
+      close(fd_);
+      fd_ = -1;
+    }
+    if (saved_ >= 0) {
+      dup2(saved_, 1);
+      close(saved_);
+      saved_ = -1;
+    }
+    return text;
+  }
+  ~Quiet() { done(); }
+
+ private:
+  int saved_ = -1;
+  int fd_ = -1;
+};
+
+}  // namespace
+
+extern "C" {
+
+uint32_t pil_api_version(void) { return PIL_API_VERSION; }
+
+const char *pil_gpsim_version(void) { return PIL_GPSIM_VERSION; }
+
+const char *pil_error(void) { return pil.error.c_str(); }
+
+int pil_load(const char *cod_path) {
+  if (pil.cpu) {
+    pil.error = "a PIC image is already loaded in this process (gpsim holds one processor)";
+    return -1;
+  }
+  Quiet quiet;
+  initialize_gpsim_core();
+  Processor *cpu = nullptr;
+  int ok = CSimulationContext::GetContext()->LoadProgram(cod_path, "p16f877", &cpu);
+  std::string text = quiet.done();
+  if (!ok || !cpu) {
+    pil.error = std::string("gpsim could not load ") + cod_path + ": " + text;
+    return -1;
+  }
+  pil.cpu = cpu;
+  static const char *rb_names[3] = {"rb0", "rb1", "rb2"};
+  for (unsigned i = 0; i < 3; i++) pil.rb[i] = attach_source(PIN_RB[i], rb_names[i]);
+  for (unsigned i = 0; i < 8; i++) {
+    std::string n = "rd" + std::to_string(i);
+    pil.rd[i] = attach_source(PIN_RD[i], n.c_str());
+  }
+  pil.an0 = attach_source(PIN_AN0, "an0");
+  for (unsigned i = 0; i < 4; i++) pil.rc[i] = cpu->get_pin(PIN_RC[i]);
+  IOPIN *tx = cpu->get_pin(PIN_TX);
+  for (unsigned i = 0; i < 3; i++)
+    if (!pil.rb[i]) pil.error = "no pin RB" + std::to_string(i);
+  if (!pil.an0 || !tx || !pil.rc[0]) {
+    pil.error = "the processor has not the PIC16F877's DIP-40 pins";
+    return -1;
+  }
+  for (unsigned i = 0; i < 8; i++)
+    if (!pil.rd[i]) {
+      pil.error = "no pin RD" + std::to_string(i);
+      return -1;
+    }
+  Stimulus_Node *node = new Stimulus_Node("ml_pil_net_tx");
+  pil.tx = new UartMonitor("ml_pil_tx_monitor");
+  pil.tx->cpu = cpu;
+  node->attach_stimulus(tx);
+  node->attach_stimulus(pil.tx);
+  node->update();
+  pil.tx->clear();
+  return 0;
+}
+
+void pil_set_status_addresses(uint32_t state_addr, uint32_t fault_addr, uint32_t flags_addr) {
+  pil.status_addr[0] = state_addr;
+  pil.status_addr[1] = fault_addr;
+  pil.status_addr[2] = flags_addr;
+}
+
+void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_control,
+               uint32_t lead_tcy) {
+  Quiet quiet;
+  // Inputs at power-on: switches open (pins high), the encoders' zero position, gyro null.
+  for (unsigned i = 0; i < 3; i++) pil.rb[i]->drive(VDD);
+  pil.pin_byte = (uint8_t)~encoder_pins;   // force every RD pin to be driven
+  set_pin_byte((uint8_t)encoder_pins);
+  pil.an0->drive(VDD / 2);
+  get_cycles().clear_break(&pil.halt);
+  get_cycles().clear_break(&pil.feeder);
+  pil.cpu->reset(POR_RESET);
+  pil.tx->clear();
+  // Power-up until just before the first control tick: the start-up code runs, Timer2
+  // starts, and the first interrupt's cycle fixes the phase of the fast tick. The control
+  // tick follows the ticks_per_control-th interrupt; the first control period starts
+  // lead_tcy cycles before it, so a period's inputs are on the pins before its control tick
+  // reads them and its valves are written (under 5000 busy cycles) before the period ends.
+  const unsigned isr_vector = 0x0004;
+  guint64 limit = get_cycles().get() + 100u * (guint64)tick_tcy * ticks_per_control;
+  while (pil.cpu->pc->get_value() != isr_vector && get_cycles().get() < limit) pil.cpu->step(1, false);
+  pil.reset_ok = pil.cpu->pc->get_value() == isr_vector;
+  guint64 first_isr = get_cycles().get();
+  pil.period_start = first_isr + (guint64)(ticks_per_control - 1u) * tick_tcy - lead_tcy;
+  get_cycles().set_break(pil.period_start, &pil.halt);
+  pil.cpu->run(false);
+  get_bp().clear_halt();
+  // What RC6 carried during power-up (TRISC makes it an output low for a few cycles before
+  // the USART takes it) is no telemetry: the plant's time starts at period 1.
+  pil.tx->clear();
+}
+
+uint64_t pil_cycles(void) { return get_cycles().get(); }
+
+uint64_t pil_period_start(void) { return pil.period_start; }
+
+int pil_reset_ok(void) { return pil.reset_ok ? 1 : 0; }
+
+void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start) {
+  EEPROM *ee = dynamic_cast<pic_processor *>(pil.cpu)->get_eeprom();
+  for (uint32_t i = 0; i < n; i++) ee->change_rom(start + i, data[i]);
+}
+
+uint32_t pil_read_ram(uint32_t addr) { return pil.cpu->rma[addr].get_value() & 0xFFu; }
+
+uint32_t pil_status(void) {
+  uint32_t v = 0;
+  for (unsigned i = 0; i < 4; i++)
+    if (pil.rc[i]->getDrivingState()) v |= 1u << i;
+  for (unsigned k = 0; k < 3; k++)
+    if (pil.status_addr[k]) v |= (pil.cpu->rma[pil.status_addr[k]].get_value() & 0xFFu) << (8 * (k + 1));
+  return v;
+}
+
+uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code,
+                       uint32_t period_tcy) {
+  // Switches are active low (closed pulls the pin to ground).
+  for (unsigned i = 0; i < 3; i++) pil.rb[i]->drive((inputs >> i) & 1u ? 0.0 : VDD);
+  // The gyro's voltage at the middle of the ADC code's step.
+  pil.an0->drive(((adc_code > 1023u ? 1023u : adc_code) + 0.5) * VDD / 1024.0);
+  guint64 start = pil.period_start;
+  pil.pins = pins;
+  pil.n_pins = n;
+  pil.tick_tcy = n ? period_tcy / n : period_tcy;
+  if (n) {
+    set_pin_byte(pins[0]);
+    pil.next_pin = 1;
+    if (n > 1) get_cycles().set_break(start + pil.tick_tcy, &pil.feeder);
+  }
+  pil.period_start = start + period_tcy;
+  get_cycles().set_break(pil.period_start, &pil.halt);
+  pil.cpu->run(false);
+  get_bp().clear_halt();
+  pil.tx->catch_up(get_cycles().get());
+  return pil_status();
+}
+
+uint32_t pil_read_uart(uint8_t *dst, uint32_t cap) { return pil.tx->read(dst, cap); }
+
+uint32_t pil_uart_framing_errors(void) { return pil.tx->framing_errors; }
+
+}  // extern "C"

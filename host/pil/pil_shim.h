@@ -1,0 +1,52 @@
+/* pil_shim.h - the C API of the processor-in-the-loop shim (build/pil/libmaxloop_pil.so).
+ *
+ * One PIC16F877 in gpsim per process, loaded once from a .cod and reset to reuse:
+ *   pil_load(cod)                       0, or -1 with pil_error() saying why
+ *   pil_reset(encoder_pins, tick_tcy, ticks_per_control, lead_tcy)
+ *                                       power-on reset, then run to lead_tcy cycles before
+ *                                       the first control tick: period 1 starts there
+ *   pil_eeprom_write(data, n, start)    data EEPROM bytes (read by the firmware at reset)
+ *   pil_step_pins(pins, n, inputs, adc, period_tcy) -> status
+ *                                       one control period: inputs byte (bit0 OUTER, bit1
+ *                                       INNER, bit2 START; 1 = closed), gyro ADC code, n
+ *                                       encoder pin bytes each held period_tcy / n cycles;
+ *                                       status = valve pins | state << 8 | fault << 16 |
+ *                                       flags << 24 (RAM bytes at the addresses given by
+ *                                       pil_set_status_addresses, 0 = not read)
+ *   pil_read_ram(addr)                  one file register (any bank)
+ *   pil_read_uart(dst, cap)             bytes decoded from RC6/TX since the last call
+ */
+#ifndef PIL_SHIM_H
+#define PIL_SHIM_H
+
+#include <stdint.h>
+
+#define PIL_API_VERSION 1u
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+uint32_t pil_api_version(void);
+const char *pil_gpsim_version(void);   /* the gpsim version the shim was built against */
+const char *pil_error(void);
+int pil_load(const char *cod_path);
+void pil_set_status_addresses(uint32_t state_addr, uint32_t fault_addr, uint32_t flags_addr);
+void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_control,
+               uint32_t lead_tcy);
+int pil_reset_ok(void);                /* the first interrupt came: the tick phase is known */
+uint64_t pil_period_start(void);       /* cycle at which the next control period starts */
+uint64_t pil_cycles(void);
+void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start);
+uint32_t pil_read_ram(uint32_t addr);
+uint32_t pil_status(void);
+uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code,
+                       uint32_t period_tcy);
+uint32_t pil_read_uart(uint8_t *dst, uint32_t cap);
+uint32_t pil_uart_framing_errors(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
