@@ -47,7 +47,8 @@ const unsigned PIN_RC[4] = {15, 16, 17, 18};                // valves FRONT..LAT
 const unsigned PIN_TX = 25;                                 // RC6/TX
 
 // SFR addresses (data sheet) for the USART's bit time.
-const unsigned SFR_SPBRG = 0x99, SFR_TXSTA = 0x98, TXSTA_BRGH = 0x04;
+const unsigned SFR_SPBRG = 0x99, SFR_TXSTA = 0x98, TXSTA_BRGH = 0x04, TXSTA_TRMT = 0x02;
+const unsigned SFR_PIR1 = 0x0C, PIR1_TXIF = 0x10, SFR_RCSTA = 0x18, RCSTA_SPEN = 0x80;
 
 const double VDD = 5.0;
 const double Z_DRIVE = 100.0;    // ohm: a push-pull output (switch, encoder, gyro amplifier)
@@ -148,7 +149,7 @@ class UartMonitor : public stimulus {
 // Halts the processor's run at a cycle.
 class Halt : public TriggerObject {
  public:
-  void callback() override { get_bp().halt(); }
+  void callback() override;
 };
 
 // Puts the next encoder pin byte on RD0-RD7 at its fast tick, from inside the run.
@@ -166,9 +167,10 @@ struct Pil {
   UartMonitor *tx = nullptr;
   Halt halt;
   PinFeeder feeder;
-  const uint8_t *pins = nullptr;
+  uint8_t pins[PIL_MAX_PINS] = {};       // this period's encoder pin bytes
   uint32_t n_pins = 0, next_pin = 0;
   uint32_t tick_tcy = 500;
+  uint32_t period_tcy = 5000;
   guint64 period_start = 0;
   uint8_t pin_byte = 0;
   bool reset_ok = false;
@@ -183,11 +185,23 @@ void set_pin_byte(uint8_t b) {
     if (changed & (1u << i)) pil.rd[i]->drive((b >> i) & 1u ? VDD : 0.0);
 }
 
+void Halt::callback() {
+  if (get_cycles().get() >= pil.period_start) get_bp().halt();   // not a stale break
+}
+
 void PinFeeder::callback() {
+  if (pil.next_pin >= pil.n_pins) return;   // a stale break (gpsim may keep one over a reset)
   set_pin_byte(pil.pins[pil.next_pin]);
   pil.next_pin++;
   if (pil.next_pin < pil.n_pins)
     get_cycles().set_break(pil.period_start + (guint64)pil.next_pin * pil.tick_tcy, this);
+}
+
+// The USART is off, or its transmit shift register and TXREG are both empty.
+bool usart_idle() {
+  if (!(pil.cpu->rma[SFR_RCSTA].get_value() & RCSTA_SPEN)) return true;
+  return (pil.cpu->rma[SFR_TXSTA].get_value() & TXSTA_TRMT) &&
+         (pil.cpu->rma[SFR_PIR1].get_value() & PIR1_TXIF);
 }
 
 Source *attach_source(unsigned pin_number, const char *name) {
@@ -307,6 +321,7 @@ void pil_set_status_addresses(uint32_t state_addr, uint32_t fault_addr, uint32_t
 void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_control,
                uint32_t lead_tcy) {
   Quiet quiet;
+  pil.period_tcy = tick_tcy * ticks_per_control;
   // Inputs at power-on: switches open (pins high), the encoders' zero position, gyro null.
   for (unsigned i = 0; i < 3; i++) pil.rb[i]->drive(VDD);
   pil.pin_byte = (uint8_t)~encoder_pins;   // force every RD pin to be driven
@@ -314,6 +329,16 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   pil.an0->drive(VDD / 2);
   get_cycles().clear_break(&pil.halt);
   get_cycles().clear_break(&pil.feeder);
+  pil.n_pins = pil.next_pin = 0;
+  // gpsim 0.31's USART does not survive a reset: the reset leaves its baud clock as it was,
+  // so the first character after it never ends, TRMT stays clear and the firmware (which
+  // waits for TRMT) never sends again. So the old run goes on to the end of the character
+  // on the wire (at most a character time), then the serial port is switched off as the
+  // firmware would (SPEN and TXEN cleared), and the firmware's start-up starts it afresh.
+  guint64 limit = get_cycles().get() + 16u * 10u * 256u;
+  while (!usart_idle() && get_cycles().get() < limit) pil.cpu->step(1, false);
+  pil.cpu->rma[SFR_RCSTA].put(0);
+  pil.cpu->rma[SFR_TXSTA].put(0);
   pil.cpu->reset(POR_RESET);
   pil.tx->clear();
   // Power-up until just before the first control tick: the start-up code runs, Timer2
@@ -322,8 +347,9 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   // lead_tcy cycles before it, so a period's inputs are on the pins before its control tick
   // reads them and its valves are written (under 5000 busy cycles) before the period ends.
   const unsigned isr_vector = 0x0004;
-  guint64 limit = get_cycles().get() + 100u * (guint64)tick_tcy * ticks_per_control;
-  while (pil.cpu->pc->get_value() != isr_vector && get_cycles().get() < limit) pil.cpu->step(1, false);
+  limit = get_cycles().get() + 100u * (guint64)tick_tcy * ticks_per_control;
+  while (pil.cpu->pc->get_value() != isr_vector && get_cycles().get() < limit)
+    pil.cpu->step(1, false);
   pil.reset_ok = pil.cpu->pc->get_value() == isr_vector;
   guint64 first_isr = get_cycles().get();
   pil.period_start = first_isr + (guint64)(ticks_per_control - 1u) * tick_tcy - lead_tcy;
@@ -357,14 +383,15 @@ uint32_t pil_status(void) {
   return v;
 }
 
-uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code,
-                       uint32_t period_tcy) {
+uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code) {
+  const uint32_t period_tcy = pil.period_tcy;
   // Switches are active low (closed pulls the pin to ground).
   for (unsigned i = 0; i < 3; i++) pil.rb[i]->drive((inputs >> i) & 1u ? 0.0 : VDD);
   // The gyro's voltage at the middle of the ADC code's step.
   pil.an0->drive(((adc_code > 1023u ? 1023u : adc_code) + 0.5) * VDD / 1024.0);
   guint64 start = pil.period_start;
-  pil.pins = pins;
+  if (n > PIL_MAX_PINS) n = PIL_MAX_PINS;
+  std::memcpy(pil.pins, pins, n);
   pil.n_pins = n;
   pil.tick_tcy = n ? period_tcy / n : period_tcy;
   if (n) {
@@ -373,9 +400,11 @@ uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_
     if (n > 1) get_cycles().set_break(start + pil.tick_tcy, &pil.feeder);
   }
   pil.period_start = start + period_tcy;
-  get_cycles().set_break(pil.period_start, &pil.halt);
-  pil.cpu->run(false);
-  get_bp().clear_halt();
+  while (get_cycles().get() < pil.period_start) {
+    get_cycles().set_break(pil.period_start, &pil.halt);
+    pil.cpu->run(false);
+    get_bp().clear_halt();
+  }
   pil.tx->catch_up(get_cycles().get());
   return pil_status();
 }

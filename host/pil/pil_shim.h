@@ -6,10 +6,11 @@
  *                                       power-on reset, then run to lead_tcy cycles before
  *                                       the first control tick: period 1 starts there
  *   pil_eeprom_write(data, n, start)    data EEPROM bytes (read by the firmware at reset)
- *   pil_step_pins(pins, n, inputs, adc, period_tcy) -> status
- *                                       one control period: inputs byte (bit0 OUTER, bit1
- *                                       INNER, bit2 START; 1 = closed), gyro ADC code, n
- *                                       encoder pin bytes each held period_tcy / n cycles;
+ *   pil_step_pins(pins, n, inputs, adc) -> status
+ *                                       one control period (tick_tcy * ticks_per_control
+ *                                       cycles): inputs byte (bit0 OUTER, bit1 INNER, bit2
+ *                                       START; 1 = closed), gyro ADC code, n encoder pin
+ *                                       bytes, each held for an n-th of the period;
  *                                       status = valve pins | state << 8 | fault << 16 |
  *                                       flags << 24 (RAM bytes at the addresses given by
  *                                       pil_set_status_addresses, 0 = not read)
@@ -22,6 +23,7 @@
 #include <stdint.h>
 
 #define PIL_API_VERSION 1u
+#define PIL_MAX_PINS 64u   /* fast ticks per control period, at most */
 
 #ifdef __cplusplus
 extern "C" {
@@ -40,8 +42,7 @@ uint64_t pil_cycles(void);
 void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start);
 uint32_t pil_read_ram(uint32_t addr);
 uint32_t pil_status(void);
-uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code,
-                       uint32_t period_tcy);
+uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code);
 uint32_t pil_read_uart(uint8_t *dst, uint32_t cap);
 uint32_t pil_uart_framing_errors(void);
 

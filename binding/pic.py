@@ -1,0 +1,396 @@
+"""The PIC image itself in the loop: ctypes binding of the gpsim shim (`build/pil/`).
+
+`PicFirmware` runs `build/pic16f877/maxloop.cod` (the image a programmer puts on the chip) in
+gpsim through `host/pil/pil_shim.cc`, with the interface of `binding.firmware.Firmware` that the
+co-simulation uses: `reset()`, `set_params(**kw)`, `params`, `fast_tick_hz`, `control_tick_hz`,
+`firmware_version`, `step_pins_raw(pins, n, inputs, adc) -> status`, `refresh_status()`,
+`read_uart()`, `outputs()`.
+
+    from binding.pic import PicFirmware
+    fw = PicFirmware()
+    Cosim(params, loop, firmware=fw).run(max_time_s=5.0)
+
+How it couples (docs/pic.md, "Processor in the loop"): one `step_pins_raw` call is one 1 ms
+control period of 5000 instruction cycles. The switch pins (RB0-RB2, active low) and the
+gyro's voltage on AN0 are set at the period's start; encoder pin byte k goes onto RD0-RD7 at
+cycle k * 500 of the period, so each Timer2 interrupt samples one byte; the status word is the
+valve pins RC0-RC3 at the period's end with the controller state and fault read from RAM.
+Periods are placed so that each starts 50 cycles before the control tick's interrupt: the tick
+reads this period's switches and writes its valves before the period ends. The telemetry is
+what RC6/TX carried, decoded as 8N1 from the pin's edges.
+
+The PIC has no live parameter change: `set_params` checks the values with the firmware's own
+rules (the host library) and writes the EEPROM block, which the image reads at the next
+`reset()`, as the chip does after programming.
+
+RAM is read by symbol: the `.map` gives each module's static struct (`_ctl`, `_app`, `_enc`,
+...) its address, the struct's declaration in the firmware source its fields (SDCC's pic14
+port packs structs without padding), and the `.map`'s section size checks the two agree.
+
+gpsim's state is global: one processor per process, loaded once, reset to reuse. A second
+`PicFirmware` in the same process reuses it (the first one must not be used any more);
+parallel walks run in separate processes.
+"""
+from __future__ import annotations
+
+import ctypes as C
+import dataclasses
+import re
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from core.config import REPO_ROOT
+from core.errors import UserError
+from binding.firmware import (Fault, Firmware, FirmwareParams, Outputs, State, _Params,
+                              FLAG_UART_OVERFLOW)
+
+PIL_LIBRARY_PATH = REPO_ROOT / "build" / "pil" / "libmaxloop_pil.so"
+PIC_BUILD_DIR = REPO_ROOT / "build" / "pic16f877"
+SOURCE_DIRS = (REPO_ROOT / "firmware" / "src", REPO_ROOT / "firmware" / "bsp" / "pic16f877")
+
+PIL_API_VERSION = 1
+GPSIM_PINNED = "0.31"
+TCY_HZ = 5_000_000          # 20 MHz crystal / 4
+# The control period starts this many cycles before the interrupt that makes its control tick
+# due: after the pins of its first fast tick are set, and with 4950 cycles left for the tick.
+LEAD_TCY = 50
+EEPROM_BYTES = 256
+
+
+class PicUnavailable(UserError):
+    """The PIC image or the shim that runs it cannot be had."""
+
+
+# --- RAM by symbol ------------------------------------------------------------------------
+
+_C_SIZES = {"uint8_t": 1, "int8_t": 1, "uint16_t": 2, "int16_t": 2, "uint32_t": 4,
+            "int32_t": 4, "params_t": C.sizeof(_Params)}
+_COMMENT = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
+_DEFINE = re.compile(r"^\s*#define\s+(\w+)\s+\(?\s*(\d+)u?\s*\)?\s*(?:/\*.*)?$", re.M)
+_STRUCT = re.compile(r"\bstatic\s+struct\s*\{(?P<body>[^{}]*)\}\s*(?P<name>\w+)\s*;")
+_FIELD = re.compile(r"^(?:volatile\s+)?(?P<type>\w+)\s+(?P<name>\w+)\s*(?:\[\s*(?P<n>\w+)\s*\])?$")
+_MAP_SECTION = re.compile(r"^\s*(\S+)\s+udata\s+0x([0-9a-fA-F]+)\s+data\s+0x([0-9a-fA-F]+)\s*$", re.M)
+_MAP_SYMBOL = re.compile(r"^\s*(\w+)\s+0x([0-9a-fA-F]+)\s+data\s+(static|extern)\s+(\S+)\s*$", re.M)
+
+
+@dataclass(frozen=True)
+class RamField:
+    address: int
+    size: int       # bytes per element
+    count: int      # elements (1 for a scalar)
+
+
+def _struct_layouts(sources: list[Path], defines: dict[str, int]) -> dict[tuple[str, str], dict]:
+    """(source stem, variable) -> {field: (offset, size, count)} of every `static struct {...}
+    name;` in the sources, packed (SDCC pic14 pads nothing)."""
+    out: dict[tuple[str, str], dict] = {}
+    for src in sources:
+        text = _COMMENT.sub(" ", src.read_text(encoding="utf-8"))
+        for m in _STRUCT.finditer(text):
+            fields, offset = {}, 0
+            for decl in (d.strip() for d in m.group("body").split(";")):
+                if not decl:
+                    continue
+                f = _FIELD.match(" ".join(decl.split()))
+                if not f or f.group("type") not in _C_SIZES:
+                    fields = None
+                    break
+                n = f.group("n")
+                count = 1 if n is None else int(n) if n.isdigit() else defines.get(n, -1)
+                if count < 1:
+                    fields = None
+                    break
+                size = _C_SIZES[f.group("type")]
+                fields[f.group("name")] = (offset, size, count)
+                offset += size * count
+            if fields is not None:
+                fields["__size__"] = (offset, 0, 0)
+                out[(src.stem, m.group("name"))] = fields
+    return out
+
+
+class RamMap:
+    """Addresses of the firmware's variables in the linked image: `ram["ctl.state"]`."""
+
+    def __init__(self, map_path: Path, source_dirs: tuple[Path, ...] = SOURCE_DIRS) -> None:
+        text = map_path.read_text(encoding="latin-1")
+        sections = {int(a, 16): int(s, 16) for _, a, s in _MAP_SECTION.findall(text)}
+        symbols: dict[str, tuple[int, str]] = {}
+        for name, addr, _, asm in _MAP_SYMBOL.findall(text):
+            symbols[name] = (int(addr, 16), Path(asm).stem)
+        sources = [p for d in source_dirs for p in sorted(d.glob("*.c"))]
+        defines: dict[str, int] = {}
+        for d in source_dirs:
+            for h in sorted(d.glob("*.h")):
+                defines.update({k: int(v) for k, v in _DEFINE.findall(h.read_text(encoding="utf-8"))})
+        self._layouts = _struct_layouts(sources, defines)
+        self._symbols, self._sections, self._map = symbols, sections, map_path
+
+    def __getitem__(self, path: str) -> RamField:
+        var, _, field = path.partition(".")
+        sym = self._symbols.get("_" + var)
+        fix = ("rebuild the image (make firmware); if the firmware's static state was renamed, "
+               "update the names binding/pic.py reads")
+        if sym is None:
+            raise PicUnavailable(f"{self._map} has no RAM symbol _{var}", fix)
+        address, asm = sym
+        if not field:
+            size = _C_SIZES.get("params_t") if var == "params_active" else 1
+            return RamField(address, size or 1, 1)
+        stem = asm[4:] if asm.startswith("bsp_") else asm
+        layout = self._layouts.get((stem, var))
+        if layout is None or field not in layout:
+            raise PicUnavailable(f"no field {var}.{field} in a `static struct {{...}} {var};` of "
+                                 f"{stem}.c", fix)
+        struct_size = layout["__size__"][0]
+        if self._sections.get(address) != struct_size:
+            raise PicUnavailable(
+                f"{var} is {struct_size} bytes in {stem}.c but the image's section at "
+                f"{address:#x} is {self._sections.get(address)} bytes: the source changed "
+                "since the image was built", "rebuild the image: make firmware")
+        offset, size, count = layout[field]
+        return RamField(address + offset, size, count)
+
+
+# --- the shim -----------------------------------------------------------------------------
+
+_loaded: dict[str, object] = {}   # the one processor of this process: its library and .cod
+
+
+def _declare(lib: C.CDLL) -> None:
+    u8p, u32, u64 = C.POINTER(C.c_uint8), C.c_uint32, C.c_uint64
+    sig = {
+        "pil_api_version": ([], u32),
+        "pil_gpsim_version": ([], C.c_char_p),
+        "pil_error": ([], C.c_char_p),
+        "pil_load": ([C.c_char_p], C.c_int),
+        "pil_set_status_addresses": ([u32, u32, u32], None),
+        "pil_reset": ([u32, u32, u32, u32], None),
+        "pil_reset_ok": ([], C.c_int),
+        "pil_period_start": ([], u64),
+        "pil_cycles": ([], u64),
+        "pil_eeprom_write": ([C.c_void_p, u32, u32], None),
+        "pil_read_ram": ([u32], u32),
+        "pil_status": ([], u32),
+        "pil_step_pins": ([C.c_void_p, u32, u32, u32], u32),
+        "pil_read_uart": ([u8p, u32], u32),
+        "pil_uart_framing_errors": ([], u32),
+    }
+    for name, (argtypes, restype) in sig.items():
+        try:
+            fn = getattr(lib, name)
+        except AttributeError:
+            raise PicUnavailable(f"{lib._name} has no function {name}", "rebuild it: make pil") from None
+        fn.argtypes, fn.restype = argtypes, restype
+
+
+def installed_gpsim_version() -> str | None:
+    """The installed gpsim package's version (Debian), or None if it cannot be asked."""
+    try:
+        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "gpsim"],
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def _open_shim(library: Path) -> C.CDLL:
+    if not library.is_file():
+        raise PicUnavailable(f"the processor-in-the-loop shim {library} is not built",
+                             "run: make pil   (it installs gpsim-dev when run as root)")
+    try:
+        lib = C.CDLL(str(library))
+    except OSError as err:
+        raise PicUnavailable(f"cannot load {library}: {err}",
+                             "install gpsim and rebuild the shim: make pil") from None
+    _declare(lib)
+    if lib.pil_api_version() != PIL_API_VERSION:
+        raise PicUnavailable(f"{library} has API version {lib.pil_api_version()}, "
+                             f"binding/pic.py expects {PIL_API_VERSION}", "rebuild it: make pil")
+    built = lib.pil_gpsim_version().decode()
+    if not built.startswith(GPSIM_PINNED + "."):
+        raise PicUnavailable(f"the shim was built against gpsim {built}; it supports gpsim "
+                             f"{GPSIM_PINNED} only", f"install gpsim {GPSIM_PINNED} and run: make pil")
+    installed = installed_gpsim_version()
+    if installed is not None and installed != built:
+        raise PicUnavailable(f"gpsim {installed} is installed but the shim was built against "
+                             f"gpsim {built}", "rebuild the shim against it: make pil (gpsim "
+                             f"{GPSIM_PINNED} only)")
+    return lib
+
+
+class PicFirmware:
+    """The PIC16F877 image in gpsim, driven like `binding.firmware.Firmware`."""
+
+    target = "pic"
+
+    def __init__(self, build_dir: str | Path = PIC_BUILD_DIR,
+                 library: str | Path = PIL_LIBRARY_PATH) -> None:
+        build_dir = Path(build_dir)
+        cod, map_path = build_dir / "maxloop.cod", build_dir / "maxloop.map"
+        for path in (cod, map_path):
+            if not path.is_file():
+                raise PicUnavailable(f"no PIC image at {path}", "build it: make firmware")
+        lib = _open_shim(Path(library))
+        self.ram = RamMap(map_path)
+        # The firmware's own rules (ranges, checksum, tick rates, version) from its host build:
+        # the same C source.
+        self._host = Firmware()
+        self.fast_tick_hz: int = self._host.fast_tick_hz
+        self.control_tick_hz: int = self._host.control_tick_hz
+        self.firmware_version: int = self._host.firmware_version
+        self.default_params = self._host.default_params
+        self.param_limits = self._host.param_limits
+        self.ticks_per_control = self.fast_tick_hz // self.control_tick_hz
+        self.tick_tcy = TCY_HZ // self.fast_tick_hz
+        key = str(cod.resolve())
+        if not _loaded:
+            if lib.pil_load(key.encode()) != 0:
+                raise PicUnavailable(lib.pil_error().decode(errors="replace").strip(),
+                                     "rebuild the image (make firmware) and the shim (make pil)")
+            _loaded.update(cod=key, lib=lib)
+        elif _loaded["cod"] != key:
+            raise PicUnavailable(f"this process already runs {_loaded['cod']} in gpsim (one "
+                                 "processor per process, no unload)",
+                                 "run the other image in another process")
+        self._lib = lib
+        self._fields = {name: self.ram[name] for name in (
+            "ctl.state", "ctl.fault", "ctl.step_count", "app.tick_ms", "app.flags",
+            "app.fast_div", "app.valve_ons", "app.raw_inputs", "enc.lo", "enc.hi",
+            "enc.errors", "tel.overflowed", "params_active")}
+        lib.pil_set_status_addresses(self._fields["ctl.state"].address,
+                                     self._fields["ctl.fault"].address, 0)
+        self._stored: FirmwareParams | None = self.default_params
+        self._rx = (C.c_uint8 * 4096)()
+        self._status = 0
+        self.step_pins_raw = lib.pil_step_pins
+        self.reset()
+
+    # -- reset and parameters --
+
+    def reset(self, *, eeprom_blank: bool = False, stored: FirmwareParams | None = None,
+              encoder_pins: int = 0) -> None:
+        """Power-on reset with the stored parameter block in the data EEPROM (a blank chip:
+        all 0xFF, the defaults and flag bit 1), then power-up until period 1 (see the module
+        docstring). `stored` replaces the stored block first (an out-of-range block is
+        written as it is and refused by the firmware at start-up)."""
+        if not 0 <= int(encoder_pins) <= 255:
+            raise ValueError(f"encoder_pins must be a byte 0..255, got {encoder_pins}")
+        if stored is not None:
+            self._stored = stored
+        data = bytes([0xFF]) * EEPROM_BYTES if eeprom_blank else self.eeprom_block(self._stored)
+        self.write_eeprom(data)
+        self._lib.pil_reset(int(encoder_pins), self.tick_tcy, self.ticks_per_control, LEAD_TCY)
+        if not self._lib.pil_reset_ok():
+            raise PicUnavailable("the PIC image never took its first timer interrupt after reset",
+                                 "rebuild the image (make firmware); run make test for the PIC checks")
+        self._status = self._lib.pil_status()
+
+    def eeprom_block(self, params: FirmwareParams | None) -> bytes:
+        """The EEPROM bytes of a parameter block (params_t in struct order, then its
+        CRC-16/CCITT-FALSE low byte first: docs/pic.md)."""
+        assert params is not None
+        body = bytes(params._to_c())
+        return body + self._host.params_checksum(params).to_bytes(2, "little")
+
+    def write_eeprom(self, data: bytes, start: int = 0) -> None:
+        """Write data EEPROM bytes (the firmware reads its block at the next reset)."""
+        if start < 0 or start + len(data) > EEPROM_BYTES:
+            raise ValueError(f"EEPROM bytes {start}..{start + len(data) - 1} outside 0..255")
+        buf = (C.c_uint8 * len(data)).from_buffer_copy(data)
+        self._lib.pil_eeprom_write(buf, len(data), start)
+
+    def set_params(self, params: FirmwareParams | None = None, **changes: int) -> FirmwareParams:
+        """Store a parameter block for the next `reset()` (the PIC reads its EEPROM only at
+        reset). Values are checked by the firmware's own rules first: an out-of-range one
+        raises `ParameterRefused` and nothing is stored."""
+        base = params if params is not None else (self._stored or self.default_params)
+        try:
+            new = dataclasses.replace(base, **changes)
+        except TypeError as err:
+            raise ValueError(f"unknown firmware parameter: {err}") from None
+        self._host.reset()
+        self._host.set_params(new)          # raises ParameterRefused on a bad value
+        self._stored = new
+        return new
+
+    @property
+    def params(self) -> FirmwareParams:
+        """The parameters the PIC runs on (params_active in its RAM)."""
+        f = self._fields["params_active"]
+        raw = bytes(self._lib.pil_read_ram(f.address + i) for i in range(C.sizeof(_Params)))
+        return FirmwareParams._from_c(_Params.from_buffer_copy(raw))
+
+    # -- running and outputs --
+
+    def refresh_status(self) -> None:
+        self._status = self._lib.pil_status()
+
+    @property
+    def valves(self) -> int:
+        return self._status & 0xFF
+
+    @property
+    def state(self) -> State:
+        return State((self._status >> 8) & 0xFF)
+
+    @property
+    def fault(self) -> Fault:
+        return Fault((self._status >> 16) & 0xFF)
+
+    @property
+    def cycles(self) -> int:
+        """gpsim's cycle counter (instruction cycles since it was loaded)."""
+        return int(self._lib.pil_cycles())
+
+    def _read(self, name: str, index: int = 0) -> int:
+        f = self._fields[name]
+        base = f.address + index * f.size
+        return sum(self._lib.pil_read_ram(base + i) << (8 * i) for i in range(f.size))
+
+    def outputs(self) -> Outputs:
+        tick_ms = self._read("app.tick_ms")
+        counts = []
+        for i in range(4):
+            c = self._read("enc.lo", i) | (self._read("enc.hi", i) << 8)
+            counts.append(c - 0x10000 if c & 0x8000 else c)
+        flags = self._read("app.flags") | (FLAG_UART_OVERFLOW if self._read("tel.overflowed") else 0)
+        status = self._lib.pil_status()
+        return Outputs(
+            tick_ms=tick_ms,
+            fast_ticks=tick_ms * self.ticks_per_control + self._read("app.fast_div"),
+            valves=status & 0xFF,
+            state=State(self._read("ctl.state")),
+            fault=Fault(self._read("ctl.fault")),
+            flags=flags,
+            inputs=self._read("app.raw_inputs"),
+            step_count=self._read("ctl.step_count"),
+            encoder_counts=tuple(counts),  # type: ignore[arg-type]
+            encoder_errors=tuple(self._read("enc.errors", i) for i in range(4)),  # type: ignore[arg-type]
+            valve_switch_ons=tuple(self._read("app.valve_ons", i) for i in range(4)),  # type: ignore[arg-type]
+            uart_queued=0,
+            uart_rx_dropped=0,
+            ram_bytes=0,
+        )
+
+    @property
+    def step_count(self) -> int:
+        return self._read("ctl.step_count")
+
+    @property
+    def tick_ms(self) -> int:
+        return self._read("app.tick_ms")
+
+    def read_uart(self) -> bytes:
+        """The bytes decoded from RC6/TX since the last call (those whose stop bit is past)."""
+        chunks = []
+        while True:
+            n = self._lib.pil_read_uart(self._rx, len(self._rx))
+            chunks.append(bytes(self._rx[:n]))
+            if n < len(self._rx):
+                return b"".join(chunks)
+
+    @property
+    def uart_framing_errors(self) -> int:
+        return int(self._lib.pil_uart_framing_errors())
