@@ -394,3 +394,16 @@ class PicFirmware:
     @property
     def uart_framing_errors(self) -> int:
         return int(self._lib.pil_uart_framing_errors())
+
+
+TARGETS = ("host", "pic")
+
+
+def firmware_for(target: str) -> Firmware | PicFirmware:
+    """The firmware build a walk runs on: "host" (the shared library) or "pic" (the image in
+    gpsim)."""
+    if target == "host":
+        return Firmware()
+    if target == "pic":
+        return PicFirmware()
+    raise UserError(f"no firmware target {target!r}", "use --target host or --target pic")

@@ -34,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=None, metavar="S",
                    help=f"simulated time limit (default {DEFAULT_SECONDS:g} s, or enough for --steps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--target", choices=("host", "pic", "both"), default="host",
+                   help="the firmware build that walks: the host library (default), the PIC image "
+                        "in gpsim (needs make firmware pil), or both, compared (docs/pic.md)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
@@ -63,10 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Walk, report, write the run directory."""
-    from sim.loop.cosim import Cosim
     from sim.loop.config import load_loop_config
     from sim.plant.params import load_params
-    from sim.loop.report import build_summary, gait_table, write_run
 
     console = Console()
     if args.steps is not None and args.steps < 1:
@@ -84,12 +85,32 @@ def run(args: argparse.Namespace) -> int:
         max_s = DEFAULT_SECONDS
     out_dir = args.out or RUNS_DIR / time.strftime("%Y%m%d-%H%M%S")
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
+    if args.target == "both":
+        if args.serve_pty:
+            raise UserError("--serve-pty serves one firmware's telemetry", "give --target host or pic")
+        runs = {t: walk(args, t, params, loop, floor, max_s, out_dir / t, console)
+                for t in ("host", "pic")}
+        report_both(runs, out_dir, console)
+    else:
+        walk(args, args.target, params, loop, floor, max_s, out_dir, console)
+    return 0   # a fall is a result (summary.json "fell"), not a command error
+
+
+def walk(args: argparse.Namespace, target: str, params: object, loop: object, floor: "Floor",
+         max_s: float, out_dir: Path, console: Console) -> tuple:
+    """One walk on one firmware target; prints its table and writes its run directory.
+    Returns (RunResult, summary)."""
+    from binding.pic import firmware_for
+    from sim.loop.cosim import Cosim
+    from sim.loop.report import build_summary, gait_table, write_run
+
+    firmware = firmware_for(target)      # a missing image or shim is a UserError here
     observers = make_observers(args, params, console)
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
-                      observers=observers)
+                      observers=observers, firmware=firmware)
 
-        with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
+        with Progress(TextColumn(f"[bold]walking ({target})[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
                       TimeElapsedColumn(), console=console, transient=False) as bar:
             total = float(args.steps) if args.steps is not None else max_s
@@ -100,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
                 bar.update(task, completed=min(done, total), t=t_s, steps=steps)
 
             result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
-        summary = build_summary(result)
+        result.meta["target"] = target
+        summary = build_summary(result, extra=[{"target": target}])
         from sim.studies.dissipation import dissipation_table_rows
         from sim.plant.energy import energy_table_rows
         rows = energy_table_rows(summary)
@@ -109,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         console.print(gait_table(summary, params, extra_rows=rows))
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
-            if args.summary_json is not None:
+            if args.summary_json is not None and args.target != "both":
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
                 args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
                 written.append(args.summary_json)
@@ -117,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"cannot write the run to {out_dir}: {err}",
                             "give a writable --out directory") from None
         console.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
-                      f"({result.speed_x_real_time:.0f}x real time; {result.speed_x_real_time_cpu:.0f}x "
-                      f"by CPU time); firmware "
+                      f"({result.speed_x_real_time:.1f}x real time; {result.speed_x_real_time_cpu:.1f}x "
+                      f"by CPU time) on the {target} firmware; "
                       f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
                       f"{summary['firmware']['step_count']} steps counted")
         console.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
@@ -126,7 +148,54 @@ def run(args: argparse.Namespace) -> int:
         for obs in observers:       # the telemetry pty, if any
             if hasattr(obs, "close"):
                 obs.close()
-    return 0   # a fall is a result (summary.json "fell"), not a command error
+    return result, summary
+
+
+def report_both(runs: dict, out_dir: Path, console: Console) -> None:
+    """The host and PIC walks side by side: valve events, gait figures, telemetry fields;
+    writes compare.json."""
+    from rich.table import Table
+    from host.targets import compare
+
+    (host, host_sum), (pic, pic_sum) = runs["host"], runs["pic"]
+    cmp = compare(host, pic, host_sum, pic_sum)
+    ev = cmp["valve_events"]
+    t = Table(title="valve events, PIC against host (first 12; all in compare.json)")
+    for col in ("host t (ms)", "PIC t (ms)", "valves host", "valves PIC", "PIC - host (ms)"):
+        t.add_column(col, justify="right")
+    for p in ev["pairs"][:12]:
+        h, q = p["host_t_s"], p["pic_t_s"]
+        t.add_row(f"{h * 1e3:.0f}" if h is not None else "-", f"{q * 1e3:.0f}" if q is not None else "-",
+                  f"{p['host_valves']:#04x}" if h is not None else "-",
+                  f"{p['pic_valves']:#04x}" if q is not None else "-",
+                  f"{(q - h) * 1e3:+.0f}" if h is not None and q is not None else "-")
+    console.print(t)
+    console.print(f"valve events: host {ev['host']}, PIC {ev['pic']}, paired {ev['paired']}, "
+                  f"unpaired or different {ev['unpaired_or_different']}, largest |PIC - host| "
+                  f"{ev['largest_abs_difference_ms']} ms")
+    g = Table(title="gait, host against PIC")
+    for col in ("figure", "host", "PIC", "PIC / host - 1"):
+        g.add_column(col, justify="right")
+    for key, row in cmp["gait"].items():
+        fmt = (lambda v: "-" if v is None else f"{v:.4g}")
+        rel = row["relative_difference"]
+        g.add_row(f"{key} ({row['unit']})" if row["unit"] else key, fmt(row["host"]), fmt(row["pic"]),
+                  "-" if rel is None else f"{rel:+.2%}")
+    console.print(g)
+    tel = cmp["telemetry"]
+    f = Table(title=f"telemetry: {tel['host']['frames']} host frames, {tel['pic']['frames']} PIC "
+                    f"frames ({tel['pic']['crc_failures']} CRC failures, {tel['pic']['frames_lost']} "
+                    f"lost), {tel['frames_paired_by_tick']} paired by tick_ms")
+    for col in ("field", "frames differing", "largest difference"):
+        f.add_column(col, justify="right")
+    for name, row in tel["fields"].items():
+        f.add_row(name, str(row["frames_differing"]), str(row["largest_difference"]))
+    console.print(f)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
+    console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")
+
+
 
 
 def parse_floor(spec: str) -> "Floor":
