@@ -283,8 +283,13 @@ class PicFirmware:
         self.write_eeprom(data)
         self._lib.pil_reset(int(encoder_pins), self.tick_tcy, self.ticks_per_control, LEAD_TCY)
         if not self._lib.pil_reset_ok():
-            raise PicUnavailable("the PIC image never took its first timer interrupt after reset",
-                                 "rebuild the image (make firmware); run make test for the PIC checks")
+            # gpsim 0.31 keeps its peripherals' cycle events over a reset; the shim quiets
+            # the USART and stops Timer2 first, which mends most resets, not every one after
+            # a walk (docs/pic.md, "What is not modelled").
+            raise PicUnavailable(
+                "the PIC in gpsim took no timer interrupt after this reset (gpsim 0.31 does not "
+                "always restart a processor reset after a walk)",
+                "walk the PIC once per process: a new process per walk (maxloop sim does)")
         self._status = self._lib.pil_status()
 
     def eeprom_block(self, params: FirmwareParams | None) -> bytes:

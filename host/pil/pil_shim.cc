@@ -48,6 +48,8 @@ const unsigned PIN_TX = 25;                                 // RC6/TX
 
 // SFR addresses (data sheet) for the USART's bit time.
 const unsigned SFR_SPBRG = 0x99, SFR_TXSTA = 0x98, TXSTA_BRGH = 0x04, TXSTA_TRMT = 0x02;
+const unsigned SFR_INTCON = 0x0B, SFR_T2CON = 0x12, SFR_ADCON0 = 0x1F;
+const unsigned INTCON_GIE = 0x80, T2CON_TMR2ON = 0x04;
 const unsigned SFR_PIR1 = 0x0C, PIR1_TXIF = 0x10, SFR_RCSTA = 0x18, RCSTA_SPEN = 0x80;
 
 const double VDD = 5.0;
@@ -204,6 +206,13 @@ bool usart_idle() {
          (pil.cpu->rma[SFR_PIR1].get_value() & PIR1_TXIF);
 }
 
+// Not inside the interrupt routine (the interrupt clears GIE, its RETFIE sets it again), or
+// the timer that interrupts is off. gpsim takes no interrupt after a reset made inside one.
+bool outside_isr() {
+  return (pil.cpu->rma[SFR_INTCON].get_value() & INTCON_GIE) ||
+         !(pil.cpu->rma[SFR_T2CON].get_value() & T2CON_TMR2ON);
+}
+
 Source *attach_source(unsigned pin_number, const char *name) {
   IOPIN *pin = pil.cpu->get_pin(pin_number);
   if (!pin) return nullptr;
@@ -330,15 +339,26 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   get_cycles().clear_break(&pil.halt);
   get_cycles().clear_break(&pil.feeder);
   pil.n_pins = pil.next_pin = 0;
-  // gpsim 0.31's USART does not survive a reset: the reset leaves its baud clock as it was,
-  // so the first character after it never ends, TRMT stays clear and the firmware (which
-  // waits for TRMT) never sends again. So the old run goes on to the end of the character
-  // on the wire (at most a character time), then the serial port is switched off as the
-  // firmware would (SPEN and TXEN cleared), and the firmware's start-up starts it afresh.
-  guint64 limit = get_cycles().get() + 16u * 10u * 256u;
-  while (!usart_idle() && get_cycles().get() < limit) pil.cpu->step(1, false);
+  // gpsim 0.31's peripherals do not survive a reset: it leaves their cycle-counter events
+  // as they were, and the firmware's start-up writing the same control value again starts
+  // nothing. Seen here: after a reset the USART's first character never ends (TRMT stays
+  // clear, the firmware, which waits for TRMT, never sends again) and Timer2 never
+  // interrupts. So the old run goes on until the telemetry is quiet, then the USART, Timer2 and the ADC are switched off as firmware would
+  // switch them off, and the start-up switches them on afresh.
+  // Quiet means: no character for two character times (the frame on the wire is over) and
+  // not inside the interrupt routine. A frame takes 12 ms at the worst (docs/pic.md).
+  const guint64 quiet_tcy = 2u * 10u * 4u * 256u, limit = get_cycles().get() + 250000u;
+  guint64 quiet_since = get_cycles().get();
+  while (get_cycles().get() < limit) {
+    if (!(usart_idle() && outside_isr())) quiet_since = get_cycles().get();
+    else if (get_cycles().get() - quiet_since >= quiet_tcy) break;
+    pil.cpu->step(1, false);
+  }
+  pil.cpu->rma[SFR_INTCON].put(0);
   pil.cpu->rma[SFR_RCSTA].put(0);
   pil.cpu->rma[SFR_TXSTA].put(0);
+  pil.cpu->rma[SFR_T2CON].put(0);
+  pil.cpu->rma[SFR_ADCON0].put(0);
   pil.cpu->reset(POR_RESET);
   pil.tx->clear();
   // Power-up until just before the first control tick: the start-up code runs, Timer2
@@ -347,11 +367,17 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   // lead_tcy cycles before it, so a period's inputs are on the pins before its control tick
   // reads them and its valves are written (under 5000 busy cycles) before the period ends.
   const unsigned isr_vector = 0x0004;
-  limit = get_cycles().get() + 100u * (guint64)tick_tcy * ticks_per_control;
-  while (pil.cpu->pc->get_value() != isr_vector && get_cycles().get() < limit)
-    pil.cpu->step(1, false);
-  pil.reset_ok = pil.cpu->pc->get_value() == isr_vector;
-  guint64 first_isr = get_cycles().get();
+  guint64 isr_limit = get_cycles().get() + 100u * (guint64)tick_tcy * ticks_per_control;
+  // A step may take the interrupt and execute the vector's first instruction: the ISR is
+  // entered when the PC is in its straight-line prologue (the context save), a few words.
+  const unsigned prologue_words = 8;
+  auto in_isr = [&] {
+    unsigned pc = pil.cpu->pc->get_value();
+    return pc >= isr_vector && pc < isr_vector + prologue_words;
+  };
+  while (!in_isr() && get_cycles().get() < isr_limit) pil.cpu->step(1, false);
+  pil.reset_ok = in_isr();
+  guint64 first_isr = get_cycles().get() - (pil.cpu->pc->get_value() - isr_vector);
   pil.period_start = first_isr + (guint64)(ticks_per_control - 1u) * tick_tcy - lead_tcy;
   get_cycles().set_break(pil.period_start, &pil.halt);
   pil.cpu->run(false);

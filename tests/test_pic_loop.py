@@ -1,0 +1,181 @@
+"""Processor in the loop: the PIC image itself walks the plant in gpsim (binding/pic.py).
+
+One launch walked twice, by the host library and by the PIC image through the gpsim shim
+(build/pil/), compared. The valve logic sees the same switch inputs at the same control ticks
+on both builds (the PIC's control tick reads the switches set at its period's start and writes
+PORTC before the period ends), so every valve change must come in the same millisecond;
+measured over 60 s of walking: 128 of 128 events at 0 ms. A control tick overrunning its
+period would move an event by 1 ms: that is a failure here, not noise.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from binding.firmware import Firmware, FLAG_PARAM_DEFAULTS, State
+from core.errors import UserError
+
+pytestmark = pytest.mark.pic
+
+ROOT = Path(__file__).resolve().parents[1]
+COD = ROOT / "build" / "pic16f877" / "maxloop.cod"
+SHIM = ROOT / "build" / "pil" / "libmaxloop_pil.so"
+WALK_S = 5.0
+FRAME_MS = 20
+
+if not COD.is_file() or not SHIM.is_file():
+    pytest.skip("needs the PIC image and the gpsim shim: run make firmware pil",
+                allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def pic():
+    from binding.pic import PicFirmware
+    return PicFirmware()
+
+
+@pytest.fixture(scope="module")
+def walks(pic):
+    """The same 5 s launch on the host build and on the PIC image."""
+    from sim.loop.config import load_loop_config
+    from sim.loop.cosim import Cosim
+    from sim.plant.params import load_params
+
+    params, loop = load_params(), load_loop_config()
+    host_fw = Firmware()
+    out = {}
+    for name, fw in (("host", host_fw), ("pic", pic)):
+        out[name] = Cosim(params, loop, seed=3, firmware=fw).run(max_time_s=WALK_S)
+    host_fw.close()
+    return out
+
+
+def valve_events(truth):
+    v = truth["fw_valves"].astype(int)
+    idx = np.nonzero(np.diff(np.concatenate(([0], v))))[0]
+    return [(round(float(truth["t_s"][i]) * 1000), int(v[i])) for i in idx]
+
+
+def test_the_pic_walks_as_the_host_build_does(walks):
+    host, pic = walks["host"], walks["pic"]
+    assert host.gait.fall is None and pic.gait.fall is None
+    assert host.gait.summary()["steps"] >= 4            # 5 s at ~1 step/s, after the launch
+    assert pic.gait.summary()["steps"] == host.gait.summary()["steps"]
+    assert pic.meta["firmware_end"]["step_count"] == host.meta["firmware_end"]["step_count"]
+    assert pic.meta["firmware_end"]["state"] == host.meta["firmware_end"]["state"]
+    # The last fast tick of a period samples the same pin byte on both builds.
+    assert pic.meta["firmware_end"]["encoder_counts"] == host.meta["firmware_end"]["encoder_counts"]
+    assert pic.meta["firmware_end"]["encoder_errors"] == [0, 0, 0, 0]
+    assert pic.meta["firmware_end"]["tick_ms"] == round(WALK_S * 1000)
+
+
+def test_valve_events_come_in_the_same_millisecond(walks):
+    host, pic = valve_events(walks["host"].truth), valve_events(walks["pic"].truth)
+    assert len(host) >= 8                               # two valve actions per step
+    assert pic == host
+
+
+def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
+    from host.telemetry import Decoder
+
+    dec = Decoder()
+    frames = dec.feed(walks["pic"].uart)
+    assert dec.stats.crc_failures == 0 and dec.stats.bytes_skipped == 0
+    assert dec.stats.frames_lost == 0 and dec.stats.sequence_gaps == 0
+    # A frame every 20 ms from tick 20; the last one may still be on the wire at the end.
+    assert [f.tick_ms for f in frames] == list(range(FRAME_MS, FRAME_MS * (len(frames) + 1), FRAME_MS))
+    assert len(frames) >= round(WALK_S * 1000) // FRAME_MS - 1
+    assert [f.seq for f in frames] == [i % 256 for i in range(len(frames))]
+    # The frames carry the PIC's own walk: its step count and state at each frame's tick.
+    pic_truth = walks["pic"].truth
+    last = frames[-1]
+    row = int(np.searchsorted(pic_truth["tick_ms"], last.tick_ms))
+    assert last.state == int(pic_truth["fw_state"][row])
+
+
+def in_fresh_process(code: str) -> dict:
+    """Run `code` (which prints one JSON line last) in a new Python process: gpsim holds one
+    processor per process and does not always restart it after a walk, so a check that needs
+    a reset of its own gets a processor of its own."""
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_the_eeprom_block_is_honoured():
+    """A stored block is what the PIC runs on after a reset; the latch pulse on the valve pin
+    lasts the stored time; a blank chip runs the defaults and says so (flags bit 1); an
+    out-of-range value is refused before anything is stored."""
+    out = in_fresh_process("""
+        import json
+        from binding.pic import PicFirmware
+        from core.errors import UserError
+        pic = PicFirmware()
+        stored = pic.set_params(latch_pulse_ms=120, debounce_ms=8)
+        pic.reset()
+        same = pic.params == stored
+        on_ms = [ms for ms in range(1, 200)
+                 if pic.step_pins_raw(bytes(10), 10, 0x02 | 0x04, 512) & 0x04]  # INNER, START
+        flags = pic.outputs().flags
+        try:
+            pic.set_params(latch_pulse_ms=0)
+            refused = False
+        except UserError as err:
+            refused = "latch_pulse_ms" in str(err)
+        pic.reset(eeprom_blank=True)
+        blank_defaults = pic.params == pic.default_params
+        pic.step_pins_raw(bytes(10), 10, 0, 512)
+        print(json.dumps({"same": same, "on_ms": on_ms, "flags": flags, "refused": refused,
+                          "blank_defaults": blank_defaults, "blank_flags": pic.outputs().flags,
+                          "blank_state": int(pic.outputs().state)}))
+    """)
+    assert out["same"]
+    assert out["on_ms"][0] == 8                         # START debounced for 8 ms
+    assert len(out["on_ms"]) == 120 and out["on_ms"][-1] - out["on_ms"][0] == 119
+    assert out["flags"] & FLAG_PARAM_DEFAULTS == 0
+    assert out["refused"]
+    assert out["blank_defaults"] and out["blank_flags"] & FLAG_PARAM_DEFAULTS
+    assert out["blank_state"] == int(State.IDLE)
+
+
+def test_sim_target_pic_writes_the_run_directory(tmp_path):
+    from host.telemetry import Decoder
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "host.cli", "sim", "--target", "pic", "--steps",
+                           "2", "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["target"] == "pic" and summary["steps"] == 2
+    assert json.loads((out / "run.json").read_text())["target"] == "pic"
+    dec = Decoder()
+    frames = dec.feed((out / "telemetry.bin").read_bytes())
+    assert frames and dec.stats.crc_failures == 0 and dec.stats.frames_lost == 0
+
+
+def test_a_missing_image_or_shim_is_one_clear_error(tmp_path):
+    from binding.pic import PicFirmware
+
+    with pytest.raises(UserError, match="make firmware"):
+        PicFirmware(build_dir=tmp_path)
+    shutil.copy(COD, tmp_path / "maxloop.cod")
+    shutil.copy(COD.with_suffix(".map"), tmp_path / "maxloop.map")
+    with pytest.raises(UserError, match="make pil"):
+        PicFirmware(build_dir=tmp_path, library=tmp_path / "libmaxloop_pil.so")
+
+
+def test_another_gpsim_version_is_refused(monkeypatch):
+    import binding.pic as pic_binding
+
+    monkeypatch.setattr(pic_binding, "installed_gpsim_version", lambda: "0.32.1-1")
+    with pytest.raises(UserError, match="(?s)0.32.1-1.*make pil"):
+        pic_binding.PicFirmware()
