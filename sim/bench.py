@@ -10,7 +10,9 @@ core, from the same initial state:
   firmware, sensors or force elements (without its chains and muscles the robot collapses
   onto the floor, so this is pymunk with the same bodies, not with the same motion);
 - pymunk inside the walk: the time `Space.step` itself takes in an instrumented closed-loop
-  run, i.e. pymunk with the same bodies *and* the same motion.
+  run, i.e. pymunk with the same bodies *and* the same motion;
+- the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md), each run in a
+  process of its own; shown as not built without `make firmware pil`.
 
 The ratio bare / closed loop says how much the loop costs on top of pymunk itself. Times are
 the CPU time of the benchmarking thread ("on one core": other processes on a shared machine
@@ -34,16 +36,38 @@ from sim.plant.robot import Robot
 
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
+PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
 
 
-def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False) -> tuple[float, float, int]:
-    """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop."""
+def bench_pic(sim_s: float) -> tuple[float, float] | None:
+    """(x real time by CPU, by wall) of one walk on the PIC image, in a process of its own
+    (gpsim holds one processor per process); None if the image or the shim is not built."""
+    import json
+    import subprocess
+    import sys
+    from binding.pic import PIC_BUILD_DIR, PIL_LIBRARY_PATH
+    if not (PIC_BUILD_DIR / "maxloop.cod").is_file() or not PIL_LIBRARY_PATH.is_file():
+        return None
+    proc = subprocess.run([sys.executable, "-m", "sim.bench", "--pic-once", "--sim-s", str(sim_s)],
+                          capture_output=True, text=True, check=True)
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    return out["x_cpu"], out["x_wall"]
+
+
+def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
+                      target: str = "host") -> tuple[float, float, int]:
+    """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop, on the
+    host library or (target "pic") on the PIC image in gpsim."""
     params, loop = load_params(), load_loop_config()
     observers = []
     if gas:
         from sim.plant.energy import GasObserver
         observers.append(GasObserver(None))
-    cosim = Cosim(params, loop, seed=seed, observers=observers)
+    firmware = None
+    if target == "pic":
+        from binding.pic import PicFirmware
+        firmware = PicFirmware()
+    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware)
     result = cosim.run(max_time_s=sim_s)
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
@@ -96,8 +120,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sim.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--sim-s", type=float, default=20.0, help="simulated seconds per figure")
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best counts")
+    ap.add_argument("--pic-once", action="store_true",
+                    help="one closed-loop walk on the PIC image, its figures as JSON (the PIC in "
+                         "gpsim walks once per process)")
     args = ap.parse_args(argv)
+    if args.pic_once:
+        import json
+        x, x_wall, steps = bench_closed_loop(args.sim_s, target="pic")
+        print(json.dumps({"x_cpu": x, "x_wall": x_wall, "steps": steps}))
+        return 0
     console = Console()
+    pic_x = pic_wall_x = None
     loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
     steps = 0
     with console.status("benchmarking (one core)...") as status:
@@ -109,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
             inloop_x = max(inloop_x, bench_pymunk_in_loop(args.sim_s))
+            pic = bench_pic(args.sim_s)
+            if pic is not None:
+                pic_x, pic_wall_x = max(pic_x or 0.0, pic[0]), max(pic_wall_x or 0.0, pic[1])
     dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
                         f"CPU time of one core, best of {args.repeat}")
@@ -121,7 +157,11 @@ def main(argv: list[str] | None = None) -> int:
             ("  the same + gas accounting (as make sim)", gas_x, ""),
             ("plant only (force elements + pymunk)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
-            ("pymunk's own step inside the walk", inloop_x, "")):
+            ("pymunk's own step inside the walk", inloop_x, ""),
+            ("closed loop on the PIC image in gpsim (--target pic)", pic_x, f">= {PIC_TARGET:g}")):
+        if x is None:
+            table.add_row(name, "not built", "", "make firmware pil")
+            continue
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
@@ -129,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")
+    if pic_wall_x is not None:
+        console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time")
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
                   + ("[/green]" if ok_rt else "[/red]") + ", "
