@@ -29,7 +29,7 @@ port packs structs without padding), and the `.map`'s section size checks the tw
 
 gpsim's state is global: one processor per process, loaded once, reset to reuse. A second
 `PicFirmware` in the same process reuses it (the first one must not be used any more);
-parallel walks run in separate processes.
+parallel walks run in separate processes (sweeps and stability do: one per worker).
 """
 from __future__ import annotations
 
@@ -283,13 +283,9 @@ class PicFirmware:
         self.write_eeprom(data)
         self._lib.pil_reset(int(encoder_pins), self.tick_tcy, self.ticks_per_control, LEAD_TCY)
         if not self._lib.pil_reset_ok():
-            # gpsim 0.31 keeps its peripherals' cycle events over a reset; the shim quiets
-            # the USART and stops Timer2 first, which mends most resets, not every one after
-            # a walk (docs/pic.md, "What is not modelled").
-            raise PicUnavailable(
-                "the PIC in gpsim took no timer interrupt after this reset (gpsim 0.31 does not "
-                "always restart a processor reset after a walk)",
-                "walk the PIC once per process: a new process per walk (maxloop sim does)")
+            raise PicUnavailable("the PIC in gpsim took no timer interrupt within 100 ms of a reset",
+                                 "rebuild the image and the shim (make firmware pil) and run make "
+                                 "test; the shim's reset is described in docs/pic.md")
         self._status = self._lib.pil_status()
 
     def eeprom_block(self, params: FirmwareParams | None) -> bytes:

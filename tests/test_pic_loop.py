@@ -13,7 +13,6 @@ import json
 import shutil
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -100,50 +99,50 @@ def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
     assert last.state == int(pic_truth["fw_state"][row])
 
 
-def in_fresh_process(code: str) -> dict:
-    """Run `code` (which prints one JSON line last) in a new Python process: gpsim holds one
-    processor per process and does not always restart it after a walk, so a check that needs
-    a reset of its own gets a processor of its own."""
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+def test_the_eeprom_block_is_honoured(pic, walks):
+    """After a walk (gpsim's reset must restart the USART and the interrupts): a stored block
+    is what the PIC runs on; the latch pulse on the valve pin lasts the stored time; a blank
+    chip runs the defaults and says so (flags bit 1); an out-of-range value is refused before
+    anything is stored."""
+    stored = pic.set_params(latch_pulse_ms=120, debounce_ms=8)
+    pic.reset()
+    assert pic.params == stored
+    on_ms = [ms for ms in range(1, 200)
+             if pic.step_pins_raw(bytes(10), 10, 0x02 | 0x04, 512) & 0x04]   # INNER, START
+    assert on_ms[0] == 8                                # START debounced for 8 ms
+    assert len(on_ms) == 120 and on_ms[-1] - on_ms[0] == 119
+    assert pic.outputs().flags & FLAG_PARAM_DEFAULTS == 0
+    with pytest.raises(UserError, match="latch_pulse_ms"):
+        pic.set_params(latch_pulse_ms=0)
+    pic.reset()
+    assert pic.params == stored
+    pic.reset(eeprom_blank=True)
+    assert pic.params == pic.default_params
+    pic.step_pins_raw(bytes(10), 10, 0, 512)
+    assert pic.outputs().flags & FLAG_PARAM_DEFAULTS
+    assert pic.outputs().state == State.IDLE
+    pic.set_params(pic.default_params)
 
 
-def test_the_eeprom_block_is_honoured():
-    """A stored block is what the PIC runs on after a reset; the latch pulse on the valve pin
-    lasts the stored time; a blank chip runs the defaults and says so (flags bit 1); an
-    out-of-range value is refused before anything is stored."""
-    out = in_fresh_process("""
-        import json
-        from binding.pic import PicFirmware
-        from core.errors import UserError
-        pic = PicFirmware()
-        stored = pic.set_params(latch_pulse_ms=120, debounce_ms=8)
-        pic.reset()
-        same = pic.params == stored
-        on_ms = [ms for ms in range(1, 200)
-                 if pic.step_pins_raw(bytes(10), 10, 0x02 | 0x04, 512) & 0x04]  # INNER, START
-        flags = pic.outputs().flags
-        try:
-            pic.set_params(latch_pulse_ms=0)
-            refused = False
-        except UserError as err:
-            refused = "latch_pulse_ms" in str(err)
-        pic.reset(eeprom_blank=True)
-        blank_defaults = pic.params == pic.default_params
-        pic.step_pins_raw(bytes(10), 10, 0, 512)
-        print(json.dumps({"same": same, "on_ms": on_ms, "flags": flags, "refused": refused,
-                          "blank_defaults": blank_defaults, "blank_flags": pic.outputs().flags,
-                          "blank_state": int(pic.outputs().state)}))
-    """)
-    assert out["same"]
-    assert out["on_ms"][0] == 8                         # START debounced for 8 ms
-    assert len(out["on_ms"]) == 120 and out["on_ms"][-1] - out["on_ms"][0] == 119
-    assert out["flags"] & FLAG_PARAM_DEFAULTS == 0
-    assert out["refused"]
-    assert out["blank_defaults"] and out["blank_flags"] & FLAG_PARAM_DEFAULTS
-    assert out["blank_state"] == int(State.IDLE)
+def test_a_walk_after_resets_starts_clean(pic, walks):
+    """The same processor walks again after resets at any point of the previous walk: every
+    frame from tick 20, CRC-valid, none lost, no missed encoder edge. (Eight walks of scattered
+    lengths: without the shim's reset repairs one of them gets no interrupt at all.)"""
+    from host.telemetry import Decoder
+    from sim.loop.config import load_loop_config
+    from sim.loop.cosim import Cosim
+    from sim.plant.params import load_params
+
+    params, loop = load_params(), load_loop_config()
+    for seconds in np.random.default_rng(1).uniform(0.05, 1.5, 8):
+        run = Cosim(params, loop, seed=5, firmware=pic).run(max_time_s=seconds)
+        dec = Decoder()
+        frames = dec.feed(run.uart)
+        assert frames[0].tick_ms == FRAME_MS and frames[0].seq == 0
+        assert len(frames) >= int(seconds * 1000) // FRAME_MS - 1
+        assert dec.stats.crc_failures == 0 and dec.stats.bytes_skipped == 0
+        assert dec.stats.frames_lost == 0
+        assert run.meta["firmware_end"]["encoder_errors"] == [0, 0, 0, 0]
 
 
 def test_sim_target_pic_writes_the_run_directory(tmp_path):

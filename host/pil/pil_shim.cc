@@ -28,6 +28,8 @@
 #include "breakpoints.h"
 #include "gpsim_time.h"
 #include "interface.h"
+#include "14bit-processors.h"
+#include "intcon.h"
 #include "modules.h"
 #include "pic-processor.h"
 #include "eeprom.h"
@@ -48,8 +50,6 @@ const unsigned PIN_TX = 25;                                 // RC6/TX
 
 // SFR addresses (data sheet) for the USART's bit time.
 const unsigned SFR_SPBRG = 0x99, SFR_TXSTA = 0x98, TXSTA_BRGH = 0x04, TXSTA_TRMT = 0x02;
-const unsigned SFR_INTCON = 0x0B, SFR_T2CON = 0x12, SFR_ADCON0 = 0x1F;
-const unsigned INTCON_GIE = 0x80, T2CON_TMR2ON = 0x04;
 const unsigned SFR_PIR1 = 0x0C, PIR1_TXIF = 0x10, SFR_RCSTA = 0x18, RCSTA_SPEN = 0x80;
 
 const double VDD = 5.0;
@@ -206,13 +206,6 @@ bool usart_idle() {
          (pil.cpu->rma[SFR_PIR1].get_value() & PIR1_TXIF);
 }
 
-// Not inside the interrupt routine (the interrupt clears GIE, its RETFIE sets it again), or
-// the timer that interrupts is off. gpsim takes no interrupt after a reset made inside one.
-bool outside_isr() {
-  return (pil.cpu->rma[SFR_INTCON].get_value() & INTCON_GIE) ||
-         !(pil.cpu->rma[SFR_T2CON].get_value() & T2CON_TMR2ON);
-}
-
 Source *attach_source(unsigned pin_number, const char *name) {
   IOPIN *pin = pil.cpu->get_pin(pin_number);
   if (!pin) return nullptr;
@@ -339,27 +332,29 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   get_cycles().clear_break(&pil.halt);
   get_cycles().clear_break(&pil.feeder);
   pil.n_pins = pil.next_pin = 0;
-  // gpsim 0.31's peripherals do not survive a reset: it leaves their cycle-counter events
-  // as they were, and the firmware's start-up writing the same control value again starts
-  // nothing. Seen here: after a reset the USART's first character never ends (TRMT stays
-  // clear, the firmware, which waits for TRMT, never sends again) and Timer2 never
-  // interrupts. So the old run goes on until the telemetry is quiet, then the USART, Timer2 and the ADC are switched off as firmware would
-  // switch them off, and the start-up switches them on afresh.
-  // Quiet means: no character for two character times (the frame on the wire is over) and
-  // not inside the interrupt routine. A frame takes 12 ms at the worst (docs/pic.md).
+  pil.period_start = ~(guint64)0;   // a Halt break left over from the last period halts nothing
+  get_bp().clear_halt();
+  // gpsim 0.31's USART does not survive a reset: the reset leaves its baud clock's events as
+  // they were, the first character after it never ends, TRMT stays clear and the firmware
+  // (which waits for TRMT) never sends again. So the old run goes on until the telemetry is
+  // quiet (no character for two character times: the frame on the wire is over, it takes
+  // 12 ms at the worst, docs/pic.md), then the serial port is switched off as firmware would
+  // switch it off (SPEN, TXEN cleared), and the start-up switches it on afresh.
   const guint64 quiet_tcy = 2u * 10u * 4u * 256u, limit = get_cycles().get() + 250000u;
   guint64 quiet_since = get_cycles().get();
   while (get_cycles().get() < limit) {
-    if (!(usart_idle() && outside_isr())) quiet_since = get_cycles().get();
+    if (!usart_idle()) quiet_since = get_cycles().get();
     else if (get_cycles().get() - quiet_since >= quiet_tcy) break;
     pil.cpu->step(1, false);
   }
-  pil.cpu->rma[SFR_INTCON].put(0);
   pil.cpu->rma[SFR_RCSTA].put(0);
   pil.cpu->rma[SFR_TXSTA].put(0);
-  pil.cpu->rma[SFR_T2CON].put(0);
-  pil.cpu->rma[SFR_ADCON0].put(0);
   pil.cpu->reset(POR_RESET);
+  // gpsim marks "in the interrupt routine" from the interrupt to its RETFIE and takes no
+  // interrupt meanwhile; a reset does not clear the mark, so a reset made while an
+  // interrupt was pending or in progress would leave Timer2 without interrupts for good.
+  if (_14bit_processor *p14 = dynamic_cast<_14bit_processor *>(pil.cpu))
+    if (p14->intcon) p14->intcon->in_interrupt = false;
   pil.tx->clear();
   // Power-up until just before the first control tick: the start-up code runs, Timer2
   // starts, and the first interrupt's cycle fixes the phase of the fast tick. The control
