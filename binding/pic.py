@@ -220,6 +220,17 @@ def _open_shim(library: Path) -> C.CDLL:
     return lib
 
 
+def check_available(build_dir: str | Path = PIC_BUILD_DIR,
+                    library: str | Path = PIL_LIBRARY_PATH) -> None:
+    """Raise PicUnavailable (a UserError naming the fix) unless a PicFirmware can be made:
+    the image, its map and the shim built, the shim matching the installed gpsim. Loads no
+    processor (a study checks this before it starts its worker processes)."""
+    for path in (Path(build_dir) / "maxloop.cod", Path(build_dir) / "maxloop.map"):
+        if not path.is_file():
+            raise PicUnavailable(f"no PIC image at {path}", "build it: make firmware")
+    _open_shim(Path(library))
+
+
 class PicFirmware:
     """The PIC16F877 image in gpsim, driven like `binding.firmware.Firmware`."""
 
@@ -229,9 +240,7 @@ class PicFirmware:
                  library: str | Path = PIL_LIBRARY_PATH) -> None:
         build_dir = Path(build_dir)
         cod, map_path = build_dir / "maxloop.cod", build_dir / "maxloop.map"
-        for path in (cod, map_path):
-            if not path.is_file():
-                raise PicUnavailable(f"no PIC image at {path}", "build it: make firmware")
+        check_available(build_dir, library)
         lib = _open_shim(Path(library))
         self.ram = RamMap(map_path)
         # The firmware's own rules (ranges, checksum, tick rates, version) from its host build:
@@ -400,11 +409,19 @@ class PicFirmware:
 TARGETS = ("host", "pic")
 
 
+_shared: list[PicFirmware] = []
+
+
 def firmware_for(target: str) -> Firmware | PicFirmware:
-    """The firmware build a walk runs on: "host" (the shared library) or "pic" (the image in
-    gpsim)."""
+    """The firmware build a walk runs on: "host" (a new shared-library instance) or "pic" (the
+    image in gpsim: this process's one PicFirmware, its stored parameters back at the
+    defaults, as a new chip's would be)."""
     if target == "host":
         return Firmware()
     if target == "pic":
-        return PicFirmware()
+        if not _shared:
+            _shared.append(PicFirmware())
+        fw = _shared[0]
+        fw.set_params(fw.default_params)
+        return fw
     raise UserError(f"no firmware target {target!r}", "use --target host or --target pic")

@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the launch scatter (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
+    p.add_argument("--target", choices=("host", "pic"), default="host",
+                   help="the firmware build every walk runs on: the host library (default) or "
+                        "the PIC image in gpsim, one per worker process (make firmware pil)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -66,12 +69,16 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     if not console.is_terminal:
         console = Console(width=140)
+    if args.target == "pic":
+        from binding.pic import check_available
+        check_available()
     points = launch_points(doc, args.launches, args.spread, args.seed)
     with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task("walks", total=len(points))
         walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
-                              progress=lambda done, total: bar.update(task, completed=done))
+                              progress=lambda done, total: bar.update(task, completed=done),
+                              target=args.target)
     fell = sum(w.fell for w in walks)
     results = [estimate(walks, section, seed=args.seed) for section in ("outer", "inner")]
 
@@ -105,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
 def stability_json(args: argparse.Namespace, source: str, walks, results, fell: int) -> dict:
     return {
         "settings": {"params": source, "launches": args.launches,
-                     "spread": args.spread, "seconds": args.seconds, "seed": args.seed},
+                     "spread": args.spread, "seconds": args.seconds, "seed": args.seed,
+                     "target": getattr(args, "target", "host")},
         "fell": fell,
         "launches": [{"launch": dict(w.launch), "steps": len(w.swing_feet), "fell": w.fell} for w in walks],
         "sections": [{

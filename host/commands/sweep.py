@@ -50,6 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="parameter file the values are changed in (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push")
     p.add_argument("--floor", default="level", metavar="SPEC", help="as for maxloop sim")
+    p.add_argument("--target", choices=("host", "pic"), default="host",
+                   help="the firmware build every walk runs on: the host library (default) or "
+                        "the PIC image in gpsim, one per worker process (make firmware pil)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
     p.add_argument("--max-walks", type=int, default=DEFAULT_MAX_WALKS, metavar="N",
@@ -81,8 +84,12 @@ def run(args: argparse.Namespace) -> int:
     floor = parse_floor(args.floor)
     out_dir = args.out or RUNS_DIR / time.strftime("sweep-%Y%m%d-%H%M%S")
 
+    if args.target == "pic":
+        from binding.pic import check_available
+        check_available()
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
-                  launch=args.launch, floor=floor)   # a bad value fails before anything is written
+                  launch=args.launch, floor=floor,
+                  target=args.target)   # a bad value fails before anything is written
     make_out_dir(out_dir)             # before the walks: an unwritable place fails now, not after
     console = Console()
     if not console.is_terminal:       # a log file or a pipe: room for every column

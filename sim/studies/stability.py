@@ -69,8 +69,11 @@ def launch_points(doc: Mapping[str, Any], launches: int, spread: float, seed: in
 
 def walk_launch(args: tuple) -> Walk:
     """Worker: one closed-loop walk from a changed push launch (picklable arguments)."""
-    doc, source, point, seconds = args
-    result = cosim_at(doc, source, point, launch="push").run(max_time_s=seconds)
+    from binding.pic import firmware_for
+
+    doc, source, point, seconds, target = args
+    result = cosim_at(doc, source, point, launch="push",
+                      firmware=firmware_for(target)).run(max_time_s=seconds)
     steps = result.gait.steps
     x = np.array([[getattr(s, k) for k in END_STATE] for s in steps]).reshape(-1, 3)
     return Walk(dict(point), x, tuple(s.swing_foot for s in steps), result.gait.fell)
@@ -78,10 +81,12 @@ def walk_launch(args: tuple) -> Walk:
 
 def walk_launches(doc: Mapping[str, Any], source: str, points: Sequence[Mapping[str, float]],
                   seconds: float, jobs: int | None = None,
-                  progress: Callable[[int, int], None] | None = None) -> list[Walk]:
-    """One walk per launch point (sim/studies/workers.py), each point checked before any walks."""
+                  progress: Callable[[int, int], None] | None = None,
+                  target: str = "host") -> list[Walk]:
+    """One walk per launch point (sim/studies/workers.py), each point checked before any walks,
+    on the host library or (target "pic") the PIC image in gpsim, one per worker process."""
     check_points(doc, points, source)
-    args = [(dict(doc), source, p, seconds) for p in points]
+    args = [(dict(doc), source, p, seconds, target) for p in points]
     return list(map_walks(walk_launch, args, jobs, progress))
 
 

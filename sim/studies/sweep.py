@@ -192,6 +192,7 @@ class WalkSpec:
     seed: int
     launch: str
     floor: Floor
+    target: str = "host"      # the firmware build: "host" or "pic" (binding/pic.py)
 
 
 def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float], **cosim_kw: Any):
@@ -210,8 +211,11 @@ def walk_point(spec: WalkSpec) -> dict[str, Any]:
     from sim.plant.energy import GasObserver
     from sim.loop.report import build_summary, lookup
 
+    from binding.pic import firmware_for
+
     cosim = cosim_at(spec.doc, spec.source, spec.point, seed=spec.seed, launch=spec.launch,
-                     floor=spec.floor, observers=[GasObserver()])
+                     floor=spec.floor, observers=[GasObserver()],
+                     firmware=firmware_for(spec.target))
     summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
     row: dict[str, Any] = dict(spec.point)
     for key in FIGURES:
@@ -234,7 +238,7 @@ class Sweep:
 
     def __init__(self, doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *,
                  seconds: float, seed: int = 0, launch: str = "push",
-                 floor: Floor | None = None) -> None:
+                 floor: Floor | None = None, target: str = "host") -> None:
         points = grid(axes)
         check_points(doc, points, source)
         floor = floor if floor is not None else Floor.level()
@@ -243,9 +247,10 @@ class Sweep:
             raise UserError(f"a floor is both given ({floor.name}) and swept",
                             "leave --floor at level when you --set floor.*")
         self.axes = tuple(axes)
-        self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed))
-                      for p in points]
+        self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed),
+                               target) for p in points]
         self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
+                         "target": target,
                          "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept
                          else floor.name}
 
