@@ -62,6 +62,45 @@ class PicUnavailable(UserError):
     """The PIC image or the shim that runs it cannot be had."""
 
 
+HIST_BINS = 8192
+_LST_LINE = re.compile(r"^([0-9a-fA-F]{6})\s+[0-9a-fA-F]{4}\s.*\t(\w+)\t([^\s;]+)\s*$")
+_MAP_CODE_SYMBOL = re.compile(r"^\s*(\w+)\s+0x([0-9a-fA-F]+)\s+program\s", re.M)
+
+
+@dataclass(frozen=True)
+class TimingMarks:
+    """Program addresses that bracket the interrupt and the control tick in the image, as
+    tools/pic/resources.py brackets them: the vector and the ISR's RETFIE (END_OF_INTERRUPT);
+    the control tick's first act (the ADC's GO: `BSF _ADCON0,2`) and its last (`MOVWF
+    _PORTC`), found in gplink's listing."""
+
+    isr_vector: int
+    isr_retfie: int
+    tick_go: int
+    tick_portc: int
+
+    @classmethod
+    def of(cls, build_dir: Path) -> "TimingMarks":
+        lst, map_path = build_dir / "maxloop.lst", build_dir / "maxloop.map"
+        fix = "rebuild the image (make firmware); the board's control tick must start with the ADC's GO and end with its PORTC write"
+        symbols = {n: int(a, 16) for n, a in _MAP_CODE_SYMBOL.findall(map_path.read_text("latin-1"))}
+        if "END_OF_INTERRUPT" not in symbols:
+            raise PicUnavailable(f"{map_path} has no END_OF_INTERRUPT: cannot find the ISR's RETFIE", fix)
+        go, portc = [], []
+        for line in lst.read_text("latin-1").splitlines():
+            m = _LST_LINE.match(line)
+            if not m:
+                continue
+            addr, op, arg = int(m.group(1), 16), m.group(2).upper(), m.group(3)
+            if op == "BSF" and arg == "_ADCON0,2":
+                go.append(addr)
+            elif op == "MOVWF" and arg == "_PORTC":
+                portc.append(addr)
+        if not portc or not [g for g in go if g < portc[-1]]:
+            raise PicUnavailable(f"no ADC GO before a PORTC write in {lst}", fix)
+        return cls(0x0004, symbols["END_OF_INTERRUPT"], max(g for g in go if g < portc[-1]), portc[-1])
+
+
 # --- RAM by symbol ------------------------------------------------------------------------
 
 _C_SIZES = {"uint8_t": 1, "int8_t": 1, "uint16_t": 2, "int16_t": 2, "uint32_t": 4,
@@ -176,6 +215,9 @@ def _declare(lib: C.CDLL) -> None:
         "pil_step_pins": ([C.c_void_p, u32, u32, u32], u32),
         "pil_read_uart": ([u8p, u32], u32),
         "pil_uart_framing_errors": ([], u32),
+        "pil_profile": ([u32, u32, u32, u32], C.c_int),
+        "pil_profile_clear": ([], None),
+        "pil_profile_hist": ([u32, C.c_void_p, u32, C.c_void_p], u32),
     }
     for name, (argtypes, restype) in sig.items():
         try:
@@ -264,6 +306,7 @@ class PicFirmware:
                                  "processor per process, no unload)",
                                  "run the other image in another process")
         self._lib = lib
+        self._build_dir = build_dir
         self._fields = {name: self.ram[name] for name in (
             "ctl.state", "ctl.fault", "ctl.step_count", "app.tick_ms", "app.flags",
             "app.fast_div", "app.valve_ons", "app.raw_inputs", "enc.lo", "enc.hi",
@@ -404,6 +447,32 @@ class PicFirmware:
     @property
     def uart_framing_errors(self) -> int:
         return int(self._lib.pil_uart_framing_errors())
+
+    # -- timing under the real load --
+
+    def start_timing(self) -> TimingMarks:
+        """Count the cycles of every interrupt and control tick from now on (docs/pic.md,
+        "Timing under the real load"); `timing()` reads them."""
+        marks = TimingMarks.of(self._build_dir)
+        if self._lib.pil_profile(marks.isr_vector, marks.isr_retfie, marks.tick_go,
+                                 marks.tick_portc) != 0:
+            raise PicUnavailable(self._lib.pil_error().decode(errors="replace"),
+                                 "rebuild the image and the shim: make firmware pil")
+        self._lib.pil_profile_clear()
+        return marks
+
+    def timing(self) -> dict[str, dict]:
+        """{"isr", "control_tick", "busy_per_period"}: count, worst, mean (cycles) and the
+        histogram as {cycles: count}."""
+        out = {}
+        for which, name in enumerate(("isr", "control_tick", "busy_per_period")):
+            bins = (C.c_uint32 * HIST_BINS)()
+            stats = (C.c_uint32 * 3)()
+            self._lib.pil_profile_hist(which, bins, HIST_BINS, stats)
+            hist = {i: int(n) for i, n in enumerate(bins) if n}
+            out[name] = {"count": int(stats[0]), "worst": int(stats[1]), "mean": int(stats[2]),
+                         "histogram": hist}
+        return out
 
 
 TARGETS = ("host", "pic")

@@ -51,7 +51,11 @@ def walks(pic):
     host_fw = Firmware()
     out = {}
     for name, fw in (("host", host_fw), ("pic", pic)):
-        out[name] = Cosim(params, loop, seed=3, firmware=fw).run(max_time_s=WALK_S)
+        cosim = Cosim(params, loop, seed=3, firmware=fw)
+        if name == "pic":
+            pic.start_timing()
+        out[name] = cosim.run(max_time_s=WALK_S)
+    out["timing"] = pic.timing()
     host_fw.close()
     return out
 
@@ -97,6 +101,21 @@ def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
     last = frames[-1]
     row = int(np.searchsorted(pic_truth["tick_ms"], last.tick_ms))
     assert last.state == int(pic_truth["fw_state"][row])
+
+
+def test_every_interrupt_and_control_tick_is_timed_and_within_budget(walks):
+    """Under the real walk: one interrupt per fast tick and one control tick per ms, each
+    timed; every interrupt ends inside its 500-cycle fast tick and every control period's
+    busy cycles fit its 5000 (the histograms sum to the counts)."""
+    t = walks["timing"]
+    ms = round(WALK_S * 1000)
+    assert abs(t["isr"]["count"] - 10 * ms) <= 10
+    assert abs(t["control_tick"]["count"] - ms) <= 1
+    assert t["busy_per_period"]["count"] >= ms - 2
+    for name in ("isr", "control_tick", "busy_per_period"):
+        assert sum(t[name]["histogram"].values()) == t[name]["count"]
+    assert 0 < t["isr"]["mean"] < t["isr"]["worst"] < 500
+    assert t["control_tick"]["worst"] < t["busy_per_period"]["worst"] < 5000
 
 
 def test_the_eeprom_block_is_honoured(pic, walks):

@@ -109,6 +109,8 @@ def walk(args: argparse.Namespace, target: str, params: object, loop: object, fl
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       observers=observers, firmware=firmware)
+        if target == "pic":
+            firmware.start_timing()          # cycles of every interrupt and control tick
 
         with Progress(TextColumn(f"[bold]walking ({target})[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
@@ -122,15 +124,27 @@ def walk(args: argparse.Namespace, target: str, params: object, loop: object, fl
 
             result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
         result.meta["target"] = target
-        summary = build_summary(result, extra=[{"target": target}])
+        extra: list[dict] = [{"target": target}]
+        timing = None
+        if target == "pic":
+            timing = firmware.timing()
+            extra.append({"pic_timing": timing_summary(timing, firmware.tick_tcy,
+                                                       firmware.tick_tcy * firmware.ticks_per_control)})
+        summary = build_summary(result, extra=extra)
         from sim.studies.dissipation import dissipation_table_rows
         from sim.plant.energy import energy_table_rows
         rows = energy_table_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         console.print(gait_table(summary, params, extra_rows=rows))
+        if timing is not None:
+            console.print(timing_table(timing, summary["pic_timing"]))
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
+            if timing is not None:
+                p = out_dir / "pic_timing.json"
+                p.write_text(json.dumps(timing, indent=1) + "\n")
+                written.append(p)
             if args.summary_json is not None and args.target != "both":
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
                 args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
@@ -149,6 +163,49 @@ def walk(args: argparse.Namespace, target: str, params: object, loop: object, fl
             if hasattr(obs, "close"):
                 obs.close()
     return result, summary
+
+
+# What each cycle count is held against: the fast tick (the ISR must end before the next
+# one) and the control period (the tick and its period's interrupts must fit in 1 ms).
+def percentile(hist: dict, q: float) -> int:
+    """The smallest cycle count with at least a fraction q of the samples at or below it."""
+    total = sum(hist.values())
+    run = 0
+    for cycles in sorted(hist, key=int):
+        run += hist[cycles]
+        if run >= q * total:
+            return int(cycles)
+    return 0
+
+
+def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
+    """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
+    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
+    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
+    return {name: {"count": t["count"], "mean_cycles": t["mean"],
+                   "p50_cycles": percentile(t["histogram"], 0.5),
+                   "p99_cycles": percentile(t["histogram"], 0.99),
+                   "p999_cycles": percentile(t["histogram"], 0.999),
+                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
+                   "headroom_cycles": budgets[name] - t["worst"]}
+            for name, t in timing.items()}
+
+
+def timing_table(timing: dict, summary: dict) -> "Table":
+    """Cycles of the PIC under the walk: distribution, worst and headroom against the budget."""
+    from rich.table import Table
+
+    t = Table(title="PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
+                    "histograms in pic_timing.json)")
+    for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "budget", "headroom"):
+        t.add_column(col, justify="right")
+    for name, label in (("isr", "interrupt"), ("control_tick", "control tick"),
+                        ("busy_per_period", "busy per 1 ms")):
+        s = summary[name]
+        t.add_row(label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
+                  str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
+                  str(s["budget_cycles"]), str(s["headroom_cycles"]))
+    return t
 
 
 def report_both(runs: dict, out_dir: Path, console: Console) -> None:

@@ -160,6 +160,33 @@ class PinFeeder : public TriggerObject {
   void callback() override;
 };
 
+// Timing under the real load: notify breaks (gpsim runs on, no halt) on the ISR's first
+// instruction and its RETFIE, on the control tick's first act (the ADC's GO) and its last
+// (the PORTC write). Cycles as tools/pic/resources.py counts them: an interrupt from the end
+// of the interrupted instruction (the 2-cycle jump to the vector included) to the end of
+// RETFIE; a control tick from its GO to the end of its PORTC write, its interrupts included;
+// a control period's busy cycles: its tick plus every interrupt after the tick and within
+// PIL_PERIOD of the tick's start.
+struct Histogram {
+  uint32_t bins[PIL_HIST_BINS] = {};
+  uint32_t count = 0, worst = 0;
+  uint64_t sum = 0;
+  void add(uint32_t v) {
+    bins[v < PIL_HIST_BINS ? v : PIL_HIST_BINS - 1]++;
+    count++;
+    sum += v;
+    if (v > worst) worst = v;
+  }
+};
+
+class Mark : public TriggerObject {
+ public:
+  explicit Mark(int kind) : kind_(kind) {}
+  void callback() override;
+ private:
+  int kind_;
+};
+
 struct Pil {
   Processor *cpu = nullptr;
   Source *rb[3] = {};
@@ -175,6 +202,14 @@ struct Pil {
   uint32_t period_tcy = 5000;
   guint64 period_start = 0;
   uint8_t pin_byte = 0;
+  // profiling
+  bool profiling = false;
+  Mark *marks[4] = {};
+  Histogram hist[3];                      // PIL_HIST_ISR, PIL_HIST_TICK, PIL_HIST_BUSY
+  guint64 isr_entry = 0, tick_start = 0, tick_end = 0;
+  bool in_tick = false, tick_open = false;
+  uint64_t busy = 0;
+  uint32_t period_tcy_for_busy = 5000;
   bool reset_ok = false;
   unsigned status_addr[3] = {0, 0, 0};   // RAM addresses of state, fault, flags (0 = none)
   std::string error;
@@ -185,6 +220,43 @@ void set_pin_byte(uint8_t b) {
   pil.pin_byte = b;
   for (unsigned i = 0; i < 8; i++)
     if (changed & (1u << i)) pil.rd[i]->drive((b >> i) & 1u ? VDD : 0.0);
+}
+
+void close_busy_window() {
+  if (pil.tick_open) pil.hist[PIL_HIST_BUSY].add((uint32_t)pil.busy);
+  pil.tick_open = false;
+}
+
+void Mark::callback() {
+  guint64 now = get_cycles().get();
+  switch (kind_) {
+    case 0:   // ISR vector: the interrupt's 2-cycle jump ended now
+      pil.isr_entry = now - 2;
+      break;
+    case 1: { // RETFIE starts now and takes 2 cycles
+      uint32_t n = (uint32_t)(now + 2 - pil.isr_entry);
+      pil.hist[PIL_HIST_ISR].add(n);
+      if (pil.tick_open && !pil.in_tick && pil.isr_entry > pil.tick_end &&
+          pil.isr_entry < pil.tick_start + pil.period_tcy_for_busy)
+        pil.busy += n;
+      break;
+    }
+    case 2:   // the control tick's GO
+      close_busy_window();
+      pil.tick_start = now;
+      pil.in_tick = true;
+      break;
+    case 3:   // the control tick's PORTC write, one cycle
+      if (pil.in_tick) {
+        pil.tick_end = now + 1;
+        uint32_t n = (uint32_t)(pil.tick_end - pil.tick_start);
+        pil.hist[PIL_HIST_TICK].add(n);
+        pil.busy = n;
+        pil.tick_open = true;
+        pil.in_tick = false;
+      }
+      break;
+  }
 }
 
 void Halt::callback() {
@@ -350,6 +422,7 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   pil.cpu->rma[SFR_RCSTA].put(0);
   pil.cpu->rma[SFR_TXSTA].put(0);
   pil.cpu->reset(POR_RESET);
+  pil.in_tick = pil.tick_open = false;   // a profile goes on with the next control tick
   // gpsim marks "in the interrupt routine" from the interrupt to its RETFIE and takes no
   // interrupt meanwhile; a reset does not clear the mark, so a reset made while an
   // interrupt was pending or in progress would leave Timer2 without interrupts for good.
@@ -431,6 +504,38 @@ uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_
 }
 
 uint32_t pil_read_uart(uint8_t *dst, uint32_t cap) { return pil.tx->read(dst, cap); }
+
+int pil_profile(uint32_t isr_vector, uint32_t isr_retfie, uint32_t tick_go, uint32_t tick_portc) {
+  if (pil.profiling) return 0;
+  Quiet quiet;
+  const uint32_t addr[4] = {isr_vector, isr_retfie, tick_go, tick_portc};
+  for (int k = 0; k < 4; k++) {
+    pil.marks[k] = new Mark(k);
+    if (get_bp().set_notify_break(pil.cpu, addr[k], pil.marks[k]) < 0) {
+      pil.error = "gpsim refused a notify break at " + std::to_string(addr[k]);
+      return -1;
+    }
+  }
+  pil.period_tcy_for_busy = pil.period_tcy;
+  pil.profiling = true;
+  return 0;
+}
+
+void pil_profile_clear(void) {
+  for (auto &h : pil.hist) h = Histogram();
+  pil.in_tick = pil.tick_open = false;
+}
+
+uint32_t pil_profile_hist(uint32_t which, uint32_t *bins, uint32_t n, uint32_t *stats) {
+  if (which > 2) return 0;
+  Histogram &h = pil.hist[which];
+  uint32_t m = n < PIL_HIST_BINS ? n : PIL_HIST_BINS;
+  std::memcpy(bins, h.bins, m * sizeof(uint32_t));
+  stats[0] = h.count;
+  stats[1] = h.worst;
+  stats[2] = h.count ? (uint32_t)(h.sum / h.count) : 0;
+  return m;
+}
 
 uint32_t pil_uart_framing_errors(void) { return pil.tx->framing_errors; }
 

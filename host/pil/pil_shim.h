@@ -16,6 +16,7 @@
  *                                       pil_set_status_addresses, 0 = not read)
  *   pil_read_ram(addr)                  one file register (any bank)
  *   pil_read_uart(dst, cap)             bytes decoded from RC6/TX since the last call
+ *   pil_profile(...), pil_profile_hist  cycle histograms of the ISR and the control tick
  */
 #ifndef PIL_SHIM_H
 #define PIL_SHIM_H
@@ -24,6 +25,10 @@
 
 #define PIL_API_VERSION 1u
 #define PIL_MAX_PINS 64u   /* fast ticks per control period, at most */
+#define PIL_HIST_BINS 8192u   /* cycle histograms: one bin per cycle, the last one catches more */
+#define PIL_HIST_ISR 0u
+#define PIL_HIST_TICK 1u
+#define PIL_HIST_BUSY 2u
 
 #ifdef __cplusplus
 extern "C" {
@@ -45,6 +50,12 @@ uint32_t pil_status(void);
 uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code);
 uint32_t pil_read_uart(uint8_t *dst, uint32_t cap);
 uint32_t pil_uart_framing_errors(void);
+/* Timing under the real load (from the call on): program addresses of the ISR's vector and
+ * RETFIE, of the control tick's ADC GO and its PORTC write. Histograms of cycles per
+ * interrupt, per control tick, busy per control period; stats = count, worst, mean. */
+int pil_profile(uint32_t isr_vector, uint32_t isr_retfie, uint32_t tick_go, uint32_t tick_portc);
+void pil_profile_clear(void);
+uint32_t pil_profile_hist(uint32_t which, uint32_t *bins, uint32_t n, uint32_t *stats);
 
 #ifdef __cplusplus
 }
