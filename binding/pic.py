@@ -203,6 +203,7 @@ def _declare(lib: C.CDLL) -> None:
         "pil_api_version": ([], u32),
         "pil_gpsim_version": ([], C.c_char_p),
         "pil_error": ([], C.c_char_p),
+        "pil_messages": ([], C.c_char_p),
         "pil_load": ([C.c_char_p], C.c_int),
         "pil_set_status_addresses": ([u32, u32, u32], None),
         "pil_reset": ([u32, u32, u32, u32], None),
@@ -310,7 +311,7 @@ class PicFirmware:
         self._fields = {name: self.ram[name] for name in (
             "ctl.state", "ctl.fault", "ctl.step_count", "app.tick_ms", "app.flags",
             "app.fast_div", "app.valve_ons", "app.raw_inputs", "enc.lo", "enc.hi",
-            "enc.errors", "tel.overflowed", "params_active")}
+            "enc.errors", "tel.overflowed", "app.overruns", "params_active")}
         lib.pil_set_status_addresses(self._fields["ctl.state"].address,
                                      self._fields["ctl.fault"].address, 0)
         self._stored: FirmwareParams | None = self.default_params
@@ -435,6 +436,12 @@ class PicFirmware:
     def tick_ms(self) -> int:
         return self._read("app.tick_ms")
 
+    @property
+    def overruns(self) -> int:
+        """Control ticks that ended after the next one was due (saturating at 255); the
+        first one raises telemetry flag bit 3 and stops the watchdog being fed."""
+        return self._read("app.overruns")
+
     def read_uart(self) -> bytes:
         """The bytes decoded from RC6/TX since the last call (those whose stop bit is past)."""
         chunks = []
@@ -447,6 +454,10 @@ class PicFirmware:
     @property
     def uart_framing_errors(self) -> int:
         return int(self._lib.pil_uart_framing_errors())
+
+    def messages(self) -> str:
+        """What gpsim reported since the last call (e.g. "Reset on Watch Dog Timer expire")."""
+        return self._lib.pil_messages().decode(errors="replace")
 
     # -- timing under the real load --
 

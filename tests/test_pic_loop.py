@@ -10,6 +10,7 @@ period would move an event by 1 ms: that is a failure here, not noise.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from binding.firmware import Firmware, FLAG_PARAM_DEFAULTS, State
+from binding.firmware import FLAG_CONTROL_OVERRUN, FLAG_PARAM_DEFAULTS, Firmware, State
 from core.errors import UserError
 
 pytestmark = pytest.mark.pic
@@ -96,6 +97,7 @@ def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
     assert [f.tick_ms for f in frames] == list(range(FRAME_MS, FRAME_MS * (len(frames) + 1), FRAME_MS))
     assert len(frames) >= round(WALK_S * 1000) // FRAME_MS - 1
     assert [f.seq for f in frames] == [i % 256 for i in range(len(frames))]
+    assert not any(f.flags & FLAG_CONTROL_OVERRUN for f in frames)   # no tick overran
     # The frames carry the PIC's own walk: its step count and state at each frame's tick.
     pic_truth = walks["pic"].truth
     last = frames[-1]
@@ -197,3 +199,55 @@ def test_another_gpsim_version_is_refused(monkeypatch):
     monkeypatch.setattr(pic_binding, "installed_gpsim_version", lambda: "0.32.1-1")
     with pytest.raises(UserError, match="(?s)0.32.1-1.*make pil"):
         pic_binding.PicFirmware()
+
+
+OVERRUN_AT_MS = 500
+OVERRUN_SCRIPT = """
+import json, sys
+from binding.pic import PicFirmware
+from host.telemetry import Decoder
+pic = PicFirmware(build_dir=sys.argv[1])
+dec, frames, per_ms = Decoder(), [], []
+for ms in range(1, 1001):
+    status = pic.step_pins_raw(bytes(10), 10, 0x02 | (0x04 if ms < 30 else 0), 512)
+    o = pic.outputs()
+    per_ms.append((ms, o.tick_ms, o.flags, int(o.state), status & 0xFF, pic.overruns))
+    frames += [(f.tick_ms, f.flags) for f in dec.feed(pic.read_uart())]
+print(json.dumps({"per_ms": per_ms, "frames": frames, "messages": pic.messages()}))
+"""
+
+
+def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip(tmp_path):
+    """A test image whose control tick 500 burns 1.5 ms more: that tick ends after the next
+    one is due, so the firmware counts an overrun and raises flag bit 3 in every frame from
+    then on, and the board stops feeding the watchdog, which resets the chip into the safe
+    state (valves off, IDLE, flags clear) within its 112-288 ms timeout."""
+    out = tmp_path / "overrun"
+    env = dict(os.environ, MAXLOOP_PIC_OUT=str(out),
+               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={OVERRUN_AT_MS}")
+    build = subprocess.run(["tools/pic/build_firmware.sh"], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, build.stderr[-2000:]
+    # Its own process: gpsim holds one processor per process (this one runs the real image).
+    proc = subprocess.run([sys.executable, "-c", OVERRUN_SCRIPT, str(out)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run = json.loads(proc.stdout)       # the shim keeps gpsim's messages off stdout
+    per_ms = run["per_ms"]
+    # The reset: the valve pins go off (while walking FRONT or BACK is always on).
+    restart = next(ms for ms, tick, flags, state, valves, _ in per_ms
+                   if tick > OVERRUN_AT_MS and valves == 0)
+    before = [r for r in per_ms if r[1] < OVERRUN_AT_MS]
+    assert before and all(flags & FLAG_CONTROL_OVERRUN == 0 for _, _, flags, *_ in before)
+    flagged = [r for r in per_ms if OVERRUN_AT_MS < r[1] and r[0] < restart]
+    assert flagged and all(r[2] & FLAG_CONTROL_OVERRUN and r[5] >= 1 for r in flagged)
+    assert all(r[3] in (int(State.INNER_STANCE), int(State.OUTER_STANCE)) for r in flagged)
+    assert 112 <= restart - OVERRUN_AT_MS <= 300          # the watchdog's timeout
+    after = [r for r in per_ms if r[0] > restart and r[1] < OVERRUN_AT_MS]   # the new run
+    assert after and after[0][1] < 20 and len(after) == len(per_ms) - restart
+    assert all(r[4] == 0 and r[3] == int(State.IDLE) and r[2] & FLAG_CONTROL_OVERRUN == 0
+               for r in after)
+    assert "Watch Dog" in run["messages"]
+    frames = run["frames"]
+    assert any(flags & FLAG_CONTROL_OVERRUN for tick, flags in frames if tick > OVERRUN_AT_MS)
+    assert not any(flags & FLAG_CONTROL_OVERRUN for tick, flags in frames if tick <= OVERRUN_AT_MS)

@@ -19,6 +19,7 @@ static struct {
     uint8_t valve_ons[4];           /* switch-on counters, wrapping */
     uint8_t flags;
     uint8_t frame_countdown;        /* control ticks to the next frame, this one included */
+    uint8_t overruns;               /* ticks that ended after the next one was due */
 } app;
 
 void app_init(const params_t *stored, uint8_t encoder_pins)
@@ -42,6 +43,7 @@ void app_init(const params_t *stored, uint8_t encoder_pins)
     for (i = 0u; i < 4u; i++)
         app.valve_ons[i] = 0u;
     app.frame_countdown = TELEMETRY_PERIOD_MS;
+    app.overruns = 0u;
     encoder_reset(encoder_pins);
     switches_reset();
     controller_reset();
@@ -93,6 +95,13 @@ void app_control_tick(uint8_t inputs, uint16_t adc_code)
     if (app.frame_countdown == 0u) {
         app.frame_countdown = TELEMETRY_PERIOD_MS;
         telemetry_send();
+    }
+    /* The ISR already made the next tick due: this one (with its period's interrupts) did
+     * not fit its 1 ms. An 8-bit read of the ISR's counter is atomic on the PIC. */
+    if (app.control_due != app.control_done) {
+        app.flags |= FLAG_CONTROL_OVERRUN;
+        if (app.overruns != 255u)
+            app.overruns++;
     }
 }
 

@@ -9,7 +9,9 @@
  *                         while (UART free && uartq_count()) TXREG = uartq_pop();
  *
  * app_control_due() counts pending control ticks, so a control tick that overruns its 1 ms
- * (the frame tick does the most work) is caught up, never lost. */
+ * (the frame tick does the most work) is caught up, never lost; the overrun is counted and
+ * flagged (FLAG_CONTROL_OVERRUN) for the board to react to (the PIC lets its watchdog reset
+ * it). On the host board ticks run back to back and never overrun. */
 #ifndef APP_H
 #define APP_H
 
@@ -20,6 +22,7 @@
 #define FLAG_PARAM_REFUSED 0x01u      /* a parameter block was refused (out of range) */
 #define FLAG_PARAM_DEFAULTS 0x02u     /* stored block blank/corrupt/refused: defaults in use */
 #define FLAG_UART_OVERFLOW 0x04u      /* a frame was dropped for lack of queue room */
+#define FLAG_CONTROL_OVERRUN 0x08u    /* a control tick ended after the next one was due */
 
 /* stored: the parameter block read from EEPROM (checksum already verified by the board), or
  * NULL if it was blank or corrupt. A NULL or out-of-range block gives the defaults. */

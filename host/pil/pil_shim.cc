@@ -23,6 +23,7 @@
 #include <cstdio>
 #include <cstring>
 #include <iostream>
+#include <sstream>
 #include <string>
 
 #include "breakpoints.h"
@@ -213,6 +214,7 @@ struct Pil {
   bool reset_ok = false;
   unsigned status_addr[3] = {0, 0, 0};   // RAM addresses of state, fault, flags (0 = none)
   std::string error;
+  std::ostringstream messages;            // what gpsim writes to std::cout while it runs
 } pil;
 
 void set_pin_byte(uint8_t b) {
@@ -341,6 +343,13 @@ const char *pil_gpsim_version(void) { return PIL_GPSIM_VERSION; }
 
 const char *pil_error(void) { return pil.error.c_str(); }
 
+const char *pil_messages(void) {
+  static std::string text;
+  text = pil.messages.str();
+  pil.messages.str("");
+  return text.c_str();
+}
+
 int pil_load(const char *cod_path) {
   if (pil.cpu) {
     pil.error = "a PIC image is already loaded in this process (gpsim holds one processor)";
@@ -356,6 +365,10 @@ int pil_load(const char *cod_path) {
     return -1;
   }
   pil.cpu = cpu;
+  // gpsim reports events of the run (a watchdog reset...) on std::cout: keep the caller's
+  // stdout clean and the text for pil_messages().
+  std::cout.flush();
+  std::cout.rdbuf(pil.messages.rdbuf());
   static const char *rb_names[3] = {"rb0", "rb1", "rb2"};
   for (unsigned i = 0; i < 3; i++) pil.rb[i] = attach_source(PIN_RB[i], rb_names[i]);
   for (unsigned i = 0; i < 8; i++) {

@@ -37,6 +37,7 @@ extern "C" {
 uint32_t pil_api_version(void);
 const char *pil_gpsim_version(void);   /* the gpsim version the shim was built against */
 const char *pil_error(void);
+const char *pil_messages(void);        /* gpsim's messages since the last call (watchdog resets...) */
 int pil_load(const char *cod_path);
 void pil_set_status_addresses(uint32_t state_addr, uint32_t fault_addr, uint32_t flags_addr);
 void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_control,

@@ -7,7 +7,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
-OUT=build/pic16f877
+# MAXLOOP_PIC_OUT and MAXLOOP_PIC_DEFINES (e.g. -DML_TEST_OVERRUN_AT_MS=500) build a test image
+# elsewhere; `make firmware` sets neither.
+OUT=${MAXLOOP_PIC_OUT:-build/pic16f877}
+DEFINES=${MAXLOOP_PIC_DEFINES:-}
 OBJ=$OUT/obj
 LKR=/usr/share/gputils/lkr/16f877_g.lkr
 
@@ -23,7 +26,8 @@ OBJECTS=()
 for src in "${SOURCES[@]}"; do
   name=$(basename "$src" .c)
   case $src in firmware/bsp/*) name=bsp_$name ;; esac
-  if ! SDCC_PIC14_SPLIT_LOCALS=1 "$SDCC" -mpic14 -p16f877 --std-c99 --no-warn-non-free \
+  # shellcheck disable=SC2086  # DEFINES is a list of -D options
+  if ! SDCC_PIC14_SPLIT_LOCALS=1 "$SDCC" -mpic14 -p16f877 --std-c99 --no-warn-non-free $DEFINES \
         -Ifirmware/src -Ifirmware/bsp/pic16f877 -c "$src" -o "$OBJ/$name.o" >"$OBJ/$name.log" 2>&1; then
     cat "$OBJ/$name.log" >&2
     echo "maxloop: SDCC (pic14) could not compile $src (messages above)" >&2

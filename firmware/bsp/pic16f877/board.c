@@ -90,6 +90,19 @@ static uint8_t uart_ready(void)
     return (uint8_t)((TXSTA & TXSTA_TRMT) != 0u);
 }
 
+#ifdef ML_TEST_OVERRUN_AT_MS
+/* Test image only (tests/test_pic_loop.py builds it): control tick ML_TEST_OVERRUN_AT_MS burns
+ * about 1.5 ms more, so the overrun flag and the watchdog's reaction can be seen. */
+static void test_burn(void)
+{
+    volatile uint16_t n;
+    if (app_tick_ms() != (uint32_t)ML_TEST_OVERRUN_AT_MS)
+        return;
+    for (n = 0u; n < 120u; n++) {
+    }
+}
+#endif
+
 /* One 1 kHz control tick. The ADC result is the conversion started one tick ago (19 us of
  * the 1000), so no cycle is spent waiting for it. */
 static void control_tick(void)
@@ -98,6 +111,9 @@ static void control_tick(void)
     ADCON0 |= ADCON0_GO;
     app_control_tick((uint8_t)(~PORTB & BOARD_SWITCH_MASK), adc);
     PORTC = (uint8_t)(app_valves() & BOARD_VALVE_MASK);
+#ifdef ML_TEST_OVERRUN_AT_MS
+    test_burn();
+#endif
 }
 
 void main(void)
@@ -111,7 +127,11 @@ void main(void)
     ADCON0 |= ADCON0_GO;      /* a first conversion for the first control tick */
     timer_init();
     for (;;) {
-        __asm clrwdt __endasm;
+        /* After a control tick overran its 1 ms the watchdog is fed no more: within 112-288 ms
+         * it resets the chip into the safe state (every pin an input, the valves off; the
+         * frames until then carry the flag). Late valve timing is no gait to go on with. */
+        if ((app_flags() & FLAG_CONTROL_OVERRUN) == 0u)
+            __asm clrwdt __endasm;
         while (app_control_due())
             control_tick();
         if (uart_ready() && uartq_count() != 0u)
