@@ -218,6 +218,8 @@ def _declare(lib: C.CDLL) -> None:
         "pil_uart_framing_errors": ([], u32),
         "pil_profile": ([u32, u32, u32, u32], C.c_int),
         "pil_profile_clear": ([], None),
+        "pil_clock": ([C.c_int], None),
+        "pil_clock_read": ([C.c_void_p], None),
         "pil_profile_hist": ([u32, C.c_void_p, u32, C.c_void_p], u32),
     }
     for name, (argtypes, restype) in sig.items():
@@ -458,6 +460,25 @@ class PicFirmware:
     def messages(self) -> str:
         """What gpsim reported since the last call (e.g. "Reset on Watch Dog Timer expire")."""
         return self._lib.pil_messages().decode(errors="replace")
+
+    def clock(self, on: bool = True) -> None:
+        """Count the wall time of each step call and of gpsim's run inside it (make bench)."""
+        self._lib.pil_clock(1 if on else 0)
+
+    def clock_read(self) -> tuple[int, float, float]:
+        """(step calls, seconds inside the calls, seconds of those inside gpsim's run)."""
+        out = (C.c_uint64 * 3)()
+        self._lib.pil_clock_read(out)
+        return int(out[0]), out[1] * 1e-9, out[2] * 1e-9
+
+    def call_overhead_s(self, calls: int = 100_000) -> float:
+        """Seconds a ctypes call into the shim costs (a call that does nearly nothing)."""
+        import time
+        fn = self._lib.pil_status
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        return (time.perf_counter() - t0) / calls
 
     # -- timing under the real load --
 

@@ -12,7 +12,10 @@ core, from the same initial state:
 - pymunk inside the walk: the time `Space.step` itself takes in an instrumented closed-loop
   run, i.e. pymunk with the same bodies *and* the same motion;
 - the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md), each run in a
-  process of its own; shown as not built without `make firmware pil`.
+  process of its own (shown as not built without `make firmware pil`), and what its coupling
+  costs per 1 ms step: the ctypes call (timed on a call that does nearly nothing) plus the
+  shim's work outside gpsim's run (timed inside the shim), against the whole step (wall
+  clock). Targets: at least 5x real time, coupling at most 5 % of the step.
 
 The ratio bare / closed loop says how much the loop costs on top of pymunk itself. Times are
 the CPU time of the benchmarking thread ("on one core": other processes on a shared machine
@@ -37,10 +40,11 @@ from sim.plant.robot import Robot
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
+COUPLING_TARGET = 0.05    # and the coupling under 5 % of its step
 
 
-def bench_pic(sim_s: float) -> tuple[float, float] | None:
-    """(x real time by CPU, by wall) of one walk on the PIC image, in a process of its own
+def bench_pic(sim_s: float) -> dict | None:
+    """bench_pic_coupling's figures of one walk on the PIC image, in a process of its own
     (gpsim holds one processor per process); None if the image or the shim is not built."""
     import json
     import subprocess
@@ -50,8 +54,27 @@ def bench_pic(sim_s: float) -> tuple[float, float] | None:
         return None
     proc = subprocess.run([sys.executable, "-m", "sim.bench", "--pic-once", "--sim-s", str(sim_s)],
                           capture_output=True, text=True, check=True)
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    return out["x_cpu"], out["x_wall"]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_pic_coupling(sim_s: float) -> dict:
+    """One closed-loop walk on the PIC image: its speed and what the coupling costs per 1 ms
+    step (the ctypes call and the shim's work outside gpsim's run) against the whole step."""
+    from binding.pic import PicFirmware
+    params, loop = load_params(), load_loop_config()
+    fw = PicFirmware()
+    cosim = Cosim(params, loop, seed=0, firmware=fw)
+    fw.clock(True)
+    result = cosim.run(max_time_s=sim_s)
+    calls, in_call_s, in_run_s = fw.clock_read()
+    fw.clock(False)
+    ctypes_s = fw.call_overhead_s()
+    step_s = result.wall_s / calls
+    coupling_s = (in_call_s - in_run_s) / calls + ctypes_s
+    return {"x_cpu": result.speed_x_real_time_cpu, "x_wall": result.speed_x_real_time,
+            "steps": len(result.gait.steps), "step_us": step_s * 1e6,
+            "gpsim_us": in_run_s / calls * 1e6, "coupling_us": coupling_s * 1e6,
+            "coupling_fraction": coupling_s / step_s}
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
@@ -126,11 +149,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.pic_once:
         import json
-        x, x_wall, steps = bench_closed_loop(args.sim_s, target="pic")
-        print(json.dumps({"x_cpu": x, "x_wall": x_wall, "steps": steps}))
+        print(json.dumps(bench_pic_coupling(args.sim_s)))
         return 0
     console = Console()
     pic_x = pic_wall_x = None
+    pic_best: dict = {}
     loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
     steps = 0
     with console.status("benchmarking (one core)...") as status:
@@ -144,7 +167,9 @@ def main(argv: list[str] | None = None) -> int:
             inloop_x = max(inloop_x, bench_pymunk_in_loop(args.sim_s))
             pic = bench_pic(args.sim_s)
             if pic is not None:
-                pic_x, pic_wall_x = max(pic_x or 0.0, pic[0]), max(pic_wall_x or 0.0, pic[1])
+                if pic_x is None or pic["x_cpu"] > pic_x:
+                    pic_best = pic
+                pic_x, pic_wall_x = max(pic_x or 0.0, pic["x_cpu"]), max(pic_wall_x or 0.0, pic["x_wall"])
     dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
                         f"CPU time of one core, best of {args.repeat}")
@@ -170,7 +195,13 @@ def main(argv: list[str] | None = None) -> int:
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")
     if pic_wall_x is not None:
-        console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time")
+        ok_c = pic_best["coupling_fraction"] <= COUPLING_TARGET
+        console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time; "
+                      f"per 1 ms step {pic_best['step_us']:.0f} us, gpsim's run {pic_best['gpsim_us']:.0f} us, "
+                      f"the coupling (ctypes call + the shim outside gpsim) {pic_best['coupling_us']:.1f} us = "
+                      + ("[green]" if ok_c else "[red]")
+                      + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
+                      f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
                   + ("[/green]" if ok_rt else "[/red]") + ", "

@@ -17,6 +17,7 @@
 // pin's edges with their cycle and an 8N1 decoder samples each bit at its middle. The bit time
 // is the USART's own, from SPBRG and BRGH as the firmware set them.
 #include <fcntl.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <cstdint>
@@ -215,7 +216,16 @@ struct Pil {
   unsigned status_addr[3] = {0, 0, 0};   // RAM addresses of state, fault, flags (0 = none)
   std::string error;
   std::ostringstream messages;            // what gpsim writes to std::cout while it runs
+  // coupling cost (make bench): time inside pil_step_pins, and inside gpsim's run
+  bool clocking = false;
+  uint64_t call_ns = 0, run_ns = 0, calls = 0;
 } pil;
+
+uint64_t now_ns() {
+  timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (uint64_t)t.tv_sec * 1000000000u + (uint64_t)t.tv_nsec;
+}
 
 void set_pin_byte(uint8_t b) {
   uint8_t changed = (uint8_t)(b ^ pil.pin_byte);
@@ -491,6 +501,8 @@ uint32_t pil_status(void) {
 }
 
 uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code) {
+  const uint64_t t0 = pil.clocking ? now_ns() : 0;
+  uint64_t in_run = 0;
   const uint32_t period_tcy = pil.period_tcy;
   // Switches are active low (closed pulls the pin to ground).
   for (unsigned i = 0; i < 3; i++) pil.rb[i]->drive((inputs >> i) & 1u ? 0.0 : VDD);
@@ -509,11 +521,30 @@ uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_
   pil.period_start = start + period_tcy;
   while (get_cycles().get() < pil.period_start) {
     get_cycles().set_break(pil.period_start, &pil.halt);
+    const uint64_t r0 = pil.clocking ? now_ns() : 0;
     pil.cpu->run(false);
+    if (pil.clocking) in_run += now_ns() - r0;
     get_bp().clear_halt();
   }
   pil.tx->catch_up(get_cycles().get());
-  return pil_status();
+  uint32_t status = pil_status();
+  if (pil.clocking) {
+    pil.call_ns += now_ns() - t0;
+    pil.run_ns += in_run;
+    pil.calls++;
+  }
+  return status;
+}
+
+void pil_clock(int on) {
+  pil.clocking = on != 0;
+  pil.call_ns = pil.run_ns = pil.calls = 0;
+}
+
+void pil_clock_read(uint64_t *out) {
+  out[0] = pil.calls;
+  out[1] = pil.call_ns;
+  out[2] = pil.run_ns;
 }
 
 uint32_t pil_read_uart(uint8_t *dst, uint32_t cap) { return pil.tx->read(dst, cap); }
@@ -521,14 +552,28 @@ uint32_t pil_read_uart(uint8_t *dst, uint32_t cap) { return pil.tx->read(dst, ca
 int pil_profile(uint32_t isr_vector, uint32_t isr_retfie, uint32_t tick_go, uint32_t tick_portc) {
   if (pil.profiling) return 0;
   Quiet quiet;
+  // gpsim opens an (empty) trace log, gpsim.log, in the working directory when the first
+  // notify break is made: make them in a directory of our own, then remove it.
+  char dir[] = "/tmp/maxloop-pil-XXXXXX";
+  int cwd = open(".", O_RDONLY | O_DIRECTORY);
+  bool moved = mkdtemp(dir) != nullptr && chdir(dir) == 0;
   const uint32_t addr[4] = {isr_vector, isr_retfie, tick_go, tick_portc};
-  for (int k = 0; k < 4; k++) {
+  bool ok = true;
+  for (int k = 0; k < 4 && ok; k++) {
     pil.marks[k] = new Mark(k);
     if (get_bp().set_notify_break(pil.cpu, addr[k], pil.marks[k]) < 0) {
       pil.error = "gpsim refused a notify break at " + std::to_string(addr[k]);
-      return -1;
+      ok = false;
     }
   }
+  if (moved) {
+    std::string log = std::string(dir) + "/gpsim.log";
+    if (cwd >= 0 && fchdir(cwd) != 0) pil.error = "cannot return to the working directory";
+    unlink(log.c_str());
+    rmdir(dir);
+  }
+  if (cwd >= 0) close(cwd);
+  if (!ok) return -1;
   pil.period_tcy_for_busy = pil.period_tcy;
   pil.profiling = true;
   return 0;
