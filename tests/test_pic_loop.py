@@ -166,20 +166,33 @@ def test_a_walk_after_resets_starts_clean(pic, walks):
         assert run.meta["firmware_end"]["encoder_errors"] == [0, 0, 0, 0]
 
 
-def test_sim_target_pic_writes_the_run_directory(tmp_path):
+def test_sim_target_both_writes_both_runs_and_their_comparison(tmp_path):
+    """`maxloop sim --target both`: a run directory per build (summary.json says which), the
+    PIC's telemetry.bin decodes, and compare.json pairs every valve event at 0 ms."""
     from host.telemetry import Decoder
 
-    out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "sim", "--target", "pic", "--steps",
-                           "2", "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
+    out = tmp_path / "both"
+    proc = subprocess.run([sys.executable, "-m", "host.cli", "sim", "--target", "both", "--steps",
+                           "3", "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["target"] == "pic" and summary["steps"] == 2
-    assert json.loads((out / "run.json").read_text())["target"] == "pic"
+    for target in ("host", "pic"):
+        summary = json.loads((out / target / "summary.json").read_text())
+        assert summary["target"] == target and summary["steps"] == 3
+        assert json.loads((out / target / "run.json").read_text())["target"] == target
+    pic_summary = json.loads((out / "pic" / "summary.json").read_text())
+    assert pic_summary["pic_timing"]["busy_per_period"]["headroom_cycles"] > 0
+    assert (out / "pic" / "pic_timing.json").is_file()
     dec = Decoder()
-    frames = dec.feed((out / "telemetry.bin").read_bytes())
+    frames = dec.feed((out / "pic" / "telemetry.bin").read_bytes())
     assert frames and dec.stats.crc_failures == 0 and dec.stats.frames_lost == 0
+    cmp = json.loads((out / "compare.json").read_text())
+    ev = cmp["valve_events"]
+    assert ev["host"] == ev["pic"] == ev["paired"] >= 6 and ev["unpaired_or_different"] == 0
+    assert ev["largest_abs_difference_ms"] == 0
+    assert cmp["gait"]["steps"]["host"] == cmp["gait"]["steps"]["pic"] == 3
+    for name in ("valves", "state", "step_count", "fault", "inputs"):
+        assert cmp["telemetry"]["fields"][name]["frames_differing"] == 0
 
 
 def test_a_missing_image_or_shim_is_one_clear_error(tmp_path):
