@@ -149,6 +149,26 @@ def _struct_layouts(sources: list[Path], defines: dict[str, int]) -> dict[tuple[
     return out
 
 
+def hex_program_words(hex_path: Path) -> dict[int, int]:
+    """Program memory words of an Intel hex image (PIC16: byte address = 2 x word address,
+    words little-endian), below the configuration word's 0x2000."""
+    words: dict[int, int] = {}
+    base = 0
+    for line in hex_path.read_text("latin-1").split():
+        if not line.startswith(":"):
+            continue
+        raw = bytes.fromhex(line[1:])
+        count, addr, kind, data = raw[0], (raw[1] << 8) | raw[2], raw[3], raw[4:4 + raw[0]]
+        if kind == 4:
+            base = ((data[0] << 8) | data[1]) << 16
+        elif kind == 0:
+            for i in range(0, count - 1, 2):
+                word_addr = (base + addr + i) // 2
+                if word_addr < 0x2000:
+                    words[word_addr] = data[i] | (data[i + 1] << 8)
+    return words
+
+
 class RamMap:
     """Addresses of the firmware's variables in the linked image: `ram["ctl.state"]`."""
 
@@ -212,6 +232,7 @@ def _declare(lib: C.CDLL) -> None:
         "pil_cycles": ([], u64),
         "pil_eeprom_write": ([C.c_void_p, u32, u32], None),
         "pil_read_ram": ([u32], u32),
+        "pil_program_word": ([u32], u32),
         "pil_status": ([], u32),
         "pil_step_pins": ([C.c_void_p, u32, u32, u32], u32),
         "pil_read_uart": ([u8p, u32], u32),
@@ -304,6 +325,17 @@ class PicFirmware:
                 raise PicUnavailable(lib.pil_error().decode(errors="replace").strip(),
                                      "rebuild the image (make firmware) and the shim (make pil)")
             _loaded.update(cod=key, lib=lib)
+            # gpsim accepts a damaged .cod without a word: the program it loaded must be the
+            # image a programmer gets (the .hex of the same build).
+            hex_path = build_dir / "maxloop.hex"
+            if hex_path.is_file():
+                words = hex_program_words(hex_path)
+                bad = [a for a, w in words.items() if lib.pil_program_word(a) != w]
+                if not words or bad:
+                    raise PicUnavailable(
+                        f"the program gpsim loaded from {cod} is not the image in {hex_path} "
+                        f"({len(bad)} of {len(words)} words differ): the .cod is damaged or stale",
+                        "rebuild the image: make firmware")
         elif _loaded["cod"] != key:
             raise PicUnavailable(f"this process already runs {_loaded['cod']} in gpsim (one "
                                  "processor per process, no unload)",

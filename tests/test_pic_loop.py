@@ -14,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -206,6 +207,22 @@ def test_a_missing_image_or_shim_is_one_clear_error(tmp_path):
         PicFirmware(build_dir=tmp_path, library=tmp_path / "libmaxloop_pil.so")
 
 
+def test_a_damaged_cod_is_one_clear_error(tmp_path):
+    """gpsim loads a truncated .cod without complaint; the binding compares the program it
+    loaded with the build's .hex and refuses it (in a process of its own: one processor per
+    process)."""
+    for name in ("maxloop.hex", "maxloop.map", "maxloop.lst"):
+        shutil.copy(COD.with_name(name), tmp_path / name)
+    (tmp_path / "maxloop.cod").write_bytes(COD.read_bytes()[:3000])
+    code = ("import sys\nfrom binding.pic import PicFirmware\nfrom core.errors import UserError\n"
+            "try:\n    PicFirmware(build_dir=sys.argv[1])\nexcept UserError as err:\n"
+            "    print(err)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "damaged" in proc.stdout and "make firmware" in proc.stdout
+
+
 def test_another_gpsim_version_is_refused(monkeypatch):
     import binding.pic as pic_binding
 
@@ -230,12 +247,23 @@ print(json.dumps({"per_ms": per_ms, "frames": frames, "messages": pic.messages()
 """
 
 
-def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip(tmp_path):
+@pytest.fixture
+def short_tmp():
+    """A temporary directory of a plain name: gpsim's command line (which the image's resource
+    report drives) did not run the image loaded from some of pytest's directories (seen with
+    /tmp/pytest-of-root/pytest-110/test_an_overrunning_control_ti0/, not with pytest-99 or
+    mkdtemp's names; not understood), so the test image is built in one of mkdtemp's."""
+    path = Path(tempfile.mkdtemp(prefix="ml-pil-"))
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip(short_tmp):
     """A test image whose control tick 500 burns 1.5 ms more: that tick ends after the next
     one is due, so the firmware counts an overrun and raises flag bit 3 in every frame from
     then on, and the board stops feeding the watchdog, which resets the chip into the safe
     state (valves off, IDLE, flags clear) within its 112-288 ms timeout."""
-    out = tmp_path / "overrun"
+    out = short_tmp / "overrun"
     env = dict(os.environ, MAXLOOP_PIC_OUT=str(out),
                MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={OVERRUN_AT_MS}")
     build = subprocess.run(["tools/pic/build_firmware.sh"], cwd=ROOT, env=env,

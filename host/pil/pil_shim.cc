@@ -9,9 +9,12 @@
 //
 // gpsim's state is global: one processor per process, loaded once, reset to reuse.
 //
-// Time: cycle 0 is the reset. A control period is PIL_PERIOD_TCY cycles (1 ms at 5 MHz); the
-// pin byte of fast tick k of a period is on RD0-RD7 from cycle start + k * tick_tcy on, so the
-// ISR (every 500 cycles, Timer2) samples each byte once, as ml_step_pins hands them over.
+// Time: gpsim's cycle counter runs on over resets. After a reset the shim runs the start-up to
+// the first interrupt, which fixes Timer2's phase, and starts control period 1 lead_tcy cycles
+// before the interrupt that makes control tick 1 due. A period is tick_tcy * ticks_per_control
+// cycles (1 ms at 5 MHz); the pin byte of fast tick k of a period is on RD0-RD7 from the
+// period's start + k * tick_tcy on, so each interrupt samples one byte, as ml_step_pins hands
+// them over, and the control tick reads the switches set at the period's start.
 //
 // Telemetry: gpsim has no hook for transmitted bytes, so a passive stimulus on RC6 records the
 // pin's edges with their cycle and an 8N1 decoder samples each bit at its middle. The bit time
@@ -86,6 +89,7 @@ class UartMonitor : public stimulus {
     in_frame = false;
     n_out = 0;
     framing_errors = 0;
+    dropped = 0;
     edges = 0;
   }
   // Sample every pending bit whose instant is before `now` at the line's level then.
@@ -97,7 +101,10 @@ class UartMonitor : public stimulus {
         next_sample = start + (guint64)((bit_index + 1.5) * bit_tcy);
       } else {  // stop bit
         if (level) {
-          if (n_out < sizeof out) out[n_out++] = shift;
+          if (n_out < sizeof out)
+            out[n_out++] = shift;
+          else
+            dropped++;   // nobody read for 64 KiB (35 s of telemetry)
         } else {
           framing_errors++;
         }
@@ -131,6 +138,7 @@ class UartMonitor : public stimulus {
   }
   Processor *cpu = nullptr;
   uint32_t framing_errors = 0;
+  uint32_t dropped = 0;
   uint32_t edges = 0;
 
  private:
@@ -164,11 +172,11 @@ class PinFeeder : public TriggerObject {
 
 // Timing under the real load: notify breaks (gpsim runs on, no halt) on the ISR's first
 // instruction and its RETFIE, on the control tick's first act (the ADC's GO) and its last
-// (the PORTC write). Cycles as tools/pic/resources.py counts them: an interrupt from the end
-// of the interrupted instruction (the 2-cycle jump to the vector included) to the end of
-// RETFIE; a control tick from its GO to the end of its PORTC write, its interrupts included;
-// a control period's busy cycles: its tick plus every interrupt after the tick and within
-// PIL_PERIOD of the tick's start.
+// (the PORTC write). The brackets of tools/pic/resources.py (its counts can differ by a
+// cycle): an interrupt from the end of the interrupted instruction (the 2-cycle jump to the
+// vector included) to the end of RETFIE; a control tick from its GO to the end of its PORTC
+// write, its interrupts included; a control period's busy cycles: its tick plus every
+// interrupt after the tick and within one control period of the tick's start.
 struct Histogram {
   uint32_t bins[PIL_HIST_BINS] = {};
   uint32_t count = 0, worst = 0;
@@ -388,17 +396,15 @@ int pil_load(const char *cod_path) {
   pil.an0 = attach_source(PIN_AN0, "an0");
   for (unsigned i = 0; i < 4; i++) pil.rc[i] = cpu->get_pin(PIN_RC[i]);
   IOPIN *tx = cpu->get_pin(PIN_TX);
-  for (unsigned i = 0; i < 3; i++)
-    if (!pil.rb[i]) pil.error = "no pin RB" + std::to_string(i);
-  if (!pil.an0 || !tx || !pil.rc[0]) {
-    pil.error = "the processor has not the PIC16F877's DIP-40 pins";
+  bool pins_ok = pil.an0 && tx;
+  for (unsigned i = 0; i < 3; i++) pins_ok = pins_ok && pil.rb[i];
+  for (unsigned i = 0; i < 8; i++) pins_ok = pins_ok && pil.rd[i];
+  for (unsigned i = 0; i < 4; i++) pins_ok = pins_ok && pil.rc[i];
+  if (!pins_ok) {
+    pil.error = "the processor in the .cod has not the PIC16F877's DIP-40 pins";
+    pil.cpu = nullptr;
     return -1;
   }
-  for (unsigned i = 0; i < 8; i++)
-    if (!pil.rd[i]) {
-      pil.error = "no pin RD" + std::to_string(i);
-      return -1;
-    }
   Stimulus_Node *node = new Stimulus_Node("ml_pil_net_tx");
   pil.tx = new UartMonitor("ml_pil_tx_monitor");
   pil.tx->cpu = cpu;
@@ -487,6 +493,10 @@ int pil_reset_ok(void) { return pil.reset_ok ? 1 : 0; }
 void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start) {
   EEPROM *ee = dynamic_cast<pic_processor *>(pil.cpu)->get_eeprom();
   for (uint32_t i = 0; i < n; i++) ee->change_rom(start + i, data[i]);
+}
+
+uint32_t pil_program_word(uint32_t addr) {
+  return pil.cpu->get_program_memory_at_address(addr) & 0x3FFFu;
 }
 
 uint32_t pil_read_ram(uint32_t addr) { return pil.cpu->rma[addr].get_value() & 0xFFu; }
@@ -596,5 +606,7 @@ uint32_t pil_profile_hist(uint32_t which, uint32_t *bins, uint32_t n, uint32_t *
 }
 
 uint32_t pil_uart_framing_errors(void) { return pil.tx->framing_errors; }
+
+uint32_t pil_uart_dropped(void) { return pil.tx->dropped; }
 
 }  // extern "C"

@@ -47,10 +47,12 @@ uint64_t pil_period_start(void);       /* cycle at which the next control period
 uint64_t pil_cycles(void);
 void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start);
 uint32_t pil_read_ram(uint32_t addr);
+uint32_t pil_program_word(uint32_t addr);   /* the loaded program memory (14-bit words) */
 uint32_t pil_status(void);
 uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code);
 uint32_t pil_read_uart(uint8_t *dst, uint32_t cap);
 uint32_t pil_uart_framing_errors(void);
+uint32_t pil_uart_dropped(void);        /* decoded bytes lost: not read for 64 KiB */
 /* Timing under the real load (from the call on): program addresses of the ISR's vector and
  * RETFIE, of the control tick's ADC GO and its PORTC write. Histograms of cycles per
  * interrupt, per control tick, busy per control period; stats = count, worst, mean. */
