@@ -88,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
     if args.target == "both":
         if args.serve_pty:
             raise UserError("--serve-pty serves one firmware's telemetry", "give --target host or pic")
+        if args.summary_json is not None:
+            raise UserError("--summary-json takes one walk's summary",
+                            "give --target host or pic, or read DIR/host/summary.json and "
+                            "DIR/pic/summary.json of --target both")
         runs = {t: walk(args, t, params, loop, floor, max_s, out_dir / t, console)
                 for t in ("host", "pic")}
         report_both(runs, out_dir, console)
@@ -145,7 +149,7 @@ def walk(args: argparse.Namespace, target: str, params: object, loop: object, fl
                 p = out_dir / "pic_timing.json"
                 p.write_text(json.dumps(timing, indent=1) + "\n")
                 written.append(p)
-            if args.summary_json is not None and args.target != "both":
+            if args.summary_json is not None:
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
                 args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
                 written.append(args.summary_json)
