@@ -287,14 +287,14 @@ def _open_shim(library: Path) -> C.CDLL:
 
 
 def check_available(build_dir: str | Path = PIC_BUILD_DIR,
-                    library: str | Path = PIL_LIBRARY_PATH) -> None:
+                    library: str | Path = PIL_LIBRARY_PATH) -> C.CDLL:
     """Raise PicUnavailable (a UserError naming the fix) unless a PicFirmware can be made:
-    the image, its map and the shim built, the shim matching the installed gpsim. Loads no
-    processor (a study checks this before it starts its worker processes)."""
+    the image, its map and the shim built, the shim matching the installed gpsim. Returns the
+    shim; loads no processor (a study checks this before it starts its worker processes)."""
     for path in (Path(build_dir) / "maxloop.cod", Path(build_dir) / "maxloop.map"):
         if not path.is_file():
             raise PicUnavailable(f"no PIC image at {path}", "build it: make firmware")
-    _open_shim(Path(library))
+    return _open_shim(Path(library))
 
 
 class PicFirmware:
@@ -306,8 +306,7 @@ class PicFirmware:
                  library: str | Path = PIL_LIBRARY_PATH) -> None:
         build_dir = Path(build_dir)
         cod, map_path = build_dir / "maxloop.cod", build_dir / "maxloop.map"
-        check_available(build_dir, library)
-        lib = _open_shim(Path(library))
+        lib = check_available(build_dir, library)
         self.ram = RamMap(map_path)
         # The firmware's own rules (ranges, checksum, tick rates, version) from its host build:
         # the same C source.
@@ -324,18 +323,23 @@ class PicFirmware:
             if lib.pil_load(key.encode()) != 0:
                 raise PicUnavailable(lib.pil_error().decode(errors="replace").strip(),
                                      "rebuild the image (make firmware) and the shim (make pil)")
-            _loaded.update(cod=key, lib=lib)
             # gpsim accepts a damaged .cod without a word: the program it loaded must be the
-            # image a programmer gets (the .hex of the same build).
+            # image a programmer gets (the .hex of the same build). A refused one stays
+            # loaded (no unload): this process can run no other.
             hex_path = build_dir / "maxloop.hex"
             if hex_path.is_file():
                 words = hex_program_words(hex_path)
                 bad = [a for a, w in words.items() if lib.pil_program_word(a) != w]
                 if not words or bad:
+                    _loaded.update(cod=key, lib=lib, refused=True)
                     raise PicUnavailable(
                         f"the program gpsim loaded from {cod} is not the image in {hex_path} "
                         f"({len(bad)} of {len(words)} words differ): the .cod is damaged or stale",
                         "rebuild the image: make firmware")
+            _loaded.update(cod=key, lib=lib)
+        elif _loaded.get("refused"):
+            raise PicUnavailable(f"this process loaded a damaged image ({_loaded['cod']})",
+                                 "rebuild the image (make firmware) and start a new process")
         elif _loaded["cod"] != key:
             raise PicUnavailable(f"this process already runs {_loaded['cod']} in gpsim (one "
                                  "processor per process, no unload)",
