@@ -56,6 +56,7 @@ TCY_HZ = 5_000_000          # 20 MHz crystal / 4
 # due: after the pins of its first fast tick are set, and with 4950 cycles left for the tick.
 LEAD_TCY = 50
 EEPROM_BYTES = 256
+COD_BLOCK_BYTES = 512       # a .cod file is made of 512-byte blocks
 
 
 class PicUnavailable(UserError):
@@ -319,6 +320,11 @@ class PicFirmware:
         self.ticks_per_control = self.fast_tick_hz // self.control_tick_hz
         self.tick_tcy = TCY_HZ // self.fast_tick_hz
         key = str(cod.resolve())
+        cod_bytes = cod.stat().st_size
+        if cod_bytes < 1024 or cod_bytes % COD_BLOCK_BYTES:
+            # gpsim reads past the end of a cut .cod (seen: a hang, or a program of garbage)
+            raise PicUnavailable(f"{cod} is damaged: {cod_bytes} bytes, not whole "
+                                 f"{COD_BLOCK_BYTES}-byte blocks", "rebuild the image: make firmware")
         if not _loaded:
             if lib.pil_load(key.encode()) != 0:
                 raise PicUnavailable(lib.pil_error().decode(errors="replace").strip(),

@@ -106,6 +106,31 @@ def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
     assert last.state == int(pic_truth["fw_state"][row])
 
 
+def test_pic_frames_sample_one_fast_tick_earlier_than_the_host_builds(walks):
+    """Where the builds differ, and exactly how (docs/pic.md): the PIC's control tick follows
+    the period's first interrupt and reads the ADC conversion started one tick before, so
+    its gyro mean is the host's shifted by one sample, and its encoder counts lie between the
+    plant's counts at the ends of the period before and of this one."""
+    from host.telemetry import Decoder
+
+    for name, lag in (("host", 0), ("pic", 1)):
+        run = walks[name]
+        adc = run.truth["gyro_adc"].astype(int)          # row k - 1 is control tick k
+        frames = Decoder().feed(run.uart)
+        samples = run.meta["firmware_params"]["gyro_avg_samples"]
+        for f in frames[2:]:
+            end = f.tick_ms - lag                         # the last tick the mean includes
+            assert f.gyro_x16 == adc[end - samples:end].sum() * 16 // samples, (name, f.tick_ms)
+    truth = walks["pic"].truth
+    counts = {"hip": truth["enc_hip"], "inner_knee": truth["enc_inner_knee"],
+              "outer_knee": truth["enc_outer_knee"]}
+    for f in Decoder().feed(walks["pic"].uart)[1:]:
+        k = f.tick_ms
+        for i, col in ((0, "hip"), (1, "inner_knee"), (2, "outer_knee"), (3, "outer_knee")):
+            lo, hi = sorted((int(counts[col][k - 2]), int(counts[col][k - 1])))
+            assert lo <= f.encoder_counts[i] <= hi, (k, col)
+
+
 def test_every_interrupt_and_control_tick_is_timed_and_within_budget(walks):
     """Under the real walk: one interrupt per fast tick and one control tick per ms, each
     timed; every interrupt ends inside its 500-cycle fast tick and every control period's
@@ -175,7 +200,7 @@ def test_sim_target_both_writes_both_runs_and_their_comparison(tmp_path):
     out = tmp_path / "both"
     proc = subprocess.run([sys.executable, "-m", "host.cli", "sim", "--target", "both", "--steps",
                            "3", "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     for target in ("host", "pic"):
         summary = json.loads((out / target / "summary.json").read_text())
@@ -207,20 +232,34 @@ def test_a_missing_image_or_shim_is_one_clear_error(tmp_path):
         PicFirmware(build_dir=tmp_path, library=tmp_path / "libmaxloop_pil.so")
 
 
-def test_a_damaged_cod_is_one_clear_error(tmp_path):
-    """gpsim loads a truncated .cod without complaint; the binding compares the program it
-    loaded with the build's .hex and refuses it (in a process of its own: one processor per
-    process)."""
+def test_a_damaged_cod_is_one_clear_error(short_tmp):
+    """A cut .cod (gpsim reads past its end: a hang or a program of garbage) is refused
+    before gpsim sees it; a whole-block one whose program is not the build's .hex after
+    gpsim loaded it (in a process of its own: one processor per process)."""
     for name in ("maxloop.hex", "maxloop.map", "maxloop.lst"):
-        shutil.copy(COD.with_name(name), tmp_path / name)
-    (tmp_path / "maxloop.cod").write_bytes(COD.read_bytes()[:3000])
+        shutil.copy(COD.with_name(name), short_tmp / name)
+    (short_tmp / "maxloop.cod").write_bytes(COD.read_bytes()[:3000])
+    tmp_path = short_tmp
     code = ("import sys\nfrom binding.pic import PicFirmware\nfrom core.errors import UserError\n"
             "try:\n    PicFirmware(build_dir=sys.argv[1])\nexcept UserError as err:\n"
             "    print(err)\n")
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "damaged" in proc.stdout and "make firmware" in proc.stdout
+    # Whole blocks, another program: the build's .hex with one word changed.
+    (tmp_path / "maxloop.cod").write_bytes(COD.read_bytes())
+    hex_lines = (tmp_path / "maxloop.hex").read_text().splitlines()
+    first = next(i for i, line in enumerate(hex_lines) if line[7:9] == "00")
+    raw = bytearray(bytes.fromhex(hex_lines[first][1:]))
+    raw[4] ^= 0x01                                        # the record's first data byte
+    raw[-1] = (-sum(raw[:-1])) & 0xFF                     # its checksum
+    hex_lines[first] = ":" + raw.hex().upper()
+    (tmp_path / "maxloop.hex").write_text("\n".join(hex_lines) + "\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "1 of" in proc.stdout and "damaged or stale" in proc.stdout
 
 
 def test_another_gpsim_version_is_refused(monkeypatch):
@@ -271,7 +310,7 @@ def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip
     assert build.returncode == 0, build.stderr[-2000:]
     # Its own process: gpsim holds one processor per process (this one runs the real image).
     proc = subprocess.run([sys.executable, "-c", OVERRUN_SCRIPT, str(out)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stderr[-2000:]
     run = json.loads(proc.stdout)       # the shim keeps gpsim's messages off stdout
     per_ms = run["per_ms"]
