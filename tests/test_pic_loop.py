@@ -221,6 +221,27 @@ def test_sim_target_both_writes_both_runs_and_their_comparison(tmp_path):
         assert cmp["telemetry"]["fields"][name]["frames_differing"] == 0
 
 
+def test_sweep_target_pic_walks_every_point_on_the_pic(tmp_path):
+    """`maxloop sweep --target pic`: each point walked on the PIC image in a worker process of
+    its own, the firmware parameter reaching the PIC through its EEPROM block; the figures
+    equal the host build's sweep of the same points (docs/pic.md: the same trajectory)."""
+    rows = {}
+    for target in ("host", "pic"):
+        out = tmp_path / target
+        proc = subprocess.run([sys.executable, "-m", "host.cli", "sweep", "--target", target,
+                               "--set", "firmware.debounce_ms=2,12", "--seconds", "4", "--jobs", "2",
+                               "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
+                              text=True, timeout=300, stdin=subprocess.DEVNULL)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+        sweep = json.loads((out / "sweep.json").read_text())
+        assert sweep["settings"]["target"] == target and sweep["complete"]
+        rows[target] = sweep["rows"]
+    assert [r["steps"] for r in rows["pic"]] == [r["steps"] for r in rows["host"]]
+    assert all(r["steps"] >= 2 for r in rows["pic"])
+    for h, p in zip(rows["host"], rows["pic"]):
+        assert p["speed_m_s"] == pytest.approx(h["speed_m_s"], rel=1e-9)
+
+
 def test_a_missing_image_or_shim_is_one_clear_error(tmp_path):
     from binding.pic import PicFirmware
 
