@@ -41,6 +41,7 @@ import numpy as np
 from binding import signals
 # The signal bits (docs/architecture.md "Signals"), re-exported here under their usual names.
 from binding.signals import (  # noqa: F401
+    FLAG_CONTROL_OVERRUN,
     FLAG_PARAM_DEFAULTS,
     FLAG_PARAM_REFUSED,
     FLAG_UART_OVERFLOW,

@@ -11,6 +11,7 @@ from __future__ import annotations
 IN_OUTER = 0x01
 IN_INNER = 0x02
 IN_START = 0x04
+INPUTS = (IN_OUTER, IN_INNER, IN_START)   # bit order
 # telemetry `inputs` byte only: the raw (undebounced) foot switches
 IN_OUTER_RAW = 0x10
 IN_INNER_RAW = 0x20
@@ -28,6 +29,7 @@ ALL_VALVES = VALVE_FRONT | VALVE_BACK | VALVE_LATCH_OUTER | VALVE_LATCH_INNER
 FLAG_PARAM_REFUSED = 0x01   # a parameter block was refused (out of range)
 FLAG_PARAM_DEFAULTS = 0x02  # stored block blank/corrupt/refused: defaults in use
 FLAG_UART_OVERFLOW = 0x04   # a frame was dropped for lack of queue room
+FLAG_CONTROL_OVERRUN = 0x08  # a control tick ended after the next one was due (the PIC resets)
 
 
 def bit_number(mask: int) -> int:

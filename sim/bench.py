@@ -10,7 +10,12 @@ core, from the same initial state:
   firmware, sensors or force elements (without its chains and muscles the robot collapses
   onto the floor, so this is pymunk with the same bodies, not with the same motion);
 - pymunk inside the walk: the time `Space.step` itself takes in an instrumented closed-loop
-  run, i.e. pymunk with the same bodies *and* the same motion.
+  run, i.e. pymunk with the same bodies *and* the same motion;
+- the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md), each run in a
+  process of its own (shown as not built without `make firmware pil`), and what its coupling
+  costs per 1 ms step: the ctypes call (timed on a call that does nearly nothing) plus the
+  shim's work outside gpsim's run (timed inside the shim), against the whole step (wall
+  clock). Targets: at least 5x real time, coupling at most 5 % of the step.
 
 - cost against walk length: `maxloop sim`'s own path (gas accounting, the truth streamed to
   the run directory, the run written) for walks of 30 s to a canister's worth, each in a
@@ -38,16 +43,58 @@ from sim.plant.robot import Robot
 
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
+PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
+COUPLING_TARGET = 0.05    # and the coupling under 5 % of its step
 
 
-def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False) -> tuple[float, float, int]:
-    """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop."""
+def bench_pic(sim_s: float) -> dict | None:
+    """bench_pic_coupling's figures of one walk on the PIC image, in a process of its own
+    (gpsim holds one processor per process); None if the image or the shim is not built."""
+    import json
+    import subprocess
+    import sys
+    from binding.pic import PIC_BUILD_DIR, PIL_LIBRARY_PATH
+    if not (PIC_BUILD_DIR / "maxloop.cod").is_file() or not PIL_LIBRARY_PATH.is_file():
+        return None
+    proc = subprocess.run([sys.executable, "-m", "sim.bench", "--pic-once", "--sim-s", str(sim_s)],
+                          capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_pic_coupling(sim_s: float) -> dict:
+    """One closed-loop walk on the PIC image: its speed and what the coupling costs per 1 ms
+    step (the ctypes call and the shim's work outside gpsim's run) against the whole step."""
+    from binding.pic import PicFirmware
+    params, loop = load_params(), load_loop_config()
+    fw = PicFirmware()
+    cosim = Cosim(params, loop, seed=0, firmware=fw)
+    fw.clock(True)
+    result = cosim.run(max_time_s=sim_s)
+    calls, in_call_s, in_run_s = fw.clock_read()
+    fw.clock(False)
+    ctypes_s = fw.call_overhead_s()
+    step_s = result.wall_s / calls
+    coupling_s = (in_call_s - in_run_s) / calls + ctypes_s
+    return {"x_cpu": result.speed_x_real_time_cpu, "x_wall": result.speed_x_real_time,
+            "steps": len(result.gait.steps), "step_us": step_s * 1e6,
+            "gpsim_us": in_run_s / calls * 1e6, "coupling_us": coupling_s * 1e6,
+            "coupling_fraction": coupling_s / step_s}
+
+
+def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
+                      target: str = "host") -> tuple[float, float, int]:
+    """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop, on the
+    host library or (target "pic") on the PIC image in gpsim."""
     params, loop = load_params(), load_loop_config()
     observers = []
     if gas:
         from sim.plant.energy import GasObserver
         observers.append(GasObserver(None))
-    cosim = Cosim(params, loop, seed=seed, observers=observers)
+    firmware = None
+    if target == "pic":
+        from binding.pic import PicFirmware
+        firmware = PicFirmware()
+    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware)
     result = cosim.run(max_time_s=sim_s)
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
@@ -152,8 +199,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure; the best counts")
     ap.add_argument("--lengths", default=",".join(f"{x:g}" for x in LENGTHS_S),
                     help="walk lengths in s for the cost-against-length table ('' to skip)")
+    ap.add_argument("--pic-once", action="store_true",
+                    help="one closed-loop walk on the PIC image, its figures as JSON (the PIC in "
+                         "gpsim walks once per process)")
     args = ap.parse_args(argv)
+    if args.pic_once:
+        import json
+        print(json.dumps(bench_pic_coupling(args.sim_s)))
+        return 0
     console = Console()
+    pic_x = pic_wall_x = None
+    pic_best: dict = {}
     loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
     steps = 0
     with console.status("benchmarking (one core)...") as status:
@@ -165,6 +221,11 @@ def main(argv: list[str] | None = None) -> int:
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
             inloop_x = max(inloop_x, bench_pymunk_in_loop(args.sim_s))
+            pic = bench_pic(args.sim_s)
+            if pic is not None:
+                if pic_x is None or pic["x_cpu"] > pic_x:
+                    pic_best = pic
+                pic_x, pic_wall_x = max(pic_x or 0.0, pic["x_cpu"]), max(pic_wall_x or 0.0, pic["x_wall"])
     dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
                         f"CPU time of one core, best of {args.repeat}")
@@ -177,7 +238,11 @@ def main(argv: list[str] | None = None) -> int:
             ("  the same + gas accounting (as make sim)", gas_x, ""),
             ("plant only (force elements + pymunk)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
-            ("pymunk's own step inside the walk", inloop_x, "")):
+            ("pymunk's own step inside the walk", inloop_x, ""),
+            ("closed loop on the PIC image in gpsim (--target pic)", pic_x, f">= {PIC_TARGET:g}")):
+        if x is None:
+            table.add_row(name, "not built", "", "make firmware pil")
+            continue
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
@@ -190,6 +255,14 @@ def main(argv: list[str] | None = None) -> int:
         with console.status("walking each length in a fresh process..."):
             console.print(length_table(lengths))
         console.print(f"memory target: at most {MEMORY_TARGET_MB:g} MB at any length")
+    if pic_wall_x is not None:
+        ok_c = pic_best["coupling_fraction"] <= COUPLING_TARGET
+        console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time; "
+                      f"per 1 ms step {pic_best['step_us']:.0f} us, gpsim's run {pic_best['gpsim_us']:.0f} us, "
+                      f"the coupling (ctypes call + the shim outside gpsim) {pic_best['coupling_us']:.1f} us = "
+                      + ("[green]" if ok_c else "[red]")
+                      + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
+                      f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
                   + ("[/green]" if ok_rt else "[/red]") + ", "

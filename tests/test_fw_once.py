@@ -90,7 +90,7 @@ def test_the_library_exports_the_signal_bits_of_signals_h_and_python_has_the_sam
         exported[name] = mask.value
     assert lib.ml_signal(lib.ml_signal_count(), ctypes.byref(mask)) is None
     assert exported == c_signals() == signals.C_NAMES
-    assert len(exported) == 12
+    assert len(exported) == 13
 
 
 def test_the_modules_that_re_export_the_bits_give_the_same_values():

@@ -20,6 +20,7 @@ static struct {
     volatile uint8_t control_due;   /* ISR increments */
     uint8_t control_done;           /* main loop increments; due - done = pending */
     uint8_t frame_countdown;        /* control ticks to the next frame, this one included */
+    uint8_t overruns;               /* ticks that ended after the next one was due */
 } app;
 
 void app_init(const params_t *stored, uint8_t encoder_pins)
@@ -30,6 +31,7 @@ void app_init(const params_t *stored, uint8_t encoder_pins)
     app.control_due = 0u;
     app.control_done = 0u;
     app.frame_countdown = TELEMETRY_PERIOD_MS;
+    app.overruns = 0u;
     encoder_reset(encoder_pins);
     switches_reset();
     controller_reset();
@@ -69,6 +71,13 @@ void app_control_tick(uint8_t inputs, uint16_t adc_code)
     if (app.frame_countdown == 0u) {
         app.frame_countdown = TELEMETRY_PERIOD_MS;
         telemetry_send(app.tick_ms);
+    }
+    /* The ISR already made the next tick due: this one (with its period's interrupts) did
+     * not fit its 1 ms. An 8-bit read of the ISR's counter is atomic on the PIC. */
+    if (app.control_due != app.control_done) {
+        telemetry_raise(FLAG_CONTROL_OVERRUN);   /* the frame's flag byte lives there */
+        if (app.overruns != 255u)
+            app.overruns++;
     }
 }
 

@@ -13,7 +13,9 @@
  * own them: valves_byte() (valves.h), controller_state(), telemetry_flags(), ...
  *
  * app_control_due() counts pending control ticks, so a control tick that overruns its 1 ms
- * (the frame tick does the most work) is caught up, never lost. */
+ * (the frame tick does the most work) is caught up, never lost; the overrun is counted and
+ * flagged (FLAG_CONTROL_OVERRUN, raised in telemetry's flag byte) for the board to react to (the PIC lets its watchdog reset
+ * it). On the host board ticks run back to back and never overrun. */
 #ifndef APP_H
 #define APP_H
 

@@ -6,7 +6,9 @@
 
 params_t params_active;
 
-static uint8_t flags;   /* FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS */
+static struct {
+    uint8_t flags;   /* FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS */
+} prm;           /* a struct, as every module's state, so the PIC-in-the-loop reads it by name */
 
 void params_defaults(params_t *p)
 {
@@ -47,12 +49,12 @@ void params_copy_to_active(const params_t *p)
 
 void params_init(const params_t *stored)
 {
-    flags = 0u;
+    prm.flags = 0u;
     params_defaults(&params_active);
     if (stored == 0) {
-        flags = FLAG_PARAM_DEFAULTS;
+        prm.flags = FLAG_PARAM_DEFAULTS;
     } else if (params_validate(stored) != 0u) {
-        flags = (uint8_t)(FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS);
+        prm.flags = (uint8_t)(FLAG_PARAM_REFUSED | FLAG_PARAM_DEFAULTS);
     } else {
         params_copy_to_active(stored);
     }
@@ -62,17 +64,17 @@ uint8_t params_set(const params_t *p)
 {
     uint8_t bad = params_validate(p);
     if (bad != 0u) {
-        flags |= FLAG_PARAM_REFUSED;
+        prm.flags |= FLAG_PARAM_REFUSED;
     } else {
         params_copy_to_active(p);
-        flags &= (uint8_t)~FLAG_PARAM_DEFAULTS;
+        prm.flags &= (uint8_t)~FLAG_PARAM_DEFAULTS;
     }
     return bad;
 }
 
 uint8_t params_flags(void)
 {
-    return flags;
+    return prm.flags;
 }
 
 uint16_t params_checksum(const params_t *p)
@@ -87,5 +89,5 @@ uint16_t params_checksum(const params_t *p)
 
 uint8_t params_ram_bytes(void)
 {
-    return (uint8_t)(sizeof params_active + sizeof flags);
+    return (uint8_t)(sizeof params_active + sizeof prm);
 }

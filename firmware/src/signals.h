@@ -32,7 +32,8 @@
 #define SIGNALS_FLAGS(X)                                                \
     X(FLAG_PARAM_REFUSED, 0, "a parameter block was refused (out of range)")     \
     X(FLAG_PARAM_DEFAULTS, 1, "stored block blank/corrupt/refused: defaults in use") \
-    X(FLAG_UART_OVERFLOW, 2, "a frame was dropped for lack of queue room")
+    X(FLAG_UART_OVERFLOW, 2, "a frame was dropped for lack of queue room")          \
+    X(FLAG_CONTROL_OVERRUN, 3, "a control tick ended after the next one was due")
 
 /* Every list, for the host library's export. */
 #define SIGNALS_ALL(X) SIGNALS_INPUTS(X) SIGNALS_RAW_INPUTS(X) SIGNALS_VALVES(X) SIGNALS_FLAGS(X)

@@ -13,7 +13,7 @@
 
 static struct {
     uint8_t seq;
-    uint8_t flags;   /* FLAG_UART_OVERFLOW once a frame was dropped, else 0 */
+    uint8_t flags;   /* FLAG_UART_OVERFLOW once a frame was dropped; what others raised */
 } tel;
 
 void telemetry_reset(void)
@@ -36,7 +36,7 @@ void telemetry_send(uint32_t tick_ms)
     uint8_t seq = tel.seq;
     tel.seq++;
     if (uartq_busy()) {
-        tel.flags = FLAG_UART_OVERFLOW;
+        tel.flags |= FLAG_UART_OVERFLOW;
         (void)gyro_take_mean_x16(); /* keep the average aligned to frame periods */
         return;
     }
@@ -65,8 +65,13 @@ void telemetry_send(uint32_t tick_ms)
     P[28] = valves_switch_ons(1u);
     P[29] = valves_switch_ons(2u);
     P[30] = valves_switch_ons(3u);
-    P[31] = (uint8_t)(params_flags() | tel.flags);   /* as telemetry_flags(), one call less deep */
+    P[31] = (uint8_t)(params_flags() | tel.flags);
     uartq_send();
+}
+
+void telemetry_raise(uint8_t flag)
+{
+    tel.flags |= flag;
 }
 
 uint8_t telemetry_flags(void)

@@ -52,6 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                    help="inject a fault, KIND[:KEY=VALUE,...], e.g. switch-stuck-open:foot=outer,at=5 "
                         "(repeatable; kinds and keys: docs/faults.md)")
+    p.add_argument("--target", choices=("host", "pic", "both"), default="host",
+                   help="the firmware build that walks: the host library (default), the PIC image "
+                        "in gpsim (needs make firmware pil), or both, compared (docs/pic.md)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
@@ -88,15 +91,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Walk, report, write the run directory."""
-    from sim.loop.cosim import Cosim
     from sim.loop.config import load_loop_config
     from sim.plant.params import load_params
-    from sim.loop.report import build_summary, gait_table, write_run
 
-    from host.gate import EXIT_PASSED
     from host.output import result_console, status_console
     from host.fwrev import choose_firmware
-    from binding.firmware import Firmware
 
     console, status = result_console(args, width=None), status_console(width=None)
     check_walk_options(args)
@@ -118,16 +117,58 @@ def run(args: argparse.Namespace) -> int:
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
     faults = tuple(parse_fault(spec) for spec in args.inject)
     choice = choose_firmware(args, log=status.print)
-    firmware = Firmware(library=choice.library)
     out_dir = args.out or new_run_dir(RUNS_DIR)      # never one of another run
+    if args.target == "both":
+        if args.serve_pty:
+            raise UserError("--serve-pty serves one firmware's telemetry", "give --target host or pic")
+        if args.summary_json is not None or getattr(args, "json", None) is not None:
+            raise UserError("--summary-json/--json take one walk's summary",
+                            "give --target host or pic, or read DIR/host/summary.json and "
+                            "DIR/pic/summary.json of --target both")
+        runs = {t: walk(args, t, params, loop, floor, max_s, out_dir / t, faults, requirements,
+                        choice, console, status) for t in ("host", "pic")}
+        report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console)
+        codes = [gate_exit(r[2], r[3], status) for r in runs.values()]
+        return max(codes)
+    result, summary, gate, gate_error = walk(args, args.target, params, loop, floor, max_s, out_dir,
+                                             faults, requirements, choice, console, status)
+    code = gate_exit(gate, gate_error, status)
+    from host.output import emit_json
+    emit_json(args, summary)
+    return code
+
+
+def gate_exit(gate, gate_error, status: Console) -> int:
+    """The run's exit code from its gate (docs/gate.md); an unknown --require name is raised
+    once the run is written."""
+    from host.gate import EXIT_PASSED, describe
+    if gate_error is not None:
+        raise gate_error
+    status.print(describe(gate))
+    return gate.exit_code if gate is not None else EXIT_PASSED
+
+
+def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", max_s: float,
+         out_dir: Path, faults: tuple, requirements: list, choice, console: Console,
+         status: Console) -> tuple:
+    """One walk on one firmware target: its table, its run directory, its gate.
+    Returns (RunResult, summary, gate, gate_error)."""
+    from binding.pic import firmware_for
+    from sim.loop.cosim import Cosim
+    from sim.loop.report import build_summary, gait_table, write_run
+
+    # a missing image or shim is a UserError here
+    firmware = firmware_for(target, str(choice.library) if target == "host" else None)
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
     udp = udp_observer(args)           # before the pty: a bad address fails at once
     observers = make_observers(args, params, status) + ([udp] if udp else [])
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults)
+        if target == "pic":
+            firmware.start_timing()          # cycles of every interrupt and control tick
 
-        with Progress(TextColumn("[bold]walking[/bold]"), BarColumn(),
+        with Progress(TextColumn(f"[bold]walking ({target})[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
                       TimeElapsedColumn(), console=status, transient=False) as bar:
             total = float(args.steps) if args.steps is not None else max_s
@@ -146,7 +187,14 @@ def run(args: argparse.Namespace) -> int:
             except KeyboardInterrupt:
                 keep_interrupted(cosim, out_dir, status)
                 raise
-        summary = build_summary(result)
+        result.meta["target"] = target
+        extra: list[dict] = [{"target": target}]
+        timing = None
+        if target == "pic":
+            timing = firmware.timing()
+            extra.append({"pic_timing": timing_summary(timing, firmware.tick_tcy,
+                                                       firmware.tick_tcy * firmware.ticks_per_control)})
+        summary = build_summary(result, extra=extra)
         if args.until_empty:
             summary["until_empty"] = until_empty_section(summary)
         from sim.studies.dissipation import dissipation_table_rows
@@ -155,6 +203,8 @@ def run(args: argparse.Namespace) -> int:
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         console.print(gait_table(summary, params, extra_rows=rows))
+        if timing is not None:
+            console.print(timing_table(timing, summary["pic_timing"]))
         if faults:
             console.print(fault_table(summary["faults"], summary))
         if args.until_empty:
@@ -165,6 +215,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
             written += write_run_extras(args, out_dir, result, summary, params, choice, status)
+            if timing is not None:
+                p = out_dir / "pic_timing.json"
+                p.write_text(json.dumps(timing, indent=1) + "\n")
+                written.append(p)
             if args.summary_json is not None:
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
                 args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
@@ -173,22 +227,16 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"cannot write the run to {out_dir}: {err}",
                             "give a writable --out directory") from None
         status.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
-                      f"({result.speed_x_real_time:.0f}x real time; {result.speed_x_real_time_cpu:.0f}x "
-                      f"by CPU time); firmware "
-                      f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
-                      f"{summary['firmware']['step_count']} steps counted")
+                     f"({result.speed_x_real_time:.1f}x real time; {result.speed_x_real_time_cpu:.1f}x "
+                     f"by CPU time) on the {target} firmware; "
+                     f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
+                     f"{summary['firmware']['step_count']} steps counted")
         status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))
     finally:
         for obs in observers:       # the telemetry pty, if any
             if hasattr(obs, "close"):
                 obs.close()
-    if gate_error is not None:      # an unknown --require name: the run is written, then exit 2
-        raise gate_error
-    from host.gate import describe
-    from host.output import emit_json
-    status.print(describe(gate))
-    emit_json(args, summary)
-    return gate.exit_code if gate is not None else EXIT_PASSED
+    return result, summary, gate, gate_error
 
 
 def udp_observer(args: argparse.Namespace):
@@ -394,3 +442,91 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
             raise
         observers.append(sink)
     return observers
+
+
+# What each cycle count is held against: the fast tick (the ISR must end before the next
+# one) and the control period (the tick and its period's interrupts must fit in 1 ms).
+def percentile(hist: dict, q: float) -> int:
+    """The smallest cycle count with at least a fraction q of the samples at or below it."""
+    total = sum(hist.values())
+    run = 0
+    for cycles in sorted(hist, key=int):
+        run += hist[cycles]
+        if run >= q * total:
+            return int(cycles)
+    return 0
+
+
+def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
+    """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
+    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
+    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
+    return {name: {"count": t["count"], "mean_cycles": t["mean"],
+                   "p50_cycles": percentile(t["histogram"], 0.5),
+                   "p99_cycles": percentile(t["histogram"], 0.99),
+                   "p999_cycles": percentile(t["histogram"], 0.999),
+                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
+                   "headroom_cycles": budgets[name] - t["worst"]}
+            for name, t in timing.items()}
+
+
+def timing_table(timing: dict, summary: dict) -> "Table":
+    """Cycles of the PIC under the walk: distribution, worst and headroom against the budget."""
+    from rich.table import Table
+
+    t = Table(title="PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
+                    "histograms in pic_timing.json)")
+    for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "budget", "headroom"):
+        t.add_column(col, justify="right")
+    for name, label in (("isr", "interrupt"), ("control_tick", "control tick"),
+                        ("busy_per_period", "busy per 1 ms")):
+        s = summary[name]
+        t.add_row(label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
+                  str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
+                  str(s["budget_cycles"]), str(s["headroom_cycles"]))
+    return t
+
+
+def report_both(runs: dict, out_dir: Path, console: Console) -> None:
+    """The host and PIC walks side by side: valve events, gait figures, telemetry fields;
+    writes compare.json."""
+    from rich.table import Table
+    from host.targets import compare
+
+    (host, host_sum), (pic, pic_sum) = runs["host"], runs["pic"]
+    cmp = compare(host, pic, host_sum, pic_sum)
+    ev = cmp["valve_events"]
+    t = Table(title="valve events, PIC against host (first 12; all in compare.json)")
+    for col in ("host t (ms)", "PIC t (ms)", "valves host", "valves PIC", "PIC - host (ms)"):
+        t.add_column(col, justify="right")
+    for p in ev["pairs"][:12]:
+        h, q = p["host_t_s"], p["pic_t_s"]
+        t.add_row(f"{h * 1e3:.0f}" if h is not None else "-", f"{q * 1e3:.0f}" if q is not None else "-",
+                  f"{p['host_valves']:#04x}" if h is not None else "-",
+                  f"{p['pic_valves']:#04x}" if q is not None else "-",
+                  f"{(q - h) * 1e3:+.0f}" if h is not None and q is not None else "-")
+    console.print(t)
+    console.print(f"valve events: host {ev['host']}, PIC {ev['pic']}, paired {ev['paired']}, "
+                  f"unpaired or different {ev['unpaired_or_different']}, largest |PIC - host| "
+                  f"{ev['largest_abs_difference_ms']} ms")
+    g = Table(title="gait, host against PIC")
+    for col in ("figure", "host", "PIC", "PIC / host - 1"):
+        g.add_column(col, justify="right")
+    for key, row in cmp["gait"].items():
+        fmt = (lambda v: "-" if v is None else f"{v:.4g}")
+        rel = row["relative_difference"]
+        g.add_row(f"{key} ({row['unit']})" if row["unit"] else key, fmt(row["host"]), fmt(row["pic"]),
+                  "-" if rel is None else f"{rel:+.2%}")
+    console.print(g)
+    tel = cmp["telemetry"]
+    f = Table(title=f"telemetry: {tel['host']['frames']} host frames, {tel['pic']['frames']} PIC "
+                    f"frames ({tel['pic']['crc_failures']} CRC failures, {tel['pic']['frames_lost']} "
+                    f"lost), {tel['frames_paired_by_tick']} paired by tick_ms")
+    for col in ("field", "frames differing", "largest difference"):
+        f.add_column(col, justify="right")
+    for name, row in tel["fields"].items():
+        f.add_row(name, str(row["frames_differing"]), str(row["largest_difference"]))
+    console.print(f)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
+    console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")

@@ -46,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run the walks on Dask: a LocalCluster on this machine, or a running "
                         "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
+    p.add_argument("--target", choices=("host", "pic"), default="host",
+                   help="the firmware build every walk runs on: the host library (default) or "
+                        "the PIC image in gpsim, one per worker process (make firmware pil)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -83,6 +86,9 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_mapping(doc, str(source))
     console, status = result_console(args, 140), status_console(140)
     choice = choose_firmware(args, log=status.print)
+    if args.target == "pic":
+        from binding.pic import check_available
+        check_available()                 # the image and the shim, before any walk
     from sim.studies.executor import Identity, check_scheduler
     check_scheduler(args.scheduler)
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
@@ -96,8 +102,9 @@ def run(args: argparse.Namespace) -> int:
         task = bar.add_task("walks", total=len(points))
         walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
                               progress=lambda done, total: bar.update(task, completed=done),
-                              firmware_lib=str(choice.library), scheduler=args.scheduler,
-                              identity=identity, faults=faults)
+                              firmware_lib=str(choice.library) if args.target == "host" else None,
+                              scheduler=args.scheduler,
+                              identity=identity, faults=faults, target=args.target)
     fell = sum(w.fell for w in walks)
     results, no_estimate = [], []
     for section in ("outer", "inner"):

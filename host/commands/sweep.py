@@ -58,6 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run the walks on Dask: a LocalCluster on this machine, or a running "
                         "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
+    p.add_argument("--target", choices=("host", "pic"), default="host",
+                   help="the firmware build every walk runs on: the host library (default) or "
+                        "the PIC image in gpsim, one per worker process (make firmware pil)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
     p.add_argument("--max-walks", type=int, default=DEFAULT_MAX_WALKS, metavar="N",
@@ -101,14 +104,19 @@ def run(args: argparse.Namespace) -> int:
     floor = parse_floor(args.floor)
     console, status = result_console(args), status_console()
     choice = choose_firmware(args, log=status.print)
+    if args.target == "pic":
+        from binding.pic import check_available
+        check_available()                 # the image and the shim, before any walk
     from sim.studies.executor import Identity, check_scheduler
     check_scheduler(args.scheduler)
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
 
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
                   launch=args.launch, floor=floor,
-                  firmware_lib=str(choice.library),   # a bad value fails before anything is written
-                  faults=tuple(parse_fault(f) for f in args.inject))
+                  firmware_lib=str(choice.library) if args.target == "host" else None,
+                  # a bad value fails before anything is written
+                  faults=tuple(parse_fault(f) for f in args.inject),
+                  target=args.target)
     if args.out is not None:
         make_out_dir(args.out)        # before the walks: an unwritable place fails now, not after
     out_dir = args.out or new_run_dir(RUNS_DIR, "sweep-")    # never another sweep's

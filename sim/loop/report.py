@@ -18,7 +18,7 @@ from rich.table import Table
 
 from sim.loop.cosim import RunResult
 from sim.plant.params import MaxParams
-from sim.loop.trace import DiskColumns, save_truth
+from sim.loop.trace import DiskColumns, NpzColumns, save_truth
 
 
 def merge_sections(sections: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -162,8 +162,10 @@ def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],
         from sim.loop.plots import plot_stick_strip, plot_traces
         written.append(plot_traces(out_dir / "traces.png", result, params))
         written.append(plot_stick_strip(out_dir / "stick.png", result, params))
-    if isinstance(result.truth, DiskColumns):       # streamed: truth.npz now holds it all
-        shutil.rmtree(result.truth.directory)
+    if isinstance(result.truth, DiskColumns):       # streamed: truth.npz now holds it all,
+        parts = result.truth.directory             # and the result reads its columns there
+        result.truth = NpzColumns(out_dir / "truth.npz")
+        shutil.rmtree(parts)
     return written
 
 

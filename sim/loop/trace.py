@@ -259,6 +259,27 @@ class DiskColumns(Mapping[str, Any]):
         return len(self._dtypes)
 
 
+class NpzColumns(Mapping[str, np.ndarray]):
+    """The columns of a written truth.npz, each decompressed when asked for (no cache)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        with np.load(self.path) as data:
+            self._names = [k for k in data.files if not k.startswith("_")]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._names:
+            raise KeyError(name)
+        with np.load(self.path) as data:
+            return data[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
 def save_truth(path: Path, columns: Mapping[str, Any]) -> None:
     """Write truth.npz: the bytes `np.savez_compressed(path, _units=..., **columns)` writes,
     holding one column in memory at a time (a column of `DiskColumns` is read when written)."""

@@ -203,6 +203,7 @@ class WalkSpec:
     floor: Floor
     firmware_lib: str | None = None       # another host library (None: build/host/libmaxloop.so)
     faults: tuple = ()                    # FaultSpec of sim/loop/faults.py, the point's values applied
+    target: str = "host"                  # the firmware build: "host" or "pic" (binding/pic.py)
 
 
 def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float],
@@ -226,9 +227,11 @@ def walk_point(spec: WalkSpec) -> dict[str, Any]:
     from sim.plant.energy import GasObserver
     from sim.loop.report import build_summary, lookup
 
-    cosim = cosim_at(spec.doc, spec.source, without_faults(spec.point), spec.firmware_lib,
-                     seed=spec.seed, launch=spec.launch, floor=spec.floor, observers=[GasObserver()],
-                     faults=spec.faults)
+    from binding.pic import firmware_for
+
+    cosim = cosim_at(spec.doc, spec.source, without_faults(spec.point), seed=spec.seed,
+                     launch=spec.launch, floor=spec.floor, observers=[GasObserver()],
+                     faults=spec.faults, firmware=firmware_for(spec.target, spec.firmware_lib))
     summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
     row: dict[str, Any] = dict(spec.point)
     for key in FIGURES:
@@ -280,7 +283,7 @@ class Sweep:
     def __init__(self, doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *,
                  seconds: float, seed: int = 0, launch: str = "push",
                  floor: Floor | None = None, firmware_lib: str | None = None,
-                 faults: Sequence[Any] = ()) -> None:
+                 faults: Sequence[Any] = (), target: str = "host") -> None:
         points = grid(axes)
         check_points(doc, [without_faults(p) for p in points], source, firmware_lib)
         point_faults = [faults_at(faults, p) for p in points]     # a bad fault value fails here
@@ -291,9 +294,9 @@ class Sweep:
                             "leave --floor at level when you --set floor.*")
         self.axes = tuple(axes)
         self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed),
-                               firmware_lib, f) for p, f in zip(points, point_faults)]
+                               firmware_lib, f, target) for p, f in zip(points, point_faults)]
         self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
-                         "faults": [f.text for f in faults],
+                         "faults": [f.text for f in faults], "target": target,
                          "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept
                          else floor.name}
 
