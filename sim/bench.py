@@ -43,6 +43,10 @@ from sim.plant.robot import Robot
 
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
+# The lean-loop targets (docs/architecture.md, "The hot loop"): at least 90x real time, and at
+# most 1.5x pymunk's own step inside the walk. Not met by the Python loop: printed as measured.
+LEAN_REAL_TIME_TARGET = 90.0
+LEAN_RATIO_TARGET = 1.5
 PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
 COUPLING_TARGET = 0.05    # and the coupling under 5 % of its step
 
@@ -234,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     table.add_column("us per step", justify="right")
     table.add_column("target", justify="right")
     for name, x, target in (
-            ("closed loop (firmware + sensors + plant + truth)", loop_x, f">= {REAL_TIME_TARGET:g}"),
+            ("closed loop (firmware + sensors + plant + truth)", loop_x,
+             f">= {REAL_TIME_TARGET:g}; lean >= {LEAN_REAL_TIME_TARGET:g}"),
             ("  the same + gas accounting (as make sim)", gas_x, ""),
             ("plant only (force elements + pymunk)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
@@ -246,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
-    table.add_row("ratio pymunk in the walk / closed loop", f"{inloop_x / loop_x:.2f}", "", "")
+    table.add_row("ratio closed loop / pymunk in the walk", f"{inloop_x / loop_x:.2f}", "",
+                  f"lean <= {LEAN_RATIO_TARGET:g}")
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")
@@ -263,6 +269,11 @@ def main(argv: list[str] | None = None) -> int:
                       + ("[green]" if ok_c else "[red]")
                       + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
                       f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))
+    lean = loop_x >= LEAN_REAL_TIME_TARGET and inloop_x / loop_x <= LEAN_RATIO_TARGET
+    console.print(("[green]lean-loop targets met[/green]" if lean else
+                   f"[red]lean-loop targets missed[/red]: {loop_x:.0f}x real time (>= {LEAN_REAL_TIME_TARGET:g}), "
+                   f"{inloop_x / loop_x:.2f}x pymunk's step inside the walk (<= {LEAN_RATIO_TARGET:g}); "
+                   "docs/architecture.md, \"The hot loop\""))
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"
                   + ("[/green]" if ok_rt else "[/red]") + ", "
