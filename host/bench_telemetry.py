@@ -24,12 +24,15 @@ ROBOT_FRAMES_PER_S = 50
 
 
 def _stream(n: int, damaged_fraction: float = 0.0, seed: int = 1) -> bytes:
+    """Frames a firmware can send (docs/telemetry.md "Plausibility"): encoders moving by up
+    to 150 counts a frame, gyro anywhere in range."""
     rng = random.Random(seed)
     out = bytearray()
+    counts = [0, 0, 0, 0]
     for k in range(n):
+        counts = [(c + rng.randint(-150, 150) + 0x8000) % 0x10000 - 0x8000 for c in counts]
         b = bytearray(encode(make_frame(
-            seq=k & 0xFF, tick_ms=20 * k,
-            encoder_counts=tuple(rng.randint(-3000, 3000) for _ in range(4)),
+            seq=k & 0xFF, tick_ms=20 * (k + 1), encoder_counts=tuple(counts),
             gyro_x16=rng.randint(0, 16368))))
         if rng.random() < damaged_fraction:
             b[rng.randrange(FRAME_LEN)] ^= 1 << rng.randrange(8)
@@ -47,6 +50,7 @@ def _rate(data: bytes, chunk: int) -> tuple[float, int]:
         n = 0
         for i in range(0, len(data), chunk):
             n += len(d.feed(data[i:i + chunk]))
+        n += len(d.finish())
         dt = time.process_time() - t0
         best = max(best, n / dt)
         frames = n
@@ -61,7 +65,8 @@ def pacing(sim_s: float = 10.0, speed: float = 5.0) -> np.ndarray:
     done = threading.Event()
 
     def read() -> None:
-        d = Decoder()
+        # the link's own timing: without the plausibility checks' one frame of hold-back
+        d = Decoder(plausibility=False)
         while not done.is_set():
             chunk = port.read(port.in_waiting or 1)
             if chunk:
@@ -75,7 +80,7 @@ def pacing(sim_s: float = 10.0, speed: float = 5.0) -> np.ndarray:
     byte_s = sink.pacer.byte_time_s
     for k in range(n):
         # a frame queued at tick 20 k is complete on the wire 37 byte times later
-        sink.on_uart(encode(make_frame(seq=k & 0xFF, tick_ms=20 * k)), 0.02 * k + FRAME_LEN * byte_s)
+        sink.on_uart(encode(make_frame(seq=k & 0xFF, tick_ms=20 * (k + 1))), 0.02 * k + FRAME_LEN * byte_s)
     time.sleep(0.2)
     done.set()
     reader.join()

@@ -176,14 +176,17 @@ class Recorder:
         self._raw.buf += chunk
         frames = self.decoder.feed(chunk)
         if frames:
-            rows = "".join(csv_row(f, host_s, self.units) for f in frames)
-            self._csv.buf += rows.encode()
-            self.frames += len(frames)
-            for f in frames:
-                if f.version_str not in self.versions:
-                    self.versions.append(f.version_str)
+            self._add_rows(frames, host_s)
         self.tick()
         return frames
+
+    def _add_rows(self, frames: list[Frame], host_s: float) -> None:
+        rows = "".join(csv_row(f, host_s, self.units) for f in frames)
+        self._csv.buf += rows.encode()
+        self.frames += len(frames)
+        for f in frames:
+            if f.version_str not in self.versions:
+                self.versions.append(f.version_str)
 
     def tick(self) -> None:
         """Periodic work: flush the buffers, refresh the metadata. May raise DiskFull."""
@@ -257,8 +260,16 @@ class Recorder:
             self.end_reason = f"{reason}; disk full" if "disk full" not in reason else reason
             self._raw.cut_back()
             self._csv.cut_back()
-        # the decoder's tail can never become a frame once the stream has ended
-        self.decoder.finish()
+        # the decoder's tail can never become a frame once the stream has ended; the frame
+        # it held back for its successor is yielded now, and gets its row
+        last = self.decoder.finish()
+        if last:
+            self._add_rows(last, self.elapsed_s)
+            try:
+                self._csv.flush()
+            except DiskFull:
+                self.end_reason = f"{reason}; disk full" if "disk full" not in reason else reason
+                self._csv.cut_back()
         self._raw.close()
         self._csv.close()
         meta = self.metadata(True)

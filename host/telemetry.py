@@ -14,10 +14,24 @@ A candidate that fails a check is abandoned by one byte only, so a true frame st
 a corrupt one is still found: after any damage the decoder is back in step at the first intact
 frame. A frame whose CRC fails is never yielded.
 
+A damaged frame still passes the CRC once in 65536. So a frame must also be one the firmware
+can send (`implausible`: reserved bits clear, known state and fault codes, the valves its
+state allows, tick_ms a frame tick; docs/telemetry.md "Plausibility") and fit between its
+neighbours (`discontinuity`: time forward by at most MAX_GAP_MS, seq in step with tick_ms,
+counts and counters within what the firmware can do in that time, the same version). A frame
+that is not plausible is rejected and counted. Every plausible frame is held back until the
+next one has arrived (one frame, 20 ms, of latency; `finish()` yields the last) and is then
+yielded if it follows the last frame yielded and the next one follows it; a lone frame
+between two that agree without it is rejected (a lucky damaged frame); a break (a reset, a
+long outage, another firmware) is yielded once the frame after it confirms it. No rejected
+frame is ever yielded, counted in the sequence statistics or used to judge another.
+
     decoder = Decoder()
     for chunk in chunks:
         for frame in decoder.feed(chunk):
             print(frame.seq, frame.encoder_counts)
+    for frame in decoder.finish():          # the last frame, held back for its successor
+        print(frame.seq, frame.encoder_counts)
     print(decoder.stats)
 """
 from __future__ import annotations
@@ -60,6 +74,69 @@ FAULT_NAMES = {0: "none", 1: "no_heel_strike", 2: "switches_stuck"}
 _FRAME = struct.Struct("<BBB BBB I 4h H BBBB H 4B 4B B H")
 assert _FRAME.size == FRAME_LEN
 _SYNC0, _SYNC1 = SYNC[0], SYNC[1]
+
+# ---- what a frame can be (docs/telemetry.md "Plausibility") -------------------------------
+_INPUT_BITS = IN_OUTER | IN_INNER | IN_START | IN_OUTER_RAW | IN_INNER_RAW
+_FLAG_BITS = 0
+for _name, _bit in signals.C_NAMES.items():
+    if _name.startswith("FLAG_"):
+        _FLAG_BITS |= _bit           # every flag the firmware's one list has
+_LATCHES = V_LATCH_OUTER | V_LATCH_INNER
+_STATE_FAULT, _STATE_INNER, _STATE_OUTER = 4, 2, 3
+MAX_GAP_MS = 1000            # a longer silence needs the next frame to confirm it
+COUNTS_PER_MS = 10           # the decoders count at most one edge per 0.1 ms fast tick
+SAMPLING_SLACK_MS = 2        # a frame's counts are read over its tick's first ~0.5 ms (PIC)
+GYRO_MAX_X16 = 1023 * GYRO_SCALE
+
+
+def implausible(f: "Frame") -> str | None:
+    """Why the firmware cannot have sent `f` (a reason), or None. Per frame, no history."""
+    if f.inputs & ~_INPUT_BITS & 0xFF:
+        return "reserved inputs bits"
+    if f.valves & ~signals.ALL_VALVES & 0xFF:
+        return "reserved valves bits"
+    if f.flags & ~_FLAG_BITS & 0xFF:
+        return "reserved flags bits"
+    if f.state not in STATE_NAMES or f.fault not in FAULT_NAMES:
+        return "unknown state or fault code"
+    if (f.state == _STATE_FAULT) != (f.fault != 0):
+        return "fault code without the FAULT state"
+    if bool(f.valves & V_FRONT) != (f.state == _STATE_INNER) or \
+            bool(f.valves & V_BACK) != (f.state == _STATE_OUTER):
+        return "muscle valves that do not match the state"
+    if f.valves & _LATCHES and f.state not in (_STATE_INNER, _STATE_OUTER):
+        return "a latch released outside walking"
+    if f.gyro_x16 > GYRO_MAX_X16:
+        return "gyro beyond the 10-bit ADC"
+    if f.tick_ms % TELEMETRY_PERIOD_MS:
+        return "tick_ms not a frame tick"
+    return None
+
+
+def discontinuity(prev: "Frame", f: "Frame") -> str | None:
+    """Why `f` cannot follow `prev` in one run of the firmware (a reason), or None."""
+    dt = f.tick_ms - prev.tick_ms
+    if dt <= 0:
+        return "time went back (a reset?)"
+    if dt > MAX_GAP_MS:
+        return "a gap longer than MAX_GAP_MS"
+    if f.seq != (prev.seq + dt // TELEMETRY_PERIOD_MS) & 0xFF:
+        return "seq out of step with tick_ms"
+    if f.version != prev.version:
+        return "another firmware version"
+    for a, b in zip(prev.encoder_counts, f.encoder_counts):
+        if abs(((b - a + 0x8000) & 0xFFFF) - 0x8000) > COUNTS_PER_MS * (dt + SAMPLING_SLACK_MS):
+            return "an encoder faster than it can be counted"
+    for a, b in zip(prev.encoder_errors, f.encoder_errors):
+        if b < a or b - a > COUNTS_PER_MS * dt:
+            return "an error counter went back or jumped"
+    if (f.step_count - prev.step_count) & 0xFFFF > dt:
+        return "more steps than control ticks"
+    if dt <= 500:
+        for a, b in zip(prev.valve_counts, f.valve_counts):
+            if (b - a) & 0xFF > dt // 2 + 1:
+                return "a valve switched on more often than it can"
+    return None
 
 
 def crc16_ccitt_false(data: bytes | bytearray | memoryview) -> int:
@@ -166,6 +243,8 @@ class DecoderStats:
     bytes_skipped  bytes that belong to no good frame (garbage, damaged frames); bytes still
                    buffered waiting for the rest of a frame are counted by `pending`
     unsupported_frames  frames with a good CRC but a format other than 1 (skipped whole)
+    rejected_frames  frames with a good CRC and format that the firmware cannot have sent
+                   (implausible, or a discontinuity no later frame confirmed): never yielded
     sequence_gaps  places where the sequence number did not go up by one
     frames_lost    frames missing at those places, from the sequence number (mod 256)
     """
@@ -177,11 +256,16 @@ class DecoderStats:
     sequence_gaps: int = 0
     frames_lost: int = 0
     unsupported_frames: int = 0
+    rejected_frames: int = 0
+    rejected_by: dict[str, int] = field(default_factory=dict)   # reason -> frames
 
-    def as_dict(self) -> dict[str, int]:
-        return {k: getattr(self, k) for k in
-                ("bytes_in", "frames", "crc_failures", "bytes_skipped", "sequence_gaps",
-                 "frames_lost", "unsupported_frames")}
+    def as_dict(self) -> dict[str, object]:
+        out: dict[str, object] = {k: getattr(self, k) for k in
+                                  ("bytes_in", "frames", "crc_failures", "bytes_skipped",
+                                   "sequence_gaps", "frames_lost", "unsupported_frames",
+                                   "rejected_frames")}
+        out["rejected_by"] = dict(self.rejected_by)
+        return out
 
 
 @dataclass
@@ -193,8 +277,11 @@ class Decoder:
     """
 
     stats: DecoderStats = field(default_factory=DecoderStats)
+    plausibility: bool = True     # False: the CRC alone decides (the bench's "before")
     _buf: bytearray = field(default_factory=bytearray, repr=False)
     _last_seq: int | None = field(default=None, repr=False)
+    _last: Frame | None = field(default=None, repr=False)      # the last frame yielded
+    _held_frames: list[Frame] = field(default_factory=list, repr=False)   # not yet judged
 
     @property
     def pending(self) -> int:
@@ -203,9 +290,16 @@ class Decoder:
 
     def feed(self, chunk: bytes | bytearray | memoryview) -> list[Frame]:
         self.stats.bytes_in += len(chunk)
-        buf = self._buf
-        buf += chunk
+        self._buf += chunk
         out: list[Frame] = []
+        self._scan(out, final=False)
+        return out
+
+    def _scan(self, out: list[Frame], final: bool) -> None:
+        """Find frames in the buffer. final: the stream has ended, so a candidate that
+        cannot complete is abandoned by one byte (a frame of another length may be garbage
+        hiding real frames behind it) and the search goes on to the end."""
+        buf = self._buf
         n = len(buf)
         i = 0
         skipped = 0
@@ -214,19 +308,37 @@ class Decoder:
             j = buf.find(SYNC, i)
             if j < 0:
                 # keep a trailing 0xA5: it may be the first half of a sync split across chunks
-                keep = 1 if n > i and buf[n - 1] == _SYNC0 else 0
+                keep = 1 if n > i and buf[n - 1] == _SYNC0 and not final else 0
                 skipped += n - keep - i
                 i = n - keep
                 break
             skipped += j - i
             i = j
             if n - i < 3:
+                if final:
+                    skipped += n - i
+                    i = n
                 break
-            if buf[i + 2] != PAYLOAD_LEN:
+            length = buf[i + 2]
+            if length != PAYLOAD_LEN:
+                # another length: a frame of another format if its CRC says so (skipped
+                # whole), else garbage (one byte)
+                end = i + 5 + length
+                if end > n and not final:
+                    break
+                if end <= n and crc(buf[i + 2:end - 2], 0xFFFF) == buf[end - 2] | (buf[end - 1] << 8):
+                    self.stats.unsupported_frames += 1
+                    skipped += end - i
+                    i = end
+                    continue
                 i += 1
                 skipped += 1
                 continue
             if n - i < FRAME_LEN:
+                if final:                     # a cut frame: the stream ended inside it
+                    i += 1
+                    skipped += 1
+                    continue
                 break
             end = i + FRAME_LEN
             if crc(buf[i + 2:end - 2], 0xFFFF) != buf[end - 2] | (buf[end - 1] << 8):
@@ -240,19 +352,87 @@ class Decoder:
                 skipped += FRAME_LEN
                 i = end
                 continue
-            frame = _parse(buf, i)
-            self._count_sequence(frame.seq)
-            out.append(frame)
+            self._admit(_parse(buf, i), out)
             i = end
         del buf[:i]
         self.stats.bytes_skipped += skipped
-        self.stats.frames += len(out)
-        return out
 
-    def finish(self) -> None:
-        """End of stream: whatever is still buffered can never become a frame."""
-        self.stats.bytes_skipped += len(self._buf)
-        self._buf.clear()
+    def _reject(self, frame: Frame, reason: str) -> None:
+        self.stats.rejected_frames += 1
+        self.stats.bytes_skipped += FRAME_LEN
+        self.stats.rejected_by[reason] = self.stats.rejected_by.get(reason, 0) + 1
+
+    def _yield(self, frame: Frame, out: list[Frame]) -> None:
+        self._count_sequence(frame.seq)
+        self.stats.frames += 1
+        self._last = frame
+        out.append(frame)
+
+    def _joins(self, frame: Frame) -> bool:
+        return self._last is None or discontinuity(self._last, frame) is None
+
+    def _admit(self, frame: Frame, out: list[Frame]) -> None:
+        """Judge the frames held back against their neighbours now that `frame` is here
+        (module docstring). One held frame C: yielded if `frame` follows it (or it is the
+        first frame); if C and `frame` both follow the last frame yielded but not each
+        other, one of them is a lucky copy, and the frame after decides (two held); if only
+        C follows the last frame, C is yielded and `frame` waits to be judged; if C does not
+        follow the last frame and `frame` does not confirm its break, C is rejected."""
+        if not self.plausibility:
+            self._yield(frame, out)
+            return
+        why = implausible(frame)
+        if why is not None:
+            self._reject(frame, why)
+            return
+        held = self._held_frames
+        if not held:
+            held.append(frame)
+            return
+        if len(held) == 2:
+            c, d = held
+            held.clear()
+            if discontinuity(c, frame) is None or discontinuity(d, frame) is not None:
+                self._yield(c, out)            # `frame` follows C (or neither): D was the copy
+                self._reject(d, "outlier: " + str(discontinuity(c, d)))
+            else:
+                self._reject(c, "outlier: " + str(discontinuity(d, frame) or discontinuity(c, frame)))
+                self._yield(d, out)
+            held.append(frame)
+            return
+        c = held[0]
+        if discontinuity(c, frame) is None or self._last is None:
+            held[:] = [frame]
+            self._yield(c, out)
+        elif self._joins(c):
+            if self._joins(frame):
+                held.append(frame)             # C or `frame`: the next frame decides
+            else:
+                held[:] = [frame]
+                self._yield(c, out)
+        else:
+            held[:] = [frame]
+            self._reject(c, "unconfirmed break: " + str(discontinuity(self._last, c)))  # type: ignore[arg-type]
+
+    def finish(self) -> list[Frame]:
+        """End of stream: the buffer is searched to its end (a candidate that cannot
+        complete is abandoned by one byte; a cut last frame is skipped); a frame held
+        back is yielded if it follows the last one (it has no next to confirm more; of two
+        that both follow, the first). Returns the frames yielded."""
+        out: list[Frame] = []
+        self._scan(out, final=True)
+        held = list(self._held_frames)
+        self._held_frames.clear()
+        if held:
+            c = held[0]
+            if self._joins(c):
+                self._yield(c, out)
+            else:
+                self._reject(c, "unconfirmed break at the end: "
+                             + str(discontinuity(self._last, c)))  # type: ignore[arg-type]
+            for d in held[1:]:
+                self._reject(d, "outlier: " + str(discontinuity(c, d)))
+        return out
 
     def _count_sequence(self, seq: int) -> None:
         last = self._last_seq
@@ -262,12 +442,14 @@ class Decoder:
         self._last_seq = seq
 
 
-def decode_all(data: bytes | bytearray | Iterable[bytes]) -> tuple[list[Frame], DecoderStats]:
-    """Decode a whole recording (bytes, or an iterable of chunks); returns frames and stats."""
-    decoder = Decoder()
+def decode_all(data: bytes | bytearray | Iterable[bytes], *,
+               plausibility: bool = True) -> tuple[list[Frame], DecoderStats]:
+    """Decode a whole recording (bytes, or an iterable of chunks); returns frames and stats.
+    plausibility=False: the CRC alone decides (the framing layer, for its tests and bench)."""
+    decoder = Decoder(plausibility=plausibility)
     frames: list[Frame] = []
     chunks: Iterable[bytes] = [bytes(data)] if isinstance(data, (bytes, bytearray)) else data
     for chunk in chunks:
         frames.extend(decoder.feed(chunk))
-    decoder.finish()
+    frames.extend(decoder.finish())
     return frames, decoder.stats

@@ -67,8 +67,12 @@ def synthetic_walk(steps: int, hip_offset_counts: int, counter_start: int = 250)
         prev_valves = valves
         if tick % 20 == 7:
             interleg = 2.0 * alpha          # inner minus outer leg, forward positive
+            # a frame the firmware can send (docs/telemetry.md "Plausibility"): tick_ms a
+            # frame tick (all shifted by 13 ms alike), the state its muscle valve's
+            state = 2 if valves & 1 else 3 if valves & 2 else 0
             frames.append(make_frame(
-                seq=len(frames) % 256, tick_ms=tick, valves=valves, step_count=step,
+                seq=len(frames) % 256, tick_ms=tick + 13, valves=valves, step_count=step,
+                state=state,
                 encoder_counts=(math.floor(interleg * CPR / (2 * math.pi)) + hip_offset_counts,
                                 0, 0, 0),
                 valve_counts=tuple(counters)))

@@ -32,7 +32,8 @@ def test_loop_url_round_trip_decodes():
     port = open_port("loop://", timeout_s=0.5)
     port.write(raw)
     d = Decoder()
-    assert d.feed(_read_exactly(port, len(raw))) == frames
+    # the last frame comes with finish(): it waits for a successor (docs/telemetry.md)
+    assert d.feed(_read_exactly(port, len(raw))) + d.finish() == frames
     port.close()
 
 
@@ -57,7 +58,8 @@ def test_pty_round_trip_is_byte_exact_in_fast_mode():
         reader.join(15)
         port.close()
     assert bytes(got) == raw
-    assert Decoder().feed(bytes(got)) == frames
+    d = Decoder()
+    assert d.feed(bytes(got)) + d.finish() == frames
     assert pty.bytes_written == len(raw) and pty.bytes_dropped == 0
 
 

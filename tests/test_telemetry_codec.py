@@ -1,6 +1,11 @@
-"""The telemetry codec: byte layout, CRC, streaming, resynchronisation, statistics."""
+"""The telemetry codec: byte layout, CRC, streaming, resynchronisation, statistics.
+
+These are the framing layer's tests (sync, LEN, CRC, format): their frames carry random
+field values no firmware sends, so they decode with the CRC alone (plausibility=False); the
+plausibility checks have their own tests (tests/test_telemetry_plausible.py)."""
 from __future__ import annotations
 
+import functools
 import random
 
 import pytest
@@ -8,7 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from host import telemetry as tm
-from host.telemetry import Decoder, Frame, decode_all, encode, make_frame
+from host.telemetry import Frame, encode, make_frame
+
+Decoder = functools.partial(tm.Decoder, plausibility=False)
+decode_all = functools.partial(tm.decode_all, plausibility=False)
 
 
 def _frames(n: int, seed: int = 1, seq0: int = 0) -> list[Frame]:
@@ -171,7 +179,7 @@ def test_damaged_stream_yields_exactly_the_intact_frames(ops, cuts, seed):
     edges = sorted({c % (len(damaged) + 1) for c in cuts} | {0, len(damaged)})
     for a, b in zip(edges, edges[1:]):
         got.extend(decoder.feed(damaged[a:b]))
-    decoder.finish()
+    got.extend(decoder.finish())
     # no corrupt frame: what comes out is original frames, in order (garbage may happen to
     # rebuild a damaged frame byte for byte, which is then a correct frame)
     index = {f: k for k, f in enumerate(frames)}
@@ -203,3 +211,44 @@ def test_a_good_frame_of_another_format_is_skipped_whole():
     assert got == [good]
     assert stats.unsupported_frames == 1 and stats.crc_failures == 0
     assert stats.bytes_skipped == 37
+
+
+# ---- frames of another length; the end of a stream ----------------------------------------
+
+def _foreign(length: int, fill: int = 0x33) -> bytes:
+    """A valid frame of another length (a later format): sync, LEN, payload, its CRC."""
+    body = bytes([length]) + bytes([2]) + bytes([fill]) * (length - 1)
+    return tm.SYNC + body + tm.crc16_ccitt_false(body).to_bytes(2, "little")
+
+
+@pytest.mark.parametrize("length", [1, 20, 31, 33, 40, 255])
+def test_a_valid_frame_of_another_length_is_skipped_whole(length):
+    """docs/telemetry.md "Finding frames": its CRC says it is a frame, so its payload is
+    never searched for frames (its bytes could hold a sync pair)."""
+    a, b = _frames(2)
+    foreign = _foreign(length, fill=0xA5)
+    got, stats = decode_all(encode(a) + foreign + encode(b))
+    assert got == [a, b]
+    assert stats.unsupported_frames == 1 and stats.bytes_skipped == len(foreign)
+    assert stats.crc_failures == 0
+
+
+def test_a_stream_may_end_in_a_cut_frame():
+    """docs/telemetry.md: a recording stopped mid-frame ends in part of one; it is skipped,
+    every whole frame before it is yielded (the last one by finish)."""
+    frames = _frames(5)
+    stream = b"".join(map(encode, frames))
+    for cut in range(1, 37):
+        got, stats = tm.decode_all(stream[:-cut], plausibility=False)
+        assert got == frames[:-1] and stats.bytes_skipped == 37 - cut
+
+
+def test_garbage_that_looks_like_a_long_frame_does_not_hide_the_last_frames():
+    """A sync and a long LEN in garbage: the decoder waits for its bytes; at the end of the
+    stream it gives up on it by one byte and finds the whole frames behind it."""
+    frames = _frames(3)
+    stream = b"\xa5\x5a\xf0\x00" + b"".join(map(encode, frames))
+    d = Decoder()
+    assert d.feed(stream) == []                       # 4 + 111 bytes < 5 + 240: waiting
+    assert d.finish() == frames
+    assert d.stats.bytes_skipped == 4 and d.stats.unsupported_frames == 0

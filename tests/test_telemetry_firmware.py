@@ -154,4 +154,4 @@ def test_pty_round_trip_of_the_firmware_stream(driven):
         port.close()
     assert bytes(got) == raw
     d = Decoder()
-    assert d.feed(bytes(got)) == decode_all(raw)[0]
+    assert d.feed(bytes(got)) + d.finish() == decode_all(raw)[0]
