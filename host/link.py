@@ -73,7 +73,8 @@ class PtyServer:
         self._poll = select.poll()
         self._poll.register(self._master, select.POLLOUT)
         self.bytes_written = 0
-        self.bytes_dropped = 0
+        self.bytes_dropped = 0          # refused by a full buffer (non-blocking writes)
+        self.bytes_unread: int | None = None   # written but never read (count_unread)
 
     @property
     def reader_connected(self) -> bool:
@@ -151,6 +152,40 @@ class PtyServer:
             return False
         finally:
             os.close(fd)
+
+    def count_unread(self, drain_timeout_s: float = 2.0) -> int:
+        """Bytes written that no reader took: after the reader has had `drain_timeout_s` to
+        take the rest (or has gone away: killed, unplugged), read what is left out of the
+        line and count it. FIONREAD sees only the line discipline's 4 kB, not the kernel's
+        buffers behind it (15.8 kB of a killed reader's showed as 4095), so the bytes are
+        read, not asked for. They would be thrown away when the line closes anyway. Call it
+        once, at the end; the count stays in `bytes_unread`."""
+        if self.bytes_unread is not None:
+            return self.bytes_unread
+        self.drain(drain_timeout_s)
+        total = 0
+        try:
+            fd = os.open(self.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            self.bytes_unread = 0
+            return 0
+        try:
+            idle = 0
+            while idle < 5:                 # 50 ms without a byte: the buffers are empty
+                try:
+                    chunk = os.read(fd, 65536)
+                except (BlockingIOError, OSError):
+                    chunk = b""
+                if chunk:
+                    total += len(chunk)
+                    idle = 0
+                else:
+                    idle += 1
+                    time.sleep(0.01)
+        finally:
+            os.close(fd)
+        self.bytes_unread = total
+        return total
 
     def close(self) -> None:
         try:
@@ -237,11 +272,17 @@ class PtySink:
         self.pacer.send(data, t_s - len(data) * self.pacer.byte_time_s)
 
     def summary(self, result: object = None) -> dict:
+        """The walk is over: the reader gets 2 s to take the last bytes, then what it never
+        took (its buffer's content after it was killed or stopped reading) is counted."""
+        unread = self.pty.count_unread()
         return {"telemetry_pty": {
             "path": self.path, "realtime": self.pacer.realtime, "speed": self.pacer.speed,
-            "bytes_written": self.pty.bytes_written, "bytes_dropped": self.pty.bytes_dropped}}
+            "bytes_written": self.pty.bytes_written,
+            "bytes_dropped": self.pty.bytes_dropped + unread,
+            "bytes_refused": self.pty.bytes_dropped, "bytes_unread": unread}}
 
     def close(self) -> None:
         """Let the reader take the last bytes, then hang up (the reader sees a disconnect)."""
-        self.pty.drain()
+        if self.pty.bytes_unread is None:
+            self.pty.drain()
         self.pty.close()

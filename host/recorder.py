@@ -9,9 +9,16 @@ A recording directory holds (docs/logging.md):
 
 The files are valid whenever the recording stops, however it stops: bytes are written in
 whole rows from in-memory buffers with os.write, the metadata is replaced atomically (written
-to a temporary file, then renamed), and if the disk fills up each file is cut back to the
-last size that was completely written. Ctrl-C is turned into a stop request by the command
-(host/commands/log.py) so it never lands in the middle of a write.
+to a temporary file, synced, renamed over the old one, and the directory synced), and if the
+disk fills up each file is cut back to the last size that was completely written. Ctrl-C is
+turned into a stop request by the command (host/commands/log.py) so it never lands in the
+middle of a write.
+
+Durability (docs/logging.md "What a crash can lose"): the buffers go to the files every
+`flush_every_s` (0.25 s), and both files are fsync'ed every `fsync_every_s` (1 s) while bytes
+arrive. So a killed logger (SIGKILL: the page cache survives) loses at most the last 0.25 s of
+bytes, and a machine that loses power at most the last 1.25 s; `log.json` is then stale (not
+`complete`), and `maxloop replay` rebuilds what it reports from the data (host/replay.py).
 """
 from __future__ import annotations
 
@@ -119,11 +126,15 @@ class _File:
             except OSError:
                 pass
 
-    def close(self) -> None:
+    def sync(self) -> None:
+        """What was written reaches the disk (the data survive a power loss)."""
         try:
             os.fsync(self.fd)
         except OSError:
             pass
+
+    def close(self) -> None:
+        self.sync()
         os.close(self.fd)
 
 
@@ -142,6 +153,7 @@ class Recorder:
     baud: int
     units: Units
     flush_every_s: float = 0.25
+    fsync_every_s: float = 1.0
     meta_every_s: float = 2.0
     decoder: Decoder = field(default_factory=Decoder)
     frames: int = 0
@@ -151,6 +163,7 @@ class Recorder:
     _csv: _File = field(init=False, repr=False)
     _t0: float = field(init=False, repr=False)
     _last_flush: float = field(init=False, repr=False)
+    _last_sync: float = field(init=False, repr=False)
     _last_meta: float = field(init=False, repr=False)
     _started_utc: str = field(init=False, repr=False)
     _closed: bool = field(default=False, repr=False)
@@ -161,7 +174,7 @@ class Recorder:
         self._raw = _File(self.out_dir / RAW_NAME)
         self._csv = _File(self.out_dir / CSV_NAME, rows=True)
         self._csv.buf += (",".join(CSV_COLUMNS) + "\n").encode()
-        self._t0 = self._last_flush = self._last_meta = time.monotonic()
+        self._t0 = self._last_flush = self._last_sync = self._last_meta = time.monotonic()
         self._started_utc = _utc_now()
         self._csv.flush()
         self.write_meta()
@@ -193,6 +206,11 @@ class Recorder:
         now = time.monotonic()
         if now - self._last_flush >= self.flush_every_s:
             self.flush()
+        if now - self._last_sync >= self.fsync_every_s:
+            self.flush()
+            self._last_sync = now
+            self._raw.sync()
+            self._csv.sync()
         if now - self._last_meta >= self.meta_every_s:
             self._last_meta = now
             self.write_meta()
@@ -236,8 +254,16 @@ class Recorder:
         path = self.out_dir / META_NAME
         tmp = path.with_suffix(".json.tmp")
         try:
-            tmp.write_text(json.dumps(self.metadata(complete), indent=2) + "\n")
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            try:
+                data = (json.dumps(self.metadata(complete), indent=2) + "\n").encode()
+                while data:
+                    data = data[os.write(fd, data):]
+                os.fsync(fd)          # the new file's bytes are on disk before it takes the name
+            finally:
+                os.close(fd)
             os.replace(tmp, path)
+            _sync_dir(self.out_dir)   # and the rename itself
             return True
         except OSError as err:
             if err.errno not in _DISK_ERRNOS:
@@ -275,6 +301,20 @@ class Recorder:
         meta = self.metadata(True)
         self.write_meta(complete=True)
         return meta
+
+
+def _sync_dir(directory: Path) -> None:
+    """fsync a directory: a rename in it (or a new file) survives a power loss."""
+    try:
+        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def _utc_now() -> str:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import UserError
-from host.recorder import META_NAME, RAW_NAME
+from host.recorder import CSV_NAME, META_NAME, RAW_NAME
 from host.telemetry import (ENCODER_NAMES, F_PARAM_REFUSED, F_PARAMS_DEFAULTED, F_UART_OVERFLOW,
                             FAULT_NAMES, IN_INNER, IN_OUTER, STATE_NAMES, TELEMETRY_PERIOD_MS,
                             VALVE_NAMES, DecoderStats, Frame, decode_all)
@@ -151,6 +151,51 @@ def read_meta(directory: Path) -> dict | None:
         raise UserError(f"{path} is not valid JSON text: {err}",
                         "the recording's bytes are in telemetry.bin; move the bad log.json aside "
                         "and replay again") from None
+
+
+def recording_section(directory: Path, meta: dict | None, tr: Traces,
+                      stats: DecoderStats) -> dict | None:
+    """The `recording` part of the summary: the log.json, checked against the data.
+
+    A recording whose logger was killed (SIGKILL, a crash, a power loss) leaves a log.json
+    written up to 2 s before the end: `complete` false, file sizes, row count and decoder
+    statistics short of the data. Then everything the data can tell is rebuilt from the data
+    (the files' sizes, the CSV's whole rows, the decoder's statistics, the firmware versions,
+    the duration from the frames' ticks), the old values are kept under `log_json`, and
+    `stale` names what was out of date. What only the logger knew (port, baud, start time,
+    the parameter file) is kept as it was."""
+    if meta is None:
+        return None
+    raw = Path(directory) / RAW_NAME
+    csv = Path(directory) / CSV_NAME
+    files = dict(meta.get("files") or {})
+    actual: dict[str, object] = {"raw_bytes": raw.stat().st_size if raw.is_file() else 0}
+    if csv.is_file():
+        data = csv.read_bytes()
+        whole = data[:data.rfind(b"\n") + 1]          # a row cut by the kill is not a row
+        actual["csv_bytes"] = len(whole)
+        actual["csv_rows"] = max(whole.count(b"\n") - 1, 0)
+    stale = [k for k, v in actual.items() if files.get(k) != v]
+    decoded = stats.as_dict()
+    if meta.get("stats") != decoded:
+        stale.append("stats")
+    if meta.get("complete") is True and not stale:
+        return meta
+    out = dict(meta)
+    out["log_json"] = {k: meta.get(k) for k in ("complete", "end_reason", "duration_s",
+                                                "files", "stats")}
+    out["files"] = {**files, **actual}
+    out["stats"] = decoded
+    out["firmware_version"] = tr.versions[0] if tr.versions else None
+    out["firmware_versions_seen"] = list(tr.versions)
+    if meta.get("complete") is not True:
+        out["complete"] = False
+        out["end_reason"] = ("the logger did not finish (killed or crashed): "
+                             "log.json rebuilt from the data")
+        out["duration_s"] = round(float(tr.time_s[-1] - tr.time_s[0]), 3) if len(tr) else 0.0
+        stale.append("complete")
+    out["stale"] = sorted(set(stale))
+    return out
 
 
 def angles_and_rate(tr: Traces, units: Units) -> tuple[np.ndarray, np.ndarray]:

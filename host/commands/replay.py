@@ -19,7 +19,7 @@ from rich.table import Table
 from core.errors import UserError
 from host.output import add_json_option
 from host.plots import plot_traces
-from host.replay import angles_and_rate, load_recording, read_meta, summarize
+from host.replay import angles_and_rate, load_recording, read_meta, recording_section, summarize
 from host.sim_truth import load_truth
 from host.telemetry_gas import replay_section
 from host.units import load_units
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--window {args.window:g} is not a duration",
                         "give --window 0 (all) or a positive number of seconds")
     traces, stats = load_recording(directory)
-    meta = read_meta(directory)
+    meta = recording_section(directory, read_meta(directory), traces, stats)
     truth = load_truth(directory)
     params = args.params
     if params is None and truth is not None and Path(truth.meta.get("params_source", "")).is_file():
@@ -123,6 +123,8 @@ def _print(console: Console, s: dict, directory: Path, png: Path, js: Path,
               f"{s['frames_lost_by_sequence']} / {s['frames_lost_by_time']} "
               f"({100 * s['frame_loss_fraction']:.3f} %)")
     t.add_row("CRC failures / bytes skipped", f"{d['crc_failures']} / {d['bytes_skipped']}")
+    if d.get("rejected_frames"):
+        t.add_row("frames rejected (CRC good, not plausible)", str(d["rejected_frames"]))
     t.add_row("encoder errors", " ".join(str(v) for v in s["encoder_errors"].values()))
     t.add_row("valve switch-ons", " ".join(f"{k}={v}" for k, v in s["valve_switch_ons"].items()))
     t.add_row("states seen", ", ".join(s["states_seen"]))
@@ -137,6 +139,9 @@ def _print(console: Console, s: dict, directory: Path, png: Path, js: Path,
                   + (f" (plant {gas['plant_co2_mg']:.0f} mg)" if "plant_co2_mg" in gas else ""))
     flags = [k for k, v in s["flags_seen"].items() if v]
     t.add_row("flags seen", ", ".join(flags) or "none")
+    rec = s.get("recording") or {}
+    if rec.get("stale"):
+        t.add_row("log.json", "stale (" + ", ".join(rec["stale"]) + "): rebuilt from the data")
     if "truth_comparison" in s:
         c = s["truth_comparison"]
         t.add_row("max angle error vs truth",
