@@ -121,7 +121,7 @@ def test_random_lucky_frames_are_rejected_but_for_the_measured_few(walk_stream):
             assert implausible(f) is None
         else:   # rejected, or (a damaged format byte) skipped as another format
             assert stats.rejected_frames + stats.unsupported_frames == 1
-    assert yielded <= 6, yielded          # measured: 2 of 300 (docs/telemetry.md)
+    assert yielded <= 6, yielded   # measured: 0 of these 300; 1.0 % of 10^5 (docs/telemetry.md)
 
 
 def test_a_reset_is_a_break_the_next_frame_confirms():
