@@ -166,9 +166,13 @@ def recording_section(directory: Path, meta: dict | None, tr: Traces,
     the parameter file) is kept as it was."""
     if meta is None:
         return None
+    if not isinstance(meta, dict):
+        raise UserError(f"{Path(directory) / META_NAME} is not a JSON object",
+                        "the recording's bytes are in telemetry.bin; move the bad log.json "
+                        "aside and replay again")
     raw = Path(directory) / RAW_NAME
     csv = Path(directory) / CSV_NAME
-    files = dict(meta.get("files") or {})
+    files = dict(meta["files"]) if isinstance(meta.get("files"), dict) else {}
     actual: dict[str, object] = {"raw_bytes": raw.stat().st_size if raw.is_file() else 0}
     if csv.is_file():
         data = csv.read_bytes()

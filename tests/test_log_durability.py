@@ -216,3 +216,21 @@ def test_a_reader_that_takes_everything_leaves_nothing_dropped():
         reader.wait(30)
         sink.close()
     assert s["bytes_written"] == 5000 and s["bytes_dropped"] == 0 and s["bytes_unread"] == 0
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", '{"complete": false, "files": [1]}'])
+def test_a_damaged_log_json_is_one_clear_message_or_rebuilt(tmp_path, text):
+    out = tmp_path / "log"
+    r = rec.Recorder(out, "test", 57600, load_units(None))
+    r.add(_frames(60))
+    r.close("test done")
+    (out / rec.META_NAME).write_text(text)
+    rep = subprocess.run([*CLI, "replay", str(out)], cwd=REPO, capture_output=True, text=True,
+                         timeout=120)
+    assert "Traceback" not in rep.stderr
+    if text.startswith("["):
+        assert rep.returncode == 2 and "not a JSON object" in rep.stderr
+    else:
+        assert rep.returncode == 0, rep.stderr
+        recording = json.loads((out / "replay.json").read_text())["recording"]
+        assert recording["files"]["raw_bytes"] == 60 * FRAME_LEN and "complete" in recording["stale"]
