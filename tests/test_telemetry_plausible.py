@@ -173,3 +173,22 @@ def test_each_documented_rule_rejects_its_frame(field, value, reason):
     stream = b"".join(map(encode, good[:3] + [bad] + good[3:]))
     got, stats = decode_all(stream)
     assert got == good and stats.rejected_by == {reason: 1}
+
+
+def test_maxloop_log_never_writes_a_lucky_frame_as_a_row(walk_stream, tmp_path):
+    """The recorder decodes as replay does: the lucky frame is counted in log.json's
+    statistics and is no row of telemetry.csv; the raw file keeps every byte."""
+    from host.recorder import CSV_NAME, Recorder
+    from host.units import load_units
+
+    frames = frames_of(walk_stream)
+    bad = lucky(frames[100], {9: 0x5C})
+    injected = b"".join(frames[:101]) + bad + b"".join(frames[101:200])
+    r = Recorder(tmp_path / "log", "test", 57600, load_units(None))
+    for k in range(0, len(injected), 500):
+        r.add(injected[k:k + 500])
+    meta = r.close("test")
+    rows = (tmp_path / "log" / CSV_NAME).read_text().splitlines()[1:]
+    assert len(rows) == 200 and meta["stats"]["rejected_frames"] == 1
+    assert [int(x.split(",")[2]) for x in rows] == [f.tick_ms for f in decode_all(b"".join(frames[:200]))[0]]
+    assert (tmp_path / "log" / "telemetry.bin").read_bytes() == injected
