@@ -55,7 +55,7 @@ def pair_events(host: list[ValveEvent], pic: list[ValveEvent]) -> list[tuple[Val
 
 def decode(uart: bytes) -> tuple[list[Frame], Decoder]:
     dec = Decoder()
-    frames = dec.feed(uart)
+    frames = dec.feed(uart) + dec.finish()      # the decoder holds one frame back until the end
     return frames, dec
 
 

@@ -70,6 +70,7 @@ class UdpJsonSender:
         self.send_frames(self.decoder.feed(data))
 
     def summary(self, result) -> dict:
+        self.send_frames(self.decoder.finish())      # the frame the decoder held back
         return {"udp": {"target": f"{self.target[0]}:{self.target[1]}", "sent": self.sent,
                         "dropped": self.dropped}}
 

@@ -125,7 +125,9 @@ def test_log_sends_every_frame_it_records_over_udp(tmp_path):
 
     rx = _Receiver()
     pty = PtyServer()
-    sent = [make_frame(seq=k, tick_ms=20 * k, encoder_counts=(k, -k, 2 * k, 7)) for k in range(30)]
+    # 31 frames for 30 recorded: the decoder holds a frame back until the next one confirms it
+    # (docs/telemetry.md, "Plausibility")
+    sent = [make_frame(seq=k, tick_ms=20 * k, encoder_counts=(k, -k, 2 * k, 7)) for k in range(31)]
 
     def feed() -> None:
         pty.wait_for_reader(20)

@@ -92,7 +92,10 @@ def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
 
     dec = Decoder()
     frames = dec.feed(walks["pic"].uart)
+    # finish() also counts the bytes of a frame still on the wire when the walk stopped
     assert dec.stats.crc_failures == 0 and dec.stats.bytes_skipped == 0
+    frames += dec.finish()
+    assert dec.stats.bytes_skipped < 37
     assert dec.stats.frames_lost == 0 and dec.stats.sequence_gaps == 0
     # A frame every 20 ms from tick 20; the last one may still be on the wire at the end.
     assert [f.tick_ms for f in frames] == list(range(FRAME_MS, FRAME_MS * (len(frames) + 1), FRAME_MS))
@@ -116,7 +119,8 @@ def test_pic_frames_sample_one_fast_tick_earlier_than_the_host_builds(walks):
     for name, lag in (("host", 0), ("pic", 1)):
         run = walks[name]
         adc = run.truth["gyro_adc"].astype(int)          # row k - 1 is control tick k
-        frames = Decoder().feed(run.uart)
+        d = Decoder()
+        frames = d.feed(run.uart) + d.finish()
         samples = run.meta["firmware_params"]["gyro_avg_samples"]
         for f in frames[2:]:
             end = f.tick_ms - lag                         # the last tick the mean includes
@@ -124,7 +128,8 @@ def test_pic_frames_sample_one_fast_tick_earlier_than_the_host_builds(walks):
     truth = walks["pic"].truth
     counts = {"hip": truth["enc_hip"], "inner_knee": truth["enc_inner_knee"],
               "outer_knee": truth["enc_outer_knee"]}
-    for f in Decoder().feed(walks["pic"].uart)[1:]:
+    d = Decoder()
+    for f in (d.feed(walks["pic"].uart) + d.finish())[1:]:
         k = f.tick_ms
         for i, col in ((0, "hip"), (1, "inner_knee"), (2, "outer_knee"), (3, "outer_knee")):
             lo, hi = sorted((int(counts[col][k - 2]), int(counts[col][k - 1])))
@@ -185,9 +190,11 @@ def test_a_walk_after_resets_starts_clean(pic, walks):
         run = Cosim(params, loop, seed=5, firmware=pic).run(max_time_s=seconds)
         dec = Decoder()
         frames = dec.feed(run.uart)
+        assert dec.stats.crc_failures == 0 and dec.stats.bytes_skipped == 0
+        frames += dec.finish()              # and a frame that may still be on the wire
+        assert dec.stats.bytes_skipped < 37
         assert frames[0].tick_ms == FRAME_MS and frames[0].seq == 0
         assert len(frames) >= int(seconds * 1000) // FRAME_MS - 1
-        assert dec.stats.crc_failures == 0 and dec.stats.bytes_skipped == 0
         assert dec.stats.frames_lost == 0
         assert run.meta["firmware_end"]["encoder_errors"] == [0, 0, 0, 0]
 
@@ -210,7 +217,7 @@ def test_sim_target_both_writes_both_runs_and_their_comparison(tmp_path):
     assert pic_summary["pic_timing"]["busy_per_period"]["headroom_cycles"] > 0
     assert (out / "pic" / "pic_timing.json").is_file()
     dec = Decoder()
-    frames = dec.feed((out / "pic" / "telemetry.bin").read_bytes())
+    frames = dec.feed((out / "pic" / "telemetry.bin").read_bytes()) + dec.finish()
     assert frames and dec.stats.crc_failures == 0 and dec.stats.frames_lost == 0
     cmp = json.loads((out / "compare.json").read_text())
     ev = cmp["valve_events"]
@@ -303,6 +310,7 @@ for ms in range(1, 1001):
     o = pic.outputs()
     per_ms.append((ms, o.tick_ms, o.flags, int(o.state), status & 0xFF, pic.overruns))
     frames += [(f.tick_ms, f.flags) for f in dec.feed(pic.read_uart())]
+frames += [(f.tick_ms, f.flags) for f in dec.finish()]
 print(json.dumps({"per_ms": per_ms, "frames": frames, "messages": pic.messages()}))
 """
 
