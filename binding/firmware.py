@@ -414,7 +414,31 @@ def _release(path: str, private_dir: str | None) -> None:
 # --- the driver ---------------------------------------------------------------------------
 
 
-class Firmware:
+class StatusWord:
+    """What a firmware build's last status word says (ml_status / pil_status: valves in bits
+    0-7, state 8-15, fault 16-23, flags 24-31); `_status` is kept by the build's binding."""
+
+    _status: int
+
+    @property
+    def valves(self) -> int:
+        """Valve byte: VALVE_FRONT | VALVE_BACK | VALVE_LATCH_OUTER | VALVE_LATCH_INNER."""
+        return self._status & 0xFF
+
+    @property
+    def state(self) -> State:
+        return State((self._status >> 8) & 0xFF)
+
+    @property
+    def fault(self) -> Fault:
+        return Fault((self._status >> 16) & 0xFF)
+
+    @property
+    def flags(self) -> int:
+        return (self._status >> 24) & 0xFF
+
+
+class Firmware(StatusWord):
     """One firmware instance on the host board, driven tick by tick.
 
     Fast ticks run at `fast_tick_hz` (the PIC's timer ISR); every `fast_tick_hz //
@@ -621,22 +645,6 @@ class Firmware:
         """Re-read the status word (`valves`, `state`, `fault`, `flags`) after `step_pins_raw`."""
         self._status = self._lib.ml_status()
 
-    @property
-    def valves(self) -> int:
-        """Valve byte: VALVE_FRONT | VALVE_BACK | VALVE_LATCH_OUTER | VALVE_LATCH_INNER."""
-        return self._status & 0xFF
-
-    @property
-    def state(self) -> State:
-        return State((self._status >> 8) & 0xFF)
-
-    @property
-    def fault(self) -> Fault:
-        return Fault((self._status >> 16) & 0xFF)
-
-    @property
-    def flags(self) -> int:
-        return (self._status >> 24) & 0xFF
 
     def outputs(self) -> Outputs:
         o = _Outputs()

@@ -42,7 +42,7 @@ from pathlib import Path
 
 from core.config import REPO_ROOT
 from core.errors import UserError
-from binding.firmware import Fault, Firmware, FirmwareParams, Outputs, State, _Params
+from binding.firmware import Fault, Firmware, FirmwareParams, Outputs, State, StatusWord, _Params
 from binding.signals import IN_INNER, IN_OUTER, IN_OUTER_RAW, INPUTS, VALVES
 
 PIL_LIBRARY_PATH = REPO_ROOT / "build" / "pil" / "libmaxloop_pil.so"
@@ -301,7 +301,7 @@ def check_available(build_dir: str | Path = PIC_BUILD_DIR,
     return _open_shim(Path(library))
 
 
-class PicFirmware:
+class PicFirmware(StatusWord):
     """The PIC16F877 image in gpsim, driven like `binding.firmware.Firmware`."""
 
     target = "pic"
@@ -429,16 +429,11 @@ class PicFirmware:
         self._status = self._lib.pil_status()
 
     @property
-    def valves(self) -> int:
-        return self._status & 0xFF
-
-    @property
-    def state(self) -> State:
-        return State((self._status >> 8) & 0xFF)
-
-    @property
-    def fault(self) -> Fault:
-        return Fault((self._status >> 16) & 0xFF)
+    def flags(self) -> int:
+        """The flags byte as telemetry_flags() makes it: the parameters' and telemetry's own
+        (which holds what others raised: the scheduler's FLAG_CONTROL_OVERRUN); the shim's
+        status word has no room for two bytes."""
+        return self._read("prm.flags") | self._read("tel.flags")
 
     @property
     def cycles(self) -> int:
@@ -456,9 +451,6 @@ class PicFirmware:
         for i in range(4):
             c = self._read("enc.lo", i) | (self._read("enc.hi", i) << 8)
             counts.append(c - 0x10000 if c & 0x8000 else c)
-        # the flags byte as telemetry_flags() makes it: the parameters' and telemetry's own
-        # (which holds what others raised: the scheduler's FLAG_CONTROL_OVERRUN)
-        flags = self._read("prm.flags") | self._read("tel.flags")
         status = self._lib.pil_status()
         return Outputs(
             tick_ms=tick_ms,
@@ -466,7 +458,7 @@ class PicFirmware:
             valves=status & 0xFF,
             state=State(self._read("ctl.state")),
             fault=Fault(self._read("ctl.fault")),
-            flags=flags,
+            flags=self.flags,
             # switches_inputs_byte(): the debounced level and the raw OUTER/INNER copies
             inputs=self._read("sw.level") | ((self._read("sw.raw") & (IN_OUTER | IN_INNER))
                                              * (IN_OUTER_RAW // IN_OUTER)),
