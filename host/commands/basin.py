@@ -22,7 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
-from sim.loop.faults import parse_fault
+from host.study_options import add_walk_options, walk_options
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
@@ -52,12 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed of every walk (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="worker processes (default: one per CPU core)")
-    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
-                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run on Dask: a LocalCluster on this machine, or a running scheduler")
+    add_walk_options(p)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/basin-<digest of the settings>: "
                         "the same command resumes there)")
@@ -96,14 +91,11 @@ def run(args: argparse.Namespace) -> int:
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
     from sim.studies.basin import Section, fixed_point, map_section, uniform_error, walk_from, write_basin
-    from sim.studies.executor import Executor, Identity, ResultStore, check_scheduler
+    from sim.studies.executor import Executor, Identity, ResultStore
 
     grid, rates = _section_args(args)
-    faults = tuple(parse_fault(f) for f in args.inject)    # the fixed point is the healthy walker's
-    check_scheduler(args.scheduler)
+    faults = walk_options(args)    # the fixed point is the healthy walker's
     Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1], rates or (0.0,), args.coarse)
-    if args.jobs is not None and args.jobs < 1:
-        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))

@@ -20,7 +20,7 @@ from host.fwrev import add_firmware_options
 from host.outdir import make_out_dir, new_run_dir
 from host.output import add_json_option
 from core.errors import UserError
-from sim.loop.faults import parse_fault
+from host.study_options import add_walk_options, walk_options
 
 RUNS_DIR = Path("runs")
 # What --require may name (docs/gate.md): the largest |multiplier| of both sections, per
@@ -41,16 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the launch scatter (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
-    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
-                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run the walks on Dask: a LocalCluster on this machine, or a running "
-                        "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
-    p.add_argument("--target", choices=("host", "pic"), default="host",
-                   help="the firmware build every walk runs on: the host library (default) or "
-                        "the PIC image in gpsim, one per worker process (make firmware pil)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="walks run at once (default: one per CPU core)")
+    add_walk_options(p, target=True)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/stability-<timestamp>)")
     p.add_argument("--no-plots", action="store_true", help="skip stability.png")
@@ -77,8 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.seconds) and args.seconds >= MIN_SECONDS):
         raise UserError(f"--seconds {args.seconds} is too short for a map of strides",
                         f"give --seconds {MIN_SECONDS:g} or more (default 40)")
-    if args.jobs is not None and args.jobs < 1:
-        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
+    faults = walk_options(args)
     requirements = parse_requirements(args.require)
     check_names(requirements, REQUIRE_NAMES, "the stability estimate")
     source = args.params or DEFAULT_PARAMS_PATH
@@ -89,14 +79,12 @@ def run(args: argparse.Namespace) -> int:
     if args.target == "pic":
         from binding.pic import check_available
         check_available()                 # the image and the shim, before any walk
-    from sim.studies.executor import Identity, check_scheduler
-    check_scheduler(args.scheduler)
+    from sim.studies.executor import Identity
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
     if args.out is not None:
         make_out_dir(args.out)       # before the walks: an unwritable place fails now
     out_dir = args.out or new_run_dir(RUNS_DIR, "stability-")   # never another study's
     points = launch_points(doc, args.launches, args.spread, args.seed)
-    faults = tuple(parse_fault(f) for f in args.inject)
     with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("walks", total=len(points))

@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
-from sim.loop.faults import parse_fault
+from host.study_options import add_walk_options, walk_options
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
@@ -45,11 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="steps after the disturbance that count as surviving (default 20)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: one per core)")
-    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
-                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run on Dask: a LocalCluster on this machine, or a running scheduler")
+    add_walk_options(p)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/survival-<digest of the settings>: "
                         "the same command resumes there)")
@@ -80,17 +76,14 @@ def run(args: argparse.Namespace) -> int:
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
     from sim.studies.basin import fixed_point
-    from sim.studies.executor import Executor, Identity, ResultStore, check_scheduler
+    from sim.studies.executor import Executor, Identity, ResultStore
     from sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
 
     sizes = _sizes(args)
-    faults = tuple(parse_fault(f) for f in args.inject)
-    check_scheduler(args.scheduler)
+    faults = walk_options(args)
     if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps <= 500:
         raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps {args.steps}: each needs 1 or more "
                         "(steps at most 500)", "e.g. --phases 5 --seeds 3 --steps 20")
-    if args.jobs is not None and args.jobs < 1:
-        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params_from_mapping(doc, str(source))

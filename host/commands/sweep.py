@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
-from sim.loop.faults import parse_fault
+from host.study_options import add_walk_options, walk_options
 from host.fwrev import add_firmware_options
 from host.outdir import make_out_dir, new_run_dir
 from host.output import add_json_option
@@ -53,16 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state of every walk: push (default) or standing")
     p.add_argument("--floor", default="level", metavar="SPEC", help="as for maxloop sim")
-    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
-                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run the walks on Dask: a LocalCluster on this machine, or a running "
-                        "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
-    p.add_argument("--target", choices=("host", "pic"), default="host",
-                   help="the firmware build every walk runs on: the host library (default) or "
-                        "the PIC image in gpsim, one per worker process (make firmware pil)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="walks run at once (default: one per CPU core)")
+    add_walk_options(p, target=True)
     p.add_argument("--max-walks", type=int, default=DEFAULT_MAX_WALKS, metavar="N",
                    help=f"refuse a grid of more walks than this (default {DEFAULT_MAX_WALKS})")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -89,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
-    if args.jobs is not None and args.jobs < 1:
-        raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
+    faults = walk_options(args)
     axes = [parse_axis(s) for s in args.settings]
     requirements = parse_requirements(args.require)
     check_names(requirements, [a.name for a in axes] + list(FIGURES), "a sweep row (sweep.csv)")
@@ -107,15 +97,14 @@ def run(args: argparse.Namespace) -> int:
     if args.target == "pic":
         from binding.pic import check_available
         check_available()                 # the image and the shim, before any walk
-    from sim.studies.executor import Identity, check_scheduler
-    check_scheduler(args.scheduler)
+    from sim.studies.executor import Identity
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
 
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
                   launch=args.launch, floor=floor,
                   firmware_lib=str(choice.library) if args.target == "host" else None,
                   # a bad value fails before anything is written
-                  faults=tuple(parse_fault(f) for f in args.inject),
+                  faults=faults,
                   target=args.target)
     if args.out is not None:
         make_out_dir(args.out)        # before the walks: an unwritable place fails now, not after
