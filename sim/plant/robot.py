@@ -172,9 +172,9 @@ class Robot:
         self.pneumatics = Pneumatics(p, state.valves, state.p_front_mpa, state.p_back_mpa)
         # the force elements' torques over the last step: muscles on the outer legs, chain T
         self.muscle_torque_nm = self.chain_torque_nm = 0.0
-        self._last_dt_s = p.physics.step_s
         # foot contact impulses, summed by pymunk's post-solve callbacks during each step
         self._impulse = [0.0, 0.0]
+        self.foot_forces_n = (0.0, 0.0)        # (outer, inner) N over the last step
         space.on_collision(FOOT_OUTER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
                            post_solve=self._post_solve, data=0)
         space.on_collision(FOOT_INNER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
@@ -239,7 +239,7 @@ class Robot:
         imp[0] = imp[1] = 0.0
         self.space.step(dt_s)
         self.t_s += dt_s
-        self._last_dt_s = dt_s
+        self.foot_forces_n = (imp[0] / dt_s, imp[1] / dt_s)   # read by the sensors and the trace
         state = self.sync()
         # knee latches: released while the cylinder is pressurised, catch at full extension
         if self.outer_latched:
@@ -273,14 +273,13 @@ class Robot:
 
     def foot_normal_force_n(self) -> tuple[float, float]:
         """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
-        imp, dt = self._impulse, self._last_dt_s
-        return imp[0] / dt, imp[1] / dt
+        return self.foot_forces_n
 
     def truth_row(self) -> tuple:
         """This step's figures for the truth trace, named by TRUTH_ROW."""
-        imp, dt, pn = self._impulse, self._last_dt_s, self.pneumatics
-        return ((self.t_s,) + self.state + (imp[0] / dt, imp[1] / dt, pn.p_front_mpa, pn.p_back_mpa,
-                                            self.outer_latched, self.inner_latched))
+        pn = self.pneumatics
+        return ((self.t_s,) + self.state + self.foot_forces_n
+                + (pn.p_front_mpa, pn.p_back_mpa, self.outer_latched, self.inner_latched))
 
     def muscle_contractions(self) -> tuple[float, float]:
         """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/plant/muscle.py)."""
