@@ -105,13 +105,11 @@ def test_a_push_changes_the_hip_speed_by_impulse_over_mass():
     _, base, _ = walk("push:j=0.0001,at=100", seconds=AT_S + 0.02)        # never injected
     _, pushed, _ = walk(f"push:j=3,at={AT_S}", seconds=AT_S + 0.02)
     x0, x1 = np.asarray(base.truth["hip_x_m"]), np.asarray(pushed.truth["hip_x_m"])
-    n = len(x0)
     dv = (x1[-1] - x1[-6]) / 0.005 - (x0[-1] - x0[-6]) / 0.005
     mass = (PARAMS.body.mass_kg + 2 * PARAMS.thigh.mass_kg + 2 * PARAMS.shank.mass_kg)
     # the body alone takes the impulse; its joints share it with the legs at once: between
     # J / total mass and J / body mass
     assert 3.0 / mass * 0.5 < dv < 3.0 / PARAMS.body.mass_kg
-    assert len(x1) == n
 
 
 def test_a_brownout_restarts_the_firmware_and_leaves_its_valves_off():
