@@ -79,6 +79,7 @@ class Fault(enum.IntEnum):
     NONE = 0
     NO_HEEL_STRIKE = 1
     SWITCHES_STUCK = 2
+    CHATTER = 3
 
 
 class _Outputs(C.Structure):

@@ -66,7 +66,7 @@ TELEMETRY_PERIOD_MS = 20                     # one frame per 20 control ticks (5
 
 # Controller state and fault codes (firmware/src/controller.h, tabulated in docs/telemetry.md)
 STATE_NAMES = {0: "idle", 1: "launch", 2: "inner_stance", 3: "outer_stance", 4: "fault"}
-FAULT_NAMES = {0: "none", 1: "no_heel_strike", 2: "switches_stuck"}
+FAULT_NAMES = {0: "none", 1: "no_heel_strike", 2: "switches_stuck", 3: "chatter"}
 
 # Whole frame, little-endian: sync0 sync1 len | format version seq tick | 4 x i16 encoders |
 # u16 gyro | inputs valves state fault | u16 steps | 4 x u8 errors | 4 x u8 valve counters |

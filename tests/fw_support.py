@@ -45,6 +45,28 @@ def launch(fw: Firmware, stance: str = "inner") -> None:
     fw.set_inputs(start=False)
 
 
+# docs/firmware.md "Strikes": a step needs the hip encoder to have swung strike_hip_counts
+# (default 80) the step's way since the last accepted strike: up before an OUTER strike,
+# down before an INNER one. The tests' strikes swing it by this much.
+HIP_SWING_COUNTS = 100
+HIP_DIRECTION = {"outer": +1, "inner": -1}
+
+
+def swing_hip(fw: Firmware, counts: int, ticks: int = 50) -> None:
+    """Turn the hip encoder (encoder 0) by `counts` (signed), evenly over `ticks` control
+    ticks, the other encoders held; at most one edge per fast tick."""
+    n = FAST_PER_CONTROL * ticks
+    c = fw.encoder_counts
+    k = np.arange(1, n + 1)
+    per_tick = np.column_stack([c[0] + (counts * k) // n] + [np.full(n, x) for x in c[1:]])
+    fw.run_pins(quadrature_pins(per_tick))
+
+
+def step_swing(fw: Firmware, foot: str, ticks: int = 50) -> None:
+    """The hip swing that makes `foot`'s next strike plausible (HIP_SWING_COUNTS its way)."""
+    swing_hip(fw, HIP_DIRECTION[foot] * HIP_SWING_COUNTS, ticks)
+
+
 def quadrature_pins(counts: np.ndarray) -> np.ndarray:
     """Pin bytes for per-tick counts of shape (ticks, 4): encoder i on bits 2i (A), 2i+1 (B);
     count c shows A = ((c+1)>>1)&1, B = (c>>1)&1 (docs/firmware.md, "Encoders")."""

@@ -45,7 +45,9 @@ def test_a_layout_mismatch_is_a_clear_error(monkeypatch):
         _fields_ = fwmod._Params._fields_[:-1]  # one field short
 
     monkeypatch.setattr(fwmod, "_STRUCT_IDS", {fwmod._Outputs: (0, "ml_outputs_t"), Wrong: (1, "params_t")})
-    with pytest.raises(fwmod.LibraryMismatch, match="params_t has more fields"):
+    # one field short is a struct of another size, or (with padding) the same size with
+    # fewer fields: either is named
+    with pytest.raises(fwmod.LibraryMismatch, match=r"params_t (has more fields|is \d+ bytes in the library)"):
         Firmware()
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from fw_support import control_ticks, launch, run_until
+from fw_support import control_ticks, launch, run_until, step_swing
 from binding.firmware import (
     VALVE_BACK,
     VALVE_FRONT,
@@ -18,10 +18,24 @@ DEBOUNCE = 5  # default debounce_ms
 PULSE = 60    # default latch_pulse_ms
 
 
-def strike(fw, foot: str, lift_other: bool = True, hold_ticks: int = 200):
-    """Close `foot`'s switch (the other one opened first if lift_other) and trace."""
+MIN_STANCE = 50  # these tests' min_stance_ms (the range's low end); plausibility: test_fw_strikes.py
+
+
+@pytest.fixture
+def fw(fw):
+    """Strikes here come as soon as 50 ms after the last one (the default min_stance_ms is
+    300): the valve actions, not the plausibility rules, are under test."""
+    fw.set_params(min_stance_ms=MIN_STANCE)
+    return fw
+
+
+def strike(fw, foot: str, lift_other: bool = True, hold_ticks: int = 200, swing: bool = True):
+    """Swing the hip the step's way over MIN_STANCE ticks (the other foot opened first if
+    lift_other), then close `foot`'s switch and trace from there."""
     if lift_other:
         fw.set_inputs(**{("inner" if foot == "outer" else "outer"): False})
+    if swing:
+        step_swing(fw, foot, MIN_STANCE)
     fw.set_inputs(**{foot: True})
     return control_ticks(fw, hold_ticks)
 
@@ -150,8 +164,9 @@ def test_one_step_just_inside_the_timeout_is_no_fault(fw):
     fw.set_params(step_timeout_ms=1000)
     launch(fw, "inner")
     fw.set_inputs(outer=False)
-    control_ticks(fw, 1000 - DEBOUNCE - 1)     # strike accepted on tick 999 after launch
-    strike(fw, "outer", lift_other=False, hold_ticks=DEBOUNCE)
+    step_swing(fw, "outer", MIN_STANCE)
+    control_ticks(fw, 1000 - DEBOUNCE - 1 - MIN_STANCE)     # strike accepted on tick 999 after launch
+    strike(fw, "outer", lift_other=False, hold_ticks=DEBOUNCE, swing=False)
     assert fw.state == State.OUTER_STANCE and fw.fault == Fault.NONE
     fw.set_inputs(inner=False)
     # the strike restarted the timer: the next fault is a full timeout after it
@@ -160,7 +175,7 @@ def test_one_step_just_inside_the_timeout_is_no_fault(fw):
 
 def test_both_switches_stuck_closed_is_a_fault(fw):
     launch(fw, "inner")
-    control_ticks(fw, PULSE)
+    step_swing(fw, "outer", PULSE)
     fw.set_inputs(outer=True)  # outer strike, but the inner switch never opens
     trace = control_ticks(fw, 450)
     faulted = next(k for k, (_, s, _) in enumerate(trace) if s == State.FAULT)
@@ -172,7 +187,7 @@ def test_both_switches_stuck_closed_is_a_fault(fw):
 @pytest.mark.parametrize("both_closed_ticks,faults", [(399, False), (400, True)])
 def test_double_support_limit_is_exact(fw, both_closed_ticks, faults):
     launch(fw, "inner")
-    control_ticks(fw, PULSE)
+    step_swing(fw, "outer", PULSE)
     # Raw both-closed for n ticks: debounced both-closed also lasts n ticks, shifted by the
     # debounce delay of the outer closing and of the inner opening.
     fw.set_inputs(outer=True)

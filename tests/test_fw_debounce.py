@@ -5,8 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fw_support import control_ticks, launch
+from fw_support import control_ticks, launch, step_swing
 from binding.firmware import VALVE_BACK, State
+
+
+@pytest.fixture
+def fw(fw):
+    """Strikes 50 ms apart are allowed here (min_stance_ms at its low end): debouncing is
+    under test; every strike comes after the hip swing a step needs (test_fw_strikes.py)."""
+    fw.set_params(min_stance_ms=50)
+    return fw
 
 
 def _apply_levels(fw, foot: str, levels) -> list[int]:
@@ -23,6 +31,7 @@ def _apply_levels(fw, foot: str, levels) -> list[int]:
 def test_a_pulse_shorter_than_debounce_is_rejected(fw, debounce_ms):
     fw.set_params(debounce_ms=debounce_ms)
     launch(fw, "inner")
+    step_swing(fw, "outer")
     if debounce_ms > 1:
         states = _apply_levels(fw, "outer", [1] * (debounce_ms - 1) + [0] * 60)
         assert set(states) == {State.INNER_STANCE} and fw.step_count == 0
@@ -34,7 +43,7 @@ def test_a_pulse_shorter_than_debounce_is_rejected(fw, debounce_ms):
 def test_chatter_on_closing_gives_one_strike_after_settling(fw):
     rng = np.random.default_rng(7)
     launch(fw, "inner")
-    control_ticks(fw, 100)
+    step_swing(fw, "outer", 100)
     # 4-tick bursts never stable for 5 ticks, then closed for good
     bounce = [int(b) for b in rng.integers(0, 2, 30)]
     for k in range(4, len(bounce), 5):
@@ -49,10 +58,10 @@ def test_chatter_at_toe_off_is_not_taken_for_a_heel_strike(fw):
     """The lifting foot is the one whose strike comes next: its opening chatter must not
     count as that strike."""
     launch(fw, "inner")
-    control_ticks(fw, 100)
+    step_swing(fw, "outer", 100)
     _apply_levels(fw, "outer", [1] * 10)           # outer heel strike
     fw.set_inputs(inner=False)
-    control_ticks(fw, 200)                         # inner leg swings
+    step_swing(fw, "inner", 200)                   # inner leg swings
     _apply_levels(fw, "inner", [1] * 10)           # inner heel strike
     assert fw.step_count == 2 and fw.state == State.INNER_STANCE
     # outer toe-off: the switch opens with blips of up to 4 ticks

@@ -157,7 +157,7 @@ def test_a_parameter_added_to_the_list_alone_reaches_python(tmp_path):
     shutil.copytree(root / "firmware", fw_copy)
     header = fw_copy / "src" / "params_list.h"
     text = header.read_text()
-    last = '"samples", 1) /* ADC samples per frame */'
+    last = '"edges",   0) /* too-soon edges: chatter */'   # the list's last entry
     assert last in text
     header.write_text(text.replace(last, last + ' \\\n    X(extra_ms, uint8_t, 3u, 2u, 9u, "ms", 0)'))
     lib = tmp_path / "libmaxloop.so"
@@ -181,7 +181,7 @@ try:
 except ParameterRefused as err:
     assert err.field == "extra_ms" and (err.low, err.high) == (2, 9)
 specs = pic_eeprom.read_params_list(pic_eeprom.Path({str(header)!r}))
-assert specs[-1].name == "extra_ms" and sum(s.size_bytes for s in specs) + 2 == 13
+assert specs[-1].name == "extra_ms" and sum(s.size_bytes for s in specs) + 2 == pic_eeprom.BLOCK_BYTES + 1
 print("ok")
 """
     out = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True)

@@ -23,12 +23,8 @@ BAUD = 57_600
 def test_crc_is_ccitt_false_and_matches_the_firmware(fw):
     assert crc16_ccitt_false(b"123456789") == 0x29B1  # the documented check value
     p = fw.params
-    block = bytes(
-        b for v, n in zip(
-            (p.latch_pulse_ms, p.step_timeout_ms, p.double_support_max_ms, p.launch_delay_ms,
-             p.debounce_ms, p.gyro_avg_samples), (2, 2, 2, 2, 1, 1))
-        for b in v.to_bytes(n, "little")
-    )
+    block = b"".join(getattr(p, s.name).to_bytes(s.size_bytes, "little")
+                     for s in fw.param_specs)           # struct order, little-endian
     assert fw.params_checksum(p) == crc16_ccitt_false(block)
 
 
@@ -58,6 +54,9 @@ def test_frames_carry_the_outputs_of_their_sampling_tick():
     """Walk through launch, steps, encoder motion, gyro changes and a fault; at every 20th
     control tick record the library's outputs, then compare with the decoded frames."""
     fw = Firmware()
+    # strikes 150-200 ms apart with a random hip: the plausibility rules off (their own
+    # tests are test_fw_strikes.py), so the script walks both stances
+    fw.set_params(min_stance_ms=50, strike_hip_counts=0)
     rng = np.random.default_rng(11)
     expected = {}
     counts = np.zeros(4, dtype=np.int64)

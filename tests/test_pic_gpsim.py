@@ -45,12 +45,14 @@ if not COD.is_file() or shutil.which("gpsim") is None:
 
 # (ms, inputs byte from then on). A launch on the outer foot, five heel strikes alternating
 # inner/outer with the stance foot lifting 50 ms later, and one bouncing contact (2 ms on,
-# 1 ms off, then closed: the 5 ms debounce must take it as one strike).
+# 1 ms off, then closed: the 5 ms debounce must take it as one strike). The strikes are
+# 400 ms apart (over min_stance_ms) and the hip encoder swings 100 counts the step's way
+# before each (WALK_HIP), so all five are plausible (docs/firmware.md "Strikes").
 WALK_SCRIPT = (
     (0, 0),
     (50, IN_OUTER),
-    (100, IN_OUTER | IN_START),
-    (130, IN_OUTER),
+    (80, IN_OUTER | IN_START),
+    (110, IN_OUTER),
     (400, IN_OUTER | IN_INNER), (450, IN_INNER),
     (800, IN_OUTER | IN_INNER), (850, IN_OUTER),
     (1200, IN_OUTER | IN_INNER), (1250, IN_INNER),
@@ -58,7 +60,23 @@ WALK_SCRIPT = (
     (2000, IN_OUTER | IN_INNER), (2002, IN_OUTER), (2003, IN_OUTER | IN_INNER),
     (2050, IN_INNER),
 )
+# (start ms, hip counts): one count per 2 ms from then on; down before an INNER strike, up
+# before an OUTER one
+WALK_HIP = ((150, -100), (450, +100), (850, -100), (1250, +100), (1650, -100))
 WALK_MS = 2300
+
+
+def hip_pins(moves, total_ms: int) -> np.ndarray:
+    """Encoder pin bytes per fast tick: the hip encoder (RD0, RD1) stepping one count per
+    2 ms through each (start ms, counts) move, the other encoders still. Each edge comes on
+    the 8th fast tick of a control period, after the PIC's frame tick has read the counts
+    (a frame samples them over its first ~4 fast ticks), so both builds send the same."""
+    gray = (0, 1, 3, 2)
+    count = np.zeros(10 * total_ms, dtype=np.int64)
+    for start, counts in moves:
+        k = np.arange(10 * total_ms) - 10 * start - 8
+        count += np.sign(counts) * np.clip(k // 20 + 1, 0, abs(counts))
+    return np.array([gray[c % 4] for c in count], dtype=np.uint8)
 
 
 def inputs_at(script, ms: int) -> int:
@@ -149,8 +167,12 @@ def t0() -> int:
 
 @pytest.fixture(scope="module")
 def walk(t0):
-    host = run_host(WALK_SCRIPT, WALK_MS, blank=True)
-    res = pic_script(WALK_SCRIPT, WALK_MS, t0).run_to(t0 + CONTROL_TCY * WALK_MS + 1000).execute()
+    pins = hip_pins(WALK_HIP, WALK_MS)
+    host = run_host(WALK_SCRIPT, WALK_MS, pins_per_fast_tick=pins, blank=True)
+    gs = pic_script(WALK_SCRIPT, WALK_MS, t0)
+    for bit in (0, 1):
+        gs.wave(f"portd{bit}", 0, _pin_edges(pins, bit, t0))
+    res = gs.run_to(t0 + CONTROL_TCY * WALK_MS + 1000).execute()
     return host, res
 
 
@@ -265,7 +287,8 @@ def latch_inner_pulse_ticks(events: list[tuple[float, int]]) -> float:
 def test_eeprom_block_is_used_after_reset_and_a_corrupt_one_gives_defaults(t0):
     stored = pic_eeprom.EepromParams(latch_pulse_ms=120, step_timeout_ms=2000,
                                      double_support_max_ms=400, launch_delay_ms=0,
-                                     debounce_ms=5, gyro_avg_samples=16)
+                                     min_stance_ms=300, strike_hip_counts=80,
+                                     debounce_ms=5, gyro_avg_samples=16, chatter_edges=4)
     good = pic_eeprom.block(stored)
     fw = Firmware()
     try:
@@ -310,10 +333,12 @@ def test_eeprom_block_is_used_after_reset_and_a_corrupt_one_gives_defaults(t0):
 
 # Short timeouts from the EEPROM so both faults happen in well under a second: a launch, one
 # strike, both feet then kept down (stuck after double_support_max_ms), START to clear the
-# fault, a second launch and no strike at all (a fall after step_timeout_ms).
+# fault, a second launch and no strike at all (a fall after step_timeout_ms). The strike
+# comes 175 ms after the launch with the hip still: min_stance_ms 100, no hip check.
 FAULT_PARAMS = pic_eeprom.EepromParams(latch_pulse_ms=60, step_timeout_ms=300,
                                        double_support_max_ms=100, launch_delay_ms=0,
-                                       debounce_ms=5, gyro_avg_samples=16)
+                                       min_stance_ms=100, strike_hip_counts=0,
+                                       debounce_ms=5, gyro_avg_samples=16, chatter_edges=4)
 FAULT_SCRIPT = (
     (0, IN_OUTER), (20, IN_OUTER | IN_START), (40, IN_OUTER),
     (200, IN_OUTER | IN_INNER),                               # strike, then both stay down

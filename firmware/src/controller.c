@@ -20,9 +20,23 @@
  *                    +-------+
  *
  * A "strike" is a rising edge of a debounced switch. Only the foot that is not in stance can
- * strike: a repeated edge of the stance foot (a rocking foot) is ignored. The launch action
- * is the heel-strike action of the chosen side but is not counted as a step. */
+ * strike, and only a plausible strike is a step (docs/firmware.md "Strikes"):
+ *   - the stance has lasted min_stance_ms (no real step is shorter); a foot-switch edge of
+ *     either foot before that is a bounce, and the chatter_edges-th such edge in one stance
+ *     is the CHATTER fault;
+ *   - the hip encoder has swung strike_hip_counts the step's way since the last accepted
+ *     strike (an OUTER strike: the count up, an INNER strike: down); a foot that touches
+ *     without that swing (a scuff of a stumbling or fallen robot, a rocking foot) is ignored
+ *     and the step timer runs on, so a fall ends in NO_HEEL_STRIKE.
+ * A repeated edge of the stance foot (a rocking foot) is ignored. The launch action is the
+ * heel-strike action of the chosen side but is not counted as a step.
+ *
+ * Latch pulses: a pulse starts only with an accepted strike (or the launch) and is on for
+ * latch_pulse_ms ticks at most; the strike cuts the other pulse (that leg is now in stance,
+ * its knee must stay latched). Strikes alternate and lie min_stance_ms apart, so a running
+ * pulse is never restarted or stretched: every pulse is one switch-on. */
 #include "controller.h"
+#include "encoder.h"
 #include "fwconfig.h"
 #include "params.h"
 
@@ -30,11 +44,13 @@ static struct {
     uint8_t state;
     uint8_t fault;
     uint8_t muscles;           /* VALVE_FRONT or VALVE_BACK or 0 */
+    uint8_t chatter;           /* foot-switch edges within min_stance_ms of the last strike */
     uint16_t latch_outer_ms;   /* remaining release-pulse ticks */
     uint16_t latch_inner_ms;
     uint16_t timer_ms;         /* LAUNCH: since START; walking: since the last strike */
     uint16_t both_closed_ms;   /* consecutive ticks with both switches closed */
     uint16_t step_count;
+    uint16_t hip_at_strike;    /* hip encoder count at the last accepted strike or launch */
 } ctl;
 
 static void go_safe(uint8_t state, uint8_t fault)
@@ -46,6 +62,7 @@ static void go_safe(uint8_t state, uint8_t fault)
     ctl.latch_inner_ms = 0u;
     ctl.timer_ms = 0u;
     ctl.both_closed_ms = 0u;
+    ctl.chatter = 0u;
 }
 
 void controller_reset(void)
@@ -55,21 +72,26 @@ void controller_reset(void)
 }
 
 /* The two valve actions of SPEC "Control". The muscle switch-over is one assignment, so
- * FRONT and BACK are never on in the same tick. */
+ * FRONT and BACK are never on in the same tick; the new stance leg's latch pulse is cut, so
+ * at most one latch is released, the swing leg's. */
 static void inner_strike_action(void)
 {
     ctl.muscles = VALVE_FRONT;
     ctl.latch_outer_ms = params_active.latch_pulse_ms;
+    ctl.latch_inner_ms = 0u;
     ctl.state = STATE_INNER_STANCE;
     ctl.timer_ms = 0u;
+    ctl.chatter = 0u;
 }
 
 static void outer_strike_action(void)
 {
     ctl.muscles = VALVE_BACK;
     ctl.latch_inner_ms = params_active.latch_pulse_ms;
+    ctl.latch_outer_ms = 0u;
     ctl.state = STATE_OUTER_STANCE;
     ctl.timer_ms = 0u;
+    ctl.chatter = 0u;
 }
 
 void controller_tick(uint8_t level, uint8_t rising)
@@ -107,18 +129,36 @@ void controller_tick(uint8_t level, uint8_t rising)
             go_safe(STATE_IDLE, FAULT_NONE); /* operator stop */
             break;
         }
-        if (ctl.state == STATE_INNER_STANCE && (rising & IN_OUTER) != 0u) {
-            outer_strike_action();
-            ctl.step_count++;
-        } else if (ctl.state == STATE_OUTER_STANCE && (rising & IN_INNER) != 0u) {
-            inner_strike_action();
-            ctl.step_count++;
-        } else {
-            ctl.timer_ms++;
-            if (ctl.timer_ms >= params_active.step_timeout_ms) {
-                go_safe(STATE_FAULT, FAULT_NO_HEEL_STRIKE);
-                break;
+        ctl.timer_ms++;                  /* ticks since the last strike, this one included */
+        if ((rising & (IN_OUTER | IN_INNER)) != 0u) {
+            /* The rare path: encoder_count (~180 cycles on the PIC) only on a switch edge. */
+            if (ctl.timer_ms < params_active.min_stance_ms) {
+                ctl.chatter++;           /* no step is this short: a bounce, or chatter */
+                if (ctl.chatter >= params_active.chatter_edges) {
+                    go_safe(STATE_FAULT, FAULT_CHATTER);
+                    break;
+                }
+            } else if ((rising & (ctl.state == STATE_INNER_STANCE ? IN_OUTER : IN_INNER)) != 0u) {
+                /* the hip's swing since the last strike, the step's way: up for an OUTER
+                 * strike, down for an INNER one; 16-bit wrapping, unsigned (no overflow) */
+                uint16_t hip = (uint16_t)encoder_count(0u);
+                uint16_t swing = (uint16_t)(hip - ctl.hip_at_strike);
+                if (ctl.state == STATE_OUTER_STANCE)
+                    swing = (uint16_t)(0u - swing);
+                if (params_active.strike_hip_counts == 0u ||   /* 0: no hip check */
+                    (swing < 0x8000u && swing >= params_active.strike_hip_counts)) {
+                    ctl.hip_at_strike = hip;
+                    if (ctl.state == STATE_INNER_STANCE)
+                        outer_strike_action();
+                    else
+                        inner_strike_action();
+                    ctl.step_count++;
+                }
             }
+        }
+        if (ctl.timer_ms >= params_active.step_timeout_ms) {
+            go_safe(STATE_FAULT, FAULT_NO_HEEL_STRIKE);
+            break;
         }
         if ((level & (IN_OUTER | IN_INNER)) == (IN_OUTER | IN_INNER)) {
             ctl.both_closed_ms++;
@@ -138,6 +178,7 @@ void controller_tick(uint8_t level, uint8_t rising)
     }
 
     if (launch_now) {
+        ctl.hip_at_strike = (uint16_t)encoder_count(0u);
         /* The foot on the ground is the stance foot; standing on both (or neither), the
          * inner leg is taken as stance and the outer legs are swung first. */
         if ((level & (IN_OUTER | IN_INNER)) == IN_OUTER)

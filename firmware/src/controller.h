@@ -1,6 +1,7 @@
 /* controller.h - the gait state machine of SPEC "Control", run once per control tick.
  *
- * Inputs: the debounced switch levels and their rising edges (switches.h), params_active.
+ * Inputs: the debounced switch levels and their rising edges (switches.h), params_active,
+ * the hip encoder's count (encoder.h, read only on a foot-switch edge and at the launch).
  * Outputs: the valves byte (VALVE_* bits), a state code, a fault code, the step count.
  * The codes below are telemetry contract (docs/telemetry.md): do not renumber. */
 #ifndef CONTROLLER_H
@@ -18,7 +19,8 @@
 #define FAULT_NONE 0u
 #define FAULT_NO_HEEL_STRIKE 1u    /* no accepted heel strike for step_timeout_ms: a fall */
 #define FAULT_SWITCHES_STUCK 2u    /* both switches closed for double_support_max_ms */
-#define FAULT_COUNT 3u
+#define FAULT_CHATTER 3u           /* chatter_edges switch edges within min_stance_ms of a strike */
+#define FAULT_COUNT 4u
 
 void controller_reset(void);
 void controller_tick(uint8_t level, uint8_t rising);

@@ -160,7 +160,7 @@ static const char *const state_names[STATE_COUNT] = {
 };
 
 static const char *const fault_names[FAULT_COUNT] = {
-    "NONE", "NO_HEEL_STRIKE", "SWITCHES_STUCK",
+    "NONE", "NO_HEEL_STRIKE", "SWITCHES_STUCK", "CHATTER",
 };
 
 const char *ml_state_name(uint32_t state)
