@@ -94,9 +94,16 @@ static void outer_strike_action(void)
     ctl.chatter = 0u;
 }
 
+/* A swing (counts the step's way, wrapping) is enough for a step; strike_hip_counts 0 takes
+ * any, even the wrong way. */
+#define swing_ok(swing) (params_active.strike_hip_counts == 0u || \
+                         ((swing) < 0x8000u && (swing) >= params_active.strike_hip_counts))
+
 void controller_tick(uint8_t level, uint8_t rising)
 {
     uint8_t launch_now = 0u;
+    uint16_t hip;
+    uint16_t swing;
 
     /* Pulses started on an earlier tick run down first, so a pulse started this tick is
      * on for exactly latch_pulse_ms ticks, this one included. */
@@ -138,20 +145,24 @@ void controller_tick(uint8_t level, uint8_t rising)
                     go_safe(STATE_FAULT, FAULT_CHATTER);
                     break;
                 }
-            } else if ((rising & (ctl.state == STATE_INNER_STANCE ? IN_OUTER : IN_INNER)) != 0u) {
+            } else if (ctl.state == STATE_INNER_STANCE) {
                 /* the hip's swing since the last strike, the step's way: up for an OUTER
                  * strike, down for an INNER one; 16-bit wrapping, unsigned (no overflow) */
-                uint16_t hip = (uint16_t)encoder_count(0u);
-                uint16_t swing = (uint16_t)(hip - ctl.hip_at_strike);
-                if (ctl.state == STATE_OUTER_STANCE)
-                    swing = (uint16_t)(0u - swing);
-                if (params_active.strike_hip_counts == 0u ||   /* 0: no hip check */
-                    (swing < 0x8000u && swing >= params_active.strike_hip_counts)) {
-                    ctl.hip_at_strike = hip;
-                    if (ctl.state == STATE_INNER_STANCE)
+                if ((rising & IN_OUTER) != 0u) {
+                    hip = (uint16_t)encoder_count(0u);
+                    swing = (uint16_t)(hip - ctl.hip_at_strike);
+                    if (swing_ok(swing)) {
+                        ctl.hip_at_strike = hip;
                         outer_strike_action();
-                    else
-                        inner_strike_action();
+                        ctl.step_count++;
+                    }
+                }
+            } else if ((rising & IN_INNER) != 0u) {
+                hip = (uint16_t)encoder_count(0u);
+                swing = (uint16_t)(ctl.hip_at_strike - hip);
+                if (swing_ok(swing)) {
+                    ctl.hip_at_strike = hip;
+                    inner_strike_action();
                     ctl.step_count++;
                 }
             }

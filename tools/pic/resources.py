@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from host.gpsim import GpsimError, GpsimScript, TCY_HZ  # noqa: E402
-from host.pic_eeprom import BLOCK_BYTES  # noqa: E402  (params_t + checksum, from params_list.h)
+from host.pic_eeprom import BLOCK_BYTES, PARAMS, EepromParams, block  # noqa: E402  (params_list.h)
 
 PROGRAM_WORDS = 8192
 RAM_BYTES = 368
@@ -273,6 +273,113 @@ def encoder_waves(ticks: int, period: int, start: int, seed: int) -> dict[str, t
     return waves
 
 
+# The walking run: heel strikes on frame ticks under the same encoder load, so the strike's
+# checks (docs/firmware.md "Strikes": the hip count read, the swing compared, the valve
+# action) meet the frame tick's sampling in one control period.
+WALK_STRIKE_TICKS = (100, 160, 220, 280)   # acceptance ticks: all multiples of 20 (frames)
+WALK_MS = 300
+WALK_DEBOUNCE_MS = 5
+
+
+def walking_params() -> bytes:
+    """The EEPROM block of the walking run: the defaults but strikes allowed 50 ms apart,
+    so four fit in the run; every check stays on (the hip check with its default)."""
+    values = {p.name: p.default for p in PARAMS}
+    values.update(min_stance_ms=50, chatter_edges=50)
+    return block(EepromParams(**values))
+
+
+def walking_waves(t0: int, fast_tick_tcy: int, control_tcy: int, seed: int) -> dict[str, tuple[int, list]]:
+    """Pin waves of the walking run from Timer2's start t0: START pressed on the outer foot
+    (OUTER_STANCE), then strikes alternating INNER/OUTER, each accepted on a frame tick of
+    WALK_STRIKE_TICKS, the old stance foot lifting 30 ms later; the hip encoder turning one
+    edge per fast tick the step's way (down before an INNER strike, up before an OUTER one),
+    the other three as in encoder_waves (forward, backward, both, still)."""
+    rng = random.Random(seed)
+    fwd = [0, 1, 3, 2]
+    state = [0, 0, 0, 0]
+    ticks = 10 * WALK_MS
+    levels = []
+    for k in range(ticks):
+        ms = k // 10
+        n_done = sum(1 for s in WALK_STRIKE_TICKS if s <= ms)
+        hip_dir = -1 if n_done % 2 == 0 else 1       # next strike INNER (even count): down
+        for i in range(4):
+            p = fwd.index(state[i])
+            if i == 0:
+                state[0] = fwd[(p + hip_dir) % 4]
+                continue
+            move = rng.choice(("fwd", "back", "both", "still"))
+            step = {"fwd": 1, "back": -1, "both": 2, "still": 0}[move]
+            state[i] = fwd[(p + step) % 4]
+        levels.append(sum(s << (2 * i) for i, s in enumerate(state)))
+    waves: dict[str, tuple[int, list]] = {}
+    for bit in range(8):
+        edges, prev = [], 0
+        for k, v in enumerate(levels):
+            b = (v >> bit) & 1
+            if b != prev:
+                # half a fast tick before fast tick k + 1 samples it
+                edges.append((t0 + k * fast_tick_tcy + fast_tick_tcy // 2, b))
+                prev = b
+        waves[f"portd{bit}"] = (0, edges)
+    # switches, active low; an input seen from control tick m changes at t0 + (m-1) T + 0.8 T
+    def at(m: int) -> int:
+        return t0 + (m - 1) * control_tcy + (4 * control_tcy) // 5
+    outer, inner, start = [(at(2), 0)], [], [(at(10), 0), (at(40), 1)]
+    for j, s in enumerate(WALK_STRIKE_TICKS):
+        first = s - WALK_DEBOUNCE_MS + 1               # accepted debounce_ms - 1 ticks later
+        closing, lifting = (inner, outer) if j % 2 == 0 else (outer, inner)
+        closing.append((at(first), 0))
+        lifting.append((at(first + 30), 1))
+    waves["portb0"] = (1, sorted(outer))
+    waves["portb1"] = (1, sorted(inner))
+    waves["portb2"] = (1, start)
+    return waves
+
+
+def measure_walking(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: int) -> dict:
+    """The walking run in gpsim: control ticks and busy periods with heel strikes (and
+    their checks) on frame ticks, all four encoders at the rated speed."""
+    retfie = info.symbols["END_OF_INTERRUPT"][0]
+    eeprom = walking_params()
+    probe = GpsimScript(cod).eeprom(eeprom).log_writes(0x12).run_to(200_000)
+    try:
+        starts = [w.cycle for w in probe.execute(timeout_s=60).writes_to(0x12) if w.value & 0x04]
+    except GpsimError as exc:
+        fail(f"could not time the image in gpsim: {exc}")
+    if not starts:
+        fail("the image never starts Timer2 in gpsim")
+    t0 = starts[0]
+    script = GpsimScript(cod).eeprom(eeprom).analog("porta0", 2.5)
+    for pin, (init, edges) in walking_waves(t0, fast_tick_tcy, control_tcy, seed=16).items():
+        script.wave(pin, init, edges)
+    script.log_writes(0x07, 0x1F)
+    begin = t0 + 60 * control_tcy                   # after the launch, before the first strike
+    script.run_to(begin)
+    script.break_at(0x0004, retfie)
+    script.run_stops(2 * 10 * (WALK_MS - 60 - 5))
+    try:
+        res = script.execute(timeout_s=240)
+    except GpsimError as exc:
+        fail(f"could not time the image in gpsim: {exc}")
+    adcon = [w.cycle for w in res.writes_to(0x1F) if w.cycle > begin]
+    portc_writes = [w for w in res.writes_to(0x07) if w.cycle > begin]
+    ticks, busy = control_ticks(adcon, [w.cycle for w in portc_writes],
+                                isr_entries(res.stops), control_tcy)
+    # the strikes happened: each one switches the muscles over (FRONT <-> BACK)
+    muscles = [w.value & 0x03 for w in portc_writes]
+    switches = sum(1 for a, b in zip(muscles, muscles[1:]) if a != b)
+    if switches < len(WALK_STRIKE_TICKS):
+        fail(f"the walking timing run made {switches} of {len(WALK_STRIKE_TICKS)} heel strikes: "
+             "its input script no longer walks the image")
+    return {
+        "walking_strikes": switches,
+        "walking_control_tick_cycles_worst": max(ticks) if ticks else None,
+        "walking_control_period_busy_cycles_worst": max(busy) if busy else None,
+    }
+
+
 def isr_entries(stops) -> list[tuple[int, int]]:
     """(entry cycle, cycles) of each complete interrupt, as isr_durations counts them."""
     out, entry = [], None
@@ -432,6 +539,7 @@ def main() -> None:
     }
     if not args.no_timing:
         report.update(measure_timing(cod, info, fast_tcy, control_tcy))
+        report.update(measure_walking(cod, info, fast_tcy, control_tcy))
     (out / "resources.json").write_text(json.dumps(report, indent=2) + "\n")
 
     rows = [
@@ -458,6 +566,14 @@ def main() -> None:
         rows.append(("busy per control period", f"{bz} cycles worst, {report['control_period_busy_cycles_mean']:.0f} mean "
                      f"(tick + every ISR; main loop keeps {control_tcy - bz} for the UART)",
                      f"{control_tcy}", bz < control_tcy))
+    if "walking_control_tick_cycles_worst" in report:
+        wt = report["walking_control_tick_cycles_worst"]
+        wb = report["walking_control_period_busy_cycles_worst"]
+        if wt is None or wb is None:
+            fail("gpsim saw no whole control period in the walking run")
+        rows.append(("  walking, strike on frame", f"tick {wt}, busy {wb} cycles worst "
+                     f"({report['walking_strikes']} heel strikes on frame ticks)",
+                     f"{control_tcy}", wt < control_tcy and wb < control_tcy))
     print(f"PIC16F877 image {hex_path}  (details: {out / 'resources.json'})")
     for name, used, budget, ok in rows:
         print(f"  {name:<24} {used:<58} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")
