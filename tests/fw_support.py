@@ -132,6 +132,9 @@ def exercise(fw: Firmware, seed: int, control_ticks_total: int) -> dict[str, int
     bad parameter blocks, resets, a held UART. Returns counts of what happened."""
     rng = np.random.default_rng(seed)
     seen = {"frames": 0, "faults": 0, "steps": 0, "refused": 0, "encoder_errors": 0}
+    # random switches and pins make few plausible strikes: the checks at their loosest, so
+    # the driving walks (the checks themselves: test_fw_strikes.py, the model test)
+    fw.set_params(min_stance_ms=50, strike_hip_counts=0, chatter_edges=50)
     done = 0
     while done < control_ticks_total:
         action = rng.integers(0, 20)
