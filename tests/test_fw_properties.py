@@ -2,7 +2,7 @@
 behaviour (tests/fw_model.py), and the same driving on the AddressSanitizer /
 UndefinedBehaviorSanitizer build in a subprocess.
 
-Default: MAXLOOP_PROPERTY_EXAMPLES (60) sequences, a few seconds. The slow mode is
+Default: MAXLOOP_PROPERTY_EXAMPLES (100) sequences, a few seconds. The slow mode is
 MAXLOOP_PROPERTY_EXAMPLES=10000 (README "Tests"); the sanitized re-run takes the same count."""
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ REPO = Path(__file__).resolve().parents[1]
 WALKING = (State.INNER_STANCE, State.OUTER_STANCE)
 # The slow mode: MAXLOOP_PROPERTY_EXAMPLES=10000 (README "Tests"); the default keeps make test
 # at a few seconds for this file.
-EXAMPLES = int(os.environ.get("MAXLOOP_PROPERTY_EXAMPLES", "60"))
+EXAMPLES = int(os.environ.get("MAXLOOP_PROPERTY_EXAMPLES", "100"))
 
 # ---- one random sequence --------------------------------------------------------------------
 
