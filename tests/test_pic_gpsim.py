@@ -400,3 +400,33 @@ def test_frames_keep_their_period_under_sustained_maximum_encoder_motion(t0):
     assert all(tx[i].value == 0xA5 for i in range(0, len(tx), 37))
     periods_ms = np.diff(starts) / CONTROL_TCY
     assert np.all(np.abs(periods_ms - 20.0) <= 0.2), f"frame periods {periods_ms.min():.3f}..{periods_ms.max():.3f} ms"
+
+
+# ---- chatter and scuffs (docs/firmware.md "Strikes") ---------------------------------------
+
+# The pattern: a launch on the inner foot, then OUTER and INNER alternating every 5 ms
+# (100 Hz): too-soon edges, the 4th is CHATTER. Then START clears the fault, a second launch,
+# and the outer foot touching after 400 ms without a hip swing: a scuff, no step, and the
+# fall fault step_timeout_ms after that launch. Default parameters (blank EEPROM).
+CHATTER_SCRIPT = (
+    ((0, IN_INNER), (20, IN_INNER | IN_START), (40, IN_INNER))
+    + tuple((60 + 5 * k, IN_OUTER if k % 2 == 0 else IN_INNER) for k in range(40))
+    + ((300, IN_INNER | IN_START), (320, IN_INNER), (340, IN_INNER | IN_START), (360, IN_INNER),
+       (760, IN_INNER | IN_OUTER), (800, IN_OUTER))
+)
+CHATTER_MS = 2500
+
+
+def test_chatter_and_a_scuff_do_the_same_on_the_pic_as_on_the_host(t0):
+    host = run_host(CHATTER_SCRIPT, CHATTER_MS, blank=True)
+    res = pic_script(CHATTER_SCRIPT, CHATTER_MS, t0).run_to(t0 + CONTROL_TCY * CHATTER_MS + 1000).execute()
+    events = pic_valve_events(res, t0)
+    assert [v for _, v in events] == [v for _, v in host.valve_events]
+    for (tick_pic, v), (tick_host, _) in zip(events, host.valve_events):
+        assert tick_host <= tick_pic < tick_host + 1, f"valves {v:#04x}: PIC at tick {tick_pic:.3f}, host {tick_host}"
+    frames = complete(decode_all(res.uart_bytes)[0], CHATTER_MS)
+    assert frames == complete(host.frames, CHATTER_MS)
+    faults = [f.fault for f in frames]
+    assert 3 in faults and faults[-1] == 1                    # chatter, then a fall
+    assert max(f.step_count for f in frames) == 0             # neither chatter nor scuff a step
+    assert frames[-1].valves == 0 and frames[-1].state == 4
