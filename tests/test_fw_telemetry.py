@@ -35,7 +35,7 @@ def test_frames_come_every_20_control_ticks_with_consecutive_sequence_numbers(fw
     assert [f.tick_ms for f in frames] == [20 * (k + 1) for k in range(len(frames))]
     assert len(frames) == 149  # the 150th (tick 3000) is still on the wire
     assert [f.seq for f in frames] == [k & 0xFF for k in range(149)]
-    assert {(f.format, f.version) for f in frames} == {(1, 0x10)}
+    assert {(f.format, f.version) for f in frames} == {(1, 0x11)}   # format 1, firmware 1.1
 
 
 def test_a_frame_is_on_the_wire_for_6_4_ms_of_its_20_ms(fw):

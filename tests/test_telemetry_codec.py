@@ -194,13 +194,13 @@ def test_damaged_stream_yields_exactly_the_intact_frames(ops, cuts, seed):
 
 def test_the_documented_example_frame_decodes_to_its_table():
     # docs/telemetry.md, "Example frame"
-    raw = bytes.fromhex("a5 5a 20 01 10 02 3c 00 00 00 05 00 fd ff 00 00 00 00 80 25"
-                        "22 05 02 00 00 00 00 00 00 00 01 00 01 00 00 93 a6")
+    raw = bytes.fromhex("a5 5a 20 01 11 02 3c 00 00 00 05 00 fd ff 00 00 00 00 80 25"
+                        "22 05 02 00 00 00 00 00 00 00 01 00 01 00 00 ba 28")
     (f,), stats = decode_all(raw)
     assert stats.crc_failures == 0
     assert (f.seq, f.tick_ms, f.encoder_counts, f.gyro_x16) == (2, 60, (5, -3, 0, 0), 9600)
     assert (f.inputs, f.valves, f.state, f.fault, f.step_count) == (0x22, 0x05, 2, 0, 0)
-    assert f.valve_counts == (1, 0, 1, 0) and f.flags == 0 and f.version_str == "1.0"
+    assert f.valve_counts == (1, 0, 1, 0) and f.flags == 0 and f.version_str == "1.1"
     assert encode(f) == raw
 
 

@@ -10,7 +10,7 @@
 #include "signals.h"   /* IN_*, VALVE_*, FLAG_* bits: the one list */
 
 #define FW_VERSION_MAJOR 1u
-#define FW_VERSION_MINOR 0u
+#define FW_VERSION_MINOR 1u   /* 1.1: strike checks, CHATTER, three parameters (docs/firmware.md "Strikes") */
 #define FW_VERSION_BYTE ((uint8_t)((FW_VERSION_MAJOR << 4) | FW_VERSION_MINOR))
 
 #define FAST_TICK_HZ 10000u          /* encoder sampling; PIC: TMR2 period 500 Tcy at 5 MIPS */
