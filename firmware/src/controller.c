@@ -14,6 +14,7 @@
  *    |   +----------------|------------------- START (stop) --------------------+
  *    |                    |  no strike for step_timeout_ms, or both       |
  *    |                    |  switches closed for double_support_max_ms    |
+ *    |                    |  (or chatter_edges too-soon switch edges)     |
  *    |  START             v                                               |
  *    +---------------+-------+ <--------------------------------------------+
  *                    | FAULT |  all four valves off, pulses cut, fault code kept
