@@ -65,19 +65,23 @@ void encoder_fast_tick(uint8_t pins)
     enc.prev_pins = pins;
 }
 
-/* On the PIC the ISR may update a count between the two byte reads of a 16-bit load.
- * Two equal consecutive reads cannot both be torn (edges are >= 100 us apart). One case per
- * encoder: a constant index is direct addressing; a variable one costs SDCC ~300 cycles. */
+/* On the PIC the ISR may update a count between the two byte reads of a 16-bit load. The ISR
+ * changes the high byte with every carry or borrow of the low one, so a read whose high byte
+ * is the same before and after the low byte's read is not torn: the low byte is of that
+ * high byte (edges are >= 100 us apart, so the high byte cannot change and change back in
+ * between). Reading the high byte again, not the whole count twice, keeps the common case
+ * three byte loads. One case per encoder: a constant index is direct addressing; a variable
+ * one costs SDCC ~300 cycles. */
 #define READ_COUNT(i)                   \
     do {                                \
-        a = (uint16_t)(((uint16_t)enc.hi[i] << 8) | enc.lo[i]); \
-        b = (uint16_t)(((uint16_t)enc.hi[i] << 8) | enc.lo[i]); \
-    } while (a != b)
+        h = enc.hi[i];                  \
+        l = enc.lo[i];                  \
+    } while (h != enc.hi[i])
 
 int16_t encoder_count(uint8_t i)
 {
-    uint16_t a;
-    uint16_t b;
+    uint8_t h;
+    uint8_t l;
     switch (i) {
     case 0u:
         READ_COUNT(0u);
@@ -92,7 +96,7 @@ int16_t encoder_count(uint8_t i)
         READ_COUNT(3u);
         break;
     }
-    return (int16_t)a;
+    return (int16_t)(((uint16_t)h << 8) | l);
 }
 
 uint8_t encoder_errors(uint8_t i)
