@@ -21,6 +21,7 @@ static struct {
     uint8_t control_done;           /* main loop increments; due - done = pending */
     uint8_t frame_countdown;        /* control ticks to the next frame, this one included */
     uint8_t overruns;               /* ticks that ended after the next one was due */
+    uint8_t after_tick;             /* 1: app_control_due is called right after a tick */
 } app;
 
 void app_init(const params_t *stored, uint8_t encoder_pins)
@@ -32,6 +33,7 @@ void app_init(const params_t *stored, uint8_t encoder_pins)
     app.control_done = 0u;
     app.frame_countdown = TELEMETRY_PERIOD_MS;
     app.overruns = 0u;
+    app.after_tick = 0u;
     encoder_reset(encoder_pins);
     switches_reset();
     controller_reset();
@@ -51,11 +53,24 @@ void app_fast_tick(uint8_t encoder_pins)
     }
 }
 
+/* Called right after a tick (the board's loop asks again once the tick and its valve write
+ * are done), a tick already due means that one ended after the next was due: it (with its
+ * period's interrupts and the board's valve write) did not fit its 1 ms. An 8-bit read of
+ * the ISR's counter is atomic on the PIC. Checked here, not at the end of app_control_tick,
+ * so the whole tick counts, the board's part included. */
 uint8_t app_control_due(void)
 {
-    if (app.control_due == app.control_done)
+    if (app.control_due == app.control_done) {
+        app.after_tick = 0u;
         return 0u;
+    }
+    if (app.after_tick != 0u) {
+        telemetry_raise(FLAG_CONTROL_OVERRUN);   /* the frame's flag byte lives there */
+        if (app.overruns != 255u)
+            app.overruns++;
+    }
     app.control_done++;
+    app.after_tick = 1u;
     return 1u;
 }
 
@@ -71,13 +86,6 @@ void app_control_tick(uint8_t inputs, uint16_t adc_code)
     if (app.frame_countdown == 0u) {
         app.frame_countdown = TELEMETRY_PERIOD_MS;
         telemetry_send(app.tick_ms);
-    }
-    /* The ISR already made the next tick due: this one (with its period's interrupts) did
-     * not fit its 1 ms. An 8-bit read of the ISR's counter is atomic on the PIC. */
-    if (app.control_due != app.control_done) {
-        telemetry_raise(FLAG_CONTROL_OVERRUN);   /* the frame's flag byte lives there */
-        if (app.overruns != 255u)
-            app.overruns++;
     }
 }
 
