@@ -72,6 +72,7 @@ class FirmwareModel:
     timer: int = 0
     both_closed: int = 0
     chatter: int = 0
+    launch_stance: bool = False        # from the launch to the first accepted strike
     hip_ref: int = 0
     steps: int = 0
     # valves
@@ -167,6 +168,7 @@ class FirmwareModel:
         self.state, self.fault = state, fault
         self.muscles = self.latch_outer = self.latch_inner = 0
         self.timer = self.both_closed = self.chatter = 0
+        self.launch_stance = False
 
     def _strike_action(self, stance: int) -> None:
         """The heel-strike action making `stance` the stance leg (SPEC "Control")."""
@@ -176,6 +178,7 @@ class FirmwareModel:
         else:
             self.muscles, self.latch_inner, self.latch_outer = BACK, pulse, 0
         self.state, self.timer, self.chatter = stance, 0, 0
+        self.launch_stance = False
 
     def _controller(self, rising: int, hip: int) -> None:
         prm = self.params
@@ -199,7 +202,7 @@ class FirmwareModel:
                 return
             self.timer += 1
             if rising & (OUTER | INNER):
-                if self.timer < prm["min_stance_ms"]:
+                if self.timer < prm["min_stance_ms"] and not self.launch_stance:
                     self.chatter += 1
                     if self.chatter >= prm["chatter_edges"]:
                         self._safe(FAULT, CHATTER)
@@ -210,7 +213,7 @@ class FirmwareModel:
                         sign = 1 if swing_foot == OUTER else -1
                         swing = ((hip - self.hip_ref) * sign + 0x8000) % 0x10000 - 0x8000
                         need = prm["strike_hip_counts"]
-                        if need == 0 or swing >= need:
+                        if need == 0 or swing >= need or self.launch_stance:
                             self.hip_ref = hip
                             self._strike_action(OUTER_STANCE if swing_foot == OUTER
                                                 else INNER_STANCE)
@@ -231,4 +234,5 @@ class FirmwareModel:
             self.hip_ref = hip
             self._strike_action(OUTER_STANCE if self.level & (OUTER | INNER) == OUTER
                                 else INNER_STANCE)
+            self.launch_stance = True       # no stance to time, no swing to measure yet
             self.both_closed = 0

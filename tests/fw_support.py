@@ -45,6 +45,23 @@ def launch(fw: Firmware, stance: str = "inner") -> None:
     fw.set_inputs(start=False)
 
 
+STANCE_STATE = {"inner": State.INNER_STANCE, "outer": State.OUTER_STANCE}
+
+
+def launch_walking(fw: Firmware, stance: str = "inner") -> None:
+    """A launch and the first strike after it, so that `stance` is a timed stance as every
+    one after the launch's (docs/firmware.md "Strikes": the launch stance is not checked).
+    Launched on the other foot, the `stance` foot strikes at once (the first strike needs
+    no stance time or hip swing) while the other lifts: the firmware ends as after
+    launch(fw, stance), the stance timer and hip reference started on this tick, with one
+    step counted and the launch's valves switched on too."""
+    other = "outer" if stance == "inner" else "inner"
+    launch(fw, other)
+    fw.set_inputs(**{stance: True, other: False})
+    run_until(fw, lambda f: f.state == STANCE_STATE[stance], 100)
+    assert fw.step_count == 1
+
+
 # docs/firmware.md "Strikes": a step needs the hip encoder to have swung strike_hip_counts
 # (default 80) the step's way since the last accepted strike: up before an OUTER strike,
 # down before an INNER one. The tests' strikes swing it by this much.

@@ -30,7 +30,11 @@
  *     without that swing (a scuff of a stumbling or fallen robot, a rocking foot) is ignored
  *     and the step timer runs on, so a fall ends in NO_HEEL_STRIKE.
  * A repeated edge of the stance foot (a rocking foot) is ignored. The launch action is the
- * heel-strike action of the chosen side but is not counted as a step.
+ * heel-strike action of the chosen side but is not counted as a step. Nor is it a strike to
+ * time a stance or measure a swing from (the robot may be launched at any moment of a
+ * stride): until the first accepted strike after it (the launch stance) the stance-time and
+ * hip-swing checks are off, so the swing foot's first edge is a step, and the stance foot's
+ * edges are ignored.
  *
  * Latch pulses: a pulse starts only with an accepted strike (or the launch) and is on for
  * latch_pulse_ms ticks at most; the strike cuts the other pulse (that leg is now in stance,
@@ -46,6 +50,7 @@ static struct {
     uint8_t fault;
     uint8_t muscles;           /* VALVE_FRONT or VALVE_BACK or 0 */
     uint8_t chatter;           /* foot-switch edges within min_stance_ms of the last strike */
+    uint8_t launch_stance;     /* 1 from the launch to the first accepted strike: unchecked */
     uint16_t latch_outer_ms;   /* remaining release-pulse ticks */
     uint16_t latch_inner_ms;
     uint16_t timer_ms;         /* LAUNCH: since START; walking: since the last strike */
@@ -64,6 +69,7 @@ static void go_safe(uint8_t state, uint8_t fault)
     ctl.timer_ms = 0u;
     ctl.both_closed_ms = 0u;
     ctl.chatter = 0u;
+    ctl.launch_stance = 0u;
 }
 
 void controller_reset(void)
@@ -83,6 +89,7 @@ static void inner_strike_action(void)
     ctl.state = STATE_INNER_STANCE;
     ctl.timer_ms = 0u;
     ctl.chatter = 0u;
+    ctl.launch_stance = 0u;
 }
 
 static void outer_strike_action(void)
@@ -93,12 +100,15 @@ static void outer_strike_action(void)
     ctl.state = STATE_OUTER_STANCE;
     ctl.timer_ms = 0u;
     ctl.chatter = 0u;
+    ctl.launch_stance = 0u;
 }
 
 /* A swing (counts the step's way, wrapping) is enough for a step; strike_hip_counts 0 takes
- * any, even the wrong way. */
+ * any, even the wrong way, and so does the launch stance (tested last: a walking strike with
+ * its swing decides on the second test). */
 #define swing_ok(swing) (params_active.strike_hip_counts == 0u || \
-                         ((swing) < 0x8000u && (swing) >= params_active.strike_hip_counts))
+                         ((swing) < 0x8000u && (swing) >= params_active.strike_hip_counts) || \
+                         ctl.launch_stance != 0u)
 
 void controller_tick(uint8_t level, uint8_t rising)
 {
@@ -140,7 +150,7 @@ void controller_tick(uint8_t level, uint8_t rising)
         ctl.timer_ms++;                  /* ticks since the last strike, this one included */
         if ((rising & (IN_OUTER | IN_INNER)) != 0u) {
             /* The rare path: encoder_count (~180 cycles on the PIC) only on a switch edge. */
-            if (ctl.timer_ms < params_active.min_stance_ms) {
+            if (ctl.timer_ms < params_active.min_stance_ms && ctl.launch_stance == 0u) {
                 ctl.chatter++;           /* no step is this short: a bounce, or chatter */
                 if (ctl.chatter >= params_active.chatter_edges) {
                     go_safe(STATE_FAULT, FAULT_CHATTER);
@@ -197,6 +207,7 @@ void controller_tick(uint8_t level, uint8_t rising)
             outer_strike_action();
         else
             inner_strike_action();
+        ctl.launch_stance = 1u;
         ctl.both_closed_ms = 0u;
     }
 }
