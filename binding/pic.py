@@ -42,7 +42,7 @@ from pathlib import Path
 
 from core.config import REPO_ROOT
 from core.errors import UserError
-from binding.firmware import Fault, Firmware, FirmwareParams, Outputs, State, StatusWord, _Params
+from binding.firmware import PARAMS, Fault, Firmware, FirmwareParams, Outputs, State, StatusWord, _Params
 from binding.signals import IN_INNER, IN_OUTER, IN_OUTER_RAW, INPUTS, VALVES
 
 PIL_LIBRARY_PATH = REPO_ROOT / "build" / "pil" / "libmaxloop_pil.so"
@@ -104,8 +104,13 @@ class TimingMarks:
 
 # --- RAM by symbol ------------------------------------------------------------------------
 
+# params_t's bytes on the PIC: SDCC adds no padding, while the ctypes mirror (like gcc) pads the
+# struct to its 16-bit alignment (16 bytes for 15 with an odd count of 8-bit fields), so the
+# EEPROM block and the RAM read take the fields' bytes alone (docs/pic.md, "EEPROM").
+PARAMS_BYTES = sum(s.size_bytes for s in PARAMS)
+
 _C_SIZES = {"uint8_t": 1, "int8_t": 1, "uint16_t": 2, "int16_t": 2, "uint32_t": 4,
-            "int32_t": 4, "params_t": C.sizeof(_Params)}
+            "int32_t": 4, "params_t": PARAMS_BYTES}
 _COMMENT = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
 _DEFINE = re.compile(r"^\s*#define\s+(\w+)\s+\(?\s*(\d+)u?\s*\)?\s*(?:/\*.*)?$", re.M)
 _STRUCT = re.compile(r"\bstatic\s+struct\s*\{(?P<body>[^{}]*)\}\s*(?P<name>\w+)\s*;")
@@ -392,7 +397,7 @@ class PicFirmware(StatusWord):
         """The EEPROM bytes of a parameter block (params_t in struct order, then its
         CRC-16/CCITT-FALSE low byte first: docs/pic.md)."""
         assert params is not None
-        body = bytes(params._to_c())
+        body = bytes(params._to_c())[:PARAMS_BYTES]
         return body + self._host.params_checksum(params).to_bytes(2, "little")
 
     def write_eeprom(self, data: bytes, start: int = 0) -> None:
@@ -420,7 +425,8 @@ class PicFirmware(StatusWord):
     def params(self) -> FirmwareParams:
         """The parameters the PIC runs on (params_active in its RAM)."""
         f = self._fields["params_active"]
-        raw = bytes(self._lib.pil_read_ram(f.address + i) for i in range(C.sizeof(_Params)))
+        raw = bytes(self._lib.pil_read_ram(f.address + i) for i in range(PARAMS_BYTES))
+        raw += bytes(C.sizeof(_Params) - PARAMS_BYTES)       # the mirror's tail padding
         return FirmwareParams._from_c(_Params.from_buffer_copy(raw))
 
     # -- running and outputs --

@@ -405,14 +405,16 @@ def test_frames_keep_their_period_under_sustained_maximum_encoder_motion(t0):
 # ---- chatter and scuffs (docs/firmware.md "Strikes") ---------------------------------------
 
 # The pattern: a launch on the inner foot, then OUTER and INNER alternating every 5 ms
-# (100 Hz): too-soon edges, the 4th is CHATTER. Then START clears the fault, a second launch,
-# and the outer foot touching after 400 ms without a hip swing: a scuff, no step, and the
-# fall fault step_timeout_ms after that launch. Default parameters (blank EEPROM).
+# (100 Hz): the first OUTER edge is the launch stance's strike (a step, unchecked), the 4th
+# too-soon edge after it is CHATTER. Then START clears the fault, a second launch, a first
+# step at once (the outer foot down, the inner up), and the inner foot touching 400 ms later
+# without a hip swing: a scuff, no step, and the fall fault step_timeout_ms after that first
+# step. Default parameters (blank EEPROM).
 CHATTER_SCRIPT = (
     ((0, IN_INNER), (20, IN_INNER | IN_START), (40, IN_INNER))
     + tuple((60 + 5 * k, IN_OUTER if k % 2 == 0 else IN_INNER) for k in range(40))
     + ((300, IN_INNER | IN_START), (320, IN_INNER), (340, IN_INNER | IN_START), (360, IN_INNER),
-       (760, IN_INNER | IN_OUTER), (800, IN_OUTER))
+       (380, IN_OUTER), (780, IN_OUTER | IN_INNER), (820, IN_OUTER))
 )
 CHATTER_MS = 2500
 
@@ -428,5 +430,9 @@ def test_chatter_and_a_scuff_do_the_same_on_the_pic_as_on_the_host(t0):
     assert frames == complete(host.frames, CHATTER_MS)
     faults = [f.fault for f in frames]
     assert 3 in faults and faults[-1] == 1                    # chatter, then a fall
-    assert max(f.step_count for f in frames) == 0             # neither chatter nor scuff a step
+    chatter = next(f for f in frames if f.fault == 3)
+    assert chatter.step_count == 1 and chatter.tick_ms <= 100  # one step, then CHATTER at once
+    assert frames[-1].step_count == 2                         # the second launch's first step only
+    first_step = next(t for t, v in events if t > 380 and v & 0x02)    # BACK: the OUTER strike
+    assert events[-1][1] == 0 and abs(events[-1][0] - first_step - 2000) <= 1   # step_timeout_ms
     assert frames[-1].valves == 0 and frames[-1].state == 4
