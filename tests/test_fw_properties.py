@@ -292,7 +292,8 @@ def test_the_random_driving_reaches_every_path(fw):
 
 
 @pytest.mark.parametrize("mutation", ["latch_pulse_one_tick_longer", "chatter_one_edge_later",
-                                      "hip_swing_either_way", "gyro_period_latched_late"])
+                                      "hip_swing_either_way", "gyro_period_latched_late",
+                                      "launch_stance_checked"])
 def test_the_model_comparison_catches_a_one_tick_difference(fw, monkeypatch, mutation):
     """Negative control: a model that differs from the documents by one tick or one count
     fails against the library on the fixed batch, so the passes above mean something."""
@@ -320,6 +321,12 @@ def test_the_model_comparison_catches_a_one_tick_difference(fw, monkeypatch, mut
             need = self.params["strike_hip_counts"]
             orig_c(self, rising, mirrored if need and abs(swing) >= need and swing * (
                 1 if self.state == 2 else -1) < 0 else hip)
+        monkeypatch.setattr(model, "_controller", controller)
+    elif mutation == "launch_stance_checked":    # the launch taken as a strike to check from
+        orig_l = model._controller
+        def controller(self, rising, hip):
+            orig_l(self, rising, hip)
+            self.launch_stance = False
         monkeypatch.setattr(model, "_controller", controller)
     else:
         orig_t = model.control_tick
