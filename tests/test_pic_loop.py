@@ -199,6 +199,35 @@ def test_a_walk_after_resets_starts_clean(pic, walks):
         assert run.meta["firmware_end"]["encoder_errors"] == [0, 0, 0, 0]
 
 
+def test_a_start_on_the_basin_section_walks_on_the_pic_as_on_the_host(pic, walks):
+    """The basin's and survival's start (sim/studies/endstate.py): launched about 10 ms before
+    an outer heel strike. That strike is the launch stance's, taken unchecked (docs/firmware.md
+    "Strikes"), so the muscles switch over (BACK on) within ~20 ms of the start and the walk
+    goes on, on the image as on the host build, valve event for valve event."""
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.plant.params import params_from_mapping
+    from sim.plant.pneumatics import ALL_VALVES
+    from sim.studies.basin import LATCH_OUTER, fixed_point
+    from sim.studies.endstate import start_state
+    from sim.studies.sweep import cosim_at
+
+    doc, source = read_toml(DEFAULT_PARAMS_PATH), str(DEFAULT_PARAMS_PATH)
+    start = start_state(params_from_mapping(doc, source), fixed_point(doc, source, seconds=10.0))
+    runs = {}
+    for name, fw in (("host", Firmware()), ("pic", pic)):
+        c = cosim_at(doc, source, {}, seed=0, initial=start, valve_mask=ALL_VALVES & ~LATCH_OUTER,
+                     firmware=fw)
+        c.run(max_time_s=0.07)              # the launch pulse masked, as walk_from does
+        c.valves.mask = ALL_VALVES
+        runs[name] = c.run(max_time_s=3.0)
+    host, image = runs["host"], runs["pic"]
+    back_on = next(ms for ms, v in valve_events(host.truth) if v & 0x02)
+    assert back_on <= 20                                   # the first strike was a step
+    assert valve_events(image.truth) == valve_events(host.truth)
+    assert not host.gait.fell and len(host.gait.heel_strikes) >= 3
+    assert image.meta["firmware_end"]["step_count"] == host.meta["firmware_end"]["step_count"] >= 3
+
+
 def test_sim_target_both_writes_both_runs_and_their_comparison(tmp_path):
     """`maxloop sim --target both`: a run directory per build (summary.json says which), the
     PIC's telemetry.bin decodes, and compare.json pairs every valve event at 0 ms."""
