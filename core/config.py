@@ -28,7 +28,7 @@ FILE_SECTIONS: dict[str, str] = {
     **{name: "sim/plant/params.py" for name in (
         "body", "thigh", "shank", "foot", "muscles", "pneumatics", "gait", "end_state_sim",
         "muscle_fit", "muscle_model", "foot_arc", "knee", "latch", "chain", "contact", "physics",
-        "launch_push", "launch_standing")},
+        "launch_push", "launch_standing", "calibrated")},
     **{name: "sim/plant/params.py (published, for reference)" for name in (
         "overall", "sensors", "mcu", "end_state_prototype", "energy")},
     "gas": "sim/plant/gas.py",

@@ -63,7 +63,7 @@ def _write_toml(path, doc) -> None:
         scalars = {k: v for k, v in t.items() if not isinstance(v, dict)}
         if name:
             lines.append(f"[{name}]")
-        lines.extend(f"{k} = {value(v)}" for k, v in scalars.items())
+        lines.extend(f"{json.dumps(k) if '.' in k else k} = {value(v)}" for k, v in scalars.items())
         for k, v in t.items():
             if isinstance(v, dict):
                 table(f"{name}.{k}" if name else k, v)

@@ -73,10 +73,10 @@ def test_a_failed_requirement_exits_1_a_met_one_0(tmp_path):
     code, summary = _sim(tmp_path, "walk", "--require", "speed_m_s>=0.3",
                          "--require", "co2_per_step_mg<=220")
     assert not summary["fell"] and summary["speed_m_s"] >= 0.3 and code == 0
-    code, summary = _sim(tmp_path, "slow", "--require", "speed_m_s>=0.38")
-    assert summary["speed_m_s"] < 0.38 and code == 1
+    code, summary = _sim(tmp_path, "slow", "--require", "speed_m_s>=0.5")
+    assert summary["speed_m_s"] < 0.5 and code == 1
     failed = [c for c in summary["gate"]["checks"] if not c["passed"]]
-    assert [c["check"] for c in failed] == ["speed_m_s>=0.38"]
+    assert [c["check"] for c in failed] == ["speed_m_s>=0.5"]
 
 
 def test_a_bad_expression_or_unknown_name_exits_2_with_one_message(tmp_path, capsys):

@@ -143,7 +143,8 @@ def test_the_same_seed_injects_the_same_faults():
 def test_sim_reports_the_faults_in_its_summary(tmp_path):
     out = tmp_path / "run"
     assert main(["sim", "--seconds", "6", "--no-plots", "--out", str(out),
-                 "--inject", f"switch-stuck-closed:foot=outer,at={AT_S}", "--inject", "gyro-stuck:at=4"]) == 0
+                 "--inject", f"switch-stuck-closed:foot=outer,at={AT_S}", "--inject", "gyro-stuck:at=4",
+                 "--allow-fall"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     kinds = [f["kind"] for f in summary["faults"]]
     assert kinds == ["switch-stuck-closed", "gyro-stuck"]
@@ -154,14 +155,15 @@ def test_sim_reports_the_faults_in_its_summary(tmp_path):
 
 def test_a_fault_is_a_sweep_axis(tmp_path):
     """`--set fault.push.j=...`: one walk per push, the push the only difference; a backward
-    push fells the walker that a forward one does not, and the rows say what the firmware saw."""
+    push fells the walker that a smaller forward one does not (measured at 5 s: -3, -2, +2 and
+    +3 N s fell, -1 and +1 N s did not), and the rows say what the firmware saw."""
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.studies.sweep import Sweep, parse_axis
 
     doc = read_toml(DEFAULT_PARAMS_PATH)
-    sweep = Sweep(doc, str(DEFAULT_PARAMS_PATH), [parse_axis("fault.push.j=-3,3")], seconds=9.0,
+    sweep = Sweep(doc, str(DEFAULT_PARAMS_PATH), [parse_axis("fault.push.j=-3,1")], seconds=9.0,
                   faults=(parse_fault("push:at=5"),))
-    assert [s.faults[0].args["j"] for s in sweep.specs] == [-3.0, 3.0]
+    assert [s.faults[0].args["j"] for s in sweep.specs] == [-3.0, 1.0]
     rows = sweep.run(jobs=1).rows
     assert rows[0]["fell"] and not rows[1]["fell"]
     assert all(r["fault_detected"] is not None for r in rows)

@@ -53,7 +53,7 @@ def test_a_point_changes_only_its_values_in_a_copy_of_the_document():
     assert changed["sensors_model"]["encoder"]["counts_per_rev"] == 4000
     assert isinstance(changed["sensors_model"]["encoder"]["counts_per_rev"], int)
     assert firmware == {"latch_pulse_ms": 90}
-    assert DOC["body"]["com_forward_m"] == 0.0          # the loaded file is untouched
+    assert DOC["body"]["com_forward_m"] == read_toml(DEFAULT_PARAMS_PATH)["body"]["com_forward_m"]   # untouched
     assert changed["body"]["mass_kg"] == DOC["body"]["mass_kg"]
 
 

@@ -95,10 +95,13 @@ def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
     what is left unexplained."""
     from sim.plant.robot import Robot
 
-    lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=0.0, swing_leg_angle_rad=0.0,
+    # the body's CoM on the pin: a calibrated CoM off it would tip the hung body, and its swing
+    # through the chains would mix into the account of the knee alone
+    p = P.replace(body=dataclasses.replace(P.body, com_forward_m=0.0))
+    lp = dataclasses.replace(p.launch_push, stance_leg_angle_rad=0.0, swing_leg_angle_rad=0.0,
                              stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
                              swing_knee_flexion_rad=0.6, valves=0)
-    robot = Robot(P, Floor.level(), state_from_launch(P, lp, "test"), floor_on=False,
+    robot = Robot(p, Floor.level(), state_from_launch(p, lp, "test"), floor_on=False,
                   muscles_on=False)
     robot.space.add(pymunk.PivotJoint(robot.space.static_body, robot.body, robot.body.position))
     assert not robot.outer_latched

@@ -1,9 +1,10 @@
-"""The muscle fit (tools/fit_muscles.py): what the fitted figures give in the closed loop.
+"""The calibrated default (sim/config/max.toml) against the published figures (max_published.toml).
 
-The default file keeps the published body CoM (0 fore-aft); its gait is checked, against the
-issue's tolerances, by tests/test_walk_level.py. Here: the joint fit of the five muscle
-figures with a +2.6 mm fore-aft body CoM (`COM_VARIANT`, docs/plant.md "Muscle fit") walks
-the reference gait, every figure within the issue's tolerance, with the real firmware."""
+The default file is the calibrated Max: the five muscle figures fitted together with a +2.58 mm
+fore-aft body CoM (tools/fit_muscles.py --fit --with-com) and the gas dead volume; its gait is
+checked against the issue's tolerances by tests/test_walk_level.py. Here: the calibrated figures
+are exactly those its [calibrated] section names, the tool's COM_VARIANT written into the
+published file gives the default's mechanics, and that walker keeps the reference gait over 40 s."""
 from __future__ import annotations
 
 import importlib.util
@@ -14,7 +15,10 @@ import pytest
 
 from sim.loop.cosim import Cosim
 from sim.loop.config import load_loop_config
-from sim.plant.params import DEFAULT_PARAMS_PATH, load_params
+from core.config import CONFIG_DIR
+from sim.plant.params import DEFAULT_PARAMS_PATH, calibrated_figures, load_params
+
+PUBLISHED_PATH = CONFIG_DIR / "max_published.toml"
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -32,7 +36,7 @@ def _fit_tool():
 def variant_gait(tmp_path_factory):
     tool = _fit_tool()
     path = tmp_path_factory.mktemp("variant") / "max_com.toml"
-    tool.write_variant(DEFAULT_PARAMS_PATH, path, tool.COM_VARIANT)
+    tool.write_variant(PUBLISHED_PATH, path, tool.COM_VARIANT)
     p = load_params(path)
     assert p.body.com_forward_m == tool.COM_VARIANT["com_forward_m"]
     run = Cosim(p, load_loop_config(path)).run(max_time_s=40.0)
@@ -62,6 +66,22 @@ def test_variant_matches_the_reference_gait(variant_gait):
 def test_written_variant_differs_only_in_the_six_figures(tmp_path):
     tool = _fit_tool()
     path = tmp_path / "v.toml"
-    tool.write_variant(DEFAULT_PARAMS_PATH, path, tool.COM_VARIANT)
-    a, b = load_params(), load_params(path)
+    tool.write_variant(PUBLISHED_PATH, path, tool.COM_VARIANT)
+    a, b = load_params(PUBLISHED_PATH), load_params(path)
     assert a.replace(body=b.body, muscle_fit=b.muscle_fit, source=b.source) == b
+
+
+def test_the_default_is_the_published_file_with_its_calibrated_figures():
+    """Every number in which the default differs from the published file is named in its
+    [calibrated] section, and every named one differs; the variant's six figures among them."""
+    default, published = load_params(), load_params(PUBLISHED_PATH)
+    named = calibrated_figures(default)
+    assert calibrated_figures(published) == {}
+    differ = {f"{section}.{key}" for section, table in default.raw.items() if isinstance(table, dict)
+              for key, value in table.items()
+              if isinstance(value, (int, float)) and published.raw[section][key] != value}
+    assert differ == set(named)
+    tool = _fit_tool()
+    for name, value in tool.COM_VARIANT.items():
+        section = "body" if name == "com_forward_m" else "muscle_fit"
+        assert named[f"{section}.{name}"][0] == value

@@ -86,17 +86,18 @@ def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
     """Ideal: the new stance foot fixed, both knees locked, the bisecting constraint, the old
     stance foot free (it lifts off: its point moves up after the impact, as in the study).
     pymunk: all the robot loses in the 50 ms from the step before contact, the heel strike
-    itself and the ringing of the compliant chains it excites. Measured: 0.29..0.32 J ideal,
-    2.5..4.3 % more in pymunk (never less: the solver only adds loss)."""
+    itself and the ringing of the compliant chains it excites. Measured on the calibrated
+    default: 0.185..0.201 J ideal, 8.0..12.5 % more in pymunk (never less: the solver only adds
+    loss; the published-CoM walker: 0.29..0.32 J, 2.5..4.3 % more)."""
     heels = [e for e in watched if e["kind"] == "heel"]
     assert len(heels) >= 8
     for e in heels:
         feet = (e["leg"] == 0, e["leg"] == 1)
         ideal = plastic_impact(e["state"], feet_on_floor=feet)
         assert ideal.foot_velocity_after_m_s[1 - e["leg"]][1] > 0.05      # old foot lifts off
-        assert 0.2 < ideal.loss_j < 0.4
-        # the solver's iterated impulses and the chains' ringing: measured 2.5..4.3 % over
-        assert ideal.loss_j <= e["pymunk_loss_j"] <= 1.07 * ideal.loss_j, e["t"]
+        assert 0.15 < ideal.loss_j < 0.25
+        # the solver's iterated impulses and the chains' ringing: measured 8.0..12.5 % over
+        assert ideal.loss_j <= e["pymunk_loss_j"] <= 1.15 * ideal.loss_j, e["t"]
 
 
 @pytest.mark.slow

@@ -56,3 +56,25 @@ def test_unreadable_and_malformed_files(tmp_path: Path):
     bad.write_text("[body\nmass_kg = 1\n")
     with pytest.raises(UserError, match="not valid TOML"):
         load_params(bad)
+
+
+@pytest.mark.parametrize("name, why, words", [
+    ("body.com_forwrd_m", "fitted", "not a number of the file"),
+    ("body", "fitted", "not a number of the file"),
+    ("launch_push.stance", "fitted", "not a number of the file"),
+    ("body.com_forward_m", "", "must say what it was fitted to"),
+    ("body.com_forward_m", 3.0, "must say what it was fitted to"),
+])
+def test_a_calibrated_entry_names_a_number_of_the_file_and_what_it_was_fitted_to(name, why, words):
+    raw = _raw()
+    raw["calibrated"] = {name: why}
+    with pytest.raises(UserError, match=words):
+        params_from_mapping(raw, "max.toml")
+
+
+def test_the_calibrated_figures_are_read_with_their_values():
+    from sim.plant.params import calibrated_figures
+
+    named = calibrated_figures(load_params())
+    assert named["body.com_forward_m"][0] == load_params().body.com_forward_m == 0.00258
+    assert "gas.dead_volume_cm3" in named and all(why for _, why in named.values())

@@ -24,8 +24,8 @@ def cycle():
 
 
 def test_the_cycle_is_the_walker_s_step(cycle):
-    assert cycle.step_length_m == pytest.approx(0.32, abs=0.03)        # README: 0.321 m
-    assert 1 / cycle.step_s == pytest.approx(1.05, abs=0.1)            # README: 1.05 Hz
+    assert cycle.step_length_m == pytest.approx(0.35, abs=0.03)        # README: 0.350 m
+    assert 1 / cycle.step_s == pytest.approx(1.21, abs=0.1)            # README: 1.21 Hz
     assert 0.1 < cycle.first_strike_x_m < 0.3
 
 

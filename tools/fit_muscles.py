@@ -165,7 +165,7 @@ def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: i
 def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print) -> list[tuple]:
     """Random samples of the five figures in the fit's log box, each a 20 s walk: the fastest
     walkers that keep their body pitch within the issue's 0.2 rad (an upper bound on what the
-    muscle figures alone can give at this body CoM; docs/plant.md, "Why the default is slow")."""
+    muscle figures alone can give at this body CoM; docs/plant.md, "Why the published CoM walks slow")."""
     from sim.studies.executor import map_walks
 
     rng = np.random.default_rng(seed)
@@ -225,7 +225,7 @@ def main() -> int:
     ap.add_argument("--maxfev", type=int, default=150)
     ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
-                    help="write a copy of sim/config/max.toml with the CoM-variant figures")
+                    help="write a copy of sim/config/max_published.toml with the calibrated figures")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
                     help="N random samples of the five figures: the fastest walkers found")
     ap.add_argument("--hinge", action="store_true",
@@ -234,9 +234,10 @@ def main() -> int:
     global HINGE
     HINGE = args.hinge
     if args.write_com_variant:
-        from sim.plant.params import DEFAULT_PARAMS_PATH
+        from core.config import CONFIG_DIR
 
-        write_variant(DEFAULT_PARAMS_PATH, Path(args.write_com_variant), COM_VARIANT)
+        # the published file with the figures the default carries (it is the calibrated Max)
+        write_variant(CONFIG_DIR / "max_published.toml", Path(args.write_com_variant), COM_VARIANT)
         load_params(args.write_com_variant)           # it must still load and check
         print(f"wrote {args.write_com_variant}: {COM_VARIANT}")
         return 0

@@ -155,7 +155,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     Returns (RunResult, summary, gate, gate_error)."""
     from binding.pic import firmware_for
     from sim.loop.cosim import Cosim
-    from sim.loop.report import build_summary, gait_table, write_run
+    from sim.loop.report import build_summary, calibrated_lines, gait_table, write_run
+    from sim.plant.params import calibrated_figures
 
     # a missing image or shim is a UserError here
     firmware = firmware_for(target, str(choice.library) if target == "host" else None)
@@ -188,7 +189,9 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                 keep_interrupted(cosim, out_dir, status)
                 raise
         result.meta["target"] = target
-        extra: list[dict] = [{"target": target}]
+        extra: list[dict] = [{"target": target, "calibrated": {
+            name: {"value": value, "fitted_to": why}
+            for name, (value, why) in calibrated_figures(params).items()}}]
         timing = None
         if target == "pic":
             timing = firmware.timing()
@@ -203,6 +206,9 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         console.print(gait_table(summary, params, extra_rows=rows))
+        if calibrated := calibrated_lines(params):
+            console.print(f"calibrated, not the study's figures ({params.source}, [calibrated]):\n"
+                          + "\n".join(calibrated), highlight=False, markup=False)
         if timing is not None:
             console.print(timing_table(timing, summary["pic_timing"]))
         if faults:

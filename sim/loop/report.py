@@ -17,7 +17,7 @@ from typing import Any, Iterable, Mapping
 from rich.table import Table
 
 from sim.loop.cosim import RunResult
-from sim.plant.params import MaxParams
+from sim.plant.params import MaxParams, calibrated_figures
 from sim.loop.trace import DiskColumns, NpzColumns, save_truth
 
 
@@ -122,15 +122,33 @@ def gait_table(summary: Mapping[str, Any], params: MaxParams,
     table.add_column("simulated", justify="right")
     table.add_column("reference", justify="right")
     table.add_column("unit")
+    table.add_column("tolerance", justify="right")
     for label, key, ref, unit, digits in GAIT_ROWS:
         ref_value = getattr(getattr(params, ref[0]), ref[1]) if ref else None
-        table.add_row(label, _fmt(lookup(summary, key), digits), _fmt(ref_value, digits), unit)
+        value = lookup(summary, key)
+        table.add_row(label, _fmt(value, digits), _fmt(ref_value, digits), unit,
+                      _within(params, key, value, digits))
     for label, value, ref_value, unit, digits in extra_rows:
-        table.add_row(label, _fmt(value, digits), _fmt(ref_value, digits), unit)
+        table.add_row(label, _fmt(value, digits), _fmt(ref_value, digits), unit, "")
     fell = summary.get("fell")
     table.add_row("fell", "[red]yes: " + str(summary.get("fall_kind")) + f" at {summary.get('fall_time_s'):.2f} s[/red]"
-                  if fell else "no", "no", "")
+                  if fell else "no", "no", "", "")
     return table
+
+
+def _within(params: MaxParams, key: str, value: Any, digits: int) -> str:
+    """'+-tol ok' or '+-tol MISS' for a figure with a tolerance (GAIT_TOLERANCES), else ''."""
+    reference = reference_of(params, key)
+    if reference is None or not isinstance(value, (int, float)) or math.isnan(value):
+        return ""
+    ref_value, tolerance = reference
+    inside = abs(value - ref_value) <= tolerance
+    return f"+-{tolerance:.{digits}f} " + ("[green]ok[/green]" if inside else "[red]MISS[/red]")
+
+
+def calibrated_lines(params: MaxParams) -> list[str]:
+    """One line per calibrated figure of the parameter file (its [calibrated] section)."""
+    return [f"  {name} = {value:g}: {why}" for name, (value, why) in calibrated_figures(params).items()]
 
 
 def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],

@@ -223,6 +223,7 @@ def params_from_mapping(raw: Mapping[str, Any], source: str = "params") -> MaxPa
     hints = get_type_hints(MaxParams)
     sections = {f.name: parse_section(raw, f.name, hints[f.name], source)
                 for f in dataclasses.fields(MaxParams) if f.name not in ("source", "raw")}
+    _check_calibrated(raw, source)
     p = MaxParams(**sections, source=source, raw=MappingProxyType(dict(raw)))
     for launch in ("launch_push", "launch_standing"):
         if getattr(p, launch).stance not in ("inner", "outer"):
@@ -232,6 +233,35 @@ def params_from_mapping(raw: Mapping[str, Any], source: str = "params") -> MaxPa
         raise UserError(f"{source}: [pneumatics] relief_mpa must be below stage2_mpa",
                         "the relief pressure is the de-energised muscle pressure (0.24 MPa)")
     return p
+
+
+def calibrated_figures(params: MaxParams) -> dict[str, tuple[float, str]]:
+    """The file's `[calibrated]` section: dotted parameter name -> (its value, what it was fitted
+    to). These are the numbers that are not the study's (docs/plant.md, "Calibrated figures");
+    a file of published figures only has no such section and gives {}."""
+    return {name: (_number_at(params.raw, name, params.source), why)
+            for name, why in params.raw.get("calibrated", {}).items()}
+
+
+def _number_at(raw: Mapping[str, Any], dotted: str, source: str) -> float:
+    section, _, key = dotted.partition(".")
+    value = raw.get(section, {}).get(key) if isinstance(raw.get(section), Mapping) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise UserError(f"{source}: [calibrated] names {dotted!r}, which is not a number of the file",
+                        "name a figure as section.key, e.g. \"body.com_forward_m\"")
+    return float(value)
+
+
+def _check_calibrated(raw: Mapping[str, Any], source: str) -> None:
+    section = raw.get("calibrated", {})
+    if not isinstance(section, Mapping):
+        raise UserError(f"{source}: [calibrated] must be a table of \"section.key\" = \"fitted to ...\"",
+                        "see sim/config/max.toml")
+    for name, why in section.items():
+        _number_at(raw, name, source)
+        if not isinstance(why, str) or not why.strip():
+            raise UserError(f"{source}: [calibrated] {name!r} must say what it was fitted to (a string)",
+                            "e.g. \"body.com_forward_m\" = \"the study's gait (tools/fit_muscles.py)\"")
 
 
 def load_params(path: Path | str | None = None) -> MaxParams:
