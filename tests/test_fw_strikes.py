@@ -244,10 +244,12 @@ def test_every_latch_on_period_is_one_switch_on_at_most_latch_pulse_ms_long(fw):
 # ---- closed loop: a fall ------------------------------------------------------------------
 
 def test_a_closed_loop_fall_is_counted_like_the_gait_analysis_and_detected():
-    """A 10 mm step up trips the default walker. The old firmware counted 18 steps where
-    the gait analysis found 9 heel strikes (its scuffs were strikes); the firmware now counts
-    at most one more than the gait (the falling step's own strike) and reaches the safe
-    state within step_timeout_ms of the last heel strike."""
+    """A 10 mm step up trips the default walker. The old firmware counted 16 steps where
+    the gait analysis found 9 heel strikes (its scuffs were strikes; 18 on the published
+    walker); the firmware now counts at most one more than the gait (the falling step's own
+    strike) and reaches the safe state within step_timeout_ms of the last heel strike: by
+    the timeout, or sooner when the fallen robot's feet rest together (SWITCHES_STUCK) or
+    bounce (CHATTER, as here)."""
     from sim.loop.config import load_loop_config
     from sim.loop.cosim import Cosim
     from sim.plant.floor import Floor
@@ -261,7 +263,7 @@ def test_a_closed_loop_fall_is_counted_like_the_gait_analysis_and_detected():
     strikes = len(res.gait.heel_strikes)
     fw_end = res.meta["firmware_end"]
     assert strikes - 1 <= fw_end["step_count"] <= strikes + 1
-    assert fw_end["fault"] in ("NO_HEEL_STRIKE", "SWITCHES_STUCK")
+    assert fw_end["fault"] in ("NO_HEEL_STRIKE", "SWITCHES_STUCK", "CHATTER")
     t = np.asarray(res.truth["t_s"])
     state = np.asarray(res.truth["fw_state"])
     t_fault = t[np.flatnonzero(state == int(State.FAULT))[0]]
