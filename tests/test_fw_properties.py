@@ -12,11 +12,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from fw_model import FAST_PER_CONTROL, FLAG_DEFAULTS, FRAME_PERIOD, FirmwareModel
+from fw_support import decode_frames
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-
-import numpy as np
 
 from binding.firmware import (
     FLAG_UART_OVERFLOW,
@@ -30,8 +31,6 @@ from binding.firmware import (
     ParameterRefused,
     State,
 )
-from fw_model import FAST_PER_CONTROL, FLAG_DEFAULTS, FRAME_PERIOD, FirmwareModel
-from fw_support import decode_frames
 
 REPO = Path(__file__).resolve().parents[1]
 WALKING = (State.INNER_STANCE, State.OUTER_STANCE)

@@ -11,8 +11,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from fw_support import control_ticks, launch, launch_walking, step_swing, swing_hip
+
 from binding.firmware import (
     VALVE_BACK,
     VALVE_FRONT,

@@ -571,9 +571,10 @@ def main() -> None:
         wb = report["walking_control_period_busy_cycles_worst"]
         if wt is None or wb is None:
             fail("gpsim saw no whole control period in the walking run")
-        rows.append(("  walking, strike on frame", f"tick {wt}, busy {wb} cycles worst "
-                     f"({report['walking_strikes']} heel strikes on frame ticks)",
-                     f"{control_tcy}", wt < control_tcy and wb < control_tcy))
+        used = (f"tick {wt}, busy {wb} cycles worst "
+                f"({report['walking_strikes']} heel strikes on frame ticks)")
+        rows.append(("  walking, strike on frame", used, f"{control_tcy}",
+                     wt < control_tcy and wb < control_tcy))
     print(f"PIC16F877 image {hex_path}  (details: {out / 'resources.json'})")
     for name, used, budget, ok in rows:
         print(f"  {name:<24} {used:<58} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")
