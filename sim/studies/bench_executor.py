@@ -1,14 +1,16 @@
 """`make bench`: the studies' executor, process pool against Dask's LocalCluster.
 
 Walks the same basin section (a dense 12 x 12 grid around the fixed point, no refinement)
-on the process pool, on a LocalCluster of as many workers, and on the pool again (the
-machine may be shared: the two pool runs bracket the cluster's), and prints wall time, walks
-per CPU second, the cluster's time against the pool's, whether the results are identical,
+on the process pool and on a LocalCluster of as many workers, alternately (pool, cluster,
+pool, cluster, pool: the machine may be shared, so each cluster run is compared with the pool
+runs beside it), and prints wall time, walks per CPU second, the cluster's time against the
+pool's, whether the results are identical,
 and what stopping a walk once its outcome is decided saves against walking every start for
 its full `max_strides`.
 """
 from __future__ import annotations
 
+import statistics
 import time
 
 from core.config import DEFAULT_PARAMS_PATH, read_toml
@@ -17,6 +19,7 @@ from sim.studies.executor import Executor, Identity, default_jobs
 
 GRID = 12
 STRIDES = 10
+ROUNDS = 2                       # cluster runs, each between two pool runs
 
 
 def _run(doc, source, section, fixed, jobs, scheduler):
@@ -43,19 +46,24 @@ def main() -> None:
     jobs = default_jobs()
     print(f"basin section {GRID} x {GRID} (every start walked), {jobs} workers")
     runs = []
-    for name, scheduler in (("process pool", None), ("Dask LocalCluster", "local"), ("process pool", None)):
+    # pool, cluster, pool, cluster, pool: each cluster run against the two pool runs beside it,
+    # so that load from elsewhere on a shared machine falls on both sides of every ratio
+    order = (("process pool", None), ("Dask LocalCluster", "local")) * ROUNDS + (("process pool", None),)
+    for name, scheduler in order:
         wall, cpu, clean, res = _run(doc, source, section, fixed, jobs, scheduler)
         runs.append((name, wall, cpu, clean))
         print(f"  {name:18s} wall {wall:6.1f} s   cpu {cpu:6.1f} s   {len(clean) / cpu:5.1f} walks per CPU second")
-    pool_wall = 0.5 * (runs[0][1] + runs[2][1])
-    pool_cpu = 0.5 * (runs[0][2] + runs[2][2])
-    print(f"  LocalCluster / pool wall time: {runs[1][1] / pool_wall:.2f}   CPU per walk: "
-          f"{runs[1][2] / pool_cpu:.2f}  (wall times swing with other load on a shared machine; "
-          "CPU per walk does not)")
-    print(f"  identical results: {runs[0][3] == runs[1][3] == runs[2][3]}")
+    wall_ratios = [runs[i][1] / (0.5 * (runs[i - 1][1] + runs[i + 1][1])) for i in range(1, len(runs), 2)]
+    cpu_ratios = [runs[i][2] / (0.5 * (runs[i - 1][2] + runs[i + 1][2])) for i in range(1, len(runs), 2)]
+    print(f"  LocalCluster / pool, each cluster run against the pool runs beside it: wall time "
+          + " ".join(f"{r:.2f}" for r in wall_ratios) + f" (median {statistics.median(wall_ratios):.2f}), "
+          "CPU per walk " + " ".join(f"{r:.2f}" for r in cpu_ratios)
+          + f" (median {statistics.median(cpu_ratios):.2f}; target <= 1.10)")
+    print("  (wall times swing with other load on a shared machine; CPU per walk less so)")
+    print(f"  identical results: {all(r[3] == runs[0][3] for r in runs)}")
     walked = list(runs[0][3].values())
     sim = sum(r["simulated_s"] for r in walked) / len(walked)
-    stride_s = 2.0 / 1.05            # two steps of the default walker (README: 1.05 Hz)
+    stride_s = 2.0 / 1.21            # two steps of the default walker (README: 1.21 Hz)
     print(f"  early stop: {sim:.1f} simulated s per walk against {STRIDES * stride_s:.1f} s for "
           f"{STRIDES} strides: {STRIDES * stride_s / sim:.1f}x fewer")
 

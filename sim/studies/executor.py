@@ -146,6 +146,19 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+# What a LocalCluster's workers do besides walking, cut to what a study of walks needs: the
+# statistical profiler samples every thread's stack every 10 ms (the dashboard's profile page),
+# the memory, event-loop and system monitors wake 10, 50 and 2 times a second, and work
+# stealing moves tasks that all cost about the same. Each wake-up takes the GIL from the walk.
+LOCAL_WORKER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.scheduler.work-stealing": False,
+}
+
+
 class _InProcess:
     """jobs=1: the calls run here, one after the other, when their result is asked for."""
 
@@ -190,9 +203,12 @@ class Executor:
             if self.scheduler == "local":
                 import importlib.util
                 dash = "127.0.0.1:0" if importlib.util.find_spec("bokeh") else None
-                self._cluster = distributed.LocalCluster(
-                    n_workers=self.jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    dashboard_address=dash, silence_logs=40)
+                import dask
+
+                with dask.config.set(LOCAL_WORKER_CONFIG):    # the nannies hand it to the workers
+                    self._cluster = distributed.LocalCluster(
+                        n_workers=self.jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=dash, silence_logs=40)
                 self._client = distributed.Client(self._cluster)
             else:
                 kwargs: dict[str, Any] = {"timeout": "10s"}
