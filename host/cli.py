@@ -12,7 +12,7 @@ from core.errors import UserError
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.
 COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "basin",
-                                     "survival", "compare", "export", "pic")
+                                     "survival", "compare", "export", "pic", "fit")
 
 
 class _VersionAction(argparse.Action):

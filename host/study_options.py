@@ -7,10 +7,12 @@ import argparse
 from core.errors import UserError
 
 
-def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False) -> None:
-    """--inject, --scheduler, --jobs (and --target host|pic where the study offers it)."""
-    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
-                   help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
+def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, inject: bool = True) -> None:
+    """--inject (unless inject=False), --scheduler, --jobs (and --target host|pic where the
+    study offers it)."""
+    if inject:
+        p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                       help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run the walks on Dask: a LocalCluster on this machine, or a running "
                         "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
@@ -30,4 +32,4 @@ def walk_options(args: argparse.Namespace) -> tuple:
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     check_scheduler(args.scheduler)
-    return tuple(parse_fault(f) for f in args.inject)
+    return tuple(parse_fault(f) for f in getattr(args, "inject", ()))

@@ -1,0 +1,121 @@
+"""`maxloop fit LOG_DIR`: fit named model parameters to a recorded walk.
+
+Reads the log's per-step figures (step period, interleg angle and body rate at heel strike,
+knee extension time, the phase-normalised mean traces), walks the model (the real firmware
+with the plant) with candidate values on the studies' executor until its figures, measured
+the same way from its own telemetry, match the log's in the least-squares sense; prints the
+fitted values with their standard deviations and the residual of every figure, and writes
+runs/fit-<timestamp>/ with fit.json, fit.csv, fitted.toml and fit.png (docs/fit.md).
+
+  maxloop fit runs/robot-1                                   # the five muscle figures and the CoM
+  maxloop fit runs/robot-1 --fit muscle_fit.preload_m --fit body.com_forward_m:0.0005
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from core.errors import UserError
+from host.fwrev import add_firmware_options
+from host.outdir import make_out_dir, new_run_dir
+from host.output import add_json_option
+from host.study_options import add_walk_options, walk_options
+
+RUNS_DIR = Path("runs")
+DEFAULT_MAX_ITERATIONS = 20
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("fit", help="fit model parameters to a recorded walk (robot or simulation)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dir", type=Path, metavar="LOG_DIR",
+                   help="a recording (maxloop log) or a simulation run (maxloop sim) with telemetry.bin")
+    p.add_argument("--fit", dest="names", action="append", default=[], metavar="NAME[:STEP]",
+                   help="a number of the parameter file to fit, SECTION.KEY, optionally with its "
+                        "finite-difference step (default 3 %% of its value; body.com_forward_m "
+                        "0.5 mm); repeatable (default: the five [muscle_fit] figures and "
+                        "body.com_forward_m)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="the model to start from, and the log's units (default sim/config/max.toml)")
+    p.add_argument("--skip-steps", type=int, default=None, metavar="N",
+                   help="launch steps left out of the log and the model (default: [gait_metrics] "
+                        "steady_skip_steps)")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed of the model's walks (default 0)")
+    p.add_argument("--launch", choices=("push", "standing"), default="push",
+                   help="how the model's walks start (default push)")
+    p.add_argument("--max-iterations", type=int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
+                   help=f"Levenberg-Marquardt iterations at most (default {DEFAULT_MAX_ITERATIONS})")
+    add_walk_options(p, inject=False)
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default runs/fit-<timestamp>)")
+    add_json_option(p, "fit.json")
+    add_firmware_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from host.fit import DEFAULT_PARAMETERS, Fitter, parse_parameter, read_log
+    from host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
+                                 write_fit)
+    from host.fwrev import choose_firmware
+    from host.output import emit_json, result_console, status_console
+    from host.provenance import firmware_section, provenance
+    from host.run_files import add_to_json
+    from sim.studies.executor import Executor, Identity
+
+    walk_options(args)
+    if args.max_iterations < 1:
+        raise UserError(f"--max-iterations {args.max_iterations} is not a count", "give 1 or more")
+    if args.skip_steps is not None and args.skip_steps < 0:
+        raise UserError(f"--skip-steps {args.skip_steps} is not a count", "give 0 or more")
+    source = args.params or DEFAULT_PARAMS_PATH
+    doc = read_toml(source)
+    parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_PARAMETERS)]
+    skip = args.skip_steps if args.skip_steps is not None else \
+        int(doc.get("gait_metrics", {}).get("steady_skip_steps", 0))
+    log = read_log(args.dir, doc, str(source), skip)
+    console, status = result_console(args), status_console()
+    choice = choose_firmware(args, log=status.print)
+    fitter = Fitter(log, doc, str(source), parameters, seed=args.seed, launch=args.launch,
+                    firmware_lib=str(choice.library))
+    if args.out is not None:
+        make_out_dir(args.out)
+    out_dir = args.out or new_run_dir(RUNS_DIR, "fit-")
+    status.print(f"fitting {len(parameters)} parameter(s) to {log.figures.steps} steps of "
+                 f"{args.dir} ({log.kind}): {len(fitter.comparison.mean)} figures")
+    identity = Identity.of(source, library=choice.library)
+    with Executor(args.jobs, args.scheduler, identity) as ex, \
+            Progress(TextColumn("[bold]fitting[/bold] {task.fields[what]:>8}"), BarColumn(),
+                     MofNCompleteColumn(), TextColumn("walks, cost {task.fields[cost]}"),
+                     TimeElapsedColumn(), console=status) as bar:
+        task = bar.add_task("fit", total=None, what="start", cost="-")
+
+        def progress(what: str, done: int, total: int) -> None:
+            # fitter.walks counts the batches done; the bar's total grows batch by batch
+            bar.update(task, completed=fitter.walks + done, total=fitter.walks + total, what=what)
+
+        def on_iteration(it) -> None:
+            bar.update(task, cost=f"{it.cost:.1f} (iteration {it.iteration})")
+
+        result = fitter.run(ex, progress, max_iterations=args.max_iterations, log=on_iteration)
+    console.print(parameter_table(result))
+    console.print(residual_table(result))
+    for line in summary_lines(result):
+        console.print(line)
+    written = write_fit(out_dir, result, Path(source))
+    prov = provenance(getattr(args, "argv", None), firmware=firmware_section(choice.library, choice.origin),
+                      params_path=Path(source), params_copy=None)
+    add_to_json(out_dir / "fit.json", {"provenance": prov})
+    status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
+    doc_out = fit_document(result)
+    doc_out["provenance"] = prov
+    emit_json(args, doc_out)
+    if not all(math.isfinite(v) for v in result.sd):
+        status.print("[yellow]some parameters are not determined by these figures (sd nan): "
+                     "fit fewer, or a longer log[/yellow]")
+    return 0
+

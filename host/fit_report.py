@@ -1,0 +1,214 @@
+"""What `maxloop fit` writes and prints (docs/fit.md): fit.json, fit.csv, fitted.toml, fit.png,
+and the two tables (the parameters, the residuals per figure)."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from rich.table import Table
+
+from core.errors import UserError
+from host.fit import FitResult
+from host.step_figures import PHASE_POINTS, SCALARS, STANCES, TRACES, UNITS
+
+JSON_NAME, CSV_NAME, TOML_NAME, PNG_NAME = "fit.json", "fit.csv", "fitted.toml", "fit.png"
+
+
+def _clean(value: Any) -> Any:
+    """nan and inf as None (JSON has neither)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    return value
+
+
+def fit_document(result: FitResult) -> dict:
+    """The content of fit.json (docs/fit.md, "fit.json")."""
+    lsq = result.lsq
+    params = []
+    for i, p in enumerate(result.parameters):
+        params.append({
+            "name": p.name, "start": p.start, "value": float(result.values[i]),
+            "sd": float(result.sd[i]), "step": p.step,
+            "sd_iid": float(math.sqrt(abs(lsq.covariance_iid_z[i, i])) * p.step),
+            "determined": bool(lsq.determined[i]),
+        })
+    log = result.log
+    return _clean({
+        "format": 1,
+        "log": {"directory": str(log.directory), "kind": log.kind, "steps_seen": log.steps_total,
+                "steps_fitted": log.figures.steps,
+                "steps_per_stance": {leg: log.figures.steps_on(leg) for leg in STANCES}},
+        "settings": result.settings,
+        "parameters": params,
+        "names": [p.name for p in result.parameters],
+        "covariance": result.covariance,
+        "correlation": result.correlation,
+        "fit": {"converged": lsq.converged, "stop_reason": lsq.stop_reason,
+                "iterations": len(lsq.iterations) - 1, "walks": result.walks,
+                "wall_s": round(result.wall_s, 2),
+                "cost_start": lsq.start_cost, "cost": lsq.cost, "residuals": len(lsq.residuals),
+                "dof": lsq.dof, "s2": lsq.s2, "misfit": lsq.misfit,
+                "probe_costs": lsq.probe_costs,
+                "history": [{"iteration": it.iteration, "cost": it.cost,
+                             "values": [p.value(z) for p, z in zip(result.parameters, it.z)],
+                             "damping": it.damping} for it in lsq.iterations]},
+        "residuals": result.residuals_by_figure(),
+        "phase": list(result.log.figures.phase),
+        "figures": {"log": log.figures.as_dict(), "start_model": result.start_figures.as_dict(),
+                    "fitted_model": result.fitted_figures.as_dict()},
+    })
+
+
+def write_fit(out_dir: Path, result: FitResult, params_path: Path) -> list[Path]:
+    """fit.json, fit.csv, fitted.toml (the parameter file with the fitted values) and
+    fit.png into `out_dir`; returns the files written."""
+    doc = fit_document(result)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        js = out_dir / JSON_NAME
+        js.write_text(json.dumps(doc, indent=2) + "\n")
+        cs = out_dir / CSV_NAME
+        with cs.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["name", "start", "value", "sd", "step", "determined"])
+            for p in doc["parameters"]:
+                w.writerow([p["name"], p["start"], p["value"], "" if p["sd"] is None else p["sd"],
+                            p["step"], p["determined"]])
+        toml = out_dir / TOML_NAME
+        toml.write_text(with_values(params_path.read_text(encoding="utf-8"),
+                                    {p.name: float(v) for p, v in zip(result.parameters, result.values)},
+                                    note="fitted by maxloop fit"), encoding="utf-8")
+        png = plot_fit(out_dir / PNG_NAME, result)
+    except OSError as err:
+        raise UserError(f"cannot write the fit to {out_dir}: {err.strerror}",
+                        "give a writable --out directory") from None
+    return [js, cs, toml, png]
+
+
+def with_values(text: str, values: Mapping[str, float], note: str = "") -> str:
+    """A parameter file's text with `values` (dotted name -> number) put in place: the line
+    `key = ...` of the section, its comment kept (and `note` put before it). Layout, comments
+    and every other line stay as they were."""
+    for name, value in values.items():
+        *path, key = name.split(".")
+        section = ".".join(path)
+        head = re.search(rf"^\[{re.escape(section)}\][^\n]*$", text, re.M)
+        if head is None:
+            raise ValueError(f"no section [{section}]")
+        nxt = re.compile(r"^\[", re.M).search(text, head.end())
+        end = nxt.start() if nxt else len(text)
+        line = re.compile(rf"^({re.escape(key)}\s*=\s*)([^#\n]*?)(\s*)(#[^\n]*)?$", re.M).search(text, head.end(), end)
+        if line is None:
+            raise ValueError(f"no {key} in [{section}]")
+        comment = line.group(4) or ""
+        if note:
+            comment = f"# {note}" + (f"; {comment[1:].strip()}" if comment else "")
+        new = f"{line.group(1)}{value!r}" + (f"    {comment}" if comment else "")
+        text = text[:line.start()] + new + text[line.end():]
+    return text
+
+
+# ---- the printed report --------------------------------------------------------------------
+def parameter_table(result: FitResult) -> Table:
+    t = Table(title=f"fit to {result.log.directory} ({result.log.figures.steps} steps after "
+                    f"{result.log.figures.skipped_steps} launch steps)")
+    for col in ("parameter", "start", "fitted", "± 1 s.d.", "change"):
+        t.add_column(col, justify="left" if col == "parameter" else "right")
+    for i, p in enumerate(result.parameters):
+        v, sd = float(result.values[i]), float(result.sd[i])
+        change = f"{100 * (v - p.start) / abs(p.start):+.2f} %" if p.start else f"{v - p.start:+.4g}"
+        t.add_row(p.name, f"{p.start:.6g}", f"{v:.6g}",
+                  f"{sd:.3g}" if math.isfinite(sd) else "[red]not determined[/red]", change)
+    return t
+
+
+def residual_table(result: FitResult) -> Table:
+    t = Table(title="figures: the log against the model (residual in the log's standard errors; "
+                    "a trace: rms over its phases)")
+    for col in ("figure", "log", "start model", "fitted model", "residual start", "residual fitted"):
+        t.add_column(col, justify="left" if col == "figure" else "right")
+    for key, d in result.residuals_by_figure().items():
+        name = key.rsplit(".", 1)[0]
+        unit = UNITS[name]
+        if d["points"] == 1:
+            t.add_row(f"{key} [{unit}]", f"{d['log']:.4f} ± {d['log_se']:.4f}",
+                      f"{d['start_model']:.4f}", f"{d['fitted_model']:.4f}",
+                      f"{d['residual_start']:+.1f}", f"{d['residual']:+.1f}")
+        else:
+            rms0 = math.sqrt(d["sum_sq_start"] / d["points"])
+            rms = math.sqrt(d["sum_sq"] / d["points"])
+            t.add_row(f"{key} trace [{unit}]", f"{d['points']} phases", "", "", f"{rms0:.1f}", f"{rms:.1f}")
+    return t
+
+
+def summary_lines(result: FitResult) -> list[str]:
+    lsq = result.lsq
+    return [
+        f"cost {lsq.start_cost:.1f} -> {lsq.cost:.1f} over {len(lsq.residuals)} residuals "
+        f"({lsq.dof} degrees of freedom); misfit factor {lsq.misfit:.2f}",
+        f"{'converged' if lsq.converged else 'not converged'}: {lsq.stop_reason}; "
+        f"{len(lsq.iterations) - 1} iterations, {result.walks} walks in {result.wall_s:.1f} s",
+    ]
+
+
+# ---- the plot ------------------------------------------------------------------------------
+TRACE_LABELS = {"interleg": "interleg, swing ahead [rad]", "swing_knee": "swing knee [rad]",
+                "body_rate": "body rate [rad/s]"}
+
+
+def plot_fit(path: Path, result: FitResult) -> Path:
+    """Row 1: each scalar figure's residual in standard errors, start and fitted. Rows 2-4:
+    the mean trace per stance leg, the log's with its 2 s.e. band, the start (dashed) and
+    the fitted model (solid)."""
+    from sim.loop.plots import plt, save_figure
+
+    res = result.residuals_by_figure()
+    fig = plt.figure(figsize=(12, 13))
+    grid = fig.add_gridspec(1 + len(TRACES), 2)
+    ax = fig.add_subplot(grid[0, :])
+    keys = [f"{n}.{leg}" for n in SCALARS for leg in STANCES if f"{n}.{leg}" in res]
+    x = np.arange(len(keys))
+    ax.bar(x - 0.2, [res[k]["residual_start"] for k in keys], 0.4, color="0.7", label="start")
+    ax.bar(x + 0.2, [res[k]["residual"] for k in keys], 0.4, color="C0", label="fitted")
+    ax.axhspan(-2, 2, color="0.93", zorder=0)
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xticks(x, [k.replace("_rad_s", "").replace("_rad", "").replace("_s.", ".") for k in keys],
+                  rotation=20, ha="right", fontsize=8)
+    ax.set_yscale("symlog", linthresh=2)
+    ax.set_ylabel("model - log [log s.e.]")
+    ax.set_title(f"per-step figures ({result.log.figures.steps} steps of {result.log.directory}); "
+                 "shaded: within 2 s.e.")
+    ax.legend(fontsize=8)
+    phase = np.asarray(result.log.figures.phase)
+    for row, name in enumerate(TRACES, start=1):
+        for col, leg in enumerate(STANCES):
+            ax = fig.add_subplot(grid[row, col])
+            key = f"{name}.{leg}"
+            log_sum = result.log.figures.summary()[key]
+            m, e = np.asarray(log_sum[0]), np.asarray(log_sum[1])
+            ax.fill_between(phase, m - 2 * e, m + 2 * e, color="0.8", label="log ± 2 s.e.")
+            ax.plot(phase, m, "k.", ms=4, label="log mean")
+            ax.plot(phase, np.asarray(result.start_figures.summary()[key][0]), "C1--", lw=1,
+                    label="start model")
+            ax.plot(phase, np.asarray(result.fitted_figures.summary()[key][0]), "C0-", lw=1.5,
+                    label="fitted model")
+            ax.set_ylabel(TRACE_LABELS[name])
+            ax.set_title(f"{leg} stance", fontsize=9)
+            if row == len(TRACES):
+                ax.set_xlabel(f"phase of the step (strike to strike, {PHASE_POINTS} points)")
+            if row == 1 and col == 0:
+                ax.legend(fontsize=7)
+    return save_figure(fig, path)
