@@ -105,6 +105,12 @@ def number_of(doc: Mapping[str, Any], name: str) -> float:
     return float(value)
 
 
+def check_unique(parameters: Sequence[FitParameter]) -> None:
+    names = [p.name for p in parameters]
+    if len(set(names)) != len(names):
+        raise UserError(f"a parameter is fitted twice: {names}", "give each --fit once")
+
+
 # ---- the log -------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Log:
@@ -316,9 +322,7 @@ class Fitter:
     def __init__(self, log: Log, doc: Mapping[str, Any], source: str,
                  parameters: Sequence[FitParameter], *, seed: int = 0, launch: str = "push",
                  firmware_lib: str | None = None) -> None:
-        names = [p.name for p in parameters]
-        if len(set(names)) != len(names):
-            raise UserError(f"a parameter is fitted twice: {names}", "give each --fit once")
+        check_unique(parameters)
         self.log, self.doc, self.source = log, doc, source
         self.parameters = tuple(parameters)
         self.comparison = Comparison.of(log.figures)

@@ -110,7 +110,7 @@ def with_values(text: str, values: Mapping[str, float], note: str = "") -> str:
             raise ValueError(f"no section [{section}]")
         nxt = re.compile(r"^\[", re.M).search(text, head.end())
         end = nxt.start() if nxt else len(text)
-        line = re.compile(rf"^({re.escape(key)}\s*=\s*)([^#\n]*?)(\s*)(#[^\n]*)?$", re.M).search(text, head.end(), end)
+        line = re.compile(rf"^({re.escape(key)}[ \t]*=[ \t]*)([^#\n]*?)([ \t]*)(#[^\n]*)?$", re.M).search(text, head.end(), end)
         if line is None:
             raise ValueError(f"no {key} in [{section}]")
         comment = line.group(4) or ""

@@ -58,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from host.fit import DEFAULT_PARAMETERS, Fitter, parse_parameter, read_log
+    from host.fit import DEFAULT_PARAMETERS, Fitter, check_unique, parse_parameter, read_log
     from host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
                                  write_fit)
     from host.fwrev import choose_firmware
@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_PARAMETERS)]
+    check_unique(parameters)
     skip = args.skip_steps if args.skip_steps is not None else \
         int(doc.get("gait_metrics", {}).get("steady_skip_steps", 0))
     log = read_log(args.dir, doc, str(source), skip)

@@ -1,0 +1,204 @@
+"""`maxloop fit`: the log's step figures, the least-squares fit, the recovery of known
+parameters from a simulated log, and bad input."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from core.config import DEFAULT_PARAMS_PATH, read_toml
+from core.errors import UserError
+from host.cli import main
+
+STIFFNESS = "muscle_fit.stiffness_per_mpa_n_m"
+COM = "body.com_forward_m"
+LOG_SECONDS = "25"          # 10 launch steps + about 15 fitted ones
+
+
+@pytest.fixture(scope="module")
+def perturbed_log(tmp_path_factory):
+    """A simulated log of Max with stiffness -10 % and the body CoM 1.5 mm further forward
+    than the default file, sensor-noise seed 1 (the fit's model walks with seed 0)."""
+    from host.fit_report import with_values
+
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    truth = {STIFFNESS: 0.9 * doc["muscle_fit"]["stiffness_per_mpa_n_m"],
+             COM: doc["body"]["com_forward_m"] + 0.0015}
+    d = tmp_path_factory.mktemp("fitlog")
+    params = d / "perturbed.toml"
+    params.write_text(with_values(DEFAULT_PARAMS_PATH.read_text(), truth))
+    assert main(["sim", "--params", str(params), "--seconds", LOG_SECONDS, "--seed", "1",
+                 "--no-plots", "--out", str(d / "log")]) == 0
+    return d / "log", truth
+
+
+# ---- the figures from telemetry --------------------------------------------------------------
+@pytest.mark.slow
+def test_the_telemetry_figures_agree_with_the_plants_truth(perturbed_log):
+    """Heel strikes and figures read from the frames alone match sim/loop/gait.py's from the
+    plant's truth: a strike seen at the first frame after it (within a frame, 20 ms, and the
+    switch's debounce), periods and knee times within a frame, the interleg angle within what
+    the joint moves in the last frame before the strike."""
+    from host.fit import read_log
+
+    log_dir, _ = perturbed_log
+    doc = read_toml(log_dir / "params.toml")
+    figs = read_log(log_dir, doc, str(log_dir / "params.toml"), skip_steps=10).figures
+    truth_steps = list(csv.DictReader((log_dir / "steps.csv").open()))[10:10 + figs.steps]
+    assert figs.steps >= 12 and len(truth_steps) == figs.steps
+    for k, st in enumerate(truth_steps):
+        assert 0.0 <= figs.start_s[k] - float(st["start_s"]) <= 0.025
+        assert abs(figs.scalars["period_s"][k] - float(st["duration_s"])) <= 0.025
+        assert figs.stance[k] != st["swing_foot"]
+        assert abs(figs.scalars["interleg_at_heelstrike_rad"][k] - float(st["end_interleg_rad"])) \
+            <= 0.02 * abs(float(st["end_interleg_rate_rad_s"])) + 0.004
+        assert abs(figs.scalars["knee_extension_s"][k] - float(st["knee_extension_s"])) <= 0.021
+    assert set(figs.stance) == {"inner", "outer"}
+
+
+def test_a_figures_standard_error_has_the_records_resolution_as_a_floor():
+    from host.step_figures import mean_and_error
+
+    m, e = mean_and_error(np.array([0.94, 0.94, 0.94, 0.94]), 0.02)
+    assert m == pytest.approx(0.94) and e == pytest.approx(0.02 / math.sqrt(12) / 2)
+    m, e = mean_and_error(np.array([1.0, 3.0, np.nan]), 0.0)
+    assert m == pytest.approx(2.0) and e == pytest.approx(math.sqrt(2.0) / math.sqrt(2))
+    _, e = mean_and_error(np.array([1.0]), 0.1)
+    assert math.isnan(e)
+
+
+# ---- the least-squares fit -------------------------------------------------------------------
+def test_levenberg_marquardt_recovers_a_line_with_the_textbook_uncertainty():
+    """Residuals of unit variance, a model without jitter: the fit is the linear least-squares
+    one and its covariance (J'J)^-1 (the probes see no model noise, c = 1)."""
+    from sim.studies.least_squares import levenberg_marquardt
+
+    rng = np.random.default_rng(5)
+    x = np.linspace(0, 1, 40)
+    true = np.array([2.0, -1.0])
+    y = true[0] * x + true[1] + rng.normal(size=x.size)
+    start, step = np.array([0.0, 0.0]), np.array([0.5, 0.5])
+
+    def evaluate(points, what):
+        return [(start[0] + z[0] * step[0]) * x + (start[1] + z[1] * step[1]) - y for z in points]
+
+    res = levenberg_marquardt(evaluate, 2)
+    X = np.column_stack([x, np.ones_like(x)])
+    ols = np.linalg.lstsq(X, y, rcond=None)[0]
+    fitted = start + res.z * step
+    assert fitted == pytest.approx(ols, abs=1e-4)     # it stops within 0.1 s.d. (0.3 here)
+    cov = res.covariance_z * np.outer(step, step)
+    # the probes' 0.01-unit offsets move the residuals a little (S_model of about 1e-4)
+    assert cov == pytest.approx(np.linalg.inv(X.T @ X), rel=1e-3)
+    assert res.misfit == 1.0 and res.converged
+    assert np.all(np.abs(fitted - true) < 3 * np.sqrt(np.diag(cov)))
+
+
+def test_a_parameter_the_residuals_do_not_see_is_not_determined():
+    from sim.studies.least_squares import levenberg_marquardt
+
+    x = np.linspace(0, 1, 10)
+
+    def evaluate(points, what):
+        return [z[0] * x - x for z in points]                # z[1] changes nothing
+
+    res = levenberg_marquardt(evaluate, 2)
+    assert list(res.determined) == [True, False] and math.isnan(res.sd_z[1])
+
+
+def test_the_fitted_file_changes_only_the_named_keys_in_their_sections():
+    from host.fit_report import with_values
+    from sim.plant.params import params_from_mapping
+
+    text = DEFAULT_PARAMS_PATH.read_text()
+    out = with_values(text, {COM: 0.00333, STIFFNESS: 7000.5}, note="fitted")
+    import tomllib
+    doc = tomllib.loads(out)
+    params_from_mapping(doc, "fitted")                      # it still loads and checks
+    old = tomllib.loads(text)
+    assert doc["body"]["com_forward_m"] == 0.00333
+    assert doc["thigh"]["com_forward_m"] == old["thigh"]["com_forward_m"]   # same key, another section
+    assert doc["muscle_fit"]["stiffness_per_mpa_n_m"] == 7000.5
+    changed = [a for a, b in zip(out.splitlines(), text.splitlines()) if a != b]
+    assert len(changed) == 2 and all("# fitted" in line for line in changed)
+
+
+# ---- recovery --------------------------------------------------------------------------------
+# Measured (default file of this commit): stiffness fitted within 0.2 % of the truth at
+# 0.6 s.d., the CoM within 0.04 mm at 0.6 s.d. The test asks for 3 s.d. and an absolute
+# tolerance of 1 % and 0.25 mm, and an s.d. small enough that the 3 s.d. mean something.
+STIFFNESS_TOLERANCE_FRACTION = 0.01
+COM_TOLERANCE_M = 0.00025
+
+
+@pytest.mark.slow
+def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_log, tmp_path, capsys):
+    log_dir, truth = perturbed_log
+    out = tmp_path / "fit"
+    assert main(["fit", str(log_dir), "--fit", STIFFNESS, "--fit", COM, "--jobs", "2",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert STIFFNESS in text and "residual fitted" in text
+    doc = json.loads((out / "fit.json").read_text())
+    got = {p["name"]: p for p in doc["parameters"]}
+    for name, tolerance in ((STIFFNESS, STIFFNESS_TOLERANCE_FRACTION * truth[STIFFNESS]),
+                            (COM, COM_TOLERANCE_M)):
+        p = got[name]
+        error = p["value"] - truth[name]
+        assert abs(error) <= 3 * p["sd"], (name, p, truth[name])
+        assert abs(error) <= tolerance, (name, p, truth[name])
+        assert 0 < p["sd"] <= tolerance / 3, (name, p)      # an interval narrower than the tolerance
+    fit = doc["fit"]
+    assert fit["converged"] and fit["cost"] < fit["cost_start"] / 100
+    assert all(abs(r["residual"]) < 3 for r in doc["residuals"].values() if r["points"] == 1)
+    assert np.array(doc["covariance"]).shape == (2, 2)
+    assert doc["figures"]["log"]["steps"] == doc["figures"]["fitted_model"]["steps"]
+    rows = list(csv.DictReader((out / "fit.csv").open()))
+    assert [r["name"] for r in rows] == [STIFFNESS, COM]
+    import tomllib
+    fitted = tomllib.loads((out / "fitted.toml").read_text())
+    assert fitted["body"]["com_forward_m"] == got[COM]["value"]
+    assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# ---- bad input -------------------------------------------------------------------------------
+@pytest.mark.parametrize("fit, words", [
+    ("muscle_fit.stifness_per_mpa_n_m", "did you mean 'stiffness_per_mpa_n_m'"),
+    ("musclefit.preload_m", "no section [musclefit]"),
+    ("preload_m", "not a parameter of the file"),
+    ("telemetry_units.encoder_sign", "is not a number"),
+    ("gait_metrics.steady_skip_steps", "whole number"),
+    ("muscle_model.force_zero_mpa", "no relative step"),
+    ("body.com_forward_m:-1", "positive"),
+    ("body.com_forward_m:abc", "not a number"),
+])
+def test_a_parameter_that_cannot_be_fitted_is_one_clear_message(fit, words, tmp_path, capsys):
+    code = main(["fit", str(tmp_path), "--fit", fit, "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and "fix:" in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_directory_without_telemetry_is_refused(tmp_path, capsys):
+    assert main(["fit", str(tmp_path), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "no telemetry.bin" in err and "fix:" in err
+    assert main(["fit", str(tmp_path / "nowhere")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+
+
+def test_a_log_too_short_for_a_fit_says_how_long_it_must_be(tmp_path, capsys):
+    assert main(["sim", "--seconds", "6", "--no-plots", "--out", str(tmp_path / "log")]) == 0
+    capsys.readouterr()
+    assert main(["fit", str(tmp_path / "log"), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "a fit needs at least 3 on each stance leg" in err and "record a longer walk" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_parameter_fitted_twice_is_refused(tmp_path, capsys):
+    assert main(["fit", str(tmp_path), "--fit", COM, "--fit", COM + ":0.001"]) == 2
+    assert "fitted twice" in capsys.readouterr().err
