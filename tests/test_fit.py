@@ -15,7 +15,8 @@ from host.cli import main
 
 STIFFNESS = "muscle_fit.stiffness_per_mpa_n_m"
 COM = "body.com_forward_m"
-LOG_SECONDS = "25"          # 10 launch steps + about 15 fitted ones
+LOG_SECONDS = "25"          # about 29 steps: 6 launch steps left out, the rest fitted
+SKIP_STEPS = 6
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +41,14 @@ def perturbed_log(tmp_path_factory):
 def test_the_telemetry_figures_agree_with_the_plants_truth(perturbed_log):
     """Heel strikes and figures read from the frames alone match sim/loop/gait.py's from the
     plant's truth: a strike seen at the first frame after it (within a frame, 20 ms, and the
-    switch's debounce), periods and knee times within a frame, the interleg angle within what
-    the joint moves in the last frame before the strike."""
+    switch's debounce), periods and knee times (timed from that frame) within the same, the
+    interleg angle within what the joint moves in the last frame before the strike."""
     from host.fit import read_log
 
     log_dir, _ = perturbed_log
     doc = read_toml(log_dir / "params.toml")
-    figs = read_log(log_dir, doc, str(log_dir / "params.toml"), skip_steps=10).figures
-    truth_steps = list(csv.DictReader((log_dir / "steps.csv").open()))[10:10 + figs.steps]
+    figs = read_log(log_dir, doc, str(log_dir / "params.toml"), skip_steps=SKIP_STEPS).figures
+    truth_steps = list(csv.DictReader((log_dir / "steps.csv").open()))[SKIP_STEPS:SKIP_STEPS + figs.steps]
     assert figs.steps >= 12 and len(truth_steps) == figs.steps
     for k, st in enumerate(truth_steps):
         assert 0.0 <= figs.start_s[k] - float(st["start_s"]) <= 0.025
@@ -55,7 +56,7 @@ def test_the_telemetry_figures_agree_with_the_plants_truth(perturbed_log):
         assert figs.stance[k] != st["swing_foot"]
         assert abs(figs.scalars["interleg_at_heelstrike_rad"][k] - float(st["end_interleg_rad"])) \
             <= 0.02 * abs(float(st["end_interleg_rate_rad_s"])) + 0.004
-        assert abs(figs.scalars["knee_extension_s"][k] - float(st["knee_extension_s"])) <= 0.021
+        assert abs(figs.scalars["knee_extension_s"][k] - float(st["knee_extension_s"])) <= 0.025
     assert set(figs.stance) == {"inner", "outer"}
 
 
@@ -127,11 +128,12 @@ def test_the_fitted_file_changes_only_the_named_keys_in_their_sections():
 
 
 # ---- recovery --------------------------------------------------------------------------------
-# Measured (default file of this commit): stiffness fitted within 0.2 % of the truth at
-# 0.6 s.d., the CoM within 0.04 mm at 0.6 s.d. The test asks for 3 s.d. and an absolute
-# tolerance of 1 % and 0.25 mm, and an s.d. small enough that the 3 s.d. mean something.
+# The tolerances: the fitted value within 3 of its own s.d. of the truth, and within 1 % (the
+# stiffness) and 0.3 mm (the CoM: a fifth of its perturbation); the s.d. at most a third of
+# that tolerance, so that the 3 s.d. cannot be met by an interval as wide as the perturbation.
+# Measured: docs/fit.md, "Recovery".
 STIFFNESS_TOLERANCE_FRACTION = 0.01
-COM_TOLERANCE_M = 0.00025
+COM_TOLERANCE_M = 0.0003
 
 
 @pytest.mark.slow
@@ -139,7 +141,7 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
     log_dir, truth = perturbed_log
     out = tmp_path / "fit"
     assert main(["fit", str(log_dir), "--fit", STIFFNESS, "--fit", COM, "--jobs", "2",
-                 "--out", str(out)]) == 0
+                 "--skip-steps", str(SKIP_STEPS), "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert STIFFNESS in text and "residual fitted" in text
     doc = json.loads((out / "fit.json").read_text())

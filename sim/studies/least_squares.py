@@ -37,8 +37,8 @@ These are not: the points of a trace move together, and so do a step's figures. 
 c = max(1, mean probe cost / trace(S_data + S_model)): the probes' cost is what the two
 noises explain when the model can match its data (c about 1) and more when it cannot, which
 widens the interval in proportion, as s^2 does in the textbook formula (reported beside it,
-`covariance_iid_z`: fitting the simulator's own log it gave the body CoM a 2.7 times smaller
-s.d. than the spread of the estimate).
+`covariance_iid_z`: fitting the simulator's own log it gave the body CoM a 6 times smaller
+s.d. than this, and put the fitted CoM 3.6 to 14 of its s.d. from the truth; docs/fit.md).
 """
 from __future__ import annotations
 
