@@ -1,12 +1,15 @@
-"""Fit the five uncertain muscle figures so the default gait matches the reference.
+"""Fit the five uncertain muscle figures (and the body CoM) to the study's published gait.
 
 Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]] [--fastest N]
 
-Every walk is the real closed loop (sim/loop/cosim.py: the firmware library in lockstep with the
-plant); the gait figures are those of sim/loop/gait.py over the steps after the first few. The
-cost is the squared error to [gait] and [end_state_sim], each scaled by the issue's
-tolerance, plus a large penalty for falling. The search: random samples in a log box, then
-Nelder-Mead from the best (docs/plant.md, "Muscle fit").
+`maxloop fit` fits the model to a recorded walk (docs/fit.md). The study's robot left no log,
+only its published gait figures, so this tool fits those, with the same fitting code: the
+Levenberg-Marquardt of sim/studies/least_squares.py, its walks in parallel on the studies'
+executor. Every walk is the real closed loop (sim/loop/cosim.py: the firmware library in
+lockstep with the plant); the gait figures are those of sim/loop/gait.py over the steps after
+the first few. The residuals are the errors to [gait] and [end_state_sim], each over the
+issue's tolerance, and penalties (body pitch, clearance, step scatter); a walk that falls or
+stops cannot be compared (docs/plant.md, "Muscle fit").
 """
 from __future__ import annotations
 
@@ -29,8 +32,10 @@ BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (5e3, 1e6),
           "preload_m": (0.002, 0.08), "end_damping_n_s_m": (5.0, 1e4),
           "fill_time_constant_s": (0.05, 0.5), "com_forward_m": (-0.03, 0.03)}
 FIT_WALK_S = 20.0
-HINGE = False
 FIT_SKIP_STEPS = 6
+# finite-difference steps, as for maxloop fit (host/fit.py): 3 % of the value, the CoM 0.5 mm
+RELATIVE_STEP = 0.03
+COM_STEP_M = 0.0005
 
 
 def with_figures(p: MaxParams, x: dict[str, float]) -> MaxParams:
@@ -41,21 +46,19 @@ def with_figures(p: MaxParams, x: dict[str, float]) -> MaxParams:
     return p.replace(muscle_fit=fit, body=body)
 
 
-def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> float:
-    """Squared gait error in units of the issue's tolerances; a fall costs more than any miss."""
+def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> np.ndarray | None:
+    """Gait errors in units of the issue's tolerances and the penalties; None for a walk that
+    fell, stopped or took too few steps to compare."""
     need = int(duration_s * p.gait.step_frequency_hz * 0.8)
-    c = 0.0
     if g["fell"] or g["steps"] < need or "step_length_m" not in g:
-        c += 100.0 + 100.0 * max(0, need - g["steps"]) / need
-        if "step_length_m" not in g:
-            return c + 100.0
-    ref, end = p.gait, p.end_state_sim
+        return None
+    end = p.end_state_sim
 
     def miss(figure: str, summary_key: str) -> float:
         ref, tolerance = reference_of(p, summary_key)
         return (g[figure] - ref) / tolerance
 
-    terms = [
+    return np.array([
         miss("step_length_m", "step_length_m"),
         miss("step_frequency_hz", "step_frequency_hz"),
         miss("speed_m_s", "speed_m_s"),
@@ -64,14 +67,19 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
         (miss("knee_extension_s", "knee_extension_s")
          if math.isfinite(g["knee_extension_s"]) else 5.0),
         0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6),
-        max(0.0, g["pitch_max_rad"] - ref.body_pitch_max_rad) / 0.05,
+        max(0.0, g["pitch_max_rad"] - p.gait.body_pitch_max_rad) / 0.05,
         max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
         g["step_length_sd_m"] / 0.02,
-    ]
-    if HINGE:
-        # inside 70 % of every tolerance costs nothing: aim at passing all of them
-        return c + float(sum(max(0.0, abs(t) - 0.7) ** 2 for t in terms))
-    return c + float(sum(t * t for t in terms))
+    ])
+
+
+def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> float:
+    """The sum of squared residuals; a fall or a stop costs more than any miss."""
+    r = residuals(p, g, duration_s)
+    if r is not None:
+        return float(r @ r)
+    need = int(duration_s * p.gait.step_frequency_hz * 0.8)
+    return 200.0 + 100.0 * max(0, need - g["steps"]) / need
 
 
 def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict[str, float]:
@@ -110,55 +118,33 @@ def evaluate(p: MaxParams, x: dict[str, float], launch: str = "push") -> tuple[f
     return cost(q, g), g
 
 
-def fit(p: MaxParams, names: tuple[str, ...], samples: int, maxfev: int, seed: int = 1,
-        log=print, start: dict[str, float] | None = None) -> dict[str, float]:
-    """Random search over the log-box, then Nelder-Mead from the best point."""
-    from scipy.optimize import minimize
+def fit(p: MaxParams, names: tuple[str, ...], max_iterations: int = 20, jobs: int | None = None,
+        log=print) -> dict[str, float]:
+    """Levenberg-Marquardt from the file's values (sim/studies/least_squares.py); returns the
+    fitted figures and logs each with its s.d."""
+    from sim.studies.executor import Executor
+    from sim.studies.least_squares import levenberg_marquardt
 
-    lo = np.log([BOUNDS[n][0] if n != "com_forward_m" else 1.0 for n in names])
-    hi = np.log([BOUNDS[n][1] if n != "com_forward_m" else 1.0 for n in names])
+    start = {n: (getattr(p.muscle_fit, n) if n in FIGURES else p.body.com_forward_m) for n in names}
+    step = {n: COM_STEP_M if n == "com_forward_m" else RELATIVE_STEP * abs(start[n]) for n in names}
 
-    def decode(z: np.ndarray) -> dict[str, float]:
-        out = {}
-        for k, n in enumerate(names):
-            if n == "com_forward_m":
-                a, b = BOUNDS[n]
-                out[n] = float(np.clip(z[k], a, b))
-            else:
-                out[n] = float(np.exp(np.clip(z[k], lo[k], hi[k])))
-        return out
+    def decode(z) -> dict[str, float]:
+        return {n: start[n] + float(z[k]) * step[n] for k, n in enumerate(names)}
 
-    def encode(x: dict[str, float]) -> np.ndarray:
-        return np.array([x[n] if n == "com_forward_m" else math.log(x[n]) for n in names])
+    with Executor(jobs) as ex:
+        def evaluate(points, what):
+            xs = [decode(z) for z in points]
+            gs = ex.map(_walk_figures, [(p.source, x) for x in xs])
+            return [residuals(with_figures(p, x), g) for x, g in zip(xs, gs)]
 
-    start = {n: (getattr(p.muscle_fit, n) if n in FIGURES else p.body.com_forward_m)
-             for n in names} | {k: v for k, v in (start or {}).items() if k in names}
-    best_x, (best_c, best_g) = start, evaluate(p, start)
-    log(f"start {start} cost {best_c:.2f}")
-    rng = np.random.default_rng(seed)
-    for _ in range(samples):
-        z = rng.uniform(lo, hi)
-        for k, n in enumerate(names):
-            if n == "com_forward_m":
-                z[k] = rng.uniform(*BOUNDS[n])
-        x = decode(z)
-        c, g = evaluate(p, x)
-        if c < best_c:
-            best_x, best_c, best_g = x, c, g
-            log(f"sample {x} cost {c:.2f}")
-
-    def f(z: np.ndarray) -> float:
-        c, g = evaluate(p, decode(z))
-        return c
-
-    res = minimize(f, encode(best_x), method="Nelder-Mead",
-                   options={"maxfev": maxfev, "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": None})
-    x = decode(res.x)
-    c, g = evaluate(p, x)
-    if c > best_c:
-        x, c, g = best_x, best_c, best_g
-    log(f"best {x} cost {c:.2f}")
-    log(f"gait {g}")
+        res = levenberg_marquardt(evaluate, len(names), max_iterations=max_iterations,
+                                  log=lambda it: log(f"iteration {it.iteration}: cost {it.cost:.2f} "
+                                                     f"{decode(it.z)}"))
+    x = decode(res.z)
+    sd = res.sd_z
+    for k, n in enumerate(names):
+        log(f"{n} = {x[n]:.6g} +- {sd[k] * step[n]:.3g} (start {start[n]:.6g})")
+    log(f"cost {res.start_cost:.2f} -> {res.cost:.2f}; {res.stop_reason}; {res.evaluations} walks")
     return x
 
 
@@ -200,19 +186,12 @@ COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "p
 
 
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
-    """Copy the parameter file with `values` replaced (first occurrence of each key in its
-    section: [muscle_fit] for the muscle figures, [body] for com_forward_m)."""
-    import re
+    """Copy the parameter file with `values` put in place ([muscle_fit] for the muscle figures,
+    [body] for com_forward_m), as `maxloop fit` writes its fitted.toml (host/fit_report.py)."""
+    from host.fit_report import with_values
 
-    text = src.read_text(encoding="utf-8")
-    for key, value in values.items():
-        section = "body" if key == "com_forward_m" else "muscle_fit"
-        start = text.index(f"[{section}]")
-        m = re.compile(rf"^{key} = [^#\n]*", re.M).search(text, start)
-        if m is None:
-            raise SystemExit(f"{src}: no {key} in [{section}]")
-        text = text[:m.start()] + f"{key} = {value!r} " + text[m.end():]
-    dst.write_text(text, encoding="utf-8")
+    dotted = {("body." if k == "com_forward_m" else "muscle_fit.") + k: v for k, v in values.items()}
+    dst.write_text(with_values(src.read_text(encoding="utf-8"), dotted), encoding="utf-8")
 
 
 def main() -> int:
@@ -221,18 +200,14 @@ def main() -> int:
     ap.add_argument("--launch", default="push")
     ap.add_argument("--fit", action="store_true", help="run the fit")
     ap.add_argument("--with-com", action="store_true", help="also fit the body's fore-aft CoM")
-    ap.add_argument("--samples", type=int, default=60)
-    ap.add_argument("--maxfev", type=int, default=150)
-    ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
+    ap.add_argument("--max-iterations", type=int, default=20, help="Levenberg-Marquardt iterations at most")
+    ap.add_argument("--jobs", type=int, default=None, help="walks at once (default: one per core)")
+    ap.add_argument("--params", default=None, help="the file to start from (default sim/config/max.toml)")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max_published.toml with the calibrated figures")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
                     help="N random samples of the five figures: the fastest walkers found")
-    ap.add_argument("--hinge", action="store_true",
-                    help="cost only what lies beyond 70 %% of each tolerance (aim at passing all)")
     args = ap.parse_args()
-    global HINGE
-    HINGE = args.hinge
     if args.write_com_variant:
         from core.config import CONFIG_DIR
 
@@ -241,15 +216,13 @@ def main() -> int:
         load_params(args.write_com_variant)           # it must still load and check
         print(f"wrote {args.write_com_variant}: {COM_VARIANT}")
         return 0
-    p = load_params()
+    p = load_params(args.params)
     if args.fastest:
         fastest(p, args.fastest, log=lambda m: print(m, flush=True))
         return 0
     if args.fit:
         names = FIGURES + (("com_forward_m",) if args.with_com else ())
-        import json
-        fit(p, names, args.samples, args.maxfev, log=lambda m: print(m, flush=True),
-            start=json.loads(args.start) if args.start else None)
+        fit(p, names, args.max_iterations, args.jobs, log=lambda m: print(m, flush=True))
         return 0
     g = walk_firmware(p, args.walk, args.launch)
     g.pop("summary", None)
