@@ -88,9 +88,10 @@ def write_fit(out_dir: Path, result: FitResult, params_path: Path) -> list[Path]
                 w.writerow([p["name"], p["start"], p["value"], "" if p["sd"] is None else p["sd"],
                             p["step"], p["determined"]])
         toml = out_dir / TOML_NAME
-        toml.write_text(with_values(params_path.read_text(encoding="utf-8"),
-                                    {p.name: float(v) for p, v in zip(result.parameters, result.values)},
-                                    note="fitted by maxloop fit"), encoding="utf-8")
+        fitted = {p.name: float(v) for p, v in zip(result.parameters, result.values)}
+        text = with_values(params_path.read_text(encoding="utf-8"), fitted, note="fitted by maxloop fit")
+        toml.write_text(marked_calibrated(text, fitted, f"fitted by maxloop fit to {result.log.directory}"),
+                        encoding="utf-8")
         png = plot_fit(out_dir / PNG_NAME, result)
     except OSError as err:
         raise UserError(f"cannot write the fit to {out_dir}: {err.strerror}",
@@ -118,6 +119,25 @@ def with_values(text: str, values: Mapping[str, float], note: str = "") -> str:
             comment = f"# {note}" + (f"; {comment[1:].strip()}" if comment else "")
         new = f"{line.group(1)}{value!r}" + (f"    {comment}" if comment else "")
         text = text[:line.start()] + new + text[line.end():]
+    return text
+
+
+def marked_calibrated(text: str, names: Mapping[str, float], why: str) -> str:
+    """The file's `[calibrated]` section (docs/plant.md, "Calibrated figures") with every name
+    in `names` set to `why`; nothing if the file has no such section (a file of published
+    figures only stays one)."""
+    head = re.search(r"^\[calibrated\][^\n]*\n", text, re.MULTILINE)
+    if head is None:
+        return text
+    for name in names:
+        line = re.compile(rf'^"{re.escape(name)}"[ \t]*=[^\n]*$', re.MULTILINE)
+        entry = f'"{name}" = {json.dumps(why)}'
+        nxt = re.compile(r"^\[", re.MULTILINE).search(text, head.end())
+        found = line.search(text, head.end(), nxt.start() if nxt else len(text))
+        if found:
+            text = text[:found.start()] + entry + text[found.end():]
+        else:
+            text = text[:head.end()] + entry + "\n" + text[head.end():]
     return text
 
 

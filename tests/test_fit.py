@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
 from host.cli import main
 
 STIFFNESS = "muscle_fit.stiffness_per_mpa_n_m"
@@ -163,6 +162,7 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
     import tomllib
     fitted = tomllib.loads((out / "fitted.toml").read_text())
     assert fitted["body"]["com_forward_m"] == got[COM]["value"]
+    assert fitted["calibrated"][COM].startswith("fitted by maxloop fit to ")   # marked as such
     assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
 
 
