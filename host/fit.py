@@ -118,7 +118,6 @@ class Log:
     kind: str                    # "simulation run" | "recording"
     figures: StepFigures
     steps_total: int             # steps seen (launch and dropped ones included)
-    walking_s: float             # first to last heel strike
 
 
 def read_log(directory: Path, doc: Mapping[str, Any], source: str, skip_steps: int) -> Log:
@@ -149,9 +148,7 @@ def read_log(directory: Path, doc: Mapping[str, Any], source: str, skip_steps: i
             f"{MIN_STEPS_PER_STANCE} on each stance leg ({', '.join(f'{leg} {figs.steps_on(leg)}' for leg in STANCES)})",
             f"record a longer walk (about {2 * MIN_STEPS_PER_STANCE + skip_steps + 1} steps or more), "
             "or give a smaller --skip-steps")
-    strikes = figs.start_s
-    return Log(directory, "simulation run" if truth is not None else "recording", figs, total,
-               float(strikes[-1] - strikes[0]) + float(figs.scalars["period_s"][-1]))
+    return Log(directory, "simulation run" if truth is not None else "recording", figs, total)
 
 
 # ---- the model's walks ---------------------------------------------------------------------

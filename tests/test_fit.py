@@ -204,3 +204,11 @@ def test_a_log_too_short_for_a_fit_says_how_long_it_must_be(tmp_path, capsys):
 def test_a_parameter_fitted_twice_is_refused(tmp_path, capsys):
     assert main(["fit", str(tmp_path), "--fit", COM, "--fit", COM + ":0.001"]) == 2
     assert "fitted twice" in capsys.readouterr().err
+
+
+def test_a_start_file_that_does_not_load_is_refused_before_the_log_is_read(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(DEFAULT_PARAMS_PATH.read_text().replace("mass_kg = 8.0", "mass_kg = -8.0", 1))
+    assert main(["fit", str(tmp_path / "nowhere"), "--params", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "mass_kg" in err and "fix:" in err and "not a directory" not in err

@@ -74,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--skip-steps {args.skip_steps} is not a count", "give 0 or more")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
+    from sim.studies.sweep import check_points
+    check_points(doc, [{}], str(source))             # the start file loads, before anything else
     parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_PARAMETERS)]
     check_unique(parameters)
     skip = args.skip_steps if args.skip_steps is not None else \
