@@ -35,6 +35,7 @@ FILE_SECTIONS: dict[str, str] = {
     "sensors_model": "sim/loop/config.py",
     "cosim": "sim/loop/config.py",
     "gait_metrics": "sim/loop/config.py",
+    "spread": "sim/loop/config.py",
     "telemetry_units": "host/units.py",
 }
 

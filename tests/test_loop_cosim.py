@@ -166,8 +166,7 @@ def test_the_loops_online_step_tracker_agrees_with_a_replay_of_the_trace(run_a):
 
 
 def test_with_bouncing_switches_the_firmware_still_counts_each_heel_strike_once():
-    bouncy = dataclasses.replace(LOOP.sensors.foot_switch, bounce_s=0.003)
-    loop = dataclasses.replace(LOOP, sensors=dataclasses.replace(LOOP.sensors, foot_switch=bouncy))
+    loop = dataclasses.replace(LOOP, spread=dataclasses.replace(LOOP.spread, switch_bounce_s=0.003))
     res = Cosim(PARAMS, loop, seed=4).run(max_time_s=12.0, max_steps=8)
     # the switches did bounce: level pulses shorter than the firmware's 5 ms debounce
     short = 0

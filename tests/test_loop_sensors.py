@@ -163,7 +163,7 @@ def test_gyro_noise_is_reproducible_from_the_seed():
     assert len(set(a)) == 1
 
 
-SWITCH = FootSwitchParams(close_force_n=5.0, open_force_n=2.0, bounce_s=0.0)
+SWITCH = FootSwitchParams(close_force_n=5.0, open_force_n=2.0)
 
 
 def test_foot_switch_closes_above_and_opens_below_its_thresholds():
@@ -174,15 +174,15 @@ def test_foot_switch_closes_above_and_opens_below_its_thresholds():
 
 
 def test_foot_switch_bounces_only_within_its_bounce_time_then_settles():
-    bouncy = FootSwitchParams(5.0, 2.0, bounce_s=0.004)
-    sw = FootSwitch(bouncy, np.random.default_rng(3))
+    bouncy = FootSwitchParams(5.0, 2.0)
+    sw = FootSwitch(bouncy, np.random.default_rng(3), bounce_s=0.004)
     dt = 1e-4
     levels = [sw.update(0.0 if i < 100 else 50.0, i * dt) for i in range(200)]
     assert levels[:100] == [False] * 100
     bounce = levels[100:140]
     assert True in bounce and False in bounce      # it does bounce...
     assert levels[140:] == [True] * 60             # ...and settles closed after 4 ms
-    again = FootSwitch(bouncy, np.random.default_rng(3))
+    again = FootSwitch(bouncy, np.random.default_rng(3), bounce_s=0.004)
     assert [again.update(0.0 if i < 100 else 50.0, i * dt) for i in range(200)] == levels
 
 

@@ -2,11 +2,12 @@
 
 Sections (all in `sim/config/max.toml`, documented in docs/sim.md):
 `[sensors_model.encoder]`, `[sensors_model.gyro]`, `[sensors_model.foot_switch]`, `[cosim]`,
-`[gait_metrics]`. Every value is checked; a missing key, a wrong type or a value out of range
+`[gait_metrics]`, `[spread]` (sim/loop/spread.py). Every value is checked; a missing key, a wrong type or a value out of range
 raises `UserError` naming the file, the section and the key.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,7 @@ from typing import Any
 from core.config import DEFAULT_PARAMS_PATH, read_toml
 from core.errors import UserError
 from core.config import nonneg, parse_section, positive
+from sim.loop.spread import SpreadParams
 from sim.plant.sensors import EncoderParams, FootSwitchParams, GyroParams
 
 
@@ -51,7 +53,12 @@ class LoopConfig:
     sensors: SensorParams
     cosim: CosimParams
     gait: GaitMetricParams
+    spread: SpreadParams
     source: str
+
+    def without_spread(self, sources) -> "LoopConfig":
+        """This loop with these sources of the robot's spread off (sim/loop/spread.py)."""
+        return dataclasses.replace(self, spread=self.spread.without(sources))
 
 
 def _build(cls: type, doc: dict[str, Any], dotted: str, source: str) -> Any:
@@ -73,6 +80,7 @@ def loop_config_from_dict(doc: dict[str, Any], source: str = "<dict>") -> LoopCo
             gyro=gyro, foot_switch=switch),
         cosim=cosim,
         gait=_build(GaitMetricParams, doc, "gait_metrics", source),
+        spread=_build(SpreadParams, doc, "spread", source),
         source=source,
     )
 

@@ -14,7 +14,8 @@ runs `fast_tick_hz * dt` fast ticks (with its 1 kHz control ticks among them) pe
 time is the plant's time. The whole firmware side of a step is one C call. Until the
 firmware leaves IDLE (the operator still holds the robot) the plant keeps the valves of its
 initial state. Identical seed and parameters give identical runs: the only randomness is the
-seeded sensor noise (and a seeded floor, if one is chosen).
+seeded sensor noise, the seeded robot's spread (launch, switch bounce, valve timing, floor
+micro-roughness: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is chosen.
 """
 from __future__ import annotations
 
@@ -33,6 +34,7 @@ from sim.loop.gait import GaitResult, StepTracker, analyse
 from sim.loop.harness import Sensors, StopRule, Valves
 from sim.loop.launch import initial_state
 from sim.loop.config import LoopConfig
+from sim.loop.spread import ValveJitter, launch_rates, streams
 from sim.plant.params import MaxParams
 from sim.plant.state import InitialState
 from sim.plant.pneumatics import ALL_VALVES
@@ -125,9 +127,15 @@ class Cosim:
         if not 0.0 < self.dt_s <= 1e-3:
             raise UserError(f"{params.source}: [physics] step_s = {self.dt_s} is not in (0, 1 ms]",
                             "use a physics step of at most 0.001 s")
+        spread, rngs = loop.spread, streams(seed)
         self.floor = floor if floor is not None else Floor.level()
+        if spread.floor_roughness_m > 0:
+            self.floor = self.floor.roughened(rngs["floor"], spread.floor_roughness_m,
+                                              spread.floor_spacing_m)
         try:
-            start = initial if initial is not None else initial_state(params, launch)
+            start = initial if initial is not None else initial_state(
+                params, launch, launch_rates(rngs["launch"], spread.launch_rate_rad_s)
+                if spread.launch_rate_rad_s > 0 else (0.0, 0.0))
         except ValueError as err:
             raise UserError(str(err), "use --launch push or --launch standing") from None
         self.robot = Robot(params, self.floor, start)
@@ -144,10 +152,12 @@ class Cosim:
                 f"choose [physics] step_s as a multiple of {1 / self.fw.fast_tick_hz:g} s")
         self.valve_mask = valve_mask & ALL_VALVES
         start_steps = max(1, int(round(loop.cosim.start_press_s / self.dt_s)))
-        self.sensors = Sensors(self.robot, loop, self.ticks_per_step, seed, start_steps)
+        self.sensors = Sensors(self.robot, loop, self.ticks_per_step, rngs, start_steps)
         self.encoders, self.gyro, self.switches = (self.sensors.encoders, self.sensors.gyro,
                                                    self.sensors.switches)
-        self.valves = Valves(self.robot, self.valve_mask, start.valves & ALL_VALVES, start_steps)
+        jitter = (ValveJitter(spread.valve_jitter_s, self.dt_s, rngs["valve"], start.valves & self.valve_mask)
+                  if spread.valve_jitter_s > 0 else None)
+        self.valves = Valves(self.robot, self.valve_mask, start.valves & ALL_VALVES, start_steps, jitter)
         self.floor_height = FloorHeight(self.floor.x_m, self.floor.y_m)
         self.observers = list(observers or [])
         self.truth = TruthRecorder(
@@ -245,6 +255,7 @@ class Cosim:
             "seed": self.seed,
             "launch": self.launch,
             "floor": self.floor.name,
+            "spread": self.loop.spread.as_dict(),
             "physics_step_s": self.dt_s,
             "fast_tick_hz": self.fw.fast_tick_hz,
             "control_tick_hz": self.fw.control_tick_hz,

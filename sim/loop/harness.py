@@ -15,6 +15,7 @@ import numpy as np
 from binding.firmware import IN_INNER, IN_OUTER, IN_START, State
 from sim.loop.config import LoopConfig
 from sim.loop.gait import StepTracker
+from sim.loop.spread import ValveJitter
 from sim.plant.robot import Robot
 from sim.plant.sensors import FootSwitch, Gyro, QuadratureEncoders
 
@@ -22,18 +23,17 @@ _IDLE = int(State.IDLE)
 
 
 class Sensors:
-    """The sensors of Max on its plant, seeded: noise of the gyro and of each switch's bounce."""
+    """The sensors of Max on its plant, seeded: noise of the gyro and of each switch's bounce
+    (`rngs`: the run's streams, sim/loop/spread.py)."""
 
-    def __init__(self, robot: Robot, loop: LoopConfig, ticks_per_step: int, seed: int,
-                 start_steps: int) -> None:
-        sens = loop.sensors
-        gyro_rng, outer_rng, inner_rng = (np.random.default_rng(s) for s in
-                                          np.random.SeedSequence(seed).spawn(3))
+    def __init__(self, robot: Robot, loop: LoopConfig, ticks_per_step: int,
+                 rngs: dict[str, np.random.Generator], start_steps: int) -> None:
+        sens, bounce_s = loop.sensors, loop.spread.switch_bounce_s
         self.robot = robot
         self.encoders = QuadratureEncoders(sens.encoder, ticks_per_step, robot.joint_angles_rad())
-        self.gyro = Gyro(sens.gyro, gyro_rng)
-        self.switches = (FootSwitch(sens.foot_switch, outer_rng),
-                         FootSwitch(sens.foot_switch, inner_rng))
+        self.gyro = Gyro(sens.gyro, rngs["gyro"])
+        self.switches = (FootSwitch(sens.foot_switch, rngs["outer_switch"], bounce_s=bounce_s),
+                         FootSwitch(sens.foot_switch, rngs["inner_switch"], bounce_s=bounce_s))
         self.start_steps = start_steps
         self.counts = self.encoders.last_counts          # the ideal counts at the last read
         self.forces = robot.foot_normal_force_n()        # (outer, inner) N at the last read
@@ -57,12 +57,15 @@ class Sensors:
 
 class Valves:
     """The valve byte the plant gets: the firmware's, masked, once it has left IDLE or the
-    launch is over. `applied` is what the plant has now."""
+    launch is over, each edge delayed by the solenoids' `jitter` if there is one
+    (sim/loop/spread.py). `applied` is what the plant has now."""
 
-    def __init__(self, robot: Robot, mask: int, initial: int, start_steps: int) -> None:
+    def __init__(self, robot: Robot, mask: int, initial: int, start_steps: int,
+                 jitter: ValveJitter | None = None) -> None:
         self.robot, self.mask, self.start_steps = robot, mask, start_steps
         self.applied = initial
         self._on, self._keep = 0, 0xFF         # a stuck valve (sim/loop/faults.py): forced bits
+        self._jitter = jitter.delivered_at if jitter is not None else None
 
     def force(self, stuck_open: int, stuck_shut: int) -> None:
         """Valves stuck open or shut from now on, whatever the firmware commands."""
@@ -70,7 +73,10 @@ class Valves:
 
     def apply(self, status: int, k: int) -> int:
         if (status >> 8) & 0xFF != _IDLE or k > self.start_steps:
-            new = ((status & self.mask) | self._on) & self._keep
+            commanded = status & self.mask
+            if self._jitter is not None:
+                commanded = self._jitter(commanded, k)
+            new = (commanded | self._on) & self._keep
             if new != self.applied:
                 self.applied = new
                 self.robot.set_valves(new)

@@ -8,6 +8,7 @@ counter-clockwise angles (docs/plant.md).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from sim.plant.params import LaunchParams, MaxParams
 from sim.plant.state import BodyState, InitialState
@@ -53,11 +54,16 @@ def state_from_launch(p: MaxParams, lp: LaunchParams, kind: str) -> InitialState
                         swing_shank, lp.valves, lp.p_front_mpa, lp.p_back_mpa, True, latched_swing)
 
 
-def initial_state(p: MaxParams, kind: str = "push") -> InitialState:
+def initial_state(p: MaxParams, kind: str = "push",
+                  rate_change_rad_s: tuple[float, float] = (0.0, 0.0)) -> InitialState:
     """kind "push": near the limit cycle just after heel strike; "standing": legs almost
-    parallel, the moment the operator lets go (FRONT filled, outer knee bent: docs/plant.md)."""
-    if kind == "push":
-        return state_from_launch(p, p.launch_push, kind)
-    if kind == "standing":
-        return state_from_launch(p, p.launch_standing, kind)
-    raise ValueError(f"unknown launch kind {kind!r}: use 'push' or 'standing'")
+    parallel, the moment the operator lets go (FRONT filled, outer knee bent: docs/plant.md).
+    `rate_change_rad_s`: (stance, swing) leg rates added to the file's, the launch's scatter
+    (sim/loop/spread.py)."""
+    if kind not in ("push", "standing"):
+        raise ValueError(f"unknown launch kind {kind!r}: use 'push' or 'standing'")
+    lp = p.launch_push if kind == "push" else p.launch_standing
+    if rate_change_rad_s != (0.0, 0.0):
+        lp = dataclasses.replace(lp, stance_leg_rate_rad_s=lp.stance_leg_rate_rad_s + rate_change_rad_s[0],
+                                 swing_leg_rate_rad_s=lp.swing_leg_rate_rad_s + rate_change_rad_s[1])
+    return state_from_launch(p, lp, kind)

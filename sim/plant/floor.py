@@ -65,6 +65,24 @@ class Floor:
         return cls((_START_X_M, start_x_m, *xs.tolist(), _END_X_M),
                    (0.0, 0.0, *ys.tolist(), float(ys[-1])), f"random(seed={seed})")
 
+    def roughened(self, rng: np.random.Generator, amplitude_m: float, spacing_m: float,
+                  start_x_m: float = 0.5, length_m: float = 200.0) -> "Floor":
+        """This floor with micro-roughness added from start_x_m on: heights uniform in
+        +-amplitude_m every spacing_m, interpolated between (its own corners, a step's edge
+        among them, are kept)."""
+        n = int(length_m / spacing_m)
+        grid = start_x_m + spacing_m * np.arange(0, n + 1)
+        bumps = np.concatenate(([0.0], rng.uniform(-amplitude_m, amplitude_m, n)))
+        own = np.asarray(self.x_m)
+        j = np.searchsorted(own, grid)
+        gap = np.minimum(np.abs(grid - own[np.clip(j - 1, 0, own.size - 1)]),
+                         np.abs(grid - own[np.clip(j, 0, own.size - 1)]))
+        near = gap < 1e-6
+        xs = np.union1d(own, grid[~near])      # no sliver segments beside the floor's own corners
+        ys = np.interp(xs, self.x_m, self.y_m) + np.interp(xs, grid, bumps, left=0.0, right=0.0)
+        return Floor(tuple(xs.tolist()), tuple(ys.tolist()),
+                     f"{self.name}+roughness({amplitude_m * 1e3:g} mm/{spacing_m:g} m)")
+
     # ---- queries ---------------------------------------------------------------------------
     def height_at(self, x_m: float) -> float:
         return float(np.interp(x_m, self.x_m, self.y_m))

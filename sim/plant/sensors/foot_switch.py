@@ -2,8 +2,9 @@
 
 The switch closes when the normal force rises above `close_force_n` and opens when it falls
 below `open_force_n` (a little hysteresis, as a real lever switch has). After every change the
-contacts may bounce for `bounce_s`: during that time each sample reads a random level from a
-seeded generator, then the switch settles. `bounce_s = 0` gives a clean switch.
+contacts may bounce for `bounce_s` (the robot's spread, `[spread] switch_bounce_s`:
+sim/loop/spread.py): during that time each sample reads a random level from a seeded
+generator, then the switch settles. `bounce_s = 0` gives a clean switch and draws nothing.
 """
 from __future__ import annotations
 
@@ -18,15 +19,17 @@ from core.config import nonneg, positive
 class FootSwitchParams:
     close_force_n: float = positive()
     open_force_n: float = nonneg()
-    bounce_s: float = nonneg()
 
 
 class FootSwitch:
     """One foot switch; `update(force_n, t_s)` once per physics step returns the level."""
 
     def __init__(self, params: FootSwitchParams, rng: np.random.Generator,
-                 closed: bool = False) -> None:
+                 closed: bool = False, bounce_s: float = 0.0) -> None:
+        if not bounce_s >= 0.0:
+            raise ValueError(f"bounce_s must be >= 0, got {bounce_s!r}")
         self.params = params
+        self.bounce_s = bounce_s
         self._rng = rng
         self.settled = closed       # the switch's level without bounce
         self.closed = closed        # what the firmware's pin reads
@@ -37,10 +40,10 @@ class FootSwitch:
         if self.settled:
             if force_n < p.open_force_n:
                 self.settled = False
-                self._bounce_until_s = t_s + p.bounce_s
+                self._bounce_until_s = t_s + self.bounce_s
         elif force_n > p.close_force_n:
             self.settled = True
-            self._bounce_until_s = t_s + p.bounce_s
+            self._bounce_until_s = t_s + self.bounce_s
         if t_s < self._bounce_until_s:
             self.closed = bool(self._rng.integers(2))
         else:

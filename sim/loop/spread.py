@@ -1,0 +1,137 @@
+"""The robot's spread: the run-to-run variability of the real Max, drawn from the run's seed.
+
+Four sources, each with its level in `[spread]` of the parameter file (docs/sim.md, "The
+robot's spread") and each off at level 0 or by name (`--spread-off SOURCE,...`, `--no-spread`):
+
+- `launch`: the operator's push (or release) is not the same twice: each leg's launch rate
+  is moved by a uniform amount within +-`launch_rate_rad_s` (sim/loop/launch.py's state;
+  walks that start from a given state, the basin's and survival's, are not moved);
+- `bounce`: a foot switch's contacts bounce for `switch_bounce_s` after every change, each
+  physics step reading a random level (sim/plant/sensors/foot_switch.py); the firmware's
+  debounce rejects the bounce, and its acceptance time then moves with the last bounce;
+- `valve`: each edge of each valve reaches the plant after a delay uniform in
+  0..`valve_jitter_s` (the solenoid's response scatter), rounded to the physics step;
+- `floor`: the floor carries micro-roughness, heights uniform within +-`floor_roughness_m`
+  every `floor_spacing_m`, added to whatever floor the walk has (sim/plant/floor.py).
+
+Where the randomness comes from: one `numpy.random.Generator` per source, each a child of
+`SeedSequence(seed)` at a fixed index (`STREAM`), so turning one source off, or a source
+drawing more or fewer numbers, leaves every other source's draws as they were. Indices 0..2
+are the sensors' own (gyro noise, outer and inner switch), as before the spread existed: the
+gyro's noise of a seed is unchanged, and the switches' generators draw only while they bounce.
+Same seed, same levels: the same walk, byte for byte.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from core.config import between, positive
+from core.errors import UserError
+
+SOURCES = ("launch", "bounce", "valve", "floor")
+# the child of SeedSequence(seed) each random stream uses; never renumber (a seed's walk would change)
+STREAM = {"gyro": 0, "outer_switch": 1, "inner_switch": 2, "launch": 3, "valve": 4, "floor": 5}
+# the [spread] keys that set each source's level (a source is on when its level is above 0)
+LEVEL_KEYS = {"launch": "launch_rate_rad_s", "bounce": "switch_bounce_s",
+              "valve": "valve_jitter_s", "floor": "floor_roughness_m"}
+SPREAD_FIX = ("give --spread-off a comma-separated list of " + ", ".join(SOURCES)
+              + " (or all), e.g. --spread-off launch,floor")
+
+
+@dataclass(frozen=True)
+class SpreadParams:
+    """Levels of the four sources (`[spread]`); 0 turns a source off."""
+
+    launch_rate_rad_s: float = between(0.0, 0.5)     # each leg's launch rate: uniform +-this
+    switch_bounce_s: float = between(0.0, 0.02)      # contact bounce after every switch change
+    valve_jitter_s: float = between(0.0, 0.02)       # each valve edge: extra delay uniform 0..this
+    floor_roughness_m: float = between(0.0, 0.002)   # floor heights: uniform +-this ...
+    floor_spacing_m: float = positive(1.0)           # ... every this far
+
+    @property
+    def on(self) -> tuple[str, ...]:
+        """The sources whose level is above 0."""
+        return tuple(s for s in SOURCES if getattr(self, LEVEL_KEYS[s]) > 0)
+
+    def without(self, sources: Iterable[str]) -> "SpreadParams":
+        """These sources off (their level 0), the others as they are."""
+        return dataclasses.replace(self, **{LEVEL_KEYS[s]: 0.0 for s in sources})
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "on": list(self.on)}
+
+
+def streams(seed: int) -> dict[str, np.random.Generator]:
+    """One generator per random stream of a run (STREAM), all from `seed`."""
+    children = np.random.SeedSequence(seed).spawn(max(STREAM.values()) + 1)
+    return {name: np.random.default_rng(children[i]) for name, i in STREAM.items()}
+
+
+def parse_sources(text: str) -> tuple[str, ...]:
+    """`launch,floor` (or `all`) as a tuple of source names; anything else is refused."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if names == ["all"]:
+        return SOURCES
+    bad = [n for n in names if n not in SOURCES]
+    if not names or bad:
+        raise UserError(f"--spread-off {text!r}: " + (f"no source {', '.join(map(repr, bad))}"
+                                                      if bad else "no source named"), SPREAD_FIX)
+    return tuple(dict.fromkeys(names))
+
+
+def doc_without(doc: Mapping[str, Any], sources: Iterable[str]) -> dict[str, Any]:
+    """A copy of a parameter document with these sources' `[spread]` levels set to 0 (the
+    studies hand the document to every walk: this is how their flags reach the walks)."""
+    sources = tuple(sources)
+    out = copy.deepcopy(dict(doc))
+    if sources and isinstance(out.get("spread"), dict):
+        out["spread"].update({LEVEL_KEYS[s]: 0.0 for s in sources})
+    return out
+
+
+def launch_rates(rng: np.random.Generator, level_rad_s: float) -> tuple[float, float]:
+    """(stance, swing) leg-rate changes of one launch; always two draws, so the stream's
+    use does not depend on the level."""
+    du = rng.uniform(-1.0, 1.0, 2) * level_rad_s
+    return float(du[0]), float(du[1])
+
+
+class ValveJitter:
+    """The valve byte as the solenoids deliver it: every edge of every bit of the commanded
+    byte arrives `delay` physics steps later, delay uniform in 0..`jitter_s`, rounded to a step.
+    Edges of one bit keep their order (a later edge never overtakes an earlier one)."""
+
+    def __init__(self, jitter_s: float, dt_s: float, rng: np.random.Generator, initial: int) -> None:
+        self._max_steps = jitter_s / dt_s
+        self._rng = rng
+        self.commanded = self.delivered = initial
+        self._pending: list[tuple[int, int, int]] = []   # (due step, bit mask, level 0/mask)
+        self._last_due: dict[int, int] = {}
+
+    def delivered_at(self, commanded: int, k: int) -> int:
+        """The byte the plant gets at physics step k while the firmware commands `commanded`."""
+        changed = commanded ^ self.commanded
+        if changed:
+            self.commanded = commanded
+            bit = 1
+            while changed >= bit:
+                if changed & bit:
+                    due = k + int(round(self._rng.uniform(0.0, self._max_steps)))
+                    due = max(due, self._last_due.get(bit, due))
+                    self._last_due[bit] = due
+                    self._pending.append((due, bit, commanded & bit))
+                bit <<= 1
+        if self._pending:
+            keep = []
+            for due, bit, level in self._pending:
+                if due <= k:
+                    self.delivered = (self.delivered & ~bit) | level
+                else:
+                    keep.append((due, bit, level))
+            self._pending = keep
+        return self.delivered

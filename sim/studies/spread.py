@@ -1,0 +1,90 @@
+"""The robot's spread against the prototype's: end states just before heel strike over seeds.
+
+For each set of spread sources (none, each alone, all: sim/loop/spread.py) the default walker
+walks `seeds` seeds from the push launch for `seconds` each (the studies' executor), and every
+step after the launch's `[gait_metrics] steady_skip_steps` gives its end state (sim/loop/gait.py:
+interleg angle, interleg rate, body rate, just before heel strike). Per set: the mean and the
+standard deviation over all those steps of all seeds, beside Table V's prototype column
+(`[end_state_prototype]`, mean and s.d. of the prototype's measured steps). Walks that fall
+are counted and their steps before the fall kept.
+
+    tools/spread_table.py [--seeds 20] [--seconds 30] [--jobs 2]   # the table of docs/sim.md
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from sim.loop.spread import SOURCES, doc_without
+
+FIGURES = (("interleg_rad", "end_interleg_rad"),
+           ("interleg_rate_rad_s", "end_interleg_rate_rad_s"),
+           ("body_rate_rad_s", "end_body_rate_rad_s"))
+# the rows of the table: which sources are on
+SETS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("none", ()), *((s, (s,)) for s in SOURCES), ("all", SOURCES))
+
+
+@dataclass(frozen=True)
+class SpreadWalk:
+    """One walk of the table (picklable): the document with only `sources` on, one seed."""
+
+    doc: Mapping[str, Any]
+    source: str
+    sources: tuple[str, ...]
+    seed: int
+    seconds: float
+
+
+def walk_end_states(spec: SpreadWalk) -> dict[str, Any]:
+    """The end states of the walk's steps after the launch's skipped steps, and its fall."""
+    from sim.studies.sweep import cosim_at
+
+    doc = doc_without(spec.doc, [s for s in SOURCES if s not in spec.sources])
+    cosim = cosim_at(doc, spec.source, {}, seed=spec.seed)
+    result = cosim.run(max_time_s=spec.seconds)
+    steps = result.gait.steps[cosim.loop.gait.steady_skip_steps:]
+    return {"sources": spec.sources, "seed": spec.seed, "fell": result.gait.fell,
+            **{name: [getattr(s, attr) for s in steps] for name, attr in FIGURES}}
+
+
+def spread_table(doc: Mapping[str, Any], source: str, seeds: Sequence[int], seconds: float,
+                 jobs: int | None = None, progress: Callable[[int, int], None] | None = None,
+                 sets: Sequence[tuple[str, tuple[str, ...]]] = SETS) -> list[dict[str, Any]]:
+    """One row per set: name, walks, falls, steps and per figure (mean, s.d.) over the steps."""
+    from sim.studies.executor import map_walks
+
+    specs = [SpreadWalk(doc, source, sources, seed, seconds) for _, sources in sets for seed in seeds]
+    walks = list(map_walks(walk_end_states, specs, jobs, progress))
+    rows = []
+    for name, sources in sets:
+        mine = [w for w in walks if w["sources"] == sources]
+        row: dict[str, Any] = {"set": name, "walks": len(mine), "falls": sum(w["fell"] for w in mine),
+                               "steps": sum(len(w["interleg_rad"]) for w in mine)}
+        for fig, _ in FIGURES:
+            v = np.concatenate([np.asarray(w[fig], dtype=float) for w in mine]) if mine else np.array([])
+            row[fig] = (float(v.mean()), float(v.std(ddof=1))) if v.size > 1 else (float("nan"), float("nan"))
+        rows.append(row)
+    return rows
+
+
+def markdown(rows: Sequence[Mapping[str, Any]], doc: Mapping[str, Any], seeds: int, seconds: float,
+             skip: int) -> str:
+    """The table: one line per set, the prototype and the study's simulation below."""
+    proto, sim = doc.get("end_state_prototype", {}), doc.get("end_state_sim", {})
+    head = ("| spread on | walks (falls) | steps | interleg angle (rad) | interleg rate (rad/s) "
+            "| body rate (rad/s) |\n|---|---|---|---|---|---|")
+    lines = [f"End states just before heel strike, mean ± s.d. over every step after the first "
+             f"{skip} of {seeds} seeds x {seconds:g} s walks from the push launch:", "", head]
+    for r in rows:
+        cells = " | ".join(f"{r[f][0]:.3f} ± {r[f][1]:.3f}" for f, _ in FIGURES)
+        lines.append(f"| {r['set']} | {r['walks']} ({r['falls']}) | {r['steps']} | {cells} |")
+    if proto:
+        lines.append("| **prototype (Table V)** | | | "
+                     + " | ".join(f"{proto[f][0]:.2f} ± {proto[f][1]:.2f}" for f, _ in FIGURES) + " |")
+    if sim:
+        lines.append("| study's simulation (Table V) | | | "
+                     + " | ".join(f"{sim[f]:.2f}" for f, _ in FIGURES) + " |")
+    return "\n".join(lines)

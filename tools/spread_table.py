@@ -1,0 +1,45 @@
+#!/usr/bin/env python3
+"""The spread table of docs/sim.md ("The robot's spread"): the default walker's end states just
+before heel strike, over seeds, with each source of the robot's spread alone, all, and none,
+beside Table V's prototype column (sim/studies/spread.py).
+
+    .venv/bin/python tools/spread_table.py [--seeds 20] [--seconds 30] [--jobs 2] [--params FILE]
+
+Prints the markdown table; the walks run on the studies' executor (--jobs processes).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
+from sim.loop.config import loop_config_from_dict  # noqa: E402
+from sim.studies.spread import markdown, spread_table  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 per set (default 20)")
+    p.add_argument("--seconds", type=float, default=30.0, help="simulated time per walk (default 30 s)")
+    p.add_argument("--jobs", type=int, default=2, help="walks at once (default 2)")
+    p.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH, help="parameter file")
+    args = p.parse_args(argv)
+    if args.seeds < 2 or not args.seconds > 0 or args.jobs < 1:
+        p.error("give --seeds 2 or more, --seconds above 0, --jobs 1 or more")
+    doc = read_toml(args.params)
+    skip = loop_config_from_dict(doc, str(args.params)).gait.steady_skip_steps
+
+    def progress(done: int, total: int) -> None:
+        print(f"\r{done}/{total} walks", end="", file=sys.stderr, flush=True)
+
+    rows = spread_table(doc, str(args.params), range(args.seeds), args.seconds, args.jobs, progress)
+    print(file=sys.stderr)
+    print(markdown(rows, doc, args.seeds, args.seconds, skip))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
