@@ -1,5 +1,6 @@
 """The options every study that walks many times shares (sweep, stability, basin, survival):
-where the walks run, what is injected into them, which firmware build walks."""
+where the walks run, what is injected into them, which firmware build walks, and (sweep,
+survival, and `maxloop sim` too) which sources of the robot's spread are off."""
 from __future__ import annotations
 
 import argparse
@@ -7,8 +8,29 @@ import argparse
 from core.errors import UserError
 
 
-def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False) -> None:
-    """--inject, --scheduler, --jobs (and --target host|pic where the study offers it)."""
+def add_spread_options(p: argparse.ArgumentParser) -> None:
+    """--no-spread and --spread-off SOURCES (sim/loop/spread.py, docs/sim.md "The robot's spread")."""
+    from sim.loop.spread import SOURCES
+    p.add_argument("--spread-off", action="append", default=[], metavar="SOURCES",
+                   help="turn these sources of the robot's spread off: a comma-separated list of "
+                        + ", ".join(SOURCES) + " (or all; repeatable; levels in [spread])")
+    p.add_argument("--no-spread", action="store_true",
+                   help="no robot's spread at all (the same as --spread-off all): a seed then "
+                        "changes only the sensor noise, and the walk is the deterministic walker's")
+
+
+def spread_off(args: argparse.Namespace) -> tuple[str, ...]:
+    """The sources the command line turns off, in SOURCES order; a bad name is a UserError."""
+    from sim.loop.spread import SOURCES, parse_sources
+    if getattr(args, "no_spread", False):
+        return SOURCES
+    off = {s for text in getattr(args, "spread_off", []) for s in parse_sources(text)}
+    return tuple(s for s in SOURCES if s in off)
+
+
+def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, spread: bool = False) -> None:
+    """--inject, --scheduler, --jobs (and --target host|pic where the study offers it, the
+    spread's options where its walks have the robot's spread)."""
     p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                    help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
@@ -20,6 +42,8 @@ def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False) -> Non
                             "the PIC image in gpsim, one per worker process (make firmware pil)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="walks run at once (default: one per CPU core)")
+    if spread:
+        add_spread_options(p)
 
 
 def walk_options(args: argparse.Namespace) -> tuple:
@@ -30,4 +54,5 @@ def walk_options(args: argparse.Namespace) -> tuple:
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     check_scheduler(args.scheduler)
+    spread_off(args)                 # a bad source name fails before any walk
     return tuple(parse_fault(f) for f in args.inject)

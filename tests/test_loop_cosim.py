@@ -13,18 +13,25 @@ from sim.loop.cosim import Cosim
 from sim.plant.floor import Floor
 from sim.loop.launch import initial_state
 from sim.loop.config import load_loop_config
+from sim.loop.spread import SOURCES
 from sim.plant.params import load_params
 from sim.plant.robot import Robot
 from sim.plant.geometry import FootGeometry
 
 PARAMS = load_params()
-LOOP = load_loop_config()
+LOOP = load_loop_config()                        # the robot's spread on, as in the file
+CLEAN = LOOP.without_spread(SOURCES)             # clean switches, exact valves, level floor
 RUN_S = 3.0
 
 
 @pytest.fixture(scope="module")
 def run_a():
     return Cosim(PARAMS, LOOP, seed=5).run(max_time_s=RUN_S)
+
+
+@pytest.fixture(scope="module")
+def run_clean():
+    return Cosim(PARAMS, CLEAN, seed=5).run(max_time_s=RUN_S)
 
 
 def test_identical_seed_and_parameters_give_identical_runs(run_a):
@@ -34,9 +41,9 @@ def test_identical_seed_and_parameters_give_identical_runs(run_a):
     assert run_a.uart == again.uart
 
 
-def test_another_seed_changes_only_the_sensor_noise_path():
-    a = Cosim(PARAMS, LOOP, seed=5).run(max_time_s=0.2)
-    b = Cosim(PARAMS, LOOP, seed=6).run(max_time_s=0.2)
+def test_without_the_spread_another_seed_changes_only_the_sensor_noise_path():
+    a = Cosim(PARAMS, CLEAN, seed=5).run(max_time_s=0.2)
+    b = Cosim(PARAMS, CLEAN, seed=6).run(max_time_s=0.2)
     assert not np.array_equal(a.truth["gyro_adc"], b.truth["gyro_adc"])
     # the gyro is not in the control path: the plant's motion is the same
     assert np.array_equal(a.truth["hip_x_m"], b.truth["hip_x_m"])
@@ -69,8 +76,8 @@ def test_the_firmware_counts_exactly_what_the_encoders_show(run_a):
     assert np.all((truth["interleg_rad"] - decoded >= -1e-12) & (truth["interleg_rad"] - decoded < 1 / k))
 
 
-def test_the_switch_bits_follow_the_foot_forces(run_a):
-    truth, sw = run_a.truth, LOOP.sensors.foot_switch
+def test_the_switch_bits_follow_the_foot_forces(run_clean):
+    truth, sw = run_clean.truth, LOOP.sensors.foot_switch
     for bit, foot in ((1, "outer"), (2, "inner")):
         closed = (truth["inputs"] & bit) != 0
         force = truth[f"{foot}_force_n"]
@@ -78,8 +85,8 @@ def test_the_switch_bits_follow_the_foot_forces(run_a):
         assert not np.any(~closed & (force > sw.close_force_n))
 
 
-def test_the_launch_hands_the_valves_to_the_firmware(run_a):
-    truth = run_a.truth
+def test_the_launch_hands_the_valves_to_the_firmware(run_clean):
+    truth = run_clean.truth
     walking = np.flatnonzero(truth["fw_state"] != 0)
     assert walking.size and truth["t_s"][walking[0]] <= 0.02
     # from then on the plant gets exactly the firmware's valves
@@ -88,7 +95,7 @@ def test_the_launch_hands_the_valves_to_the_firmware(run_a):
 
 
 def test_a_valve_mask_keeps_masked_valves_from_the_plant():
-    res = Cosim(PARAMS, LOOP, seed=1, valve_mask=0b0011).run(max_time_s=1.5)
+    res = Cosim(PARAMS, LOOP, seed=1, valve_mask=0b0011).run(max_time_s=1.5)     # jitter or not
     t = res.truth
     walking = np.flatnonzero(t["fw_state"] != 0)[0]
     assert np.all(t["valves"][walking:] & 0b1100 == 0)

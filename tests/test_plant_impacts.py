@@ -9,10 +9,11 @@ from sim.loop.cosim import Cosim
 from sim.studies.dissipation import DissipationObserver
 from sim.studies.impact import BODY, INNER_SHANK, INNER_THIGH, OUTER_SHANK, OUTER_THIGH, plastic_impact, rigid_state
 from sim.loop.config import load_loop_config
+from sim.loop.spread import SOURCES
 from sim.plant.params import load_params
 
 P = load_params()
-LOOP = load_loop_config()
+LOOP = load_loop_config().without_spread(SOURCES)     # the ideal impact is on a level floor
 WINDOW_STEPS = 50          # an impact and the chain ringing it excites settle within 50 ms
 
 

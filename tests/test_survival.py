@@ -44,9 +44,11 @@ def test_undisturbed_walks_on_and_large_disturbances_are_not_survived(cycle):
 
 
 def test_seeds_scatter_the_start_because_sensor_noise_does_not_move_the_walker():
+    from sim.loop.spread import without_spread
     from sim.studies.sweep import cosim_at
-    a = cosim_at(DOC, SOURCE, {}, seed=0).run(max_time_s=4.0).gait.steps
-    b = cosim_at(DOC, SOURCE, {}, seed=5).run(max_time_s=4.0).gait.steps
+    # without the robot's spread (which --no-spread leaves out), a seed changes only the noise
+    a = cosim_at(without_spread(DOC), SOURCE, {}, seed=0).run(max_time_s=4.0).gait.steps
+    b = cosim_at(without_spread(DOC), SOURCE, {}, seed=5).run(max_time_s=4.0).gait.steps
     assert a == b and len(a) >= 2                                      # steps.csv identical
     fixed = fixed_point(DOC, SOURCE, seconds=12.0)
     assert scattered_start(fixed, 0) == fixed

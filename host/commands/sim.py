@@ -23,6 +23,7 @@ from core.errors import UserError
 from host.fwrev import add_firmware_options
 from host.outdir import make_out_dir, new_run_dir
 from host.output import add_json_option
+from host.study_options import add_spread_options, spread_off
 from sim.loop.faults import parse_fault
 
 if TYPE_CHECKING:
@@ -48,7 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="walk until the canister can no longer hold the walk (the walker falls or "
                         f"stops as the supply pressure sinks; at most {UNTIL_EMPTY_LIMIT_S / 3600:g} h "
                         "simulated): the canister life measured in closed loop (docs/gas.md)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the sensor noise and of the robot's spread (default 0)")
+    add_spread_options(p)
     p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                    help="inject a fault, KIND[:KEY=VALUE,...], e.g. switch-stuck-open:foot=outer,at=5 "
                         "(repeatable; kinds and keys: docs/faults.md)")
@@ -100,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     console, status = result_console(args, width=None), status_console(width=None)
     check_walk_options(args)
     params = load_params(args.params)
-    loop = load_loop_config(args.params)
+    loop = load_loop_config(args.params).without_spread(spread_off(args))
+    status.print(loop.spread.describe())
     if args.until_empty and (args.seconds is not None or args.steps is not None):
         raise UserError("--until-empty walks until the gas runs out: it takes no --seconds or --steps",
                         "drop --seconds/--steps, or drop --until-empty")

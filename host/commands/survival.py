@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
-from host.study_options import add_walk_options, walk_options
+from host.study_options import add_walk_options, spread_off, walk_options
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="steps after the disturbance that count as surviving (default 20)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
-    add_walk_options(p)
+    add_walk_options(p, spread=True)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/survival-<digest of the settings>: "
                         "the same command resumes there)")
@@ -75,6 +75,7 @@ def _sizes(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
 def run(args: argparse.Namespace) -> int:
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
+    from sim.loop.spread import doc_without
     from sim.studies.basin import fixed_point
     from sim.studies.executor import Executor, Identity, ResultStore
     from sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps {args.steps}: each needs 1 or more "
                         "(steps at most 500)", "e.g. --phases 5 --seeds 3 --steps 20")
     source = args.params or DEFAULT_PARAMS_PATH
-    doc = read_toml(source)
+    doc = doc_without(read_toml(source), spread_off(args))   # the disturbed walks: the flags' spread
     params_from_mapping(doc, str(source))
     identity = Identity.of(source)
     seeds = list(range(args.seeds))
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     settings = {"study": "survival", "params": str(source), "params_sha256": identity.params_sha256,
                 "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
                 "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps,
-                "faults": [f.text for f in faults]}
+                "faults": [f.text for f in faults], "spread_off": list(spread_off(args))}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
     out_dir = args.out or RUNS_DIR / f"survival-{digest}"
     make_out_dir(out_dir)

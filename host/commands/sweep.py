@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
-from host.study_options import add_walk_options, walk_options
+from host.study_options import add_walk_options, spread_off, walk_options
 from host.fwrev import add_firmware_options
 from host.outdir import make_out_dir, new_run_dir
 from host.output import add_json_option
@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state of every walk: push (default) or standing")
     p.add_argument("--floor", default="level", metavar="SPEC", help="as for maxloop sim")
-    add_walk_options(p, target=True)
+    add_walk_options(p, target=True, spread=True)
     p.add_argument("--max-walks", type=int, default=DEFAULT_MAX_WALKS, metavar="N",
                    help=f"refuse a grid of more walks than this (default {DEFAULT_MAX_WALKS})")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -72,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from host.commands.sim import parse_floor
     from core.config import DEFAULT_PARAMS_PATH, read_toml
+    from sim.loop.spread import doc_without
     from sim.plant.params import params_from_mapping
     from sim.studies.sweep import FIGURES, Sweep, parse_axis, write_sweep
     from host.fwrev import choose_firmware
@@ -89,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"the grid has {walks} walks, more than --max-walks {args.max_walks}",
                         "give fewer values, or raise --max-walks")
     source = args.params or DEFAULT_PARAMS_PATH
-    doc = read_toml(source)
+    doc = doc_without(read_toml(source), spread_off(args))   # every walk: the flags' spread
     params = params_from_mapping(doc, str(source))       # the unchanged file must load too
     floor = parse_floor(args.floor)
     console, status = result_console(args), status_console()
@@ -106,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
                   # a bad value fails before anything is written
                   faults=faults,
                   target=args.target)
+    sweep.settings["spread_off"] = list(spread_off(args))
     if args.out is not None:
         make_out_dir(args.out)        # before the walks: an unwritable place fails now, not after
     out_dir = args.out or new_run_dir(RUNS_DIR, "sweep-")    # never another sweep's

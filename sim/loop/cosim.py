@@ -138,6 +138,7 @@ class Cosim:
                 if spread.launch_rate_rad_s > 0 else (0.0, 0.0))
         except ValueError as err:
             raise UserError(str(err), "use --launch push or --launch standing") from None
+        self.initial = start                         # the state the plant starts from
         self.robot = Robot(params, self.floor, start)
         self.fw = firmware if firmware is not None else Firmware()
         if firmware_params:

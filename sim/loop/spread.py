@@ -62,6 +62,16 @@ class SpreadParams:
         """These sources off (their level 0), the others as they are."""
         return dataclasses.replace(self, **{LEVEL_KEYS[s]: 0.0 for s in sources})
 
+    def describe(self) -> str:
+        """One line for a run's status output."""
+        if not self.on:
+            return "robot's spread: off (a seed changes only the sensor noise)"
+        parts = {"launch": f"launch +-{self.launch_rate_rad_s:g} rad/s",
+                 "bounce": f"switch bounce {self.switch_bounce_s * 1e3:g} ms",
+                 "valve": f"valve jitter 0..{self.valve_jitter_s * 1e3:g} ms",
+                 "floor": f"floor +-{self.floor_roughness_m * 1e3:g} mm every {self.floor_spacing_m:g} m"}
+        return "robot's spread: " + ", ".join(parts[s] for s in self.on) + " (--no-spread: off)"
+
     def as_dict(self) -> dict[str, Any]:
         return {**dataclasses.asdict(self), "on": list(self.on)}
 
@@ -92,6 +102,12 @@ def doc_without(doc: Mapping[str, Any], sources: Iterable[str]) -> dict[str, Any
     if sources and isinstance(out.get("spread"), dict):
         out["spread"].update({LEVEL_KEYS[s]: 0.0 for s in sources})
     return out
+
+
+def without_spread(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of a parameter document with every source off: the deterministic walker (the
+    basin's and the stability study's stride map)."""
+    return doc_without(doc, SOURCES)
 
 
 def launch_rates(rng: np.random.Generator, level_rad_s: float) -> tuple[float, float]:

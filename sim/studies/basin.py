@@ -3,7 +3,11 @@
 The study draws the section of the basin of its stride map at the end of a step in the two
 most sensitive end states, the interleg angle φ and the body's rate ψ̇, with the stance leg's
 rate ξ̇ at the fixed point. This module maps that section for the closed loop (the firmware
-in the loop, the plant, sensor noise), start by start:
+in the loop, the plant, sensor noise) of the deterministic walker: the robot's spread
+(sim/loop/spread.py) is off in every walk, since a basin is the stride map's and a start's
+outcome is whether it comes back within RETURN_TOL of the fixed point; with the spread on the
+settled walk itself scatters by about 0.3 of those scaled units, and near the basin's edge the
+outcome would be the seed's as much as the start's. Start by start:
 
 1. the **fixed point**: the mean section state (sim/studies/endstate.py) over the second half
    of a walk from the push launch;
@@ -34,6 +38,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from core.errors import UserError
+from sim.loop.spread import without_spread
 from sim.plant.floor import Floor
 from sim.studies.endstate import SECTION_HEIGHT_M, EndState, section_crossings, start_state
 
@@ -68,7 +73,7 @@ def _cosim(spec: StartSpec):
     from sim.studies.sweep import cosim_at
 
     start = start_state(params_from_mapping(spec.doc, spec.source), spec.start)
-    return cosim_at(spec.doc, spec.source, {}, seed=spec.seed, floor=spec.floor, initial=start,
+    return cosim_at(without_spread(spec.doc), spec.source, {}, seed=spec.seed, floor=spec.floor, initial=start,
                     valve_mask=ALL_VALVES & ~LATCH_OUTER, faults=spec.faults)
 
 
@@ -145,7 +150,7 @@ def fixed_point(doc: Mapping[str, Any], source: str, seconds: float = 30.0, seed
     """The mean section state over the second half of a walk from the push launch."""
     from sim.studies.sweep import cosim_at
 
-    result = cosim_at(doc, source, {}, seed=seed, launch="push").run(max_time_s=seconds)
+    result = cosim_at(without_spread(doc), source, {}, seed=seed, launch="push").run(max_time_s=seconds)
     if result.gait.fell:
         raise UserError(f"{source}: the walker falls from its push launch ({result.gait.fall.kind} "
                         f"at {result.gait.fall.t_s:.1f} s): it has no cycle to map",

@@ -17,6 +17,11 @@ measures the map instead:
    would pull A towards zero);
 4. the multipliers are A's eigenvalues; a bootstrap over the walks gives their spread.
 
+The walks are the deterministic walker's: the robot's spread (sim/loop/spread.py) is off, its
+launches scattered only as step 1 says. With the spread on, the settled strides scatter by
+about 0.3 scaled units (floor micro-roughness, mostly), the noise floor of step 3 rises to
+about 1, and 4 launches of 20 s leave 5 stride pairs above it: too few to fit a map.
+
 A multiplier of the stride map is the square of the step-to-step one for a symmetric gait.
 """
 from __future__ import annotations
@@ -28,6 +33,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from core.errors import UserError
+from sim.loop.spread import without_spread
 from sim.studies.sweep import check_points, cosim_at
 from sim.studies.executor import Identity, map_walks
 
@@ -72,7 +78,7 @@ def walk_launch(args: tuple) -> Walk:
     from binding.pic import firmware_for
 
     doc, source, point, seconds, lib, faults, target = args
-    result = cosim_at(doc, source, point, launch="push", faults=faults,
+    result = cosim_at(without_spread(doc), source, point, launch="push", faults=faults,
                       firmware=firmware_for(target, lib)).run(max_time_s=seconds)
     steps = result.gait.steps
     x = np.array([[getattr(s, k) for k in END_STATE] for s in steps]).reshape(-1, 3)

@@ -18,11 +18,14 @@ as that is decided. Over phases and seeds each size gives a survival probability
 Wilson 90 % interval; `largest_survived_at_every_phase` is the largest size up to which every
 phase and seed survived.
 
-Why seeds scatter the start: the sensor-noise seed alone does not change the walk (the
-firmware's decisions are switch edges, which the noise does not move; steps.csv is identical
-across seeds), so a seed here also draws the start's end state uniformly within START_SCATTER
-(in units of the end-state tolerances, sim/studies/basin.py SCALE), as launches vary on the
-robot, and for `random` the floor's heights.
+Why seeds scatter the start: without the robot's spread the sensor-noise seed alone does not
+change the walk (the firmware's decisions are switch edges, which the noise does not move;
+steps.csv is identical across seeds), so a seed here also draws the start's end state
+uniformly within START_SCATTER (in units of the end-state tolerances, sim/studies/basin.py
+SCALE), as launches vary on the robot, and for `random` the floor's heights. The disturbed
+walks have the robot's spread of the parameter file (sim/loop/spread.py; its launch source
+does not apply to a start on the section), unless `--no-spread`/`--spread-off` turn it off;
+the cycle they start on (fixed point, step length and time) is the deterministic walker's.
 """
 from __future__ import annotations
 
@@ -34,6 +37,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from core.errors import UserError
+from sim.loop.spread import without_spread
 from sim.plant.floor import Floor
 from sim.studies.basin import LATCH_OUTER, SCALE
 from sim.studies.endstate import EndState, start_state
@@ -161,7 +165,7 @@ def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
 
 def cycle_of(doc: Mapping[str, Any], source: str, fixed: EndState, seed: int = 0) -> Cycle:
     """Walk undisturbed from the fixed point: where the first heel strike lands, the steps' length and time."""
-    spec = SurvivalSpec(doc, source, Cycle(fixed, 0.0, 0.3, 1.0), "push", 0.0, 0.0, seed)
+    spec = SurvivalSpec(without_spread(doc), source, Cycle(fixed, 0.0, 0.3, 1.0), "push", 0.0, 0.0, seed)
     c = _cosim(spec, Floor.level(), fixed)
     _launch(c)
     result = c.run(max_time_s=20.0, max_steps=8)
