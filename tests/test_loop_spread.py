@@ -199,3 +199,16 @@ def test_the_stride_map_studies_walk_the_deterministic_walker():
     a = fixed_point(doc, "max.toml", seconds=8.0, seed=0)
     b = fixed_point(doc, "max.toml", seconds=8.0, seed=9)
     assert a == b                   # without the spread a seed does not move the walker
+
+
+def test_the_spread_table_pools_the_steps_of_its_seeds_and_sets():
+    from sim.studies.spread import markdown, spread_table
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    rows = spread_table(doc, str(DEFAULT_PARAMS_PATH), [0, 1], 16.0, jobs=1,
+                        sets=(("none", ()), ("floor", ("floor",))))
+    none, floor = rows
+    assert none["walks"] == floor["walks"] == 2 and none["falls"] == 0
+    assert none["steps"] >= 8 and none["steps"] % 2 == 0            # the same walk twice
+    assert floor["interleg_rad"][1] > none["interleg_rad"][1]
+    table = markdown(rows, doc, 2, 16.0, 10)
+    assert "| floor | 2 (0) |" in table and "prototype (Table V)" in table and "0.55 ± 0.06" in table

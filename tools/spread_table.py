@@ -4,19 +4,24 @@ before heel strike, over seeds, with each source of the robot's spread alone, al
 beside Table V's prototype column (sim/studies/spread.py).
 
     .venv/bin/python tools/spread_table.py [--seeds 20] [--seconds 30] [--jobs 2] [--params FILE]
+    .venv/bin/python tools/spread_table.py --floor-levels 0.0003,0.00075,0.001,0.0015
 
-Prints the markdown table; the walks run on the studies' executor (--jobs processes).
+Prints the markdown table; the walks run on the studies' executor (--jobs processes). With
+--floor-levels: one row per floor roughness (m), every source on, the file's other levels.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
+from core.errors import UserError  # noqa: E402
 from sim.loop.config import loop_config_from_dict  # noqa: E402
+from sim.loop.spread import SOURCES  # noqa: E402
 from sim.studies.spread import markdown, spread_table  # noqa: E402
 
 
@@ -26,6 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=30.0, help="simulated time per walk (default 30 s)")
     p.add_argument("--jobs", type=int, default=2, help="walks at once (default 2)")
     p.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH, help="parameter file")
+    p.add_argument("--floor-levels", default=None, metavar="M,M,...",
+                   help="instead: all sources on, the floor's roughness at each of these levels (m)")
     args = p.parse_args(argv)
     if args.seeds < 2 or not args.seconds > 0 or args.jobs < 1:
         p.error("give --seeds 2 or more, --seconds above 0, --jobs 1 or more")
@@ -35,11 +42,26 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int) -> None:
         print(f"\r{done}/{total} walks", end="", file=sys.stderr, flush=True)
 
-    rows = spread_table(doc, str(args.params), range(args.seeds), args.seconds, args.jobs, progress)
+    if args.floor_levels is None:
+        rows = spread_table(doc, str(args.params), range(args.seeds), args.seconds, args.jobs, progress)
+    else:
+        rows = []
+        for text in args.floor_levels.split(","):
+            level = float(text)
+            changed = copy.deepcopy(doc)
+            changed["spread"]["floor_roughness_m"] = level
+            loop_config_from_dict(changed, f"{args.params} with floor_roughness_m = {level:g}")  # in range
+            (row,) = spread_table(changed, str(args.params), range(args.seeds), args.seconds, args.jobs,
+                                  progress, sets=(("all", SOURCES),))
+            rows.append({**row, "set": f"all, floor +-{level * 1e3:g} mm"})
     print(file=sys.stderr)
     print(markdown(rows, doc, args.seeds, args.seconds, skip))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except UserError as err:                 # a bad parameter file or level: one message
+        print(f"spread_table: {err.cause}\n  fix: {err.fix}", file=sys.stderr)
+        raise SystemExit(2)

@@ -6,7 +6,7 @@ rate ξ̇ at the fixed point. This module maps that section for the closed loop 
 in the loop, the plant, sensor noise) of the deterministic walker: the robot's spread
 (sim/loop/spread.py) is off in every walk, since a basin is the stride map's and a start's
 outcome is whether it comes back within RETURN_TOL of the fixed point; with the spread on the
-settled walk itself scatters by about 0.3 of those scaled units, and near the basin's edge the
+settled walk itself scatters by about 0.25 of those scaled units (RMS), and near the basin's edge the
 outcome would be the seed's as much as the start's. Start by start:
 
 1. the **fixed point**: the mean section state (sim/studies/endstate.py) over the second half
