@@ -15,6 +15,7 @@ import pytest
 
 from sim.loop.cosim import Cosim
 from sim.loop.config import load_loop_config
+from sim.loop.spread import SOURCES
 from core.config import CONFIG_DIR
 from sim.plant.params import DEFAULT_PARAMS_PATH, calibrated_figures, load_params
 
@@ -39,7 +40,8 @@ def variant_gait(tmp_path_factory):
     tool.write_variant(PUBLISHED_PATH, path, tool.COM_VARIANT)
     p = load_params(path)
     assert p.body.com_forward_m == tool.COM_VARIANT["com_forward_m"]
-    run = Cosim(p, load_loop_config(path)).run(max_time_s=40.0)
+    # the limit cycle, as the fit walked it: without the robot's spread (sim/loop/spread.py)
+    run = Cosim(p, load_loop_config(path).without_spread(SOURCES)).run(max_time_s=40.0)
     return p, run.gait
 
 

@@ -24,13 +24,14 @@ from sim.loop.cosim import Cosim  # noqa: E402
 from sim.plant.energy import GasObserver  # noqa: E402
 from sim.plant.gas import gas_params_of  # noqa: E402
 from sim.loop.config import load_loop_config  # noqa: E402
+from sim.loop.spread import SOURCES  # noqa: E402
 from sim.plant.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
 
 PROBE_CM3 = (0.0, 10.0)
 
 
 def calibrate(time_s: float) -> tuple[float, dict]:
-    params, loop = load_params(), load_loop_config()
+    params, loop = load_params(), load_loop_config().without_spread(SOURCES)   # the limit cycle's gas
     base = gas_params_of(params)
     target_mg = float(params.raw["energy"]["co2_per_step_mg"])
     observers = [GasObserver(gas_params=base.with_dead_volume_cm3(v)) for v in PROBE_CM3]

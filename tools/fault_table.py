@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """The fault table of docs/faults.md: each fault of sim/loop/faults.py injected once into the
-default walker's steady gait (at 5 s of a 25 s walk, seed 0), with what the firmware did.
+default walker's steady gait (at 5 s of a 25 s walk, seed 0, without the robot's spread:
+docs/sim.md), with what the firmware did.
 
     .venv/bin/python tools/fault_table.py            # prints the markdown table
 
@@ -15,6 +16,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim.loop.config import load_loop_config  # noqa: E402
+from sim.loop.spread import SOURCES  # noqa: E402
 from sim.loop.cosim import Cosim  # noqa: E402
 from sim.loop.faults import parse_fault  # noqa: E402
 from sim.loop.report import build_summary  # noqa: E402
@@ -32,7 +34,7 @@ SECONDS = 25.0
 
 
 def row(spec: str) -> str:
-    params, loop = load_params(), load_loop_config()
+    params, loop = load_params(), load_loop_config().without_spread(SOURCES)   # the deterministic walker
     cosim = Cosim(params, loop, seed=0, faults=(parse_fault(spec),))
     result = cosim.run(max_time_s=SECONDS)
     summary = build_summary(result)

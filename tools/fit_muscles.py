@@ -78,8 +78,10 @@ def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict
     """The same figures from the real loop: sim/loop/cosim.py with the firmware library."""
     from sim.loop.cosim import Cosim
     from sim.loop.config import load_loop_config
+    from sim.loop.spread import SOURCES
 
-    run = Cosim(p, load_loop_config(), launch=launch).run(max_time_s=duration_s)
+    # the deterministic walker: the fit is of the limit cycle, not of one seed's spread
+    run = Cosim(p, load_loop_config().without_spread(SOURCES), launch=launch).run(max_time_s=duration_s)
     st = run.gait.steps[FIT_SKIP_STEPS:]
     g: dict = {"steps": len(run.gait.steps), "fell": run.gait.fell}
     if len(st) < 4:

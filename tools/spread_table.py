@@ -64,4 +64,4 @@ if __name__ == "__main__":
         raise SystemExit(main())
     except UserError as err:                 # a bad parameter file or level: one message
         print(f"spread_table: {err.cause}\n  fix: {err.fix}", file=sys.stderr)
-        raise SystemExit(2)
+        raise SystemExit(2) from None
