@@ -41,7 +41,7 @@ STEP_TOLERANCE_OF = {"length_m": "step_length_m", "speed_m_s": "speed_m_s",
                      "end_interleg_rad": "interleg_at_heelstrike_rad",
                      "end_body_rate_rad_s": "end_state.body_rate_rad_s",
                      "knee_extension_s": "knee_extension_s"}
-RUN_SETTINGS = ("seed", "launch", "floor", "physics_step_s", "firmware_version", "valve_mask",
+RUN_SETTINGS = ("seed", "launch", "floor", "spread", "physics_step_s", "firmware_version", "valve_mask",
                 "params_source")
 
 

@@ -212,3 +212,10 @@ def test_the_spread_table_pools_the_steps_of_its_seeds_and_sets():
     assert floor["interleg_rad"][1] > none["interleg_rad"][1]
     table = markdown(rows, doc, 2, 16.0, 10)
     assert "| floor | 2 (0) |" in table and "prototype (Table V)" in table and "0.55 ± 0.06" in table
+
+
+def test_the_survival_flags_refuse_a_bad_source_before_any_walk(tmp_path, capsys):
+    assert main(["survival", "--spread-off", "floor,nope", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "'nope'" in err and "fix:" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()

@@ -22,6 +22,7 @@ from typing import Any
 from rich.table import Table
 
 from core.errors import UserError
+from host.study_options import add_spread_options
 from host.output import add_json_option
 
 RUNS_DIR = Path("runs")
@@ -46,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="each walk: stop after N steps (default: --seconds)")
     p.add_argument("--seconds", type=float, default=None, metavar="S",
                    help="each walk: simulated time limit (default 30 s, or enough for --steps)")
-    p.add_argument("--seed", type=int, default=0, help="each walk: sensor-noise seed (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="each walk: seed of the sensor noise and the robot's spread (default 0)")
+    add_spread_options(p)
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="each walk: parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
@@ -111,6 +114,8 @@ def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status
             argv += ["--seconds", str(DEFAULT_SECONDS)]
         if args.params is not None:
             argv += ["--params", str(args.params)]
+        argv += (["--no-spread"] if args.no_spread else []) + [
+            a for text in args.spread_off for a in ("--spread-off", text)]
         if args.repo is not None and option == "--firmware-rev":
             argv += ["--repo", str(args.repo)]
         sim_args = parser.parse_args(argv)
