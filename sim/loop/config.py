@@ -2,8 +2,8 @@
 
 Sections (all in `sim/config/max.toml`, documented in docs/sim.md):
 `[sensors_model.encoder]`, `[sensors_model.gyro]`, `[sensors_model.foot_switch]`, `[cosim]`,
-`[gait_metrics]`, `[spread]` (sim/loop/spread.py). Every value is checked; a missing key, a wrong type or a value out of range
-raises `UserError` naming the file, the section and the key.
+`[gait_metrics]`, `[spread]` (sim/loop/spread.py). Every value is checked; a missing key, a
+wrong type or a value out of range raises `UserError` naming the file, the section and the key.
 """
 from __future__ import annotations
 
