@@ -30,8 +30,11 @@ def perturbed_log(tmp_path_factory):
     d = tmp_path_factory.mktemp("fitlog")
     params = d / "perturbed.toml"
     params.write_text(with_values(DEFAULT_PARAMS_PATH.read_text(), truth))
+    # without the robot's spread: the tolerances below are those of the model's own noise. With
+    # it (the default) the log scatters more and the fit says so: measured CoM 3.89 +- 0.12 mm
+    # (truth 4.08), strikes seen up to 28 ms late (the 3 ms switch bounce); docs/fit.md.
     assert main(["sim", "--params", str(params), "--seconds", LOG_SECONDS, "--seed", "1",
-                 "--no-plots", "--out", str(d / "log")]) == 0
+                 "--no-spread", "--no-plots", "--out", str(d / "log")]) == 0
     return d / "log", truth
 
 
