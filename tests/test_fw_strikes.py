@@ -252,10 +252,11 @@ def test_a_closed_loop_fall_is_counted_like_the_gait_analysis_and_detected():
     bounce (CHATTER, as here)."""
     from sim.loop.config import load_loop_config
     from sim.loop.cosim import Cosim
+    from sim.loop.spread import SOURCES
     from sim.plant.floor import Floor
     from sim.plant.params import load_params
 
-    loop = load_loop_config()
+    loop = load_loop_config().without_spread(SOURCES)     # the deterministic walker, as measured
     loop = dataclasses.replace(loop, cosim=dataclasses.replace(loop.cosim, settle_after_fall_s=3.0))
     cosim = Cosim(load_params(), loop, seed=0, floor=Floor.steps([3.0], [0.01]))
     res = cosim.run(max_time_s=30.0)

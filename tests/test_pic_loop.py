@@ -207,11 +207,12 @@ def test_a_start_on_the_basin_section_walks_on_the_pic_as_on_the_host(pic, walks
     from core.config import DEFAULT_PARAMS_PATH, read_toml
     from sim.plant.params import params_from_mapping
     from sim.plant.pneumatics import ALL_VALVES
+    from sim.loop.spread import without_spread
     from sim.studies.basin import LATCH_OUTER, fixed_point
     from sim.studies.endstate import start_state
     from sim.studies.sweep import cosim_at
 
-    doc, source = read_toml(DEFAULT_PARAMS_PATH), str(DEFAULT_PARAMS_PATH)
+    doc, source = without_spread(read_toml(DEFAULT_PARAMS_PATH)), str(DEFAULT_PARAMS_PATH)
     start = start_state(params_from_mapping(doc, source), fixed_point(doc, source, seconds=10.0))
     runs = {}
     for name, fw in (("host", Firmware()), ("pic", pic)):
@@ -222,7 +223,7 @@ def test_a_start_on_the_basin_section_walks_on_the_pic_as_on_the_host(pic, walks
         runs[name] = c.run(max_time_s=3.0)
     host, image = runs["host"], runs["pic"]
     back_on = next(ms for ms, v in valve_events(host.truth) if v & 0x02)
-    assert back_on <= 20                                   # the first strike was a step
+    assert back_on < 300       # the first strike was a step: min_stance_ms would reject it
     assert valve_events(image.truth) == valve_events(host.truth)
     assert not host.gait.fell and len(host.gait.heel_strikes) >= 3
     assert image.meta["firmware_end"]["step_count"] == host.meta["firmware_end"]["step_count"] >= 3
