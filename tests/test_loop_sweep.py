@@ -198,6 +198,27 @@ def test_floor_axes_build_their_floor_3_m_ahead_and_refuse_nonsense():
                   floor=Floor.slope(0.01))
 
 
+def test_floor_seed_and_start_modify_the_swept_floor_and_nothing_else():
+    from sim.studies.sweep import FLOOR_START_X_M, floor_of
+
+    level = Floor.level()
+    by_noise_seed = floor_of({"floor.random_m": 0.002}, level, seed=4)
+    by_floor_seed = floor_of({"floor.random_m": 0.002, "floor.seed": 4.0}, level, seed=0)
+    assert by_floor_seed == by_noise_seed                   # floor.seed replaces --seed for the floor
+    assert floor_of({"floor.random_m": 0.002, "floor.seed": 5.0}, level, seed=0) != by_floor_seed
+    moved = floor_of({"floor.step_m": 0.002, "floor.start_m": 3.2}, level, seed=0)
+    assert moved.height_at(3.19) == 0.0 and moved.height_at(3.21) == pytest.approx(0.002)
+    assert floor_of({"floor.step_m": 0.002}, level, seed=0).height_at(FLOOR_START_X_M + 0.01) > 0
+    for point, words in (({"floor.random_m": 0.001, "floor.seed": 1.5}, "whole number"),
+                         ({"floor.step_m": 0.001, "floor.start_m": 0.2}, "within 1..50")):
+        with pytest.raises(UserError, match=re.escape(words)):
+            apply_point(DOC, point)
+    with pytest.raises(UserError, match="none is swept"):
+        check_points(DOC, grid([parse_axis("floor.seed=0:2:3")]), SOURCE)
+    check_points(DOC, grid([parse_axis("floor.random_m=0.001"), parse_axis("floor.seed=0:2:3"),
+                            parse_axis("floor.start_m=3,3.1")]), SOURCE)
+
+
 @pytest.mark.slow
 def test_a_floor_sweep_finds_the_step_the_default_walker_cannot_take():
     """Measured (docs/plant.md, "What does not reach its target"): a 2 mm step up is walked,

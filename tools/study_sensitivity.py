@@ -7,7 +7,18 @@ makes the robot walk faster. Each row here sweeps one of those parameters around
 the speed and step frequency it gives, as a Markdown table (docs/plant.md, "Why the default
 is slow", has the table of the default file and what it says).
 
+`--robustness` prints the second table of docs/plant.md ("The upper body and the foot"): per
+value, the level gait (speed, step frequency, step length, largest body pitch, least
+clearance) and how many walks survive floors over floor seeds and gait phases: random floors
+of +-1.5 and +-2 mm (heights every 0.1 m) on `--floor-seeds` seeds, and a 2 mm step up met at
+five phases across one step (its edge at 3.00..3.28 m). A walk survives when it neither falls
+nor stops in its `--seconds` (the floor starts at 3 m, about 7 s in: 30 s walks are about 26
+steps on it). Values are the file's own plus the study's changes (+1 kg of body mass, the
+body CoM 4 cm lower and higher, the fore-aft CoM 1 and 2 mm either way, the foot offset 2.5 mm
+either way) and foot radii 0.20..0.30 m; `--only NAME` keeps the rows of one parameter.
+
 Run: .venv/bin/python tools/study_sensitivity.py [--params FILE] [--seconds S]
+     .venv/bin/python tools/study_sensitivity.py --robustness [--only NAME] [--floor-seeds N] [--jobs N]
 """
 from __future__ import annotations
 
@@ -19,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
 from core.errors import UserError  # noqa: E402
-from sim.studies.sweep import parse_axis, run_sweep  # noqa: E402
+from sim.studies.sweep import Axis, parse_axis, run_sweep  # noqa: E402
 
 # (what the study says, sweep setting)
 CLAIMS = (
@@ -33,6 +44,18 @@ CLAIMS = (
     ("(a stiffer hip spring)", "muscle_fit.stiffness_per_mpa_n_m=7000,7876,9000,10000"),
 )
 
+# (parameter, changes added to the file's value, or None: absolute values) for --robustness
+ROBUSTNESS = (
+    ("body.mass_kg", (0.0, 1.0), None),
+    ("body.com_above_hip_m", (-0.04, 0.0, 0.04), None),
+    ("body.com_forward_m", (-0.002, -0.001, 0.0, 0.001, 0.002), None),
+    ("foot.forward_offset_m", (-0.0025, 0.0, 0.0025), None),
+    ("foot.radius_m", None, (0.2, 0.225, 0.25, 0.275, 0.3)),
+)
+RANDOM_FLOORS_M = (0.0015, 0.002)
+STEP_UP_M = 0.002
+STEP_PHASES = "floor.start_m=3:3.28:5"      # the edge moved across one step length (0.35 m)
+
 
 def _cell(row: dict, key: str) -> str:
     if row["fell"] or row[key] is None:
@@ -40,13 +63,74 @@ def _cell(row: dict, key: str) -> str:
     return f"{row[key]:.3f}"
 
 
+def file_value(doc: dict, name: str) -> float:
+    section, key = name.split(".")
+    return float(doc[section][key])
+
+
+def survived(row: dict) -> bool:
+    return not row["fell"] and row["stopped_time_s"] is None
+
+
+def robustness_table(doc: dict, source: str, names: list[str], seconds: float,
+                     floor_seeds: int, jobs: int | None) -> None:
+    """Print the --robustness table: one row per value, the level gait and survival counts."""
+    print("| parameter | value | speed m/s | step Hz | step m | largest pitch rad | least clearance mm"
+          f" | random +-1.5 mm ({floor_seeds} floors) | random +-2 mm ({floor_seeds} floors)"
+          " | 2 mm step up (5 phases) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    seeds = parse_axis(f"floor.seed=0:{floor_seeds - 1}:{floor_seeds}")
+    for name, changes, absolute in ROBUSTNESS:
+        if names and name not in names:
+            continue
+        base = file_value(doc, name)
+        values = absolute or tuple(round(base + c, 9) for c in changes)
+        axis = Axis(name, values)
+
+        def sweep(*more: Axis):
+            return run_sweep(doc, source, [axis, *more], seconds=seconds, jobs=jobs).rows
+
+        level = sweep()
+        rough = [sweep(parse_axis(f"floor.random_m={a}"), seeds) for a in RANDOM_FLOORS_M]
+        step = sweep(parse_axis(f"floor.step_m={STEP_UP_M}"), parse_axis(STEP_PHASES))
+        for v, row in zip(values, level):
+            def count(rows: list[dict]) -> str:
+                mine = [r for r in rows if r[name] == v]
+                return f"{sum(survived(r) for r in mine)}/{len(mine)}"
+            mark = " (file)" if v == base else ""
+            if not survived(row):
+                gait = f"fell at {row['fall_time_s']:.1f} s | - | - | - | -" if row["fell"] else \
+                    f"stopped at {row['stopped_time_s']:.1f} s | - | - | - | -"
+            else:
+                gait = (f"{row['speed_m_s']:.3f} | {row['step_frequency_hz']:.3f} | "
+                        f"{row['step_length_m']:.3f} | {row['body_pitch_max_rad']:.3f} | "
+                        f"{row['min_clearance_m'] * 1e3:.1f}")
+            print(f"| `{name}` | {v:g}{mark} | {gait} | {count(rough[0])} | {count(rough[1])} | "
+                  f"{count(step)} |", flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH)
     ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--robustness", action="store_true",
+                    help="the upper-body and foot table: level gait and survival on floors")
+    ap.add_argument("--only", action="append", default=[], metavar="NAME",
+                    help=f"with --robustness: only this parameter ({', '.join(r[0] for r in ROBUSTNESS)})")
+    ap.add_argument("--floor-seeds", type=int, default=10)
+    ap.add_argument("--jobs", type=int, default=None)
     args = ap.parse_args()
     try:
         doc = read_toml(args.params)
+        if args.robustness:
+            unknown = [n for n in args.only if n not in [r[0] for r in ROBUSTNESS]]
+            if unknown:
+                raise UserError(f"--only {unknown[0]}: not a row of the table",
+                                f"choose from {', '.join(r[0] for r in ROBUSTNESS)}")
+            if args.floor_seeds < 1:
+                raise UserError(f"--floor-seeds {args.floor_seeds}: need at least one", "give 1 or more")
+            robustness_table(doc, str(args.params), args.only, args.seconds, args.floor_seeds, args.jobs)
+            return 0
         print("| study | parameter | values | speed m/s | step frequency Hz |")
         print("|---|---|---|---|---|")
         for claim, setting in CLAIMS:

@@ -6,6 +6,8 @@ A sweep axis is a parameter and its values, written as on the command line:
     foot.forward_offset_m=0.005,0.01,0.015 a list
     firmware.debounce_ms=1,5,15            a firmware parameter (binding/firmware.FirmwareParams)
     floor.step_m=-0.01:0.01:5              the floor: a step (or slope_rad, random_m) 3 m ahead
+    floor.seed=0:9:10                      with floor.random_m: the random floor's seeds
+    floor.start_m=3:3.3:4                  where the swept floor starts (the gait phase it meets)
     fault.push.j=0:4:5                     a number of an injected fault (docs/faults.md): of the
                                            fault --inject gave, or of KIND with its defaults
 
@@ -37,12 +39,21 @@ FLOOR_PREFIX = "floor."
 # Floors a sweep can vary, each by one number; the change starts FLOOR_START_X_M ahead of the
 # launch, where the walker is in its steady gait (about 9 steps in).
 FLOOR_START_X_M = 3.0
-# name -> (the floor of a value and a seed, smallest and largest value a walker could meet)
-FLOOR_AXES: dict[str, tuple[Callable[[float, int], Floor], float, float]] = {
-    "floor.step_m": (lambda rise_m, seed: Floor.steps([FLOOR_START_X_M], [rise_m]), -0.2, 0.2),
-    "floor.slope_rad": (lambda angle_rad, seed: Floor.slope(angle_rad, FLOOR_START_X_M), -0.5, 0.5),
-    "floor.random_m": (lambda amplitude_m, seed: (Floor.random(seed, amplitude_m, start_x_m=FLOOR_START_X_M)
-                                                   if amplitude_m > 0 else Floor.level()), 0.0, 0.05),
+# name -> (the floor of a value, a seed and where it starts; smallest and largest value a
+# walker could meet)
+FLOOR_AXES: dict[str, tuple[Callable[[float, int, float], Floor], float, float]] = {
+    "floor.step_m": (lambda rise_m, seed, x_m: Floor.steps([x_m], [rise_m]), -0.2, 0.2),
+    "floor.slope_rad": (lambda angle_rad, seed, x_m: Floor.slope(angle_rad, x_m), -0.5, 0.5),
+    "floor.random_m": (lambda amplitude_m, seed, x_m: (Floor.random(seed, amplitude_m, start_x_m=x_m)
+                                                       if amplitude_m > 0 else Floor.level()), 0.0, 0.05),
+}
+# Axes that modify the swept floor rather than make one: its random heights' seed (apart from
+# --seed, which seeds the sensor noise) and where it starts, so that a sweep can measure over
+# floor seeds and over the gait phase at which the walker meets the change.
+# name -> (smallest, largest, integer)
+FLOOR_MODIFIERS: dict[str, tuple[float, float, bool]] = {
+    "floor.seed": (0, 2**31 - 1, True),
+    "floor.start_m": (1.0, 50.0, False),
 }
 # The gait figures a sweep records per point (summary.json keys, docs/sim.md).
 FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "stopped_time_s", "steady_steps", "step_length_m",
@@ -115,9 +126,18 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
     firmware: dict[str, int] = {}
     fw_names = [f.name for f in dataclasses.fields(FirmwareParams)]
     for name, value in point.items():
+        if name in FLOOR_MODIFIERS:
+            lo, hi, integer = FLOOR_MODIFIERS[name]
+            if integer and not float(value).is_integer():
+                raise UserError(f"--set {name}={value:g}: a seed is a whole number", "give integer values")
+            if not lo <= value <= hi:
+                raise UserError(f"--set {name}={value:g}: out of range", f"give {name} within {lo:g}..{hi:g}")
+            continue
         if name.startswith(FLOOR_PREFIX):
             if name not in FLOOR_AXES:
-                raise UserError(f"--set {name}: no such floor", f"choose one of {', '.join(FLOOR_AXES)}")
+                raise UserError(f"--set {name}: no such floor",
+                                f"choose one of {', '.join(FLOOR_AXES)} (modified by "
+                                f"{' and '.join(FLOOR_MODIFIERS)})")
             _, lo, hi = FLOOR_AXES[name]
             if not lo <= value <= hi:
                 raise UserError(f"--set {name}={value:g}: not a floor a walker could meet",
@@ -156,9 +176,11 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
 
 def floor_of(point: Mapping[str, float], floor: Floor, seed: int) -> Floor:
     """The point's floor: `floor` unless the point sweeps one of FLOOR_AXES."""
+    floor_seed = int(point.get("floor.seed", seed))
+    start_x_m = float(point.get("floor.start_m", FLOOR_START_X_M))
     for name, value in point.items():
         if name in FLOOR_AXES:
-            return FLOOR_AXES[name][0](value, seed)
+            return FLOOR_AXES[name][0](value, floor_seed, start_x_m)
     return floor
 
 
@@ -169,8 +191,14 @@ def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
     from sim.loop.config import loop_config_from_dict
     from sim.plant.params import params_from_mapping
 
-    if points and sum(name.startswith(FLOOR_PREFIX) for name in points[0]) > 1:
-        raise UserError("a sweep can vary one floor at a time", "give one --set floor.*")
+    floors = [name for name in (points[0] if points else ()) if name in FLOOR_AXES]
+    if len(floors) > 1:
+        raise UserError("a sweep can vary one floor at a time",
+                        f"give one of {', '.join(FLOOR_AXES)} (and {' or '.join(FLOOR_MODIFIERS)})")
+    modifiers = [name for name in (points[0] if points else ()) if name in FLOOR_MODIFIERS]
+    if modifiers and not floors:
+        raise UserError(f"--set {modifiers[0]} modifies a swept floor, and none is swept",
+                        "add --set floor.random_m=... (or floor.step_m, floor.slope_rad)")
     fw = None
     try:
         for point in points:
@@ -288,7 +316,7 @@ class Sweep:
         check_points(doc, [without_faults(p) for p in points], source, firmware_lib)
         point_faults = [faults_at(faults, p) for p in points]     # a bad fault value fails here
         floor = floor if floor is not None else Floor.level()
-        swept = [a.name for a in axes if a.name.startswith(FLOOR_PREFIX)]
+        swept = [a.name for a in axes if a.name in FLOOR_AXES]
         if swept and floor.name != "level":
             raise UserError(f"a floor is both given ({floor.name}) and swept",
                             "leave --floor at level when you --set floor.*")
@@ -297,8 +325,7 @@ class Sweep:
                                firmware_lib, f, target) for p, f in zip(points, point_faults)]
         self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
                          "faults": [f.text for f in faults], "target": target,
-                         "floor": f"swept: {swept[0]} from x = {FLOOR_START_X_M:g} m" if swept
-                         else floor.name}
+                         "floor": _swept_floor_name(swept[0], axes) if swept else floor.name}
 
     def run(self, jobs: int | None = None,
             progress: Callable[[int, int], None] | None = None, *,
@@ -314,6 +341,13 @@ class Sweep:
             pass
         return SweepResult(self.axes, tuple(rows), self.settings, len(self.specs),
                            complete=len(rows) == len(self.specs))
+
+
+def _swept_floor_name(name: str, axes: Sequence[Axis]) -> str:
+    starts = [a.values for a in axes if a.name == "floor.start_m"]
+    where = ("x = " + ", ".join(f"{v:g}" for v in starts[0]) if starts else f"x = {FLOOR_START_X_M:g}")
+    seeds = [a.values for a in axes if a.name == "floor.seed"]
+    return f"swept: {name} from {where} m" + (" (floor.seed swept)" if seeds else "")
 
 
 def run_sweep(doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *, jobs: int | None = None,
