@@ -71,6 +71,19 @@ def test_written_variant_differs_only_in_the_six_figures(tmp_path):
     assert a.replace(body=b.body, muscle_fit=b.muscle_fit, source=b.source) == b
 
 
+def test_written_variant_of_the_default_changes_the_tables_not_their_mentions(tmp_path):
+    """The calibrated default names [muscle_fit] in comments before the table, and [muscles]
+    has a fill_time_constant_s of its own: only [muscle_fit] and [body] may change."""
+    tool = _fit_tool()
+    path = tmp_path / "sub" / "v.toml"
+    figures = {k: v * 1.01 for k, v in tool.COM_VARIANT.items()}
+    tool.write_variant(CONFIG_DIR / "max.toml", path, figures)
+    a, b = load_params(CONFIG_DIR / "max.toml"), load_params(path)
+    assert a.replace(body=b.body, muscle_fit=b.muscle_fit, source=b.source) == b
+    assert b.muscle_fit.fill_time_constant_s == figures["fill_time_constant_s"]
+    assert b.body.com_forward_m == figures["com_forward_m"]
+
+
 def test_the_default_is_the_published_file_with_its_calibrated_figures():
     """Every number in which the default differs from the published file is named in its
     [calibrated] section, and every named one differs; the variant's six figures among them."""

@@ -1,6 +1,6 @@
 """Fit the five uncertain muscle figures so the default gait matches the reference.
 
-Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]] [--fastest N]
+Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com] [--clearance M]] [--fastest N]
 
 Every walk is the real closed loop (sim/loop/cosim.py: the firmware library in lockstep with the
 plant); the gait figures are those of sim/loop/gait.py over the steps after the first few. The
@@ -30,6 +30,10 @@ BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (5e3, 1e6),
           "fill_time_constant_s": (0.05, 0.5), "com_forward_m": (-0.03, 0.03)}
 FIT_WALK_S = 20.0
 HINGE = False
+# --clearance: a least swing-foot clearance the fit aims at (m; 0: none), each mm short of it
+# costing as much as one tolerance of a gait figure (docs/plant.md, "The foot")
+CLEARANCE_TARGET_M = 0.0
+CLEARANCE_SCALE_M = 0.001
 FIT_SKIP_STEPS = 6
 
 
@@ -68,6 +72,8 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
         max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
         g["step_length_sd_m"] / 0.02,
     ]
+    if CLEARANCE_TARGET_M > 0.0:
+        terms.append(max(0.0, CLEARANCE_TARGET_M - g["min_clearance_m"]) / CLEARANCE_SCALE_M)
     if HINGE:
         # inside 70 % of every tolerance costs nothing: aim at passing all of them
         return c + float(sum(max(0.0, abs(t) - 0.7) ** 2 for t in terms))
@@ -207,11 +213,15 @@ def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
     text = src.read_text(encoding="utf-8")
     for key, value in values.items():
         section = "body" if key == "com_forward_m" else "muscle_fit"
-        start = text.index(f"[{section}]")
+        header = re.compile(rf"^\[{section}\]", re.M).search(text)   # the table, not a mention
+        if header is None:
+            raise SystemExit(f"{src}: no [{section}] table")
+        start = header.start()
         m = re.compile(rf"^{key} = [^#\n]*", re.M).search(text, start)
         if m is None:
             raise SystemExit(f"{src}: no {key} in [{section}]")
         text = text[:m.start()] + f"{key} = {value!r} " + text[m.end():]
+    dst.parent.mkdir(parents=True, exist_ok=True)
     dst.write_text(text, encoding="utf-8")
 
 
@@ -230,9 +240,12 @@ def main() -> int:
                     help="N random samples of the five figures: the fastest walkers found")
     ap.add_argument("--hinge", action="store_true",
                     help="cost only what lies beyond 70 %% of each tolerance (aim at passing all)")
+    ap.add_argument("--clearance", type=float, default=0.0, metavar="M",
+                    help="also aim at this least swing-foot clearance, m (e.g. 0.005: the study's 5 mm)")
     args = ap.parse_args()
-    global HINGE
+    global HINGE, CLEARANCE_TARGET_M
     HINGE = args.hinge
+    CLEARANCE_TARGET_M = args.clearance
     if args.write_com_variant:
         from core.config import CONFIG_DIR
 
