@@ -71,6 +71,27 @@ def test_written_variant_differs_only_in_the_six_figures(tmp_path):
     assert a.replace(body=b.body, muscle_fit=b.muscle_fit, source=b.source) == b
 
 
+def test_clearance_variant_clears_the_studys_5_mm_within_the_gait_tolerances(tmp_path):
+    """docs/plant.md "The foot": the refit aimed at 5 mm keeps every gait figure in tolerance.
+    30 s from the push launch: least clearance 4.8 mm over its steady steps (5.0 in the fit's
+    20 s walk, which drops six steps)."""
+    tool = _fit_tool()
+    path = tmp_path / "clear.toml"
+    tool.write_variant(CONFIG_DIR / "max.toml", path, tool.CLEARANCE_VARIANT)
+    p = load_params(path)
+    gait = Cosim(p, load_loop_config(path)).run(max_time_s=30.0).gait
+    s, ref, end = gait.summary(), p.gait, p.end_state_sim
+    assert not gait.fell and not gait.scuffs
+    assert s["step_length_m"] == pytest.approx(ref.step_length_m, abs=0.035)
+    assert s["step_frequency_hz"] == pytest.approx(ref.step_frequency_hz, abs=0.12)
+    assert s["speed_m_s"] == pytest.approx(ref.speed_m_s, abs=0.05)
+    assert s["interleg_at_heelstrike_rad"] == pytest.approx(ref.interleg_at_heelstrike_rad, abs=0.05)
+    assert s["end_state"]["body_rate_rad_s"] == pytest.approx(end.body_rate_rad_s, abs=0.25)
+    assert s["knee_extension_s"] == pytest.approx(ref.knee_extended_after_swing_start_s, abs=0.15)
+    assert s["body_pitch_max_rad"] <= 0.2
+    assert s["min_clearance_m"] >= 0.0047          # the default: 2.8 mm
+
+
 def test_written_variant_of_the_default_changes_the_tables_not_their_mentions(tmp_path):
     """The calibrated default names [muscle_fit] in comments before the table, and [muscles]
     has a fill_time_constant_s of its own: only [muscle_fit] and [body] may change."""

@@ -203,6 +203,11 @@ def _walk_figures(args: tuple) -> dict:
 # firmware loop): every gait figure of the reference within its tolerance (docs/plant.md).
 COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "preload_m": 0.006128,
                "end_damping_n_s_m": 50.57, "fill_time_constant_s": 0.2081, "com_forward_m": 0.00258}
+# The same fit aimed at the study's 5 mm of clearance (--fit --with-com --clearance 0.005
+# --samples 0 --maxfev 160, from the default's figures): 5.0 mm, every gait figure in its
+# tolerance (docs/plant.md, "The foot"). Not the default; --write-clearance-variant writes it.
+CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409.0, "preload_m": 0.00794,
+                     "end_damping_n_s_m": 57.74, "fill_time_constant_s": 0.1821, "com_forward_m": 0.00254}
 
 
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
@@ -236,6 +241,8 @@ def main() -> int:
     ap.add_argument("--start", default="", help="JSON dict of figures to start the fit from")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max_published.toml with the calibrated figures")
+    ap.add_argument("--write-clearance-variant", metavar="PATH", default="",
+                    help="write a copy of sim/config/max.toml with the clearance refit's figures")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
                     help="N random samples of the five figures: the fastest walkers found")
     ap.add_argument("--hinge", action="store_true",
@@ -253,6 +260,13 @@ def main() -> int:
         write_variant(CONFIG_DIR / "max_published.toml", Path(args.write_com_variant), COM_VARIANT)
         load_params(args.write_com_variant)           # it must still load and check
         print(f"wrote {args.write_com_variant}: {COM_VARIANT}")
+        return 0
+    if args.write_clearance_variant:
+        from core.config import CONFIG_DIR
+
+        write_variant(CONFIG_DIR / "max.toml", Path(args.write_clearance_variant), CLEARANCE_VARIANT)
+        load_params(args.write_clearance_variant)
+        print(f"wrote {args.write_clearance_variant}: {CLEARANCE_VARIANT}")
         return 0
     p = load_params()
     if args.fastest:
