@@ -8,6 +8,8 @@ sweep.png (docs/sweep.md).
   maxloop sweep --set body.com_forward_m=-0.002:0.003:6
   maxloop sweep --set foot.forward_offset_m=0.005,0.01,0.015 --set firmware.debounce_ms=1,5
   maxloop sweep --set floor.step_m=-0.01,-0.005,0.002,0.005
+  maxloop sweep --set floor.random_m=0.0015 --set floor.seed=0:9:10   (ten random floors)
+  maxloop sweep --set floor.step_m=0.002 --set floor.start_m=3:3.28:5  (five gait phases)
 """
 from __future__ import annotations
 
@@ -43,7 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--set", dest="settings", action="append", required=True, metavar="NAME=VALUES",
                    help="a parameter (SECTION.KEY of the parameter file, firmware.NAME, or a floor "
-                        "floor.step_m / floor.slope_rad / floor.random_m) and its values: "
+                        "floor.step_m / floor.slope_rad / floor.random_m, modified by floor.seed "
+                        "and floor.start_m) and its values: "
                         "V1,V2,... or START:STOP:COUNT; repeat for a grid")
     p.add_argument("--seconds", type=float, default=DEFAULT_SECONDS, metavar="S",
                    help=f"simulated time of each walk (default {DEFAULT_SECONDS:g} s)")
