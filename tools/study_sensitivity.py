@@ -87,14 +87,14 @@ def robustness_table(doc: dict, source: str, names: list[str], seconds: float,
         values = absolute or tuple(round(base + c, 9) for c in changes)
         axis = Axis(name, values)
 
-        def sweep(*more: Axis):
-            return run_sweep(doc, source, [axis, *more], seconds=seconds, jobs=jobs).rows
+        def sweep(*axes: Axis) -> tuple[dict, ...]:
+            return run_sweep(doc, source, list(axes), seconds=seconds, jobs=jobs).rows
 
-        level = sweep()
-        rough = [sweep(parse_axis(f"floor.random_m={a}"), seeds) for a in RANDOM_FLOORS_M]
-        step = sweep(parse_axis(f"floor.step_m={STEP_UP_M}"), parse_axis(STEP_PHASES))
+        level = sweep(axis)
+        rough = [sweep(axis, parse_axis(f"floor.random_m={a}"), seeds) for a in RANDOM_FLOORS_M]
+        step = sweep(axis, parse_axis(f"floor.step_m={STEP_UP_M}"), parse_axis(STEP_PHASES))
         for v, row in zip(values, level):
-            def count(rows: list[dict]) -> str:
+            def count(rows: tuple[dict, ...], name: str = name, v: float = v) -> str:
                 mine = [r for r in rows if r[name] == v]
                 return f"{sum(survived(r) for r in mine)}/{len(mine)}"
             mark = " (file)" if v == base else ""

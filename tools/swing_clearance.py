@@ -14,6 +14,7 @@ Run: .venv/bin/python tools/swing_clearance.py [--params FILE] [--set SECTION.KE
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from pathlib import Path
 
@@ -36,7 +37,7 @@ def swings(t: np.ndarray, force: np.ndarray, after_s: float) -> list[tuple[int, 
     on = force > CONTACT_N
     edges = np.flatnonzero(np.diff(on.astype(int)))
     out = []
-    for a, b in zip(edges, edges[1:]):
+    for a, b in itertools.pairwise(edges):
         if on[a] and not on[a + 1] and t[a] > after_s and t[b] - t[a] > 0.3:
             out.append((a + 1, b + 1))
     return out
