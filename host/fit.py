@@ -174,10 +174,13 @@ def walk_model(spec: ModelWalk) -> tuple[StepFigures | None, str]:
     from host.sim_truth import SimTruth
     from host.telemetry import decode_all
     from host.units import units_from_dict
+    from sim.loop.spread import without_spread
     from sim.studies.sweep import apply_point, cosim_at
 
     try:
-        cosim = cosim_at(spec.doc, spec.source, spec.point, spec.firmware_lib,
+        # the model is the deterministic walker: the robot's spread would put noise into every
+        # finite difference; the log's own scatter is the data's uncertainty (docs/fit.md)
+        cosim = cosim_at(without_spread(spec.doc), spec.source, spec.point, spec.firmware_lib,
                          seed=spec.seed, launch=spec.launch)
     except UserError as err:
         return None, f"not a valid parameter set: {err.cause}"

@@ -17,7 +17,11 @@ steps on it). Values are the file's own plus the study's changes (+1 kg of body 
 body CoM 4 cm lower and higher, the fore-aft CoM 1 and 2 mm either way, the foot offset 2.5 mm
 either way) and foot radii 0.20..0.30 m; `--only NAME` keeps the rows of one parameter.
 
-Run: .venv/bin/python tools/study_sensitivity.py [--params FILE] [--seconds S]
+The walks have the robot's spread of the parameter file (docs/sim.md, "The robot's spread")
+unless `--no-spread`; the tables of docs/plant.md were measured before it existed
+(`--no-spread` repeats them).
+
+Run: .venv/bin/python tools/study_sensitivity.py [--params FILE] [--seconds S] [--no-spread]
      .venv/bin/python tools/study_sensitivity.py --robustness [--only NAME] [--floor-seeds N] [--jobs N]
 """
 from __future__ import annotations
@@ -30,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
 from core.errors import UserError  # noqa: E402
+from sim.loop.spread import without_spread  # noqa: E402
 from sim.studies.sweep import Axis, parse_axis, run_sweep  # noqa: E402
 
 # (what the study says, sweep setting)
@@ -119,9 +124,12 @@ def main() -> int:
                     help=f"with --robustness: only this parameter ({', '.join(r[0] for r in ROBUSTNESS)})")
     ap.add_argument("--floor-seeds", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=None)
+    ap.add_argument("--no-spread", action="store_true", help="walk without the robot's spread")
     args = ap.parse_args()
     try:
         doc = read_toml(args.params)
+        if args.no_spread:
+            doc = without_spread(doc)
         if args.robustness:
             unknown = [n for n in args.only if n not in [r[0] for r in ROBUSTNESS]]
             if unknown:

@@ -9,7 +9,10 @@ half angle) or a point inside the arc. Then, over every steady swing, the least 
 of the three phases: knee flexing (lift-off to the knee's largest flexion), knee extending
 (from there to the knee locked), and knee locked (to touch-down). docs/plant.md, "The foot".
 
-Run: .venv/bin/python tools/swing_clearance.py [--params FILE] [--set SECTION.KEY=VALUE ...]
+The walk has the robot's spread of the parameter file unless `--no-spread` (docs/plant.md's
+figures are without it).
+
+Run: .venv/bin/python tools/swing_clearance.py [--params FILE] [--set SECTION.KEY=VALUE ...] [--no-spread]
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
 from core.errors import UserError  # noqa: E402
+from sim.loop.spread import without_spread  # noqa: E402
 from sim.plant.floor import Floor  # noqa: E402
 from sim.studies.sweep import cosim_at, parse_axis  # noqa: E402
 
@@ -48,6 +52,7 @@ def main() -> int:
     ap.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--no-spread", action="store_true", help="walk without the robot's spread")
     ap.add_argument("--after", type=float, default=8.0, help="print the first swing after this time")
     args = ap.parse_args()
     try:
@@ -56,6 +61,8 @@ def main() -> int:
             axis = parse_axis(setting)
             point[axis.name] = axis.values[0]
         doc = read_toml(args.params)
+        if args.no_spread:
+            doc = without_spread(doc)
         run = cosim_at(doc, str(args.params), point, seed=0, floor=Floor.level()).run(max_time_s=args.seconds)
     except UserError as err:
         print(f"swing_clearance: {err}", file=sys.stderr)
