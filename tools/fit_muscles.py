@@ -1,6 +1,6 @@
 """Fit the five uncertain muscle figures (and the body CoM) to the study's published gait.
 
-Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com]] [--fastest N]
+Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com] [--clearance M]] [--fastest N]
 
 `maxloop fit` fits the model to a recorded walk (docs/fit.md). The study's robot left no log,
 only its published gait figures, so this tool fits those, with the same fitting code: the
@@ -33,6 +33,10 @@ BOUNDS = {"stiffness_per_mpa_n_m": (3e3, 1e5), "end_stiffness_n_m": (5e3, 1e6),
           "fill_time_constant_s": (0.05, 0.5), "com_forward_m": (-0.03, 0.03)}
 FIT_WALK_S = 20.0
 FIT_SKIP_STEPS = 6
+# --clearance: a least swing-foot clearance the fit aims at (m; 0: none), each mm short of it
+# weighing as much as one tolerance of a gait figure (docs/plant.md, "The foot")
+CLEARANCE_TARGET_M = 0.0
+CLEARANCE_SCALE_M = 0.001
 # finite-difference steps, as for maxloop fit (host/fit.py): 3 % of the value, the CoM 0.5 mm
 RELATIVE_STEP = 0.03
 COM_STEP_M = 0.0005
@@ -58,6 +62,8 @@ def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S)
         ref, tolerance = reference_of(p, summary_key)
         return (g[figure] - ref) / tolerance
 
+    clearance = ([max(0.0, CLEARANCE_TARGET_M - g["min_clearance_m"]) / CLEARANCE_SCALE_M]
+                 if CLEARANCE_TARGET_M > 0.0 else [])
     return np.array([
         miss("step_length_m", "step_length_m"),
         miss("step_frequency_hz", "step_frequency_hz"),
@@ -70,6 +76,7 @@ def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S)
         max(0.0, g["pitch_max_rad"] - p.gait.body_pitch_max_rad) / 0.05,
         max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
         g["step_length_sd_m"] / 0.02,
+        *clearance,
     ])
 
 
@@ -185,6 +192,11 @@ def _walk_figures(args: tuple) -> dict:
 # firmware loop): every gait figure of the reference within its tolerance (docs/plant.md).
 COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "preload_m": 0.006128,
                "end_damping_n_s_m": 50.57, "fill_time_constant_s": 0.2081, "com_forward_m": 0.00258}
+# The same figures refitted with the study's 5 mm of clearance as a target (Nelder-Mead from
+# the default's figures, 160 walks, cost with --clearance 0.005: 0.28): 5.0 mm, every gait
+# figure in its tolerance (docs/plant.md, "The foot"). Not the default; --write-clearance-variant.
+CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409.0, "preload_m": 0.00794,
+                     "end_damping_n_s_m": 57.74, "fill_time_constant_s": 0.1821, "com_forward_m": 0.00254}
 
 
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
@@ -193,6 +205,7 @@ def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
     from host.fit_report import with_values
 
     dotted = {("body." if k == "com_forward_m" else "muscle_fit.") + k: v for k, v in values.items()}
+    dst.parent.mkdir(parents=True, exist_ok=True)
     dst.write_text(with_values(src.read_text(encoding="utf-8"), dotted), encoding="utf-8")
 
 
@@ -207,9 +220,22 @@ def main() -> int:
     ap.add_argument("--params", default=None, help="the file to start from (default sim/config/max.toml)")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max_published.toml with the calibrated figures")
+    ap.add_argument("--write-clearance-variant", metavar="PATH", default="",
+                    help="write a copy of sim/config/max.toml with the clearance refit's figures")
+    ap.add_argument("--clearance", type=float, default=0.0, metavar="M",
+                    help="also aim at this least swing-foot clearance, m (e.g. 0.005: the study's 5 mm)")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
                     help="N random samples of the five figures: the fastest walkers found")
     args = ap.parse_args()
+    global CLEARANCE_TARGET_M
+    CLEARANCE_TARGET_M = args.clearance
+    if args.write_clearance_variant:
+        from core.config import CONFIG_DIR
+
+        write_variant(CONFIG_DIR / "max.toml", Path(args.write_clearance_variant), CLEARANCE_VARIANT)
+        load_params(args.write_clearance_variant)
+        print(f"wrote {args.write_clearance_variant}: {CLEARANCE_VARIANT}")
+        return 0
     if args.write_com_variant:
         from core.config import CONFIG_DIR
 
