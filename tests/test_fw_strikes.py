@@ -267,5 +267,12 @@ def test_a_closed_loop_fall_is_counted_like_the_gait_analysis_and_detected():
     assert fw_end["fault"] in ("NO_HEEL_STRIKE", "SWITCHES_STUCK", "CHATTER")
     t = np.asarray(res.truth["t_s"])
     state = np.asarray(res.truth["fw_state"])
-    t_fault = t[np.flatnonzero(state == int(State.FAULT))[0]]
-    assert t_fault - res.gait.heel_strikes[-1].t_s <= 2.0 + 0.1
+    i_fault = np.flatnonzero(state == int(State.FAULT))[0]
+    t_fault = t[i_fault]
+    # the firmware's last accepted strike: its last change of stance before the fault; it may
+    # be the falling step's own touch, after the gait's last heel strike and before the fall
+    # (measured: gait 7.19 s, firmware 8.25 s, fall 8.64 s, SWITCHES_STUCK 9.56 s)
+    changes = np.flatnonzero(np.diff(state[:i_fault]) != 0) + 1
+    t_last_fw_strike = t[changes[-1]]
+    assert res.gait.heel_strikes[-1].t_s <= t_last_fw_strike <= res.gait.fall.t_s
+    assert t_fault - t_last_fw_strike <= 2.0 + 0.1

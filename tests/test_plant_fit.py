@@ -1,10 +1,11 @@
 """The calibrated default (sim/config/max.toml) against the published figures (max_published.toml).
 
-The default file is the calibrated Max: the five muscle figures fitted together with a +2.58 mm
-fore-aft body CoM (tools/fit_muscles.py --fit --with-com) and the gas dead volume; its gait is
+The default file is the calibrated Max: the five muscle figures fitted together with a +2.54 mm
+fore-aft body CoM (tools/fit_muscles.py --fit --with-com --clearance 0.005) and the gas dead volume; its gait is
 checked against the issue's tolerances by tests/test_walk_level.py. Here: the calibrated figures
-are exactly those its [calibrated] section names, the tool's COM_VARIANT written into the
-published file gives the default's mechanics, and that walker keeps the reference gait over 40 s."""
+are exactly those its [calibrated] section names and the tool's CLEARANCE_VARIANT (the gait fit
+with the study's 5 mm clearance as a target); COM_VARIANT (the gait-only calibration) written
+into the published file walks the reference gait over 40 s too."""
 from __future__ import annotations
 
 import importlib.util
@@ -111,7 +112,7 @@ def test_written_variant_of_the_default_changes_the_tables_not_their_mentions(tm
 
 def test_the_default_is_the_published_file_with_its_calibrated_figures():
     """Every number in which the default differs from the published file is named in its
-    [calibrated] section, and every named one differs; the variant's six figures among them."""
+    [calibrated] section, and every named one differs; the clearance variant's six among them."""
     default, published = load_params(), load_params(PUBLISHED_PATH)
     named = calibrated_figures(default)
     assert calibrated_figures(published) == {}
@@ -120,6 +121,6 @@ def test_the_default_is_the_published_file_with_its_calibrated_figures():
               if isinstance(value, (int, float)) and published.raw[section][key] != value}
     assert differ == set(named)
     tool = _fit_tool()
-    for name, value in tool.COM_VARIANT.items():
+    for name, value in tool.CLEARANCE_VARIANT.items():
         section = "body" if name == "com_forward_m" else "muscle_fit"
         assert named[f"{section}.{name}"][0] == value

@@ -76,5 +76,5 @@ def test_the_calibrated_figures_are_read_with_their_values():
     from sim.plant.params import calibrated_figures
 
     named = calibrated_figures(load_params())
-    assert named["body.com_forward_m"][0] == load_params().body.com_forward_m == 0.00258
+    assert named["body.com_forward_m"][0] == load_params().body.com_forward_m == 0.00254
     assert "gas.dead_volume_cm3" in named and all(why for _, why in named.values())

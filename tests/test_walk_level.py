@@ -117,24 +117,18 @@ def test_without_the_latch_pulse_the_swing_foot_scuffs():
     assert len(gait.steps) <= 2
 
 
-def test_a_launch_from_standing_walks_ten_steps_and_walks_on():
-    """[launch_standing]: legs almost parallel, FRONT filled while held, the outer knee bent.
-    On the published-CoM walker (max_published.toml): the calibrated default does not walk from
-    any standing hold found (docs/plant.md, "The standing launch"; the next test)."""
-    result = Cosim(PUBLISHED, LOOP, seed=0, launch="standing").run(max_time_s=30.0, max_steps=20)
+@pytest.mark.parametrize("which", ["default", "published"])
+def test_a_launch_from_standing_walks_ten_steps_and_walks_on(which):
+    """[launch_standing]: legs almost parallel, FRONT filled while held, the outer knee bent;
+    the calibrated default and the published-CoM walker (max_published.toml) alike. (The
+    gait-only calibration, 2.8 mm of clearance, fell from every hold tried: docs/plant.md.)"""
+    params, step_m = (PARAMS, 0.35) if which == "default" else (PUBLISHED, 0.32)
+    result = Cosim(params, LOOP, seed=0, launch="standing").run(max_time_s=30.0, max_steps=20)
     gait = result.gait
     assert not gait.fell, f"fell: {gait.fall}"
     assert gait.stopped_s is None
-    assert len(gait.steps) >= 10
-    # it walks on after the tenth step, into the default walker's gait
+    # it walks on after the tenth step, into that walker's own gait
     assert len(gait.steps) >= 20
     later = gait.steps[10:]
-    assert sum(s.length_m for s in later) / len(later) == pytest.approx(0.32, abs=0.035)
+    assert sum(s.length_m for s in later) / len(later) == pytest.approx(step_m, abs=0.035)
     assert result.meta["firmware_end"]["fault"] == "NONE"
-
-
-@pytest.mark.xfail(strict=True, reason="the calibrated default falls from the standing hold (1.5 s, foot "
-                   "scuff) and from 300 random holds around it (docs/plant.md, 'The standing launch')")
-def test_the_calibrated_default_walks_from_standing():
-    result = Cosim(PARAMS, LOOP, seed=0, launch="standing").run(max_time_s=20.0)
-    assert not result.gait.fell and len(result.gait.steps) >= 10
