@@ -194,8 +194,8 @@ def test_end_states_read_from_a_telemetry_log_lie_on_the_walker_s_cycle(tmp_path
     steady = np.array(points[2:])
     # the telemetry frame before the switch closes is up to 20 ms before the strike, at most
     # 2 mm of foot height more than our 3 mm section: near the section's fixed point
-    # (0.572 rad, 0.97 rad/s), within an encoder count and the gyro's filtering
+    # (0.570 rad, 1.04 rad/s), within an encoder count and the gyro's filtering
     assert np.abs(steady[:, 0] - 0.57).max() < 0.04
-    assert np.abs(steady[:, 1] - 0.97).max() < 0.2
+    assert np.abs(steady[:, 1] - 1.04).max() < 0.2
     with pytest.raises(UserError):
         log_end_states(tmp_path / "missing", DEFAULT_PARAMS_PATH)

@@ -72,14 +72,13 @@ def test_launch_points_are_seeded_and_scale_with_the_spread():
 
 @pytest.mark.slow
 def test_the_default_walker_is_stable_and_recovers_from_scattered_launches():
-    """Measured on the calibrated default (16 launches scattered +-15 %, 40 s): 2 fall (foot
-    scuff; the published-CoM walker: none); from the 14 that walk the largest multiplier of the
-    stride map is 0.55 (outer) and 0.55 (inner). Here 8 launches, 30 s: 1 falls, 0.50 and 0.58."""
+    """Measured on the calibrated default (8 launches scattered +-15 %, 30 s): none fall; the
+    largest multiplier of the stride map 0.42 (outer) and 0.48 (inner). (The gait-only
+    calibration, 2.8 mm of clearance: 1 of 8 fell.)"""
     walks = walk_launches(DOC, str(DEFAULT_PARAMS_PATH), launch_points(DOC, 8, 1.0, seed=0), 30.0)
-    walking = [w for w in walks if not w.fell]
-    assert len(walking) >= 7
+    assert not any(w.fell for w in walks)
     for section in ("outer", "inner"):
-        m = estimate(walking, section)
+        m = estimate(walks, section)
         assert m.stable and m.largest < 0.8, (section, m.eigenvalues)
         assert m.strides >= 12
 

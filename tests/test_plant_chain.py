@@ -36,8 +36,7 @@ def test_tight_chains_hold_the_body_on_the_bisector(tight_error):
     assert tight_error < 0.01
 
 
-# 0.04 rad of slack fells the calibrated default at 5.8 s (foot scuff); 0.03 it walks.
-@pytest.mark.parametrize("slack_rad", [0.01, 0.03])
+@pytest.mark.parametrize("slack_rad", [0.01, 0.04])
 def test_chain_slack_lets_the_body_stray_of_order_the_slack(slack_rad, tight_error):
     err = _largest_bisection_error(slack_rad)
     assert slack_rad / 4 <= err <= slack_rad / 4 + 2 * tight_error

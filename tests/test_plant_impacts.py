@@ -88,7 +88,7 @@ def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
     stance foot free (it lifts off: its point moves up after the impact, as in the study).
     pymunk: all the robot loses in the 50 ms from the step before contact, the heel strike
     itself and the ringing of the compliant chains it excites. Measured on the calibrated
-    default: 0.185..0.201 J ideal, 8.0..12.5 % more in pymunk (never less: the solver only adds
+    default: 0.209..0.227 J ideal, 7.2..9.7 % more in pymunk (never less: the solver only adds
     loss; the published-CoM walker: 0.29..0.32 J, 2.5..4.3 % more)."""
     heels = [e for e in watched if e["kind"] == "heel"]
     assert len(heels) >= 8
@@ -97,19 +97,20 @@ def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
         ideal = plastic_impact(e["state"], feet_on_floor=feet)
         assert ideal.foot_velocity_after_m_s[1 - e["leg"]][1] > 0.05      # old foot lifts off
         assert 0.15 < ideal.loss_j < 0.25
-        # the solver's iterated impulses and the chains' ringing: measured 8.0..12.5 % over
+        # the solver's iterated impulses and the chains' ringing: measured 7.2..9.7 % over
         assert ideal.loss_j <= e["pymunk_loss_j"] <= 1.15 * ideal.loss_j, e["t"]
 
 
 @pytest.mark.slow
 def test_pymunk_knee_strikes_lose_what_the_ideal_impact_loses(watched):
     """Ideal: the swing knee locks, the stance foot stays on the floor, bisecting constraint.
-    Measured: 0.20..0.22 J ideal, pymunk within 0.5 %."""
+    Measured on the calibrated default: 0.280..0.296 J ideal (the published-CoM walker
+    0.20..0.22 J), pymunk within 1.2 %."""
     knees = [e for e in watched if e["kind"] == "knee"]
     assert len(knees) >= 8
     for e in knees:
         stance = 1 - e["leg"]
         feet = (stance == 0, stance == 1)
         ideal = plastic_impact(e["state"], feet_on_floor=feet)
-        assert 0.1 < ideal.loss_j < 0.3
+        assert 0.2 < ideal.loss_j < 0.4
         assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.02), e["t"]
