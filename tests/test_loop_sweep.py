@@ -86,7 +86,7 @@ def test_a_value_out_of_range_is_refused_before_any_walk_naming_the_key():
 @pytest.mark.slow
 def test_moving_the_body_com_forward_makes_the_default_walker_faster():
     """The study's speed knob (SPEC "Sensitivity"), in two walks run by two workers: measured
-    0.294 m/s at -1 mm and 0.372 m/s at +1 mm (docs/plant.md, "Why the default is slow")."""
+    0.283 m/s at -1 mm and 0.373 m/s at +1 mm (docs/sweep.md; the published-CoM walker 0.294 and 0.372)."""
     result = run_sweep(DOC, SOURCE, [parse_axis("body.com_forward_m=-0.001,0.001")],
                        seconds=20.0, jobs=2)
     back, front = result.rows
