@@ -82,3 +82,28 @@ def test_sweep_and_stability_on_a_local_cluster_equal_the_pool(tmp_path):
 def test_sweep_refuses_a_scheduler_it_cannot_reach():
     from host.cli import main
     assert main(["sweep", "--set", "body.com_forward_m=0", "--seconds", "2", "--scheduler", "nonsense"]) == 2
+
+
+def _negate(x: int) -> int:
+    return -x
+
+
+def test_a_dask_study_walks_in_batches_and_streams_every_result_to_its_store(tmp_path):
+    """Batches of walks per Dask task (dask_batch_size): every key once, in the store, the same
+    results as the pool; a second run with the same store walks nothing again."""
+    from sim.studies.executor import BATCH_MAX, ResultStore, dask_batch_size
+
+    keyed = [(str(i), i) for i in range(70)]
+    assert dask_batch_size(70, 2) == BATCH_MAX > 1 and dask_batch_size(10, 2) == 1
+    with Executor(2) as pool:
+        by_pool = pool.stream(_negate, keyed)
+    seen: list[int] = []
+    with ResultStore(tmp_path / "walks.jsonl", {"study": "test"}) as store, \
+            Executor(2, "local") as dask:
+        by_dask = dask.stream(_negate, keyed, store=store, progress=lambda done, total: seen.append(done))
+    assert by_dask == by_pool == {str(i): -i for i in range(70)}
+    assert seen[-1] == 70 and seen == sorted(seen)
+    with ResultStore(tmp_path / "walks.jsonl", {"study": "test"}) as store:
+        assert store.results == by_pool
+        with Executor(2, "local") as dask:
+            assert dask.stream(_negate, keyed, store=store) == by_pool

@@ -136,6 +136,22 @@ def _checked_call(fn: Callable[[A], R], item: A, identity: Identity | None) -> t
     return ("ok", fn(item))
 
 
+def _checked_batch(fn: Callable[[A], R], items: Sequence[A], identity: Identity | None) -> list:
+    """On a Dask worker: _checked_call for each item of a batch, in order."""
+    return [_checked_call(fn, item, identity) for item in items]
+
+
+def dask_batch_size(todo: int, jobs: int) -> int:
+    """Walks per Dask task: on a LocalCluster the scheduler runs in the client's process and
+    costs a few ms of CPU per task, taken from the workers on a machine with as many cores as
+    workers; batches of up to BATCH_MAX cut that while leaving every worker at least 8 tasks,
+    so a slow walk does not hold the study's end and Ctrl-C loses at most a batch per worker."""
+    return max(1, min(BATCH_MAX, todo // (8 * jobs)))
+
+
+BATCH_MAX = 4
+
+
 def _unwrap(packed: tuple) -> Any:
     if packed[0] == "refused":
         raise UserError(packed[1], packed[2])
@@ -286,21 +302,27 @@ class Executor:
                 if progress:
                     progress(done, total)
             return out
-        pending: dict[Future, str] = {}
+        size = dask_batch_size(len(todo), self.jobs) if self._client is not None else 1
+        pending: dict[Future, list[str]] = {}
         try:
-            for k, it in todo:
-                pending[self._submit(fn, it)] = k
+            for start in range(0, len(todo), size):
+                batch = todo[start:start + size]
+                fut = (self._submit(fn, batch[0][1]) if size == 1 else
+                       self._pool.submit(_checked_batch, fn, [it for _, it in batch], self.identity))
+                pending[fut] = [k for k, _ in batch]
             while pending:
                 finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    key = pending.pop(fut)
-                    result = _unwrap(fut.result())
-                    out[key] = result
-                    if store is not None:
-                        store.append(key, result)
-                    done += 1
-                    if progress:
-                        progress(done, total)
+                    keys = pending.pop(fut)
+                    packed = fut.result()
+                    for key, one in zip(keys, packed if size > 1 else [packed]):
+                        result = _unwrap(one)
+                        out[key] = result
+                        if store is not None:
+                            store.append(key, result)
+                        done += 1
+                        if progress:
+                            progress(done, total)
         finally:
             self._cancel(pending)
         return out
