@@ -205,21 +205,15 @@ def test_a_start_on_the_basin_section_walks_on_the_pic_as_on_the_host(pic, walks
     "Strikes"), so the muscles switch over (BACK on) within ~20 ms of the start and the walk
     goes on, on the image as on the host build, valve event for valve event."""
     from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.plant.params import params_from_mapping
-    from sim.plant.pneumatics import ALL_VALVES
     from sim.loop.spread import without_spread
-    from sim.studies.basin import LATCH_OUTER, fixed_point
-    from sim.studies.endstate import start_state
-    from sim.studies.sweep import cosim_at
+    from sim.studies.basin import fixed_point
+    from sim.studies.endstate import walk_in_progress
 
     doc, source = without_spread(read_toml(DEFAULT_PARAMS_PATH)), str(DEFAULT_PARAMS_PATH)
-    start = start_state(params_from_mapping(doc, source), fixed_point(doc, source, seconds=10.0))
+    fixed = fixed_point(doc, source, seconds=10.0)
     runs = {}
     for name, fw in (("host", Firmware()), ("pic", pic)):
-        c = cosim_at(doc, source, {}, seed=0, initial=start, valve_mask=ALL_VALVES & ~LATCH_OUTER,
-                     firmware=fw)
-        c.run(max_time_s=0.07)              # the launch pulse masked, as walk_from does
-        c.valves.mask = ALL_VALVES
+        c = walk_in_progress(doc, source, fixed, seed=0, firmware=fw)   # as walk_from starts
         runs[name] = c.run(max_time_s=3.0)
     host, image = runs["host"], runs["pic"]
     back_on = next(ms for ms, v in valve_events(host.truth) if v & 0x02)

@@ -40,7 +40,7 @@ import numpy as np
 from core.errors import UserError
 from sim.loop.spread import without_spread
 from sim.plant.floor import Floor
-from sim.studies.endstate import SECTION_HEIGHT_M, EndState, section_crossings, start_state
+from sim.studies.endstate import SECTION_HEIGHT_M, EndState, section_crossings, walk_in_progress
 
 OUTCOMES = ("walks", "survives", "falls_forward_scuff", "falls_forward", "falls_backward",
             "knee_collapse", "stops")
@@ -50,7 +50,6 @@ SCALE = np.array([0.05, 0.25, 0.25])
 RETURN_TOL = 0.5           # scaled distance from the fixed point that counts as back on the cycle
 RETURN_CROSSINGS = 2       # ... on this many section crossings in a row
 STRIDE_MAX_S = 3.0         # simulated time allowed for one stride before the walker counts as stopped
-LATCH_OUTER = 0x04
 
 
 @dataclass(frozen=True)
@@ -65,16 +64,6 @@ class StartSpec:
     seed: int = 0
     floor: Floor | None = None
     faults: tuple = ()                 # injected into the walk from the start (sim/loop/faults.py)
-
-
-def _cosim(spec: StartSpec):
-    from sim.plant.params import params_from_mapping
-    from sim.plant.pneumatics import ALL_VALVES
-    from sim.studies.sweep import cosim_at
-
-    start = start_state(params_from_mapping(spec.doc, spec.source), spec.start)
-    return cosim_at(without_spread(spec.doc), spec.source, {}, seed=spec.seed, floor=spec.floor, initial=start,
-                    valve_mask=ALL_VALVES & ~LATCH_OUTER, faults=spec.faults)
 
 
 def fall_outcome(truth: Mapping[str, np.ndarray], gait) -> str:
@@ -93,18 +82,11 @@ def scaled_distance(x: EndState, fixed: EndState) -> float:
 
 
 def walk_from(spec: StartSpec) -> dict[str, Any]:
-    """Walk from a start on the section until its outcome is decided (module text).
-
-    The firmware's launch pulses LATCH_OUTER, which would release the coming stance knee
-    (docs/firmware.md, "Launch"); it is masked until the pulse is over, so the start is the
-    walk in progress (sim/studies/endstate.py)."""
-    from sim.plant.pneumatics import ALL_VALVES
-
+    """Walk from a start on the section until its outcome is decided (module text): the walk
+    in progress (sim/studies/endstate.py walk_in_progress), the deterministic walker."""
     cpu0 = time.process_time()
-    c = _cosim(spec)
-    fwp = c.fw.params
-    c.run(max_time_s=(fwp.debounce_ms + fwp.launch_delay_ms + fwp.latch_pulse_ms + 5) * 1e-3)
-    c.valves.mask = ALL_VALVES
+    c = walk_in_progress(without_spread(spec.doc), spec.source, spec.start, seed=spec.seed,
+                         floor=spec.floor, faults=spec.faults)
     outcome, strides, distances = None, 0, []
     result = None
     while outcome is None:

@@ -114,6 +114,23 @@ def start_state(params, end: EndState):
     return state_from_launch(params, lp, "end_state")
 
 
+def walk_in_progress(doc: Mapping[str, Any], source: str, end: EndState, **cosim_kw: Any):
+    """The closed loop started on the section at `end`, its firmware launched: the walk in
+    progress. The launch's LATCH_OUTER pulse would release the coming stance knee (module
+    text), so the valve is masked until the pulse is over; `cosim_kw` go to the Cosim (seed,
+    floor, faults). Returns the Cosim, ready for its next `run`."""
+    from sim.plant.params import params_from_mapping
+    from sim.plant.pneumatics import ALL_VALVES, LATCH_OUTER
+    from sim.studies.sweep import cosim_at
+
+    start = start_state(params_from_mapping(doc, source), end)
+    c = cosim_at(doc, source, {}, initial=start, valve_mask=ALL_VALVES & ~LATCH_OUTER, **cosim_kw)
+    fwp = c.fw.params
+    c.run(max_time_s=(fwp.debounce_ms + fwp.launch_delay_ms + fwp.latch_pulse_ms + 5) * 1e-3)
+    c.valves.mask = ALL_VALVES
+    return c
+
+
 def section_crossings(truth: Mapping[str, np.ndarray], heel_strikes, since_index: int = 0,
                       height_m: float = SECTION_HEIGHT_M) -> list[EndState]:
     """The walk's states on the section: for every heel strike of SECTION_FOOT after trace row

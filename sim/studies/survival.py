@@ -39,8 +39,8 @@ import numpy as np
 from core.errors import UserError
 from sim.loop.spread import without_spread
 from sim.plant.floor import Floor
-from sim.studies.basin import LATCH_OUTER, SCALE
-from sim.studies.endstate import EndState, start_state
+from sim.studies.basin import SCALE
+from sim.studies.endstate import EndState, walk_in_progress
 
 DISTURBANCES: dict[str, dict[str, Any]] = {
     "step_down": {"sizes": (0.0, 0.002, 0.004, 0.006, 0.008, 0.010, 0.015), "unit": "mm", "scale": 1e3,
@@ -104,29 +104,14 @@ def floor_of(spec: SurvivalSpec) -> Floor:
     return Floor.level()
 
 
-def _cosim(spec: SurvivalSpec, floor: Floor, start: EndState):
-    from sim.plant.params import params_from_mapping
-    from sim.plant.pneumatics import ALL_VALVES
-    from sim.studies.sweep import cosim_at
-
-    initial = start_state(params_from_mapping(spec.doc, spec.source), start)
-    return cosim_at(spec.doc, spec.source, {}, seed=spec.seed, floor=floor, initial=initial,
-                    valve_mask=ALL_VALVES & ~LATCH_OUTER, faults=spec.faults)
-
-
-def _launch(c) -> None:
-    """The firmware's launch with LATCH_OUTER masked (sim/studies/basin.py walk_from)."""
-    from sim.plant.pneumatics import ALL_VALVES
-    p = c.fw.params
-    c.run(max_time_s=(p.debounce_ms + p.launch_delay_ms + p.latch_pulse_ms + 5) * 1e-3)
-    c.valves.mask = ALL_VALVES
+def _walk_in_progress(spec: SurvivalSpec, floor: Floor, start: EndState):
+    return walk_in_progress(spec.doc, spec.source, start, seed=spec.seed, floor=floor, faults=spec.faults)
 
 
 def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
     """One disturbed walk: did it take `steps_after` steps after the disturbance?"""
     cpu0 = time.process_time()
-    c = _cosim(spec, floor_of(spec), scattered_start(spec.cycle.fixed, spec.seed))
-    _launch(c)
+    c = _walk_in_progress(spec, floor_of(spec), scattered_start(spec.cycle.fixed, spec.seed))
     result = None
     arrived_at = None                 # steps completed when the disturbance arrived
     if spec.kind == "push":
@@ -166,8 +151,7 @@ def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
 def cycle_of(doc: Mapping[str, Any], source: str, fixed: EndState, seed: int = 0) -> Cycle:
     """Walk undisturbed from the fixed point: where the first heel strike lands, the steps' length and time."""
     spec = SurvivalSpec(without_spread(doc), source, Cycle(fixed, 0.0, 0.3, 1.0), "push", 0.0, 0.0, seed)
-    c = _cosim(spec, Floor.level(), fixed)
-    _launch(c)
+    c = _walk_in_progress(spec, Floor.level(), fixed)
     result = c.run(max_time_s=20.0, max_steps=8)
     g = result.gait
     if g.fall is not None or len(g.steps) < 6:
