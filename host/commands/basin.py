@@ -12,7 +12,6 @@ survives. docs/basin.md.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import time
@@ -22,12 +21,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
+from host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from host.study_options import add_walk_options, walk_options
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
-RUNS_DIR = Path("runs")
-STORE_NAME = "walks.jsonl"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -112,8 +110,7 @@ def run(args: argparse.Namespace) -> int:
                 "body_rate_rad_s": list(args.body_rate), "grid": grid, "coarse": args.coarse,
                 "stance_rates_rad_s": list(section.stance_rates), "strides": args.strides,
                 "seed": args.seed, "faults": [f.text for f in faults]}
-    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
-    out_dir = args.out or RUNS_DIR / f"basin-{digest}"
+    out_dir = resumable_dir(args.out, "basin", settings)
     make_out_dir(out_dir)
     store = ResultStore(out_dir / STORE_NAME, {**settings, "fixed_point": fixed.as_dict()})
     resumed = len(store.results)
@@ -122,8 +119,7 @@ def run(args: argparse.Namespace) -> int:
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]{task.description}[/bold]"), BarColumn(), MofNCompleteColumn(),
                      TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
-        status.print(f"{ex.kind}" + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
-                      + (f"; resuming: {resumed} walks already in {out_dir / STORE_NAME}" if resumed else ""))
+        status.print(executor_line(ex, resumed, out_dir))
         task = bar.add_task("basin section", total=0)
 
         def stream(keyed):
@@ -147,8 +143,7 @@ def run(args: argparse.Namespace) -> int:
                                         max_strides=args.strides, seed=args.seed, faults=faults)
         except KeyboardInterrupt:
             store.close()
-            status.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
-                          f"{out_dir / STORE_NAME}; run the same command again to resume")
+            status.print(interrupted_line(len(store.results), out_dir))
             return 130
         wall = time.perf_counter() - wall0
     store.close()

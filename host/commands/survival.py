@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -21,12 +20,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.errors import UserError
+from host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from host.study_options import add_walk_options, spread_off, walk_options
 from host.output import add_json_option, emit_json, result_console, status_console
 from host.outdir import make_out_dir
 
-RUNS_DIR = Path("runs")
-STORE_NAME = "walks.jsonl"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -98,8 +96,7 @@ def run(args: argparse.Namespace) -> int:
                 "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
                 "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps,
                 "faults": [f.text for f in faults], "spread_off": list(spread_off(args))}
-    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
-    out_dir = args.out or RUNS_DIR / f"survival-{digest}"
+    out_dir = resumable_dir(args.out, "survival", settings)
     make_out_dir(out_dir)
     cycle_doc = {"fixed_point": fixed.as_dict(), "first_strike_x_m": cycle.first_strike_x_m,
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
@@ -110,16 +107,14 @@ def run(args: argparse.Namespace) -> int:
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),
                      TimeElapsedColumn(), console=status) as bar:
-        status.print(ex.kind + (f"; Dask dashboard: {ex.dashboard_link}" if ex.dashboard_link else "")
-                      + (f"; resuming: {resumed} walks already in {out_dir / STORE_NAME}" if resumed else ""))
+        status.print(executor_line(ex, resumed, out_dir))
         task = bar.add_task("walks", total=len(keyed))
         try:
             results = ex.stream(walk_disturbed, keyed, store,
                                 lambda n, total: bar.update(task, completed=n))
         except KeyboardInterrupt:
             store.close()
-            status.print(f"[yellow]interrupted[/yellow]: {len(store.results)} walks kept in "
-                          f"{out_dir / STORE_NAME}; run the same command again to resume")
+            status.print(interrupted_line(len(store.results), out_dir))
             return 130
     wall = time.perf_counter() - wall0
     store.close()
