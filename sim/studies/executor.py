@@ -137,7 +137,7 @@ def _checked_call(fn: Callable[[A], R], item: A, identity: Identity | None) -> t
 
 
 def _checked_batch(fn: Callable[[A], R], items: Sequence[A], identity: Identity | None) -> list:
-    """On a Dask worker: _checked_call for each item of a batch, in order."""
+    """On a worker: _checked_call for each item of a batch, in order."""
     return [_checked_call(fn, item, identity) for item in items]
 
 
@@ -302,20 +302,19 @@ class Executor:
                 if progress:
                     progress(done, total)
             return out
+        # one walk per task on the pool (a Ctrl-C loses only what runs); batches on Dask
         size = dask_batch_size(len(todo), self.jobs) if self._client is not None else 1
         pending: dict[Future, list[str]] = {}
         try:
             for start in range(0, len(todo), size):
                 batch = todo[start:start + size]
-                fut = (self._submit(fn, batch[0][1]) if size == 1 else
-                       self._pool.submit(_checked_batch, fn, [it for _, it in batch], self.identity))
+                fut = self._pool.submit(_checked_batch, fn, [it for _, it in batch], self.identity)
                 pending[fut] = [k for k, _ in batch]
             while pending:
                 finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
                 for fut in finished:
                     keys = pending.pop(fut)
-                    packed = fut.result()
-                    for key, one in zip(keys, packed if size > 1 else [packed]):
+                    for key, one in zip(keys, fut.result()):
                         result = _unwrap(one)
                         out[key] = result
                         if store is not None:
