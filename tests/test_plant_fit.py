@@ -18,7 +18,7 @@ from sim.loop.cosim import Cosim
 from sim.loop.config import load_loop_config
 from sim.loop.spread import SOURCES
 from core.config import CONFIG_DIR
-from sim.plant.params import DEFAULT_PARAMS_PATH, calibrated_figures, load_params
+from sim.plant.params import calibrated_figures, load_params
 
 PUBLISHED_PATH = CONFIG_DIR / "max_published.toml"
 
@@ -51,9 +51,8 @@ def test_variant_keeps_walking(variant_gait):
     assert not gait.fell and len(gait.steps) >= 45 and not gait.scuffs
 
 
-def test_variant_matches_the_reference_gait(variant_gait):
-    p, gait = variant_gait
-    s = gait.summary()
+def _assert_reference_gait(s: dict, p) -> None:
+    """Every gait figure of the summary `s` within the issue's tolerance of the reference."""
     ref, end = p.gait, p.end_state_sim
     assert s["step_length_m"] == pytest.approx(ref.step_length_m, abs=0.035)
     assert s["step_frequency_hz"] == pytest.approx(ref.step_frequency_hz, abs=0.12)
@@ -62,6 +61,12 @@ def test_variant_matches_the_reference_gait(variant_gait):
     assert s["end_state"]["body_rate_rad_s"] == pytest.approx(end.body_rate_rad_s, abs=0.25)
     assert s["knee_extension_s"] == pytest.approx(ref.knee_extended_after_swing_start_s, abs=0.15)
     assert s["body_pitch_max_rad"] <= 0.2
+
+
+def test_variant_matches_the_reference_gait(variant_gait):
+    p, gait = variant_gait
+    s = gait.summary()
+    _assert_reference_gait(s, p)
     assert s["min_clearance_m"] >= 0.002
     assert s["bisection_error_max_rad"] < 0.01
 
@@ -74,27 +79,18 @@ def test_written_variant_differs_only_in_the_six_figures(tmp_path):
     assert a.replace(body=b.body, muscle_fit=b.muscle_fit, source=b.source) == b
 
 
-def test_clearance_variant_clears_the_studys_5_mm_within_the_gait_tolerances(tmp_path):
-    """docs/plant.md "The foot": the refit aimed at 5 mm keeps every gait figure in tolerance.
-    30 s from the push launch: least clearance 4.8 mm over its steady steps (5.0 in the fit's
-    20 s walk, which drops six steps)."""
-    tool = _fit_tool()
-    path = tmp_path / "clear.toml"
-    tool.write_variant(CONFIG_DIR / "max.toml", path, tool.CLEARANCE_VARIANT)
-    p = load_params(path)
-    # the limit cycle as the fit walked it: without the robot's spread (with it, over its
-    # +-0.5 mm floor, the least clearance of a 30 s walk is 3.5 mm; the default's 1.8..2.1)
-    gait = Cosim(p, load_loop_config(path).without_spread(SOURCES)).run(max_time_s=30.0).gait
-    s, ref, end = gait.summary(), p.gait, p.end_state_sim
+def test_the_default_clears_the_studys_5_mm_within_the_gait_tolerances():
+    """docs/plant.md "The foot": the refit aimed at 5 mm (CLEARANCE_VARIANT, the default's
+    figures: the last test) keeps every gait figure in tolerance. 30 s from the push launch
+    without the robot's spread, the limit cycle as the fit walked it: least clearance 4.7..4.8
+    mm over its steady steps (the gait-only calibration: 2.8 mm; with the spread's +-0.5 mm
+    floor 3.0..3.5 mm)."""
+    p = load_params()
+    gait = Cosim(p, load_loop_config().without_spread(SOURCES)).run(max_time_s=30.0).gait
+    s = gait.summary()
     assert not gait.fell and not gait.scuffs
-    assert s["step_length_m"] == pytest.approx(ref.step_length_m, abs=0.035)
-    assert s["step_frequency_hz"] == pytest.approx(ref.step_frequency_hz, abs=0.12)
-    assert s["speed_m_s"] == pytest.approx(ref.speed_m_s, abs=0.05)
-    assert s["interleg_at_heelstrike_rad"] == pytest.approx(ref.interleg_at_heelstrike_rad, abs=0.05)
-    assert s["end_state"]["body_rate_rad_s"] == pytest.approx(end.body_rate_rad_s, abs=0.25)
-    assert s["knee_extension_s"] == pytest.approx(ref.knee_extended_after_swing_start_s, abs=0.15)
-    assert s["body_pitch_max_rad"] <= 0.2
-    assert s["min_clearance_m"] >= 0.0047          # the default: 2.8 mm
+    _assert_reference_gait(s, p)
+    assert s["min_clearance_m"] >= 0.0047
 
 
 def test_written_variant_of_the_default_changes_the_tables_not_their_mentions(tmp_path):
