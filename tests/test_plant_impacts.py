@@ -98,7 +98,7 @@ def test_pymunk_heel_strikes_lose_what_the_ideal_impact_loses(watched):
         assert ideal.foot_velocity_after_m_s[1 - e["leg"]][1] > 0.05      # old foot lifts off
         assert 0.15 < ideal.loss_j < 0.25
         # the solver's iterated impulses and the chains' ringing: measured 7.2..9.7 % over
-        assert ideal.loss_j <= e["pymunk_loss_j"] <= 1.15 * ideal.loss_j, e["t"]
+        assert ideal.loss_j <= e["pymunk_loss_j"] <= 1.12 * ideal.loss_j, e["t"]
 
 
 @pytest.mark.slow
@@ -112,5 +112,5 @@ def test_pymunk_knee_strikes_lose_what_the_ideal_impact_loses(watched):
         stance = 1 - e["leg"]
         feet = (stance == 0, stance == 1)
         ideal = plastic_impact(e["state"], feet_on_floor=feet)
-        assert 0.2 < ideal.loss_j < 0.4
+        assert 0.25 < ideal.loss_j < 0.33
         assert e["pymunk_loss_j"] == pytest.approx(ideal.loss_j, rel=0.02), e["t"]
