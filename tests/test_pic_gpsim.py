@@ -149,6 +149,15 @@ def timer_start_cycle(eeprom: bytes | None = None) -> int:
     return starts[0]
 
 
+def assert_valve_events_as_host(pic: list[tuple[float, int]], host_events) -> None:
+    """The same valve bytes in the same order; the host's change belongs to control tick
+    `tick_host`, and the PIC's pin changes while that tick runs, i.e. between its due instant
+    and the next one."""
+    assert [v for _, v in pic] == [v for _, v in host_events]
+    for (tick_pic, v), (tick_host, _) in zip(pic, host_events):
+        assert tick_host <= tick_pic < tick_host + 1, f"valves {v:#04x}: PIC at tick {tick_pic:.3f}, host {tick_host}"
+
+
 def pic_valve_events(res: GpsimResult, t0: int) -> list[tuple[float, int]]:
     """(control ticks since t0, valves byte) at each change of the RC0-RC3 output latch."""
     events, last = [], 0
@@ -182,11 +191,7 @@ def test_valve_pins_follow_the_host_library(walk, t0):
     host, res = walk
     pic = pic_valve_events(res, t0)
     assert len(host.valve_events) >= 12, "the script should make every valve action happen"
-    assert [v for _, v in pic] == [v for _, v in host.valve_events]
-    for (tick_pic, v), (tick_host, _) in zip(pic, host.valve_events):
-        # The host's change belongs to control tick `tick_host`; the PIC's pin changes while
-        # that tick runs, i.e. between its due instant and the next one.
-        assert tick_host <= tick_pic < tick_host + 1, f"valves {v:#04x}: PIC at tick {tick_pic:.3f}, host {tick_host}"
+    assert_valve_events_as_host(pic, host.valve_events)
 
 
 # ---- telemetry ----------------------------------------------------------------------------
@@ -357,9 +362,7 @@ def test_fault_paths_reach_the_safe_state_on_the_pins():
     gs.eeprom(block)
     res = gs.run_to(t1 + CONTROL_TCY * FAULT_MS + 1000).execute()
     events = pic_valve_events(res, t1)
-    assert [v for _, v in events] == [v for _, v in host.valve_events]
-    for (tick_pic, v), (tick_host, _) in zip(events, host.valve_events):
-        assert tick_host <= tick_pic < tick_host + 1, f"valves {v:#04x}: PIC at tick {tick_pic:.3f}, host {tick_host}"
+    assert_valve_events_as_host(events, host.valve_events)
     frames = complete(decode_all(res.uart_bytes)[0], FAULT_MS)
     assert frames == complete(host.frames, FAULT_MS)
     faults = [f.fault for f in frames]
@@ -423,9 +426,7 @@ def test_chatter_and_a_scuff_do_the_same_on_the_pic_as_on_the_host(t0):
     host = run_host(CHATTER_SCRIPT, CHATTER_MS, blank=True)
     res = pic_script(CHATTER_SCRIPT, CHATTER_MS, t0).run_to(t0 + CONTROL_TCY * CHATTER_MS + 1000).execute()
     events = pic_valve_events(res, t0)
-    assert [v for _, v in events] == [v for _, v in host.valve_events]
-    for (tick_pic, v), (tick_host, _) in zip(events, host.valve_events):
-        assert tick_host <= tick_pic < tick_host + 1, f"valves {v:#04x}: PIC at tick {tick_pic:.3f}, host {tick_host}"
+    assert_valve_events_as_host(events, host.valve_events)
     frames = complete(decode_all(res.uart_bytes)[0], CHATTER_MS)
     assert frames == complete(host.frames, CHATTER_MS)
     faults = [f.fault for f in frames]
