@@ -189,12 +189,13 @@ def _walk_figures(args: tuple) -> dict:
 
 
 # The joint fit of the five muscle figures and the body's fore-aft CoM (--fit --with-com, the
-# firmware loop): every gait figure of the reference within its tolerance (docs/plant.md).
+# firmware loop): every gait figure of the reference within its tolerance, 2.8 mm of clearance.
+# The gait-only calibration (docs/plant.md, "Calibrated figures"); --write-com-variant.
 COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "preload_m": 0.006128,
                "end_damping_n_s_m": 50.57, "fill_time_constant_s": 0.2081, "com_forward_m": 0.00258}
 # The same figures refitted with the study's 5 mm of clearance as a target (Nelder-Mead from
 # the default's figures, 160 walks, cost with --clearance 0.005: 0.28): 5.0 mm, every gait
-# figure in its tolerance (docs/plant.md, "The foot"). Not the default; --write-clearance-variant.
+# figure in its tolerance (docs/plant.md, "The foot"). The default's figures; --write-clearance-variant.
 CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409.0, "preload_m": 0.00794,
                      "end_damping_n_s_m": 57.74, "fill_time_constant_s": 0.1821, "com_forward_m": 0.00254}
 
@@ -219,9 +220,9 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=None, help="walks at once (default: one per core)")
     ap.add_argument("--params", default=None, help="the file to start from (default sim/config/max.toml)")
     ap.add_argument("--write-com-variant", metavar="PATH", default="",
-                    help="write a copy of sim/config/max_published.toml with the calibrated figures")
+                    help="write a copy of sim/config/max_published.toml with the gait-only calibration's figures")
     ap.add_argument("--write-clearance-variant", metavar="PATH", default="",
-                    help="write a copy of sim/config/max.toml with the clearance refit's figures")
+                    help="write a copy of sim/config/max_published.toml with the clearance refit's (the default's) figures")
     ap.add_argument("--clearance", type=float, default=0.0, metavar="M",
                     help="also aim at this least swing-foot clearance, m (e.g. 0.005: the study's 5 mm)")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
@@ -229,21 +230,16 @@ def main() -> int:
     args = ap.parse_args()
     global CLEARANCE_TARGET_M
     CLEARANCE_TARGET_M = args.clearance
-    if args.write_clearance_variant:
-        from core.config import CONFIG_DIR
+    for path, values in ((args.write_com_variant, COM_VARIANT),
+                         (args.write_clearance_variant, CLEARANCE_VARIANT)):
+        if path:
+            from core.config import CONFIG_DIR
 
-        write_variant(CONFIG_DIR / "max.toml", Path(args.write_clearance_variant), CLEARANCE_VARIANT)
-        load_params(args.write_clearance_variant)
-        print(f"wrote {args.write_clearance_variant}: {CLEARANCE_VARIANT}")
-        return 0
-    if args.write_com_variant:
-        from core.config import CONFIG_DIR
-
-        # the published file with the figures the default carries (it is the calibrated Max)
-        write_variant(CONFIG_DIR / "max_published.toml", Path(args.write_com_variant), COM_VARIANT)
-        load_params(args.write_com_variant)           # it must still load and check
-        print(f"wrote {args.write_com_variant}: {COM_VARIANT}")
-        return 0
+            # the study's published file with a variant's six figures
+            write_variant(CONFIG_DIR / "max_published.toml", Path(path), values)
+            load_params(path)                         # it must still load and check
+            print(f"wrote {path}: {values}")
+            return 0
     p = load_params(args.params)
     if args.fastest:
         fastest(p, args.fastest, log=lambda m: print(m, flush=True))
