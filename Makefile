@@ -19,6 +19,13 @@ SAN_FLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitiz
 LIB         := $(BUILD)/host/libmaxloop.so
 LIB_SAN     := $(BUILD)/host/libmaxloop_san.so
 PIL_LIB     := $(BUILD)/pil/libmaxloop_pil.so
+# the co-simulation's hot loop in C (sim/native/, sim/loop/native.py): no contraction of
+# a * b + c into one rounding, so that it computes what the Python loop computes, to the bit
+SIM_SRC     := $(wildcard sim/native/*.c)
+SIM_HDR     := $(wildcard sim/native/*.h)
+SIM_LIB     := $(BUILD)/sim/libmaxloop_sim.so
+CFLAGS_SIM  := -std=c99 -Wall -Wextra -Werror -pedantic -O2 -fPIC -ffp-contract=off \
+               -Isim/native -Ifirmware/src
 
 .PHONY: all venv lib firmware pil test sim bench clean help browser
 
@@ -37,7 +44,11 @@ $(VENV)/.installed: pyproject.toml constraints.txt tools/bootstrap_venv.sh
 	PYTHON=$(PYTHON) tools/bootstrap_venv.sh
 	@touch $@
 
-lib: $(LIB) $(LIB_SAN)
+lib: $(LIB) $(LIB_SAN) $(SIM_LIB)
+
+$(SIM_LIB): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_SIM) -shared -o $@ $(SIM_SRC) -lm
 
 $(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
 	@mkdir -p $(dir $@)

@@ -33,6 +33,7 @@ from sim.loop.faults import Faults, FaultSpec
 from sim.loop.gait import GaitResult, StepTracker, analyse
 from sim.loop.harness import Sensors, StopRule, Valves
 from sim.loop.launch import initial_state
+from sim.loop.native import NativeLoop, eligible as native_eligible
 from sim.loop.config import LoopConfig
 from sim.loop.spread import ValveJitter, launch_rates, streams
 from sim.plant.params import MaxParams
@@ -84,6 +85,8 @@ class _Hooks:
         self._step = [o.on_step for o in observers if hasattr(o, "on_step")]
         self._uart = [o.on_uart for o in observers if hasattr(o, "on_uart")]
         self._strike = [o.on_heel_strike for o in observers if hasattr(o, "on_heel_strike")]
+        self.wants_step, self.wants_uart, self.wants_strike = (bool(self._step), bool(self._uart),
+                                                               bool(self._strike))
         if not self._step:
             self.on_step = lambda: None          # the hot loop's call costs nothing then
 
@@ -117,11 +120,13 @@ class Cosim:
                  firmware: Firmware | None = None, firmware_params: dict | None = None,
                  valve_mask: int = ALL_VALVES, observers: list | None = None,
                  truth_dir: Path | None = None, faults: tuple[FaultSpec, ...] = (),
-                 initial: InitialState | None = None) -> None:
+                 initial: InitialState | None = None, native: bool | None = None) -> None:
         """`truth_dir`: stream the truth trace to `truth_dir/truth.parts/` as the walk goes
         (memory stays flat at any length); without it the trace stays in memory. `faults`:
         injected as the walk goes (sim/loop/faults.py). `initial`: start from this state
-        instead of the `launch` of the parameter file."""
+        instead of the `launch` of the parameter file. `native`: walk in C (sim/loop/native.py:
+        the same bits, faster) or in Python; by default in C whenever the run allows it (the
+        host library's firmware, no faults, no observer that must see every step)."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -173,20 +178,39 @@ class Cosim:
         self.status = int(State.IDLE) << 8           # the firmware's last (state << 8 | valves)
         self.t_s = 0.0
         self.steps_run = 0
+        self.native = native
+        self._native: NativeLoop | None = None
 
     # ---- the run ------------------------------------------------------------------------
     def run(self, *, max_time_s: float, max_steps: int | None = None,
             progress: Callable[[float, int], None] | None = None) -> RunResult:
         """Walk until `max_steps` complete steps, a fall (plus `settle_after_fall_s`), the
         walker stopping, or `max_time_s` of simulated time."""
-        plant, sensors, valves, fw_step = self.robot, self.sensors, self.valves, self.fw.step_pins_raw
-        record, tracker, floor_h, n_ticks = self.truth.append, self.tracker, self.floor_height.height, self.ticks_per_step
-        faults = self.faults
         hooks = _Hooks(self.observers, self)
         stop = StopRule(self.steps_run, self.dt_s, max_time_s, max_steps, self.loop.cosim.settle_after_fall_s)
         every = _Every(self.dt_s, self.loop.cosim.uart_read_every_s)
-        k, dt, status, strikes = self.steps_run, self.dt_s, self.status, len(tracker.heel_strikes)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
+        if self._walks_natively(hooks):
+            if self._native is None:
+                self._native = NativeLoop(self)
+            k = self._native.walk(stop, every, hooks, progress)
+        else:
+            k = self._walk(stop, every, hooks, progress)
+        return self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
+
+    def _walks_natively(self, hooks: "_Hooks") -> bool:
+        can = native_eligible(self, hooks.wants_step)
+        if self.native and not can:
+            raise UserError("this walk cannot run in the native loop (it has faults, an observer "
+                            "of every step, or the PIC's firmware)", "walk it with native=False")
+        return can if self.native is None else self.native
+
+    def _walk(self, stop: StopRule, every: _Every, hooks: "_Hooks", progress) -> int:
+        """The loop in Python: one physics step per turn, wired as the module text draws it."""
+        plant, sensors, valves, fw_step = self.robot, self.sensors, self.valves, self.fw.step_pins_raw
+        record, tracker, floor_h, n_ticks = self.truth.append, self.tracker, self.floor_height.height, self.ticks_per_step
+        faults = self.faults
+        k, dt, status, strikes = self.steps_run, self.dt_s, self.status, len(tracker.heel_strikes)
         while k < stop.stop_at:
             k += 1
             state = plant.step(dt)                                   # plant: force elements + pymunk
@@ -217,7 +241,8 @@ class Cosim:
                     self.truth.flush()                               # memory does not grow
                 if progress is not None:
                     progress(plant.t_s, tracker.steps)
-        return self._finish(k, status, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
+        self.status = status
+        return k
 
     def _read_uart(self, hooks: "_Hooks") -> None:
         data = self.fw.read_uart()
@@ -227,10 +252,9 @@ class Cosim:
             self.uart += data
             hooks.on_uart(data, self.robot.t_s)
 
-    def _finish(self, k: int, status: int, hooks: "_Hooks", progress, wall: float, cpu: float) -> RunResult:
+    def _finish(self, k: int, hooks: "_Hooks", progress, wall: float, cpu: float) -> RunResult:
         self.fw.refresh_status()
         self._read_uart(hooks)
-        self.status = status
         sim_s = (k - self.steps_run) * self.dt_s
         self.steps_run = k
         self.t_s = self.robot.t_s

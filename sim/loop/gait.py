@@ -206,6 +206,18 @@ class StepTracker:
         """Completed steps (heel strike to heel strike)."""
         return max(0, len(self.heel_strikes) - 1)
 
+    def watch(self) -> tuple[bool, bool, bool, float]:
+        """When the next `update` can do more than note the same contacts again, for a loop
+        that calls it only then (sim/native/loop.c): (every sample, a fall is still to be
+        found, a stall is still to be found, the last event's time). Besides those, a sample
+        matters when a foot's contact (force above `contact_force_n`) differs from
+        `in_contact`, and, with a stall to be found, when it is `stall_timeout_s` past the
+        last event. Every other sample leaves the tracker as it is: its stance changes only
+        at a contact change, and while one foot stands alone it is watched every sample."""
+        searching = self.fall_index is None
+        return (self._alone_since_s is not None, searching,
+                searching and self.stopped_s is None, self._last_event_s)
+
 
 def analyse(truth: Mapping[str, np.ndarray], params: GaitMetricParams,
             tracker: StepTracker | None = None) -> GaitResult:

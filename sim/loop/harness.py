@@ -65,6 +65,7 @@ class Valves:
         self.robot, self.mask, self.start_steps = robot, mask, start_steps
         self.applied = initial
         self._on, self._keep = 0, 0xFF         # a stuck valve (sim/loop/faults.py): forced bits
+        self.jitter = jitter
         self._jitter = jitter.delivered_at if jitter is not None else None
 
     def force(self, stuck_open: int, stuck_shut: int) -> None:

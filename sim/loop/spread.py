@@ -34,6 +34,7 @@ from core.config import between, positive
 from core.errors import UserError
 
 SOURCES = ("launch", "bounce", "valve", "floor")
+DELAY_BLOCK = 256           # valve delays drawn at a time (ValveJitter)
 # the child of SeedSequence(seed) each random stream uses; never renumber (a seed's walk would change)
 STREAM = {"gyro": 0, "outer_switch": 1, "inner_switch": 2, "launch": 3, "valve": 4, "floor": 5}
 # the [spread] keys that set each source's level (a source is on when its level is above 0)
@@ -125,9 +126,21 @@ class ValveJitter:
     def __init__(self, jitter_s: float, dt_s: float, rng: np.random.Generator, initial: int) -> None:
         self._max_steps = jitter_s / dt_s
         self._rng = rng
+        # the delays drawn, DELAY_BLOCK at a time and used in order (the same numbers as one
+        # draw per edge; a block the native loop, sim/native/valves.c, can read)
+        self.delay_block = np.zeros(0)
+        self._delays: list[float] = []
+        self._next = 0
         self.commanded = self.delivered = initial
         self._pending: list[tuple[int, int, int]] = []   # (due step, bit mask, level 0/mask)
         self._last_due: dict[int, int] = {}
+
+    def next_delay_block(self, keep: int = 0) -> None:
+        """Draw the next block of delays (steps), after the `keep` not yet used."""
+        rest = self.delay_block[len(self.delay_block) - keep:] if keep else np.zeros(0)
+        self.delay_block = np.concatenate((rest, self._rng.uniform(0.0, self._max_steps, DELAY_BLOCK)))
+        self._delays = self.delay_block.tolist()
+        self._next = 0
 
     def delivered_at(self, commanded: int, k: int) -> int:
         """The byte the plant gets at physics step k while the firmware commands `commanded`."""
@@ -137,7 +150,10 @@ class ValveJitter:
             bit = 1
             while changed >= bit:
                 if changed & bit:
-                    due = k + int(round(self._rng.uniform(0.0, self._max_steps)))
+                    if self._next >= len(self._delays):
+                        self.next_delay_block()
+                    due = k + int(round(self._delays[self._next]))
+                    self._next += 1
                     due = max(due, self._last_due.get(bit, due))
                     self._last_due[bit] = due
                     self._pending.append((due, bit, commanded & bit))

@@ -97,6 +97,8 @@ class TruthRecorder:
                  drains: tuple[Callable[[], dict[str, np.ndarray]], ...] = ()) -> None:
         self.rows: list[tuple] = []
         self.append = self.rows.append           # the hot loop calls this directly
+        self._blocks: list[np.ndarray] = []     # or whole blocks of raw rows (the native loop)
+        self._block_rows = 0
         self._floor = floor_height
         self._feet = feet
         self._origin = encoder_origin
@@ -107,20 +109,32 @@ class TruthRecorder:
         self._parts = _PartsWriter(parts_dir) if parts_dir is not None else None
 
     def __len__(self) -> int:
-        return self._flushed + len(self.rows)
+        return self._flushed + len(self.rows) + self._block_rows
+
+    def append_block(self, raw: np.ndarray) -> None:
+        """Raw rows as a (rows, len(RAW_FIELDS)) float64 array (a copy the recorder keeps)."""
+        if self.rows:
+            raise RuntimeError("a truth recorder takes rows or blocks of rows, not both")
+        self._blocks.append(raw)
+        self._block_rows += len(raw)
 
     def flush(self) -> None:
         """Turn the rows gathered so far into columns and store them."""
-        if not self.rows:
+        if not self.rows and not self._blocks:
             return
-        chunk = self._convert(self.rows)
+        raw = (np.concatenate(self._blocks) if self._blocks
+               else np.array(self.rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS)))
+        n = len(raw)
+        chunk = self._convert(raw)
         for drain in self._drains:
             for name, column in drain().items():
-                if len(column) != len(self.rows):
-                    raise RuntimeError(f"observer column {name} has {len(column)} rows for {len(self.rows)}")
+                if len(column) != n:
+                    raise RuntimeError(f"observer column {name} has {len(column)} rows for {n}")
                 chunk[name] = column
-        self._flushed += len(self.rows)
+        self._flushed += n
         self.rows.clear()                        # the same list: `append` stays bound to it
+        self._blocks.clear()
+        self._block_rows = 0
         if self._parts is not None:
             self._parts.append(chunk)
         else:
@@ -135,8 +149,7 @@ class TruthRecorder:
             return DiskColumns(self._parts.directory)
         return {name: np.concatenate(chunks) for name, chunks in self._memory.items()}
 
-    def _convert(self, rows: list[tuple]) -> dict[str, np.ndarray]:
-        raw = np.array(rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS))
+    def _convert(self, raw: np.ndarray) -> dict[str, np.ndarray]:
         r = {name: raw[:, k] for k, name in enumerate(RAW_FIELDS)}
         fh = self._floor.many
         body_a, outer_a, inner_a_read = r["body_a"], r["outer_thigh_a"], r["inner_thigh_a"]

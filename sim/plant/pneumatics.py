@@ -83,11 +83,15 @@ class Pneumatics:
             on = bool(valves & LATCH_INNER)
             self._inner_switch_t = t_s + self.delay_s if on != self.inner_cylinder_on else math.inf
 
+    def gain(self, dt_s: float) -> float:
+        """The fraction of the way to its target a pressure goes in dt_s."""
+        return 1.0 - math.exp(-dt_s / self.tau_s)
+
     def step(self, dt_s: float, t_s: float) -> None:
         """Advance from t_s to t_s + dt_s (exact first-order update)."""
         if dt_s != self._dt_s:
             self._dt_s = dt_s
-            self._gain = 1.0 - math.exp(-dt_s / self.tau_s)
+            self._gain = self.gain(dt_s)
         g = self._gain
         self.p_front_mpa += (self._target_front - self.p_front_mpa) * g
         self.p_back_mpa += (self._target_back - self.p_back_mpa) * g

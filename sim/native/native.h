@@ -1,0 +1,160 @@
+/* native.h - the co-simulation's hot loop in C: the same wiring as sim/loop/cosim.py's
+ * `Cosim.run`, step for step and operation for operation, so that a walk gives the same bits
+ * (docs/architecture.md, "The native loop").
+ *
+ * One `ml_loop` holds everything a physics step touches: Chipmunk's handles (pymunk's own
+ * space, bodies and knee joints, and Chipmunk's functions out of pymunk's library), the force
+ * elements, the pneumatics, the sensors, the valve path, the firmware's two entry points (out
+ * of the host library the run's `Firmware` loaded), the truth rows, and the "watch": the
+ * conditions under which the Python side (the gait tracker, the stop rule, the progress bar)
+ * has something to do. `ml_loop_run` walks until one of those comes up and says which.
+ *
+ * Python owns the state between runs: sim/loop/native.py loads it into this struct before a
+ * run and stores it back after, so the Python objects (Robot, Pneumatics, the sensors,
+ * Valves) read as if the Python loop had walked. The struct is mirrored by a ctypes
+ * Structure there, checked against `ml_loop_size` and `ml_loop_offsets` at load.
+ */
+#ifndef MAXLOOP_NATIVE_H
+#define MAXLOOP_NATIVE_H
+
+#include <stdint.h>
+
+#define ML_STATE_FIELDS 16     /* sim/plant/robot.py STATE_FIELDS */
+#define ML_RAW_FIELDS 31       /* sim/loop/trace.py RAW_FIELDS: the plant's row + the loop's */
+#define ML_MAX_TICKS 64        /* firmware fast ticks per physics step */
+#define ML_MAX_PENDING 64      /* valve edges in flight through the solenoids' jitter */
+#define ML_EVENTS_PER_STEP 6   /* pneumatics events one step can add (4 edges, 2 strokes) */
+
+/* why ml_loop_run returned (bits; several at once) */
+#define ML_LIMIT 0x01u         /* k reached k_limit */
+#define ML_WATCH 0x02u         /* the gait tracker has something to look at in the last row */
+#define ML_UART 0x04u          /* UART bytes arrived and the caller wants each read */
+#define ML_REFILL 0x08u        /* a random block, the event, row or UART buffer needs the caller */
+#define ML_ERROR 0x80u         /* more valve edges in flight than ML_MAX_PENDING */
+
+typedef struct { double x, y; } ml_vect;
+
+/* Chipmunk's functions, taken from pymunk's library (sim/loop/native.py). */
+typedef struct {
+    void (*space_step)(void *space, double dt);
+    double (*body_angle)(const void *body);
+    ml_vect (*body_position)(const void *body);
+    double (*body_angular_velocity)(const void *body);
+    void (*body_set_torque)(void *body, double torque);
+    void (*rotary_limit_set_min)(void *joint, double min);
+    ml_vect (*arbiter_total_impulse)(const void *arbiter);
+    ml_vect (*arbiter_normal)(const void *arbiter);
+} ml_chipmunk;
+
+/* A block of random numbers drawn in Python from the stream that owns them, used in order. */
+typedef struct {
+    const double *values;
+    int64_t n, next;
+} ml_draws;
+
+typedef struct {                  /* sim/plant/muscle.py MuscleModel */
+    double arm_m, limit_rad, stiffness_per_mpa_n_m, end_stiffness_n_m, preload_m,
+           end_damping_n_s_m, force_zero_mpa;
+    int64_t on;
+} ml_muscle;
+
+typedef struct {                  /* sim/plant/chain.py ChainLinkage */
+    double stiffness_nm_rad, damping_nms_rad, half_slack_rad;
+    int64_t on;
+} ml_chain;
+
+typedef struct {                  /* sim/plant/pneumatics.py Pneumatics */
+    double supply_mpa, relief_mpa, gain, delay_s;
+    double target_front, target_back, p_front_mpa, p_back_mpa;
+    double outer_switch_t, inner_switch_t;
+    int64_t valves, outer_cylinder_on, inner_cylinder_on;
+    int64_t fills_front, fills_back, latch_strokes_outer, latch_strokes_inner;
+    double *event_t;              /* events since the last drain: time, kind * 4 + which */
+    int64_t *event_code;
+    int64_t events, event_cap;
+} ml_pneumatics;
+
+typedef struct {                  /* sim/plant/sensors/foot_switch.py FootSwitch */
+    double close_force_n, open_force_n, bounce_s, bounce_until_s;
+    int64_t settled, closed;
+    ml_draws levels;              /* rng.integers(2) draws, as 0.0 / 1.0 */
+} ml_switch;
+
+typedef struct {                  /* sim/plant/sensors/encoder.py QuadratureEncoders */
+    double counts_per_rad;
+    double x[3];                  /* real-valued counts at the last step */
+    int64_t counts[3];            /* their floor */
+    int64_t fields[3][4];         /* pin-byte field of each joint by count mod 4 */
+    int64_t ticks;
+} ml_encoders;
+
+typedef struct {                  /* sim/plant/sensors/gyro.py Gyro */
+    double null_v, sensitivity_v_per_rad_s, lo_v, hi_v, scale, volts;
+    int64_t top, code;
+    ml_draws noise;               /* standard normal * noise_v_rms */
+} ml_gyro;
+
+typedef struct {                  /* sim/loop/harness.py Valves and sim/loop/spread.py ValveJitter */
+    int64_t mask, applied, stuck_on, keep, start_steps, idle_state;
+    int64_t jitter_on, commanded, delivered, pending;
+    int64_t due[ML_MAX_PENDING], bit[ML_MAX_PENDING], level[ML_MAX_PENDING];
+    int64_t last_due[8], last_due_set[8];
+    ml_draws delays;              /* rng.uniform(0, jitter_s / dt_s) draws: an edge's delay, steps */
+} ml_valves;
+
+struct ml_loop;
+typedef struct {                  /* a foot's post-solve callback's user data */
+    struct ml_loop *loop;
+    int64_t foot;                 /* 0 outer, 1 inner */
+} ml_impulse_sink;
+
+typedef struct ml_loop {
+    ml_chipmunk cp;
+    void *space, *bodies[5], *knees[2];     /* body, outer/inner thigh, outer/inner shank */
+    /* the robot (sim/plant/robot.py Robot) */
+    double t_s, dt_s, state[ML_STATE_FIELDS], forces_n[2], impulse[2];
+    double max_flexion_rad, latch_catch_rad, muscle_torque_nm, chain_torque_nm;
+    ml_impulse_sink sinks[2];
+    int64_t outer_latched, inner_latched;
+    ml_muscle muscle;
+    ml_chain chain;
+    ml_pneumatics pn;
+    ml_switch switches[2];                  /* outer, inner */
+    ml_encoders enc;
+    ml_gyro gyro;
+    int64_t start_steps;
+    ml_valves valves;
+    /* the firmware, out of the run's host library */
+    uint32_t (*fw_step_pins)(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc);
+    uint32_t (*fw_read_uart)(uint8_t *buf, uint32_t cap);
+    int64_t status, inputs, adc;
+    /* UART bytes read every uart_steps steps, kept until the caller drains them */
+    uint8_t *uart;
+    int64_t uart_len, uart_cap, uart_steps, uart_each_read;
+    /* truth rows (ML_RAW_FIELDS doubles each) since the caller's last drain */
+    double *rows;
+    int64_t n_rows, row_cap;
+    /* the watch (sim/loop/gait.py StepTracker.watch) */
+    double contact_force_n, floor_top_m, fall_hip_height_m, last_event_s, stall_timeout_s;
+    int64_t in_contact[2], fall_armed, stall_armed, every_step;
+    /* the walk */
+    int64_t k, k_limit;
+} ml_loop;
+
+uint32_t ml_loop_run(ml_loop *m);
+void ml_loop_post_solve(void *arbiter, void *space, void *impulse_sum);
+uint64_t ml_loop_size(void);
+uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap);
+
+/* the parts, each the C twin of its Python module */
+double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_rate_rad_s,
+                           double p_front_mpa, double p_back_mpa);
+double ml_chain_torque_nm(const ml_chain *c, double e_rad, double e_rate_rad_s);
+void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s);
+void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s);
+int64_t ml_switch_update(ml_switch *s, double force_n, double t_s);
+void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins);
+int64_t ml_gyro_update(ml_gyro *g, double rate_rad_s);
+int64_t ml_valves_apply(ml_valves *v, ml_pneumatics *pn, int64_t status, int64_t k, double t_s);
+
+#endif

@@ -1,0 +1,69 @@
+/* pneumatics.c - valves -> muscle pressures and latch cylinders: the C twin of
+ * sim/plant/pneumatics.py (its module text gives the model), operation for operation. Events
+ * go to the caller's buffer as (time, kind * 4 + which), kind 0 fill, 1 vent, 2 latch
+ * release, 3 latch return; which 0 front, 1 back, 2 outer, 3 inner. */
+#include <math.h>
+
+#include "native.h"
+#include "signals.h"
+
+enum { FILL, VENT, LATCH_RELEASE, LATCH_RETURN };
+enum { FRONT, BACK, OUTER, INNER };
+
+static void event(ml_pneumatics *pn, double t_s, int kind, int which)
+{
+    pn->event_t[pn->events] = t_s;
+    pn->event_code[pn->events] = kind * 4 + which;
+    pn->events++;
+}
+
+void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s)
+{
+    const int64_t all = VALVE_FRONT | VALVE_BACK | VALVE_LATCH_OUTER | VALVE_LATCH_INNER;
+    valves &= all;
+    int64_t changed = valves ^ pn->valves;
+    if (!changed) {
+        return;
+    }
+    pn->valves = valves;
+    if (changed & VALVE_FRONT) {
+        int on = (valves & VALVE_FRONT) != 0;
+        pn->target_front = on ? pn->supply_mpa : pn->relief_mpa;
+        event(pn, t_s, on ? FILL : VENT, FRONT);
+        pn->fills_front += on;
+    }
+    if (changed & VALVE_BACK) {
+        int on = (valves & VALVE_BACK) != 0;
+        pn->target_back = on ? pn->supply_mpa : pn->relief_mpa;
+        event(pn, t_s, on ? FILL : VENT, BACK);
+        pn->fills_back += on;
+    }
+    if (changed & VALVE_LATCH_OUTER) {
+        int on = (valves & VALVE_LATCH_OUTER) != 0;
+        pn->outer_switch_t = on != pn->outer_cylinder_on ? t_s + pn->delay_s : INFINITY;
+    }
+    if (changed & VALVE_LATCH_INNER) {
+        int on = (valves & VALVE_LATCH_INNER) != 0;
+        pn->inner_switch_t = on != pn->inner_cylinder_on ? t_s + pn->delay_s : INFINITY;
+    }
+}
+
+void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s)
+{
+    double g = pn->gain;
+    pn->p_front_mpa += (pn->target_front - pn->p_front_mpa) * g;
+    pn->p_back_mpa += (pn->target_back - pn->p_back_mpa) * g;
+    double t_end = t_s + dt_s;
+    if (t_end >= pn->outer_switch_t) {
+        pn->outer_switch_t = INFINITY;
+        pn->outer_cylinder_on = !pn->outer_cylinder_on;
+        pn->latch_strokes_outer += pn->outer_cylinder_on;
+        event(pn, t_end, pn->outer_cylinder_on ? LATCH_RELEASE : LATCH_RETURN, OUTER);
+    }
+    if (t_end >= pn->inner_switch_t) {
+        pn->inner_switch_t = INFINITY;
+        pn->inner_cylinder_on = !pn->inner_cylinder_on;
+        pn->latch_strokes_inner += pn->inner_cylinder_on;
+        event(pn, t_end, pn->inner_cylinder_on ? LATCH_RELEASE : LATCH_RETURN, INNER);
+    }
+}
