@@ -24,7 +24,7 @@ from __future__ import annotations
 import ctypes as C
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import Any, Callable
 
 import numpy as np
 from pymunk._chipmunk_cffi import ffi as _cp_ffi
@@ -35,9 +35,6 @@ from binding.firmware import State
 from sim.loop.trace import RAW_FIELDS
 from sim.plant.floor import FLOOR_COLLISION_TYPE
 from sim.plant.robot import FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE, STATE_FIELDS
-
-if TYPE_CHECKING:
-    from sim.loop.cosim import Cosim
 
 LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / "libmaxloop_sim.so"
 # why ml_loop_run returned (sim/native/native.h)
@@ -163,7 +160,7 @@ def _address(cdata) -> int:
     return int(_cp_ffi.cast("uintptr_t", cdata))
 
 
-def eligible(cosim: "Cosim", hooks_on_step: bool) -> bool:
+def eligible(cosim: Any, hooks_on_step: bool) -> bool:
     """Whether this run can walk natively: the host library's firmware (not the PIC), no
     faults, no observer that must see every step."""
     fw_lib = getattr(cosim.fw, "_lib", None)
@@ -174,7 +171,7 @@ def eligible(cosim: "Cosim", hooks_on_step: bool) -> bool:
 class NativeLoop:
     """One cosim's C struct and buffers; `walk` is the native twin of Cosim.run's loop."""
 
-    def __init__(self, cosim: "Cosim") -> None:
+    def __init__(self, cosim: Any) -> None:
         self.lib = library()
         self.cosim = cosim
         m = self.m = _Loop()
