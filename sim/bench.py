@@ -1,16 +1,20 @@
 """`make bench`: how fast the closed loop runs, beside bare pymunk stepping the same bodies.
 
-Three figures, each in simulated seconds per wall-clock second, measured in one run on one
-core, from the same initial state:
+Figures in simulated seconds per wall-clock second, measured in one run on one core, from the
+same initial state:
 
-- closed loop: `Cosim.run` (plant with its force elements, sensors, firmware through ctypes,
-  valves, truth recording and the online step tracker) at the configured physics step;
+- closed loop: `Cosim.run` (plant with its force elements, sensors, firmware, valves, truth
+  recording and the online step tracker) at the configured physics step, in the native loop
+  (sim/loop/native.py, the default), and the same walk in the Python loop (`native=False`);
+  with gas accounting (as `make sim`), which walks in the Python loop (its meter sees every step);
 - plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements (without its chains and muscles the robot collapses
   onto the floor, so this is pymunk with the same bodies, not with the same motion);
-- pymunk inside the walk: the time `Space.step` itself takes in an instrumented closed-loop
-  run, i.e. pymunk with the same bodies *and* the same motion;
+- pymunk inside the walk: the time Chipmunk's own step (`cpSpaceStep`, the post-solve of the
+  feet's contact impulses included) takes in a walking native closed loop, timed in C around
+  each call, i.e. pymunk with the same bodies *and* the same motion; and `Space.step` timed
+  the same way inside the Python loop (there the post-solve callbacks are Python's);
 - the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md), each run in a
   process of its own (shown as not built without `make firmware pil`), and what its coupling
   costs per 1 ms step: the ctypes call (timed on a call that does nearly nothing) plus the
@@ -21,10 +25,11 @@ core, from the same initial state:
   the run directory, the run written) for walks of 30 s to a canister's worth, each in a
   fresh process: CPU speed of the loop, peak resident memory, the time to write the run.
 
-The ratio bare / closed loop says how much the loop costs on top of pymunk itself. Times are
-the CPU time of the benchmarking thread ("on one core": other processes on a shared machine
-do not count), each figure the best of `--repeat` runs taken in turn; the closed loop's
-wall-clock figure is printed beside it.
+The ratio bare / closed loop says how much the loop costs on top of pymunk itself, the ratio
+closed loop / pymunk inside the walk what the loop adds to pymunk's own work. Times are the
+CPU time of the benchmarking thread ("on one core": other processes on a shared machine do not
+count), each figure the best of `--repeat` runs taken in turn; the closed loop's wall-clock
+figure is printed beside it.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ from rich.console import Console
 from rich.table import Table
 
 from sim.loop.cosim import Cosim
+from sim.loop.native import NativeLoop
 from sim.plant.floor import Floor
 from sim.loop.launch import initial_state
 from sim.loop.config import load_loop_config
@@ -44,7 +50,7 @@ from sim.plant.robot import Robot
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 # The lean-loop targets (docs/architecture.md, "The hot loop"): at least 90x real time, and at
-# most 1.5x pymunk's own step inside the walk. Not met by the Python loop: printed as measured.
+# most 1.5x pymunk's own step inside the walk (the native loop's; the Python loop is printed too).
 LEAN_REAL_TIME_TARGET = 90.0
 LEAN_RATIO_TARGET = 1.5
 PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
@@ -86,7 +92,7 @@ def bench_pic_coupling(sim_s: float) -> dict:
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
-                      target: str = "host") -> tuple[float, float, int]:
+                      target: str = "host", native: bool | None = None) -> tuple[float, float, int]:
     """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop, on the
     host library or (target "pic") on the PIC image in gpsim."""
     params, loop = load_params(), load_loop_config()
@@ -98,7 +104,7 @@ def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
     if target == "pic":
         from binding.pic import PicFirmware
         firmware = PicFirmware()
-    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware)
+    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native)
     result = cosim.run(max_time_s=sim_s)
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
@@ -118,10 +124,17 @@ class _TimedSpace:
         return getattr(self._space, name)
 
 
-def bench_pymunk_in_loop(sim_s: float) -> float:
-    """Simulated s per CPU s of Space.step alone, inside a walking closed loop."""
+def bench_pymunk_in_loop(sim_s: float, native: bool = True) -> float:
+    """Simulated s per CPU s of pymunk's step alone, inside a walking closed loop: Chipmunk's
+    `cpSpaceStep` timed in C in the native loop, or `Space.step` timed in the Python loop."""
     params, loop = load_params(), load_loop_config()
-    cosim = Cosim(params, loop, seed=0)
+    if native:
+        cosim = Cosim(params, loop, seed=0, native=True)
+        cosim._native = NativeLoop(cosim)
+        cosim._native.time_space_step = True
+        result = cosim.run(max_time_s=sim_s)
+        return result.sim_s / cosim._native.space_step_cpu_s
+    cosim = Cosim(params, loop, seed=0, native=False)
     timed = _TimedSpace(cosim.robot.space)
     cosim.robot.space = timed
     result = cosim.run(max_time_s=sim_s)
@@ -155,6 +168,7 @@ _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
 from pathlib import Path
 from sim.loop.cosim import Cosim
+from sim.loop.native import NativeLoop
 from sim.loop.config import load_loop_config
 from sim.loop.report import build_summary, write_run
 from sim.plant.energy import GasObserver
@@ -214,17 +228,19 @@ def main(argv: list[str] | None = None) -> int:
     console = Console()
     pic_x = pic_wall_x = None
     pic_best: dict = {}
-    loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
+    loop_x = loop_wall_x = python_x = gas_x = plant_x = bare_x = inloop_x = inloop_py_x = 0.0
     steps = 0
     with console.status("benchmarking (one core)...") as status:
         for rep in range(args.repeat):
             status.update(f"benchmarking (one core), run {rep + 1} of {args.repeat}...")
             x, x_wall, steps = bench_closed_loop(args.sim_s)
             loop_x, loop_wall_x = max(loop_x, x), max(loop_wall_x, x_wall)
+            python_x = max(python_x, bench_closed_loop(args.sim_s, native=False)[0])
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
             inloop_x = max(inloop_x, bench_pymunk_in_loop(args.sim_s))
+            inloop_py_x = max(inloop_py_x, bench_pymunk_in_loop(args.sim_s, native=False))
             pic = bench_pic(args.sim_s)
             if pic is not None:
                 if pic_x is None or pic["x_cpu"] > pic_x:
@@ -238,12 +254,14 @@ def main(argv: list[str] | None = None) -> int:
     table.add_column("us per step", justify="right")
     table.add_column("target", justify="right")
     for name, x, target in (
-            ("closed loop (firmware + sensors + plant + truth)", loop_x,
+            ("closed loop (firmware + sensors + plant + truth), native", loop_x,
              f">= {REAL_TIME_TARGET:g}; lean >= {LEAN_REAL_TIME_TARGET:g}"),
-            ("  the same + gas accounting (as make sim)", gas_x, ""),
-            ("plant only (force elements + pymunk)", plant_x, ""),
+            ("  the same walk in the Python loop", python_x, ""),
+            ("  the same + gas accounting (as make sim; Python loop)", gas_x, ""),
+            ("plant only (force elements + pymunk, Python)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
-            ("pymunk's own step inside the walk", inloop_x, ""),
+            ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),
+            ("  Space.step inside the Python loop (Python post-solve)", inloop_py_x, ""),
             ("closed loop on the PIC image in gpsim (--target pic)", pic_x, f">= {PIC_TARGET:g}")):
         if x is None:
             table.add_row(name, "not built", "", "make firmware pil")
@@ -253,6 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
     table.add_row("ratio closed loop / pymunk in the walk", f"{inloop_x / loop_x:.2f}", "",
                   f"lean <= {LEAN_RATIO_TARGET:g}")
+    table.add_row("  the same, Python loop / its Space.step", f"{inloop_py_x / python_x:.2f}", "", "")
+    table.add_row("ratio Python loop / native loop", f"{loop_x / python_x:.2f}", "", "")
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")

@@ -130,7 +130,7 @@ class _Loop(C.Structure):
         ("contact_force_n", d), ("floor_top_m", d), ("fall_hip_height_m", d),
         ("last_event_s", d), ("stall_timeout_s", d), ("in_contact", i64 * 2),
         ("fall_armed", i64), ("stall_armed", i64), ("every_step", i64), ("k", i64),
-        ("k_limit", i64)]
+        ("k_limit", i64), ("time_space_step", i64), ("space_step_cpu_s", d)]
 
 
 _library: C.CDLL | None = None
@@ -193,6 +193,7 @@ class NativeLoop:
         m.uart, m.uart_cap = C.addressof(self.uart), UART_CAP
         self.rows = np.zeros((ROW_CAP, len(RAW_FIELDS)))
         m.rows, m.row_cap = self.rows.ctypes.data, ROW_CAP
+        self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_cpu_s)
         self._handlers = [_cp.cpSpaceAddCollisionHandler(robot.space._space, foot, FLOOR_COLLISION_TYPE)
                           for foot in (FOOT_OUTER_COLLISION_TYPE, FOOT_INNER_COLLISION_TYPE)]
 
@@ -261,6 +262,7 @@ class NativeLoop:
         m.in_contact[0], m.in_contact[1] = c.tracker.in_contact
         self.watch()
         m.k = c.steps_run
+        m.time_space_step = self.time_space_step
 
     def store(self) -> None:
         """The struct's state back into the Python objects (after a run)."""
@@ -328,6 +330,11 @@ class NativeLoop:
         if j is not None and m.valves.delays.n - m.valves.delays.next < 8:
             j.next_delay_block(keep=m.valves.delays.n - m.valves.delays.next)
             _point(m.valves.delays, j.delay_block, 0)
+
+    @property
+    def space_step_cpu_s(self) -> float:
+        """CPU time in Chipmunk's own steps so far, while `time_space_step` was on."""
+        return self.m.space_step_cpu_s
 
     # ---- the walk ----------------------------------------------------------------------------
     def walk(self, stop, every, hooks, progress: Callable[[float, int], None] | None) -> int:

@@ -2,7 +2,9 @@
  * diagram): plant (force elements, pneumatics, pymunk's own Chipmunk step, the bodies read
  * back, latches), sensors, the firmware's fast ticks, valves, the truth row, the UART, the
  * watch. `ml_loop_run` repeats it until the caller has something to do. */
+#define _POSIX_C_SOURCE 199309L   /* clock_gettime */
 #include <stddef.h>
+#include <time.h>
 
 #include "native.h"
 #include "signals.h"
@@ -84,7 +86,15 @@ static void plant_step(ml_loop *m)
     m->muscle_torque_nm = tm;
     m->chain_torque_nm = tc;
     m->impulse[0] = m->impulse[1] = 0.0;
-    m->cp.space_step(m->space, m->dt_s);
+    if (m->time_space_step) {
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
+        m->cp.space_step(m->space, m->dt_s);
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
+        m->space_step_cpu_s += (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+    } else {
+        m->cp.space_step(m->space, m->dt_s);
+    }
     m->t_s += m->dt_s;
     m->forces_n[0] = m->impulse[0] / m->dt_s;
     m->forces_n[1] = m->impulse[1] / m->dt_s;
@@ -225,7 +235,8 @@ uint64_t ml_loop_size(void)
     X(gyro) X(start_steps) X(valves) X(fw_step_pins) X(fw_read_uart) X(status) X(inputs)       \
     X(adc) X(uart) X(uart_len) X(uart_cap) X(uart_steps) X(uart_each_read) X(rows) X(n_rows)   \
     X(row_cap) X(contact_force_n) X(floor_top_m) X(fall_hip_height_m) X(last_event_s)          \
-    X(stall_timeout_s) X(in_contact) X(fall_armed) X(stall_armed) X(every_step) X(k) X(k_limit)
+    X(stall_timeout_s) X(in_contact) X(fall_armed) X(stall_armed) X(every_step) X(k) X(k_limit)    \
+    X(time_space_step) X(space_step_cpu_s)
 
 uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap)
 {

@@ -1,0 +1,139 @@
+"""The native loop (sim/native/, sim/loop/native.py) walks the same bits as the Python loop.
+
+Every walk here is walked twice, `Cosim(native=False)` and `Cosim(native=True)`, and the two
+runs must agree byte for byte: every truth column, the UART stream, the gait, the run's meta,
+what observers saw, and the Python objects' state after the run (a walk walked on in the
+Python loop after a native run ends where an all-Python one does).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import sim.loop.native as native
+from core.errors import UserError
+from sim.loop.config import load_loop_config
+from sim.loop.cosim import Cosim
+from sim.loop.faults import parse_fault
+from sim.loop.spread import SOURCES
+from sim.loop.trace import TRUTH_COLUMNS
+from sim.plant.energy import GasObserver
+from sim.plant.floor import Floor
+from sim.plant.params import load_params
+
+PARAMS = load_params()
+LOOP = load_loop_config()
+NO_SPREAD = dataclasses.replace(LOOP, spread=LOOP.spread.without(SOURCES))
+
+
+class _Seen:
+    """An observer of UART reads and heel strikes (no per-step hook: the walk stays native)."""
+
+    def __init__(self) -> None:
+        self.uart: list[tuple[bytes, float]] = []
+        self.strikes: list[tuple[float, float, int]] = []
+
+    def on_uart(self, data: bytes, t_s: float) -> None:
+        self.uart.append((data, t_s))
+
+    def on_heel_strike(self, cosim, strike) -> None:
+        # what a strike observer reads of the cosim must be current at the strike
+        self.strikes.append((strike.t_s, cosim.robot.t_s, cosim.robot.pneumatics.valves))
+
+
+def _walk(native_loop: bool, *, seed=0, loop=LOOP, runs=((8.0, None),), observer=False, **kw):
+    seen = _Seen() if observer else None
+    cosim = Cosim(PARAMS, loop, seed=seed, native=native_loop,
+                  observers=[seen] if seen else None, **kw)
+    results = []
+    for max_time_s, max_steps in runs:
+        results.append(cosim.run(max_time_s=max_time_s, max_steps=max_steps))
+    return cosim, results, seen
+
+
+def _same(a, b) -> None:
+    (ca, ra, sa), (cb, rb, sb) = a, b
+    for x, y in zip(ra, rb):
+        assert set(x.truth) == set(y.truth) == set(TRUTH_COLUMNS)
+        for name in TRUTH_COLUMNS:
+            u, v = np.asarray(x.truth[name]), np.asarray(y.truth[name])
+            assert u.dtype == v.dtype and u.tobytes() == v.tobytes(), name
+        assert x.uart == y.uart and len(x.uart) > 0
+        assert x.gait.summary() == y.gait.summary()
+        assert x.gait.heel_strikes == y.gait.heel_strikes
+        assert x.meta == y.meta
+    assert ca.status == cb.status and ca.robot.t_s == cb.robot.t_s
+    assert ca.robot.state == cb.robot.state
+    assert ca.robot.pneumatics.events == cb.robot.pneumatics.events
+    assert ca.sensors.encoders.last_counts == cb.sensors.encoders.last_counts
+    if sa is not None:
+        assert sa.uart == sb.uart and sa.strikes == sb.strikes and sa.strikes
+
+
+@pytest.mark.parametrize("case", ["spread", "no_spread", "standing", "step_target", "fall",
+                                  "rough_floor", "observer"])
+def test_native_walk_is_the_python_walk_to_the_bit(case):
+    kw = {
+        "spread": dict(seed=0),
+        "no_spread": dict(seed=1, loop=NO_SPREAD),
+        "standing": dict(seed=2, launch="standing"),
+        "step_target": dict(seed=3, runs=((30.0, 5),)),
+        "fall": dict(seed=4, valve_mask=0x0B, runs=((10.0, None),)),   # no outer latch: it falls
+        "rough_floor": dict(seed=5, floor=Floor.random(7, amplitude_m=0.0015)),
+        "observer": dict(seed=6, observer=True),
+    }[case]
+    python, fast = _walk(False, **kw), _walk(True, **kw)
+    assert fast[0]._native is not None and python[0]._native is None
+    _same(python, fast)
+    if case == "fall":
+        assert fast[1][0].gait.fell
+
+
+def test_a_walk_goes_on_across_runs_and_loops():
+    """Two runs on one cosim (the basin's and survival's launch: a mask, then none), the
+    second in the other loop: the Python objects carry the state across."""
+    def two(first_native: bool, second_native: bool):
+        cosim = Cosim(PARAMS, LOOP, seed=8, valve_mask=0x0B, native=first_native)
+        a = cosim.run(max_time_s=0.3)
+        cosim.valve_mask = 0x0F
+        cosim.native = second_native
+        b = cosim.run(max_time_s=6.0)
+        return cosim, [a, b], None
+
+    reference = two(False, False)
+    _same(reference, two(True, True))
+    _same(reference, two(True, False))
+    _same(reference, two(False, True))
+
+
+def test_runs_the_native_loop_cannot_walk_stay_in_python():
+    faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("gyro-bias:at=0.5"),))
+    faulty.run(max_time_s=1.0)
+    assert faulty._native is None
+    metered = Cosim(PARAMS, LOOP, seed=0, observers=[GasObserver(None)])
+    metered.run(max_time_s=1.0)
+    assert metered._native is None
+    plain = Cosim(PARAMS, LOOP, seed=0)
+    plain.run(max_time_s=1.0)
+    assert plain._native is not None
+    with pytest.raises(UserError, match="native"):
+        Cosim(PARAMS, LOOP, seed=0, native=True,
+              faults=(parse_fault("gyro-bias:at=0.5"),)).run(max_time_s=0.1)
+
+
+def test_the_random_blocks_are_the_single_draws():
+    """The sensors draw bounce levels and valve delays in blocks that the C side can read;
+    that gives the numbers one draw at a time gave only because numpy's bounded integers and
+    uniforms consume the generator value by value. If numpy changed that, this fails."""
+    one, block = np.random.default_rng(3), np.random.default_rng(3)
+    assert [int(one.integers(2)) for _ in range(300)] == block.integers(2, size=300).tolist()
+    assert [one.uniform(0.0, 4.0) for _ in range(300)] == block.uniform(0.0, 4.0, 300).tolist()
+
+
+def test_a_missing_native_library_is_one_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(native, "LIBRARY_PATH", tmp_path / "libmaxloop_sim.so")
+    monkeypatch.setattr(native, "_library", None)
+    with pytest.raises(UserError, match="make lib"):
+        Cosim(PARAMS, LOOP, seed=0).run(max_time_s=0.1)
