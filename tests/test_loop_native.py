@@ -21,6 +21,7 @@ from sim.loop.spread import SOURCES
 from sim.loop.trace import TRUTH_COLUMNS
 from sim.plant.energy import GasObserver
 from sim.plant.floor import Floor
+from sim.plant.gas import gas_params_of
 from sim.plant.params import load_params
 
 PARAMS = load_params()
@@ -56,8 +57,8 @@ def _walk(native_loop: bool, *, seed=0, loop=LOOP, runs=((8.0, None),), observer
 def _same(a, b) -> None:
     (ca, ra, sa), (cb, rb, sb) = a, b
     for x, y in zip(ra, rb):
-        assert set(x.truth) == set(y.truth) == set(TRUTH_COLUMNS)
-        for name in TRUTH_COLUMNS:
+        assert set(x.truth) == set(y.truth) >= set(TRUTH_COLUMNS)
+        for name in x.truth:
             u, v = np.asarray(x.truth[name]), np.asarray(y.truth[name])
             assert u.dtype == v.dtype and u.tobytes() == v.tobytes(), name
         assert x.uart == y.uart and len(x.uart) > 0
@@ -70,6 +71,30 @@ def _same(a, b) -> None:
     assert ca.sensors.encoders.last_counts == cb.sensors.encoders.last_counts
     if sa is not None:
         assert sa.uart == sb.uart and sa.strikes == sb.strikes and sa.strikes
+    for oa, ob, x, y in zip(ca.observers, cb.observers, ra, rb):
+        if isinstance(oa, GasObserver):
+            assert oa.summary(x) == ob.summary(y)
+
+
+def _walk_metered(native_loop: bool, co2_kg: float | None, seconds: float):
+    cosim = Cosim(PARAMS, LOOP, seed=9, native=native_loop, observers=[GasObserver(co2_kg)])
+    result = cosim.run(max_time_s=seconds)
+    return cosim, [result], None
+
+
+def test_the_gas_account_walks_natively_to_the_bit():
+    """The gas account's C twin (sim/native/gas.c): a full canister, and one that fails
+    within the walk (the second stage's pressure falls, the muscles fill to less)."""
+    python, fast = _walk_metered(False, None, 6.0), _walk_metered(True, None, 6.0)
+    assert fast[0]._native is not None and fast[0]._native.gas_observer is not None
+    _same(python, fast)
+    gas = gas_params_of(PARAMS)
+    failing_kg = gas.stage2_pa * gas.canister_volume_m3 / gas.rt_j_per_kg + 0.5e-3
+    python, fast = _walk_metered(False, failing_kg, 12.0), _walk_metered(True, failing_kg, 12.0)
+    _same(python, fast)
+    supply = fast[1][0].truth["supply_mpa"]
+    assert supply[0] == pytest.approx(0.6) and supply[-1] < 0.55     # it did fail
+    assert fast[0].robot.pneumatics.supply_mpa == python[0].robot.pneumatics.supply_mpa < 0.55
 
 
 @pytest.mark.parametrize("case", ["spread", "no_spread", "standing", "step_target", "fall",
@@ -112,9 +137,12 @@ def test_runs_the_native_loop_cannot_walk_stay_in_python():
     faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("gyro-bias:at=0.5"),))
     faulty.run(max_time_s=1.0)
     assert faulty._native is None
-    metered = Cosim(PARAMS, LOOP, seed=0, observers=[GasObserver(None)])
-    metered.run(max_time_s=1.0)
-    assert metered._native is None
+    class EveryStep:
+        def on_step(self, cosim):
+            pass
+    watched = Cosim(PARAMS, LOOP, seed=0, observers=[EveryStep()])
+    watched.run(max_time_s=1.0)
+    assert watched._native is None
     plain = Cosim(PARAMS, LOOP, seed=0)
     plain.run(max_time_s=1.0)
     assert plain._native is not None

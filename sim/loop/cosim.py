@@ -82,7 +82,8 @@ class _Hooks:
                 if hasattr(o, "on_start"):
                     o.on_start(cosim)
         self._cosim = cosim
-        self._step = [o.on_step for o in observers if hasattr(o, "on_step")]
+        self.step_observers = [o for o in observers if hasattr(o, "on_step")]
+        self._step = [o.on_step for o in self.step_observers]
         self._uart = [o.on_uart for o in observers if hasattr(o, "on_uart")]
         self._strike = [o.on_heel_strike for o in observers if hasattr(o, "on_heel_strike")]
         self.wants_step, self.wants_uart, self.wants_strike = (bool(self._step), bool(self._uart),
@@ -126,7 +127,7 @@ class Cosim:
         injected as the walk goes (sim/loop/faults.py). `initial`: start from this state
         instead of the `launch` of the parameter file. `native`: walk in C (sim/loop/native.py:
         the same bits, faster) or in Python; by default in C whenever the run allows it (the
-        host library's firmware, no faults, no observer that must see every step)."""
+        host library's firmware, no faults, no observer of every step but the gas account)."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -199,10 +200,11 @@ class Cosim:
         return self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
 
     def _walks_natively(self, hooks: "_Hooks") -> bool:
-        can = native_eligible(self, hooks.wants_step)
+        can = native_eligible(self, hooks.step_observers)
         if self.native and not can:
             raise UserError("this walk cannot run in the native loop (it has faults, an observer "
-                            "of every step, or the PIC's firmware)", "walk it with native=False")
+                            "of every step other than the gas account, or the PIC's firmware)",
+                            "walk it with native=False")
         return can if self.native is None else self.native
 
     def _walk(self, stop: StopRule, every: _Every, hooks: "_Hooks", progress) -> int:

@@ -33,7 +33,9 @@ from pymunk._chipmunk_cffi import lib as _cp
 from core.errors import UserError
 from binding.firmware import State
 from sim.loop.trace import RAW_FIELDS
+from sim.plant.energy import MPA, GasObserver
 from sim.plant.floor import FLOOR_COLLISION_TYPE
+from sim.plant.gas import R_CO2_J_PER_KG_K
 from sim.plant.robot import FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE, STATE_FIELDS
 
 LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / "libmaxloop_sim.so"
@@ -111,6 +113,19 @@ class _Valves(C.Structure):
                    ("last_due_set", i64 * 8), ("delays", _Draws)])
 
 
+class _Gas(C.Structure):
+    _fields_ = ([(n, d) for n in ("r_j_per_kg_k", "temperature_k", "rt_j_per_kg", "canister_volume_m3",
+                                  "saturation_pa", "stage1_pa", "stage2_pa", "relief_pa",
+                                  "liquid_gone_below_kg", "pa_per_mpa", "co2_left_kg", "drawn_kg",
+                                  "exergy_j", "canister_pa", "delivered_pa")]
+                + [("saturated", i64), ("line_gas_kg", d * 2)]
+                + [(n, d) for n in ("stroke_kg_per_pa", "a", "c2", "d", "s_min")]
+                + [("drawn_by_valve_kg", d * 4), ("valves", i64), ("switch_on_counts", i64 * 4)]
+                + [(n, d) for n in ("muscle_work_j", "muscle_positive_work_j", "supply_mpa",
+                                    "fails_below_kg", "muscle_extended_length_m")]
+                + [("on", i64), ("rows", vp)])
+
+
 class _Sink(C.Structure):
     _fields_ = [("loop", vp), ("foot", i64)]
 
@@ -123,7 +138,7 @@ class _Loop(C.Structure):
         ("muscle_torque_nm", d), ("chain_torque_nm", d), ("sinks", _Sink * 2),
         ("outer_latched", i64), ("inner_latched", i64),
         ("muscle", _Muscle), ("chain", _Chain), ("pn", _Pneumatics), ("switches", _Switch * 2),
-        ("enc", _Encoders), ("gyro", _Gyro), ("start_steps", i64), ("valves", _Valves),
+        ("enc", _Encoders), ("gyro", _Gyro), ("start_steps", i64), ("valves", _Valves), ("gas", _Gas),
         ("fw_step_pins", vp), ("fw_read_uart", vp), ("status", i64), ("inputs", i64), ("adc", i64),
         ("uart", vp), ("uart_len", i64), ("uart_cap", i64), ("uart_steps", i64),
         ("uart_each_read", i64), ("rows", vp), ("n_rows", i64), ("row_cap", i64),
@@ -160,12 +175,14 @@ def _address(cdata) -> int:
     return int(_cp_ffi.cast("uintptr_t", cdata))
 
 
-def eligible(cosim: Any, hooks_on_step: bool) -> bool:
+def eligible(cosim: Any, step_observers: list) -> bool:
     """Whether this run can walk natively: the host library's firmware (not the PIC), no
-    faults, no observer that must see every step."""
+    faults, and no observer of every step but the gas account (which has its C twin)."""
     fw_lib = getattr(cosim.fw, "_lib", None)
     return (fw_lib is not None and hasattr(fw_lib, "ml_step_pins") and cosim.faults is None
-            and not hooks_on_step and cosim.ticks_per_step <= ML_MAX_TICKS)
+            and all(isinstance(o, GasObserver) for o in step_observers)
+            and sum(isinstance(o, GasObserver) for o in step_observers) <= 1
+            and cosim.ticks_per_step <= ML_MAX_TICKS)
 
 
 class NativeLoop:
@@ -193,6 +210,10 @@ class NativeLoop:
         m.uart, m.uart_cap = C.addressof(self.uart), UART_CAP
         self.rows = np.zeros((ROW_CAP, len(RAW_FIELDS)))
         m.rows, m.row_cap = self.rows.ctypes.data, ROW_CAP
+        self.gas_rows = np.zeros((ROW_CAP, 4))
+        m.gas.rows = self.gas_rows.ctypes.data
+        gas = [o for o in cosim.observers if isinstance(o, GasObserver)]
+        self.gas_observer: GasObserver | None = gas[0] if gas else None
         self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_cpu_s)
         self._handlers = [_cp.cpSpaceAddCollisionHandler(robot.space._space, foot, FLOOR_COLLISION_TYPE)
                           for foot in (FOOT_OUTER_COLLISION_TYPE, FOOT_INNER_COLLISION_TYPE)]
@@ -263,6 +284,38 @@ class NativeLoop:
         self.watch()
         m.k = c.steps_run
         m.time_space_step = self.time_space_step
+        m.gas.on = self.gas_observer is not None
+        if m.gas.on:
+            self._load_gas()
+
+    def _load_gas(self) -> None:
+        meter, g = self.gas_observer.meter, self.m.gas
+        gs, sup, led = meter.gas, meter.gas.supply, meter.ledger
+        gp = gs.params
+        g.r_j_per_kg_k, g.temperature_k, g.rt_j_per_kg = R_CO2_J_PER_KG_K, gp.temperature_k, gp.rt_j_per_kg
+        g.canister_volume_m3, g.saturation_pa, g.stage1_pa = gp.canister_volume_m3, gp.saturation_pa, gp.stage1_pa
+        g.stage2_pa, g.relief_pa, g.liquid_gone_below_kg = gp.stage2_pa, gp.relief_pa, gp.liquid_gone_below_kg
+        g.pa_per_mpa = MPA
+        g.co2_left_kg, g.drawn_kg, g.exergy_j = sup.co2_left_kg, sup.drawn_kg, sup.exergy_j
+        g.canister_pa, g.delivered_pa, g.saturated = sup._canister_pa, sup._delivered_pa, sup._saturated
+        if gs._line_gas_kg is None:
+            raise RuntimeError("the gas account was not started (PlantEnergyMeter starts it)")
+        g.line_gas_kg[:] = gs._line_gas_kg
+        g.stroke_kg_per_pa, g.a, g.c2, g.d, g.s_min = gs._stroke_kg_per_pa, gs._a, gs._c2, gs._d, gs._s_min
+        g.drawn_by_valve_kg[:], g.valves, g.switch_on_counts[:] = gs.drawn_by_valve_kg, gs._valves, gs.switch_on_counts
+        g.muscle_work_j, g.muscle_positive_work_j = led.muscle_work_j, led.muscle_positive_work_j
+        g.supply_mpa, g.fails_below_kg = meter._supply_mpa, meter._fails_below_kg
+        g.muscle_extended_length_m = meter._muscle.extended_length_m
+
+    def _store_gas(self) -> None:
+        meter, g = self.gas_observer.meter, self.m.gas
+        gs, sup, led = meter.gas, meter.gas.supply, meter.ledger
+        sup.co2_left_kg, sup.drawn_kg, sup.exergy_j = g.co2_left_kg, g.drawn_kg, g.exergy_j
+        sup._canister_pa, sup._delivered_pa, sup._saturated = g.canister_pa, g.delivered_pa, bool(g.saturated)
+        gs._line_gas_kg = list(g.line_gas_kg)
+        gs.drawn_by_valve_kg, gs._valves, gs.switch_on_counts = list(g.drawn_by_valve_kg), g.valves, list(g.switch_on_counts)
+        led.muscle_work_j, led.muscle_positive_work_j = g.muscle_work_j, g.muscle_positive_work_j
+        meter._supply_mpa = g.supply_mpa
 
     def store(self) -> None:
         """The struct's state back into the Python objects (after a run)."""
@@ -298,7 +351,10 @@ class NativeLoop:
             j._pending = [(vv.due[n], vv.bit[n], vv.level[n]) for n in range(vv.pending)]
             j._last_due = {1 << b: vv.last_due[b] for b in range(8) if vv.last_due_set[b]}
             j._next = vv.delays.next
+        pn.supply_mpa = p.supply_mpa
         c.status = m.status
+        if m.gas.on:
+            self._store_gas()
 
     def watch(self) -> None:
         """The tracker's watch into the struct (sim/loop/gait.py StepTracker.watch)."""
@@ -356,6 +412,8 @@ class NativeLoop:
                 why = run(C.byref(m))
                 if m.n_rows:
                     record(rows[:m.n_rows].copy())
+                    if m.gas.on:
+                        self.gas_observer.append_block(self.gas_rows[:m.n_rows].copy())
                     m.n_rows = 0
                 if m.uart_len:
                     data = bytes(self.uart[:m.uart_len])

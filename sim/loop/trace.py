@@ -112,18 +112,24 @@ class TruthRecorder:
         return self._flushed + len(self.rows) + self._block_rows
 
     def append_block(self, raw: np.ndarray) -> None:
-        """Raw rows as a (rows, len(RAW_FIELDS)) float64 array (a copy the recorder keeps)."""
-        if self.rows:
-            raise RuntimeError("a truth recorder takes rows or blocks of rows, not both")
+        """Raw rows as a (rows, len(RAW_FIELDS)) float64 array (a copy the recorder keeps),
+        after those gathered so far."""
+        self._rows_to_block()
         self._blocks.append(raw)
         self._block_rows += len(raw)
 
+    def _rows_to_block(self) -> None:
+        if self.rows:
+            self._blocks.append(np.array(self.rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS)))
+            self._block_rows += len(self.rows)
+            self.rows.clear()                    # the same list: `append` stays bound to it
+
     def flush(self) -> None:
         """Turn the rows gathered so far into columns and store them."""
-        if not self.rows and not self._blocks:
+        self._rows_to_block()
+        if not self._blocks:
             return
-        raw = (np.concatenate(self._blocks) if self._blocks
-               else np.array(self.rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS)))
+        raw = np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
         n = len(raw)
         chunk = self._convert(raw)
         for drain in self._drains:
@@ -132,7 +138,6 @@ class TruthRecorder:
                     raise RuntimeError(f"observer column {name} has {len(column)} rows for {n}")
                 chunk[name] = column
         self._flushed += n
-        self.rows.clear()                        # the same list: `append` stays bound to it
         self._blocks.clear()
         self._block_rows = 0
         if self._parts is not None:

@@ -3,8 +3,8 @@
  * expression is the Python one, in the same order, so the results are the same bits. */
 #include "native.h"
 
-static double muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
-                             double pressure_mpa)
+double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
+                         double pressure_mpa)
 {
     double f = m->stiffness_per_mpa_n_m * (pressure_mpa - m->force_zero_mpa) * stretch_m;
     double over = stretch_m - (m->preload_m + m->arm_m * m->limit_rad);
@@ -18,8 +18,8 @@ double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_ra
                            double p_front_mpa, double p_back_mpa)
 {
     double r = m->arm_m;
-    double ff = muscle_force_n(m, m->preload_m - r * alpha_rad, -r * alpha_rate_rad_s, p_front_mpa);
-    double fb = muscle_force_n(m, m->preload_m + r * alpha_rad, r * alpha_rate_rad_s, p_back_mpa);
+    double ff = ml_muscle_force_n(m, m->preload_m - r * alpha_rad, -r * alpha_rate_rad_s, p_front_mpa);
+    double fb = ml_muscle_force_n(m, m->preload_m + r * alpha_rad, r * alpha_rate_rad_s, p_back_mpa);
     return r * (ff - fb);
 }
 

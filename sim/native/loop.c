@@ -195,6 +195,16 @@ static uint32_t step(ml_loop *m)
         return ML_ERROR;                                     /* its valves back to the plant */
     }
     record(m);                                               /* the truth row */
+    if (m->gas.on) {                                         /* the gas account (an observer) */
+        const double *st = m->state;
+        ml_gas_after_step(&m->gas, &m->pn, &m->muscle, st[OUTER_THIGH_A] - st[BODY_A],
+                          st[OUTER_THIGH_W] - st[BODY_W], m->dt_s);
+        double *row = m->gas.rows + (m->n_rows - 1) * 4;
+        row[0] = m->gas.drawn_kg;
+        row[1] = m->gas.exergy_j;
+        row[2] = m->gas.muscle_work_j;
+        row[3] = m->gas.delivered_pa;
+    }
     if (m->k % m->uart_steps == 0) {
         uint32_t n = m->fw_read_uart(m->uart + m->uart_len, (uint32_t)(m->uart_cap - m->uart_len));
         m->uart_len += n;
@@ -232,7 +242,7 @@ uint64_t ml_loop_size(void)
 #define ML_LOOP_FIELDS(X) X(cp) X(space) X(bodies) X(knees) X(t_s) X(dt_s) X(state) X(forces_n) \
     X(impulse) X(max_flexion_rad) X(latch_catch_rad) X(muscle_torque_nm) X(chain_torque_nm)   \
     X(sinks) X(outer_latched) X(inner_latched) X(muscle) X(chain) X(pn) X(switches) X(enc)     \
-    X(gyro) X(start_steps) X(valves) X(fw_step_pins) X(fw_read_uart) X(status) X(inputs)       \
+    X(gyro) X(start_steps) X(valves) X(gas) X(fw_step_pins) X(fw_read_uart) X(status) X(inputs)       \
     X(adc) X(uart) X(uart_len) X(uart_cap) X(uart_steps) X(uart_each_read) X(rows) X(n_rows)   \
     X(row_cap) X(contact_force_n) X(floor_top_m) X(fall_hip_height_m) X(last_event_s)          \
     X(stall_timeout_s) X(in_contact) X(fall_armed) X(stall_armed) X(every_step) X(k) X(k_limit)    \

@@ -102,6 +102,19 @@ typedef struct {                  /* sim/loop/harness.py Valves and sim/loop/spr
     ml_draws delays;              /* rng.uniform(0, jitter_s / dt_s) draws: an edge's delay, steps */
 } ml_valves;
 
+typedef struct {                  /* sim/plant/gas.py Supply, GasSystem; energy.py EnergyLedger, PlantEnergyMeter */
+    double r_j_per_kg_k, temperature_k, rt_j_per_kg, canister_volume_m3, saturation_pa,
+           stage1_pa, stage2_pa, relief_pa, liquid_gone_below_kg, pa_per_mpa;
+    double co2_left_kg, drawn_kg, exergy_j, canister_pa, delivered_pa;
+    int64_t saturated;
+    double line_gas_kg[2], stroke_kg_per_pa, a, c2, d, s_min, drawn_by_valve_kg[4];
+    int64_t valves, switch_on_counts[4];
+    double muscle_work_j, muscle_positive_work_j;
+    double supply_mpa, fails_below_kg, muscle_extended_length_m;
+    int64_t on;
+    double *rows;                 /* per truth row: drawn kg, exergy J, muscle work J, delivered Pa */
+} ml_gas;
+
 struct ml_loop;
 typedef struct {                  /* a foot's post-solve callback's user data */
     struct ml_loop *loop;
@@ -124,6 +137,7 @@ typedef struct ml_loop {
     ml_gyro gyro;
     int64_t start_steps;
     ml_valves valves;
+    ml_gas gas;                             /* the gas account, when the walk keeps one */
     /* the firmware, out of the run's host library */
     uint32_t (*fw_step_pins)(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc);
     uint32_t (*fw_read_uart)(uint8_t *buf, uint32_t cap);
@@ -150,6 +164,8 @@ uint64_t ml_loop_size(void);
 uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap);
 
 /* the parts, each the C twin of its Python module */
+double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
+                         double pressure_mpa);
 double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_rate_rad_s,
                            double p_front_mpa, double p_back_mpa);
 double ml_chain_torque_nm(const ml_chain *c, double e_rad, double e_rate_rad_s);
@@ -158,6 +174,8 @@ void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s);
 int64_t ml_switch_update(ml_switch *s, double force_n, double t_s);
 void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins);
 int64_t ml_gyro_update(ml_gyro *g, double rate_rad_s);
+void ml_gas_after_step(ml_gas *g, ml_pneumatics *pn, const ml_muscle *mu, double alpha_rad,
+                       double rate_rad_s, double dt_s);
 int64_t ml_valves_apply(ml_valves *v, ml_pneumatics *pn, int64_t status, int64_t k, double t_s);
 
 #endif

@@ -213,22 +213,36 @@ class GasObserver:
         self._dt_s = cosim.dt_s
         self._after_step = self.meter.after_step
         self._reference = dict(params.raw.get("energy", {}))
+        # per step: (drawn kg, exergy J, muscle work J, delivered Pa), cumulative; the native
+        # loop (sim/native/gas.c) hands over whole blocks of them instead (`append_block`)
         self._rows: list[tuple[float, float, float, float]] = []
+        self._blocks: list[np.ndarray] = []
         supply, ledger = self.meter.gas.supply, self.meter.ledger
-        self._row = lambda: (supply.drawn_kg * 1e6, supply.exergy_j, ledger.muscle_work_j,
-                             supply.delivered_pressure_pa * 1e-6)
+        self._row = lambda: (supply.drawn_kg, supply.exergy_j, ledger.muscle_work_j,
+                             supply.delivered_pressure_pa)
 
     def on_step(self, cosim: Any) -> None:
         self._after_step(self._dt_s)
         self._rows.append(self._row())
 
+    def append_block(self, raw: np.ndarray) -> None:
+        """Rows as a (steps, 4) array, after those gathered so far."""
+        self._rows_to_block()
+        self._blocks.append(raw)
+
+    def _rows_to_block(self) -> None:
+        if self._rows:
+            self._blocks.append(np.array(self._rows, dtype=np.float64).reshape(-1, 4))
+            self._rows.clear()
+
     def drain_truth_columns(self) -> dict[str, np.ndarray]:
         """Per physics step since the last call, cumulative: the OBSERVER_COLUMNS of the gas
         account (sim/loop/trace.py); the trace takes them at every chunk."""
-        rows = np.array(self._rows, dtype=np.float64).reshape(-1, 4)
-        self._rows.clear()
-        return {"co2_drawn_mg": rows[:, 0], "exergy_j": rows[:, 1],
-                "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3]}
+        self._rows_to_block()
+        rows = np.concatenate(self._blocks) if self._blocks else np.zeros((0, 4))
+        self._blocks.clear()
+        return {"co2_drawn_mg": rows[:, 0] * 1e6, "exergy_j": rows[:, 1],
+                "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3] * 1e-6}
 
     def on_heel_strike(self, cosim: Any, strike: Any) -> None:
         body = cosim.robot.body
