@@ -63,6 +63,7 @@ class RunResult:
     sim_s: float
     observers: list = field(default_factory=list)
     cpu_s: float = 0.0     # CPU time of the loop's thread (on one core; the load of others aside)
+    loop: str = "python"   # which loop walked it: "native" (sim/loop/native.py) or "python"
 
     @property
     def speed_x_real_time(self) -> float:
@@ -191,13 +192,16 @@ class Cosim:
         stop = StopRule(self.steps_run, self.dt_s, max_time_s, max_steps, self.loop.cosim.settle_after_fall_s)
         every = _Every(self.dt_s, self.loop.cosim.uart_read_every_s)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
-        if self._walks_natively(hooks):
+        native = self._walks_natively(hooks)
+        if native:
             if self._native is None:
                 self._native = NativeLoop(self)
             k = self._native.walk(stop, every, hooks, progress)
         else:
             k = self._walk(stop, every, hooks, progress)
-        return self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
+        result = self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
+        result.loop = "native" if native else "python"
+        return result
 
     def _walks_natively(self, hooks: "_Hooks") -> bool:
         can = native_eligible(self, hooks.step_observers)

@@ -36,7 +36,8 @@ from sim.loop.trace import RAW_FIELDS
 from sim.plant.energy import MPA, GasObserver
 from sim.plant.floor import FLOOR_COLLISION_TYPE
 from sim.plant.gas import R_CO2_J_PER_KG_K
-from sim.plant.robot import FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE, STATE_FIELDS
+from sim.plant.robot import (BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE,
+                             STATE_FIELDS)
 
 LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / "libmaxloop_sim.so"
 # why ml_loop_run returned (sim/native/native.h)
@@ -397,7 +398,6 @@ class NativeLoop:
         """Cosim.run's loop, natively; returns the last step's number."""
         c, m, run = self.cosim, self.m, self.lib.ml_loop_run
         tracker, floor_h = c.tracker, c.floor_height.height
-        record, rows = c.truth.append_block, self.rows
         m.uart_each_read = bool(hooks.wants_uart)
         strikes = len(tracker.heel_strikes)
         saved = [(h.postSolveFunc, h.userData) for h in self._handlers]
@@ -410,17 +410,9 @@ class NativeLoop:
                 k = m.k
                 m.k_limit = min(stop.stop_at, (k // every.progress_steps + 1) * every.progress_steps)
                 why = run(C.byref(m))
-                if m.n_rows:
-                    record(rows[:m.n_rows].copy())
-                    if m.gas.on:
-                        self.gas_observer.append_block(self.gas_rows[:m.n_rows].copy())
-                    m.n_rows = 0
-                if m.uart_len:
-                    data = bytes(self.uart[:m.uart_len])
-                    m.uart_len = 0
-                    c.uart += data
-                    if why & ML_UART:
-                        hooks.on_uart(data, m.t_s)
+                data = self._hand_over()
+                if data and why & ML_UART:
+                    hooks.on_uart(data, m.t_s)
                 if why & ML_ERROR:
                     raise RuntimeError(f"more than {ML_MAX_PENDING} valve edges in flight at step {m.k}")
                 if why & ML_REFILL:
@@ -431,7 +423,7 @@ class NativeLoop:
                     st = m.state
                     c.robot.state = tuple(st)
                     tracker.update(k - 1, m.t_s, m.forces_n[0], m.forces_n[1],
-                                   st[2] - floor_h(st[1]), c._foot_x)
+                                   st[BODY_Y] - floor_h(st[BODY_X]), c._foot_x)
                     if len(tracker.heel_strikes) != strikes:
                         strikes = len(tracker.heel_strikes)
                         if hooks.wants_strike:
@@ -446,10 +438,27 @@ class NativeLoop:
                     if progress is not None:
                         progress(m.t_s, tracker.steps)
         finally:
-            for h, (func, data) in zip(self._handlers, saved):
-                h.postSolveFunc, h.userData = func, data
+            for h, (func, user_data) in zip(self._handlers, saved):
+                h.postSolveFunc, h.userData = func, user_data
+            self._hand_over()                 # an interrupted walk keeps every step it took
             self.store()
         return m.k
+
+    def _hand_over(self) -> bytes:
+        """The rows walked since the last call to the truth recorder (and the gas account),
+        the UART bytes to the cosim; returns those bytes."""
+        m = self.m
+        if m.n_rows:
+            self.cosim.truth.append_block(self.rows[:m.n_rows].copy())
+            if m.gas.on:
+                self.gas_observer.append_block(self.gas_rows[:m.n_rows].copy())
+            m.n_rows = 0
+        data = b""
+        if m.uart_len:
+            data = bytes(self.uart[:m.uart_len])
+            m.uart_len = 0
+            self.cosim.uart += data
+        return data
 
 
 def _point(draws: _Draws, block: np.ndarray, used: int) -> None:
