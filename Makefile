@@ -24,6 +24,7 @@ PIL_LIB     := $(BUILD)/pil/libmaxloop_pil.so
 SIM_SRC     := $(wildcard sim/native/*.c)
 SIM_HDR     := $(wildcard sim/native/*.h)
 SIM_LIB     := $(BUILD)/sim/libmaxloop_sim.so
+SIM_LIB_SAN := $(BUILD)/sim/libmaxloop_sim_san.so
 CFLAGS_SIM  := -std=c99 -Wall -Wextra -Werror -pedantic -O2 -fPIC -ffp-contract=off \
                -Isim/native -Ifirmware/src
 
@@ -44,11 +45,15 @@ $(VENV)/.installed: pyproject.toml constraints.txt tools/bootstrap_venv.sh
 	PYTHON=$(PYTHON) tools/bootstrap_venv.sh
 	@touch $@
 
-lib: $(LIB) $(LIB_SAN) $(SIM_LIB)
+lib: $(LIB) $(LIB_SAN) $(SIM_LIB) $(SIM_LIB_SAN)
 
 $(SIM_LIB): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h Makefile
 	@mkdir -p $(dir $@)
 	gcc $(CFLAGS_SIM) -shared -o $@ $(SIM_SRC) -lm
+
+$(SIM_LIB_SAN): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_SIM) $(SAN_FLAGS) -O1 -shared -o $@ $(SIM_SRC) -lm
 
 $(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
 	@mkdir -p $(dir $@)

@@ -1,13 +1,17 @@
-"""Helpers for the firmware tests: control-tick tracing, a launch, quadrature pin bytes, and
-a telemetry decoder written from docs/telemetry.md alone (independent of host/telemetry.py)."""
+"""Helpers for the firmware tests: control-tick tracing, a launch, quadrature pin bytes, a
+telemetry decoder written from docs/telemetry.md alone (independent of host/telemetry.py),
+and the sanitizers' runtime for the ASan/UBSan builds."""
 from __future__ import annotations
 
+import os
 import re
 import struct
+import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from binding.firmware import Firmware, State
 
@@ -197,3 +201,15 @@ def documented_params() -> dict[str, dict]:
                         "low": int(m["low"]), "high": int(m["high"]),
                         "power_of_two": m["pow2"] is not None, "unit": m["unit"]}
             for m in _DOC_ROW.finditer(section)}
+
+
+def sanitizer_runtime() -> str:
+    """LD_PRELOAD for a process that loads an ASan/UBSan build (the firmware's, the native loop's)."""
+    libs = []
+    for name in ("libasan.so", "libubsan.so"):
+        path = subprocess.run(["gcc", f"-print-file-name={name}"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        if not os.path.isabs(path):
+            pytest.fail(f"gcc has no {name}: the sanitized build cannot be exercised")
+        libs.append(os.path.realpath(path))
+    return ":".join(libs)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fw_model import FAST_PER_CONTROL, FLAG_DEFAULTS, FRAME_PERIOD, FirmwareModel
-from fw_support import decode_frames
+from fw_support import decode_frames, sanitizer_runtime
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -359,17 +359,6 @@ def _example(rng: np.random.Generator) -> dict:
                 changes=[dict(params) for _ in range(3)])
 
 
-def _sanitizer_runtime() -> str:
-    libs = []
-    for name in ("libasan.so", "libubsan.so"):
-        path = subprocess.run(["gcc", f"-print-file-name={name}"], capture_output=True,
-                              text=True, check=True).stdout.strip()
-        if not os.path.isabs(path):
-            pytest.fail(f"gcc has no {name}: the sanitized build cannot be exercised")
-        libs.append(os.path.realpath(path))
-    return ":".join(libs)
-
-
 DRIVER = """
 import json, sys
 sys.path.insert(0, "tests")
@@ -388,7 +377,7 @@ def _sanitizer_env() -> dict[str, str]:
     assert b"__asan_init" in SANITIZED_LIBRARY_PATH.read_bytes()  # it is instrumented
     env = dict(os.environ)
     env.update(
-        LD_PRELOAD=_sanitizer_runtime(),
+        LD_PRELOAD=sanitizer_runtime(),
         ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=86",  # CPython's own leaks
         UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=87",
         # every Python buffer handed to the library from malloc, so ASan guards it too

@@ -8,9 +8,14 @@ Python loop after a native run ends where an all-Python one does).
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+from fw_support import sanitizer_runtime
 
 import sim.loop.native as native
 from core.errors import UserError
@@ -24,6 +29,7 @@ from sim.plant.floor import Floor
 from sim.plant.gas import gas_params_of
 from sim.plant.params import load_params
 
+REPO = Path(__file__).resolve().parents[1]
 PARAMS = load_params()
 LOOP = load_loop_config()
 NO_SPREAD = dataclasses.replace(LOOP, spread=LOOP.spread.without(SOURCES))
@@ -165,3 +171,29 @@ def test_a_missing_native_library_is_one_clear_error(monkeypatch, tmp_path):
     monkeypatch.setattr(native, "_library", None)
     with pytest.raises(UserError, match="make lib"):
         Cosim(PARAMS, LOOP, seed=0).run(max_time_s=0.1)
+
+
+def test_the_loaded_library_is_the_one_asked_for():
+    """With MAXLOOP_NATIVE_SANITIZED=1 (the test below) the walks above run on the ASan/UBSan
+    build: this makes sure of it there, and of the plain build here."""
+    native.library()
+    maps = open("/proc/self/maps").read()
+    sanitized = os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1"
+    assert ("libmaxloop_sim_san.so" in maps) == sanitized
+    assert ("libmaxloop_sim.so" in maps) != sanitized
+
+
+def test_the_native_walks_pass_on_the_sanitized_build():
+    """Every walk of this file again, the native loop built with ASan and UBSan: no report,
+    the same bits."""
+    env = dict(os.environ, LD_PRELOAD=sanitizer_runtime(), MAXLOOP_NATIVE_SANITIZED="1",
+               ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=86",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=87", PYTHONMALLOC="malloc")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "tests/test_loop_native.py", "-q", "-p", "no:xdist",
+         "-p", "no:cacheprovider", "-k", "not sanitized_build"],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-3000:]
+    assert " passed" in proc.stdout and "failed" not in proc.stdout
+    assert "runtime error" not in output and "AddressSanitizer" not in output

@@ -22,7 +22,7 @@ ways, byte for byte.
 from __future__ import annotations
 
 import ctypes as C
-import math
+import os
 from pathlib import Path
 from typing import Any, Callable
 
@@ -39,7 +39,10 @@ from sim.plant.gas import R_CO2_J_PER_KG_K
 from sim.plant.robot import (BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE,
                              STATE_FIELDS)
 
-LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / "libmaxloop_sim.so"
+# MAXLOOP_NATIVE_SANITIZED=1: the ASan/UBSan build instead (tests/test_loop_native.py runs
+# its walks on it, in a process with the sanitizers' runtime preloaded)
+LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / (
+    "libmaxloop_sim_san.so" if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1" else "libmaxloop_sim.so")
 # why ml_loop_run returned (sim/native/native.h)
 ML_LIMIT, ML_WATCH, ML_UART, ML_REFILL, ML_ERROR = 0x01, 0x02, 0x04, 0x08, 0x80
 ML_MAX_TICKS, ML_MAX_PENDING = 64, 64
