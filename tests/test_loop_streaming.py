@@ -73,7 +73,7 @@ def test_a_cut_walk_leaves_a_trace_readable_to_its_last_chunk(tmp_path):
     load_truth reads it: every column the same length, one row per physics step."""
     out = tmp_path / "run"
     # a background job may inherit SIGINT ignored: give the walk the default (Ctrl-C) back
-    proc = subprocess.Popen([sys.executable, "-m", "host.cli", "sim", "--seconds", "300",
+    proc = subprocess.Popen([sys.executable, "-m", "host.cli", "sim", "--seconds", "1200",
                              "--no-plots", "--out", str(out)], cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

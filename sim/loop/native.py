@@ -31,7 +31,7 @@ from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
 from core.errors import UserError
-from binding.firmware import State
+from binding.firmware import Firmware, State
 from sim.loop.trace import RAW_FIELDS
 from sim.plant.energy import MPA, GasObserver
 from sim.plant.floor import FLOOR_COLLISION_TYPE
@@ -182,8 +182,7 @@ def _address(cdata) -> int:
 def eligible(cosim: Any, step_observers: list) -> bool:
     """Whether this run can walk natively: the host library's firmware (not the PIC), no
     faults, and no observer of every step but the gas account (which has its C twin)."""
-    fw_lib = getattr(cosim.fw, "_lib", None)
-    return (fw_lib is not None and hasattr(fw_lib, "ml_step_pins") and cosim.faults is None
+    return (isinstance(cosim.fw, Firmware) and cosim.faults is None
             and all(isinstance(o, GasObserver) for o in step_observers)
             and sum(isinstance(o, GasObserver) for o in step_observers) <= 1
             and cosim.ticks_per_step <= ML_MAX_TICKS)
