@@ -16,6 +16,11 @@ firmware leaves IDLE (the operator still holds the robot) the plant keeps the va
 initial state. Identical seed and parameters give identical runs: the only randomness is the
 seeded sensor noise, the seeded robot's spread (launch, switch bounce, valve timing, floor
 micro-roughness: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is chosen.
+
+`_walk` below is that diagram in Python, the reference. Walks run in its C twin, the native
+loop (sim/loop/native.py, sim/native/: the same bits, about 7x faster), whenever the run
+allows it; faults, an observer of every step other than the gas account, and the PIC's
+firmware walk in Python.
 """
 from __future__ import annotations
 

@@ -3,9 +3,10 @@
 The Python loop (sim/loop/cosim.py) pays about 25 Python calls between two Chipmunk steps;
 here one C call walks many steps: force elements, pneumatics, pymunk's own Chipmunk step (its
 space, bodies and joints, Chipmunk's functions out of pymunk's library), sensors, the
-firmware's fast ticks (the run's host library), valves, the truth row and the UART, each the
-C twin of its Python part, operation for operation (docs/architecture.md, "The native loop").
-It comes back to Python only when Python has something to do:
+firmware's fast ticks (the run's host library), valves, the truth row, the UART and, when the
+walk keeps one, the gas account (sim/plant/energy.py's GasObserver), each the C twin of its
+Python part, operation for operation (docs/architecture.md, "The native loop"). It comes
+back to Python only when Python has something to do:
 
 - the gait tracker (`StepTracker.watch`): a foot's contact changed, the hip may be low enough
   for a fall, a stall's time has come, or one foot stands alone (then every step);
@@ -15,9 +16,13 @@ It comes back to Python only when Python has something to do:
 - UART bytes, if an observer wants each read as it comes (`on_uart`).
 
 State lives in the Python objects between runs: `load` copies it into the C struct before a
-run, `store` back after, so a walk can go on in the Python loop, or be read, as if the Python
-loop had walked it. The test of that claim is tests/test_loop_native.py: the same walks both
-ways, byte for byte.
+run, `store` back after (and before heel-strike observers look), so a walk can go on in the
+Python loop, or be read, as if the Python loop had walked it. Being their twin, this is the
+one module that reads and writes the parts' private state (Robot, Pneumatics, the sensors,
+Valves and ValveJitter, the gas account), and with sim/plant/robot.py the one that uses
+pymunk's private cffi layer: for Chipmunk's function addresses and the handles of pymunk's
+space, bodies and joints. The test of the claim is tests/test_loop_native.py: the same walks
+both ways, byte for byte.
 """
 from __future__ import annotations
 
