@@ -124,21 +124,25 @@ class _TimedSpace:
         return getattr(self._space, name)
 
 
-def bench_pymunk_in_loop(sim_s: float, native: bool = True) -> float:
-    """Simulated s per CPU s of pymunk's step alone, inside a walking closed loop: Chipmunk's
-    `cpSpaceStep` timed in C in the native loop, or `Space.step` timed in the Python loop."""
+def bench_pymunk_in_loop(sim_s: float, native: bool = True) -> tuple[float, float]:
+    """(simulated s per second of pymunk's step alone inside a walking closed loop, the walk's
+    time over that step's in the same walk). Native: Chipmunk's `cpSpaceStep` timed in C
+    around each call by the monotonic clock, against the walk's wall clock; Python: `Space.step`
+    by the thread's CPU time, against the walk's."""
     params, loop = load_params(), load_loop_config()
     if native:
         cosim = Cosim(params, loop, seed=0, native=True)
         cosim._native = NativeLoop(cosim)
         cosim._native.time_space_step = True
         result = cosim.run(max_time_s=sim_s)
-        return result.sim_s / cosim._native.space_step_cpu_s
-    cosim = Cosim(params, loop, seed=0, native=False)
-    timed = _TimedSpace(cosim.robot.space)
-    cosim.robot.space = timed
-    result = cosim.run(max_time_s=sim_s)
-    return result.sim_s / timed.cpu_s
+        inside_s, whole_s = cosim._native.space_step_s, result.wall_s
+    else:
+        cosim = Cosim(params, loop, seed=0, native=False)
+        timed = _TimedSpace(cosim.robot.space)
+        cosim.robot.space = timed
+        result = cosim.run(max_time_s=sim_s)
+        inside_s, whole_s = timed.cpu_s, result.cpu_s
+    return result.sim_s / inside_s, whole_s / inside_s
 
 
 def bench_plant(sim_s: float, bare: bool) -> float:
@@ -229,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     pic_x = pic_wall_x = None
     pic_best: dict = {}
     loop_x = loop_wall_x = python_x = gas_x = plant_x = bare_x = inloop_x = inloop_py_x = 0.0
+    ratio_in_walk = ratio_in_walk_py = float("inf")
     steps = 0
     with console.status("benchmarking (one core)...") as status:
         for rep in range(args.repeat):
@@ -239,8 +244,10 @@ def main(argv: list[str] | None = None) -> int:
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
-            inloop_x = max(inloop_x, bench_pymunk_in_loop(args.sim_s))
-            inloop_py_x = max(inloop_py_x, bench_pymunk_in_loop(args.sim_s, native=False))
+            x, walk_ratio = bench_pymunk_in_loop(args.sim_s)
+            inloop_x, ratio_in_walk = max(inloop_x, x), min(ratio_in_walk, walk_ratio)
+            x, walk_ratio = bench_pymunk_in_loop(args.sim_s, native=False)
+            inloop_py_x, ratio_in_walk_py = max(inloop_py_x, x), min(ratio_in_walk_py, walk_ratio)
             pic = bench_pic(args.sim_s)
             if pic is not None:
                 if pic_x is None or pic["x_cpu"] > pic_x:
@@ -269,9 +276,10 @@ def main(argv: list[str] | None = None) -> int:
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
-    table.add_row("ratio closed loop / pymunk in the walk", f"{inloop_x / loop_x:.2f}", "",
+    table.add_row("ratio closed loop / pymunk's step, in one walk", f"{ratio_in_walk:.2f}", "",
                   f"lean <= {LEAN_RATIO_TARGET:g}")
-    table.add_row("  the same, Python loop / its Space.step", f"{inloop_py_x / python_x:.2f}", "", "")
+    table.add_row("  the same, across the walks above", f"{inloop_x / loop_x:.2f}", "", "")
+    table.add_row("  Python loop / its Space.step, in one walk", f"{ratio_in_walk_py:.2f}", "", "")
     table.add_row("ratio Python loop / native loop", f"{loop_x / python_x:.2f}", "", "")
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
@@ -289,10 +297,10 @@ def main(argv: list[str] | None = None) -> int:
                       + ("[green]" if ok_c else "[red]")
                       + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
                       f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))
-    lean = loop_x >= LEAN_REAL_TIME_TARGET and inloop_x / loop_x <= LEAN_RATIO_TARGET
+    lean = loop_x >= LEAN_REAL_TIME_TARGET and ratio_in_walk <= LEAN_RATIO_TARGET
     console.print(("[green]lean-loop targets met[/green]" if lean else
                    f"[red]lean-loop targets missed[/red]: {loop_x:.0f}x real time (>= {LEAN_REAL_TIME_TARGET:g}), "
-                   f"{inloop_x / loop_x:.2f}x pymunk's step inside the walk (<= {LEAN_RATIO_TARGET:g}); "
+                   f"{ratio_in_walk:.2f}x pymunk's step inside the walk (<= {LEAN_RATIO_TARGET:g}); "
                    "docs/architecture.md, \"The hot loop\""))
     ok_rt, ok_ratio = loop_x >= REAL_TIME_TARGET, ratio <= RATIO_TARGET
     console.print(("[green]" if ok_rt else "[red]") + f"real-time target {'met' if ok_rt else 'missed'}"

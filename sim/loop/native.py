@@ -37,7 +37,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from core.errors import UserError
 from binding.firmware import Firmware, State
-from sim.loop.trace import RAW_FIELDS
+from sim.loop.trace import CHUNK_ROWS, RAW_FIELDS
 from sim.plant.energy import MPA, GasObserver
 from sim.plant.floor import FLOOR_COLLISION_TYPE
 from sim.plant.gas import R_CO2_J_PER_KG_K
@@ -55,7 +55,7 @@ EVENT_KINDS = ("fill", "vent", "latch_release", "latch_return")
 EVENT_WHICH = ("front", "back", "outer", "inner")
 EVENT_CAP = 4096
 UART_CAP = 1 << 18
-ROW_CAP = 4096
+ROW_CAP = CHUNK_ROWS        # a truth chunk's rows: handed over at the chunk, or when full
 
 d, i64, vp = C.c_double, C.c_int64, C.c_void_p
 
@@ -154,7 +154,7 @@ class _Loop(C.Structure):
         ("contact_force_n", d), ("floor_top_m", d), ("fall_hip_height_m", d),
         ("last_event_s", d), ("stall_timeout_s", d), ("in_contact", i64 * 2),
         ("fall_armed", i64), ("stall_armed", i64), ("every_step", i64), ("k", i64),
-        ("k_limit", i64), ("time_space_step", i64), ("space_step_cpu_s", d)]
+        ("k_limit", i64), ("time_space_step", i64), ("space_step_s", d)]
 
 
 _library: C.CDLL | None = None
@@ -222,7 +222,7 @@ class NativeLoop:
         m.gas.rows = self.gas_rows.ctypes.data
         gas = [o for o in cosim.observers if isinstance(o, GasObserver)]
         self.gas_observer: GasObserver | None = gas[0] if gas else None
-        self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_cpu_s)
+        self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_s)
         self._handlers = [_cp.cpSpaceAddCollisionHandler(robot.space._space, foot, FLOOR_COLLISION_TYPE)
                           for foot in (FOOT_OUTER_COLLISION_TYPE, FOOT_INNER_COLLISION_TYPE)]
 
@@ -396,9 +396,9 @@ class NativeLoop:
             _point(m.valves.delays, j.delay_block, 0)
 
     @property
-    def space_step_cpu_s(self) -> float:
-        """CPU time in Chipmunk's own steps so far, while `time_space_step` was on."""
-        return self.m.space_step_cpu_s
+    def space_step_s(self) -> float:
+        """Time (monotonic clock) in Chipmunk's own steps so far, while `time_space_step` was on."""
+        return self.m.space_step_s
 
     # ---- the walk ----------------------------------------------------------------------------
     def walk(self, stop, every, hooks, progress: Callable[[float, int], None] | None) -> int:
@@ -413,16 +413,18 @@ class NativeLoop:
         try:
             for h, sink in zip(self._handlers, m.sinks):
                 h.postSolveFunc, h.userData = post_solve, _cp_ffi.cast("void *", C.addressof(sink))
+            # back every 0.1 s for the progress bar, else at the truth chunks only
+            period = every.progress_steps if progress is not None else every.chunk_steps
             while m.k < stop.stop_at:
-                k = m.k
-                m.k_limit = min(stop.stop_at, (k // every.progress_steps + 1) * every.progress_steps)
+                m.k_limit = min(stop.stop_at, (m.k // period + 1) * period)
                 why = run(C.byref(m))
-                data = self._hand_over()
+                data = self._take_uart()
                 if data and why & ML_UART:
                     hooks.on_uart(data, m.t_s)
                 if why & ML_ERROR:
                     raise RuntimeError(f"more than {ML_MAX_PENDING} valve edges in flight at step {m.k}")
                 if why & ML_REFILL:
+                    self._hand_over_rows()
                     self._refill()
                     continue
                 k = m.k
@@ -441,30 +443,35 @@ class NativeLoop:
                     self.watch()
                 if k % every.progress_steps == 0:
                     if k % every.chunk_steps == 0:
+                        self._hand_over_rows()
                         c.truth.flush()                         # memory does not grow
                     if progress is not None:
                         progress(m.t_s, tracker.steps)
         finally:
             for h, (func, user_data) in zip(self._handlers, saved):
                 h.postSolveFunc, h.userData = func, user_data
-            self._hand_over()                 # an interrupted walk keeps every step it took
+            self._hand_over_rows()            # an interrupted walk keeps every step it took
+            self._take_uart()
             self.store()
         return m.k
 
-    def _hand_over(self) -> bytes:
-        """The rows walked since the last call to the truth recorder (and the gas account),
-        the UART bytes to the cosim; returns those bytes."""
+    def _hand_over_rows(self) -> None:
+        """The rows walked since the last call to the truth recorder (and the gas account)."""
         m = self.m
         if m.n_rows:
             self.cosim.truth.append_block(self.rows[:m.n_rows].copy())
             if m.gas.on:
                 self.gas_observer.append_block(self.gas_rows[:m.n_rows].copy())
             m.n_rows = 0
-        data = b""
-        if m.uart_len:
-            data = bytes(self.uart[:m.uart_len])
-            m.uart_len = 0
-            self.cosim.uart += data
+
+    def _take_uart(self) -> bytes:
+        """The UART bytes read since the last call, added to the cosim's; returns them."""
+        m = self.m
+        if not m.uart_len:
+            return b""
+        data = bytes(self.uart[:m.uart_len])
+        m.uart_len = 0
+        self.cosim.uart += data
         return data
 
 

@@ -88,10 +88,11 @@ static void plant_step(ml_loop *m)
     m->impulse[0] = m->impulse[1] = 0.0;
     if (m->time_space_step) {
         struct timespec t0, t1;
-        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
+        /* the monotonic clock (read without a system call), against the walk's wall clock */
+        clock_gettime(CLOCK_MONOTONIC, &t0);
         m->cp.space_step(m->space, m->dt_s);
-        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
-        m->space_step_cpu_s += (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        m->space_step_s += (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
     } else {
         m->cp.space_step(m->space, m->dt_s);
     }
@@ -246,7 +247,7 @@ uint64_t ml_loop_size(void)
     X(adc) X(uart) X(uart_len) X(uart_cap) X(uart_steps) X(uart_each_read) X(rows) X(n_rows)   \
     X(row_cap) X(contact_force_n) X(floor_top_m) X(fall_hip_height_m) X(last_event_s)          \
     X(stall_timeout_s) X(in_contact) X(fall_armed) X(stall_armed) X(every_step) X(k) X(k_limit)    \
-    X(time_space_step) X(space_step_cpu_s)
+    X(time_space_step) X(space_step_s)
 
 uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap)
 {

@@ -153,9 +153,9 @@ typedef struct ml_loop {
     int64_t in_contact[2], fall_armed, stall_armed, every_step;
     /* the walk */
     int64_t k, k_limit;
-    /* `make bench`: the CPU time of Chipmunk's own steps, when asked for */
+    /* `make bench`: the time spent in Chipmunk's own steps, when asked for */
     int64_t time_space_step;
-    double space_step_cpu_s;
+    double space_step_s;
 } ml_loop;
 
 uint32_t ml_loop_run(ml_loop *m);

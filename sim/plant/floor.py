@@ -106,6 +106,7 @@ class FloorHeight:
     def __init__(self, x_m: tuple[float, ...], y_m: tuple[float, ...]) -> None:
         self._x = list(x_m)
         self._y = list(y_m)
+        self._x_array, self._y_array = np.asarray(self._x, dtype=np.float64), np.asarray(self._y, dtype=np.float64)
         flat = all(y == self._y[0] for y in self._y)
         # `height(x)`: the hot loop's call; a level floor needs no search
         self.height = (lambda x, h=self._y[0]: h) if flat else self.__call__
@@ -121,4 +122,4 @@ class FloorHeight:
         return ys[j - 1] + (ys[j] - ys[j - 1]) * (x - x0) / (x1 - x0)
 
     def many(self, x: np.ndarray) -> np.ndarray:
-        return np.interp(x, self._x, self._y)
+        return np.interp(x, self._x_array, self._y_array)
