@@ -6,7 +6,7 @@ same initial state:
 - closed loop: `Cosim.run` (plant with its force elements, sensors, firmware, valves, truth
   recording and the online step tracker) at the configured physics step, in the native loop
   (sim/loop/native.py, the default), and the same walk in the Python loop (`native=False`);
-  with gas accounting (as `make sim`), which walks in the Python loop (its meter sees every step);
+  with gas accounting (as `make sim`, natively: the gas account has its C twin);
 - plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements (without its chains and muscles the robot collapses
@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
             ("closed loop (firmware + sensors + plant + truth), native", loop_x,
              f">= {REAL_TIME_TARGET:g}; lean >= {LEAN_REAL_TIME_TARGET:g}"),
             ("  the same walk in the Python loop", python_x, ""),
-            ("  the same + gas accounting (as make sim; Python loop)", gas_x, ""),
+            ("  the same + gas accounting (as make sim)", gas_x, ""),
             ("plant only (force elements + pymunk, Python)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
             ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),
