@@ -177,6 +177,13 @@ from sim.loop.config import load_loop_config
 from sim.loop.report import build_summary, write_run
 from sim.plant.energy import GasObserver
 from sim.plant.params import load_params
+def peak_mb():
+    # this process's own peak (VmHWM): getrusage's ru_maxrss keeps the forking parent's
+    # peak across the exec, so it would show the benchmark's size instead
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024.0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 params, loop = load_params(), load_loop_config()
 with tempfile.TemporaryDirectory() as out:
     cosim = Cosim(params, loop, observers=[GasObserver(None)], truth_dir=Path(out))
@@ -185,7 +192,7 @@ with tempfile.TemporaryDirectory() as out:
     write_run(Path(out), result, build_summary(result), params, plots=False)
     write_s = time.perf_counter() - t0
 print(json.dumps({"x_cpu": result.speed_x_real_time_cpu, "sim_s": result.sim_s, "write_s": write_s,
-                  "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                  "rss_mb": peak_mb(),
                   "fell": result.gait.fell}))
 """
 
