@@ -1,0 +1,153 @@
+"""Each C twin of sim/native/ against its Python part, on inputs a walk rarely gives: encoders
+moving several counts in a step either way, saturated gyro, jittered valve edges piling up,
+bouncing switches, pressures and angles far from the gait's. Same inputs, the same bits.
+
+The walks of tests/test_loop_native.py check the parts wired together on the gait; this
+checks each part's branches one by one. Both sides start from one cosim's state (the native
+loop's `load` copies it into the C struct).
+"""
+from __future__ import annotations
+
+import ctypes as C
+import numpy as np
+
+import sim.loop.native as native
+from binding.firmware import State
+from sim.loop.config import load_loop_config
+from sim.loop.cosim import Cosim
+from sim.plant.chain import ChainLinkage
+from sim.plant.muscle import MuscleModel
+from sim.plant.params import load_params
+
+PARAMS = load_params()
+LOOP = load_loop_config()
+d, i64 = C.c_double, C.c_int64
+
+
+def _parts():
+    """A cosim (the spread on: bounce and valve jitter in play), its native twin loaded, the library."""
+    cosim = Cosim(PARAMS, LOOP, seed=11)
+    twin = native.NativeLoop(cosim)
+    twin.load(uart_steps=10)
+    lib = twin.lib
+    sig = {
+        "ml_muscle_torque_nm": ([C.POINTER(native._Muscle), d, d, d, d], d),
+        "ml_chain_torque_nm": ([C.POINTER(native._Chain), d, d], d),
+        "ml_pneumatics_set_valves": ([C.POINTER(native._Pneumatics), i64, d], None),
+        "ml_pneumatics_step": ([C.POINTER(native._Pneumatics), d, d], None),
+        "ml_switch_update": ([C.POINTER(native._Switch), d, d], i64),
+        "ml_encoders_pins": ([C.POINTER(native._Encoders), C.POINTER(d * 3), C.c_char_p], None),
+        "ml_gyro_update": ([C.POINTER(native._Gyro), d], i64),
+        "ml_valves_apply": ([C.POINTER(native._Valves), C.POINTER(native._Pneumatics), i64, i64, d], i64),
+    }
+    for name, (args, res) in sig.items():
+        fn = getattr(lib, name)
+        fn.argtypes, fn.restype = args, res
+    return cosim, twin, lib
+
+
+def test_muscle_and_chain_torques_are_the_python_ones():
+    cosim, twin, lib = _parts()
+    rng = np.random.default_rng(1)
+    mu, m = MuscleModel.from_params(PARAMS), twin.m.muscle
+    ch, c = ChainLinkage.from_params(PARAMS), twin.m.chain
+    for alpha, rate, pf, pb in rng.uniform((-0.6, -8.0, 0.0, 0.0), (0.6, 8.0, 0.8, 0.8), (4000, 4)):
+        assert lib.ml_muscle_torque_nm(C.byref(m), alpha, rate, pf, pb) == mu.torque_nm(alpha, rate, pf, pb)
+    for e, rate in rng.uniform((-0.2, -10.0), (0.2, 10.0), (4000, 2)):
+        assert lib.ml_chain_torque_nm(C.byref(c), e, rate) == ch.torque_nm(e, rate)
+
+
+def test_encoders_moving_several_counts_a_step_either_way():
+    cosim, twin, lib = _parts()
+    enc, e = cosim.sensors.encoders, twin.m.enc
+    rng = np.random.default_rng(2)
+    angles = list(cosim.robot.joint_angles_rad())
+    per_count = 1.0 / enc.params.counts_per_rad
+    pins = C.create_string_buffer(enc.ticks_per_step)
+    for step in range(3000):
+        # mostly a fraction of a count, sometimes up to 25 counts (more than the step's ticks)
+        scale = per_count * (25.0 if step % 7 == 0 else 0.6)
+        angles = [a + rng.uniform(-scale, scale) for a in angles]
+        expected = enc.pins_bytes(tuple(angles))
+        lib.ml_encoders_pins(C.byref(e), C.byref((d * 3)(*angles)), pins)
+        assert pins.raw == expected, step
+        assert list(e.counts) == enc.last_counts and list(e.x) == enc._x
+
+
+def _follow(draws, python_block, seen):
+    """Point the C side at the Python side's block of draws once the Python side has drawn a
+    new one (it does so at the draw that needs it: the C side's block is used up then)."""
+    if python_block is not seen[0]:
+        assert draws.next == draws.n
+        native._point(draws, python_block, 0)
+        seen[0] = python_block
+
+
+def test_gyro_codes_with_saturation_and_noise():
+    cosim, twin, lib = _parts()
+    gy, g = cosim.sensors.gyro, twin.m.gyro
+    rng = np.random.default_rng(3)
+    span = gy.params.range_rad_s * 1.5
+    seen = [gy.noise_block]
+    for rate in rng.uniform(-span, span, 10000):     # more than two blocks of noise
+        code = gy.update(rate)
+        _follow(g.noise, gy.noise_block, seen)
+        assert lib.ml_gyro_update(C.byref(g), rate) == code and g.volts == gy.volts
+        assert g.noise.next == gy._next
+
+
+def test_bouncing_switches_draw_the_same_levels():
+    cosim, twin, lib = _parts()
+    sw, s = cosim.sensors.switches[0], twin.m.switches[0]
+    assert sw.bounce_s > 0
+    rng = np.random.default_rng(4)
+    close = sw.params.close_force_n
+    seen, t, bounced = [sw.level_block], 0.0, 0
+    for force in rng.uniform(0.0, 2.0 * close, 6000):   # changes often: it bounces a lot
+        t += 1e-3
+        level = sw.update(force, t)
+        _follow(s.levels, sw.level_block, seen)
+        assert bool(lib.ml_switch_update(C.byref(s), force, t)) == level, t
+        assert (s.levels.next, bool(s.settled)) == (sw._next, sw.settled)
+        bounced += t < sw._bounce_until_s
+    assert bounced > 1000 and len(sw.level_block) > 0
+
+
+def test_pneumatics_and_jittered_valves_follow_the_same_edges():
+    cosim, twin, lib = _parts()
+    pn, p = cosim.robot.pneumatics, twin.m.pn
+    valves, v = cosim.valves, twin.m.valves
+    jitter = valves.jitter
+    assert jitter is not None
+    rng = np.random.default_rng(5)
+    dt, t = cosim.dt_s, cosim.robot.t_s
+    running = int(next(s for s in State if s != State.IDLE)) << 8
+    start, c_events = len(pn.events), []
+    for k in range(1, 6000):
+        if v.delays.n - v.delays.next < 8:       # as the loop does before a step
+            jitter.next_delay_block(keep=v.delays.n - v.delays.next)
+            native._point(v.delays, jitter.delay_block, 0)
+        pn.step(dt, t)
+        lib.ml_pneumatics_step(C.byref(p), dt, t)
+        t += dt
+        cosim.robot.t_s = t                      # the time Valves.apply hands the pneumatics
+        # a valve byte that changes often: edges of one bit pile up within the jitter's reach
+        status = running | int(rng.integers(0, 16)) if k % 3 else running | (k // 3 & 0x0F)
+        applied = valves.apply(status, k)
+        assert lib.ml_valves_apply(C.byref(v), C.byref(p), status, k, t) == applied, k
+        assert (p.p_front_mpa, p.p_back_mpa) == (pn.p_front_mpa, pn.p_back_mpa)
+        assert (p.outer_cylinder_on, p.inner_cylinder_on) == (pn.outer_cylinder_on, pn.inner_cylinder_on)
+        assert v.pending == len(jitter._pending) and v.delays.next == jitter._next
+        if p.events > native.EVENT_CAP - 16:
+            c_events += _events(twin)
+    c_events += _events(twin)
+    assert c_events == pn.events[start:] and len(c_events) > 1000
+    assert (p.fills_front, p.latch_strokes_inner) == (pn.fills_front, pn.latch_strokes_inner)
+
+
+def _events(twin) -> list:
+    p = twin.m.pn
+    out = [(t, native.EVENT_KINDS[code >> 2], native.EVENT_WHICH[code & 3])
+           for t, code in zip(twin.events_t[:p.events].tolist(), twin.events_code[:p.events].tolist())]
+    p.events = 0
+    return out
