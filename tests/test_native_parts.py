@@ -9,6 +9,7 @@ loop's `load` copies it into the C struct).
 from __future__ import annotations
 
 import ctypes as C
+
 import numpy as np
 
 import sim.loop.native as native
