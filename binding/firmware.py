@@ -300,7 +300,10 @@ class ParameterRefused(UserError, ValueError):
 
 # --- loading ------------------------------------------------------------------------------
 
-_claims_lock = threading.Lock()
+# re-entrant: the cyclic garbage collector may run a dead Firmware's finalizer (`_release`) in
+# the very thread that holds the lock in `Firmware.__init__` (it ran inside mkdtemp once, and
+# a plain Lock deadlocked)
+_claims_lock = threading.RLock()
 _claimed: set[str] = set()  # library files in use by a live Firmware
 
 

@@ -197,3 +197,23 @@ def test_the_native_walks_pass_on_the_sanitized_build():
     assert proc.returncode == 0, output[-3000:]
     assert " passed" in proc.stdout and "failed" not in proc.stdout
     assert "runtime error" not in output and "AddressSanitizer" not in output
+
+
+def test_a_walked_cosim_is_freed_as_soon_as_it_is_dropped():
+    """No reference cycle through the native loop: a study walks thousands of cosims, and one
+    left to the cyclic collector keeps its space and firmware (a private library copy, if
+    another is alive) until that runs, at any allocation."""
+    import gc
+    import weakref
+    cosim = Cosim(PARAMS, LOOP, seed=0, observers=[GasObserver(None)])
+    cosim.run(max_time_s=0.5)
+    assert cosim._native is not None
+    gone, firmware_gone = weakref.ref(cosim), weakref.ref(cosim.fw)
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        del cosim
+        assert gone() is None and firmware_gone() is None
+    finally:
+        if enabled:
+            gc.enable()

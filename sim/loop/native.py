@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ctypes as C
 import os
+import weakref
 from pathlib import Path
 from typing import Any, Callable
 
@@ -198,7 +199,9 @@ class NativeLoop:
 
     def __init__(self, cosim: Any) -> None:
         self.lib = library()
-        self.cosim = cosim
+        # a proxy: the cosim holds this loop, and a cycle would leave every walked cosim (its
+        # pymunk space, its firmware library) to the cyclic garbage collector
+        self.cosim = weakref.proxy(cosim)
         m = self.m = _Loop()
         robot = cosim.robot
         for field, name in CHIPMUNK_FUNCTIONS.items():
