@@ -219,8 +219,11 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             console.print(fault_table(summary["faults"], summary))
         if args.until_empty:
             u = summary["until_empty"]
-            console.print(f"until empty: walked {u['walked_min']} min ({u['ended']}); the steady "
-                          f"gait's gas bill predicts {u['predicted_full_canister_life_min']} min for a full canister")
+            def minutes(value) -> str:
+                return f"{value:.1f} min" if value is not None else "-"
+            console.print(f"until empty: walked {minutes(u['walked_min'])} ({u['ended']}); the steady "
+                          f"gait's gas bill predicts {minutes(u['predicted_full_canister_life_min'])} "
+                          "for a full canister")
         gate, gate_error = gate_run(summary, requirements, args.allow_fall)
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
