@@ -172,7 +172,6 @@ _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
 from pathlib import Path
 from sim.loop.cosim import Cosim
-from sim.loop.native import NativeLoop
 from sim.loop.config import load_loop_config
 from sim.loop.report import build_summary, write_run
 from sim.plant.energy import GasObserver

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from fw_support import sanitizer_runtime
 
-import sim.loop.native as native
+import sim.loop.native_lib as native_lib
 from core.errors import UserError
 from sim.loop.config import load_loop_config
 from sim.loop.cosim import Cosim
@@ -167,8 +167,8 @@ def test_the_random_blocks_are_the_single_draws():
 
 
 def test_a_missing_native_library_is_one_clear_error(monkeypatch, tmp_path):
-    monkeypatch.setattr(native, "LIBRARY_PATH", tmp_path / "libmaxloop_sim.so")
-    monkeypatch.setattr(native, "_library", None)
+    monkeypatch.setattr(native_lib, "LIBRARY_PATH", tmp_path / "libmaxloop_sim.so")
+    monkeypatch.setattr(native_lib, "_library", None)
     with pytest.raises(UserError, match="make lib"):
         Cosim(PARAMS, LOOP, seed=0).run(max_time_s=0.1)
 
@@ -176,7 +176,7 @@ def test_a_missing_native_library_is_one_clear_error(monkeypatch, tmp_path):
 def test_the_loaded_library_is_the_one_asked_for():
     """With MAXLOOP_NATIVE_SANITIZED=1 (the test below) the walks above run on the ASan/UBSan
     build: this makes sure of it there, and of the plain build here."""
-    native.library()
+    native_lib.library()
     maps = open("/proc/self/maps").read()
     sanitized = os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1"
     assert ("libmaxloop_sim_san.so" in maps) == sanitized

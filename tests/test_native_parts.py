@@ -13,6 +13,7 @@ import ctypes as C
 import numpy as np
 
 import sim.loop.native as native
+import sim.loop.native_lib as native_lib
 from binding.firmware import State
 from sim.loop.config import load_loop_config
 from sim.loop.cosim import Cosim
@@ -32,14 +33,14 @@ def _parts():
     twin.load(uart_steps=10)
     lib = twin.lib
     sig = {
-        "ml_muscle_torque_nm": ([C.POINTER(native._Muscle), d, d, d, d], d),
-        "ml_chain_torque_nm": ([C.POINTER(native._Chain), d, d], d),
-        "ml_pneumatics_set_valves": ([C.POINTER(native._Pneumatics), i64, d], None),
-        "ml_pneumatics_step": ([C.POINTER(native._Pneumatics), d, d], None),
-        "ml_switch_update": ([C.POINTER(native._Switch), d, d], i64),
-        "ml_encoders_pins": ([C.POINTER(native._Encoders), C.POINTER(d * 3), C.c_char_p], None),
-        "ml_gyro_update": ([C.POINTER(native._Gyro), d], i64),
-        "ml_valves_apply": ([C.POINTER(native._Valves), C.POINTER(native._Pneumatics), i64, i64, d], i64),
+        "ml_muscle_torque_nm": ([C.POINTER(native_lib.MuscleStruct), d, d, d, d], d),
+        "ml_chain_torque_nm": ([C.POINTER(native_lib.ChainStruct), d, d], d),
+        "ml_pneumatics_set_valves": ([C.POINTER(native_lib.PneumaticsStruct), i64, d], None),
+        "ml_pneumatics_step": ([C.POINTER(native_lib.PneumaticsStruct), d, d], None),
+        "ml_switch_update": ([C.POINTER(native_lib.SwitchStruct), d, d], i64),
+        "ml_encoders_pins": ([C.POINTER(native_lib.EncodersStruct), C.POINTER(d * 3), C.c_char_p], None),
+        "ml_gyro_update": ([C.POINTER(native_lib.GyroStruct), d], i64),
+        "ml_valves_apply": ([C.POINTER(native_lib.ValvesStruct), C.POINTER(native_lib.PneumaticsStruct), i64, i64, d], i64),
     }
     for name, (args, res) in sig.items():
         fn = getattr(lib, name)
@@ -80,7 +81,7 @@ def _follow(draws, python_block, seen):
     new one (it does so at the draw that needs it: the C side's block is used up then)."""
     if python_block is not seen[0]:
         assert draws.next == draws.n
-        native._point(draws, python_block, 0)
+        native_lib.point(draws, python_block, 0)
         seen[0] = python_block
 
 
@@ -127,7 +128,7 @@ def test_pneumatics_and_jittered_valves_follow_the_same_edges():
     for k in range(1, 6000):
         if v.delays.n - v.delays.next < 8:       # as the loop does before a step
             jitter.next_delay_block(keep=v.delays.n - v.delays.next)
-            native._point(v.delays, jitter.delay_block, 0)
+            native_lib.point(v.delays, jitter.delay_block, 0)
         pn.step(dt, t)
         lib.ml_pneumatics_step(C.byref(p), dt, t)
         t += dt
@@ -139,7 +140,7 @@ def test_pneumatics_and_jittered_valves_follow_the_same_edges():
         assert (p.p_front_mpa, p.p_back_mpa) == (pn.p_front_mpa, pn.p_back_mpa)
         assert (p.outer_cylinder_on, p.inner_cylinder_on) == (pn.outer_cylinder_on, pn.inner_cylinder_on)
         assert v.pending == len(jitter._pending) and v.delays.next == jitter._next
-        if p.events > native.EVENT_CAP - 16:
+        if p.events > native_lib.EVENT_CAP - 16:
             c_events += _events(twin)
     c_events += _events(twin)
     assert c_events == pn.events[start:] and len(c_events) > 1000
@@ -148,7 +149,7 @@ def test_pneumatics_and_jittered_valves_follow_the_same_edges():
 
 def _events(twin) -> list:
     p = twin.m.pn
-    out = [(t, native.EVENT_KINDS[code >> 2], native.EVENT_WHICH[code & 3])
+    out = [(t, native_lib.EVENT_KINDS[code >> 2], native_lib.EVENT_WHICH[code & 3])
            for t, code in zip(twin.events_t[:p.events].tolist(), twin.events_code[:p.events].tolist())]
     p.events = 0
     return out

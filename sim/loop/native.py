@@ -27,158 +27,22 @@ both ways, byte for byte.
 from __future__ import annotations
 
 import ctypes as C
-import os
 import weakref
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
-from core.errors import UserError
 from binding.firmware import Firmware, State
-from sim.loop.trace import CHUNK_ROWS, RAW_FIELDS
+from sim.loop.native_lib import (CHIPMUNK_FUNCTIONS, EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR,
+                                 ML_MAX_PENDING, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP,
+                                 UART_CAP, ChainStruct, LoopStruct, MuscleStruct, library, point)
+from sim.loop.trace import RAW_FIELDS
 from sim.plant.energy import MPA, GasObserver
 from sim.plant.floor import FLOOR_COLLISION_TYPE
 from sim.plant.gas import R_CO2_J_PER_KG_K
-from sim.plant.robot import (BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE,
-                             STATE_FIELDS)
-
-# MAXLOOP_NATIVE_SANITIZED=1: the ASan/UBSan build instead (tests/test_loop_native.py runs
-# its walks on it, in a process with the sanitizers' runtime preloaded)
-LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / (
-    "libmaxloop_sim_san.so" if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1" else "libmaxloop_sim.so")
-# why ml_loop_run returned (sim/native/native.h)
-ML_LIMIT, ML_WATCH, ML_UART, ML_REFILL, ML_ERROR = 0x01, 0x02, 0x04, 0x08, 0x80
-ML_MAX_TICKS, ML_MAX_PENDING = 64, 64
-EVENT_KINDS = ("fill", "vent", "latch_release", "latch_return")
-EVENT_WHICH = ("front", "back", "outer", "inner")
-EVENT_CAP = 4096
-UART_CAP = 1 << 18
-ROW_CAP = CHUNK_ROWS        # a truth chunk's rows: handed over at the chunk, or when full
-
-d, i64, vp = C.c_double, C.c_int64, C.c_void_p
-
-
-class _Vect(C.Structure):
-    _fields_ = [("x", d), ("y", d)]
-
-
-class _Chipmunk(C.Structure):
-    _fields_ = [(name, vp) for name in (
-        "space_step", "body_angle", "body_position", "body_angular_velocity", "body_set_torque",
-        "rotary_limit_set_min", "arbiter_total_impulse", "arbiter_normal")]
-
-
-# the Chipmunk function behind each field of _Chipmunk
-CHIPMUNK_FUNCTIONS = dict(zip((f for f, _ in _Chipmunk._fields_), (
-    "cpSpaceStep", "cpBodyGetAngle", "cpBodyGetPosition", "cpBodyGetAngularVelocity",
-    "cpBodySetTorque", "cpRotaryLimitJointSetMin", "cpArbiterTotalImpulse", "cpArbiterGetNormal")))
-
-
-class _Draws(C.Structure):
-    _fields_ = [("values", vp), ("n", i64), ("next", i64)]
-
-
-class _Muscle(C.Structure):
-    _fields_ = [(n, d) for n in ("arm_m", "limit_rad", "stiffness_per_mpa_n_m", "end_stiffness_n_m",
-                                 "preload_m", "end_damping_n_s_m", "force_zero_mpa")] + [("on", i64)]
-
-
-class _Chain(C.Structure):
-    _fields_ = [("stiffness_nm_rad", d), ("damping_nms_rad", d), ("half_slack_rad", d), ("on", i64)]
-
-
-class _Pneumatics(C.Structure):
-    _fields_ = ([(n, d) for n in ("supply_mpa", "relief_mpa", "gain", "delay_s", "target_front",
-                                  "target_back", "p_front_mpa", "p_back_mpa", "outer_switch_t",
-                                  "inner_switch_t")]
-                + [(n, i64) for n in ("valves", "outer_cylinder_on", "inner_cylinder_on",
-                                      "fills_front", "fills_back", "latch_strokes_outer",
-                                      "latch_strokes_inner")]
-                + [("event_t", vp), ("event_code", vp), ("events", i64), ("event_cap", i64)])
-
-
-class _Switch(C.Structure):
-    _fields_ = [("close_force_n", d), ("open_force_n", d), ("bounce_s", d), ("bounce_until_s", d),
-                ("settled", i64), ("closed", i64), ("levels", _Draws)]
-
-
-class _Encoders(C.Structure):
-    _fields_ = [("counts_per_rad", d), ("x", d * 3), ("counts", i64 * 3), ("fields", (i64 * 4) * 3),
-                ("ticks", i64)]
-
-
-class _Gyro(C.Structure):
-    _fields_ = ([(n, d) for n in ("null_v", "sensitivity_v_per_rad_s", "lo_v", "hi_v", "scale", "volts")]
-                + [("top", i64), ("code", i64), ("noise", _Draws)])
-
-
-class _Valves(C.Structure):
-    _fields_ = ([(n, i64) for n in ("mask", "applied", "stuck_on", "keep", "start_steps",
-                                    "idle_state", "jitter_on", "commanded", "delivered", "pending")]
-                + [("due", i64 * ML_MAX_PENDING), ("bit", i64 * ML_MAX_PENDING),
-                   ("level", i64 * ML_MAX_PENDING), ("last_due", i64 * 8),
-                   ("last_due_set", i64 * 8), ("delays", _Draws)])
-
-
-class _Gas(C.Structure):
-    _fields_ = ([(n, d) for n in ("r_j_per_kg_k", "temperature_k", "rt_j_per_kg", "canister_volume_m3",
-                                  "saturation_pa", "stage1_pa", "stage2_pa", "relief_pa",
-                                  "liquid_gone_below_kg", "pa_per_mpa", "co2_left_kg", "drawn_kg",
-                                  "exergy_j", "canister_pa", "delivered_pa")]
-                + [("saturated", i64), ("line_gas_kg", d * 2)]
-                + [(n, d) for n in ("stroke_kg_per_pa", "a", "c2", "d", "s_min")]
-                + [("drawn_by_valve_kg", d * 4), ("valves", i64), ("switch_on_counts", i64 * 4)]
-                + [(n, d) for n in ("muscle_work_j", "muscle_positive_work_j", "supply_mpa",
-                                    "fails_below_kg", "muscle_extended_length_m")]
-                + [("on", i64), ("rows", vp)])
-
-
-class _Sink(C.Structure):
-    _fields_ = [("loop", vp), ("foot", i64)]
-
-
-class _Loop(C.Structure):
-    _fields_ = [
-        ("cp", _Chipmunk), ("space", vp), ("bodies", vp * 5), ("knees", vp * 2),
-        ("t_s", d), ("dt_s", d), ("state", d * len(STATE_FIELDS)), ("forces_n", d * 2),
-        ("impulse", d * 2), ("max_flexion_rad", d), ("latch_catch_rad", d),
-        ("muscle_torque_nm", d), ("chain_torque_nm", d), ("sinks", _Sink * 2),
-        ("outer_latched", i64), ("inner_latched", i64),
-        ("muscle", _Muscle), ("chain", _Chain), ("pn", _Pneumatics), ("switches", _Switch * 2),
-        ("enc", _Encoders), ("gyro", _Gyro), ("start_steps", i64), ("valves", _Valves), ("gas", _Gas),
-        ("fw_step_pins", vp), ("fw_read_uart", vp), ("status", i64), ("inputs", i64), ("adc", i64),
-        ("uart", vp), ("uart_len", i64), ("uart_cap", i64), ("uart_steps", i64),
-        ("uart_each_read", i64), ("rows", vp), ("n_rows", i64), ("row_cap", i64),
-        ("contact_force_n", d), ("floor_top_m", d), ("fall_hip_height_m", d),
-        ("last_event_s", d), ("stall_timeout_s", d), ("in_contact", i64 * 2),
-        ("fall_armed", i64), ("stall_armed", i64), ("every_step", i64), ("k", i64),
-        ("k_limit", i64), ("time_space_step", i64), ("space_step_s", d)]
-
-
-_library: C.CDLL | None = None
-
-
-def library() -> C.CDLL:
-    """The native loop's library (built by `make lib`), checked against the mirror above."""
-    global _library
-    if _library is None:
-        if not LIBRARY_PATH.is_file():
-            raise UserError(f"the native loop's library {LIBRARY_PATH} is not built", "run: make lib")
-        lib = C.CDLL(str(LIBRARY_PATH))
-        lib.ml_loop_run.argtypes, lib.ml_loop_run.restype = [C.POINTER(_Loop)], C.c_uint32
-        lib.ml_loop_size.restype = C.c_uint64
-        lib.ml_loop_offsets.argtypes, lib.ml_loop_offsets.restype = [C.POINTER(C.c_uint64), C.c_uint64], C.c_uint64
-        offsets = (C.c_uint64 * 64)()
-        n = lib.ml_loop_offsets(offsets, 64)
-        mine = [getattr(_Loop, name).offset for name, _ in _Loop._fields_]
-        if lib.ml_loop_size() != C.sizeof(_Loop) or list(offsets[:n]) != mine:
-            raise UserError(f"{LIBRARY_PATH} does not match sim/loop/native.py's mirror of its struct",
-                            "rebuild it: make lib")
-        _library = lib
-    return _library
+from sim.plant.robot import BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE
 
 
 def _address(cdata) -> int:
@@ -202,7 +66,7 @@ class NativeLoop:
         # a proxy: the cosim holds this loop, and a cycle would leave every walked cosim (its
         # pymunk space, its firmware library) to the cyclic garbage collector
         self.cosim = weakref.proxy(cosim)
-        m = self.m = _Loop()
+        m = self.m = LoopStruct()
         robot = cosim.robot
         for field, name in CHIPMUNK_FUNCTIONS.items():
             setattr(m.cp, field, _address(_cp_ffi.addressof(_cp, name)))
@@ -212,9 +76,9 @@ class NativeLoop:
         m.knees[0], m.knees[1] = _address(robot.outer_knee._constraint), _address(robot.inner_knee._constraint)
         for foot in (0, 1):
             m.sinks[foot].loop, m.sinks[foot].foot = C.addressof(m), foot
-        self._post_solve = C.cast(self.lib.ml_loop_post_solve, vp).value
+        self._post_solve = C.cast(self.lib.ml_loop_post_solve, C.c_void_p).value
         lib = cosim.fw._lib
-        m.fw_step_pins, m.fw_read_uart = C.cast(lib.ml_step_pins, vp).value, C.cast(lib.ml_read_uart, vp).value
+        m.fw_step_pins, m.fw_read_uart = C.cast(lib.ml_step_pins, C.c_void_p).value, C.cast(lib.ml_read_uart, C.c_void_p).value
         self.events_t, self.events_code = np.zeros(EVENT_CAP), np.zeros(EVENT_CAP, dtype=np.int64)
         m.pn.event_t, m.pn.event_code, m.pn.event_cap = self.events_t.ctypes.data, self.events_code.ctypes.data, EVENT_CAP
         self.uart = (C.c_uint8 * UART_CAP)()
@@ -241,10 +105,10 @@ class NativeLoop:
         m.muscle_torque_nm, m.chain_torque_nm = r.muscle_torque_nm, r.chain_torque_nm
         m.outer_latched, m.inner_latched = r.outer_latched, r.inner_latched
         mu = r.muscle
-        m.muscle = _Muscle(mu.arm_m, mu.limit_rad, mu.stiffness_per_mpa_n_m, mu.end_stiffness_n_m,
+        m.muscle = MuscleStruct(mu.arm_m, mu.limit_rad, mu.stiffness_per_mpa_n_m, mu.end_stiffness_n_m,
                            mu.preload_m, mu.end_damping_n_s_m, mu.force_zero_mpa, r.muscles_on)
         ch = r.chain
-        m.chain = _Chain(ch.stiffness_nm_rad, ch.damping_nms_rad, ch.half_slack_rad, r.chain_on)
+        m.chain = ChainStruct(ch.stiffness_nm_rad, ch.damping_nms_rad, ch.half_slack_rad, r.chain_on)
         p = m.pn
         for name in ("supply_mpa", "relief_mpa", "delay_s", "p_front_mpa", "p_back_mpa", "valves",
                      "outer_cylinder_on", "inner_cylinder_on", "fills_front", "fills_back",
@@ -258,7 +122,7 @@ class NativeLoop:
             s.close_force_n, s.open_force_n = sw.params.close_force_n, sw.params.open_force_n
             s.bounce_s, s.bounce_until_s = sw.bounce_s, sw._bounce_until_s
             s.settled, s.closed = sw.settled, sw.closed
-            _point(s.levels, sw.level_block, sw._next)
+            point(s.levels, sw.level_block, sw._next)
         enc, e = sens.encoders, m.enc
         e.counts_per_rad, e.ticks = enc._k, enc.ticks_per_step
         e.x[:], e.counts[:] = enc._x, enc.last_counts
@@ -268,7 +132,7 @@ class NativeLoop:
         gp = gy.params
         g.null_v, g.sensitivity_v_per_rad_s, g.lo_v, g.hi_v = gp.null_v, gp.sensitivity_v_per_rad_s, gy._lo, gy._hi
         g.scale, g.volts, g.top, g.code = gy._scale, gy.volts, gy._top, gy.code
-        _point(g.noise, gy.noise_block, gy._next)
+        point(g.noise, gy.noise_block, gy._next)
         m.start_steps = sens.start_steps
         vv = m.valves
         vv.mask, vv.applied, vv.stuck_on, vv.keep = v.mask, v.applied, v._on, v._keep
@@ -284,7 +148,7 @@ class NativeLoop:
             for b in range(8):
                 vv.last_due_set[b] = (1 << b) in j._last_due
                 vv.last_due[b] = j._last_due.get(1 << b, 0)
-            _point(vv.delays, j.delay_block, j._next)
+            point(vv.delays, j.delay_block, j._next)
         m.status = c.status
         m.uart_len, m.uart_steps = 0, uart_steps
         m.n_rows = 0
@@ -388,15 +252,15 @@ class NativeLoop:
         gy = c.sensors.gyro
         if m.gyro.noise.next >= m.gyro.noise.n:
             gy.next_noise_block()
-            _point(m.gyro.noise, gy.noise_block, 0)
+            point(m.gyro.noise, gy.noise_block, 0)
         for s, sw in zip(m.switches, c.sensors.switches):
             if s.bounce_s > 0.0 and s.levels.next >= s.levels.n:
                 sw.next_level_block()
-                _point(s.levels, sw.level_block, 0)
+                point(s.levels, sw.level_block, 0)
         j = c.valves.jitter
         if j is not None and m.valves.delays.n - m.valves.delays.next < 8:
             j.next_delay_block(keep=m.valves.delays.n - m.valves.delays.next)
-            _point(m.valves.delays, j.delay_block, 0)
+            point(m.valves.delays, j.delay_block, 0)
 
     @property
     def space_step_s(self) -> float:
@@ -476,8 +340,3 @@ class NativeLoop:
         m.uart_len = 0
         self.cosim.uart += data
         return data
-
-
-def _point(draws: _Draws, block: np.ndarray, used: int) -> None:
-    """Point a block of draws at a numpy array (which its Python owner keeps alive)."""
-    draws.values, draws.n, draws.next = (block.ctypes.data if len(block) else None), len(block), used

@@ -11,8 +11,8 @@
  *
  * Python owns the state between runs: sim/loop/native.py loads it into this struct before a
  * run and stores it back after, so the Python objects (Robot, Pneumatics, the sensors,
- * Valves) read as if the Python loop had walked. The struct is mirrored by a ctypes
- * Structure there, checked against `ml_loop_size` and `ml_loop_offsets` at load.
+ * Valves) read as if the Python loop had walked. The struct is mirrored by ctypes Structures
+ * in sim/loop/native_lib.py, checked against `ml_loop_size` and `ml_loop_offsets` at load.
  */
 #ifndef MAXLOOP_NATIVE_H
 #define MAXLOOP_NATIVE_H
