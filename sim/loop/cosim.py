@@ -212,8 +212,8 @@ class Cosim:
         can = native_eligible(self, hooks.step_observers)
         if self.native and not can:
             raise UserError("this walk cannot run in the native loop (it has faults, an observer "
-                            "of every step other than the gas account, or the PIC's firmware)",
-                            "walk it with native=False")
+                            "of every step other than the gas account, the PIC's firmware, or more "
+                            "valve jitter than the native loop holds)", "walk it with native=False")
         return can if self.native is None else self.native
 
     def _walk(self, stop: StopRule, every: _Every, hooks: "_Hooks", progress) -> int:

@@ -52,10 +52,12 @@ def _address(cdata) -> int:
 def eligible(cosim: Any, step_observers: list) -> bool:
     """Whether this run can walk natively: the host library's firmware (not the PIC), no
     faults, and no observer of every step but the gas account (which has its C twin)."""
+    # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
+    in_flight = 4 * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
     return (isinstance(cosim.fw, Firmware) and cosim.faults is None
             and all(isinstance(o, GasObserver) for o in step_observers)
             and sum(isinstance(o, GasObserver) for o in step_observers) <= 1
-            and cosim.ticks_per_step <= ML_MAX_TICKS)
+            and cosim.ticks_per_step <= ML_MAX_TICKS and in_flight <= ML_MAX_PENDING)
 
 
 class NativeLoop:
@@ -106,7 +108,7 @@ class NativeLoop:
         m.outer_latched, m.inner_latched = r.outer_latched, r.inner_latched
         mu = r.muscle
         m.muscle = MuscleStruct(mu.arm_m, mu.limit_rad, mu.stiffness_per_mpa_n_m, mu.end_stiffness_n_m,
-                           mu.preload_m, mu.end_damping_n_s_m, mu.force_zero_mpa, r.muscles_on)
+                                mu.preload_m, mu.end_damping_n_s_m, mu.force_zero_mpa, r.muscles_on)
         ch = r.chain
         m.chain = ChainStruct(ch.stiffness_nm_rad, ch.damping_nms_rad, ch.half_slack_rad, r.chain_on)
         p = m.pn

@@ -21,7 +21,7 @@ LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / (
     "libmaxloop_sim_san.so" if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1" else "libmaxloop_sim.so")
 # why ml_loop_run returned (sim/native/native.h)
 ML_LIMIT, ML_WATCH, ML_UART, ML_REFILL, ML_ERROR = 0x01, 0x02, 0x04, 0x08, 0x80
-ML_MAX_TICKS, ML_MAX_PENDING = 64, 64
+ML_MAX_TICKS, ML_MAX_PENDING = 64, 128
 EVENT_KINDS = ("fill", "vent", "latch_release", "latch_return")
 EVENT_WHICH = ("front", "back", "outer", "inner")
 EVENT_CAP = 4096

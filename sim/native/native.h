@@ -22,7 +22,7 @@
 #define ML_STATE_FIELDS 16     /* sim/plant/robot.py STATE_FIELDS */
 #define ML_RAW_FIELDS 31       /* sim/loop/trace.py RAW_FIELDS: the plant's row + the loop's */
 #define ML_MAX_TICKS 64        /* firmware fast ticks per physics step */
-#define ML_MAX_PENDING 64      /* valve edges in flight through the solenoids' jitter */
+#define ML_MAX_PENDING 128     /* valve edges in flight through the solenoids' jitter */
 #define ML_EVENTS_PER_STEP 6   /* pneumatics events one step can add (4 edges, 2 strokes) */
 
 /* why ml_loop_run returned (bits; several at once) */
