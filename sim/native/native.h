@@ -5,13 +5,13 @@
  * One `ml_loop` holds everything a physics step touches: Chipmunk's handles (pymunk's own
  * space, bodies and knee joints, and Chipmunk's functions out of pymunk's library), the force
  * elements, the pneumatics, the sensors, the valve path, the firmware's two entry points (out
- * of the host library the run's `Firmware` loaded), the truth rows, and the "watch": the
- * conditions under which the Python side (the gait tracker, the stop rule, the progress bar)
- * has something to do. `ml_loop_run` walks until one of those comes up and says which.
+ * of the host library the run's `Firmware` loaded), the gas account when the walk keeps one,
+ * the truth rows, and the "watch": the conditions under which the Python side (the gait
+ * tracker, the stop rule, the progress bar) has something to do. `ml_loop_run` walks until one of those comes up and says which.
  *
  * Python owns the state between runs: sim/loop/native.py loads it into this struct before a
  * run and stores it back after, so the Python objects (Robot, Pneumatics, the sensors,
- * Valves) read as if the Python loop had walked. The struct is mirrored by ctypes Structures
+ * Valves, the gas account) read as if the Python loop had walked. The struct is mirrored by ctypes Structures
  * in sim/loop/native_lib.py, checked against `ml_loop_size` and `ml_loop_offsets` at load.
  */
 #ifndef MAXLOOP_NATIVE_H
