@@ -40,18 +40,15 @@ static double draw(ml_gas *g, double mass_kg)
 }
 
 /* one muscle line: while its valve is open it draws the rise of its gas content */
-static double line(ml_gas *g, int side, int64_t open, double pressure_pa, double contraction)
+static void line(ml_gas *g, int side, int64_t open, double pressure_pa, double contraction)
 {
     double s = 1.0 - contraction;
     s = s < g->s_min ? g->s_min : (s > 1.0 ? 1.0 : s);
     double gas = pressure_pa * (g->a * s * (1.0 - s * s * g->c2) + g->d);
-    double got = 0.0;
     if (open && gas > g->line_gas_kg[side]) {
-        got = draw(g, gas - g->line_gas_kg[side]);
-        g->drawn_by_valve_kg[side == 0 ? BIT_FRONT : BIT_BACK] += got;
+        g->drawn_by_valve_kg[side == 0 ? BIT_FRONT : BIT_BACK] += draw(g, gas - g->line_gas_kg[side]);
     }
     g->line_gas_kg[side] = gas;
-    return got;
 }
 
 /* GasSystem.update */
@@ -68,8 +65,7 @@ static void update(ml_gas *g, int64_t valves, double front_pa, double back_pa,
         }
         for (int bit = BIT_LATCH_OUTER; bit <= BIT_LATCH_INNER; bit++) {
             if (rising >> bit & 1) {
-                double got = draw(g, g->stroke_kg_per_pa * g->delivered_pa);
-                g->drawn_by_valve_kg[bit] += got;
+                g->drawn_by_valve_kg[bit] += draw(g, g->stroke_kg_per_pa * g->delivered_pa);
             }
         }
     }

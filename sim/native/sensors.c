@@ -68,13 +68,16 @@ void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins)
     double x1[3] = {angles_rad[0] * k, angles_rad[1] * k, angles_rad[2] * k};
     int64_t *c0 = e->counts;
     int64_t byte = pin_byte(e, c0);
-    int64_t flip_from[ML_MAX_TICKS];     /* XOR of the pin byte from each tick on */
+    int64_t flip_at[ML_MAX_TICKS];       /* XOR of the pin byte at each tick (0: none yet) */
     int changed = 0;
-    memset(flip_from, 0, sizeof flip_from);
     for (int j = 0; j < 3; j++) {
         int64_t a = c0[j];
         if ((double)a <= x1[j] && x1[j] < (double)(a + 1)) {
             continue;                    /* no count changed: floor(x) == a */
+        }
+        if (!changed) {
+            memset(flip_at, 0, (size_t)n * sizeof flip_at[0]);
+            changed = 1;
         }
         int64_t b = (int64_t)floor(x1[j]);
         double xa = e->x[j];
@@ -82,23 +85,24 @@ void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins)
         const int64_t *field = e->fields[j];
         if (b > a) {
             for (int64_t m = a + 1; m <= b; m++) {
-                flip_from[first_tick_up(xa, d, n, m)] ^= field[(m - 1) & 3] ^ field[m & 3];
+                flip_at[first_tick_up(xa, d, n, m)] ^= field[(m - 1) & 3] ^ field[m & 3];
             }
         } else {
             for (int64_t m = a - 1; m >= b; m--) {
-                flip_from[first_tick_down(xa, d, n, m)] ^= field[(m + 1) & 3] ^ field[m & 3];
+                flip_at[first_tick_down(xa, d, n, m)] ^= field[(m + 1) & 3] ^ field[m & 3];
             }
         }
         c0[j] = b;
-        changed = 1;
     }
     for (int j = 0; j < 3; j++) {
         e->x[j] = x1[j];
     }
+    if (!changed) {                      /* most steps: one byte for every tick */
+        memset(pins, (int)byte, (size_t)n);
+        return;
+    }
     for (int64_t t = 0; t < n; t++) {
-        if (changed) {
-            byte ^= flip_from[t];
-        }
+        byte ^= flip_at[t];
         pins[t] = (uint8_t)byte;
     }
 }
