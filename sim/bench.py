@@ -40,7 +40,6 @@ from rich.console import Console
 from rich.table import Table
 
 from sim.loop.cosim import Cosim
-from sim.loop.native import NativeLoop
 from sim.plant.floor import Floor
 from sim.loop.launch import initial_state
 from sim.loop.config import load_loop_config
@@ -132,10 +131,9 @@ def bench_pymunk_in_loop(sim_s: float, native: bool = True) -> tuple[float, floa
     params, loop = load_params(), load_loop_config()
     if native:
         cosim = Cosim(params, loop, seed=0, native=True)
-        cosim._native = NativeLoop(cosim)
-        cosim._native.time_space_step = True
+        cosim.native_loop().time_space_step = True
         result = cosim.run(max_time_s=sim_s)
-        inside_s, whole_s = cosim._native.space_step_s, result.wall_s
+        inside_s, whole_s = cosim.native_loop().space_step_s, result.wall_s
     else:
         cosim = Cosim(params, loop, seed=0, native=False)
         timed = _TimedSpace(cosim.robot.space)

@@ -92,7 +92,7 @@ def test_the_gas_account_walks_natively_to_the_bit():
     """The gas account's C twin (sim/native/gas.c): a full canister, and one that fails
     within the walk (the second stage's pressure falls, the muscles fill to less)."""
     python, fast = _walk_metered(False, None, 6.0), _walk_metered(True, None, 6.0)
-    assert fast[0]._native is not None and fast[0]._native.gas_observer is not None
+    assert fast[1][0].loop == "native" and fast[0].native_loop().gas_observer is not None
     _same(python, fast)
     gas = gas_params_of(PARAMS)
     failing_kg = gas.stage2_pa * gas.canister_volume_m3 / gas.rt_j_per_kg + 0.5e-3
@@ -116,7 +116,8 @@ def test_native_walk_is_the_python_walk_to_the_bit(case):
         "observer": dict(seed=6, observer=True),
     }[case]
     python, fast = _walk(False, **kw), _walk(True, **kw)
-    assert fast[0]._native is not None and python[0]._native is None
+    assert [r.loop for r in fast[1]] == ["native"] * len(fast[1])
+    assert [r.loop for r in python[1]] == ["python"] * len(python[1])
     _same(python, fast)
     if case == "fall":
         assert fast[1][0].gait.fell
@@ -141,17 +142,14 @@ def test_a_walk_goes_on_across_runs_and_loops():
 
 def test_runs_the_native_loop_cannot_walk_stay_in_python():
     faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("gyro-bias:at=0.5"),))
-    faulty.run(max_time_s=1.0)
-    assert faulty._native is None
+    assert faulty.run(max_time_s=1.0).loop == "python"
     class EveryStep:
         def on_step(self, cosim):
             pass
     watched = Cosim(PARAMS, LOOP, seed=0, observers=[EveryStep()])
-    watched.run(max_time_s=1.0)
-    assert watched._native is None
+    assert watched.run(max_time_s=1.0).loop == "python"
     plain = Cosim(PARAMS, LOOP, seed=0)
-    plain.run(max_time_s=1.0)
-    assert plain._native is not None
+    assert plain.run(max_time_s=1.0).loop == "native"
     with pytest.raises(UserError, match="native"):
         Cosim(PARAMS, LOOP, seed=0, native=True,
               faults=(parse_fault("gyro-bias:at=0.5"),)).run(max_time_s=0.1)
@@ -206,8 +204,7 @@ def test_a_walked_cosim_is_freed_as_soon_as_it_is_dropped():
     import gc
     import weakref
     cosim = Cosim(PARAMS, LOOP, seed=0, observers=[GasObserver(None)])
-    cosim.run(max_time_s=0.5)
-    assert cosim._native is not None
+    assert cosim.run(max_time_s=0.5).loop == "native"
     gone, firmware_gone = weakref.ref(cosim), weakref.ref(cosim.fw)
     enabled = gc.isenabled()
     gc.disable()

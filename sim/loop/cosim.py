@@ -199,14 +199,18 @@ class Cosim:
         wall0, cpu0 = time.perf_counter(), time.thread_time()
         native = self._walks_natively(hooks)
         if native:
-            if self._native is None:
-                self._native = NativeLoop(self)
-            k = self._native.walk(stop, every, hooks, progress)
+            k = self.native_loop().walk(stop, every, hooks, progress)
         else:
             k = self._walk(stop, every, hooks, progress)
         result = self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
         result.loop = "native" if native else "python"
         return result
+
+    def native_loop(self) -> NativeLoop:
+        """This cosim's native loop (its C struct and buffers), made at its first use."""
+        if self._native is None:
+            self._native = NativeLoop(self)
+        return self._native
 
     def _walks_natively(self, hooks: "_Hooks") -> bool:
         can = native_eligible(self, hooks.step_observers)
