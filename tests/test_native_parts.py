@@ -12,7 +12,6 @@ import ctypes as C
 
 import numpy as np
 
-import sim.loop.native as native
 import sim.loop.native_lib as native_lib
 from binding.firmware import State
 from sim.loop.config import load_loop_config
@@ -29,7 +28,7 @@ d, i64 = C.c_double, C.c_int64
 def _parts():
     """A cosim (the spread on: bounce and valve jitter in play), its native twin loaded, the library."""
     cosim = Cosim(PARAMS, LOOP, seed=11)
-    twin = native.NativeLoop(cosim)
+    twin = cosim.native_loop()
     twin.load(uart_steps=10)
     lib = twin.lib
     sig = {
@@ -76,13 +75,14 @@ def test_encoders_moving_several_counts_a_step_either_way():
         assert list(e.counts) == enc.last_counts and list(e.x) == enc._x
 
 
-def _follow(draws, python_block, seen):
+def _follow(c_side, draws, seen):
     """Point the C side at the Python side's block of draws once the Python side has drawn a
     new one (it does so at the draw that needs it: the C side's block is used up then)."""
-    if python_block is not seen[0]:
-        assert draws.next == draws.n
-        native_lib.point(draws, python_block, 0)
-        seen[0] = python_block
+    if draws.block is not seen[0]:
+        assert c_side.next == c_side.n
+        native_lib.point(c_side, draws, c_side.need)
+        c_side.next = 0                  # the Python side took the first already, the C side not
+        seen[0] = draws.block
 
 
 def test_gyro_codes_with_saturation_and_noise():
@@ -90,12 +90,12 @@ def test_gyro_codes_with_saturation_and_noise():
     gy, g = cosim.sensors.gyro, twin.m.gyro
     rng = np.random.default_rng(3)
     span = gy.params.range_rad_s * 1.5
-    seen = [gy.noise_block]
+    seen = [gy.noise.block]
     for rate in rng.uniform(-span, span, 10000):     # more than two blocks of noise
         code = gy.update(rate)
-        _follow(g.noise, gy.noise_block, seen)
+        _follow(g.noise, gy.noise, seen)
         assert lib.ml_gyro_update(C.byref(g), rate) == code and g.volts == gy.volts
-        assert g.noise.next == gy._next
+        assert g.noise.next == gy.noise.next
 
 
 def test_bouncing_switches_draw_the_same_levels():
@@ -104,15 +104,15 @@ def test_bouncing_switches_draw_the_same_levels():
     assert sw.bounce_s > 0
     rng = np.random.default_rng(4)
     close = sw.params.close_force_n
-    seen, t, bounced = [sw.level_block], 0.0, 0
+    seen, t, bounced = [sw.levels.block], 0.0, 0
     for force in rng.uniform(0.0, 2.0 * close, 6000):   # changes often: it bounces a lot
         t += 1e-3
         level = sw.update(force, t)
-        _follow(s.levels, sw.level_block, seen)
+        _follow(s.levels, sw.levels, seen)
         assert bool(lib.ml_switch_update(C.byref(s), force, t)) == level, t
-        assert (s.levels.next, bool(s.settled)) == (sw._next, sw.settled)
+        assert (s.levels.next, bool(s.settled)) == (sw.levels.next, sw.settled)
         bounced += t < sw._bounce_until_s
-    assert bounced > 1000 and len(sw.level_block) > 0
+    assert bounced > 1000 and len(sw.levels.block) > 0
 
 
 def test_pneumatics_and_jittered_valves_follow_the_same_edges():
@@ -126,9 +126,10 @@ def test_pneumatics_and_jittered_valves_follow_the_same_edges():
     running = int(next(s for s in State if s != State.IDLE)) << 8
     start, c_events = len(pn.events), []
     for k in range(1, 6000):
-        if v.delays.n - v.delays.next < 8:       # as the loop does before a step
-            jitter.next_delay_block(keep=v.delays.n - v.delays.next)
-            native_lib.point(v.delays, jitter.delay_block, 0)
+        if v.delays.n - v.delays.next < v.delays.need:     # as the loop does before a step
+            jitter.delays.next = v.delays.next
+            jitter.delays.extend()
+            native_lib.point(v.delays, jitter.delays, v.delays.need)
         pn.step(dt, t)
         lib.ml_pneumatics_step(C.byref(p), dt, t)
         t += dt
@@ -139,7 +140,7 @@ def test_pneumatics_and_jittered_valves_follow_the_same_edges():
         assert lib.ml_valves_apply(C.byref(v), C.byref(p), status, k, t) == applied, k
         assert (p.p_front_mpa, p.p_back_mpa) == (pn.p_front_mpa, pn.p_back_mpa)
         assert (p.outer_cylinder_on, p.inner_cylinder_on) == (pn.outer_cylinder_on, pn.inner_cylinder_on)
-        assert v.pending == len(jitter._pending) and v.delays.next == jitter._next
+        assert v.pending == len(jitter._pending) and v.delays.next == jitter.delays.next
         if p.events > native_lib.EVENT_CAP - 16:
             c_events += _events(twin)
     c_events += _events(twin)

@@ -35,6 +35,7 @@ from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
 from binding.firmware import Firmware, State
+from binding.signals import VALVES
 from sim.loop.native_lib import (CHIPMUNK_FUNCTIONS, EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR,
                                  ML_MAX_PENDING, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP,
                                  UART_CAP, ChainStruct, LoopStruct, MuscleStruct, library, point)
@@ -45,6 +46,9 @@ from sim.plant.gas import R_CO2_J_PER_KG_K
 from sim.plant.robot import BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE
 
 
+VALVE_BITS = len(VALVES)     # a step delays at most one edge per valve bit
+
+
 def _address(cdata) -> int:
     return int(_cp_ffi.cast("uintptr_t", cdata))
 
@@ -53,7 +57,7 @@ def eligible(cosim: Any, step_observers: list) -> bool:
     """Whether this run can walk natively: the host library's firmware (not the PIC), no
     faults, and no observer of every step but the gas account (which has its C twin)."""
     # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
-    in_flight = 4 * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
+    in_flight = VALVE_BITS * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
     return (isinstance(cosim.fw, Firmware) and cosim.faults is None
             and all(isinstance(o, GasObserver) for o in step_observers)
             and sum(isinstance(o, GasObserver) for o in step_observers) <= 1
@@ -76,8 +80,6 @@ class NativeLoop:
         for j, body in enumerate(robot.chipmunk_bodies):
             m.bodies[j] = _address(body)
         m.knees[0], m.knees[1] = _address(robot.outer_knee._constraint), _address(robot.inner_knee._constraint)
-        for foot in (0, 1):
-            m.sinks[foot].loop, m.sinks[foot].foot = C.addressof(m), foot
         self._post_solve = C.cast(self.lib.ml_loop_post_solve, C.c_void_p).value
         lib = cosim.fw._lib
         m.fw_step_pins, m.fw_read_uart = C.cast(lib.ml_step_pins, C.c_void_p).value, C.cast(lib.ml_read_uart, C.c_void_p).value
@@ -124,7 +126,7 @@ class NativeLoop:
             s.close_force_n, s.open_force_n = sw.params.close_force_n, sw.params.open_force_n
             s.bounce_s, s.bounce_until_s = sw.bounce_s, sw._bounce_until_s
             s.settled, s.closed = sw.settled, sw.closed
-            point(s.levels, sw.level_block, sw._next)
+            point(s.levels, sw.levels, 1 if sw.bounce_s > 0.0 else 0)
         enc, e = sens.encoders, m.enc
         e.counts_per_rad, e.ticks = enc._k, enc.ticks_per_step
         e.x[:], e.counts[:] = enc._x, enc.last_counts
@@ -134,23 +136,22 @@ class NativeLoop:
         gp = gy.params
         g.null_v, g.sensitivity_v_per_rad_s, g.lo_v, g.hi_v = gp.null_v, gp.sensitivity_v_per_rad_s, gy._lo, gy._hi
         g.scale, g.volts, g.top, g.code = gy._scale, gy.volts, gy._top, gy.code
-        point(g.noise, gy.noise_block, gy._next)
+        point(g.noise, gy.noise, 1)
         m.start_steps = sens.start_steps
         vv = m.valves
         vv.mask, vv.applied, vv.stuck_on, vv.keep = v.mask, v.applied, v._on, v._keep
         vv.start_steps, vv.idle_state = v.start_steps, int(State.IDLE)
         j = v.jitter
         vv.jitter_on = j is not None
-        if j is not None:
+        vv.delays.need = 0
+        if j is not None:                     # eligible() made room for all its edges in flight
             vv.commanded, vv.delivered, vv.pending = j.commanded, j.delivered, len(j._pending)
-            if len(j._pending) > ML_MAX_PENDING:
-                raise RuntimeError("more valve edges in flight than the native loop holds")
             for n, (due, bit, level) in enumerate(j._pending):
                 vv.due[n], vv.bit[n], vv.level[n] = due, bit, level
             for b in range(8):
                 vv.last_due_set[b] = (1 << b) in j._last_due
                 vv.last_due[b] = j._last_due.get(1 << b, 0)
-            point(vv.delays, j.delay_block, j._next)
+            point(vv.delays, j.delays, VALVE_BITS)
         m.status = c.status
         m.uart_len, m.uart_steps = 0, uart_steps
         m.n_rows = 0
@@ -214,12 +215,12 @@ class NativeLoop:
             setattr(pn, name, getattr(p, name))
         for s, sw in zip(m.switches, sens.switches):
             sw.settled, sw.closed, sw._bounce_until_s = bool(s.settled), bool(s.closed), s.bounce_until_s
-            sw._next = s.levels.next
+            sw.levels.next = s.levels.next
         enc = sens.encoders
         enc._x, enc.last_counts = list(m.enc.x), list(m.enc.counts)
         sens.counts, sens.forces = enc.last_counts, r.foot_forces_n
         gy = sens.gyro
-        gy._next, gy.volts, gy.code = m.gyro.noise.next, m.gyro.volts, m.gyro.code
+        gy.noise.next, gy.volts, gy.code = m.gyro.noise.next, m.gyro.volts, m.gyro.code
         v.applied = m.valves.applied
         j = v.jitter
         if j is not None:
@@ -227,7 +228,7 @@ class NativeLoop:
             j.commanded, j.delivered = vv.commanded, vv.delivered
             j._pending = [(vv.due[n], vv.bit[n], vv.level[n]) for n in range(vv.pending)]
             j._last_due = {1 << b: vv.last_due[b] for b in range(8) if vv.last_due_set[b]}
-            j._next = vv.delays.next
+            j.delays.next = vv.delays.next
         pn.supply_mpa = p.supply_mpa
         c.status = m.status
         if m.gas.on:
@@ -248,21 +249,18 @@ class NativeLoop:
             p.events = 0
 
     def _refill(self) -> None:
-        """New random blocks where the C side has used one up; buffers drained."""
+        """A new block for each stream whose C side is short of a step's draws; events drained."""
         c, m = self.cosim, self.m
         self._drain_events()
-        gy = c.sensors.gyro
-        if m.gyro.noise.next >= m.gyro.noise.n:
-            gy.next_noise_block()
-            point(m.gyro.noise, gy.noise_block, 0)
-        for s, sw in zip(m.switches, c.sensors.switches):
-            if s.bounce_s > 0.0 and s.levels.next >= s.levels.n:
-                sw.next_level_block()
-                point(s.levels, sw.level_block, 0)
-        j = c.valves.jitter
-        if j is not None and m.valves.delays.n - m.valves.delays.next < 8:
-            j.next_delay_block(keep=m.valves.delays.n - m.valves.delays.next)
-            point(m.valves.delays, j.delay_block, 0)
+        streams = [(m.gyro.noise, c.sensors.gyro.noise)]
+        streams += [(s.levels, sw.levels) for s, sw in zip(m.switches, c.sensors.switches)]
+        if c.valves.jitter is not None:
+            streams.append((m.valves.delays, c.valves.jitter.delays))
+        for c_side, draws in streams:
+            if c_side.n - c_side.next < c_side.need:
+                draws.next = c_side.next
+                draws.extend()
+                point(c_side, draws, c_side.need)
 
     @property
     def space_step_s(self) -> float:

@@ -9,9 +9,8 @@ import ctypes as C
 import os
 from pathlib import Path
 
-import numpy as np
-
 from core.errors import UserError
+from sim.plant.blocks import Draws
 from sim.loop.trace import CHUNK_ROWS
 from sim.plant.robot import STATE_FIELDS
 
@@ -48,7 +47,7 @@ CHIPMUNK_FUNCTIONS = dict(zip((f for f, _ in ChipmunkStruct._fields_), (
 
 
 class DrawsStruct(C.Structure):
-    _fields_ = [("values", vp), ("n", i64), ("next", i64)]
+    _fields_ = [("values", vp), ("n", i64), ("next", i64), ("need", i64)]
 
 
 class MuscleStruct(C.Structure):
@@ -145,12 +144,15 @@ def library() -> C.CDLL:
         n = lib.ml_loop_offsets(offsets, 64)
         mine = [getattr(LoopStruct, name).offset for name, _ in LoopStruct._fields_]
         if lib.ml_loop_size() != C.sizeof(LoopStruct) or list(offsets[:n]) != mine:
-            raise UserError(f"{LIBRARY_PATH} does not match sim/loop/native.py's mirror of its struct",
+            raise UserError(f"{LIBRARY_PATH} does not match sim/loop/native_lib.py's mirror of its struct",
                             "rebuild it: make lib")
         _library = lib
     return _library
 
 
-def point(draws: DrawsStruct, block: np.ndarray, used: int) -> None:
-    """Point a block of draws at a numpy array (which its Python owner keeps alive)."""
-    draws.values, draws.n, draws.next = (block.ctypes.data if len(block) else None), len(block), used
+def point(c_side: DrawsStruct, draws: Draws, need: int) -> None:
+    """The C side of a stream's draws at its current block (which `draws` keeps alive), at the
+    same place, a step taking at most `need`."""
+    block = draws.block
+    c_side.values = block.ctypes.data if len(block) else None
+    c_side.n, c_side.next, c_side.need = len(block), draws.next, need

@@ -32,6 +32,7 @@ import numpy as np
 
 from core.config import between, positive
 from core.errors import UserError
+from sim.plant.blocks import Draws
 
 SOURCES = ("launch", "bounce", "valve", "floor")
 DELAY_BLOCK = 256           # valve delays drawn at a time (ValveJitter)
@@ -124,23 +125,12 @@ class ValveJitter:
     Edges of one bit keep their order (a later edge never overtakes an earlier one)."""
 
     def __init__(self, jitter_s: float, dt_s: float, rng: np.random.Generator, initial: int) -> None:
-        self._max_steps = jitter_s / dt_s
-        self._rng = rng
-        # the delays drawn, DELAY_BLOCK at a time and used in order (the same numbers as one
-        # draw per edge; a block the native loop, sim/native/valves.c, can read)
-        self.delay_block = np.zeros(0)
-        self._delays: list[float] = []
-        self._next = 0
+        max_steps = jitter_s / dt_s
+        # each edge's delay in steps, DELAY_BLOCK draws at a time (the native loop reads the blocks)
+        self.delays = Draws(lambda n: rng.uniform(0.0, max_steps, n), DELAY_BLOCK)
         self.commanded = self.delivered = initial
         self._pending: list[tuple[int, int, int]] = []   # (due step, bit mask, level 0/mask)
         self._last_due: dict[int, int] = {}
-
-    def next_delay_block(self, keep: int = 0) -> None:
-        """Draw the next block of delays (steps), after the `keep` not yet used."""
-        rest = self.delay_block[len(self.delay_block) - keep:] if keep else np.zeros(0)
-        self.delay_block = np.concatenate((rest, self._rng.uniform(0.0, self._max_steps, DELAY_BLOCK)))
-        self._delays = self.delay_block.tolist()
-        self._next = 0
 
     def delivered_at(self, commanded: int, k: int) -> int:
         """The byte the plant gets at physics step k while the firmware commands `commanded`."""
@@ -150,10 +140,7 @@ class ValveJitter:
             bit = 1
             while changed >= bit:
                 if changed & bit:
-                    if self._next >= len(self._delays):
-                        self.next_delay_block()
-                    due = k + int(round(self._delays[self._next]))
-                    self._next += 1
+                    due = k + int(round(self.delays.take()))
                     due = max(due, self._last_due.get(bit, due))
                     self._last_due[bit] = due
                     self._pending.append((due, bit, commanded & bit))

@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 
 from core.errors import UserError
+from sim.plant.blocks import Rows
 from sim.plant.floor import FloorHeight
 from sim.plant.geometry import FootGeometry, bisection_error_rad
 from sim.plant.robot import TRUTH_ROW
@@ -95,10 +96,9 @@ class TruthRecorder:
                  encoder_origin: tuple[int, int, int], control_tick_s: float, *,
                  parts_dir: Path | None = None,
                  drains: tuple[Callable[[], dict[str, np.ndarray]], ...] = ()) -> None:
-        self.rows: list[tuple] = []
-        self.append = self.rows.append           # the hot loop calls this directly
-        self._blocks: list[np.ndarray] = []     # or whole blocks of raw rows (the native loop)
-        self._block_rows = 0
+        self._raw = Rows(len(RAW_FIELDS))       # raw rows since the last chunk
+        self.append = self._raw.append           # the Python loop's call, one row a step
+        self.append_block = self._raw.append_block   # the native loop's, whole blocks
         self._floor = floor_height
         self._feet = feet
         self._origin = encoder_origin
@@ -109,27 +109,18 @@ class TruthRecorder:
         self._parts = _PartsWriter(parts_dir) if parts_dir is not None else None
 
     def __len__(self) -> int:
-        return self._flushed + len(self.rows) + self._block_rows
+        return self._flushed + len(self._raw)
 
-    def append_block(self, raw: np.ndarray) -> None:
-        """Raw rows as a (rows, len(RAW_FIELDS)) float64 array (a copy the recorder keeps),
-        after those gathered so far."""
-        self._rows_to_block()
-        self._blocks.append(raw)
-        self._block_rows += len(raw)
-
-    def _rows_to_block(self) -> None:
-        if self.rows:
-            self._blocks.append(np.array(self.rows, dtype=np.float64).reshape(-1, len(RAW_FIELDS)))
-            self._block_rows += len(self.rows)
-            self.rows.clear()                    # the same list: `append` stays bound to it
+    @property
+    def pending_rows(self) -> int:
+        """Raw rows held since the last chunk."""
+        return len(self._raw)
 
     def flush(self) -> None:
         """Turn the rows gathered so far into columns and store them."""
-        self._rows_to_block()
-        if not self._blocks:
+        if not len(self._raw):
             return
-        raw = np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+        raw = self._raw.take()
         n = len(raw)
         chunk = self._convert(raw)
         for drain in self._drains:
@@ -138,8 +129,6 @@ class TruthRecorder:
                     raise RuntimeError(f"observer column {name} has {len(column)} rows for {n}")
                 chunk[name] = column
         self._flushed += n
-        self._blocks.clear()
-        self._block_rows = 0
         if self._parts is not None:
             self._parts.append(chunk)
         else:

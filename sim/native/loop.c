@@ -165,17 +165,15 @@ static int watch_fires(ml_loop *m)
     return fire;
 }
 
+static int short_of(const ml_draws *d)
+{
+    return d->n - d->next < d->need;
+}
+
 static int needs_refill(const ml_loop *m)
 {
-    if (m->gyro.noise.next >= m->gyro.noise.n) {
-        return 1;
-    }
-    for (int f = 0; f < 2; f++) {
-        if (m->switches[f].bounce_s > 0.0 && m->switches[f].levels.next >= m->switches[f].levels.n) {
-            return 1;
-        }
-    }
-    if (m->valves.jitter_on && m->valves.delays.n - m->valves.delays.next < 8) {
+    if (short_of(&m->gyro.noise) || short_of(&m->switches[0].levels)
+        || short_of(&m->switches[1].levels) || short_of(&m->valves.delays)) {
         return 1;
     }
     return m->pn.event_cap - m->pn.events < ML_EVENTS_PER_STEP || m->n_rows >= m->row_cap
@@ -221,6 +219,10 @@ static uint32_t step(ml_loop *m)
 
 uint32_t ml_loop_run(ml_loop *m)
 {
+    for (int f = 0; f < 2; f++) {        /* the feet's post-solve callbacks' user data */
+        m->sinks[f].loop = m;
+        m->sinks[f].foot = f;
+    }
     while (m->k < m->k_limit) {
         if (needs_refill(m)) {
             return ML_REFILL;

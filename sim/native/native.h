@@ -46,10 +46,11 @@ typedef struct {
     ml_vect (*arbiter_normal)(const void *arbiter);
 } ml_chipmunk;
 
-/* A block of random numbers drawn in Python from the stream that owns them, used in order. */
+/* A block of random numbers drawn in Python from the stream that owns them (sim/plant/blocks.py
+ * Draws), used in order; a step takes at most `need` of them. */
 typedef struct {
     const double *values;
-    int64_t n, next;
+    int64_t n, next, need;
 } ml_draws;
 
 typedef struct {                  /* sim/plant/muscle.py MuscleModel */

@@ -24,6 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from sim.plant.blocks import Rows
 from sim.plant.gas import GasParams, GasSystem, gas_params_of
 
 MPA = 1.0e6
@@ -215,8 +216,8 @@ class GasObserver:
         self._reference = dict(params.raw.get("energy", {}))
         # per step: (drawn kg, exergy J, muscle work J, delivered Pa), cumulative; the native
         # loop (sim/native/gas.c) hands over whole blocks of them instead (`append_block`)
-        self._rows: list[tuple[float, float, float, float]] = []
-        self._blocks: list[np.ndarray] = []
+        self._rows = Rows(4)
+        self.append_block = self._rows.append_block
         supply, ledger = self.meter.gas.supply, self.meter.ledger
         self._row = lambda: (supply.drawn_kg, supply.exergy_j, ledger.muscle_work_j,
                              supply.delivered_pressure_pa)
@@ -225,22 +226,15 @@ class GasObserver:
         self._after_step(self._dt_s)
         self._rows.append(self._row())
 
-    def append_block(self, raw: np.ndarray) -> None:
-        """Rows as a (steps, 4) array, after those gathered so far."""
-        self._rows_to_block()
-        self._blocks.append(raw)
-
-    def _rows_to_block(self) -> None:
-        if self._rows:
-            self._blocks.append(np.array(self._rows, dtype=np.float64).reshape(-1, 4))
-            self._rows.clear()
+    @property
+    def pending_rows(self) -> int:
+        """Rows held since the trace's last chunk."""
+        return len(self._rows)
 
     def drain_truth_columns(self) -> dict[str, np.ndarray]:
         """Per physics step since the last call, cumulative: the OBSERVER_COLUMNS of the gas
         account (sim/loop/trace.py); the trace takes them at every chunk."""
-        self._rows_to_block()
-        rows = np.concatenate(self._blocks) if self._blocks else np.zeros((0, 4))
-        self._blocks.clear()
+        rows = self._rows.take()
         return {"co2_drawn_mg": rows[:, 0] * 1e6, "exergy_j": rows[:, 1],
                 "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3] * 1e-6}
 

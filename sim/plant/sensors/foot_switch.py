@@ -5,9 +5,8 @@ below `open_force_n` (a little hysteresis, as a real lever switch has). After ev
 contacts may bounce for `bounce_s` (the robot's spread, `[spread] switch_bounce_s`:
 sim/loop/spread.py): during that time each sample reads a random level from a seeded
 generator, then the switch settles. `bounce_s = 0` gives a clean switch and draws nothing.
-The levels are drawn `LEVEL_BLOCK` at a time and used in order: the same levels, one by one,
-as single draws would give (numpy's bounded integers keep their buffer in the generator), and
-a block the native loop (sim/native/sensors.c) can read.
+The levels are drawn `LEVEL_BLOCK` at a time and taken in order (sim/plant/blocks.py): the
+same levels single draws would give, in blocks the native loop (sim/native/sensors.c) reads.
 """
 from __future__ import annotations
 
@@ -16,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.config import nonneg, positive
+from sim.plant.blocks import Draws
 
 LEVEL_BLOCK = 256
 
@@ -35,19 +35,10 @@ class FootSwitch:
             raise ValueError(f"bounce_s must be >= 0, got {bounce_s!r}")
         self.params = params
         self.bounce_s = bounce_s
-        self._rng = rng
         self.settled = closed       # the switch's level without bounce
         self.closed = closed        # what the firmware's pin reads
         self._bounce_until_s = -1.0
-        self.level_block = np.zeros(0)      # bounce levels drawn, 0.0 / 1.0 (the native loop reads it)
-        self._levels: list[float] = []
-        self._next = 0
-
-    def next_level_block(self) -> None:
-        """Draw the next block of bounce levels (when the last is used up: the stream's order)."""
-        self.level_block = self._rng.integers(2, size=LEVEL_BLOCK).astype(np.float64)
-        self._levels = self.level_block.tolist()
-        self._next = 0
+        self.levels = Draws(lambda n: rng.integers(2, size=n).astype(np.float64), LEVEL_BLOCK)
 
     def update(self, force_n: float, t_s: float) -> bool:
         p = self.params
@@ -59,10 +50,7 @@ class FootSwitch:
             self.settled = True
             self._bounce_until_s = t_s + self.bounce_s
         if t_s < self._bounce_until_s:
-            if self._next >= len(self._levels):
-                self.next_level_block()
-            self.closed = self._levels[self._next] != 0.0
-            self._next += 1
+            self.closed = self.levels.take() != 0.0
         else:
             self.closed = self.settled
         return self.closed

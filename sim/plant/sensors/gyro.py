@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.config import at_least, nonneg, positive
+from sim.plant.blocks import Draws
 
 _NOISE_BLOCK = 4096  # normal deviates drawn at a time: one numpy call per 4 s of walking
 
@@ -40,10 +41,8 @@ class Gyro:
 
     def __init__(self, params: GyroParams, rng: np.random.Generator) -> None:
         self.params = params
-        self._rng = rng
-        self.noise_block = np.zeros(0)       # the current block of noise, volts (the native loop reads it)
-        self._noise: list[float] = []
-        self._next = 0
+        # its white noise, volts, _NOISE_BLOCK draws at a time (the native loop reads the blocks)
+        self.noise = Draws(lambda n: rng.standard_normal(n) * params.noise_v_rms, _NOISE_BLOCK)
         self._lo = params.null_v - params.sensitivity_v_per_rad_s * params.range_rad_s
         self._hi = params.null_v + params.sensitivity_v_per_rad_s * params.range_rad_s
         self._scale = (1 << params.adc_bits) / params.adc_vref_v
@@ -56,21 +55,12 @@ class Gyro:
         top = self.params.adc_max_code
         return 0 if code < 0 else (top if code > top else code)
 
-    def next_noise_block(self) -> None:
-        """Draw the next block of noise (when the last is used up: the stream's order)."""
-        self.noise_block = self._rng.standard_normal(_NOISE_BLOCK) * self.params.noise_v_rms
-        self._noise = self.noise_block.tolist()
-        self._next = 0
-
     def update(self, rate_rad_s: float) -> int:
         """Sample the sensor at this body rate; returns the ADC code (also kept in `code`)."""
         p = self.params
-        if self._next >= len(self._noise):
-            self.next_noise_block()
         volts = p.null_v + p.sensitivity_v_per_rad_s * rate_rad_s
         volts = self._lo if volts < self._lo else (self._hi if volts > self._hi else volts)
-        volts += self._noise[self._next]
-        self._next += 1
+        volts += self.noise.take()
         self.volts = volts
         # int() truncates towards zero where floor would not, but both clip to code 0 there
         code = int(volts * self._scale)
