@@ -1,7 +1,9 @@
 """The native loop's library (`build/sim/libmaxloop_sim.so`, from sim/native/) and its
-`ml_loop` struct mirrored in ctypes, checked against the library's own size and field offsets
-when it loads (sim/native/native.h is the C side; a field added there is added here, in the
-same place). sim/loop/native.py drives it.
+`ml_loop` struct mirrored in ctypes, checked when it loads against the library's own size of
+the struct and offset of each of its fields (sim/native/native.h is the C side; a field added
+there is added here, in the same place). Inside a part (the pneumatics' struct, ...) only its
+size is checked; two like fields swapped there would load the wrong figures, which the walks of
+tests/test_loop_native.py would show. sim/loop/native.py drives it.
 """
 from __future__ import annotations
 
@@ -28,10 +30,6 @@ UART_CAP = 1 << 18
 ROW_CAP = CHUNK_ROWS        # a truth chunk's rows: handed over at the chunk, or when full
 
 d, i64, vp = C.c_double, C.c_int64, C.c_void_p
-
-
-class Vect(C.Structure):
-    _fields_ = [("x", d), ("y", d)]
 
 
 class ChipmunkStruct(C.Structure):

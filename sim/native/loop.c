@@ -165,6 +165,20 @@ static int watch_fires(ml_loop *m)
     return fire;
 }
 
+/* GasObserver.on_step: meter the step, and its row beside the truth row just recorded */
+static void account_gas(ml_loop *m)
+{
+    const double *st = m->state;
+    ml_gas *g = &m->gas;
+    ml_gas_after_step(g, &m->pn, &m->muscle, st[OUTER_THIGH_A] - st[BODY_A],
+                      st[OUTER_THIGH_W] - st[BODY_W], m->dt_s);
+    double *row = g->rows + (m->n_rows - 1) * 4;
+    row[0] = g->drawn_kg;
+    row[1] = g->exergy_j;
+    row[2] = g->muscle_work_j;
+    row[3] = g->delivered_pa;
+}
+
 static int short_of(const ml_draws *d)
 {
     return d->n - d->next < d->need;
@@ -194,15 +208,8 @@ static uint32_t step(ml_loop *m)
         return ML_ERROR;                                     /* its valves back to the plant */
     }
     record(m);                                               /* the truth row */
-    if (m->gas.on) {                                         /* the gas account (an observer) */
-        const double *st = m->state;
-        ml_gas_after_step(&m->gas, &m->pn, &m->muscle, st[OUTER_THIGH_A] - st[BODY_A],
-                          st[OUTER_THIGH_W] - st[BODY_W], m->dt_s);
-        double *row = m->gas.rows + (m->n_rows - 1) * 4;
-        row[0] = m->gas.drawn_kg;
-        row[1] = m->gas.exergy_j;
-        row[2] = m->gas.muscle_work_j;
-        row[3] = m->gas.delivered_pa;
+    if (m->gas.on) {
+        account_gas(m);                                      /* the gas account (an observer) */
     }
     if (m->k % m->uart_steps == 0) {
         uint32_t n = m->fw_read_uart(m->uart + m->uart_len, (uint32_t)(m->uart_cap - m->uart_len));
@@ -240,8 +247,8 @@ uint64_t ml_loop_size(void)
     return sizeof(ml_loop);
 }
 
-/* the offset of every top-level field, in declaration order: sim/loop/native.py checks its
- * ctypes mirror against them */
+/* the offset of every top-level field, in declaration order: sim/loop/native_lib.py checks
+ * its ctypes mirror against them */
 #define ML_LOOP_FIELDS(X) X(cp) X(space) X(bodies) X(knees) X(t_s) X(dt_s) X(state) X(forces_n) \
     X(impulse) X(max_flexion_rad) X(latch_catch_rad) X(muscle_torque_nm) X(chain_torque_nm)   \
     X(sinks) X(outer_latched) X(inner_latched) X(muscle) X(chain) X(pn) X(switches) X(enc)     \

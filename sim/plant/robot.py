@@ -14,9 +14,10 @@ latches, the sensors, the truth row) takes its figures from that read. After mov
 hand, call `sync()` so that `state` sees it.
 
 `sync` and the torques go through Chipmunk's own accessors (pymunk's private cffi layer), as
-does the native loop (sim/loop/native.py, which steps this robot's space from C); measured here (docs/architecture.md, "The hot loop"): the
-twenty figures by `pymunk.batch.get_space_bodies` cost 2.35 us a step against 2.0 us by 15
-accessor calls; pymunk's public `Body.torque` setter 0.61 us a call against 0.21 us, and a
+does the native loop (sim/loop/native.py, which steps this robot's space from C); measured
+here (docs/architecture.md, "The hot loop"): the twenty figures by
+`pymunk.batch.get_space_bodies` cost 2.35 us a step against 2.0 us by 15 accessor calls;
+pymunk's public `Body.torque` setter 0.61 us a call against 0.21 us, and a
 `pymunk.batch.set_space_bodies` of the torques 2.1 us; the feet's contact impulses by
 `pymunk.batch.get_space_arbiters` 2.4 us against the post-solve callbacks' ~1.5 us.
 """
