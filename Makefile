@@ -83,9 +83,9 @@ sim: venv lib
 	$(VENV)/bin/maxloop sim
 
 bench: venv lib
-	$(VPY) -m sim.bench
-	$(VPY) -m host.bench_telemetry
-	$(VPY) -m sim.studies.bench_executor
+	$(VPY) -m maxloop.sim.bench
+	$(VPY) -m maxloop.host.bench_telemetry
+	$(VPY) -m maxloop.sim.studies.bench_executor
 
 clean:
 	rm -rf $(BUILD)

@@ -12,7 +12,7 @@ from the first library loaded; every later library must export the same table. T
 bits are `binding/signals.py`, checked against the library's own list (`ml_signal`) at every
 load. Either mismatch is a `LibraryMismatch`.
 
-    from binding.firmware import Firmware
+    from maxloop.firmware.firmware import Firmware
     fw = Firmware()
     fw.set_inputs(outer=False, inner=True, start=True)
     fw.run(10_000)                  # one second of fast ticks
@@ -38,9 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from binding import signals
+from maxloop.firmware import signals
 # The signal bits (docs/architecture.md "Signals"), re-exported here under their usual names.
-from binding.signals import (  # noqa: F401
+from maxloop.firmware.signals import (  # noqa: F401
     FLAG_CONTROL_OVERRUN,
     FLAG_PARAM_DEFAULTS,
     FLAG_PARAM_REFUSED,
@@ -54,8 +54,8 @@ from binding.signals import (  # noqa: F401
     VALVE_LATCH_OUTER,
     VALVE_NAMES,
 )
-from core.config import REPO_ROOT
-from core.errors import UserError
+from maxloop.core.config import REPO_ROOT
+from maxloop.core.errors import UserError
 
 LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
 SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"

@@ -6,7 +6,7 @@ co-simulation uses: `reset()`, `set_params(**kw)`, `params`, `fast_tick_hz`, `co
 `firmware_version`, `step_pins_raw(pins, n, inputs, adc) -> status`, `refresh_status()`,
 `read_uart()`, `outputs()`.
 
-    from binding.pic import PicFirmware
+    from maxloop.firmware.pic import PicFirmware
     fw = PicFirmware()
     Cosim(params, loop, firmware=fw).run(max_time_s=5.0)
 
@@ -40,10 +40,10 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from core.config import REPO_ROOT
-from core.errors import UserError
-from binding.firmware import PARAMS, Fault, Firmware, FirmwareParams, Outputs, State, StatusWord, _Params
-from binding.signals import IN_INNER, IN_OUTER, IN_OUTER_RAW, INPUTS, VALVES
+from maxloop.core.config import REPO_ROOT
+from maxloop.core.errors import UserError
+from maxloop.firmware.firmware import PARAMS, Fault, Firmware, FirmwareParams, Outputs, State, StatusWord, _Params
+from maxloop.firmware.signals import IN_INNER, IN_OUTER, IN_OUTER_RAW, INPUTS, VALVES
 
 PIL_LIBRARY_PATH = REPO_ROOT / "build" / "pil" / "libmaxloop_pil.so"
 PIC_BUILD_DIR = REPO_ROOT / "build" / "pic16f877"

@@ -14,7 +14,7 @@ from dataclasses import field
 from pathlib import Path
 from typing import Any, Mapping, TypeVar, get_type_hints
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = REPO_ROOT / "sim" / "config"          # the parameter files that ship with maxloop

@@ -21,10 +21,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
-from core.errors import UserError  # noqa: E402
-from sim.loop.plots import LEG_COLOURS, leg_points  # noqa: E402
-from sim.loop.trace import load_truth  # noqa: E402
-from sim.plant.params import MaxParams  # noqa: E402
+from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.sim.loop.plots import LEG_COLOURS, leg_points  # noqa: E402
+from maxloop.sim.loop.trace import load_truth  # noqa: E402
+from maxloop.sim.plant.params import MaxParams  # noqa: E402
 
 DEFAULT_SECONDS = 6.0
 DEFAULT_FPS = 15
@@ -66,7 +66,7 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
     order = np.argsort(fx)
     fx, fy = fx[order], fy[order]
 
-    from binding.firmware import State
+    from maxloop.firmware.firmware import State
 
     fig, ax = plt.subplots(figsize=(5.0, 4.2), dpi=80)
     ax.set_aspect("equal")

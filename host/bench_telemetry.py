@@ -16,8 +16,8 @@ import time
 import numpy as np
 import serial
 
-from host.link import PtySink
-from host.telemetry import FRAME_LEN, Decoder, encode, make_frame
+from maxloop.host.link import PtySink
+from maxloop.host.telemetry import FRAME_LEN, Decoder, encode, make_frame
 
 FRAMES = 50_000
 ROBOT_FRAMES_PER_S = 50

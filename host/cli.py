@@ -5,7 +5,7 @@ import argparse
 import importlib
 import sys
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 # Exit codes (docs/gate.md): 0 passed, 1 a gate failed (a fall, a --require, an unstable cycle,
 # runs differing beyond the tolerance), 2 user error, 130 interrupted.
@@ -22,7 +22,7 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
-        from host.provenance import version_line
+        from maxloop.host.provenance import version_line
         print(version_line())
         parser.exit(0)
 
@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="print the maxloop version and the git commit of this checkout")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
-        importlib.import_module(f"host.commands.{name}").register(subparsers)
+        importlib.import_module(f"maxloop.host.commands.{name}").register(subparsers)
     return parser
 
 

@@ -28,9 +28,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from core.errors import UserError
-from sim.loop.report import GAIT_ROWS, GAIT_TOLERANCES, lookup
-from sim.loop.trace import load_truth
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.report import GAIT_ROWS, GAIT_TOLERANCES, lookup
+from maxloop.sim.loop.trace import load_truth
 
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")   # valve byte bits 0..3
 # summary figures compared besides GAIT_ROWS (the gas bill, docs/gas.md)

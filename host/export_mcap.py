@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import UserError
-from sim.loop.trace import load_truth
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.trace import load_truth
 
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")
 PROFILE = ""        # no ROS profile: plain JSON channels
@@ -52,10 +52,10 @@ def export_mcap(run_dir: Path, out_path: Path) -> dict[str, int]:
     except ImportError:
         raise UserError("the MCAP export needs the mcap package",
                         "install it: .venv/bin/pip install 'maxloop[mcap]' (make venv does)") from None
-    from host.frame_json import frame_json
-    from host.sim_truth import load_truth as load_sim_truth
-    from host.telemetry import decode_all
-    from host.units import load_units
+    from maxloop.host.frame_json import frame_json
+    from maxloop.host.sim_truth import load_truth as load_sim_truth
+    from maxloop.host.telemetry import decode_all
+    from maxloop.host.units import load_units
 
     run_dir = Path(run_dir)
     truth_path = run_dir / "truth.npz"

@@ -21,8 +21,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from core.errors import UserError
-from host.step_figures import SCALARS, STANCES, TRACES, StepFigures, step_figures
+from maxloop.core.errors import UserError
+from maxloop.host.step_figures import SCALARS, STANCES, TRACES, StepFigures, step_figures
 
 # The five uncertain muscle figures and the body's fore-aft CoM (docs/plant.md, "Muscle fit").
 DEFAULT_PARAMETERS = ("muscle_fit.stiffness_per_mpa_n_m", "muscle_fit.end_stiffness_n_m",
@@ -123,9 +123,9 @@ class Log:
 def read_log(directory: Path, doc: Mapping[str, Any], source: str, skip_steps: int) -> Log:
     """The log's step figures; its units from the parameter document (a simulation run's
     encoder zeros from its run.json, as `maxloop replay` reads it)."""
-    from host.replay import load_recording
-    from host.sim_truth import load_truth
-    from host.units import units_from_dict
+    from maxloop.host.replay import load_recording
+    from maxloop.host.sim_truth import load_truth
+    from maxloop.host.units import units_from_dict
 
     directory = Path(directory)
     if not directory.is_dir():
@@ -170,12 +170,12 @@ class ModelWalk:
 
 def walk_model(spec: ModelWalk) -> tuple[StepFigures | None, str]:
     """(the walk's step figures, "") or (None, why not: out of range, fell, stopped)."""
-    from host.replay import traces_from_frames
-    from host.sim_truth import SimTruth
-    from host.telemetry import decode_all
-    from host.units import units_from_dict
-    from sim.loop.spread import without_spread
-    from sim.studies.sweep import apply_point, cosim_at
+    from maxloop.host.replay import traces_from_frames
+    from maxloop.host.sim_truth import SimTruth
+    from maxloop.host.telemetry import decode_all
+    from maxloop.host.units import units_from_dict
+    from maxloop.sim.loop.spread import without_spread
+    from maxloop.sim.studies.sweep import apply_point, cosim_at
 
     try:
         # the model is the deterministic walker: the robot's spread would put noise into every
@@ -332,7 +332,7 @@ class Fitter:
         self.seed, self.launch, self.firmware_lib = seed, launch, firmware_lib
         self._cache: dict[tuple, tuple[StepFigures | None, str]] = {}
         self.walks = 0
-        from sim.studies.sweep import check_points
+        from maxloop.sim.studies.sweep import check_points
         check_points(doc, [self.point(np.zeros(len(parameters)))], source)   # the start loads
 
     def point(self, z: np.ndarray) -> dict[str, float]:
@@ -354,7 +354,7 @@ class Fitter:
         total)` after every walk of a batch."""
         import time
 
-        from sim.studies.least_squares import levenberg_marquardt
+        from maxloop.sim.studies.least_squares import levenberg_marquardt
 
         wall0 = time.perf_counter()
 

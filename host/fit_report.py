@@ -12,9 +12,9 @@ from typing import Any, Mapping
 import numpy as np
 from rich.table import Table
 
-from core.errors import UserError
-from host.fit import FitResult
-from host.step_figures import PHASE_POINTS, SCALARS, STANCES, TRACES, UNITS
+from maxloop.core.errors import UserError
+from maxloop.host.fit import FitResult
+from maxloop.host.step_figures import PHASE_POINTS, SCALARS, STANCES, TRACES, UNITS
 
 JSON_NAME, CSV_NAME, TOML_NAME, PNG_NAME = "fit.json", "fit.csv", "fitted.toml", "fit.png"
 
@@ -193,7 +193,7 @@ def plot_fit(path: Path, result: FitResult) -> Path:
     """Row 1: each scalar figure's residual in standard errors, start and fitted. Rows 2-4:
     the mean trace per stance leg, the log's with its 2 s.e. band, the start (dashed) and
     the fitted model (solid)."""
-    from sim.loop.plots import plt, save_figure
+    from maxloop.sim.loop.plots import plt, save_figure
 
     res = result.residuals_by_figure()
     fig = plt.figure(figsize=(12, 13))

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from host.telemetry import ENCODER_NAMES, FAULT_NAMES, STATE_NAMES, VALVE_NAMES, Frame
-from host.units import Units
+from maxloop.host.telemetry import ENCODER_NAMES, FAULT_NAMES, STATE_NAMES, VALVE_NAMES, Frame
+from maxloop.host.units import Units
 
 
 def frame_json(frame: Frame, units: Units) -> dict[str, Any]:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 LIB_REL = Path("build") / "host" / "libmaxloop.so"
@@ -121,7 +121,7 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
 
 def choose_firmware(args: argparse.Namespace, log=None) -> FirmwareChoice:
     """The firmware the options name: --firmware-rev, --firmware-lib, or this checkout's build."""
-    from binding.firmware import LIBRARY_PATH
+    from maxloop.firmware.firmware import LIBRARY_PATH
 
     rev = getattr(args, "firmware_rev", None)
     lib = getattr(args, "firmware_lib", None)

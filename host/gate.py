@@ -21,7 +21,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 EXIT_PASSED = 0
 EXIT_FAILED = 1

@@ -23,7 +23,7 @@ from typing import Protocol
 
 import serial
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 DEFAULT_BAUD = 57600
 BITS_PER_BYTE = 10          # 8N1: start bit, 8 data bits, stop bit

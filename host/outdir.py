@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 
 def make_out_dir(out_dir: Path) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 
 from rich.console import Console
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 JSON_HELP = "write the results as JSON to PATH, or to stdout with '-' (then nothing else goes to stdout)"
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.replay import Traces
-from host.telemetry import ENCODER_NAMES, IN_INNER, IN_OUTER, VALVE_NAMES
+from maxloop.host.replay import Traces
+from maxloop.host.telemetry import ENCODER_NAMES, IN_INNER, IN_OUTER, VALVE_NAMES
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,7 @@ def plot_traces(tr: Traces, angles_rad: np.ndarray, rate_rad_s: np.ndarray, out_
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from sim.loop.plots import LEG_COLOURS
+    from maxloop.sim.loop.plots import LEG_COLOURS
 
     t = tr.time_s
     sel = np.ones(len(t), dtype=bool)

@@ -31,8 +31,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable, Protocol
 
-from host.telemetry import ENCODER_NAMES, VALVE_NAMES, Decoder, Frame
-from host.units import Units
+from maxloop.host.telemetry import ENCODER_NAMES, VALVE_NAMES, Decoder, Frame
+from maxloop.host.units import Units
 
 RAW_NAME = "telemetry.bin"
 CSV_NAME = "telemetry.csv"

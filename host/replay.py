@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import UserError
-from host.recorder import CSV_NAME, META_NAME, RAW_NAME
-from host.telemetry import (ENCODER_NAMES, F_PARAM_REFUSED, F_PARAMS_DEFAULTED, F_UART_OVERFLOW,
+from maxloop.core.errors import UserError
+from maxloop.host.recorder import CSV_NAME, META_NAME, RAW_NAME
+from maxloop.host.telemetry import (ENCODER_NAMES, F_PARAM_REFUSED, F_PARAMS_DEFAULTED, F_UART_OVERFLOW,
                             FAULT_NAMES, IN_INNER, IN_OUTER, STATE_NAMES, TELEMETRY_PERIOD_MS,
                             VALVE_NAMES, DecoderStats, Frame, decode_all)
-from host.units import Units
+from maxloop.host.units import Units
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,8 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-from sim.loop.report import GAIT_ROWS, lookup, reference_of
-from sim.plant.params import MaxParams
+from maxloop.sim.loop.report import GAIT_ROWS, lookup, reference_of
+from maxloop.sim.plant.params import MaxParams
 
 IMAGES = (("walk.gif", "image/gif", "the walk (last seconds of the run)"),
           ("traces.png", "image/png", "traces over four steady steps"),
@@ -55,7 +55,7 @@ def _fmt(value: Any, digits: int = 3) -> str:
 
 
 def _figures(summary: Mapping[str, Any], params: MaxParams) -> str:
-    from sim.plant.energy import energy_table_rows
+    from maxloop.sim.plant.energy import energy_table_rows
 
     rows = ["<tr><th>figure</th><th>simulated</th><th>reference</th><th>tolerance</th><th>unit</th></tr>"]
     for label, key, ref, unit, digits in GAIT_ROWS:

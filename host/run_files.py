@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 from typing import Any, Mapping
 
-from host.output import to_json
+from maxloop.host.output import to_json
 
 
 def add_to_json(path: Path, sections: Mapping[str, Any]) -> Path:

@@ -20,12 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import UserError
-from host.plots import Truth
-from host.replay import Traces
-from host.telemetry import TELEMETRY_PERIOD_MS
-from host.units import Units
-from sim.loop.trace import load_truth as read_truth_columns
+from maxloop.core.errors import UserError
+from maxloop.host.plots import Truth
+from maxloop.host.replay import Traces
+from maxloop.host.telemetry import TELEMETRY_PERIOD_MS
+from maxloop.host.units import Units
+from maxloop.sim.loop.trace import load_truth as read_truth_columns
 
 TRUTH_NAME = "truth.npz"
 RUN_META_NAME = "run.json"

@@ -36,10 +36,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from binding.firmware import State
-from host.replay import Traces
-from host.telemetry import TELEMETRY_PERIOD_MS
-from host.units import Units
+from maxloop.firmware.firmware import State
+from maxloop.host.replay import Traces
+from maxloop.host.telemetry import TELEMETRY_PERIOD_MS
+from maxloop.host.units import Units
 
 STATE_INNER_STANCE, STATE_OUTER_STANCE = int(State.INNER_STANCE), int(State.OUTER_STANCE)
 MAX_FRAME_GAP_MS = 3 * TELEMETRY_PERIOD_MS    # a longer silence inside a step drops the step

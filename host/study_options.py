@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import argparse
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 
 def add_spread_options(p: argparse.ArgumentParser) -> None:
     """--no-spread and --spread-off SOURCES (sim/loop/spread.py, docs/sim.md "The robot's spread")."""
-    from sim.loop.spread import SOURCES
+    from maxloop.sim.loop.spread import SOURCES
     p.add_argument("--spread-off", action="append", default=[], metavar="SOURCES",
                    help="turn these sources of the robot's spread off: a comma-separated list of "
                         + ", ".join(SOURCES) + " (or all; repeatable; levels in [spread])")
@@ -21,7 +21,7 @@ def add_spread_options(p: argparse.ArgumentParser) -> None:
 
 def spread_off(args: argparse.Namespace) -> tuple[str, ...]:
     """The sources the command line turns off, in SOURCES order; a bad name is a UserError."""
-    from sim.loop.spread import SOURCES, parse_sources
+    from maxloop.sim.loop.spread import SOURCES, parse_sources
     if getattr(args, "no_spread", False):
         return SOURCES
     off = {s for text in getattr(args, "spread_off", []) for s in parse_sources(text)}
@@ -50,8 +50,8 @@ def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, spread
 
 def walk_options(args: argparse.Namespace) -> tuple:
     """Check them before any walk; returns the injected faults (sim/loop/faults.py FaultSpec)."""
-    from sim.loop.faults import parse_fault
-    from sim.studies.executor import check_scheduler
+    from maxloop.sim.loop.faults import parse_fault
+    from maxloop.sim.studies.executor import check_scheduler
 
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from host.telemetry import Decoder, Frame
-from sim.loop.cosim import RunResult
+from maxloop.host.telemetry import Decoder, Frame
+from maxloop.sim.loop.cosim import RunResult
 
 # Summary figures compared (key, unit).
 GAIT_KEYS: tuple[tuple[str, str], ...] = (

@@ -41,7 +41,7 @@ import struct
 from dataclasses import dataclass, field, fields
 from typing import Iterable
 
-from binding import signals
+from maxloop.firmware import signals
 
 SYNC = b"\xa5\x5a"
 PAYLOAD_LEN = 32

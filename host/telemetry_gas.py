@@ -27,9 +27,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-from core.errors import UserError
-from host.telemetry import Frame
-from sim.plant.gas import LATCH_VALVES, GasParams, GasSystem, gas_params_of
+from maxloop.core.errors import UserError
+from maxloop.host.telemetry import Frame
+from maxloop.sim.plant.gas import LATCH_VALVES, GasParams, GasSystem, gas_params_of
 
 SUBSTEPS_PER_FRAME = 20        # pressure integration steps between two frames
 _FRONT_BACK = 0b0011
@@ -180,7 +180,7 @@ def estimate_co2_from_traces(traces: Any, max_params: Any,
                              hip_sign: int = 1) -> TelemetryGasEstimate:
     """The estimate for a host.replay.Traces (columns tick_ms, valves, counts, valve_counts,
     step_count), every figure from a loaded sim.plant.params.MaxParams."""
-    from sim.plant.muscle import MuscleModel
+    from maxloop.sim.plant.muscle import MuscleModel
     try:
         counts_per_rev = int(max_params.raw["sensors_model"]["encoder"]["counts_per_rev"])
     except (KeyError, TypeError, ValueError):
@@ -197,8 +197,8 @@ def replay_section(traces: Any, params_path: Any = None, truth: Any = None) -> d
     simulation run the plant's own account beside it. The hip encoder's sign comes from the
     parameter file's telemetry units; its zero, for a simulation run, from the run's reset
     pose, else from the mean count (a walk swings symmetrically about interleg zero)."""
-    from host.units import load_units
-    from sim.plant.params import load_params
+    from maxloop.host.units import load_units
+    from maxloop.sim.plant.params import load_params
     params = load_params(params_path)
     units = load_units(params_path)
     zero = None

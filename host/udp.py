@@ -13,9 +13,9 @@ import json
 import socket
 from typing import Iterable
 
-from core.errors import UserError
-from host.telemetry import Decoder, Frame
-from host.units import Units
+from maxloop.core.errors import UserError
+from maxloop.host.telemetry import Decoder, Frame
+from maxloop.host.units import Units
 
 FIX = "give --udp HOST:PORT, e.g. --udp 127.0.0.1:9870 (PlotJuggler's UDP server)"
 
@@ -46,9 +46,9 @@ class UdpJsonSender:
         self.dropped = 0
 
     def send_frames(self, frames: Iterable[Frame]) -> None:
-        from host.frame_json import frame_json
+        from maxloop.host.frame_json import frame_json
         if self.units is None:
-            from host.units import load_units
+            from maxloop.host.units import load_units
             self.units = load_units(None)
         for frame in frames:
             data = json.dumps(frame_json(frame, self.units)).encode()
@@ -60,8 +60,8 @@ class UdpJsonSender:
 
     # ---- as an observer of the co-simulation (sim/loop/cosim.py) --------------------------
     def on_start(self, cosim) -> None:
-        from host.sim_truth import SimTruth
-        from host.units import load_units
+        from maxloop.host.sim_truth import SimTruth
+        from maxloop.host.units import load_units
         if self.units is None:
             # the firmware counts from 0 at reset: zero the units at the start pose
             self.units = SimTruth(columns={}, meta=cosim.meta()).units(load_units(cosim.loop.source))

@@ -34,10 +34,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from core.config import parse_section
-from sim.plant.sensors import EncoderParams, GyroParams
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.core.config import parse_section
+from maxloop.sim.plant.sensors import EncoderParams, GyroParams
 N_ENCODERS = 4
 GYRO_SCALE = 16
 

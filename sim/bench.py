@@ -39,12 +39,12 @@ import time
 from rich.console import Console
 from rich.table import Table
 
-from sim.loop.cosim import Cosim
-from sim.plant.floor import Floor
-from sim.loop.launch import initial_state
-from sim.loop.config import load_loop_config
-from sim.plant.params import load_params
-from sim.plant.robot import Robot
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.loop.launch import initial_state
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.plant.params import load_params
+from maxloop.sim.plant.robot import Robot
 
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
@@ -62,10 +62,10 @@ def bench_pic(sim_s: float) -> dict | None:
     import json
     import subprocess
     import sys
-    from binding.pic import PIC_BUILD_DIR, PIL_LIBRARY_PATH
+    from maxloop.firmware.pic import PIC_BUILD_DIR, PIL_LIBRARY_PATH
     if not (PIC_BUILD_DIR / "maxloop.cod").is_file() or not PIL_LIBRARY_PATH.is_file():
         return None
-    proc = subprocess.run([sys.executable, "-m", "sim.bench", "--pic-once", "--sim-s", str(sim_s)],
+    proc = subprocess.run([sys.executable, "-m", "maxloop.sim.bench", "--pic-once", "--sim-s", str(sim_s)],
                           capture_output=True, text=True, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -73,7 +73,7 @@ def bench_pic(sim_s: float) -> dict | None:
 def bench_pic_coupling(sim_s: float) -> dict:
     """One closed-loop walk on the PIC image: its speed and what the coupling costs per 1 ms
     step (the ctypes call and the shim's work outside gpsim's run) against the whole step."""
-    from binding.pic import PicFirmware
+    from maxloop.firmware.pic import PicFirmware
     params, loop = load_params(), load_loop_config()
     fw = PicFirmware()
     cosim = Cosim(params, loop, seed=0, firmware=fw)
@@ -97,11 +97,11 @@ def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
     params, loop = load_params(), load_loop_config()
     observers = []
     if gas:
-        from sim.plant.energy import GasObserver
+        from maxloop.sim.plant.energy import GasObserver
         observers.append(GasObserver(None))
     firmware = None
     if target == "pic":
-        from binding.pic import PicFirmware
+        from maxloop.firmware.pic import PicFirmware
         firmware = PicFirmware()
     cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native)
     result = cosim.run(max_time_s=sim_s)
@@ -169,11 +169,11 @@ MEMORY_TARGET_MB = 200.0
 _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
 from pathlib import Path
-from sim.loop.cosim import Cosim
-from sim.loop.config import load_loop_config
-from sim.loop.report import build_summary, write_run
-from sim.plant.energy import GasObserver
-from sim.plant.params import load_params
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.report import build_summary, write_run
+from maxloop.sim.plant.energy import GasObserver
+from maxloop.sim.plant.params import load_params
 def peak_mb():
     # this process's own peak (VmHWM): getrusage's ru_maxrss keeps the forking parent's
     # peak across the exec, so it would show the benchmark's size instead
@@ -199,7 +199,7 @@ def bench_length(sim_s: float) -> dict:
     import json
     import subprocess
     import sys
-    from core.config import REPO_ROOT
+    from maxloop.core.config import REPO_ROOT
     out = subprocess.run([sys.executable, "-c", _LENGTH_PROBE, str(sim_s)], cwd=REPO_ROOT,
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])

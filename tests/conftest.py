@@ -13,7 +13,7 @@ def fw():
     MAXLOOP_FW_SANITIZED=1 gives the ASan/UBSan build instead (tests/test_fw_properties.py
     re-runs its property test that way in a subprocess with the sanitizer runtime preloaded).
     """
-    from binding.firmware import Firmware
+    from maxloop.firmware.firmware import Firmware
 
     firmware = Firmware(sanitized=os.environ.get("MAXLOOP_FW_SANITIZED") == "1")
     yield firmware

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from binding.firmware import Firmware, State
+from maxloop.firmware.firmware import Firmware, State
 
 FAST_PER_CONTROL = 10
 

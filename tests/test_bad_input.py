@@ -12,9 +12,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from host.cli import main
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.host.cli import main
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)
 
@@ -152,10 +152,10 @@ TEXT = st.text(alphabet=string.ascii_letters + string.digits + ":=,.-+_ eEnaif",
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(spec=TEXT)
 def test_fuzz_option_parsers(spec):
-    from host.commands.sim import parse_floor
-    from host.gate import parse_requirements
-    from sim.loop.faults import parse_fault
-    from sim.studies.sweep import parse_axis
+    from maxloop.host.commands.sim import parse_floor
+    from maxloop.host.gate import parse_requirements
+    from maxloop.sim.loop.faults import parse_fault
+    from maxloop.sim.studies.sweep import parse_axis
 
     for parse in (parse_floor, parse_fault, parse_axis, lambda s: parse_requirements([s])):
         try:
@@ -174,9 +174,9 @@ VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-
 def test_fuzz_parameter_file_loaders(section, data, value, extra):
     """One key of the default file changed to anything (or one key added): every loader
     either takes it or refuses it with a UserError."""
-    from sim.loop.config import loop_config_from_dict
-    from sim.plant.gas import gas_params_of
-    from sim.plant.params import params_from_mapping
+    from maxloop.sim.loop.config import loop_config_from_dict
+    from maxloop.sim.plant.gas import gas_params_of
+    from maxloop.sim.plant.params import params_from_mapping
 
     doc = copy.deepcopy(DOC)
     table = doc[section]

@@ -15,12 +15,12 @@ import shutil
 import numpy as np
 import pytest
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from sim.studies.basin import (OUTCOMES, Section, StartSpec, boundaries, fixed_point, map_section,
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.sim.studies.basin import (OUTCOMES, Section, StartSpec, boundaries, fixed_point, map_section,
                                refine, sign_combinations, uniform_error, walk_from)
-from sim.studies.endstate import SECTION_HEIGHT_M, EndState, leg_angles, start_state
-from sim.studies.executor import Executor, Identity, ResultStore
+from maxloop.sim.studies.endstate import SECTION_HEIGHT_M, EndState, leg_angles, start_state
+from maxloop.sim.studies.executor import Executor, Identity, ResultStore
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)
 SOURCE = str(DEFAULT_PARAMS_PATH)
@@ -32,7 +32,7 @@ def fixed() -> EndState:
 
 
 def test_the_start_state_puts_the_swing_foot_at_the_section_height():
-    from sim.plant.params import params_from_mapping
+    from maxloop.sim.plant.params import params_from_mapping
     p = params_from_mapping(DOC, SOURCE)
     st, sw = leg_angles(p, 0.55)
     assert st - sw == pytest.approx(0.55)
@@ -123,7 +123,7 @@ def test_result_store_resumes_and_drops_a_line_cut_short(tmp_path):
 
 
 def test_a_worker_with_another_library_is_refused(tmp_path):
-    from binding.firmware import LIBRARY_PATH
+    from maxloop.firmware.firmware import LIBRARY_PATH
     lib = tmp_path / "libmaxloop.so"
     shutil.copyfile(LIBRARY_PATH, lib)
     ident = Identity.of(DEFAULT_PARAMS_PATH, library=lib)
@@ -138,7 +138,7 @@ def test_a_worker_with_another_library_is_refused(tmp_path):
 
 
 def _run_cli(argv):
-    from host.cli import main
+    from maxloop.host.cli import main
     return main(argv)
 
 
@@ -147,7 +147,7 @@ SMALL = ["basin", "--grid", "5", "--coarse", "3", "--strides", "3", "--interleg"
 
 
 def test_an_interrupted_basin_resumed_writes_the_same_files(tmp_path, monkeypatch):
-    import sim.studies.basin as basin
+    import maxloop.sim.studies.basin as basin
 
     assert _run_cli(SMALL + ["--out", str(tmp_path / "whole")]) == 0
     real, calls = basin.walk_from, {"n": 0}
@@ -184,8 +184,8 @@ def test_bad_basin_arguments_are_one_clear_error(argv, words, capsys):
 
 
 def test_end_states_read_from_a_telemetry_log_lie_on_the_walker_s_cycle(tmp_path):
-    from host.cli import main
-    from host.commands.basin import log_end_states
+    from maxloop.host.cli import main
+    from maxloop.host.commands.basin import log_end_states
 
     run = tmp_path / "run"
     assert main(["sim", "--steps", "12", "--out", str(run), "--no-plots"]) == 0

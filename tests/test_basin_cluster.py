@@ -6,11 +6,11 @@ import shutil
 
 import pytest
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from sim.studies.basin import StartSpec, fixed_point, walk_from
-from sim.studies.endstate import EndState
-from sim.studies.executor import Executor, Identity
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.sim.studies.basin import StartSpec, fixed_point, walk_from
+from maxloop.sim.studies.endstate import EndState
+from maxloop.sim.studies.executor import Executor, Identity
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)
 SOURCE = str(DEFAULT_PARAMS_PATH)
@@ -40,7 +40,7 @@ def test_local_cluster_walks_exactly_as_the_process_pool():
 
 
 def test_local_cluster_refuses_a_worker_with_another_library(tmp_path):
-    from binding.firmware import LIBRARY_PATH
+    from maxloop.firmware.firmware import LIBRARY_PATH
     lib = tmp_path / "libmaxloop.so"
     shutil.copyfile(LIBRARY_PATH, lib)
     ident = Identity.of(DEFAULT_PARAMS_PATH, library=lib)
@@ -51,7 +51,7 @@ def test_local_cluster_refuses_a_worker_with_another_library(tmp_path):
 
 
 def test_basin_command_on_a_local_cluster_writes_the_pool_s_files(tmp_path):
-    from host.cli import main
+    from maxloop.host.cli import main
     small = ["basin", "--grid", "4", "--coarse", "2", "--strides", "2", "--interleg", "0.4", "0.7",
              "--body-rate", "0.3", "2.0", "--no-plots"]
     assert main(small + ["--jobs", "2", "--out", str(tmp_path / "pool")]) == 0
@@ -65,7 +65,7 @@ def test_sweep_and_stability_on_a_local_cluster_equal_the_pool(tmp_path):
     give the pool's rows and multipliers, to the last digit."""
     import json
 
-    from host.cli import main
+    from maxloop.host.cli import main
     sweep = ["sweep", "--set", "body.com_forward_m=0,0.002", "--seconds", "4", "--no-plots", "--jobs", "2"]
     assert main(sweep + ["--out", str(tmp_path / "sp"), "--json", str(tmp_path / "sp.json")]) == 0
     assert main(sweep + ["--scheduler", "local", "--out", str(tmp_path / "sd"),
@@ -80,7 +80,7 @@ def test_sweep_and_stability_on_a_local_cluster_equal_the_pool(tmp_path):
 
 
 def test_sweep_refuses_a_scheduler_it_cannot_reach():
-    from host.cli import main
+    from maxloop.host.cli import main
     assert main(["sweep", "--set", "body.com_forward_m=0", "--seconds", "2", "--scheduler", "nonsense"]) == 2
 
 
@@ -91,7 +91,7 @@ def _negate(x: int) -> int:
 def test_a_dask_study_walks_in_batches_and_streams_every_result_to_its_store(tmp_path):
     """Batches of walks per Dask task (dask_batch_size): every key once, in the store, the same
     results as the pool; a second run with the same store walks nothing again."""
-    from sim.studies.executor import BATCH_MAX, ResultStore, dask_batch_size
+    from maxloop.sim.studies.executor import BATCH_MAX, ResultStore, dask_batch_size
 
     keyed = [(str(i), i) for i in range(70)]
     assert dask_batch_size(70, 2) == BATCH_MAX > 1 and dask_batch_size(10, 2) == 1

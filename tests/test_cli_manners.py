@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from host.cli import build_parser, main
+from maxloop.host.cli import build_parser, main
 
 
 def _subparsers(parser: argparse.ArgumentParser, name: str = "maxloop"):

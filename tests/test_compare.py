@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from host.cli import main
+from maxloop.host.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -110,8 +110,8 @@ def test_the_same_revision_twice_is_within_the_tolerance(two_revisions, tmp_path
 
 
 def test_a_broken_cached_build_is_rebuilt(two_revisions, tmp_path, monkeypatch):
-    from host.fwrev import build_revision
-    from host.provenance import sha256_file
+    from maxloop.host.fwrev import build_revision
+    from maxloop.host.provenance import sha256_file
 
     cache = tmp_path / "cache"
     first = build_revision("HEAD", two_revisions, cache)

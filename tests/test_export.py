@@ -11,9 +11,9 @@ import threading
 import numpy as np
 import pytest
 
-from host.cli import main
-from host.telemetry import decode_all, encode, make_frame
-from sim.loop.trace import load_truth
+from maxloop.host.cli import main
+from maxloop.host.telemetry import decode_all, encode, make_frame
+from maxloop.sim.loop.trace import load_truth
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +121,7 @@ def test_sim_sends_every_frame_as_json_over_udp(tmp_path):
 
 
 def test_log_sends_every_frame_it_records_over_udp(tmp_path):
-    from host.link import PtyServer
+    from maxloop.host.link import PtyServer
 
     rx = _Receiver()
     pty = PtyServer()

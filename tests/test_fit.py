@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from host.cli import main
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.host.cli import main
 
 STIFFNESS = "muscle_fit.stiffness_per_mpa_n_m"
 COM = "body.com_forward_m"
@@ -22,7 +22,7 @@ SKIP_STEPS = 6
 def perturbed_log(tmp_path_factory):
     """A simulated log of Max with stiffness -10 % and the body CoM 1.5 mm further forward
     than the default file, sensor-noise seed 1 (the fit's model walks with seed 0)."""
-    from host.fit_report import with_values
+    from maxloop.host.fit_report import with_values
 
     doc = read_toml(DEFAULT_PARAMS_PATH)
     truth = {STIFFNESS: 0.9 * doc["muscle_fit"]["stiffness_per_mpa_n_m"],
@@ -45,7 +45,7 @@ def test_the_telemetry_figures_agree_with_the_plants_truth(perturbed_log):
     plant's truth: a strike seen at the first frame after it (within a frame, 20 ms, and the
     switch's debounce), periods and knee times (timed from that frame) within the same, the
     interleg angle within what the joint moves in the last frame before the strike."""
-    from host.fit import read_log
+    from maxloop.host.fit import read_log
 
     log_dir, _ = perturbed_log
     doc = read_toml(log_dir / "params.toml")
@@ -63,7 +63,7 @@ def test_the_telemetry_figures_agree_with_the_plants_truth(perturbed_log):
 
 
 def test_a_figures_standard_error_has_the_records_resolution_as_a_floor():
-    from host.step_figures import mean_and_error
+    from maxloop.host.step_figures import mean_and_error
 
     m, e = mean_and_error(np.array([0.94, 0.94, 0.94, 0.94]), 0.02)
     assert m == pytest.approx(0.94) and e == pytest.approx(0.02 / math.sqrt(12) / 2)
@@ -77,7 +77,7 @@ def test_a_figures_standard_error_has_the_records_resolution_as_a_floor():
 def test_levenberg_marquardt_recovers_a_line_with_the_textbook_uncertainty():
     """Residuals of unit variance, a model without jitter: the fit is the linear least-squares
     one and its covariance (J'J)^-1 (the probes see no model noise, c = 1)."""
-    from sim.studies.least_squares import levenberg_marquardt
+    from maxloop.sim.studies.least_squares import levenberg_marquardt
 
     rng = np.random.default_rng(5)
     x = np.linspace(0, 1, 40)
@@ -101,7 +101,7 @@ def test_levenberg_marquardt_recovers_a_line_with_the_textbook_uncertainty():
 
 
 def test_a_parameter_the_residuals_do_not_see_is_not_determined():
-    from sim.studies.least_squares import levenberg_marquardt
+    from maxloop.sim.studies.least_squares import levenberg_marquardt
 
     x = np.linspace(0, 1, 10)
 
@@ -113,8 +113,8 @@ def test_a_parameter_the_residuals_do_not_see_is_not_determined():
 
 
 def test_the_fitted_file_changes_only_the_named_keys_in_their_sections():
-    from host.fit_report import with_values
-    from sim.plant.params import params_from_mapping
+    from maxloop.host.fit_report import with_values
+    from maxloop.sim.plant.params import params_from_mapping
 
     text = DEFAULT_PARAMS_PATH.read_text()
     out = with_values(text, {COM: 0.00333, STIFFNESS: 7000.5}, note="fitted")

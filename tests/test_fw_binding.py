@@ -6,9 +6,9 @@ import ctypes
 import numpy as np
 import pytest
 
-from binding import firmware as fwmod
-from core.errors import UserError
-from binding.firmware import Fault, Firmware, State
+from maxloop.firmware import firmware as fwmod
+from maxloop.core.errors import UserError
+from maxloop.firmware.firmware import Fault, Firmware, State
 
 
 def test_library_reports_the_documented_tick_rates(fw):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from fw_support import control_ticks, launch, run_until, step_swing
-from binding.firmware import (
+from maxloop.firmware.firmware import (
     VALVE_BACK,
     VALVE_FRONT,
     VALVE_LATCH_INNER,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fw_support import control_ticks, launch, step_swing
-from binding.firmware import VALVE_BACK, State
+from maxloop.firmware.firmware import VALVE_BACK, State
 
 
 @pytest.fixture

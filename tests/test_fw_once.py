@@ -10,12 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from binding import firmware as fwmod
-from binding import signals
-from binding.firmware import Firmware, LibraryMismatch
-from core.errors import UserError
+from maxloop.firmware import firmware as fwmod
+from maxloop.firmware import signals
+from maxloop.firmware.firmware import Firmware, LibraryMismatch
+from maxloop.core.errors import UserError
 from fw_support import documented_params
-from host import pic_eeprom
+from maxloop.host import pic_eeprom
 
 SRC = Path(__file__).resolve().parents[1] / "firmware" / "src"
 
@@ -94,8 +94,8 @@ def test_the_library_exports_the_signal_bits_of_signals_h_and_python_has_the_sam
 
 
 def test_the_modules_that_re_export_the_bits_give_the_same_values():
-    from host import telemetry
-    from sim.plant import gas, pneumatics
+    from maxloop.host import telemetry
+    from maxloop.sim.plant import gas, pneumatics
 
     masks = (signals.VALVE_FRONT, signals.VALVE_BACK, signals.VALVE_LATCH_OUTER,
              signals.VALVE_LATCH_INNER)
@@ -167,10 +167,10 @@ def test_a_parameter_added_to_the_list_alone_reaches_python(tmp_path):
                     str(fw_copy / "bsp" / "host" / "maxloop_host.c")], check=True)
     probe = f"""
 import dataclasses
-from binding.firmware import Firmware, ParameterRefused
-from host import pic_eeprom
+from maxloop.firmware.firmware import Firmware, ParameterRefused
+from maxloop.host import pic_eeprom
 fw = Firmware(library={str(lib)!r})     # the first library loaded: it makes FirmwareParams
-from binding.firmware import FirmwareParams
+from maxloop.firmware.firmware import FirmwareParams
 assert [f.name for f in dataclasses.fields(FirmwareParams)][-1] == "extra_ms"
 assert fw.default_params.extra_ms == 3 and fw.param_limits["extra_ms"] == (2, 9)
 assert fw.params.extra_ms == 3
@@ -188,7 +188,7 @@ print("ok")
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
     # and in a process that already has the repository's list, that library is refused
     probe = f"""
-from binding.firmware import Firmware, FirmwareParams, LibraryMismatch
+from maxloop.firmware.firmware import Firmware, FirmwareParams, LibraryMismatch
 try:
     Firmware(library={str(lib)!r})
 except LibraryMismatch as err:

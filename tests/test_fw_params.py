@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from fw_support import decode_frames, documented_params
-from binding.firmware import (
+from maxloop.firmware.firmware import (
     FLAG_PARAM_DEFAULTS,
     FLAG_PARAM_REFUSED,
     FirmwareParams,

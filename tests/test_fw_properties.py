@@ -19,7 +19,7 @@ from fw_support import decode_frames, sanitizer_runtime
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from binding.firmware import (
+from maxloop.firmware.firmware import (
     FLAG_UART_OVERFLOW,
     SANITIZED_LIBRARY_PATH,
     VALVE_BACK,
@@ -363,7 +363,7 @@ DRIVER = """
 import json, sys
 sys.path.insert(0, "tests")
 from fw_support import exercise
-from binding.firmware import Firmware
+from maxloop.firmware.firmware import Firmware
 fw = Firmware(sanitized=True)
 maps = open("/proc/self/maps").read()
 seen = exercise(fw, seed=int(sys.argv[1]), control_ticks_total=int(sys.argv[2]))
@@ -425,7 +425,7 @@ def test_the_exercise_driver_is_deterministic():
 OVERFLOW = """
 import ctypes, sys
 sys.path.insert(0, "tests")
-from binding.firmware import Firmware
+from maxloop.firmware.firmware import Firmware
 fw = Firmware(sanitized=True)
 fw.run(10 * 100)                       # two frames received: 74 bytes waiting
 small = ctypes.create_string_buffer(8)

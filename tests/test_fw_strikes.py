@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fw_support import control_ticks, launch, launch_walking, step_swing, swing_hip
 
-from binding.firmware import (
+from maxloop.firmware.firmware import (
     VALVE_BACK,
     VALVE_FRONT,
     VALVE_LATCH_INNER,
@@ -250,11 +250,11 @@ def test_a_closed_loop_fall_is_counted_like_the_gait_analysis_and_detected():
     strike) and reaches the safe state within step_timeout_ms of the last heel strike: by
     the timeout, or sooner when the fallen robot's feet rest together (SWITCHES_STUCK) or
     bounce (CHATTER, as here)."""
-    from sim.loop.config import load_loop_config
-    from sim.loop.cosim import Cosim
-    from sim.loop.spread import SOURCES
-    from sim.plant.floor import Floor
-    from sim.plant.params import load_params
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.spread import SOURCES
+    from maxloop.sim.plant.floor import Floor
+    from maxloop.sim.plant.params import load_params
 
     loop = load_loop_config().without_spread(SOURCES)     # the deterministic walker, as measured
     loop = dataclasses.replace(loop, cosim=dataclasses.replace(loop.cosim, settle_after_fall_s=3.0))

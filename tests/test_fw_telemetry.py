@@ -14,7 +14,7 @@ from fw_support import (
     decode_frames,
     quadrature_pins,
 )
-from binding.firmware import FLAG_UART_OVERFLOW, Firmware
+from maxloop.firmware.firmware import FLAG_UART_OVERFLOW, Firmware
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "telemetry.md"
 BAUD = 57_600

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from sim.plant.energy import PlantEnergyMeter
-from sim.plant.floor import Floor
-from sim.plant.gas import gas_params_of
-from sim.loop.launch import initial_state
-from sim.plant.params import load_params
-from sim.plant.pneumatics import BACK, FRONT, LATCH_OUTER
-from sim.plant.robot import Robot
+from maxloop.sim.plant.energy import PlantEnergyMeter
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.plant.gas import gas_params_of
+from maxloop.sim.loop.launch import initial_state
+from maxloop.sim.plant.params import load_params
+from maxloop.sim.plant.pneumatics import BACK, FRONT, LATCH_OUTER
+from maxloop.sim.plant.robot import Robot
 
 P = load_params()
 G = gas_params_of(P)
@@ -80,7 +80,7 @@ def test_gas_observer_reports_the_steady_steps_it_was_shown() -> None:
     'heel strike' every 0.8 s; the per-step figures are the differences between them."""
     from types import SimpleNamespace
 
-    from sim.plant.energy import SUMMARY_KEYS, GasObserver
+    from maxloop.sim.plant.energy import SUMMARY_KEYS, GasObserver
 
     robot = Robot(P, Floor.level(), initial_state(P, "standing"))
     cosim = SimpleNamespace(params=P, robot=robot, dt_s=P.physics.step_s)
@@ -107,6 +107,6 @@ def test_gas_observer_reports_the_steady_steps_it_was_shown() -> None:
 
 
 def test_a_negative_canister_content_is_a_user_error(capsys) -> None:
-    from host.cli import main
+    from maxloop.host.cli import main
     assert main(["sim", "--steps", "2", "--canister-g", "-5", "--no-plots"]) == 2
     assert "--canister-g -5.0 is not a mass of CO2" in capsys.readouterr().err

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.errors import UserError
-from sim.plant.energy import EnergyLedger, EnergyMark, energy_report
-from sim.plant.gas import (R_CO2_J_PER_KG_K, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER,
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.energy import EnergyLedger, EnergyMark, energy_report
+from maxloop.sim.plant.gas import (R_CO2_J_PER_KG_K, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER,
                      VALVE_LATCH_OUTER, GasSystem, Supply, isothermal_exergy_j, load_gas_params)
 
 P = load_gas_params()

@@ -11,10 +11,10 @@ import math
 
 import pytest
 
-from core.errors import UserError
-from host.telemetry import make_frame
-from host.telemetry_gas import estimate_co2
-from sim.plant.gas import (VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER, GasSystem,
+from maxloop.core.errors import UserError
+from maxloop.host.telemetry import make_frame
+from maxloop.host.telemetry_gas import estimate_co2
+from maxloop.sim.plant.gas import (VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER, GasSystem,
                      load_gas_params)
 
 P = load_gas_params()
@@ -121,14 +121,14 @@ def test_maxloop_replay_reports_the_estimate(tmp_path) -> None:
     import sys
     from pathlib import Path
 
-    from host.telemetry import encode
-    from host.telemetry_gas import estimate_co2_for
-    from sim.plant.params import load_params
+    from maxloop.host.telemetry import encode
+    from maxloop.host.telemetry_gas import estimate_co2_for
+    from maxloop.sim.plant.params import load_params
 
     gas, frames, _ = synthetic_walk(steps=8, hip_offset_counts=40)
     (tmp_path / "telemetry.bin").write_bytes(b"".join(encode(f) for f in frames))
     repo = Path(__file__).resolve().parent.parent
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "replay", str(tmp_path)],
                           cwd=repo, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     got = json.loads((tmp_path / "replay.json").read_text())["co2_estimate"]

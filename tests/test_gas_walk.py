@@ -11,13 +11,13 @@ import bisect
 
 import pytest
 
-from host.telemetry import decode_all
-from host.telemetry_gas import estimate_co2_for
-from sim.loop.cosim import Cosim
-from sim.plant.energy import GasObserver
-from sim.plant.gas import gas_params_of
-from sim.loop.config import load_loop_config
-from sim.plant.params import load_params
+from maxloop.host.telemetry import decode_all
+from maxloop.host.telemetry_gas import estimate_co2_for
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.plant.energy import GasObserver
+from maxloop.sim.plant.gas import gas_params_of
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.plant.params import load_params
 
 pytestmark = pytest.mark.slow
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from core.errors import UserError
-from host.cli import main
-from host.gate import gate_summary, parse_requirement
+from maxloop.core.errors import UserError
+from maxloop.host.cli import main
+from maxloop.host.gate import gate_summary, parse_requirement
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 FALL_FLOOR = "step:0.6:0.02"      # a 2 cm step up 0.6 m ahead: the walker trips at about 2 s
@@ -92,7 +92,7 @@ def test_a_bad_expression_or_unknown_name_exits_2_with_one_message(tmp_path, cap
 
 
 def test_ctrl_c_exits_130(monkeypatch, tmp_path):
-    from sim.loop.cosim import Cosim
+    from maxloop.sim.loop.cosim import Cosim
 
     def interrupted(self, **kw):
         raise KeyboardInterrupt
@@ -136,8 +136,8 @@ def test_the_exit_codes_are_documented():
 
 
 def test_stability_requirements_gate_the_estimate():
-    from host.commands.stability import stability_gate
-    from host.gate import parse_requirement
+    from maxloop.host.commands.stability import stability_gate
+    from maxloop.host.gate import parse_requirement
 
     class M:      # an estimate's figures (sim.studies.stability.Multipliers)
         def __init__(self, section, largest):

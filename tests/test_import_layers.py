@@ -13,23 +13,26 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("core", "binding", "sim", "host")
+# Each folder and the package name the build maps it to (pyproject.toml).
+PACKAGES = {"maxloop": "maxloop", "core": "maxloop.core", "binding": "maxloop.firmware",
+            "sim": "maxloop.sim", "host": "maxloop.host"}
 
 # Bottom first. A module belongs to the layer of the longest prefix that names it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("core",),
-    ("binding",),
-    ("sim.plant", "sim.pointmass"),
-    ("sim.loop",),
-    ("sim.studies", "sim.bench"),
-    ("host",),
-    ("host.commands",),
-    ("host.cli",),
+    ("maxloop.core",),
+    ("maxloop.firmware",),
+    ("maxloop.sim.plant", "maxloop.sim.pointmass"),
+    ("maxloop.sim.loop",),
+    ("maxloop.sim.studies", "maxloop.sim.bench"),
+    ("maxloop.host",),
+    ("maxloop.host.commands",),
+    ("maxloop.host.cli",),
+    ("maxloop",),          # the package root: the public API, on top of everything
 )
 
 
 def layer_of(module: str) -> int:
-    if module == "sim":           # the package itself (an empty __init__): below its wings
+    if module == "maxloop.sim":   # the package itself (an empty __init__): below its wings
         return 2
     best, best_len = -1, -1
     for rank, prefixes in enumerate(LAYERS):
@@ -40,14 +43,14 @@ def layer_of(module: str) -> int:
 
 
 def module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    if parts[-1] == "__init__":
+    folder, *parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts and parts[-1] == "__init__":
         parts.pop()
-    return ".".join(parts)
+    return ".".join([PACKAGES[folder], *parts])
 
 
 def project_modules() -> dict[str, Path]:
-    return {module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+    return {module_name(p): p for folder in PACKAGES for p in sorted((ROOT / folder).rglob("*.py"))}
 
 
 def imports_of(module: str, path: Path, known: set[str]) -> set[str]:
@@ -133,12 +136,12 @@ def test_no_circle() -> None:
 def test_checker_sees_a_circle_and_a_back_arrow(tmp_path: Path) -> None:
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
-    assert layer_of("sim.plant.robot") < layer_of("sim.loop.cosim") < layer_of("host.commands.sim")
+    assert layer_of("maxloop.sim.plant.robot") < layer_of("maxloop.sim.loop.cosim") < layer_of("maxloop.host.commands.sim")
     lazy = tmp_path / "lazy.py"
-    lazy.write_text("def f():\n    from sim.loop.cosim import Cosim\n    return Cosim\n")
-    assert imports_of("sim.plant.lazy", lazy, {"sim.loop.cosim", "sim.loop"}) == {"sim.loop.cosim"}
+    lazy.write_text("def f():\n    from maxloop.sim.loop.cosim import Cosim\n    return Cosim\n")
+    assert imports_of("maxloop.sim.plant.lazy", lazy, {"maxloop.sim.loop.cosim", "maxloop.sim.loop"}) == {"maxloop.sim.loop.cosim"}
 
 
-@pytest.mark.parametrize("package", PACKAGES)
-def test_packages_exist(package: str) -> None:
-    assert (ROOT / package / "__init__.py").is_file()
+@pytest.mark.parametrize("folder", PACKAGES)
+def test_packages_exist(folder: str) -> None:
+    assert (ROOT / folder / "__init__.py").is_file()

@@ -8,9 +8,9 @@ import time
 import pytest
 import serial
 
-from core.errors import UserError
-from host.link import BITS_PER_BYTE, PtyServer, UartPacer, open_port
-from host.telemetry import Decoder, encode, make_frame
+from maxloop.core.errors import UserError
+from maxloop.host.link import BITS_PER_BYTE, PtyServer, UartPacer, open_port
+from maxloop.host.telemetry import Decoder, encode, make_frame
 
 
 def _stream(n: int) -> tuple[list, bytes]:

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from host.telemetry import decode_all
+from maxloop.host.telemetry import decode_all
 
-pytest.importorskip("sim.loop.cosim")
+pytest.importorskip("maxloop.sim.loop.cosim")
 REPO = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "host.cli"]
+CLI = [sys.executable, "-m", "maxloop.host.cli"]
 
 
 def _serve(run_dir: Path, *extra: str, seconds: float = 4.0) -> tuple[subprocess.Popen, str]:

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import pytest
 
-from host import recorder as rec
-from host.link import PtyServer, PtySink
-from host.telemetry import FRAME_LEN, decode_all, encode, make_frame
-from host.units import load_units
+from maxloop.host import recorder as rec
+from maxloop.host.link import PtyServer, PtySink
+from maxloop.host.telemetry import FRAME_LEN, decode_all, encode, make_frame
+from maxloop.host.units import load_units
 
 REPO = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "host.cli"]
+CLI = [sys.executable, "-m", "maxloop.host.cli"]
 
 
 def _frames(n: int) -> bytes:

@@ -6,17 +6,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
-from host.telemetry import decode_all
-from sim.loop.cosim import Cosim
-from sim.plant.floor import Floor
-from sim.loop.launch import initial_state
-from sim.loop.config import load_loop_config
-from sim.loop.spread import SOURCES
-from sim.plant.params import load_params
-from sim.plant.robot import Robot
-from sim.plant.geometry import FootGeometry
+from maxloop.host.telemetry import decode_all
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.loop.launch import initial_state
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.spread import SOURCES
+from maxloop.sim.plant.params import load_params
+from maxloop.sim.plant.robot import Robot
+from maxloop.sim.plant.geometry import FootGeometry
 
 PARAMS = load_params()
 LOOP = load_loop_config()                        # the robot's spread on, as in the file
@@ -141,7 +141,7 @@ def test_the_truth_columns_are_the_plants_own_figures():
 @pytest.mark.parametrize("floor", [Floor.level(0.01), Floor.steps([1.0, 2.0], [0.02, -0.03]),
                                    Floor.slope(0.05), Floor.random(3)])
 def test_the_loops_floor_height_is_the_floors(floor):
-    from sim.plant.floor import FloorHeight
+    from maxloop.sim.plant.floor import FloorHeight
     fh = FloorHeight(floor.x_m, floor.y_m)
     for x in np.linspace(-1.0, 30.0, 777):
         assert fh(float(x)) == pytest.approx(floor.height_at(float(x)), abs=1e-12)
@@ -159,7 +159,7 @@ def test_a_physics_step_the_loop_cannot_keep_in_lockstep_is_refused(step_s, word
 
 
 def test_the_loops_online_step_tracker_agrees_with_a_replay_of_the_trace(run_a):
-    from sim.loop.gait import analyse
+    from maxloop.sim.loop.gait import analyse
     replay = analyse(run_a.truth, LOOP.gait)
     assert [h.index for h in replay.heel_strikes] == [h.index for h in run_a.gait.heel_strikes]
     assert len(replay.heel_strikes) >= 2

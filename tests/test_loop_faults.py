@@ -7,15 +7,15 @@ import json
 import numpy as np
 import pytest
 
-from binding.signals import IN_INNER, IN_OUTER, VALVE_FRONT
-from core.errors import UserError
-from host.cli import main
-from host.telemetry import decode_all
-from sim.loop.config import load_loop_config
-from sim.loop.cosim import Cosim
-from sim.loop.faults import FAULT_KINDS, parse_fault, with_value
-from sim.loop.report import build_summary
-from sim.plant.params import load_params
+from maxloop.firmware.signals import IN_INNER, IN_OUTER, VALVE_FRONT
+from maxloop.core.errors import UserError
+from maxloop.host.cli import main
+from maxloop.host.telemetry import decode_all
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.faults import FAULT_KINDS, parse_fault, with_value
+from maxloop.sim.loop.report import build_summary
+from maxloop.sim.plant.params import load_params
 
 PARAMS, LOOP = load_params(), load_loop_config()
 AT_S = 3.0
@@ -157,8 +157,8 @@ def test_a_fault_is_a_sweep_axis(tmp_path):
     """`--set fault.push.j=...`: one walk per push, the push the only difference; a backward
     push fells the walker that a smaller forward one does not (measured at 5 s: -3, -2, +2 and
     +3 N s fell, -1 and +1 N s did not), and the rows say what the firmware saw."""
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.studies.sweep import Sweep, parse_axis
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.studies.sweep import Sweep, parse_axis
 
     doc = read_toml(DEFAULT_PARAMS_PATH)
     sweep = Sweep(doc, str(DEFAULT_PARAMS_PATH), [parse_axis("fault.push.j=-3,1")], seconds=9.0,
@@ -174,8 +174,8 @@ def test_a_fault_is_a_sweep_axis(tmp_path):
 
 
 def test_stability_walks_take_the_injected_faults():
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.studies.stability import walk_launches
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.studies.stability import walk_launches
 
     doc = read_toml(DEFAULT_PARAMS_PATH)
     point = {"launch_push.stance_leg_rate_rad_s": PARAMS.launch_push.stance_leg_rate_rad_s}

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from sim.loop.gait import analyse
-from sim.loop.config import load_loop_config
+from maxloop.sim.loop.gait import analyse
+from maxloop.sim.loop.config import load_loop_config
 
 GAIT = load_loop_config().gait
 DT = 1e-3

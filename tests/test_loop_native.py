@@ -17,17 +17,17 @@ import numpy as np
 import pytest
 from fw_support import sanitizer_runtime
 
-import sim.loop.native_lib as native_lib
-from core.errors import UserError
-from sim.loop.config import load_loop_config
-from sim.loop.cosim import Cosim
-from sim.loop.faults import parse_fault
-from sim.loop.spread import SOURCES
-from sim.loop.trace import TRUTH_COLUMNS
-from sim.plant.energy import GasObserver
-from sim.plant.floor import Floor
-from sim.plant.gas import gas_params_of
-from sim.plant.params import load_params
+import maxloop.sim.loop.native_lib as native_lib
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.faults import parse_fault
+from maxloop.sim.loop.spread import SOURCES
+from maxloop.sim.loop.trace import TRUTH_COLUMNS
+from maxloop.sim.plant.energy import GasObserver
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.plant.gas import gas_params_of
+from maxloop.sim.plant.params import load_params
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = load_params()

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.cli import main
-from sim.loop.report import merge_sections
-from sim.loop.trace import OBSERVER_COLUMNS, TRUTH_COLUMNS, load_truth
+from maxloop.host.cli import main
+from maxloop.sim.loop.report import merge_sections
+from maxloop.sim.loop.trace import OBSERVER_COLUMNS, TRUTH_COLUMNS, load_truth
 
 DOC = (Path(__file__).resolve().parents[1] / "docs" / "sim.md").read_text()
 REQUIRED = ("steps", "fell", "step_length_m", "step_frequency_hz", "speed_m_s", "min_clearance_m",
@@ -25,7 +25,7 @@ def test_merging_sections_refuses_a_key_given_twice_with_different_values():
 
 
 def test_every_truth_column_is_documented():
-    from sim.loop.trace import OBSERVER_COLUMNS
+    from maxloop.sim.loop.trace import OBSERVER_COLUMNS
     for name, (unit, _) in {**TRUTH_COLUMNS, **OBSERVER_COLUMNS}.items():
         assert f"| `{name}` | {unit} |" in DOC, name
 
@@ -74,8 +74,8 @@ def test_a_bad_parameter_file_is_one_clear_message(tmp_path, capsys):
 
 
 def test_floor_specs_make_the_floors_they_name():
-    from host.commands.sim import parse_floor
-    from core.errors import UserError
+    from maxloop.host.commands.sim import parse_floor
+    from maxloop.core.errors import UserError
     assert parse_floor("level").height_at(5.0) == 0.0
     step = parse_floor("step:2.0:-0.01")
     assert step.height_at(1.9) == 0.0 and step.height_at(2.1) == pytest.approx(-0.01)

@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.errors import UserError
-from sim.loop.config import DEFAULT_PARAMS_PATH, load_loop_config, loop_config_from_dict
-from sim.plant.sensors import (EncoderParams, FootSwitch, FootSwitchParams, Gyro, GyroParams,
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.config import DEFAULT_PARAMS_PATH, load_loop_config, loop_config_from_dict
+from maxloop.sim.plant.sensors import (EncoderParams, FootSwitch, FootSwitchParams, Gyro, GyroParams,
                          QuadratureEncoders)
-from sim.plant.sensors.encoder import ENCODER_JOINT, QUADRATURE_AB, angle_to_count
+from maxloop.sim.plant.sensors.encoder import ENCODER_JOINT, QUADRATURE_AB, angle_to_count
 
 PARAMS = EncoderParams(counts_per_rev=2000)
 TICKS = 10

@@ -10,15 +10,15 @@ import json
 import numpy as np
 import pytest
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from host.cli import main
-from sim.loop.config import load_loop_config, loop_config_from_dict
-from sim.loop.cosim import Cosim
-from sim.loop.spread import (LEVEL_KEYS, SOURCES, ValveJitter, doc_without, parse_sources,
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.host.cli import main
+from maxloop.sim.loop.config import load_loop_config, loop_config_from_dict
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.spread import (LEVEL_KEYS, SOURCES, ValveJitter, doc_without, parse_sources,
                              streams, without_spread)
-from sim.plant.floor import Floor
-from sim.plant.params import load_params
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.plant.params import load_params
 
 PARAMS = load_params()
 LOOP = load_loop_config()
@@ -194,7 +194,7 @@ def test_the_sweep_flags_reach_its_walks(tmp_path):
 
 
 def test_the_stride_map_studies_walk_the_deterministic_walker():
-    from sim.studies.basin import fixed_point
+    from maxloop.sim.studies.basin import fixed_point
     doc = read_toml(DEFAULT_PARAMS_PATH)
     a = fixed_point(doc, "max.toml", seconds=8.0, seed=0)
     b = fixed_point(doc, "max.toml", seconds=8.0, seed=9)
@@ -202,7 +202,7 @@ def test_the_stride_map_studies_walk_the_deterministic_walker():
 
 
 def test_the_spread_table_pools_the_steps_of_its_seeds_and_sets():
-    from sim.studies.spread import markdown, spread_table
+    from maxloop.sim.studies.spread import markdown, spread_table
     doc = read_toml(DEFAULT_PARAMS_PATH)
     rows = spread_table(doc, str(DEFAULT_PARAMS_PATH), [0, 1], 16.0, jobs=1,
                         sets=(("none", ()), ("floor", ("floor",))))

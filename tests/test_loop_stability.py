@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from host.cli import main
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from sim.studies.stability import (END_STATE_SCALE, Walk, estimate, fit_map, launch_points, stride_states,
+from maxloop.host.cli import main
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.sim.studies.stability import (END_STATE_SCALE, Walk, estimate, fit_map, launch_points, stride_states,
                            walk_launches)
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)

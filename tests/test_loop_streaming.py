@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.config import REPO_ROOT
-from host.cli import main
-from sim.loop.cosim import Cosim
-from sim.loop.config import load_loop_config
-from sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, DiskColumns, load_truth, save_truth
-from sim.plant.energy import GasObserver
-from sim.plant.params import load_params
+from maxloop.core.config import REPO_ROOT
+from maxloop.host.cli import main
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, DiskColumns, load_truth, save_truth
+from maxloop.sim.plant.energy import GasObserver
+from maxloop.sim.plant.params import load_params
 
 PARAMS, LOOP = load_params(), load_loop_config()
 SECONDS = 12.5          # more than one chunk of CHUNK_ROWS, and a partial one
@@ -79,7 +79,7 @@ def test_a_cut_walk_leaves_a_trace_readable_to_its_last_chunk(tmp_path):
     load_truth reads it: every column the same length, one row per physics step."""
     out = tmp_path / "run"
     # a background job may inherit SIGINT ignored: give the walk the default (Ctrl-C) back
-    proc = subprocess.Popen([sys.executable, "-m", "host.cli", "sim", "--seconds", "1200",
+    proc = subprocess.Popen([sys.executable, "-m", "maxloop.host.cli", "sim", "--seconds", "1200",
                              "--no-plots", "--out", str(out)], cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

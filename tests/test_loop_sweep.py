@@ -8,11 +8,11 @@ import signal
 
 import pytest
 
-from host.cli import main
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from sim.plant.floor import Floor
-from sim.studies.sweep import FIGURES, Axis, apply_point, check_points, grid, parse_axis, run_sweep
+from maxloop.host.cli import main
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.studies.sweep import FIGURES, Axis, apply_point, check_points, grid, parse_axis, run_sweep
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)
 SOURCE = str(DEFAULT_PARAMS_PATH)
@@ -154,7 +154,7 @@ def test_bad_command_lines_get_one_clear_message(argv, words, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_ctrl_c_keeps_the_walks_already_done(monkeypatch):
-    import sim.studies.sweep as sweep
+    import maxloop.sim.studies.sweep as sweep
 
     calls = {"n": 0}
     real = sweep.walk_point
@@ -173,7 +173,7 @@ def test_ctrl_c_keeps_the_walks_already_done(monkeypatch):
 
 
 def test_floor_axes_build_their_floor_3_m_ahead_and_refuse_nonsense():
-    from sim.studies.sweep import FLOOR_START_X_M, floor_of
+    from maxloop.sim.studies.sweep import FLOOR_START_X_M, floor_of
 
     level = Floor.level()
     step = floor_of({"floor.step_m": -0.01}, level, seed=0)
@@ -199,7 +199,7 @@ def test_floor_axes_build_their_floor_3_m_ahead_and_refuse_nonsense():
 
 
 def test_floor_seed_and_start_modify_the_swept_floor_and_nothing_else():
-    from sim.studies.sweep import FLOOR_START_X_M, floor_of
+    from maxloop.sim.studies.sweep import FLOOR_START_X_M, floor_of
 
     level = Floor.level()
     by_noise_seed = floor_of({"floor.random_m": 0.002}, level, seed=4)

@@ -12,13 +12,13 @@ import ctypes as C
 
 import numpy as np
 
-import sim.loop.native_lib as native_lib
-from binding.firmware import State
-from sim.loop.config import load_loop_config
-from sim.loop.cosim import Cosim
-from sim.plant.chain import ChainLinkage
-from sim.plant.muscle import MuscleModel
-from sim.plant.params import load_params
+import maxloop.sim.loop.native_lib as native_lib
+from maxloop.firmware.firmware import State
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.plant.chain import ChainLinkage
+from maxloop.sim.plant.muscle import MuscleModel
+from maxloop.sim.plant.params import load_params
 
 PARAMS = load_params()
 LOOP = load_loop_config()

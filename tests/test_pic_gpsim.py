@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host import pic_eeprom
-from binding.firmware import Firmware
-from host.gpsim import GpsimResult, GpsimScript, TCY_HZ
-from host.telemetry import Frame, decode_all
+from maxloop.host import pic_eeprom
+from maxloop.firmware.firmware import Firmware
+from maxloop.host.gpsim import GpsimResult, GpsimScript, TCY_HZ
+from maxloop.host.telemetry import Frame, decode_all
 
 pytestmark = pytest.mark.pic
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from binding.firmware import FLAG_CONTROL_OVERRUN, FLAG_PARAM_DEFAULTS, Firmware, State
-from core.errors import UserError
+from maxloop.firmware.firmware import FLAG_CONTROL_OVERRUN, FLAG_PARAM_DEFAULTS, Firmware, State
+from maxloop.core.errors import UserError
 
 pytestmark = pytest.mark.pic
 
@@ -38,16 +38,16 @@ if not COD.is_file() or not SHIM.is_file():
 
 @pytest.fixture(scope="module")
 def pic():
-    from binding.pic import PicFirmware
+    from maxloop.firmware.pic import PicFirmware
     return PicFirmware()
 
 
 @pytest.fixture(scope="module")
 def walks(pic):
     """The same 5 s launch on the host build and on the PIC image."""
-    from sim.loop.config import load_loop_config
-    from sim.loop.cosim import Cosim
-    from sim.plant.params import load_params
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.plant.params import load_params
 
     params, loop = load_params(), load_loop_config()
     host_fw = Firmware()
@@ -88,7 +88,7 @@ def test_valve_events_come_in_the_same_millisecond(walks):
 
 
 def test_pic_telemetry_is_every_frame_crc_valid_and_in_sequence(walks):
-    from host.telemetry import Decoder
+    from maxloop.host.telemetry import Decoder
 
     dec = Decoder()
     frames = dec.feed(walks["pic"].uart)
@@ -114,7 +114,7 @@ def test_pic_frames_sample_one_fast_tick_earlier_than_the_host_builds(walks):
     the period's first interrupt and reads the ADC conversion started one tick before, so
     its gyro mean is the host's shifted by one sample, and its encoder counts lie between the
     plant's counts at the ends of the period before and of this one."""
-    from host.telemetry import Decoder
+    from maxloop.host.telemetry import Decoder
 
     for name, lag in (("host", 0), ("pic", 1)):
         run = walks[name]
@@ -180,10 +180,10 @@ def test_a_walk_after_resets_starts_clean(pic, walks):
     """The same processor walks again after resets at any point of the previous walk: every
     frame from tick 20, CRC-valid, none lost, no missed encoder edge. (Eight walks of scattered
     lengths: without the shim's reset repairs one of them gets no interrupt at all.)"""
-    from host.telemetry import Decoder
-    from sim.loop.config import load_loop_config
-    from sim.loop.cosim import Cosim
-    from sim.plant.params import load_params
+    from maxloop.host.telemetry import Decoder
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.plant.params import load_params
 
     params, loop = load_params(), load_loop_config()
     for seconds in np.random.default_rng(1).uniform(0.05, 1.5, 8):
@@ -204,10 +204,10 @@ def test_a_start_on_the_basin_section_walks_on_the_pic_as_on_the_host(pic, walks
     an outer heel strike. That strike is the launch stance's, taken unchecked (docs/firmware.md
     "Strikes"), so the muscles switch over (BACK on) within ~20 ms of the start and the walk
     goes on, on the image as on the host build, valve event for valve event."""
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.loop.spread import without_spread
-    from sim.studies.basin import fixed_point
-    from sim.studies.endstate import walk_in_progress
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.loop.spread import without_spread
+    from maxloop.sim.studies.basin import fixed_point
+    from maxloop.sim.studies.endstate import walk_in_progress
 
     doc, source = without_spread(read_toml(DEFAULT_PARAMS_PATH)), str(DEFAULT_PARAMS_PATH)
     fixed = fixed_point(doc, source, seconds=10.0)
@@ -226,10 +226,10 @@ def test_a_start_on_the_basin_section_walks_on_the_pic_as_on_the_host(pic, walks
 def test_sim_target_both_writes_both_runs_and_their_comparison(tmp_path):
     """`maxloop sim --target both`: a run directory per build (summary.json says which), the
     PIC's telemetry.bin decodes, and compare.json pairs every valve event at 0 ms."""
-    from host.telemetry import Decoder
+    from maxloop.host.telemetry import Decoder
 
     out = tmp_path / "both"
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "sim", "--target", "both", "--steps",
+    proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "sim", "--target", "both", "--steps",
                            "3", "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
                           text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -259,7 +259,7 @@ def test_sweep_target_pic_walks_every_point_on_the_pic(tmp_path):
     rows = {}
     for target in ("host", "pic"):
         out = tmp_path / target
-        proc = subprocess.run([sys.executable, "-m", "host.cli", "sweep", "--target", target,
+        proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "sweep", "--target", target,
                                "--set", "firmware.debounce_ms=2,12", "--seconds", "4", "--jobs", "2",
                                "--no-plots", "--out", str(out)], cwd=ROOT, capture_output=True,
                               text=True, timeout=300, stdin=subprocess.DEVNULL)
@@ -274,7 +274,7 @@ def test_sweep_target_pic_walks_every_point_on_the_pic(tmp_path):
 
 
 def test_a_missing_image_or_shim_is_one_clear_error(tmp_path):
-    from binding.pic import PicFirmware
+    from maxloop.firmware.pic import PicFirmware
 
     with pytest.raises(UserError, match="make firmware"):
         PicFirmware(build_dir=tmp_path)
@@ -315,7 +315,7 @@ def test_a_damaged_cod_is_one_clear_error(short_tmp):
 
 
 def test_another_gpsim_version_is_refused(monkeypatch):
-    import binding.pic as pic_binding
+    import maxloop.firmware.pic as pic_binding
 
     monkeypatch.setattr(pic_binding, "installed_gpsim_version", lambda: "0.32.1-1")
     with pytest.raises(UserError, match="(?s)0.32.1-1.*make pil"):
@@ -325,8 +325,8 @@ def test_another_gpsim_version_is_refused(monkeypatch):
 OVERRUN_AT_MS = 500
 OVERRUN_SCRIPT = """
 import json, sys
-from binding.pic import PicFirmware
-from host.telemetry import Decoder
+from maxloop.firmware.pic import PicFirmware
+from maxloop.host.telemetry import Decoder
 pic = PicFirmware(build_dir=sys.argv[1])
 dec, frames, per_ms = Decoder(), [], []
 for ms in range(1, 1001):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from host import pic_eeprom
+from maxloop.host import pic_eeprom
 
 pytestmark = pytest.mark.pic
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,7 +105,7 @@ def test_the_built_image_report_is_within_budget():
 
 
 def test_eeprom_file_matches_gpasm_data_eeprom_and_the_firmware_checksum(tmp_path):
-    from binding.firmware import Firmware
+    from maxloop.firmware.firmware import Firmware
 
     fw = Firmware()
     try:

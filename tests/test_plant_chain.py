@@ -11,9 +11,9 @@ import dataclasses
 
 import pytest
 
-from sim.loop.cosim import Cosim
-from sim.loop.config import load_loop_config
-from sim.plant.params import load_params
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.plant.params import load_params
 
 WALK_S = 8.0
 

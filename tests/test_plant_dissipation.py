@@ -7,14 +7,14 @@ from types import SimpleNamespace
 import pymunk
 import pytest
 
-from sim.loop.cosim import Cosim
-from sim.studies.dissipation import DissipationObserver
-from sim.plant.energy import GasObserver
-from sim.plant.floor import Floor
-from sim.loop.launch import state_from_launch
-from sim.loop.config import load_loop_config
-from sim.plant.params import load_params
-from sim.plant.pneumatics import BACK, FRONT
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.studies.dissipation import DissipationObserver
+from maxloop.sim.plant.energy import GasObserver
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.loop.launch import state_from_launch
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.plant.params import load_params
+from maxloop.sim.plant.pneumatics import BACK, FRONT
 
 P = load_params()
 LOOP = load_loop_config()
@@ -26,7 +26,7 @@ def test_off_the_floor_the_muscles_and_chain_damping_explain_every_joule():
     knees are workless), so the part booked to contacts stays at the integrator's error, here
     under 1 % of the muscle work moved back and forth. Valves switch twice, the muscles work
     both ways (the chain torque and its elastic energy change all the time)."""
-    from sim.plant.robot import Robot
+    from maxloop.sim.plant.robot import Robot
 
     lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=-0.3, swing_leg_angle_rad=0.3,
                              stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
@@ -93,7 +93,7 @@ def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
     "rolling" (measured: knee stop 0.074 J, rolling -0.014 J; the chain dampers take 0.098 J
     of the ringing the impact excites). Asserted: the stop's loss is more than three times
     what is left unexplained."""
-    from sim.plant.robot import Robot
+    from maxloop.sim.plant.robot import Robot
 
     # the body's CoM on the pin: a calibrated CoM off it would tip the hung body, and its swing
     # through the chains would mix into the account of the knee alone
@@ -121,7 +121,7 @@ def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
 def test_maxloop_sim_dissipation_adds_the_account_to_summary_and_table(tmp_path, capsys):
     import json
 
-    from host.cli import main
+    from maxloop.host.cli import main
 
     assert main(["sim", "--steps", "4", "--dissipation", "--no-plots", "--out", str(tmp_path / "r")]) == 0
     assert "lost at heel strikes" in capsys.readouterr().out

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from sim.loop.cosim import Cosim
-from sim.loop.config import load_loop_config
-from sim.loop.spread import SOURCES
-from core.config import CONFIG_DIR
-from sim.plant.params import calibrated_figures, load_params
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.spread import SOURCES
+from maxloop.core.config import CONFIG_DIR
+from maxloop.sim.plant.params import calibrated_figures, load_params
 
 PUBLISHED_PATH = CONFIG_DIR / "max_published.toml"
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.loop.cosim import Cosim
-from sim.studies.dissipation import DissipationObserver
-from sim.studies.impact import BODY, INNER_SHANK, INNER_THIGH, OUTER_SHANK, OUTER_THIGH, plastic_impact, rigid_state
-from sim.loop.config import load_loop_config
-from sim.loop.spread import SOURCES
-from sim.plant.params import load_params
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.studies.dissipation import DissipationObserver
+from maxloop.sim.studies.impact import BODY, INNER_SHANK, INNER_THIGH, OUTER_SHANK, OUTER_THIGH, plastic_impact, rigid_state
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.spread import SOURCES
+from maxloop.sim.plant.params import load_params
 
 P = load_params()
 LOOP = load_loop_config().without_spread(SOURCES)     # the ideal impact is on a level floor

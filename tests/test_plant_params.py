@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from core.errors import UserError
-from sim.plant.params import DEFAULT_PARAMS_PATH, load_params, params_from_mapping
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.params import DEFAULT_PARAMS_PATH, load_params, params_from_mapping
 
 
 def _raw() -> dict:
@@ -73,7 +73,7 @@ def test_a_calibrated_entry_names_a_number_of_the_file_and_what_it_was_fitted_to
 
 
 def test_the_calibrated_figures_are_read_with_their_values():
-    from sim.plant.params import calibrated_figures
+    from maxloop.sim.plant.params import calibrated_figures
 
     named = calibrated_figures(load_params())
     assert named["body.com_forward_m"][0] == load_params().body.com_forward_m == 0.00254

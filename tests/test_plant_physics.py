@@ -9,13 +9,13 @@ import math
 import pymunk
 import pytest
 
-from sim.plant.chain import ChainLinkage
-from sim.plant.floor import Floor
-from sim.loop.launch import initial_state, state_from_launch
-from sim.plant.muscle import MuscleModel
-from sim.plant.params import load_params
-from sim.plant.pneumatics import BACK, FRONT, LATCH_INNER, LATCH_OUTER, Pneumatics
-from sim.plant.robot import Robot
+from maxloop.sim.plant.chain import ChainLinkage
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.loop.launch import initial_state, state_from_launch
+from maxloop.sim.plant.muscle import MuscleModel
+from maxloop.sim.plant.params import load_params
+from maxloop.sim.plant.pneumatics import BACK, FRONT, LATCH_INNER, LATCH_OUTER, Pneumatics
+from maxloop.sim.plant.robot import Robot
 
 P = load_params()
 

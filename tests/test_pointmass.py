@@ -7,16 +7,16 @@ from math import sin
 import numpy as np
 import pytest
 
-from host.cli import main
-from core.errors import UserError
-from sim.pointmass.basin import BasinGrid, _box_points, basin, converges
-from sim.pointmass.cycle import gait
-from sim.pointmass.match import match
-from sim.pointmass.model import (kinetic_energy, positions, potential_energy,
+from maxloop.host.cli import main
+from maxloop.core.errors import UserError
+from maxloop.sim.pointmass.basin import BasinGrid, _box_points, basin, converges
+from maxloop.sim.pointmass.cycle import gait
+from maxloop.sim.pointmass.match import match
+from maxloop.sim.pointmass.model import (kinetic_energy, positions, potential_energy,
                                  stance_rhs, velocities, energy)
-from sim.pointmass.params import load_params, load_reference_cycle
-from sim.pointmass.stepmap import step, walk
-from sim.pointmass.sweeps import sweep_k
+from maxloop.sim.pointmass.params import load_params, load_reference_cycle
+from maxloop.sim.pointmass.stepmap import step, walk
+from maxloop.sim.pointmass.sweeps import sweep_k
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +154,7 @@ def test_basin_contains_fixed_point_and_excludes_falls(params, cycle):
 
 
 def test_basin_on_the_studies_process_pool_is_the_serial_one(params, cycle):
-    from sim.studies.executor import Executor
+    from maxloop.sim.studies.executor import Executor
     grid = BasinGrid((0.25, 0.60, 4), (-0.65, -0.15, 4), (-0.60, 0.80, 3))
     with Executor(2) as ex:
         pooled = basin(params, cycle.state, grid, mapper=ex.map)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from host.cli import main
+from maxloop.host.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "sim" / "config" / "max.toml"
@@ -81,7 +81,7 @@ def test_firmware_lib_runs_another_library_and_says_so(tmp_path):
 
 def test_two_runs_in_the_same_second_get_two_directories(tmp_path, monkeypatch):
     import time
-    from host.outdir import new_run_dir
+    from maxloop.host.outdir import new_run_dir
     monkeypatch.setattr(time, "strftime", lambda fmt, *a: "20260101-000000")
     dirs = [new_run_dir(tmp_path) for _ in range(3)]
     assert [d.name for d in dirs] == ["20260101-000000", "20260101-000000-2", "20260101-000000-3"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from host.cli import main
+from maxloop.host.cli import main
 
 BROWSER = "chromium-headless-shell"
 BROWSER_FLAGS = ("--no-sandbox", "--disable-background-networking", "--disable-component-update",
@@ -35,7 +35,7 @@ def _browser(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 def test_walk_gif_animates_the_last_seconds(run_dir):
-    from host.animate import DEFAULT_FPS, DEFAULT_SECONDS
+    from maxloop.host.animate import DEFAULT_FPS, DEFAULT_SECONDS
     with Image.open(run_dir / "walk.gif") as gif:
         assert gif.n_frames == int(DEFAULT_SECONDS * DEFAULT_FPS) + 1
         frames = []

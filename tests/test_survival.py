@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import pytest
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from sim.studies.basin import fixed_point
-from sim.studies.survival import (SurvivalSpec, curves, cycle_of, key_of, parse_sizes,
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.sim.studies.basin import fixed_point
+from maxloop.sim.studies.survival import (SurvivalSpec, curves, cycle_of, key_of, parse_sizes,
                                   scattered_start, walk_disturbed, wilson)
 
 DOC = read_toml(DEFAULT_PARAMS_PATH)
@@ -44,8 +44,8 @@ def test_undisturbed_walks_on_and_large_disturbances_are_not_survived(cycle):
 
 
 def test_seeds_scatter_the_start_because_sensor_noise_does_not_move_the_walker():
-    from sim.loop.spread import without_spread
-    from sim.studies.sweep import cosim_at
+    from maxloop.sim.loop.spread import without_spread
+    from maxloop.sim.studies.sweep import cosim_at
     # without the robot's spread (which --no-spread leaves out), a seed changes only the noise
     a = cosim_at(without_spread(DOC), SOURCE, {}, seed=0).run(max_time_s=4.0).gait.steps
     b = cosim_at(without_spread(DOC), SOURCE, {}, seed=5).run(max_time_s=4.0).gait.steps

@@ -16,15 +16,15 @@ import numpy as np
 import pytest
 import serial
 
-from host.link import PtySink
-from host.replay import traces_from_frames
-from host.sim_truth import SimTruth
-from host.telemetry import decode_all
-from host.units import load_units
+from maxloop.host.link import PtySink
+from maxloop.host.replay import traces_from_frames
+from maxloop.host.sim_truth import SimTruth
+from maxloop.host.telemetry import decode_all
+from maxloop.host.units import load_units
 
-cosim = pytest.importorskip("sim.loop.cosim")
-from sim.loop.config import load_loop_config  # noqa: E402
-from sim.plant.params import load_params  # noqa: E402
+cosim = pytest.importorskip("maxloop.sim.loop.cosim")
+from maxloop.sim.loop.config import load_loop_config  # noqa: E402
+from maxloop.sim.plant.params import load_params  # noqa: E402
 
 WALK_S = 8.0
 

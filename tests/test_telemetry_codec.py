@@ -12,8 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from host import telemetry as tm
-from host.telemetry import Frame, encode, make_frame
+from maxloop.host import telemetry as tm
+from maxloop.host.telemetry import Frame, encode, make_frame
 
 Decoder = functools.partial(tm.Decoder, plausibility=False)
 decode_all = functools.partial(tm.decode_all, plausibility=False)

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 import serial
 
-from host.link import PtyServer, UartPacer
-from host.telemetry import TELEMETRY_PERIOD_MS, Decoder, decode_all
-from host.units import load_units
+from maxloop.host.link import PtyServer, UartPacer
+from maxloop.host.telemetry import TELEMETRY_PERIOD_MS, Decoder, decode_all
+from maxloop.host.units import load_units
 
-firmware = pytest.importorskip("binding.firmware")
+firmware = pytest.importorskip("maxloop.firmware.firmware")
 
 QUAD_AB = np.array([0b00, 0b01, 0b11, 0b10], dtype=np.uint8)   # count mod 4 -> (B << 1) | A
 RUN_MS = 3000
@@ -80,7 +80,7 @@ def _drive(units, seed: int = 7):
 def _gyro_noise_v() -> float:
     import tomllib
 
-    from host.units import DEFAULT_PARAMS_PATH
+    from maxloop.host.units import DEFAULT_PARAMS_PATH
     return tomllib.loads(DEFAULT_PARAMS_PATH.read_text())["sensors_model"]["gyro"]["noise_v_rms"]
 
 

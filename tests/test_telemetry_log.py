@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from core.errors import UserError
-from host.link import PtyServer
-from host.recorder import CSV_COLUMNS
-from host.telemetry import decode_all, encode, make_frame
+from maxloop.core.errors import UserError
+from maxloop.host.link import PtyServer
+from maxloop.host.recorder import CSV_COLUMNS
+from maxloop.host.telemetry import decode_all, encode, make_frame
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -30,7 +30,7 @@ def _frame_bytes(k: int) -> bytes:
 
 def _start_log(out: Path, port: str, *extra: str, preexec=None) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "host.cli", "log", "--port", port, "--out", str(out), "--quiet",
+        [sys.executable, "-m", "maxloop.host.cli", "log", "--port", port, "--out", str(out), "--quiet",
          *extra],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=preexec)
@@ -178,7 +178,7 @@ def test_replay_counts_steps_and_losses_of_a_known_stream(tmp_path):
             b[12] ^= 0x10
         raw += b
     (tmp_path / "telemetry.bin").write_bytes(bytes(raw))
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "replay", str(tmp_path)],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((tmp_path / "replay.json").read_text())
@@ -206,7 +206,7 @@ def test_frames_limit_ends_the_recording(tmp_path):
 
 def test_replay_of_a_one_frame_recording_still_summarises(tmp_path):
     (tmp_path / "telemetry.bin").write_bytes(b"junk" + _frame_bytes(5) + b"\xa5\x5a")
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "replay", str(tmp_path)],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((tmp_path / "replay.json").read_text())
@@ -216,7 +216,7 @@ def test_replay_of_a_one_frame_recording_still_summarises(tmp_path):
 
 def test_replay_of_garbage_is_one_clear_message(tmp_path):
     (tmp_path / "telemetry.bin").write_bytes(bytes(range(256)) * 4)
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "replay", str(tmp_path)],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "not one good telemetry frame" in proc.stderr and "Traceback" not in proc.stderr
@@ -230,7 +230,7 @@ def test_replay_of_a_run_with_a_damaged_run_json_is_one_clear_message(tmp_path, 
     np.savez(tmp_path / "truth.npz", **{c: np.zeros(3) for c in cols})
     (tmp_path / "run.json").write_text(run_json)
     (tmp_path / "telemetry.bin").write_bytes(_frame_bytes(1))
-    proc = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "maxloop.host.cli", "replay", str(tmp_path)],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert words in proc.stderr and "Traceback" not in proc.stderr

@@ -7,18 +7,18 @@ import struct
 
 import pytest
 
-from host.replay import summarize, traces_from_frames
-from host.telemetry import (FRAME_LEN, Decoder, crc16_ccitt_false, decode_all, encode,
+from maxloop.host.replay import summarize, traces_from_frames
+from maxloop.host.telemetry import (FRAME_LEN, Decoder, crc16_ccitt_false, decode_all, encode,
                             implausible, make_frame)
-from host.telemetry_gas import replay_section
+from maxloop.host.telemetry_gas import replay_section
 
 
 @pytest.fixture(scope="module")
 def walk_stream() -> bytes:
     """The real firmware's telemetry of a 30 s closed-loop walk (1500 frames)."""
-    from sim.loop.config import load_loop_config
-    from sim.loop.cosim import Cosim
-    from sim.plant.params import load_params
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.plant.params import load_params
 
     return Cosim(load_params(), load_loop_config(), seed=0).run(max_time_s=30.0).uart
 
@@ -178,8 +178,8 @@ def test_each_documented_rule_rejects_its_frame(field, value, reason):
 def test_maxloop_log_never_writes_a_lucky_frame_as_a_row(walk_stream, tmp_path):
     """The recorder decodes as replay does: the lucky frame is counted in log.json's
     statistics and is no row of telemetry.csv; the raw file keeps every byte."""
-    from host.recorder import CSV_NAME, Recorder
-    from host.units import load_units
+    from maxloop.host.recorder import CSV_NAME, Recorder
+    from maxloop.host.units import load_units
 
     frames = frames_of(walk_stream)
     bad = lucky(frames[100], {9: 0x5C})

@@ -8,8 +8,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from core.errors import UserError
-from host.units import DEFAULT_PARAMS_PATH, load_units, units_from_dict
+from maxloop.core.errors import UserError
+from maxloop.host.units import DEFAULT_PARAMS_PATH, load_units, units_from_dict
 
 
 def _doc(**telemetry_units):
@@ -31,7 +31,7 @@ def test_default_units_are_the_plants_sensor_numbers():
 
 
 def test_rate_conversion_agrees_with_the_plants_gyro_model():
-    from sim.plant.sensors.gyro import Gyro, GyroParams
+    from maxloop.sim.plant.sensors.gyro import Gyro, GyroParams
     doc = _doc()
     params = GyroParams(**doc["sensors_model"]["gyro"])
     u = load_units()

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import pytest
 
-from sim.loop.cosim import Cosim
-from sim.loop.config import load_loop_config
-from sim.loop.spread import SOURCES
-from sim.plant.params import load_params
-from core.config import CONFIG_DIR
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.spread import SOURCES
+from maxloop.sim.plant.params import load_params
+from maxloop.core.config import CONFIG_DIR
 
 pytestmark = pytest.mark.slow
 

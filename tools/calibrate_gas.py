@@ -20,12 +20,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim.loop.cosim import Cosim  # noqa: E402
-from sim.plant.energy import GasObserver  # noqa: E402
-from sim.plant.gas import gas_params_of  # noqa: E402
-from sim.loop.config import load_loop_config  # noqa: E402
-from sim.loop.spread import SOURCES  # noqa: E402
-from sim.plant.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
+from maxloop.sim.loop.cosim import Cosim  # noqa: E402
+from maxloop.sim.plant.energy import GasObserver  # noqa: E402
+from maxloop.sim.plant.gas import gas_params_of  # noqa: E402
+from maxloop.sim.loop.config import load_loop_config  # noqa: E402
+from maxloop.sim.loop.spread import SOURCES  # noqa: E402
+from maxloop.sim.plant.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
 
 PROBE_CM3 = (0.0, 10.0)
 

@@ -15,12 +15,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sim.loop.config import load_loop_config  # noqa: E402
-from sim.loop.spread import SOURCES  # noqa: E402
-from sim.loop.cosim import Cosim  # noqa: E402
-from sim.loop.faults import parse_fault  # noqa: E402
-from sim.loop.report import build_summary  # noqa: E402
-from sim.plant.params import load_params  # noqa: E402
+from maxloop.sim.loop.config import load_loop_config  # noqa: E402
+from maxloop.sim.loop.spread import SOURCES  # noqa: E402
+from maxloop.sim.loop.cosim import Cosim  # noqa: E402
+from maxloop.sim.loop.faults import parse_fault  # noqa: E402
+from maxloop.sim.loop.report import build_summary  # noqa: E402
+from maxloop.sim.plant.params import load_params  # noqa: E402
 
 FAULTS = (
     "switch-stuck-open:foot=outer", "switch-stuck-closed:foot=outer", "switch-chatter:foot=inner,hz=100",

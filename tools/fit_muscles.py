@@ -23,8 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sim.plant.params import MaxParams, load_params  # noqa: E402
-from sim.loop.report import reference_of  # noqa: E402
+from maxloop.sim.plant.params import MaxParams, load_params  # noqa: E402
+from maxloop.sim.loop.report import reference_of  # noqa: E402
 
 FIGURES = ("stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m", "end_damping_n_s_m",
            "fill_time_constant_s")
@@ -91,9 +91,9 @@ def cost(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> f
 
 def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict[str, float]:
     """The same figures from the real loop: sim/loop/cosim.py with the firmware library."""
-    from sim.loop.cosim import Cosim
-    from sim.loop.config import load_loop_config
-    from sim.loop.spread import SOURCES
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.spread import SOURCES
 
     # the deterministic walker: the fit is of the limit cycle, not of one seed's spread
     run = Cosim(p, load_loop_config().without_spread(SOURCES), launch=launch).run(max_time_s=duration_s)
@@ -131,8 +131,8 @@ def fit(p: MaxParams, names: tuple[str, ...], max_iterations: int = 20, jobs: in
         log=print) -> dict[str, float]:
     """Levenberg-Marquardt from the file's values (sim/studies/least_squares.py); returns the
     fitted figures and logs each with its s.d."""
-    from sim.studies.executor import Executor
-    from sim.studies.least_squares import levenberg_marquardt
+    from maxloop.sim.studies.executor import Executor
+    from maxloop.sim.studies.least_squares import levenberg_marquardt
 
     start = {n: (getattr(p.muscle_fit, n) if n in FIGURES else p.body.com_forward_m) for n in names}
     step = {n: COM_STEP_M if n == "com_forward_m" else RELATIVE_STEP * abs(start[n]) for n in names}
@@ -161,7 +161,7 @@ def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print)
     """Random samples of the five figures in the fit's log box, each a 20 s walk: the fastest
     walkers that keep their body pitch within the issue's 0.2 rad (an upper bound on what the
     muscle figures alone can give at this body CoM; docs/plant.md, "Why the published CoM walks slow")."""
-    from sim.studies.executor import map_walks
+    from maxloop.sim.studies.executor import map_walks
 
     rng = np.random.default_rng(seed)
     lo, hi = np.log([BOUNDS[n][0] for n in FIGURES]), np.log([BOUNDS[n][1] for n in FIGURES])
@@ -203,7 +203,7 @@ CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
     """Copy the parameter file with `values` put in place ([muscle_fit] for the muscle figures,
     [body] for com_forward_m), as `maxloop fit` writes its fitted.toml (host/fit_report.py)."""
-    from host.fit_report import with_values
+    from maxloop.host.fit_report import with_values
 
     dotted = {("body." if k == "com_forward_m" else "muscle_fit.") + k: v for k, v in values.items()}
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -233,7 +233,7 @@ def main() -> int:
     for path, values in ((args.write_com_variant, COM_VARIANT),
                          (args.write_clearance_variant, CLEARANCE_VARIANT)):
         if path:
-            from core.config import CONFIG_DIR
+            from maxloop.core.config import CONFIG_DIR
 
             # the study's published file with a variant's six figures
             write_variant(CONFIG_DIR / "max_published.toml", Path(path), values)

@@ -18,11 +18,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
-from core.errors import UserError  # noqa: E402
-from sim.loop.config import loop_config_from_dict  # noqa: E402
-from sim.loop.spread import SOURCES  # noqa: E402
-from sim.studies.spread import markdown, spread_table  # noqa: E402
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
+from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.sim.loop.config import loop_config_from_dict  # noqa: E402
+from maxloop.sim.loop.spread import SOURCES  # noqa: E402
+from maxloop.sim.studies.spread import markdown, spread_table  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,10 +32,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
-from core.errors import UserError  # noqa: E402
-from sim.loop.spread import without_spread  # noqa: E402
-from sim.studies.sweep import Axis, parse_axis, run_sweep  # noqa: E402
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
+from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.sim.loop.spread import without_spread  # noqa: E402
+from maxloop.sim.studies.sweep import Axis, parse_axis, run_sweep  # noqa: E402
 
 # (what the study says, sweep setting)
 CLAIMS = (

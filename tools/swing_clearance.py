@@ -25,11 +25,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
-from core.errors import UserError  # noqa: E402
-from sim.loop.spread import without_spread  # noqa: E402
-from sim.plant.floor import Floor  # noqa: E402
-from sim.studies.sweep import cosim_at, parse_axis  # noqa: E402
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml  # noqa: E402
+from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.sim.loop.spread import without_spread  # noqa: E402
+from maxloop.sim.plant.floor import Floor  # noqa: E402
+from maxloop.sim.studies.sweep import cosim_at, parse_axis  # noqa: E402
 
 CONTACT_N = 1.0          # a foot is on the floor above this normal force
 LOCKED_RAD = 0.002       # the knee counts as locked below this flexion

@@ -27,7 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from host.telemetry import FRAME_LEN, crc16_ccitt_false, decode_all  # noqa: E402
+from maxloop.host.telemetry import FRAME_LEN, crc16_ccitt_false, decode_all  # noqa: E402
 
 # field byte ranges in a frame (docs/telemetry.md "Byte layout")
 FIELDS = {"version/seq": (4, 6), "tick_ms": (6, 10), "encoders": (10, 18), "gyro": (18, 20),
@@ -36,9 +36,9 @@ FIELDS = {"version/seq": (4, 6), "tick_ms": (6, 10), "encoders": (10, 18), "gyro
 
 
 def walk_stream(seconds: float = 30.0) -> bytes:
-    from sim.loop.config import load_loop_config
-    from sim.loop.cosim import Cosim
-    from sim.plant.params import load_params
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.plant.params import load_params
 
     res = Cosim(load_params(), load_loop_config(), seed=0).run(max_time_s=seconds)
     return res.uart
@@ -74,7 +74,7 @@ def fix_crc(bad: bytearray) -> bytes:
 
 def accepted_damaged(window: bytes, intact: tuple[bytes, bytes], plausibility: bool) -> int:
     frames, _ = decode_all(window, plausibility=plausibility)
-    from host.telemetry import encode
+    from maxloop.host.telemetry import encode
     return sum(1 for f in frames if encode(f) not in intact)
 
 
@@ -114,7 +114,7 @@ def main() -> None:
             intact = tuple(frames[i - 3:i] + frames[i + 1:i + 4])
             window = b"".join(frames[i - 3:i]) + lucky + b"".join(frames[i + 1:i + 4])
             got, _ = decode_all(window, plausibility=True)
-            from host.telemetry import encode
+            from maxloop.host.telemetry import encode
             passed += any(encode(f) not in intact for f in got)
         by_kind[kind] = {"lucky_frames": n, "yielded": passed, "pass_rate": passed / n}
     out["given_crc_passed"] = by_kind

@@ -20,11 +20,11 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from core.errors import UserError
-from host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
-from host.study_options import add_walk_options, walk_options
-from host.output import add_json_option, emit_json, result_console, status_console
-from host.outdir import make_out_dir
+from maxloop.core.errors import UserError
+from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
+from maxloop.host.study_options import add_walk_options, walk_options
+from maxloop.host.output import add_json_option, emit_json, result_console, status_console
+from maxloop.host.outdir import make_out_dir
 
 
 
@@ -86,10 +86,10 @@ def _section_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.plant.params import params_from_mapping
-    from sim.studies.basin import Section, fixed_point, map_section, uniform_error, walk_from, write_basin
-    from sim.studies.executor import Executor, Identity, ResultStore
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.plant.params import params_from_mapping
+    from maxloop.sim.studies.basin import Section, fixed_point, map_section, uniform_error, walk_from, write_basin
+    from maxloop.sim.studies.executor import Executor, Identity, ResultStore
 
     grid, rates = _section_args(args)
     faults = walk_options(args)    # the fixed point is the healthy walker's
@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         written = write_basin(out_dir, result, settings, uniform)
         written.append(_write_timing(out_dir, store, wall, resumed, ex.kind, result))
         if not args.no_plots:
-            from sim.studies.basin_plots import plot_basin
+            from maxloop.sim.studies.basin_plots import plot_basin
             for k in range(len(section.stance_rates)):      # one figure per stance-leg rate
                 written.append(plot_basin(
                     out_dir / ("basin.png" if k == 0 else f"basin-{k}.png"), result, k=k,
@@ -176,7 +176,7 @@ def _prototype(doc) -> dict | None:
 
 
 def _print_tables(console, result, fixed, params, uniform) -> None:
-    from sim.studies.basin import OUTCOMES, boundaries
+    from maxloop.sim.studies.basin import OUTCOMES, boundaries
 
     ref = params.end_state_sim
     t = Table(title="fixed point on the section (outer foot 3 mm above the floor, coming down)")
@@ -226,10 +226,10 @@ def _write_timing(out_dir: Path, store, wall_s: float, resumed: int, kind: str, 
 def log_end_states(directory: Path, params_path: Path) -> list[tuple[float, float]]:
     """(interleg, body rate) of a telemetry log at every closing of the outer foot switch
     with the inner leg in stance: the last frame before it (20 ms frames)."""
-    from host.replay import angles_and_rate, load_recording
-    from host.sim_truth import load_truth
-    from host.units import load_units
-    from host.telemetry import IN_OUTER
+    from maxloop.host.replay import angles_and_rate, load_recording
+    from maxloop.host.sim_truth import load_truth
+    from maxloop.host.units import load_units
+    from maxloop.host.telemetry import IN_OUTER
 
     if not Path(directory).is_dir():
         raise UserError(f"--log {directory} is not a directory",

@@ -21,9 +21,9 @@ from typing import Any
 
 from rich.table import Table
 
-from core.errors import UserError
-from host.study_options import add_spread_options
-from host.output import add_json_option
+from maxloop.core.errors import UserError
+from maxloop.host.study_options import add_spread_options
+from maxloop.host.output import add_json_option
 
 RUNS_DIR = Path("runs")
 DEFAULT_SECONDS = 30.0
@@ -62,8 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from host.compare import compare_runs
-    from host.output import emit_json, result_console, status_console
+    from maxloop.host.compare import compare_runs
+    from maxloop.host.output import emit_json, result_console, status_console
 
     console, status = result_console(args), status_console()
     firmwares = list(args.firmwares)       # (option, value), A first
@@ -93,8 +93,8 @@ def run(args: argparse.Namespace) -> int:
 
 def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status) -> tuple[Path, Path]:
     """Walk the two firmwares with the same settings into OUT/a and OUT/b."""
-    from host.outdir import make_out_dir, new_run_dir
-    from host.commands import sim
+    from maxloop.host.outdir import make_out_dir, new_run_dir
+    from maxloop.host.commands import sim
 
     parser = argparse.ArgumentParser(prog="maxloop")
     sim.register(parser.add_subparsers(dest="command", required=True))

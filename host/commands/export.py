@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from core.errors import UserError
-from host.output import add_json_option
+from maxloop.core.errors import UserError
+from maxloop.host.output import add_json_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,8 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from host.export_mcap import export_mcap
-    from host.output import emit_json, result_console
+    from maxloop.host.export_mcap import export_mcap
+    from maxloop.host.output import emit_json, result_console
 
     if not args.mcap:
         raise UserError("no export format given", "add --mcap")

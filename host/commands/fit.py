@@ -18,11 +18,11 @@ from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from core.errors import UserError
-from host.fwrev import add_firmware_options
-from host.outdir import make_out_dir, new_run_dir
-from host.output import add_json_option
-from host.study_options import add_walk_options, walk_options
+from maxloop.core.errors import UserError
+from maxloop.host.fwrev import add_firmware_options
+from maxloop.host.outdir import make_out_dir, new_run_dir
+from maxloop.host.output import add_json_option
+from maxloop.host.study_options import add_walk_options, walk_options
 
 RUNS_DIR = Path("runs")
 DEFAULT_MAX_ITERATIONS = 20
@@ -57,15 +57,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from host.fit import DEFAULT_PARAMETERS, Fitter, check_unique, parse_parameter, read_log
-    from host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.host.fit import DEFAULT_PARAMETERS, Fitter, check_unique, parse_parameter, read_log
+    from maxloop.host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
                                  write_fit)
-    from host.fwrev import choose_firmware
-    from host.output import emit_json, result_console, status_console
-    from host.provenance import firmware_section, provenance
-    from host.run_files import add_to_json
-    from sim.studies.executor import Executor, Identity
+    from maxloop.host.fwrev import choose_firmware
+    from maxloop.host.output import emit_json, result_console, status_console
+    from maxloop.host.provenance import firmware_section, provenance
+    from maxloop.host.run_files import add_to_json
+    from maxloop.sim.studies.executor import Executor, Identity
 
     walk_options(args)
     if args.max_iterations < 1:
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--skip-steps {args.skip_steps} is not a count", "give 0 or more")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
-    from sim.studies.sweep import check_points
+    from maxloop.sim.studies.sweep import check_points
     check_points(doc, [{}], str(source))             # the start file loads, before anything else
     parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_PARAMETERS)]
     check_unique(parameters)

@@ -19,13 +19,13 @@ from types import FrameType
 import serial
 from rich.console import Console
 
-from host.output import add_json_option
+from maxloop.host.output import add_json_option
 from rich.table import Table
 
-from core.errors import UserError
-from host.link import DEFAULT_BAUD, open_port
-from host.recorder import META_NAME, RAW_NAME, Recorder, record
-from host.units import load_units
+from maxloop.core.errors import UserError
+from maxloop.host.link import DEFAULT_BAUD, open_port
+from maxloop.host.recorder import META_NAME, RAW_NAME, Recorder, record
+from maxloop.host.units import load_units
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     units = load_units(args.params)
     udp = None
     if args.udp is not None:
-        from host.udp import UdpJsonSender
+        from maxloop.host.udp import UdpJsonSender
         udp = UdpJsonSender(args.udp, units)
     port = open_port(args.port, args.baud)
     try:
@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         if udp is not None:
             udp.close()
     meta = recorder.metadata(True)
-    from host.output import emit_json, result_console
+    from maxloop.host.output import emit_json, result_console
     _print_summary(result_console(args, width=None), meta, out)
     emit_json(args, meta)
     return 1 if reason.startswith("disk full") else 0

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from rich.table import Table
 
-from host import pic_eeprom
-from core.errors import UserError
-from host.output import add_json_option, emit_json, result_console
+from maxloop.host import pic_eeprom
+from maxloop.core.errors import UserError
+from maxloop.host.output import add_json_option, emit_json, result_console
 
 BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pic_eeprom.EepromParams))
@@ -66,14 +66,14 @@ def _report(args: argparse.Namespace) -> int:
     result_console(args, width=None).print(table)
     hex_path = args.build / "maxloop.hex"
     if hex_path.is_file():           # provenance of the image the report is of
-        from host.provenance import sha256_file
+        from maxloop.host.provenance import sha256_file
         rep = {**rep, "image": str(hex_path), "image_sha256": sha256_file(hex_path)}
     emit_json(args, rep)
     return 0
 
 
 def _eeprom(args: argparse.Namespace) -> int:
-    from binding.firmware import Firmware   # needs the host library (make lib)
+    from maxloop.firmware.firmware import Firmware   # needs the host library (make lib)
 
     fw = Firmware()
     try:

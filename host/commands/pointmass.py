@@ -23,9 +23,9 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from core.errors import UserError
-from sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
-from sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
+from maxloop.core.errors import UserError
+from maxloop.sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
+from maxloop.sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
 
 console = Console()          # results; stderr while --json - holds stdout (see _with_consoles)
 status = Console(stderr=True)   # progress and "wrote ..." lines
@@ -127,8 +127,8 @@ def _load(args) -> PointMassParams:
 def _default_gait(args, p: PointMassParams):
     """Period-one gait, Newton started from Table II (continued from the file's parameters
     when --set moved them)."""
-    from sim.pointmass.cycle import NoCycle, gait
-    from sim.pointmass.sweeps import continue_gait
+    from maxloop.sim.pointmass.cycle import NoCycle, gait
+    from maxloop.sim.pointmass.sweeps import continue_gait
 
     z_ref = load_reference_cycle(args.params).state()
     try:
@@ -165,8 +165,8 @@ def _write_json(args, data: dict) -> None:
     target = args.json
     if target is None:
         return
-    from host.provenance import provenance
-    from sim.pointmass.params import DEFAULT_CONFIG_PATH
+    from maxloop.host.provenance import provenance
+    from maxloop.sim.pointmass.params import DEFAULT_CONFIG_PATH
     params_path = Path(args.params) if args.params else DEFAULT_CONFIG_PATH
     data = {**data, "provenance": provenance(getattr(args, "argv", None),
                                              params_path=params_path if params_path.is_file() else None,
@@ -263,8 +263,8 @@ def _floquet(args) -> int:
 
 
 def _basin(args) -> int:
-    from sim.pointmass.basin import BasinGrid, basin, uniform_relative_error
-    from sim.studies.executor import Executor
+    from maxloop.sim.pointmass.basin import BasinGrid, basin, uniform_relative_error
+    from maxloop.sim.studies.executor import Executor
 
     p = _load(args)
     g = _default_gait(args, p)
@@ -311,7 +311,7 @@ def _basin(args) -> int:
 
 
 def _sweep_k(args) -> int:
-    from sim.pointmass.sweeps import sweep_k
+    from maxloop.sim.pointmass.sweeps import sweep_k
 
     p = _load(args)
     g = _default_gait(args, p)
@@ -324,7 +324,7 @@ def _sweep_k(args) -> int:
         raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step} is empty",
                         "give 0 <= --to < --from and --step > 0")
     if k0 != p.hip_spring:
-        from sim.pointmass.sweeps import continue_gait
+        from maxloop.sim.pointmass.sweeps import continue_gait
         pts = continue_gait(p, "hip_spring", np.linspace(p.hip_spring, k0, 11), g.state)
         if pts[-1].gait is None:
             raise UserError(f"no period-one gait at k={k0}", "start nearer the file's k")
@@ -369,7 +369,7 @@ def _sweep_k(args) -> int:
 
 
 def _sweep(args) -> int:
-    from sim.pointmass.sweeps import continue_gait
+    from maxloop.sim.pointmass.sweeps import continue_gait
 
     p = _load(args)
     g = _default_gait(args, p)
@@ -406,7 +406,7 @@ def _sweep(args) -> int:
 
 
 def _match(args) -> int:
-    from sim.pointmass.match import NoMatch, match
+    from maxloop.sim.pointmass.match import NoMatch, match
 
     p = _load(args)
     g = _default_gait(args, p)

@@ -16,13 +16,13 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from core.errors import UserError
-from host.output import add_json_option
-from host.plots import plot_traces
-from host.replay import angles_and_rate, load_recording, read_meta, recording_section, summarize
-from host.sim_truth import load_truth
-from host.telemetry_gas import replay_section
-from host.units import load_units
+from maxloop.core.errors import UserError
+from maxloop.host.output import add_json_option
+from maxloop.host.plots import plot_traces
+from maxloop.host.replay import angles_and_rate, load_recording, read_meta, recording_section, summarize
+from maxloop.host.sim_truth import load_truth
+from maxloop.host.telemetry_gas import replay_section
+from maxloop.host.units import load_units
 
 SUMMARY_NAME = "replay.json"
 PLOT_NAME = "telemetry.png"
@@ -89,15 +89,15 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise UserError(f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
                         "give a writable --out directory, on a disk with free space") from None
-    from host.output import emit_json, result_console, status_console
+    from maxloop.host.output import emit_json, result_console, status_console
     _print(result_console(args, width=None), summary, directory, png, out / SUMMARY_NAME,
            status_console(width=None))
     if args.animate:
         if not (directory / "truth.npz").is_file():
             raise UserError(f"{directory} has no truth.npz to animate",
                             "--animate needs a maxloop sim run directory (a recording has no plant truth)")
-        from host.animate import write_walk_gif
-        from sim.plant.params import load_params
+        from maxloop.host.animate import write_walk_gif
+        from maxloop.sim.plant.params import load_params
         gif = write_walk_gif(out / "walk.gif", directory / "truth.npz", load_params(params))
         status_console(width=None).print(f"wrote {gif}")
     emit_json(args, summary)

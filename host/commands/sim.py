@@ -19,16 +19,16 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from core.errors import UserError
-from host.fwrev import add_firmware_options
-from host.outdir import make_out_dir, new_run_dir
-from host.output import add_json_option
-from host.study_options import add_spread_options, spread_off
-from sim.loop.faults import parse_fault
+from maxloop.core.errors import UserError
+from maxloop.host.fwrev import add_firmware_options
+from maxloop.host.outdir import make_out_dir, new_run_dir
+from maxloop.host.output import add_json_option
+from maxloop.host.study_options import add_spread_options, spread_off
+from maxloop.sim.loop.faults import parse_fault
 
 if TYPE_CHECKING:
-    from sim.loop.cosim import Cosim
-    from sim.plant.floor import Floor
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.plant.floor import Floor
 
 DEFAULT_SECONDS = 60.0
 DEFAULT_READER_TIMEOUT_S = 120.0
@@ -94,11 +94,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Walk, report, write the run directory."""
-    from sim.loop.config import load_loop_config
-    from sim.plant.params import load_params
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.plant.params import load_params
 
-    from host.output import result_console, status_console
-    from host.fwrev import choose_firmware
+    from maxloop.host.output import result_console, status_console
+    from maxloop.host.fwrev import choose_firmware
 
     console, status = result_console(args, width=None), status_console(width=None)
     check_walk_options(args)
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     result, summary, gate, gate_error = walk(args, args.target, params, loop, floor, max_s, out_dir,
                                              faults, requirements, choice, console, status)
     code = gate_exit(gate, gate_error, status)
-    from host.output import emit_json
+    from maxloop.host.output import emit_json
     emit_json(args, summary)
     return code
 
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
 def gate_exit(gate, gate_error, status: Console) -> int:
     """The run's exit code from its gate (docs/gate.md); an unknown --require name is raised
     once the run is written."""
-    from host.gate import EXIT_PASSED, describe
+    from maxloop.host.gate import EXIT_PASSED, describe
     if gate_error is not None:
         raise gate_error
     status.print(describe(gate))
@@ -157,10 +157,10 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
          status: Console) -> tuple:
     """One walk on one firmware target: its table, its run directory, its gate.
     Returns (RunResult, summary, gate, gate_error)."""
-    from binding.pic import firmware_for
-    from sim.loop.cosim import Cosim
-    from sim.loop.report import build_summary, calibrated_lines, gait_table, write_run
-    from sim.plant.params import calibrated_figures
+    from maxloop.firmware.pic import firmware_for
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.report import build_summary, calibrated_lines, gait_table, write_run
+    from maxloop.sim.plant.params import calibrated_figures
 
     # a missing image or shim is a UserError here
     firmware = firmware_for(target, str(choice.library) if target == "host" else None)
@@ -204,8 +204,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         summary = build_summary(result, extra=extra)
         if args.until_empty:
             summary["until_empty"] = until_empty_section(summary)
-        from sim.studies.dissipation import dissipation_table_rows
-        from sim.plant.energy import energy_table_rows
+        from maxloop.sim.studies.dissipation import dissipation_table_rows
+        from maxloop.sim.plant.energy import energy_table_rows
         rows = energy_table_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
@@ -256,7 +256,7 @@ def udp_observer(args: argparse.Namespace):
     """The --udp sender (host/udp.py), an observer of the walk, or None."""
     if getattr(args, "udp", None) is None:
         return None
-    from host.udp import UdpJsonSender
+    from maxloop.host.udp import UdpJsonSender
     return UdpJsonSender(args.udp)
 
 
@@ -270,14 +270,14 @@ def add_gate_options(p: argparse.ArgumentParser) -> None:
 
 
 def parse_gate_options(args: argparse.Namespace) -> list:
-    from host.gate import parse_requirements
+    from maxloop.host.gate import parse_requirements
     return parse_requirements(getattr(args, "require", []))
 
 
 def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
-    from host.gate import gate_summary
+    from maxloop.host.gate import gate_summary
     try:
         gate = gate_summary(summary, requirements, allow_fall)
     except UserError as err:
@@ -290,9 +290,9 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
                      choice, status: Console) -> list[Path]:
     """Beside write_run's files: the provenance in run.json, params.toml, and (unless
     --no-plots) walk.gif and report.html (docs/provenance.md, docs/report.md)."""
-    from core.config import DEFAULT_PARAMS_PATH
-    from host.provenance import copy_params, firmware_section, provenance
-    from host.run_files import add_to_json
+    from maxloop.core.config import DEFAULT_PARAMS_PATH
+    from maxloop.host.provenance import copy_params, firmware_section, provenance
+    from maxloop.host.run_files import add_to_json
 
     params_path = Path(args.params or DEFAULT_PARAMS_PATH)
     prov = provenance(getattr(args, "argv", None),
@@ -301,8 +301,8 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
     written = [copy_params(params_path, out_dir)]
     add_to_json(out_dir / "run.json", {"provenance": prov})
     if not args.no_plots:
-        from host.animate import write_walk_gif
-        from host.report_html import write_report
+        from maxloop.host.animate import write_walk_gif
+        from maxloop.host.report_html import write_report
         written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth.npz", params))
         written.append(write_report(out_dir, params))
     return written
@@ -401,7 +401,7 @@ FLOOR_AMPLITUDE_MAX_M = 0.05
 
 def parse_floor(spec: str) -> "Floor":
     """The floor of a --floor SPEC (see the option's help)."""
-    from sim.plant.floor import Floor
+    from maxloop.sim.plant.floor import Floor
 
     kind, _, rest = spec.partition(":")
     fix = ("use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M] "
@@ -431,16 +431,16 @@ def parse_floor(spec: str) -> "Floor":
 def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:
     """The run's observers (sim/loop/cosim.py `Observer`): each gets the loop's events and may add
     a section to summary.json. Gas accounting and the telemetry pty plug in here."""
-    from sim.plant.energy import GasObserver
+    from maxloop.sim.plant.energy import GasObserver
     if args.canister_g is not None and not (math.isfinite(args.canister_g) and args.canister_g >= 0):
         raise UserError(f"--canister-g {args.canister_g} is not a mass of CO2",
                         "give the grams left in the canister, 0 or more")
     observers: list = [GasObserver(None if args.canister_g is None else args.canister_g * 1e-3)]
     if getattr(args, "dissipation", False):
-        from sim.studies.dissipation import DissipationObserver
+        from maxloop.sim.studies.dissipation import DissipationObserver
         observers.append(DissipationObserver())
     if getattr(args, "serve_pty", False):
-        from host.link import PtySink
+        from maxloop.host.link import PtySink
         sink = PtySink(realtime=not args.fast)
         # plain print: scripts read the path from this line (on stderr when --json - has stdout)
         print(f"telemetry pty: {sink.path}", flush=True,
@@ -504,7 +504,7 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> None:
     """The host and PIC walks side by side: valve events, gait figures, telemetry fields;
     writes compare.json."""
     from rich.table import Table
-    from host.targets import compare
+    from maxloop.host.targets import compare
 
     (host, host_sum), (pic, pic_sum) = runs["host"], runs["pic"]
     cmp = compare(host, pic, host_sum, pic_sum)

@@ -16,11 +16,11 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from host.fwrev import add_firmware_options
-from host.outdir import make_out_dir, new_run_dir
-from host.output import add_json_option
-from core.errors import UserError
-from host.study_options import add_walk_options, walk_options
+from maxloop.host.fwrev import add_firmware_options
+from maxloop.host.outdir import make_out_dir, new_run_dir
+from maxloop.host.output import add_json_option
+from maxloop.core.errors import UserError
+from maxloop.host.study_options import add_walk_options, walk_options
 
 RUNS_DIR = Path("runs")
 # What --require may name (docs/gate.md): the largest |multiplier| of both sections, per
@@ -54,12 +54,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.plant.params import params_from_mapping
-    from sim.studies.stability import estimate, launch_points, walk_launches
-    from host.fwrev import choose_firmware
-    from host.output import emit_json, result_console, status_console
-    from host.gate import check_names, parse_requirements
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.plant.params import params_from_mapping
+    from maxloop.sim.studies.stability import estimate, launch_points, walk_launches
+    from maxloop.host.fwrev import choose_firmware
+    from maxloop.host.output import emit_json, result_console, status_console
+    from maxloop.host.gate import check_names, parse_requirements
 
     if args.launches < 2:
         raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
@@ -77,9 +77,9 @@ def run(args: argparse.Namespace) -> int:
     console, status = result_console(args, 140), status_console(140)
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":
-        from binding.pic import check_available
+        from maxloop.firmware.pic import check_available
         check_available()                 # the image and the shim, before any walk
-    from sim.studies.executor import Identity
+    from maxloop.sim.studies.executor import Identity
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
     if args.out is not None:
         make_out_dir(args.out)       # before the walks: an unwritable place fails now
@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     doc_out = stability_json(args, str(source), walks, results, fell)
     doc_out["no_estimate"] = no_estimate
     doc_out["gate"] = stability_gate(results, no_estimate, requirements, fell)
-    from host.provenance import copy_params, firmware_section, provenance
+    from maxloop.host.provenance import copy_params, firmware_section, provenance
     doc_out["provenance"] = provenance(getattr(args, "argv", None),
                                        firmware=firmware_section(choice.library, choice.origin),
                                        params_path=Path(source))
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         written[0].write_text(json.dumps(doc_out, indent=2) + "\n")
         written.append(copy_params(Path(source), out_dir))
         if not args.no_plots and results:
-            from sim.studies.plots import plot_stability
+            from maxloop.sim.studies.plots import plot_stability
             written.append(plot_stability(out_dir / "stability.png", walks, results))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
 def stability_gate(results, no_estimate: list[dict], requirements=(), fell: int = 0) -> dict:
     """Passed when both sections have an estimate, every multiplier lies inside the unit
     circle (largest |multiplier| < 1) and every --require holds; docs/gate.md."""
-    from host.gate import check_requirement
+    from maxloop.host.gate import check_requirement
     failed = [f"{m.section}: largest |multiplier| {m.largest:.3f} >= 1" for m in results if not m.stable]
     failed += [f"{n['section']}: no estimate ({n['why']})" for n in no_estimate]
     figures: dict = {"fell": fell, "largest_abs": None, "outer": {"largest_abs": None, "stride_pairs": None},

@@ -19,16 +19,16 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from core.errors import UserError
-from host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
-from host.study_options import add_walk_options, spread_off, walk_options
-from host.output import add_json_option, emit_json, result_console, status_console
-from host.outdir import make_out_dir
+from maxloop.core.errors import UserError
+from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
+from maxloop.host.study_options import add_walk_options, spread_off, walk_options
+from maxloop.host.output import add_json_option, emit_json, result_console, status_console
+from maxloop.host.outdir import make_out_dir
 
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from sim.studies.survival import DISTURBANCES
+    from maxloop.sim.studies.survival import DISTURBANCES
 
     p = subparsers.add_parser("survival", help="survival probability under steps, rough floors and pushes",
                               description=__doc__)
@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _sizes(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
-    from sim.studies.survival import DISTURBANCES, parse_sizes
+    from maxloop.sim.studies.survival import DISTURBANCES, parse_sizes
 
     kinds = [k.strip() for k in args.disturbance.split(",") if k.strip()]
     unknown = [k for k in kinds if k not in DISTURBANCES]
@@ -71,12 +71,12 @@ def _sizes(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.plant.params import params_from_mapping
-    from sim.loop.spread import doc_without
-    from sim.studies.basin import fixed_point
-    from sim.studies.executor import Executor, Identity, ResultStore
-    from sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.plant.params import params_from_mapping
+    from maxloop.sim.loop.spread import doc_without
+    from maxloop.sim.studies.basin import fixed_point
+    from maxloop.sim.studies.executor import Executor, Identity, ResultStore
+    from maxloop.sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
 
     sizes = _sizes(args)
     faults = walk_options(args)
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
                                       "walks_per_cpu_s": len(results) / cpu if cpu else None}, indent=2) + "\n")
         written.append(timing)
         if not args.no_plots:
-            from sim.studies.basin_plots import plot_survival
+            from maxloop.sim.studies.basin_plots import plot_survival
             written.append(plot_survival(out_dir / "survival.png", found))
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None

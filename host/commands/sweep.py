@@ -22,11 +22,11 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from core.errors import UserError
-from host.study_options import add_walk_options, spread_off, walk_options
-from host.fwrev import add_firmware_options
-from host.outdir import make_out_dir, new_run_dir
-from host.output import add_json_option
+from maxloop.core.errors import UserError
+from maxloop.host.study_options import add_walk_options, spread_off, walk_options
+from maxloop.host.fwrev import add_firmware_options
+from maxloop.host.outdir import make_out_dir, new_run_dir
+from maxloop.host.output import add_json_option
 
 DEFAULT_SECONDS = 30.0
 DEFAULT_MAX_WALKS = 200
@@ -73,14 +73,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from host.commands.sim import parse_floor
-    from core.config import DEFAULT_PARAMS_PATH, read_toml
-    from sim.loop.spread import doc_without
-    from sim.plant.params import params_from_mapping
-    from sim.studies.sweep import FIGURES, Sweep, parse_axis, write_sweep
-    from host.fwrev import choose_firmware
-    from host.gate import check_names, parse_requirements
-    from host.output import result_console, status_console
+    from maxloop.host.commands.sim import parse_floor
+    from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+    from maxloop.sim.loop.spread import doc_without
+    from maxloop.sim.plant.params import params_from_mapping
+    from maxloop.sim.studies.sweep import FIGURES, Sweep, parse_axis, write_sweep
+    from maxloop.host.fwrev import choose_firmware
+    from maxloop.host.gate import check_names, parse_requirements
+    from maxloop.host.output import result_console, status_console
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
@@ -99,9 +99,9 @@ def run(args: argparse.Namespace) -> int:
     console, status = result_console(args), status_console()
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":
-        from binding.pic import check_available
+        from maxloop.firmware.pic import check_available
         check_available()                 # the image and the shim, before any walk
-    from sim.studies.executor import Identity
+    from maxloop.sim.studies.executor import Identity
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
 
     sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         written = write_sweep(out_dir, result)
         written += write_sweep_extras(args, out_dir, source, choice, gates)
         if not args.no_plots and result.rows:
-            from sim.studies.plots import plot_sweep
+            from maxloop.sim.studies.plots import plot_sweep
             written.append(plot_sweep(out_dir / "sweep.png", result, params))
     except OSError as err:
         raise UserError(f"cannot write the sweep to {out_dir}: {err}",
@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     failed = [g for g in gates if not g["passed"]]
     for g in failed:
         status.print(f"[red]gate failed at {g['point']}: {g['failed']}[/red]")
-    from host.output import emit_json
+    from maxloop.host.output import emit_json
     emit_json(args, json.loads((out_dir / "sweep.json").read_text()))
     if not result.complete:
         status.print(f"[yellow]interrupted: {len(result.rows)} of {result.points} walks done "
@@ -147,8 +147,8 @@ def run(args: argparse.Namespace) -> int:
 
 def gate_rows(rows, requirements, allow_fall: bool) -> list[dict]:
     """The gate of every walk (host/gate.py): its point, passed, and what failed."""
-    from host.gate import describe, gate_summary
-    from sim.studies.sweep import FIGURES
+    from maxloop.host.gate import describe, gate_summary
+    from maxloop.sim.studies.sweep import FIGURES
     out = []
     for row in rows:
         gate = gate_summary(row, requirements, allow_fall, "a sweep row (sweep.csv)")
@@ -161,8 +161,8 @@ def gate_rows(rows, requirements, allow_fall: bool) -> list[dict]:
 
 def write_sweep_extras(args, out_dir: Path, source, choice, gates: list[dict]) -> list[Path]:
     """The gate and the provenance into sweep.json, params.toml beside it (docs/sweep.md)."""
-    from host.provenance import copy_params, firmware_section, provenance
-    from host.run_files import add_to_json
+    from maxloop.host.provenance import copy_params, firmware_section, provenance
+    from maxloop.host.run_files import add_to_json
     prov = provenance(getattr(args, "argv", None), firmware=firmware_section(choice.library, choice.origin),
                       params_path=Path(source))
     add_to_json(out_dir / "sweep.json", {
@@ -174,7 +174,7 @@ def write_sweep_extras(args, out_dir: Path, source, choice, gates: list[dict]) -
 
 def sweep_table(result: Any, params: Any) -> Table:
     """One row per walk; a figure outside the issue's tolerance of the reference in red."""
-    from sim.loop.report import reference_of
+    from maxloop.sim.loop.report import reference_of
 
     refs = {key: reference_of(params, key) for key, _, _ in COLUMNS}
     energy_ref = params.raw.get("energy", {})          # [energy] of the reference: CO2 per step

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from core.errors import UserError
-from core.config import nonneg, parse_section, positive
-from sim.loop.spread import SpreadParams
-from sim.plant.sensors import EncoderParams, FootSwitchParams, GyroParams
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.core.errors import UserError
+from maxloop.core.config import nonneg, parse_section, positive
+from maxloop.sim.loop.spread import SpreadParams
+from maxloop.sim.plant.sensors import EncoderParams, FootSwitchParams, GyroParams
 
 
 @dataclass(frozen=True)

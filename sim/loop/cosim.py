@@ -31,23 +31,23 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from core.errors import UserError
-from binding.firmware import Firmware, State
-from sim.plant.floor import Floor
-from sim.loop.faults import Faults, FaultSpec
-from sim.loop.gait import GaitResult, StepTracker, analyse
-from sim.loop.harness import Sensors, StopRule, Valves
-from sim.loop.launch import initial_state
-from sim.loop.native import NativeLoop, eligible as native_eligible
-from sim.loop.config import LoopConfig
-from sim.loop.spread import ValveJitter, launch_rates, streams
-from sim.plant.params import MaxParams
-from sim.plant.state import InitialState
-from sim.plant.pneumatics import ALL_VALVES
-from sim.plant.robot import BODY_X, BODY_Y, Robot
-from sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, TruthRecorder
-from sim.plant.floor import FloorHeight
-from sim.plant.geometry import FootGeometry
+from maxloop.core.errors import UserError
+from maxloop.firmware.firmware import Firmware, State
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.loop.faults import Faults, FaultSpec
+from maxloop.sim.loop.gait import GaitResult, StepTracker, analyse
+from maxloop.sim.loop.harness import Sensors, StopRule, Valves
+from maxloop.sim.loop.launch import initial_state
+from maxloop.sim.loop.native import NativeLoop, eligible as native_eligible
+from maxloop.sim.loop.config import LoopConfig
+from maxloop.sim.loop.spread import ValveJitter, launch_rates, streams
+from maxloop.sim.plant.params import MaxParams
+from maxloop.sim.plant.state import InitialState
+from maxloop.sim.plant.pneumatics import ALL_VALVES
+from maxloop.sim.plant.robot import BODY_X, BODY_Y, Robot
+from maxloop.sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, TruthRecorder
+from maxloop.sim.plant.floor import FloorHeight
+from maxloop.sim.plant.geometry import FootGeometry
 
 
 class Observer(Protocol):

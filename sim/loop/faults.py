@@ -30,9 +30,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from binding.firmware import Fault, State
-from binding.signals import IN_INNER, IN_OUTER, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER
-from core.errors import UserError
+from maxloop.firmware.firmware import Fault, State
+from maxloop.firmware.signals import IN_INNER, IN_OUTER, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER
+from maxloop.core.errors import UserError
 
 DEFAULT_AT_S = 5.0
 FOOT_BITS = {"outer": IN_OUTER, "inner": IN_INNER}

@@ -35,7 +35,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from sim.loop.config import GaitMetricParams
+from maxloop.sim.loop.config import GaitMetricParams
 
 FALL_KINDS = ("forward", "backward", "knee_collapse", "foot_scuff")
 FEET = ("outer", "inner")

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from binding.firmware import IN_INNER, IN_OUTER, IN_START, State
-from sim.loop.config import LoopConfig
-from sim.loop.gait import StepTracker
-from sim.loop.spread import ValveJitter
-from sim.plant.robot import Robot
-from sim.plant.sensors import FootSwitch, Gyro, QuadratureEncoders
+from maxloop.firmware.firmware import IN_INNER, IN_OUTER, IN_START, State
+from maxloop.sim.loop.config import LoopConfig
+from maxloop.sim.loop.gait import StepTracker
+from maxloop.sim.loop.spread import ValveJitter
+from maxloop.sim.plant.robot import Robot
+from maxloop.sim.plant.sensors import FootSwitch, Gyro, QuadratureEncoders
 
 _IDLE = int(State.IDLE)
 

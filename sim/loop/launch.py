@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from sim.plant.params import LaunchParams, MaxParams
-from sim.plant.state import BodyState, InitialState
+from maxloop.sim.plant.params import LaunchParams, MaxParams
+from maxloop.sim.plant.state import BodyState, InitialState
 
 
 def _rot(a: float, x: float, y: float) -> tuple[float, float]:

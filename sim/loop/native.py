@@ -34,16 +34,16 @@ import numpy as np
 from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
-from binding.firmware import Firmware, State
-from binding.signals import VALVES
-from sim.loop.native_lib import (CHIPMUNK_FUNCTIONS, EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR,
+from maxloop.firmware.firmware import Firmware, State
+from maxloop.firmware.signals import VALVES
+from maxloop.sim.loop.native_lib import (CHIPMUNK_FUNCTIONS, EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR,
                                  ML_MAX_PENDING, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP,
                                  UART_CAP, ChainStruct, LoopStruct, MuscleStruct, library, point)
-from sim.loop.trace import RAW_FIELDS
-from sim.plant.energy import MPA, GasObserver
-from sim.plant.floor import FLOOR_COLLISION_TYPE
-from sim.plant.gas import R_CO2_J_PER_KG_K
-from sim.plant.robot import BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE
+from maxloop.sim.loop.trace import RAW_FIELDS
+from maxloop.sim.plant.energy import MPA, GasObserver
+from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE
+from maxloop.sim.plant.gas import R_CO2_J_PER_KG_K
+from maxloop.sim.plant.robot import BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE
 
 
 VALVE_BITS = len(VALVES)     # a step delays at most one edge per valve bit

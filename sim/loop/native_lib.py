@@ -11,10 +11,10 @@ import ctypes as C
 import os
 from pathlib import Path
 
-from core.errors import UserError
-from sim.plant.blocks import Draws
-from sim.loop.trace import CHUNK_ROWS
-from sim.plant.robot import STATE_FIELDS
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.blocks import Draws
+from maxloop.sim.loop.trace import CHUNK_ROWS
+from maxloop.sim.plant.robot import STATE_FIELDS
 
 # MAXLOOP_NATIVE_SANITIZED=1: the ASan/UBSan build instead (tests/test_loop_native.py runs
 # its walks on it, in a process with the sanitizers' runtime preloaded)

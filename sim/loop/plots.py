@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim.loop.cosim import RunResult  # noqa: E402
-from sim.plant.params import MaxParams  # noqa: E402
+from maxloop.sim.loop.cosim import RunResult  # noqa: E402
+from maxloop.sim.plant.params import MaxParams  # noqa: E402
 
 # One colour per leg in every plot and the animation: outer green, inner red.
 LEG_COLOURS = {"outer": "C2", "inner": "C3"}

@@ -16,9 +16,9 @@ from typing import Any, Iterable, Mapping
 
 from rich.table import Table
 
-from sim.loop.cosim import RunResult
-from sim.plant.params import MaxParams, calibrated_figures
-from sim.loop.trace import DiskColumns, NpzColumns, save_truth
+from maxloop.sim.loop.cosim import RunResult
+from maxloop.sim.plant.params import MaxParams, calibrated_figures
+from maxloop.sim.loop.trace import DiskColumns, NpzColumns, save_truth
 
 
 def merge_sections(sections: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -178,7 +178,7 @@ def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],
             writer.writerows(rows)
     written.append(p)
     if plots:
-        from sim.loop.plots import plot_stick_strip, plot_traces
+        from maxloop.sim.loop.plots import plot_stick_strip, plot_traces
         written.append(plot_traces(out_dir / "traces.png", result, params))
         written.append(plot_stick_strip(out_dir / "stick.png", result, params))
     if isinstance(result.truth, DiskColumns):       # streamed: truth.npz now holds it all,

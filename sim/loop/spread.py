@@ -30,9 +30,9 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from core.config import between, positive
-from core.errors import UserError
-from sim.plant.blocks import Draws
+from maxloop.core.config import between, positive
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.blocks import Draws
 
 SOURCES = ("launch", "bounce", "valve", "floor")
 DELAY_BLOCK = 256           # valve delays drawn at a time (ValveJitter)

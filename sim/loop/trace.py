@@ -21,11 +21,11 @@ from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
-from core.errors import UserError
-from sim.plant.blocks import Rows
-from sim.plant.floor import FloorHeight
-from sim.plant.geometry import FootGeometry, bisection_error_rad
-from sim.plant.robot import TRUTH_ROW
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.blocks import Rows
+from maxloop.sim.plant.floor import FloorHeight
+from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
+from maxloop.sim.plant.robot import TRUTH_ROW
 
 # name: unit, meaning. The order is the file's order.
 TRUTH_COLUMNS: dict[str, tuple[str, str]] = {

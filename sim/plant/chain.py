@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.plant.params import MaxParams
+from maxloop.sim.plant.params import MaxParams
 
 
 @dataclass(frozen=True)

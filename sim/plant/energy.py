@@ -24,8 +24,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from sim.plant.blocks import Rows
-from sim.plant.gas import GasParams, GasSystem, gas_params_of
+from maxloop.sim.plant.blocks import Rows
+from maxloop.sim.plant.gas import GasParams, GasSystem, gas_params_of
 
 MPA = 1.0e6
 

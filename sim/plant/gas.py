@@ -34,10 +34,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from binding import signals
-from binding.signals import bit_number
-from core.config import DEFAULT_PARAMS_PATH, check_keys
-from core.errors import UserError
+from maxloop.firmware import signals
+from maxloop.firmware.signals import bit_number
+from maxloop.core.config import DEFAULT_PARAMS_PATH, check_keys
+from maxloop.core.errors import UserError
 
 R_CO2_J_PER_KG_K = 188.9
 """Specific gas constant of CO2: R_universal 8.314 J/(mol K) / M 0.04401 kg/mol."""

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from sim.plant.params import MaxParams
+    from maxloop.sim.plant.params import MaxParams
 
 
 def bisection_error_rad(body_a, outer_a, inner_a):

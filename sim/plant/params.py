@@ -18,9 +18,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, get_type_hints
 
-from core.config import (DEFAULT_PARAMS_PATH, anyval, between, check_keys, check_sections, nonneg,
+from maxloop.core.config import (DEFAULT_PARAMS_PATH, anyval, between, check_keys, check_sections, nonneg,
                          parse_section, positive, read_toml)
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 
 # ---- the published sections -------------------------------------------------------------------

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import math
 
-from binding.signals import ALL_VALVES  # noqa: F401  (re-exported)
-from binding.signals import VALVE_BACK as BACK
-from binding.signals import VALVE_FRONT as FRONT
-from binding.signals import VALVE_LATCH_INNER as LATCH_INNER
-from binding.signals import VALVE_LATCH_OUTER as LATCH_OUTER
-from sim.plant.params import MaxParams
+from maxloop.firmware.signals import ALL_VALVES  # noqa: F401  (re-exported)
+from maxloop.firmware.signals import VALVE_BACK as BACK
+from maxloop.firmware.signals import VALVE_FRONT as FRONT
+from maxloop.firmware.signals import VALVE_LATCH_INNER as LATCH_INNER
+from maxloop.firmware.signals import VALVE_LATCH_OUTER as LATCH_OUTER
+from maxloop.sim.plant.params import MaxParams
 
 
 class Pneumatics:

@@ -30,13 +30,13 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
-from sim.plant.chain import ChainLinkage
-from sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
-from sim.plant.geometry import FootGeometry, bisection_error_rad
-from sim.plant.state import BodyState, InitialState
-from sim.plant.muscle import MuscleModel
-from sim.plant.params import MaxParams
-from sim.plant.pneumatics import Pneumatics
+from maxloop.sim.plant.chain import ChainLinkage
+from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
+from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
+from maxloop.sim.plant.state import BodyState, InitialState
+from maxloop.sim.plant.muscle import MuscleModel
+from maxloop.sim.plant.params import MaxParams
+from maxloop.sim.plant.pneumatics import Pneumatics
 
 FOOT_OUTER_COLLISION_TYPE = 2
 FOOT_INNER_COLLISION_TYPE = 3

@@ -8,6 +8,6 @@
     sweeps   continuation in a parameter, attractors and the k sweep
     match    k and gamma for a changed body at a target step length and time
 """
-from sim.pointmass.params import PointMassParams, ReferenceCycle, load_params, load_reference_cycle
+from maxloop.sim.pointmass.params import PointMassParams, ReferenceCycle, load_params, load_reference_cycle
 
 __all__ = ["PointMassParams", "ReferenceCycle", "load_params", "load_reference_cycle"]

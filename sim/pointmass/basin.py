@@ -16,8 +16,8 @@ from itertools import product
 
 import numpy as np
 
-from sim.pointmass.params import PointMassParams
-from sim.pointmass.stepmap import step
+from maxloop.sim.pointmass.params import PointMassParams
+from maxloop.sim.pointmass.stepmap import step
 
 SINK = -1
 

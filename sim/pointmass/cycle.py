@@ -5,8 +5,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sim.pointmass.params import PointMassParams
-from sim.pointmass.stepmap import step
+from maxloop.sim.pointmass.params import PointMassParams
+from maxloop.sim.pointmass.stepmap import step
 
 NEWTON_TOL = 1e-10      # |P^n(z) - z| at convergence (scaled units)
 JACOBIAN_STEP = 1e-6    # central finite-difference step on z

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import root
 
-from sim.pointmass.cycle import Gait, NoCycle, gait
-from sim.pointmass.params import PointMassParams
+from maxloop.sim.pointmass.cycle import Gait, NoCycle, gait
+from maxloop.sim.pointmass.params import PointMassParams
 
 MATCH_TOL = 1e-8        # residual on step length and step time (scaled units)
 

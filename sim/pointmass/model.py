@@ -19,7 +19,7 @@ from math import cos, sin
 
 import numpy as np
 
-from sim.pointmass.params import PointMassParams
+from maxloop.sim.pointmass.params import PointMassParams
 
 # Stance-phase state vector x = (theta, phi, theta_rate, phi_rate).
 

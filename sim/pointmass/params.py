@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.config import CONFIG_DIR, read_toml
-from core.errors import UserError
+from maxloop.core.config import CONFIG_DIR, read_toml
+from maxloop.core.errors import UserError
 
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "pointmass.toml"
 

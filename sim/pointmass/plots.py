@@ -11,9 +11,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from core.errors import UserError  # noqa: E402
-from sim.pointmass.params import PointMassParams  # noqa: E402
-from sim.pointmass.stepmap import step  # noqa: E402
+from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.sim.pointmass.params import PointMassParams  # noqa: E402
+from maxloop.sim.pointmass.stepmap import step  # noqa: E402
 
 
 def save(fig: Any, path: Path) -> Path:

@@ -18,8 +18,8 @@ from math import pi
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from sim.pointmass.model import heel_strike, stance_rhs
-from sim.pointmass.params import PointMassParams
+from maxloop.sim.pointmass.model import heel_strike, stance_rhs
+from maxloop.sim.pointmass.params import PointMassParams
 
 RTOL = 1e-10
 ATOL = 1e-10

@@ -8,9 +8,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from sim.pointmass.cycle import Gait, NoCycle, gait
-from sim.pointmass.params import PointMassParams
-from sim.pointmass.stepmap import step
+from maxloop.sim.pointmass.cycle import Gait, NoCycle, gait
+from maxloop.sim.pointmass.params import PointMassParams
+from maxloop.sim.pointmass.stepmap import step
 
 SWEEPABLE = ("hip_spring", "body_mass", "body_length", "foot_mass", "slope_rad")
 # Largest continuation step per parameter: bigger jumps can land Newton on the other

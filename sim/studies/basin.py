@@ -37,10 +37,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from core.errors import UserError
-from sim.loop.spread import without_spread
-from sim.plant.floor import Floor
-from sim.studies.endstate import SECTION_HEIGHT_M, EndState, section_crossings, walk_in_progress
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.spread import without_spread
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.studies.endstate import SECTION_HEIGHT_M, EndState, section_crossings, walk_in_progress
 
 OUTCOMES = ("walks", "survives", "falls_forward_scuff", "falls_forward", "falls_backward",
             "knee_collapse", "stops")
@@ -130,7 +130,7 @@ def walk_from(spec: StartSpec) -> dict[str, Any]:
 # ---- the fixed point ---------------------------------------------------------------------
 def fixed_point(doc: Mapping[str, Any], source: str, seconds: float = 30.0, seed: int = 0) -> EndState:
     """The mean section state over the second half of a walk from the push launch."""
-    from sim.studies.sweep import cosim_at
+    from maxloop.sim.studies.sweep import cosim_at
 
     result = cosim_at(without_spread(doc), source, {}, seed=seed, launch="push").run(max_time_s=seconds)
     if result.gait.fell:
@@ -295,7 +295,7 @@ def map_section(doc: Mapping[str, Any], source: str, section: Section, fixed: En
                 max_strides: int = 10, seed: int = 0, faults: tuple = ()) -> BasinResult:
     """The basin section: `stream(keyed specs)` walks them (an Executor's stream with its
     store) and returns key -> result."""
-    from sim.plant.params import params_from_mapping
+    from maxloop.sim.plant.params import params_from_mapping
 
     params_from_mapping(doc, source)           # a bad file is refused before any walk
     result = BasinResult(section, fixed, {})

@@ -6,8 +6,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from sim.loop.plots import plt, save_figure
-from sim.studies.basin import OUTCOMES, BasinResult
+from maxloop.sim.loop.plots import plt, save_figure
+from maxloop.sim.studies.basin import OUTCOMES, BasinResult
 
 COLOURS = {"walks": "#b9e3b0", "survives": "#e8f1b0", "falls_forward_scuff": "#f4b6a6",
            "falls_forward": "#e07b67", "falls_backward": "#9fc3e8", "knee_collapse": "#c9a3d9",

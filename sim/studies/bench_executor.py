@@ -13,9 +13,9 @@ from __future__ import annotations
 import statistics
 import time
 
-from core.config import DEFAULT_PARAMS_PATH, read_toml
-from sim.studies.basin import Section, fixed_point, map_section, walk_from
-from sim.studies.executor import Executor, Identity, default_jobs
+from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
+from maxloop.sim.studies.basin import Section, fixed_point, map_section, walk_from
+from maxloop.sim.studies.executor import Executor, Identity, default_jobs
 
 GRID = 12
 STRIDES = 10

@@ -29,7 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 SECTION_HEIGHT_M = 0.003
 SECTION_FOOT = "outer"          # the swing foot whose heel strikes are the section
@@ -102,8 +102,8 @@ def leg_angles(params, interleg_rad: float, height_m: float = SECTION_HEIGHT_M) 
 
 def start_state(params, end: EndState):
     """The plant's InitialState on the section at `end` (sim/plant/state.py)."""
-    from sim.loop.launch import state_from_launch
-    from sim.plant.params import LaunchParams
+    from maxloop.sim.loop.launch import state_from_launch
+    from maxloop.sim.plant.params import LaunchParams
 
     stance, swing = leg_angles(params, end.interleg_rad)
     lp = LaunchParams(stance=STANCE_FOOT, stance_leg_angle_rad=stance, swing_leg_angle_rad=swing,
@@ -119,9 +119,9 @@ def walk_in_progress(doc: Mapping[str, Any], source: str, end: EndState, **cosim
     progress. The launch's LATCH_OUTER pulse would release the coming stance knee (module
     text), so the valve is masked until the pulse is over; `cosim_kw` go to the Cosim (seed,
     floor, faults). Returns the Cosim, ready for its next `run`."""
-    from sim.plant.params import params_from_mapping
-    from sim.plant.pneumatics import ALL_VALVES, LATCH_OUTER
-    from sim.studies.sweep import cosim_at
+    from maxloop.sim.plant.params import params_from_mapping
+    from maxloop.sim.plant.pneumatics import ALL_VALVES, LATCH_OUTER
+    from maxloop.sim.studies.sweep import cosim_at
 
     start = start_state(params_from_mapping(doc, source), end)
     c = cosim_at(doc, source, {}, initial=start, valve_mask=ALL_VALVES & ~LATCH_OUTER, **cosim_kw)

@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence, TypeVar
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 A = TypeVar("A")
 R = TypeVar("R")
@@ -82,7 +82,7 @@ class Identity:
            library: str | os.PathLike[str] | None = "default") -> "Identity":
         """The client's identity; `library="default"` is the binding's build/host library."""
         if library == "default":
-            from binding.firmware import LIBRARY_PATH
+            from maxloop.firmware.firmware import LIBRARY_PATH
             library = LIBRARY_PATH
         lib = str(Path(library).resolve()) if library is not None else None
         par = str(Path(params).resolve()) if params is not None else None

@@ -48,7 +48,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from core.errors import UserError
+from maxloop.core.errors import UserError
 
 DAMPING_TRIALS = (0.1, 1.0, 10.0)
 START_DAMPING = 1e-2

@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib.ticker
 import numpy as np
 
-from sim.loop.plots import plt, save_figure
-from sim.loop.report import reference_of
-from sim.plant.params import MaxParams
-from sim.studies.stability import END_STATE_SCALE, NOISE_FLOOR_FACTOR, SKIP_STRIDES, stride_states
-from sim.studies.sweep import SweepResult
+from maxloop.sim.loop.plots import plt, save_figure
+from maxloop.sim.loop.report import reference_of
+from maxloop.sim.plant.params import MaxParams
+from maxloop.sim.studies.stability import END_STATE_SCALE, NOISE_FLOOR_FACTOR, SKIP_STRIDES, stride_states
+from maxloop.sim.studies.sweep import SweepResult
 
 
 # The panels of a sweep plot: (summary key, label with unit).

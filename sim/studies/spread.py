@@ -17,7 +17,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from sim.loop.spread import SOURCES, doc_without
+from maxloop.sim.loop.spread import SOURCES, doc_without
 
 FIGURES = (("interleg_rad", "end_interleg_rad"),
            ("interleg_rate_rad_s", "end_interleg_rate_rad_s"),
@@ -40,7 +40,7 @@ class SpreadWalk:
 
 def walk_end_states(spec: SpreadWalk) -> dict[str, Any]:
     """The end states of the walk's steps after the launch's skipped steps, and its fall."""
-    from sim.studies.sweep import cosim_at
+    from maxloop.sim.studies.sweep import cosim_at
 
     doc = doc_without(spec.doc, [s for s in SOURCES if s not in spec.sources])
     cosim = cosim_at(doc, spec.source, {}, seed=spec.seed)
@@ -54,7 +54,7 @@ def spread_table(doc: Mapping[str, Any], source: str, seeds: Sequence[int], seco
                  jobs: int | None = None, progress: Callable[[int, int], None] | None = None,
                  sets: Sequence[tuple[str, tuple[str, ...]]] = SETS) -> list[dict[str, Any]]:
     """One row per set: name, walks, falls, steps and per figure (mean, s.d.) over the steps."""
-    from sim.studies.executor import map_walks
+    from maxloop.sim.studies.executor import map_walks
 
     specs = [SpreadWalk(doc, source, sources, seed, seconds) for _, sources in sets for seed in seeds]
     walks = list(map_walks(walk_end_states, specs, jobs, progress))

@@ -32,10 +32,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from core.errors import UserError
-from sim.loop.spread import without_spread
-from sim.studies.sweep import check_points, cosim_at
-from sim.studies.executor import Identity, map_walks
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.spread import without_spread
+from maxloop.sim.studies.sweep import check_points, cosim_at
+from maxloop.sim.studies.executor import Identity, map_walks
 
 END_STATE = ("end_interleg_rad", "end_interleg_rate_rad_s", "end_body_rate_rad_s")
 # Each end-state component in units of its reference tolerance (issue 4: +-0.05 rad,
@@ -75,7 +75,7 @@ def launch_points(doc: Mapping[str, Any], launches: int, spread: float, seed: in
 
 def walk_launch(args: tuple) -> Walk:
     """Worker: one closed-loop walk from a changed push launch (picklable arguments)."""
-    from binding.pic import firmware_for
+    from maxloop.firmware.pic import firmware_for
 
     doc, source, point, seconds, lib, faults, target = args
     result = cosim_at(without_spread(doc), source, point, launch="push", faults=faults,

@@ -36,11 +36,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from core.errors import UserError
-from sim.loop.spread import without_spread
-from sim.plant.floor import Floor
-from sim.studies.basin import SCALE
-from sim.studies.endstate import EndState, walk_in_progress
+from maxloop.core.errors import UserError
+from maxloop.sim.loop.spread import without_spread
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.studies.basin import SCALE
+from maxloop.sim.studies.endstate import EndState, walk_in_progress
 
 DISTURBANCES: dict[str, dict[str, Any]] = {
     "step_down": {"sizes": (0.0, 0.002, 0.004, 0.006, 0.008, 0.010, 0.015), "unit": "mm", "scale": 1e3,

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from core.errors import UserError
-from sim.plant.floor import Floor
-from sim.studies.executor import Identity, map_walks
+from maxloop.core.errors import UserError
+from maxloop.sim.plant.floor import Floor
+from maxloop.sim.studies.executor import Identity, map_walks
 
 FIRMWARE_PREFIX = "firmware."
 FLOOR_PREFIX = "floor."
@@ -120,7 +120,7 @@ def apply_point(doc: Mapping[str, Any], point: Mapping[str, float]) -> tuple[dic
 
     A name must already be a number in the document (or a firmware parameter): a sweep
     changes values, it does not add keys."""
-    from binding.firmware import FirmwareParams
+    from maxloop.firmware.firmware import FirmwareParams
 
     out = copy.deepcopy(dict(doc))
     firmware: dict[str, int] = {}
@@ -187,9 +187,9 @@ def floor_of(point: Mapping[str, float], floor: Floor, seed: int) -> Floor:
 def check_points(doc: Mapping[str, Any], points: Sequence[Mapping[str, float]],
                  source: str, firmware_lib: str | None = None) -> None:
     """Refuse the sweep before any walk if one of its points is not a valid parameter set."""
-    from binding.firmware import Firmware, ParameterRefused
-    from sim.loop.config import loop_config_from_dict
-    from sim.plant.params import params_from_mapping
+    from maxloop.firmware.firmware import Firmware, ParameterRefused
+    from maxloop.sim.loop.config import loop_config_from_dict
+    from maxloop.sim.plant.params import params_from_mapping
 
     floors = [name for name in (points[0] if points else ()) if name in FLOOR_AXES]
     if len(floors) > 1:
@@ -238,13 +238,13 @@ def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float],
              firmware_lib: str | None = None, **cosim_kw: Any):
     """The closed loop (sim.loop.cosim.Cosim) of the document with the point's values applied,
     running `firmware_lib` if given."""
-    from sim.loop.cosim import Cosim
-    from sim.loop.config import loop_config_from_dict
-    from sim.plant.params import params_from_mapping
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.config import loop_config_from_dict
+    from maxloop.sim.plant.params import params_from_mapping
 
     changed, firmware = apply_point(doc, point)
     if firmware_lib is not None:
-        from binding.firmware import Firmware
+        from maxloop.firmware.firmware import Firmware
         cosim_kw["firmware"] = Firmware(library=firmware_lib)
     return Cosim(params_from_mapping(changed, source), loop_config_from_dict(changed, source),
                  firmware_params=firmware or None, **cosim_kw)
@@ -252,10 +252,10 @@ def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float],
 
 def walk_point(spec: WalkSpec) -> dict[str, Any]:
     """One walk: the point's values, then the figures of FIGURES (None where undefined)."""
-    from sim.plant.energy import GasObserver
-    from sim.loop.report import build_summary, lookup
+    from maxloop.sim.plant.energy import GasObserver
+    from maxloop.sim.loop.report import build_summary, lookup
 
-    from binding.pic import firmware_for
+    from maxloop.firmware.pic import firmware_for
 
     cosim = cosim_at(spec.doc, spec.source, without_faults(spec.point), seed=spec.seed,
                      launch=spec.launch, floor=spec.floor, observers=[GasObserver()],
@@ -277,7 +277,7 @@ def without_faults(point: Mapping[str, float]) -> dict[str, float]:
 def faults_at(faults: Sequence[Any], point: Mapping[str, float]) -> tuple:
     """The injected faults with the point's `fault.KIND.KEY` values applied; a kind swept but
     not injected joins with its defaults (a UserError if it needs a name, e.g. foot=)."""
-    from sim.loop.faults import parse_fault, with_value
+    from maxloop.sim.loop.faults import parse_fault, with_value
 
     out = list(faults)
     for name, value in point.items():

@@ -7,8 +7,8 @@ OUT=$(mktemp -d)
 .venv/bin/python - "$OUT/run" <<'PY'
 import sys
 from pathlib import Path
-from host.animate import write_walk_gif
-from sim.plant.params import load_params
+from maxloop.host.animate import write_walk_gif
+from maxloop.sim.plant.params import load_params
 run = Path(sys.argv[1])
 write_walk_gif(Path("docs/img/walk.gif"), run / "truth.npz", load_params(run / "params.toml"), seconds=4.0, fps=12)
 PY

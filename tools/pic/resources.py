@@ -39,8 +39,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from host.gpsim import GpsimError, GpsimScript, TCY_HZ  # noqa: E402
-from host.pic_eeprom import BLOCK_BYTES, PARAMS, EepromParams, block  # noqa: E402  (params_list.h)
+from maxloop.host.gpsim import GpsimError, GpsimScript, TCY_HZ  # noqa: E402
+from maxloop.host.pic_eeprom import BLOCK_BYTES, PARAMS, EepromParams, block  # noqa: E402  (params_list.h)
 
 PROGRAM_WORDS = 8192
 RAM_BYTES = 368

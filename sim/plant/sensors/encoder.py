@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.config import at_least
+from maxloop.core.config import at_least
 
 TWO_PI = 2.0 * math.pi
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.config import nonneg, positive
-from sim.plant.blocks import Draws
+from maxloop.core.config import nonneg, positive
+from maxloop.sim.plant.blocks import Draws
 
 LEVEL_BLOCK = 256
 

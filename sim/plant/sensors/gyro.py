@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.config import at_least, nonneg, positive
-from sim.plant.blocks import Draws
+from maxloop.core.config import at_least, nonneg, positive
+from maxloop.sim.plant.blocks import Draws
 
 _NOISE_BLOCK = 4096  # normal deviates drawn at a time: one numpy call per 4 s of walking
 
