@@ -34,6 +34,17 @@ DEFAULT_PARAMETERS = ("muscle_fit.stiffness_per_mpa_n_m", "muscle_fit.end_stiffn
 RELATIVE_STEP = 0.03
 DEFAULT_STEPS = {"body.com_forward_m": 0.0005}
 MIN_STEPS_PER_STANCE = 3
+# The model's figures of a point are the mean over AVERAGE_WALKS walks: at the point and at
+# AVERAGE_WALKS - 1 points JITTER_Z units of z around it (fixed, seeded directions). A walk's
+# figures are a rough function of its parameters: the 1 ms physics step and firmware tick make
+# heel strikes jump, so a change of 3e-6 of the stiffness raises the cost at the truth from
+# 0.3 to 98 over 128 residuals, and single walks 0.01 units apart scatter by about a standard
+# error per figure, independently. The mean of K such walks scatters sqrt(K) less, which is
+# what the central differences and the probes of the model's noise then see (docs/fit.md,
+# "A smooth objective"). The jitter itself (0.03 % of a 3 % step) is far below any s.d.
+AVERAGE_WALKS = 4
+JITTER_Z = 0.01
+JITTER_SEED = 23
 SPEC_FIX = ("give --fit SECTION.KEY or SECTION.KEY:STEP, a number of the parameter file "
             "(e.g. --fit muscle_fit.preload_m --fit body.com_forward_m:0.0005; docs/fit.md)")
 
@@ -279,8 +290,10 @@ class FitResult:
     covariance: np.ndarray
     comparison: Comparison
     log: Log
-    start_figures: StepFigures
-    fitted_figures: StepFigures
+    start_figures: StepFigures                  # the walk at the start point itself (plots)
+    fitted_figures: StepFigures                 # the walk at the fitted point itself
+    start_vector: np.ndarray                    # the model's figures at the start, averaged
+    fitted_vector: np.ndarray                   # ... and at the fitted point
     lsq: Any                                    # sim.studies.least_squares.LeastSquaresResult
     walks: int
     wall_s: float
@@ -295,7 +308,7 @@ class FitResult:
         """Per figure: the log's mean and standard error, the start and fitted model's mean,
         the residuals in standard errors and their sum of squares."""
         c = self.comparison
-        start, fitted = c.model_vector(self.start_figures), c.model_vector(self.fitted_figures)
+        start, fitted = self.start_vector, self.fitted_vector
         out = {}
         for key in c.keys:
             s = c.slices[key]
@@ -321,7 +334,7 @@ class Fitter:
 
     def __init__(self, log: Log, doc: Mapping[str, Any], source: str,
                  parameters: Sequence[FitParameter], *, seed: int = 0, launch: str = "push",
-                 firmware_lib: str | None = None) -> None:
+                 firmware_lib: str | None = None, average: int = AVERAGE_WALKS) -> None:
         check_unique(parameters)
         self.log, self.doc, self.source = log, doc, source
         self.parameters = tuple(parameters)
@@ -330,6 +343,9 @@ class Fitter:
             raise UserError(f"{len(self.comparison.mean)} figures cannot determine "
                             f"{len(self.parameters)} parameters", "fit fewer parameters")
         self.seed, self.launch, self.firmware_lib = seed, launch, firmware_lib
+        if average < 1:
+            raise UserError(f"--average {average} is not a count of walks", "give 1 or more")
+        self.jitter = jitter_offsets(len(self.parameters), average)
         self._cache: dict[tuple, tuple[StepFigures | None, str]] = {}
         self.walks = 0
         from maxloop.sim.studies.sweep import check_points
@@ -359,9 +375,9 @@ class Fitter:
         wall0 = time.perf_counter()
 
         def evaluate(points: Sequence[np.ndarray], what: str) -> list:
-            keys = [tuple(np.round(z, 12)) for z in points]
-            todo = [(k, z) for k, z in zip(keys, points) if k not in self._cache]
-            specs = [self.spec(z) for _, z in todo]
+            walks = {_key(z + d): z + d for z in points for d in self.jitter}
+            todo = [(k, w) for k, w in walks.items() if k not in self._cache]
+            specs = [self.spec(w) for _, w in todo]
 
             def tick(done: int, total: int) -> None:
                 if progress:
@@ -369,20 +385,54 @@ class Fitter:
             for (k, _), res in zip(todo, executor.map(walk_model, specs, tick)):
                 self._cache[k] = res
             self.walks += len(todo)
-            return [self.comparison.residuals(self._cache[k][0]) for k in keys]
+            return [self.residuals_at(z) for z in points]
 
         lsq = levenberg_marquardt(evaluate, len(self.parameters), max_iterations=max_iterations,
                                   data_covariance=self.comparison.covariance, log=log)
         steps = np.array([p.step for p in self.parameters])
         values = np.array([p.value(v) for p, v in zip(self.parameters, lsq.z)])
         cov = lsq.covariance_z * np.outer(steps, steps)
-        start = self._cache[tuple(np.round(np.zeros(len(steps)), 12))][0]
-        fitted = self._cache[tuple(np.round(lsq.z, 12))][0]
+        z0 = np.zeros(len(steps))
+        start, fitted = self._cache[_key(z0)][0], self._cache[_key(lsq.z)][0]
+        start_vector, fitted_vector = self.model_vector_at(z0), self.model_vector_at(lsq.z)
         assert start is not None and fitted is not None
+        assert start_vector is not None and fitted_vector is not None
         return FitResult(
             parameters=self.parameters, values=values, sd=np.sqrt(np.abs(np.diag(cov))),
             covariance=cov, comparison=self.comparison, log=self.log, start_figures=start,
-            fitted_figures=fitted, lsq=lsq, walks=self.walks, wall_s=time.perf_counter() - wall0,
+            fitted_figures=fitted, start_vector=start_vector, fitted_vector=fitted_vector, lsq=lsq, walks=self.walks, wall_s=time.perf_counter() - wall0,
             settings={"params": self.source, "seed": self.seed, "launch": self.launch,
                       "skip_steps": self.log.figures.skipped_steps, "steps": self.log.figures.steps,
-                      "max_iterations": max_iterations})
+                      "max_iterations": max_iterations, "average_walks": len(self.jitter)})
+
+    def model_vector_at(self, z: np.ndarray) -> np.ndarray | None:
+        """The model's figures at z: the mean over the walks at z + each jitter offset (None if
+        one of them could not be compared: it fell or stopped)."""
+        vectors = []
+        for d in self.jitter:
+            figs = self._cache[_key(z + d)][0]
+            if figs is None:
+                return None
+            vectors.append(self.comparison.model_vector(figs))
+        return np.mean(vectors, axis=0)
+
+    def residuals_at(self, z: np.ndarray) -> np.ndarray | None:
+        v = self.model_vector_at(z)
+        if v is None:
+            return None
+        r = (v - self.comparison.mean) / self.comparison.error
+        return r if np.all(np.isfinite(r)) else None
+
+
+def _key(z: np.ndarray) -> tuple:
+    return tuple(np.round(z, 12))
+
+
+def jitter_offsets(p: int, k: int) -> list[np.ndarray]:
+    """The point itself and k - 1 offsets of JITTER_Z units in fixed random directions."""
+    rng = np.random.default_rng(JITTER_SEED)
+    out = [np.zeros(p)]
+    for _ in range(k - 1):
+        u = rng.normal(size=p)
+        out.append(JITTER_Z * u / math.sqrt(math.fsum((u * u).tolist())))
+    return out

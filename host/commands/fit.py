@@ -19,6 +19,7 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from maxloop.core.errors import UserError
+from maxloop.host.fit import AVERAGE_WALKS
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_json_option
@@ -46,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed of the model's walks (default 0)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="how the model's walks start (default push)")
+    p.add_argument("--average", type=int, default=AVERAGE_WALKS, metavar="K",
+                   help="the model's figures of a point: the mean of K walks at and just around it "
+                        "(default %(default)s); 1: one walk")
     p.add_argument("--max-iterations", type=int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
                    help=f"Levenberg-Marquardt iterations at most (default {DEFAULT_MAX_ITERATIONS})")
     add_walk_options(p, inject=False)
@@ -70,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
     walk_options(args)
     if args.max_iterations < 1:
         raise UserError(f"--max-iterations {args.max_iterations} is not a count", "give 1 or more")
+    if args.average < 1:
+        raise UserError(f"--average {args.average} is not a count of walks", "give 1 or more")
     if args.skip_steps is not None and args.skip_steps < 0:
         raise UserError(f"--skip-steps {args.skip_steps} is not a count", "give 0 or more")
     source = args.params or DEFAULT_PARAMS_PATH
@@ -84,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
     console, status = result_console(args), status_console()
     choice = choose_firmware(args, log=status.print)
     fitter = Fitter(log, doc, str(source), parameters, seed=args.seed, launch=args.launch,
-                    firmware_lib=str(choice.library))
+                    firmware_lib=str(choice.library),
+                    average=args.average)
     if args.out is not None:
         make_out_dir(args.out)
     out_dir = args.out or new_run_dir(RUNS_DIR, "fit-")

@@ -99,7 +99,55 @@ class LeastSquaresResult:
 
 
 def _cost(r: np.ndarray | None) -> float:
-    return float(r @ r) if r is not None and np.all(np.isfinite(r)) else math.inf
+    return exact_dot(r, r) if r is not None and np.all(np.isfinite(r)) else math.inf
+
+
+# ---- the search's arithmetic, the same on every machine --------------------------------------
+# The search's path (which step is taken, where the next walks go) is computed without BLAS:
+# OpenBLAS picks its kernel by CPU (OPENBLAS_CORETYPE), and its kernels add a dot product's
+# terms in different orders, so `J.T @ J` and `solve` differ in the last bit between them. On
+# this objective a last-bit change of a candidate point moves a heel strike by a millisecond
+# and its figures by a standard error, and the fits under the Zen and SkylakeX kernels ended
+# 2.9 s.d. apart (the recovery test passed under one and failed under the other). A sum of
+# products rounded once (math.fsum of the exactly rounded products) and a Cholesky solve in
+# Python floats (IEEE double, one order) give the same bits on every x86-64 CPU.
+def exact_dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum(a * b), correctly rounded: independent of the order of the terms."""
+    return math.fsum((np.asarray(a, dtype=float) * np.asarray(b, dtype=float)).tolist())
+
+
+def normal_equations(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(J'J, J'r), each entry an exact_dot."""
+    p = J.shape[1]
+    A = np.empty((p, p))
+    for i in range(p):
+        for j in range(i, p):
+            A[i, j] = A[j, i] = exact_dot(J[:, i], J[:, j])
+    return A, np.array([exact_dot(J[:, i], r) for i in range(p)])
+
+
+def solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x of A x = b for a symmetric positive definite A (the damped normal equations: the
+    damping keeps them definite), by Cholesky in a fixed order of Python float operations."""
+    n = len(b)
+    a = [[float(v) for v in row] for row in A]
+    low = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            s = a[i][j] - math.fsum(low[i][k] * low[j][k] for k in range(j))
+            if i == j:
+                if not s > 0.0:
+                    raise np.linalg.LinAlgError("not positive definite")
+                low[i][i] = math.sqrt(s)
+            else:
+                low[i][j] = s / low[j][j]
+    y = [0.0] * n
+    for i in range(n):
+        y[i] = (float(b[i]) - math.fsum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+    x = [0.0] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - math.fsum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+    return np.array(x)
 
 
 def jacobian(evaluate: Evaluate, z: np.ndarray, r0: np.ndarray) -> tuple[np.ndarray, int]:
@@ -140,7 +188,7 @@ def _covariance(J: np.ndarray, cost: float) -> tuple[np.ndarray, np.ndarray, flo
 def _inverse(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """((J'J)^-1, determined): nan rows and columns for a parameter in a direction the
     residuals do not see (a column of zeros, or columns in proportion)."""
-    A = J.T @ J
+    A, _ = normal_equations(J, np.zeros(len(J)))
     w, v = np.linalg.eigh(A)
     tiny = w <= 1e-12 * max(float(w.max()), 1e-300)
     determined = ~np.any(np.abs(v[:, tiny]) > 1e-6, axis=1) if tiny.any() else np.ones(len(A), bool)
@@ -189,12 +237,11 @@ def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarr
     walks += n
     converged, reason = False, f"{max_iterations} iterations"
     for it in range(1, max_iterations + 1):
-        A = J.T @ J
-        g = J.T @ r
+        A, g = normal_equations(J, r)
         D = np.diag(np.maximum(np.diag(A), 1e-12))
         while True:
             trials = [damping * f for f in DAMPING_TRIALS]
-            steps = [-np.linalg.solve(A + lam * D, g) for lam in trials]
+            steps = [-solve_spd(A + lam * D, g) for lam in trials]
             rs = evaluate([z + dz for dz in steps], "step")
             walks += len(rs)
             costs = [_cost(x) for x in rs]
@@ -252,5 +299,5 @@ def probe_points(z: np.ndarray) -> list[np.ndarray]:
     out = []
     for _ in range(max(NOISE_PROBES, 2 * len(z))):
         u = rng.normal(size=len(z))
-        out.append(z + NOISE_PROBE_SIZE * u / np.linalg.norm(u))
+        out.append(z + NOISE_PROBE_SIZE * u / math.sqrt(exact_dot(u, u)))
     return out
