@@ -72,8 +72,25 @@ pil: $(PIL_LIB)
 $(PIL_LIB): host/pil/pil_shim.cc host/pil/pil_shim.h host/pil/build.sh tools/pic/setup_toolchain.sh
 	host/pil/build.sh
 
+# The BLAS-sensitive tests again under each OpenBLAS kernel: the fit's (the only ones whose
+# verdict changed with the kernel when the suite was run under each; README "The same
+# results on every machine"). A kernel this CPU cannot run (SkylakeX needs AVX-512) is left
+# out with a line that says so, and Sandybridge, which adds in another order than Haswell and
+# Zen (these two add alike), runs in its place; the fit's multi-fit tests are in the main run.
+BLAS_KERNELS := Haswell SkylakeX Zen
+BLAS_STAND_IN := Sandybridge
+BLAS_TESTS   := tests/test_fit.py
+
 test: venv lib firmware pil browser
 	$(VPY) -m pytest -n 2 -q
+	@for k in $(BLAS_KERNELS); do \
+	  if ! OPENBLAS_CORETYPE=$$k $(VPY) -c "import numpy as n; n.ones((300, 300)) @ n.ones((300, 300))" 2>/dev/null; then \
+	    echo "BLAS kernel $$k: this CPU cannot run it; $(BLAS_STAND_IN) in its place"; \
+	    k=$(BLAS_STAND_IN); fi; \
+	  echo "BLAS kernel $$k: $(BLAS_TESTS)"; \
+	  OPENBLAS_CORETYPE=$$k $(VPY) -m pytest -n 2 -q -p no:cacheprovider \
+	    -k "not every_blas_kernel and not error_bars_hold and not telemetry_figures" $(BLAS_TESTS) || exit 1; \
+	done
 
 # headless Chromium for the report page's test (tests/test_report_html.py)
 browser:

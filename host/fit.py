@@ -22,6 +22,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from maxloop.core.errors import UserError
+from maxloop.host.fit_identify import Identifiability, identify
 from maxloop.host.step_figures import SCALARS, STANCES, TRACES, StepFigures, step_figures
 
 # The five uncertain muscle figures and the body's fore-aft CoM (docs/plant.md, "Muscle fit").
@@ -295,6 +296,7 @@ class FitResult:
     start_vector: np.ndarray                    # the model's figures at the start, averaged
     fitted_vector: np.ndarray                   # ... and at the fitted point
     lsq: Any                                    # sim.studies.least_squares.LeastSquaresResult
+    identifiability: Identifiability
     walks: int
     wall_s: float
     settings: dict
@@ -389,6 +391,8 @@ class Fitter:
 
         lsq = levenberg_marquardt(evaluate, len(self.parameters), max_iterations=max_iterations,
                                   data_covariance=self.comparison.covariance, log=log)
+        ident = identify(lsq.covariance_z, lsq.z, lsq.residuals, lsq.jacobian,
+                         lambda points: evaluate(points, "profile"))
         steps = np.array([p.step for p in self.parameters])
         values = np.array([p.value(v) for p, v in zip(self.parameters, lsq.z)])
         cov = lsq.covariance_z * np.outer(steps, steps)
@@ -400,7 +404,8 @@ class Fitter:
         return FitResult(
             parameters=self.parameters, values=values, sd=np.sqrt(np.abs(np.diag(cov))),
             covariance=cov, comparison=self.comparison, log=self.log, start_figures=start,
-            fitted_figures=fitted, start_vector=start_vector, fitted_vector=fitted_vector, lsq=lsq, walks=self.walks, wall_s=time.perf_counter() - wall0,
+            fitted_figures=fitted, start_vector=start_vector, fitted_vector=fitted_vector, lsq=lsq, identifiability=ident,
+            walks=self.walks, wall_s=time.perf_counter() - wall0,
             settings={"params": self.source, "seed": self.seed, "launch": self.launch,
                       "skip_steps": self.log.figures.skipped_steps, "steps": self.log.figures.steps,
                       "max_iterations": max_iterations, "average_walks": len(self.jitter)})

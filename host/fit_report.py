@@ -65,11 +65,28 @@ def fit_document(result: FitResult) -> dict:
                 "history": [{"iteration": it.iteration, "cost": it.cost,
                              "values": [p.value(z) for p, z in zip(result.parameters, it.z)],
                              "damping": it.damping} for it in lsq.iterations]},
+        "identifiability": identifiability_document(result),
         "residuals": result.residuals_by_figure(),
         "phase": list(result.log.figures.phase),
         "figures": {"log": log.figures.as_dict(), "start_model": result.start_figures.as_dict(),
                     "fitted_model": result.fitted_figures.as_dict()},
     })
+
+
+def identifiability_document(result: FitResult) -> dict:
+    """fit.json's `identifiability` (docs/fit.md, "Identifiability")."""
+    ident, params = result.identifiability, result.parameters
+    per_sd = [v * ident.direction_sd_steps * p.step for v, p in zip(ident.direction, params)]
+    return {
+        "parameters": [{"name": p.name, "sd_steps": float(ident.sd_steps[i]),
+                        "conditional_sd_steps": float(ident.conditional_sd_steps[i]),
+                        "inflation": float(ident.inflation[i]), "verdict": ident.verdicts[i]}
+                       for i, p in enumerate(params)],
+        "worst_direction": {"z": ident.direction.tolist(), "sd_steps": ident.direction_sd_steps,
+                            "per_sd": dict(zip([p.name for p in params], per_sd))},
+        "profile": [{"t_sd": pt.t_sd, "values": [p.value(z) for p, z in zip(params, pt.z)],
+                     "cost": pt.cost, "linear_cost": pt.linear_cost} for pt in ident.profile],
+    }
 
 
 def write_fit(out_dir: Path, result: FitResult, params_path: Path) -> list[Path]:
@@ -172,6 +189,31 @@ def residual_table(result: FitResult) -> Table:
             rms = math.sqrt(d["sum_sq"] / d["points"])
             t.add_row(f"{key} trace [{unit}]", f"{d['points']} phases", "", "", f"{rms0:.1f}", f"{rms:.1f}")
     return t
+
+
+def identifiability_table(result: FitResult) -> Table:
+    ident = result.identifiability
+    t = Table(title="what the figures determine (s.d. in finite-difference steps; conditional: "
+                    "were the others known)")
+    for col in ("parameter", "s.d. [steps]", "conditional", "inflation", "verdict"):
+        t.add_column(col, justify="left" if col in ("parameter", "verdict") else "right")
+    for i, p in enumerate(result.parameters):
+        t.add_row(p.name, f"{ident.sd_steps[i]:.3g}", f"{ident.conditional_sd_steps[i]:.3g}",
+                  f"{ident.inflation[i]:.2f}", ident.verdicts[i])
+    return t
+
+
+def identifiability_lines(result: FitResult) -> list[str]:
+    ident = result.identifiability
+    doc = identifiability_document(result)
+    parts = ", ".join(f"{v:+.3g} {name}" for name, v in doc["worst_direction"]["per_sd"].items()
+                      if abs(v) > 0)
+    sd = ident.direction_sd_steps
+    head = ("worst-determined direction (1 s.d. = " + parts + ")" if math.isfinite(sd)
+            else "a direction the figures do not see (one step: " + parts + ")")
+    prof = "; ".join(f"{pt.t_sd:+g}: {pt.cost:.1f} (linear {pt.linear_cost:.1f})"
+                     for pt in ident.profile)
+    return [head, f"cost along it, at so many s.d.: {prof}"]
 
 
 def summary_lines(result: FitResult) -> list[str]:

@@ -112,6 +112,36 @@ def test_a_parameter_the_residuals_do_not_see_is_not_determined():
     assert list(res.determined) == [True, False] and math.isnan(res.sd_z[1])
 
 
+def test_the_identifiability_report_finds_the_direction_two_correlated_parameters_share():
+    """Two parameters that the residuals see almost only through their sum: each alone is
+    determined over 10 times better than jointly (the inflation), the worst direction is near
+    their difference, and on a linear model the walked profile is the linearised one, its rise
+    above the minimum growing as t^2. The verdicts: under one step determined, under ten weakly."""
+    from maxloop.host.fit_identify import identify, verdict
+    from maxloop.sim.studies.least_squares import levenberg_marquardt
+
+    rng = np.random.default_rng(3)
+    x = np.linspace(0, 1, 50)
+    y = 1.0 * x + rng.normal(size=x.size)
+
+    def model(z):
+        return (z[0] + z[1]) * x + 0.1 * (z[0] - z[1]) * x ** 2 - y
+
+    res = levenberg_marquardt(lambda pts, what: [model(z) for z in pts], 2)
+    ident = identify(res.covariance_z, res.z, res.residuals, res.jacobian,
+                     lambda pts: [model(z) for z in pts])
+    assert ident.correlation[0, 1] < -0.99
+    assert np.all(ident.inflation > 10)
+    assert min(abs(ident.direction)) > 0.6 and ident.direction[0] * ident.direction[1] < 0
+    assert ident.direction_sd_steps == pytest.approx(np.sqrt(np.linalg.eigvalsh(res.covariance_z)[-1]))
+    for pt in ident.profile:
+        assert pt.cost == pytest.approx(pt.linear_cost, rel=1e-9)
+    rise = [pt.cost - res.cost for pt in ident.profile]
+    assert rise[3] == pytest.approx(rise[4] / 4, rel=1e-3) and rise[2] == pytest.approx(0, abs=1e-9)
+    assert [verdict(s) for s in (0.5, 3.0, 30.0, math.nan)] == \
+        ["determined", "weakly", "not determined", "not determined"]
+
+
 def test_the_fitted_file_changes_only_the_named_keys_in_their_sections():
     from maxloop.host.fit_report import with_values
     from maxloop.sim.plant.params import params_from_mapping
@@ -172,6 +202,126 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
     assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
 
 
+# ---- error bars that hold -------------------------------------------------------------------
+# Short logs (12 s: about 13 steps, 4 launch steps left out, 4-5 fitted on each leg) keep 20
+# fits within a few minutes on 2 cores; the perturbations are about those of the recovery test.
+COVERAGE_LOGS = 20
+COVERAGE_SECONDS = "12"
+COVERAGE_SKIP_STEPS = 4
+STIFFNESS_SPREAD_FRACTION = 0.08      # the log's stiffness: the default's within +-8 %
+COM_SPREAD_M = 0.0015                 # its body CoM: within +-1.5 mm of the default's
+COVERAGE_SD = 2.0
+COVERAGE_FRACTION = 0.9               # a right s.d.: 2 s.d. hold 95 % of the time
+
+
+def _random_log(d, k):
+    """Log k of the coverage test: its truth drawn from seed 1000 + k, sensor-noise seed k + 1."""
+    from maxloop.host.fit_report import with_values
+
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    rng = np.random.default_rng(1000 + k)
+    truth = {STIFFNESS: doc["muscle_fit"]["stiffness_per_mpa_n_m"]
+             * (1 + rng.uniform(-STIFFNESS_SPREAD_FRACTION, STIFFNESS_SPREAD_FRACTION)),
+             COM: doc["body"]["com_forward_m"] + rng.uniform(-COM_SPREAD_M, COM_SPREAD_M)}
+    params = d / f"truth-{k}.toml"
+    params.write_text(with_values(DEFAULT_PARAMS_PATH.read_text(), truth))
+    assert main(["sim", "--params", str(params), "--seconds", COVERAGE_SECONDS, "--seed", str(k + 1),
+                 "--no-spread", "--no-plots", "--out", str(d / f"log-{k}")]) == 0
+    return d / f"log-{k}", truth
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not met yet: measured 0.825 of 40 within 2 s.d. (33; "
+                   "the CoM's errors up to -2.5 s.d.): the s.d. is about 1.3 times short "
+                   "(docs/fit.md, Coverage)")
+def test_the_fits_error_bars_hold_over_randomly_perturbed_logs(tmp_path, capsys):
+    """Over 20 simulated logs of randomly perturbed robots, each fitted parameter's truth is
+    within 2 of its s.d. in at least 90 % of the fits, and no s.d. is as wide as the recovery
+    test's tolerance (1 %, 0.3 mm), a fifth of the perturbations: the coverage is not bought
+    with intervals that cover everything."""
+    from maxloop.host.fit import Fitter, parse_parameter, read_log
+    from maxloop.sim.studies.executor import Executor
+
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    source = str(DEFAULT_PARAMS_PATH)
+    parameters = [parse_parameter(n, doc) for n in (STIFFNESS, COM)]
+    within, rows = [], []
+    with Executor(2, None, None) as ex:
+        for k in range(COVERAGE_LOGS):
+            log_dir, truth = _random_log(tmp_path, k)
+            capsys.readouterr()
+            fit = Fitter(read_log(log_dir, doc, source, COVERAGE_SKIP_STEPS), doc, source,
+                         parameters).run(ex)
+            for i, (name, tolerance) in enumerate(((STIFFNESS, STIFFNESS_TOLERANCE_FRACTION * truth[STIFFNESS]),
+                                                   (COM, COM_TOLERANCE_M))):
+                z = (fit.values[i] - truth[name]) / fit.sd[i]
+                rows.append((k, name, truth[name], float(fit.values[i]), float(fit.sd[i]), z))
+                assert 0 < fit.sd[i] < tolerance, rows[-1]
+                within.append(abs(z) <= COVERAGE_SD)
+    fraction = float(np.mean(within))
+    with capsys.disabled():         # the measured coverage, for docs/fit.md ("Coverage")
+        print(f"\ncoverage: {fraction:.3f} within {COVERAGE_SD:g} s.d.; largest |error| / s.d. "
+              f"{max(abs(r[-1]) for r in rows):.2f}; mean {np.mean([abs(r[-1]) for r in rows]):.2f}")
+        for r in rows:
+            print("  log %d %s truth %.6g fitted %.6g +- %.3g (%+.2f s.d.)" % r)
+    assert fraction >= COVERAGE_FRACTION, (fraction, [r for r in rows if abs(r[-1]) > COVERAGE_SD])
+
+
+# Haswell and Zen add alike (the same bits for J'J and a solve here); Sandybridge adds in
+# another order, as SkylakeX does, and runs where SkylakeX cannot (an AMD EPYC: no AVX-512)
+BLAS_KERNELS = ("Haswell", "SkylakeX", "Zen", "Sandybridge")
+
+
+def _kernel_runs_here(kernel):
+    """Whether this CPU can run OpenBLAS's `kernel` (SkylakeX needs AVX-512: an AMD EPYC stops
+    with an illegal instruction)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    probe = "import numpy as np; a = np.ones((300, 300)); print(float((a @ a)[0, 0]))"
+    out = subprocess.run([sys.executable, "-c", probe], env={**os.environ, "OPENBLAS_CORETYPE": kernel},
+                         capture_output=True, text=True)
+    if out.returncode == -signal.SIGILL:
+        return False
+    assert out.returncode == 0 and out.stdout.strip() == "300.0", out.stderr
+    return True
+
+
+@pytest.mark.slow
+def test_the_fit_is_the_same_under_every_blas_kernel(tmp_path):
+    """The same fit under OpenBLAS's Haswell, SkylakeX, Zen and Sandybridge kernels, each in its
+    own process: the fitted values within 0.1 of their s.d. of one another, and the s.d. too.
+    A reduced fit (a 12 s log, 5 iterations) of single walks (--average 1), where a last-bit
+    difference of a candidate grows most: with the search's sums and solve in BLAS, Zen and
+    Sandybridge ended 0.20 and 0.29 s.d. apart on it; now the values are the same to the last
+    bit (docs/fit.md). A kernel this CPU cannot run is left out; at least two must run."""
+    import os
+    import subprocess
+    import sys
+
+    log_dir, _ = _random_log(tmp_path, 0)
+    runs = {}
+    for kernel in BLAS_KERNELS:
+        if not _kernel_runs_here(kernel):
+            continue
+        out = tmp_path / f"fit-{kernel}"
+        done = subprocess.run(
+            [sys.executable, "-m", "maxloop.host.cli", "fit", str(log_dir), "--fit", STIFFNESS,
+             "--fit", COM, "--skip-steps", str(COVERAGE_SKIP_STEPS), "--average", "1",
+             "--max-iterations", "5", "--jobs", "1", "--out", str(out)],
+            env={**os.environ, "OPENBLAS_CORETYPE": kernel}, capture_output=True, text=True)
+        assert done.returncode == 0, (kernel, done.stderr[-2000:])
+        runs[kernel] = json.loads((out / "fit.json").read_text())["parameters"]
+    assert len(runs) >= 2, runs.keys()
+    first, *others = runs.values()
+    for other in others:
+        for a, b in zip(first, other):
+            assert abs(a["value"] - b["value"]) <= 0.1 * a["sd"], (a, b)
+            assert abs(a["sd"] - b["sd"]) <= 0.1 * a["sd"], (a, b)
+
+
 # ---- bad input -------------------------------------------------------------------------------
 @pytest.mark.parametrize("fit, words", [
     ("muscle_fit.stifness_per_mpa_n_m", "did you mean 'stiffness_per_mpa_n_m'"),
@@ -205,6 +355,12 @@ def test_a_log_too_short_for_a_fit_says_how_long_it_must_be(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "a fit needs at least 3 on each stance leg" in err and "record a longer walk" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_an_average_of_no_walks_is_refused(tmp_path, capsys):
+    assert main(["fit", str(tmp_path), "--average", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--average 0" in err and "fix:" in err
 
 
 def test_a_parameter_fitted_twice_is_refused(tmp_path, capsys):

@@ -63,8 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.host.fit import DEFAULT_PARAMETERS, Fitter, check_unique, parse_parameter, read_log
-    from maxloop.host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
-                                 write_fit)
+    from maxloop.host.fit_report import (fit_document, identifiability_lines, identifiability_table,
+                                         parameter_table, residual_table, summary_lines, write_fit)
     from maxloop.host.fwrev import choose_firmware
     from maxloop.host.output import emit_json, result_console, status_console
     from maxloop.host.provenance import firmware_section, provenance
@@ -114,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
         result = fitter.run(ex, progress, max_iterations=args.max_iterations, log=on_iteration)
     console.print(parameter_table(result))
     console.print(residual_table(result))
+    console.print(identifiability_table(result))
+    for line in identifiability_lines(result):
+        console.print(line)
     for line in summary_lines(result):
         console.print(line)
     written = write_fit(out_dir, result, Path(source))
