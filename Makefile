@@ -12,8 +12,8 @@ FW_SRC      := $(wildcard firmware/src/*.c)
 FW_HDR      := $(wildcard firmware/src/*.h)
 HOST_BSP    := $(wildcard firmware/bsp/host/*.c)
 HOST_HDR    := $(wildcard firmware/bsp/host/*.h)
-CFLAGS_FW   := -std=c99 -Wall -Wextra -Werror -pedantic -O2 -fPIC \
-               -Ifirmware/src -Ifirmware/bsp/host
+# the flags live in cflags.txt files, which meson.build (the package's build) reads too
+CFLAGS_FW   := $(shell cat firmware/bsp/host/cflags.txt) -fPIC -Ifirmware/src -Ifirmware/bsp/host
 SAN_FLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 
 LIB         := $(BUILD)/host/libmaxloop.so
@@ -25,10 +25,15 @@ SIM_SRC     := $(wildcard sim/native/*.c)
 SIM_HDR     := $(wildcard sim/native/*.h)
 SIM_LIB     := $(BUILD)/sim/libmaxloop_sim.so
 SIM_LIB_SAN := $(BUILD)/sim/libmaxloop_sim_san.so
-CFLAGS_SIM  := -std=c99 -Wall -Wextra -Werror -pedantic -O2 -fPIC -ffp-contract=off \
-               -Isim/native -Ifirmware/src
+CFLAGS_SIM  := $(shell cat sim/native/cflags.txt) -fPIC -Isim/native -Ifirmware/src
+# Each library carries the hash of its sources (core/source_hash.py): one older than them is
+# refused when it loads. The hashed files: every .c/.h of its folders and its cflags.txt.
+FW_HASH     := $(BUILD)/host/fw_source_hash.c
+SIM_HASH    := $(BUILD)/sim/engine_source_hash.c
+# The package's own build (meson.build), where the editable install of make venv keeps it
+MESON_BUILD := $(VENV)/meson
 
-.PHONY: all venv lib firmware pil test sim bench clean help browser
+.PHONY: all venv lib package-lib firmware pil test sim bench clean help browser
 
 all: lib
 
@@ -41,27 +46,42 @@ help:
 
 venv: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml constraints.txt tools/bootstrap_venv.sh
+# .venv with maxloop installed editable (meson-python: its C rebuilt on import when changed)
+$(VENV)/.installed: pyproject.toml meson.build constraints.txt tools/bootstrap_venv.sh
 	PYTHON=$(PYTHON) tools/bootstrap_venv.sh
 	@touch $@
 
-lib: $(LIB) $(LIB_SAN) $(SIM_LIB) $(SIM_LIB_SAN)
+# the package's libraries (maxloop/firmware/libmaxloop.so, maxloop/sim/native/libmaxloop_sim.so)
+# and, in build/, the sanitizer builds and the plain ones that --firmware-rev and tests use
+lib: package-lib $(LIB) $(LIB_SAN) $(SIM_LIB) $(SIM_LIB_SAN)
 
-$(SIM_LIB): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h Makefile
-	@mkdir -p $(dir $@)
-	gcc $(CFLAGS_SIM) -shared -o $@ $(SIM_SRC) -lm
+# reconfigure first: meson lists the .c files of a folder when it configures (meson.build)
+# (with the venv's meson and ninja, the ones the editable install rebuilds with)
+package-lib: venv
+	PATH="$(abspath $(VENV))/bin:$$PATH" ninja -C $(MESON_BUILD) reconfigure >/dev/null
+	PATH="$(abspath $(VENV))/bin:$$PATH" ninja -C $(MESON_BUILD)
 
-$(SIM_LIB_SAN): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h Makefile
-	@mkdir -p $(dir $@)
-	gcc $(CFLAGS_SIM) $(SAN_FLAGS) -O1 -shared -o $@ $(SIM_SRC) -lm
+$(FW_HASH): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) firmware/bsp/host/cflags.txt core/source_hash.py
+	$(PYTHON) core/source_hash.py --write firmware . $@
 
-$(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
-	@mkdir -p $(dir $@)
-	gcc $(CFLAGS_FW) -shared -o $@ $(FW_SRC) $(HOST_BSP)
+$(SIM_HASH): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h sim/native/cflags.txt core/source_hash.py
+	$(PYTHON) core/source_hash.py --write engine . $@
 
-$(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
+$(SIM_LIB): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h Makefile
 	@mkdir -p $(dir $@)
-	gcc $(CFLAGS_FW) $(SAN_FLAGS) -O1 -shared -o $@ $(FW_SRC) $(HOST_BSP)
+	gcc $(CFLAGS_SIM) -shared -o $@ $(SIM_SRC) $(SIM_HASH) -lm
+
+$(SIM_LIB_SAN): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_SIM) $(SAN_FLAGS) -O1 -shared -o $@ $(SIM_SRC) $(SIM_HASH) -lm
+
+$(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) $(FW_HASH) Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_FW) -shared -o $@ $(FW_SRC) $(HOST_BSP) $(FW_HASH)
+
+$(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) $(FW_HASH) Makefile
+	@mkdir -p $(dir $@)
+	gcc $(CFLAGS_FW) $(SAN_FLAGS) -O1 -shared -o $@ $(FW_SRC) $(HOST_BSP) $(FW_HASH)
 
 firmware:
 	tools/pic/build_firmware.sh

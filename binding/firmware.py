@@ -1,9 +1,10 @@
-"""ctypes binding of the host firmware library (`build/host/libmaxloop.so`).
+"""ctypes binding of the host firmware library (`maxloop/firmware/libmaxloop.so`).
 
 The C API is `firmware/bsp/host/maxloop_host.h`. Every function gets `argtypes` and `restype`,
 and the structure mirrors are checked field by field against the library's own
 `sizeof`/`offsetof` when it is loaded, so a stale library is a clear error rather than memory
-corruption.
+corruption; a library older than its sources is refused (core/stale.py) when it is the
+package's own or one of the checkout's build/, with the command that rebuilds it.
 
 The firmware parameters are not written here: `FirmwareParams` (its fields, in params_t order)
 and its defaults and ranges are built from the table the library exports
@@ -54,11 +55,14 @@ from maxloop.firmware.signals import (  # noqa: F401
     VALVE_LATCH_OUTER,
     VALVE_NAMES,
 )
-from maxloop.core.config import REPO_ROOT
 from maxloop.core.errors import UserError
+from maxloop.core.paths import build_dir, package_file
+from maxloop.core.stale import refuse_stale
 
-LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop.so"
-SANITIZED_LIBRARY_PATH = REPO_ROOT / "build" / "host" / "libmaxloop_san.so"
+# the package's library (meson.build; in an editable install its build in .venv/meson/), and
+# the Makefile's ASan/UBSan build of the same sources
+LIBRARY_PATH = package_file("maxloop.firmware", "libmaxloop.so")
+SANITIZED_LIBRARY_PATH = build_dir() / "host" / "libmaxloop_san.so"
 
 API_VERSION = 2
 
@@ -192,6 +196,7 @@ def _param_model(lib: C.CDLL | None = None) -> _ParamModel:
                 lib = C.CDLL(str(LIBRARY_PATH))   # only its constant table is read
             except OSError as err:
                 raise UserError(f"cannot load {LIBRARY_PATH}: {err}", "run: make lib") from None
+            refuse_stale(lib, LIBRARY_PATH, "firmware")
         specs = _read_param_table(lib)
         if _model is None:
             _model = _build_model(specs)
@@ -442,6 +447,14 @@ class StatusWord:
         return (self._status >> 24) & 0xFF
 
 
+def built_here(path: Path) -> bool:
+    """Whether `path` is built from this package's sources: the package's library or one of
+    the checkout's build/ (the ones whose staleness can be told; another library, e.g. a
+    --firmware-rev build, comes from sources of its own)."""
+    real = path.resolve()
+    return real == LIBRARY_PATH.resolve() or real.is_relative_to(build_dir().resolve())
+
+
 class Firmware(StatusWord):
     """One firmware instance on the host board, driven tick by tick.
 
@@ -479,6 +492,8 @@ class Firmware(StatusWord):
         self._finalizer = weakref.finalize(self, _release, load, private_dir)
         try:
             self._lib = C.CDLL(load)
+            if built_here(path):
+                refuse_stale(self._lib, path, "firmware")
             model = _param_model(self._lib)
             _declare(self._lib, model.c_struct)
             _check_layout(self._lib)

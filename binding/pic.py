@@ -40,14 +40,15 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from maxloop.core.config import REPO_ROOT
 from maxloop.core.errors import UserError
+from maxloop.core.paths import build_dir, source_root
 from maxloop.firmware.firmware import PARAMS, Fault, Firmware, FirmwareParams, Outputs, State, StatusWord, _Params
 from maxloop.firmware.signals import IN_INNER, IN_OUTER, IN_OUTER_RAW, INPUTS, VALVES
 
-PIL_LIBRARY_PATH = REPO_ROOT / "build" / "pil" / "libmaxloop_pil.so"
-PIC_BUILD_DIR = REPO_ROOT / "build" / "pic16f877"
-SOURCE_DIRS = (REPO_ROOT / "firmware" / "src", REPO_ROOT / "firmware" / "bsp" / "pic16f877")
+# the Makefile's builds (make firmware, make pil), and the sources the image's map names
+PIL_LIBRARY_PATH = build_dir() / "pil" / "libmaxloop_pil.so"
+PIC_BUILD_DIR = build_dir() / "pic16f877"
+SOURCE_DIRS = (source_root() / "firmware" / "src", source_root() / "firmware" / "bsp" / "pic16f877")
 
 PIL_API_VERSION = 1
 GPSIM_PINNED = "0.31"

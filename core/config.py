@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any, Mapping, TypeVar, get_type_hints
 
 from maxloop.core.errors import UserError
+from maxloop.core.paths import package_file
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = REPO_ROOT / "sim" / "config"          # the parameter files that ship with maxloop
-DEFAULT_PARAMS_PATH = CONFIG_DIR / "max.toml"      # the default robot
+DEFAULT_PARAMS_PATH = package_file("maxloop.sim", "config", "max.toml")   # the default robot
+CONFIG_DIR = DEFAULT_PARAMS_PATH.parent            # the parameter files that ship with maxloop
 
 
 # Every section a maxloop parameter file may hold, and the module that reads it. A section

@@ -1,9 +1,11 @@
 """Which firmware a walk runs: the checkout's build, another library, or a git revision.
 
-- default: `build/host/libmaxloop.so` of this checkout (`make lib`);
+- default: the package's own library (`maxloop/firmware/libmaxloop.so`; in a checkout's
+  editable install, its build in .venv/meson/, rebuilt when the sources change);
 - `--firmware-lib PATH`: any host library built from maxloop's firmware (its API version and
   structure layout are checked when it is loaded, binding/firmware.py);
-- `--firmware-rev REV`: the firmware of a git revision. Its files (`Makefile`, `firmware/`) are
+- `--firmware-rev REV`: the firmware of a git revision. Its files (`Makefile`, `firmware/`,
+  and `core/source_hash.py` where the revision has it) are
   exported with `git archive` into `$MAXLOOP_CACHE/fw-rev/<tree hash>/` and built there with
   that revision's own Makefile (`make build/host/libmaxloop.so`: gcc, the Makefile's flags).
   The cache is keyed by the revision's tree hash, so a revision is built once, and two commits
@@ -23,10 +25,13 @@ from pathlib import Path
 from typing import Any
 
 from maxloop.core.errors import UserError
+from maxloop.core.paths import checkout
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+# the repository --firmware-rev takes revisions from: this checkout, or the current folder's
+REPO_ROOT = checkout() or Path.cwd()
 LIB_REL = Path("build") / "host" / "libmaxloop.so"
-EXPORTED = ("Makefile", "firmware")       # what a host library is built from
+# what a host library is built from (the hash script: since the libraries carry their sources' hash)
+EXPORTED = ("Makefile", "firmware", "core/source_hash.py")
 COMPLETE = ".maxloop-complete"
 
 
@@ -51,12 +56,12 @@ class FirmwareChoice:
 def add_firmware_options(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--firmware-lib", type=Path, default=None, metavar="PATH",
-                   help="run this host firmware library instead of build/host/libmaxloop.so")
+                   help="run this host firmware library instead of the package's own")
     g.add_argument("--firmware-rev", default=None, metavar="REV",
                    help="build the firmware of this git revision (cached by its tree hash) and run it")
     p.add_argument("--repo", type=Path, default=REPO_ROOT, metavar="DIR",
                    help="with --firmware-rev: the git repository the revision is in "
-                        "(default: this maxloop checkout)")
+                        "(default: this maxloop checkout, or the current folder)")
 
 
 def _git(repo: Path, *args: str) -> str:
@@ -91,8 +96,9 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     try:
+        present = _git(repo, "ls-tree", "--name-only", commit, "--", *EXPORTED).split()
         archive = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit,
-                                  *EXPORTED], capture_output=True, timeout=120)
+                                  *present], capture_output=True, timeout=120)
         if archive.returncode != 0:
             raise UserError(f"git archive {rev} in {repo}: {archive.stderr.decode().strip()}",
                             "the revision must have a Makefile and firmware/ (maxloop's layout)")

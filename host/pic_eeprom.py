@@ -30,7 +30,9 @@ import struct
 from dataclasses import dataclass, make_dataclass
 from pathlib import Path
 
-PARAMS_LIST_PATH = Path(__file__).resolve().parents[1] / "firmware" / "src" / "params_list.h"
+from maxloop.core.paths import package_file
+
+PARAMS_LIST_PATH = package_file("maxloop.firmware", "src", "params_list.h")
 EEPROM_HEX_BASE = 0x4200   # byte address of EEPROM location 0 in a PIC16 .hex
 
 _C_TYPES = {"uint8_t": "B", "uint16_t": "H"}   # the struct codes of the types the list allows

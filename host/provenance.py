@@ -18,7 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+from maxloop.core.paths import checkout
+
 # The distributions whose versions a result records: maxloop's dependencies and test tools.
 PACKAGES = ("numpy", "scipy", "pymunk", "cffi", "rich", "matplotlib", "pillow", "pyserial",
             "mcap", "pytest")
@@ -26,11 +27,7 @@ PARAMS_COPY = "params.toml"
 
 
 def maxloop_version() -> str:
-    try:
-        return importlib.metadata.version("maxloop")
-    except importlib.metadata.PackageNotFoundError:     # run from a bare checkout
-        import tomllib
-        return tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["project"]["version"]
+    return importlib.metadata.version("maxloop")     # maxloop runs installed (make venv: editable)
 
 
 def sha256_file(path: Path) -> str:
@@ -50,9 +47,11 @@ def _git(args: Sequence[str], repo: Path) -> str | None:
     return out.stdout.strip()
 
 
-def git_state(repo: Path = REPO_ROOT) -> dict[str, Any]:
-    """{commit, dirty, describe}; commit None when `repo` is no git checkout (e.g. an sdist)."""
-    commit = _git(["rev-parse", "HEAD"], repo)
+def git_state(repo: Path | None = None) -> dict[str, Any]:
+    """{commit, dirty, describe} of `repo` (default: the checkout maxloop runs from); commit
+    None when there is no git checkout (an installed wheel, an sdist)."""
+    repo = repo or checkout()
+    commit = _git(["rev-parse", "HEAD"], repo) if repo is not None else None
     if commit is None:
         return {"commit": None, "dirty": None, "describe": None}
     status = _git(["status", "--porcelain", "--untracked-files=no"], repo)

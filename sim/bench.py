@@ -199,8 +199,8 @@ def bench_length(sim_s: float) -> dict:
     import json
     import subprocess
     import sys
-    from maxloop.core.config import REPO_ROOT
-    out = subprocess.run([sys.executable, "-c", _LENGTH_PROBE, str(sim_s)], cwd=REPO_ROOT,
+    from maxloop.core.paths import checkout
+    out = subprocess.run([sys.executable, "-c", _LENGTH_PROBE, str(sim_s)], cwd=checkout(),
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 

@@ -152,12 +152,12 @@ TEXT = st.text(alphabet=string.ascii_letters + string.digits + ":=,.-+_ eEnaif",
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(spec=TEXT)
 def test_fuzz_option_parsers(spec):
-    from maxloop.host.commands.sim import parse_floor
+    from maxloop.sim.plant.floor import Floor
     from maxloop.host.gate import parse_requirements
     from maxloop.sim.loop.faults import parse_fault
     from maxloop.sim.studies.sweep import parse_axis
 
-    for parse in (parse_floor, parse_fault, parse_axis, lambda s: parse_requirements([s])):
+    for parse in (Floor.parse, parse_fault, parse_axis, lambda s: parse_requirements([s])):
         try:
             parse(spec)
         except UserError:

@@ -74,13 +74,13 @@ def test_a_bad_parameter_file_is_one_clear_message(tmp_path, capsys):
 
 
 def test_floor_specs_make_the_floors_they_name():
-    from maxloop.host.commands.sim import parse_floor
+    from maxloop.sim.plant.floor import Floor
     from maxloop.core.errors import UserError
-    assert parse_floor("level").height_at(5.0) == 0.0
-    step = parse_floor("step:2.0:-0.01")
+    assert Floor.parse("level").height_at(5.0) == 0.0
+    step = Floor.parse("step:2.0:-0.01")
     assert step.height_at(1.9) == 0.0 and step.height_at(2.1) == pytest.approx(-0.01)
-    assert parse_floor("slope:0.02:1.0").height_at(2.0) == pytest.approx(np.tan(0.02))
-    assert parse_floor("random:4:0.002").name == "random(seed=4)"
+    assert Floor.parse("slope:0.02:1.0").height_at(2.0) == pytest.approx(np.tan(0.02))
+    assert Floor.parse("random:4:0.002").name == "random(seed=4)"
     for bad in ("bumpy", "step:2.0", "slope:x", "random:1.5"):
         with pytest.raises(UserError, match="--floor"):
-            parse_floor(bad)
+            Floor.parse(bad)

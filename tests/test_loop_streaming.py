@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maxloop.core.config import REPO_ROOT
+REPO_ROOT = Path(__file__).resolve().parents[1]
 from maxloop.host.cli import main
 from maxloop.sim.loop.cosim import Cosim
 from maxloop.sim.loop.config import load_loop_config

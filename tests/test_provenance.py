@@ -13,11 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from maxloop.firmware.firmware import LIBRARY_PATH
 from maxloop.host.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "sim" / "config" / "max.toml"
-LIB = ROOT / "build" / "host" / "libmaxloop.so"
+LIB = LIBRARY_PATH      # the package's own library, the default firmware
 
 
 def _git(*args: str) -> str:

@@ -17,9 +17,10 @@ from rich.table import Table
 
 from maxloop.host import pic_eeprom
 from maxloop.core.errors import UserError
+from maxloop.core.paths import build_dir
 from maxloop.host.output import add_json_option, emit_json, result_console
 
-BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
+BUILD = build_dir() / "pic16f877"
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pic_eeprom.EepromParams))
 
 

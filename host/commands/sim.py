@@ -25,10 +25,10 @@ from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_json_option
 from maxloop.host.study_options import add_spread_options, spread_off
 from maxloop.sim.loop.faults import parse_fault
+from maxloop.sim.plant.floor import FLOOR_HELP, Floor
 
 if TYPE_CHECKING:
     from maxloop.sim.loop.cosim import Cosim
-    from maxloop.sim.plant.floor import Floor
 
 DEFAULT_SECONDS = 60.0
 DEFAULT_READER_TIMEOUT_S = 120.0
@@ -62,9 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state: a push near the cycle, or standing (default push)")
-    p.add_argument("--floor", default="level", metavar="SPEC",
-                   help="level (default) | step:X_M:RISE_M (negative rise: a step down) | "
-                        "slope:ANGLE_RAD[:START_X_M] | random:SEED[:AMPLITUDE_M]")
+    p.add_argument("--floor", default="level", metavar="SPEC", help=FLOOR_HELP)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default runs/<timestamp>)")
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
@@ -118,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         max_s = DEFAULT_SECONDS
     requirements = parse_gate_options(args)
-    floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
+    floor = Floor.parse(args.floor)      # before make_observers: it may wait for a pty reader
     faults = tuple(parse_fault(spec) for spec in args.inject)
     choice = choose_firmware(args, log=status.print)
     out_dir = args.out or new_run_dir(RUNS_DIR)      # never one of another run
@@ -389,43 +387,6 @@ def until_empty_section(summary: dict) -> dict:
             else ("stopped" if summary.get("stopped_time_s") is not None else "time limit"),
             "supply_end_mpa": summary.get("energy", {}).get("supply_end_mpa"),
             "predicted_full_canister_life_min": summary.get("canister_life_min")}
-
-
-# What a --floor can be: the walker meets it within its 200 m floor, and a floor beyond these
-# is not one a 0.6 m leg could walk
-FLOOR_X_MAX_M = 190.0
-FLOOR_RISE_MAX_M = 0.2
-FLOOR_SLOPE_MAX_RAD = 0.5
-FLOOR_AMPLITUDE_MAX_M = 0.05
-
-
-def parse_floor(spec: str) -> "Floor":
-    """The floor of a --floor SPEC (see the option's help)."""
-    from maxloop.sim.plant.floor import Floor
-
-    kind, _, rest = spec.partition(":")
-    fix = ("use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M] "
-           f"(x within 0..{FLOOR_X_MAX_M:g} m, a rise within +-{FLOOR_RISE_MAX_M:g} m, a slope within "
-           f"+-{FLOOR_SLOPE_MAX_RAD:g} rad, an amplitude within 0..{FLOOR_AMPLITUDE_MAX_M:g} m)")
-    try:
-        values = [float(v) for v in rest.split(":")] if rest else []
-        ranges = {"step": ((0.0, FLOOR_X_MAX_M), (-FLOOR_RISE_MAX_M, FLOOR_RISE_MAX_M)),
-                  "slope": ((-FLOOR_SLOPE_MAX_RAD, FLOOR_SLOPE_MAX_RAD), (0.0, FLOOR_X_MAX_M)),
-                  "random": ((0.0, float(2 ** 32)), (0.0, FLOOR_AMPLITUDE_MAX_M))}.get(kind, ())
-        for value, (lo, hi) in zip(values, ranges):
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f"{value:g} is outside {lo:g}..{hi:g}")
-        if kind == "level" and not values:
-            return Floor.level()
-        if kind == "step" and len(values) == 2:
-            return Floor.steps([values[0]], [values[1]])
-        if kind == "slope" and len(values) in (1, 2):
-            return Floor.slope(*values)
-        if kind == "random" and len(values) in (1, 2) and values[0].is_integer():
-            return Floor.random(int(values[0]), *values[1:])
-    except ValueError as err:
-        raise UserError(f"--floor {spec}: {err}", fix) from None
-    raise UserError(f"--floor {spec} is not a floor", fix)
 
 
 def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:

@@ -73,7 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from maxloop.host.commands.sim import parse_floor
+    from maxloop.sim.plant.floor import Floor
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.sim.loop.spread import doc_without
     from maxloop.sim.plant.params import params_from_mapping
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = doc_without(read_toml(source), spread_off(args))   # every walk: the flags' spread
     params = params_from_mapping(doc, str(source))       # the unchanged file must load too
-    floor = parse_floor(args.floor)
+    floor = Floor.parse(args.floor)
     console, status = result_console(args), status_console()
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":

@@ -1,4 +1,4 @@
-"""The native loop's library (`build/sim/libmaxloop_sim.so`, from sim/native/) and its
+"""The native loop's library (`maxloop/sim/native/libmaxloop_sim.so`, from sim/native/) and its
 `ml_loop` struct mirrored in ctypes, checked when it loads against the library's own size of
 the struct and offset of each of its fields (sim/native/native.h is the C side; a field added
 there is added here, in the same place). Inside a part (the pneumatics' struct, ...) only its
@@ -12,14 +12,17 @@ import os
 from pathlib import Path
 
 from maxloop.core.errors import UserError
+from maxloop.core.paths import build_dir, package_file
+from maxloop.core.stale import refuse_stale
 from maxloop.sim.plant.blocks import Draws
 from maxloop.sim.loop.trace import CHUNK_ROWS
 from maxloop.sim.plant.robot import STATE_FIELDS
 
 # MAXLOOP_NATIVE_SANITIZED=1: the ASan/UBSan build instead (tests/test_loop_native.py runs
-# its walks on it, in a process with the sanitizers' runtime preloaded)
-LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / (
-    "libmaxloop_sim_san.so" if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1" else "libmaxloop_sim.so")
+# its walks on it, in a process with the sanitizers' runtime preloaded); else the package's
+LIBRARY_PATH = (build_dir() / "sim" / "libmaxloop_sim_san.so"
+                if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1"
+                else package_file("maxloop.sim", "native", "libmaxloop_sim.so"))
 # why ml_loop_run returned (sim/native/native.h)
 ML_LIMIT, ML_WATCH, ML_UART, ML_REFILL, ML_ERROR = 0x01, 0x02, 0x04, 0x08, 0x80
 ML_MAX_TICKS, ML_MAX_PENDING = 64, 128
@@ -135,6 +138,7 @@ def library() -> C.CDLL:
         if not LIBRARY_PATH.is_file():
             raise UserError(f"the native loop's library {LIBRARY_PATH} is not built", "run: make lib")
         lib = C.CDLL(str(LIBRARY_PATH))
+        refuse_stale(lib, LIBRARY_PATH, "engine")
         lib.ml_loop_run.argtypes, lib.ml_loop_run.restype = [C.POINTER(LoopStruct)], C.c_uint32
         lib.ml_loop_size.restype = C.c_uint64
         lib.ml_loop_offsets.argtypes, lib.ml_loop_offsets.restype = [C.POINTER(C.c_uint64), C.c_uint64], C.c_uint64

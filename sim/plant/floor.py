@@ -6,14 +6,26 @@ through the points (x_m[i], y_m[i]); `height_at(x)` interpolates it for the metr
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pymunk
 
+from maxloop.core.errors import UserError
+
 FLOOR_COLLISION_TYPE = 1
 _START_X_M = -20.0
 _END_X_M = 2000.0
+
+# What a floor spec can be: the walker meets it within its 200 m floor, and a floor beyond these
+# is not one a 0.6 m leg could walk
+FLOOR_X_MAX_M = 190.0
+FLOOR_RISE_MAX_M = 0.2
+FLOOR_SLOPE_MAX_RAD = 0.5
+FLOOR_AMPLITUDE_MAX_M = 0.05
+FLOOR_HELP = ("level (default) | step:X_M:RISE_M (negative rise: a step down) | "
+              "slope:ANGLE_RAD[:START_X_M] | random:SEED[:AMPLITUDE_M]")
 
 
 @dataclass(frozen=True)
@@ -29,6 +41,36 @@ class Floor:
             raise ValueError("floor x_m must increase strictly")
 
     # ---- shapes ----------------------------------------------------------------------------
+    @classmethod
+    def parse(cls, spec: str, option: str = "--floor") -> "Floor":
+        """The floor of a spec (FLOOR_HELP), as `--floor` and `maxloop.walk(floor=...)` take it;
+        a spec that is not one is a UserError naming `option`."""
+        fix = ("use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M] "
+               f"(x within 0..{FLOOR_X_MAX_M:g} m, a rise within +-{FLOOR_RISE_MAX_M:g} m, a slope within "
+               f"+-{FLOOR_SLOPE_MAX_RAD:g} rad, an amplitude within 0..{FLOOR_AMPLITUDE_MAX_M:g} m)")
+        if not isinstance(spec, str):
+            raise UserError(f"{option} {spec!r} is not a floor spec (a string)", fix)
+        kind, _, rest = spec.partition(":")
+        try:
+            values = [float(v) for v in rest.split(":")] if rest else []
+            ranges = {"step": ((0.0, FLOOR_X_MAX_M), (-FLOOR_RISE_MAX_M, FLOOR_RISE_MAX_M)),
+                      "slope": ((-FLOOR_SLOPE_MAX_RAD, FLOOR_SLOPE_MAX_RAD), (0.0, FLOOR_X_MAX_M)),
+                      "random": ((0.0, float(2 ** 32)), (0.0, FLOOR_AMPLITUDE_MAX_M))}.get(kind, ())
+            for value, (lo, hi) in zip(values, ranges):
+                if not (math.isfinite(value) and lo <= value <= hi):
+                    raise ValueError(f"{value:g} is outside {lo:g}..{hi:g}")
+            if kind == "level" and not values:
+                return cls.level()
+            if kind == "step" and len(values) == 2:
+                return cls.steps([values[0]], [values[1]])
+            if kind == "slope" and len(values) in (1, 2):
+                return cls.slope(*values)
+            if kind == "random" and len(values) in (1, 2) and values[0].is_integer():
+                return cls.random(int(values[0]), *values[1:])
+        except ValueError as err:
+            raise UserError(f"{option} {spec}: {err}", fix) from None
+        raise UserError(f"{option} {spec} is not a floor", fix)
+
     @classmethod
     def level(cls, height_m: float = 0.0) -> "Floor":
         return cls((_START_X_M, _END_X_M), (height_m, height_m), "level")
