@@ -4,6 +4,9 @@
   editable install, its build in .venv/meson/, rebuilt when the sources change);
 - `--firmware-lib PATH`: any host library built from maxloop's firmware (its API version and
   structure layout are checked when it is loaded, binding/firmware.py);
+- `maxloop.walk(firmware=...)` also takes a source tree (`build_tree`: a checkout's Makefile and
+  firmware/, built in `$MAXLOOP_CACHE/fw-rev/tree-<hash of its sources>/`); `firmware_from`
+  tells a library, a tree and a revision apart;
 - `--firmware-rev REV`: the firmware of a git revision. Its files (`Makefile`, `firmware/`,
   and `core/source_hash.py` where the revision has it) are
   exported with `git archive` into `$MAXLOOP_CACHE/fw-rev/<tree hash>/` and built there with
@@ -85,17 +88,10 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
     commit = _git(repo, "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}")
     tree = _git(repo, "rev-parse", f"{commit}^{{tree}}")
     dest = (cache or cache_root()) / tree
-    lib = dest / LIB_REL
     origin = {"origin": "git revision", "rev": rev, "commit": commit, "tree": tree,
               "repo": str(repo), "build_dir": str(dest)}
-    if (dest / COMPLETE).is_file() and lib.is_file():
-        return FirmwareChoice(lib, origin)
-    if log:
-        log(f"building the firmware of {rev} ({commit[:10]}, tree {tree[:10]}) in {dest}")
-    tmp = dest.parent / f".{tree}.{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    try:
+
+    def export(tmp: Path) -> None:
         present = _git(repo, "ls-tree", "--name-only", commit, "--", *EXPORTED).split()
         archive = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit,
                                   *present], capture_output=True, timeout=120)
@@ -104,12 +100,56 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
                             "the revision must have a Makefile and firmware/ (maxloop's layout)")
         with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
             tar.extractall(tmp, filter="data")
+
+    return _build_in_cache(dest, export, f"the firmware of {rev} ({commit[:10]}, tree {tree[:10]})",
+                           "fix the revision's firmware, or give another --firmware-rev", origin, log)
+
+
+def build_tree(tree: Path, cache: Path | None = None, log=None) -> FirmwareChoice:
+    """The host library of a source tree laid out as maxloop's (a Makefile, firmware/), built
+    with its own Makefile in the cache, once per content of the files it is built from."""
+    from maxloop.core.source_hash import digest, sources
+
+    tree = Path(tree).resolve()
+    if not ((tree / "Makefile").is_file() and (tree / "firmware" / "src").is_dir()):
+        raise UserError(f"{tree} is not a firmware source tree (it has no Makefile and firmware/src/)",
+                        "give a maxloop checkout or a copy with its Makefile and firmware/")
+    key = digest(sources("firmware", tree) + [tree / "Makefile"])
+    dest = (cache or cache_root()) / f"tree-{key}"
+    origin = {"origin": "source tree", "tree_dir": str(tree), "sources_hash": key,
+              "build_dir": str(dest)}
+
+    def copy(tmp: Path) -> None:
+        for name in EXPORTED:
+            if (tree / name).is_dir():
+                shutil.copytree(tree / name, tmp / name, ignore=shutil.ignore_patterns("__pycache__"))
+            elif (tree / name).is_file():
+                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(tree / name, tmp / name)
+
+    return _build_in_cache(dest, copy, f"the firmware of {tree}", "fix the tree's firmware",
+                           origin, log)
+
+
+def _build_in_cache(dest: Path, fill, what: str, fix: str, origin: dict[str, Any],
+                    log=None) -> FirmwareChoice:
+    """`dest/build/host/libmaxloop.so`, built once: `fill(tmp)` lays out the sources in a fresh
+    folder, its Makefile builds them there, and the folder becomes `dest` when done."""
+    lib = dest / LIB_REL
+    if (dest / COMPLETE).is_file() and lib.is_file():
+        return FirmwareChoice(lib, origin)
+    if log:
+        log(f"building {what} in {dest}")
+    tmp = dest.parent / f".{dest.name}.{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    try:
+        fill(tmp)
         make = subprocess.run(["make", "-C", str(tmp), "--no-print-directory", str(LIB_REL)],
                               capture_output=True, text=True, timeout=600)
         if make.returncode != 0 or not (tmp / LIB_REL).is_file():
-            raise UserError(f"the firmware of {rev} does not build:\n{make.stderr.strip()[-2000:]}",
-                            "fix the revision's firmware, or give another --firmware-rev")
-        (tmp / COMPLETE).write_text(f"{commit}\n")
+            raise UserError(f"{what} does not build:\n{make.stderr.strip()[-2000:]}", fix)
+        (tmp / COMPLETE).write_text(f"{origin}\n")
         if dest.exists() and not ((dest / COMPLETE).is_file() and lib.is_file()):
             shutil.rmtree(dest)   # a build cut short, or its library removed: replace it
         try:
@@ -118,11 +158,32 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
             if not ((dest / COMPLETE).is_file() and lib.is_file()):
                 raise
     except OSError as err:
-        raise UserError(f"cannot build the firmware of {rev} in {dest}: {err}",
+        raise UserError(f"cannot build {what} in {dest}: {err}",
                         "set MAXLOOP_CACHE to a writable directory") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return FirmwareChoice(lib, origin)
+
+
+def firmware_from(spec: str | os.PathLike[str] | None, repo: Path | None = None,
+                  log=None) -> FirmwareChoice:
+    """The firmware `maxloop.walk(firmware=...)` names: None (the package's own library), a
+    library file, a source tree (built once, `build_tree`) or a git revision of `repo`
+    (default: this checkout, or the current folder's; built once, `build_revision`)."""
+    from maxloop.firmware.firmware import LIBRARY_PATH
+
+    if spec is None:
+        return FirmwareChoice(LIBRARY_PATH, {"origin": "build"})
+    path = Path(spec)
+    if path.is_file():
+        return FirmwareChoice(path.resolve(), {"origin": "library"})
+    if path.is_dir():
+        return build_tree(path, log=log)
+    if isinstance(spec, os.PathLike):
+        raise UserError(f"firmware {spec} does not exist",
+                        "give a host library (.so), a folder with a Makefile and firmware/, or a "
+                        "git revision as a string")
+    return build_revision(str(spec), repo or REPO_ROOT, log=log)
 
 
 def choose_firmware(args: argparse.Namespace, log=None) -> FirmwareChoice:

@@ -24,13 +24,13 @@ from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_json_option
 from maxloop.host.study_options import add_spread_options, spread_off
+from maxloop.host.walk_summary import DEFAULT_SECONDS, walk_length_s, walk_summary
 from maxloop.sim.loop.faults import parse_fault
 from maxloop.sim.plant.floor import FLOOR_HELP, Floor
 
 if TYPE_CHECKING:
     from maxloop.sim.loop.cosim import Cosim
 
-DEFAULT_SECONDS = 60.0
 DEFAULT_READER_TIMEOUT_S = 120.0
 RUNS_DIR = Path("runs")
 # --until-empty: a full canister lasts about 34 minutes of walking (docs/gas.md); the walk is
@@ -106,15 +106,8 @@ def run(args: argparse.Namespace) -> int:
     if args.until_empty and (args.seconds is not None or args.steps is not None):
         raise UserError("--until-empty walks until the gas runs out: it takes no --seconds or --steps",
                         "drop --seconds/--steps, or drop --until-empty")
-    if args.until_empty:
-        max_s = UNTIL_EMPTY_LIMIT_S
-    elif args.seconds is not None:
-        max_s = args.seconds
-    elif args.steps is not None:
-        # room for the steps at half the reference frequency, plus the launch
-        max_s = 10.0 + 2.0 * args.steps / params.gait.step_frequency_hz
-    else:
-        max_s = DEFAULT_SECONDS
+    max_s = (UNTIL_EMPTY_LIMIT_S if args.until_empty
+             else walk_length_s(args.seconds, args.steps, params, DEFAULT_SECONDS))
     requirements = parse_gate_options(args)
     floor = Floor.parse(args.floor)      # before make_observers: it may wait for a pty reader
     faults = tuple(parse_fault(spec) for spec in args.inject)
@@ -157,8 +150,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     Returns (RunResult, summary, gate, gate_error)."""
     from maxloop.firmware.pic import firmware_for
     from maxloop.sim.loop.cosim import Cosim
-    from maxloop.sim.loop.report import build_summary, calibrated_lines, gait_table, write_run
-    from maxloop.sim.plant.params import calibrated_figures
+    from maxloop.sim.loop.report import calibrated_lines, gait_table, write_run
 
     # a missing image or shim is a UserError here
     firmware = firmware_for(target, str(choice.library) if target == "host" else None)
@@ -190,16 +182,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             except KeyboardInterrupt:
                 keep_interrupted(cosim, out_dir, status)
                 raise
-        result.meta["target"] = target
-        extra: list[dict] = [{"target": target, "calibrated": {
-            name: {"value": value, "fitted_to": why}
-            for name, (value, why) in calibrated_figures(params).items()}}]
-        timing = None
-        if target == "pic":
-            timing = firmware.timing()
-            extra.append({"pic_timing": timing_summary(timing, firmware.tick_tcy,
-                                                       firmware.tick_tcy * firmware.ticks_per_control)})
-        summary = build_summary(result, extra=extra)
+        timing = firmware.timing() if target == "pic" else None
+        summary = walk_summary(result, params, target, firmware, timing)
         if args.until_empty:
             summary["until_empty"] = until_empty_section(summary)
         from maxloop.sim.studies.dissipation import dissipation_table_rows
@@ -416,32 +400,6 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
             raise
         observers.append(sink)
     return observers
-
-
-# What each cycle count is held against: the fast tick (the ISR must end before the next
-# one) and the control period (the tick and its period's interrupts must fit in 1 ms).
-def percentile(hist: dict, q: float) -> int:
-    """The smallest cycle count with at least a fraction q of the samples at or below it."""
-    total = sum(hist.values())
-    run = 0
-    for cycles in sorted(hist, key=int):
-        run += hist[cycles]
-        if run >= q * total:
-            return int(cycles)
-    return 0
-
-
-def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
-    """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
-    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
-    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
-    return {name: {"count": t["count"], "mean_cycles": t["mean"],
-                   "p50_cycles": percentile(t["histogram"], 0.5),
-                   "p99_cycles": percentile(t["histogram"], 0.99),
-                   "p999_cycles": percentile(t["histogram"], 0.999),
-                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
-                   "headroom_cycles": budgets[name] - t["worst"]}
-            for name, t in timing.items()}
 
 
 def timing_table(timing: dict, summary: dict) -> "Table":

@@ -1,0 +1,70 @@
+"""One walk's length and summary.json, as `maxloop sim` and `maxloop.walk()` both make them.
+
+- `walk_length_s(seconds, steps, params)`: the simulated time limit of a walk given either, both
+  or none of them (room for the steps at half the reference step frequency, plus the launch);
+- `walk_summary(result, params, target, timing)`: the summary.json of a walk (the gait, run,
+  energy and fault sections of `build_summary`, the target, the calibrated figures, the PIC's
+  cycle counts on the PIC target; docs/sim.md), before the gate's section;
+- `timing_summary(...)`: summary.json's `pic_timing` from the PIC's cycle histograms.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+DEFAULT_SECONDS = 60.0        # a walk given neither seconds nor steps
+
+
+def walk_length_s(seconds: float | None, steps: int | None, params: Any,
+                  default_s: float = DEFAULT_SECONDS) -> float:
+    """The walk's time limit: `seconds`, or room for `steps` (a walk given steps stops at them)."""
+    if seconds is not None:
+        return seconds
+    if steps is not None:
+        # room for the steps at half the reference frequency, plus the launch
+        return 10.0 + 2.0 * steps / params.gait.step_frequency_hz
+    return default_s
+
+
+def walk_summary(result: Any, params: Any, target: str, firmware: Any = None,
+                 timing: dict | None = None) -> dict[str, Any]:
+    """summary.json of a walk on `target` ("host" or "pic"; on the PIC target `firmware` is the
+    PicFirmware whose cycles were timed, `timing` its `timing()` if already taken). The gate's
+    section is added by the gate (host/gate.py), as are the sections of options like --until-empty."""
+    from maxloop.sim.loop.report import build_summary
+    from maxloop.sim.plant.params import calibrated_figures
+
+    result.meta["target"] = target
+    extra: list[dict] = [{"target": target, "calibrated": {
+        name: {"value": value, "fitted_to": why}
+        for name, (value, why) in calibrated_figures(params).items()}}]
+    if target == "pic" and firmware is not None:
+        timing = timing if timing is not None else firmware.timing()
+        extra.append({"pic_timing": timing_summary(timing, firmware.tick_tcy,
+                                                   firmware.tick_tcy * firmware.ticks_per_control)})
+    return build_summary(result, extra=extra)
+
+
+# What each cycle count is held against: the fast tick (the ISR must end before the next
+# one) and the control period (the tick and its period's interrupts must fit in 1 ms).
+def percentile(hist: dict, q: float) -> int:
+    """The smallest cycle count with at least a fraction q of the samples at or below it."""
+    total = sum(hist.values())
+    run = 0
+    for cycles in sorted(hist, key=int):
+        run += hist[cycles]
+        if run >= q * total:
+            return int(cycles)
+    return 0
+
+
+def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
+    """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
+    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
+    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
+    return {name: {"count": t["count"], "mean_cycles": t["mean"],
+                   "p50_cycles": percentile(t["histogram"], 0.5),
+                   "p99_cycles": percentile(t["histogram"], 0.99),
+                   "p999_cycles": percentile(t["histogram"], 0.999),
+                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
+                   "headroom_cycles": budgets[name] - t["worst"]}
+            for name, t in timing.items()}

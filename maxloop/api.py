@@ -1,0 +1,156 @@
+"""The public API: one closed-loop walk in one call, and the check of its outcome (docs/api.md).
+
+    import maxloop
+    w = maxloop.walk(seconds=20, floor="step:3:-0.003")
+    w.fell, w.steps, w.summary["speed_m_s"]
+    maxloop.assert_walk(w, "speed_m_s>=0.38")     # AssertionError naming the fall or the requirement
+
+`walk()` runs what `maxloop sim` runs (the same firmware choice, gas account, summary and gate;
+host/walk_summary.py), without the run directory, the plots and the progress bar.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+from maxloop.core.errors import UserError
+
+MAX_STEPS = 100_000            # as maxloop sim: ~28 h of walking
+MAX_SECONDS = 24 * 3600.0
+
+
+@dataclass(frozen=True)
+class Walk:
+    """One walk's outcome. `summary` is the dict `maxloop sim` writes as summary.json (its gate
+    section: the default gate, no fall, no requirement) and `--require` reads."""
+
+    summary: dict[str, Any]
+    result: Any                 # the loop's RunResult (sim/loop/cosim.py): truth, uart, gait, meta
+    firmware: Any               # the FirmwareChoice walked (host/fwrev.py): library and origin
+
+    @property
+    def fell(self) -> bool:
+        return bool(self.summary["fell"])
+
+    @property
+    def steps(self) -> int:
+        """Complete steps walked."""
+        return int(self.summary["steps"])
+
+    @property
+    def truth(self) -> dict:
+        """The plant's trace, column name -> array (docs/sim.md, truth.npz)."""
+        return self.result.truth
+
+    @property
+    def uart(self) -> bytes:
+        """The firmware's telemetry bytes (telemetry.bin; host/telemetry.py decodes them)."""
+        return self.result.uart
+
+    @property
+    def fall(self) -> str | None:
+        """How the walk fell: kind, time and step, or None."""
+        s = self.summary
+        if not s["fell"]:
+            return None
+        return (f"fell ({s['fall_kind']}) at {s['fall_time_s']:.2f} s simulated, in step "
+                f"{s['steps'] + 1} (after {s['steps']} complete steps)")
+
+    def gate(self, *requirements: str, allow_fall: bool = False):
+        """The gate of `maxloop sim --require ...` on this walk (host/gate.py `Gate`)."""
+        from maxloop.host.gate import gate_summary, parse_requirements
+        return gate_summary(self.summary, parse_requirements(requirements), allow_fall)
+
+
+def walk(seconds: float | None = None, steps: int | None = None, seed: int = 0,
+         params: str | os.PathLike[str] | None = None, floor: Any = None, spread: bool = True,
+         launch: str | None = None, inject: Iterable[Any] | str = (), target: str = "host",
+         firmware: str | os.PathLike[str] | None = None) -> Walk:
+    """Walk the robot in closed loop with the firmware and return the outcome.
+
+    seconds / steps: the length (with steps only, room for them: host/walk_summary.py; neither:
+    60 s). seed: sensor noise and the robot's spread. params: a parameter file (default the
+    package's sim/config/max.toml). floor: a floor spec as --floor takes it ("step:3:-0.003") or
+    a `maxloop.Floor`. spread: False walks the robot without its spread (sim/loop/spread.py).
+    launch: "push" (default) or "standing". inject: fault specs as --inject takes them.
+    target: "host" (the firmware's host library) or "pic" (the PIC image in gpsim: needs make
+    firmware pil in a checkout). firmware: a host library file, a source tree (built once), or
+    a git revision (built once, as --firmware-rev); default the package's own library.
+    """
+    from maxloop.firmware.pic import firmware_for
+    from maxloop.host.fwrev import firmware_from
+    from maxloop.host.gate import gate_summary
+    from maxloop.host.walk_summary import walk_length_s, walk_summary
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.faults import parse_fault
+    from maxloop.sim.loop.spread import SOURCES
+    from maxloop.sim.plant.energy import GasObserver
+    from maxloop.sim.plant.floor import Floor
+    from maxloop.sim.plant.params import load_params
+
+    _check_length(seconds, steps, seed)
+    if target not in ("host", "pic"):
+        raise UserError(f"walk(target={target!r}) is no firmware target", 'give target="host" or "pic"')
+    if launch not in (None, "push", "standing"):
+        raise UserError(f"walk(launch={launch!r}) is no launch", 'give launch="push" or "standing"')
+    if target == "pic" and firmware is not None:
+        raise UserError("walk(firmware=...) names a host library; target='pic' runs the PIC image",
+                        "give one of them")
+    the_params = load_params(params)
+    loop = load_loop_config(params).without_spread(() if spread else SOURCES)
+    the_floor = floor if isinstance(floor, Floor) else Floor.parse(
+        "level" if floor is None else floor, "walk(floor=...)")
+    faults = tuple(parse_fault(f) if isinstance(f, str) else f
+                   for f in ((inject,) if isinstance(inject, str) else inject))
+    choice = firmware_from(firmware) if target == "host" else None
+    fw = firmware_for(target, str(choice.library) if choice is not None else None)
+    cosim = Cosim(the_params, loop, seed=seed, launch=launch or "push", floor=the_floor,
+                  firmware=fw, observers=[GasObserver()], faults=faults)
+    if target == "pic":
+        fw.start_timing()          # summary.json's pic_timing, as maxloop sim --target pic
+    result = cosim.run(max_time_s=walk_length_s(seconds, steps, the_params), max_steps=steps)
+    summary = walk_summary(result, the_params, target, fw)
+    summary["gate"] = gate_summary(summary, []).as_dict()
+    return Walk(summary, result, choice)
+
+
+def _check_length(seconds: float | None, steps: int | None, seed: int) -> None:
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int)
+                              or not 1 <= steps <= MAX_STEPS):
+        raise UserError(f"walk(steps={steps!r}) is not a number of steps a walk can take",
+                        f"give steps from 1 to {MAX_STEPS}")
+    if seconds is not None and (isinstance(seconds, bool) or not isinstance(seconds, (int, float))
+                                or not (math.isfinite(seconds) and 0 < seconds <= MAX_SECONDS)):
+        raise UserError(f"walk(seconds={seconds!r}) is not a duration",
+                        f"give seconds above 0, at most {MAX_SECONDS:g}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise UserError(f"walk(seed={seed!r}) is not a seed", "give an integer of 0 or more")
+
+
+def assert_walk(w: Walk, *requirements: str, allow_fall: bool = False) -> None:
+    """Assert that walk `w` did not fall (unless `allow_fall`) and meets each requirement
+    (NAME OP NUMBER on a summary key, as --require: "speed_m_s>=0.38"). The AssertionError
+    names the fall (kind, time, step) or each requirement that failed, with its value."""
+    gate = w.gate(*requirements, allow_fall=allow_fall)
+    if gate.passed:
+        return
+    lines = []
+    for check in gate.failures:
+        if check.what.startswith("no fall"):
+            lines.append(f"the walk {w.fall}")
+        else:
+            lines.append(f"requirement {check.what} failed: {check.why}")
+    s = w.summary
+    lines.append(f"(floor {s['floor']}, seed {s['seed']}, {s['steps']} steps, "
+                 f"{s['simulated_s']:g} s simulated, firmware {_label(w)})")
+    raise AssertionError("\n".join(lines))
+
+
+def _label(w: Walk) -> str:
+    return w.firmware.label if w.firmware is not None else "the PIC image"
+
+
+__all__ = ["Walk", "walk", "assert_walk"]
