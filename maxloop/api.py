@@ -134,6 +134,7 @@ def assert_walk(w: Walk, *requirements: str, allow_fall: bool = False) -> None:
     """Assert that walk `w` did not fall (unless `allow_fall`) and meets each requirement
     (NAME OP NUMBER on a summary key, as --require: "speed_m_s>=0.38"). The AssertionError
     names the fall (kind, time, step) or each requirement that failed, with its value."""
+    __tracebackhide__ = True       # pytest shows the caller's line, not this helper's
     gate = w.gate(*requirements, allow_fall=allow_fall)
     if gate.passed:
         return
