@@ -33,7 +33,7 @@ SIM_HASH    := $(BUILD)/sim/engine_source_hash.c
 # The package's own build (meson.build), where the editable install of make venv keeps it
 MESON_BUILD := $(VENV)/meson
 
-.PHONY: all venv lib package-lib firmware pil test sim bench clean help browser
+.PHONY: FORCE all venv lib package-lib firmware pil test sim bench clean help browser
 
 all: lib
 
@@ -61,11 +61,14 @@ package-lib: venv
 	PATH="$(abspath $(VENV))/bin:$$PATH" ninja -C $(MESON_BUILD) reconfigure >/dev/null
 	PATH="$(abspath $(VENV))/bin:$$PATH" ninja -C $(MESON_BUILD)
 
-$(FW_HASH): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) firmware/bsp/host/cflags.txt core/source_hash.py
-	$(PYTHON) core/source_hash.py --write firmware . $@
+# always run (make does not see a source removed); rewritten, and so relinked, only on a change
+$(FW_HASH): FORCE
+	@$(PYTHON) core/source_hash.py --write firmware . $@ --if-changed
 
-$(SIM_HASH): $(SIM_SRC) $(SIM_HDR) firmware/src/signals.h sim/native/cflags.txt core/source_hash.py
-	$(PYTHON) core/source_hash.py --write engine . $@
+$(SIM_HASH): FORCE
+	@$(PYTHON) core/source_hash.py --write engine . $@ --if-changed
+
+FORCE:
 
 $(SIM_LIB): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h Makefile
 	@mkdir -p $(dir $@)

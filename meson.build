@@ -50,7 +50,7 @@ foreach name, lib : libraries
   srcs = run_command(py, hash_script, '--list', name, root, check: true).stdout().split()
   hashed = run_command(py, hash_script, '--sources', name, root, check: true).stdout().split()
   stamp = custom_target(name + '_source_hash', input: hashed, output: name + '_source_hash.c',
-                        command: [py, hash_script, '--write', name, root, '@OUTPUT@'])
+                        command: [py, hash_script, '--write', name, root, '@OUTPUT@', '@INPUT@'])
   shared_module(lib['lib'], srcs, stamp, name_prefix: 'lib', name_suffix: 'so',
                 c_args: fs.read(lib['flags']).strip().split(), include_directories: lib['inc'],
                 link_args: lib['link'], implicit_include_directories: false,

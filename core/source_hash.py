@@ -64,12 +64,20 @@ def main(argv: list[str]) -> int:
         listed = (compile_sources if argv[0] == "--list" else sources)(argv[1], Path(argv[2]))
         print("\n".join(str(p) for p in listed))
         return 0
-    if len(argv) == 4 and argv[0] == "--write":
-        name, root, out = argv[1], Path(argv[2]), Path(argv[3])
+    if len(argv) >= 4 and argv[0] == "--write":
+        # the files may be given (meson: so that a file added or removed changes the command
+        # and reruns it); --if-changed leaves an unchanged file alone (make: the rule always
+        # runs, as make does not see a file removed, and the library relinks only on a change)
+        name, root, out, rest = argv[1], Path(argv[2]), Path(argv[3]), argv[4:]
+        only_if_changed = "--if-changed" in rest
+        given = [Path(f) for f in rest if f != "--if-changed"]
+        text = c_file(name, digest(given or sources(name, root)))
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(c_file(name, digest(sources(name, root))))
+        if not (only_if_changed and out.is_file() and out.read_text() == text):
+            out.write_text(text)
         return 0
-    print("usage: source_hash.py --list|--sources NAME ROOT | --write NAME ROOT OUT", file=sys.stderr)
+    print("usage: source_hash.py --list|--sources NAME ROOT | --write NAME ROOT OUT "
+          "[--if-changed] [FILE...]", file=sys.stderr)
     return 2
 
 
