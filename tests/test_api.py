@@ -83,6 +83,27 @@ def test_the_walk_fixture_passes_a_step_down_and_names_the_fall_at_a_ledge(pytes
     assert "the walk fell (" in text and " s simulated, in step " in text
 
 
+def test_the_plugin_runs_the_firmware_its_options_name(pytester):
+    """--maxloop-firmware PATH is what `walk` runs; baseline_walk runs --maxloop-baseline-rev's
+    firmware, built once in the cache from that revision (here HEAD of this checkout)."""
+    lib = checkout() / "build" / "host" / "libmaxloop.so"
+    pytester.makepyfile(test_options=f"""
+        from pathlib import Path
+
+        def test_walk_runs_the_given_library(walk, maxloop_firmware):
+            assert maxloop_firmware == Path({str(lib)!r})
+            assert walk(seconds=3).firmware.library == maxloop_firmware
+
+        def test_baseline_walk_runs_the_revision(baseline_walk, maxloop_baseline_firmware):
+            assert "fw-rev" in maxloop_baseline_firmware.parts
+            w = baseline_walk(seconds=8)
+            assert w.firmware.library == maxloop_baseline_firmware and not w.fell
+    """)
+    run = pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider", "--maxloop-firmware", str(lib),
+                                        "--maxloop-baseline-rev", "HEAD", "--maxloop-repo", str(checkout()))
+    run.assert_outcomes(passed=2)
+
+
 def test_a_library_older_than_its_sources_is_refused_with_the_rebuild(tmp_path, monkeypatch):
     from maxloop.firmware import firmware as binding
 
