@@ -63,7 +63,7 @@ $(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) Makefile
 	@mkdir -p $(dir $@)
 	gcc $(CFLAGS_FW) $(SAN_FLAGS) -O1 -shared -o $@ $(FW_SRC) $(HOST_BSP)
 
-firmware:
+firmware: venv
 	tools/pic/build_firmware.sh
 
 # The processor-in-the-loop shim: gpsim's library driven from Python (docs/pic.md, PIL).

@@ -57,4 +57,10 @@ if ! gplink -q -m -c -s "$LKR" -o "$OUT/maxloop.hex" "${OBJECTS[@]}" "$LIBSDCC" 
   exit 1
 fi
 
-python3 tools/pic/resources.py --build "$OUT"
+# the resource report imports the maxloop package (host/gpsim.py, the EEPROM layout), which the
+# venv has installed (make venv): its python unless MAXLOOP_PYTHON names another
+PY=${MAXLOOP_PYTHON:-}
+if [ -z "$PY" ]; then
+  if [ -x .venv/bin/python ]; then PY=.venv/bin/python; else PY=python3; fi
+fi
+"$PY" tools/pic/resources.py --build "$OUT"
