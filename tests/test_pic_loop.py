@@ -292,7 +292,7 @@ def test_a_damaged_cod_is_one_clear_error(short_tmp):
         shutil.copy(COD.with_name(name), short_tmp / name)
     (short_tmp / "maxloop.cod").write_bytes(COD.read_bytes()[:3000])
     tmp_path = short_tmp
-    code = ("import sys\nfrom binding.pic import PicFirmware\nfrom core.errors import UserError\n"
+    code = ("import sys\nfrom maxloop.firmware.pic import PicFirmware\nfrom maxloop.core.errors import UserError\n"
             "try:\n    PicFirmware(build_dir=sys.argv[1])\nexcept UserError as err:\n"
             "    print(err)\n")
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT,
