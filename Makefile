@@ -12,8 +12,9 @@ FW_SRC      := $(wildcard firmware/src/*.c)
 FW_HDR      := $(wildcard firmware/src/*.h)
 HOST_BSP    := $(wildcard firmware/bsp/host/*.c)
 HOST_HDR    := $(wildcard firmware/bsp/host/*.h)
-# the flags live in cflags.txt files, which meson.build (the package's build) reads too
-CFLAGS_FW   := $(shell cat firmware/bsp/host/cflags.txt) -fPIC -Ifirmware/src -Ifirmware/bsp/host
+# the flags live in cflags.txt files, which meson.build (the package's build) reads too (each
+# library's rule names its file: a missing one stops the build; a --firmware-rev export has no sim/)
+CFLAGS_FW   := $(shell cat firmware/bsp/host/cflags.txt 2>/dev/null) -fPIC -Ifirmware/src -Ifirmware/bsp/host
 SAN_FLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
 
 LIB         := $(BUILD)/host/libmaxloop.so
@@ -25,11 +26,14 @@ SIM_SRC     := $(wildcard sim/native/*.c)
 SIM_HDR     := $(wildcard sim/native/*.h)
 SIM_LIB     := $(BUILD)/sim/libmaxloop_sim.so
 SIM_LIB_SAN := $(BUILD)/sim/libmaxloop_sim_san.so
-CFLAGS_SIM  := $(shell cat sim/native/cflags.txt) -fPIC -Isim/native -Ifirmware/src
+CFLAGS_SIM  := $(shell cat sim/native/cflags.txt 2>/dev/null) -fPIC -Isim/native -Ifirmware/src
 # Each library carries the hash of its sources (core/source_hash.py): one older than them is
 # refused when it loads. The hashed files: every .c/.h of its folders and its cflags.txt.
-FW_HASH     := $(BUILD)/host/fw_source_hash.c
-SIM_HASH    := $(BUILD)/sim/engine_source_hash.c
+# A --firmware-rev export holds the Makefile and firmware/ only: its library carries no hash
+# (the build is told apart by its revision's tree hash instead).
+HASH_TOOL   := $(wildcard core/source_hash.py)
+FW_HASH     := $(if $(HASH_TOOL),$(BUILD)/host/fw_source_hash.c)
+SIM_HASH    := $(if $(HASH_TOOL),$(BUILD)/sim/engine_source_hash.c)
 # The package's own build (meson.build), where the editable install of make venv keeps it
 MESON_BUILD := $(VENV)/meson
 
@@ -62,27 +66,29 @@ package-lib: venv
 	PATH="$(abspath $(VENV))/bin:$$PATH" ninja -C $(MESON_BUILD)
 
 # always run (make does not see a source removed); rewritten, and so relinked, only on a change
+ifneq ($(HASH_TOOL),)
 $(FW_HASH): FORCE
 	@$(PYTHON) core/source_hash.py --write firmware . $@ --if-changed
 
 $(SIM_HASH): FORCE
 	@$(PYTHON) core/source_hash.py --write engine . $@ --if-changed
+endif
 
 FORCE:
 
-$(SIM_LIB): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h Makefile
+$(SIM_LIB): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h sim/native/cflags.txt Makefile
 	@mkdir -p $(dir $@)
 	gcc $(CFLAGS_SIM) -shared -o $@ $(SIM_SRC) $(SIM_HASH) -lm
 
-$(SIM_LIB_SAN): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h Makefile
+$(SIM_LIB_SAN): $(SIM_SRC) $(SIM_HDR) $(SIM_HASH) firmware/src/signals.h sim/native/cflags.txt Makefile
 	@mkdir -p $(dir $@)
 	gcc $(CFLAGS_SIM) $(SAN_FLAGS) -O1 -shared -o $@ $(SIM_SRC) $(SIM_HASH) -lm
 
-$(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) $(FW_HASH) Makefile
+$(LIB): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) $(FW_HASH) firmware/bsp/host/cflags.txt Makefile
 	@mkdir -p $(dir $@)
 	gcc $(CFLAGS_FW) -shared -o $@ $(FW_SRC) $(HOST_BSP) $(FW_HASH)
 
-$(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) $(FW_HASH) Makefile
+$(LIB_SAN): $(FW_SRC) $(FW_HDR) $(HOST_BSP) $(HOST_HDR) $(FW_HASH) firmware/bsp/host/cflags.txt Makefile
 	@mkdir -p $(dir $@)
 	gcc $(CFLAGS_FW) $(SAN_FLAGS) -O1 -shared -o $@ $(FW_SRC) $(HOST_BSP) $(FW_HASH)
 

@@ -7,8 +7,7 @@
 - `maxloop.walk(firmware=...)` also takes a source tree (`build_tree`: a checkout's Makefile and
   firmware/, built in `$MAXLOOP_CACHE/fw-rev/tree-<hash of its sources>/`); `firmware_from`
   tells a library, a tree and a revision apart;
-- `--firmware-rev REV`: the firmware of a git revision. Its files (`Makefile`, `firmware/`,
-  and `core/source_hash.py` where the revision has it) are
+- `--firmware-rev REV`: the firmware of a git revision. Its files (`Makefile`, `firmware/`) are
   exported with `git archive` into `$MAXLOOP_CACHE/fw-rev/<tree hash>/` and built there with
   that revision's own Makefile (`make build/host/libmaxloop.so`: gcc, the Makefile's flags).
   The cache is keyed by the revision's tree hash, so a revision is built once, and two commits
@@ -33,8 +32,7 @@ from maxloop.core.paths import checkout
 # the repository --firmware-rev takes revisions from: this checkout, or the current folder's
 REPO_ROOT = checkout() or Path.cwd()
 LIB_REL = Path("build") / "host" / "libmaxloop.so"
-# what a host library is built from (the hash script: since the libraries carry their sources' hash)
-EXPORTED = ("Makefile", "firmware", "core/source_hash.py")
+EXPORTED = ("Makefile", "firmware")       # what a host library is built from
 COMPLETE = ".maxloop-complete"
 
 
@@ -92,9 +90,8 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
               "repo": str(repo), "build_dir": str(dest)}
 
     def export(tmp: Path) -> None:
-        present = _git(repo, "ls-tree", "--name-only", commit, "--", *EXPORTED).split()
         archive = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit,
-                                  *present], capture_output=True, timeout=120)
+                                  *EXPORTED], capture_output=True, timeout=120)
         if archive.returncode != 0:
             raise UserError(f"git archive {rev} in {repo}: {archive.stderr.decode().strip()}",
                             "the revision must have a Makefile and firmware/ (maxloop's layout)")
@@ -120,12 +117,8 @@ def build_tree(tree: Path, cache: Path | None = None, log=None) -> FirmwareChoic
               "build_dir": str(dest)}
 
     def copy(tmp: Path) -> None:
-        for name in EXPORTED:
-            if (tree / name).is_dir():
-                shutil.copytree(tree / name, tmp / name, ignore=shutil.ignore_patterns("__pycache__"))
-            elif (tree / name).is_file():
-                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(tree / name, tmp / name)
+        shutil.copyfile(tree / "Makefile", tmp / "Makefile")
+        shutil.copytree(tree / "firmware", tmp / "firmware")
 
     return _build_in_cache(dest, copy, f"the firmware of {tree}", "fix the tree's firmware",
                            origin, log)
