@@ -1,7 +1,7 @@
 """maxloop: firmware-in-the-loop testbed for Max, a passive dynamic walker with a bisecting hip.
 
 One import name for the project's Python. The folders stay where the design puts them and the
-build maps them into this package (pyproject.toml):
+build maps them into this package (meson.build):
 
     maxloop.core       core/      errors, the parameter-file reader
     maxloop.firmware   binding/   the firmware library's binding (host build and PIC image)

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-# Each folder and the package name the build maps it to (pyproject.toml).
+# Each folder and the package name the build maps it to (meson.build).
 PACKAGES = {"maxloop": "maxloop", "core": "maxloop.core", "binding": "maxloop.firmware",
             "sim": "maxloop.sim", "host": "maxloop.host"}
 
