@@ -12,6 +12,8 @@ from __future__ import annotations
 from typing import Any
 
 DEFAULT_SECONDS = 60.0        # a walk given neither seconds nor steps
+MAX_STEPS = 100_000           # ~28 h of walking; a canister lasts ~2150 steps
+MAX_SECONDS = 24 * 3600.0     # the longest walk a command or walk() takes
 
 
 def walk_length_s(seconds: float | None, steps: int | None, params: Any,

@@ -16,9 +16,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable
 
 from maxloop.core.errors import UserError
+from maxloop.host.walk_summary import MAX_SECONDS, MAX_STEPS
 
-MAX_STEPS = 100_000            # as maxloop sim: ~28 h of walking
-MAX_SECONDS = 24 * 3600.0
 
 
 @dataclass(frozen=True)

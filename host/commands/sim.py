@@ -24,7 +24,8 @@ from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_json_option
 from maxloop.host.study_options import add_spread_options, spread_off
-from maxloop.host.walk_summary import DEFAULT_SECONDS, walk_length_s, walk_summary
+from maxloop.host.walk_summary import (DEFAULT_SECONDS, MAX_SECONDS, MAX_STEPS, walk_length_s,
+                                       walk_summary)
 from maxloop.sim.loop.faults import parse_fault
 from maxloop.sim.plant.floor import FLOOR_HELP, Floor
 
@@ -290,8 +291,6 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
     return written
 
 
-MAX_STEPS = 100_000            # ~28 h of walking; a canister lasts ~2150 steps
-MAX_SECONDS = 24 * 3600.0
 
 
 def check_walk_options(args: argparse.Namespace) -> None:

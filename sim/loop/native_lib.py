@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes as C
 import os
-from pathlib import Path
 
 from maxloop.core.errors import UserError
 from maxloop.core.paths import build_dir, package_file
