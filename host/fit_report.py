@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from rich.table import Table
 
 from maxloop.core.errors import UserError
 from maxloop.host.fit import FitResult
@@ -142,36 +141,46 @@ def marked_calibrated(text: str, names: Mapping[str, float], why: str) -> str:
 
 
 # ---- the printed report --------------------------------------------------------------------
-def parameter_table(result: FitResult) -> Table:
-    t = Table(title=f"fit to {result.log.directory} ({result.log.figures.steps} steps after "
-                    f"{result.log.figures.skipped_steps} launch steps)")
-    for col in ("parameter", "start", "fitted", "± 1 s.d.", "change"):
-        t.add_column(col, justify="left" if col == "parameter" else "right")
+def parameter_table(result: FitResult) -> tuple[str, list, list]:
+    """(title, headers, rows) of the fitted values, for host/output.py print_fitted."""
+    title = (f"fit to {result.log.directory} ({result.log.figures.steps} steps after "
+             f"{result.log.figures.skipped_steps} launch steps)")
+    headers = [(col, "left" if col == "parameter" else "right")
+               for col in ("parameter", "start", "fitted", "± 1 s.d.", "change")]
+    rows = []
     for i, p in enumerate(result.parameters):
         v, sd = float(result.values[i]), float(result.sd[i])
         change = f"{100 * (v - p.start) / abs(p.start):+.2f} %" if p.start else f"{v - p.start:+.4g}"
-        t.add_row(p.name, f"{p.start:.6g}", f"{v:.6g}",
-                  f"{sd:.3g}" if math.isfinite(sd) else "[red]not determined[/red]", change)
-    return t
+        rows.append(([p.name, f"{p.start:.6g}", f"{v:.6g}",
+                      f"{sd:.3g}" if math.isfinite(sd) else "[red]not determined[/red]", change], None))
+    return title, headers, rows
 
 
-def residual_table(result: FitResult) -> Table:
-    t = Table(title="figures: the log against the model (residual in the log's standard errors; "
-                    "a trace: rms over its phases)")
-    for col in ("figure", "log", "start model", "fitted model", "residual start", "residual fitted"):
-        t.add_column(col, justify="left" if col == "figure" else "right")
+def residual_table(result: FitResult) -> tuple[str, list, list]:
+    """(title, headers, rows) of the figures, log against model, for print_fitted; a figure
+    of one section reads `name .inner` on its own line, so two rows never read the same."""
+    title = ("figures: the log against the model (residual in the log's standard errors; "
+             "a trace: rms over its phases)")
+    headers = [(col, "left" if col == "figure" else "right")
+               for col in ("figure", "log", "start model", "fitted model", "residual start",
+                           "residual fitted")]
+    rows = []
     for key, d in result.residuals_by_figure().items():
-        name = key.rsplit(".", 1)[0]
+        name, _, part = key.rpartition(".")
+        if not name:
+            name, part = part, ""
         unit = UNITS[name]
+        label = f"{name} .{part} ({unit})" if part else f"{name} ({unit})"
         if d["points"] == 1:
-            t.add_row(f"{key} [{unit}]", f"{d['log']:.4f} ± {d['log_se']:.4f}",
-                      f"{d['start_model']:.4f}", f"{d['fitted_model']:.4f}",
-                      f"{d['residual_start']:+.1f}", f"{d['residual']:+.1f}")
+            rows.append(([label, f"{d['log']:.4f} ± {d['log_se']:.4f}",
+                          f"{d['start_model']:.4f}", f"{d['fitted_model']:.4f}",
+                          f"{d['residual_start']:+.1f}", f"{d['residual']:+.1f}"], None))
         else:
             rms0 = math.sqrt(d["sum_sq_start"] / d["points"])
             rms = math.sqrt(d["sum_sq"] / d["points"])
-            t.add_row(f"{key} trace [{unit}]", f"{d['points']} phases", "", "", f"{rms0:.1f}", f"{rms:.1f}")
-    return t
+            rows.append(([f"{label} trace", f"{d['points']} phases", "", "", f"{rms0:.1f}",
+                          f"{rms:.1f}"], None))
+    return title, headers, rows
 
 
 def summary_lines(result: FitResult) -> list[str]:

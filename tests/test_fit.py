@@ -145,7 +145,7 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
     assert main(["fit", str(log_dir), "--fit", STIFFNESS, "--fit", COM, "--jobs", "2",
                  "--skip-steps", str(SKIP_STEPS), "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert STIFFNESS in text and "residual fitted" in text
+    assert STIFFNESS in text and "figures: the log against the model" in text   # both tables
     doc = json.loads((out / "fit.json").read_text())
     got = {p["name"]: p for p in doc["parameters"]}
     for name, tolerance in ((STIFFNESS, STIFFNESS_TOLERANCE_FRACTION * truth[STIFFNESS]),

@@ -142,6 +142,7 @@ def test_stability_requirements_gate_the_estimate():
     class M:      # an estimate's figures (sim.studies.stability.Multipliers)
         def __init__(self, section, largest):
             self.section, self.largest, self.strides, self.stable = section, largest, 40, largest < 1
+            self.largest_spread = (largest - 0.05, largest + 0.05)     # its bootstrap 5..95 %
     both = [M("outer", 0.4), M("inner", 0.55)]
     assert stability_gate(both, [])["passed"]
     assert stability_gate(both, [], [parse_requirement("largest_abs<=0.6")])["passed"]

@@ -18,12 +18,12 @@ import time
 from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from maxloop.host.study_options import add_walk_options, walk_options
-from maxloop.host.output import add_json_option, emit_json, result_console, status_console
+from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
+                                 result_console, status_console)
 from maxloop.host.outdir import make_out_dir
 
 
@@ -56,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip basin.png")
     add_json_option(p, "the basin document (basin.json)")
+    add_format_options(p)
     p.set_defaults(func=run)
 
 
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
     identity = Identity.of(source)
-    console, status = result_console(args, width=140), status_console(width=140)
+    console, status = result_console(args), status_console(args=args)
     measured = log_end_states(args.log, source) if args.log is not None else []
 
     with status.status("finding the fixed point (a walk from the push launch)"):
@@ -148,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - wall0
     store.close()
 
-    _print_tables(console, result, fixed, params, uniform)
+    _print_tables(console, result, fixed, params, uniform, args)
     try:
         written = write_basin(out_dir, result, settings, uniform)
         written.append(_write_timing(out_dir, store, wall, resumed, ex.kind, result))
@@ -175,32 +176,30 @@ def _prototype(doc) -> dict | None:
     return {"interleg_rad": proto["interleg_rad"], "body_rate_rad_s": proto["body_rate_rad_s"]}
 
 
-def _print_tables(console, result, fixed, params, uniform) -> None:
+def _print_tables(console, result, fixed, params, uniform, args=None) -> None:
     from maxloop.sim.studies.basin import OUTCOMES, boundaries
 
     ref = params.end_state_sim
-    t = Table(title="fixed point on the section (outer foot 3 mm above the floor, coming down)")
-    for col in ("", "interleg rad", "body rate rad/s", "stance-leg rate rad/s", "interleg rate rad/s"):
-        t.add_column(col, justify="right")
-    t.add_row("closed loop", f"{fixed.interleg_rad:.3f}", f"{fixed.body_rate_rad_s:.3f}",
-              f"{fixed.stance_rate_rad_s:.3f}", f"{fixed.interleg_rate_rad_s:.3f}")
-    t.add_row("study (sim, at heel strike)", f"{ref.interleg_rad:.3f}", f"{ref.body_rate_rad_s:.3f}", "",
-              f"{ref.interleg_rate_rad_s:.3f}", style="dim")
-    console.print(t)
+    print_fitted(console, args, "fixed point on the section (outer foot 3 mm above the floor, coming down)",
+                 [("", "left"), ("interleg rad", "right"), ("body rate rad/s", "right"),
+                  ("stance-leg rate rad/s", "right"), ("interleg rate rad/s", "right")],
+                 [(["closed loop", f"{fixed.interleg_rad:.3f}", f"{fixed.body_rate_rad_s:.3f}",
+                    f"{fixed.stance_rate_rad_s:.3f}", f"{fixed.interleg_rate_rad_s:.3f}"], None),
+                  (["study (sim, at heel strike)", f"{ref.interleg_rad:.3f}", f"{ref.body_rate_rad_s:.3f}",
+                    "", f"{ref.interleg_rate_rad_s:.3f}"], "dim")], key_width=14)
     s = result.section
     for k in range(len(s.stance_rates)):
         counts = {o: int((result.labels[k] == n).sum()) for n, o in enumerate(OUTCOMES)}
-        b = Table(title=f"section at stance-leg rate {s.stance_rates[k]:.3f} rad/s: "
-                        + ", ".join(f"{o} {c}" for o, c in counts.items() if c)
-                        + f" of {result.labels[k].size} ({int(result.walked[k].sum())} walked)")
-        for col in ("interleg rad", "walks from body rate", "to", "below it", "above it"):
-            b.add_column(col, justify="right")
         rows = boundaries(result, k)
-        for row in rows[::max(1, len(rows) // 10)]:
-            f = (lambda v: "" if v is None else f"{v:.3f}")
-            b.add_row(f"{row['interleg_rad']:.3f}", f(row["body_rate_low"]), f(row["body_rate_high"]),
-                      row["below"] or "", row["above"] or "")
-        console.print(b)
+        f = (lambda v: "" if v is None else f"{v:.3f}")
+        print_fitted(console, args, f"section at stance-leg rate {s.stance_rates[k]:.3f} rad/s: "
+                     + ", ".join(f"{o} {c}" for o, c in counts.items() if c)
+                     + f" of {result.labels[k].size} ({int(result.walked[k].sum())} walked)",
+                     [(col, "right") for col in ("interleg rad", "walks from body rate", "to",
+                                                 "below it", "above it")],
+                     [([f"{row['interleg_rad']:.3f}", f(row["body_rate_low"]), f(row["body_rate_high"]),
+                        row["below"] or "", row["above"] or ""], None)
+                      for row in rows[::max(1, len(rows) // 10)]])
     if uniform is not None:
         first = uniform["first_failure"]
         console.print(f"largest uniform relative error: [bold]{100 * uniform['uniform_error']:.1f} %[/bold] "

@@ -19,11 +19,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rich.table import Table
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_options import add_spread_options
-from maxloop.host.output import add_json_option
+from maxloop.host.output import add_format_options, add_json_option
 
 RUNS_DIR = Path("runs")
 DEFAULT_SECONDS = 30.0
@@ -58,14 +57,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="where the two walks go, as DIR/a and DIR/b (default runs/compare-<timestamp>)")
     add_json_option(p, "the comparison")
+    add_format_options(p)
+    p.add_argument("--detail", action="store_true",
+                   help="also print the step-by-step tables (steps.csv pairs, valve events)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from maxloop.host.compare import compare_runs
-    from maxloop.host.output import emit_json, result_console, status_console
+    from maxloop.host.output import emit_json, print_fitted, result_console, status_console, verdict_console
 
-    console, status = result_console(args), status_console()
+    console, status, verdict = result_console(args), status_console(args=args), verdict_console()
     firmwares = list(args.firmwares)       # (option, value), A first
     if args.runs and firmwares:
         raise UserError("give either two run directories or two firmwares, not both",
@@ -80,12 +82,15 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{len(firmwares)} firmwares and no run directories given",
                         "give RUN_A RUN_B, or two of --firmware-rev / --firmware-lib")
     comparison = compare_runs(a_dir, b_dir)
-    for table in tables(comparison):
-        console.print(table)
+    for title, headers, rows, keys, key_width in tables(comparison, args.detail):
+        print_fitted(console, args, title, headers, rows, keys, key_width=key_width)
+    if not args.detail:
+        for line in summary_lines(comparison):
+            console.print(line, markup=False, highlight=False)
     if comparison.passed:
-        status.print("compare: within the tolerances (passed)")
+        verdict.print("compare: within the tolerances (passed)")
     else:
-        status.print("[red]compare: outside the tolerance: "
+        verdict.print("[red]compare: outside the tolerance: "
                      + ", ".join(f.key for f in comparison.outside) + "[/red]")
     emit_json(args, comparison.as_dict())
     return 0 if comparison.passed else 1
@@ -105,7 +110,7 @@ def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status
     dirs = []
     for name, (option, value) in zip(("a", "b"), firmwares):
         argv = ["sim", "--seed", str(args.seed), "--launch", args.launch, "--floor", args.floor,
-                "--out", str(out / name), "--no-plots", "--allow-fall", option, value]
+                "--out", str(out / name), "--no-plots", "--allow-fall", "--quiet", option, value]
         if args.steps is not None:
             argv += ["--steps", str(args.steps)]
         if args.seconds is not None:
@@ -128,43 +133,60 @@ def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status
 
 
 def _v(value: Any, digits: int = 4) -> str:
+    """A value in `digits` significant figures (yes/no for a bool, - for none)."""
     if value is None:
         return "-"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return f"{value:.{digits}f}"
+        return f"{value:.{digits}g}"
     return str(value)
 
 
-def tables(c) -> list[Table]:
-    figures = Table(title=f"A = {c.a}   B = {c.b}")
-    for col in ("figure", "A", "B", "B - A", "tolerance", ""):
-        figures.add_column(col, justify="left" if col in ("figure", "") else "right")
+Fitted = tuple  # (title, headers, rows, keys, key_width): host/output.py print_fitted's arguments
+
+
+def tables(c, detail: bool = False) -> list[Fitted]:
+    """The summary (the run figures, what differs in how the runs were made, one line each
+    for the steps and the valve events) and, with `detail`, the step-by-step tables."""
+    rows = []
     for f in c.figures:
-        verdict = {True: "[green]within[/green]", False: "[red]OUTSIDE[/red]", None: ""}[f.within]
-        figures.add_row(f.label, _v(f.a), _v(f.b), _v(f.diff), _v(f.tolerance), verdict)
-    out = [figures]
+        verdict = {True: " [green]ok[/green]", False: " [red]OUTSIDE[/red]", None: ""}[f.within]
+        tolerance = (_v(f.tolerance) if f.tolerance is not None or not verdict else "") + verdict
+        rows.append(([f.label, _v(f.a), _v(f.b), _v(f.diff), tolerance.strip()], None))
+    out: list[Fitted] = [(f"A = {c.a}   B = {c.b}",
+                          [("figure", "left"), ("A", "right"), ("B", "right"), ("B - A", "right"),
+                           ("tolerance", "right")], rows, 1, 24)]
     if c.settings:
-        made = Table(title="how the runs were made: what differs")
-        for col in ("setting", "A", "B"):
-            made.add_column(col)
-        for key, (va, vb) in c.settings.items():
-            made.add_row(key, _v(va), _v(vb))
-        out.append(made)
-    steps = Table(title=f"steps.csv, step k of A against step k of B: {c.steps['paired']} pairs "
-                        f"({c.steps['steps_a']} steps in A, {c.steps['steps_b']} in B)")
-    for col in ("column", "largest |B - A|", "mean B - A", "tolerance", "first step beyond"):
-        steps.add_column(col, justify="left" if col == "column" else "right")
-    for col, e in c.steps.get("columns", {}).items():
-        steps.add_row(col, _v(e["max_abs_diff"]), _v(e["mean_diff"]), _v(e.get("tolerance")),
-                      _v(e.get("first_step_beyond")))
-    out.append(steps)
-    valves = Table(title="valve events (truth.npz), k-th of A paired with k-th of B")
-    for col in ("valve", "edge", "events A", "events B", "largest |shift| s", "mean shift s"):
-        valves.add_column(col, justify="left" if col in ("valve", "edge") else "right")
-    for v in c.valves:
-        valves.add_row(v["valve"], v["edge"], str(v["events_a"]), str(v["events_b"]),
-                       _v(v["max_abs_shift_s"]), _v(v["mean_shift_s"]))
-    out.append(valves)
+        out.append(("how the runs were made: what differs",
+                    [("setting", "left"), ("A", "left"), ("B", "left")],
+                    [([key, _v(va), _v(vb)], None) for key, (va, vb) in c.settings.items()], 1, None))
+    if not detail:
+        return out
+    out.append((f"steps.csv, step k of A against step k of B: {c.steps['paired']} pairs "
+                f"({c.steps['steps_a']} steps in A, {c.steps['steps_b']} in B)",
+                [("column", "left"), ("largest |B - A|", "right"), ("mean B - A", "right"),
+                 ("tolerance", "right"), ("first step beyond", "right")],
+                [([col, _v(e["max_abs_diff"]), _v(e["mean_diff"]), _v(e.get("tolerance")),
+                   _v(e.get("first_step_beyond"))], None)
+                 for col, e in c.steps.get("columns", {}).items()], 1, None))
+    out.append(("valve events (truth.npz), k-th of A paired with k-th of B",
+                [("valve", "left"), ("edge", "left"), ("events A", "right"), ("events B", "right"),
+                 ("largest |shift| s", "right"), ("mean shift s", "right")],
+                [([v["valve"], v["edge"], str(v["events_a"]), str(v["events_b"]),
+                   _v(v["max_abs_shift_s"]), _v(v["mean_shift_s"])], None) for v in c.valves], 2, None))
     return out
+
+
+def summary_lines(c) -> list[str]:
+    """The step-by-step comparison in two lines (the tables behind --detail)."""
+    cols = c.steps.get("columns", {})
+    beyond = [col for col, e in cols.items() if e.get("first_step_beyond") is not None]
+    shifts = [v["max_abs_shift_s"] for v in c.valves if v["max_abs_shift_s"] is not None]
+    counts = sum(v["events_a"] != v["events_b"] for v in c.valves)
+    return [f"steps: {c.steps['paired']} pairs ({c.steps['steps_a']} in A, {c.steps['steps_b']} in B); "
+            + (f"beyond the tolerance: {', '.join(beyond)}" if beyond else
+               f"no column of {len(cols)} beyond its tolerance"),
+            f"valve events: {len(c.valves)} valve edges compared, {counts} with other counts; "
+            + (f"largest shift {max(shifts):.4f} s" if shifts else "no shift")
+            + " (--detail: the step-by-step tables)"]

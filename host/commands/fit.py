@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from maxloop.core.errors import UserError
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
-from maxloop.host.output import add_json_option
+from maxloop.host.output import add_format_options, add_json_option
 from maxloop.host.study_options import add_walk_options, walk_options
 
 RUNS_DIR = Path("runs")
@@ -52,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/fit-<timestamp>)")
     add_json_option(p, "fit.json")
+    add_format_options(p)
     add_firmware_options(p)
     p.set_defaults(func=run)
 
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
                                  write_fit)
     from maxloop.host.fwrev import choose_firmware
-    from maxloop.host.output import emit_json, result_console, status_console
+    from maxloop.host.output import emit_json, print_fitted, result_console, status_console
     from maxloop.host.provenance import firmware_section, provenance
     from maxloop.host.run_files import add_to_json
     from maxloop.sim.studies.executor import Executor, Identity
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     skip = args.skip_steps if args.skip_steps is not None else \
         int(doc.get("gait_metrics", {}).get("steady_skip_steps", 0))
     log = read_log(args.dir, doc, str(source), skip)
-    console, status = result_console(args), status_console()
+    console, status = result_console(args), status_console(args=args)
     choice = choose_firmware(args, log=status.print)
     fitter = Fitter(log, doc, str(source), parameters, seed=args.seed, launch=args.launch,
                     firmware_lib=str(choice.library))
@@ -105,8 +106,8 @@ def run(args: argparse.Namespace) -> int:
             bar.update(task, cost=f"{it.cost:.1f} (iteration {it.iteration})")
 
         result = fitter.run(ex, progress, max_iterations=args.max_iterations, log=on_iteration)
-    console.print(parameter_table(result))
-    console.print(residual_table(result))
+    print_fitted(console, args, *parameter_table(result), key_width=24)
+    print_fitted(console, args, *residual_table(result), key_width=24)
     for line in summary_lines(result):
         console.print(line)
     written = write_fit(out_dir, result, Path(source))

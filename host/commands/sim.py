@@ -22,7 +22,7 @@ from rich.table import Table
 from maxloop.core.errors import UserError
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
-from maxloop.host.output import add_json_option
+from maxloop.host.output import add_format_options, add_json_option, print_fitted, print_table
 from maxloop.host.study_options import add_spread_options, spread_off
 from maxloop.sim.loop.faults import parse_fault
 
@@ -70,6 +70,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
                    help="also write summary.json here (the same as --json PATH)")
     add_json_option(p, "summary.json (with its gate section)")
+    add_format_options(p)
     add_gate_options(p)
     add_firmware_options(p)
     p.add_argument("--no-plots", action="store_true",
@@ -100,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.host.output import result_console, status_console
     from maxloop.host.fwrev import choose_firmware
 
-    console, status = result_console(args, width=None), status_console(width=None)
+    console, status = result_console(args), status_console(args=args)
     check_walk_options(args)
     params = load_params(args.params)
     loop = load_loop_config(args.params).without_spread(spread_off(args))
@@ -146,9 +147,10 @@ def gate_exit(gate, gate_error, status: Console) -> int:
     """The run's exit code from its gate (docs/gate.md); an unknown --require name is raised
     once the run is written."""
     from maxloop.host.gate import EXIT_PASSED, describe
+    from maxloop.host.output import verdict_console
     if gate_error is not None:
         raise gate_error
-    status.print(describe(gate))
+    verdict_console().print(describe(gate))
     return gate.exit_code if gate is not None else EXIT_PASSED
 
 
@@ -209,14 +211,14 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         rows = energy_table_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
-        console.print(gait_table(summary, params, extra_rows=rows))
+        print_table(console, gait_table(summary, params, extra_rows=rows), args)
         if calibrated := calibrated_lines(params):
             console.print(f"calibrated, not the study's figures ({params.source}, [calibrated]):\n"
                           + "\n".join(calibrated), highlight=False, markup=False)
         if timing is not None:
-            console.print(timing_table(timing, summary["pic_timing"]))
+            print_fitted(console, args, *timing_table(timing, summary["pic_timing"]))
         if faults:
-            console.print(fault_table(summary["faults"], summary))
+            print_fitted(console, args, *fault_table(summary["faults"], summary), key_width=20)
         if args.until_empty:
             u = summary["until_empty"]
             def minutes(value) -> str:
@@ -364,21 +366,21 @@ def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
                   f"and the truth trace in {out_dir}/truth.parts/ (`maxloop replay {out_dir}` reads it)")
 
 
-def fault_table(report: list[dict], summary: dict) -> Table:
-    """What was injected, whether and how fast the firmware noticed, how the walk ended."""
-    t = Table(title="injected faults")
-    for col in ("fault", "at", "detected", "after", "fault code", "firmware at the end", "valves"):
-        t.add_column(col)
-    for r in report:
-        t.add_row(r["fault"], f"{r['at_s']:g} s" if r["injected"] else "never (walk ended before)",
-                  "yes" if r["detected"] else "no",
-                  "-" if r["time_to_detect_s"] is None else f"{r['time_to_detect_s']:.3f} s",
-                  r["fault_code"] or "-", f"{r['firmware_state_end']} / {r['firmware_fault_end']}",
-                  "all off (safe)" if r["safe_state_end"] else f"0x{r['valves_end']:x}")
+def fault_table(report: list[dict], summary: dict) -> tuple[str, list, list, int, str]:
+    """What was injected, whether and how fast the firmware noticed, how the walk ended: a row
+    per figure, a column per fault ((title, headers, rows, keys, caption) for host/output.py
+    print_fitted; many faults split into parts that fit)."""
+    figures = (("at", lambda r: f"{r['at_s']:g} s" if r["injected"] else "never (the walk ended before)"),
+               ("detected", lambda r: "yes" if r["detected"] else "no"),
+               ("after", lambda r: "-" if r["time_to_detect_s"] is None else f"{r['time_to_detect_s']:.3f} s"),
+               ("fault code", lambda r: r["fault_code"] or "-"),
+               ("firmware at the end", lambda r: f"{r['firmware_state_end']} / {r['firmware_fault_end']}"),
+               ("valves at the end", lambda r: "all off (safe)" if r["safe_state_end"] else f"0x{r['valves_end']:x}"))
+    rows = [([label] + [value(r) for r in report], None) for label, value in figures]
     ended = (f"fell ({summary['fall_kind']}) at {summary['fall_time_s']:.2f} s" if summary.get("fell")
              else f"walked on: {summary.get('steps')} steps")
-    t.caption = "the walk " + ended
-    return t
+    headers = [("", "left")] + [(r["fault"].replace(",", ", "), "left") for r in report]
+    return "injected faults", headers, rows, 1, "the walk " + ended
 
 
 def until_empty_section(summary: dict) -> dict:
@@ -483,21 +485,22 @@ def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
             for name, t in timing.items()}
 
 
-def timing_table(timing: dict, summary: dict) -> "Table":
-    """Cycles of the PIC under the walk: distribution, worst and headroom against the budget."""
-    from rich.table import Table
-
-    t = Table(title="PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
-                    "histograms in pic_timing.json)")
-    for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "budget", "headroom"):
-        t.add_column(col, justify="right")
+def timing_table(timing: dict, summary: dict) -> tuple[str, list, list]:
+    """Cycles of the PIC under the walk: distribution, worst and headroom against the budget
+    ((title, headers, rows) for host/output.py print_fitted)."""
+    title = ("PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
+             "histograms in pic_timing.json)")
+    headers = [(col, "left" if col == "measure" else "right")
+               for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "budget",
+                           "headroom")]
+    rows = []
     for name, label in (("isr", "interrupt"), ("control_tick", "control tick"),
                         ("busy_per_period", "busy per 1 ms")):
         s = summary[name]
-        t.add_row(label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
-                  str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
-                  str(s["budget_cycles"]), str(s["headroom_cycles"]))
-    return t
+        rows.append(([label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
+                      str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
+                      str(s["budget_cycles"]), str(s["headroom_cycles"])], None))
+    return title, headers, rows
 
 
 def report_both(runs: dict, out_dir: Path, console: Console) -> None:

@@ -14,11 +14,10 @@ import math
 from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
-from maxloop.host.output import add_json_option
+from maxloop.host.output import add_format_options, add_json_option
 from maxloop.core.errors import UserError
 from maxloop.host.study_options import add_walk_options, walk_options
 
@@ -46,6 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output directory (default runs/stability-<timestamp>)")
     p.add_argument("--no-plots", action="store_true", help="skip stability.png")
     add_json_option(p, "stability.json (with its gate)")
+    add_format_options(p)
+    p.add_argument("--allow-uncertain", action="store_true",
+                   help="pass when the bootstrap range (5..95 %%) of the largest |multiplier| "
+                        "reaches 1 though the estimate is below it (default: that fails, exit 1)")
     p.add_argument("--require", action="append", default=[], metavar="EXPR",
                    help="NAME OP NUMBER the estimate must meet, NAME one of "
                         + ", ".join(REQUIRE_NAMES) + " (e.g. 'largest_abs<=0.6'); repeatable")
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.sim.plant.params import params_from_mapping
     from maxloop.sim.studies.stability import estimate, launch_points, walk_launches
     from maxloop.host.fwrev import choose_firmware
-    from maxloop.host.output import emit_json, result_console, status_console
+    from maxloop.host.output import emit_json, print_fitted, result_console, status_console, verdict_console
     from maxloop.host.gate import check_names, parse_requirements
 
     if args.launches < 2:
@@ -74,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
-    console, status = result_console(args, 140), status_console(140)
+    console, status, verdict = result_console(args), status_console(args=args), verdict_console()
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":
         from maxloop.firmware.pic import check_available
@@ -100,25 +103,12 @@ def run(args: argparse.Namespace) -> int:
             results.append(estimate(walks, section, seed=args.seed))
         except UserError as err:     # too few strides: no estimate, which fails the gate
             no_estimate.append({"section": section, "why": err.cause, "fix": err.fix})
-            status.print(f"[red]no estimate at the {section} heel strikes: {err.cause}[/red]")
+            verdict.print(f"[red]no estimate at the {section} heel strikes: {err.cause}[/red]")
 
-    ref = params.end_state_sim
-    table = Table(title=f"stride map at heel strikes: {len(walks)} launches (spread {args.spread:g}), "
-                        f"{fell} fell")
-    for col in ("section (heel strike of)", "interleg rad", "interleg rate rad/s", "body rate rad/s",
-                "|multipliers|", "largest, 5..95 %", "stride pairs"):
-        table.add_column(col, justify="right")
-    table.add_row("reference (sim)", f"{ref.interleg_rad:.3f}", f"{ref.interleg_rate_rad_s:.3f}",
-                  f"{ref.body_rate_rad_s:.3f}", "inside unit circle", "", "", style="dim")
-    for m in results:
-        mags = ", ".join(f"{abs(e):.2f}" for e in m.eigenvalues)
-        verdict = "" if m.stable else " [red]unstable[/red]"
-        table.add_row(m.section, *(f"{v:.3f}" for v in m.fixed_point), mags + verdict,
-                      f"{m.largest_spread[0]:.2f}..{m.largest_spread[1]:.2f}", str(m.strides))
-    console.print(table)
+    print_fitted(console, args, *stability_table(params, results, len(walks), args.spread, fell))
     doc_out = stability_json(args, str(source), walks, results, fell)
     doc_out["no_estimate"] = no_estimate
-    doc_out["gate"] = stability_gate(results, no_estimate, requirements, fell)
+    doc_out["gate"] = stability_gate(results, no_estimate, requirements, fell, args.allow_uncertain)
     from maxloop.host.provenance import copy_params, firmware_section, provenance
     doc_out["provenance"] = provenance(getattr(args, "argv", None),
                                        firmware=firmware_section(choice.library, choice.origin),
@@ -134,17 +124,43 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     gate = doc_out["gate"]
-    status.print("gate: passed (every multiplier inside the unit circle)" if gate["passed"] else
+    verdict.print("gate: passed (every multiplier inside the unit circle)" if gate["passed"] else
                  "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
     emit_json(args, doc_out)
     return 0 if gate["passed"] else 1
 
 
-def stability_gate(results, no_estimate: list[dict], requirements=(), fell: int = 0) -> dict:
+def stability_table(params, results, launches: int, spread: float, fell: int) -> tuple[str, list, list]:
+    """(title, headers, rows) of the estimate for host/output.py print_fitted: the fixed point
+    and the multipliers of each section beside the study's."""
+    ref = params.end_state_sim
+    title = f"stride map at heel strikes: {launches} launches (spread {spread:g}), {fell} fell"
+    headers = [("section (heel strike of)", "left"), ("interleg rad", "right"),
+               ("interleg rate rad/s", "right"), ("body rate rad/s", "right"),
+               ("|multipliers|", "right"), ("largest, 5..95 %", "right"), ("stride pairs", "right")]
+    rows: list = [(["reference (sim)", f"{ref.interleg_rad:.3f}", f"{ref.interleg_rate_rad_s:.3f}",
+                    f"{ref.body_rate_rad_s:.3f}", "inside unit circle", "", ""], "dim")]
+    for m in results:
+        mags = ", ".join(f"{abs(e):.2f}" for e in m.eigenvalues)
+        verdict = "" if m.stable else " [red]unstable[/red]"
+        lo, hi = m.largest_spread
+        spread_text = f"{lo:.2f}..{hi:.2f}" + (" [yellow]reaches 1[/yellow]" if hi >= 1.0 else "")
+        rows.append(([m.section, *(f"{v:.3f}" for v in m.fixed_point), mags + verdict,
+                      spread_text, str(m.strides)], None))
+    return title, headers, rows
+
+
+def stability_gate(results, no_estimate: list[dict], requirements=(), fell: int = 0,
+                   allow_uncertain: bool = False) -> dict:
     """Passed when both sections have an estimate, every multiplier lies inside the unit
-    circle (largest |multiplier| < 1) and every --require holds; docs/gate.md."""
+    circle (largest |multiplier| < 1), the bootstrap range (5..95 %) of the largest stays
+    below 1 (unless `allow_uncertain`) and every --require holds; docs/gate.md."""
     from maxloop.host.gate import check_requirement
     failed = [f"{m.section}: largest |multiplier| {m.largest:.3f} >= 1" for m in results if not m.stable]
+    if not allow_uncertain:
+        failed += [f"{m.section}: the 5..95 % range of the largest |multiplier| reaches "
+                   f"{m.largest_spread[1]:.2f} >= 1 (uncertain; --allow-uncertain accepts it)"
+                   for m in results if m.stable and m.largest_spread[1] >= 1.0]
     failed += [f"{n['section']}: no estimate ({n['why']})" for n in no_estimate]
     figures: dict = {"fell": fell, "largest_abs": None, "outer": {"largest_abs": None, "stride_pairs": None},
                      "inner": {"largest_abs": None, "stride_pairs": None}}

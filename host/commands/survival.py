@@ -17,12 +17,12 @@ from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from maxloop.host.study_options import add_walk_options, spread_off, walk_options
-from maxloop.host.output import add_json_option, emit_json, result_console, status_console
+from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
+                                 result_console, status_console)
 from maxloop.host.outdir import make_out_dir
 
 
@@ -49,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip survival.png")
     add_json_option(p, "the survival document (survival.json)")
+    add_format_options(p)
     p.set_defaults(func=run)
 
 
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     params_from_mapping(doc, str(source))
     identity = Identity.of(source)
     seeds = list(range(args.seeds))
-    console, status = result_console(args, width=140), status_console(width=140)
+    console, status = result_console(args), status_console(args=args)
     with status.status("finding the cycle (fixed point, step length and time)"):
         fixed = fixed_point(doc, str(source))
         cycle = cycle_of(doc, str(source), fixed)
@@ -141,15 +142,13 @@ def run(args: argparse.Namespace) -> int:
 def _print(console: Console, found, args) -> None:
     for c in found:
         unit, scale = c["display_unit"], c["display_scale"]
-        t = Table(title=f"{c['label']}: walks {c['steps_after']} more steps "
-                        f"({args.phases} phases x {args.seeds} seeds per size)")
-        for col in (f"size {unit}", "survived", "probability", "90 % interval", "survivors per phase"):
-            t.add_column(col, justify="right")
-        for p in c["points"]:
-            t.add_row(f"{p['size'] * scale:g}", f"{p['survived']}/{p['walks']}", f"{p['probability']:.2f}",
-                      f"{p['interval_90'][0]:.2f}..{p['interval_90'][1]:.2f}",
-                      " ".join(str(v) for v in p["survived_per_phase"]))
-        console.print(t)
+        rows = [([f"{p['size'] * scale:g}", f"{p['survived']}/{p['walks']}", f"{p['probability']:.2f}",
+                  f"{p['interval_90'][0]:.2f}..{p['interval_90'][1]:.2f}",
+                  " ".join(str(v) for v in p["survived_per_phase"])], None) for p in c["points"]]
+        print_fitted(console, args, f"{c['label']}: walks {c['steps_after']} more steps "
+                                    f"({args.phases} phases x {args.seeds} seeds per size)",
+                     [(col, "right") for col in (f"size {unit}", "survived", "probability",
+                                                 "90 % interval", "survivors per phase")], rows)
         worst = c["largest_survived_at_every_phase"]
         line = f"largest survived at every phase and seed: {'none' if worst is None else f'{worst * scale:g} {unit}'}"
         if c["kind"] == "push":

@@ -20,13 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_options import add_walk_options, spread_off, walk_options
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
-from maxloop.host.output import add_json_option
+from maxloop.host.output import add_format_options, add_json_option, print_fitted
 
 DEFAULT_SECONDS = 30.0
 DEFAULT_MAX_WALKS = 200
@@ -68,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="NAME OP NUMBER every walk must meet, NAME a sweep.csv column "
                         "(e.g. 'speed_m_s>=0.3'); repeatable; exit 1 when a walk fails one")
     add_json_option(p, "sweep.json (with the gate of every walk)")
+    add_format_options(p)
     add_firmware_options(p)
     p.set_defaults(func=run)
 
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.sim.studies.sweep import FIGURES, Sweep, parse_axis, write_sweep
     from maxloop.host.fwrev import choose_firmware
     from maxloop.host.gate import check_names, parse_requirements
-    from maxloop.host.output import result_console, status_console
+    from maxloop.host.output import result_console, status_console, verdict_console
 
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     doc = doc_without(read_toml(source), spread_off(args))   # every walk: the flags' spread
     params = params_from_mapping(doc, str(source))       # the unchanged file must load too
     floor = parse_floor(args.floor)
-    console, status = result_console(args), status_console()
+    console, status, verdict = result_console(args), status_console(args=args), verdict_console()
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":
         from maxloop.firmware.pic import check_available
@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         task = bar.add_task("sweep", total=walks)
         result = sweep.run(args.jobs, progress=lambda done, total: bar.update(task, completed=done),
                            scheduler=args.scheduler, identity=identity)
-    console.print(sweep_table(result, params))
+    print_fitted(console, args, *sweep_table(result, params), keys=len(result.axes))
     gates = gate_rows(result.rows, requirements, args.allow_fall)
     try:
         written = write_sweep(out_dir, result)
@@ -133,14 +133,14 @@ def run(args: argparse.Namespace) -> int:
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     failed = [g for g in gates if not g["passed"]]
     for g in failed:
-        status.print(f"[red]gate failed at {g['point']}: {g['failed']}[/red]")
+        verdict.print(f"[red]gate failed at {g['point']}: {g['failed']}[/red]")
     from maxloop.host.output import emit_json
     emit_json(args, json.loads((out_dir / "sweep.json").read_text()))
     if not result.complete:
-        status.print(f"[yellow]interrupted: {len(result.rows)} of {result.points} walks done "
+        verdict.print(f"[yellow]interrupted: {len(result.rows)} of {result.points} walks done "
                      "(written above)[/yellow]")
         return 130
-    status.print(f"gate: {len(gates) - len(failed)} of {len(gates)} walks passed"
+    verdict.print(f"gate: {len(gates) - len(failed)} of {len(gates)} walks passed"
                  + ("" if failed else " (passed)"))
     return 1 if failed else 0
 
@@ -172,24 +172,23 @@ def write_sweep_extras(args, out_dir: Path, source, choice, gates: list[dict]) -
     return [copy_params(Path(source), out_dir)]
 
 
-def sweep_table(result: Any, params: Any) -> Table:
-    """One row per walk; a figure outside the issue's tolerance of the reference in red."""
+def sweep_table(result: Any, params: Any) -> tuple[str, list, list]:
+    """One row per walk, a figure outside the issue's tolerance of the reference in red:
+    (title, headers, rows) for host/output.py print_fitted, which splits the columns into
+    parts that fit the terminal."""
     from maxloop.sim.loop.report import reference_of
 
     refs = {key: reference_of(params, key) for key, _, _ in COLUMNS}
     energy_ref = params.raw.get("energy", {})          # [energy] of the reference: CO2 per step
-    table = Table(title=f"{len(result.rows)} walks of {result.settings['seconds']:g} s "
-                        f"(figures over the steady steps)")
-    for axis in result.axes:
-        table.add_column(axis.name, justify="right")
-    for _, heading, _ in COLUMNS:
-        table.add_column(heading, justify="right")
-    table.add_column("fell / stopped")
+    title = (f"{len(result.rows)} walks of {result.settings['seconds']:g} s "
+             f"(figures over the steady steps)")
+    headers = [(axis.name, "right") for axis in result.axes]
+    headers += [(heading, "right") for _, heading, _ in COLUMNS] + [("fell / stopped", "left")]
     ref_row = ["reference"] + [""] * (len(result.axes) - 1)
     for key, _, digits in COLUMNS:
         ref = refs[key][0] if refs[key] else energy_ref.get(key)
         ref_row.append("" if ref is None else f"{ref:.{digits}f}")
-    table.add_row(*ref_row, "", style="dim")
+    rows: list = [(ref_row + [""], "dim")]
     for row in result.rows:
         cells = [f"{row[a.name]:g}" for a in result.axes]
         cells += [_cell(row[key], key, digits, refs[key]) for key, _, digits in COLUMNS]
@@ -199,8 +198,8 @@ def sweep_table(result: Any, params: Any) -> Table:
             cells.append(f"[yellow]stopped at {row['stopped_time_s']:.1f} s[/yellow]")
         else:
             cells.append("no")
-        table.add_row(*cells)
-    return table
+        rows.append((cells, None))
+    return title, headers, rows
 
 
 def _cell(value: Any, key: str, digits: int, ref: tuple[float, float] | None) -> str:

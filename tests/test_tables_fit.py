@@ -1,0 +1,146 @@
+"""Every command's tables at COLUMNS=80: no line over 80 columns, no cell cut or squeezed.
+
+Each command that walks is run for real (short walks) with COLUMNS=80; every rich Table it
+prints is caught on its way to the console, and each of its cells must then appear whole in
+what was printed: rich marks a cut cell with an ellipsis and folds a squeezed one over two
+lines, and either leaves the cell's text missing from the output. --format csv and markdown
+print every cell unbroken; --quiet leaves the verdict line alone.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import re
+
+import pytest
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from maxloop.host.cli import main
+
+WIDTH = 80
+
+
+def _plain(value) -> str:
+    return value.plain if isinstance(value, Text) else Text.from_markup(str(value)).plain
+
+
+@pytest.fixture
+def caught(monkeypatch):
+    """The tables printed, as lists of cell texts (the headings too)."""
+    tables: list[list[str]] = []
+    real = Console.print
+
+    def spy(self, *objects, **kw):
+        for o in objects:
+            if isinstance(o, Table):
+                cells = [_plain(c.header) for c in o.columns]
+                cells += [_plain(cell) for c in o.columns for cell in c.cells]
+                tables.append(cells)
+        return real(self, *objects, **kw)
+
+    monkeypatch.setattr(Console, "print", spy)
+    monkeypatch.setenv("COLUMNS", str(WIDTH))
+    return tables
+
+
+def check_fits(text: str, tables: list[list[str]]) -> None:
+    lines = text.splitlines()
+    wide = [line for line in lines if len(line) > WIDTH]
+    assert not wide, f"{len(wide)} lines over {WIDTH} columns, e.g. {wide[0]!r}"
+    assert "…" not in text, "a cell was cut: " + next(line for line in lines if "…" in line)
+    assert tables, "no table printed"
+    words = {w.strip("│┃") for line in lines for w in line.split()}
+    for cells in tables:
+        for cell in cells:
+            # each word of a cell stands whole on a line (a heading or label may wrap at spaces)
+            for word in cell.split():
+                assert word in words, f"cell {cell!r}: {word!r} is cut or folded"
+
+
+def run(argv: list[str], capsys) -> tuple[int, str]:
+    code = main(argv)
+    out = capsys.readouterr()
+    return code, out.out + out.err
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two short walks (compare) and a 20 s one (fit needs its steps)."""
+    base = tmp_path_factory.mktemp("fit80")
+    for name, seconds, seed in (("a", "6", "0"), ("b", "6", "1"), ("long", "20", "0")):
+        assert main(["sim", "--seconds", seconds, "--seed", seed, "--no-plots", "--quiet",
+                     "--out", str(base / name)]) == 0
+    return base
+
+
+@pytest.mark.parametrize("argv", [
+    ["sim", "--seconds", "4", "--no-plots"],
+    ["sim", "--seconds", "6", "--no-plots", "--allow-fall", "--inject", "switch-stuck-open:foot=outer,at=3"],
+    ["sweep", "--set", "body.com_forward_m=0.002,0.003", "--seconds", "4", "--jobs", "1", "--no-plots"],
+    ["stability", "--launches", "3", "--seconds", "15", "--jobs", "1", "--no-plots", "--allow-uncertain"],
+    ["basin", "--grid", "3", "--coarse", "2", "--strides", "2", "--jobs", "1", "--no-plots"],
+    ["survival", "--disturbance", "step_down", "--sizes", "step_down=0,0.005", "--phases", "2",
+     "--seeds", "1", "--jobs", "1", "--no-plots"],
+], ids=lambda a: a[0] + ("-inject" if "--inject" in a else ""))
+def test_a_walking_command_prints_tables_that_fit_80_columns(argv, caught, capsys, tmp_path):
+    code, text = run(argv + ["--out", str(tmp_path / "out")], capsys)
+    assert code in (0, 1), text
+    check_fits(text, caught)
+
+
+@pytest.mark.parametrize("detail", [False, True])
+def test_compare_fits_and_puts_the_summary_first(runs, detail, caught, capsys):
+    code, text = run(["compare", str(runs / "a"), str(runs / "b")] + (["--detail"] if detail else []), capsys)
+    assert code in (0, 1)
+    check_fits(text, caught)
+    lines = text.splitlines()
+    assert lines[0].strip().startswith("A = ")            # the figures first
+    # the step-by-step tables only behind --detail; the summary says so in two lines
+    assert ("steps.csv, step k of A" in text) == detail
+    assert ("--detail: the step-by-step tables" in text) == (not detail)
+
+
+def test_fit_fits_and_keeps_each_rows_section(runs, caught, capsys, tmp_path):
+    code, text = run(["fit", str(runs / "long"), "--fit", "body.com_forward_m", "--max-iterations", "1",
+                      "--jobs", "1", "--out", str(tmp_path / "fit")], capsys)
+    assert code == 0, text
+    check_fits(text, caught)
+    # the two sections of a figure read differently (their .inner / .outer suffix is kept)
+    assert ".inner (s)" in text and ".outer (s)" in text
+
+
+def test_csv_and_markdown_print_every_cell_unbroken(runs, capsys, tmp_path):
+    code, text = run(["compare", str(runs / "a"), str(runs / "b"), "--format", "csv", "--detail"], capsys)
+    assert code in (0, 1)
+    body = [line for line in text.splitlines() if line and not line.startswith("#")
+            and not line.startswith("compare:")]
+    rows = list(csv.reader(io.StringIO("\n".join(body))))
+    header = rows[0]
+    assert header == ["figure", "A", "B", "B - A", "tolerance"]
+    step = next(r for r in rows if r[0] == "step length")
+    assert len(step) == 5 and float(step[1]) > 0.2              # a whole number, not a cut one
+    code, text = run(["sweep", "--set", "body.com_forward_m=0.002,0.003", "--seconds", "4", "--jobs", "1",
+                      "--no-plots", "--format", "markdown", "--out", str(tmp_path / "sw")], capsys)
+    assert code == 0
+    table = [line for line in text.splitlines() if line.startswith("|")]
+    # one table with every column (markdown is for a program or a page, not split to a width)
+    # 12 columns (an escaped \\| inside "|pitch|" is no separator): header, rule, reference, 2 walks
+    assert len(re.findall(r"(?<!\\)\|", table[0])) == 13 and len(table) == 2 + 1 + 2
+
+
+def test_quiet_prints_the_verdict_line_alone(capsys, tmp_path):
+    code, text = run(["sim", "--seconds", "3", "--no-plots", "--quiet", "--out", str(tmp_path / "q")], capsys)
+    assert code == 0
+    assert text.strip().splitlines() == ["gate: passed (no fall)"]
+
+
+def test_stability_fails_when_the_bootstrap_range_reaches_1():
+    from maxloop.host.commands.stability import stability_gate
+
+    class M:      # an estimate whose largest multiplier is inside but uncertain
+        section, largest, strides, stable, largest_spread = "outer", 0.8, 20, True, (0.5, 1.1)
+    gate = stability_gate([M()], [])
+    assert not gate["passed"] and "reaches 1.10" in gate["failed"][0]
+    assert stability_gate([M()], [], allow_uncertain=True)["passed"]
