@@ -58,3 +58,64 @@ def walk_options(args: argparse.Namespace) -> tuple:
     check_scheduler(args.scheduler)
     spread_off(args)                 # a bad source name fails before any walk
     return tuple(parse_fault(f) for f in getattr(args, "inject", ()))
+
+
+# ---- one walk length for every command that walks (docs/options.md) --------------------------
+DEFAULT_WALK_SECONDS = 60.0      # the walk `make sim` reports: the README's figures are of it
+MAX_WALK_STEPS = 100_000         # ~28 h of walking; a canister lasts ~2150 steps
+MAX_WALK_SECONDS = 24 * 3600.0
+LAUNCH_ROOM_S = 10.0             # --steps alone: the launch, then each step at half the study's rate
+
+
+def add_walk_length_options(p: argparse.ArgumentParser, each: bool = False,
+                            inf: bool = False) -> None:
+    """--seconds S and --steps N, one meaning everywhere: a walk stops after S seconds of
+    simulated time or after N complete steps, whichever comes first; neither given: the
+    default walk of DEFAULT_WALK_SECONDS. `each`: the command walks many times (every walk
+    has that length); `inf`: --seconds inf is allowed (a walk until Ctrl-C)."""
+    who = "each walk: " if each else ""
+    p.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help=f"{who}simulated time limit (default {DEFAULT_WALK_SECONDS:g} s, or enough "
+                        "for --steps" + ("; inf: until Ctrl-C, with --realtime" if inf else "") + ")")
+    p.add_argument("--steps", type=int, default=None, metavar="N",
+                   help=f"{who}stop after N complete steps (default: walk for --seconds)")
+
+
+def walk_length(args: argparse.Namespace, step_frequency_hz: float, *, min_s: float = 0.0,
+                allow_inf: bool = False) -> tuple[float, int | None]:
+    """(simulated time limit, step limit) of the options, checked before any walk."""
+    import math
+
+    steps, seconds = getattr(args, "steps", None), getattr(args, "seconds", None)
+    if steps is not None and not 1 <= steps <= MAX_WALK_STEPS:
+        raise UserError(f"--steps {steps} is not a number of steps a walk can take",
+                        f"give --steps from 1 to {MAX_WALK_STEPS}")
+    if seconds is not None:
+        if math.isinf(seconds) and seconds > 0 and allow_inf:
+            return seconds, steps
+        if not (math.isfinite(seconds) and 0 < seconds <= MAX_WALK_SECONDS):
+            raise UserError(f"--seconds {seconds} is not a duration",
+                            f"give --seconds above 0, at most {MAX_WALK_SECONDS:g}"
+                            + (" (or inf with --realtime)" if allow_inf else ""))
+        if seconds < min_s:
+            raise UserError(f"--seconds {seconds:g} is too short for this study",
+                            f"give --seconds {min_s:g} or more (default {DEFAULT_WALK_SECONDS:g})")
+        return seconds, steps
+    if steps is not None:
+        return max(min_s, LAUNCH_ROOM_S + 2.0 * steps / step_frequency_hz), steps
+    return DEFAULT_WALK_SECONDS, None
+
+
+def check_require_names(requirements: list, names: list[str], what: str) -> None:
+    """Refuse a --require on a name that is not among `names`, naming the nearest ones (a
+    UserError, exit 2), before anything walks."""
+    import difflib
+
+    for req in requirements:
+        if req.name not in names:
+            near = difflib.get_close_matches(req.name, names, n=3, cutoff=0.5)
+            near += [n for n in names if n not in near and req.name.split(".")[-1] in n][:3 - len(near)]
+            raise UserError(f"--require {req.text}: {req.name!r} is not a key of {what}",
+                            (f"did you mean {' or '.join(near)}? " if near else "")
+                            + f"the names: {', '.join(names[:40])}"
+                            + (f" and {len(names) - 40} more" if len(names) > 40 else ""))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import re
+import sys
 
 import pytest
 from rich.console import Console
@@ -144,3 +145,30 @@ def test_stability_fails_when_the_bootstrap_range_reaches_1():
     gate = stability_gate([M()], [])
     assert not gate["passed"] and "reaches 1.10" in gate["failed"][0]
     assert stability_gate([M()], [], allow_uncertain=True)["passed"]
+
+
+def test_make_firmwares_report_fits_80_columns(capsys, monkeypatch):
+    """tools/pic/resources.py's report (make firmware): a budget per line, what was used
+    wrapped below it, the call chains wrapped at their words; the longest rows it prints."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "pic" / "resources.py"
+    spec = importlib.util.spec_from_file_location("pic_resources", path)
+    resources = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, resources)      # its dataclasses look it up
+    spec.loader.exec_module(resources)
+    rows = [("program memory", "3216 words (39 %)", "8192", True),
+            ("busy per control period", "3329 cycles worst, 2011 mean (tick + every ISR; main loop "
+             "keeps 1671 for the UART)", "5000", True),
+            ("  walking, strike on frame", "tick 3953, busy 4000 cycles worst (71 heel strikes on "
+             "frame ticks)", "5000", False)]
+    chains = {"stack_main_chain": ["main", "app_control_tick", "controller_step", "valves_set",
+                                   "telemetry_frame_build"], "stack_isr_chain": ["isr", "encoder_isr"],
+              "stack_init_chain": ["main", "app_init", "params_load", "eeprom_read"]}
+    resources.print_report(Path("build/pic/maxloop.hex"), Path("build/pic"), rows, chains)
+    text = capsys.readouterr().out
+    assert max(len(line) for line in text.splitlines()) <= WIDTH
+    for _, used, _, _ in rows:                 # every word of every row is printed, none cut
+        assert all(w in text.split() for w in used.split())
+    assert "OVER BUDGET" in text and "telemetry_frame_build" in text.split()

@@ -575,15 +575,33 @@ def main() -> None:
                 f"({report['walking_strikes']} heel strikes on frame ticks)")
         rows.append(("  walking, strike on frame", used, f"{control_tcy}",
                      wt < control_tcy and wb < control_tcy))
-    print(f"PIC16F877 image {hex_path}  (details: {out / 'resources.json'})")
-    for name, used, budget, ok in rows:
-        print(f"  {name:<24} {used:<58} of {budget:<6} {'ok' if ok else 'OVER BUDGET'}")
-    print(f"  deepest chains: {' > '.join(report['stack_main_chain'])}, interrupted by "
-          f"{' > '.join(report['stack_isr_chain'])}")
-    print(f"                  set-up (interrupts off): {' > '.join(report['stack_init_chain'])}")
+    print_report(hex_path, out, rows, report)
     over = [r[0] for r in rows if not r[3]]
     if over:
         fail("the PIC image exceeds its budget: " + ", ".join(over))
+
+
+REPORT_WIDTH = 80      # the report reads in an 80-column terminal (docs/pic.md)
+
+
+def print_report(hex_path, out: Path, rows: list, report: dict) -> None:
+    """The resource report, every line within REPORT_WIDTH: a budget per line (name, verdict,
+    budget), what was used on the lines below it, the call chains wrapped at their `>`."""
+    import textwrap
+
+    def wrapped(text: str, indent: str, first: str = "") -> None:
+        print(textwrap.fill(text, REPORT_WIDTH, initial_indent=first or indent,
+                            subsequent_indent=indent, break_long_words=False, break_on_hyphens=False))
+
+    print(f"PIC16F877 image {hex_path}")
+    print(f"  details: {out / 'resources.json'}")
+    for name, used, budget, ok in rows:
+        verdict = "ok" if ok else "OVER BUDGET"
+        print(f"  {name.strip() + ':':<40} budget {budget:<8} {verdict}")
+        wrapped(used, "      ")
+    wrapped(f"deepest chains: {' > '.join(report['stack_main_chain'])}, interrupted by "
+            f"{' > '.join(report['stack_isr_chain'])}", "      ", "  ")
+    wrapped(f"set-up (interrupts off): {' > '.join(report['stack_init_chain'])}", "      ", "  ")
 
 
 if __name__ == "__main__":
