@@ -171,4 +171,4 @@ def test_make_firmwares_report_fits_80_columns(capsys, monkeypatch):
     assert max(len(line) for line in text.splitlines()) <= WIDTH
     for _, used, _, _ in rows:                 # every word of every row is printed, none cut
         assert all(w in text.split() for w in used.split())
-    assert "OVER BUDGET" in text and "telemetry_frame_build" in text.split()
+    assert "OVER BUDGET" in text and "telemetry_frame_build," in text.split()     # a chain unbroken
