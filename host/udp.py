@@ -3,7 +3,10 @@
 `maxloop log --port P --udp HOST:PORT` (the real robot or a pty) and `maxloop sim --serve-pty
 --udp HOST:PORT` (the simulation) send every decoded frame as one UDP datagram holding the
 JSON object of host/frame_json.py, so both are watched live the same way: in PlotJuggler,
-Streaming -> "UDP Server", port PORT, message protocol JSON, timestamp field `t_s`.
+Streaming -> "UDP Server", port PORT, message protocol JSON, timestamp field `t_s`. From the
+simulation each datagram also carries the plant's truth as the frame left (the `true_*` keys
+of host/live_truth.py), so the robot's estimate and the true angles plot side by side; with
+`--realtime` the datagrams come at the robot's 50 Hz (docs/live.md).
 Sending never blocks the walk or the recording: a datagram that cannot go out is counted
 (`dropped`), not retried.
 """
@@ -44,14 +47,18 @@ class UdpJsonSender:
         self.decoder = Decoder()
         self.sent = 0
         self.dropped = 0
+        self.cosim = None             # the simulation's plant, whose truth goes along
 
-    def send_frames(self, frames: Iterable[Frame]) -> None:
+    def send_frames(self, frames: Iterable[Frame], truth: dict | None = None) -> None:
         from maxloop.host.frame_json import frame_json
         if self.units is None:
             from maxloop.host.units import load_units
             self.units = load_units(None)
         for frame in frames:
-            data = json.dumps(frame_json(frame, self.units)).encode()
+            doc = frame_json(frame, self.units)
+            if truth:
+                doc.update(truth)
+            data = json.dumps(doc).encode()
             try:
                 self.sock.sendto(data, self.target)
                 self.sent += 1
@@ -62,12 +69,16 @@ class UdpJsonSender:
     def on_start(self, cosim) -> None:
         from maxloop.host.sim_truth import SimTruth
         from maxloop.host.units import load_units
+        self.cosim = cosim
         if self.units is None:
             # the firmware counts from 0 at reset: zero the units at the start pose
             self.units = SimTruth(columns={}, meta=cosim.meta()).units(load_units(cosim.loop.source))
 
     def on_uart(self, data: bytes, t_s: float) -> None:
-        self.send_frames(self.decoder.feed(data))
+        frames = self.decoder.feed(data)
+        if frames:
+            from maxloop.host.live_truth import live_truth
+            self.send_frames(frames, live_truth(self.cosim) if self.cosim is not None else None)
 
     def summary(self, result) -> dict:
         self.send_frames(self.decoder.finish())      # the frame the decoder held back

@@ -23,28 +23,29 @@ from maxloop.core.errors import UserError
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_format_options, add_json_option, print_fitted, print_table
-from maxloop.host.study_options import add_spread_options, spread_off
+from maxloop.host.study_options import (DEFAULT_WALK_SECONDS, add_spread_options, add_walk_length_options,
+                                        check_require_names, spread_off, walk_length)
 from maxloop.sim.loop.faults import parse_fault
 
 if TYPE_CHECKING:
     from maxloop.sim.loop.cosim import Cosim
     from maxloop.sim.plant.floor import Floor
 
-DEFAULT_SECONDS = 60.0
+DEFAULT_SECONDS = DEFAULT_WALK_SECONDS      # host/study_options.py: the same on every command
 DEFAULT_READER_TIMEOUT_S = 120.0
 RUNS_DIR = Path("runs")
 # --until-empty: a full canister lasts about 34 minutes of walking (docs/gas.md); the walk is
 # bounded all the same, at four hours of simulated time
 UNTIL_EMPTY_LIMIT_S = 4 * 3600.0
+# --seconds inf --realtime: until Ctrl-C, bounded by the loop's step counter (2**31 steps of
+# 1 ms are 24.8 days)
+UNTIL_CTRL_C_S = 20 * 24 * 3600.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("sim", help="walk the simulated robot in closed loop and report",
                               description=__doc__)
-    p.add_argument("--steps", type=int, default=None, metavar="N",
-                   help="stop after N complete steps (default: walk for --seconds)")
-    p.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help=f"simulated time limit (default {DEFAULT_SECONDS:g} s, or enough for --steps)")
+    add_walk_length_options(p, inf=True)
     p.add_argument("--until-empty", action="store_true",
                    help="walk until the canister can no longer hold the walk (the walker falls or "
                         f"stops as the supply pressure sinks; at most {UNTIL_EMPTY_LIMIT_S / 3600:g} h "
@@ -88,8 +89,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reader-timeout", type=float, default=DEFAULT_READER_TIMEOUT_S, metavar="S",
                    help="with --serve-pty: how long to wait for a reader (default 120 s)")
     p.add_argument("--udp", default=None, metavar="HOST:PORT",
-                   help="send every telemetry frame, decoded, as JSON to this UDP address "
-                        "(PlotJuggler's UDP server; docs/export.md)")
+                   help="send every telemetry frame, decoded, with the plant's truth beside it, as "
+                        "JSON to this UDP address (PlotJuggler's UDP server; docs/live.md)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the walk to the wall clock: the telemetry on --serve-pty, --udp and "
+                        "--foxglove comes at the robot's rate (docs/live.md)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="with --realtime: X times real time (default 1)")
     p.set_defaults(func=run)
 
 
@@ -111,14 +117,12 @@ def run(args: argparse.Namespace) -> int:
                         "drop --seconds/--steps, or drop --until-empty")
     if args.until_empty:
         max_s = UNTIL_EMPTY_LIMIT_S
-    elif args.seconds is not None:
-        max_s = args.seconds
-    elif args.steps is not None:
-        # room for the steps at half the reference frequency, plus the launch
-        max_s = 10.0 + 2.0 * args.steps / params.gait.step_frequency_hz
     else:
-        max_s = DEFAULT_SECONDS
+        max_s, _ = walk_length(args, params.gait.step_frequency_hz, allow_inf=args.realtime)
+        if math.isinf(max_s):
+            max_s = UNTIL_CTRL_C_S
     requirements = parse_gate_options(args)
+    check_require_names(requirements, summary_names(params, loop, args), "summary.json")
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
     faults = tuple(parse_fault(spec) for spec in args.inject)
     choice = choose_firmware(args, log=status.print)
@@ -169,6 +173,9 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
     udp = udp_observer(args)           # before the pty: a bad address fails at once
     observers = make_observers(args, params, status) + ([udp] if udp else [])
+    if args.realtime:
+        from maxloop.host.realtime import Pacer
+        observers.insert(0, Pacer(args.speed))    # first: the others send once it has slept
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults)
@@ -178,7 +185,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         with Progress(TextColumn(f"[bold]walking ({target})[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
                       TimeElapsedColumn(), console=status, transient=False) as bar:
-            total = float(args.steps) if args.steps is not None else max_s
+            total = float(args.steps) if args.steps is not None else (
+                None if max_s == UNTIL_CTRL_C_S else max_s)          # --seconds inf: no end to show
             task = bar.add_task("walk", total=total, t=0.0, steps=0)
 
             ctrl_c = CtrlC()
@@ -186,7 +194,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             def progress(t_s: float, steps: int) -> None:
                 ctrl_c.check()
                 done = steps if args.steps is not None else t_s
-                bar.update(task, completed=min(done, total), t=t_s, steps=steps)
+                bar.update(task, completed=done if total is None else min(done, total), t=t_s, steps=steps)
 
             try:
                 with ctrl_c:
@@ -276,6 +284,36 @@ def parse_gate_options(args: argparse.Namespace) -> list:
     return parse_requirements(getattr(args, "require", []))
 
 
+DRY_WALK_S = 0.3      # the walk whose summary names the keys a --require may name (~0.2 s)
+
+
+def summary_names(params, loop, args: argparse.Namespace) -> list[str]:
+    """The keys of summary.json a --require may name, known before the walk: those of the
+    summary of a short walk with the same sections (the gas account, the dissipation's),
+    and by name the sections only the real walk writes (until_empty, pic_timing)."""
+    if not getattr(args, "require", None):
+        return []
+    from maxloop.host.gate import known_names
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.report import build_summary
+    from maxloop.sim.plant.energy import GasObserver
+
+    observers: list = [GasObserver()]
+    if getattr(args, "dissipation", False):
+        from maxloop.sim.studies.dissipation import DissipationObserver
+        observers.append(DissipationObserver())
+    summary = build_summary(Cosim(params, loop, observers=observers).run(max_time_s=DRY_WALK_S))
+    names = known_names(summary)
+    if getattr(args, "until_empty", False):
+        names += [f"until_empty.{k}" for k in ("walked_min", "supply_end_mpa",
+                                               "predicted_full_canister_life_min")]
+    if getattr(args, "target", "host") != "host":
+        names += [f"pic_timing.{m}.{k}" for m in ("isr", "control_tick", "busy_per_period")
+                  for k in ("count", "mean_cycles", "p50_cycles", "p99_cycles", "p999_cycles",
+                            "worst_cycles", "budget_cycles", "headroom_cycles")]
+    return names
+
+
 def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
@@ -310,20 +348,21 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
     return written
 
 
-MAX_STEPS = 100_000            # ~28 h of walking; a canister lasts ~2150 steps
-MAX_SECONDS = 24 * 3600.0
-
-
 def check_walk_options(args: argparse.Namespace) -> None:
     """Refuse option values no walk can have, before anything runs."""
-    if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
-        raise UserError(f"--steps {args.steps} is not a number of steps a walk can take",
-                        f"give --steps from 1 to {MAX_STEPS}")
-    if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
-        raise UserError(f"--seconds {args.seconds} is not a duration",
-                        f"give --seconds above 0, at most {MAX_SECONDS:g}")
+    walk_length(args, 1.0, allow_inf=True)       # a bad --steps/--seconds fails first
+    if args.seconds is not None and math.isinf(args.seconds) and args.until_empty:
+        raise UserError("--until-empty walks until the gas runs out", "drop --seconds inf")
     if args.seed < 0:
         raise UserError(f"--seed {args.seed} is negative", "give a seed of 0 or more")
+    if args.speed != 1.0 and not args.realtime:
+        raise UserError("--speed goes with --realtime", "add --realtime, or drop --speed")
+    if args.realtime:
+        from maxloop.host.realtime import check_speed
+        check_speed(args.speed)
+    if args.seconds is not None and math.isinf(args.seconds) and args.steps is None and not args.realtime:
+        raise UserError("--seconds inf walks until Ctrl-C: only paced to the wall clock",
+                        "add --realtime, or give a finite --seconds")
     if not args.serve_pty and (args.fast or args.reader_timeout != DEFAULT_READER_TIMEOUT_S):
         raise UserError("--fast and --reader-timeout go with --serve-pty", "add --serve-pty, or drop them")
     if not (math.isfinite(args.reader_timeout) and 0 < args.reader_timeout <= 24 * 3600):

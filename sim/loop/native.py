@@ -287,6 +287,7 @@ class NativeLoop:
                 why = run(C.byref(m))
                 data = self._take_uart()
                 if data and why & ML_UART:
+                    self.store()        # a live view reads the plant as the frame leaves (host/live_truth.py)
                     hooks.on_uart(data, m.t_s)
                 if why & ML_ERROR:
                     raise RuntimeError(f"more than {ML_MAX_PENDING} valve edges in flight at step {m.k}")
