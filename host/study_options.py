@@ -119,3 +119,19 @@ def check_require_names(requirements: list, names: list[str], what: str) -> None
                             (f"did you mean {' or '.join(near)}? " if near else "")
                             + f"the names: {', '.join(names[:40])}"
                             + (f" and {len(names) - 40} more" if len(names) > 40 else ""))
+
+
+def add_require_option(p: argparse.ArgumentParser, names: tuple[str, ...], what: str) -> None:
+    """--require NAME OP NUMBER on a study's figures (`names`; host/gate.py's syntax)."""
+    p.add_argument("--require", action="append", default=[], metavar="EXPR",
+                   help=f"NAME OP NUMBER {what} must meet, NAME one of " + ", ".join(names)
+                        + "; repeatable; exit 1 when one fails")
+
+
+def study_gate(figures: dict, requirements: list, what: str) -> dict:
+    """A study's gate on its figures: passed, what failed, the checks (docs/gate.md)."""
+    from maxloop.host.gate import check_requirement
+    checks = [check_requirement(figures, r, what) for r in requirements]
+    failed = [f"{c.what} ({c.why})" for c in checks if not c.passed]
+    return {"passed": not failed, "failed": failed, "checks": [c.as_dict() for c in checks],
+            "figures": figures}

@@ -87,8 +87,8 @@ def test_a_bad_expression_or_unknown_name_exits_2_with_one_message(tmp_path, cap
     assert not (tmp_path / "x" / "summary.json").exists()       # refused before the walk
     code, _ = _sim(tmp_path, "unknown", "--require", "sped_m_s>=0.3")
     err = capsys.readouterr().err
-    assert code == 2 and "sped_m_s" in err and "speed_m_s" in err     # names the known keys
-    assert (tmp_path / "unknown" / "summary.json").exists()            # the walk is kept
+    assert code == 2 and "sped_m_s" in err and "did you mean speed_m_s" in err   # the nearest key
+    assert not (tmp_path / "unknown" / "summary.json").exists()        # checked before the walk
 
 
 def test_ctrl_c_exits_130(monkeypatch, tmp_path):

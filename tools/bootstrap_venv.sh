@@ -15,5 +15,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 # constraints.txt pins every package to the versions the stored figures were made with, so a
 # new release of numpy or pymunk does not move them (regenerate: tools/freeze_constraints.sh).
-.venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mcap,cluster]' || {
+.venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mcap,cluster,foxglove]' || {
   echo "maxloop: pip could not install the Python packages (see above). Check the package index is reachable." >&2; exit 1; }

@@ -21,11 +21,18 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
-from maxloop.host.study_options import add_walk_options, walk_options
+from maxloop.host.study_options import (add_require_option, add_walk_options, check_require_names,
+                                        study_gate, walk_options)
 from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
                                  result_console, status_console)
 from maxloop.host.outdir import make_out_dir
 
+
+# What --require may name (docs/gate.md): the share of the first section's grid that walks on
+# (returns to the cycle), that survives, the largest uniform error (--uniform-error), the
+# fixed point.
+REQUIRE_NAMES = ("walks_fraction", "survives_fraction", "uniform_error", "fixed_point.interleg_rad",
+                 "fixed_point.body_rate_rad_s", "fixed_point.stance_rate_rad_s")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,6 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip basin.png")
     add_json_option(p, "the basin document (basin.json)")
+    add_require_option(p, REQUIRE_NAMES, "the section")
     add_format_options(p)
     p.set_defaults(func=run)
 
@@ -94,6 +102,9 @@ def run(args: argparse.Namespace) -> int:
 
     grid, rates = _section_args(args)
     faults = walk_options(args)    # the fixed point is the healthy walker's
+    from maxloop.host.gate import parse_requirements
+    requirements = parse_requirements(args.require)
+    check_require_names(requirements, list(REQUIRE_NAMES), "the basin section")
     Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1], rates or (0.0,), args.coarse)
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
@@ -165,8 +176,28 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
-    emit_json(args, json.loads((out_dir / "basin.json").read_text()))
-    return 0
+    doc = json.loads((out_dir / "basin.json").read_text())
+    gate = basin_gate(result, fixed, uniform, requirements)
+    doc["gate"] = gate
+    emit_json(args, doc)
+    if requirements:
+        from maxloop.host.output import verdict_console
+        verdict_console().print("gate: passed" if gate["passed"] else
+                                "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    return 0 if gate["passed"] else 1
+
+
+def basin_gate(result, fixed, uniform, requirements) -> dict:
+    """The --require checks on the section's figures (REQUIRE_NAMES)."""
+    from maxloop.sim.studies.basin import OUTCOMES
+    labels = result.labels[0]
+    figures = {"walks_fraction": float((labels == OUTCOMES.index("walks")).mean()),
+               "survives_fraction": float(((labels == OUTCOMES.index("walks"))
+                                           | (labels == OUTCOMES.index("survives"))).mean()),
+               "uniform_error": None if uniform is None else uniform["uniform_error"],
+               "fixed_point": {"interleg_rad": fixed.interleg_rad, "body_rate_rad_s": fixed.body_rate_rad_s,
+                               "stance_rate_rad_s": fixed.stance_rate_rad_s}}
+    return study_gate(figures, requirements, "the basin section")
 
 
 def _prototype(doc) -> dict | None:

@@ -21,11 +21,10 @@ from typing import Any
 
 
 from maxloop.core.errors import UserError
-from maxloop.host.study_options import add_spread_options
+from maxloop.host.study_options import add_spread_options, add_walk_length_options
 from maxloop.host.output import add_format_options, add_json_option
 
 RUNS_DIR = Path("runs")
-DEFAULT_SECONDS = 30.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,10 +41,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="a host firmware library to walk; give two, or one and one --firmware-rev")
     p.add_argument("--repo", type=Path, default=None, metavar="DIR",
                    help="the git repository of --firmware-rev (default: this maxloop checkout)")
-    p.add_argument("--steps", type=int, default=None, metavar="N",
-                   help="each walk: stop after N steps (default: --seconds)")
-    p.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help="each walk: simulated time limit (default 30 s, or enough for --steps)")
+    add_walk_length_options(p, each=True)
+    p.add_argument("--target", choices=("host", "pic"), default="host",
+                   help="each walk: the firmware build that walks, the host library (default) or "
+                        "the PIC image in gpsim (--firmware-lib A/B only: a PIC image is one build)")
+    p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                   help="each walk: inject a fault, as for maxloop sim (repeatable; docs/faults.md)")
+    p.add_argument("--require", action="append", default=[], metavar="EXPR",
+                   help="each walk: NAME OP NUMBER on its summary.json, as for maxloop sim; "
+                        "exit 1 when A or B fails one")
     p.add_argument("--seed", type=int, default=0,
                    help="each walk: seed of the sensor noise and the robot's spread (default 0)")
     add_spread_options(p)
@@ -72,6 +76,10 @@ def run(args: argparse.Namespace) -> int:
     if args.runs and firmwares:
         raise UserError("give either two run directories or two firmwares, not both",
                         "maxloop compare RUN_A RUN_B, or maxloop compare --firmware-rev A --firmware-rev B")
+    if args.runs and (args.inject or args.require or args.steps is not None or args.seconds is not None
+                      or args.target != "host"):
+        raise UserError("--inject, --require, --steps, --seconds and --target go with the walks of "
+                        "two firmwares", "compare RUN_A RUN_B as they were walked, or give two firmwares")
     if args.runs:
         if len(args.runs) != 2:
             raise UserError(f"{len(args.runs)} run directories given", "give exactly two: RUN_A RUN_B")
@@ -93,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
         verdict.print("[red]compare: outside the tolerance: "
                      + ", ".join(f.key for f in comparison.outside) + "[/red]")
     emit_json(args, comparison.as_dict())
-    return 0 if comparison.passed else 1
+    walks_failed = max(getattr(args, "walk_codes", [0]))
+    return 0 if comparison.passed and not walks_failed else 1
 
 
 def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status) -> tuple[Path, Path]:
@@ -107,7 +116,7 @@ def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status
     if args.out is not None:
         make_out_dir(args.out)
     out = args.out or new_run_dir(RUNS_DIR, "compare-")
-    dirs = []
+    dirs, codes = [], []
     for name, (option, value) in zip(("a", "b"), firmwares):
         argv = ["sim", "--seed", str(args.seed), "--launch", args.launch, "--floor", args.floor,
                 "--out", str(out / name), "--no-plots", "--allow-fall", "--quiet", option, value]
@@ -115,8 +124,8 @@ def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status
             argv += ["--steps", str(args.steps)]
         if args.seconds is not None:
             argv += ["--seconds", str(args.seconds)]
-        elif args.steps is None:
-            argv += ["--seconds", str(DEFAULT_SECONDS)]
+        argv += ["--target", args.target] + [a for f in args.inject for a in ("--inject", f)]
+        argv += [a for r in args.require for a in ("--require", r)]
         if args.params is not None:
             argv += ["--params", str(args.params)]
         argv += (["--no-spread"] if args.no_spread else []) + [
@@ -127,8 +136,9 @@ def walk_both(args: argparse.Namespace, firmwares: list[tuple[str, str]], status
         sim_args.argv = getattr(args, "argv", None)
         status.print(f"walking {name.upper()}: {option} {value}")
         with contextlib.redirect_stdout(sys.stderr):     # the walk's table is status here
-            sim.run(sim_args)
+            codes.append(sim.run(sim_args))
         dirs.append(out / name)
+    args.walk_codes = codes             # a walk's gate (--require) counts in the exit code
     return dirs[0], dirs[1]
 
 

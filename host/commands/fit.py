@@ -52,6 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/fit-<timestamp>)")
     add_json_option(p, "fit.json")
+    p.add_argument("--require", action="append", default=[], metavar="EXPR",
+                   help="NAME OP NUMBER the fit must meet, NAME one of cost, misfit, converged, "
+                        "fitted.PARAM, sd.PARAM (PARAM a --fit name), e.g. 'misfit<=2'; repeatable; "
+                        "exit 1 when one fails")
     add_format_options(p)
     add_firmware_options(p)
     p.set_defaults(func=run)
@@ -79,6 +83,11 @@ def run(args: argparse.Namespace) -> int:
     check_points(doc, [{}], str(source))             # the start file loads, before anything else
     parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_PARAMETERS)]
     check_unique(parameters)
+    from maxloop.host.gate import parse_requirements
+    from maxloop.host.study_options import check_require_names, study_gate
+    requirements = parse_requirements(args.require)
+    check_require_names(requirements, ["cost", "misfit", "converged"]
+                        + [f"{k}.{q.name}" for k in ("fitted", "sd") for q in parameters], "the fit")
     skip = args.skip_steps if args.skip_steps is not None else \
         int(doc.get("gait_metrics", {}).get("steady_skip_steps", 0))
     log = read_log(args.dir, doc, str(source), skip)
@@ -117,9 +126,23 @@ def run(args: argparse.Namespace) -> int:
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     doc_out = fit_document(result)
     doc_out["provenance"] = prov
+    figures: dict = {"cost": result.lsq.cost, "misfit": result.lsq.misfit,
+                     "converged": bool(result.lsq.converged), "fitted": {}, "sd": {}}
+    for i, q in enumerate(result.parameters):      # dotted names: nested as the gate reads them
+        for k, v in (("fitted", float(result.values[i])), ("sd", float(result.sd[i]))):
+            node = figures[k]
+            *head, last = q.name.split(".")
+            for part in head:
+                node = node.setdefault(part, {})
+            node[last] = v if math.isfinite(v) else None
+    doc_out["gate"] = gate = study_gate(figures, requirements, "the fit")
     emit_json(args, doc_out)
     if not all(math.isfinite(v) for v in result.sd):
         status.print("[yellow]some parameters are not determined by these figures (sd nan): "
                      "fit fewer, or a longer log[/yellow]")
-    return 0
+    if requirements:
+        from maxloop.host.output import verdict_console
+        verdict_console().print("gate: passed" if gate["passed"] else
+                                "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    return 0 if gate["passed"] else 1
 

@@ -130,14 +130,17 @@ def run(args: argparse.Namespace) -> int:
     if args.target == "both":
         if args.serve_pty:
             raise UserError("--serve-pty serves one firmware's telemetry", "give --target host or pic")
-        if args.summary_json is not None or getattr(args, "json", None) is not None:
-            raise UserError("--summary-json/--json take one walk's summary",
-                            "give --target host or pic, or read DIR/host/summary.json and "
-                            "DIR/pic/summary.json of --target both")
+        if args.summary_json is not None:
+            raise UserError("--summary-json takes one walk's summary",
+                            "give --json PATH or --json - (both walks' summaries and their "
+                            "comparison), or read DIR/host/summary.json and DIR/pic/summary.json")
         runs = {t: walk(args, t, params, loop, floor, max_s, out_dir / t, faults, requirements,
                         choice, console, status) for t in ("host", "pic")}
-        report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console)
+        cmp = report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console)
         codes = [gate_exit(r[2], r[3], status) for r in runs.values()]
+        from maxloop.host.output import emit_json
+        # --json with --target both: {"host": summary, "pic": summary, "compare": compare.json}
+        emit_json(args, {"host": runs["host"][1], "pic": runs["pic"][1], "compare": cmp})
         return max(codes)
     result, summary, gate, gate_error = walk(args, args.target, params, loop, floor, max_s, out_dir,
                                              faults, requirements, choice, console, status)
@@ -542,7 +545,7 @@ def timing_table(timing: dict, summary: dict) -> tuple[str, list, list]:
     return title, headers, rows
 
 
-def report_both(runs: dict, out_dir: Path, console: Console) -> None:
+def report_both(runs: dict, out_dir: Path, console: Console) -> dict:
     """The host and PIC walks side by side: valve events, gait figures, telemetry fields;
     writes compare.json."""
     from rich.table import Table
@@ -585,3 +588,4 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
     console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")
+    return cmp

@@ -19,7 +19,7 @@ from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_format_options, add_json_option
 from maxloop.core.errors import UserError
-from maxloop.host.study_options import add_walk_options, walk_options
+from maxloop.host.study_options import add_walk_length_options, add_walk_options, walk_length, walk_options
 
 RUNS_DIR = Path("runs")
 # What --require may name (docs/gate.md): the largest |multiplier| of both sections, per
@@ -35,8 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--launches", type=int, default=16, metavar="N", help="perturbed launches (default 16)")
     p.add_argument("--spread", type=float, default=1.0, metavar="X",
                    help="scale of the launch scatter (default 1)")
-    p.add_argument("--seconds", type=float, default=40.0, metavar="S",
-                   help="simulated time of each walk (default 40 s)")
+    add_walk_length_options(p, each=True)
     p.add_argument("--seed", type=int, default=0, help="seed of the launch scatter (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
@@ -62,21 +61,20 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.sim.studies.stability import estimate, launch_points, walk_launches
     from maxloop.host.fwrev import choose_firmware
     from maxloop.host.output import emit_json, print_fitted, result_console, status_console, verdict_console
-    from maxloop.host.gate import check_names, parse_requirements
+    from maxloop.host.gate import parse_requirements
+    from maxloop.host.study_options import check_require_names
 
     if args.launches < 2:
         raise UserError(f"--launches {args.launches} is too few to fit a map", "give --launches 2 or more")
     if not (math.isfinite(args.spread) and args.spread > 0):
         raise UserError(f"--spread {args.spread} is not a scale", "give a positive --spread, e.g. 1")
-    if not (math.isfinite(args.seconds) and args.seconds >= MIN_SECONDS):
-        raise UserError(f"--seconds {args.seconds} is too short for a map of strides",
-                        f"give --seconds {MIN_SECONDS:g} or more (default 40)")
     faults = walk_options(args)
     requirements = parse_requirements(args.require)
-    check_names(requirements, REQUIRE_NAMES, "the stability estimate")
+    check_require_names(requirements, list(REQUIRE_NAMES), "the stability estimate")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
+    seconds, steps = walk_length(args, params.gait.step_frequency_hz, min_s=MIN_SECONDS)
     console, status, verdict = result_console(args), status_console(args=args), verdict_console()
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":
@@ -91,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("walks", total=len(points))
-        walks = walk_launches(doc, str(source), points, args.seconds, args.jobs,
+        walks = walk_launches(doc, str(source), points, seconds, args.jobs, max_steps=steps,
                               progress=lambda done, total: bar.update(task, completed=done),
                               firmware_lib=str(choice.library) if args.target == "host" else None,
                               scheduler=args.scheduler,
@@ -106,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             verdict.print(f"[red]no estimate at the {section} heel strikes: {err.cause}[/red]")
 
     print_fitted(console, args, *stability_table(params, results, len(walks), args.spread, fell))
-    doc_out = stability_json(args, str(source), walks, results, fell)
+    doc_out = stability_json(args, str(source), walks, results, fell, seconds)
     doc_out["no_estimate"] = no_estimate
     doc_out["gate"] = stability_gate(results, no_estimate, requirements, fell, args.allow_uncertain)
     from maxloop.host.provenance import copy_params, firmware_section, provenance
@@ -173,10 +171,12 @@ def stability_gate(results, no_estimate: list[dict], requirements=(), fell: int 
     return {"passed": not failed, "failed": failed, "checks": [c.as_dict() for c in checks]}
 
 
-def stability_json(args: argparse.Namespace, source: str, walks, results, fell: int) -> dict:
+def stability_json(args: argparse.Namespace, source: str, walks, results, fell: int,
+                   seconds: float) -> dict:
     return {
         "settings": {"params": source, "launches": args.launches,
-                     "spread": args.spread, "seconds": args.seconds, "seed": args.seed},
+                     "spread": args.spread, "seconds": seconds, "steps": args.steps,
+                     "seed": args.seed},
         "fell": fell,
         "launches": [{"launch": dict(w.launch), "steps": len(w.swing_feet), "fell": w.fell} for w in walks],
         "sections": [{

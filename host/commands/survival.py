@@ -20,18 +20,24 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
-from maxloop.host.study_options import add_walk_options, spread_off, walk_options
+from maxloop.host.study_options import (add_require_option, add_walk_options, check_require_names,
+                                        spread_off, study_gate, walk_options)
 from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
                                  result_console, status_console)
 from maxloop.host.outdir import make_out_dir
 
 
+# What --require may name, per disturbance KIND (docs/gate.md): the largest size survived at
+# every phase and seed, and the lowest survival probability over the sizes tried.
+REQUIRE_FIGURES = ("largest_survived", "probability_min")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from maxloop.sim.studies.survival import DISTURBANCES
 
+    # allow_abbrev off: `--steps` must not pass for --steps-after (it stops a walk elsewhere)
     p = subparsers.add_parser("survival", help="survival probability under steps, rough floors and pushes",
-                              description=__doc__)
+                              description=__doc__, allow_abbrev=False)
     p.add_argument("--disturbance", default=",".join(DISTURBANCES), metavar="KIND[,KIND...]",
                    help=f"which disturbances (default all: {', '.join(DISTURBANCES)})")
     p.add_argument("--sizes", action="append", default=[], metavar="KIND=V1,V2,...",
@@ -39,8 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--phases", type=int, default=5, metavar="N", help="gait phases across one step (default 5)")
     p.add_argument("--seeds", type=int, default=3, metavar="N",
                    help="seeds 0..N-1: start scatter, floor heights, sensor noise (default 3)")
-    p.add_argument("--steps", type=int, default=20, metavar="N",
-                   help="steps after the disturbance that count as surviving (default 20)")
+    p.add_argument("--steps-after", dest="steps_after", type=int, default=20, metavar="N",
+                   help="steps after the disturbance that count as surviving (default 20; not "
+                        "--steps, which stops a walk everywhere else)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     add_walk_options(p, spread=True)
@@ -49,6 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip survival.png")
     add_json_option(p, "the survival document (survival.json)")
+    add_require_option(p, tuple(f"{k}.{f}" for k in DISTURBANCES for f in REQUIRE_FIGURES),
+                       "the survival curves")
     add_format_options(p)
     p.set_defaults(func=run)
 
@@ -81,9 +90,15 @@ def run(args: argparse.Namespace) -> int:
 
     sizes = _sizes(args)
     faults = walk_options(args)
-    if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps <= 500:
-        raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps {args.steps}: each needs 1 or more "
-                        "(steps at most 500)", "e.g. --phases 5 --seeds 3 --steps 20")
+    from maxloop.host.gate import parse_requirements
+    from maxloop.sim.studies.survival import DISTURBANCES
+    requirements = parse_requirements(args.require)
+    kinds = [k for k in DISTURBANCES if k in args.disturbance.split(",")]     # those walked
+    check_require_names(requirements, [f"{k}.{f}" for k in kinds for f in REQUIRE_FIGURES],
+                        "the survival curves")
+    if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps_after <= 500:
+        raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps-after {args.steps_after}: each needs 1 or more "
+                        "(steps at most 500)", "e.g. --phases 5 --seeds 3 --steps-after 20")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = doc_without(read_toml(source), spread_off(args))   # the disturbed walks: the flags' spread
     params_from_mapping(doc, str(source))
@@ -95,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         cycle = cycle_of(doc, str(source), fixed)
     settings = {"study": "survival", "params": str(source), "params_sha256": identity.params_sha256,
                 "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
-                "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps,
+                "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps_after,
                 "faults": [f.text for f in faults], "spread_off": list(spread_off(args))}
     out_dir = resumable_dir(args.out, "survival", settings)
     make_out_dir(out_dir)
@@ -103,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
     store = ResultStore(out_dir / STORE_NAME, {**settings, "cycle": cycle_doc})
     resumed = len(store.results)
-    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps, faults)
+    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps_after, faults)
     wall0 = time.perf_counter()
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),
@@ -119,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             return 130
     wall = time.perf_counter() - wall0
     store.close()
-    found = curves(results, sizes, args.phases, seeds, args.steps)
+    found = curves(results, sizes, args.phases, seeds, args.steps_after)
     _print(console, found, args)
     try:
         written = _write(out_dir, settings, cycle_doc, found, keyed, results)
@@ -135,8 +150,17 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
-    emit_json(args, json.loads((out_dir / "survival.json").read_text()))
-    return 0
+    doc = json.loads((out_dir / "survival.json").read_text())
+    figures = {c["kind"]: {"largest_survived": c["largest_survived_at_every_phase"],
+                           "probability_min": min((pt["probability"] for pt in c["points"]), default=None)}
+               for c in found}
+    doc["gate"] = gate = study_gate(figures, requirements, "the survival curves")
+    emit_json(args, doc)
+    if requirements:
+        from maxloop.host.output import verdict_console
+        verdict_console().print("gate: passed" if gate["passed"] else
+                                "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    return 0 if gate["passed"] else 1
 
 
 def _print(console: Console, found, args) -> None:

@@ -22,12 +22,12 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from maxloop.core.errors import UserError
-from maxloop.host.study_options import add_walk_options, spread_off, walk_options
+from maxloop.host.study_options import (add_walk_length_options, add_walk_options, spread_off,
+                                        walk_length, walk_options)
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_format_options, add_json_option, print_fitted
 
-DEFAULT_SECONDS = 30.0
 DEFAULT_MAX_WALKS = 200
 RUNS_DIR = Path("runs")
 # (summary key, column heading, digits)
@@ -47,8 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "floor.step_m / floor.slope_rad / floor.random_m, modified by floor.seed "
                         "and floor.start_m) and its values: "
                         "V1,V2,... or START:STOP:COUNT; repeat for a grid")
-    p.add_argument("--seconds", type=float, default=DEFAULT_SECONDS, metavar="S",
-                   help=f"simulated time of each walk (default {DEFAULT_SECONDS:g} s)")
+    add_walk_length_options(p, each=True)
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed of every walk (default 0)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file the values are changed in (default sim/config/max.toml)")
@@ -79,15 +78,14 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.sim.plant.params import params_from_mapping
     from maxloop.sim.studies.sweep import FIGURES, Sweep, parse_axis, write_sweep
     from maxloop.host.fwrev import choose_firmware
-    from maxloop.host.gate import check_names, parse_requirements
+    from maxloop.host.gate import parse_requirements
+    from maxloop.host.study_options import check_require_names
     from maxloop.host.output import result_console, status_console, verdict_console
 
-    if not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise UserError(f"--seconds {args.seconds} is not a duration", "give a positive --seconds")
     faults = walk_options(args)
     axes = [parse_axis(s) for s in args.settings]
     requirements = parse_requirements(args.require)
-    check_names(requirements, [a.name for a in axes] + list(FIGURES), "a sweep row (sweep.csv)")
+    check_require_names(requirements, [a.name for a in axes] + list(FIGURES), "a sweep row (sweep.csv)")
     walks = math.prod(len(a.values) for a in axes)
     if walks > args.max_walks:
         raise UserError(f"the grid has {walks} walks, more than --max-walks {args.max_walks}",
@@ -95,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = doc_without(read_toml(source), spread_off(args))   # every walk: the flags' spread
     params = params_from_mapping(doc, str(source))       # the unchanged file must load too
+    seconds, steps = walk_length(args, params.gait.step_frequency_hz)
     floor = parse_floor(args.floor)
     console, status, verdict = result_console(args), status_console(args=args), verdict_console()
     choice = choose_firmware(args, log=status.print)
@@ -104,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.sim.studies.executor import Identity
     identity = Identity.of(source, library=choice.library)   # every worker must see these files
 
-    sweep = Sweep(doc, str(source), axes, seconds=args.seconds, seed=args.seed,
+    sweep = Sweep(doc, str(source), axes, seconds=seconds, max_steps=steps, seed=args.seed,
                   launch=args.launch, floor=floor,
                   firmware_lib=str(choice.library) if args.target == "host" else None,
                   # a bad value fails before anything is written

@@ -77,9 +77,9 @@ def walk_launch(args: tuple) -> Walk:
     """Worker: one closed-loop walk from a changed push launch (picklable arguments)."""
     from maxloop.firmware.pic import firmware_for
 
-    doc, source, point, seconds, lib, faults, target = args
+    doc, source, point, seconds, lib, faults, target, max_steps = args
     result = cosim_at(without_spread(doc), source, point, launch="push", faults=faults,
-                      firmware=firmware_for(target, lib)).run(max_time_s=seconds)
+                      firmware=firmware_for(target, lib)).run(max_time_s=seconds, max_steps=max_steps)
     steps = result.gait.steps
     x = np.array([[getattr(s, k) for k in END_STATE] for s in steps]).reshape(-1, 3)
     return Walk(dict(point), x, tuple(s.swing_foot for s in steps), result.gait.fell)
@@ -90,12 +90,12 @@ def walk_launches(doc: Mapping[str, Any], source: str, points: Sequence[Mapping[
                   progress: Callable[[int, int], None] | None = None,
                   firmware_lib: str | None = None, scheduler: str | None = None,
                   identity: Identity | None = None, faults: tuple = (),
-                  target: str = "host") -> list[Walk]:
+                  target: str = "host", max_steps: int | None = None) -> list[Walk]:
     """One walk per launch point (sim/studies/executor.py), each point checked before any walks;
     on the host library (`firmware_lib`: another one) or (target "pic") the PIC image in gpsim,
     one per worker process."""
     check_points(doc, points, source, firmware_lib)
-    args = [(dict(doc), source, p, seconds, firmware_lib, tuple(faults), target) for p in points]
+    args = [(dict(doc), source, p, seconds, firmware_lib, tuple(faults), target, max_steps) for p in points]
     return list(map_walks(walk_launch, args, jobs, progress, scheduler=scheduler, identity=identity))
 
 

@@ -232,6 +232,7 @@ class WalkSpec:
     firmware_lib: str | None = None       # another host library (None: build/host/libmaxloop.so)
     faults: tuple = ()                    # FaultSpec of sim/loop/faults.py, the point's values applied
     target: str = "host"                  # the firmware build: "host" or "pic" (binding/pic.py)
+    max_steps: int | None = None          # stop after this many complete steps (None: `seconds` only)
 
 
 def cosim_at(doc: Mapping[str, Any], source: str, point: Mapping[str, float],
@@ -260,7 +261,7 @@ def walk_point(spec: WalkSpec) -> dict[str, Any]:
     cosim = cosim_at(spec.doc, spec.source, without_faults(spec.point), seed=spec.seed,
                      launch=spec.launch, floor=spec.floor, observers=[GasObserver()],
                      faults=spec.faults, firmware=firmware_for(spec.target, spec.firmware_lib))
-    summary = build_summary(cosim.run(max_time_s=spec.seconds))      # gait + the gas bill
+    summary = build_summary(cosim.run(max_time_s=spec.seconds, max_steps=spec.max_steps))  # gait + gas
     row: dict[str, Any] = dict(spec.point)
     for key in FIGURES:
         row[key] = lookup(summary, key)
@@ -311,7 +312,7 @@ class Sweep:
     def __init__(self, doc: Mapping[str, Any], source: str, axes: Sequence[Axis], *,
                  seconds: float, seed: int = 0, launch: str = "push",
                  floor: Floor | None = None, firmware_lib: str | None = None,
-                 faults: Sequence[Any] = (), target: str = "host") -> None:
+                 faults: Sequence[Any] = (), target: str = "host", max_steps: int | None = None) -> None:
         points = grid(axes)
         check_points(doc, [without_faults(p) for p in points], source, firmware_lib)
         point_faults = [faults_at(faults, p) for p in points]     # a bad fault value fails here
@@ -322,8 +323,8 @@ class Sweep:
                             "leave --floor at level when you --set floor.*")
         self.axes = tuple(axes)
         self.specs = [WalkSpec(doc, source, p, seconds, seed, launch, floor_of(p, floor, seed),
-                               firmware_lib, f, target) for p, f in zip(points, point_faults)]
-        self.settings = {"params": source, "seconds": seconds, "seed": seed, "launch": launch,
+                               firmware_lib, f, target, max_steps) for p, f in zip(points, point_faults)]
+        self.settings = {"params": source, "seconds": seconds, "steps": max_steps, "seed": seed, "launch": launch,
                          "faults": [f.text for f in faults], "target": target,
                          "floor": _swept_floor_name(swept[0], axes) if swept else floor.name}
 
