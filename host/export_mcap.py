@@ -1,7 +1,10 @@
 """A run as an MCAP file (docs/export.md), for Foxglove and PlotJuggler.
 
-Channels, all `json` messages with a `jsonschema` schema, log time = simulated time in ns
-since the firmware's reset:
+Log times are on the wall clock: the run's start (run.json `started_utc`, the moment its
+simulated time was 0; an older run without it: its provenance's `created_utc`) plus the
+simulated time, in ns since the Unix epoch, so Foxglove shows the day the run was made.
+Channels: `json` messages with a `jsonschema` schema, and Foxglove's own schemas (protobuf)
+for the 3D panel:
 
 | topic | rate | message |
 |---|---|---|
@@ -9,9 +12,13 @@ since the firmware's reset:
 | `/telemetry` | 50 Hz | a decoded telemetry frame (host/frame_json.py), counts and physical units |
 | `/events/valve` | per switching | `valve` (FRONT, BACK, LATCH_OUTER, LATCH_INNER), `on` (bool), `valves` (the byte after) |
 | `/events/heel_strike` | per step | `foot` (outer/inner: the swing foot that lands), `step` (index in steps.csv), `length_m` |
-| `/run` | once, at t = 0 | summary.json and run.json (`summary`, `run`) |
+| `/run` | once, at the start | summary.json and run.json (`summary`, `run`) |
+| `/scene` | 30 Hz | `foxglove.SceneUpdate`: the robot (host/foxglove_scene.py: links, feet, knees lit while latched, valves, floor) |
+| `/tf` | 30 Hz | `foxglove.FrameTransforms`: the `hip` frame in `world` (the 3D panel follows it) |
 
-Needs the `mcap` package: `pip install 'maxloop[mcap]'` (make test installs it).
+Needs the `mcap` package (`pip install 'maxloop[mcap]'`) and, for `/scene` and `/tf`,
+foxglove-sdk (`maxloop[foxglove]`); make test installs both. Without foxglove-sdk the file
+has the other channels and the export says so.
 """
 from __future__ import annotations
 
@@ -30,8 +37,24 @@ VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")
 PROFILE = ""        # no ROS profile: plain JSON channels
 
 
+SCENE_HZ = 30.0
+
+
 def _ns(t_s: float) -> int:
     return max(0, int(round(t_s * 1e9)))
+
+
+def start_ns(meta: dict) -> int:
+    """Wall-clock ns since the epoch at simulated time 0 (module text)."""
+    from datetime import datetime
+    stamp = meta.get("started_utc") or meta.get("provenance", {}).get("created_utc")
+    if not stamp:
+        return 0
+    try:
+        moment = datetime.fromisoformat(str(stamp).replace("Z", "+00:00"))
+    except ValueError:
+        return 0
+    return int(round(moment.timestamp() * 1e9))
 
 
 def _schema(title: str, properties: dict[str, str]) -> bytes:
@@ -69,13 +92,23 @@ def export_mcap(run_dir: Path, out_path: Path) -> dict[str, int]:
     units = load_sim_truth(run_dir).units(load_units(params_file if params_file.is_file() else None))
     frames, _ = decode_all((run_dir / "telemetry.bin").read_bytes()) \
         if (run_dir / "telemetry.bin").is_file() else ([], None)
+    scene_params = None
+    try:
+        from maxloop.host.foxglove_scene import sdk
+        from maxloop.sim.plant.params import load_params
+        sdk()
+        scene_params = load_params(params_file if params_file.is_file() else None)
+    except UserError:
+        pass              # no foxglove-sdk: no /scene and /tf (the caller says so from the counts)
     steps = []
     if (run_dir / "steps.csv").is_file():
         with (run_dir / "steps.csv").open(newline="") as fh:
             steps = list(csv.DictReader(fh))
 
     columns = list(truth)
-    counts = {"/truth": 0, "/telemetry": 0, "/events/valve": 0, "/events/heel_strike": 0, "/run": 0}
+    counts = {"/truth": 0, "/telemetry": 0, "/events/valve": 0, "/events/heel_strike": 0, "/run": 0,
+              "/scene": 0, "/tf": 0}
+    t0_ns = start_ns(meta)
     try:
         fh = out_path.open("wb")
     except OSError as err:
@@ -88,9 +121,10 @@ def export_mcap(run_dir: Path, out_path: Path) -> dict[str, int]:
             sid = w.register_schema(name=title, encoding="jsonschema", data=_schema(title, props))
             return w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
 
-        def put(cid: int, topic: str, t_s: float, doc: dict) -> None:
-            w.add_message(channel_id=cid, log_time=_ns(t_s), publish_time=_ns(t_s),
-                          sequence=counts[topic], data=json.dumps(doc).encode())
+        def put(cid: int, topic: str, t_s: float, doc: dict | bytes) -> None:
+            t_ns = t0_ns + _ns(t_s)
+            w.add_message(channel_id=cid, log_time=t_ns, publish_time=t_ns, sequence=counts[topic],
+                          data=doc if isinstance(doc, bytes) else json.dumps(doc).encode())
             counts[topic] += 1
 
         c_run = channel("/run", "maxloop.Run", {"summary": "object", "run": "object"})
@@ -127,5 +161,40 @@ def export_mcap(run_dir: Path, out_path: Path) -> dict[str, int]:
             t_hs = float(s["start_s"]) + float(s["duration_s"])
             put(c_heel, "/events/heel_strike", t_hs,
                 {"foot": s["swing_foot"], "step": k, "length_m": float(s["length_m"])})
+        if scene_params is not None:
+            write_scene(w, put, truth, scene_params, t0_ns)
         w.finish()
     return counts
+
+
+def write_scene(w, put, truth, params, t0_ns: int) -> None:
+    """/scene and /tf at SCENE_HZ from the truth trace (host/foxglove_scene.py)."""
+    from foxglove import messages as m
+    from maxloop.host.foxglove_scene import ROW_KEYS, hip_transform, scene_update, schema_of
+
+    def channel(topic: str, cls) -> int:
+        name, encoding, data = schema_of(cls)
+        sid = w.register_schema(name=name, encoding=encoding, data=data)
+        return w.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
+
+    c_scene, c_tf = channel("/scene", m.SceneUpdate), channel("/tf", m.FrameTransforms)
+    t = np.asarray(truth["t_s"])
+    cols = {k: np.asarray(truth[k]) for k in ROW_KEYS}
+    floor_xy = floor_profile(truth)
+    for i in np.unique(np.searchsorted(t, np.arange(t[0], t[-1], 1.0 / SCENE_HZ))):
+        row = {k: float(cols[k][i]) for k in ROW_KEYS}
+        t_ns = t0_ns + _ns(float(t[i]))
+        put(c_scene, "/scene", float(t[i]), scene_update(row, params, t_ns, floor_xy).encode())
+        put(c_tf, "/tf", float(t[i]), hip_transform(row, t_ns).encode())
+
+
+def floor_profile(truth, spacing_m: float = 0.05) -> list[tuple[float, float]]:
+    """The floor's height under the hip and the feet over the run, one point per spacing_m."""
+    fx = np.concatenate([truth["hip_x_m"], truth["outer_foot_x_m"], truth["inner_foot_x_m"]])
+    fy = np.concatenate([np.asarray(truth["hip_y_m"]) - truth["hip_height_m"],
+                         np.asarray(truth["outer_foot_y_m"]) - truth["outer_foot_height_m"],
+                         np.asarray(truth["inner_foot_y_m"]) - truth["inner_foot_height_m"]])
+    order = np.argsort(fx)
+    fx, fy = fx[order], fy[order]
+    grid = np.arange(fx[0] - 1.0, fx[-1] + 1.0, spacing_m)
+    return list(zip(grid.tolist(), np.interp(grid, fx, fy).tolist()))

@@ -6,6 +6,8 @@ from __future__ import annotations
 import csv
 import json
 import socket
+import time
+from datetime import datetime
 import threading
 
 import numpy as np
@@ -68,18 +70,34 @@ def test_the_mcap_file_reads_back_with_the_mcap_reader(run_dir, tmp_path):
     with (run_dir / "steps.csv").open() as fh:
         steps = list(csv.DictReader(fh))
     by_topic: dict[str, list] = {}
+    schemas: dict[str, tuple[str, str]] = {}
     with out.open("rb") as fh:
         reader = make_reader(fh)
         for schema, channel, message in reader.iter_messages():
+            schemas[channel.topic] = (schema.name, schema.encoding)
+            if channel.message_encoding == "protobuf":        # Foxglove's own schemas
+                by_topic.setdefault(channel.topic, []).append((message.log_time, message.data))
+                continue
             assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
             by_topic.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    # the log times are on the wall clock: the run's start plus the simulated time
+    meta = json.loads((run_dir / "run.json").read_text())
+    t0_ns = round(datetime.fromisoformat(meta["started_utc"]).timestamp() * 1e9)
+    assert abs(t0_ns - time.time_ns()) < 24 * 3600 * 1e9          # made today, not in 1970
+    # the 3D scene in Foxglove's schemas, at 30 Hz over the walk
+    assert schemas["/scene"] == ("foxglove.SceneUpdate", "protobuf")
+    assert schemas["/tf"] == ("foxglove.FrameTransforms", "protobuf")
+    scene = by_topic["/scene"]
+    span_s = (scene[-1][0] - scene[0][0]) / 1e9
+    assert abs(len(scene) - 30 * span_s) <= 2 and b"robot" in scene[0][1] and b"world" in scene[0][1]
+    assert scene[0][0] == t0_ns + round(truth["t_s"][0] * 1e9)
     # the truth at every physics step (1 kHz), each row equal to truth.npz
     rows = by_topic["/truth"]
     assert len(rows) == len(truth["t_s"])
     assert np.all(np.diff([t for t, _ in rows]) > 0)
     for k in (0, len(rows) // 2, len(rows) - 1):
         t_ns, row = rows[k]
-        assert t_ns == round(truth["t_s"][k] * 1e9)
+        assert t_ns == t0_ns + round(truth["t_s"][k] * 1e9)
         assert row["hip_x_m"] == pytest.approx(truth["hip_x_m"][k], abs=0, rel=1e-12)
         assert set(row) == set(truth)
     # the telemetry at 50 Hz: every frame of telemetry.bin, in order

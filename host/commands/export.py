@@ -5,7 +5,9 @@
 
 The MCAP file holds the truth at every physics step (1 kHz), the decoded telemetry (50 Hz),
 the valve and heel-strike events and the run's summary, as JSON channels that Foxglove and
-PlotJuggler open (docs/export.md). Needs the optional `mcap` package (maxloop[mcap]).
+PlotJuggler open, and the robot as a Foxglove 3D scene (30 Hz), all on the wall clock of the
+run (docs/export.md). Needs the optional `mcap` package (maxloop[mcap]) and for the scene
+foxglove-sdk (maxloop[foxglove]).
 """
 from __future__ import annotations
 
@@ -35,7 +37,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("no export format given", "add --mcap")
     out = args.out or args.run / "run.mcap"
     counts = export_mcap(args.run, out)
-    console = result_console(args, width=None)
+    console = result_console(args)
     console.print(f"wrote {out}: " + ", ".join(f"{n} {topic}" for topic, n in counts.items()))
+    if not counts.get("/scene"):
+        console.print("no 3D scene (/scene, /tf): install foxglove-sdk, "
+                      ".venv/bin/pip install 'maxloop[foxglove]'")
     emit_json(args, {"file": str(out), "messages": counts})
     return 0

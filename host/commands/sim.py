@@ -12,6 +12,7 @@ import json
 import math
 import signal
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -199,6 +200,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                 done = steps if args.steps is not None else t_s
                 bar.update(task, completed=done if total is None else min(done, total), t=t_s, steps=steps)
 
+            started_utc = datetime.now(timezone.utc).isoformat()      # the MCAP's clock
             try:
                 with ctrl_c:
                     result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
@@ -206,6 +208,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                 keep_interrupted(cosim, out_dir, status)
                 raise
         result.meta["target"] = target
+        result.meta["started_utc"] = started_utc      # wall clock at simulated time 0 (docs/export.md)
         extra: list[dict] = [{"target": target, "calibrated": {
             name: {"value": value, "fitted_to": why}
             for name, (value, why) in calibrated_figures(params).items()}}]
