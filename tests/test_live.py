@@ -65,10 +65,10 @@ def test_a_realtime_walk_takes_its_time_and_sends_the_truth_at_the_robots_rate(t
     for _, doc in got[10::25]:
         i = int(np.argmin(np.abs(truth["t_s"] - doc["true_t_s"])))
         assert abs(truth["t_s"][i] - doc["true_t_s"]) < 1e-6
-        for key, column in (("true_interleg_rad", "interleg_rad"), ("true_body_pitch_rad", "body_angle_rad"),
-                            ("true_body_rate_rad_s", "body_rate_rad_s"), ("true_hip_x_m", "hip_x_m"),
-                            ("true_inner_knee_rad", "inner_knee_rad"), ("true_outer_latched", "outer_latched")):
-            assert doc[key] == pytest.approx(float(truth[column][i]), abs=1e-9), key
+        true = {k.removeprefix("true_"): v for k, v in doc.items() if k.startswith("true_")}
+        assert len(true) == 19
+        for column, value in true.items():      # truth.npz's names, units and signs
+            assert value == pytest.approx(float(truth[column][i]), abs=1e-9), column
         # beside the robot's own estimate: the hip encoder's angle, same frame
         assert "hip_rad" in doc and "t_s" in doc
 
@@ -123,3 +123,97 @@ def test_an_endless_walk_runs_until_interrupted_with_memory_flat(tmp_path):
     assert (tmp_path / "inf" / "telemetry.bin").stat().st_size > 50 * 60 * 20
     # peak resident memory grew by less than 20 MB from 10 s to 60 s of walking
     assert marks[60.0] - marks[10.0] < 20_000, marks
+
+
+# ---- Foxglove live -------------------------------------------------------------------------
+# The protocol's two names: foxglove-sdk 0.30 accepts it under its new name only, and a client
+# (as the Foxglove app does) offers both.
+SUBPROTOCOLS = "foxglove.websocket.v1, foxglove.sdk.v1"
+
+
+def ws_messages(port: int, subprotocol: str = SUBPROTOCOLS, want: int = 2,
+                timeout_s: float = 10.0) -> tuple[str, list]:
+    """A minimal WebSocket client (RFC 6455 over a plain socket): the handshake, then the
+    server's first `want` messages (text as JSON, binary as bytes). Returns the protocol the
+    server accepted and the messages."""
+    import base64
+    import os
+    import struct
+
+    sock = socket.create_connection(("127.0.0.1", port), timeout=timeout_s)
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+                  f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                  f"Sec-WebSocket-Protocol: {subprotocol}\r\n\r\n").encode())
+    buf = b""
+    while b"\r\n\r\n" not in buf:
+        buf += sock.recv(4096)
+    head, buf = buf.split(b"\r\n\r\n", 1)
+    lines = head.decode().split("\r\n")
+    assert " 101 " in lines[0], lines[0]
+    accepted = next(v.strip() for k, _, v in (h.partition(":") for h in lines[1:])
+                    if k.lower() == "sec-websocket-protocol")
+
+    def need(n: int) -> bytes:
+        nonlocal buf
+        while len(buf) < n:
+            chunk = sock.recv(65536)
+            assert chunk, "the server closed the connection"
+            buf += chunk
+        out, buf = buf[:n], buf[n:]
+        return out
+
+    messages: list = []
+    while len(messages) < want:
+        b0, b1 = need(2)
+        length = b1 & 0x7F
+        if length == 126:
+            length = struct.unpack(">H", need(2))[0]
+        elif length == 127:
+            length = struct.unpack(">Q", need(8))[0]
+        payload = need(length)            # a server's frames are not masked
+        opcode = b0 & 0x0F
+        if opcode == 1:
+            messages.append(json.loads(payload))
+        elif opcode == 2:
+            messages.append(payload)
+    sock.close()
+    return accepted, messages
+
+
+def test_a_foxglove_client_is_advertised_the_channels_of_the_walk(tmp_path):
+    """`sim --foxglove 0 --realtime`: a client speaking foxglove.websocket.v1 gets the server's
+    info and the advertisement of every channel, the 3D scene in Foxglove's schema."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "maxloop.host.cli", "sim", "--seconds", "3",
+                             "--realtime", "--foxglove", "0", "--no-plots", "--quiet",
+                             "--out", str(tmp_path / "fx")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("foxglove: ws://127.0.0.1:"), line + proc.stderr.read()
+        port = int(line.split("ws://127.0.0.1:")[1].split()[0])
+        accepted, messages = ws_messages(port)
+    finally:
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert accepted in ("foxglove.websocket.v1", "foxglove.sdk.v1")
+    # the messages of foxglove.websocket.v1: serverInfo, then advertise with each channel's
+    # id, topic, encoding, schemaName and schema
+    info = next(m for m in messages if isinstance(m, dict) and m.get("op") == "serverInfo")
+    assert info["name"] == "maxloop"
+    channels = {c["topic"]: c for m in messages if isinstance(m, dict) and m.get("op") == "advertise"
+                for c in m["channels"]}
+    from maxloop.host.foxglove_live import TOPICS
+    assert set(TOPICS) <= set(channels)
+    assert channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+    assert channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    assert channels["/telemetry"]["encoding"] == "json"
+    assert all({"id", "topic", "encoding", "schemaName", "schema"} <= set(c) for c in channels.values())
+    summary = json.loads((tmp_path / "fx" / "summary.json").read_text())
+    sent = summary["foxglove"]["messages"]
+    # over 3 s: 50 Hz telemetry, the truth at 50 Hz or more, 30 Hz scene, some valve events and heel strikes
+    assert sent["/telemetry"] >= 140 and sent["/truth"] >= 145 and 85 <= sent["/scene"] <= 95
+    assert sent["/events/valve"] > 0 and sent["/events/heel_strike"] > 0

@@ -92,6 +92,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--udp", default=None, metavar="HOST:PORT",
                    help="send every telemetry frame, decoded, with the plant's truth beside it, as "
                         "JSON to this UDP address (PlotJuggler's UDP server; docs/live.md)")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="serve the walk over Foxglove's WebSocket protocol on 127.0.0.1:PORT "
+                        "(default 8765; 0: any free port): telemetry, truth, events and the robot in "
+                        "3D; with --realtime, watched as it walks (docs/live.md)")
     p.add_argument("--realtime", action="store_true",
                    help="pace the walk to the wall clock: the telemetry on --serve-pty, --udp and "
                         "--foxglove comes at the robot's rate (docs/live.md)")
@@ -177,6 +181,14 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
     udp = udp_observer(args)           # before the pty: a bad address fails at once
     observers = make_observers(args, params, status) + ([udp] if udp else [])
+    if args.foxglove is not None:
+        from maxloop.host.foxglove_live import FoxgloveLive
+        live = FoxgloveLive(args.foxglove, params)
+        observers.append(live)
+        # plain print, as the pty's path: a script reads the address from this line
+        print(f"foxglove: {live.url} (Foxglove: Open connection -> Foxglove WebSocket; "
+              "layout docs/foxglove-layout.json)", flush=True,
+              file=sys.stderr if getattr(args, "json", None) == "-" else sys.stdout)
     if args.realtime:
         from maxloop.host.realtime import Pacer
         observers.insert(0, Pacer(args.speed))    # first: the others send once it has slept
