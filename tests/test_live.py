@@ -217,3 +217,31 @@ def test_a_foxglove_client_is_advertised_the_channels_of_the_walk(tmp_path):
     # over 3 s: 50 Hz telemetry, the truth at 50 Hz or more, 30 Hz scene, some valve events and heel strikes
     assert sent["/telemetry"] >= 140 and sent["/truth"] >= 145 and 85 <= sent["/scene"] <= 95
     assert sent["/events/valve"] > 0 and sent["/events/heel_strike"] > 0
+
+
+def test_the_saved_layout_opens_panels_on_topics_that_exist():
+    """docs/foxglove-layout.json: a 3D panel on /scene following hip, plots and a valve
+    timeline on fields the live server and the MCAP export both carry."""
+    from pathlib import Path
+
+    from maxloop.host.foxglove_live import TOPICS
+    from maxloop.host.frame_json import frame_json  # noqa: F401  (the /telemetry keys' home)
+    from maxloop.sim.loop.trace import TRUTH_COLUMNS
+
+    layout = json.loads((Path(__file__).resolve().parents[1] / "docs" / "foxglove-layout.json").read_text())
+    panels = layout["configById"]
+    three_d = panels["3D!robot"]
+    assert three_d["followTf"] == "hip" and three_d["topics"]["/scene"]["visible"]
+    telemetry_keys = {"hip_rad", "body_rate_rad_s", "state_name", "front", "back", "latch_outer",
+                      "latch_inner", "outer", "inner"}
+    for config in panels.values():
+        for path in [p["value"] for p in config.get("paths", [])] + [config.get("topicPath", "/scene")]:
+            topic, _, field = path.partition(".")
+            assert topic in TOPICS, path
+            if topic == "/truth":
+                assert field in TRUTH_COLUMNS, path
+            if topic == "/telemetry":
+                assert field in telemetry_keys, path
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
