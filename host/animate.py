@@ -4,7 +4,9 @@ Each frame draws the robot as it was (docs/report.md): the upper body (black), t
 (green) and the inner leg (red) with thigh, shank and arc foot, the knee as a dot that is
 filled while its latch holds and hollow while it is released, the floor, the valve state
 (the four valve names, lit while energised) and the heel strikes (a star under the foot whose
-switch just closed, for HEEL_MARK_S). The camera follows the hip. The window is the last
+switch just closed, for HEEL_MARK_S). The title, the valve names and the legend sit in bands
+above and below the axes, at a size that reads (FIG_SIZE_IN at FIG_DPI), where the figure
+cannot cross them. The camera follows the hip. The window is the last
 `seconds` of the run (a fall, if there was one, is in it), played in real time at `fps`.
 Written with matplotlib's Pillow writer (Pillow comes with matplotlib).
 """
@@ -28,6 +30,7 @@ from maxloop.sim.plant.params import MaxParams  # noqa: E402
 
 DEFAULT_SECONDS = 6.0
 DEFAULT_FPS = 15
+FIG_SIZE_IN, FIG_DPI = (8.0, 6.4), 90       # 720 x 576 px: the legend and the valve names read
 HEEL_MARK_S = 0.15
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")      # bits 0..3 (docs/architecture.md)
 SWITCH_BITS = {"outer": 0, "inner": 1}                       # the inputs byte
@@ -68,7 +71,10 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
 
     from maxloop.firmware.firmware import State
 
-    fig, ax = plt.subplots(figsize=(5.0, 4.2), dpi=80)
+    fig = plt.figure(figsize=FIG_SIZE_IN, dpi=FIG_DPI)
+    # the axes leave a band above for the title and the valves and one below for the legend,
+    # so the walking figure never crosses them
+    ax = fig.add_axes((0.04, 0.10, 0.92, 0.76))
     ax.set_aspect("equal")
     ax.set_ylim(-0.08, 1.2)
     ax.set_yticks([])
@@ -82,12 +88,13 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
                         ax.plot([], [], "o", ms=7, mec=colour, mew=2)[0],   # knee / latch
                         ax.plot([], [], "*", ms=14, color=colour)[0])    # heel strike
     hip_dot, = ax.plot([], [], "o", color="k", ms=5)
-    title = ax.set_title("", fontsize=9)
-    valve_texts = [ax.text(0.02 + 0.24 * k, 0.93, name, transform=ax.transAxes, fontsize=7,
-                           family="monospace", bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6"))
+    title = fig.text(0.5, 0.955, "", fontsize=12, ha="center", va="center")
+    valve_texts = [fig.text(0.06 + 0.235 * k, 0.895, name, fontsize=11, family="monospace", va="center",
+                            bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.6"))
                    for k, name in enumerate(VALVES)]
-    ax.text(0.98, 0.86, "green: outer leg  red: inner leg  knee dot filled: latched",
-            transform=ax.transAxes, fontsize=6, ha="right", color="0.35")
+    fig.text(0.5, 0.045, "green: outer leg   red: inner leg   knee dot filled: latched   "
+             "star: heel strike   yellow: valve energised",
+             fontsize=10, ha="center", va="center", color="0.25")
 
     def draw(i: int):
         hx, hy = tr["hip_x_m"][i], tr["hip_y_m"][i]

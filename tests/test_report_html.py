@@ -88,3 +88,64 @@ def test_replay_animate_writes_the_gif(run_dir, tmp_path):
     assert main(["replay", str(run_dir), "--out", str(tmp_path), "--animate"]) == 0
     with Image.open(tmp_path / "walk.gif") as gif:
         assert gif.n_frames > 10
+
+
+def _dom(tmp_path: Path, page: Path) -> str:
+    dom = _browser(tmp_path, "--virtual-time-budget=10000", "--dump-dom", page.as_uri())
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    return dom.stdout
+
+
+def test_the_page_shows_calibration_tolerance_verdicts_and_the_timeline(run_dir, tmp_path):
+    """The sections the terminal shows: the calibration note, ok / MISS beside each figure with
+    a tolerance, and the valve, switch and firmware-state timeline of the last seconds."""
+    from maxloop.host.report_html import TIMELINE_S
+    from maxloop.sim.loop.trace import load_truth
+    from maxloop.sim.plant.params import calibrated_figures, load_params
+
+    dom = _dom(tmp_path, run_dir / "report.html")
+    calibration = re.search(r'<div id="calibration">(.*?)</div>', dom, re.S).group(1)
+    for name in calibrated_figures(load_params(None)):
+        assert name in calibration
+    verdicts = re.findall(r'<span class="(ok|bad)">(ok|MISS)</span>', dom)
+    assert len(verdicts) >= 5 and all((c == "ok") == (w == "ok") for c, w in verdicts)
+    assert "of the study's" in dom           # a figure with a reference but no tolerance: how far
+    svg = re.search(r'<svg id="timeline".*?</svg>', dom, re.S).group(0)
+    # every valve switching in the last seconds of the trace is a bar edge on the timeline
+    truth = load_truth(run_dir / "truth.npz")
+    sel = truth["t_s"] >= truth["t_s"][-1] - TIMELINE_S
+    front = (truth["valves"][sel].astype(int) & 1)
+    rises = int((np.diff(np.concatenate(([0], front))) == 1).sum())
+    assert svg.count('data-row="FRONT"') == rises > 0
+    assert 'data-row="outer switch"' in svg and 'class="state"' in svg
+
+
+def test_the_page_shows_the_injected_fault_table(tmp_path):
+    from maxloop.host.report_html import write_report
+    from maxloop.sim.plant.params import load_params
+
+    out = tmp_path / "f"
+    assert main(["sim", "--seconds", "6", "--no-plots", "--allow-fall", "--quiet", "--out", str(out),
+                 "--inject", "switch-stuck-open:foot=outer,at=3"]) == 0
+    page = write_report(out, load_params(None))
+    dom = _dom(tmp_path, page)
+    table = re.search(r'<table id="fault-table">(.*?)</table>', dom, re.S).group(1)
+    fault = json.loads((out / "summary.json").read_text())["faults"][0]
+    assert "switch-stuck-open" in table and fault["fault_code"] in table
+    assert f"{fault['time_to_detect_s']:.3f} s" in table and "all off (safe)" in table
+
+
+def test_walk_gif_is_large_enough_for_its_legend(run_dir):
+    from maxloop.host.animate import FIG_DPI, FIG_SIZE_IN
+    with Image.open(run_dir / "walk.gif") as gif:
+        assert gif.size == (round(FIG_SIZE_IN[0] * FIG_DPI), round(FIG_SIZE_IN[1] * FIG_DPI))
+        assert gif.size[0] >= 700
+        gif.seek(gif.n_frames // 2)
+        frame = np.asarray(gif.convert("RGB"), dtype=int)
+    # the legend's band below the axes holds text (dark pixels) and no leg colour: the walking
+    # figure never reaches it
+    band = frame[int(0.92 * frame.shape[0]):]
+    assert (band.sum(axis=2) < 300).sum() > 100
+    green, red = np.array([44, 160, 44]), np.array([214, 39, 40])
+    for colour in (green, red):
+        assert (np.abs(band.reshape(-1, 3) - colour).sum(axis=1) < 30).sum() == 0

@@ -426,18 +426,11 @@ def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
 def fault_table(report: list[dict], summary: dict) -> tuple[str, list, list, int, str]:
     """What was injected, whether and how fast the firmware noticed, how the walk ended: a row
     per figure, a column per fault ((title, headers, rows, keys, caption) for host/output.py
-    print_fitted; many faults split into parts that fit)."""
-    figures = (("at", lambda r: f"{r['at_s']:g} s" if r["injected"] else "never (the walk ended before)"),
-               ("detected", lambda r: "yes" if r["detected"] else "no"),
-               ("after", lambda r: "-" if r["time_to_detect_s"] is None else f"{r['time_to_detect_s']:.3f} s"),
-               ("fault code", lambda r: r["fault_code"] or "-"),
-               ("firmware at the end", lambda r: f"{r['firmware_state_end']} / {r['firmware_fault_end']}"),
-               ("valves at the end", lambda r: "all off (safe)" if r["safe_state_end"] else f"0x{r['valves_end']:x}"))
-    rows = [([label] + [value(r) for r in report], None) for label, value in figures]
-    ended = (f"fell ({summary['fall_kind']}) at {summary['fall_time_s']:.2f} s" if summary.get("fell")
-             else f"walked on: {summary.get('steps')} steps")
+    print_fitted; many faults split into parts that fit; rows: host/fault_rows.py)."""
+    from maxloop.host.fault_rows import fault_rows, how_it_ended
+    rows = [([label] + values, None) for label, values in fault_rows(report)]
     headers = [("", "left")] + [(r["fault"].replace(",", ", "), "left") for r in report]
-    return "injected faults", headers, rows, 1, "the walk " + ended
+    return "injected faults", headers, rows, 1, how_it_ended(summary)
 
 
 def until_empty_section(summary: dict) -> dict:
