@@ -186,9 +186,11 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         live = FoxgloveLive(args.foxglove, params)
         observers.append(live)
         # plain print, as the pty's path: a script reads the address from this line
-        print(f"foxglove: {live.url} (Foxglove: Open connection -> Foxglove WebSocket; "
-              "layout docs/foxglove-layout.json)", flush=True,
+        print(f"foxglove: {live.url}", flush=True,
               file=sys.stderr if getattr(args, "json", None) == "-" else sys.stdout)
+        status.print("in Foxglove: Open connection -> Foxglove WebSocket, that address; layout "
+                     "docs/foxglove-layout.json" + ("" if args.realtime else
+                                                    " (without --realtime the walk is over in a moment)"))
     if args.realtime:
         from maxloop.host.realtime import Pacer
         observers.insert(0, Pacer(args.speed))    # first: the others send once it has slept
