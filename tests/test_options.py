@@ -24,9 +24,7 @@ TABLE: dict[str, tuple[tuple[str, ...], dict[str, str]]] = {
         "basin": "a walk's length is its outcome: --strides",
         "survival": "a walk's length is its outcome: --steps-after",
         "fit": "the model walks as many steps as the log has"}),
-    "--firmware-lib/--firmware-rev": (("sim", "sweep", "stability", "compare", "fit"), {
-        "basin": "not yet: comes with --target (issue 25), the same plumbing",
-        "survival": "not yet: comes with --target (issue 25), the same plumbing"}),
+    "--firmware-lib/--firmware-rev": (WALKING, {}),
     "--require": (WALKING, {}),
     "--target": (("sim", "sweep", "stability", "compare"), {
         "basin": "issue 25 adds it", "survival": "issue 25 adds it",

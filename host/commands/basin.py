@@ -25,6 +25,7 @@ from maxloop.host.study_options import (add_require_option, add_walk_options, ch
                                         study_gate, walk_options)
 from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
                                  result_console, status_console)
+from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir
 
 
@@ -62,6 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output directory (default runs/basin-<digest of the settings>: "
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip basin.png")
+    add_firmware_options(p)
     add_json_option(p, "the basin document (basin.json)")
     add_require_option(p, REQUIRE_NAMES, "the section")
     add_format_options(p)
@@ -109,12 +111,15 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
-    identity = Identity.of(source)
+    from maxloop.host.fwrev import choose_firmware
+    choice = choose_firmware(args, log=status_console(args=args).print)
+    lib = str(choice.library)
+    identity = Identity.of(source, library=choice.library)   # every worker must see these files
     console, status = result_console(args), status_console(args=args)
     measured = log_end_states(args.log, source) if args.log is not None else []
 
     with status.status("finding the fixed point (a walk from the push launch)"):
-        fixed = fixed_point(doc, str(source), seed=args.seed)
+        fixed = fixed_point(doc, str(source), seed=args.seed, firmware_lib=lib)
     section = Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1],
                       rates or (round(fixed.stance_rate_rad_s, 6),), args.coarse)
     settings = {"study": "basin", "params": str(source), "params_sha256": identity.params_sha256,
@@ -147,12 +152,14 @@ def run(args: argparse.Namespace) -> int:
         wall0 = time.perf_counter()
         try:
             result = map_section(doc, str(source), section, fixed, stream=stream,
-                                 max_strides=args.strides, seed=args.seed, faults=faults)
+                                 max_strides=args.strides, seed=args.seed, faults=faults,
+                                 firmware_lib=lib)
             uniform = None
             if args.uniform_error:
                 bar.update(task, description="uniform error")
                 uniform = uniform_error(doc, str(source), fixed, stream=stream,
-                                        max_strides=args.strides, seed=args.seed, faults=faults)
+                                        max_strides=args.strides, seed=args.seed, faults=faults,
+                                        firmware_lib=lib)
         except KeyboardInterrupt:
             store.close()
             status.print(interrupted_line(len(store.results), out_dir))

@@ -24,6 +24,7 @@ from maxloop.host.study_options import (add_require_option, add_walk_options, ch
                                         spread_off, study_gate, walk_options)
 from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
                                  result_console, status_console)
+from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir
 
 
@@ -55,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output directory (default runs/survival-<digest of the settings>: "
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip survival.png")
+    add_firmware_options(p)
     add_json_option(p, "the survival document (survival.json)")
     add_require_option(p, tuple(f"{k}.{f}" for k in DISTURBANCES for f in REQUIRE_FIGURES),
                        "the survival curves")
@@ -102,12 +104,15 @@ def run(args: argparse.Namespace) -> int:
     source = args.params or DEFAULT_PARAMS_PATH
     doc = doc_without(read_toml(source), spread_off(args))   # the disturbed walks: the flags' spread
     params_from_mapping(doc, str(source))
-    identity = Identity.of(source)
+    from maxloop.host.fwrev import choose_firmware
+    choice = choose_firmware(args, log=status_console(args=args).print)
+    lib = str(choice.library)
+    identity = Identity.of(source, library=choice.library)   # every worker must see these files
     seeds = list(range(args.seeds))
     console, status = result_console(args), status_console(args=args)
     with status.status("finding the cycle (fixed point, step length and time)"):
-        fixed = fixed_point(doc, str(source))
-        cycle = cycle_of(doc, str(source), fixed)
+        fixed = fixed_point(doc, str(source), firmware_lib=lib)
+        cycle = cycle_of(doc, str(source), fixed, firmware_lib=lib)
     settings = {"study": "survival", "params": str(source), "params_sha256": identity.params_sha256,
                 "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
                 "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps_after,
@@ -118,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
     store = ResultStore(out_dir / STORE_NAME, {**settings, "cycle": cycle_doc})
     resumed = len(store.results)
-    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps_after, faults)
+    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps_after, faults,
+                           firmware_lib=lib)
     wall0 = time.perf_counter()
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),

@@ -79,6 +79,7 @@ class SurvivalSpec:
     seed: int
     steps_after: int = 20
     faults: tuple = ()                 # injected as well (sim/loop/faults.py)
+    firmware_lib: str | None = None    # another host firmware library (None: build/host/libmaxloop.so)
 
 
 def scattered_start(fixed: EndState, seed: int, scatter: float = START_SCATTER) -> EndState:
@@ -105,7 +106,8 @@ def floor_of(spec: SurvivalSpec) -> Floor:
 
 
 def _walk_in_progress(spec: SurvivalSpec, floor: Floor, start: EndState):
-    return walk_in_progress(spec.doc, spec.source, start, seed=spec.seed, floor=floor, faults=spec.faults)
+    return walk_in_progress(spec.doc, spec.source, start, seed=spec.seed, floor=floor, faults=spec.faults,
+                            firmware_lib=spec.firmware_lib)
 
 
 def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
@@ -148,9 +150,11 @@ def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
             "simulated_s": float(result.truth["t_s"][-1]), "cpu_s": time.process_time() - cpu0}
 
 
-def cycle_of(doc: Mapping[str, Any], source: str, fixed: EndState, seed: int = 0) -> Cycle:
+def cycle_of(doc: Mapping[str, Any], source: str, fixed: EndState, seed: int = 0,
+             firmware_lib: str | None = None) -> Cycle:
     """Walk undisturbed from the fixed point: where the first heel strike lands, the steps' length and time."""
-    spec = SurvivalSpec(without_spread(doc), source, Cycle(fixed, 0.0, 0.3, 1.0), "push", 0.0, 0.0, seed)
+    spec = SurvivalSpec(without_spread(doc), source, Cycle(fixed, 0.0, 0.3, 1.0), "push", 0.0, 0.0, seed,
+                        firmware_lib=firmware_lib)
     c = _walk_in_progress(spec, Floor.level(), fixed)
     result = c.run(max_time_s=20.0, max_steps=8)
     g = result.gait
@@ -198,12 +202,12 @@ def key_of(kind: str, size: float, phase_index: int, seed: int) -> str:
 
 def survival_specs(doc: Mapping[str, Any], source: str, cycle: Cycle, sizes: Mapping[str, Sequence[float]],
                    phases: int, seeds: Sequence[int], steps_after: int,
-                   faults: tuple = ()) -> list[tuple[str, SurvivalSpec]]:
+                   faults: tuple = (), firmware_lib: str | None = None) -> list[tuple[str, SurvivalSpec]]:
     if phases < 1 or not seeds or steps_after < 1:
         raise UserError("survival needs at least one phase, one seed and one step after",
                         "give --phases 1 or more, --seeds 1 or more, --steps 1 or more")
     return [(key_of(kind, size, n, seed), SurvivalSpec(doc, source, cycle, kind, size, n / phases, seed, steps_after,
-                                                                faults))
+                                                                faults, firmware_lib))
             for kind, values in sizes.items() for size in values
             for n in range(phases) for seed in seeds]
 
