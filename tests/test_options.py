@@ -126,3 +126,12 @@ def test_json_to_stdout_works_with_target_both_in_its_shape():
     here only the option check, which ran before the walks)."""
     a = parse(["sim", "--target", "both", "--json", "-"])
     assert a.target == "both" and a.json == "-"
+
+
+@pytest.mark.parametrize("command", ["sim", "sweep", "stability", "basin", "survival"])   # fit: its log first
+def test_a_missing_firmware_library_is_refused_before_any_walk(command, tmp_path, capsys):
+    argv = [a if a != "LOG" else str(tmp_path) for a in BASE[command]]
+    out = tmp_path / "out"
+    assert main(argv + ["--firmware-lib", str(tmp_path / "none.so"), "--out", str(out)]) == 2
+    assert "--firmware-lib" in capsys.readouterr().err
+    assert not any(p.suffix in (".json", ".csv", ".npz") for p in out.rglob("*"))
