@@ -135,3 +135,17 @@ def test_a_missing_firmware_library_is_refused_before_any_walk(command, tmp_path
     assert main(argv + ["--firmware-lib", str(tmp_path / "none.so"), "--out", str(out)]) == 2
     assert "--firmware-lib" in capsys.readouterr().err
     assert not any(p.suffix in (".json", ".csv", ".npz") for p in out.rglob("*"))
+
+
+def test_a_studys_require_gates_its_exit_code_and_is_written(tmp_path):
+    """basin's figures: a requirement that fails exits 1 and is recorded in basin.json; the
+    same run passes a requirement it meets."""
+    import json
+    argv = ["basin", "--grid", "3", "--coarse", "2", "--strides", "2", "--jobs", "1", "--no-plots",
+            "--quiet", "--out", str(tmp_path / "b")]
+    assert main(argv + ["--require", "survives_fraction>1"]) == 1       # a share is at most 1
+    gate = json.loads((tmp_path / "b" / "basin.json").read_text())["gate"]
+    assert not gate["passed"] and "survives_fraction>1" in gate["failed"][0]
+    share = gate["figures"]["survives_fraction"]
+    assert 0 < share < 1
+    assert main(argv + ["--require", f"survives_fraction>={share - 1e-9}"]) == 0   # resumed: no walk

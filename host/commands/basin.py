@@ -186,6 +186,8 @@ def run(args: argparse.Namespace) -> int:
     doc = json.loads((out_dir / "basin.json").read_text())
     gate = basin_gate(result, fixed, uniform, requirements)
     doc["gate"] = gate
+    from maxloop.host.run_files import add_to_json
+    add_to_json(out_dir / "basin.json", {"gate": gate})
     emit_json(args, doc)
     if requirements:
         from maxloop.host.output import verdict_console

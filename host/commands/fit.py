@@ -143,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
                 node = node.setdefault(part, {})
             node[last] = v if math.isfinite(v) else None
     doc_out["gate"] = gate = study_gate(figures, requirements, "the fit")
+    add_to_json(out_dir / "fit.json", {"gate": gate})
     emit_json(args, doc_out)
     if not all(math.isfinite(v) for v in result.sd):
         status.print("[yellow]some parameters are not determined by these figures (sd nan): "

@@ -161,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
                            "probability_min": min((pt["probability"] for pt in c["points"]), default=None)}
                for c in found}
     doc["gate"] = gate = study_gate(figures, requirements, "the survival curves")
+    from maxloop.host.run_files import add_to_json
+    add_to_json(out_dir / "survival.json", {"gate": gate})
     emit_json(args, doc)
     if requirements:
         from maxloop.host.output import verdict_console
