@@ -63,13 +63,13 @@ def _console(stderr: bool, silent: bool = False) -> Console:
     return console
 
 
-def result_console(args: argparse.Namespace, width: object = None) -> Console:
+def result_console(args: argparse.Namespace) -> Console:
     """The console for results (tables): stdout, or stderr when the JSON goes to stdout;
-    silent under --quiet. (`width` is ignored: every table fits PIPE_WIDTH.)"""
+    silent under --quiet."""
     return _console(json_to_stdout(args), quiet(args))
 
 
-def status_console(width: object = None, args: argparse.Namespace | None = None) -> Console:
+def status_console(args: argparse.Namespace | None = None) -> Console:
     """The console for progress bars, notes and status lines: always stderr; silent under
     --quiet (the verdict goes through verdict_console)."""
     return _console(True, quiet(args))

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             udp.close()
     meta = recorder.metadata(True)
     from maxloop.host.output import emit_json, result_console
-    _print_summary(result_console(args, width=None), meta, out)
+    _print_summary(result_console(args), meta, out)
     emit_json(args, meta)
     return 1 if reason.startswith("disk full") else 0
 

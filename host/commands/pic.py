@@ -63,7 +63,7 @@ def _report(args: argparse.Namespace) -> int:
     for label, used, budget in rows:
         if used in rep:
             table.add_row(label, str(rep[used]), str(rep[budget]), f"{100 * rep[used] / rep[budget]:.0f} %")
-    result_console(args, width=None).print(table)
+    result_console(args).print(table)
     hex_path = args.build / "maxloop.hex"
     if hex_path.is_file():           # provenance of the image the report is of
         from maxloop.host.provenance import sha256_file
@@ -95,7 +95,7 @@ def _eeprom(args: argparse.Namespace) -> int:
     for name in PARAM_FIELDS:
         table.add_row(name, str(getattr(params, name)))
     table.add_row("bytes", block.hex(" "))
-    result_console(args, width=None).print(table)
+    result_console(args).print(table)
     emit_json(args, {"out": str(args.out), "params": {n: getattr(params, n) for n in PARAM_FIELDS},
                      "bytes": block.hex()})
     return 0

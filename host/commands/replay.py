@@ -90,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
                         "give a writable --out directory, on a disk with free space") from None
     from maxloop.host.output import emit_json, result_console, status_console
-    _print(result_console(args, width=None), summary, directory, png, out / SUMMARY_NAME,
-           status_console(width=None))
+    _print(result_console(args), summary, directory, png, out / SUMMARY_NAME,
+           status_console())
     if args.animate:
         if not (directory / "truth.npz").is_file():
             raise UserError(f"{directory} has no truth.npz to animate",
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         from maxloop.host.animate import write_walk_gif
         from maxloop.sim.plant.params import load_params
         gif = write_walk_gif(out / "walk.gif", directory / "truth.npz", load_params(params))
-        status_console(width=None).print(f"wrote {gif}")
+        status_console().print(f"wrote {gif}")
     emit_json(args, summary)
     return 0
 
