@@ -37,10 +37,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
 
-from maxloop.host.gpsim import GpsimError, GpsimScript, TCY_HZ  # noqa: E402
-from maxloop.host.pic_eeprom import BLOCK_BYTES, PARAMS, EepromParams, block  # noqa: E402  (params_list.h)
+
+def _module(name: str, rel: str):
+    """One standard-library-only module of host/ loaded from its file: this script runs
+    before the venv (and so the `maxloop` package's folder mapping) exists."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, ROOT / rel)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod   # dataclasses look their module up while the class is built
+    spec.loader.exec_module(mod)
+    return mod
+
+
+_gpsim = _module("maxloop_pic_gpsim", "host/gpsim.py")
+_eeprom = _module("maxloop_pic_eeprom", "host/pic_eeprom.py")   # params_list.h
+GpsimError, GpsimScript, TCY_HZ = _gpsim.GpsimError, _gpsim.GpsimScript, _gpsim.TCY_HZ
+BLOCK_BYTES, PARAMS, EepromParams, block = _eeprom.BLOCK_BYTES, _eeprom.PARAMS, _eeprom.EepromParams, _eeprom.block
 
 PROGRAM_WORDS = 8192
 RAM_BYTES = 368
