@@ -52,6 +52,7 @@ def _module(name: str, rel: str):
 
 _gpsim = _module("maxloop_pic_gpsim", "host/gpsim.py")
 _eeprom = _module("maxloop_pic_eeprom", "host/pic_eeprom.py")   # params_list.h
+wcet = _module("maxloop_pic_wcet", "tools/pic/wcet.py")
 GpsimError, GpsimScript, TCY_HZ = _gpsim.GpsimError, _gpsim.GpsimScript, _gpsim.TCY_HZ
 BLOCK_BYTES, PARAMS, EepromParams, block = _eeprom.BLOCK_BYTES, _eeprom.PARAMS, _eeprom.EepromParams, _eeprom.block
 
@@ -380,6 +381,7 @@ def measure_walking(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: i
     portc_writes = [w for w in res.writes_to(0x07) if w.cycle > begin]
     ticks, busy = control_ticks(adcon, [w.cycle for w in portc_writes],
                                 isr_entries(res.stops), control_tcy)
+    own = own_work(adcon, [w.cycle for w in portc_writes], isr_entries(res.stops), control_tcy)
     # the strikes happened: each one switches the muscles over (FRONT <-> BACK)
     muscles = [w.value & 0x03 for w in portc_writes]
     switches = sum(1 for a, b in zip(muscles, muscles[1:]) if a != b)
@@ -388,6 +390,7 @@ def measure_walking(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: i
              "its input script no longer walks the image")
     return {
         "walking_strikes": switches,
+        "walking_control_tick_own_cycles_worst": max(own) if own else None,
         "walking_control_tick_cycles_worst": max(ticks) if ticks else None,
         "walking_control_period_busy_cycles_worst": max(busy) if busy else None,
     }
@@ -439,6 +442,21 @@ def control_ticks(adcon: list[int], portc: list[int], entries: list[tuple[int, i
     return ticks, busy
 
 
+def own_work(adcon: list[int], portc: list[int], entries: list[tuple[int, int]],
+             control_tcy: int) -> list[int]:
+    """Each control tick's own cycles: its wall cycles (ADCON0 GO to PORTC write) less those of
+    the interrupts that started inside it."""
+    out = []
+    j = 0
+    for c in portc:
+        while j + 1 < len(adcon) and adcon[j + 1] < c:
+            j += 1
+        if adcon and adcon[j] < c and c - adcon[j] < 10 * control_tcy:
+            a = adcon[j]
+            out.append(c - a - sum(n for e, n in entries if a < e < c))
+    return out
+
+
 def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: int) -> dict:
     """ISR and control-tick cycles in gpsim. Breakpoints on the ISR's first instruction
     (0x0004) and on its RETFIE bracket every interrupt; writes to ADCON0 (GO, the control
@@ -471,7 +489,9 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
     adcon = [w.cycle for w in res.writes_to(0x1F)]
     portc = [w.cycle for w in res.writes_to(0x07)]
     ticks_measured, busy = control_ticks(adcon, portc, isr_entries(res.stops), control_tcy)
+    own = own_work(adcon, portc, isr_entries(res.stops), control_tcy)
     return {
+        "control_tick_own_cycles_worst": max(own) if own else None,
         "isr_cycles_worst": max(isr),
         "isr_cycles_mean": round(sum(isr) / len(isr), 1),
         "isr_samples": len(isr),
@@ -480,6 +500,240 @@ def measure_timing(cod: Path, info: MapInfo, fast_tick_tcy: int, control_tcy: in
         "control_ticks_measured": len(ticks_measured),
         "control_period_busy_cycles_worst": max(busy) if busy else None,
         "control_period_busy_cycles_mean": round(sum(busy) / len(busy), 1) if busy else None,
+    }
+
+
+# ---- the ISR over every input class that changes its path ---------------------------------
+
+# What one encoder does at one fast tick, each a different path through its decoder
+# (encoder.c): nothing; one edge forward or back, without and with a carry or borrow into the
+# count's high byte; both channels at once (a missed edge, the error counter).
+ENCODER_CLASSES = ("still", "fwd", "back", "fwd_carry", "back_borrow", "both")
+_CLASS_NEEDS = {"fwd": 0, "back": 1, "fwd_carry": -1, "back_borrow": 0}   # count before it
+_QUAD = [0, 1, 3, 2]
+
+
+def class_waves(start: int, period: int, wrap_phase: int) -> tuple[dict[str, tuple[int, list]], list[tuple[int, tuple]]]:
+    """PORTD levels that give every combination of ENCODER_CLASSES over the four encoders at
+    a measured fast tick (6^4 = 1296 of them), each measured twice, once on the tenth fast
+    tick (which makes a control tick due, a longer path) and once not. Every measured tick
+    is preceded by set-up ticks that bring each encoder's count to -1, 0 or 1 as its class
+    needs. `wrap_phase`: the index mod 10 of the fast ticks that make a control tick due.
+    Returns the waves and (fast tick index, classes) of each measured tick."""
+    import itertools
+    combos = list(itertools.product(ENCODER_CLASSES, repeat=4))
+    phase = [0, 0, 0, 0]        # quadrature phase index per encoder
+    count = [0, 0, 0, 0]        # the firmware's count per encoder (stays in -1..1)
+    levels: list[int] = []
+    measured: list[tuple[int, tuple]] = []
+
+    def level() -> int:
+        return sum(_QUAD[phase[i] % 4] << (2 * i) for i in range(4))
+
+    def move(i: int, how: str) -> None:
+        step = {"still": 0, "fwd": 1, "back": -1, "fwd_carry": 1, "back_borrow": -1, "both": 2}[how]
+        phase[i] += step
+        if how != "both":
+            count[i] += step
+
+    # combinations spaced 5 ticks apart from a wrap tick on, the list twice with 5 filler
+    # ticks between, so each combination meets the divider's wrap once and a plain tick once
+    while (len(levels) + 2) % 10 != wrap_phase % 10:
+        levels.append(level())
+    for rep in range(2):
+        if rep:
+            levels.extend([level()] * 5)
+        for combo in combos:
+            for _setup in range(2):
+                for i, how in enumerate(combo):
+                    need = _CLASS_NEEDS.get(how, count[i])
+                    if count[i] < need:
+                        move(i, "fwd")
+                    elif count[i] > need:
+                        move(i, "back")
+                levels.append(level())
+            for i, how in enumerate(combo):
+                move(i, how)
+            measured.append((len(levels), combo))
+            levels.append(level())
+            for i in range(4):          # back to the middle of the range, never two edges
+                if count[i] > 0:
+                    move(i, "back")
+                elif count[i] < 0:
+                    move(i, "fwd")
+            levels.append(level())
+            levels.append(level())
+    waves = {}
+    for bit in range(8):
+        edges, prev = [], 0
+        for k, v in enumerate(levels):
+            b = (v >> bit) & 1
+            if b != prev:
+                edges.append((start + k * period, b))
+                prev = b
+        waves[f"portd{bit}"] = (0, edges)
+    return waves, measured
+
+
+def measure_isr_classes(cod: Path, info: MapInfo, fast_tick_tcy: int) -> dict:
+    """Every ISR path (ENCODER_CLASSES on each encoder, with and without the control divider's
+    wrap) in gpsim: the worst per count of encoders moving (still excluded)."""
+    retfie = info.symbols["END_OF_INTERRUPT"][0]
+    start = 20_000 + fast_tick_tcy // 2
+    quiet = GpsimScript(cod).run_to(start).break_at(0x0004, retfie).run_stops(40)
+    try:
+        idle = isr_entries(quiet.execute(timeout_s=60).stops)
+    except GpsimError as exc:
+        fail(f"could not time the image in gpsim: {exc}")
+    longest = max(idle, key=lambda e: e[1])          # the divider's wrap: the longer path
+    wrap_phase = ((longest[0] - start) // fast_tick_tcy) % 10
+    waves, measured = class_waves(start, fast_tick_tcy, wrap_phase)
+    n_ticks = max(k for k, _ in measured) + 3
+    script = GpsimScript(cod).analog("porta0", 2.5)
+    for pin, (init, edges) in waves.items():
+        script.wave(pin, init, edges)
+    script.run_to(start)
+    script.break_at(0x0004, retfie)
+    script.run_stops(2 * n_ticks)
+    try:
+        res = script.execute(timeout_s=600)
+    except GpsimError as exc:
+        fail(f"could not time the image in gpsim: {exc}")
+    entries = isr_entries(res.stops)
+    # fast tick k samples the level set at start + k * period: the first interrupt after it
+    by_tick: dict[int, int] = {}
+    for e, n in entries:
+        k = (e - start) // fast_tick_tcy
+        by_tick.setdefault(k, n)
+    worst_by_movers = [0] * 5
+    worst_combo, worst = None, 0
+    seen = 0
+    for k, combo in measured:
+        n = by_tick.get(k)
+        if n is None:
+            continue
+        seen += 1
+        movers = sum(1 for c in combo if c != "still")
+        worst_by_movers[movers] = max(worst_by_movers[movers], n)
+        if n > worst:
+            worst, worst_combo = n, combo
+    if seen < len(measured):
+        fail(f"the ISR class run timed {seen} of {len(measured)} classes: its script no longer "
+             "lines up with the fast tick")
+    return {"isr_classes_measured": seen, "isr_cycles_worst_classes": worst,
+            "isr_cycles_worst_by_encoders_moving": worst_by_movers,
+            "isr_worst_classes": list(worst_combo) if worst_combo else None,
+            "isr_cycles_worst_any": max(n for _, n in entries)}
+
+
+# ---- bounds by path analysis, and the control tick's response time ------------------------
+
+VECTOR_TCY = 2      # the hardware's jump to 0x0004 after the interrupted instruction
+# Encoder speeds the response time is given for: one edge per `every` fast ticks on each of
+# the four encoders (1 = 10000 counts/s, the decoder's limit; 2 = 5000, its rating with real
+# quadrature, docs/firmware.md "Timing"; 15 = the walk's joints).
+SPEEDS_EVERY = (1, 2, 3, 4, 6, 8, 15, 1_000_000)
+# The fastest of SPEEDS_EVERY the present image meets with its observed work (the build fails
+# when it no longer does; docs/pic.md "Bounds"): one edge per 15 fast ticks on all four at
+# once, 667 counts/s = 2.1 rad/s per joint. At one per 8 it takes 5293 of 5000.
+RATED_EDGES_EVERY = 15
+
+
+def response_time(work: int, isr: int, period: int, limit: int = 100_000) -> int:
+    """Worst response time of `work` cycles of the main loop preempted by an interrupt of at
+    most `isr` cycles every `period` (the one at its release included): the least fixed point
+    of R = work + ceil(R / period) * isr, iterated from R = work; `limit` if it diverges."""
+    r = work
+    while r < limit:
+        nxt = work + -(-r // period) * isr
+        if nxt == r:
+            return r
+        r = nxt
+    return limit
+
+
+def demand(ticks: int, by_movers: list[int], every: int) -> int:
+    """Most interrupt cycles `ticks` consecutive fast ticks can take when each of the four
+    encoders makes at most one edge per `every` fast ticks (so at most ceil(ticks / every)
+    in the window), by_movers[k] the worst interrupt with k encoders moving."""
+    events = 4 * -(-ticks // every)
+    best = [0] + [-1] * events          # best[e]: most cycles over the ticks so far using e events
+    for _ in range(ticks):
+        nxt = [-1] * (events + 1)
+        for e, v in enumerate(best):
+            if v < 0:
+                continue
+            for k in range(0, 5):
+                if e + k <= events:
+                    nxt[e + k] = max(nxt[e + k], v + by_movers[k])
+        best = nxt
+    return max(best)
+
+
+def response_time_at(work: int, by_movers: list[int], every: int, period: int,
+                     limit: int = 100_000) -> int:
+    """The least fixed point of R = work + demand(ceil(R / period)) (by_movers in the
+    measured bracket, the vector's jump included); `limit` if it diverges."""
+    r = work
+    while r < limit:
+        n = -(-r // period)
+        nxt = work + demand(n, by_movers, every)
+        if nxt == r:
+            return r
+        r = nxt
+    return limit
+
+
+def tick_marks(lst_path: Path) -> tuple[int, int]:
+    """The control tick's first act (the ADC's GO) and its last (the PORTC write) in
+    gplink's listing, as binding/pic.py's TimingMarks finds them."""
+    line_re = re.compile(r"^([0-9a-fA-F]{6})\s+[0-9a-fA-F]{4}\s.*\t(\w+)\t([^\s;]+)\s*$")
+    go, portc = [], []
+    for line in lst_path.read_text("latin-1").splitlines():
+        m = line_re.match(line)
+        if m:
+            addr, op, arg = int(m.group(1), 16), m.group(2).upper(), m.group(3)
+            if op == "BSF" and arg == "_ADCON0,2":
+                go.append(addr)
+            elif op == "MOVWF" and arg == "_PORTC":
+                portc.append(addr)
+    if not portc or not [g for g in go if g < portc[-1]]:
+        fail(f"no ADC GO before a PORTC write in {lst_path}: cannot find the control tick")
+    return max(g for g in go if g < portc[-1]), portc[-1]
+
+
+def path_bounds(code: dict, info: MapInfo, lst_path: Path, fast_tcy: int, control_tcy: int) -> dict:
+    """Upper bounds from the image's code (tools/pic/wcet.py): the ISR; the control tick's own
+    work from its release (the interrupt that makes it due) to the overrun check after it;
+    its response time under the interrupt at its worst in every fast tick."""
+    w = wcet.Wcet(code, wcet.functions_of(info.symbols))
+    go, portc = tick_marks(lst_path)
+    due = info.symbols["_app_control_due"][0]
+    due_calls = tuple(a for a, (op, _) in code.items()
+                      if op == "call" and wcet.branch_target(code, a) == due)
+    try:
+        isr = w.path(0x0004, stops=())
+        due_body = w.function(due)
+        # release -> GO: the rest of the app_control_due call that missed it, one more pass
+        # of the main loop (the UART's byte, the watchdog) and the call that finds it due
+        before = due_body + max(w.path(c + 1, stops=(go,), back_edges=1) for c in due_calls)
+        tick = w.path(go, stops=(portc,))
+        # PORTC -> the overrun check: to the next app_control_due call, and that call
+        after = w.path(portc, stops=due_calls) + 2 + due_body
+    except wcet.WcetError as exc:
+        fail(f"cannot bound the image's timing: {exc}")
+    work = before + tick + after
+    # in the measured bracket (isr_durations): the vector's jump, and one cycle more when the
+    # interrupted instruction took two (the bracket starts at that instruction's first)
+    interference = isr + VECTOR_TCY + 1
+    return {
+        "isr_cycles_bound": interference,
+        "isr_path_cycles_bound": isr,
+        "control_tick_cycles_bound": tick,
+        "control_work_cycles_bound": work,
+        "control_work_parts_cycles": {"release_to_go": before, "go_to_portc": tick,
+                                      "portc_to_overrun_check": after},
+        "control_response_cycles_bound": response_time(work, interference, fast_tcy),
     }
 
 
@@ -508,7 +762,8 @@ def main() -> None:
     control_hz = header_int(ROOT / "firmware/src/fwconfig.h", "CONTROL_TICK_HZ")
     fast_tcy, control_tcy = TCY_HZ // fast_hz, TCY_HZ // control_hz
 
-    graph = call_graph(disassemble(hex_path), info)
+    code = disassemble(hex_path)
+    graph = call_graph(code, info)
     depth_isr = graph.depth(0x0004)
     shared = (graph.reachable(0x0000) & graph.reachable(0x0004))
     if shared:
@@ -550,9 +805,23 @@ def main() -> None:
         "fast_tick_hz": fast_hz, "fast_tick_cycles": fast_tcy,
         "control_tick_cycles": control_tcy,
     }
+    report.update(path_bounds(code, info, out / "maxloop.lst", fast_tcy, control_tcy))
     if not args.no_timing:
         report.update(measure_timing(cod, info, fast_tcy, control_tcy))
         report.update(measure_walking(cod, info, fast_tcy, control_tcy))
+        report.update(measure_isr_classes(cod, info, fast_tcy))
+        by_movers = report["isr_cycles_worst_by_encoders_moving"]
+        observed = max(report["control_tick_own_cycles_worst"] or 0,
+                       report["walking_control_tick_own_cycles_worst"] or 0)
+        parts = report["control_work_parts_cycles"]
+        work_obs = observed + parts["release_to_go"] + parts["portc_to_overrun_check"]
+        report["control_work_cycles_observed"] = work_obs
+        report["control_response_cycles"] = {
+            str(every): {"bound": response_time_at(report["control_work_cycles_bound"], by_movers,
+                                                   every, fast_tcy),
+                         "observed_work": response_time_at(work_obs, by_movers, every, fast_tcy)}
+            for every in SPEEDS_EVERY}
+        report["rated_edges_every_fast_ticks"] = RATED_EDGES_EVERY
     (out / "resources.json").write_text(json.dumps(report, indent=2) + "\n")
 
     rows = [
@@ -565,7 +834,7 @@ def main() -> None:
     ]
     if "isr_cycles_worst" in report:
         isr = report["isr_cycles_worst"]
-        rows.append(("ISR worst case", f"{isr} cycles ({100 * isr / fast_tcy:.0f} % of the tick; "
+        rows.append(("ISR observed, random mix", f"{isr} cycles ({100 * isr / fast_tcy:.0f} % of the tick; "
                                        f"{report['isr_cycles_idle']} with no encoder moving)",
                      f"{fast_tcy}", isr < fast_tcy))
         ct = report["control_tick_cycles_worst"]
@@ -579,6 +848,23 @@ def main() -> None:
         rows.append(("busy per control period", f"{bz} cycles worst, {report['control_period_busy_cycles_mean']:.0f} mean "
                      f"(tick + every ISR; main loop keeps {control_tcy - bz} for the UART)",
                      f"{control_tcy}", bz < control_tcy))
+    if "control_response_cycles" in report:
+        ib, io = report["isr_cycles_bound"], report["isr_cycles_worst_classes"]
+        rows.append(("ISR bound (path analysis)",
+                     f"{ib} cycles; observed {io} over all {report['isr_classes_measured']} input classes",
+                     f"{fast_tcy}", ib <= fast_tcy and io <= ib))
+        if io > ib:
+            print(f"maxloop: the ISR took {io} cycles, over its path bound {ib}: "
+                  "tools/pic/wcet.py undercounts", file=sys.stderr)
+        resp = report["control_response_cycles"]
+        rated = resp[str(RATED_EDGES_EVERY)]
+        full = resp["1"]
+        rows.append(("control tick response",
+                     f"{rated['observed_work']} cycles at one edge per {RATED_EDGES_EVERY} fast ticks on all four "
+                     f"(work {report['control_work_cycles_observed']} observed; path bound "
+                     f"{report['control_work_cycles_bound']} gives {rated['bound']}; at one edge per tick "
+                     f"{full['observed_work']}, bound {full['bound']})",
+                     f"{control_tcy}", rated["observed_work"] <= control_tcy))
     if "walking_control_tick_cycles_worst" in report:
         wt = report["walking_control_tick_cycles_worst"]
         wb = report["walking_control_period_busy_cycles_worst"]
