@@ -49,7 +49,7 @@ PIL_LIBRARY_PATH = REPO_ROOT / "build" / "pil" / "libmaxloop_pil.so"
 PIC_BUILD_DIR = REPO_ROOT / "build" / "pic16f877"
 SOURCE_DIRS = (REPO_ROOT / "firmware" / "src", REPO_ROOT / "firmware" / "bsp" / "pic16f877")
 
-PIL_API_VERSION = 1
+PIL_API_VERSION = 2
 GPSIM_PINNED = "0.31"
 TCY_HZ = 5_000_000          # 20 MHz crystal / 4
 # The control period starts this many cycles before the interrupt that makes its control tick
@@ -243,6 +243,8 @@ def _declare(lib: C.CDLL) -> None:
         "pil_read_ram": ([u32], u32),
         "pil_program_word": ([u32], u32),
         "pil_status": ([], u32),
+        "pil_set_overrun_address": ([u32], None),
+        "pil_overruns": ([], u32),
         "pil_step_pins": ([C.c_void_p, u32, u32, u32], u32),
         "pil_read_uart": ([u8p, u32], u32),
         "pil_uart_framing_errors": ([], u32),
@@ -366,6 +368,7 @@ class PicFirmware(StatusWord):
             "enc.errors", "tel.flags", "prm.flags", "app.overruns", "params_active")}
         lib.pil_set_status_addresses(self._fields["ctl.state"].address,
                                      self._fields["ctl.fault"].address, 0)
+        lib.pil_set_overrun_address(self._fields["app.overruns"].address)
         self._stored: FirmwareParams | None = self.default_params
         self._rx = (C.c_uint8 * 4096)()
         self._status = 0
@@ -540,18 +543,47 @@ class PicFirmware(StatusWord):
         self._lib.pil_profile_clear()
         return marks
 
+    @property
+    def overruns_since_power_on(self) -> int:
+        """Control ticks that overran their millisecond since the last `reset()`, the
+        watchdog's resets included (the firmware's own count, app.overruns, starts again at
+        each of them: the shim adds them up after every period)."""
+        return int(self._lib.pil_overruns())
+
     def timing(self) -> dict[str, dict]:
-        """{"isr", "control_tick", "busy_per_period"}: count, worst, mean (cycles) and the
-        histogram as {cycles: count}."""
-        out = {}
-        for which, name in enumerate(("isr", "control_tick", "busy_per_period")):
+        """{"isr", "control_tick", "busy_per_period", "response"}: count, worst, mean (cycles)
+        and the histogram as {cycles: count}; "response" is each control tick from its
+        release (the interrupt that made it due) to its PORTC write. Also "overruns": the
+        control ticks that overran (`overruns_since_power_on`)."""
+        out: dict = {}
+        for which, name in enumerate(("isr", "control_tick", "busy_per_period", "response")):
             bins = (C.c_uint32 * HIST_BINS)()
             stats = (C.c_uint32 * 3)()
             self._lib.pil_profile_hist(which, bins, HIST_BINS, stats)
             hist = {i: int(n) for i, n in enumerate(bins) if n}
             out[name] = {"count": int(stats[0]), "worst": int(stats[1]), "mean": int(stats[2]),
                          "histogram": hist}
+        out["overruns"] = self.overruns_since_power_on
         return out
+
+
+def build_bounds(build_dir: Path = PIC_BUILD_DIR) -> dict[str, int]:
+    """The image's bounds from its build's report (resources.json, docs/pic.md "Bounds"), by
+    the names of `PicFirmware.timing()`: "isr" (the path bound) and "response" (the control
+    tick's response-time bound from the path-bounded work at the rated encoder speed); {}
+    when the report has none."""
+    import json
+    try:
+        rep = json.loads((Path(build_dir) / "resources.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    out = {}
+    if "isr_cycles_bound" in rep:
+        out["isr"] = int(rep["isr_cycles_bound"])
+    rated = rep.get("control_response_cycles", {}).get(str(rep.get("rated_edges_every_fast_ticks")))
+    if rated:
+        out["response"] = int(rated["bound"])
+    return out
 
 
 TARGETS = ("host", "pic")
@@ -571,7 +603,9 @@ def firmware_for(target: str, library: str | None = None) -> Firmware | PicFirmw
                         "the PIC image", "give one of them")
     if target == "pic":
         if not _shared:
-            _shared.append(PicFirmware())
+            # MAXLOOP_PIC_BUILD: another image's build directory (a test image, docs/pic.md)
+            import os
+            _shared.append(PicFirmware(os.environ.get("MAXLOOP_PIC_BUILD", PIC_BUILD_DIR)))
         fw = _shared[0]
         fw.set_params(fw.default_params)
         return fw

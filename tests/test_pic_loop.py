@@ -292,7 +292,7 @@ def test_a_damaged_cod_is_one_clear_error(short_tmp):
         shutil.copy(COD.with_name(name), short_tmp / name)
     (short_tmp / "maxloop.cod").write_bytes(COD.read_bytes()[:3000])
     tmp_path = short_tmp
-    code = ("import sys\nfrom binding.pic import PicFirmware\nfrom core.errors import UserError\n"
+    code = ("import sys\nfrom maxloop.firmware.pic import PicFirmware\nfrom maxloop.core.errors import UserError\n"
             "try:\n    PicFirmware(build_dir=sys.argv[1])\nexcept UserError as err:\n"
             "    print(err)\n")
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT,
@@ -357,7 +357,8 @@ def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip
     state (valves off, IDLE, flags clear) within its 112-288 ms timeout."""
     out = short_tmp / "overrun"
     env = dict(os.environ, MAXLOOP_PIC_OUT=str(out),
-               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={OVERRUN_AT_MS}")
+               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={OVERRUN_AT_MS}",
+               MAXLOOP_PIC_OVER_BUDGET="report")
     build = subprocess.run(["tools/pic/build_firmware.sh"], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stderr[-2000:]
@@ -384,3 +385,34 @@ def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip
     frames = run["frames"]
     assert any(flags & FLAG_CONTROL_OVERRUN for tick, flags in frames if tick > OVERRUN_AT_MS)
     assert not any(flags & FLAG_CONTROL_OVERRUN for tick, flags in frames if tick <= OVERRUN_AT_MS)
+
+
+LATE_OVERRUN_AT_MS = 3000
+
+
+def test_a_walk_whose_tick_overruns_late_fails_its_gate_with_the_count(short_tmp):
+    """A test image whose control tick 3000 (after some steps of the walk) burns 1.5 ms more:
+    `maxloop sim --target pic` exits 1 naming the overrun count, and summary.json and
+    pic_timing.json carry it, with the observed worst response beside the build's bound."""
+    out = short_tmp / "late"
+    env = dict(os.environ, MAXLOOP_PIC_OUT=str(out),
+               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={LATE_OVERRUN_AT_MS}",
+               MAXLOOP_PIC_OVER_BUDGET="report")
+    build = subprocess.run(["tools/pic/build_firmware.sh"], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, build.stderr[-2000:]
+    run_dir = short_tmp / "run"
+    proc = subprocess.run([str(Path(sys.executable).with_name("maxloop")), "sim", "--target", "pic",
+                           "--seconds", "4", "--no-plots", "--allow-fall", "--out", str(run_dir)],
+                          cwd=ROOT, env=dict(os.environ, MAXLOOP_PIC_BUILD=str(out)),
+                          capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    t = summary["pic_timing"]
+    # the burning tick, and the one it made late
+    assert t["overruns"] == 2
+    assert "control tick overran its millisecond 2 times" in " ".join((proc.stdout + proc.stderr).split())
+    # the burn comes after the tick's PORTC write: the response does not see it, the count does
+    assert t["response"]["count"] > 3900 and t["isr"]["bound_cycles"] is not None
+    assert json.loads((run_dir / "pic_timing.json").read_text())["overruns"] == 2
+    assert summary["gate"]["passed"] is False

@@ -278,10 +278,13 @@ def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
     from maxloop.host.gate import gate_summary
+    from maxloop.host.gate import Gate
     try:
         gate = gate_summary(summary, requirements, allow_fall)
     except UserError as err:
         return None, err
+    if "pic_timing" in summary:        # a PIC walk: an overrun fails it
+        gate = Gate(gate.checks + (overrun_check(summary),))
     summary["gate"] = gate.as_dict()
     return gate, None
 
@@ -472,32 +475,56 @@ def percentile(hist: dict, q: float) -> int:
 
 def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
     """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
-    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
-    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
-    return {name: {"count": t["count"], "mean_cycles": t["mean"],
-                   "p50_cycles": percentile(t["histogram"], 0.5),
-                   "p99_cycles": percentile(t["histogram"], 0.99),
-                   "p999_cycles": percentile(t["histogram"], 0.999),
-                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
-                   "headroom_cycles": budgets[name] - t["worst"]}
-            for name, t in timing.items()}
+    worst, budget and headroom, in cycles (the histograms go to pic_timing.json); the
+    overrun count; the build's bounds (resources.json) beside the observed worst."""
+    from maxloop.firmware.pic import build_bounds
+
+    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy,
+               "response": period_tcy}
+    bounds = build_bounds()
+    out: dict = {name: {"count": t["count"], "mean_cycles": t["mean"],
+                        "p50_cycles": percentile(t["histogram"], 0.5),
+                        "p99_cycles": percentile(t["histogram"], 0.99),
+                        "p999_cycles": percentile(t["histogram"], 0.999),
+                        "worst_cycles": t["worst"], "budget_cycles": budgets[name],
+                        "bound_cycles": bounds.get(name),
+                        "headroom_cycles": budgets[name] - t["worst"]}
+                 for name, t in timing.items() if name in budgets}
+    out["overruns"] = timing.get("overruns", 0)
+    return out
 
 
 def timing_table(timing: dict, summary: dict) -> "Table":
-    """Cycles of the PIC under the walk: distribution, worst and headroom against the budget."""
+    """Cycles of the PIC under the walk: distribution, worst, the build's bound, headroom
+    against the budget (the control tick's: its response-time margin)."""
     from rich.table import Table
 
     t = Table(title="PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
-                    "histograms in pic_timing.json)")
-    for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "budget", "headroom"):
+                    f"histograms in pic_timing.json); {summary['overruns']} overruns")
+    for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "bound",
+                "budget", "headroom"):
         t.add_column(col, justify="right")
-    for name, label in (("isr", "interrupt"), ("control_tick", "control tick"),
-                        ("busy_per_period", "busy per 1 ms")):
+    for name, label in (("isr", "interrupt"), ("control_tick", "control tick (GO to PORTC)"),
+                        ("busy_per_period", "busy per 1 ms"),
+                        ("response", "control tick response")):
+        if name not in summary:
+            continue
         s = summary[name]
+        bound = s.get("bound_cycles")
         t.add_row(label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
                   str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
+                  "-" if bound is None else str(bound),
                   str(s["budget_cycles"]), str(s["headroom_cycles"]))
     return t
+
+
+def overrun_check(summary: dict):
+    """The gate's line for a PIC walk: no control tick overran its millisecond."""
+    from maxloop.host.gate import Check
+
+    n = summary["pic_timing"]["overruns"]
+    return Check("no control tick overran", n, n == 0,
+                 f"control tick overran its millisecond {n} times" if n else "")
 
 
 def report_both(runs: dict, out_dir: Path, console: Console) -> None:

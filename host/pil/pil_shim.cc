@@ -215,7 +215,12 @@ struct Pil {
   // profiling
   bool profiling = false;
   Mark *marks[4] = {};
-  Histogram hist[3];                      // PIL_HIST_ISR, PIL_HIST_TICK, PIL_HIST_BUSY
+  Histogram hist[4];                      // PIL_HIST_ISR, _TICK, _BUSY, _RESPONSE
+  guint64 release = 0, release_period = ~(guint64)0, tick_release = 0;
+  // overruns: the firmware's own count (app.overruns) read after every period; a watchdog
+  // reset restarts it, so what it held before is kept here
+  unsigned overrun_addr = 0;
+  uint32_t overruns = 0, overrun_last = 0;
   guint64 isr_entry = 0, tick_start = 0, tick_end = 0;
   bool in_tick = false, tick_open = false;
   uint64_t busy = 0;
@@ -250,9 +255,16 @@ void close_busy_window() {
 void Mark::callback() {
   guint64 now = get_cycles().get();
   switch (kind_) {
-    case 0:   // ISR vector: the interrupt's 2-cycle jump ended now
+    case 0: { // ISR vector: the interrupt's 2-cycle jump ended now
       pil.isr_entry = now - 2;
+      // the period's first interrupt makes its control tick due (docs/pic.md): its release
+      guint64 begin = pil.period_start - pil.period_tcy;
+      if (pil.isr_entry >= begin && pil.release_period != begin) {
+        pil.release = pil.isr_entry;
+        pil.release_period = begin;
+      }
       break;
+    }
     case 1: { // RETFIE starts now and takes 2 cycles
       uint32_t n = (uint32_t)(now + 2 - pil.isr_entry);
       pil.hist[PIL_HIST_ISR].add(n);
@@ -264,6 +276,7 @@ void Mark::callback() {
     case 2:   // the control tick's GO
       close_busy_window();
       pil.tick_start = now;
+      pil.tick_release = pil.release <= now ? pil.release : now;
       pil.in_tick = true;
       break;
     case 3:   // the control tick's PORTC write, one cycle
@@ -271,6 +284,7 @@ void Mark::callback() {
         pil.tick_end = now + 1;
         uint32_t n = (uint32_t)(pil.tick_end - pil.tick_start);
         pil.hist[PIL_HIST_TICK].add(n);
+        pil.hist[PIL_HIST_RESPONSE].add((uint32_t)(pil.tick_end - pil.tick_release));
         pil.busy = n;
         pil.tick_open = true;
         pil.in_tick = false;
@@ -421,9 +435,15 @@ void pil_set_status_addresses(uint32_t state_addr, uint32_t fault_addr, uint32_t
   pil.status_addr[2] = flags_addr;
 }
 
+void pil_set_overrun_address(uint32_t addr) { pil.overrun_addr = addr; }
+
+uint32_t pil_overruns(void) { return pil.overruns; }
+
 void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_control,
                uint32_t lead_tcy) {
   Quiet quiet;
+  pil.overruns = pil.overrun_last = 0;
+  pil.release_period = ~(guint64)0;
   pil.period_tcy = tick_tcy * ticks_per_control;
   // Inputs at power-on: switches open (pins high), the encoders' zero position, gyro null.
   for (unsigned i = 0; i < 3; i++) pil.rb[i]->drive(VDD);
@@ -537,6 +557,11 @@ uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_
     get_bp().clear_halt();
   }
   pil.tx->catch_up(get_cycles().get());
+  if (pil.overrun_addr) {
+    uint32_t v = pil.cpu->rma[pil.overrun_addr].get_value() & 0xFFu;
+    pil.overruns += v >= pil.overrun_last ? v - pil.overrun_last : v;   // less: a reset
+    pil.overrun_last = v;
+  }
   uint32_t status = pil_status();
   if (pil.clocking) {
     pil.call_ns += now_ns() - t0;
@@ -595,7 +620,7 @@ void pil_profile_clear(void) {
 }
 
 uint32_t pil_profile_hist(uint32_t which, uint32_t *bins, uint32_t n, uint32_t *stats) {
-  if (which > 2) return 0;
+  if (which > PIL_HIST_RESPONSE) return 0;
   Histogram &h = pil.hist[which];
   uint32_t m = n < PIL_HIST_BINS ? n : PIL_HIST_BINS;
   std::memcpy(bins, h.bins, m * sizeof(uint32_t));

@@ -17,18 +17,21 @@
  *   pil_read_ram(addr)                  one file register (any bank)
  *   pil_read_uart(dst, cap)             bytes decoded from RC6/TX since the last call
  *   pil_profile(...), pil_profile_hist  cycle histograms of the ISR and the control tick
+ *   pil_set_overrun_address, pil_overruns
+ *                                       control ticks that overran, counted across resets
  */
 #ifndef PIL_SHIM_H
 #define PIL_SHIM_H
 
 #include <stdint.h>
 
-#define PIL_API_VERSION 1u
+#define PIL_API_VERSION 2u
 #define PIL_MAX_PINS 64u   /* fast ticks per control period, at most */
 #define PIL_HIST_BINS 8192u   /* cycle histograms: one bin per cycle, the last one catches more */
 #define PIL_HIST_ISR 0u
 #define PIL_HIST_TICK 1u
 #define PIL_HIST_BUSY 2u
+#define PIL_HIST_RESPONSE 3u   /* release (the period's first interrupt) to the PORTC write */
 
 #ifdef __cplusplus
 extern "C" {
@@ -49,13 +52,18 @@ void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start);
 uint32_t pil_read_ram(uint32_t addr);
 uint32_t pil_program_word(uint32_t addr);   /* the loaded program memory (14-bit words) */
 uint32_t pil_status(void);
+/* Overruns: the RAM address of the firmware's count (app.overruns), read after every period;
+ * pil_overruns() is their number since the last pil_reset, watchdog resets included. */
+void pil_set_overrun_address(uint32_t addr);
+uint32_t pil_overruns(void);
 uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc_code);
 uint32_t pil_read_uart(uint8_t *dst, uint32_t cap);
 uint32_t pil_uart_framing_errors(void);
 uint32_t pil_uart_dropped(void);        /* decoded bytes lost: not read for 64 KiB */
 /* Timing under the real load (from the call on): program addresses of the ISR's vector and
  * RETFIE, of the control tick's ADC GO and its PORTC write. Histograms of cycles per
- * interrupt, per control tick, busy per control period; stats = count, worst, mean. */
+ * interrupt, per control tick, busy per control period, per control tick's response (from
+ * the interrupt that made it due to its PORTC write); stats = count, worst, mean. */
 int pil_profile(uint32_t isr_vector, uint32_t isr_retfie, uint32_t tick_go, uint32_t tick_portc);
 void pil_profile_clear(void);
 uint32_t pil_profile_hist(uint32_t which, uint32_t *bins, uint32_t n, uint32_t *stats);

@@ -57,4 +57,10 @@ if ! gplink -q -m -c -s "$LKR" -o "$OUT/maxloop.hex" "${OBJECTS[@]}" "$LIBSDCC" 
   exit 1
 fi
 
-python3 tools/pic/resources.py --build "$OUT"
+# MAXLOOP_PIC_OVER_BUDGET=report: a test image built to overrun (ML_TEST_OVERRUN_AT_MS) is
+# reported over its budget but built; `make firmware` never sets it.
+if [ "${MAXLOOP_PIC_OVER_BUDGET:-}" = report ]; then
+  python3 tools/pic/resources.py --build "$OUT" --report-over-budget
+else
+  python3 tools/pic/resources.py --build "$OUT"
+fi

@@ -617,7 +617,7 @@ def measure_isr_classes(cod: Path, info: MapInfo, fast_tick_tcy: int) -> dict:
         worst_by_movers[movers] = max(worst_by_movers[movers], n)
         if n > worst:
             worst, worst_combo = n, combo
-    if seen < len(measured):
+    if seen < len(measured) and not REPORT_OVER_BUDGET:
         fail(f"the ISR class run timed {seen} of {len(measured)} classes: its script no longer "
              "lines up with the fast tick")
     return {"isr_classes_measured": seen, "isr_cycles_worst_classes": worst,
@@ -628,6 +628,7 @@ def measure_isr_classes(cod: Path, info: MapInfo, fast_tick_tcy: int) -> dict:
 
 # ---- bounds by path analysis, and the control tick's response time ------------------------
 
+REPORT_OVER_BUDGET = False   # --report-over-budget (a test image: its overrun may reset it)
 VECTOR_TCY = 2      # the hardware's jump to 0x0004 after the interrupted instruction
 # Encoder speeds the response time is given for: one edge per `every` fast ticks on each of
 # the four encoders (1 = 10000 counts/s, the decoder's limit; 2 = 5000, its rating with real
@@ -743,7 +744,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--build", type=Path, required=True, help="build/pic16f877")
     ap.add_argument("--no-timing", action="store_true", help="skip the gpsim measurements")
+    ap.add_argument("--report-over-budget", action="store_true",
+                    help="a test image built to overrun: print the budgets' failures, exit 0")
     args = ap.parse_args()
+    global REPORT_OVER_BUDGET
+    REPORT_OVER_BUDGET = args.report_over_budget
     out = args.build
     hex_path, map_path, cod = out / "maxloop.hex", out / "maxloop.map", out / "maxloop.cod"
     for p in (hex_path, map_path, cod):
@@ -881,7 +886,9 @@ def main() -> None:
           f"{' > '.join(report['stack_isr_chain'])}")
     print(f"                  set-up (interrupts off): {' > '.join(report['stack_init_chain'])}")
     over = [r[0] for r in rows if not r[3]]
-    if over:
+    if over and args.report_over_budget:
+        print("maxloop: over budget (a test image, --report-over-budget): " + ", ".join(over))
+    elif over:
         fail("the PIC image exceeds its budget: " + ", ".join(over))
 
 

@@ -37,7 +37,8 @@ _FD = {"addwf", "andwf", "comf", "decf", "decfsz", "incf", "incfsz", "iorwf", "m
        "rrf", "subwf", "swapf", "xorwf"}
 
 # Back edges a call of the function may take, with why (the module text above).
-LOOP_BOUNDS = {"_encoder_count": 1, "_gyro_take_mean_x16": 4}
+LOOP_BOUNDS = {"_encoder_count": 1, "_gyro_take_mean_x16": 4,
+               "_test_burn": 120}   # board.c's test image only: its 120 passes
 
 
 class WcetError(Exception):
