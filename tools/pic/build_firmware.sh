@@ -57,10 +57,16 @@ if ! gplink -q -m -c -s "$LKR" -o "$OUT/maxloop.hex" "${OBJECTS[@]}" "$LIBSDCC" 
   exit 1
 fi
 
+# the resource report imports the maxloop package (host/gpsim.py, the EEPROM layout), which the
+# venv has installed (make venv): its python unless MAXLOOP_PYTHON names another
+PY=${MAXLOOP_PYTHON:-}
+if [ -z "$PY" ]; then
+  if [ -x .venv/bin/python ]; then PY=.venv/bin/python; else PY=python3; fi
+fi
 # MAXLOOP_PIC_OVER_BUDGET=report: a test image built to overrun (ML_TEST_OVERRUN_AT_MS) is
 # reported over its budget but built; `make firmware` never sets it.
 if [ "${MAXLOOP_PIC_OVER_BUDGET:-}" = report ]; then
-  python3 tools/pic/resources.py --build "$OUT" --report-over-budget
+  "$PY" tools/pic/resources.py --build "$OUT" --report-over-budget
 else
-  python3 tools/pic/resources.py --build "$OUT"
+  "$PY" tools/pic/resources.py --build "$OUT"
 fi
