@@ -206,7 +206,7 @@ class RamMap:
         if not field:
             size = _C_SIZES.get("params_t") if var == "params_active" else 1
             return RamField(address, size or 1, 1)
-        stem = asm[4:] if asm.startswith("bsp_") else asm
+        stem = asm[4:] if asm.startswith("bsp_") else asm[3:] if asm.startswith("hx_") else asm
         layout = self._layouts.get((stem, var))
         if layout is None or field not in layout:
             raise PicUnavailable(f"no field {var}.{field} in a `static struct {{...}} {var};` of "
@@ -241,6 +241,8 @@ def _declare(lib: C.CDLL) -> None:
         "pil_cycles": ([], u64),
         "pil_eeprom_write": ([C.c_void_p, u32, u32], None),
         "pil_read_ram": ([u32], u32),
+        "pil_write_ram": ([u32, u32], None),
+        "pil_run": ([u32], None),
         "pil_program_word": ([u32], u32),
         "pil_status": ([], u32),
         "pil_set_overrun_address": ([u32], None),

@@ -521,6 +521,17 @@ uint32_t pil_program_word(uint32_t addr) {
 
 uint32_t pil_read_ram(uint32_t addr) { return pil.cpu->rma[addr].get_value() & 0xFFu; }
 
+void pil_write_ram(uint32_t addr, uint32_t value) { pil.cpu->rma[addr].put(value & 0xFFu); }
+
+void pil_run(uint32_t cycles) {
+  pil.period_start = get_cycles().get() + cycles;   // the Halt break's end
+  while (get_cycles().get() < pil.period_start) {
+    get_cycles().set_break(pil.period_start, &pil.halt);
+    pil.cpu->run(false);
+    get_bp().clear_halt();
+  }
+}
+
 uint32_t pil_status(void) {
   uint32_t v = 0;
   for (unsigned i = 0; i < 4; i++)

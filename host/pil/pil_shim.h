@@ -50,6 +50,8 @@ uint64_t pil_period_start(void);       /* cycle at which the next control period
 uint64_t pil_cycles(void);
 void pil_eeprom_write(const uint8_t *data, uint32_t n, uint32_t start);
 uint32_t pil_read_ram(uint32_t addr);
+void pil_write_ram(uint32_t addr, uint32_t value);   /* one file register (the harness's inputs) */
+void pil_run(uint32_t cycles);         /* run on (the differential harness: no periods, no pins) */
 uint32_t pil_program_word(uint32_t addr);   /* the loaded program memory (14-bit words) */
 uint32_t pil_status(void);
 /* Overruns: the RAM address of the firmware's count (app.overruns), read after every period;

@@ -31,13 +31,26 @@ fi
 rm -rf "$OBJ"
 mkdir -p "$OBJ"
 SOURCES=(firmware/src/*.c firmware/bsp/pic16f877/*.c)
+# MAXLOOP_PIC_HARNESS=1: the differential harness image (tools/pic/harness/harness.c in the
+# board's place: the application driven call by call through RAM; tests/test_pic_differential.py)
+if [ "${MAXLOOP_PIC_HARNESS:-}" = 1 ]; then
+  SOURCES=(firmware/src/*.c firmware/bsp/pic16f877/{eeprom,sfr,startup}.c tools/pic/harness/harness.c)
+fi
+# MAXLOOP_PIC_SRC_OVERRIDE=DIR (test images only): a file of DIR compiles in place of the
+# firmware/src file of its name (tests/test_pic_differential.py: a change only SDCC sees)
+if [ -n "${MAXLOOP_PIC_SRC_OVERRIDE:-}" ]; then
+  for i in "${!SOURCES[@]}"; do
+    alt="$MAXLOOP_PIC_SRC_OVERRIDE/$(basename "${SOURCES[$i]}")"
+    case ${SOURCES[$i]} in firmware/src/*) [ -f "$alt" ] && SOURCES[$i]=$alt ;; esac
+  done
+fi
 OBJECTS=()
 for src in "${SOURCES[@]}"; do
   name=$(basename "$src" .c)
-  case $src in firmware/bsp/*) name=bsp_$name ;; esac
+  case $src in firmware/bsp/*) name=bsp_$name ;; tools/*) name=hx_$name ;; esac
   # shellcheck disable=SC2086  # DEFINES is a list of -D options
   if ! SDCC_PIC14_SPLIT_LOCALS=1 "$SDCC" -mpic14 -p16f877 --std-c99 --no-warn-non-free $DEFINES \
-        -Ifirmware/src -Ifirmware/bsp/pic16f877 -c "$src" -o "$OBJ/$name.o" >"$OBJ/$name.log" 2>&1; then
+        -Ifirmware/src -Ifirmware/bsp/pic16f877 -Itools/pic/harness -c "$src" -o "$OBJ/$name.o" >"$OBJ/$name.log" 2>&1; then
     cat "$OBJ/$name.log" >&2
     echo "maxloop: SDCC (pic14) could not compile $src (messages above)" >&2
     exit 1
@@ -57,6 +70,9 @@ if ! gplink -q -m -c -s "$LKR" -o "$OUT/maxloop.hex" "${OBJECTS[@]}" "$LIBSDCC" 
   exit 1
 fi
 
+if [ "${MAXLOOP_PIC_HARNESS:-}" = 1 ]; then
+  exit 0      # no board, no budgets: the harness is not an image for the chip
+fi
 # the resource report imports the maxloop package (host/gpsim.py, the EEPROM layout), which the
 # venv has installed (make venv): its python unless MAXLOOP_PYTHON names another
 PY=${MAXLOOP_PYTHON:-}
