@@ -51,6 +51,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     add_walk_options(p)
+    p.add_argument("--target", choices=("host", "pic", "both"), default="host",
+                   help="firmware build the walks run on: the host library, the PIC image in "
+                        "gpsim (docs/pic.md, one per worker process), or both: the host's map, "
+                        "then every start it walked again on the PIC, outcome against outcome")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/basin-<digest of the settings>: "
                         "the same command resumes there)")
@@ -110,6 +114,10 @@ def run(args: argparse.Namespace) -> int:
                 "body_rate_rad_s": list(args.body_rate), "grid": grid, "coarse": args.coarse,
                 "stance_rates_rad_s": list(section.stance_rates), "strides": args.strides,
                 "seed": args.seed, "faults": [f.text for f in faults]}
+    if args.target != "host":           # (the host's settings, and so its directory, as before)
+        from maxloop.firmware.pic import check_available
+        check_available()               # the image and the shim, before any walk
+        settings["target"] = args.target
     out_dir = resumable_dir(args.out, "basin", settings)
     make_out_dir(out_dir)
     store = ResultStore(out_dir / STORE_NAME, {**settings, "fixed_point": fixed.as_dict()})
@@ -134,13 +142,22 @@ def run(args: argparse.Namespace) -> int:
 
         wall0 = time.perf_counter()
         try:
+            target = "pic" if args.target == "pic" else "host"
             result = map_section(doc, str(source), section, fixed, stream=stream,
-                                 max_strides=args.strides, seed=args.seed, faults=faults)
+                                 max_strides=args.strides, seed=args.seed, faults=faults,
+                                 target=target)
             uniform = None
             if args.uniform_error:
                 bar.update(task, description="uniform error")
                 uniform = uniform_error(doc, str(source), fixed, stream=stream,
-                                        max_strides=args.strides, seed=args.seed, faults=faults)
+                                        max_strides=args.strides, seed=args.seed, faults=faults,
+                                        target=target)
+            agreement = None
+            if args.target == "both":
+                bar.update(task, description="the same starts on the PIC")
+                pic_wall0 = time.perf_counter()
+                agreement = pic_agreement(stream, doc, str(source), result, args, faults)
+                agreement["pic_wall_s"] = round(time.perf_counter() - pic_wall0, 1)
         except KeyboardInterrupt:
             store.close()
             status.print(interrupted_line(len(store.results), out_dir))
@@ -149,8 +166,16 @@ def run(args: argparse.Namespace) -> int:
     store.close()
 
     _print_tables(console, result, fixed, params, uniform)
+    if agreement is not None:
+        console.print(f"PIC image: {agreement['equal']} of {agreement['starts']} starts walked to the "
+                      f"host build's outcome in {agreement['pic_wall_s']} s"
+                      + (f"; differing: {', '.join(agreement['differing'][:10])}" if agreement["differing"] else ""))
     try:
         written = write_basin(out_dir, result, settings, uniform)
+        if agreement is not None:
+            p = out_dir / "pic_agreement.json"
+            p.write_text(json.dumps(agreement, indent=2) + "\n")
+            written.append(p)
         written.append(_write_timing(out_dir, store, wall, resumed, ex.kind, result))
         if not args.no_plots:
             from maxloop.sim.studies.basin_plots import plot_basin
@@ -166,6 +191,26 @@ def run(args: argparse.Namespace) -> int:
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     emit_json(args, json.loads((out_dir / "basin.json").read_text()))
     return 0
+
+
+def pic_agreement(stream, doc, source: str, result, args, faults) -> dict:
+    """--target both: every start the host's map walked, walked again on the PIC image (keys
+    "pic:" + the host's, in the same store), outcome against outcome."""
+    from maxloop.sim.studies.basin import StartSpec, start_of
+
+    keys = sorted(result.walks)
+    keyed = []
+    for key in keys:
+        k, i, j = (int(v) for v in key.split(":"))
+        keyed.append(("pic:" + key, StartSpec(doc, source, start_of(result.section, result.fixed, k, i, j),
+                                              result.fixed, args.strides, args.seed, faults=faults,
+                                              target="pic")))
+    got = stream(keyed)
+    differing = [key for key in keys if got["pic:" + key]["outcome"] != result.walks[key]["outcome"]]
+    return {"starts": len(keys), "equal": len(keys) - len(differing), "differing": differing,
+            "outcomes": {key: {"host": result.walks[key]["outcome"], "pic": got["pic:" + key]["outcome"]}
+                         for key in keys},
+            "pic_cpu_s": round(sum(got["pic:" + k]["cpu_s"] for k in keys), 1)}
 
 
 def _prototype(doc) -> dict | None:

@@ -64,6 +64,7 @@ class StartSpec:
     seed: int = 0
     floor: Floor | None = None
     faults: tuple = ()                 # injected into the walk from the start (sim/loop/faults.py)
+    target: str = "host"               # the firmware build: "host" or "pic" (binding/pic.py)
 
 
 def fall_outcome(truth: Mapping[str, np.ndarray], gait) -> str:
@@ -86,7 +87,7 @@ def walk_from(spec: StartSpec) -> dict[str, Any]:
     in progress (sim/studies/endstate.py walk_in_progress), the deterministic walker."""
     cpu0 = time.process_time()
     c = walk_in_progress(without_spread(spec.doc), spec.source, spec.start, seed=spec.seed,
-                         floor=spec.floor, faults=spec.faults)
+                         floor=spec.floor, faults=spec.faults, target=spec.target)
     outcome, strides, distances = None, 0, []
     result = None
     while outcome is None:
@@ -292,7 +293,8 @@ def start_of(section: Section, fixed: EndState, k: int, i: int, j: int) -> EndSt
 
 def map_section(doc: Mapping[str, Any], source: str, section: Section, fixed: EndState, *,
                 stream: Callable[[list[tuple[str, StartSpec]]], dict[str, dict]],
-                max_strides: int = 10, seed: int = 0, faults: tuple = ()) -> BasinResult:
+                max_strides: int = 10, seed: int = 0, faults: tuple = (),
+                target: str = "host") -> BasinResult:
     """The basin section: `stream(keyed specs)` walks them (an Executor's stream with its
     store) and returns key -> result."""
     from maxloop.sim.plant.params import params_from_mapping
@@ -302,7 +304,8 @@ def map_section(doc: Mapping[str, Any], source: str, section: Section, fixed: En
 
     def run_batch(points):
         keyed = [(key_of(k, i, j), StartSpec(doc, source, start_of(section, fixed, k, i, j),
-                                             fixed, max_strides, seed, faults=faults))
+                                             fixed, max_strides, seed, faults=faults,
+                                             target=target))
                  for k, i, j in points]
         return stream(keyed)
 
@@ -331,7 +334,7 @@ def uniform_error(doc: Mapping[str, Any], source: str, fixed: EndState, *,
                   stream: Callable[[list[tuple[str, StartSpec]]], dict[str, dict]],
                   levels: Sequence[float] = (0.02, 0.05, 0.10, 0.15, 0.20, 0.30),
                   bisections: int = 4, max_strides: int = 10, seed: int = 0,
-                  faults: tuple = ()) -> dict[str, Any]:
+                  faults: tuple = (), target: str = "host") -> dict[str, Any]:
     """The largest relative error on all three end states at once from which the closed loop
     returns in every one of the 26 sign combinations: the `levels` in turn, then bisection
     of the first failing interval. Returns {"uniform_error", "levels": [{eps, returned,
@@ -341,7 +344,7 @@ def uniform_error(doc: Mapping[str, Any], source: str, fixed: EndState, *,
     def ok(eps: float) -> bool:
         starts = uniform_starts(fixed, eps)
         keyed = [(f"u:{eps:.6f}:{''.join('+0-'[1 - v] for v in s)}",
-                  StartSpec(doc, source, x, fixed, max_strides, seed, faults=faults))
+                  StartSpec(doc, source, x, fixed, max_strides, seed, faults=faults, target=target))
                  for s, x in zip(sign_combinations(), starts)]
         got = stream(keyed)
         failed = [k.split(":")[2] for k, _ in keyed if got[k]["outcome"] not in ("walks",)]

@@ -114,15 +114,20 @@ def start_state(params, end: EndState):
     return state_from_launch(params, lp, "end_state")
 
 
-def walk_in_progress(doc: Mapping[str, Any], source: str, end: EndState, **cosim_kw: Any):
+def walk_in_progress(doc: Mapping[str, Any], source: str, end: EndState, target: str = "host",
+                     **cosim_kw: Any):
     """The closed loop started on the section at `end`, its firmware launched: the walk in
     progress. The launch's LATCH_OUTER pulse would release the coming stance knee (module
     text), so the valve is masked until the pulse is over; `cosim_kw` go to the Cosim (seed,
-    floor, faults). Returns the Cosim, ready for its next `run`."""
+    floor, faults); `target` "pic" walks the PIC image (this process's one processor,
+    binding/pic.py). Returns the Cosim, ready for its next `run`."""
     from maxloop.sim.plant.params import params_from_mapping
     from maxloop.sim.plant.pneumatics import ALL_VALVES, LATCH_OUTER
     from maxloop.sim.studies.sweep import cosim_at
 
+    if target != "host":
+        from maxloop.firmware.pic import firmware_for
+        cosim_kw["firmware"] = firmware_for(target)
     start = start_state(params_from_mapping(doc, source), end)
     c = cosim_at(doc, source, {}, initial=start, valve_mask=ALL_VALVES & ~LATCH_OUTER, **cosim_kw)
     fwp = c.fw.params

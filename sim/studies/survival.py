@@ -79,6 +79,7 @@ class SurvivalSpec:
     seed: int
     steps_after: int = 20
     faults: tuple = ()                 # injected as well (sim/loop/faults.py)
+    target: str = "host"               # the firmware build: "host" or "pic" (binding/pic.py)
 
 
 def scattered_start(fixed: EndState, seed: int, scatter: float = START_SCATTER) -> EndState:
@@ -105,7 +106,8 @@ def floor_of(spec: SurvivalSpec) -> Floor:
 
 
 def _walk_in_progress(spec: SurvivalSpec, floor: Floor, start: EndState):
-    return walk_in_progress(spec.doc, spec.source, start, seed=spec.seed, floor=floor, faults=spec.faults)
+    return walk_in_progress(spec.doc, spec.source, start, seed=spec.seed, floor=floor, faults=spec.faults,
+                            target=spec.target)
 
 
 def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
@@ -198,12 +200,12 @@ def key_of(kind: str, size: float, phase_index: int, seed: int) -> str:
 
 def survival_specs(doc: Mapping[str, Any], source: str, cycle: Cycle, sizes: Mapping[str, Sequence[float]],
                    phases: int, seeds: Sequence[int], steps_after: int,
-                   faults: tuple = ()) -> list[tuple[str, SurvivalSpec]]:
+                   faults: tuple = (), target: str = "host") -> list[tuple[str, SurvivalSpec]]:
     if phases < 1 or not seeds or steps_after < 1:
         raise UserError("survival needs at least one phase, one seed and one step after",
                         "give --phases 1 or more, --seeds 1 or more, --steps 1 or more")
     return [(key_of(kind, size, n, seed), SurvivalSpec(doc, source, cycle, kind, size, n / phases, seed, steps_after,
-                                                                faults))
+                                                                faults, target))
             for kind, values in sizes.items() for size in values
             for n in range(phases) for seed in seeds]
 
