@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -44,6 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     add_walk_options(p, spread=True)
+    p.add_argument("--target", choices=("host", "pic", "both"), default="host",
+                   help="firmware build the disturbed walks run on: the host library, the PIC "
+                        "image in gpsim (docs/pic.md, one per worker process), or both: every "
+                        "walk on each, survived against survived (pic_agreement.json)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/survival-<digest of the settings>: "
                         "the same command resumes there)")
@@ -96,13 +101,20 @@ def run(args: argparse.Namespace) -> int:
                 "library_sha256": identity.library_sha256, "sizes": {k: list(v) for k, v in sizes.items()},
                 "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps,
                 "faults": [f.text for f in faults], "spread_off": list(spread_off(args))}
+    if args.target != "host":           # (the host's settings, and so its directory, as before)
+        from maxloop.firmware.pic import check_available
+        check_available()               # the image and the shim, before any walk
+        settings["target"] = args.target
     out_dir = resumable_dir(args.out, "survival", settings)
     make_out_dir(out_dir)
     cycle_doc = {"fixed_point": fixed.as_dict(), "first_strike_x_m": cycle.first_strike_x_m,
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
     store = ResultStore(out_dir / STORE_NAME, {**settings, "cycle": cycle_doc})
     resumed = len(store.results)
-    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps, faults)
+    keyed = survival_specs(doc, str(source), cycle, sizes, args.phases, seeds, args.steps, faults,
+                           target="pic" if args.target == "pic" else "host")
+    if args.target == "both":            # the same walks on the PIC, keys "pic:" + the host's
+        keyed += [("pic:" + key, dataclasses.replace(spec, target="pic")) for key, spec in keyed]
     wall0 = time.perf_counter()
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]disturbed walks[/bold]"), BarColumn(), MofNCompleteColumn(),
@@ -118,10 +130,27 @@ def run(args: argparse.Namespace) -> int:
             return 130
     wall = time.perf_counter() - wall0
     store.close()
+    agreement = None
+    if args.target == "both":
+        pic = {k[4:]: r for k, r in results.items() if k.startswith("pic:")}
+        results = {k: r for k, r in results.items() if not k.startswith("pic:")}
+        keyed = [(k, s) for k, s in keyed if not k.startswith("pic:")]
+        differing = sorted(k for k in results if pic[k]["survived"] != results[k]["survived"])
+        agreement = {"walks": len(results), "equal": len(results) - len(differing),
+                     "differing": differing,
+                     "pic_cpu_s": round(sum(r["cpu_s"] for r in pic.values()), 1),
+                     "host_cpu_s": round(sum(r["cpu_s"] for r in results.values()), 1)}
+        console.print(f"PIC image: {agreement['equal']} of {agreement['walks']} disturbed walks "
+                      f"survived or fell as on the host build (CPU {agreement['pic_cpu_s']} s "
+                      f"against {agreement['host_cpu_s']} s)")
     found = curves(results, sizes, args.phases, seeds, args.steps)
     _print(console, found, args)
     try:
         written = _write(out_dir, settings, cycle_doc, found, keyed, results)
+        if agreement is not None:
+            p = out_dir / "pic_agreement.json"
+            p.write_text(json.dumps(agreement, indent=2) + "\n")
+            written.append(p)
         cpu = sum(r["cpu_s"] for r in store.results.values())
         timing = out_dir / "timing.json"
         timing.write_text(json.dumps({"executor": ex.kind, "wall_s": wall, "walks": len(results),
