@@ -5,7 +5,9 @@ image in gpsim (`maxloop sim --target both`), compared event by event.
   in order; a pair must carry the same valve byte, and its time difference is PIC minus host.
 - Steps and the gait figures of summary.json.
 - Telemetry: both UART streams decoded by `host.telemetry` (CRC, sequence), frames paired by
-  `tick_ms`, each field's largest difference.
+  `tick_ms` within each run of the firmware (a reset, e.g. a brown-out, starts `tick_ms`
+  again: the k-th run of one build is paired with the k-th of the other), each field's
+  largest difference.
 
 Why they may differ, and by how much (docs/pic.md, "Processor in the loop"): the host build
 samples the encoder pins and runs its control tick at the end of each 1 ms step, the PIC at
@@ -59,6 +61,26 @@ def decode(uart: bytes) -> tuple[list[Frame], Decoder]:
     return frames, dec
 
 
+def firmware_runs(frames: list[Frame]) -> list[list[Frame]]:
+    """The frames split where `tick_ms` does not grow: one list per run of the firmware
+    (between resets)."""
+    runs: list[list[Frame]] = []
+    for f in frames:
+        if not runs or f.tick_ms <= runs[-1][-1].tick_ms:
+            runs.append([])
+        runs[-1].append(f)
+    return runs
+
+
+def pair_frames(host: list[Frame], pic: list[Frame]) -> list[tuple[Frame, Frame]]:
+    """Frames of the same tick of the same run of the firmware, host's first."""
+    pairs = []
+    for h_run, p_run in zip(firmware_runs(host), firmware_runs(pic)):
+        by_tick = {f.tick_ms: f for f in h_run}
+        pairs += [(by_tick[f.tick_ms], f) for f in p_run if f.tick_ms in by_tick]
+    return pairs
+
+
 def _diff(a: Any, b: Any) -> float:
     if isinstance(a, tuple):
         return max((abs(x - y) for x, y in zip(a, b)), default=0)
@@ -72,8 +94,7 @@ def compare(host: RunResult, pic: RunResult, host_summary: dict, pic_summary: di
     mismatched = sum(1 for h, p in pairs if not (h and p and h.valves == p.valves))
     hf, hd = decode(host.uart)
     pf, pd = decode(pic.uart)
-    by_tick = {f.tick_ms: f for f in hf}
-    common = [(by_tick[f.tick_ms], f) for f in pf if f.tick_ms in by_tick]
+    common = pair_frames(hf, pf)
     fields = {}
     for name in FRAME_FIELDS:
         diffs = [_diff(getattr(a, name), getattr(b, name)) for a, b in common]
@@ -101,6 +122,7 @@ def compare(host: RunResult, pic: RunResult, host_summary: dict, pic_summary: di
             "pic": {"frames": pd.stats.frames, "crc_failures": pd.stats.crc_failures,
                     "frames_lost": pd.stats.frames_lost, "bytes_skipped": pd.stats.bytes_skipped},
             "frames_paired_by_tick": len(common),
+            "firmware_runs": {"host": len(firmware_runs(hf)), "pic": len(firmware_runs(pf))},
             "fields": fields,
         },
     }
