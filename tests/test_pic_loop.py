@@ -149,6 +149,60 @@ def test_every_interrupt_and_control_tick_is_timed_and_within_budget(walks):
         assert sum(t[name]["histogram"].values()) == t[name]["count"]
     assert 0 < t["isr"]["mean"] < t["isr"]["worst"] < 500
     assert t["control_tick"]["worst"] < t["busy_per_period"]["worst"] < 5000
+    # the build's bounds hold against the walk's maxima; no tick overran; every tick's response
+    # (from the interrupt that made it due to its PORTC write) inside its millisecond
+    from maxloop.firmware.pic import build_bounds
+    bounds = build_bounds()
+    assert t["isr"]["worst"] <= bounds["isr"]
+    assert t["overruns"] == 0
+    assert abs(t["response"]["count"] - ms) <= 1
+    assert t["control_tick"]["worst"] < t["response"]["worst"] < 5000
+
+
+def _dither_pins(ms: int, every: int) -> np.ndarray:
+    """All four encoders dithering across a multiple of 256 (counts 0, -1, 0, ...: a borrow or
+    a carry at every edge), one edge each per `every` fast ticks: 10 pin bytes per ms."""
+    gray = np.array([0, 1, 3, 2])
+    k = np.arange(10 * ms)
+    pos = -((k // every) % 2)                   # 0, -1, 0, -1 ... per edge
+    one = gray[pos % 4]
+    return (one | one << 2 | one << 4 | one << 6).astype(np.uint8).reshape(ms, 10)
+
+
+def _stress(pic, ms: int, every: int) -> dict:
+    """Launch (START on the outer foot), then `ms` periods under the dithering encoders."""
+    import ctypes as C
+    pic.set_params(pic.default_params)
+    pic.reset()
+    pic.start_timing()
+    pic._lib.pil_profile_clear()
+    pins = _dither_pins(ms, every)
+    for t in range(ms):
+        inputs = 1 | (4 if 5 <= t < 15 else 0)     # OUTER closed; START pressed 10 ms
+        buf = (C.c_uint8 * 10).from_buffer_copy(pins[t].tobytes())
+        pic.step_pins_raw(buf, 10, inputs, 512)
+    pic.read_uart()
+    return pic.timing()
+
+
+def test_the_isr_bound_holds_at_one_edge_per_tick_and_the_rated_speed_fits(pic, walks):
+    """A stress walk of the board (launched, frames going out): at one edge per fast tick on
+    all four encoders, every one a carry or borrow, the ISR stays within its path bound, and
+    (as resources.json's response time says: about 9000 cycles) ticks overrun and are counted;
+    at the rated speed (one edge per RATED_EDGES_EVERY fast ticks) no tick overruns and every
+    response fits its millisecond."""
+    from maxloop.firmware.pic import build_bounds
+    rep = json.loads((ROOT / "build" / "pic16f877" / "resources.json").read_text())
+    fast = _stress(pic, 400, 1)
+    assert fast["isr"]["worst"] <= build_bounds()["isr"]
+    assert fast["isr"]["worst"] >= rep["isr_cycles_worst_classes"] - 5      # the worst class met
+    assert fast["overruns"] > 0
+    rated = _stress(pic, 400, rep["rated_edges_every_fast_ticks"])
+    assert rated["overruns"] == 0
+    assert rated["response"]["worst"] <= rep["control_response_cycles"][
+        str(rep["rated_edges_every_fast_ticks"])]["observed_work"] <= 5000
+    pic.set_params(pic.default_params)
+    pic.reset()
 
 
 def test_the_eeprom_block_is_honoured(pic, walks):
