@@ -26,8 +26,7 @@ TABLE: dict[str, tuple[tuple[str, ...], dict[str, str]]] = {
         "fit": "the model walks as many steps as the log has"}),
     "--firmware-lib/--firmware-rev": (WALKING, {}),
     "--require": (WALKING, {}),
-    "--target": (("sim", "sweep", "stability", "compare"), {
-        "basin": "issue 25 adds it", "survival": "issue 25 adds it",
+    "--target": (("sim", "sweep", "stability", "basin", "survival", "compare"), {
         "fit": "the fit walks the host library it changes"}),
     "--inject": (("sim", "sweep", "stability", "basin", "survival", "compare"), {
         "fit": "a fit's model is the healthy walker the log is fitted with"}),

@@ -328,9 +328,10 @@ def summary_names(params, loop, args: argparse.Namespace) -> list[str]:
         names += [f"until_empty.{k}" for k in ("walked_min", "supply_end_mpa",
                                                "predicted_full_canister_life_min")]
     if getattr(args, "target", "host") != "host":
-        names += [f"pic_timing.{m}.{k}" for m in ("isr", "control_tick", "busy_per_period")
+        names += [f"pic_timing.{m}.{k}" for m in ("isr", "control_tick", "busy_per_period", "response")
                   for k in ("count", "mean_cycles", "p50_cycles", "p99_cycles", "p999_cycles",
-                            "worst_cycles", "budget_cycles", "headroom_cycles")]
+                            "worst_cycles", "budget_cycles", "bound_cycles", "headroom_cycles")]
+        names.append("pic_timing.overruns")
     return names
 
 
@@ -338,10 +339,13 @@ def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
     from maxloop.host.gate import gate_summary
+    from maxloop.host.gate import Gate
     try:
         gate = gate_summary(summary, requirements, allow_fall)
     except UserError as err:
         return None, err
+    if "pic_timing" in summary:        # a PIC walk: an overrun fails it
+        gate = Gate(gate.checks + (overrun_check(summary),))
     summary["gate"] = gate.as_dict()
     return gate, None
 
@@ -526,33 +530,56 @@ def percentile(hist: dict, q: float) -> int:
 
 def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
     """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
-    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
-    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
-    return {name: {"count": t["count"], "mean_cycles": t["mean"],
-                   "p50_cycles": percentile(t["histogram"], 0.5),
-                   "p99_cycles": percentile(t["histogram"], 0.99),
-                   "p999_cycles": percentile(t["histogram"], 0.999),
-                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
-                   "headroom_cycles": budgets[name] - t["worst"]}
-            for name, t in timing.items()}
+    worst, budget and headroom, in cycles (the histograms go to pic_timing.json); the
+    overrun count; the build's bounds (resources.json) beside the observed worst."""
+    from maxloop.firmware.pic import build_bounds
+
+    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy,
+               "response": period_tcy}
+    bounds = build_bounds()
+    out: dict = {name: {"count": t["count"], "mean_cycles": t["mean"],
+                        "p50_cycles": percentile(t["histogram"], 0.5),
+                        "p99_cycles": percentile(t["histogram"], 0.99),
+                        "p999_cycles": percentile(t["histogram"], 0.999),
+                        "worst_cycles": t["worst"], "budget_cycles": budgets[name],
+                        "bound_cycles": bounds.get(name),
+                        "headroom_cycles": budgets[name] - t["worst"]}
+                 for name, t in timing.items() if name in budgets}
+    out["overruns"] = timing.get("overruns", 0)
+    return out
 
 
 def timing_table(timing: dict, summary: dict) -> tuple[str, list, list]:
-    """Cycles of the PIC under the walk: distribution, worst and headroom against the budget
-    ((title, headers, rows) for host/output.py print_fitted)."""
+    """Cycles of the PIC under the walk: distribution, worst, the build's bound, headroom
+    against the budget (the control tick's: its response-time margin); (title, headers, rows)
+    for host/output.py print_fitted."""
     title = ("PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
-             "histograms in pic_timing.json)")
+             f"histograms in pic_timing.json); {summary['overruns']} overruns")
     headers = [(col, "left" if col == "measure" else "right")
-               for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "budget",
-                           "headroom")]
+               for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "bound",
+                           "budget", "headroom")]
     rows = []
-    for name, label in (("isr", "interrupt"), ("control_tick", "control tick"),
-                        ("busy_per_period", "busy per 1 ms")):
+    for name, label in (("isr", "interrupt"), ("control_tick", "control tick (GO to PORTC)"),
+                        ("busy_per_period", "busy per 1 ms"),
+                        ("response", "control tick response")):
+        if name not in summary:
+            continue
         s = summary[name]
+        bound = s.get("bound_cycles")
         rows.append(([label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
                       str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
+                      "-" if bound is None else str(bound),
                       str(s["budget_cycles"]), str(s["headroom_cycles"])], None))
     return title, headers, rows
+
+
+def overrun_check(summary: dict):
+    """The gate's line for a PIC walk: no control tick overran its millisecond."""
+    from maxloop.host.gate import Check
+
+    n = summary["pic_timing"]["overruns"]
+    return Check("no control tick overran", n, n == 0,
+                 f"control tick overran its millisecond {n} times" if n else "")
 
 
 def report_both(runs: dict, out_dir: Path, console: Console) -> dict:

@@ -79,7 +79,8 @@ class SurvivalSpec:
     seed: int
     steps_after: int = 20
     faults: tuple = ()                 # injected as well (sim/loop/faults.py)
-    firmware_lib: str | None = None    # another host firmware library (None: build/host/libmaxloop.so)
+    target: str = "host"               # the firmware build: "host" or "pic" (binding/pic.py)
+    firmware_lib: str | None = None    # another host library (target host; None: build/host/libmaxloop.so)
 
 
 def scattered_start(fixed: EndState, seed: int, scatter: float = START_SCATTER) -> EndState:
@@ -107,7 +108,8 @@ def floor_of(spec: SurvivalSpec) -> Floor:
 
 def _walk_in_progress(spec: SurvivalSpec, floor: Floor, start: EndState):
     return walk_in_progress(spec.doc, spec.source, start, seed=spec.seed, floor=floor, faults=spec.faults,
-                            firmware_lib=spec.firmware_lib)
+                            target=spec.target,
+                            firmware_lib=spec.firmware_lib if spec.target == "host" else None)
 
 
 def walk_disturbed(spec: SurvivalSpec) -> dict[str, Any]:
@@ -202,12 +204,13 @@ def key_of(kind: str, size: float, phase_index: int, seed: int) -> str:
 
 def survival_specs(doc: Mapping[str, Any], source: str, cycle: Cycle, sizes: Mapping[str, Sequence[float]],
                    phases: int, seeds: Sequence[int], steps_after: int,
-                   faults: tuple = (), firmware_lib: str | None = None) -> list[tuple[str, SurvivalSpec]]:
+                   faults: tuple = (), target: str = "host",
+                   firmware_lib: str | None = None) -> list[tuple[str, SurvivalSpec]]:
     if phases < 1 or not seeds or steps_after < 1:
         raise UserError("survival needs at least one phase, one seed and one step after",
                         "give --phases 1 or more, --seeds 1 or more, --steps 1 or more")
     return [(key_of(kind, size, n, seed), SurvivalSpec(doc, source, cycle, kind, size, n / phases, seed, steps_after,
-                                                                faults, firmware_lib))
+                                                                faults, target, firmware_lib))
             for kind, values in sizes.items() for size in values
             for n in range(phases) for seed in seeds]
 
