@@ -39,7 +39,7 @@ def test_survival_on_the_pic_gives_the_host_builds_outcomes(tmp_path):
         pytest.skip("needs the PIC image (make firmware pil)")
     out = tmp_path / "survival"
     proc = _run("survival", "--disturbance", "push", "--sizes", "push=0,3", "--phases", "1",
-                "--seeds", "1", "--steps", "3", "--target", "both", "--jobs", "2", "--no-plots",
+                "--seeds", "1", "--steps-after", "3", "--target", "both", "--jobs", "2", "--no-plots",
                 "--out", str(out))
     assert proc.returncode == 0, proc.stderr[-3000:]
     agreement = json.loads((out / "pic_agreement.json").read_text())
