@@ -1,7 +1,5 @@
-"""One walk's length and summary.json, as `maxloop sim` and `maxloop.walk()` both make them.
+"""One walk's summary.json, as `maxloop sim` and `maxloop.walk()` both make it.
 
-- `walk_length_s(seconds, steps, params)`: the simulated time limit of a walk given either, both
-  or none of them (room for the steps at half the reference step frequency, plus the launch);
 - `walk_summary(result, params, target, timing)`: the summary.json of a walk (the gait, run,
   energy and fault sections of `build_summary`, the target, the calibrated figures, the PIC's
   cycle counts on the PIC target; docs/sim.md), before the gate's section;
@@ -11,27 +9,13 @@ from __future__ import annotations
 
 from typing import Any
 
-DEFAULT_SECONDS = 60.0        # a walk given neither seconds nor steps
-MAX_STEPS = 100_000           # ~28 h of walking; a canister lasts ~2150 steps
-MAX_SECONDS = 24 * 3600.0     # the longest walk a command or walk() takes
-
-
-def walk_length_s(seconds: float | None, steps: int | None, params: Any,
-                  default_s: float = DEFAULT_SECONDS) -> float:
-    """The walk's time limit: `seconds`, or room for `steps` (a walk given steps stops at them)."""
-    if seconds is not None:
-        return seconds
-    if steps is not None:
-        # room for the steps at half the reference frequency, plus the launch
-        return 10.0 + 2.0 * steps / params.gait.step_frequency_hz
-    return default_s
-
 
 def walk_summary(result: Any, params: Any, target: str, firmware: Any = None,
                  timing: dict | None = None) -> dict[str, Any]:
     """summary.json of a walk on `target` ("host" or "pic"; on the PIC target `firmware` is the
     PicFirmware whose cycles were timed, `timing` its `timing()` if already taken). The gate's
-    section is added by the gate (host/gate.py), as are the sections of options like --until-empty."""
+    section is added by the gate (`gate_run`, host/commands/sim.py), as are the sections of
+    options like --until-empty."""
     from maxloop.sim.loop.report import build_summary
     from maxloop.sim.plant.params import calibrated_figures
 
@@ -61,12 +45,20 @@ def percentile(hist: dict, q: float) -> int:
 
 def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
     """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
-    worst, budget and headroom, in cycles (the histograms go to pic_timing.json)."""
-    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy}
-    return {name: {"count": t["count"], "mean_cycles": t["mean"],
-                   "p50_cycles": percentile(t["histogram"], 0.5),
-                   "p99_cycles": percentile(t["histogram"], 0.99),
-                   "p999_cycles": percentile(t["histogram"], 0.999),
-                   "worst_cycles": t["worst"], "budget_cycles": budgets[name],
-                   "headroom_cycles": budgets[name] - t["worst"]}
-            for name, t in timing.items()}
+    worst, budget and headroom, in cycles (the histograms go to pic_timing.json); the
+    overrun count; the build's bounds (resources.json) beside the observed worst."""
+    from maxloop.firmware.pic import build_bounds
+
+    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy,
+               "response": period_tcy}
+    bounds = build_bounds()
+    out: dict = {name: {"count": t["count"], "mean_cycles": t["mean"],
+                        "p50_cycles": percentile(t["histogram"], 0.5),
+                        "p99_cycles": percentile(t["histogram"], 0.99),
+                        "p999_cycles": percentile(t["histogram"], 0.999),
+                        "worst_cycles": t["worst"], "budget_cycles": budgets[name],
+                        "bound_cycles": bounds.get(name),
+                        "headroom_cycles": budgets[name] - t["worst"]}
+                 for name, t in timing.items() if name in budgets}
+    out["overruns"] = timing.get("overruns", 0)
+    return out

@@ -5,18 +5,19 @@
     w.fell, w.steps, w.summary["speed_m_s"]
     maxloop.assert_walk(w, "speed_m_s>=0.38")     # AssertionError naming the fall or the requirement
 
-`walk()` runs what `maxloop sim` runs (the same firmware choice, gas account, summary and gate;
-host/walk_summary.py), without the run directory, the plots and the progress bar.
+`walk()` runs what `maxloop sim` runs (the same length rule, host/study_options.py
+`walk_length`; the same firmware choice, gas account, summary and gate: host/walk_summary.py,
+the sim command's `gate_run`), without the run directory, the plots and the progress bar.
 """
 from __future__ import annotations
 
 import math
 import os
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, Iterable
 
 from maxloop.core.errors import UserError
-from maxloop.host.walk_summary import MAX_SECONDS, MAX_STEPS
 
 
 
@@ -58,9 +59,14 @@ class Walk:
                 f"{s['steps'] + 1} (after {s['steps']} complete steps)")
 
     def gate(self, *requirements: str, allow_fall: bool = False):
-        """The gate of `maxloop sim --require ...` on this walk (host/gate.py `Gate`)."""
-        from maxloop.host.gate import gate_summary, parse_requirements
-        return gate_summary(self.summary, parse_requirements(requirements), allow_fall)
+        """The gate of `maxloop sim --require ... [--allow-fall]` on this walk (host/gate.py
+        `Gate`); a requirement on a key the summary lacks is a UserError."""
+        from maxloop.host.commands.sim import gate_run
+        from maxloop.host.gate import parse_requirements
+        gate, error = gate_run(dict(self.summary), parse_requirements(requirements), allow_fall)
+        if error is not None:
+            raise error
+        return gate
 
 
 def walk(seconds: float | None = None, steps: int | None = None, seed: int = 0,
@@ -79,9 +85,10 @@ def walk(seconds: float | None = None, steps: int | None = None, seed: int = 0,
     a git revision (built once, as --firmware-rev); default the package's own library.
     """
     from maxloop.firmware.pic import firmware_for
+    from maxloop.host.commands.sim import gate_run
     from maxloop.host.fwrev import firmware_from
-    from maxloop.host.gate import gate_summary
-    from maxloop.host.walk_summary import walk_length_s, walk_summary
+    from maxloop.host.study_options import walk_length
+    from maxloop.host.walk_summary import walk_summary
     from maxloop.sim.loop.config import load_loop_config
     from maxloop.sim.loop.cosim import Cosim
     from maxloop.sim.loop.faults import parse_fault
@@ -90,7 +97,7 @@ def walk(seconds: float | None = None, steps: int | None = None, seed: int = 0,
     from maxloop.sim.plant.floor import Floor
     from maxloop.sim.plant.params import load_params
 
-    _check_length(seconds, steps, seed)
+    _check_types(seconds, steps, seed)
     if target not in ("host", "pic"):
         raise UserError(f"walk(target={target!r}) is no firmware target", 'give target="host" or "pic"')
     if launch not in (None, "push", "standing"):
@@ -99,6 +106,8 @@ def walk(seconds: float | None = None, steps: int | None = None, seed: int = 0,
         raise UserError("walk(firmware=...) names a host library; target='pic' runs the PIC image",
                         "give one of them")
     the_params = load_params(params)
+    max_s, _ = walk_length(SimpleNamespace(seconds=seconds, steps=steps),
+                           the_params.gait.step_frequency_hz)     # the length rule of every command
     loop = load_loop_config(params).without_spread(() if spread else SOURCES)
     the_floor = floor if isinstance(floor, Floor) else Floor.parse(
         "level" if floor is None else floor, "walk(floor=...)")
@@ -110,21 +119,19 @@ def walk(seconds: float | None = None, steps: int | None = None, seed: int = 0,
                   firmware=fw, observers=[GasObserver()], faults=faults)
     if target == "pic":
         fw.start_timing()          # summary.json's pic_timing, as maxloop sim --target pic
-    result = cosim.run(max_time_s=walk_length_s(seconds, steps, the_params), max_steps=steps)
+    result = cosim.run(max_time_s=max_s, max_steps=steps)
     summary = walk_summary(result, the_params, target, fw)
-    summary["gate"] = gate_summary(summary, []).as_dict()
+    gate_run(summary, [], False)          # summary.json's gate section, as maxloop sim writes it
     return Walk(summary, result, choice)
 
 
-def _check_length(seconds: float | None, steps: int | None, seed: int) -> None:
-    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int)
-                              or not 1 <= steps <= MAX_STEPS):
-        raise UserError(f"walk(steps={steps!r}) is not a number of steps a walk can take",
-                        f"give steps from 1 to {MAX_STEPS}")
+def _check_types(seconds: float | None, steps: int | None, seed: int) -> None:
+    """The arguments' types; their ranges are walk_length's (the commands' own messages)."""
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int)):
+        raise UserError(f"walk(steps={steps!r}) is not a number of steps", "give an integer")
     if seconds is not None and (isinstance(seconds, bool) or not isinstance(seconds, (int, float))
-                                or not (math.isfinite(seconds) and 0 < seconds <= MAX_SECONDS)):
-        raise UserError(f"walk(seconds={seconds!r}) is not a duration",
-                        f"give seconds above 0, at most {MAX_SECONDS:g}")
+                                or math.isinf(seconds)):
+        raise UserError(f"walk(seconds={seconds!r}) is not a duration", "give a number of seconds")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise UserError(f"walk(seed={seed!r}) is not a seed", "give an integer of 0 or more")
 

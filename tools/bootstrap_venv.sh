@@ -25,6 +25,6 @@ PIP=(.venv/bin/python -m pip install -q --disable-pip-version-check -c constrain
 command -v cc >/dev/null || command -v gcc >/dev/null || {
   echo "maxloop: no C compiler: the package compiles the firmware's host library. On Debian: apt-get install gcc" >&2; exit 1; }
 export PATH="$PWD/.venv/bin:$PATH"     # meson-python finds meson and ninja there
-"${PIP[@]}" --no-build-isolation -Cbuild-dir=.venv/meson -e '.[dev,mcap,cluster]' || {
+"${PIP[@]}" --no-build-isolation -Cbuild-dir=.venv/meson -e '.[dev,mcap,cluster,foxglove]' || {
   echo "maxloop: pip could not build or install maxloop (see above: a compile error is in .venv/meson/meson-logs/)." >&2
   echo "         If it is a package that could not be fetched, check the package index is reachable." >&2; exit 1; }
