@@ -1,8 +1,12 @@
 """Which firmware a walk runs: the checkout's build, another library, or a git revision.
 
-- default: `build/host/libmaxloop.so` of this checkout (`make lib`);
+- default: the package's own library (`maxloop/firmware/libmaxloop.so`; in a checkout's
+  editable install, its build in .venv/meson/, rebuilt when the sources change);
 - `--firmware-lib PATH`: any host library built from maxloop's firmware (its API version and
   structure layout are checked when it is loaded, binding/firmware.py);
+- `maxloop.walk(firmware=...)` also takes a source tree (`build_tree`: a checkout's Makefile and
+  firmware/, built in `$MAXLOOP_CACHE/fw-rev/tree-<hash of its sources>/`); `firmware_from`
+  tells a library, a tree and a revision apart;
 - `--firmware-rev REV`: the firmware of a git revision. Its files (`Makefile`, `firmware/`) are
   exported with `git archive` into `$MAXLOOP_CACHE/fw-rev/<tree hash>/` and built there with
   that revision's own Makefile (`make build/host/libmaxloop.so`: gcc, the Makefile's flags).
@@ -23,8 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from maxloop.core.errors import UserError
+from maxloop.core.paths import checkout
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+# the repository --firmware-rev takes revisions from: this checkout, or the current folder's
+REPO_ROOT = checkout() or Path.cwd()
 LIB_REL = Path("build") / "host" / "libmaxloop.so"
 EXPORTED = ("Makefile", "firmware")       # what a host library is built from
 COMPLETE = ".maxloop-complete"
@@ -51,12 +57,12 @@ class FirmwareChoice:
 def add_firmware_options(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--firmware-lib", type=Path, default=None, metavar="PATH",
-                   help="run this host firmware library instead of build/host/libmaxloop.so")
+                   help="run this host firmware library instead of the package's own")
     g.add_argument("--firmware-rev", default=None, metavar="REV",
                    help="build the firmware of this git revision (cached by its tree hash) and run it")
     p.add_argument("--repo", type=Path, default=REPO_ROOT, metavar="DIR",
                    help="with --firmware-rev: the git repository the revision is in "
-                        "(default: this maxloop checkout)")
+                        "(default: this maxloop checkout, or the current folder)")
 
 
 def _git(repo: Path, *args: str) -> str:
@@ -80,17 +86,10 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
     commit = _git(repo, "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}")
     tree = _git(repo, "rev-parse", f"{commit}^{{tree}}")
     dest = (cache or cache_root()) / tree
-    lib = dest / LIB_REL
     origin = {"origin": "git revision", "rev": rev, "commit": commit, "tree": tree,
               "repo": str(repo), "build_dir": str(dest)}
-    if (dest / COMPLETE).is_file() and lib.is_file():
-        return FirmwareChoice(lib, origin)
-    if log:
-        log(f"building the firmware of {rev} ({commit[:10]}, tree {tree[:10]}) in {dest}")
-    tmp = dest.parent / f".{tree}.{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    try:
+
+    def export(tmp: Path) -> None:
         archive = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit,
                                   *EXPORTED], capture_output=True, timeout=120)
         if archive.returncode != 0:
@@ -98,12 +97,52 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
                             "the revision must have a Makefile and firmware/ (maxloop's layout)")
         with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
             tar.extractall(tmp, filter="data")
+
+    return _build_in_cache(dest, export, f"the firmware of {rev} ({commit[:10]}, tree {tree[:10]})",
+                           "fix the revision's firmware, or give another --firmware-rev", origin, log)
+
+
+def build_tree(tree: Path, cache: Path | None = None, log=None) -> FirmwareChoice:
+    """The host library of a source tree laid out as maxloop's (a Makefile, firmware/), built
+    with its own Makefile in the cache, once per content of the files it is built from."""
+    from maxloop.core.source_hash import digest, sources
+
+    tree = Path(tree).resolve()
+    if not ((tree / "Makefile").is_file() and (tree / "firmware" / "src").is_dir()):
+        raise UserError(f"{tree} is not a firmware source tree (it has no Makefile and firmware/src/)",
+                        "give a maxloop checkout or a copy with its Makefile and firmware/")
+    key = digest(sources("firmware", tree) + [tree / "Makefile"])
+    dest = (cache or cache_root()) / f"tree-{key}"
+    origin = {"origin": "source tree", "tree_dir": str(tree), "sources_hash": key,
+              "build_dir": str(dest)}
+
+    def copy(tmp: Path) -> None:
+        shutil.copyfile(tree / "Makefile", tmp / "Makefile")
+        shutil.copytree(tree / "firmware", tmp / "firmware")
+
+    return _build_in_cache(dest, copy, f"the firmware of {tree}", "fix the tree's firmware",
+                           origin, log)
+
+
+def _build_in_cache(dest: Path, fill, what: str, fix: str, origin: dict[str, Any],
+                    log=None) -> FirmwareChoice:
+    """`dest/build/host/libmaxloop.so`, built once: `fill(tmp)` lays out the sources in a fresh
+    folder, its Makefile builds them there, and the folder becomes `dest` when done."""
+    lib = dest / LIB_REL
+    if (dest / COMPLETE).is_file() and lib.is_file():
+        return FirmwareChoice(lib, origin)
+    if log:
+        log(f"building {what} in {dest}")
+    tmp = dest.parent / f".{dest.name}.{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    try:
+        fill(tmp)
         make = subprocess.run(["make", "-C", str(tmp), "--no-print-directory", str(LIB_REL)],
                               capture_output=True, text=True, timeout=600)
         if make.returncode != 0 or not (tmp / LIB_REL).is_file():
-            raise UserError(f"the firmware of {rev} does not build:\n{make.stderr.strip()[-2000:]}",
-                            "fix the revision's firmware, or give another --firmware-rev")
-        (tmp / COMPLETE).write_text(f"{commit}\n")
+            raise UserError(f"{what} does not build:\n{make.stderr.strip()[-2000:]}", fix)
+        (tmp / COMPLETE).write_text(f"{origin}\n")
         if dest.exists() and not ((dest / COMPLETE).is_file() and lib.is_file()):
             shutil.rmtree(dest)   # a build cut short, or its library removed: replace it
         try:
@@ -112,11 +151,32 @@ def build_revision(rev: str, repo: Path = REPO_ROOT, cache: Path | None = None,
             if not ((dest / COMPLETE).is_file() and lib.is_file()):
                 raise
     except OSError as err:
-        raise UserError(f"cannot build the firmware of {rev} in {dest}: {err}",
+        raise UserError(f"cannot build {what} in {dest}: {err}",
                         "set MAXLOOP_CACHE to a writable directory") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return FirmwareChoice(lib, origin)
+
+
+def firmware_from(spec: str | os.PathLike[str] | None, repo: Path | None = None,
+                  log=None) -> FirmwareChoice:
+    """The firmware `maxloop.walk(firmware=...)` names: None (the package's own library), a
+    library file, a source tree (built once, `build_tree`) or a git revision of `repo`
+    (default: this checkout, or the current folder's; built once, `build_revision`)."""
+    from maxloop.firmware.firmware import LIBRARY_PATH
+
+    if spec is None:
+        return FirmwareChoice(LIBRARY_PATH, {"origin": "build"})
+    path = Path(spec)
+    if path.is_file():
+        return FirmwareChoice(path.resolve(), {"origin": "library"})
+    if path.is_dir():
+        return build_tree(path, log=log)
+    if isinstance(spec, os.PathLike):
+        raise UserError(f"firmware {spec} does not exist",
+                        "give a host library (.so), a folder with a Makefile and firmware/, or a "
+                        "git revision as a string")
+    return build_revision(str(spec), repo or REPO_ROOT, log=log)
 
 
 def choose_firmware(args: argparse.Namespace, log=None) -> FirmwareChoice:

@@ -18,14 +18,22 @@ import time
 from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from maxloop.core.errors import UserError
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
-from maxloop.host.study_options import add_walk_options, walk_options
-from maxloop.host.output import add_json_option, emit_json, result_console, status_console
+from maxloop.host.study_options import (add_require_option, add_walk_options, check_require_names,
+                                        study_gate, walk_options)
+from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
+                                 result_console, status_console)
+from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir
 
+
+# What --require may name (docs/gate.md): the share of the first section's grid that walks on
+# (returns to the cycle), that survives, the largest uniform error (--uniform-error), the
+# fixed point.
+REQUIRE_NAMES = ("walks_fraction", "survives_fraction", "uniform_error", "fixed_point.interleg_rad",
+                 "fixed_point.body_rate_rad_s", "fixed_point.stance_rate_rad_s")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,11 +59,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     add_walk_options(p)
+    p.add_argument("--target", choices=("host", "pic", "both"), default="host",
+                   help="firmware build the walks run on: the host library, the PIC image in "
+                        "gpsim (docs/pic.md, one per worker process), or both: the host's map, "
+                        "then every start it walked again on the PIC, outcome against outcome")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/basin-<digest of the settings>: "
                         "the same command resumes there)")
     p.add_argument("--no-plots", action="store_true", help="skip basin.png")
+    add_firmware_options(p)
     add_json_option(p, "the basin document (basin.json)")
+    add_require_option(p, REQUIRE_NAMES, "the section")
+    add_format_options(p)
     p.set_defaults(func=run)
 
 
@@ -93,16 +108,22 @@ def run(args: argparse.Namespace) -> int:
 
     grid, rates = _section_args(args)
     faults = walk_options(args)    # the fixed point is the healthy walker's
+    from maxloop.host.gate import parse_requirements
+    requirements = parse_requirements(args.require)
+    check_require_names(requirements, list(REQUIRE_NAMES), "the basin section")
     Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1], rates or (0.0,), args.coarse)
     source = args.params or DEFAULT_PARAMS_PATH
     doc = read_toml(source)
     params = params_from_mapping(doc, str(source))
-    identity = Identity.of(source)
-    console, status = result_console(args, width=140), status_console(width=140)
+    from maxloop.host.fwrev import choose_firmware
+    choice = choose_firmware(args, log=status_console(args=args).print)
+    lib = str(choice.library)
+    identity = Identity.of(source, library=choice.library)   # every worker must see these files
+    console, status = result_console(args), status_console(args=args)
     measured = log_end_states(args.log, source) if args.log is not None else []
 
     with status.status("finding the fixed point (a walk from the push launch)"):
-        fixed = fixed_point(doc, str(source), seed=args.seed)
+        fixed = fixed_point(doc, str(source), seed=args.seed, firmware_lib=lib)
     section = Section(tuple(args.interleg), tuple(args.body_rate), grid[0], grid[1],
                       rates or (round(fixed.stance_rate_rad_s, 6),), args.coarse)
     settings = {"study": "basin", "params": str(source), "params_sha256": identity.params_sha256,
@@ -110,6 +131,10 @@ def run(args: argparse.Namespace) -> int:
                 "body_rate_rad_s": list(args.body_rate), "grid": grid, "coarse": args.coarse,
                 "stance_rates_rad_s": list(section.stance_rates), "strides": args.strides,
                 "seed": args.seed, "faults": [f.text for f in faults]}
+    if args.target != "host":           # (the host's settings, and so its directory, as before)
+        from maxloop.firmware.pic import check_available
+        check_available()               # the image and the shim, before any walk
+        settings["target"] = args.target
     out_dir = resumable_dir(args.out, "basin", settings)
     make_out_dir(out_dir)
     store = ResultStore(out_dir / STORE_NAME, {**settings, "fixed_point": fixed.as_dict()})
@@ -134,13 +159,22 @@ def run(args: argparse.Namespace) -> int:
 
         wall0 = time.perf_counter()
         try:
+            target = "pic" if args.target == "pic" else "host"
             result = map_section(doc, str(source), section, fixed, stream=stream,
-                                 max_strides=args.strides, seed=args.seed, faults=faults)
+                                 max_strides=args.strides, seed=args.seed, faults=faults,
+                                 target=target, firmware_lib=lib)
             uniform = None
             if args.uniform_error:
                 bar.update(task, description="uniform error")
                 uniform = uniform_error(doc, str(source), fixed, stream=stream,
-                                        max_strides=args.strides, seed=args.seed, faults=faults)
+                                        max_strides=args.strides, seed=args.seed, faults=faults,
+                                        target=target, firmware_lib=lib)
+            agreement = None
+            if args.target == "both":
+                bar.update(task, description="the same starts on the PIC")
+                pic_wall0 = time.perf_counter()
+                agreement = pic_agreement(stream, doc, str(source), result, args, faults)
+                agreement["pic_wall_s"] = round(time.perf_counter() - pic_wall0, 1)
         except KeyboardInterrupt:
             store.close()
             status.print(interrupted_line(len(store.results), out_dir))
@@ -148,9 +182,17 @@ def run(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - wall0
     store.close()
 
-    _print_tables(console, result, fixed, params, uniform)
+    _print_tables(console, result, fixed, params, uniform, args)
+    if agreement is not None:
+        console.print(f"PIC image: {agreement['equal']} of {agreement['starts']} starts walked to the "
+                      f"host build's outcome in {agreement['pic_wall_s']} s"
+                      + (f"; differing: {', '.join(agreement['differing'][:10])}" if agreement["differing"] else ""))
     try:
         written = write_basin(out_dir, result, settings, uniform)
+        if agreement is not None:
+            p = out_dir / "pic_agreement.json"
+            p.write_text(json.dumps(agreement, indent=2) + "\n")
+            written.append(p)
         written.append(_write_timing(out_dir, store, wall, resumed, ex.kind, result))
         if not args.no_plots:
             from maxloop.sim.studies.basin_plots import plot_basin
@@ -164,8 +206,50 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
-    emit_json(args, json.loads((out_dir / "basin.json").read_text()))
-    return 0
+    doc = json.loads((out_dir / "basin.json").read_text())
+    gate = basin_gate(result, fixed, uniform, requirements)
+    doc["gate"] = gate
+    from maxloop.host.run_files import add_to_json
+    add_to_json(out_dir / "basin.json", {"gate": gate})
+    emit_json(args, doc)
+    if requirements:
+        from maxloop.host.output import verdict_console
+        verdict_console().print("gate: passed" if gate["passed"] else
+                                "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    return 0 if gate["passed"] else 1
+
+
+def basin_gate(result, fixed, uniform, requirements) -> dict:
+    """The --require checks on the section's figures (REQUIRE_NAMES)."""
+    from maxloop.sim.studies.basin import OUTCOMES
+    labels = result.labels[0]
+    figures = {"walks_fraction": float((labels == OUTCOMES.index("walks")).mean()),
+               "survives_fraction": float(((labels == OUTCOMES.index("walks"))
+                                           | (labels == OUTCOMES.index("survives"))).mean()),
+               "uniform_error": None if uniform is None else uniform["uniform_error"],
+               "fixed_point": {"interleg_rad": fixed.interleg_rad, "body_rate_rad_s": fixed.body_rate_rad_s,
+                               "stance_rate_rad_s": fixed.stance_rate_rad_s}}
+    return study_gate(figures, requirements, "the basin section")
+
+
+def pic_agreement(stream, doc, source: str, result, args, faults) -> dict:
+    """--target both: every start the host's map walked, walked again on the PIC image (keys
+    "pic:" + the host's, in the same store), outcome against outcome."""
+    from maxloop.sim.studies.basin import StartSpec, start_of
+
+    keys = sorted(result.walks)
+    keyed = []
+    for key in keys:
+        k, i, j = (int(v) for v in key.split(":"))
+        keyed.append(("pic:" + key, StartSpec(doc, source, start_of(result.section, result.fixed, k, i, j),
+                                              result.fixed, args.strides, args.seed, faults=faults,
+                                              target="pic")))
+    got = stream(keyed)
+    differing = [key for key in keys if got["pic:" + key]["outcome"] != result.walks[key]["outcome"]]
+    return {"starts": len(keys), "equal": len(keys) - len(differing), "differing": differing,
+            "outcomes": {key: {"host": result.walks[key]["outcome"], "pic": got["pic:" + key]["outcome"]}
+                         for key in keys},
+            "pic_cpu_s": round(sum(got["pic:" + k]["cpu_s"] for k in keys), 1)}
 
 
 def _prototype(doc) -> dict | None:
@@ -175,32 +259,30 @@ def _prototype(doc) -> dict | None:
     return {"interleg_rad": proto["interleg_rad"], "body_rate_rad_s": proto["body_rate_rad_s"]}
 
 
-def _print_tables(console, result, fixed, params, uniform) -> None:
+def _print_tables(console, result, fixed, params, uniform, args=None) -> None:
     from maxloop.sim.studies.basin import OUTCOMES, boundaries
 
     ref = params.end_state_sim
-    t = Table(title="fixed point on the section (outer foot 3 mm above the floor, coming down)")
-    for col in ("", "interleg rad", "body rate rad/s", "stance-leg rate rad/s", "interleg rate rad/s"):
-        t.add_column(col, justify="right")
-    t.add_row("closed loop", f"{fixed.interleg_rad:.3f}", f"{fixed.body_rate_rad_s:.3f}",
-              f"{fixed.stance_rate_rad_s:.3f}", f"{fixed.interleg_rate_rad_s:.3f}")
-    t.add_row("study (sim, at heel strike)", f"{ref.interleg_rad:.3f}", f"{ref.body_rate_rad_s:.3f}", "",
-              f"{ref.interleg_rate_rad_s:.3f}", style="dim")
-    console.print(t)
+    print_fitted(console, args, "fixed point on the section (outer foot 3 mm above the floor, coming down)",
+                 [("", "left"), ("interleg rad", "right"), ("body rate rad/s", "right"),
+                  ("stance-leg rate rad/s", "right"), ("interleg rate rad/s", "right")],
+                 [(["closed loop", f"{fixed.interleg_rad:.3f}", f"{fixed.body_rate_rad_s:.3f}",
+                    f"{fixed.stance_rate_rad_s:.3f}", f"{fixed.interleg_rate_rad_s:.3f}"], None),
+                  (["study (sim, at heel strike)", f"{ref.interleg_rad:.3f}", f"{ref.body_rate_rad_s:.3f}",
+                    "", f"{ref.interleg_rate_rad_s:.3f}"], "dim")], key_width=14)
     s = result.section
     for k in range(len(s.stance_rates)):
         counts = {o: int((result.labels[k] == n).sum()) for n, o in enumerate(OUTCOMES)}
-        b = Table(title=f"section at stance-leg rate {s.stance_rates[k]:.3f} rad/s: "
-                        + ", ".join(f"{o} {c}" for o, c in counts.items() if c)
-                        + f" of {result.labels[k].size} ({int(result.walked[k].sum())} walked)")
-        for col in ("interleg rad", "walks from body rate", "to", "below it", "above it"):
-            b.add_column(col, justify="right")
         rows = boundaries(result, k)
-        for row in rows[::max(1, len(rows) // 10)]:
-            f = (lambda v: "" if v is None else f"{v:.3f}")
-            b.add_row(f"{row['interleg_rad']:.3f}", f(row["body_rate_low"]), f(row["body_rate_high"]),
-                      row["below"] or "", row["above"] or "")
-        console.print(b)
+        f = (lambda v: "" if v is None else f"{v:.3f}")
+        print_fitted(console, args, f"section at stance-leg rate {s.stance_rates[k]:.3f} rad/s: "
+                     + ", ".join(f"{o} {c}" for o, c in counts.items() if c)
+                     + f" of {result.labels[k].size} ({int(result.walked[k].sum())} walked)",
+                     [(col, "right") for col in ("interleg rad", "walks from body rate", "to",
+                                                 "below it", "above it")],
+                     [([f"{row['interleg_rad']:.3f}", f(row["body_rate_low"]), f(row["body_rate_high"]),
+                        row["below"] or "", row["above"] or ""], None)
+                      for row in rows[::max(1, len(rows) // 10)]])
     if uniform is not None:
         first = uniform["first_failure"]
         console.print(f"largest uniform relative error: [bold]{100 * uniform['uniform_error']:.1f} %[/bold] "

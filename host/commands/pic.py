@@ -17,9 +17,10 @@ from rich.table import Table
 
 from maxloop.host import pic_eeprom
 from maxloop.core.errors import UserError
+from maxloop.core.paths import build_dir
 from maxloop.host.output import add_json_option, emit_json, result_console
 
-BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
+BUILD = build_dir() / "pic16f877"
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pic_eeprom.EepromParams))
 
 
@@ -63,7 +64,7 @@ def _report(args: argparse.Namespace) -> int:
     for label, used, budget in rows:
         if used in rep:
             table.add_row(label, str(rep[used]), str(rep[budget]), f"{100 * rep[used] / rep[budget]:.0f} %")
-    result_console(args, width=None).print(table)
+    result_console(args).print(table)
     hex_path = args.build / "maxloop.hex"
     if hex_path.is_file():           # provenance of the image the report is of
         from maxloop.host.provenance import sha256_file
@@ -95,7 +96,7 @@ def _eeprom(args: argparse.Namespace) -> int:
     for name in PARAM_FIELDS:
         table.add_row(name, str(getattr(params, name)))
     table.add_row("bytes", block.hex(" "))
-    result_console(args, width=None).print(table)
+    result_console(args).print(table)
     emit_json(args, {"out": str(args.out), "params": {n: getattr(params, n) for n in PARAM_FIELDS},
                      "bytes": block.hex()})
     return 0
