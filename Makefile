@@ -109,6 +109,8 @@ $(PIL_LIB): host/pil/pil_shim.cc host/pil/pil_shim.h host/pil/build.sh tools/pic
 BLAS_KERNELS := Haswell SkylakeX Zen
 BLAS_STAND_IN := Sandybridge
 BLAS_TESTS   := tests/test_fit.py
+# its tests that go through BLAS: the least-squares units, the identifiability, the recovery
+BLAS_SELECT  := levenberg or not_determined or identifiability or simulated_log_was_made
 
 test: venv lib firmware pil browser
 	$(VPY) -m pytest -n 2 -q
@@ -118,7 +120,7 @@ test: venv lib firmware pil browser
 	    k=$(BLAS_STAND_IN); fi; \
 	  echo "BLAS kernel $$k: $(BLAS_TESTS)"; \
 	  OPENBLAS_CORETYPE=$$k $(VPY) -m pytest -n 2 -q -p no:cacheprovider \
-	    -k "not every_blas_kernel and not error_bars_hold and not telemetry_figures" $(BLAS_TESTS) || exit 1; \
+	    -k "$(BLAS_SELECT)" $(BLAS_TESTS) || exit 1; \
 	done
 
 # headless Chromium for the report page's test (tests/test_report_html.py)
