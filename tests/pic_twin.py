@@ -31,7 +31,7 @@ from maxloop.firmware.pic import (
 
 REPO = Path(__file__).resolve().parents[1]
 HARNESS_DIR = REPO / "build" / "pic-harness"
-HX_INIT_EEPROM, HX_STEP, HX_PARAMS_SET, HX_VALIDATE, HX_RAISE, HX_HOLD = 2, 3, 4, 5, 6, 7
+HX_INIT_EEPROM, HX_STEP, HX_PARAMS_SET, HX_VALIDATE, HX_RAISE, HX_HOLD, HX_TEAR = 2, 3, 4, 5, 6, 7, 8
 HX_PINS, HX_RX_BYTES = 10, 16
 EEPROM_BYTES = 256
 RUN_CHUNK_TCY = 4000
@@ -63,7 +63,7 @@ class PicHarness:
         ram = RamMap(build_dir / "maxloop.map", SOURCE_DIRS + (REPO / "tools" / "pic" / "harness",))
         self.f = {name: ram[name] for name in (
             "hx.cmd", "hx.n", "hx.reps", "hx.inputs", "hx.adc", "hx.pins", "hx.result", "hx.prm",
-            "ho.counts", "ho.valves", "ho.state", "ho.fault", "ho.flags", "ho.inputs", "ho.queued",
+            "hx.tear_enc", "hx.tear_after_low", "ho.torn", "ho.counts", "ho.valves", "ho.state", "ho.fault", "ho.flags", "ho.inputs", "ho.queued",
             "hu.rx", "hu.rx_head", "hu.rx_tail", "hu.rx_dropped",
             "enc.errors", "vlv.switch_ons", "ctl.step_count", "app.tick_ms", "app.fast_div")}
         self.write("hx.cmd", 0)
@@ -228,6 +228,32 @@ class SdccTwin:
         self.calls += 1
         self.compare()
         return v
+
+    def run_pin_torn(self, pin: int, encoder: int, after_low: bool) -> int:
+        """One fast tick on `pin`: on the gcc build before a read of `encoder`'s count (the
+        host has no interrupt), on the SDCC build inside that read, after its high byte's load
+        (or its low byte's), where the board's interrupt can land (docs/firmware.md "The entry
+        points": the retry). The count the read returns must be the count after the tick."""
+        self.host.run_pins(np.array([pin], np.uint8))
+        want = self.host.outputs().encoder_counts[encoder]
+        p = self.pic
+        p.write("hx.inputs", self.host.inputs)
+        p.write("hx.adc", self.host._adc)
+        p.write("hx.pins", int(pin), 0)
+        p.write("hx.tear_enc", encoder)
+        p.write("hx.tear_after_low", int(after_low))
+        p.command(HX_TEAR)
+        self.pic_uart += p.take_rx()
+        if p.read("hx.result") != 0:
+            raise RuntimeError("the harness's encoder read never reached the tear point")
+        got = p.read("ho.torn")
+        got = got - 0x10000 if got & 0x8000 else got
+        self.calls += 1
+        if got != want:
+            self._differs(f"encoder {encoder}'s count read across a fast tick "
+                          f"(after its {'low' if after_low else 'high'} byte)", want, got)
+        self.compare()
+        return got
 
     def hold_uart(self, hold: bool) -> None:
         self.host.hold_uart(hold)

@@ -53,6 +53,27 @@ def test_a_loop_needs_a_bound_and_takes_it():
     assert w.path(0x00, stops=(), back_edges=3) == 3 * 3 + 2 + 2
 
 
+def test_a_path_that_cannot_end_within_its_bounds_is_no_path():
+    # a main loop: the call that finds the tick not due (0x00), a UART pass (0x03-0x04), round
+    # again, and the call that finds it due: one pass to GO (0x05) from the return of the first
+    code = program({
+        0x00: "call 0x0010",       # 2 + 2 (the due check)
+        0x01: "btfsc 0x20, 0x0",   # 1, or 2 when not due
+        0x02: "goto 0x0005",       # 2
+        0x03: "nop",               # 1: the UART's work
+        0x04: "goto 0x0000",       # 2: round the loop
+        0x05: "nop",               # the stop: 1
+        0x10: "return",
+    })
+    w = wcet.Wcet(code, {0x00: "_main", 0x10: "_due"})
+    # not due (2) + pass (1 + 2) + due check (4) + due (1 + 2) + GO (1); a second UART pass
+    # that could reach GO only round the loop again (over its bound) is not a path
+    assert w.path(0x01, stops=(0x05,), back_edges=1) == 2 + 3 + 4 + 3 + 1
+    spin = program({0x00: "nop", 0x01: "goto 0x0000"})     # no way out at all
+    with pytest.raises(wcet.WcetError, match="within its loop bounds"):
+        wcet.Wcet(spin, {0x00: "_spin"}).path(0x00, stops=(), back_edges=2)
+
+
 def test_a_computed_jump_is_refused_but_a_switch_table_is_followed():
     computed = program({0x00: "movwf 0x02", 0x01: "return"})
     with pytest.raises(wcet.WcetError, match="computed jump"):

@@ -103,6 +103,38 @@ if CHILD:
         assert out.encoder_errors[1] == 255
         twin.read_uart()
 
+    def test_child_torn_reads_retry(twin):
+        """The encoders' torn-read retry: on each encoder, a fast tick landing inside a read of
+        its count (after the high byte's load, or the low byte's), on edges that carry into the
+        high byte (255 -> 256), borrow from it (256 -> 255, 0 -> -1) and on one that does not:
+        the read returns the count after the tick, as the gcc build's read after it does."""
+        twin.set_params(twin.default_params)
+        twin.reset()
+        for enc in range(4):
+            pos = 0
+
+            def pins(p: int, enc: int = enc) -> int:
+                return int(GRAY[p % 4]) << (2 * enc)
+
+            def move(to: int) -> int:
+                step = 1 if to > pos else -1
+                seq = [pins(p) for p in range(pos + step, to + step, step)]
+                for k in range(0, len(seq), 10):
+                    twin.run_pins(np.array(seq[k:k + 10], np.uint8))
+                return to
+
+            pos = move(255)
+            for after_low, step, want in ((False, 1, 256), (True, -1, 255), (True, 1, 256),
+                                          (False, 1, 257), (False, -1, 256)):
+                pos += step
+                assert twin.run_pin_torn(pins(pos), enc, after_low) == want
+            pos = move(0)
+            for after_low, step, want in ((False, -1, -1), (True, 1, 0), (True, -1, -1)):
+                pos += step
+                assert twin.run_pin_torn(pins(pos), enc, after_low) == want
+            pos = move(0)
+        twin.read_uart()
+
     def test_child_steps_past_255_and_ticks_past_65535(twin):
         """520 heel strikes (step_count and the wrapping switch-on counters past 255), then the tick
         count past 65535 (the UART held meanwhile, then frames again with the overflow flag)."""
@@ -166,7 +198,25 @@ def test_sdcc_and_gcc_builds_agree_on_every_output_and_frame(workdir):
     _build(workdir / "harness")
     proc = _child(workdir / "harness", "-k", "child")
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
-    assert "5 passed" in proc.stdout, proc.stdout[-2000:]
+    assert "6 passed" in proc.stdout, proc.stdout[-2000:]
+
+
+@pytest.mark.skipif(CHILD, reason="the parent's test")
+def test_a_read_without_its_retry_is_caught(workdir):
+    """Negative control for the torn-read test: the harness built with an encoder_count that
+    does not retry (one attempt) returns a torn count when the tick lands after the high byte's
+    load on a carry: the child says so."""
+    src = (REPO / "firmware" / "src" / "encoder.c").read_text()
+    needle = "    } while (h != enc.hi[i])"
+    assert needle in src
+    override = workdir / "no-retry-src"
+    override.mkdir(exist_ok=True)
+    (override / "encoder.c").write_text(src.replace(needle, "    } while (0)"))
+    _build(workdir / "no-retry", override)
+    proc = _child(workdir / "no-retry", "-k", "torn_reads")
+    assert proc.returncode == 1, (proc.stdout + proc.stderr)[-3000:]
+    assert "TwinDiffers" in proc.stdout and "read across a fast tick" in proc.stdout, \
+        proc.stdout[-3000:]
 
 
 @pytest.mark.skipif(CHILD, reason="the parent's test")

@@ -187,20 +187,52 @@ def _stress(pic, ms: int, every: int) -> dict:
 
 def test_the_isr_bound_holds_at_one_edge_per_tick_and_the_rated_speed_fits(pic, walks):
     """A stress walk of the board (launched, frames going out): at one edge per fast tick on
-    all four encoders, every one a carry or borrow, the ISR stays within its path bound, and
-    (as resources.json's response time says: about 9000 cycles) ticks overrun and are counted;
-    at the rated speed (one edge per RATED_EDGES_EVERY fast ticks) no tick overruns and every
-    response fits its millisecond."""
+    all four encoders, every one a carry or borrow, the ISR stays within its path bound and
+    every response within resources.json's response time at that speed (about 6300 cycles,
+    over the millisecond: a tick with a strike's work would overrun; the stress run's ticks
+    have none and may fit); at the rated speed (one edge per RATED_EDGES_EVERY fast ticks) no
+    tick overruns and every response fits its millisecond."""
     from maxloop.firmware.pic import build_bounds
     rep = json.loads((ROOT / "build" / "pic16f877" / "resources.json").read_text())
     fast = _stress(pic, 400, 1)
     assert fast["isr"]["worst"] <= build_bounds()["isr"]
     assert fast["isr"]["worst"] >= rep["isr_cycles_worst_classes"] - 5      # the worst class met
-    assert fast["overruns"] > 0
+    assert fast["response"]["worst"] <= rep["control_response_cycles"]["1"]["observed_work"]
     rated = _stress(pic, 400, rep["rated_edges_every_fast_ticks"])
     assert rated["overruns"] == 0
     assert rated["response"]["worst"] <= rep["control_response_cycles"][
         str(rep["rated_edges_every_fast_ticks"])]["observed_work"] <= 5000
+    pic.set_params(pic.default_params)
+    pic.reset()
+
+
+def test_every_pin_byte_is_sampled_from_the_first_period_after_a_reset(pic, walks):
+    """Encoders already turning at a reset (a brown-out mid-step): from the first 1 ms period
+    on, the PIC's counts and missed-edge counters at each period's end are the host build's,
+    at 0.3, 1 and 1.5 edges per fast tick (the last misses edges). The shim once timed a
+    period's pin bytes 2..9 from the period's end, so the first 8 periods after a reset were
+    fed stale bytes (seen as 6 counts and 3 errors more on the collapsing knee after
+    `--inject brownout`)."""
+    import ctypes as C
+    host = Firmware()
+    gray = np.array([0, 1, 3, 2], np.uint8)
+    for per_tick in (0.3, 1.0, 1.5):
+        got = []
+        for fw in (host, pic):
+            fw.set_params(fw.default_params)
+            fw.reset()
+            seen = []
+            for t in range(12):
+                pos = (per_tick * (10 * t + np.arange(10))).astype(int)
+                byte = gray[pos % 4]
+                pins = byte | (gray[(pos + 1) % 4] << 2) | (gray[(-pos) % 4] << 4) | (byte << 6)
+                buf = (C.c_uint8 * 10).from_buffer_copy(pins.astype(np.uint8).tobytes())
+                fw.step_pins_raw(buf, 10, 1, 512)
+                out = fw.outputs()
+                seen.append((tuple(out.encoder_counts), tuple(out.encoder_errors)))
+            got.append(seen)
+        assert got[1] == got[0], per_tick
+        assert got[0][-1][0][0] != 0
     pic.set_params(pic.default_params)
     pic.reset()
 

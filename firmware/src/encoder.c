@@ -75,8 +75,20 @@ void encoder_fast_tick(uint8_t pins)
 #define READ_COUNT(i)                   \
     do {                                \
         h = enc.hi[i];                  \
+        BETWEEN_READS(i, 0u);           \
         l = enc.lo[i];                  \
+        BETWEEN_READS(i, 1u);           \
     } while (h != enc.hi[i])
+
+/* Where the board's fast-tick interrupt can land inside a read. Nothing in the firmware; the
+ * differential harness's build (tools/pic/harness/harness.c) defines ENCODER_TEAR_HOOK to
+ * run a fast tick there, so tests/test_pic_differential.py compares the retry SDCC built. */
+#ifdef ENCODER_TEAR_HOOK
+void ENCODER_TEAR_HOOK(uint8_t i, uint8_t after_low);
+#define BETWEEN_READS(i, after_low) ENCODER_TEAR_HOOK((i), (after_low))
+#else
+#define BETWEEN_READS(i, after_low) ((void)0)
+#endif
 
 int16_t encoder_count(uint8_t i)
 {

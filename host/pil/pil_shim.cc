@@ -211,6 +211,7 @@ struct Pil {
   uint32_t tick_tcy = 500;
   uint32_t period_tcy = 5000;
   guint64 period_start = 0;
+  guint64 feed_start = 0;   // the start of the period whose pin bytes the feeder puts on
   uint8_t pin_byte = 0;
   // profiling
   bool profiling = false;
@@ -301,8 +302,11 @@ void PinFeeder::callback() {
   if (pil.next_pin >= pil.n_pins) return;   // a stale break (gpsim may keep one over a reset)
   set_pin_byte(pil.pins[pil.next_pin]);
   pil.next_pin++;
+  // From the period's start, not from pil.period_start (by now the period's end): timed from
+  // the end, byte k > 1 fell into a later period, so for the first 8 periods after a reset
+  // the interrupts sampled stale bytes (docs/pic.md "Processor in the loop").
   if (pil.next_pin < pil.n_pins)
-    get_cycles().set_break(pil.period_start + (guint64)pil.next_pin * pil.tick_tcy, this);
+    get_cycles().set_break(pil.feed_start + (guint64)pil.next_pin * pil.tick_tcy, this);
 }
 
 // The USART is off, or its transmit shift register and TXREG are both empty.
@@ -554,6 +558,7 @@ uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_
   std::memcpy(pil.pins, pins, n);
   pil.n_pins = n;
   pil.tick_tcy = n ? period_tcy / n : period_tcy;
+  pil.feed_start = start;
   if (n) {
     set_pin_byte(pins[0]);
     pil.next_pin = 1;

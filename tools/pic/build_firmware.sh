@@ -35,6 +35,8 @@ SOURCES=(firmware/src/*.c firmware/bsp/pic16f877/*.c)
 # board's place: the application driven call by call through RAM; tests/test_pic_differential.py)
 if [ "${MAXLOOP_PIC_HARNESS:-}" = 1 ]; then
   SOURCES=(firmware/src/*.c firmware/bsp/pic16f877/{eeprom,sfr,startup}.c tools/pic/harness/harness.c)
+  # the harness runs a fast tick inside an encoder read where the board's interrupt could
+  DEFINES="$DEFINES -DENCODER_TEAR_HOOK=hx_tear"
 fi
 # MAXLOOP_PIC_SRC_OVERRIDE=DIR (test images only): a file of DIR compiles in place of the
 # firmware/src file of its name (tests/test_pic_differential.py: a change only SDCC sees)
@@ -49,7 +51,11 @@ for src in "${SOURCES[@]}"; do
   name=$(basename "$src" .c)
   case $src in firmware/bsp/*) name=bsp_$name ;; tools/*) name=hx_$name ;; esac
   # shellcheck disable=SC2086  # DEFINES is a list of -D options
-  if ! SDCC_PIC14_SPLIT_LOCALS=1 "$SDCC" -mpic14 -p16f877 --std-c99 --no-warn-non-free $DEFINES \
+  # Each module's temporaries in one section (SDCC_PIC14_SPLIT_LOCALS unset, whatever the
+  # caller's environment says): SDCC then knows they share a bank and drops the BANKSEL between
+  # them; split into a section each, every temporary access paid a 2-cycle BANKSEL (docs/pic.md
+  # "Bounds": 1405 words and 596 cycles of the worst tick's work).
+  if ! env -u SDCC_PIC14_SPLIT_LOCALS "$SDCC" -mpic14 -p16f877 --std-c99 --no-warn-non-free $DEFINES \
         -Ifirmware/src -Ifirmware/bsp/pic16f877 -Itools/pic/harness -c "$src" -o "$OBJ/$name.o" >"$OBJ/$name.log" 2>&1; then
     cat "$OBJ/$name.log" >&2
     echo "maxloop: SDCC (pic14) could not compile $src (messages above)" >&2

@@ -635,9 +635,9 @@ VECTOR_TCY = 2      # the hardware's jump to 0x0004 after the interrupted instru
 # quadrature, docs/firmware.md "Timing"; 15 = the walk's joints).
 SPEEDS_EVERY = (1, 2, 3, 4, 6, 8, 15, 1_000_000)
 # The fastest of SPEEDS_EVERY the present image meets with its observed work (the build fails
-# when it no longer does; docs/pic.md "Bounds"): one edge per 15 fast ticks on all four at
-# once, 667 counts/s = 2.1 rad/s per joint. At one per 8 it takes 5293 of 5000.
-RATED_EDGES_EVERY = 15
+# when it no longer does; docs/pic.md "Bounds"): one edge per 2 fast ticks on all four at
+# once, 5000 counts/s, the decoder's rating. At one per tick it takes 6313 of 5000.
+RATED_EDGES_EVERY = 2
 
 
 def response_time(work: int, isr: int, period: int, limit: int = 100_000) -> int:

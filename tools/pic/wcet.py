@@ -38,7 +38,7 @@ _FD = {"addwf", "andwf", "comf", "decf", "decfsz", "incf", "incfsz", "iorwf", "m
 
 # Back edges a call of the function may take, with why (the module text above).
 LOOP_BOUNDS = {"_encoder_count": 1, "_gyro_take_mean_x16": 4,
-               "_test_burn": 120}   # board.c's test image only: its 120 passes
+               "_test_burn": 160}   # board.c's test image only: its 160 passes
 
 
 class WcetError(Exception):
@@ -170,7 +170,10 @@ class Wcet:
         memo: dict[tuple[int, int], int] = {}
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
 
-        def longest(a: int, used: int, first: bool = False) -> int:
+        def longest(a: int, used: int, first: bool = False) -> int | None:
+            """None: no way on from here ends (every one needs a back edge past its bound),
+            so no run takes it; such a prefix is not a path (it would count a pass of a loop
+            more than its bound allows, e.g. a second main-loop pass before the tick)."""
             key = (a, used)
             if not first and key in memo:
                 return memo[key]
@@ -179,18 +182,26 @@ class Wcet:
                 memo[key] = own + (2 if self.code[a][0] in _TWO else 1)
                 return memo[key]
             succ = self._succ(a)
-            best = 2 if not succ else 0       # RETURN, RETLW, RETFIE: two cycles
+            best = 2 if not succ else None    # RETURN, RETLW, RETFIE: two cycles
             for s, c in succ:
                 if (a, s) in back:
-                    if used + 1 <= bound[a]:
-                        best = max(best, c + longest(s, used + 1))
+                    if used + 1 > bound[a]:
+                        continue
+                    rest = longest(s, used + 1)
                 else:
-                    best = max(best, c + longest(s, used))
+                    rest = longest(s, used)
+                if rest is not None and (best is None or c + rest > best):
+                    best = c + rest
+            total = None if best is None else own + best
             if not first:
-                memo[key] = own + best
-            return own + best
+                memo[key] = total
+            return total
 
-        return longest(start, 0, first=True)
+        total = longest(start, 0, first=True)
+        if total is None:
+            raise WcetError(f"no path from 0x{start:04x} in {self.name_of(start)} ends within "
+                            "its loop bounds")
+        return total
 
     def _back_edges(self, start: int, stops: tuple[int, ...]) -> set[tuple[int, int]]:
         back: set[tuple[int, int]] = set()

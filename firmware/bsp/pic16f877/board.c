@@ -103,7 +103,7 @@ static void test_burn(void)
     volatile uint16_t n;
     if (app_tick_ms() != (uint32_t)ML_TEST_OVERRUN_AT_MS)
         return;
-    for (n = 0u; n < 120u; n++) {
+    for (n = 0u; n < 160u; n++) {
     }
 }
 #endif

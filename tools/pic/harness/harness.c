@@ -34,7 +34,12 @@ enum {
     HX_PARAMS_SET = 4u,      /* result = params_set(&prm) */
     HX_VALIDATE = 5u,        /* result = params_validate(&prm) */
     HX_RAISE = 6u,           /* telemetry_raise(result) */
-    HX_HOLD = 7u             /* the UART held (result != 0) or not */
+    HX_HOLD = 7u,            /* the UART held (result != 0) or not */
+    HX_TEAR = 8u             /* one fast tick on pins[0], run inside encoder_count(tear_enc)
+                                after its high byte's read (tear_after_low 0) or its low
+                                byte's (1), as the board's interrupt can; then the rest of
+                                HX_STEP's tick. ho.torn = the count that read returned,
+                                result = 1 if the tick did not run there */
 };
 
 static struct {
@@ -45,6 +50,9 @@ static struct {
     uint16_t adc;
     uint8_t pins[HX_PINS];
     uint8_t result;
+    uint8_t tear_enc;
+    uint8_t tear_after_low;
+    uint8_t tear_armed;
     params_t prm;
 } hx;
 
@@ -56,6 +64,7 @@ static struct {
     uint8_t flags;
     uint8_t inputs;
     uint8_t queued;
+    int16_t torn;
 } ho;
 
 static struct {
@@ -104,6 +113,7 @@ static void uart_tick(void)
 
 static void init(const params_t *stored)
 {
+    hx.tear_armed = 0u;
     hu.tx_hold = 0u;
     hu.tx_busy = 0u;
     hu.tx_units = 0u;
@@ -125,6 +135,27 @@ static void step(void)
             uart_tick();
         }
     }
+}
+
+/* encoder.c's ENCODER_TEAR_HOOK (this build's -D): HX_TEAR's fast tick, once, at the point
+ * asked for */
+void hx_tear(uint8_t i, uint8_t after_low)
+{
+    if (hx.tear_armed == 0u || i != hx.tear_enc || after_low != hx.tear_after_low)
+        return;
+    hx.tear_armed = 0u;
+    app_fast_tick(hx.pins[0]);
+}
+
+static void tear(void)
+{
+    hx.tear_armed = 1u;
+    ho.torn = encoder_count(hx.tear_enc);
+    hx.result = hx.tear_armed;
+    hx.tear_armed = 0u;
+    while (app_control_due())       /* the rest of step()'s fast tick */
+        app_control_tick(hx.inputs, hx.adc);
+    uart_tick();
 }
 
 static void snapshot(void)
@@ -165,6 +196,9 @@ void main(void)
             break;
         case HX_HOLD:
             hu.tx_hold = hx.result;
+            break;
+        case HX_TEAR:
+            tear();
             break;
         default:
             continue;
