@@ -12,6 +12,7 @@ import json
 import math
 import signal
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,29 +23,30 @@ from rich.table import Table
 from maxloop.core.errors import UserError
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
-from maxloop.host.output import add_json_option
-from maxloop.host.study_options import add_spread_options, spread_off
+from maxloop.host.output import add_format_options, add_json_option, print_fitted, print_table
+from maxloop.host.study_options import (DEFAULT_WALK_SECONDS, add_spread_options, add_walk_length_options,
+                                        check_require_names, spread_off, walk_length)
 from maxloop.sim.loop.faults import parse_fault
 
 if TYPE_CHECKING:
     from maxloop.sim.loop.cosim import Cosim
     from maxloop.sim.plant.floor import Floor
 
-DEFAULT_SECONDS = 60.0
+DEFAULT_SECONDS = DEFAULT_WALK_SECONDS      # host/study_options.py: the same on every command
 DEFAULT_READER_TIMEOUT_S = 120.0
 RUNS_DIR = Path("runs")
 # --until-empty: a full canister lasts about 34 minutes of walking (docs/gas.md); the walk is
 # bounded all the same, at four hours of simulated time
 UNTIL_EMPTY_LIMIT_S = 4 * 3600.0
+# --seconds inf --realtime: until Ctrl-C, bounded by the loop's step counter (2**31 steps of
+# 1 ms are 24.8 days)
+UNTIL_CTRL_C_S = 20 * 24 * 3600.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("sim", help="walk the simulated robot in closed loop and report",
                               description=__doc__)
-    p.add_argument("--steps", type=int, default=None, metavar="N",
-                   help="stop after N complete steps (default: walk for --seconds)")
-    p.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help=f"simulated time limit (default {DEFAULT_SECONDS:g} s, or enough for --steps)")
+    add_walk_length_options(p, inf=True)
     p.add_argument("--until-empty", action="store_true",
                    help="walk until the canister can no longer hold the walk (the walker falls or "
                         f"stops as the supply pressure sinks; at most {UNTIL_EMPTY_LIMIT_S / 3600:g} h "
@@ -70,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
                    help="also write summary.json here (the same as --json PATH)")
     add_json_option(p, "summary.json (with its gate section)")
+    add_format_options(p)
     add_gate_options(p)
     add_firmware_options(p)
     p.add_argument("--no-plots", action="store_true",
@@ -87,8 +90,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reader-timeout", type=float, default=DEFAULT_READER_TIMEOUT_S, metavar="S",
                    help="with --serve-pty: how long to wait for a reader (default 120 s)")
     p.add_argument("--udp", default=None, metavar="HOST:PORT",
-                   help="send every telemetry frame, decoded, as JSON to this UDP address "
-                        "(PlotJuggler's UDP server; docs/export.md)")
+                   help="send every telemetry frame, decoded, with the plant's truth beside it, as "
+                        "JSON to this UDP address (PlotJuggler's UDP server; docs/live.md)")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="serve the walk over Foxglove's WebSocket protocol on 127.0.0.1:PORT "
+                        "(default 8765; 0: any free port): telemetry, truth, events and the robot in "
+                        "3D; with --realtime, watched as it walks (docs/live.md)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the walk to the wall clock: the telemetry on --serve-pty, --udp and "
+                        "--foxglove comes at the robot's rate (docs/live.md)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="with --realtime: X times real time (default 1)")
     p.set_defaults(func=run)
 
 
@@ -100,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.host.output import result_console, status_console
     from maxloop.host.fwrev import choose_firmware
 
-    console, status = result_console(args, width=None), status_console(width=None)
+    console, status = result_console(args), status_console(args=args)
     check_walk_options(args)
     params = load_params(args.params)
     loop = load_loop_config(args.params).without_spread(spread_off(args))
@@ -110,14 +122,12 @@ def run(args: argparse.Namespace) -> int:
                         "drop --seconds/--steps, or drop --until-empty")
     if args.until_empty:
         max_s = UNTIL_EMPTY_LIMIT_S
-    elif args.seconds is not None:
-        max_s = args.seconds
-    elif args.steps is not None:
-        # room for the steps at half the reference frequency, plus the launch
-        max_s = 10.0 + 2.0 * args.steps / params.gait.step_frequency_hz
     else:
-        max_s = DEFAULT_SECONDS
+        max_s, _ = walk_length(args, params.gait.step_frequency_hz, allow_inf=args.realtime)
+        if math.isinf(max_s):
+            max_s = UNTIL_CTRL_C_S
     requirements = parse_gate_options(args)
+    check_require_names(requirements, summary_names(params, loop, args), "summary.json")
     floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
     faults = tuple(parse_fault(spec) for spec in args.inject)
     choice = choose_firmware(args, log=status.print)
@@ -125,14 +135,17 @@ def run(args: argparse.Namespace) -> int:
     if args.target == "both":
         if args.serve_pty:
             raise UserError("--serve-pty serves one firmware's telemetry", "give --target host or pic")
-        if args.summary_json is not None or getattr(args, "json", None) is not None:
-            raise UserError("--summary-json/--json take one walk's summary",
-                            "give --target host or pic, or read DIR/host/summary.json and "
-                            "DIR/pic/summary.json of --target both")
+        if args.summary_json is not None:
+            raise UserError("--summary-json takes one walk's summary",
+                            "give --json PATH or --json - (both walks' summaries and their "
+                            "comparison), or read DIR/host/summary.json and DIR/pic/summary.json")
         runs = {t: walk(args, t, params, loop, floor, max_s, out_dir / t, faults, requirements,
                         choice, console, status) for t in ("host", "pic")}
-        report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console)
+        cmp = report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console)
         codes = [gate_exit(r[2], r[3], status) for r in runs.values()]
+        from maxloop.host.output import emit_json
+        # --json with --target both: {"host": summary, "pic": summary, "compare": compare.json}
+        emit_json(args, {"host": runs["host"][1], "pic": runs["pic"][1], "compare": cmp})
         return max(codes)
     result, summary, gate, gate_error = walk(args, args.target, params, loop, floor, max_s, out_dir,
                                              faults, requirements, choice, console, status)
@@ -146,9 +159,10 @@ def gate_exit(gate, gate_error, status: Console) -> int:
     """The run's exit code from its gate (docs/gate.md); an unknown --require name is raised
     once the run is written."""
     from maxloop.host.gate import EXIT_PASSED, describe
+    from maxloop.host.output import verdict_console
     if gate_error is not None:
         raise gate_error
-    status.print(describe(gate))
+    verdict_console().print(describe(gate))
     return gate.exit_code if gate is not None else EXIT_PASSED
 
 
@@ -167,6 +181,19 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
     udp = udp_observer(args)           # before the pty: a bad address fails at once
     observers = make_observers(args, params, status) + ([udp] if udp else [])
+    if args.foxglove is not None:
+        from maxloop.host.foxglove_live import FoxgloveLive
+        live = FoxgloveLive(args.foxglove, params)
+        observers.append(live)
+        # plain print, as the pty's path: a script reads the address from this line
+        print(f"foxglove: {live.url}", flush=True,
+              file=sys.stderr if getattr(args, "json", None) == "-" else sys.stdout)
+        status.print("in Foxglove: Open connection -> Foxglove WebSocket, that address; layout "
+                     "docs/foxglove-layout.json" + ("" if args.realtime else
+                                                    " (without --realtime the walk is over in a moment)"))
+    if args.realtime:
+        from maxloop.host.realtime import Pacer
+        observers.insert(0, Pacer(args.speed))    # first: the others send once it has slept
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults)
@@ -176,7 +203,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         with Progress(TextColumn(f"[bold]walking ({target})[/bold]"), BarColumn(),
                       TextColumn("{task.fields[t]:6.1f} s simulated, {task.fields[steps]} steps"),
                       TimeElapsedColumn(), console=status, transient=False) as bar:
-            total = float(args.steps) if args.steps is not None else max_s
+            total = float(args.steps) if args.steps is not None else (
+                None if max_s == UNTIL_CTRL_C_S else max_s)          # --seconds inf: no end to show
             task = bar.add_task("walk", total=total, t=0.0, steps=0)
 
             ctrl_c = CtrlC()
@@ -184,8 +212,9 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             def progress(t_s: float, steps: int) -> None:
                 ctrl_c.check()
                 done = steps if args.steps is not None else t_s
-                bar.update(task, completed=min(done, total), t=t_s, steps=steps)
+                bar.update(task, completed=done if total is None else min(done, total), t=t_s, steps=steps)
 
+            started_utc = datetime.now(timezone.utc).isoformat()      # the MCAP's clock
             try:
                 with ctrl_c:
                     result = cosim.run(max_time_s=max_s, max_steps=args.steps, progress=progress)
@@ -193,6 +222,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                 keep_interrupted(cosim, out_dir, status)
                 raise
         result.meta["target"] = target
+        result.meta["started_utc"] = started_utc      # wall clock at simulated time 0 (docs/export.md)
         extra: list[dict] = [{"target": target, "calibrated": {
             name: {"value": value, "fitted_to": why}
             for name, (value, why) in calibrated_figures(params).items()}}]
@@ -209,14 +239,14 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         rows = energy_table_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
-        console.print(gait_table(summary, params, extra_rows=rows))
+        print_table(console, gait_table(summary, params, extra_rows=rows), args)
         if calibrated := calibrated_lines(params):
             console.print(f"calibrated, not the study's figures ({params.source}, [calibrated]):\n"
                           + "\n".join(calibrated), highlight=False, markup=False)
         if timing is not None:
-            console.print(timing_table(timing, summary["pic_timing"]))
+            print_fitted(console, args, *timing_table(timing, summary["pic_timing"]))
         if faults:
-            console.print(fault_table(summary["faults"], summary))
+            print_fitted(console, args, *fault_table(summary["faults"], summary), key_width=20)
         if args.until_empty:
             u = summary["until_empty"]
             def minutes(value) -> str:
@@ -274,6 +304,37 @@ def parse_gate_options(args: argparse.Namespace) -> list:
     return parse_requirements(getattr(args, "require", []))
 
 
+DRY_WALK_S = 0.3      # the walk whose summary names the keys a --require may name (~0.2 s)
+
+
+def summary_names(params, loop, args: argparse.Namespace) -> list[str]:
+    """The keys of summary.json a --require may name, known before the walk: those of the
+    summary of a short walk with the same sections (the gas account, the dissipation's),
+    and by name the sections only the real walk writes (until_empty, pic_timing)."""
+    if not getattr(args, "require", None):
+        return []
+    from maxloop.host.gate import known_names
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.report import build_summary
+    from maxloop.sim.plant.energy import GasObserver
+
+    observers: list = [GasObserver()]
+    if getattr(args, "dissipation", False):
+        from maxloop.sim.studies.dissipation import DissipationObserver
+        observers.append(DissipationObserver())
+    summary = build_summary(Cosim(params, loop, observers=observers).run(max_time_s=DRY_WALK_S))
+    names = known_names(summary)
+    if getattr(args, "until_empty", False):
+        names += [f"until_empty.{k}" for k in ("walked_min", "supply_end_mpa",
+                                               "predicted_full_canister_life_min")]
+    if getattr(args, "target", "host") != "host":
+        names += [f"pic_timing.{m}.{k}" for m in ("isr", "control_tick", "busy_per_period", "response")
+                  for k in ("count", "mean_cycles", "p50_cycles", "p99_cycles", "p999_cycles",
+                            "worst_cycles", "budget_cycles", "bound_cycles", "headroom_cycles")]
+        names.append("pic_timing.overruns")
+    return names
+
+
 def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
@@ -311,20 +372,21 @@ def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: d
     return written
 
 
-MAX_STEPS = 100_000            # ~28 h of walking; a canister lasts ~2150 steps
-MAX_SECONDS = 24 * 3600.0
-
-
 def check_walk_options(args: argparse.Namespace) -> None:
     """Refuse option values no walk can have, before anything runs."""
-    if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
-        raise UserError(f"--steps {args.steps} is not a number of steps a walk can take",
-                        f"give --steps from 1 to {MAX_STEPS}")
-    if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
-        raise UserError(f"--seconds {args.seconds} is not a duration",
-                        f"give --seconds above 0, at most {MAX_SECONDS:g}")
+    walk_length(args, 1.0, allow_inf=True)       # a bad --steps/--seconds fails first
+    if args.seconds is not None and math.isinf(args.seconds) and args.until_empty:
+        raise UserError("--until-empty walks until the gas runs out", "drop --seconds inf")
     if args.seed < 0:
         raise UserError(f"--seed {args.seed} is negative", "give a seed of 0 or more")
+    if args.speed != 1.0 and not args.realtime:
+        raise UserError("--speed goes with --realtime", "add --realtime, or drop --speed")
+    if args.realtime:
+        from maxloop.host.realtime import check_speed
+        check_speed(args.speed)
+    if args.seconds is not None and math.isinf(args.seconds) and args.steps is None and not args.realtime:
+        raise UserError("--seconds inf walks until Ctrl-C: only paced to the wall clock",
+                        "add --realtime, or give a finite --seconds")
     if not args.serve_pty and (args.fast or args.reader_timeout != DEFAULT_READER_TIMEOUT_S):
         raise UserError("--fast and --reader-timeout go with --serve-pty", "add --serve-pty, or drop them")
     if not (math.isfinite(args.reader_timeout) and 0 < args.reader_timeout <= 24 * 3600):
@@ -367,21 +429,14 @@ def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
                   f"and the truth trace in {out_dir}/truth.parts/ (`maxloop replay {out_dir}` reads it)")
 
 
-def fault_table(report: list[dict], summary: dict) -> Table:
-    """What was injected, whether and how fast the firmware noticed, how the walk ended."""
-    t = Table(title="injected faults")
-    for col in ("fault", "at", "detected", "after", "fault code", "firmware at the end", "valves"):
-        t.add_column(col)
-    for r in report:
-        t.add_row(r["fault"], f"{r['at_s']:g} s" if r["injected"] else "never (walk ended before)",
-                  "yes" if r["detected"] else "no",
-                  "-" if r["time_to_detect_s"] is None else f"{r['time_to_detect_s']:.3f} s",
-                  r["fault_code"] or "-", f"{r['firmware_state_end']} / {r['firmware_fault_end']}",
-                  "all off (safe)" if r["safe_state_end"] else f"0x{r['valves_end']:x}")
-    ended = (f"fell ({summary['fall_kind']}) at {summary['fall_time_s']:.2f} s" if summary.get("fell")
-             else f"walked on: {summary.get('steps')} steps")
-    t.caption = "the walk " + ended
-    return t
+def fault_table(report: list[dict], summary: dict) -> tuple[str, list, list, int, str]:
+    """What was injected, whether and how fast the firmware noticed, how the walk ended: a row
+    per figure, a column per fault ((title, headers, rows, keys, caption) for host/output.py
+    print_fitted; many faults split into parts that fit; rows: host/fault_rows.py)."""
+    from maxloop.host.fault_rows import fault_rows, how_it_ended
+    rows = [([label] + values, None) for label, values in fault_rows(report)]
+    headers = [("", "left")] + [(r["fault"].replace(",", ", "), "left") for r in report]
+    return "injected faults", headers, rows, 1, how_it_ended(summary)
 
 
 def until_empty_section(summary: dict) -> dict:
@@ -494,16 +549,16 @@ def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
     return out
 
 
-def timing_table(timing: dict, summary: dict) -> "Table":
+def timing_table(timing: dict, summary: dict) -> tuple[str, list, list]:
     """Cycles of the PIC under the walk: distribution, worst, the build's bound, headroom
-    against the budget (the control tick's: its response-time margin)."""
-    from rich.table import Table
-
-    t = Table(title="PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
-                    f"histograms in pic_timing.json); {summary['overruns']} overruns")
-    for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "bound",
-                "budget", "headroom"):
-        t.add_column(col, justify="right")
+    against the budget (the control tick's: its response-time margin); (title, headers, rows)
+    for host/output.py print_fitted."""
+    title = ("PIC16F877 cycles under the walk (gpsim, every interrupt and control tick; "
+             f"histograms in pic_timing.json); {summary['overruns']} overruns")
+    headers = [(col, "left" if col == "measure" else "right")
+               for col in ("measure", "count", "mean", "median", "99 %", "99.9 %", "worst", "bound",
+                           "budget", "headroom")]
+    rows = []
     for name, label in (("isr", "interrupt"), ("control_tick", "control tick (GO to PORTC)"),
                         ("busy_per_period", "busy per 1 ms"),
                         ("response", "control tick response")):
@@ -511,11 +566,11 @@ def timing_table(timing: dict, summary: dict) -> "Table":
             continue
         s = summary[name]
         bound = s.get("bound_cycles")
-        t.add_row(label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
-                  str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
-                  "-" if bound is None else str(bound),
-                  str(s["budget_cycles"]), str(s["headroom_cycles"]))
-    return t
+        rows.append(([label, str(s["count"]), str(s["mean_cycles"]), str(s["p50_cycles"]),
+                      str(s["p99_cycles"]), str(s["p999_cycles"]), str(s["worst_cycles"]),
+                      "-" if bound is None else str(bound),
+                      str(s["budget_cycles"]), str(s["headroom_cycles"])], None))
+    return title, headers, rows
 
 
 def overrun_check(summary: dict):
@@ -527,7 +582,7 @@ def overrun_check(summary: dict):
                  f"control tick overran its millisecond {n} times" if n else "")
 
 
-def report_both(runs: dict, out_dir: Path, console: Console) -> None:
+def report_both(runs: dict, out_dir: Path, console: Console) -> dict:
     """The host and PIC walks side by side: valve events, gait figures, telemetry fields;
     writes compare.json."""
     from rich.table import Table
@@ -570,3 +625,4 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
     console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")
+    return cmp
