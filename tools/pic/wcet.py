@@ -12,7 +12,9 @@ every run of that code whatever its data, provided
   range check, then one GOTO per case), each of whose GOTOs is a way on;
 - every loop is bounded: a back edge of the depth-first search of a function's code may be
   taken at most LOOP_BOUNDS[function] times per call, and a loop in a function without a
-  bound fails the analysis. The one loop the tick paths meet is encoder_count's torn-read
+  bound fails the analysis. A way that could go on only over a back edge already taken as
+  often as its bound allows ends no path, so it is not counted (it would be one pass more
+  than the bound). The one loop the tick paths meet is encoder_count's torn-read
   retry (docs/firmware.md "The entry points"): it retries only when an interrupt moved the
   high byte between its reads; an attempt is a few dozen cycles and interrupts start 500
   cycles apart, so one call retries at most once. The other is gyro_take_mean_x16's
