@@ -118,6 +118,7 @@ def test_the_images_bounds_hold_against_its_observed_maxima():
     for key in ("control_tick_own_cycles_worst", "walking_control_tick_own_cycles_worst"):
         assert rep[key] <= rep["control_tick_cycles_bound"]
     resp = rep["control_response_cycles"]
-    assert resp[str(rep["rated_edges_every_fast_ticks"])]["observed_work"] <= rep["control_tick_cycles"]
+    # the rated speed is one the BOUND meets (the build's budget check), not only the observed work
+    assert resp[str(rep["rated_edges_every_fast_ticks"])]["bound"] <= rep["control_tick_cycles"]
     for r in resp.values():
         assert r["observed_work"] <= r["bound"]

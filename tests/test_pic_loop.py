@@ -201,7 +201,7 @@ def test_the_isr_bound_holds_at_one_edge_per_tick_and_the_rated_speed_fits(pic, 
     rated = _stress(pic, 400, rep["rated_edges_every_fast_ticks"])
     assert rated["overruns"] == 0
     assert rated["response"]["worst"] <= rep["control_response_cycles"][
-        str(rep["rated_edges_every_fast_ticks"])]["observed_work"] <= 5000
+        str(rep["rated_edges_every_fast_ticks"])]["bound"] <= 5000
     pic.set_params(pic.default_params)
     pic.reset()
 

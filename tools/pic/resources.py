@@ -634,10 +634,11 @@ VECTOR_TCY = 2      # the hardware's jump to 0x0004 after the interrupted instru
 # the four encoders (1 = 10000 counts/s, the decoder's limit; 2 = 5000, its rating with real
 # quadrature, docs/firmware.md "Timing"; 15 = the walk's joints).
 SPEEDS_EVERY = (1, 2, 3, 4, 6, 8, 15, 1_000_000)
-# The fastest of SPEEDS_EVERY the present image meets with its observed work (the build fails
-# when it no longer does; docs/pic.md "Bounds"): one edge per 2 fast ticks on all four at
-# once, 5000 counts/s, the decoder's rating. At one per tick it takes 6313 of 5000.
-RATED_EDGES_EVERY = 2
+# The fastest of SPEEDS_EVERY whose response-time BOUND the present image meets (the build
+# fails when it no longer does; docs/pic.md "Bounds"): one edge per 4 fast ticks on all four
+# at once, 2500 counts/s (bound 4882 of 5000). At the decoder's rating, one per 2 (5000
+# counts/s), the observed work fits (4686) but the path bound does not (5475): not claimed.
+RATED_EDGES_EVERY = 4
 
 
 def response_time(work: int, isr: int, period: int, limit: int = 100_000) -> int:
@@ -865,11 +866,11 @@ def main() -> None:
         rated = resp[str(RATED_EDGES_EVERY)]
         full = resp["1"]
         rows.append(("control tick response",
-                     f"{rated['observed_work']} cycles at one edge per {RATED_EDGES_EVERY} fast ticks on all four "
-                     f"(work {report['control_work_cycles_observed']} observed; path bound "
-                     f"{report['control_work_cycles_bound']} gives {rated['bound']}; at one edge per tick "
-                     f"{full['observed_work']}, bound {full['bound']})",
-                     f"{control_tcy}", rated["observed_work"] <= control_tcy))
+                     f"bound {rated['bound']} cycles (observed {rated['observed_work']}) at one edge per "
+                     f"{RATED_EDGES_EVERY} fast ticks on all four (work: path bound "
+                     f"{report['control_work_cycles_bound']}, observed {report['control_work_cycles_observed']}; "
+                     f"at one edge per tick bound {full['bound']}, observed {full['observed_work']})",
+                     f"{control_tcy}", rated["bound"] <= control_tcy and rated["observed_work"] <= rated["bound"]))
     if "walking_control_tick_cycles_worst" in report:
         wt = report["walking_control_tick_cycles_worst"]
         wb = report["walking_control_period_busy_cycles_worst"]
