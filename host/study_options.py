@@ -135,3 +135,13 @@ def study_gate(figures: dict, requirements: list, what: str) -> dict:
     failed = [f"{c.what} ({c.why})" for c in checks if not c.passed]
     return {"passed": not failed, "failed": failed, "checks": [c.as_dict() for c in checks],
             "figures": figures}
+
+
+def study_verdict(gate: dict) -> str:
+    """A study's verdict line (basin, survival, fit): printed as its closing line, and alone
+    under --quiet; what was checked when it passed, what failed and why when not."""
+    if not gate["passed"]:
+        return "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]"
+    if not gate["checks"]:
+        return "gate: passed (no --require given: nothing checked)"
+    return "gate: passed (" + ", ".join(c["check"] for c in gate["checks"]) + ")"

@@ -136,15 +136,21 @@ def test_a_missing_firmware_library_is_refused_before_any_walk(command, tmp_path
     assert not any(p.suffix in (".json", ".csv", ".npz") for p in out.rglob("*"))
 
 
-def test_a_studys_require_gates_its_exit_code_and_is_written(tmp_path):
+def test_a_studys_require_gates_its_exit_code_and_is_written(tmp_path, capsys):
     """basin's figures: a requirement that fails exits 1 and is recorded in basin.json; the
-    same run passes a requirement it meets."""
+    same run passes a requirement it meets. Under --quiet each run prints its verdict line
+    alone: what failed and why, or what was checked."""
     import json
     argv = ["basin", "--grid", "3", "--coarse", "2", "--strides", "2", "--jobs", "1", "--no-plots",
             "--quiet", "--out", str(tmp_path / "b")]
     assert main(argv + ["--require", "survives_fraction>1"]) == 1       # a share is at most 1
     gate = json.loads((tmp_path / "b" / "basin.json").read_text())["gate"]
     assert not gate["passed"] and "survives_fraction>1" in gate["failed"][0]
+    out = capsys.readouterr()
+    assert out.out == "" and out.err.splitlines() == ["gate: FAILED: " + gate["failed"][0]]
     share = gate["figures"]["survives_fraction"]
     assert 0 < share < 1
-    assert main(argv + ["--require", f"survives_fraction>={share - 1e-9}"]) == 0   # resumed: no walk
+    need = f"survives_fraction>={share - 1e-9}"
+    assert main(argv + ["--require", need]) == 0   # resumed: no walk
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gate: passed (") and "survives_fraction" in lines[0]

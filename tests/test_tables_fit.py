@@ -12,6 +12,7 @@ import csv
 import io
 import re
 import sys
+from pathlib import Path
 
 import pytest
 from rich.console import Console
@@ -21,6 +22,7 @@ from rich.text import Text
 from maxloop.host.cli import main
 
 WIDTH = 80
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _plain(value) -> str:
@@ -135,6 +137,48 @@ def test_quiet_prints_the_verdict_line_alone(capsys, tmp_path):
     code, text = run(["sim", "--seconds", "3", "--no-plots", "--quiet", "--out", str(tmp_path / "q")], capsys)
     assert code == 0
     assert text.strip().splitlines() == ["gate: passed (no fall)"]
+
+
+STUDIES = {
+    "basin": ["basin", "--grid", "3", "--coarse", "2", "--strides", "2", "--jobs", "1", "--no-plots"],
+    "survival": ["survival", "--disturbance", "step_down", "--sizes", "step_down=0,0.005", "--phases",
+                 "1", "--seeds", "1", "--jobs", "1", "--no-plots"],
+    "fit": ["fit", "LOG", "--fit", "body.com_forward_m", "--max-iterations", "1", "--jobs", "1"],
+}
+
+
+@pytest.mark.parametrize("command", STUDIES)
+def test_a_study_prints_its_verdict_line_under_quiet_without_a_require(command, runs, capsys, tmp_path):
+    """basin, survival and fit: --quiet leaves the one verdict line, the same words as the
+    closing line of the same run without --quiet."""
+    argv = [str(runs / "long") if a == "LOG" else a for a in STUDIES[command]]
+    code, loud = run(argv + ["--out", str(tmp_path / "loud")], capsys)
+    assert code == 0, loud
+    code, text = run(argv + ["--quiet", "--out", str(tmp_path / "quiet")], capsys)
+    assert code == 0, text
+    assert text.strip().splitlines() == ["gate: passed (no --require given: nothing checked)"]
+    assert loud.strip().splitlines()[-1] == text.strip()
+
+
+@pytest.mark.pic
+def test_sim_target_both_prints_tables_that_fit_80_columns(caught, capsys, tmp_path):
+    """The host and PIC walks side by side (valve events, gait, telemetry) through
+    host/output.py print_fitted: they fit 80 columns, and --format csv prints them whole as
+    CSV (as every other command's tables)."""
+    if not all((ROOT / "build" / p).is_file() for p in ("pic16f877/maxloop.cod", "pil/libmaxloop_pil.so")):
+        pytest.skip("needs the PIC image and the gpsim shim: run make firmware pil")
+    argv = ["sim", "--target", "both", "--seconds", "3", "--no-plots"]
+    code, text = run(argv + ["--out", str(tmp_path / "both")], capsys)
+    assert code == 0, text
+    check_fits(text, caught)
+    for title in ("valve events, PIC against host", "gait, host against PIC", "paired by"):
+        assert title in text
+    code, text = run(argv + ["--format", "csv", "--out", str(tmp_path / "csv")], capsys)
+    assert code == 0, text
+    lines = text.splitlines()
+    assert "# gait, host against PIC" in lines and "figure,host,PIC,PIC / host - 1" in lines
+    assert "host t (ms),PIC t (ms),valves host,valves PIC,PIC - host (ms)" in lines
+    assert "field,frames differing,largest difference" in lines
 
 
 def test_stability_fails_when_the_bootstrap_range_reaches_1():

@@ -212,10 +212,9 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.host.run_files import add_to_json
     add_to_json(out_dir / "basin.json", {"gate": gate})
     emit_json(args, doc)
-    if requirements:
-        from maxloop.host.output import verdict_console
-        verdict_console().print("gate: passed" if gate["passed"] else
-                                "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    from maxloop.host.output import verdict_console
+    from maxloop.host.study_options import study_verdict
+    verdict_console().print(study_verdict(gate))       # printed under --quiet too
     return 0 if gate["passed"] else 1
 
 

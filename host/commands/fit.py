@@ -151,9 +151,8 @@ def run(args: argparse.Namespace) -> int:
     if not all(math.isfinite(v) for v in result.sd):
         status.print("[yellow]some parameters are not determined by these figures (sd nan): "
                      "fit fewer, or a longer log[/yellow]")
-    if requirements:
-        from maxloop.host.output import verdict_console
-        verdict_console().print("gate: passed" if gate["passed"] else
-                                "[red]gate: FAILED: " + "; ".join(gate["failed"]) + "[/red]")
+    from maxloop.host.output import verdict_console
+    from maxloop.host.study_options import study_verdict
+    verdict_console().print(study_verdict(gate))       # printed under --quiet too
     return 0 if gate["passed"] else 1
 

@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
                             "comparison), or read DIR/host/summary.json and DIR/pic/summary.json")
         runs = {t: walk(args, t, params, loop, floor, max_s, out_dir / t, faults, requirements,
                         choice, console, status) for t in ("host", "pic")}
-        cmp = report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console)
+        cmp = report_both({t: (r[0], r[1]) for t, r in runs.items()}, out_dir, console, args)
         codes = [gate_exit(r[2], r[3], status) for r in runs.values()]
         from maxloop.host.output import emit_json
         # --json with --target both: {"host": summary, "pic": summary, "compare": compare.json}
@@ -501,46 +501,47 @@ def overrun_check(summary: dict):
                  f"control tick overran its millisecond {n} times" if n else "")
 
 
-def report_both(runs: dict, out_dir: Path, console: Console) -> dict:
-    """The host and PIC walks side by side: valve events, gait figures, telemetry fields;
-    writes compare.json."""
-    from rich.table import Table
+def report_both(runs: dict, out_dir: Path, console: Console,
+                args: argparse.Namespace | None = None) -> dict:
+    """The host and PIC walks side by side: valve events, gait figures, telemetry fields
+    (split to fit the console by host/output.py print_fitted, as --format asks); writes
+    compare.json."""
     from maxloop.host.targets import compare
 
     (host, host_sum), (pic, pic_sum) = runs["host"], runs["pic"]
     cmp = compare(host, pic, host_sum, pic_sum)
     ev = cmp["valve_events"]
-    t = Table(title="valve events, PIC against host (first 12; all in compare.json)")
-    for col in ("host t (ms)", "PIC t (ms)", "valves host", "valves PIC", "PIC - host (ms)"):
-        t.add_column(col, justify="right")
+    rows = []
     for p in ev["pairs"][:12]:
         h, q = p["host_t_s"], p["pic_t_s"]
-        t.add_row(f"{h * 1e3:.0f}" if h is not None else "-", f"{q * 1e3:.0f}" if q is not None else "-",
-                  f"{p['host_valves']:#04x}" if h is not None else "-",
-                  f"{p['pic_valves']:#04x}" if q is not None else "-",
-                  f"{(q - h) * 1e3:+.0f}" if h is not None and q is not None else "-")
-    console.print(t)
+        rows.append(([f"{h * 1e3:.0f}" if h is not None else "-",
+                      f"{q * 1e3:.0f}" if q is not None else "-",
+                      f"{p['host_valves']:#04x}" if h is not None else "-",
+                      f"{p['pic_valves']:#04x}" if q is not None else "-",
+                      f"{(q - h) * 1e3:+.0f}" if h is not None and q is not None else "-"], None))
+    print_fitted(console, args, "valve events, PIC against host (first 12; all in compare.json)",
+                 [(col, "right") for col in ("host t (ms)", "PIC t (ms)", "valves host",
+                                             "valves PIC", "PIC - host (ms)")], rows)
     console.print(f"valve events: host {ev['host']}, PIC {ev['pic']}, paired {ev['paired']}, "
                   f"unpaired or different {ev['unpaired_or_different']}, largest |PIC - host| "
                   f"{ev['largest_abs_difference_ms']} ms")
-    g = Table(title="gait, host against PIC")
-    for col in ("figure", "host", "PIC", "PIC / host - 1"):
-        g.add_column(col, justify="right")
+    fmt = (lambda v: "-" if v is None else f"{v:.4g}")
+    rows = []
     for key, row in cmp["gait"].items():
-        fmt = (lambda v: "-" if v is None else f"{v:.4g}")
         rel = row["relative_difference"]
-        g.add_row(f"{key} ({row['unit']})" if row["unit"] else key, fmt(row["host"]), fmt(row["pic"]),
-                  "-" if rel is None else f"{rel:+.2%}")
-    console.print(g)
+        rows.append(([f"{key} ({row['unit']})" if row["unit"] else key, fmt(row["host"]),
+                      fmt(row["pic"]), "-" if rel is None else f"{rel:+.2%}"], None))
+    print_fitted(console, args, "gait, host against PIC",
+                 [("figure", "left")] + [(col, "right") for col in ("host", "PIC", "PIC / host - 1")],
+                 rows)
     tel = cmp["telemetry"]
-    f = Table(title=f"telemetry: {tel['host']['frames']} host frames, {tel['pic']['frames']} PIC "
-                    f"frames ({tel['pic']['crc_failures']} CRC failures, {tel['pic']['frames_lost']} "
-                    f"lost), {tel['frames_paired_by_tick']} paired by tick_ms")
-    for col in ("field", "frames differing", "largest difference"):
-        f.add_column(col, justify="right")
-    for name, row in tel["fields"].items():
-        f.add_row(name, str(row["frames_differing"]), str(row["largest_difference"]))
-    console.print(f)
+    print_fitted(console, args,
+                 f"telemetry: {tel['host']['frames']} host frames, {tel['pic']['frames']} PIC "
+                 f"frames ({tel['pic']['crc_failures']} CRC failures, {tel['pic']['frames_lost']} "
+                 f"lost), {tel['frames_paired_by_tick']} paired by tick_ms",
+                 [("field", "left"), ("frames differing", "right"), ("largest difference", "right")],
+                 [([name, str(row["frames_differing"]), str(row["largest_difference"])], None)
+                  for name, row in tel["fields"].items()])
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
     console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")
