@@ -8,8 +8,6 @@ loop's `load` copies it into the C struct).
 """
 from __future__ import annotations
 
-import ctypes as C
-
 import numpy as np
 
 import maxloop.sim.loop.native_lib as native_lib
@@ -22,7 +20,7 @@ from maxloop.sim.plant.params import load_params
 
 PARAMS = load_params()
 LOOP = load_loop_config()
-d, i64 = C.c_double, C.c_int64
+ref = native_lib.ffi.addressof      # a pointer to a part's struct inside the loop's
 
 
 def _parts():
@@ -30,20 +28,7 @@ def _parts():
     cosim = Cosim(PARAMS, LOOP, seed=11)
     twin = cosim.native_loop()
     twin.load(uart_steps=10)
-    lib = twin.lib
-    sig = {
-        "ml_muscle_torque_nm": ([C.POINTER(native_lib.MuscleStruct), d, d, d, d], d),
-        "ml_chain_torque_nm": ([C.POINTER(native_lib.ChainStruct), d, d], d),
-        "ml_pneumatics_set_valves": ([C.POINTER(native_lib.PneumaticsStruct), i64, d], None),
-        "ml_pneumatics_step": ([C.POINTER(native_lib.PneumaticsStruct), d, d], None),
-        "ml_switch_update": ([C.POINTER(native_lib.SwitchStruct), d, d], i64),
-        "ml_encoders_pins": ([C.POINTER(native_lib.EncodersStruct), C.POINTER(d * 3), C.c_char_p], None),
-        "ml_gyro_update": ([C.POINTER(native_lib.GyroStruct), d], i64),
-        "ml_valves_apply": ([C.POINTER(native_lib.ValvesStruct), C.POINTER(native_lib.PneumaticsStruct), i64, i64, d], i64),
-    }
-    for name, (args, res) in sig.items():
-        fn = getattr(lib, name)
-        fn.argtypes, fn.restype = args, res
+    lib = twin.lib          # its functions as native.h declares them (sim/loop/native_lib.py)
     return cosim, twin, lib
 
 
@@ -53,9 +38,9 @@ def test_muscle_and_chain_torques_are_the_python_ones():
     mu, m = MuscleModel.from_params(PARAMS), twin.m.muscle
     ch, c = ChainLinkage.from_params(PARAMS), twin.m.chain
     for alpha, rate, pf, pb in rng.uniform((-0.6, -8.0, 0.0, 0.0), (0.6, 8.0, 0.8, 0.8), (4000, 4)):
-        assert lib.ml_muscle_torque_nm(C.byref(m), alpha, rate, pf, pb) == mu.torque_nm(alpha, rate, pf, pb)
+        assert lib.ml_muscle_torque_nm(ref(m), alpha, rate, pf, pb) == mu.torque_nm(alpha, rate, pf, pb)
     for e, rate in rng.uniform((-0.2, -10.0), (0.2, 10.0), (4000, 2)):
-        assert lib.ml_chain_torque_nm(C.byref(c), e, rate) == ch.torque_nm(e, rate)
+        assert lib.ml_chain_torque_nm(ref(c), e, rate) == ch.torque_nm(e, rate)
 
 
 def test_encoders_moving_several_counts_a_step_either_way():
@@ -64,14 +49,14 @@ def test_encoders_moving_several_counts_a_step_either_way():
     rng = np.random.default_rng(2)
     angles = list(cosim.robot.joint_angles_rad())
     per_count = 1.0 / enc.params.counts_per_rad
-    pins = C.create_string_buffer(enc.ticks_per_step)
+    pins = native_lib.ffi.new("uint8_t[]", enc.ticks_per_step)
     for step in range(3000):
         # mostly a fraction of a count, sometimes up to 25 counts (more than the step's ticks)
         scale = per_count * (25.0 if step % 7 == 0 else 0.6)
         angles = [a + rng.uniform(-scale, scale) for a in angles]
         expected = enc.pins_bytes(tuple(angles))
-        lib.ml_encoders_pins(C.byref(e), C.byref((d * 3)(*angles)), pins)
-        assert pins.raw == expected, step
+        lib.ml_encoders_pins(ref(e), angles, pins)
+        assert native_lib.ffi.buffer(pins)[:] == expected, step
         assert list(e.counts) == enc.last_counts and list(e.x) == enc._x
 
 
@@ -94,7 +79,7 @@ def test_gyro_codes_with_saturation_and_noise():
     for rate in rng.uniform(-span, span, 10000):     # more than two blocks of noise
         code = gy.update(rate)
         _follow(g.noise, gy.noise, seen)
-        assert lib.ml_gyro_update(C.byref(g), rate) == code and g.volts == gy.volts
+        assert lib.ml_gyro_update(ref(g), rate) == code and g.volts == gy.volts
         assert g.noise.next == gy.noise.next
 
 
@@ -109,7 +94,7 @@ def test_bouncing_switches_draw_the_same_levels():
         t += 1e-3
         level = sw.update(force, t)
         _follow(s.levels, sw.levels, seen)
-        assert bool(lib.ml_switch_update(C.byref(s), force, t)) == level, t
+        assert bool(lib.ml_switch_update(ref(s), force, t)) == level, t
         assert (s.levels.next, bool(s.settled)) == (sw.levels.next, sw.settled)
         bounced += t < sw._bounce_until_s
     assert bounced > 1000 and len(sw.levels.block) > 0
@@ -131,13 +116,13 @@ def test_pneumatics_and_jittered_valves_follow_the_same_edges():
             jitter.delays.extend()
             native_lib.point(v.delays, jitter.delays, v.delays.need)
         pn.step(dt, t)
-        lib.ml_pneumatics_step(C.byref(p), dt, t)
+        lib.ml_pneumatics_step(ref(p), dt, t)
         t += dt
         cosim.robot.t_s = t                      # the time Valves.apply hands the pneumatics
         # a valve byte that changes often: edges of one bit pile up within the jitter's reach
         status = running | int(rng.integers(0, 16)) if k % 3 else running | (k // 3 & 0x0F)
         applied = valves.apply(status, k)
-        assert lib.ml_valves_apply(C.byref(v), C.byref(p), status, k, t) == applied, k
+        assert lib.ml_valves_apply(ref(v), ref(p), status, k, t) == applied, k
         assert (p.p_front_mpa, p.p_back_mpa) == (pn.p_front_mpa, pn.p_back_mpa)
         assert (p.outer_cylinder_on, p.inner_cylinder_on) == (pn.outer_cylinder_on, pn.inner_cylinder_on)
         assert v.pending == len(jitter._pending) and v.delays.next == jitter.delays.next

@@ -36,9 +36,9 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from maxloop.firmware.firmware import Firmware, State
 from maxloop.firmware.signals import VALVES
-from maxloop.sim.loop.native_lib import (CHIPMUNK_FUNCTIONS, EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR,
-                                 ML_MAX_PENDING, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP,
-                                 UART_CAP, ChainStruct, LoopStruct, MuscleStruct, library, point)
+from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR, ML_MAX_PENDING,
+                                         ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
+                                         ffi, library, point, set_function)
 from maxloop.sim.loop.trace import RAW_FIELDS
 from maxloop.sim.plant.energy import MPA, GasObserver
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE
@@ -47,10 +47,26 @@ from maxloop.sim.plant.robot import BODY_X, BODY_Y, FOOT_INNER_COLLISION_TYPE, F
 
 
 VALVE_BITS = len(VALVES)     # a step delays at most one edge per valve bit
+# the Chipmunk function behind each field of native.h's ml_chipmunk
+CHIPMUNK_FUNCTIONS = {
+    "space_step": "cpSpaceStep", "body_angle": "cpBodyGetAngle", "body_position": "cpBodyGetPosition",
+    "body_angular_velocity": "cpBodyGetAngularVelocity", "body_set_torque": "cpBodySetTorque",
+    "rotary_limit_set_min": "cpRotaryLimitJointSetMin", "arbiter_total_impulse": "cpArbiterTotalImpulse",
+    "arbiter_normal": "cpArbiterGetNormal"}
 
 
 def _address(cdata) -> int:
     return int(_cp_ffi.cast("uintptr_t", cdata))
+
+
+def _doubles(array: np.ndarray):
+    """A C pointer to a float64 array's data (which the caller keeps alive)."""
+    return ffi.cast("double *", array.ctypes.data)
+
+
+def _put(c_array, values) -> None:
+    """A C array's elements set from a sequence of as many."""
+    c_array[0:len(values)] = list(values)
 
 
 def eligible(cosim: Any, step_observers: list) -> bool:
@@ -72,25 +88,28 @@ class NativeLoop:
         # a proxy: the cosim holds this loop, and a cycle would leave every walked cosim (its
         # pymunk space, its firmware library) to the cyclic garbage collector
         self.cosim = weakref.proxy(cosim)
-        m = self.m = LoopStruct()
+        m = self.m = ffi.new("ml_loop *")
         robot = cosim.robot
         for field, name in CHIPMUNK_FUNCTIONS.items():
-            setattr(m.cp, field, _address(_cp_ffi.addressof(_cp, name)))
-        m.space = _address(robot.space._space)
+            set_function(m.cp, field, _address(_cp_ffi.addressof(_cp, name)))
+        m.space = ffi.cast("void *", _address(robot.space._space))
         for j, body in enumerate(robot.chipmunk_bodies):
-            m.bodies[j] = _address(body)
-        m.knees[0], m.knees[1] = _address(robot.outer_knee._constraint), _address(robot.inner_knee._constraint)
-        self._post_solve = C.cast(self.lib.ml_loop_post_solve, C.c_void_p).value
+            m.bodies[j] = ffi.cast("void *", _address(body))
+        for j, knee in enumerate((robot.outer_knee, robot.inner_knee)):
+            m.knees[j] = ffi.cast("void *", _address(knee._constraint))
+        self._post_solve = address(self.lib.ml_loop_post_solve)
         lib = cosim.fw._lib
-        m.fw_step_pins, m.fw_read_uart = C.cast(lib.ml_step_pins, C.c_void_p).value, C.cast(lib.ml_read_uart, C.c_void_p).value
+        set_function(m, "fw_step_pins", C.cast(lib.ml_step_pins, C.c_void_p).value)
+        set_function(m, "fw_read_uart", C.cast(lib.ml_read_uart, C.c_void_p).value)
         self.events_t, self.events_code = np.zeros(EVENT_CAP), np.zeros(EVENT_CAP, dtype=np.int64)
-        m.pn.event_t, m.pn.event_code, m.pn.event_cap = self.events_t.ctypes.data, self.events_code.ctypes.data, EVENT_CAP
-        self.uart = (C.c_uint8 * UART_CAP)()
-        m.uart, m.uart_cap = C.addressof(self.uart), UART_CAP
+        m.pn.event_t, m.pn.event_code = _doubles(self.events_t), ffi.cast("int64_t *", self.events_code.ctypes.data)
+        m.pn.event_cap = EVENT_CAP
+        self.uart = ffi.new("uint8_t[]", UART_CAP)
+        m.uart, m.uart_cap = self.uart, UART_CAP
         self.rows = np.zeros((ROW_CAP, len(RAW_FIELDS)))
-        m.rows, m.row_cap = self.rows.ctypes.data, ROW_CAP
+        m.rows, m.row_cap = _doubles(self.rows), ROW_CAP
         self.gas_rows = np.zeros((ROW_CAP, 4))
-        m.gas.rows = self.gas_rows.ctypes.data
+        m.gas.rows = _doubles(self.gas_rows)
         gas = [o for o in cosim.observers if isinstance(o, GasObserver)]
         self.gas_observer: GasObserver | None = gas[0] if gas else None
         self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_s)
@@ -103,16 +122,20 @@ class NativeLoop:
         c, m = self.cosim, self.m
         r, pn, sens, v = c.robot, c.robot.pneumatics, c.sensors, c.valves
         m.t_s, m.dt_s = r.t_s, c.dt_s
-        m.state[:] = r.state
-        m.forces_n[:] = r.foot_forces_n
+        _put(m.state, r.state)
+        _put(m.forces_n, r.foot_forces_n)
         m.max_flexion_rad, m.latch_catch_rad = r._max_flex, r._catch
         m.muscle_torque_nm, m.chain_torque_nm = r.muscle_torque_nm, r.chain_torque_nm
         m.outer_latched, m.inner_latched = r.outer_latched, r.inner_latched
-        mu = r.muscle
-        m.muscle = MuscleStruct(mu.arm_m, mu.limit_rad, mu.stiffness_per_mpa_n_m, mu.end_stiffness_n_m,
-                                mu.preload_m, mu.end_damping_n_s_m, mu.force_zero_mpa, r.muscles_on)
-        ch = r.chain
-        m.chain = ChainStruct(ch.stiffness_nm_rad, ch.damping_nms_rad, ch.half_slack_rad, r.chain_on)
+        mu, c_mu = r.muscle, m.muscle
+        for name in ("arm_m", "limit_rad", "stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m",
+                     "end_damping_n_s_m", "force_zero_mpa"):
+            setattr(c_mu, name, getattr(mu, name))
+        c_mu.on = r.muscles_on
+        ch, c_ch = r.chain, m.chain
+        c_ch.stiffness_nm_rad, c_ch.damping_nms_rad, c_ch.half_slack_rad = (
+            ch.stiffness_nm_rad, ch.damping_nms_rad, ch.half_slack_rad)
+        c_ch.on = r.chain_on
         p = m.pn
         for name in ("supply_mpa", "relief_mpa", "delay_s", "p_front_mpa", "p_back_mpa", "valves",
                      "outer_cylinder_on", "inner_cylinder_on", "fills_front", "fills_back",
@@ -129,9 +152,10 @@ class NativeLoop:
             point(s.levels, sw.levels, 1 if sw.bounce_s > 0.0 else 0)
         enc, e = sens.encoders, m.enc
         e.counts_per_rad, e.ticks = enc._k, enc.ticks_per_step
-        e.x[:], e.counts[:] = enc._x, enc.last_counts
+        _put(e.x, enc._x)
+        _put(e.counts, enc.last_counts)
         for j in range(3):
-            e.fields[j][:] = enc._fields[j]
+            _put(e.fields[j], enc._fields[j])
         gy, g = sens.gyro, m.gyro
         gp = gy.params
         g.null_v, g.sensitivity_v_per_rad_s, g.lo_v, g.hi_v = gp.null_v, gp.sensitivity_v_per_rad_s, gy._lo, gy._hi
@@ -178,9 +202,11 @@ class NativeLoop:
         g.canister_pa, g.delivered_pa, g.saturated = sup._canister_pa, sup._delivered_pa, sup._saturated
         if gs._line_gas_kg is None:
             raise RuntimeError("the gas account was not started (PlantEnergyMeter starts it)")
-        g.line_gas_kg[:] = gs._line_gas_kg
+        _put(g.line_gas_kg, gs._line_gas_kg)
         g.stroke_kg_per_pa, g.a, g.c2, g.d, g.s_min = gs._stroke_kg_per_pa, gs._a, gs._c2, gs._d, gs._s_min
-        g.drawn_by_valve_kg[:], g.valves, g.switch_on_counts[:] = gs.drawn_by_valve_kg, gs._valves, gs.switch_on_counts
+        _put(g.drawn_by_valve_kg, gs.drawn_by_valve_kg)
+        _put(g.switch_on_counts, gs.switch_on_counts)
+        g.valves = gs._valves
         g.muscle_work_j, g.muscle_positive_work_j = led.muscle_work_j, led.muscle_positive_work_j
         g.supply_mpa, g.fails_below_kg = meter._supply_mpa, meter._fails_below_kg
         g.muscle_extended_length_m = meter._muscle.extended_length_m
@@ -279,12 +305,12 @@ class NativeLoop:
         self.load(every.uart_steps)
         try:
             for h, sink in zip(self._handlers, m.sinks):
-                h.postSolveFunc, h.userData = post_solve, _cp_ffi.cast("void *", C.addressof(sink))
+                h.postSolveFunc, h.userData = post_solve, _cp_ffi.cast("void *", address(ffi.addressof(sink)))
             # back every 0.1 s for the progress bar, else at the truth chunks only
             period = every.progress_steps if progress is not None else every.chunk_steps
             while m.k < stop.stop_at:
                 m.k_limit = min(stop.stop_at, (m.k // period + 1) * period)
-                why = run(C.byref(m))
+                why = run(m)
                 data = self._take_uart()
                 if data and why & ML_UART:
                     hooks.on_uart(data, m.t_s)
@@ -336,7 +362,7 @@ class NativeLoop:
         m = self.m
         if not m.uart_len:
             return b""
-        data = bytes(self.uart[:m.uart_len])
+        data = ffi.buffer(self.uart, m.uart_len)[:]
         m.uart_len = 0
         self.cosim.uart += data
         return data

@@ -3,7 +3,6 @@
  * back, latches), sensors, the firmware's fast ticks, valves, the truth row, the UART, the
  * watch. `ml_loop_run` repeats it until the caller has something to do. */
 #define _POSIX_C_SOURCE 199309L   /* clock_gettime */
-#include <stddef.h>
 #include <time.h>
 
 #include "native.h"
@@ -245,24 +244,4 @@ uint32_t ml_loop_run(ml_loop *m)
 uint64_t ml_loop_size(void)
 {
     return sizeof(ml_loop);
-}
-
-/* the offset of every top-level field, in declaration order: sim/loop/native_lib.py checks
- * its ctypes mirror against them */
-#define ML_LOOP_FIELDS(X) X(cp) X(space) X(bodies) X(knees) X(t_s) X(dt_s) X(state) X(forces_n) \
-    X(impulse) X(max_flexion_rad) X(latch_catch_rad) X(muscle_torque_nm) X(chain_torque_nm)   \
-    X(sinks) X(outer_latched) X(inner_latched) X(muscle) X(chain) X(pn) X(switches) X(enc)     \
-    X(gyro) X(start_steps) X(valves) X(gas) X(fw_step_pins) X(fw_read_uart) X(status) X(inputs)       \
-    X(adc) X(uart) X(uart_len) X(uart_cap) X(uart_steps) X(uart_each_read) X(rows) X(n_rows)   \
-    X(row_cap) X(contact_force_n) X(floor_top_m) X(fall_hip_height_m) X(last_event_s)          \
-    X(stall_timeout_s) X(in_contact) X(fall_armed) X(stall_armed) X(every_step) X(k) X(k_limit)    \
-    X(time_space_step) X(space_step_s)
-
-uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap)
-{
-    uint64_t n = 0;
-#define ML_OFFSET(name) if (n < cap) { out[n] = offsetof(ml_loop, name); } n++;
-    ML_LOOP_FIELDS(ML_OFFSET)
-#undef ML_OFFSET
-    return n;
 }

@@ -11,8 +11,10 @@
  *
  * Python owns the state between runs: sim/loop/native.py loads it into this struct before a
  * run and stores it back after, so the Python objects (Robot, Pneumatics, the sensors,
- * Valves, the gas account) read as if the Python loop had walked. The struct is mirrored by ctypes Structures
- * in sim/loop/native_lib.py, checked against `ml_loop_size` and `ml_loop_offsets` at load.
+ * Valves, the gas account) read as if the Python loop had walked. This header is the one
+ * declaration of the struct: sim/loop/native_lib.py hands it to cffi, which reads the
+ * layout from it (so keep it plain C declarations and `#define ML_NAME NUMBER` constants),
+ * and checks `ml_loop_size` against it at load.
  */
 #ifndef MAXLOOP_NATIVE_H
 #define MAXLOOP_NATIVE_H
@@ -162,7 +164,6 @@ typedef struct ml_loop {
 uint32_t ml_loop_run(ml_loop *m);
 void ml_loop_post_solve(void *arbiter, void *space, void *impulse_sum);
 uint64_t ml_loop_size(void);
-uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap);
 
 /* the parts, each the C twin of its Python module */
 double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
