@@ -6,7 +6,9 @@ same initial state:
 - closed loop: `Cosim.run` (plant with its force elements, sensors, firmware, valves, truth
   recording and the online step tracker) at the configured physics step, in the native loop
   (sim/loop/native.py, the default), and the same walk in the Python loop (`native=False`);
-  with gas accounting (as `make sim`, natively: the gas account has its C twin);
+  with gas accounting (as `make sim`, natively: the gas account has its C twin); with faults
+  (BENCH_FAULTS, natively: sim/native/faults.c) and with the dissipation account
+  (`--dissipation`, still in the Python loop); target for those two: 150x real time;
 - plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements (without its chains and muscles the robot collapses
@@ -40,6 +42,7 @@ from rich.console import Console
 from rich.table import Table
 
 from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.faults import parse_fault
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.loop.launch import initial_state
 from maxloop.sim.loop.config import load_loop_config
@@ -53,6 +56,10 @@ RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 LEAN_REAL_TIME_TARGET = 90.0
 LEAN_RATIO_TARGET = 1.5
 PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
+# every walk in the engine (issue 22): a fault walk and a --dissipation walk at least 150x
+ENGINE_WALK_TARGET = 150.0
+# the bench's fault walk: a biased gyro and a corrupting link from 2 s on (it keeps walking)
+BENCH_FAULTS = ("gyro-bias:rad_s=0.2,at=2", "uart-corrupt:p=0.001,at=2")
 COUPLING_TARGET = 0.05    # and the coupling under 5 % of its step
 
 
@@ -91,19 +98,25 @@ def bench_pic_coupling(sim_s: float) -> dict:
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
-                      target: str = "host", native: bool | None = None) -> tuple[float, float, int]:
+                      target: str = "host", native: bool | None = None, faults: tuple[str, ...] = (),
+                      dissipation: bool = False) -> tuple[float, float, int]:
     """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop, on the
-    host library or (target "pic") on the PIC image in gpsim."""
+    host library or (target "pic") on the PIC image in gpsim; with the gas account, `faults`
+    (sim/loop/faults.py specs) or the dissipation account (`maxloop sim --dissipation`)."""
     params, loop = load_params(), load_loop_config()
-    observers = []
+    observers: list = []
     if gas:
         from maxloop.sim.plant.energy import GasObserver
         observers.append(GasObserver(None))
+    if dissipation:
+        from maxloop.sim.studies.dissipation import DissipationObserver
+        observers.append(DissipationObserver())
     firmware = None
     if target == "pic":
         from maxloop.firmware.pic import PicFirmware
         firmware = PicFirmware()
-    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native)
+    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native,
+                  faults=tuple(parse_fault(f) for f in faults))
     result = cosim.run(max_time_s=sim_s)
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
@@ -170,6 +183,7 @@ _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
 from pathlib import Path
 from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.faults import parse_fault
 from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.report import build_summary, write_run
 from maxloop.sim.plant.energy import GasObserver
@@ -237,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     pic_x = pic_wall_x = None
     pic_best: dict = {}
     loop_x = loop_wall_x = python_x = gas_x = plant_x = bare_x = inloop_x = inloop_py_x = 0.0
+    fault_x = dissipation_x = 0.0
     ratio_in_walk = ratio_in_walk_py = float("inf")
     steps = 0
     with console.status("benchmarking (one core)...") as status:
@@ -246,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
             loop_x, loop_wall_x = max(loop_x, x), max(loop_wall_x, x_wall)
             python_x = max(python_x, bench_closed_loop(args.sim_s, native=False)[0])
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
+            fault_x = max(fault_x, bench_closed_loop(args.sim_s, faults=BENCH_FAULTS)[0])
+            dissipation_x = max(dissipation_x, bench_closed_loop(args.sim_s, dissipation=True)[0])
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
             x, walk_ratio = bench_pymunk_in_loop(args.sim_s)
@@ -269,6 +286,10 @@ def main(argv: list[str] | None = None) -> int:
              f">= {REAL_TIME_TARGET:g}; lean >= {LEAN_REAL_TIME_TARGET:g}"),
             ("  the same walk in the Python loop", python_x, ""),
             ("  the same + gas accounting (as make sim)", gas_x, ""),
+            ("  the same with faults (" + ", ".join(BENCH_FAULTS) + ")", fault_x,
+             f">= {ENGINE_WALK_TARGET:g}"),
+            ("  the same with the dissipation account (--dissipation)", dissipation_x,
+             f">= {ENGINE_WALK_TARGET:g}"),
             ("plant only (force elements + pymunk, Python)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
             ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),

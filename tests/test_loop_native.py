@@ -21,7 +21,7 @@ import maxloop.sim.loop.native_lib as native_lib
 from maxloop.core.errors import UserError
 from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.cosim import Cosim
-from maxloop.sim.loop.faults import parse_fault
+from maxloop.sim.loop.faults import FAULT_KINDS, parse_fault
 from maxloop.sim.loop.spread import SOURCES
 from maxloop.sim.loop.trace import TRUTH_COLUMNS
 from maxloop.sim.plant.energy import GasObserver
@@ -140,8 +140,49 @@ def test_a_walk_goes_on_across_runs_and_loops():
     _same(reference, two(False, True))
 
 
+# one fault of each kind, at 1 s, with the names its keys need (sim/loop/faults.py)
+_FAULT_NAMES = {"foot": "foot=outer", "encoder": "encoder=hip", "valve": "valve=front"}
+_ONE_OF_EACH = [f"{kind}:" + "".join(_FAULT_NAMES[k] + "," for k in keys if k in _FAULT_NAMES) + "at=1"
+                for kind, keys in FAULT_KINDS.items()]
+
+
+@pytest.mark.parametrize("specs", [(spec,) for spec in _ONE_OF_EACH] + [
+    ("switch-bounce:foot=inner,ms=80,at=0.5", "switch-stuck-closed:foot=inner,at=3"),  # one switch, two
+    ("push:j=-2,at=1.5", "brownout:at=2.5", "supply-drift:mpa_per_s=-0.05,at=0.5")])
+def test_a_faulty_walk_walks_in_the_engine_to_the_bit(specs):
+    """Every fault kind inside the engine (sim/native/faults.c; the UART's on the byte stream):
+    the Python loop's walk, and its report (when the firmware noticed, and how it ended)."""
+    faults = tuple(parse_fault(x) for x in specs)
+    kw = dict(seed=0, faults=faults, runs=((4.0, None),))
+    python, fast = _walk(False, **kw), _walk(True, **kw)
+    assert fast[1][0].loop == "native" and python[1][0].loop == "python"
+    _same(python, fast)
+    assert fast[0].faults.report() == python[0].faults.report()
+    assert [f.on for f in fast[0].faults.items] == [True] * len(faults)
+
+
+def test_a_faulty_walk_goes_on_across_runs_and_loops():
+    """The faults' state (started, noticed, frozen levels, draws) is carried across runs."""
+    def two(first_native: bool, second_native: bool):
+        faults = (parse_fault("encoder-noise:encoder=inner_knee,p=0.2,at=0.8"),
+                  parse_fault("gyro-stuck:at=1.5"), parse_fault("valve-stuck-shut:valve=back,at=2.5"))
+        cosim = Cosim(PARAMS, LOOP, seed=12, faults=faults, native=first_native)
+        a = cosim.run(max_time_s=2.0)
+        cosim.native = second_native
+        b = cosim.run(max_time_s=2.0)
+        return cosim, [a, b], None
+
+    reference = two(False, False)
+    for first, second in ((True, True), (True, False), (False, True)):
+        other = two(first, second)
+        _same(reference, other)
+        assert other[0].faults.report() == reference[0].faults.report()
+
+
 def test_runs_the_native_loop_cannot_walk_stay_in_python():
-    faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("gyro-bias:at=0.5"),))
+    # two kinds of fault drawing from the one fault stream: their draws interleave step by step
+    faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("switch-bounce:foot=outer,at=0.5"),
+                                                 parse_fault("encoder-noise:encoder=hip,at=0.5")))
     assert faulty.run(max_time_s=1.0).loop == "python"
     class EveryStep:
         def on_step(self, cosim):
@@ -151,8 +192,8 @@ def test_runs_the_native_loop_cannot_walk_stay_in_python():
     plain = Cosim(PARAMS, LOOP, seed=0)
     assert plain.run(max_time_s=1.0).loop == "native"
     with pytest.raises(UserError, match="native"):
-        Cosim(PARAMS, LOOP, seed=0, native=True,
-              faults=(parse_fault("gyro-bias:at=0.5"),)).run(max_time_s=0.1)
+        Cosim(PARAMS, LOOP, seed=0, native=True, faults=(
+            parse_fault("uart-corrupt:at=0.5"), parse_fault("encoder-noise:encoder=hip"))).run(max_time_s=0.1)
 
 
 def test_the_random_blocks_are_the_single_draws():

@@ -1,6 +1,6 @@
 """The walks' fingerprints, to show a change to the loop left behaviour alone (issue 22, item 6).
 
-    .venv/bin/python tools/walk_hashes.py [--sim] [--out FILE]
+    .venv/bin/python tools/walk_hashes.py [--sim] [--match TEXT]
 
 prints one line per walk: its name, the loop that walked it, and the SHA-256 of its truth
 columns (every column, in name order: name, dtype and bytes) and of its UART stream. The walks
@@ -82,9 +82,12 @@ def digest_truth(truth: dict[str, np.ndarray]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sim", action="store_true", help="also the `make sim` walk's files")
+    ap.add_argument("--match", default="", metavar="TEXT", help="only the walks whose name has TEXT")
     args = ap.parse_args(argv)
     params, loop = load_params(), load_loop_config()
     for name, (kw, runs) in walks(params, loop).items():
+        if args.match not in name:
+            continue
         kw = dict(kw)
         cosim = Cosim(params, kw.pop("loop", loop), **kw)
         results = [cosim.run(max_time_s=s, max_steps=n) for s, n in runs]

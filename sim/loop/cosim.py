@@ -19,8 +19,8 @@ micro-roughness: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is c
 
 `_walk` below is that diagram in Python, the reference. Walks run in its C twin, the native
 loop (sim/loop/native.py, sim/native/: the same bits, about 7x faster), whenever the run
-allows it; faults, an observer of every step other than the gas account, and the PIC's
-firmware walk in Python.
+allows it (faults included); an observer of every step other than the gas account, faults of
+two kinds that draw random numbers, and the PIC's firmware walk in Python.
 """
 from __future__ import annotations
 
@@ -133,7 +133,8 @@ class Cosim:
         injected as the walk goes (sim/loop/faults.py). `initial`: start from this state
         instead of the `launch` of the parameter file. `native`: walk in C (sim/loop/native.py:
         the same bits, faster) or in Python; by default in C whenever the run allows it (the
-        host library's firmware, no faults, no observer of every step but the gas account)."""
+        host library's firmware, no two kinds of fault that draw random numbers, no observer
+        of every step but the gas account)."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -215,9 +216,10 @@ class Cosim:
     def _walks_natively(self, hooks: "_Hooks") -> bool:
         can = native_eligible(self, hooks.step_observers)
         if self.native and not can:
-            raise UserError("this walk cannot run in the native loop (it has faults, an observer "
-                            "of every step other than the gas account, the PIC's firmware, or more "
-                            "valve jitter than the native loop holds)", "walk it with native=False")
+            raise UserError("this walk cannot run in the native loop (faults of two kinds that draw "
+                            "random numbers, an observer of every step other than the gas account, the "
+                            "PIC's firmware, or more valve jitter than the native loop holds)",
+                            "walk it with native=False")
         return can if self.native is None else self.native
 
     def _walk(self, stop: StopRule, every: _Every, hooks: "_Hooks", progress) -> int:

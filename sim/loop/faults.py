@@ -31,6 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from maxloop.firmware.firmware import Fault, State
+from maxloop.sim.plant.blocks import Draws
 from maxloop.firmware.signals import IN_INNER, IN_OUTER, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER
 from maxloop.core.errors import UserError
 
@@ -41,6 +42,9 @@ VALVE_BITS = {"front": VALVE_FRONT, "back": VALVE_BACK, "latch_outer": VALVE_LAT
 # encoder index i drives pin-byte bits 2i (A) and 2i+1 (B) (docs/architecture.md "Encoders")
 ENCODER_INDEX = {"hip": 0, "inner_knee": 1, "outer_knee_left": 2, "outer_knee_right": 3}
 DETECT_POLL_S = 0.01       # how often the firmware's fault code is read while faults are on
+# the kinds that draw random numbers (from the walk's one fault stream), and how many a step
+DRAWING_KINDS = ("switch-bounce", "encoder-noise", "uart-corrupt")
+DRAW_BLOCK = 4096          # draws per block when one kind draws (else exactly a step's need)
 
 # kind -> {key: default}; a default of None means the key must be given; str-valued keys
 # take one of the names of the matching table above
@@ -164,12 +168,24 @@ class Faults:
         self.force_on = self.force_off = 0           # valve bits forced open / shut
         self._poll_steps = max(1, int(round(DETECT_POLL_S / cosim.dt_s)))
         self._frozen_adc: int | None = None
+        self._enc_level: dict[int, int] = {}         # encoder -> its frozen A/B pin levels
         self._enc_frozen: dict[int, bytes] = {}      # encoder -> pin-byte translation
         self._bounce_until: dict[str, float] = {}
         self._last_level: dict[str, int] = {}
         self._strikes = 0
         p = cosim.params.pneumatics
         self._supply_mpa = p.stage2_mpa
+        # Switch bounce and encoder noise take their draws from blocks (the native loop reads
+        # them from C: sim/native/faults.c). When they are the only kind that draws, a block
+        # holds many steps' draws; else each block is exactly what the draw it serves took
+        # from the one stream (an integers(2), or a tick's worth of uniforms), so the kinds'
+        # draws interleave as they come.
+        kinds = {s.kind for s in specs if s.kind in DRAWING_KINDS}
+        self.one_drawing_kind = len(kinds) <= 1
+        rng = self.rng
+        self.bounce_levels = Draws(lambda n: rng.integers(2, size=n).astype(np.float64),
+                                   DRAW_BLOCK if self.one_drawing_kind else 1)
+        self.noise = Draws(rng.random, DRAW_BLOCK if self.one_drawing_kind else cosim.ticks_per_step)
 
     # ---- the loop's calls -----------------------------------------------------------------
     def tick(self, k: int, t: float) -> None:
@@ -211,29 +227,40 @@ class Faults:
                         self._bounce_until[a["foot"]] = t + a["ms"] * 1e-3
                     self._last_level[a["foot"]] = level
                     if t < self._bounce_until.get(a["foot"], -1.0):
-                        inputs = (inputs | bit) if self.rng.integers(2) else (inputs & ~bit)
+                        inputs = (inputs | bit) if self.bounce_levels.take() else (inputs & ~bit)
             elif kind == "encoder-dead":
                 i = ENCODER_INDEX[a["encoder"]]
-                if i not in self._enc_frozen:            # the wire breaks: A/B keep their level
-                    mask, level = 3 << (2 * i), pins[0] & (3 << (2 * i))
-                    self._enc_frozen[i] = bytes((b & ~mask) | level for b in range(256))
-                pins = pins.translate(self._enc_frozen[i])
+                if i not in self._enc_level:             # the wire breaks: A/B keep their level
+                    self._enc_level[i] = pins[0] & (3 << (2 * i))
+                pins = pins.translate(self._frozen_pins(i))
             elif kind == "encoder-noise":
                 i = ENCODER_INDEX[a["encoder"]]
-                flips = self.rng.random(len(pins)) < a["p"]
-                if flips.any():
+                take, p = self.noise.take, a["p"]
+                flips = [take() < p for _ in pins]
+                if any(flips):
                     pins = bytes(b ^ (1 << (2 * i)) if fl else b for b, fl in zip(pins, flips))
             elif kind == "gyro-stuck":
                 if self._frozen_adc is None:
                     self._frozen_adc = adc
                 adc = self._frozen_adc
             elif kind == "gyro-bias":
-                g = self.cosim.sensors.gyro.params
-                offset = a["rad_s"] * g.sensitivity_v_per_rad_s * (1 << g.adc_bits) / g.adc_vref_v
-                adc = min(g.adc_max_code, max(0, int(round(adc + offset))))
+                offset = self.gyro_bias_codes(a["rad_s"])
+                adc = min(self.cosim.sensors.gyro.params.adc_max_code, max(0, int(round(adc + offset))))
             elif kind == "gyro-saturate":
                 adc = self.cosim.sensors.gyro.params.adc_max_code
         return inputs, pins, adc
+
+    def _frozen_pins(self, i: int) -> bytes:
+        """The pin-byte translation that holds encoder i's A/B pins at their frozen levels."""
+        if i not in self._enc_frozen:
+            mask, level = 3 << (2 * i), self._enc_level[i]
+            self._enc_frozen[i] = bytes((b & ~mask) | level for b in range(256))
+        return self._enc_frozen[i]
+
+    def gyro_bias_codes(self, rad_s: float) -> float:
+        """A gyro bias of rad_s in ADC codes."""
+        g = self.cosim.sensors.gyro.params
+        return rad_s * g.sensitivity_v_per_rad_s * (1 << g.adc_bits) / g.adc_vref_v
 
     def uart(self, data: bytes, t: float) -> bytes:
         """The UART bytes as the link delivers them."""

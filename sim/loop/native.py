@@ -34,10 +34,11 @@ import numpy as np
 from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
-from maxloop.firmware.firmware import Firmware, State
+from maxloop.firmware.firmware import Fault, Firmware, State
+from maxloop.sim.loop.faults import ENCODER_INDEX, FAULT_KINDS, VALVE_BITS as FAULT_VALVE_BITS
 from maxloop.firmware.signals import VALVES
 from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR, ML_MAX_PENDING,
-                                         ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
+                                         ML_MAX_FAULTS, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
                                          ffi, library, point, set_function)
 from maxloop.sim.loop.trace import RAW_FIELDS
 from maxloop.sim.plant.energy import MPA, GasObserver
@@ -52,7 +53,12 @@ CHIPMUNK_FUNCTIONS = {
     "space_step": "cpSpaceStep", "body_angle": "cpBodyGetAngle", "body_position": "cpBodyGetPosition",
     "body_angular_velocity": "cpBodyGetAngularVelocity", "body_set_torque": "cpBodySetTorque",
     "rotary_limit_set_min": "cpRotaryLimitJointSetMin", "arbiter_total_impulse": "cpArbiterTotalImpulse",
-    "arbiter_normal": "cpArbiterGetNormal"}
+    "arbiter_normal": "cpArbiterGetNormal", "body_apply_impulse_at_world_point": "cpBodyApplyImpulseAtWorldPoint",
+    "body_local_to_world": "cpBodyLocalToWorld", "body_center_of_gravity": "cpBodyGetCenterOfGravity"}
+# each fault kind's code in the engine (native.h enum ml_fault_kind: ML_F_ and the kind's name)
+_FAULT_CODES = ffi.typeof("enum ml_fault_kind").relements
+FAULT_CODE = {kind: _FAULT_CODES["ML_F_" + kind.upper().replace("-", "_")] for kind in FAULT_KINDS}
+FEET = ("outer", "inner")
 
 
 def _address(cdata) -> int:
@@ -70,11 +76,14 @@ def _put(c_array, values) -> None:
 
 
 def eligible(cosim: Any, step_observers: list) -> bool:
-    """Whether this run can walk natively: the host library's firmware (not the PIC), no
-    faults, and no observer of every step but the gas account (which has its C twin)."""
+    """Whether this run can walk natively: the host library's firmware (not the PIC), faults
+    whose draws come from one kind (sim/loop/faults.py), and no observer of every step but the
+    gas account (which has its C twin)."""
     # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
     in_flight = VALVE_BITS * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
-    return (isinstance(cosim.fw, Firmware) and cosim.faults is None
+    faults = cosim.faults
+    return (isinstance(cosim.fw, Firmware)
+            and (faults is None or (faults.one_drawing_kind and len(faults.items) <= ML_MAX_FAULTS))
             and all(isinstance(o, GasObserver) for o in step_observers)
             and sum(isinstance(o, GasObserver) for o in step_observers) <= 1
             and cosim.ticks_per_step <= ML_MAX_TICKS and in_flight <= ML_MAX_PENDING)
@@ -189,6 +198,79 @@ class NativeLoop:
         m.gas.on = self.gas_observer is not None
         if m.gas.on:
             self._load_gas()
+        self._load_faults()
+
+    def _load_faults(self) -> None:
+        fs, faults, c = self.m.faults, self.cosim.faults, self.cosim
+        fs.n = 0 if faults is None else len(faults.items)
+        fs.draws.need = 0
+        if faults is None:
+            return
+        fs.poll_steps, fs.fault_none, fs.state_fault = faults._poll_steps, int(Fault.NONE), int(State.FAULT)
+        fs.adc_max_code = c.sensors.gyro.params.adc_max_code
+        for cf, f in zip(fs.item, faults.items):
+            kind, a = f.spec.kind, f.spec.args
+            cf.kind, cf.at_s = FAULT_CODE[kind], f.spec.at_s
+            cf.which = (FEET.index(a["foot"]) if "foot" in a else ENCODER_INDEX[a["encoder"]] if "encoder" in a
+                        else FAULT_VALVE_BITS[a["valve"]] if "valve" in a else 0)
+            cf.value = (faults.gyro_bias_codes(a["rad_s"]) if kind == "gyro-bias"
+                        else next((float(a[k]) for k in ("hz", "ms", "p", "mpa_per_s", "j") if k in a), 0.0))
+            cf.on, cf.detected = f.on, f.detected_s is not None
+            cf.detected_s = f.detected_s if f.detected_s is not None else 0.0
+        fs.frozen_adc_set = faults._frozen_adc is not None
+        fs.frozen_adc = faults._frozen_adc if faults._frozen_adc is not None else 0
+        for i in range(4):
+            fs.enc_frozen[i] = i in faults._enc_level
+            fs.enc_level[i] = faults._enc_level.get(i, 0)
+        for j, foot in enumerate(FEET):
+            fs.last_level_set[j] = foot in faults._last_level
+            fs.last_level[j] = faults._last_level.get(foot, 0)
+            fs.bounce_until_s[j] = faults._bounce_until.get(foot, -1.0)
+        fs.supply_mpa = faults._supply_mpa
+        draws, need = self._fault_draws()
+        if draws is not None:
+            point(fs.draws, draws, need)
+        fw = c.fw
+        set_function(fs, "fw_reset", C.cast(fw._lib.ml_reset, C.c_void_p).value)
+        set_function(fs, "fw_status", C.cast(fw._lib.ml_status, C.c_void_p).value)
+        self._stored = fw._stored._to_c()      # the block a brown-out resets from (Firmware.reset)
+        fs.fw_stored = ffi.cast("void *", C.addressof(self._stored))
+
+    def _fault_draws(self):
+        """The one fault stream's draws the engine reads, and a step's need of them."""
+        faults = self.cosim.faults
+        kinds = [f.spec.kind for f in faults.items]
+        if "encoder-noise" in kinds:
+            return faults.noise, kinds.count("encoder-noise") * self.cosim.ticks_per_step
+        if "switch-bounce" in kinds:
+            return faults.bounce_levels, kinds.count("switch-bounce")
+        return None, 0
+
+    def _store_faults(self) -> None:
+        fs, faults, c = self.m.faults, self.cosim.faults, self.cosim
+        self._sync_faults_on()
+        for cf, f in zip(fs.item, faults.items):
+            if cf.detected and f.detected_s is None:
+                f.detected_s = cf.detected_s
+                f.fault_code, f.state_after = Fault(cf.fault_code).name, State(cf.state_after).name
+        faults._frozen_adc = fs.frozen_adc if fs.frozen_adc_set else None
+        faults._enc_level = {i: fs.enc_level[i] for i in range(4) if fs.enc_frozen[i]}
+        for j, foot in enumerate(FEET):
+            if fs.last_level_set[j]:
+                faults._last_level[foot] = fs.last_level[j]
+            if fs.bounce_until_s[j] != -1.0:
+                faults._bounce_until[foot] = fs.bounce_until_s[j]
+        draws, _ = self._fault_draws()
+        if draws is not None:
+            draws.next = fs.draws.next
+        v = self.m.valves
+        faults.force_on, faults.force_off = v.stuck_on, 0xFF & ~v.keep
+        c.valves.force(faults.force_on, faults.force_off)
+
+    def _sync_faults_on(self) -> None:
+        """Which faults have started, from the engine (the UART's and the chain's act in Python)."""
+        for cf, f in zip(self.m.faults.item, self.cosim.faults.items):
+            f.on = bool(cf.on)
 
     def _load_gas(self) -> None:
         meter, g = self.gas_observer.meter, self.m.gas
@@ -259,6 +341,8 @@ class NativeLoop:
         c.status = m.status
         if m.gas.on:
             self._store_gas()
+        if c.faults is not None:
+            self._store_faults()
 
     def watch(self) -> None:
         """The tracker's watch into the struct (sim/loop/gait.py StepTracker.watch)."""
@@ -282,6 +366,8 @@ class NativeLoop:
         streams += [(s.levels, sw.levels) for s, sw in zip(m.switches, c.sensors.switches)]
         if c.valves.jitter is not None:
             streams.append((m.valves.delays, c.valves.jitter.delays))
+        if m.faults.draws.need:
+            streams.append((m.faults.draws, self._fault_draws()[0]))
         for c_side, draws in streams:
             if c_side.n - c_side.next < c_side.need:
                 draws.next = c_side.next
@@ -298,7 +384,10 @@ class NativeLoop:
         """Cosim.run's loop, natively; returns the last step's number."""
         c, m, run = self.cosim, self.m, self.lib.ml_loop_run
         tracker, floor_h = c.tracker, c.floor_height.height
-        m.uart_each_read = bool(hooks.wants_uart)
+        faults = c.faults
+        # the UART's faults act on each read's bytes, as the link delivers them
+        m.uart_each_read = bool(hooks.wants_uart) or (
+            faults is not None and any(f.spec.kind.startswith("uart-") for f in faults.items))
         strikes = len(tracker.heel_strikes)
         saved = [(h.postSolveFunc, h.userData) for h in self._handlers]
         post_solve = _cp_ffi.cast("cpCollisionPostSolveFunc", self._post_solve)
@@ -331,6 +420,10 @@ class NativeLoop:
                         if hooks.wants_strike:
                             self.store()
                         hooks.on_heel_strike(tracker.heel_strikes[-1])
+                        if faults is not None:          # the chain's wear, at the strike
+                            self._sync_faults_on()
+                            faults.on_heel_strike()
+                            m.chain.half_slack_rad = c.robot.chain.half_slack_rad
                         stop.after_strike(k, tracker)
                     stop.check(k, tracker)
                     self.watch()
@@ -364,5 +457,11 @@ class NativeLoop:
             return b""
         data = ffi.buffer(self.uart, m.uart_len)[:]
         m.uart_len = 0
+        faults = self.cosim.faults
+        if faults is not None:
+            self._sync_faults_on()
+            data = faults.uart(data, m.t_s)
+            if not data:
+                return b""
         self.cosim.uart += data
         return data

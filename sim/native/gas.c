@@ -100,13 +100,7 @@ void ml_gas_after_step(ml_gas *g, ml_pneumatics *pn, const ml_muscle *mu, double
         double delivered_mpa = g->delivered_pa / g->pa_per_mpa;
         if (delivered_mpa != g->supply_mpa) {
             g->supply_mpa = delivered_mpa;
-            pn->supply_mpa = delivered_mpa;
-            if (pn->valves & VALVE_FRONT) {
-                pn->target_front = delivered_mpa;
-            }
-            if (pn->valves & VALVE_BACK) {
-                pn->target_back = delivered_mpa;
-            }
+            ml_pneumatics_set_supply(pn, delivered_mpa);
         }
     }
 }

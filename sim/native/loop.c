@@ -29,7 +29,7 @@ void ml_loop_post_solve(void *arbiter, void *space, void *sink)
 }
 
 /* Robot.sync: every body's angle, rate and (hip, knees) position */
-static void read_bodies(ml_loop *m)
+void ml_loop_read_bodies(ml_loop *m)
 {
     const ml_chipmunk *cp = &m->cp;
     void *const *b = m->bodies;
@@ -98,7 +98,7 @@ static void plant_step(ml_loop *m)
     m->t_s += m->dt_s;
     m->forces_n[0] = m->impulse[0] / m->dt_s;
     m->forces_n[1] = m->impulse[1] / m->dt_s;
-    read_bodies(m);
+    ml_loop_read_bodies(m);
     latch(m, &m->outer_latched, m->pn.outer_cylinder_on, st[OUTER_THIGH_A] - st[OUTER_SHANK_A],
           m->knees[0]);
     latch(m, &m->inner_latched, m->pn.inner_cylinder_on, st[INNER_THIGH_A] - st[INNER_SHANK_A],
@@ -186,7 +186,8 @@ static int short_of(const ml_draws *d)
 static int needs_refill(const ml_loop *m)
 {
     if (short_of(&m->gyro.noise) || short_of(&m->switches[0].levels)
-        || short_of(&m->switches[1].levels) || short_of(&m->valves.delays)) {
+        || short_of(&m->switches[1].levels) || short_of(&m->valves.delays)
+        || short_of(&m->faults.draws)) {
         return 1;
     }
     return m->pn.event_cap - m->pn.events < ML_EVENTS_PER_STEP || m->n_rows >= m->row_cap
@@ -200,7 +201,13 @@ static uint32_t step(ml_loop *m)
     uint32_t why = 0;
     m->k++;
     plant_step(m);                                           /* plant: force elements + pymunk */
+    if (m->faults.n) {
+        ml_faults_tick(m);                                   /* faults due now act */
+    }
     read_sensors(m, pins);                                   /* sensors -> firmware inputs */
+    if (m->faults.n) {                                       /* as the faults leave them */
+        ml_faults_inputs(&m->faults, m->t_s, &m->inputs, pins, m->enc.ticks, &m->adc);
+    }
     m->status = m->fw_step_pins(pins, (uint32_t)m->enc.ticks, (uint32_t)m->inputs,
                                 (uint32_t)m->adc);           /* firmware: the step's fast ticks */
     if (ml_valves_apply(&m->valves, &m->pn, m->status, m->k, m->t_s) < 0) {

@@ -26,6 +26,7 @@
 #define ML_MAX_TICKS 64        /* firmware fast ticks per physics step */
 #define ML_MAX_PENDING 128     /* valve edges in flight through the solenoids' jitter */
 #define ML_EVENTS_PER_STEP 6   /* pneumatics events one step can add (4 edges, 2 strokes) */
+#define ML_MAX_FAULTS 16       /* faults injected into one walk */
 
 /* why ml_loop_run returned (bits; several at once) */
 #define ML_LIMIT 0x01u         /* k reached k_limit */
@@ -46,6 +47,9 @@ typedef struct {
     void (*rotary_limit_set_min)(void *joint, double min);
     ml_vect (*arbiter_total_impulse)(const void *arbiter);
     ml_vect (*arbiter_normal)(const void *arbiter);
+    void (*body_apply_impulse_at_world_point)(void *body, ml_vect impulse, ml_vect point);
+    ml_vect (*body_local_to_world)(const void *body, ml_vect v);
+    ml_vect (*body_center_of_gravity)(const void *body);
 } ml_chipmunk;
 
 /* A block of random numbers drawn in Python from the stream that owns them (sim/plant/blocks.py
@@ -118,6 +122,35 @@ typedef struct {                  /* sim/plant/gas.py Supply, GasSystem; energy.
     double *rows;                 /* per truth row: drawn kg, exergy J, muscle work J, delivered Pa */
 } ml_gas;
 
+/* the fault kinds, in the order of sim/loop/faults.py FAULT_KINDS (which checks it) */
+enum ml_fault_kind {
+    ML_F_SWITCH_STUCK_OPEN, ML_F_SWITCH_STUCK_CLOSED, ML_F_SWITCH_CHATTER, ML_F_SWITCH_BOUNCE,
+    ML_F_ENCODER_DEAD, ML_F_ENCODER_NOISE, ML_F_GYRO_STUCK, ML_F_GYRO_BIAS, ML_F_GYRO_SATURATE,
+    ML_F_VALVE_STUCK_OPEN, ML_F_VALVE_STUCK_SHUT, ML_F_CHAIN_WEAR, ML_F_SUPPLY_DRIFT,
+    ML_F_CANISTER_EMPTY, ML_F_UART_CORRUPT, ML_F_UART_CUT, ML_F_BROWNOUT, ML_F_PUSH
+};
+
+typedef struct {                  /* one fault (sim/loop/faults.py _Injected) */
+    int64_t kind, which;          /* which: the foot (0 outer, 1 inner), encoder index or valve bit */
+    double at_s, value;           /* value: hz, ms, p, the gyro's bias in ADC codes, mpa_per_s, j */
+    int64_t on, detected, fault_code, state_after;
+    double detected_s;            /* after at_s */
+} ml_fault;
+
+typedef struct {                  /* sim/loop/faults.py Faults: a filter between the sensors and the firmware */
+    int64_t n, poll_steps, fault_none, state_fault, adc_max_code;
+    ml_fault item[ML_MAX_FAULTS];
+    int64_t frozen_adc, frozen_adc_set, enc_level[4], enc_frozen[4];
+    int64_t last_level[2], last_level_set[2];
+    double bounce_until_s[2];     /* -1: no bounce yet */
+    double supply_mpa;            /* the second stage's pressure before the faults */
+    ml_draws draws;               /* the one fault that draws: bounce levels (0.0 / 1.0) or uniforms */
+    /* the firmware's reset (a brown-out) and status word, out of the run's host library */
+    void (*fw_reset)(const void *stored_params, uint32_t encoder_pins);
+    uint32_t (*fw_status)(void);
+    const void *fw_stored;        /* the parameter block the firmware resets from */
+} ml_faults;
+
 struct ml_loop;
 typedef struct {                  /* a foot's post-solve callback's user data */
     struct ml_loop *loop;
@@ -141,6 +174,7 @@ typedef struct ml_loop {
     int64_t start_steps;
     ml_valves valves;
     ml_gas gas;                             /* the gas account, when the walk keeps one */
+    ml_faults faults;                       /* the walk's faults (n = 0: none) */
     /* the firmware, out of the run's host library */
     uint32_t (*fw_step_pins)(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc);
     uint32_t (*fw_read_uart)(uint8_t *buf, uint32_t cap);
@@ -164,6 +198,10 @@ typedef struct ml_loop {
 uint32_t ml_loop_run(ml_loop *m);
 void ml_loop_post_solve(void *arbiter, void *space, void *impulse_sum);
 uint64_t ml_loop_size(void);
+void ml_loop_read_bodies(ml_loop *m);
+void ml_faults_tick(ml_loop *m);
+void ml_faults_inputs(ml_faults *f, double t_s, int64_t *inputs, uint8_t *pins, int64_t n_pins,
+                      int64_t *adc);
 
 /* the parts, each the C twin of its Python module */
 double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
@@ -173,6 +211,7 @@ double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_ra
 double ml_chain_torque_nm(const ml_chain *c, double e_rad, double e_rate_rad_s);
 void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s);
 void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s);
+void ml_pneumatics_set_supply(ml_pneumatics *pn, double supply_mpa);
 int64_t ml_switch_update(ml_switch *s, double force_n, double t_s);
 void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins);
 int64_t ml_gyro_update(ml_gyro *g, double rate_rad_s);

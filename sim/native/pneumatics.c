@@ -48,6 +48,18 @@ void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s)
     }
 }
 
+/* Pneumatics.set_supply_mpa: open muscle valves fill towards the new pressure from now on */
+void ml_pneumatics_set_supply(ml_pneumatics *pn, double supply_mpa)
+{
+    pn->supply_mpa = supply_mpa;
+    if (pn->valves & VALVE_FRONT) {
+        pn->target_front = supply_mpa;
+    }
+    if (pn->valves & VALVE_BACK) {
+        pn->target_back = supply_mpa;
+    }
+}
+
 void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s)
 {
     double g = pn->gain;
