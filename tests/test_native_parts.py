@@ -139,3 +139,62 @@ def _events(twin) -> list:
            for t, code in zip(twin.events_t[:p.events].tolist(), twin.events_code[:p.events].tolist())]
     p.events = 0
     return out
+
+
+def test_the_fault_filter_is_the_python_one():
+    """sim/native/faults.c's filter between the sensors and the firmware against
+    Faults.inputs, on random switch bytes, pin bytes and ADC codes, every filtering kind on at
+    once (so each acts on what the ones before it left), through the bounce windows."""
+    from maxloop.sim.loop.faults import parse_fault
+    specs = ("switch-chatter:foot=inner,hz=37", "switch-bounce:foot=outer,ms=20",
+             "switch-stuck-open:foot=inner,at=3", "encoder-dead:encoder=outer_knee_left",
+             "gyro-bias:rad_s=-3.3", "gyro-stuck:at=2", "switch-stuck-closed:foot=outer,at=4")
+    cosim = Cosim(PARAMS, LOOP, seed=13, faults=tuple(parse_fault(s) for s in specs))
+    twin = cosim.native_loop()
+    twin.load(uart_steps=10)
+    faults, fs, lib, ffi = cosim.faults, twin.m.faults, twin.lib, native_lib.ffi
+    rng = np.random.default_rng(6)
+    ticks, t = cosim.ticks_per_step, 0.0
+    inputs, adc, pins = ffi.new("int64_t *"), ffi.new("int64_t *"), ffi.new("uint8_t[]", ticks)
+    seen = [faults.bounce_levels.block]
+    for step in range(6000):
+        t += 1e-3
+        for f, cf in zip(faults.items, fs.item):
+            f.on = cf.on = t >= f.spec.at_s
+        raw_inputs, raw_adc = int(rng.integers(0, 8)), int(rng.integers(0, 1024))
+        raw_pins = rng.integers(0, 256, ticks, dtype=np.uint8).tobytes()
+        want = faults.inputs(t, raw_inputs, raw_pins, raw_adc)
+        _follow(fs.draws, faults.bounce_levels, seen)
+        inputs[0], adc[0] = raw_inputs, raw_adc
+        ffi.memmove(pins, raw_pins, ticks)
+        lib.ml_faults_inputs(ref(fs), t, inputs, pins, ticks, adc)
+        assert (inputs[0], ffi.buffer(pins)[:], adc[0]) == want, step
+        assert fs.draws.next == faults.bounce_levels.next
+    assert len(faults.bounce_levels.block) > 0          # it bounced
+
+
+def test_the_encoder_noise_filter_is_the_python_one():
+    from maxloop.sim.loop.faults import parse_fault
+    cosim = Cosim(PARAMS, LOOP, seed=14, faults=(parse_fault("encoder-noise:encoder=inner_knee,p=0.3,at=0"),))
+    twin = cosim.native_loop()
+    twin.load(uart_steps=10)
+    faults, fs, lib, ffi = cosim.faults, twin.m.faults, twin.lib, native_lib.ffi
+    faults.items[0].on = fs.item[0].on = True
+    rng = np.random.default_rng(7)
+    ticks = cosim.ticks_per_step
+    inputs, adc, pins = ffi.new("int64_t *"), ffi.new("int64_t *"), ffi.new("uint8_t[]", ticks)
+    fs.draws.need, flipped = ticks, 0
+    for step in range(3000):
+        if fs.draws.n - fs.draws.next < fs.draws.need:      # as the loop does before a step
+            faults.noise.next = fs.draws.next
+            faults.noise.extend()
+            native_lib.point(fs.draws, faults.noise, ticks)
+        raw_pins = rng.integers(0, 256, ticks, dtype=np.uint8).tobytes()
+        want = faults.inputs(0.0, 0, raw_pins, 512)
+        ffi.memmove(pins, raw_pins, ticks)
+        inputs[0], adc[0] = 0, 512
+        lib.ml_faults_inputs(ref(fs), 0.0, inputs, pins, ticks, adc)
+        assert ffi.buffer(pins)[:] == want[1], step
+        assert fs.draws.next == faults.noise.next
+        flipped += want[1] != raw_pins
+    assert flipped > 1000
