@@ -8,7 +8,7 @@ same initial state:
   (sim/loop/native.py, the default), and the same walk in the Python loop (`native=False`);
   with gas accounting (as `make sim`, natively: the gas account has its C twin); with faults
   (BENCH_FAULTS, natively: sim/native/faults.c) and with the dissipation account
-  (`--dissipation`, still in the Python loop); target for those two: 150x real time;
+  (`--dissipation`, natively: sim/native/dissipation.c); target for those two: 150x real time;
 - plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements (without its chains and muscles the robot collapses

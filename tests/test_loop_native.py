@@ -24,6 +24,7 @@ from maxloop.sim.loop.cosim import Cosim
 from maxloop.sim.loop.faults import FAULT_KINDS, parse_fault
 from maxloop.sim.loop.spread import SOURCES
 from maxloop.sim.loop.trace import TRUTH_COLUMNS
+from maxloop.sim.plant.dissipation import DissipationObserver
 from maxloop.sim.plant.energy import GasObserver
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.gas import gas_params_of
@@ -177,6 +178,29 @@ def test_a_faulty_walk_goes_on_across_runs_and_loops():
         other = two(first, second)
         _same(reference, other)
         assert other[0].faults.report() == reference[0].faults.report()
+
+
+def test_the_dissipation_account_walks_in_the_engine_to_the_bit():
+    """sim/native/dissipation.c against DissipationObserver.on_step: the totals, the per-step
+    figures of the summary (booked at the heel strikes), and the account carried across two
+    runs in either loop; with the gas account beside it, as `maxloop sim --dissipation` walks."""
+    def two(first_native: bool, second_native: bool):
+        account = DissipationObserver()
+        cosim = Cosim(PARAMS, LOOP, seed=15, native=first_native, observers=[account, GasObserver(None)])
+        a = cosim.run(max_time_s=3.0)
+        cosim.native = second_native
+        b = cosim.run(max_time_s=5.0)
+        return cosim, [a, b], None
+
+    reference = two(False, False)
+    assert [r.loop for r in two(True, True)[1]] == ["native", "native"]
+    for first, second in ((True, True), (True, False), (False, True)):
+        other = two(first, second)
+        _same(reference, other)
+        mine, theirs = other[0].observers[0], reference[0].observers[0]
+        assert mine.totals == theirs.totals and mine.last_events == theirs.last_events
+        assert mine.summary(other[1][1]) == theirs.summary(reference[1][1])
+    assert reference[0].observers[0].summary(reference[1][1])["dissipation"]["steps"] > 3
 
 
 def test_runs_the_native_loop_cannot_walk_stay_in_python():

@@ -41,6 +41,8 @@ from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML
                                          ML_MAX_FAULTS, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
                                          ffi, library, point, set_function)
 from maxloop.sim.loop.trace import RAW_FIELDS
+from maxloop.sim.plant.dissipation import (HEEL_STRIKE_WINDOW_STEPS, KEYS as DISSIPATION_KEYS,
+                                            KNEE_WINDOW_STEPS, AccountState, DissipationObserver)
 from maxloop.sim.plant.energy import MPA, GasObserver
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE
 from maxloop.sim.plant.gas import R_CO2_J_PER_KG_K
@@ -54,7 +56,8 @@ CHIPMUNK_FUNCTIONS = {
     "body_angular_velocity": "cpBodyGetAngularVelocity", "body_set_torque": "cpBodySetTorque",
     "rotary_limit_set_min": "cpRotaryLimitJointSetMin", "arbiter_total_impulse": "cpArbiterTotalImpulse",
     "arbiter_normal": "cpArbiterGetNormal", "body_apply_impulse_at_world_point": "cpBodyApplyImpulseAtWorldPoint",
-    "body_local_to_world": "cpBodyLocalToWorld", "body_center_of_gravity": "cpBodyGetCenterOfGravity"}
+    "body_local_to_world": "cpBodyLocalToWorld", "body_center_of_gravity": "cpBodyGetCenterOfGravity",
+    "body_velocity": "cpBodyGetVelocity"}
 # each fault kind's code in the engine (native.h enum ml_fault_kind: ML_F_ and the kind's name)
 _FAULT_CODES = ffi.typeof("enum ml_fault_kind").relements
 FAULT_CODE = {kind: _FAULT_CODES["ML_F_" + kind.upper().replace("-", "_")] for kind in FAULT_KINDS}
@@ -75,17 +78,27 @@ def _put(c_array, values) -> None:
     c_array[0:len(values)] = list(values)
 
 
+def _engine_part(observer: Any) -> type | None:
+    """The observer's class if the engine walks its step (the gas and the dissipation
+    accounts, their `on_step` not overridden), else None."""
+    for part in (GasObserver, DissipationObserver):
+        if isinstance(observer, part) and type(observer).on_step is part.on_step:
+            return part
+    return None
+
+
 def eligible(cosim: Any, step_observers: list) -> bool:
     """Whether this run can walk natively: the host library's firmware (not the PIC), faults
     whose draws come from one kind (sim/loop/faults.py), and no observer of every step but the
-    gas account (which has its C twin)."""
+    gas and the dissipation accounts, one of each (the engine walks their steps)."""
     # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
     in_flight = VALVE_BITS * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
     faults = cosim.faults
     return (isinstance(cosim.fw, Firmware)
             and (faults is None or (faults.one_drawing_kind and len(faults.items) <= ML_MAX_FAULTS))
-            and all(isinstance(o, GasObserver) for o in step_observers)
-            and sum(isinstance(o, GasObserver) for o in step_observers) <= 1
+            and all(_engine_part(o) is not None for o in step_observers)
+            and all(sum(_engine_part(o) is part for o in step_observers) <= 1
+                    for part in (GasObserver, DissipationObserver))
             and cosim.ticks_per_step <= ML_MAX_TICKS and in_flight <= ML_MAX_PENDING)
 
 
@@ -119,8 +132,10 @@ class NativeLoop:
         m.rows, m.row_cap = _doubles(self.rows), ROW_CAP
         self.gas_rows = np.zeros((ROW_CAP, 4))
         m.gas.rows = _doubles(self.gas_rows)
-        gas = [o for o in cosim.observers if isinstance(o, GasObserver)]
+        gas = [o for o in cosim.observers if _engine_part(o) is GasObserver]
         self.gas_observer: GasObserver | None = gas[0] if gas else None
+        account = [o for o in cosim.observers if _engine_part(o) is DissipationObserver]
+        self.dissipation_observer: DissipationObserver | None = account[0] if account else None
         self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_s)
         self._handlers = [_cp.cpSpaceAddCollisionHandler(robot.space._space, foot, FLOOR_COLLISION_TYPE)
                           for foot in (FOOT_OUTER_COLLISION_TYPE, FOOT_INNER_COLLISION_TYPE)]
@@ -199,6 +214,36 @@ class NativeLoop:
         if m.gas.on:
             self._load_gas()
         self._load_faults()
+        self._load_dissipation()
+
+    def _load_dissipation(self) -> None:
+        d, account, c = self.m.dissipation, self.dissipation_observer, self.cosim
+        d.on = account is not None
+        if account is None:
+            return
+        r = c.robot
+        for j, body in enumerate((r.body, r.outer_thigh, r.inner_thigh, r.outer_shank, r.inner_shank)):
+            d.mass_kg[j], d.moment_kg_m2[j] = body.mass, body.moment
+        d.gravity_m_s2, d.contact_force_n = c.params.physics.gravity_m_s2, account._contact_n
+        d.strike_window_steps, d.knee_window_steps = HEEL_STRIKE_WINDOW_STEPS, KNEE_WINDOW_STEPS
+        _put(d.totals_j, [account.totals[k] for k in DISSIPATION_KEYS])
+        p, q = account._prev, d.prev
+        q.body_rad, q.outer_rad, q.inner_rad, q.energy_j, q.chain_energy_j = (
+            p.body_rad, p.outer_rad, p.inner_rad, p.energy_j, p.chain_energy_j)
+        _put(q.foot_forces_n, p.foot_forces_n)
+        _put(q.latched, p.latched)
+        d.strike_left, d.knee_left = account._strike_left, account._knee_left
+
+    def _store_dissipation(self) -> None:
+        d, account = self.m.dissipation, self.dissipation_observer
+        for k, value in zip(DISSIPATION_KEYS, d.totals_j):
+            account.totals[k] = value
+        q = d.prev
+        account._prev = AccountState(q.body_rad, q.outer_rad, q.inner_rad, q.energy_j, q.chain_energy_j,
+                                     (q.foot_forces_n[0], q.foot_forces_n[1]),
+                                     (bool(q.latched[0]), bool(q.latched[1])))
+        account._strike_left, account._knee_left = d.strike_left, d.knee_left
+        account.last_events = ((bool(d.struck[0]), bool(d.struck[1])), (bool(d.caught[0]), bool(d.caught[1])))
 
     def _load_faults(self) -> None:
         fs, faults, c = self.m.faults, self.cosim.faults, self.cosim
@@ -343,6 +388,8 @@ class NativeLoop:
             self._store_gas()
         if c.faults is not None:
             self._store_faults()
+        if m.dissipation.on:
+            self._store_dissipation()
 
     def watch(self) -> None:
         """The tracker's watch into the struct (sim/loop/gait.py StepTracker.watch)."""

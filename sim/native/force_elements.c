@@ -1,6 +1,8 @@
 /* force_elements.c - the hip muscles and the bisecting chains as force elements: the C twins
  * of sim/plant/muscle.py and sim/plant/chain.py (their module texts give the physics). Each
  * expression is the Python one, in the same order, so the results are the same bits. */
+#include <math.h>
+
 #include "native.h"
 
 double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
@@ -33,4 +35,11 @@ double ml_chain_torque_nm(const ml_chain *c, double e_rad, double e_rate_rad_s)
         return c->stiffness_nm_rad * (e_rad + h) + c->damping_nms_rad * e_rate_rad_s;
     }
     return 0.0;
+}
+
+/* ChainLinkage.energy_j: the elastic energy stored in the chains */
+double ml_chain_energy_j(const ml_chain *c, double e_rad)
+{
+    double over = fabs(e_rad) - c->half_slack_rad;
+    return over > 0.0 ? 0.5 * c->stiffness_nm_rad * over * over : 0.0;
 }

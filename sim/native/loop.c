@@ -217,6 +217,9 @@ static uint32_t step(ml_loop *m)
     if (m->gas.on) {
         account_gas(m);                                      /* the gas account (an observer) */
     }
+    if (m->dissipation.on) {
+        ml_dissipation_after_step(m);                        /* the dissipation account (one too) */
+    }
     if (m->k % m->uart_steps == 0) {
         uint32_t n = m->fw_read_uart(m->uart + m->uart_len, (uint32_t)(m->uart_cap - m->uart_len));
         m->uart_len += n;

@@ -50,6 +50,7 @@ typedef struct {
     void (*body_apply_impulse_at_world_point)(void *body, ml_vect impulse, ml_vect point);
     ml_vect (*body_local_to_world)(const void *body, ml_vect v);
     ml_vect (*body_center_of_gravity)(const void *body);
+    ml_vect (*body_velocity)(const void *body);
 } ml_chipmunk;
 
 /* A block of random numbers drawn in Python from the stream that owns them (sim/plant/blocks.py
@@ -151,6 +152,20 @@ typedef struct {                  /* sim/loop/faults.py Faults: a filter between
     const void *fw_stored;        /* the parameter block the firmware resets from */
 } ml_faults;
 
+typedef struct {                  /* sim/plant/dissipation.py DissipationObserver's state */
+    double body_rad, outer_rad, inner_rad, energy_j, chain_energy_j, foot_forces_n[2];
+    int64_t latched[2];
+} ml_account_state;
+
+typedef struct {                  /* sim/plant/dissipation.py DissipationObserver */
+    double mass_kg[5], moment_kg_m2[5], gravity_m_s2, contact_force_n;
+    int64_t strike_window_steps, knee_window_steps, on;
+    /* totals in the order of its KEYS: muscle work, heel strike, knee stop, chain damping, rolling */
+    double totals_j[5];
+    ml_account_state prev;
+    int64_t strike_left, knee_left, struck[2], caught[2];
+} ml_dissipation;
+
 struct ml_loop;
 typedef struct {                  /* a foot's post-solve callback's user data */
     struct ml_loop *loop;
@@ -175,6 +190,7 @@ typedef struct ml_loop {
     ml_valves valves;
     ml_gas gas;                             /* the gas account, when the walk keeps one */
     ml_faults faults;                       /* the walk's faults (n = 0: none) */
+    ml_dissipation dissipation;             /* the dissipation account, when the walk keeps one */
     /* the firmware, out of the run's host library */
     uint32_t (*fw_step_pins)(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc);
     uint32_t (*fw_read_uart)(uint8_t *buf, uint32_t cap);
@@ -209,6 +225,8 @@ double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_ra
 double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_rate_rad_s,
                            double p_front_mpa, double p_back_mpa);
 double ml_chain_torque_nm(const ml_chain *c, double e_rad, double e_rate_rad_s);
+double ml_chain_energy_j(const ml_chain *c, double e_rad);
+void ml_dissipation_after_step(ml_loop *m);
 void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s);
 void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s);
 void ml_pneumatics_set_supply(ml_pneumatics *pn, double supply_mpa);

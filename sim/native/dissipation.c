@@ -1,0 +1,85 @@
+/* dissipation.c - where the walker's mechanical energy goes, booked every physics step: the
+ * C twin of sim/plant/dissipation.py DissipationObserver.on_step (its module text gives the
+ * account), operation for operation, with Robot.energy_j (sim/plant/robot.py). */
+#include <math.h>
+
+#include "native.h"
+
+enum { MUSCLE_WORK, HEEL_STRIKE_LOSS, KNEE_STOP_LOSS, CHAIN_DAMPING_LOSS, ROLLING_LOSS };
+enum { BODY_A = 0, OUTER_THIGH_A = 4, INNER_THIGH_A = 6 };   /* sim/plant/robot.py STATE_FIELDS */
+
+/* Robot.energy_j: kinetic + gravitational energy of the five bodies + the chains' elastic */
+static double energy_j(const ml_loop *m, double chain_energy_j)
+{
+    const ml_dissipation *d = &m->dissipation;
+    double e = 0.0;
+    for (int b = 0; b < 5; b++) {
+        const void *body = m->bodies[b];
+        ml_vect v = m->cp.body_velocity(body);
+        double w = m->cp.body_angular_velocity(body);
+        e += 0.5 * d->mass_kg[b] * (v.x * v.x + v.y * v.y) + 0.5 * d->moment_kg_m2[b] * pow(w, 2.0);
+        e += d->mass_kg[b] * d->gravity_m_s2
+           * m->cp.body_local_to_world(body, m->cp.body_center_of_gravity(body)).y;
+    }
+    if (m->chain.on) {
+        e += chain_energy_j;
+    }
+    return e;
+}
+
+/* DissipationObserver._state */
+static ml_account_state account_state(const ml_loop *m)
+{
+    ml_account_state s;
+    s.body_rad = m->state[BODY_A];
+    s.outer_rad = m->state[OUTER_THIGH_A];
+    s.inner_rad = m->state[INNER_THIGH_A];
+    s.chain_energy_j = m->chain.on
+        ? ml_chain_energy_j(&m->chain, s.outer_rad + s.inner_rad - 2.0 * s.body_rad) : 0.0;
+    s.energy_j = energy_j(m, s.chain_energy_j);
+    s.foot_forces_n[0] = m->forces_n[0];
+    s.foot_forces_n[1] = m->forces_n[1];
+    s.latched[0] = m->outer_latched;
+    s.latched[1] = m->inner_latched;
+    return s;
+}
+
+void ml_dissipation_after_step(ml_loop *m)
+{
+    ml_dissipation *d = &m->dissipation;
+    const ml_account_state *prev = &d->prev;
+    ml_account_state now = account_state(m);
+    /* the torques the plant held over this step, times the angles they turned through */
+    double d_p = now.body_rad - prev->body_rad, d_o = now.outer_rad - prev->outer_rad,
+           d_i = now.inner_rad - prev->inner_rad;
+    double w_muscle = m->muscle_torque_nm * (d_o - d_p);
+    double w_chain = -m->chain_torque_nm * (d_o + d_i - 2.0 * d_p);
+    double chain_loss = -(w_chain + (now.chain_energy_j - prev->chain_energy_j));
+    double loss = w_muscle - chain_loss - (now.energy_j - prev->energy_j);
+    int struck = 0, caught = 0;
+    for (int f = 0; f < 2; f++) {
+        d->struck[f] = prev->foot_forces_n[f] < d->contact_force_n
+                    && d->contact_force_n <= now.foot_forces_n[f];
+        d->caught[f] = !prev->latched[f] && now.latched[f];
+        struck |= (int)d->struck[f];
+        caught |= (int)d->caught[f];
+    }
+    if (struck) {
+        d->strike_left = d->strike_window_steps;
+    }
+    if (caught) {
+        d->knee_left = d->knee_window_steps;
+    }
+    if (d->strike_left > 0) {
+        d->strike_left--;
+        d->totals_j[HEEL_STRIKE_LOSS] += loss;
+    } else if (d->knee_left > 0) {
+        d->knee_left--;
+        d->totals_j[KNEE_STOP_LOSS] += loss;
+    } else {
+        d->totals_j[ROLLING_LOSS] += loss;
+    }
+    d->totals_j[MUSCLE_WORK] += w_muscle;
+    d->totals_j[CHAIN_DAMPING_LOSS] += chain_loss;
+    d->prev = now;
+}
