@@ -17,11 +17,13 @@ same initial state:
   feet's contact impulses included) takes in a walking native closed loop, timed in C around
   each call, i.e. pymunk with the same bodies *and* the same motion; and `Space.step` timed
   the same way inside the Python loop (there the post-solve callbacks are Python's);
-- the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md), each run in a
-  process of its own (shown as not built without `make firmware pil`), and what its coupling
-  costs per 1 ms step: the ctypes call (timed on a call that does nearly nothing) plus the
-  shim's work outside gpsim's run (timed inside the shim), against the whole step (wall
-  clock). Targets: at least 5x real time, coupling at most 5 % of the step.
+- the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md; in the engine, the
+  shim's functions behind its firmware pointers), each run in a process of its own (shown as
+  not built without `make firmware pil`), gpsim's own run alone (timed inside the shim: the
+  ceiling), and what its coupling costs per 1 ms step: the shim's work outside gpsim's run
+  (and the ctypes call, timed on a call that does nearly nothing, when the Python loop walks),
+  against the whole step (wall clock). Targets: at least 12x real time, coupling at most 5 %
+  of the step.
 
 - cost against walk length: `maxloop sim`'s own path (gas accounting, the truth streamed to
   the run directory, the run written) for walks of 30 s to a canister's worth, each in a
@@ -55,7 +57,7 @@ RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 # most 1.5x pymunk's own step inside the walk (the native loop's; the Python loop is printed too).
 LEAN_REAL_TIME_TARGET = 90.0
 LEAN_RATIO_TARGET = 1.5
-PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
+PIC_TARGET = 12.0         # the PIC image in gpsim at least 12x real time, in the engine (issue 22)
 # every walk in the engine (issue 22): a fault walk and a --dissipation walk at least 150x
 ENGINE_WALK_TARGET = 150.0
 # the bench's fault walk: a biased gyro and a corrupting link from 2 s on (it keeps walking)
@@ -78,8 +80,10 @@ def bench_pic(sim_s: float) -> dict | None:
 
 
 def bench_pic_coupling(sim_s: float) -> dict:
-    """One closed-loop walk on the PIC image: its speed and what the coupling costs per 1 ms
-    step (the ctypes call and the shim's work outside gpsim's run) against the whole step."""
+    """One closed-loop walk on the PIC image (in the engine: the shim's functions behind its
+    firmware pointers): its speed, gpsim's own run alone (the ceiling), and what the coupling
+    costs per 1 ms step (the shim's work outside gpsim's run, and the ctypes call when the
+    Python loop walks) against the whole step."""
     from maxloop.firmware.pic import PicFirmware
     params, loop = load_params(), load_loop_config()
     fw = PicFirmware()
@@ -88,10 +92,11 @@ def bench_pic_coupling(sim_s: float) -> dict:
     result = cosim.run(max_time_s=sim_s)
     calls, in_call_s, in_run_s = fw.clock_read()
     fw.clock(False)
-    ctypes_s = fw.call_overhead_s()
+    ctypes_s = fw.call_overhead_s() if result.loop == "python" else 0.0
     step_s = result.wall_s / calls
     coupling_s = (in_call_s - in_run_s) / calls + ctypes_s
     return {"x_cpu": result.speed_x_real_time_cpu, "x_wall": result.speed_x_real_time,
+            "loop": result.loop, "gpsim_x": calls * params.physics.step_s / in_run_s,
             "steps": len(result.gait.steps), "step_us": step_s * 1e6,
             "gpsim_us": in_run_s / calls * 1e6, "coupling_us": coupling_s * 1e6,
             "coupling_fraction": coupling_s / step_s}
@@ -294,7 +299,9 @@ def main(argv: list[str] | None = None) -> int:
             ("bare pymunk, same bodies", bare_x, ""),
             ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),
             ("  Space.step inside the Python loop (Python post-solve)", inloop_py_x, ""),
-            ("closed loop on the PIC image in gpsim (--target pic)", pic_x, f">= {PIC_TARGET:g}")):
+            ("closed loop on the PIC image in gpsim (--target pic), "
+             + (pic_best.get("loop", "") or "not walked"), pic_x, f">= {PIC_TARGET:g}"),
+            ("  gpsim's own run alone (the ceiling; wall clock)", pic_best.get("gpsim_x") if pic_x else None, "")):
         if x is None:
             table.add_row(name, "not built", "", "make firmware pil")
             continue

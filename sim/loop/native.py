@@ -35,6 +35,7 @@ from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
 from maxloop.firmware.firmware import Fault, Firmware, State
+from maxloop.firmware.pic import PicFirmware
 from maxloop.sim.loop.faults import ENCODER_INDEX, FAULT_KINDS, VALVE_BITS as FAULT_VALVE_BITS
 from maxloop.firmware.signals import VALVES
 from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR, ML_MAX_PENDING,
@@ -78,6 +79,23 @@ def _put(c_array, values) -> None:
     c_array[0:len(values)] = list(values)
 
 
+# The firmware behind the engine's function pointers (native.h ml_loop fw_step_pins,
+# fw_read_uart; ml_faults fw_status, fw_reset): the host library's entry points, or the gpsim
+# shim's for the PIC image (host/pil/pil_shim.h: the same signatures). The PIC's reset (a
+# brown-out) needs its EEPROM and timing set-up: walks with one stay in the Python loop.
+ENTRY_POINTS = ((Firmware, ("ml_step_pins", "ml_read_uart", "ml_status", "ml_reset")),
+                (PicFirmware, ("pil_step_pins", "pil_read_uart", "pil_status", None)))
+
+
+def _entry_points(fw: Any) -> tuple[str, str, str, str | None] | None:
+    return next((names for kind, names in ENTRY_POINTS if isinstance(fw, kind)), None)
+
+
+def _function(fw: Any, name: str) -> int:
+    """The address of one of the firmware library's functions."""
+    return C.cast(getattr(fw._lib, name), C.c_void_p).value
+
+
 def _engine_part(observer: Any) -> type | None:
     """The observer's class if the engine walks its step (the gas and the dissipation
     accounts, their `on_step` not overridden), else None."""
@@ -88,14 +106,17 @@ def _engine_part(observer: Any) -> type | None:
 
 
 def eligible(cosim: Any, step_observers: list) -> bool:
-    """Whether this run can walk natively: the host library's firmware (not the PIC), faults
-    whose draws come from one kind (sim/loop/faults.py), and no observer of every step but the
-    gas and the dissipation accounts, one of each (the engine walks their steps)."""
+    """Whether this run can walk natively: the host library's firmware or the PIC image's,
+    faults whose draws come from one kind (sim/loop/faults.py; no brown-out of the PIC), and no
+    observer of every step but the gas and the dissipation accounts, one of each (the engine
+    walks their steps)."""
     # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
     in_flight = VALVE_BITS * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
-    faults = cosim.faults
-    return (isinstance(cosim.fw, Firmware)
-            and (faults is None or (faults.one_drawing_kind and len(faults.items) <= ML_MAX_FAULTS))
+    faults, names = cosim.faults, _entry_points(cosim.fw)
+    return (names is not None
+            and (faults is None or (faults.one_drawing_kind and len(faults.items) <= ML_MAX_FAULTS
+                                    and (names[3] is not None
+                                         or all(f.spec.kind != "brownout" for f in faults.items))))
             and all(_engine_part(o) is not None for o in step_observers)
             and all(sum(_engine_part(o) is part for o in step_observers) <= 1
                     for part in (GasObserver, DissipationObserver))
@@ -120,9 +141,9 @@ class NativeLoop:
         for j, knee in enumerate((robot.outer_knee, robot.inner_knee)):
             m.knees[j] = ffi.cast("void *", _address(knee._constraint))
         self._post_solve = address(self.lib.ml_loop_post_solve)
-        lib = cosim.fw._lib
-        set_function(m, "fw_step_pins", C.cast(lib.ml_step_pins, C.c_void_p).value)
-        set_function(m, "fw_read_uart", C.cast(lib.ml_read_uart, C.c_void_p).value)
+        step_pins, read_uart, _, _ = _entry_points(cosim.fw)
+        set_function(m, "fw_step_pins", _function(cosim.fw, step_pins))
+        set_function(m, "fw_read_uart", _function(cosim.fw, read_uart))
         self.events_t, self.events_code = np.zeros(EVENT_CAP), np.zeros(EVENT_CAP, dtype=np.int64)
         m.pn.event_t, m.pn.event_code = _doubles(self.events_t), ffi.cast("int64_t *", self.events_code.ctypes.data)
         m.pn.event_cap = EVENT_CAP
@@ -276,10 +297,12 @@ class NativeLoop:
         if draws is not None:
             point(fs.draws, draws, need)
         fw = c.fw
-        set_function(fs, "fw_reset", C.cast(fw._lib.ml_reset, C.c_void_p).value)
-        set_function(fs, "fw_status", C.cast(fw._lib.ml_status, C.c_void_p).value)
-        self._stored = fw._stored._to_c()      # the block a brown-out resets from (Firmware.reset)
-        fs.fw_stored = ffi.cast("void *", C.addressof(self._stored))
+        _, _, status, reset = _entry_points(fw)
+        set_function(fs, "fw_status", _function(fw, status))
+        if reset is not None:
+            set_function(fs, "fw_reset", _function(fw, reset))
+            self._stored = fw._stored._to_c()      # the block a brown-out resets from (Firmware.reset)
+            fs.fw_stored = ffi.cast("void *", C.addressof(self._stored))
 
     def _fault_draws(self):
         """The one fault stream's draws the engine reads, and a step's need of them."""

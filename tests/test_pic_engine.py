@@ -1,0 +1,63 @@
+"""The PIC image in the engine: the gpsim shim's `pil_step_pins`/`pil_read_uart` behind the
+engine's firmware function pointers (sim/loop/native.py ENTRY_POINTS), against the Python loop
+walking the same image: the same bits, faults included (polled through `pil_status`)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maxloop.sim.loop.config import load_loop_config
+from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.faults import parse_fault
+from maxloop.sim.plant.energy import GasObserver
+from maxloop.sim.plant.params import load_params
+
+pytestmark = pytest.mark.pic
+
+ROOT = Path(__file__).resolve().parents[1]
+if not (ROOT / "build" / "pic16f877" / "maxloop.cod").is_file() or not (
+        ROOT / "build" / "pil" / "libmaxloop_pil.so").is_file():
+    pytest.skip("needs the PIC image and the gpsim shim: run make firmware pil", allow_module_level=True)
+
+PARAMS, LOOP = load_params(), load_loop_config()
+
+
+@pytest.fixture(scope="module")
+def pic():
+    from maxloop.firmware.pic import PicFirmware
+    return PicFirmware()
+
+
+def _walk(pic, native: bool, **kw):
+    cosim = Cosim(PARAMS, LOOP, seed=3, firmware=pic, native=native, **kw)
+    result = cosim.run(max_time_s=4.0)
+    return cosim, result
+
+
+@pytest.mark.parametrize("kw", [
+    {},
+    {"observers": [GasObserver(None)],
+     "faults": (parse_fault("gyro-bias:rad_s=0.4,at=1.5"), parse_fault("uart-corrupt:p=0.01,at=1"))},
+], ids=["plain", "gas_and_faults"])
+def test_the_pic_walks_in_the_engine_as_in_the_python_loop(pic, kw):
+    if "observers" in kw:                       # a fresh observer for each walk
+        make = lambda: dict(kw, observers=[GasObserver(None)])
+    else:
+        make = lambda: dict(kw)
+    (slow_cosim, slow), (fast_cosim, fast) = _walk(pic, False, **make()), _walk(pic, True, **make())
+    assert (slow.loop, fast.loop) == ("python", "native")
+    assert set(slow.truth) == set(fast.truth)
+    for name in slow.truth:
+        a, b = np.asarray(slow.truth[name]), np.asarray(fast.truth[name])
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+    assert slow.uart == fast.uart and len(fast.uart) > 0
+    assert slow.gait.summary() == fast.gait.summary() and len(fast.gait.steps) > 2
+    if fast_cosim.faults is not None:
+        assert fast_cosim.faults.report() == slow_cosim.faults.report()
+
+
+def test_a_pic_brownout_stays_in_the_python_loop(pic):
+    cosim, result = _walk(pic, None, faults=(parse_fault("brownout:at=1"),))
+    assert result.loop == "python"
