@@ -188,7 +188,6 @@ _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
 from pathlib import Path
 from maxloop.sim.loop.cosim import Cosim
-from maxloop.sim.loop.faults import parse_fault
 from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.report import build_summary, write_run
 from maxloop.sim.plant.energy import GasObserver

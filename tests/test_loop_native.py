@@ -149,7 +149,9 @@ _ONE_OF_EACH = [f"{kind}:" + "".join(_FAULT_NAMES[k] + "," for k in keys if k in
 
 @pytest.mark.parametrize("specs", [(spec,) for spec in _ONE_OF_EACH] + [
     ("switch-bounce:foot=inner,ms=80,at=0.5", "switch-stuck-closed:foot=inner,at=3"),  # one switch, two
-    ("push:j=-2,at=1.5", "brownout:at=2.5", "supply-drift:mpa_per_s=-0.05,at=0.5")])
+    ("push:j=-2,at=1.5", "brownout:at=2.5", "supply-drift:mpa_per_s=-0.05,at=0.5"),
+    ("switch-bounce:foot=outer,at=0.5", "encoder-noise:encoder=hip,p=0.05,at=0.5",   # a stream each
+     "uart-corrupt:p=0.01,at=1", "encoder-noise:encoder=inner_knee,at=2")])
 def test_a_faulty_walk_walks_in_the_engine_to_the_bit(specs):
     """Every fault kind inside the engine (sim/native/faults.c; the UART's on the byte stream):
     the Python loop's walk, and its report (when the firmware noticed, and how it ended)."""
@@ -203,21 +205,57 @@ def test_the_dissipation_account_walks_in_the_engine_to_the_bit():
     assert reference[0].observers[0].summary(reference[1][1])["dissipation"]["steps"] > 3
 
 
-def test_runs_the_native_loop_cannot_walk_stay_in_python():
-    # two kinds of fault drawing from the one fault stream: their draws interleave step by step
-    faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("switch-bounce:foot=outer,at=0.5"),
-                                                 parse_fault("encoder-noise:encoder=hip,at=0.5")))
-    assert faulty.run(max_time_s=1.0).loop == "python"
-    class EveryStep:
+class _EveryStep:
+    """An observer of every step the engine does not walk: called back after each step."""
+
+    def __init__(self) -> None:
+        self.seen: list[tuple] = []
+
+    def on_step(self, cosim) -> None:
+        r = cosim.robot
+        self.seen.append((r.t_s, r.state, r.foot_forces_n, r.pneumatics.p_front_mpa, r.outer_latched,
+                          tuple(cosim.sensors.counts), cosim.valves.applied))
+
+
+def test_an_observer_of_every_step_is_called_back_with_the_state_of_the_step():
+    """The engine's callback slot: a Python `on_step` sees after each step what it sees in the
+    Python loop (the plant, the sensors, the valves), and a subclass of
+    an engine part that overrides `on_step` is called back too, beside the part itself."""
+    class Metered(GasObserver):
         def on_step(self, cosim):
-            pass
-    watched = Cosim(PARAMS, LOOP, seed=0, observers=[EveryStep()])
-    assert watched.run(max_time_s=1.0).loop == "python"
+            super().on_step(cosim)
+
+    def walk(native: bool):
+        observers = [_EveryStep(), GasObserver(None), Metered(None)]
+        cosim = Cosim(PARAMS, LOOP, seed=16, native=native, observers=observers)
+        result = cosim.run(max_time_s=3.0)
+        return cosim, [result], None
+
+    python, fast = walk(False), walk(True)
+    assert fast[1][0].loop == "native"
+    _same(python, fast)
+    a, b = python[0].observers, fast[0].observers
+    assert a[0].seen == b[0].seen and len(b[0].seen) == 3000
+    assert a[2].summary(python[1][0]) == b[2].summary(fast[1][0]) == b[1].summary(fast[1][0])
+
+
+class _OtherFirmware:
+    """A firmware the engine has no entry points for (the interface, not the class)."""
+
+    def __init__(self) -> None:
+        from maxloop.firmware.firmware import Firmware
+        self._fw = Firmware()
+
+    def __getattr__(self, name):
+        return getattr(self._fw, name)
+
+
+def test_runs_the_native_loop_cannot_walk_stay_in_python():
+    assert Cosim(PARAMS, LOOP, seed=0, firmware=_OtherFirmware()).run(max_time_s=1.0).loop == "python"
     plain = Cosim(PARAMS, LOOP, seed=0)
     assert plain.run(max_time_s=1.0).loop == "native"
     with pytest.raises(UserError, match="native"):
-        Cosim(PARAMS, LOOP, seed=0, native=True, faults=(
-            parse_fault("uart-corrupt:at=0.5"), parse_fault("encoder-noise:encoder=hip"))).run(max_time_s=0.1)
+        Cosim(PARAMS, LOOP, seed=0, native=True, firmware=_OtherFirmware()).run(max_time_s=0.1)
 
 
 def test_the_random_blocks_are_the_single_draws():

@@ -164,12 +164,12 @@ def test_the_fault_filter_is_the_python_one():
         raw_inputs, raw_adc = int(rng.integers(0, 8)), int(rng.integers(0, 1024))
         raw_pins = rng.integers(0, 256, ticks, dtype=np.uint8).tobytes()
         want = faults.inputs(t, raw_inputs, raw_pins, raw_adc)
-        _follow(fs.draws, faults.bounce_levels, seen)
+        _follow(fs.levels, faults.bounce_levels, seen)
         inputs[0], adc[0] = raw_inputs, raw_adc
         ffi.memmove(pins, raw_pins, ticks)
         lib.ml_faults_inputs(ref(fs), t, inputs, pins, ticks, adc)
         assert (inputs[0], ffi.buffer(pins)[:], adc[0]) == want, step
-        assert fs.draws.next == faults.bounce_levels.next
+        assert fs.levels.next == faults.bounce_levels.next
     assert len(faults.bounce_levels.block) > 0          # it bounced
 
 
@@ -183,18 +183,18 @@ def test_the_encoder_noise_filter_is_the_python_one():
     rng = np.random.default_rng(7)
     ticks = cosim.ticks_per_step
     inputs, adc, pins = ffi.new("int64_t *"), ffi.new("int64_t *"), ffi.new("uint8_t[]", ticks)
-    fs.draws.need, flipped = ticks, 0
+    fs.noise.need, flipped = ticks, 0
     for step in range(3000):
-        if fs.draws.n - fs.draws.next < fs.draws.need:      # as the loop does before a step
-            faults.noise.next = fs.draws.next
+        if fs.noise.n - fs.noise.next < fs.noise.need:      # as the loop does before a step
+            faults.noise.next = fs.noise.next
             faults.noise.extend()
-            native_lib.point(fs.draws, faults.noise, ticks)
+            native_lib.point(fs.noise, faults.noise, ticks)
         raw_pins = rng.integers(0, 256, ticks, dtype=np.uint8).tobytes()
         want = faults.inputs(0.0, 0, raw_pins, 512)
         ffi.memmove(pins, raw_pins, ticks)
         inputs[0], adc[0] = 0, 512
         lib.ml_faults_inputs(ref(fs), 0.0, inputs, pins, ticks, adc)
         assert ffi.buffer(pins)[:] == want[1], step
-        assert fs.draws.next == faults.noise.next
+        assert fs.noise.next == faults.noise.next
         flipped += want[1] != raw_pins
     assert flipped > 1000

@@ -58,6 +58,16 @@ def test_the_pic_walks_in_the_engine_as_in_the_python_loop(pic, kw):
         assert fast_cosim.faults.report() == slow_cosim.faults.report()
 
 
-def test_a_pic_brownout_stays_in_the_python_loop(pic):
-    cosim, result = _walk(pic, None, faults=(parse_fault("brownout:at=1"),))
-    assert result.loop == "python"
+def test_a_pic_brownout_is_reset_by_python_before_its_step(pic):
+    """The PIC's reset needs Python (its EEPROM, the period's timing): the engine returns
+    before the step the brown-out is due in; the walk is the Python loop's."""
+    walks = [_walk(pic, native, faults=(parse_fault("brownout:at=1"), parse_fault("push:j=1,at=1")))
+             for native in (False, True)]
+    (slow_cosim, slow), (fast_cosim, fast) = walks
+    assert (slow.loop, fast.loop) == ("python", "native")
+    for name in slow.truth:
+        assert np.asarray(slow.truth[name]).tobytes() == np.asarray(fast.truth[name]).tobytes(), name
+    assert slow.uart == fast.uart
+    assert fast_cosim.faults.report() == slow_cosim.faults.report()
+    t, state = fast.truth["t_s"], fast.truth["fw_state"]
+    assert state[(t > 0.9) & (t < 1.0)].min() > 0 and state[t > 1.0][0] == 0   # walking, then IDLE

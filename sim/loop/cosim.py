@@ -19,9 +19,8 @@ micro-roughness: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is c
 
 `_walk` below is that diagram in Python, the reference. Walks run in its C twin, the native
 loop (sim/loop/native.py, sim/native/: the same bits, about 7x faster), whenever the run
-allows it (faults, the gas and dissipation accounts and the PIC image included); an observer
-of every step of its own, faults of two kinds that draw random numbers, and a brown-out of
-the PIC walk in Python.
+allows it: any faults, observers and either firmware (the host library, the PIC image);
+only another firmware object walks in Python, or `native=False`.
 """
 from __future__ import annotations
 
@@ -134,8 +133,7 @@ class Cosim:
         injected as the walk goes (sim/loop/faults.py). `initial`: start from this state
         instead of the `launch` of the parameter file. `native`: walk in C (sim/loop/native.py:
         the same bits, faster) or in Python; by default in C whenever the run allows it (the
-        host library's or the PIC's firmware, no two kinds of fault that draw random numbers,
-        no observer of every step but the gas and dissipation accounts)."""
+        host library's or the PIC's firmware)."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -217,11 +215,9 @@ class Cosim:
     def _walks_natively(self, hooks: "_Hooks") -> bool:
         can = native_eligible(self, hooks.step_observers)
         if self.native and not can:
-            raise UserError("this walk cannot run in the native loop (faults of two kinds that draw "
-                            "random numbers, an observer of every step other than the gas and "
-                            "dissipation accounts, a "
-                            "brown-out of the PIC, or more valve jitter than the native loop holds)",
-                            "walk it with native=False")
+            raise UserError("this walk cannot run in the native loop (a firmware other than the "
+                            "host library or the PIC image, more faults than it holds, or more "
+                            "valve jitter than it holds)", "walk it with native=False")
         return can if self.native is None else self.native
 
     def _walk(self, stop: StopRule, every: _Every, hooks: "_Hooks", progress) -> int:

@@ -42,9 +42,11 @@ VALVE_BITS = {"front": VALVE_FRONT, "back": VALVE_BACK, "latch_outer": VALVE_LAT
 # encoder index i drives pin-byte bits 2i (A) and 2i+1 (B) (docs/architecture.md "Encoders")
 ENCODER_INDEX = {"hip": 0, "inner_knee": 1, "outer_knee_left": 2, "outer_knee_right": 3}
 DETECT_POLL_S = 0.01       # how often the firmware's fault code is read while faults are on
-# the kinds that draw random numbers (from the walk's one fault stream), and how many a step
+# the kinds that draw random numbers: from the walk's fault stream when only one of them is
+# in the walk, else each from a stream of its own
 DRAWING_KINDS = ("switch-bounce", "encoder-noise", "uart-corrupt")
-DRAW_BLOCK = 4096          # draws per block when one kind draws (else exactly a step's need)
+DRAW_BLOCK = 4096          # draws per block (switch bounce and encoder noise)
+FAULT_STREAM = 0xFA017     # the fault streams' key (beside the seed)
 
 # kind -> {key: default}; a default of None means the key must be given; str-valued keys
 # take one of the names of the matching table above
@@ -164,7 +166,6 @@ class Faults:
     def __init__(self, specs: tuple[FaultSpec, ...], cosim: Any, seed: int) -> None:
         self.items = [_Injected(s) for s in specs]
         self.cosim = cosim
-        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0xFA017]))
         self.force_on = self.force_off = 0           # valve bits forced open / shut
         self._poll_steps = max(1, int(round(DETECT_POLL_S / cosim.dt_s)))
         self._frozen_adc: int | None = None
@@ -175,17 +176,17 @@ class Faults:
         self._strikes = 0
         p = cosim.params.pneumatics
         self._supply_mpa = p.stage2_mpa
-        # Switch bounce and encoder noise take their draws from blocks (the native loop reads
-        # them from C: sim/native/faults.c). When they are the only kind that draws, a block
-        # holds many steps' draws; else each block is exactly what the draw it serves took
-        # from the one stream (an integers(2), or a tick's worth of uniforms), so the kinds'
-        # draws interleave as they come.
-        kinds = {s.kind for s in specs if s.kind in DRAWING_KINDS}
-        self.one_drawing_kind = len(kinds) <= 1
-        rng = self.rng
-        self.bounce_levels = Draws(lambda n: rng.integers(2, size=n).astype(np.float64),
-                                   DRAW_BLOCK if self.one_drawing_kind else 1)
-        self.noise = Draws(rng.random, DRAW_BLOCK if self.one_drawing_kind else cosim.ticks_per_step)
+        # Switch bounce and encoder noise take their draws from blocks, which the engine reads
+        # (sim/native/faults.c); the link's corruption draws per read, in Python. Each kind
+        # has a stream of its own when several are in the walk, so no kind's draws depend on
+        # when another's come.
+        kinds = [k for k in DRAWING_KINDS if any(s.kind == k for s in specs)]
+        rngs = {k: np.random.default_rng(np.random.SeedSequence(
+            [seed, FAULT_STREAM] + ([DRAWING_KINDS.index(k) + 1] if len(kinds) > 1 else []))) for k in kinds}
+        levels, noise = rngs.get("switch-bounce"), rngs.get("encoder-noise")
+        self._uart_rng = rngs.get("uart-corrupt")
+        self.bounce_levels = Draws(lambda n: levels.integers(2, size=n).astype(np.float64), DRAW_BLOCK)
+        self.noise = Draws(lambda n: noise.random(n), DRAW_BLOCK)
 
     # ---- the loop's calls -----------------------------------------------------------------
     def tick(self, k: int, t: float) -> None:
@@ -270,9 +271,9 @@ class Faults:
             if f.spec.kind == "uart-cut":
                 return b""
             if f.spec.kind == "uart-corrupt" and data:
-                hit = self.rng.random(len(data)) < f.spec.args["p"]
+                hit = self._uart_rng.random(len(data)) < f.spec.args["p"]
                 if hit.any():
-                    bits = self.rng.integers(0, 8, len(data))
+                    bits = self._uart_rng.integers(0, 8, len(data))
                     data = bytes(b ^ (1 << int(n)) if h else b for b, h, n in zip(data, hit, bits))
         return data
 

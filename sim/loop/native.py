@@ -39,7 +39,7 @@ from maxloop.firmware.pic import PicFirmware
 from maxloop.sim.loop.faults import ENCODER_INDEX, FAULT_KINDS, VALVE_BITS as FAULT_VALVE_BITS
 from maxloop.firmware.signals import VALVES
 from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR, ML_MAX_PENDING,
-                                         ML_MAX_FAULTS, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
+                                         ML_INSTANT, ML_MAX_FAULTS, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
                                          ffi, library, point, set_function)
 from maxloop.sim.loop.trace import RAW_FIELDS
 from maxloop.sim.plant.dissipation import (HEEL_STRIKE_WINDOW_STEPS, KEYS as DISSIPATION_KEYS,
@@ -82,7 +82,8 @@ def _put(c_array, values) -> None:
 # The firmware behind the engine's function pointers (native.h ml_loop fw_step_pins,
 # fw_read_uart; ml_faults fw_status, fw_reset): the host library's entry points, or the gpsim
 # shim's for the PIC image (host/pil/pil_shim.h: the same signatures). The PIC's reset (a
-# brown-out) needs its EEPROM and timing set-up: walks with one stay in the Python loop.
+# brown-out) needs its EEPROM and timing set up: the engine returns before the step it is due
+# in and Python resets it (the firmware does not run in the plant's part of the step).
 ENTRY_POINTS = ((Firmware, ("ml_step_pins", "ml_read_uart", "ml_status", "ml_reset")),
                 (PicFirmware, ("pil_step_pins", "pil_read_uart", "pil_status", None)))
 
@@ -105,21 +106,28 @@ def _engine_part(observer: Any) -> type | None:
     return None
 
 
+def engine_observers(observers: list) -> dict[type, Any]:
+    """The observers whose step the engine walks: the first gas and the first dissipation
+    account (their `on_step` not overridden). Any other `on_step` is called back from Python
+    after each step (the engine returns every step then)."""
+    parts: dict[type, Any] = {}
+    for o in observers:
+        part = _engine_part(o)
+        if part is not None and part not in parts:
+            parts[part] = o
+    return parts
+
+
 def eligible(cosim: Any, step_observers: list) -> bool:
     """Whether this run can walk natively: the host library's firmware or the PIC image's,
-    faults whose draws come from one kind (sim/loop/faults.py; no brown-out of the PIC), and no
-    observer of every step but the gas and the dissipation accounts, one of each (the engine
-    walks their steps)."""
+    and faults whose draws come from one kind (sim/loop/faults.py).
+    Observers of every step: the engine walks the gas and dissipation accounts' steps, and
+    calls any other back after each step."""
     # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
     in_flight = VALVE_BITS * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
     faults, names = cosim.faults, _entry_points(cosim.fw)
     return (names is not None
-            and (faults is None or (faults.one_drawing_kind and len(faults.items) <= ML_MAX_FAULTS
-                                    and (names[3] is not None
-                                         or all(f.spec.kind != "brownout" for f in faults.items))))
-            and all(_engine_part(o) is not None for o in step_observers)
-            and all(sum(_engine_part(o) is part for o in step_observers) <= 1
-                    for part in (GasObserver, DissipationObserver))
+            and (faults is None or len(faults.items) <= ML_MAX_FAULTS)
             and cosim.ticks_per_step <= ML_MAX_TICKS and in_flight <= ML_MAX_PENDING)
 
 
@@ -153,10 +161,12 @@ class NativeLoop:
         m.rows, m.row_cap = _doubles(self.rows), ROW_CAP
         self.gas_rows = np.zeros((ROW_CAP, 4))
         m.gas.rows = _doubles(self.gas_rows)
-        gas = [o for o in cosim.observers if _engine_part(o) is GasObserver]
-        self.gas_observer: GasObserver | None = gas[0] if gas else None
-        account = [o for o in cosim.observers if _engine_part(o) is DissipationObserver]
-        self.dissipation_observer: DissipationObserver | None = account[0] if account else None
+        parts = engine_observers(cosim.observers)
+        self.gas_observer: GasObserver | None = parts.get(GasObserver)
+        self.dissipation_observer: DissipationObserver | None = parts.get(DissipationObserver)
+        # the observers of every step the engine calls back (after the tracker, as Cosim._walk)
+        self.step_callbacks = [o.on_step for o in cosim.observers
+                               if hasattr(o, "on_step") and o not in parts.values()]
         self.time_space_step = False     # `make bench`: time Chipmunk's own steps (space_step_s)
         self._handlers = [_cp.cpSpaceAddCollisionHandler(robot.space._space, foot, FLOOR_COLLISION_TYPE)
                           for foot in (FOOT_OUTER_COLLISION_TYPE, FOOT_INNER_COLLISION_TYPE)]
@@ -269,7 +279,7 @@ class NativeLoop:
     def _load_faults(self) -> None:
         fs, faults, c = self.m.faults, self.cosim.faults, self.cosim
         fs.n = 0 if faults is None else len(faults.items)
-        fs.draws.need = 0
+        fs.levels.need = fs.noise.need = 0
         if faults is None:
             return
         fs.poll_steps, fs.fault_none, fs.state_fault = faults._poll_steps, int(Fault.NONE), int(State.FAULT)
@@ -282,6 +292,8 @@ class NativeLoop:
             cf.value = (faults.gyro_bias_codes(a["rad_s"]) if kind == "gyro-bias"
                         else next((float(a[k]) for k in ("hz", "ms", "p", "mpa_per_s", "j") if k in a), 0.0))
             cf.on, cf.detected = f.on, f.detected_s is not None
+            cf.caller_starts = kind == "brownout" and _entry_points(c.fw)[3] is None
+            cf.caller_started = f.on
             cf.detected_s = f.detected_s if f.detected_s is not None else 0.0
         fs.frozen_adc_set = faults._frozen_adc is not None
         fs.frozen_adc = faults._frozen_adc if faults._frozen_adc is not None else 0
@@ -293,9 +305,8 @@ class NativeLoop:
             fs.last_level[j] = faults._last_level.get(foot, 0)
             fs.bounce_until_s[j] = faults._bounce_until.get(foot, -1.0)
         fs.supply_mpa = faults._supply_mpa
-        draws, need = self._fault_draws()
-        if draws is not None:
-            point(fs.draws, draws, need)
+        for c_side, draws, need in self._fault_draws():
+            point(c_side, draws, need)
         fw = c.fw
         _, _, status, reset = _entry_points(fw)
         set_function(fs, "fw_status", _function(fw, status))
@@ -304,15 +315,24 @@ class NativeLoop:
             self._stored = fw._stored._to_c()      # the block a brown-out resets from (Firmware.reset)
             fs.fw_stored = ffi.cast("void *", C.addressof(self._stored))
 
-    def _fault_draws(self):
-        """The one fault stream's draws the engine reads, and a step's need of them."""
-        faults = self.cosim.faults
+    def _fault_draws(self) -> list:
+        """(C side, Python side, a step's need) of each fault stream the engine reads."""
+        faults, fs = self.cosim.faults, self.m.faults
         kinds = [f.spec.kind for f in faults.items]
-        if "encoder-noise" in kinds:
-            return faults.noise, kinds.count("encoder-noise") * self.cosim.ticks_per_step
+        out = []
         if "switch-bounce" in kinds:
-            return faults.bounce_levels, kinds.count("switch-bounce")
-        return None, 0
+            out.append((fs.levels, faults.bounce_levels, kinds.count("switch-bounce")))
+        if "encoder-noise" in kinds:
+            out.append((fs.noise, faults.noise, kinds.count("encoder-noise") * self.cosim.ticks_per_step))
+        return out
+
+    def _start_caller_faults(self) -> None:
+        """The faults due in the next step whose start is Python's: the PIC's brown-out."""
+        m = self.m
+        for cf in m.faults.item[0:m.faults.n]:
+            if cf.caller_starts and not cf.caller_started and not cf.on and m.t_s + m.dt_s >= cf.at_s:
+                self.cosim.fw.reset()
+                cf.caller_started = 1
 
     def _store_faults(self) -> None:
         fs, faults, c = self.m.faults, self.cosim.faults, self.cosim
@@ -328,9 +348,8 @@ class NativeLoop:
                 faults._last_level[foot] = fs.last_level[j]
             if fs.bounce_until_s[j] != -1.0:
                 faults._bounce_until[foot] = fs.bounce_until_s[j]
-        draws, _ = self._fault_draws()
-        if draws is not None:
-            draws.next = fs.draws.next
+        for c_side, draws, _ in self._fault_draws():
+            draws.next = c_side.next
         v = self.m.valves
         faults.force_on, faults.force_off = v.stuck_on, 0xFF & ~v.keep
         c.valves.force(faults.force_on, faults.force_off)
@@ -418,7 +437,8 @@ class NativeLoop:
         """The tracker's watch into the struct (sim/loop/gait.py StepTracker.watch)."""
         m = self.m
         every, fall, stall, last = self.cosim.tracker.watch()
-        m.every_step, m.fall_armed, m.stall_armed, m.last_event_s = every, fall, stall, last
+        m.every_step = every or bool(self.step_callbacks)     # a callback: back every step
+        m.fall_armed, m.stall_armed, m.last_event_s = fall, stall, last
 
     def _drain_events(self) -> None:
         p = self.m.pn
@@ -436,8 +456,8 @@ class NativeLoop:
         streams += [(s.levels, sw.levels) for s, sw in zip(m.switches, c.sensors.switches)]
         if c.valves.jitter is not None:
             streams.append((m.valves.delays, c.valves.jitter.delays))
-        if m.faults.draws.need:
-            streams.append((m.faults.draws, self._fault_draws()[0]))
+        if c.faults is not None:
+            streams += [(c_side, draws) for c_side, draws, _ in self._fault_draws()]
         for c_side, draws in streams:
             if c_side.n - c_side.next < c_side.need:
                 draws.next = c_side.next
@@ -471,13 +491,14 @@ class NativeLoop:
                 m.k_limit = min(stop.stop_at, (m.k // period + 1) * period)
                 why = run(m)
                 data = self._take_uart()
-                if data and why & ML_UART:
-                    hooks.on_uart(data, m.t_s)
                 if why & ML_ERROR:
                     raise RuntimeError(f"more than {ML_MAX_PENDING} valve edges in flight at step {m.k}")
                 if why & ML_REFILL:
                     self._hand_over_rows()
                     self._refill()
+                    continue
+                if why & ML_INSTANT:
+                    self._start_caller_faults()
                     continue
                 k = m.k
                 if why & ML_WATCH:
@@ -485,6 +506,10 @@ class NativeLoop:
                     c.robot.state = tuple(st)
                     tracker.update(k - 1, m.t_s, m.forces_n[0], m.forces_n[1],
                                    st[BODY_Y] - floor_h(st[BODY_X]), c._foot_x)
+                    if self.step_callbacks:                     # the callback slot
+                        self.store()
+                        for on_step in self.step_callbacks:
+                            on_step(c)
                     if len(tracker.heel_strikes) != strikes:
                         strikes = len(tracker.heel_strikes)
                         if hooks.wants_strike:
@@ -495,6 +520,9 @@ class NativeLoop:
                             faults.on_heel_strike()
                             m.chain.half_slack_rad = c.robot.chain.half_slack_rad
                         stop.after_strike(k, tracker)
+                if data and why & ML_UART:                      # after the strike, as Cosim._walk
+                    hooks.on_uart(data, m.t_s)
+                if why & ML_WATCH:
                     stop.check(k, tracker)
                     self.watch()
                 if k % every.progress_steps == 0:

@@ -13,6 +13,9 @@ static const int64_t FOOT_BIT[2] = {IN_OUTER, IN_INNER};
 
 static void start(ml_loop *m, ml_fault *f)
 {
+    if (f->caller_starts) {
+        return;                   /* done by the caller before this step (ml_faults_caller_due) */
+    }
     switch (f->kind) {
     case ML_F_VALVE_STUCK_OPEN:
         m->valves.stuck_on |= f->which;
@@ -45,6 +48,19 @@ static void during(ml_loop *m, const ml_fault *f, double t_s)
         double mpa = m->faults.supply_mpa + f->value * (t_s - f->at_s);
         ml_pneumatics_set_supply(&m->pn, mpa > 0.0 ? mpa : 0.0);     /* max(0.0, mpa) */
     }
+}
+
+/* whether a fault the caller starts is due in the next step: its time is the step's, t + dt */
+int ml_faults_caller_due(const ml_loop *m)
+{
+    const ml_faults *fs = &m->faults;
+    for (int64_t i = 0; i < fs->n; i++) {
+        const ml_fault *f = &fs->item[i];
+        if (f->caller_starts && !f->caller_started && !f->on && m->t_s + m->dt_s >= f->at_s) {
+            return 1;
+        }
+    }
+    return 0;
 }
 
 void ml_faults_tick(ml_loop *m)
@@ -109,7 +125,7 @@ void ml_faults_inputs(ml_faults *fs, double t_s, int64_t *inputs, uint8_t *pins,
             fs->last_level[foot] = level;
             fs->last_level_set[foot] = 1;
             if (t_s < fs->bounce_until_s[foot]) {
-                *inputs = set_bit(*inputs, bit, fs->draws.values[fs->draws.next++] != 0.0);
+                *inputs = set_bit(*inputs, bit, fs->levels.values[fs->levels.next++] != 0.0);
             }
             break;
         }
@@ -127,7 +143,7 @@ void ml_faults_inputs(ml_faults *fs, double t_s, int64_t *inputs, uint8_t *pins,
         }
         case ML_F_ENCODER_NOISE:       /* channel A flipped on a fast tick with probability p */
             for (int64_t j = 0; j < n_pins; j++) {
-                if (fs->draws.values[fs->draws.next++] < f->value) {
+                if (fs->noise.values[fs->noise.next++] < f->value) {
                     pins[j] ^= (uint8_t)(1u << (2 * f->which));
                 }
             }

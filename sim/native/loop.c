@@ -187,7 +187,7 @@ static int needs_refill(const ml_loop *m)
 {
     if (short_of(&m->gyro.noise) || short_of(&m->switches[0].levels)
         || short_of(&m->switches[1].levels) || short_of(&m->valves.delays)
-        || short_of(&m->faults.draws)) {
+        || short_of(&m->faults.levels) || short_of(&m->faults.noise)) {
         return 1;
     }
     return m->pn.event_cap - m->pn.events < ML_EVENTS_PER_STEP || m->n_rows >= m->row_cap
@@ -242,6 +242,9 @@ uint32_t ml_loop_run(ml_loop *m)
     while (m->k < m->k_limit) {
         if (needs_refill(m)) {
             return ML_REFILL;
+        }
+        if (m->faults.n && ml_faults_caller_due(m)) {
+            return ML_INSTANT;
         }
         uint32_t why = step(m);
         if (why) {

@@ -33,6 +33,7 @@
 #define ML_WATCH 0x02u         /* the gait tracker has something to look at in the last row */
 #define ML_UART 0x04u          /* UART bytes arrived and the caller wants each read */
 #define ML_REFILL 0x08u        /* a random block, the event, row or UART buffer needs the caller */
+#define ML_INSTANT 0x10u       /* a fault the caller starts is due in the next step (before it) */
 #define ML_ERROR 0x80u         /* more valve edges in flight than ML_MAX_PENDING */
 
 typedef struct { double x, y; } ml_vect;
@@ -136,6 +137,7 @@ typedef struct {                  /* one fault (sim/loop/faults.py _Injected) */
     double at_s, value;           /* value: hz, ms, p, the gyro's bias in ADC codes, mpa_per_s, j */
     int64_t on, detected, fault_code, state_after;
     double detected_s;            /* after at_s */
+    int64_t caller_starts, caller_started;  /* its start is the caller's (the PIC's brown-out) */
 } ml_fault;
 
 typedef struct {                  /* sim/loop/faults.py Faults: a filter between the sensors and the firmware */
@@ -145,7 +147,7 @@ typedef struct {                  /* sim/loop/faults.py Faults: a filter between
     int64_t last_level[2], last_level_set[2];
     double bounce_until_s[2];     /* -1: no bounce yet */
     double supply_mpa;            /* the second stage's pressure before the faults */
-    ml_draws draws;               /* the one fault that draws: bounce levels (0.0 / 1.0) or uniforms */
+    ml_draws levels, noise;       /* switch bounce's levels (0.0 / 1.0), encoder noise's uniforms */
     /* the firmware's reset (a brown-out) and status word, out of the run's host library */
     void (*fw_reset)(const void *stored_params, uint32_t encoder_pins);
     uint32_t (*fw_status)(void);
@@ -216,6 +218,7 @@ void ml_loop_post_solve(void *arbiter, void *space, void *impulse_sum);
 uint64_t ml_loop_size(void);
 void ml_loop_read_bodies(ml_loop *m);
 void ml_faults_tick(ml_loop *m);
+int ml_faults_caller_due(const ml_loop *m);
 void ml_faults_inputs(ml_faults *f, double t_s, int64_t *inputs, uint8_t *pins, int64_t n_pins,
                       int64_t *adc);
 
