@@ -285,15 +285,16 @@ def test_the_loaded_library_is_the_one_asked_for():
 
 
 def test_the_native_walks_pass_on_the_sanitized_build():
-    """Every walk of this file again, the native loop built with ASan and UBSan: no report,
-    the same bits."""
+    """Every walk of this file again, the parts' tests and the golden walks (every kind, and
+    `make sim`'s), the engine built with ASan and UBSan: no report, the same bits."""
     env = dict(os.environ, LD_PRELOAD=sanitizer_runtime(), MAXLOOP_NATIVE_SANITIZED="1",
                ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=86",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=87", PYTHONMALLOC="malloc")
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "tests/test_loop_native.py", "-q", "-p", "no:xdist",
+        [sys.executable, "-m", "pytest", "tests/test_loop_native.py", "tests/test_native_parts.py",
+         "tests/test_golden_walks.py", "-q", "-p", "no:xdist",
          "-p", "no:cacheprovider", "-k", "not sanitized_build"],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=1800)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 0, output[-3000:]
     assert " passed" in proc.stdout and "failed" not in proc.stdout
