@@ -507,6 +507,7 @@ class NativeLoop:
                     tracker.update(k - 1, m.t_s, m.forces_n[0], m.forces_n[1],
                                    st[BODY_Y] - floor_h(st[BODY_X]), c._foot_x)
                     if self.step_callbacks:                     # the callback slot
+                        self._hand_over_rows()                  # the step's row in the trace
                         self.store()
                         for on_step in self.step_callbacks:
                             on_step(c)
