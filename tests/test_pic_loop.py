@@ -149,6 +149,60 @@ def test_every_interrupt_and_control_tick_is_timed_and_within_budget(walks):
         assert sum(t[name]["histogram"].values()) == t[name]["count"]
     assert 0 < t["isr"]["mean"] < t["isr"]["worst"] < 500
     assert t["control_tick"]["worst"] < t["busy_per_period"]["worst"] < 5000
+    # the build's bounds hold against the walk's maxima; no tick overran; every tick's response
+    # (from the interrupt that made it due to its PORTC write) inside its millisecond
+    from maxloop.firmware.pic import build_bounds
+    bounds = build_bounds()
+    assert t["isr"]["worst"] <= bounds["isr"]
+    assert t["overruns"] == 0
+    assert abs(t["response"]["count"] - ms) <= 1
+    assert t["control_tick"]["worst"] < t["response"]["worst"] < 5000
+
+
+def _dither_pins(ms: int, every: int) -> np.ndarray:
+    """All four encoders dithering across a multiple of 256 (counts 0, -1, 0, ...: a borrow or
+    a carry at every edge), one edge each per `every` fast ticks: 10 pin bytes per ms."""
+    gray = np.array([0, 1, 3, 2])
+    k = np.arange(10 * ms)
+    pos = -((k // every) % 2)                   # 0, -1, 0, -1 ... per edge
+    one = gray[pos % 4]
+    return (one | one << 2 | one << 4 | one << 6).astype(np.uint8).reshape(ms, 10)
+
+
+def _stress(pic, ms: int, every: int) -> dict:
+    """Launch (START on the outer foot), then `ms` periods under the dithering encoders."""
+    import ctypes as C
+    pic.set_params(pic.default_params)
+    pic.reset()
+    pic.start_timing()
+    pic._lib.pil_profile_clear()
+    pins = _dither_pins(ms, every)
+    for t in range(ms):
+        inputs = 1 | (4 if 5 <= t < 15 else 0)     # OUTER closed; START pressed 10 ms
+        buf = (C.c_uint8 * 10).from_buffer_copy(pins[t].tobytes())
+        pic.step_pins_raw(buf, 10, inputs, 512)
+    pic.read_uart()
+    return pic.timing()
+
+
+def test_the_isr_bound_holds_at_one_edge_per_tick_and_the_rated_speed_fits(pic, walks):
+    """A stress walk of the board (launched, frames going out): at one edge per fast tick on
+    all four encoders, every one a carry or borrow, the ISR stays within its path bound, and
+    (as resources.json's response time says: about 9000 cycles) ticks overrun and are counted;
+    at the rated speed (one edge per RATED_EDGES_EVERY fast ticks) no tick overruns and every
+    response fits its millisecond."""
+    from maxloop.firmware.pic import build_bounds
+    rep = json.loads((ROOT / "build" / "pic16f877" / "resources.json").read_text())
+    fast = _stress(pic, 400, 1)
+    assert fast["isr"]["worst"] <= build_bounds()["isr"]
+    assert fast["isr"]["worst"] >= rep["isr_cycles_worst_classes"] - 5      # the worst class met
+    assert fast["overruns"] > 0
+    rated = _stress(pic, 400, rep["rated_edges_every_fast_ticks"])
+    assert rated["overruns"] == 0
+    assert rated["response"]["worst"] <= rep["control_response_cycles"][
+        str(rep["rated_edges_every_fast_ticks"])]["observed_work"] <= 5000
+    pic.set_params(pic.default_params)
+    pic.reset()
 
 
 def test_the_eeprom_block_is_honoured(pic, walks):
@@ -357,7 +411,8 @@ def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip
     state (valves off, IDLE, flags clear) within its 112-288 ms timeout."""
     out = short_tmp / "overrun"
     env = dict(os.environ, MAXLOOP_PIC_OUT=str(out),
-               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={OVERRUN_AT_MS}")
+               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={OVERRUN_AT_MS}",
+               MAXLOOP_PIC_OVER_BUDGET="report")
     build = subprocess.run(["tools/pic/build_firmware.sh"], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stderr[-2000:]
@@ -384,3 +439,34 @@ def test_an_overrunning_control_tick_is_flagged_and_the_watchdog_resets_the_chip
     frames = run["frames"]
     assert any(flags & FLAG_CONTROL_OVERRUN for tick, flags in frames if tick > OVERRUN_AT_MS)
     assert not any(flags & FLAG_CONTROL_OVERRUN for tick, flags in frames if tick <= OVERRUN_AT_MS)
+
+
+LATE_OVERRUN_AT_MS = 3000
+
+
+def test_a_walk_whose_tick_overruns_late_fails_its_gate_with_the_count(short_tmp):
+    """A test image whose control tick 3000 (after some steps of the walk) burns 1.5 ms more:
+    `maxloop sim --target pic` exits 1 naming the overrun count, and summary.json and
+    pic_timing.json carry it, with the observed worst response beside the build's bound."""
+    out = short_tmp / "late"
+    env = dict(os.environ, MAXLOOP_PIC_OUT=str(out),
+               MAXLOOP_PIC_DEFINES=f"-DML_TEST_OVERRUN_AT_MS={LATE_OVERRUN_AT_MS}",
+               MAXLOOP_PIC_OVER_BUDGET="report")
+    build = subprocess.run(["tools/pic/build_firmware.sh"], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, build.stderr[-2000:]
+    run_dir = short_tmp / "run"
+    proc = subprocess.run([str(Path(sys.executable).with_name("maxloop")), "sim", "--target", "pic",
+                           "--seconds", "4", "--no-plots", "--allow-fall", "--out", str(run_dir)],
+                          cwd=ROOT, env=dict(os.environ, MAXLOOP_PIC_BUILD=str(out)),
+                          capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    t = summary["pic_timing"]
+    # the burning tick, and the one it made late
+    assert t["overruns"] == 2
+    assert "control tick overran its millisecond 2 times" in " ".join((proc.stdout + proc.stderr).split())
+    # the burn comes after the tick's PORTC write: the response does not see it, the count does
+    assert t["response"]["count"] > 3900 and t["isr"]["bound_cycles"] is not None
+    assert json.loads((run_dir / "pic_timing.json").read_text())["overruns"] == 2
+    assert summary["gate"]["passed"] is False

@@ -521,7 +521,8 @@ class NativeLoop:
                             faults.on_heel_strike()
                             m.chain.half_slack_rad = c.robot.chain.half_slack_rad
                         stop.after_strike(k, tracker)
-                if data and why & ML_UART:                      # after the strike, as Cosim._walk
+                if data and why & ML_UART and hooks.wants_uart:  # after the strike, as Cosim._walk
+                    self.store()        # a live view reads the plant as the frame leaves (host/live_truth.py)
                     hooks.on_uart(data, m.t_s)
                 if why & ML_WATCH:
                     stop.check(k, tracker)
