@@ -324,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         ok_c = pic_best["coupling_fraction"] <= COUPLING_TARGET
         console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time; "
                       f"per 1 ms step {pic_best['step_us']:.0f} us, gpsim's run {pic_best['gpsim_us']:.0f} us, "
-                      f"the coupling (ctypes call + the shim outside gpsim) {pic_best['coupling_us']:.1f} us = "
+                      f"the coupling (the shim outside gpsim; + the ctypes call in the Python loop) {pic_best['coupling_us']:.1f} us = "
                       + ("[green]" if ok_c else "[red]")
                       + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
                       f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))
