@@ -26,11 +26,12 @@ from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_format_options, add_json_option, print_fitted, print_table
 from maxloop.host.study_options import (DEFAULT_WALK_SECONDS, add_spread_options, add_walk_length_options,
                                         check_require_names, spread_off, walk_length)
+from maxloop.host.walk_summary import walk_summary
 from maxloop.sim.loop.faults import parse_fault
+from maxloop.sim.plant.floor import FLOOR_HELP, Floor
 
 if TYPE_CHECKING:
     from maxloop.sim.loop.cosim import Cosim
-    from maxloop.sim.plant.floor import Floor
 
 DEFAULT_SECONDS = DEFAULT_WALK_SECONDS      # host/study_options.py: the same on every command
 DEFAULT_READER_TIMEOUT_S = 120.0
@@ -64,9 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="parameter file (default sim/config/max.toml)")
     p.add_argument("--launch", choices=("push", "standing"), default="push",
                    help="initial state: a push near the cycle, or standing (default push)")
-    p.add_argument("--floor", default="level", metavar="SPEC",
-                   help="level (default) | step:X_M:RISE_M (negative rise: a step down) | "
-                        "slope:ANGLE_RAD[:START_X_M] | random:SEED[:AMPLITUDE_M]")
+    p.add_argument("--floor", default="level", metavar="SPEC", help=FLOOR_HELP)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default runs/<timestamp>)")
     p.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
@@ -128,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
             max_s = UNTIL_CTRL_C_S
     requirements = parse_gate_options(args)
     check_require_names(requirements, summary_names(params, loop, args), "summary.json")
-    floor = parse_floor(args.floor)      # before make_observers: it may wait for a pty reader
+    floor = Floor.parse(args.floor)      # before make_observers: it may wait for a pty reader
     faults = tuple(parse_fault(spec) for spec in args.inject)
     choice = choose_firmware(args, log=status.print)
     out_dir = args.out or new_run_dir(RUNS_DIR)      # never one of another run
@@ -173,8 +172,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     Returns (RunResult, summary, gate, gate_error)."""
     from maxloop.firmware.pic import firmware_for
     from maxloop.sim.loop.cosim import Cosim
-    from maxloop.sim.loop.report import build_summary, calibrated_lines, gait_table, write_run
-    from maxloop.sim.plant.params import calibrated_figures
+    from maxloop.sim.loop.report import calibrated_lines, gait_table, write_run
 
     # a missing image or shim is a UserError here
     firmware = firmware_for(target, str(choice.library) if target == "host" else None)
@@ -221,17 +219,9 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             except KeyboardInterrupt:
                 keep_interrupted(cosim, out_dir, status)
                 raise
-        result.meta["target"] = target
         result.meta["started_utc"] = started_utc      # wall clock at simulated time 0 (docs/export.md)
-        extra: list[dict] = [{"target": target, "calibrated": {
-            name: {"value": value, "fitted_to": why}
-            for name, (value, why) in calibrated_figures(params).items()}}]
-        timing = None
-        if target == "pic":
-            timing = firmware.timing()
-            extra.append({"pic_timing": timing_summary(timing, firmware.tick_tcy,
-                                                       firmware.tick_tcy * firmware.ticks_per_control)})
-        summary = build_summary(result, extra=extra)
+        timing = firmware.timing() if target == "pic" else None
+        summary = walk_summary(result, params, target, firmware, timing)
         if args.until_empty:
             summary["until_empty"] = until_empty_section(summary)
         from maxloop.sim.studies.dissipation import dissipation_table_rows
@@ -449,43 +439,6 @@ def until_empty_section(summary: dict) -> dict:
             "predicted_full_canister_life_min": summary.get("canister_life_min")}
 
 
-# What a --floor can be: the walker meets it within its 200 m floor, and a floor beyond these
-# is not one a 0.6 m leg could walk
-FLOOR_X_MAX_M = 190.0
-FLOOR_RISE_MAX_M = 0.2
-FLOOR_SLOPE_MAX_RAD = 0.5
-FLOOR_AMPLITUDE_MAX_M = 0.05
-
-
-def parse_floor(spec: str) -> "Floor":
-    """The floor of a --floor SPEC (see the option's help)."""
-    from maxloop.sim.plant.floor import Floor
-
-    kind, _, rest = spec.partition(":")
-    fix = ("use level, step:X_M:RISE_M, slope:ANGLE_RAD[:START_X_M] or random:SEED[:AMPLITUDE_M] "
-           f"(x within 0..{FLOOR_X_MAX_M:g} m, a rise within +-{FLOOR_RISE_MAX_M:g} m, a slope within "
-           f"+-{FLOOR_SLOPE_MAX_RAD:g} rad, an amplitude within 0..{FLOOR_AMPLITUDE_MAX_M:g} m)")
-    try:
-        values = [float(v) for v in rest.split(":")] if rest else []
-        ranges = {"step": ((0.0, FLOOR_X_MAX_M), (-FLOOR_RISE_MAX_M, FLOOR_RISE_MAX_M)),
-                  "slope": ((-FLOOR_SLOPE_MAX_RAD, FLOOR_SLOPE_MAX_RAD), (0.0, FLOOR_X_MAX_M)),
-                  "random": ((0.0, float(2 ** 32)), (0.0, FLOOR_AMPLITUDE_MAX_M))}.get(kind, ())
-        for value, (lo, hi) in zip(values, ranges):
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f"{value:g} is outside {lo:g}..{hi:g}")
-        if kind == "level" and not values:
-            return Floor.level()
-        if kind == "step" and len(values) == 2:
-            return Floor.steps([values[0]], [values[1]])
-        if kind == "slope" and len(values) in (1, 2):
-            return Floor.slope(*values)
-        if kind == "random" and len(values) in (1, 2) and values[0].is_integer():
-            return Floor.random(int(values[0]), *values[1:])
-    except ValueError as err:
-        raise UserError(f"--floor {spec}: {err}", fix) from None
-    raise UserError(f"--floor {spec} is not a floor", fix)
-
-
 def make_observers(args: argparse.Namespace, params: object, console: Console) -> list:
     """The run's observers (sim/loop/cosim.py `Observer`): each gets the loop's events and may add
     a section to summary.json. Gas accounting and the telemetry pty plug in here."""
@@ -513,40 +466,6 @@ def make_observers(args: argparse.Namespace, params: object, console: Console) -
             raise
         observers.append(sink)
     return observers
-
-
-# What each cycle count is held against: the fast tick (the ISR must end before the next
-# one) and the control period (the tick and its period's interrupts must fit in 1 ms).
-def percentile(hist: dict, q: float) -> int:
-    """The smallest cycle count with at least a fraction q of the samples at or below it."""
-    total = sum(hist.values())
-    run = 0
-    for cycles in sorted(hist, key=int):
-        run += hist[cycles]
-        if run >= q * total:
-            return int(cycles)
-    return 0
-
-
-def timing_summary(timing: dict, tick_tcy: int, period_tcy: int) -> dict:
-    """summary.json's pic_timing: per measure count, mean, median, 99th and 99.9th percentile,
-    worst, budget and headroom, in cycles (the histograms go to pic_timing.json); the
-    overrun count; the build's bounds (resources.json) beside the observed worst."""
-    from maxloop.firmware.pic import build_bounds
-
-    budgets = {"isr": tick_tcy, "control_tick": period_tcy, "busy_per_period": period_tcy,
-               "response": period_tcy}
-    bounds = build_bounds()
-    out: dict = {name: {"count": t["count"], "mean_cycles": t["mean"],
-                        "p50_cycles": percentile(t["histogram"], 0.5),
-                        "p99_cycles": percentile(t["histogram"], 0.99),
-                        "p999_cycles": percentile(t["histogram"], 0.999),
-                        "worst_cycles": t["worst"], "budget_cycles": budgets[name],
-                        "bound_cycles": bounds.get(name),
-                        "headroom_cycles": budgets[name] - t["worst"]}
-                 for name, t in timing.items() if name in budgets}
-    out["overruns"] = timing.get("overruns", 0)
-    return out
 
 
 def timing_table(timing: dict, summary: dict) -> tuple[str, list, list]:

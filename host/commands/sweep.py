@@ -72,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from maxloop.host.commands.sim import parse_floor
+    from maxloop.sim.plant.floor import Floor
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.sim.loop.spread import doc_without
     from maxloop.sim.plant.params import params_from_mapping
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     doc = doc_without(read_toml(source), spread_off(args))   # every walk: the flags' spread
     params = params_from_mapping(doc, str(source))       # the unchanged file must load too
     seconds, steps = walk_length(args, params.gait.step_frequency_hz)
-    floor = parse_floor(args.floor)
+    floor = Floor.parse(args.floor)
     console, status, verdict = result_console(args), status_console(args=args), verdict_console()
     choice = choose_firmware(args, log=status.print)
     if args.target == "pic":

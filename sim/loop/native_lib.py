@@ -1,4 +1,4 @@
-"""The engine's library (`build/sim/libmaxloop_sim.so`, from sim/native/) and its binding,
+"""The engine's library (`maxloop/sim/native/libmaxloop_sim.so`, from sim/native/) and its binding,
 read from sim/native/native.h itself: cffi parses the header's declarations (its `#define`
 constants, structs and functions), so the `ml_loop` struct's layout is written once, there.
 At load the library's own `sizeof(ml_loop)` must be the binding's (a header newer than the
@@ -6,21 +6,24 @@ library is then one clear error, not wrong figures). sim/loop/native.py drives i
 """
 from __future__ import annotations
 
+import ctypes as C
 import os
 import re
-from pathlib import Path
 
 import cffi
 
 from maxloop.core.errors import UserError
+from maxloop.core.paths import build_dir, package_file
+from maxloop.core.stale import refuse_stale
 from maxloop.sim.loop.trace import CHUNK_ROWS
 from maxloop.sim.plant.blocks import Draws
 
-HEADER = Path(__file__).resolve().parents[1] / "native" / "native.h"
+HEADER = package_file("maxloop.sim", "native", "native.h")
 # MAXLOOP_NATIVE_SANITIZED=1: the ASan/UBSan build instead (tests/test_loop_native.py runs
-# its walks on it, in a process with the sanitizers' runtime preloaded)
-LIBRARY_PATH = Path(__file__).resolve().parents[2] / "build" / "sim" / (
-    "libmaxloop_sim_san.so" if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1" else "libmaxloop_sim.so")
+# its walks on it, in a process with the sanitizers' runtime preloaded); else the package's
+LIBRARY_PATH = (build_dir() / "sim" / "libmaxloop_sim_san.so"
+                if os.environ.get("MAXLOOP_NATIVE_SANITIZED") == "1"
+                else package_file("maxloop.sim", "native", "libmaxloop_sim.so"))
 EVENT_KINDS = ("fill", "vent", "latch_release", "latch_return")
 EVENT_WHICH = ("front", "back", "outer", "inner")
 EVENT_CAP = 4096
@@ -62,6 +65,7 @@ def library():
     if _library is None:
         if not LIBRARY_PATH.is_file():
             raise UserError(f"the native loop's library {LIBRARY_PATH} is not built", "run: make lib")
+        refuse_stale(C.CDLL(str(LIBRARY_PATH)), LIBRARY_PATH, "engine")   # its source hash (ctypes)
         lib = ffi.dlopen(str(LIBRARY_PATH))
         if lib.ml_loop_size() != ffi.sizeof("ml_loop"):
             raise UserError(f"{LIBRARY_PATH} was built from another sim/native/native.h "

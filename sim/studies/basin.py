@@ -65,7 +65,7 @@ class StartSpec:
     floor: Floor | None = None
     faults: tuple = ()                 # injected into the walk from the start (sim/loop/faults.py)
     target: str = "host"               # the firmware build: "host" or "pic" (binding/pic.py)
-    firmware_lib: str | None = None    # another host library (target host; None: build/host/libmaxloop.so)
+    firmware_lib: str | None = None    # another host library (target host; None: the package's own)
 
 
 def fall_outcome(truth: Mapping[str, np.ndarray], gait) -> str:

@@ -80,7 +80,7 @@ class Identity:
     @classmethod
     def of(cls, params: str | os.PathLike[str] | None,
            library: str | os.PathLike[str] | None = "default") -> "Identity":
-        """The client's identity; `library="default"` is the binding's build/host library."""
+        """The client's identity; `library="default"` is the binding's default (the package's own) library."""
         if library == "default":
             from maxloop.firmware.firmware import LIBRARY_PATH
             library = LIBRARY_PATH

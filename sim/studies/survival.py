@@ -80,7 +80,7 @@ class SurvivalSpec:
     steps_after: int = 20
     faults: tuple = ()                 # injected as well (sim/loop/faults.py)
     target: str = "host"               # the firmware build: "host" or "pic" (binding/pic.py)
-    firmware_lib: str | None = None    # another host library (target host; None: build/host/libmaxloop.so)
+    firmware_lib: str | None = None    # another host library (target host; None: the package's own)
 
 
 def scattered_start(fixed: EndState, seed: int, scatter: float = START_SCATTER) -> EndState:

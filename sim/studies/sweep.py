@@ -229,7 +229,7 @@ class WalkSpec:
     seed: int
     launch: str
     floor: Floor
-    firmware_lib: str | None = None       # another host library (None: build/host/libmaxloop.so)
+    firmware_lib: str | None = None       # another host library (None: the package's own)
     faults: tuple = ()                    # FaultSpec of sim/loop/faults.py, the point's values applied
     target: str = "host"                  # the firmware build: "host" or "pic" (binding/pic.py)
     max_steps: int | None = None          # stop after this many complete steps (None: `seconds` only)
