@@ -139,7 +139,8 @@ def test_every_library_of_the_checkout_carries_todays_source_hash():
     fw = Firmware()
     assert built_hash(fw._lib, "firmware") == current_hash("firmware")
     fw.close()
-    assert built_hash(native_lib.library(), "engine") == current_hash("engine")
+    native_lib.library()            # loads, and refuses a stale library (its binding is cffi's)
+    assert built_hash(ctypes.CDLL(str(native_lib.LIBRARY_PATH)), "engine") == current_hash("engine")
     root = checkout()
     assert root is not None        # the tests run from the checkout's editable install
     for rel, name in (("build/host/libmaxloop.so", "firmware"), ("build/sim/libmaxloop_sim.so", "engine")):
