@@ -5,10 +5,12 @@ import argparse
 import importlib
 import sys
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import MACHINE_ERRNOS, MachineError, UserError
+from maxloop.host.gate import EXIT_INTERRUPTED, EXIT_MACHINE, EXIT_USER_ERROR
 
-# Exit codes (docs/gate.md): 0 passed, 1 a gate failed (a fall, a --require, an unstable cycle,
-# runs differing beyond the tolerance), 2 user error, 130 interrupted.
+# Exit codes (docs/gate.md, host/gate.py): 0 passed, 1 the walk failed its gate (fell, stopped,
+# a --require, an unstable cycle, runs differing beyond the tolerance), 2 user error, 3 the
+# machine failed the run, 130 interrupted. main() maps every exception class to one of them.
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.
 COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "basin",
@@ -47,10 +49,79 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except UserError as err:
         print(f"maxloop {args.command}: {err}", file=sys.stderr)
-        return 2
+        return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print(f"maxloop {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BaseException as err:     # noqa: BLE001 -- every other way a run ends has a code
+        if isinstance(err, SystemExit):
+            raise
+        code, line = classify(err)
+        kept = getattr(err, "kept", "") or _kept(args)
+        print(f"maxloop {args.command}: {line}" + (f"; kept: {kept}" if kept else ""), file=sys.stderr)
+        return code
+
+
+# Exception classes of a machine that failed the run, by module and name: they are raised by
+# packages that are imported only when used (concurrent.futures' pool, Dask).
+_MACHINE_CLASSES: dict[str, str] = {
+    "BrokenProcessPool": "a worker process of the pool died (killed, e.g. by the out-of-memory killer)",
+    "KilledWorker": "a Dask worker died running a walk (killed, e.g. by the out-of-memory killer)",
+    "CommClosedError": "the connection to the Dask scheduler or a worker was lost",
+    "FutureCancelledError": "the Dask scheduler cancelled the walks (it or its workers were lost)",
+    "CancelledError": "the walks were cancelled (the scheduler or its workers were lost)",
+    "CalledProcessError": "a tool the run started failed",
+}
+_USER_OS_ERRORS = (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError,
+                   FileExistsError)
+
+
+def classify(err: BaseException) -> tuple[int, str]:
+    """(exit code, one-line reason) of an exception that is no UserError or Ctrl-C."""
+    if isinstance(err, MachineError):
+        return EXIT_MACHINE, f"the machine failed the run: {err.cause}"
+    if isinstance(err, MemoryError):
+        return EXIT_MACHINE, "the machine failed the run: out of memory"
+    if isinstance(err, TimeoutError):       # an OSError too
+        return EXIT_MACHINE, f"the machine failed the run: timed out ({err})"
+    if isinstance(err, OSError) and err.errno not in MACHINE_ERRNOS and isinstance(err, _USER_OS_ERRORS):
+        return EXIT_USER_ERROR, f"{err}\n  fix: check the path and its permissions"
+    if isinstance(err, OSError):
+        return EXIT_MACHINE, f"the machine failed the run: {err.strerror or err}" + (
+            f" ({err.filename})" if err.filename else "")
+    for cls in type(err).__mro__:
+        if cls.__name__ in _MACHINE_CLASSES:
+            detail = str(err).splitlines()[0][:200] if str(err) else ""
+            return EXIT_MACHINE, (f"the machine failed the run: {_MACHINE_CLASSES[cls.__name__]}"
+                                  + (f" ({detail})" if detail else ""))
+    return EXIT_MACHINE, (f"internal error, not the walker's nor yours: {type(err).__name__}: "
+                          f"{str(err).splitlines()[0][:200] if str(err) else ''}; traceback in "
+                          f"{_save_traceback(err)}")
+
+
+def _save_traceback(err: BaseException) -> str:
+    """The traceback of an internal error, to a file for a bug report (never on the screen)."""
+    import tempfile
+    import traceback
+    try:
+        fd, path = tempfile.mkstemp(prefix="maxloop-traceback-", suffix=".txt")
+        with open(fd, "w") as fh:
+            fh.write("".join(traceback.format_exception(err)))
+        return path
+    except OSError:
+        return "(could not be written)"
+
+
+def _kept(args: argparse.Namespace) -> str:
+    """What of the run is on disk: the run or study directory the command was writing."""
+    where = getattr(args, "run_dir", None) or getattr(args, "out", None)
+    if where is None:
+        return ""
+    from pathlib import Path
+    where = Path(where)
+    if not where.exists():
+        return ""
+    return f"{where}/ as far as it got (`maxloop replay {where}` reads a walk's)"
 
 
 if __name__ == "__main__":

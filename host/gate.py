@@ -5,12 +5,15 @@ A requirement is written `NAME OP NUMBER`, e.g. `speed_m_s>=0.38` or
 OP one of >= <= > < == !=, NUMBER a decimal number. It is parsed by a regular expression
 and compared with the `operator` module; nothing is ever handed to `eval`.
 
-Exit codes of the gating commands (`maxloop sim`, `sweep`, `stability`, `compare`; docs/gate.md):
+Exit codes of every command (docs/gate.md; host/cli.py maps the exceptions to them):
 
     0  passed
-    1  a requirement failed, the walker fell (without --allow-fall), the cycle is unstable
-       or has no estimate, or two runs differ beyond the tolerance
+    1  the walk failed its gate: it fell (without --allow-fall), stopped (without
+       --allow-stop), a requirement failed, the cycle is unstable or has no estimate, or two
+       runs differ beyond the tolerance
     2  user error (a bad option, expression, unknown name, file)
+    3  the machine failed the run (a worker or the scheduler lost, the disk full, out of
+       memory, a toolchain that broke); what was done is kept, the reason is one line
     130 interrupted (Ctrl-C)
 """
 from __future__ import annotations
@@ -26,6 +29,7 @@ from maxloop.core.errors import UserError
 EXIT_PASSED = 0
 EXIT_FAILED = 1
 EXIT_USER_ERROR = 2
+EXIT_MACHINE = 3
 EXIT_INTERRUPTED = 130
 
 OPERATORS: dict[str, Callable[[float, float], bool]] = {
@@ -154,14 +158,47 @@ def check_requirement(doc: Mapping[str, Any], req: Requirement, what: str = "sum
     return Check(req.text, value, ok, "" if ok else f"{req.name} = {value:g}")
 
 
+# A walker that stands still does not fall: the gate also asks that it kept walking, at this
+# rate at least (the reference gait steps at 1.2 Hz; a walker at half that is failing), after
+# the launch allowance, and that it never went stall_timeout_s without a heel strike.
+MIN_STEP_RATE_HZ = 0.5
+LAUNCH_ALLOWANCE_S = 3.0
+
+
+def stop_check(summary: Mapping[str, Any], allow_stop: bool) -> Check | None:
+    """"kept walking": no stall (`stopped_time_s`) and, where the walk's duration is known,
+    at least MIN_STEP_RATE_HZ steps per second after LAUNCH_ALLOWANCE_S. None after a fall
+    (the fall is the verdict)."""
+    if summary.get("fell"):
+        return None
+    steps = int(summary.get("steps") or 0)
+    stopped_s = summary.get("stopped_time_s")
+    duration_s = summary.get("duration_s")
+    allowed = max(0, int(MIN_STEP_RATE_HZ * ((duration_s or 0.0) - LAUNCH_ALLOWANCE_S)))
+    if stopped_s is not None:
+        why = f"stopped at {stopped_s:.2f} s after {steps} steps (no heel strike for the stall timeout)"
+    elif duration_s is not None and steps < allowed:
+        why = (f"{steps} steps in {duration_s:.1f} s, fewer than the {allowed} that "
+               f"{MIN_STEP_RATE_HZ:g} steps/s after the first {LAUNCH_ALLOWANCE_S:g} s allow")
+    else:
+        why = ""
+    name = "kept walking" if not allow_stop else "kept walking (--allow-stop: not required)"
+    return Check(name, steps, allow_stop or not why, why)
+
+
 def gate_summary(summary: Mapping[str, Any], requirements: Sequence[Requirement],
-                 allow_fall: bool = False, what: str = "summary.json") -> Gate:
-    """The gate of one walk: it did not fall (unless allowed) and meets every requirement."""
+                 allow_fall: bool = False, what: str = "summary.json",
+                 allow_stop: bool = False) -> Gate:
+    """The gate of one walk: it did not fall (unless allowed), kept walking (unless allowed)
+    and meets every requirement."""
     fell = bool(summary.get("fell"))
     checks = [Check("no fall" if not allow_fall else "no fall (--allow-fall: not required)",
                     fell, allow_fall or not fell,
                     f"fell ({summary.get('fall_kind')}) at {summary.get('fall_time_s') or 0:.2f} s"
                     if fell else "")]
+    stop = stop_check(summary, allow_stop)
+    if stop is not None:
+        checks.append(stop)
     checks += [check_requirement(summary, r, what) for r in requirements]
     return Gate(tuple(checks))
 

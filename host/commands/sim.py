@@ -224,7 +224,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             console.print(f"until empty: walked {minutes(u['walked_min'])} ({u['ended']}); the steady "
                           f"gait's gas bill predicts {minutes(u['predicted_full_canister_life_min'])} "
                           "for a full canister")
-        gate, gate_error = gate_run(summary, requirements, args.allow_fall)
+        gate, gate_error = gate_run(summary, requirements, args.allow_fall,
+                                    args.allow_stop or args.until_empty)
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
             written += write_run_extras(args, out_dir, result, summary, params, choice, status)
@@ -264,6 +265,9 @@ def add_gate_options(p: argparse.ArgumentParser) -> None:
     """--allow-fall and --require NAME OP NUMBER (host/gate.py, docs/gate.md)."""
     p.add_argument("--allow-fall", action="store_true",
                    help="a fall does not fail the run (exit 0 unless a --require fails)")
+    p.add_argument("--allow-stop", action="store_true",
+                   help="a walker that stops (no heel strike for the stall timeout, or fewer than "
+                        "0.5 steps/s after the first 3 s) does not fail the run (docs/gate.md)")
     p.add_argument("--require", action="append", default=[], metavar="EXPR",
                    help="NAME OP NUMBER on a summary.json key, e.g. 'speed_m_s>=0.38' (OP: >= <= > < "
                         "== !=); repeatable; exit 1 when one fails")
@@ -274,12 +278,12 @@ def parse_gate_options(args: argparse.Namespace) -> list:
     return parse_requirements(getattr(args, "require", []))
 
 
-def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
+def gate_run(summary: dict, requirements: list, allow_fall: bool, allow_stop: bool = False) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
     from maxloop.host.gate import gate_summary
     try:
-        gate = gate_summary(summary, requirements, allow_fall)
+        gate = gate_summary(summary, requirements, allow_fall, allow_stop=allow_stop)
     except UserError as err:
         return None, err
     summary["gate"] = gate.as_dict()

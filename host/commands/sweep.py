@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip sweep.png")
     p.add_argument("--allow-fall", action="store_true",
                    help="a walk that falls does not fail the sweep (exit 0 unless a --require fails)")
+    p.add_argument("--allow-stop", action="store_true",
+                   help="a walk that stops (no heel strike for the stall timeout) does not fail "
+                        "the sweep (docs/gate.md)")
     p.add_argument("--require", action="append", default=[], metavar="EXPR",
                    help="NAME OP NUMBER every walk must meet, NAME a sweep.csv column "
                         "(e.g. 'speed_m_s>=0.3'); repeatable; exit 1 when a walk fails one")
@@ -120,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         result = sweep.run(args.jobs, progress=lambda done, total: bar.update(task, completed=done),
                            scheduler=args.scheduler, identity=identity)
     console.print(sweep_table(result, params))
-    gates = gate_rows(result.rows, requirements, args.allow_fall)
+    gates = gate_rows(result.rows, requirements, args.allow_fall, args.allow_stop)
     try:
         written = write_sweep(out_dir, result)
         written += write_sweep_extras(args, out_dir, source, choice, gates)
@@ -145,13 +148,13 @@ def run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def gate_rows(rows, requirements, allow_fall: bool) -> list[dict]:
+def gate_rows(rows, requirements, allow_fall: bool, allow_stop: bool = False) -> list[dict]:
     """The gate of every walk (host/gate.py): its point, passed, and what failed."""
     from maxloop.host.gate import describe, gate_summary
     from maxloop.sim.studies.sweep import FIGURES
     out = []
     for row in rows:
-        gate = gate_summary(row, requirements, allow_fall, "a sweep row (sweep.csv)")
+        gate = gate_summary(row, requirements, allow_fall, "a sweep row (sweep.csv)", allow_stop)
         point = {k: v for k, v in row.items() if k not in FIGURES}
         out.append({"point": point, "passed": gate.passed,
                     "failed": "" if gate.passed else describe(gate).removeprefix("gate: FAILED: "),
@@ -167,6 +170,7 @@ def write_sweep_extras(args, out_dir: Path, source, choice, gates: list[dict]) -
                       params_path=Path(source))
     add_to_json(out_dir / "sweep.json", {
         "gate": {"passed": all(g["passed"] for g in gates), "allow_fall": args.allow_fall,
+                 "allow_stop": args.allow_stop,
                  "require": list(args.require), "walks": gates},
         "provenance": prov})
     return [copy_params(Path(source), out_dir)]
