@@ -67,7 +67,8 @@ def test_the_pool_s_and_dask_s_losses_are_the_machine_s():
     assert classify(BrokenProcessPool("gone"))[0] == EXIT_MACHINE
     distributed = pytest.importorskip("distributed")
     assert classify(distributed.comm.core.CommClosedError("lost"))[0] == EXIT_MACHINE
-    assert classify(distributed.scheduler.KilledWorker("t", "w", 3))[0] == EXIT_MACHINE
+    killed = distributed.scheduler.KilledWorker.__new__(distributed.scheduler.KilledWorker)
+    assert classify(killed)[0] == EXIT_MACHINE
 
 
 @pytest.mark.parametrize("err", [OSError(errno.ENOSPC, "No space left on device"), RuntimeError("boom")])
