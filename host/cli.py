@@ -91,12 +91,22 @@ def classify(err: BaseException) -> tuple[int, str]:
             f" ({err.filename})" if err.filename else "")
     for cls in type(err).__mro__:
         if cls.__name__ in _MACHINE_CLASSES:
-            detail = str(err).splitlines()[0][:200] if str(err) else ""
+            detail = _first_line(err)
             return EXIT_MACHINE, (f"the machine failed the run: {_MACHINE_CLASSES[cls.__name__]}"
                                   + (f" ({detail})" if detail else ""))
     return EXIT_MACHINE, (f"internal error, not the walker's nor yours: {type(err).__name__}: "
-                          f"{str(err).splitlines()[0][:200] if str(err) else ''}; traceback in "
+                          f"{_first_line(err)}; traceback in "
                           f"{_save_traceback(err)}")
+
+
+def _first_line(err: BaseException) -> str:
+    """The first line of an exception's text, cut at 200 characters ('' when it has none or
+    its __str__ fails, as some raised without their arguments do)."""
+    try:
+        text = str(err)
+    except Exception:       # noqa: BLE001
+        return ""
+    return text.splitlines()[0][:200] if text else ""
 
 
 def _save_traceback(err: BaseException) -> str:
