@@ -1,4 +1,4 @@
-"""walk.gif: an animation of the five-link figure from a run's truth.npz.
+"""walk.gif: an animation of the five-link figure from a run's truth trace (truth/).
 
 Each frame draws the robot as it was (docs/report.md): the upper body (black), the outer leg
 (green) and the inner leg (red) with thigh, shank and arc foot, the knee as a dot that is
@@ -54,7 +54,7 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
         raise UserError(f"animation of {seconds:g} s at {fps} fps", "give a positive duration and fps")
     tr = load_truth(truth_path)
     if len(tr.get("t_s", ())) < 2:
-        raise UserError(f"{truth_path} has no trace to animate", "give the truth.npz of a sim run")
+        raise UserError(f"{truth_path} has no trace to animate", "give the truth/ of a sim run")
     t = tr["t_s"]
     rows = frame_rows(t, seconds, fps)
     strikes = {leg: t[heel_strike_rows(tr, leg)] for leg in SWITCH_BITS}

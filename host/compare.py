@@ -30,7 +30,7 @@ import numpy as np
 
 from maxloop.core.errors import UserError
 from maxloop.sim.loop.report import GAIT_ROWS, GAIT_TOLERANCES, lookup
-from maxloop.sim.loop.trace import load_truth
+from maxloop.sim.loop.trace import find_truth, load_truth
 
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")   # valve byte bits 0..3
 # summary figures compared besides GAIT_ROWS (the gas bill, docs/gas.md)
@@ -70,7 +70,7 @@ def load_run(path: Path) -> Run:
     if (path / "steps.csv").is_file():
         with (path / "steps.csv").open(newline="") as fh:
             steps = list(csv.DictReader(fh))
-    truth = load_truth(path / "truth.npz") if (path / "truth.npz").is_file() else None
+    truth = load_truth(path) if find_truth(path) is not None else None
     return Run(path, summary, meta, steps, truth)
 
 

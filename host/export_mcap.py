@@ -5,7 +5,7 @@ since the firmware's reset:
 
 | topic | rate | message |
 |---|---|---|
-| `/truth` | every physics step (1 kHz) | one row of truth.npz: every column of docs/sim.md |
+| `/truth` | every physics step (1 kHz) | one row of the truth trace: every column of docs/sim.md |
 | `/telemetry` | 50 Hz | a decoded telemetry frame (host/frame_json.py), counts and physical units |
 | `/events/valve` | per switching | `valve` (FRONT, BACK, LATCH_OUTER, LATCH_INNER), `on` (bool), `valves` (the byte after) |
 | `/events/heel_strike` | per step | `foot` (outer/inner: the swing foot that lands), `step` (index in steps.csv), `length_m` |
@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from maxloop.core.errors import UserError
-from maxloop.sim.loop.trace import load_truth
+from maxloop.sim.loop.trace import find_truth, load_truth
 
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")
 PROFILE = ""        # no ROS profile: plain JSON channels
@@ -58,9 +58,9 @@ def export_mcap(run_dir: Path, out_path: Path) -> dict[str, int]:
     from maxloop.host.units import load_units
 
     run_dir = Path(run_dir)
-    truth_path = run_dir / "truth.npz"
-    if not truth_path.is_file() or not (run_dir / "run.json").is_file():
-        raise UserError(f"{run_dir} is not a run directory of maxloop sim (no truth.npz or run.json)",
+    truth_path = find_truth(run_dir)
+    if truth_path is None or not (run_dir / "run.json").is_file():
+        raise UserError(f"{run_dir} is not a run directory of maxloop sim (no truth/ or run.json)",
                         "give a runs/<time>/ directory written by maxloop sim")
     truth = load_truth(truth_path)
     summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").is_file() else {}

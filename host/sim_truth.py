@@ -1,7 +1,7 @@
 """The plant's ground truth of a simulation run, beside its decoded telemetry.
 
-A directory is a simulation run if it holds `truth.npz` (columns of docs/sim.md, one row per
-physics step) and `run.json` (the run's metadata, with `encoder_zero_rad` and `gyro`). The
+A directory is a simulation run if it holds `truth/` (columns of docs/sim.md, one row per
+physics step; or the `truth.npz` of an older run) and `run.json` (the run's metadata, with `encoder_zero_rad` and `gyro`). The
 truth is compared with every decoded frame at the frame's own sampling instant:
 
 - joint angles: the frame of control tick T against the truth row with tick_ms = T (the end
@@ -25,9 +25,9 @@ from maxloop.host.plots import Truth
 from maxloop.host.replay import Traces
 from maxloop.host.telemetry import TELEMETRY_PERIOD_MS
 from maxloop.host.units import Units
+from maxloop.sim.loop.trace import find_truth
 from maxloop.sim.loop.trace import load_truth as read_truth_columns
 
-TRUTH_NAME = "truth.npz"
 RUN_META_NAME = "run.json"
 JOINTS = ("hip", "inner_knee", "outer_knee")
 # truth column of each encoder's joint (two outer-knee encoders, one 2-D joint)
@@ -38,6 +38,12 @@ ENCODER_TRUTH = ("interleg_rad", "inner_knee_rad", "outer_knee_rad", "outer_knee
 class SimTruth:
     columns: dict[str, np.ndarray]
     meta: dict
+
+    @property
+    def partial(self) -> bool:
+        """The run was cut (killed, a full disk, Ctrl-C) before it completed run.json: the
+        trace and telemetry reach as far as they were streamed."""
+        return self.meta.get("complete") is not True
 
     @property
     def reset_counts(self) -> tuple[int, int, int, int]:
@@ -118,12 +124,12 @@ class SimTruth:
 def load_truth(directory: Path) -> SimTruth | None:
     """The run's truth, or None if the directory is not a simulation run."""
     directory = Path(directory)
-    path, meta_path = directory / TRUTH_NAME, directory / RUN_META_NAME
-    if not path.is_file():
+    path, meta_path = find_truth(directory), directory / RUN_META_NAME
+    if path is None:
         return None
     if not meta_path.is_file():
-        raise UserError(f"{directory} has {TRUTH_NAME} but no {RUN_META_NAME}",
-                        "replay a complete `maxloop sim` run directory")
+        raise UserError(f"{directory} has {path.name} but no {RUN_META_NAME}",
+                        "replay a `maxloop sim` run directory (run.json is written as the walk starts)")
     columns = read_truth_columns(path)
     try:
         meta = json.loads(meta_path.read_text())

@@ -114,6 +114,28 @@ def _damaged(sim_run, tmp_path, name, damage):
     return copy_dir
 
 
+NEEDED = ("t_s", "tick_ms", "interleg_rad", "inner_knee_rad", "outer_knee_rad", "body_rate_rad_s")
+
+
+def _columns(d):
+    from maxloop.sim.loop.trace import DiskColumns
+    cols = DiskColumns(d / "truth")
+    return {k: np.asarray(cols[k]) for k in cols}
+
+
+def _truth(d, **columns):
+    """The run's truth/ replaced by these columns, written as maxloop sim writes them."""
+    from maxloop.sim.loop.trace import save_truth
+    save_truth(d / "truth", columns)
+
+
+def _npz(d):
+    """The run's truth as an older maxloop wrote it: truth.npz."""
+    cols = _columns(d)
+    shutil.rmtree(d / "truth")
+    np.savez(d / "truth.npz", **cols)
+
+
 def _edit_run_json(**changes):
     def damage(d):
         meta = json.loads((d / "run.json").read_text())
@@ -123,9 +145,21 @@ def _edit_run_json(**changes):
 
 
 @pytest.mark.parametrize("name, damage, words", [
-    ("truncated", lambda d: (d / "truth.npz").write_bytes((d / "truth.npz").read_bytes()[:1000]), "cannot read truth"),
-    ("empty", lambda d: (d / "truth.npz").write_bytes(b""), "cannot read truth"),
-    ("columns", lambda d: np.savez(d / "truth.npz", t_s=np.arange(3.0)), "lacks"),
+    ("header", lambda d: (d / "truth" / "t_s.npy").write_bytes(b"\x93NUMPY junk"), "cannot read truth column"),
+    ("empty", lambda d: (d / "truth" / "t_s.npy").write_bytes(b""), "cannot read truth column"),
+    ("list", lambda d: (d / "truth" / "columns.json").write_text("[1, 2]"), "column list"),
+    ("columns", lambda d: _truth(d, t_s=np.arange(3.0)), "lacks"),
+    ("zero_rows", lambda d: _truth(d, **{k: v[:0] for k, v in _columns(d).items()}), "no rows"),
+    ("nan_ticks", lambda d: _truth(d, **{**_columns(d), "tick_ms": np.full(len(_columns(d)["t_s"]), np.nan)}),
+     "tick_ms is not finite"),
+    ("falling", lambda d: _truth(d, **{**_columns(d), "t_s": _columns(d)["t_s"][::-1].copy()}), "t_s is not"),
+    ("two_d", lambda d: np.save(d / "truth" / "t_s.npy", np.zeros((4, 2))), "not a 1-D column"),
+    ("text", lambda d: np.save(d / "truth" / "tick_ms.npy", np.array(["a", "b"])), "not a 1-D column"),
+    ("npz_ragged", lambda d: (shutil.rmtree(d / "truth"), np.savez(
+        d / "truth.npz", **{**{k: np.zeros(3) for k in NEEDED}, "t_s": np.zeros(5)})), "ragged"),
+    ("npz_cut", lambda d: (_npz(d), (d / "truth.npz").write_bytes((d / "truth.npz").read_bytes()[:1000])),
+     "cannot read truth"),
+    ("run_json_text", lambda d: (d / "run.json").write_text("not json"), "run.json"),
     ("counts0", _edit_run_json(encoder_counts_per_rev=0), "encoder_counts_per_rev"),
     ("zero", _edit_run_json(encoder_zero_rad=[1]), "encoder_zero_rad"),
     ("gyro", _edit_run_json(gyro="x"), "gyro"),

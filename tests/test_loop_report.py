@@ -42,7 +42,7 @@ def sim_run(tmp_path_factory):
 def test_maxloop_sim_writes_the_run_directory(sim_run):
     code, run_dir, extra = sim_run
     assert code == 0
-    for name in ("summary.json", "run.json", "telemetry.bin", "truth.npz", "steps.csv",
+    for name in ("summary.json", "run.json", "telemetry.bin", "truth", "steps.csv",
                  "traces.png", "stick.png"):
         assert (run_dir / name).stat().st_size > 0, name
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -54,7 +54,7 @@ def test_maxloop_sim_writes_the_run_directory(sim_run):
             value = value[part]
         assert value is not None or dotted == "min_clearance_m", dotted
         assert f"`{dotted}`" in DOC or f"`{dotted.split('.')[0]}." in DOC, dotted
-    truth = load_truth(run_dir / "truth.npz")
+    truth = load_truth(run_dir / "truth")
     assert list(truth) == list(TRUTH_COLUMNS) + list(OBSERVER_COLUMNS)   # + the gas account
     assert np.all(np.diff(truth["t_s"]) > 0)
     # every frame of the firmware's UART is in telemetry.bin

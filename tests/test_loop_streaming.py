@@ -16,7 +16,7 @@ from maxloop.core.config import REPO_ROOT
 from maxloop.host.cli import main
 from maxloop.sim.loop.cosim import Cosim
 from maxloop.sim.loop.config import load_loop_config
-from maxloop.sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, DiskColumns, load_truth, save_truth
+from maxloop.sim.loop.trace import CHUNK_ROWS, TRUTH_DIR_NAME, DiskColumns, load_truth, save_truth
 from maxloop.sim.plant.energy import GasObserver
 from maxloop.sim.plant.params import load_params
 
@@ -40,10 +40,12 @@ def test_a_streamed_trace_equals_the_one_kept_in_memory(tmp_path):
         assert np.asarray(on_disk.truth[name]).dtype == column.dtype, name
     # the gait analysed from the disk columns is the one analysed in memory
     assert on_disk.gait == in_memory.gait
-    # and truth.npz written from either holds the same bytes
-    save_truth(tmp_path / "a.npz", in_memory.truth)
-    save_truth(tmp_path / "b.npz", on_disk.truth)
-    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    # and a truth/ written from either holds the same bytes as the one streamed
+    save_truth(tmp_path / "a", in_memory.truth)
+    save_truth(tmp_path / "b", on_disk.truth)
+    for path in (tmp_path / TRUTH_DIR_NAME).iterdir():
+        assert (tmp_path / "a" / path.name).read_bytes() == path.read_bytes(), path.name
+        assert (tmp_path / "b" / path.name).read_bytes() == path.read_bytes(), path.name
 
 
 @pytest.mark.parametrize("native", [True, False])
@@ -83,16 +85,16 @@ def test_a_cut_walk_leaves_a_trace_readable_to_its_last_chunk(tmp_path):
                              "--no-plots", "--out", str(out)], cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    parts = out / PARTS_DIR_NAME
+    parts = out / TRUTH_DIR_NAME
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (parts / "t_s.bin").exists():
+    while time.monotonic() < deadline and not (parts / "t_s.npy").exists():
         time.sleep(0.2)
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     output = proc.communicate(timeout=60)[0].decode()
     assert proc.returncode == 130, output
     assert (out / "telemetry.bin").stat().st_size > 0
-    truth = load_truth(out / "truth.npz")          # not written: read from the parts
+    truth = load_truth(out / "truth.npz")          # a caller's old path: read from truth/
     lengths = {len(c) for c in truth.values()}
     assert len(lengths) == 1
     rows = lengths.pop()

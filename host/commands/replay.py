@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from maxloop.core.errors import UserError
-from maxloop.host.output import add_json_option
+from maxloop.host.output import add_json_option, emit_json, result_console, status_console
 from maxloop.host.plots import plot_traces
 from maxloop.host.replay import angles_and_rate, load_recording, read_meta, recording_section, summarize
 from maxloop.host.sim_truth import load_truth
@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="where to write replay.json and telemetry.png (default DIR)")
     p.add_argument("--animate", action="store_true",
-                   help="for a simulation run: also write walk.gif, the animated figure from truth.npz")
+                   help="for a simulation run: also write walk.gif, the animated figure from its truth trace")
     add_json_option(p, "replay.json")
     p.set_defaults(func=run)
 
@@ -79,6 +79,13 @@ def run(args: argparse.Namespace) -> int:
                         "give a writable --out directory") from None
     if truth is not None:
         summary["truth_comparison"] = truth.compare(traces, units)
+        summary["partial"] = truth.partial
+        if truth.partial:
+            t_end = float(truth.columns["t_s"][-1])
+            summary["partial_until_s"] = round(t_end, 3)
+            status_console(width=None).print(
+                f"[yellow]partial run: it stopped before it was complete (killed, a full disk or "
+                f"Ctrl-C); replayed up to {t_end:.1f} s simulated, where its streamed trace ends[/yellow]")
     try:
         summary["co2_estimate"] = replay_section(traces, params, truth)   # docs/gas.md
     except UserError as err:
@@ -89,16 +96,16 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise UserError(f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
                         "give a writable --out directory, on a disk with free space") from None
-    from maxloop.host.output import emit_json, result_console, status_console
     _print(result_console(args, width=None), summary, directory, png, out / SUMMARY_NAME,
            status_console(width=None))
     if args.animate:
-        if not (directory / "truth.npz").is_file():
-            raise UserError(f"{directory} has no truth.npz to animate",
+        from maxloop.sim.loop.trace import find_truth
+        if find_truth(directory) is None:
+            raise UserError(f"{directory} has no truth trace to animate",
                             "--animate needs a maxloop sim run directory (a recording has no plant truth)")
         from maxloop.host.animate import write_walk_gif
         from maxloop.sim.plant.params import load_params
-        gif = write_walk_gif(out / "walk.gif", directory / "truth.npz", load_params(params))
+        gif = write_walk_gif(out / "walk.gif", find_truth(directory), load_params(params))
         status_console(width=None).print(f"wrote {gif}")
     emit_json(args, summary)
     return 0

@@ -2,7 +2,7 @@
 
 Walks Max with the real firmware for about a minute of simulated time (or `--steps N`),
 shows a progress bar, prints the gait figures beside the study's, and writes
-`runs/<timestamp>/`: summary.json, run.json, steps.csv, truth.npz, telemetry.bin and PNG
+`runs/<timestamp>/`: summary.json, run.json, steps.csv, truth/, telemetry.bin and PNG
 plots (docs/sim.md).
 """
 from __future__ import annotations
@@ -165,11 +165,15 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     # a missing image or shim is a UserError here
     firmware = firmware_for(target, str(choice.library) if target == "host" else None)
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
+    args.run_dir = out_dir               # what a machine failure keeps (host/cli.py)
+    prov = start_files(args, out_dir, choice)
     udp = udp_observer(args)           # before the pty: a bad address fails at once
     observers = make_observers(args, params, status) + ([udp] if udp else [])
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults)
+        write_run_json(out_dir, {**cosim.meta(), "target": target, "provenance": prov,
+                                 "complete": False})
         if target == "pic":
             firmware.start_timing()          # cycles of every interrupt and control tick
 
@@ -193,6 +197,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                 keep_interrupted(cosim, out_dir, status)
                 raise
         result.meta["target"] = target
+        result.meta["provenance"] = prov
         extra: list[dict] = [{"target": target, "calibrated": {
             name: {"value": value, "fitted_to": why}
             for name, (value, why) in calibrated_figures(params).items()}}]
@@ -238,8 +243,10 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                 args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
                 written.append(args.summary_json)
         except OSError as err:
-            raise UserError(f"cannot write the run to {out_dir}: {err}",
-                            "give a writable --out directory") from None
+            from maxloop.core.errors import os_error
+            raise os_error(err, f"cannot write the run to {out_dir}", "give a writable --out directory",
+                           kept=f"{out_dir}/ (run.json, telemetry.bin and truth/ as the walk "
+                                f"streamed them; `maxloop replay {out_dir}` reads it)") from None
         status.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
                      f"({result.speed_x_real_time:.1f}x real time; {result.speed_x_real_time_cpu:.1f}x "
                      f"by CPU time, {result.loop} loop) on the {target} firmware; "
@@ -290,24 +297,38 @@ def gate_run(summary: dict, requirements: list, allow_fall: bool, allow_stop: bo
     return gate, None
 
 
-def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: dict, params,
-                     choice, status: Console) -> list[Path]:
-    """Beside write_run's files: the provenance in run.json, params.toml, and (unless
-    --no-plots) walk.gif and report.html (docs/provenance.md, docs/report.md)."""
+def start_files(args: argparse.Namespace, out_dir: Path, choice) -> dict:
+    """Before the walk: params.toml beside the run; returns the provenance (docs/provenance.md)
+    that run.json carries from the start."""
     from maxloop.core.config import DEFAULT_PARAMS_PATH
     from maxloop.host.provenance import copy_params, firmware_section, provenance
-    from maxloop.host.run_files import add_to_json
 
     params_path = Path(args.params or DEFAULT_PARAMS_PATH)
     prov = provenance(getattr(args, "argv", None),
                       firmware=firmware_section(choice.library, choice.origin),
                       params_path=params_path)
-    written = [copy_params(params_path, out_dir)]
-    add_to_json(out_dir / "run.json", {"provenance": prov})
+    copy_params(params_path, out_dir)
+    return prov
+
+
+def write_run_json(out_dir: Path, meta: dict) -> None:
+    """run.json at the start of the walk (seed, settings, provenance; `complete: false`):
+    a run killed at any moment still says how it was made. write_run completes it."""
+    from maxloop.host.output import to_json
+    from maxloop.sim.loop.trace import write_atomic
+    write_atomic(out_dir / "run.json", to_json(meta))
+
+
+def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: dict, params,
+                     choice, status: Console) -> list[Path]:
+    """Beside write_run's files: params.toml (written at the start), and (unless --no-plots)
+    walk.gif and report.html (docs/provenance.md, docs/report.md)."""
+    from maxloop.host.provenance import PARAMS_COPY
+    written = [out_dir / PARAMS_COPY]
     if not args.no_plots:
         from maxloop.host.animate import write_walk_gif
         from maxloop.host.report_html import write_report
-        written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth.npz", params))
+        written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth", params))
         written.append(write_report(out_dir, params))
     return written
 
@@ -362,10 +383,10 @@ class CtrlC:
 
 def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
     """Ctrl-C mid-walk: keep what was recorded (the trace up to now, the telemetry bytes)."""
-    cosim.truth.flush()
-    (out_dir / "telemetry.bin").write_bytes(bytes(cosim.uart))
-    console.print(f"interrupted at {cosim.robot.t_s:.1f} s simulated: kept {out_dir}/telemetry.bin "
-                  f"and the truth trace in {out_dir}/truth.parts/ (`maxloop replay {out_dir}` reads it)")
+    cosim.truth.flush()                 # the last rows and UART bytes, streamed
+    console.print(f"interrupted at {cosim.robot.t_s:.1f} s simulated: kept {out_dir}/telemetry.bin, "
+                  f"run.json and the truth trace in {out_dir}/truth/ (`maxloop replay {out_dir}` "
+                  "reads it)")
 
 
 def fault_table(report: list[dict], summary: dict) -> Table:

@@ -45,7 +45,7 @@ from maxloop.sim.plant.params import MaxParams
 from maxloop.sim.plant.state import InitialState
 from maxloop.sim.plant.pneumatics import ALL_VALVES
 from maxloop.sim.plant.robot import BODY_X, BODY_Y, Robot
-from maxloop.sim.loop.trace import CHUNK_ROWS, PARTS_DIR_NAME, TruthRecorder
+from maxloop.sim.loop.trace import CHUNK_ROWS, TRUTH_DIR_NAME, TruthRecorder
 from maxloop.sim.plant.floor import FloorHeight
 from maxloop.sim.plant.geometry import FootGeometry
 
@@ -128,8 +128,10 @@ class Cosim:
                  valve_mask: int = ALL_VALVES, observers: list | None = None,
                  truth_dir: Path | None = None, faults: tuple[FaultSpec, ...] = (),
                  initial: InitialState | None = None, native: bool | None = None) -> None:
-        """`truth_dir`: stream the truth trace to `truth_dir/truth.parts/` as the walk goes
-        (memory stays flat at any length); without it the trace stays in memory. `faults`:
+        """`truth_dir`: stream the truth trace to `truth_dir/truth/` and the UART bytes to
+        `truth_dir/telemetry.bin` as the walk goes, a chunk at least every 0.5 s of wall time
+        (memory stays flat at any length; a kill loses at most the last chunk); without it
+        both stay in memory. `faults`:
         injected as the walk goes (sim/loop/faults.py). `initial`: start from this state
         instead of the `launch` of the parameter file. `native`: walk in C (sim/loop/native.py:
         the same bits, faster) or in Python; by default in C whenever the run allows it (the
@@ -176,12 +178,15 @@ class Cosim:
         self.truth = TruthRecorder(
             self.floor_height, FootGeometry.of(params), self.encoders.initial_counts,
             1.0 / self.fw.control_tick_hz,
-            parts_dir=truth_dir / PARTS_DIR_NAME if truth_dir is not None else None,
+            parts_dir=truth_dir / TRUTH_DIR_NAME if truth_dir is not None else None,
             drains=tuple(o.drain_truth_columns for o in self.observers
-                         if hasattr(o, "drain_truth_columns")))
+                         if hasattr(o, "drain_truth_columns")),
+            on_chunk=self._stream_uart if truth_dir is not None else None)
         self.tracker = StepTracker(loop.gait)
         self.faults = Faults(tuple(faults), self, seed) if faults else None
         self.uart = bytearray()
+        self._uart_file = open(truth_dir / "telemetry.bin", "wb", buffering=0) if truth_dir else None
+        self._uart_streamed = 0
         self.status = int(State.IDLE) << 8           # the firmware's last (state << 8 | valves)
         self.t_s = 0.0
         self.steps_run = 0
@@ -252,12 +257,18 @@ class Cosim:
                 self._read_uart(hooks)
             stop.check(k, tracker)
             if k % every.progress_steps == 0:
-                if k % every.chunk_steps == 0:
+                if k % every.chunk_steps == 0 or self.truth.due():
                     self.truth.flush()                               # memory does not grow
                 if progress is not None:
                     progress(plant.t_s, tracker.steps)
         self.status = status
         return k
+
+    def _stream_uart(self) -> None:
+        """The UART bytes since the last chunk, appended to the run's telemetry.bin."""
+        if self._uart_file is not None and len(self.uart) > self._uart_streamed:
+            self._uart_file.write(self.uart[self._uart_streamed:])
+            self._uart_streamed = len(self.uart)
 
     def _read_uart(self, hooks: "_Hooks") -> None:
         data = self.fw.read_uart()

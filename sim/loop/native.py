@@ -309,7 +309,7 @@ class NativeLoop:
                     stop.check(k, tracker)
                     self.watch()
                 if k % every.progress_steps == 0:
-                    if k % every.chunk_steps == 0:
+                    if k % every.chunk_steps == 0 or c.truth.due():
                         self._hand_over_rows()
                         c.truth.flush()                         # memory does not grow
                     if progress is not None:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
+import io
+import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -18,7 +19,7 @@ from rich.table import Table
 
 from maxloop.sim.loop.cosim import RunResult
 from maxloop.sim.plant.params import MaxParams, calibrated_figures
-from maxloop.sim.loop.trace import DiskColumns, NpzColumns, save_truth
+from maxloop.sim.loop.trace import TRUTH_DIR_NAME, DiskColumns, save_truth, write_atomic
 
 
 def merge_sections(sections: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -158,34 +159,44 @@ def write_run(out_dir: Path, result: RunResult, summary: Mapping[str, Any],
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     p = out_dir / "summary.json"
-    p.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    write_atomic(p, json.dumps(summary, indent=2, default=_json_default) + "\n")
     written.append(p)
     p = out_dir / "run.json"
-    p.write_text(json.dumps(result.meta, indent=2, default=_json_default) + "\n")
+    write_atomic(p, json.dumps({**result.meta, "complete": True}, indent=2, default=_json_default) + "\n")
     written.append(p)
     p = out_dir / "telemetry.bin"
-    p.write_bytes(result.uart)
+    write_atomic(p, result.uart)
     written.append(p)
-    p = out_dir / "truth.npz"
-    save_truth(p, result.truth)
+    p = out_dir / TRUTH_DIR_NAME
+    # streamed into the run directory as the walk went: nothing left to write
+    if not (isinstance(result.truth, DiskColumns) and result.truth.directory == p):
+        save_truth(p, result.truth)
     written.append(p)
     p = out_dir / "steps.csv"
     rows = result.gait.steps_as_dicts()
-    with p.open("w", newline="") as fh:
-        if rows:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+    buf = io.StringIO(newline="")
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    write_atomic(p, buf.getvalue())
     written.append(p)
     if plots:
         from maxloop.sim.loop.plots import plot_stick_strip, plot_traces
-        written.append(plot_traces(out_dir / "traces.png", result, params))
-        written.append(plot_stick_strip(out_dir / "stick.png", result, params))
-    if isinstance(result.truth, DiskColumns):       # streamed: truth.npz now holds it all,
-        parts = result.truth.directory             # and the result reads its columns there
-        result.truth = NpzColumns(out_dir / "truth.npz")
-        shutil.rmtree(parts)
+        written.append(_renamed(plot_traces, out_dir / "traces.png", result, params))
+        written.append(_renamed(plot_stick_strip, out_dir / "stick.png", result, params))
     return written
+
+
+def _renamed(plot: Any, path: Path, *args: Any) -> Path:
+    """A plot drawn under a temporary name and renamed into place (never half a PNG)."""
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        plot(tmp, *args)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
 
 def _json_default(value: Any) -> Any:
