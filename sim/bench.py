@@ -165,6 +165,7 @@ def bench_plant(sim_s: float, bare: bool) -> float:
 # walk lengths for the cost-against-length table: 30 s, 5 min, and a full canister (~34 min)
 LENGTHS_S = (30.0, 300.0, 2100.0)
 MEMORY_TARGET_MB = 200.0
+WRITE_TARGET_S = 1.0        # the run's last write at any length (issue: the trace streams)
 
 _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
@@ -208,14 +209,16 @@ def bench_length(sim_s: float) -> dict:
 def length_table(lengths: tuple[float, ...]) -> Table:
     table = Table(title="cost against walk length (maxloop sim's path: gas accounting, truth "
                         "streamed to disk, run written; one fresh process each)")
-    for col in ("walk", "x real time (CPU)", "peak memory", "writing the run", "walked to the end"):
+    for col in ("walk", "x real time (CPU)", "peak memory",
+                f"writing the run (target <= {WRITE_TARGET_S:g} s)", "walked to the end"):
         table.add_column(col, justify="right")
     for sim_s in lengths:
         r = bench_length(sim_s)
         mem = f"{r['rss_mb']:.0f} MB"
         table.add_row(f"{sim_s:g} s", f"{r['x_cpu']:.1f}",
                       mem if r["rss_mb"] <= MEMORY_TARGET_MB else f"[red]{mem}[/red]",
-                      f"{r['write_s']:.2f} s", "no (fell)" if r["fell"] else "yes")
+                      f"{r['write_s']:.2f} s" if r["write_s"] <= WRITE_TARGET_S
+                      else f"[red]{r['write_s']:.2f} s[/red]", "no (fell)" if r["fell"] else "yes")
     return table
 
 
