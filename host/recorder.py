@@ -37,6 +37,11 @@ from maxloop.host.units import Units
 RAW_NAME = "telemetry.bin"
 CSV_NAME = "telemetry.csv"
 META_NAME = "log.json"
+# Room kept for the last log.json: a disk that fills while the logger writes leaves no block
+# for the final metadata's new file, so the logger holds this much in a file of its own from
+# the start and gives it back the moment log.json needs it.
+RESERVE_NAME = ".log.json.reserve"
+RESERVE_BYTES = 64 * 1024
 LOG_FORMAT = "maxloop-log 1"
 
 CSV_COLUMNS: tuple[str, ...] = (
@@ -177,6 +182,7 @@ class Recorder:
         self._t0 = self._last_flush = self._last_sync = self._last_meta = time.monotonic()
         self._started_utc = _utc_now()
         self._csv.flush()
+        _reserve(self.out_dir / RESERVE_NAME)
         self.write_meta()
 
     @property
@@ -272,6 +278,10 @@ class Recorder:
                 tmp.unlink()
             except OSError:
                 pass
+            reserve = self.out_dir / RESERVE_NAME
+            if reserve.exists():             # the room kept for this moment: give it back, retry
+                reserve.unlink()
+                return self.write_meta(complete)
             return False
 
     def close(self, reason: str) -> dict[str, object]:
@@ -300,7 +310,21 @@ class Recorder:
         self._csv.close()
         meta = self.metadata(True)
         self.write_meta(complete=True)
+        (self.out_dir / RESERVE_NAME).unlink(missing_ok=True)
         return meta
+
+
+def _reserve(path: Path) -> None:
+    """RESERVE_BYTES of real blocks under `path` (written, not a sparse file), if they fit."""
+    try:
+        with open(path, "wb") as fh:
+            fh.write(b"\0" * RESERVE_BYTES)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as err:
+        path.unlink(missing_ok=True)
+        if err.errno not in _DISK_ERRNOS:
+            raise
 
 
 def _sync_dir(directory: Path) -> None:

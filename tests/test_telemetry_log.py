@@ -142,12 +142,38 @@ def test_full_disk_ends_the_recording_with_whole_rows(tmp_path):
         _wait_for(out / "log.json")
         with _Feeder(pty, speed=20.0) as feeder:
             _, err = proc.communicate(timeout=30)
-        assert proc.returncode == 1, err
+        assert proc.returncode == 3, err           # the machine failed the run (docs/gate.md)
+        assert "disk full" in err and "kept:" in err and "Traceback" not in err
         meta = _check_valid_recording(out, bytes(feeder.sent), csv_may_be_short=True)
     assert meta["end_reason"].startswith("disk full")
     assert (out / "telemetry.csv").read_bytes().endswith(b"\n")
     assert os.path.getsize(out / "telemetry.csv") <= 20000
     assert meta["stats"]["frames"] > 10 and meta["files"]["csv_rows"] > 10
+
+
+def test_a_really_full_disk_still_ends_with_a_complete_log_json(tmp_path):
+    """On a file system that fills (a 256 KiB tmpfs), log.json's last version needs new
+    blocks: the logger gives back the room it reserved and writes it complete."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    small = tmp_path / "small"
+    small.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(small)]).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        out = small / "rec"
+        with PtyServer() as pty:
+            proc = _start_log(out, pty.path)
+            _wait_for(out / "log.json")
+            with _Feeder(pty, speed=20.0):
+                _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 3, err
+        meta = json.loads((out / "log.json").read_text())
+        assert meta["complete"] is True and meta["end_reason"].startswith("disk full")
+        assert meta["files"]["raw_bytes"] == os.path.getsize(out / "telemetry.bin")
+        assert not (out / ".log.json.reserve").exists()
+    finally:
+        subprocess.run(["umount", str(small)], check=True)
 
 
 def test_a_port_that_cannot_be_opened_is_one_clear_message(tmp_path):

@@ -125,7 +125,11 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.host.output import emit_json, result_console
     _print_summary(result_console(args, width=None), meta, out)
     emit_json(args, meta)
-    return 1 if reason.startswith("disk full") else 0
+    if reason.startswith("disk full"):
+        from maxloop.core.errors import MachineError
+        raise MachineError(reason, f"{out}/ cut back to its last whole frame and row, log.json "
+                                   "complete (`maxloop replay` reads it)")
+    return 0
 
 
 def _print_summary(console: Console, meta: dict, out: Path) -> None:
