@@ -38,6 +38,7 @@ def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, spread
     p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
                    help="run the walks on Dask: a LocalCluster on this machine, or a running "
                         "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
+    add_cluster_options(p)
     if target:
         p.add_argument("--target", choices=("host", "pic"), default="host",
                        help="the firmware build every walk runs on: the host library (default) or "
@@ -48,6 +49,29 @@ def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, spread
         add_spread_options(p)
 
 
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    """--worker-timeout and the TLS files of a --scheduler tls://... (docs/basin.md)."""
+    from maxloop.sim.studies.executor import DEFAULT_WORKER_TIMEOUT_S
+    p.add_argument("--worker-timeout", type=float, default=DEFAULT_WORKER_TIMEOUT_S, metavar="S",
+                   help="with --scheduler: give up (exit 3) when the scheduler has no worker for S "
+                        f"seconds, at the start or after losing them all (default {DEFAULT_WORKER_TIMEOUT_S:g})")
+    for flag, what in (("--tls-ca-file", "the CA certificate"), ("--tls-cert", "this client's certificate"),
+                       ("--tls-key", "this client's private key")):
+        p.add_argument(flag, default=None, metavar="FILE",
+                       help=f"with --scheduler tls://...: {what} (PEM; default: Dask's configuration)")
+
+
+def cluster_options(args: argparse.Namespace) -> None:
+    """Check --worker-timeout and hand it and the TLS files to the executor."""
+    import math
+    from maxloop.sim.studies.executor import ClusterOptions, set_cluster_options
+    timeout = args.worker_timeout
+    if not (math.isfinite(timeout) and 0 < timeout <= 24 * 3600):
+        raise UserError(f"--worker-timeout {timeout:g} is not a time to wait",
+                        "give seconds above 0, at most a day")
+    set_cluster_options(ClusterOptions(timeout, args.tls_ca_file, args.tls_cert, args.tls_key))
+
+
 def walk_options(args: argparse.Namespace) -> tuple:
     """Check them before any walk; returns the injected faults (sim/loop/faults.py FaultSpec)."""
     from maxloop.sim.loop.faults import parse_fault
@@ -56,5 +80,6 @@ def walk_options(args: argparse.Namespace) -> tuple:
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
     check_scheduler(args.scheduler)
+    cluster_options(args)
     spread_off(args)                 # a bad source name fails before any walk
     return tuple(parse_fault(f) for f in getattr(args, "inject", ()))

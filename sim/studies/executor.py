@@ -14,12 +14,19 @@ through `Executor`:
 - `scheduler="local"`: a Dask `LocalCluster` of `jobs` single-threaded worker processes bound
   to 127.0.0.1 only; `scheduler="tcp://HOST:PORT"` (or `tls://...`) a running scheduler.
   Plain TCP has no authentication or encryption: anyone who reaches the port can run code on
-  the workers. `tls://` uses Dask's own security settings (the `distributed.comm.tls.*`
-  configuration: CA, certificate and key files). Needs the `cluster` extra
-  (`pip install .[cluster]`). `dashboard_link` is the Dask dashboard's address.
-- Every task first checks, on its worker, that the worker sees the same firmware library and
-  parameter file as the client (`Identity`, sha256 of both files); a worker that does not is
-  refused with a `UserError` naming the file, both digests and the fix.
+  the workers. `tls://` takes its CA, certificate and key from `ClusterOptions` (the studies'
+  `--tls-ca-file/--tls-cert/--tls-key`) or else from Dask's own `distributed.comm.tls.*`
+  configuration; with neither it is a UserError. Needs the `cluster` extra
+  (`pip install .[cluster]`). `dashboard_link` is the Dask dashboard's address, set only
+  when the dashboard answers.
+- No worker within `worker_timeout_s` of connecting, or none left for that long while walks
+  wait, is a MachineError (the machine failed the run), never a silent wait.
+- Before a worker's first walk it proves what it will run (`Identity`, computed on the
+  worker): the sha256 of the firmware library it will load, of the engine library, of the
+  Python sources of its maxloop package, and of the parameter file. Every worker present is
+  asked when the client connects, and every task asks again on its worker (cached per
+  process), so a worker that joins later is caught too. A worker that differs refuses the run:
+  a MachineError naming the worker and what differs.
 - `stream` writes each result to a `ResultStore` (JSON lines, flushed and synced per walk) the
   moment it arrives and skips the keys the store already holds: a Ctrl-C or a crash loses
   no finished walk, and the same command run again resumes.
@@ -31,18 +38,35 @@ import json
 import os
 import signal
 import socket
+import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence, TypeVar
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import MachineError, UserError
 
 A = TypeVar("A")
 R = TypeVar("R")
 
 SCHEDULER_FIX = ("give --scheduler local (a Dask cluster on this machine) or "
                  "--scheduler tcp://HOST:PORT (a running Dask scheduler); leave it out for the process pool")
+
+
+TLS_FIX = ("give --tls-ca-file, --tls-cert and --tls-key, or set Dask's distributed.comm.tls.ca-file "
+           "and distributed.comm.tls.client.cert/key (docs/basin.md, \"Where the walks run\")")
+WATCH_S = 1.0       # how often a wait on a cluster looks for its workers
+
+
+def _answers(url: str) -> bool:
+    """Whether the dashboard's page answers (HTTP 2xx/3xx within 2 s)."""
+    import urllib.error
+    import urllib.request
+    try:
+        with urllib.request.urlopen(url, timeout=2.0) as response:
+            return 200 <= response.status < 400
+    except (urllib.error.URLError, OSError, ValueError):
+        return False
 
 
 def default_jobs() -> int:
@@ -68,50 +92,129 @@ def sha256_of(path: str | os.PathLike[str]) -> str:
 
 
 @dataclass(frozen=True)
+class ClusterOptions:
+    """How a Dask client reaches its workers: how long to wait for one, and TLS files (None:
+    Dask's own configuration). Set once from the command line (`set_cluster_options`)."""
+
+    worker_timeout_s: float = 60.0
+    tls_ca_file: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
+
+
+DEFAULT_WORKER_TIMEOUT_S = ClusterOptions().worker_timeout_s
+_options = ClusterOptions()
+
+
+def set_cluster_options(options: ClusterOptions) -> None:
+    """The command line's --worker-timeout and --tls-* for every Executor made after it."""
+    global _options
+    _options = options
+
+
+def python_sources_sha256() -> str:
+    """sha256 over the Python sources of the maxloop package this process imported (each
+    file's path inside its folder and its bytes, in order)."""
+    import importlib
+    h = hashlib.sha256()
+    for package in ("maxloop", "maxloop.core", "maxloop.firmware", "maxloop.sim", "maxloop.host"):
+        root = Path(importlib.import_module(package).__file__).parent
+        files = sorted(root.glob("*.py")) if package == "maxloop" else sorted(root.rglob("*.py"))
+        for path in files:
+            h.update(f"{package}:{path.relative_to(root).as_posix()}\0".encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _library_paths(library: str | None) -> dict[str, str | None]:
+    """The files this process's walks load: the firmware library (`library`, or this
+    checkout's build when None) and the engine library of the native loop."""
+    from maxloop.firmware.firmware import LIBRARY_PATH
+    from maxloop.sim.loop.native_lib import LIBRARY_PATH as ENGINE_PATH
+    return {"firmware library": library or str(LIBRARY_PATH), "engine library": str(ENGINE_PATH)}
+
+
+@dataclass(frozen=True)
 class Identity:
-    """What every worker must share with the client: the firmware library and the parameter
-    file, by absolute path and sha256 (None: not checked)."""
+    """What a worker runs, as the client runs it: sha256 per part (`digests`, names in the
+    order of PARTS), with the paths the client read them at. `library` is None when the walks
+    load their own checkout's firmware build (then each worker hashes its own), or the path
+    every walk loads."""
 
     library: str | None
-    library_sha256: str | None
     params: str | None
-    params_sha256: str | None
+    digests: tuple[tuple[str, str | None], ...]
+
+    PARTS = ("firmware library", "engine library", "Python sources", "parameter file")
+
+    @property
+    def library_sha256(self) -> str | None:
+        return dict(self.digests).get("firmware library")
+
+    @property
+    def params_sha256(self) -> str | None:
+        return dict(self.digests).get("parameter file")
 
     @classmethod
     def of(cls, params: str | os.PathLike[str] | None,
            library: str | os.PathLike[str] | None = "default") -> "Identity":
-        """The client's identity; `library="default"` is the binding's build/host library."""
-        if library == "default":
-            from maxloop.firmware.firmware import LIBRARY_PATH
-            library = LIBRARY_PATH
-        lib = str(Path(library).resolve()) if library is not None else None
+        """The client's identity; `library="default"` is the walks' own build/host library."""
+        from maxloop.firmware.firmware import LIBRARY_PATH
+        lib = None if library in ("default", None) or Path(library).resolve() == LIBRARY_PATH.resolve() \
+            else str(Path(library).resolve())
         par = str(Path(params).resolve()) if params is not None else None
-        for what, path, fix in (("firmware library", lib, "run: make lib"),
+        for what, path, fix in (("firmware library", lib or str(LIBRARY_PATH), "run: make lib"),
                                 ("parameter file", par, "give --params an existing file")):
             if path is not None and not Path(path).is_file():
                 raise UserError(f"{what} {path} does not exist", fix)
-        return cls(lib, sha256_of(lib) if lib else None, par, sha256_of(par) if par else None)
+        ident = cls(lib, par, ())
+        return cls(lib, par, tuple(ident.measure().items()))
 
-    def mismatch(self) -> tuple[str, str] | None:
-        """(cause, fix) if this process does not see the same files, else None."""
-        host = socket.gethostname()
-        for what, path, digest, fix in (
-                ("firmware library", self.library, self.library_sha256,
-                 "build the same firmware on every worker (make lib from the same commit) "
-                 "or run the study without --scheduler"),
-                ("parameter file", self.params, self.params_sha256,
-                 "copy the client's parameter file to the same path on every worker")):
-            if path is None:
-                continue
-            mine = _cached_sha(path)
-            if mine != digest:
-                seen = f"sha256 {mine[:12]}" if mine else "no such file"
-                return (f"worker on {host} refused: its {what} {path} ({seen}) is not the "
-                        f"client's (sha256 {str(digest)[:12]})", fix)
-        return None
+    def measure(self) -> dict[str, str | None]:
+        """What this process would run: the digests of PARTS, computed here (cached)."""
+        paths = _library_paths(self.library)
+        out = {what: _cached_sha(path) for what, path in paths.items()}
+        out["Python sources"] = _sources_sha()
+        out["parameter file"] = _cached_sha(self.params) if self.params is not None else None
+        return out
+
+    def mismatch(self, worker: str | None = None) -> tuple[str, str] | None:
+        """(cause, fix) if this process would not run what the client runs, else None."""
+        mine = self.measure()
+        differs = [what for what, digest in self.digests if mine.get(what) != digest]
+        if not differs:
+            return None
+        worker = worker or _worker_name()
+        shown = "; ".join(f"its {what} {_short(mine.get(what))}, the client's "
+                          f"{_short(dict(self.digests)[what])}" for what in differs)
+        return (f"worker {worker} refused: it would not run what the client runs ({shown})",
+                "start every worker from the client's checkout and build (make lib at the same "
+                "commit), with the client's parameter file at the same path; or run the study "
+                "without --scheduler")
+
+
+def _short(digest: str | None) -> str:
+    return f"sha256 {digest[:12]}" if digest else "missing"
+
+
+def _worker_name() -> str:
+    """This worker's Dask address, or host:pid outside Dask."""
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"{socket.gethostname()}:{os.getpid()}"
 
 
 _sha_cache: dict[tuple[str, int, int], str] = {}
+_sources: list[str] = []
+
+
+def _sources_sha() -> str:
+    """python_sources_sha256 of this process, once: the modules it loaded do not change."""
+    if not _sources:
+        _sources.append(python_sources_sha256())
+    return _sources[0]
 
 
 def _cached_sha(path: str) -> str | None:
@@ -124,6 +227,11 @@ def _cached_sha(path: str) -> str | None:
     if key not in _sha_cache:
         _sha_cache[key] = sha256_of(path)
     return _sha_cache[key]
+
+
+def _prove(identity: Identity) -> tuple[str, str] | None:
+    """On a worker, at the client's connect (`Client.run`): its refusal, or None."""
+    return identity.mismatch()
 
 
 def _checked_call(fn: Callable[[A], R], item: A, identity: Identity | None) -> tuple:
@@ -154,7 +262,7 @@ BATCH_MAX = 4
 
 def _unwrap(packed: tuple) -> Any:
     if packed[0] == "refused":
-        raise UserError(packed[1], packed[2])
+        raise MachineError(f"{packed[1]}; fix: {packed[2]}", "the walks finished before it")
     return packed[1]
 
 
@@ -186,12 +294,13 @@ class Executor:
     """A process pool or a Dask cluster, used as a context manager (see the module's text)."""
 
     def __init__(self, jobs: int | None = None, scheduler: str | None = None,
-                 identity: Identity | None = None) -> None:
+                 identity: Identity | None = None, options: ClusterOptions | None = None) -> None:
         if jobs is not None and jobs < 1:
             raise UserError(f"--jobs {jobs}: needs at least one worker", "give --jobs 1 or more")
         self.jobs = jobs or default_jobs()
         self.scheduler = scheduler
         self.identity = identity
+        self.options = options or _options
         self.dashboard_link: str | None = None
         self._pool: Any = None
         self._client: Any = None
@@ -229,17 +338,97 @@ class Executor:
             else:
                 kwargs: dict[str, Any] = {"timeout": "10s"}
                 if self.scheduler.startswith("tls://"):
-                    kwargs["security"] = distributed.Security()   # from Dask's configuration
+                    kwargs["security"] = self._security(distributed)
                 self._client = distributed.Client(self.scheduler, **kwargs)
         except (OSError, TimeoutError) as err:
             self.__exit__(None, None, None)
             raise UserError(f"cannot reach the Dask scheduler {self.scheduler}: {err}",
                             "start it (dask scheduler; dask worker ADDRESS on each machine) "
                             "or check the address") from None
-        if self._cluster is None or self._cluster.scheduler_info.get("services", {}).get("dashboard"):
-            self.dashboard_link = self._client.dashboard_link
+        try:
+            self._wait_for_workers()
+            self._prove_workers()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        link = self._client.dashboard_link
+        if link and _answers(link):
+            self.dashboard_link = link
         self._pool = self._client.get_executor()
         return self
+
+    def _security(self, distributed: Any) -> Any:
+        """TLS files from the options, else Dask's configuration; neither is a UserError."""
+        o = self.options
+        if o.tls_ca_file or o.tls_cert or o.tls_key:
+            missing = [n for n, v in (("--tls-ca-file", o.tls_ca_file), ("--tls-cert", o.tls_cert),
+                                      ("--tls-key", o.tls_key)) if not v]
+            if missing:
+                raise UserError(f"--scheduler {self.scheduler} needs all three TLS files; "
+                                f"{', '.join(missing)} missing", TLS_FIX)
+            for path in (o.tls_ca_file, o.tls_cert, o.tls_key):
+                if not Path(path).is_file():
+                    raise UserError(f"TLS file {path} does not exist", TLS_FIX)
+            return distributed.Security(tls_ca_file=o.tls_ca_file, tls_client_cert=o.tls_cert,
+                                        tls_client_key=o.tls_key, require_encryption=True)
+        security = distributed.Security()          # from Dask's configuration
+        if not security.tls_ca_file or not (security.tls_client_cert or security.tls_cert):
+            raise UserError(f"--scheduler {self.scheduler}: no TLS certificates are given", TLS_FIX)
+        return security
+
+    def _wait_for_workers(self) -> None:
+        """At least one worker within the timeout (a LocalCluster's are there already)."""
+        if self._cluster is not None:
+            return
+        timeout = self.options.worker_timeout_s
+        try:
+            self._client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            raise MachineError(f"the Dask scheduler {self.scheduler} has no worker: none joined "
+                               f"in {timeout:g} s (--worker-timeout)", "nothing walked yet") from None
+
+    def _prove_workers(self) -> None:
+        """Every worker present proves what it will run before its first walk."""
+        if self.identity is None:
+            return
+        answers = self._client.run(_prove, self.identity, on_error="return")
+        refusals = [(w, a if not isinstance(a, BaseException) else (
+            f"worker {w} refused: it cannot run the client's code ({type(a).__name__}: "
+            f"{str(a).splitlines()[0][:160] if str(a) else ''}), another maxloop than the client's",
+            "start every worker from the client's checkout and build"))
+            for w, a in sorted(answers.items()) if a is not None]
+        if refusals:
+            worker, (cause, fix) = refusals[0]
+            more = f" (and {len(refusals) - 1} more workers)" if len(refusals) > 1 else ""
+            raise MachineError(f"{cause}{more}; fix: {fix}", "nothing walked yet")
+
+    def _workers(self) -> int:
+        """Workers the scheduler has now (a lost scheduler is a MachineError)."""
+        try:
+            return len(self._client.nthreads())
+        except Exception as err:      # noqa: BLE001 -- any failure to ask is the scheduler lost
+            raise MachineError(f"lost the Dask scheduler {self.scheduler}: {type(err).__name__}",
+                               "the walks finished before it") from None
+
+    def _wait(self, futures: list[Future]) -> set[Future]:
+        """wait(FIRST_COMPLETED), but a cluster that has had no worker for worker_timeout_s
+        while walks wait is a MachineError, not a wait for ever."""
+        if self._client is None:
+            return wait(futures, return_when=FIRST_COMPLETED)[0]
+        empty_since: float | None = None
+        while True:
+            done = wait(futures, timeout=WATCH_S, return_when=FIRST_COMPLETED)[0]
+            if done:
+                return done
+            if self._workers():
+                empty_since = None
+                continue
+            now = time.monotonic()
+            empty_since = empty_since or now
+            if now - empty_since >= self.options.worker_timeout_s:
+                raise MachineError(f"the Dask scheduler {self.scheduler} lost all its workers "
+                                   f"({self.options.worker_timeout_s:g} s without one, "
+                                   "--worker-timeout)", "the walks finished before it")
 
     def __exit__(self, *exc: Any) -> None:
         if self._pool is not None and self._client is None:
@@ -275,6 +464,8 @@ class Executor:
         try:
             futures = [self._submit(fn, it) for it in items]
             for done, fut in enumerate(futures, start=1):
+                while not fut.done():
+                    self._wait([fut])
                 result = _unwrap(fut.result())
                 if progress:
                     progress(done, len(items))
@@ -311,7 +502,7 @@ class Executor:
                 fut = self._pool.submit(_checked_batch, fn, [it for _, it in batch], self.identity)
                 pending[fut] = [k for k, _ in batch]
             while pending:
-                finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+                finished = self._wait(list(pending))
                 for fut in finished:
                     keys = pending.pop(fut)
                     for key, one in zip(keys, fut.result()):
@@ -398,4 +589,7 @@ def map_walks(fn: Callable[[A], R], items: Sequence[A], jobs: int | None = None,
 
 
 def identity_dict(identity: Identity | None) -> dict[str, Any] | None:
-    return asdict(identity) if identity is not None else None
+    if identity is None:
+        return None
+    return {"library": identity.library, "params": identity.params,
+            "sha256": dict(identity.digests)}

@@ -1,0 +1,191 @@
+"""A real Dask scheduler and workers (`dask scheduler`, `dask worker`): a worker started from
+another checkout, whose firmware differs in one default, is refused before it walks (exit 3,
+naming the worker and what differs); a worker killed mid-run changes nothing (its walks run
+again on another: the pool's result); a scheduler with no worker, or one that loses them all,
+ends with a message (exit 3), not a wait for ever; tls:// without certificates is one clear
+error."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from maxloop.core.config import REPO_ROOT
+from maxloop.host.cli import main
+
+pytest.importorskip("distributed")
+DASK = Path(sys.executable).with_name("dask")
+BASIN = ["basin", "--grid", "6", "--coarse", "3", "--strides", "2", "--interleg", "0.4", "0.7",
+         "--body-rate", "0.3", "2.0", "--no-plots"]
+CLI = [sys.executable, "-m", "maxloop.host.cli"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Cluster:
+    """A scheduler on a free port and the workers started for it; every process it started is
+    stopped at the end, by its own id."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.port = _free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.tmp = tmp
+        self.procs: list[subprocess.Popen] = []
+        self.scheduler = self._start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port",
+                                      str(self.port), "--no-dashboard"], "scheduler")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", self.port), timeout=1).close()
+                return
+            except OSError:
+                time.sleep(0.2)
+        raise RuntimeError("the dask scheduler did not start")
+
+    def _start(self, argv: list[str], name: str, env: dict | None = None) -> subprocess.Popen:
+        log = open(self.tmp / f"{name}-{len(self.procs)}.log", "wb")
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=self.tmp)
+        self.procs.append(proc)
+        return proc
+
+    def worker(self, env: dict | None = None) -> subprocess.Popen:
+        """One single-threaded worker process (no nanny: killing it kills the worker, as the
+        out-of-memory killer would)."""
+        return self._start([str(DASK), "worker", self.address, "--nworkers", "1", "--nthreads", "1",
+                            "--no-nanny", "--no-dashboard"], "worker", env)
+
+    def wait_for_workers(self, n: int) -> None:
+        import distributed
+        with distributed.Client(self.address, timeout="20s") as client:
+            client.wait_for_workers(n, timeout=60)
+
+    def close(self) -> None:
+        for proc in reversed(self.procs):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    c = Cluster(tmp_path)
+    try:
+        yield c
+    finally:
+        c.close()
+
+
+@pytest.fixture(scope="module")
+def other_checkout(tmp_path_factory):
+    """A second checkout (a clone of this one's commit) built with `make lib`, with one
+    firmware default changed: strike_hip_counts 80 -> 60 counts."""
+    root = tmp_path_factory.mktemp("other") / "maxloop"
+    subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(REPO_ROOT), str(root)], check=True)
+    header = root / "firmware" / "src" / "params_list.h"
+    text = header.read_text()
+    old = "X(strike_hip_counts,     uint16_t, 80u,"
+    assert old in text
+    header.write_text(text.replace(old, "X(strike_hip_counts,     uint16_t, 60u,"))
+    subprocess.run(["make", "-s", "lib"], cwd=root, check=True, capture_output=True)
+    # the worker imports maxloop from the clone: this venv's editable finder, pointed there
+    site = root.parent / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(
+        "import __editable___maxloop_0_1_0_finder as f\n"
+        f"f.MAPPING.update({{k: v.replace({str(REPO_ROOT)!r}, {str(root)!r}) for k, v in f.MAPPING.items()}})\n")
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    probe = subprocess.run([sys.executable, "-c", "import maxloop.firmware.firmware as f; print(f.LIBRARY_PATH)"],
+                           env=env, capture_output=True, text=True, check=True)
+    assert probe.stdout.strip().startswith(str(root)), probe.stdout
+    return root, env
+
+
+def test_a_worker_from_another_checkout_is_refused_before_it_walks(cluster, other_checkout,
+                                                                   tmp_path, capsys):
+    _, env = other_checkout
+    cluster.worker(env)
+    cluster.wait_for_workers(1)
+    out = tmp_path / "basin"
+    code = main(BASIN + ["--scheduler", cluster.address, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 3, err
+    assert "worker tcp://127.0.0.1:" in err and "refused" in err and "firmware library" in err
+    assert "Traceback" not in err
+    walks = out / "walks.jsonl"
+    assert not walks.exists() or len(walks.read_text().splitlines()) <= 1    # nothing walked
+
+
+def test_a_worker_of_this_checkout_is_accepted_and_one_killed_mid_run_changes_nothing(cluster, tmp_path):
+    assert main(BASIN + ["--jobs", "2", "--out", str(tmp_path / "pool")]) == 0
+    workers = [cluster.worker(), cluster.worker()]
+    cluster.wait_for_workers(2)
+    out = tmp_path / "dask"
+    proc = subprocess.Popen(CLI + BASIN + ["--scheduler", cluster.address, "--out", str(out)],
+                            cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    walks = out / "walks.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (walks.exists() and len(walks.read_text().splitlines()) > 4):
+        time.sleep(0.05)
+    workers[0].send_signal(signal.SIGKILL)          # mid-run: its walk under way is lost
+    output = proc.communicate(timeout=300)[0].decode()
+    assert proc.returncode == 0, output
+    for name in ("basin.csv", "basin.json"):
+        assert (out / name).read_bytes() == (tmp_path / "pool" / name).read_bytes(), name
+
+
+def test_a_scheduler_with_no_worker_times_out_with_a_message(cluster, tmp_path, capsys):
+    t0 = time.monotonic()
+    code = main(BASIN + ["--scheduler", cluster.address, "--worker-timeout", "3",
+                         "--out", str(tmp_path / "b")])
+    err = capsys.readouterr().err
+    assert code == 3 and "has no worker" in err and "--worker-timeout" in err, err
+    assert time.monotonic() - t0 < 60
+
+
+def test_a_scheduler_that_loses_all_its_workers_ends_with_a_message(cluster, tmp_path):
+    worker = cluster.worker()
+    cluster.wait_for_workers(1)
+    out = tmp_path / "lost"
+    proc = subprocess.Popen(CLI + BASIN + ["--scheduler", cluster.address, "--worker-timeout", "4",
+                                           "--out", str(out)],
+                            cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    walks = out / "walks.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (walks.exists() and len(walks.read_text().splitlines()) > 2):
+        time.sleep(0.05)
+    worker.send_signal(signal.SIGKILL)
+    output = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode == 3, output
+    assert "lost all its workers" in output and "Traceback" not in output
+    assert len(walks.read_text().splitlines()) > 2          # the walks finished are kept
+
+
+def test_tls_without_certificates_is_one_clear_error(tmp_path, capsys):
+    code = main(BASIN + ["--scheduler", "tls://127.0.0.1:1", "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err
+    assert code == 2 and "no TLS certificates" in err and "--tls-ca-file" in err, err
+    code = main(BASIN + ["--scheduler", "tls://127.0.0.1:1", "--tls-ca-file", str(tmp_path / "no.pem"),
+                         "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--tls-cert, --tls-key missing" in err, err
+
+
+def test_the_dashboard_link_is_given_only_when_it_answers():
+    from maxloop.sim.studies.executor import Executor, _answers
+    with Executor(1, "local") as ex:
+        assert ex.dashboard_link is None or _answers(ex.dashboard_link)
+    assert not _answers(f"http://127.0.0.1:{_free_port()}/status")
