@@ -229,9 +229,10 @@ def _cached_sha(path: str) -> str | None:
     return _sha_cache[key]
 
 
-def _prove(identity: Identity) -> tuple[str, str] | None:
-    """On a worker, at the client's connect (`Client.run`): its refusal, or None."""
-    return identity.mismatch()
+def _prove(identity: Identity, dask_worker: Any = None) -> tuple[str, str] | None:
+    """On a worker, at the client's connect (`Client.run`, which hands it `dask_worker`): its
+    refusal, or None."""
+    return identity.mismatch(dask_worker.address if dask_worker is not None else None)
 
 
 def _checked_call(fn: Callable[[A], R], item: A, identity: Identity | None) -> tuple:
