@@ -7,7 +7,7 @@ import shutil
 import pytest
 
 from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
-from maxloop.core.errors import UserError
+from maxloop.core.errors import MachineError
 from maxloop.sim.studies.basin import StartSpec, fixed_point, walk_from
 from maxloop.sim.studies.endstate import EndState
 from maxloop.sim.studies.executor import Executor, Identity
@@ -45,9 +45,9 @@ def test_local_cluster_refuses_a_worker_with_another_library(tmp_path):
     shutil.copyfile(LIBRARY_PATH, lib)
     ident = Identity.of(DEFAULT_PARAMS_PATH, library=lib)
     lib.write_bytes(lib.read_bytes()[:-1])                      # not the client's any more
-    with Executor(1, "local", identity=ident) as dask:
-        with pytest.raises(UserError, match="refused.*firmware library"):
-            list(dask.map(abs, [-1]))
+    with pytest.raises(MachineError, match="refused.*firmware library"):
+        with Executor(1, "local", identity=ident):
+            pass                                     # refused as it connects, before any walk
 
 
 def test_basin_command_on_a_local_cluster_writes_the_pool_s_files(tmp_path):
