@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
+import stat
 import tomllib
 from dataclasses import field
 from pathlib import Path
@@ -61,18 +63,55 @@ def check_sections(doc: Mapping[str, Any], source: str) -> None:
     check_keys(doc, FILE_SECTIONS, "the file", source)
 
 
-def read_toml(path: Path | str, *, what: str = "parameter file",
-              example: Path | str = "sim/config/max.toml") -> dict[str, Any]:
-    """The TOML document at `path`; `what` names it in errors, `example` is a file that exists."""
-    path = Path(path)
+# A parameter file is a page of text (max.toml: 14 kB); anything larger is not one, and is
+# refused before it is read (`--params /dev/zero` once grew to 24 GB).
+MAX_FILE_BYTES = 1 << 20
+
+
+def read_bounded(path: Path, what: str, example: Path | str, max_bytes: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of a regular file of at most `max_bytes`: a FIFO, a device, a directory or
+    a larger file is a UserError, and nothing ever waits on a writer (O_NONBLOCK)."""
+    fix = f"pass a parameter file (a regular file of at most {max_bytes // 1024} KiB), e.g. --params {example}"
     try:
-        text = path.read_text(encoding="utf-8")
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise UserError(f"cannot read {what} {path}: file not found",
                         f"pass an existing file, e.g. --params {example}") from None
     except OSError as err:
-        raise UserError(f"cannot read {what} {path}: {err.strerror}",
-                        f"pass a readable file, e.g. --params {example}") from None
+        raise UserError(f"cannot read {what} {path}: {err.strerror}", fix) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
+                    else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+            raise UserError(f"{what} {path} is {kind}, not a file", fix)
+        if st.st_size > max_bytes:
+            raise UserError(f"{what} {path} is {st.st_size} bytes, more than a parameter file "
+                            f"({max_bytes} at most)", fix)
+        chunks, total = [], 0
+        while total <= max_bytes:
+            chunk = os.read(fd, max_bytes + 1 - total)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+        if total > max_bytes:               # it grew while we read it
+            raise UserError(f"{what} {path} is more than {max_bytes} bytes", fix)
+        return b"".join(chunks)
+    except OSError as err:
+        raise UserError(f"cannot read {what} {path}: {err.strerror}", fix) from None
+    finally:
+        os.close(fd)
+
+
+def read_toml(path: Path | str, *, what: str = "parameter file",
+              example: Path | str = "sim/config/max.toml") -> dict[str, Any]:
+    """The TOML document at `path` (a regular file of at most MAX_FILE_BYTES); `what` names
+    it in errors, `example` is a file that exists."""
+    path = Path(path)
+    try:
+        text = read_bounded(path, what, example).decode("utf-8")
     except UnicodeDecodeError:
         raise UserError(f"{what} {path} is not UTF-8 text",
                         f"pass a TOML file, e.g. --params {example}") from None
@@ -122,18 +161,24 @@ def _check_value(value: Any, typ: Any, meta: Mapping[str, Any], where: str) -> A
     elif typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise UserError(f"{where} must be an integer, got {value!r}", fix)
+        if abs(value) > MAGNITUDE_LIMIT:
+            raise UserError(f"{where} = {value!r} is not a figure of a walking robot "
+                            f"(beyond +-{MAGNITUDE_LIMIT:g})", fix)
     elif typ is str:
         if not isinstance(value, str):
             raise UserError(f"{where} must be a string, got {value!r}", fix)
         return value
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None:
-        if meta.get("strict") and not value > lo:
-            raise UserError(f"{where} must be > {lo:g}, got {value!r}", fix)
-        if not meta.get("strict") and not value >= lo:
-            raise UserError(f"{where} must be >= {lo:g}, got {value!r}", fix)
-    if hi is not None and not value <= hi:
-        raise UserError(f"{where} must be <= {hi:g}, got {value!r}", fix)
+    lo, hi, strict = meta.get("min"), meta.get("max"), meta.get("strict")
+    below = lo is not None and (not value > lo if strict else not value >= lo)
+    above = hi is not None and not value <= hi
+    if below or above:
+        if lo is not None and hi is not None:
+            rule = f"in {'(' if strict else '['}{lo:g}, {hi:g}]"
+        elif lo is not None:
+            rule = f"{'>' if strict else '>='} {lo:g}"
+        else:
+            rule = f"<= {hi:g}"
+        raise UserError(f"{where} must be {rule}, got {value!r}", fix)
     return value
 
 

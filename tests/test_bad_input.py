@@ -36,7 +36,10 @@ def _run(argv, capsys):
     (["sim", "--inject", "push:j=nan"], "push:j=nan"),
     (["sweep", "--set", "body.mass_kg=1:2:1000000000"], "COUNT"),
     (["pointmass", "cycle", "--set", "hip_spring=nan"], "hip_spring nan"),
-    (["pointmass", "sweep-k", "--step", "nan"], "finite"),
+    (["pointmass", "sweep-k", "--step", "nan"], "--step nan"),
+    (["pointmass", "sweep-k", "--step", "0"], "--step 0 is not a step"),
+    (["sim", "--params", "/dev/zero"], "is a device, not a file"),
+    (["sim", "--params", "/tmp"], "is a directory"),
     (["pointmass", "basin", "--cells", "100000"], "--cells"),
 ])
 def test_a_bad_option_is_one_message(argv, words, tmp_path, capsys):
@@ -76,7 +79,14 @@ def _write_toml(path, doc) -> None:
     (lambda d: d["body"].update(masss_kg=d["body"].pop("mass_kg")), "did you mean 'masss_kg' -> 'mass_kg'"),
     (lambda d: d.update(latchh=d.pop("latch")), "'latchh' -> 'latch'"),
     (lambda d: d["body"].update(mass_kg=1e300), "mass_kg = 1e+300 is not a figure of a walking robot"),
-    (lambda d: d["body"].update(mass_kg=500.0), "mass_kg must be <= 100"),
+    (lambda d: d["body"].update(mass_kg=500.0), "mass_kg must be in (0, 100], got 500"),
+    (lambda d: d["physics"].update(gravity_m_s2=0.0), "gravity_m_s2 must be in [0.1, 30], got 0"),
+    (lambda d: d["sensors_model"]["encoder"].update(counts_per_rev=10**12),
+     "counts_per_rev = 1000000000000 is not a figure"),
+    (lambda d: d["sensors_model"]["encoder"].update(counts_per_rev=10**6), "counts_per_rev must be in [4, 65536]"),
+    (lambda d: d["thigh"].update(inertia_kgm2=5e3), "inertia_kgm2 must be in (0, 10]"),
+    (lambda d: d["shank"].update(length_m=0.0), "length_m must be in (0, 5]"),
+    (lambda d: d["body"].update(com_forward_m=3.0), "com_forward_m must be in [-1, 1]"),
     (lambda d: d["chain"].update(straight_stiffness_nm_rad=1e300), "not a figure of a walking robot"),
     (lambda d: d["gas"].update(dead_volum_cm3=1.0), "[gas] has unknown key"),
     (lambda d: d["energy"].update(co2_per_stepp_mg=1.0), "[energy] has unknown key"),
@@ -89,6 +99,23 @@ def test_a_bad_parameter_file_is_one_message(edit, words, tmp_path, capsys):
     code, err = _run(["sim", "--seconds", "1", "--params", str(path), "--out", str(tmp_path / "o")], capsys)
     assert code == 2, err
     assert words in err and "fix:" in err and "Traceback" not in err
+
+
+def test_a_fifo_or_a_huge_file_as_params_is_refused_at_once(tmp_path, capsys):
+    """Nothing waits on a FIFO's writer, nothing reads a file larger than a parameter file."""
+    import os
+    import time
+    fifo = tmp_path / "params.fifo"
+    os.mkfifo(fifo)
+    t0 = time.monotonic()
+    code, err = _run(["sim", "--seconds", "1", "--params", str(fifo), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "is a FIFO" in err and "fix:" in err
+    assert time.monotonic() - t0 < 30
+    huge = tmp_path / "huge.toml"
+    with open(huge, "wb") as fh:
+        fh.truncate(8 << 20)                     # 8 MiB of nothing: no parameter file is this
+    code, err = _run(["sim", "--seconds", "1", "--params", str(huge), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "more than a parameter file" in err
 
 
 def test_the_written_default_file_itself_walks(tmp_path, capsys):

@@ -316,13 +316,14 @@ def _sweep_k(args) -> int:
     p = _load(args)
     g = _default_gait(args, p)
     k0 = p.hip_spring if args.k_from is None else args.k_from
-    if not all(math.isfinite(v) for v in (k0, args.k_to, args.k_step)) or (k0 - args.k_to) / args.k_step > 10_000:
-        raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step}: "
-                        "every value must be a finite number, and at most 10000 steps",
-                        "give finite --from, --to, --step, e.g. --to 0.1 --step 0.01")
-    if args.k_step <= 0 or args.k_to >= k0 or args.k_to < 0:
+    if args.k_step <= 0 or not all(math.isfinite(v) for v in (k0, args.k_to, args.k_step)):
+        raise UserError(f"--step {args.k_step:g} is not a step of k", "give --step above 0, e.g. --step 0.01")
+    if args.k_to >= k0 or args.k_to < 0:
         raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step} is empty",
                         "give 0 <= --to < --from and --step > 0")
+    if (k0 - args.k_to) / args.k_step > 10_000:
+        raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step}: "
+                        "more than 10000 steps", "give a larger --step, e.g. --to 0.1 --step 0.01")
     if k0 != p.hip_spring:
         from maxloop.sim.pointmass.sweeps import continue_gait
         pts = continue_gait(p, "hip_spring", np.linspace(p.hip_spring, k0, 11), g.state)

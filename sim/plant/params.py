@@ -27,40 +27,40 @@ from maxloop.core.errors import UserError
 @dataclass(frozen=True)
 class BodyParams:
     mass_kg: float = positive(100.0)      # a walking robot's link, not a typo
-    inertia_kgm2: float = positive()       # about its own centre of mass
+    inertia_kgm2: float = positive(10.0)   # about its own centre of mass (a link of a 1 m robot)
     length_m: float = positive(5.0)
-    com_above_hip_m: float = anyval()
-    com_forward_m: float = anyval()        # THE tuning knob of the study; 0 by default
+    com_above_hip_m: float = between(-5.0, 5.0)
+    com_forward_m: float = between(-1.0, 1.0)   # THE tuning knob of the study; 0 by default
 
 
 @dataclass(frozen=True)
 class ThighParams:
     mass_kg: float = positive(100.0)      # a walking robot's link, not a typo
-    inertia_kgm2: float = positive()
+    inertia_kgm2: float = positive(10.0)
     length_m: float = positive(5.0)
-    com_below_hip_m: float = anyval()
-    com_forward_m: float = anyval()
+    com_below_hip_m: float = between(-5.0, 5.0)
+    com_forward_m: float = between(-1.0, 1.0)
 
 
 @dataclass(frozen=True)
 class ShankParams:
     mass_kg: float = positive(100.0)      # a walking robot's link, not a typo
-    inertia_kgm2: float = positive()
+    inertia_kgm2: float = positive(10.0)
     length_m: float = positive(5.0)
-    com_below_knee_m: float = anyval()
-    com_forward_m: float = anyval()
+    com_below_knee_m: float = between(-5.0, 5.0)
+    com_forward_m: float = between(-1.0, 1.0)
 
 
 @dataclass(frozen=True)
 class FootParams:
-    radius_m: float = positive()
-    forward_offset_m: float = anyval()
+    radius_m: float = positive(5.0)
+    forward_offset_m: float = between(-1.0, 1.0)
 
 
 @dataclass(frozen=True)
 class MusclesParams:
-    count: int = positive()
-    moment_arm_m: float = positive()
+    count: int = between(1, 16)
+    moment_arm_m: float = positive(1.0)
     leg_to_body_limit_rad: float = positive()
     extension_range: float = between(0.0, 1.0)
     fill_time_constant_s: float = positive()   # published; the fitted one is in [muscle_fit]
@@ -151,9 +151,9 @@ class ContactParams:
 @dataclass(frozen=True)
 class PhysicsParams:
     step_s: float = between(1e-5, 1e-3)
-    gravity_m_s2: float = nonneg()
-    solver_iterations: int = positive()
-    collision_slop_m: float = nonneg()
+    gravity_m_s2: float = between(0.1, 30.0)   # > 0: without it nothing falls onto the floor
+    solver_iterations: int = between(1, 1000)  # the solver's work per step grows with it
+    collision_slop_m: float = between(0.0, 0.01)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from maxloop.core.config import at_least
+from maxloop.core.config import between
 
 TWO_PI = 2.0 * math.pi
 
@@ -43,7 +43,8 @@ ENCODER_JOINT: tuple[int, ...] = (0, 1, 2, 2)
 class EncoderParams:
     """Resolution of the four joint encoders (all alike on Max)."""
 
-    counts_per_rev: int = at_least(4)  # after 4x counting
+    # after 4x counting; the firmware counts in 16 bits and sees one edge per fast tick
+    counts_per_rev: int = between(4, 65536)
 
     @property
     def counts_per_rad(self) -> float:
