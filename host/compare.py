@@ -68,8 +68,11 @@ def load_run(path: Path) -> Run:
         raise UserError(f"cannot read the run {path}: {err}", fix) from None
     steps: list[dict] = []
     if (path / "steps.csv").is_file():
-        with (path / "steps.csv").open(newline="") as fh:
-            steps = list(csv.DictReader(fh))
+        try:
+            with (path / "steps.csv").open(newline="", encoding="utf-8") as fh:
+                steps = [row for row in csv.DictReader(fh) if isinstance(row, dict)]
+        except (UnicodeDecodeError, csv.Error) as err:
+            raise UserError(f"cannot read {path / 'steps.csv'}: {err}", fix) from None
     truth = load_truth(path) if find_truth(path) is not None else None
     return Run(path, summary, meta, steps, truth)
 

@@ -252,3 +252,100 @@ def test_fuzz_parameter_file_loaders(section, data, value, extra):
         gas_params_of(params)
     except UserError:
         pass
+
+
+# ---- fuzz of the run directory: every reader returns or raises UserError, nothing else ------
+
+COLUMN = st.one_of(
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=6).map(lambda v: np.array(v, dtype=float)),
+    st.lists(st.integers(-2**40, 2**40), max_size=6).map(lambda v: np.array(v, dtype=np.int64)),
+    st.lists(st.text(max_size=3), min_size=1, max_size=4).map(np.array),
+    st.lists(st.booleans(), max_size=4).map(np.array),
+    st.integers(0, 3).map(lambda n: np.zeros((n, 2))),
+)
+JSONISH = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                                 st.floats(allow_nan=False), st.text(max_size=4)),
+                       lambda inner: st.one_of(st.lists(inner, max_size=3),
+                                               st.dictionaries(st.text(max_size=4), inner, max_size=3)),
+                       max_leaves=8)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(columns=st.dictionaries(st.sampled_from(NEEDED + ("valves", "x")), COLUMN, max_size=7),
+       meta_edit=st.dictionaries(st.sampled_from(["encoder_counts_per_rev", "encoder_zero_rad", "gyro",
+                                                  "firmware_params", "complete", "seed"]),
+                                 JSONISH, max_size=3),
+       telemetry=st.one_of(st.binary(max_size=300), st.just(b"keep")), steps=st.binary(max_size=200), header_cut=st.integers(0, 140))
+def test_fuzz_run_directory_readers(sim_run, tmp_path_factory, columns, meta_edit, telemetry, steps,
+                                    header_cut):
+    """A run directory with random truth columns (any dtype, 2-D, text, NaN, ragged, none),
+    a run.json with random values, random telemetry and steps.csv bytes, a column file cut
+    anywhere: the replay's, compare's and load_truth's readers return or raise UserError."""
+    from maxloop.core.errors import UserError
+    from maxloop.host.compare import load_run
+    from maxloop.host.replay import load_recording
+    from maxloop.host.sim_truth import load_truth as load_sim_truth
+    from maxloop.sim.loop.trace import load_truth
+
+    d = tmp_path_factory.mktemp("fuzz") / "run"
+    shutil.copytree(sim_run, d)
+    shutil.rmtree(d / "truth")
+    (d / "truth").mkdir()
+    spec = {name: {"dtype": col.dtype.str} for name, col in columns.items()}
+    (d / "truth" / "columns.json").write_text(json.dumps({"columns": spec}))
+    for name, col in columns.items():
+        np.save(d / "truth" / f"{name}.npy", col)
+    if columns:
+        first = d / "truth" / f"{next(iter(columns))}.npy"
+        first.write_bytes(first.read_bytes()[:header_cut] if header_cut < 140 else first.read_bytes())
+    meta = json.loads((d / "run.json").read_text())
+    meta.update(meta_edit)
+    (d / "run.json").write_text(json.dumps(meta))
+    if telemetry != b"keep":                  # half the time the run's own telemetry
+        (d / "telemetry.bin").write_bytes(telemetry)
+    (d / "steps.csv").write_bytes(steps)
+    def replay_figures():          # what `maxloop replay` computes, without its plot
+        from maxloop.host.replay import summarize
+        from maxloop.host.units import load_units
+        traces, stats = load_recording(d)
+        summarize(traces, stats)
+        truth = load_sim_truth(d)
+        truth.compare(traces, truth.units(load_units(None)))
+
+    for read in (lambda: load_truth(d), lambda: load_sim_truth(d), lambda: load_recording(d),
+                 lambda: load_run(d), replay_figures):
+        try:
+            read()
+        except UserError:
+            pass
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(NEEDED), column=COLUMN, rows=st.one_of(st.none(), st.integers(0, 40)))
+def test_fuzz_one_truth_column_of_a_real_run(sim_run, tmp_path_factory, name, column, rows):
+    """The run's own truth with one column replaced by anything, or every column cut to a few
+    rows: the replay's figures come out or the error is a UserError."""
+    from maxloop.core.errors import UserError
+    from maxloop.host.replay import load_recording, summarize
+    from maxloop.host.sim_truth import load_truth as load_sim_truth
+    from maxloop.host.units import load_units
+
+    d = tmp_path_factory.mktemp("fuzz1") / "run"
+    shutil.copytree(sim_run, d)
+    cols = _columns(d)
+    if rows is None:
+        cols[name] = column
+        spec = {k: {"dtype": c.dtype.str} for k, c in cols.items()}
+        (d / "truth" / "columns.json").write_text(json.dumps({"columns": spec}))
+        np.save(d / "truth" / f"{name}.npy", column)
+    else:
+        _truth(d, **{k: c[:rows] for k, c in cols.items()})
+    try:
+        traces, stats = load_recording(d)
+        summarize(traces, stats)
+        truth = load_sim_truth(d)
+        truth.compare(traces, truth.units(load_units(None)))
+    except UserError:
+        pass

@@ -203,7 +203,7 @@ def test_default_loop_config_loads():
     ("gyro", "adc_bits", 9.5, "adc_bits must be an integer, got 9.5"),
     ("gyro", "noise_v_rms", float("nan"), "noise_v_rms must be finite, got nan"),
     ("encoder", "counts_per_rev", "2000", "must be an integer, got '2000'"),
-    ("encoder", "counts_per_rev", 3, "counts_per_rev must be >= 4, got 3"),
+    ("encoder", "counts_per_rev", 3, "counts_per_rev must be in [4, 65536], got 3"),
     ("foot_switch", "close_force_n", 0.0, "close_force_n must be > 0, got 0.0"),
     ("foot_switch", "open_force_n", 9.0, "open_force_n > close_force_n"),
 ])

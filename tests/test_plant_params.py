@@ -21,11 +21,11 @@ def test_default_file_loads_with_published_figures():
 
 
 @pytest.mark.parametrize("section,key,value,words", [
-    ("body", "mass_kg", -8.0, "must be > 0"),
-    ("thigh", "inertia_kgm2", 0.0, "must be > 0"),
+    ("body", "mass_kg", -8.0, "must be in (0, 100], got -8"),
+    ("thigh", "inertia_kgm2", 0.0, "must be in (0, 10], got 0"),
     ("foot", "radius_m", "0.25", "must be a number"),
     ("muscle_fit", "preload_m", True, "must be a number"),
-    ("physics", "step_s", 0.002, "must be <="),
+    ("physics", "step_s", 0.002, "must be in [1e-05, 0.001], got 0.002"),
     ("muscles", "count", 4.5, "must be an integer"),
     ("launch_push", "stance", "left", "stance"),
 ])
