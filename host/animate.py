@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
-from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.core.errors import UserError, os_error  # noqa: E402
 from maxloop.sim.loop.plots import LEG_COLOURS, leg_points  # noqa: E402
 from maxloop.sim.loop.trace import load_truth  # noqa: E402
 from maxloop.sim.plant.params import MaxParams  # noqa: E402
@@ -123,7 +123,7 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
     try:
         anim.save(str(path), writer=PillowWriter(fps=fps))
     except OSError as err:
-        raise UserError(f"cannot write {path}: {err}", "give a writable directory") from None
+        raise os_error(err, f"cannot write {path}: {err}", "give a writable directory") from None
     finally:
         plt.close(fig)
     return path

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.sim.loop.trace import find_truth, load_truth
 
 VALVES = ("FRONT", "BACK", "LATCH_OUTER", "LATCH_INNER")
@@ -79,7 +79,7 @@ def export_mcap(run_dir: Path, out_path: Path) -> dict[str, int]:
     try:
         fh = out_path.open("wb")
     except OSError as err:
-        raise UserError(f"cannot write {out_path}: {err.strerror}", "give a writable --out path") from None
+        raise os_error(err, f"cannot write {out_path}: {err.strerror}", "give a writable --out path") from None
     with fh:
         w = Writer(fh)
         w.start(profile=PROFILE, library="maxloop")

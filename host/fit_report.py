@@ -12,7 +12,7 @@ from typing import Any, Mapping
 import numpy as np
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.fit import FitResult
 from maxloop.host.step_figures import PHASE_POINTS, SCALARS, STANCES, TRACES, UNITS
 
@@ -94,7 +94,7 @@ def write_fit(out_dir: Path, result: FitResult, params_path: Path) -> list[Path]
                         encoding="utf-8")
         png = plot_fit(out_dir / PNG_NAME, result)
     except OSError as err:
-        raise UserError(f"cannot write the fit to {out_dir}: {err.strerror}",
+        raise os_error(err, f"cannot write the fit to {out_dir}: {err.strerror}",
                         "give a writable --out directory") from None
     return [js, cs, toml, png]
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
-from maxloop.core.errors import UserError
+from maxloop.core.errors import MachineError, UserError
 from maxloop.sim.studies.basin import (OUTCOMES, Section, StartSpec, boundaries, fixed_point, map_section,
                                refine, sign_combinations, uniform_error, walk_from)
 from maxloop.sim.studies.endstate import SECTION_HEIGHT_M, EndState, leg_angles, start_state
@@ -130,7 +130,7 @@ def test_a_worker_with_another_library_is_refused(tmp_path):
     with lib.open("ab") as fh:                                  # the worker's copy differs
         fh.write(b"\0")
     with Executor(2, identity=ident) as ex:
-        with pytest.raises(UserError, match="refused.*firmware library"):
+        with pytest.raises(MachineError, match="refused.*firmware library"):
             list(ex.map(abs, [-1, -2]))
     good = Identity.of(DEFAULT_PARAMS_PATH)
     with Executor(2, identity=good) as ex:

@@ -20,7 +20,7 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from maxloop.host.study_options import add_walk_options, walk_options
 from maxloop.host.output import add_json_option, emit_json, result_console, status_console
@@ -111,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
                 "stance_rates_rad_s": list(section.stance_rates), "strides": args.strides,
                 "seed": args.seed, "faults": [f.text for f in faults]}
     out_dir = resumable_dir(args.out, "basin", settings)
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     make_out_dir(out_dir)
     store = ResultStore(out_dir / STORE_NAME, {**settings, "fixed_point": fixed.as_dict()})
     resumed = len(store.results)
@@ -162,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
                                "body_rate_rad_s": params.end_state_sim.body_rate_rad_s},
                     prototype=_prototype(doc), measured=measured))
     except OSError as err:
-        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+        raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     emit_json(args, json.loads((out_dir / "basin.json").read_text()))
     return 0

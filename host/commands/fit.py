@@ -88,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         make_out_dir(args.out)
     out_dir = args.out or new_run_dir(RUNS_DIR, "fit-")
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     status.print(f"fitting {len(parameters)} parameter(s) to {log.figures.steps} steps of "
                  f"{args.dir} ({log.kind}): {len(fitter.comparison.mean)} figures")
     identity = Identity.of(source, library=choice.library)

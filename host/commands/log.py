@@ -22,7 +22,7 @@ from rich.console import Console
 from maxloop.host.output import add_json_option
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.link import DEFAULT_BAUD, open_port
 from maxloop.host.recorder import META_NAME, RAW_NAME, Recorder, record
 from maxloop.host.units import load_units
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             recorder = Recorder(out, args.port, args.baud, units)
         except OSError as err:
-            raise UserError(f"cannot write the recording into {out}: {err}",
+            raise os_error(err, f"cannot write the recording into {out}: {err}",
                             "choose a directory you can write, on a disk with free space")
         console.print(f"recording [bold]{args.port}[/] at {args.baud} baud into "
                       f"[bold]{out}[/] - Ctrl-C to stop")

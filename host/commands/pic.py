@@ -16,7 +16,7 @@ from pathlib import Path
 from rich.table import Table
 
 from maxloop.host import pic_eeprom
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.output import add_json_option, emit_json, result_console
 
 BUILD = Path(__file__).resolve().parents[2] / "build" / "pic16f877"
@@ -88,7 +88,7 @@ def _eeprom(args: argparse.Namespace) -> int:
     try:
         args.out.write_text(pic_eeprom.eeprom_hex(block))
     except OSError as err:
-        raise UserError(f"cannot write {args.out}: {err.strerror}", "give a writable --out path") from None
+        raise os_error(err, f"cannot write {args.out}: {err.strerror}", "give a writable --out path") from None
     table = Table(title=f"EEPROM parameter block -> {args.out}")
     table.add_column("field")
     table.add_column("value", justify="right")

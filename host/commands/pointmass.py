@@ -23,7 +23,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
 from maxloop.sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
 
@@ -188,7 +188,7 @@ def _write_json(args, data: dict) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
     except OSError as err:
-        raise UserError(f"cannot write {path}: {err.strerror}", "choose a writable path") from None
+        raise os_error(err, f"cannot write {path}: {err.strerror}", "choose a writable path") from None
     status.print(f"wrote {path}")
 
 

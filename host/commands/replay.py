@@ -16,7 +16,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.output import add_json_option, emit_json, result_console, status_console
 from maxloop.host.plots import plot_traces
 from maxloop.host.replay import angles_and_rate, load_recording, read_meta, recording_section, summarize
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
                           window_s=args.window or None,
                           title=f"{directory}" + (" (plant truth dashed)" if truth else ""))
     except OSError as err:
-        raise UserError(f"cannot write the replay into {out}: {err.strerror}",
+        raise os_error(err, f"cannot write the replay into {out}: {err.strerror}",
                         "give a writable --out directory") from None
     if truth is not None:
         summary["truth_comparison"] = truth.compare(traces, units)
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
     except OSError as err:
-        raise UserError(f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
+        raise os_error(err, f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
                         "give a writable --out directory, on a disk with free space") from None
     _print(result_console(args, width=None), summary, directory, png, out / SUMMARY_NAME,
            status_console(width=None))

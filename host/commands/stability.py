@@ -19,7 +19,7 @@ from rich.table import Table
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
 from maxloop.host.output import add_json_option
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.study_options import add_walk_options, walk_options
 
 RUNS_DIR = Path("runs")
@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         make_out_dir(args.out)       # before the walks: an unwritable place fails now
     out_dir = args.out or new_run_dir(RUNS_DIR, "stability-")   # never another study's
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     points = launch_points(doc, args.launches, args.spread, args.seed)
     with Progress(TextColumn("[bold]launching[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
@@ -131,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
             from maxloop.sim.studies.plots import plot_stability
             written.append(plot_stability(out_dir / "stability.png", walks, results))
     except OSError as err:
-        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+        raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     gate = doc_out["gate"]
     status.print("gate: passed (every multiplier inside the unit circle)" if gate["passed"] else

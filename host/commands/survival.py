@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from maxloop.host.study_options import add_walk_options, spread_off, walk_options
 from maxloop.host.output import add_json_option, emit_json, result_console, status_console
@@ -97,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
                 "phases": args.phases, "seeds": args.seeds, "steps_after": args.steps,
                 "faults": [f.text for f in faults], "spread_off": list(spread_off(args))}
     out_dir = resumable_dir(args.out, "survival", settings)
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     make_out_dir(out_dir)
     cycle_doc = {"fixed_point": fixed.as_dict(), "first_strike_x_m": cycle.first_strike_x_m,
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
@@ -132,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
             from maxloop.sim.studies.basin_plots import plot_survival
             written.append(plot_survival(out_dir / "survival.png", found))
     except OSError as err:
-        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+        raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     emit_json(args, json.loads((out_dir / "survival.json").read_text()))
     return 0

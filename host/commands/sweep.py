@@ -22,7 +22,7 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.study_options import add_walk_options, spread_off, walk_options
 from maxloop.host.fwrev import add_firmware_options
 from maxloop.host.outdir import make_out_dir, new_run_dir
@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         make_out_dir(args.out)        # before the walks: an unwritable place fails now, not after
     out_dir = args.out or new_run_dir(RUNS_DIR, "sweep-")    # never another sweep's
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     with Progress(TextColumn("[bold]sweeping[/bold]"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("walks"), TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("sweep", total=walks)
@@ -131,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
             from maxloop.sim.studies.plots import plot_sweep
             written.append(plot_sweep(out_dir / "sweep.png", result, params))
     except OSError as err:
-        raise UserError(f"cannot write the sweep to {out_dir}: {err}",
+        raise os_error(err, f"cannot write the sweep to {out_dir}: {err}",
                         "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     failed = [g for g in gates if not g["passed"]]
