@@ -189,3 +189,25 @@ def test_the_dashboard_link_is_given_only_when_it_answers():
     with Executor(1, "local") as ex:
         assert ex.dashboard_link is None or _answers(ex.dashboard_link)
     assert not _answers(f"http://127.0.0.1:{_free_port()}/status")
+
+
+def test_a_scheduler_lost_mid_run_or_absent_is_exit_3_with_the_walks_kept(cluster, tmp_path):
+    cluster.worker()
+    cluster.wait_for_workers(1)
+    out = tmp_path / "dead"
+    proc = subprocess.Popen(CLI + BASIN + ["--scheduler", cluster.address, "--worker-timeout", "5",
+                                           "--out", str(out)],
+                            cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    walks = out / "walks.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (walks.exists() and len(walks.read_text().splitlines()) > 2):
+        time.sleep(0.05)
+    cluster.scheduler.send_signal(signal.SIGKILL)
+    output = proc.communicate(timeout=180)[0].decode()
+    assert proc.returncode == 3, output
+    assert "the machine failed the run" in output and "Traceback" not in output
+    assert len(walks.read_text().splitlines()) > 2
+    # and one that is not there at all
+    absent = subprocess.run(CLI + BASIN + ["--scheduler", cluster.address, "--out", str(tmp_path / "x")],
+                            cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
+    assert absent.returncode == 3 and "cannot reach the Dask scheduler" in absent.stderr, absent.stderr

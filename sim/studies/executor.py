@@ -306,6 +306,7 @@ class Executor:
         self._pool: Any = None
         self._client: Any = None
         self._cluster: Any = None
+        self._quiet: list[tuple[str, int]] = []
         check_scheduler(scheduler)
 
     @property
@@ -337,15 +338,25 @@ class Executor:
                         dashboard_address=dash, silence_logs=40)
                 self._client = distributed.Client(self._cluster)
             else:
+                # the client logs each lost connection with its traceback; the run's end says
+                # what happened in one line instead (host/cli.py)
+                import logging
+                self._quiet = [(name, logging.getLogger(name).level)
+                               for name in ("distributed", "distributed.client", "tornado")]
+                for name, _ in self._quiet:
+                    logging.getLogger(name).setLevel(logging.CRITICAL)
                 kwargs: dict[str, Any] = {"timeout": "10s"}
                 if self.scheduler.startswith("tls://"):
                     kwargs["security"] = self._security(distributed)
                 self._client = distributed.Client(self.scheduler, **kwargs)
         except (OSError, TimeoutError) as err:
             self.__exit__(None, None, None)
-            raise UserError(f"cannot reach the Dask scheduler {self.scheduler}: {err}",
-                            "start it (dask scheduler; dask worker ADDRESS on each machine) "
-                            "or check the address") from None
+            # a scheduler that does not answer is the machine's failure (it died, or the
+            # network): exit 3, with the fix for the other cause, a wrong address
+            raise MachineError(f"cannot reach the Dask scheduler {self.scheduler} "
+                               f"({type(err).__name__}: {str(err).splitlines()[0][:160] if str(err) else ''}); "
+                               "start it (dask scheduler; dask worker ADDRESS on each machine) "
+                               "or check the address", "nothing walked yet") from None
         try:
             self._wait_for_workers()
             self._prove_workers()
@@ -439,6 +450,11 @@ class Executor:
         if self._cluster is not None:
             self._cluster.close()
         self._pool = self._client = self._cluster = None
+        if self._quiet:
+            import logging
+            for name, level in self._quiet:
+                logging.getLogger(name).setLevel(level)
+            self._quiet = []
 
     # ---- work -----------------------------------------------------------------------
     def _submit(self, fn: Callable[[A], R], item: A) -> Future:
