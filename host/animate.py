@@ -11,6 +11,7 @@ Written with matplotlib's Pillow writer (Pillow comes with matplotlib).
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Mapping
 
@@ -120,10 +121,13 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
         return []
 
     anim = FuncAnimation(fig, draw, frames=list(rows), blit=False)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")     # never half a GIF under its name
     try:
-        anim.save(str(path), writer=PillowWriter(fps=fps))
+        anim.save(str(tmp), writer=PillowWriter(fps=fps))
+        os.replace(tmp, path)
     except OSError as err:
-        raise os_error(err, f"cannot write {path}: {err}", "give a writable directory") from None
+        raise os_error(err, f"cannot write {path}", "give a writable directory") from None
     finally:
+        tmp.unlink(missing_ok=True)
         plt.close(fig)
     return path

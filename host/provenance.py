@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import importlib.metadata
+import os
 import platform
 import shutil
 import subprocess
@@ -114,5 +115,10 @@ def provenance(argv: Sequence[str] | None, *, firmware: Mapping[str, Any] | None
 def copy_params(params_path: Path, out_dir: Path) -> Path:
     """The parameter file as it was, beside the results (params.toml)."""
     dest = out_dir / PARAMS_COPY
-    shutil.copyfile(params_path, dest)
+    tmp = out_dir / f".{PARAMS_COPY}.tmp"          # never half a copy under its name
+    try:
+        shutil.copyfile(params_path, tmp)
+        os.replace(tmp, dest)
+    finally:
+        tmp.unlink(missing_ok=True)
     return dest

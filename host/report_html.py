@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
+from maxloop.sim.loop.trace import write_atomic
 from maxloop.sim.loop.report import GAIT_ROWS, lookup, reference_of
 from maxloop.sim.plant.params import MaxParams
 
@@ -152,5 +153,5 @@ def render_report(out_dir: Path, params: MaxParams) -> str:
 
 def write_report(out_dir: Path, params: MaxParams) -> Path:
     path = out_dir / "report.html"
-    path.write_text(render_report(out_dir, params))
+    write_atomic(path, render_report(out_dir, params))
     return path

@@ -160,6 +160,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     from maxloop.firmware.pic import firmware_for
     from maxloop.sim.loop.cosim import Cosim
     from maxloop.sim.loop.report import build_summary, calibrated_lines, gait_table, write_run
+    from maxloop.sim.loop.trace import write_atomic
     from maxloop.sim.plant.params import calibrated_figures
 
     # a missing image or shim is a UserError here
@@ -236,11 +237,11 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             written += write_run_extras(args, out_dir, result, summary, params, choice, status)
             if timing is not None:
                 p = out_dir / "pic_timing.json"
-                p.write_text(json.dumps(timing, indent=1) + "\n")
+                write_atomic(p, json.dumps(timing, indent=1) + "\n")
                 written.append(p)
             if args.summary_json is not None:
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
-                args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
+                write_atomic(args.summary_json, json.dumps(summary, indent=2) + "\n")
                 written.append(args.summary_json)
         except OSError as err:
             from maxloop.core.errors import os_error
@@ -530,6 +531,7 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> None:
     writes compare.json."""
     from rich.table import Table
     from maxloop.host.targets import compare
+    from maxloop.sim.loop.trace import write_atomic
 
     (host, host_sum), (pic, pic_sum) = runs["host"], runs["pic"]
     cmp = compare(host, pic, host_sum, pic_sum)
@@ -566,5 +568,5 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> None:
         f.add_row(name, str(row["frames_differing"]), str(row["largest_difference"]))
     console.print(f)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
+    write_atomic(out_dir / "compare.json", json.dumps(cmp, indent=2) + "\n")
     console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")
