@@ -42,8 +42,9 @@ class SimTruth:
     @property
     def partial(self) -> bool:
         """The run was cut (killed, a full disk, Ctrl-C) before it completed run.json: the
-        trace and telemetry reach as far as they were streamed."""
-        return self.meta.get("complete") is not True
+        trace and telemetry reach as far as they were streamed. (Runs made before run.json
+        said `complete` are taken as complete.)"""
+        return self.meta.get("complete") is False
 
     @property
     def reset_counts(self) -> tuple[int, int, int, int]:
