@@ -96,19 +96,21 @@ class SimTruth:
         g = self.meta.get("gyro", {})
         sigma = g.get("noise_v_rms", 0.0) / units.gyro.sensitivity_v_per_rad_s
         last_tick = int(c["tick_ms"][-1])
-        expected = last_tick // TELEMETRY_PERIOD_MS
+        period = TELEMETRY_PERIOD_MS
+        expected = max(last_tick // period, 0)
+        # counted, not listed: a damaged trace's last tick can be any number
+        received = {int(t) for t in tr.tick_ms if t % period == 0 and period <= t <= last_tick}
         # the last frame may still be on the wire when the run stops (6.4 ms of 20)
-        received = set(int(t) for t in tr.tick_ms)
-        missing = [t for t in range(TELEMETRY_PERIOD_MS, last_tick + 1, TELEMETRY_PERIOD_MS)
-                   if t not in received]
-        in_flight = [t for t in missing if t > last_tick - TELEMETRY_PERIOD_MS]
+        last_due = expected * period
+        in_flight = 1 if expected and last_due > last_tick - period and last_due not in received else 0
+        missing = expected - len(received)
         a = np.abs(angle_err_counts)
         return {
             "frames_compared": int(ok.sum()),
             "frames_without_truth_row": int((~ok).sum()),
             "frames_expected": expected,
-            "frames_missing": len(missing) - len(in_flight),
-            "frames_in_flight_at_end": len(in_flight),
+            "frames_missing": missing - in_flight,
+            "frames_in_flight_at_end": in_flight,
             "angle_error_max_counts": float(a.max()) if a.size else 0.0,
             "angle_error_max_counts_per_encoder": [float(v) for v in a.max(axis=0)] if a.size else [],
             "angle_error_mean_counts": float(angle_err_counts.mean()) if a.size else 0.0,

@@ -146,8 +146,8 @@ def test_a_bad_source_list_is_refused(text):
 
 
 @pytest.mark.parametrize("key, value, words", [
-    ("valve_jitter_s", -0.001, "must be >= 0"), ("switch_bounce_s", 0.5, "must be <= 0.02"),
-    ("floor_roughness_m", 0.01, "must be <= 0.002"), ("floor_spacing_m", 0.0, "must be > 0"),
+    ("valve_jitter_s", -0.001, "must be in [0, 0.02], got -0.001"), ("switch_bounce_s", 0.5, "must be in [0, 0.02], got 0.5"),
+    ("floor_roughness_m", 0.01, "must be in [0, 0.002], got 0.01"), ("floor_spacing_m", 0.0, "must be in (0, 1], got 0.0"),
     ("launch_rate_rad_s", "fast", "must be a number"), ("valve_jiter_s", 0.001, "'valve_jiter_s' -> 'valve_jitter_s'"),
 ])
 def test_a_bad_spread_level_is_refused_with_its_key(key, value, words):

@@ -74,7 +74,7 @@ def test_a_name_that_is_not_a_number_of_the_file_is_refused_by_name(point, words
 def test_a_value_out_of_range_is_refused_before_any_walk_naming_the_key():
     with pytest.raises(UserError) as err:
         check_points(DOC, [{"body.com_forward_m": 0.0}, {"body.mass_kg": -1.0}], SOURCE)
-    assert "[body] mass_kg must be > 0" in err.value.cause
+    assert "[body] mass_kg must be in (0, 100]" in err.value.cause
     assert "body.mass_kg=-1" in err.value.cause
     with pytest.raises(UserError) as err:
         check_points(DOC, [{"firmware.debounce_ms": 100000.0}], SOURCE)
@@ -141,7 +141,7 @@ def test_the_command_writes_csv_json_and_plot(tmp_path, capsys):
     (["--set", "body.mass_kg=8", "--jobs", "0"], "--jobs"),
     (["--set", "body.mass_kg=8", "--floor", "hills"], "not a floor"),
     (["--set", "body.mass_kg=8", "--params", "/nonexistent.toml"], "file not found"),
-    (["--set", "body.mass_kg=-8"], "mass_kg must be > 0"),
+    (["--set", "body.mass_kg=-8"], "mass_kg must be in (0, 100], got -8"),
     (["--set", "body.mass_kg=8", "--out", "/proc/nowhere"], "cannot write"),   # before any walk
 ])
 def test_bad_command_lines_get_one_clear_message(argv, words, tmp_path, capsys):
