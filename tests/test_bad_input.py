@@ -349,3 +349,18 @@ def test_fuzz_one_truth_column_of_a_real_run(sim_run, tmp_path_factory, name, co
         truth.compare(traces, truth.units(load_units(None)))
     except UserError:
         pass
+
+
+def test_a_damaged_last_tick_does_not_blow_up_the_replay(sim_run, tmp_path, capsys):
+    """A trace whose last tick_ms reads 2^40 (found by the fuzz: the replay once listed every
+    20th tick up to it, 5e10 of them, and was killed for memory)."""
+    d = _damaged(sim_run, tmp_path, "tick", lambda d: None)
+    cols = _columns(d)
+    cols["tick_ms"] = cols["tick_ms"].copy()
+    cols["tick_ms"][-1] = 2 ** 40
+    _truth(d, **cols)
+    code, err = _run(["replay", str(d), "--out", str(tmp_path / "replayed"), "--json",
+                      str(tmp_path / "r.json")], capsys)
+    assert code == 0, err
+    comparison = json.loads((tmp_path / "r.json").read_text())["truth_comparison"]
+    assert comparison["frames_expected"] == 2 ** 40 // 20
