@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -87,7 +88,8 @@ def classify(err: BaseException) -> tuple[int, str]:
     if isinstance(err, OSError) and err.errno not in MACHINE_ERRNOS and isinstance(err, _USER_OS_ERRORS):
         return EXIT_USER_ERROR, f"{err}\n  fix: check the path and its permissions"
     if isinstance(err, OSError):
-        return EXIT_MACHINE, f"the machine failed the run: {err.strerror or err}" + (
+        full = "disk full: " if err.errno in (errno.ENOSPC, errno.EDQUOT) else ""
+        return EXIT_MACHINE, f"the machine failed the run: {full}{err.strerror or err}" + (
             f" ({err.filename})" if err.filename else "")
     for cls in type(err).__mro__:
         if cls.__name__ in _MACHINE_CLASSES:
