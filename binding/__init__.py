@@ -1,1 +1,1 @@
-"""The firmware library as Python sees it: the ctypes binding of build/host/libmaxloop.so."""
+"""The firmware library as Python sees it: the ctypes binding of the host library (maxloop/firmware/libmaxloop.so), the PIC image in gpsim."""

@@ -1,7 +1,7 @@
 """Compare two runs of `maxloop sim`: figures against the gait tolerances, steps, valve events.
 
 `compare_runs(a, b)` reads two run directories (summary.json, run.json, steps.csv,
-truth.npz) and returns a `Comparison` (docs/compare.md):
+truth/) and returns a `Comparison` (docs/compare.md):
 
 - figures: every gait figure of summary.json side by side, B - A, and for the figures with a
   reference tolerance (sim.loop.report.GAIT_TOLERANCES: step length +-0.035 m, frequency
@@ -10,7 +10,7 @@ truth.npz) and returns a `Comparison` (docs/compare.md):
   figure defined in one and not the other, is outside;
 - steps: steps.csv row k of A against row k of B, per column the largest and mean difference,
   and the first step whose difference exceeds the tolerance of that column;
-- valve events: each valve's on and off switchings (truth.npz `valves`), the k-th of A paired
+- valve events: each valve's on and off switchings (the truth's `valves`), the k-th of A paired
   with the k-th of B, with the count of each and the largest time shift;
 - what differs in how the runs were made: firmware parameters and library, seed, floor, launch.
 
@@ -147,7 +147,7 @@ def step_diffs(a: list[dict], b: list[dict]) -> dict[str, Any]:
 
 
 def valve_events(truth: Mapping[str, np.ndarray] | None) -> dict[str, dict[str, np.ndarray]]:
-    """valve name -> {"on": times, "off": times} of its switchings (truth.npz `valves`)."""
+    """valve name -> {"on": times, "off": times} of its switchings (the truth's `valves`)."""
     if truth is None or "valves" not in truth:
         return {}
     t, v = truth["t_s"], truth["valves"].astype(int)

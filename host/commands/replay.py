@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         if truth.partial:
             t_end = float(truth.columns["t_s"][-1])
             summary["partial_until_s"] = round(t_end, 3)
-            status_console(width=None).print(
+            status_console().print(
                 f"[yellow]partial run: it stopped before it was complete (killed, a full disk or "
                 f"Ctrl-C); replayed up to {t_end:.1f} s simulated, where its streamed trace ends[/yellow]")
     try:
@@ -96,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise os_error(err, f"cannot write {out / SUMMARY_NAME}: {err.strerror}",
                         "give a writable --out directory, on a disk with free space") from None
-    _print(result_console(args, width=None), summary, directory, png, out / SUMMARY_NAME,
-           status_console(width=None))
+    _print(result_console(args), summary, directory, png, out / SUMMARY_NAME,
+           status_console())
     if args.animate:
         from maxloop.sim.loop.trace import find_truth
         if find_truth(directory) is None:
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         from maxloop.host.animate import write_walk_gif
         from maxloop.sim.plant.params import load_params
         gif = write_walk_gif(out / "walk.gif", find_truth(directory), load_params(params))
-        status_console(width=None).print(f"wrote {gif}")
+        status_console().print(f"wrote {gif}")
     emit_json(args, summary)
     return 0
 
