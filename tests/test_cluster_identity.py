@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from maxloop.core.config import REPO_ROOT
+REPO_ROOT = Path(__file__).resolve().parents[1]
 from maxloop.host.cli import main
 
 pytest.importorskip("distributed")
@@ -58,11 +58,12 @@ class Cluster:
         self.procs.append(proc)
         return proc
 
-    def worker(self, env: dict | None = None) -> subprocess.Popen:
-        """One single-threaded worker process (no nanny: killing it kills the worker, as the
-        out-of-memory killer would)."""
-        return self._start([str(DASK), "worker", self.address, "--nworkers", "1", "--nthreads", "1",
-                            "--no-nanny", "--no-dashboard"], "worker", env)
+    def worker(self, env: dict | None = None, python: Path | None = None) -> subprocess.Popen:
+        """One single-threaded worker process, `dask worker` of this venv or of `python`'s
+        (no nanny: killing it kills the worker, as the out-of-memory killer would)."""
+        command = [str(DASK), "worker"] if python is None else [str(python), "-m", "distributed.cli.dask_worker"]
+        return self._start(command + [self.address, "--nworkers", "1", "--nthreads", "1",
+                                      "--no-nanny", "--no-dashboard"], "worker", env)
 
     def wait_for_workers(self, n: int) -> None:
         import distributed
@@ -91,33 +92,40 @@ def cluster(tmp_path):
 
 @pytest.fixture(scope="module")
 def other_checkout(tmp_path_factory):
-    """A second checkout (a clone of this one's commit) built with `make lib`, with one
-    firmware default changed: strike_hip_counts 80 -> 60 counts."""
-    root = tmp_path_factory.mktemp("other") / "maxloop"
+    """A second checkout (a clone of this one's commit) with one firmware default changed,
+    strike_hip_counts 80 -> 60 counts, installed editable into a venv of its own (its
+    packages this venv's, its maxloop the clone's, built by meson-python as make venv does);
+    returns (clone, that venv's python)."""
+    base = tmp_path_factory.mktemp("other")
+    root = base / "maxloop"
     subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(REPO_ROOT), str(root)], check=True)
     header = root / "firmware" / "src" / "params_list.h"
     text = header.read_text()
     old = "X(strike_hip_counts,     uint16_t, 80u,"
     assert old in text
     header.write_text(text.replace(old, "X(strike_hip_counts,     uint16_t, 60u,"))
-    subprocess.run(["make", "-s", "lib"], cwd=root, check=True, capture_output=True)
-    # the worker imports maxloop from the clone: this venv's editable finder, pointed there
-    site = root.parent / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text(
-        "import __editable___maxloop_0_1_0_finder as f\n"
-        f"f.MAPPING.update({{k: v.replace({str(REPO_ROOT)!r}, {str(root)!r}) for k, v in f.MAPPING.items()}})\n")
-    env = {**os.environ, "PYTHONPATH": str(site)}
-    probe = subprocess.run([sys.executable, "-c", "import maxloop.firmware.firmware as f; print(f.LIBRARY_PATH)"],
+    venv = base / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    site = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    ours = subprocess.run([sys.executable, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    Path(site, "maxloop-deps.pth").write_text(ours + "\n")   # numpy, pymunk, distributed, meson-python
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
+    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    f"-Cbuild-dir={base / 'build'}", "-e", str(root)],
+                   env=env, check=True, capture_output=True)
+    probe = subprocess.run([str(python), "-c", "import maxloop.firmware.firmware as f; print(f.LIBRARY_PATH)"],
                            env=env, capture_output=True, text=True, check=True)
-    assert probe.stdout.strip().startswith(str(root)), probe.stdout
-    return root, env
+    assert probe.stdout.strip().startswith(str(base)), probe.stdout
+    return root, python, env
 
 
 def test_a_worker_from_another_checkout_is_refused_before_it_walks(cluster, other_checkout,
                                                                    tmp_path, capsys):
-    _, env = other_checkout
-    cluster.worker(env)
+    _, python, env = other_checkout
+    cluster.worker(env, python)
     cluster.wait_for_workers(1)
     out = tmp_path / "basin"
     code = main(BASIN + ["--scheduler", cluster.address, "--out", str(out)])

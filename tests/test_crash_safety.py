@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maxloop.core.config import REPO_ROOT
+REPO_ROOT = Path(__file__).resolve().parents[1]
 from maxloop.sim.loop.trace import DiskColumns, load_truth
 
 CLI = [sys.executable, "-m", "maxloop.host.cli"]
