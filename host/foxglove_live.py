@@ -7,7 +7,7 @@ the firmware's UART (every 10 ms of simulated time), logs:
 | topic | rate | message |
 |---|---|---|
 | `/telemetry` | 50 Hz | each decoded frame, the flat JSON of host/frame_json.py |
-| `/truth` | 50 Hz or more (each UART drain that carries bytes) | the plant's truth subset (host/live_truth.py), truth.npz's column names |
+| `/truth` | 50 Hz or more (each UART drain that carries bytes) | the plant's truth subset (host/live_truth.py), the truth trace's column names |
 | `/events/valve` | per switching | `valve`, `on`, `valves` (as in the MCAP export) |
 | `/events/heel_strike` | per heel strike | `foot` (the swing foot that lands), `t_s` |
 | `/scene` | 30 Hz | `foxglove.SceneUpdate`: the robot (host/foxglove_scene.py) |

@@ -180,7 +180,7 @@ def tables(c, detail: bool = False) -> list[Fitted]:
                 [([col, _v(e["max_abs_diff"]), _v(e["mean_diff"]), _v(e.get("tolerance")),
                    _v(e.get("first_step_beyond"))], None)
                  for col, e in c.steps.get("columns", {}).items()], 1, None))
-    out.append(("valve events (truth.npz), k-th of A paired with k-th of B",
+    out.append(("valve events (the truth trace), k-th of A paired with k-th of B",
                 [("valve", "left"), ("edge", "left"), ("events A", "right"), ("events B", "right"),
                  ("largest |shift| s", "right"), ("mean shift s", "right")],
                 [([v["valve"], v["edge"], str(v["events_a"]), str(v["events_b"]),
