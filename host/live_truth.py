@@ -3,7 +3,7 @@ own estimate (docs/live.md).
 
 Read from the co-simulation at each drain of the firmware's UART that carries bytes (every 10
 or 20 ms of simulated time; the native loop hands its state back to the Python objects
-first), so it comes with every telemetry frame (50 Hz). The columns are those of truth.npz
+first), so it comes with every telemetry frame (50 Hz). The columns are those of the truth trace (truth/)
 (sim/loop/trace.py TRUTH_COLUMNS, the same names, units and signs): `t_s`, `interleg_rad`,
 `inner_knee_rad`, `outer_knee_rad`, `body_angle_rad`, `body_rate_rad_s`,
 `outer_leg_angle_rad`, `inner_leg_angle_rad`, `hip_x_m`, `hip_y_m`, `outer_foot_x_m`,
@@ -22,7 +22,7 @@ PREFIX = "true_"
 
 
 def truth_now(cosim) -> dict[str, Any]:
-    """The truth subset of the plant as it is now, by truth.npz's column names."""
+    """The truth subset of the plant as it is now, by the truth trace's column names."""
     robot = cosim.robot
     st = robot.state
     interleg, inner_knee, outer_knee = robot.joint_angles_rad()

@@ -1,7 +1,7 @@
 """The plant's ground truth of a simulation run, beside its decoded telemetry.
 
-A directory is a simulation run if it holds `truth.npz` (columns of docs/sim.md, one row per
-physics step) and `run.json` (the run's metadata, with `encoder_zero_rad` and `gyro`). The
+A directory is a simulation run if it holds `truth/` (columns of docs/sim.md, one row per
+physics step; or the `truth.npz` of an older run) and `run.json` (the run's metadata, with `encoder_zero_rad` and `gyro`). The
 truth is compared with every decoded frame at the frame's own sampling instant:
 
 - joint angles: the frame of control tick T against the truth row with tick_ms = T (the end
@@ -25,9 +25,9 @@ from maxloop.host.plots import Truth
 from maxloop.host.replay import Traces
 from maxloop.host.telemetry import TELEMETRY_PERIOD_MS
 from maxloop.host.units import Units
+from maxloop.sim.loop.trace import find_truth
 from maxloop.sim.loop.trace import load_truth as read_truth_columns
 
-TRUTH_NAME = "truth.npz"
 RUN_META_NAME = "run.json"
 JOINTS = ("hip", "inner_knee", "outer_knee")
 # truth column of each encoder's joint (two outer-knee encoders, one 2-D joint)
@@ -38,6 +38,13 @@ ENCODER_TRUTH = ("interleg_rad", "inner_knee_rad", "outer_knee_rad", "outer_knee
 class SimTruth:
     columns: dict[str, np.ndarray]
     meta: dict
+
+    @property
+    def partial(self) -> bool:
+        """The run was cut (killed, a full disk, Ctrl-C) before it completed run.json: the
+        trace and telemetry reach as far as they were streamed. (Runs made before run.json
+        said `complete` are taken as complete.)"""
+        return self.meta.get("complete") is False
 
     @property
     def reset_counts(self) -> tuple[int, int, int, int]:
@@ -89,19 +96,21 @@ class SimTruth:
         g = self.meta.get("gyro", {})
         sigma = g.get("noise_v_rms", 0.0) / units.gyro.sensitivity_v_per_rad_s
         last_tick = int(c["tick_ms"][-1])
-        expected = last_tick // TELEMETRY_PERIOD_MS
+        period = TELEMETRY_PERIOD_MS
+        expected = max(last_tick // period, 0)
+        # counted, not listed: a damaged trace's last tick can be any number
+        received = {int(t) for t in tr.tick_ms if t % period == 0 and period <= t <= last_tick}
         # the last frame may still be on the wire when the run stops (6.4 ms of 20)
-        received = set(int(t) for t in tr.tick_ms)
-        missing = [t for t in range(TELEMETRY_PERIOD_MS, last_tick + 1, TELEMETRY_PERIOD_MS)
-                   if t not in received]
-        in_flight = [t for t in missing if t > last_tick - TELEMETRY_PERIOD_MS]
+        last_due = expected * period
+        in_flight = 1 if expected and last_due > last_tick - period and last_due not in received else 0
+        missing = expected - len(received)
         a = np.abs(angle_err_counts)
         return {
             "frames_compared": int(ok.sum()),
             "frames_without_truth_row": int((~ok).sum()),
             "frames_expected": expected,
-            "frames_missing": len(missing) - len(in_flight),
-            "frames_in_flight_at_end": len(in_flight),
+            "frames_missing": missing - in_flight,
+            "frames_in_flight_at_end": in_flight,
             "angle_error_max_counts": float(a.max()) if a.size else 0.0,
             "angle_error_max_counts_per_encoder": [float(v) for v in a.max(axis=0)] if a.size else [],
             "angle_error_mean_counts": float(angle_err_counts.mean()) if a.size else 0.0,
@@ -118,12 +127,12 @@ class SimTruth:
 def load_truth(directory: Path) -> SimTruth | None:
     """The run's truth, or None if the directory is not a simulation run."""
     directory = Path(directory)
-    path, meta_path = directory / TRUTH_NAME, directory / RUN_META_NAME
-    if not path.is_file():
+    path, meta_path = find_truth(directory), directory / RUN_META_NAME
+    if path is None:
         return None
     if not meta_path.is_file():
-        raise UserError(f"{directory} has {TRUTH_NAME} but no {RUN_META_NAME}",
-                        "replay a complete `maxloop sim` run directory")
+        raise UserError(f"{directory} has {path.name} but no {RUN_META_NAME}",
+                        "replay a `maxloop sim` run directory (run.json is written as the walk starts)")
     columns = read_truth_columns(path)
     try:
         meta = json.loads(meta_path.read_text())

@@ -41,7 +41,7 @@ class Walk:
 
     @property
     def truth(self) -> dict:
-        """The plant's trace, column name -> array (docs/sim.md, truth.npz)."""
+        """The plant's trace, column name -> array (docs/sim.md, truth/)."""
         return self.result.truth
 
     @property

@@ -115,7 +115,7 @@ def test_a_misspelt_require_name_fails_before_any_walk(argv, near, tmp_path, cap
     assert main(argv + ["--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "is not a key" in err and near in err.split("did you mean")[1].split("?")[0]
-    walked = [p for p in out.rglob("*") if p.name in ("summary.json", "truth.npz", "sweep.csv",
+    walked = [p for p in out.rglob("*") if p.name in ("summary.json", "truth", "sweep.csv",
                                                      "stability.json", "walks.jsonl")]
     assert not walked
 

@@ -68,8 +68,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.host.fit import DEFAULT_PARAMETERS, Fitter, check_unique, parse_parameter, read_log
-    from maxloop.host.fit_report import (fit_document, parameter_table, residual_table, summary_lines,
-                                 write_fit)
+    from maxloop.host.fit_report import (fit_document, identifiability_lines, identifiability_table,
+                                         parameter_table, residual_table, summary_lines, write_fit)
     from maxloop.host.fwrev import choose_firmware
     from maxloop.host.output import emit_json, print_fitted, result_console, status_console
     from maxloop.host.provenance import firmware_section, provenance
@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         make_out_dir(args.out)
     out_dir = args.out or new_run_dir(RUNS_DIR, "fit-")
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     status.print(f"fitting {len(parameters)} parameter(s) to {log.figures.steps} steps of "
                  f"{args.dir} ({log.kind}): {len(fitter.comparison.mean)} figures")
     identity = Identity.of(source, library=choice.library)
@@ -124,6 +125,9 @@ def run(args: argparse.Namespace) -> int:
         result = fitter.run(ex, progress, max_iterations=args.max_iterations, log=on_iteration)
     print_fitted(console, args, *parameter_table(result), key_width=24)
     print_fitted(console, args, *residual_table(result), key_width=24)
+    print_fitted(console, args, *identifiability_table(result), key_width=24)
+    for line in identifiability_lines(result):
+        console.print(line)
     for line in summary_lines(result):
         console.print(line)
     written = write_fit(out_dir, result, Path(source))

@@ -23,7 +23,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
 from maxloop.sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
 
@@ -188,7 +188,7 @@ def _write_json(args, data: dict) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
     except OSError as err:
-        raise UserError(f"cannot write {path}: {err.strerror}", "choose a writable path") from None
+        raise os_error(err, f"cannot write {path}: {err.strerror}", "choose a writable path") from None
     status.print(f"wrote {path}")
 
 
@@ -316,13 +316,14 @@ def _sweep_k(args) -> int:
     p = _load(args)
     g = _default_gait(args, p)
     k0 = p.hip_spring if args.k_from is None else args.k_from
-    if not all(math.isfinite(v) for v in (k0, args.k_to, args.k_step)) or (k0 - args.k_to) / args.k_step > 10_000:
-        raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step}: "
-                        "every value must be a finite number, and at most 10000 steps",
-                        "give finite --from, --to, --step, e.g. --to 0.1 --step 0.01")
-    if args.k_step <= 0 or args.k_to >= k0 or args.k_to < 0:
+    if args.k_step <= 0 or not all(math.isfinite(v) for v in (k0, args.k_to, args.k_step)):
+        raise UserError(f"--step {args.k_step:g} is not a step of k", "give --step above 0, e.g. --step 0.01")
+    if args.k_to >= k0 or args.k_to < 0:
         raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step} is empty",
                         "give 0 <= --to < --from and --step > 0")
+    if (k0 - args.k_to) / args.k_step > 10_000:
+        raise UserError(f"sweep from k={k0} down to {args.k_to} in steps of {args.k_step}: "
+                        "more than 10000 steps", "give a larger --step, e.g. --to 0.1 --step 0.01")
     if k0 != p.hip_spring:
         from maxloop.sim.pointmass.sweeps import continue_gait
         pts = continue_gait(p, "hip_spring", np.linspace(p.hip_spring, k0, 11), g.state)

@@ -2,7 +2,7 @@
 
 Walks Max with the real firmware for about a minute of simulated time (or `--steps N`),
 shows a progress bar, prints the gait figures beside the study's, and writes
-`runs/<timestamp>/`: summary.json, run.json, steps.csv, truth.npz, telemetry.bin and PNG
+`runs/<timestamp>/`: summary.json, run.json, steps.csv, truth/, telemetry.bin and PNG
 plots (docs/sim.md).
 """
 from __future__ import annotations
@@ -173,10 +173,13 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     from maxloop.firmware.pic import firmware_for
     from maxloop.sim.loop.cosim import Cosim
     from maxloop.sim.loop.report import calibrated_lines, gait_table, write_run
+    from maxloop.sim.loop.trace import write_atomic
 
     # a missing image or shim is a UserError here
     firmware = firmware_for(target, str(choice.library) if target == "host" else None)
     make_out_dir(out_dir)                # the truth trace streams into it as the walk goes
+    args.run_dir = out_dir               # what a machine failure keeps (host/cli.py)
+    prov = start_files(args, out_dir, choice)
     udp = udp_observer(args)           # before the pty: a bad address fails at once
     observers = make_observers(args, params, status) + ([udp] if udp else [])
     if args.foxglove is not None:
@@ -195,6 +198,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
     try:
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
                       firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults)
+        write_run_json(out_dir, {**cosim.meta(), "target": target, "provenance": prov,
+                                 "complete": False})
         if target == "pic":
             firmware.start_timing()          # cycles of every interrupt and control tick
 
@@ -219,6 +224,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             except KeyboardInterrupt:
                 keep_interrupted(cosim, out_dir, status)
                 raise
+        result.meta["target"] = target
+        result.meta["provenance"] = prov
         result.meta["started_utc"] = started_utc      # wall clock at simulated time 0 (docs/export.md)
         timing = firmware.timing() if target == "pic" else None
         summary = walk_summary(result, params, target, firmware, timing)
@@ -244,21 +251,24 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             console.print(f"until empty: walked {minutes(u['walked_min'])} ({u['ended']}); the steady "
                           f"gait's gas bill predicts {minutes(u['predicted_full_canister_life_min'])} "
                           "for a full canister")
-        gate, gate_error = gate_run(summary, requirements, args.allow_fall)
+        gate, gate_error = gate_run(summary, requirements, args.allow_fall,
+                                    args.allow_stop or args.until_empty)
         try:
             written = write_run(out_dir, result, summary, params, plots=not args.no_plots)
             written += write_run_extras(args, out_dir, result, summary, params, choice, status)
             if timing is not None:
                 p = out_dir / "pic_timing.json"
-                p.write_text(json.dumps(timing, indent=1) + "\n")
+                write_atomic(p, json.dumps(timing, indent=1) + "\n")
                 written.append(p)
             if args.summary_json is not None:
                 args.summary_json.parent.mkdir(parents=True, exist_ok=True)
-                args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
+                write_atomic(args.summary_json, json.dumps(summary, indent=2) + "\n")
                 written.append(args.summary_json)
         except OSError as err:
-            raise UserError(f"cannot write the run to {out_dir}: {err}",
-                            "give a writable --out directory") from None
+            from maxloop.core.errors import os_error
+            raise os_error(err, f"cannot write the run to {out_dir}", "give a writable --out directory",
+                           kept=f"{out_dir}/ (run.json, telemetry.bin and truth/ as the walk "
+                                f"streamed them; `maxloop replay {out_dir}` reads it)") from None
         status.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
                      f"({result.speed_x_real_time:.1f}x real time; {result.speed_x_real_time_cpu:.1f}x "
                      f"by CPU time, {result.loop} loop) on the {target} firmware; "
@@ -284,6 +294,9 @@ def add_gate_options(p: argparse.ArgumentParser) -> None:
     """--allow-fall and --require NAME OP NUMBER (host/gate.py, docs/gate.md)."""
     p.add_argument("--allow-fall", action="store_true",
                    help="a fall does not fail the run (exit 0 unless a --require fails)")
+    p.add_argument("--allow-stop", action="store_true",
+                   help="a walker that stops (no heel strike for the stall timeout, or fewer than "
+                        "0.5 steps/s after the first 3 s) does not fail the run (docs/gate.md)")
     p.add_argument("--require", action="append", default=[], metavar="EXPR",
                    help="NAME OP NUMBER on a summary.json key, e.g. 'speed_m_s>=0.38' (OP: >= <= > < "
                         "== !=); repeatable; exit 1 when one fails")
@@ -325,13 +338,13 @@ def summary_names(params, loop, args: argparse.Namespace) -> list[str]:
     return names
 
 
-def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
+def gate_run(summary: dict, requirements: list, allow_fall: bool, allow_stop: bool = False) -> tuple:
     """(gate, None), or (None, the UserError of an unknown name) to raise once the run is
     written; the gate is added to the summary as its `gate` section."""
     from maxloop.host.gate import gate_summary
     from maxloop.host.gate import Gate
     try:
-        gate = gate_summary(summary, requirements, allow_fall)
+        gate = gate_summary(summary, requirements, allow_fall, allow_stop=allow_stop)
     except UserError as err:
         return None, err
     if "pic_timing" in summary:        # a PIC walk: an overrun fails it
@@ -340,24 +353,38 @@ def gate_run(summary: dict, requirements: list, allow_fall: bool) -> tuple:
     return gate, None
 
 
-def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: dict, params,
-                     choice, status: Console) -> list[Path]:
-    """Beside write_run's files: the provenance in run.json, params.toml, and (unless
-    --no-plots) walk.gif and report.html (docs/provenance.md, docs/report.md)."""
+def start_files(args: argparse.Namespace, out_dir: Path, choice) -> dict:
+    """Before the walk: params.toml beside the run; returns the provenance (docs/provenance.md)
+    that run.json carries from the start."""
     from maxloop.core.config import DEFAULT_PARAMS_PATH
     from maxloop.host.provenance import copy_params, firmware_section, provenance
-    from maxloop.host.run_files import add_to_json
 
     params_path = Path(args.params or DEFAULT_PARAMS_PATH)
     prov = provenance(getattr(args, "argv", None),
                       firmware=firmware_section(choice.library, choice.origin),
                       params_path=params_path)
-    written = [copy_params(params_path, out_dir)]
-    add_to_json(out_dir / "run.json", {"provenance": prov})
+    copy_params(params_path, out_dir)
+    return prov
+
+
+def write_run_json(out_dir: Path, meta: dict) -> None:
+    """run.json at the start of the walk (seed, settings, provenance; `complete: false`):
+    a run killed at any moment still says how it was made. write_run completes it."""
+    from maxloop.host.output import to_json
+    from maxloop.sim.loop.trace import write_atomic
+    write_atomic(out_dir / "run.json", to_json(meta))
+
+
+def write_run_extras(args: argparse.Namespace, out_dir: Path, result, summary: dict, params,
+                     choice, status: Console) -> list[Path]:
+    """Beside write_run's files: params.toml (written at the start), and (unless --no-plots)
+    walk.gif and report.html (docs/provenance.md, docs/report.md)."""
+    from maxloop.host.provenance import PARAMS_COPY
+    written = [out_dir / PARAMS_COPY]
     if not args.no_plots:
         from maxloop.host.animate import write_walk_gif
         from maxloop.host.report_html import write_report
-        written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth.npz", params))
+        written.append(write_walk_gif(out_dir / "walk.gif", out_dir / "truth", params))
         written.append(write_report(out_dir, params))
     return written
 
@@ -413,10 +440,10 @@ class CtrlC:
 
 def keep_interrupted(cosim: "Cosim", out_dir: Path, console: Console) -> None:
     """Ctrl-C mid-walk: keep what was recorded (the trace up to now, the telemetry bytes)."""
-    cosim.truth.flush()
-    (out_dir / "telemetry.bin").write_bytes(bytes(cosim.uart))
-    console.print(f"interrupted at {cosim.robot.t_s:.1f} s simulated: kept {out_dir}/telemetry.bin "
-                  f"and the truth trace in {out_dir}/truth.parts/ (`maxloop replay {out_dir}` reads it)")
+    cosim.truth.flush()                 # the last rows and UART bytes, streamed
+    console.print(f"interrupted at {cosim.robot.t_s:.1f} s simulated: kept {out_dir}/telemetry.bin, "
+                  f"run.json and the truth trace in {out_dir}/truth/ (`maxloop replay {out_dir}` "
+                  "reads it)")
 
 
 def fault_table(report: list[dict], summary: dict) -> tuple[str, list, list, int, str]:
@@ -506,6 +533,7 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> dict:
     writes compare.json."""
     from rich.table import Table
     from maxloop.host.targets import compare
+    from maxloop.sim.loop.trace import write_atomic
 
     (host, host_sum), (pic, pic_sum) = runs["host"], runs["pic"]
     cmp = compare(host, pic, host_sum, pic_sum)
@@ -542,6 +570,6 @@ def report_both(runs: dict, out_dir: Path, console: Console) -> dict:
         f.add_row(name, str(row["frames_differing"]), str(row["largest_difference"]))
     console.print(f)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "compare.json").write_text(json.dumps(cmp, indent=2) + "\n")
+    write_atomic(out_dir / "compare.json", json.dumps(cmp, indent=2) + "\n")
     console.print(f"wrote {out_dir}/compare.json, {out_dir}/host/, {out_dir}/pic/")
     return cmp
