@@ -1,9 +1,11 @@
 """The stored golden walks: every kind of walk (the seven kinds of tests/test_loop_native.py,
 the gas and dissipation accounts, each fault kind) walked by the engine, and `make sim`'s
-telemetry.bin and truth.npz, give the fingerprints
+telemetry.bin and truth trace, give the fingerprints
 recorded in tests/golden/walk_hashes.txt (`tools/walk_hashes.py`: the SHA-256 of every truth
 column and of the UART stream; the faults' report). They were recorded before the engine took
-over the walks (issue 22) and have stayed the same bits since.
+over the walks (issue 22) and have stayed the same bits since; `make sim`'s truth trace is
+fingerprinted by its columns since it became a directory of column files (its truth.npz's
+bytes were the same up to then).
 
 The fingerprints are of IEEE doubles from this machine's libm and compiler: a change that
 moves them is a change of behaviour (or of the platform), to be looked at, never re-recorded

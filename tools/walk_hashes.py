@@ -8,7 +8,8 @@ are the seven kinds tests/test_loop_native.py walks both ways (the spread on and
 standing launch, a step target, a fall, a rough floor, observers of the UART and heel strikes),
 a gas-metered walk, a walk with each kind of fault (sim/loop/faults.py) and a `--dissipation`
 walk. `--sim` also runs `maxloop sim` (the `make sim` walk, into a temporary directory) and
-prints the SHA-256 of its telemetry.bin and truth.npz. Run it before and after a change and
+prints the SHA-256 of its telemetry.bin and of its truth trace's columns (as `load_truth`
+reads them, whatever the trace's file format). Run it before and after a change and
 compare the outputs with `diff`.
 """
 from __future__ import annotations
@@ -27,6 +28,7 @@ from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.cosim import Cosim
 from maxloop.sim.loop.faults import FAULT_KINDS, parse_fault
 from maxloop.sim.loop.spread import SOURCES
+from maxloop.sim.loop.trace import load_truth
 from maxloop.sim.plant.energy import GasObserver
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.params import load_params
@@ -106,8 +108,9 @@ def main(argv: list[str] | None = None) -> int:
             out = Path(tmp) / "run"
             subprocess.run([str(Path(sys.executable).parent / "maxloop"), "sim", "--out", str(out)],
                            check=True, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            for name in ("telemetry.bin", "truth.npz"):
-                print(f"make sim {name:19s} {hashlib.sha256((out / name).read_bytes()).hexdigest()}")
+            print(f"make sim {'telemetry.bin':19s} {hashlib.sha256((out / 'telemetry.bin').read_bytes()).hexdigest()}")
+            # the truth trace's columns as load_truth reads them (whatever its file format)
+            print(f"make sim {'truth columns':19s} {digest_truth(dict(load_truth(out)))}")
     return 0
 
 
