@@ -1,4 +1,4 @@
-"""walk.gif: an animation of the five-link figure from a run's truth.npz.
+"""walk.gif: an animation of the five-link figure from a run's truth trace (truth/).
 
 Each frame draws the robot as it was (docs/report.md): the upper body (black), the outer leg
 (green) and the inner leg (red) with thigh, shank and arc foot, the knee as a dot that is
@@ -13,6 +13,7 @@ Written with matplotlib's Pillow writer (Pillow comes with matplotlib).
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Mapping
 
@@ -23,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
-from maxloop.core.errors import UserError  # noqa: E402
+from maxloop.core.errors import UserError, os_error  # noqa: E402
 from maxloop.sim.loop.plots import LEG_COLOURS, leg_points  # noqa: E402
 from maxloop.sim.loop.trace import load_truth  # noqa: E402
 from maxloop.sim.plant.params import MaxParams  # noqa: E402
@@ -57,7 +58,7 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
         raise UserError(f"animation of {seconds:g} s at {fps} fps", "give a positive duration and fps")
     tr = load_truth(truth_path)
     if len(tr.get("t_s", ())) < 2:
-        raise UserError(f"{truth_path} has no trace to animate", "give the truth.npz of a sim run")
+        raise UserError(f"{truth_path} has no trace to animate", "give the truth/ of a sim run")
     t = tr["t_s"]
     rows = frame_rows(t, seconds, fps)
     strikes = {leg: t[heel_strike_rows(tr, leg)] for leg in SWITCH_BITS}
@@ -127,10 +128,13 @@ def write_walk_gif(path: Path, truth_path: Path, params: MaxParams,
         return []
 
     anim = FuncAnimation(fig, draw, frames=list(rows), blit=False)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")     # never half a GIF under its name
     try:
-        anim.save(str(path), writer=PillowWriter(fps=fps))
+        anim.save(str(tmp), writer=PillowWriter(fps=fps))
+        os.replace(tmp, path)
     except OSError as err:
-        raise UserError(f"cannot write {path}: {err}", "give a writable directory") from None
+        raise os_error(err, f"cannot write {path}", "give a writable directory") from None
     finally:
+        tmp.unlink(missing_ok=True)
         plt.close(fig)
     return path

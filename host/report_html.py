@@ -6,7 +6,7 @@ against the study's with each tolerance's verdict (ok / MISS, as the terminal pr
 figure with a reference and no tolerance shows how far it is from the study's), the
 calibration note (the figures fitted, not the study's), the faults (fall, scuffs, stop,
 firmware fault, encoder errors) and the table of injected faults, a timeline of the valves,
-foot switches and firmware state over the last steps (an inline SVG from truth.npz), the
+foot switches and firmware state over the last steps (an inline SVG from the truth trace, truth/), the
 animation (walk.gif), the plots (traces.png, stick.png), and the provenance of run.json. A small script marks on <body> how many images decoded
 (`data-images-loaded` of `data-images-total`) and any script error (`data-errors`), so a
 headless browser can check the page (tests/test_report_html.py).
@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
+from maxloop.sim.loop.trace import write_atomic
 from maxloop.sim.loop.report import GAIT_ROWS, lookup, reference_of
 from maxloop.sim.plant.params import MaxParams
 
@@ -140,14 +141,14 @@ def _intervals(on, t) -> list[tuple[float, float]]:
 
 def _timeline(out_dir: Path) -> str:
     """An inline SVG: the valves, the foot switches (the inputs the firmware got) and the
-    firmware state over the last TIMELINE_S seconds of truth.npz."""
+    firmware state over the last TIMELINE_S seconds of the truth trace."""
     import numpy as np
     from maxloop.firmware.firmware import State
-    from maxloop.sim.loop.trace import load_truth
+    from maxloop.sim.loop.trace import find_truth, load_truth
 
-    path = out_dir / "truth.npz"
-    if not path.is_file():
-        return "<p id='timeline'>no truth.npz</p>"
+    path = find_truth(out_dir)
+    if path is None:
+        return "<p id='timeline'>no truth trace</p>"
     tr = load_truth(path)
     t_all = np.asarray(tr["t_s"])
     if len(t_all) < 2:
@@ -251,5 +252,5 @@ def render_report(out_dir: Path, params: MaxParams) -> str:
 
 def write_report(out_dir: Path, params: MaxParams) -> Path:
     path = out_dir / "report.html"
-    path.write_text(render_report(out_dir, params))
+    write_atomic(path, render_report(out_dir, params))
     return path

@@ -6,7 +6,9 @@ same initial state:
 - closed loop: `Cosim.run` (plant with its force elements, sensors, firmware, valves, truth
   recording and the online step tracker) at the configured physics step, in the native loop
   (sim/loop/native.py, the default), and the same walk in the Python loop (`native=False`);
-  with gas accounting (as `make sim`, natively: the gas account has its C twin);
+  with gas accounting (as `make sim`, natively: the gas account has its C twin); with faults
+  (BENCH_FAULTS, natively: sim/native/faults.c) and with the dissipation account
+  (`--dissipation`, natively: sim/native/dissipation.c); target for those two: 150x real time;
 - plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements (without its chains and muscles the robot collapses
@@ -15,11 +17,13 @@ same initial state:
   feet's contact impulses included) takes in a walking native closed loop, timed in C around
   each call, i.e. pymunk with the same bodies *and* the same motion; and `Space.step` timed
   the same way inside the Python loop (there the post-solve callbacks are Python's);
-- the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md), each run in a
-  process of its own (shown as not built without `make firmware pil`), and what its coupling
-  costs per 1 ms step: the ctypes call (timed on a call that does nearly nothing) plus the
-  shim's work outside gpsim's run (timed inside the shim), against the whole step (wall
-  clock). Targets: at least 5x real time, coupling at most 5 % of the step.
+- the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md; in the engine, the
+  shim's functions behind its firmware pointers), each run in a process of its own (shown as
+  not built without `make firmware pil`), gpsim's own run alone (timed inside the shim: the
+  ceiling), and what its coupling costs per 1 ms step: the shim's work outside gpsim's run
+  (and the ctypes call, timed on a call that does nearly nothing, when the Python loop walks),
+  against the whole step (wall clock). Targets: at least 12x real time, coupling at most 5 %
+  of the step.
 
 - cost against walk length: `maxloop sim`'s own path (gas accounting, the truth streamed to
   the run directory, the run written) for walks of 30 s to a canister's worth, each in a
@@ -40,6 +44,7 @@ from rich.console import Console
 from rich.table import Table
 
 from maxloop.sim.loop.cosim import Cosim
+from maxloop.sim.loop.faults import parse_fault
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.loop.launch import initial_state
 from maxloop.sim.loop.config import load_loop_config
@@ -52,7 +57,11 @@ RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 # most 1.5x pymunk's own step inside the walk (the native loop's; the Python loop is printed too).
 LEAN_REAL_TIME_TARGET = 90.0
 LEAN_RATIO_TARGET = 1.5
-PIC_TARGET = 5.0          # the PIC image in gpsim at least 5x real time (issue 11)
+PIC_TARGET = 12.0         # the PIC image in gpsim at least 12x real time, in the engine (issue 22)
+# every walk in the engine (issue 22): a fault walk and a --dissipation walk at least 150x
+ENGINE_WALK_TARGET = 150.0
+# the bench's fault walk: a biased gyro and a corrupting link from 2 s on (it keeps walking)
+BENCH_FAULTS = ("gyro-bias:rad_s=0.2,at=2", "uart-corrupt:p=0.001,at=2")
 COUPLING_TARGET = 0.05    # and the coupling under 5 % of its step
 
 
@@ -71,8 +80,10 @@ def bench_pic(sim_s: float) -> dict | None:
 
 
 def bench_pic_coupling(sim_s: float) -> dict:
-    """One closed-loop walk on the PIC image: its speed and what the coupling costs per 1 ms
-    step (the ctypes call and the shim's work outside gpsim's run) against the whole step."""
+    """One closed-loop walk on the PIC image (in the engine: the shim's functions behind its
+    firmware pointers): its speed, gpsim's own run alone (the ceiling), and what the coupling
+    costs per 1 ms step (the shim's work outside gpsim's run, and the ctypes call when the
+    Python loop walks) against the whole step."""
     from maxloop.firmware.pic import PicFirmware
     params, loop = load_params(), load_loop_config()
     fw = PicFirmware()
@@ -81,29 +92,36 @@ def bench_pic_coupling(sim_s: float) -> dict:
     result = cosim.run(max_time_s=sim_s)
     calls, in_call_s, in_run_s = fw.clock_read()
     fw.clock(False)
-    ctypes_s = fw.call_overhead_s()
+    ctypes_s = fw.call_overhead_s() if result.loop == "python" else 0.0
     step_s = result.wall_s / calls
     coupling_s = (in_call_s - in_run_s) / calls + ctypes_s
     return {"x_cpu": result.speed_x_real_time_cpu, "x_wall": result.speed_x_real_time,
+            "loop": result.loop, "gpsim_x": calls * params.physics.step_s / in_run_s,
             "steps": len(result.gait.steps), "step_us": step_s * 1e6,
             "gpsim_us": in_run_s / calls * 1e6, "coupling_us": coupling_s * 1e6,
             "coupling_fraction": coupling_s / step_s}
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
-                      target: str = "host", native: bool | None = None) -> tuple[float, float, int]:
+                      target: str = "host", native: bool | None = None, faults: tuple[str, ...] = (),
+                      dissipation: bool = False) -> tuple[float, float, int]:
     """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop, on the
-    host library or (target "pic") on the PIC image in gpsim."""
+    host library or (target "pic") on the PIC image in gpsim; with the gas account, `faults`
+    (sim/loop/faults.py specs) or the dissipation account (`maxloop sim --dissipation`)."""
     params, loop = load_params(), load_loop_config()
-    observers = []
+    observers: list = []
     if gas:
         from maxloop.sim.plant.energy import GasObserver
         observers.append(GasObserver(None))
+    if dissipation:
+        from maxloop.sim.studies.dissipation import DissipationObserver
+        observers.append(DissipationObserver())
     firmware = None
     if target == "pic":
         from maxloop.firmware.pic import PicFirmware
         firmware = PicFirmware()
-    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native)
+    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native,
+                  faults=tuple(parse_fault(f) for f in faults))
     result = cosim.run(max_time_s=sim_s)
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
@@ -165,6 +183,7 @@ def bench_plant(sim_s: float, bare: bool) -> float:
 # walk lengths for the cost-against-length table: 30 s, 5 min, and a full canister (~34 min)
 LENGTHS_S = (30.0, 300.0, 2100.0)
 MEMORY_TARGET_MB = 200.0
+WRITE_TARGET_S = 1.0        # the run's last write at any length (issue: the trace streams)
 
 _LENGTH_PROBE = """
 import json, resource, sys, tempfile, time
@@ -208,14 +227,16 @@ def bench_length(sim_s: float) -> dict:
 def length_table(lengths: tuple[float, ...]) -> Table:
     table = Table(title="cost against walk length (maxloop sim's path: gas accounting, truth "
                         "streamed to disk, run written; one fresh process each)")
-    for col in ("walk", "x real time (CPU)", "peak memory", "writing the run", "walked to the end"):
+    for col in ("walk", "x real time (CPU)", "peak memory",
+                f"writing the run (target <= {WRITE_TARGET_S:g} s)", "walked to the end"):
         table.add_column(col, justify="right")
     for sim_s in lengths:
         r = bench_length(sim_s)
         mem = f"{r['rss_mb']:.0f} MB"
         table.add_row(f"{sim_s:g} s", f"{r['x_cpu']:.1f}",
                       mem if r["rss_mb"] <= MEMORY_TARGET_MB else f"[red]{mem}[/red]",
-                      f"{r['write_s']:.2f} s", "no (fell)" if r["fell"] else "yes")
+                      f"{r['write_s']:.2f} s" if r["write_s"] <= WRITE_TARGET_S
+                      else f"[red]{r['write_s']:.2f} s[/red]", "no (fell)" if r["fell"] else "yes")
     return table
 
 
@@ -237,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     pic_x = pic_wall_x = None
     pic_best: dict = {}
     loop_x = loop_wall_x = python_x = gas_x = plant_x = bare_x = inloop_x = inloop_py_x = 0.0
+    fault_x = dissipation_x = 0.0
     ratio_in_walk = ratio_in_walk_py = float("inf")
     steps = 0
     with console.status("benchmarking (one core)...") as status:
@@ -246,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
             loop_x, loop_wall_x = max(loop_x, x), max(loop_wall_x, x_wall)
             python_x = max(python_x, bench_closed_loop(args.sim_s, native=False)[0])
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
+            fault_x = max(fault_x, bench_closed_loop(args.sim_s, faults=BENCH_FAULTS)[0])
+            dissipation_x = max(dissipation_x, bench_closed_loop(args.sim_s, dissipation=True)[0])
             plant_x = max(plant_x, bench_plant(args.sim_s, bare=False))
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
             x, walk_ratio = bench_pymunk_in_loop(args.sim_s)
@@ -269,11 +293,17 @@ def main(argv: list[str] | None = None) -> int:
              f">= {REAL_TIME_TARGET:g}; lean >= {LEAN_REAL_TIME_TARGET:g}"),
             ("  the same walk in the Python loop", python_x, ""),
             ("  the same + gas accounting (as make sim)", gas_x, ""),
+            ("  the same with faults (" + ", ".join(BENCH_FAULTS) + ")", fault_x,
+             f">= {ENGINE_WALK_TARGET:g}"),
+            ("  the same with the dissipation account (--dissipation)", dissipation_x,
+             f">= {ENGINE_WALK_TARGET:g}"),
             ("plant only (force elements + pymunk, Python)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
             ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),
             ("  Space.step inside the Python loop (Python post-solve)", inloop_py_x, ""),
-            ("closed loop on the PIC image in gpsim (--target pic)", pic_x, f">= {PIC_TARGET:g}")):
+            ("closed loop on the PIC image in gpsim (--target pic), "
+             + (pic_best.get("loop", "") or "not walked"), pic_x, f">= {PIC_TARGET:g}"),
+            ("  gpsim's own run alone (the ceiling; wall clock)", pic_best.get("gpsim_x") if pic_x else None, "")):
         if x is None:
             table.add_row(name, "not built", "", "make firmware pil")
             continue
@@ -297,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         ok_c = pic_best["coupling_fraction"] <= COUPLING_TARGET
         console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time; "
                       f"per 1 ms step {pic_best['step_us']:.0f} us, gpsim's run {pic_best['gpsim_us']:.0f} us, "
-                      f"the coupling (ctypes call + the shim outside gpsim) {pic_best['coupling_us']:.1f} us = "
+                      f"the coupling (the shim outside gpsim; + the ctypes call in the Python loop) {pic_best['coupling_us']:.1f} us = "
                       + ("[green]" if ok_c else "[red]")
                       + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
                       f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))

@@ -21,9 +21,10 @@ import maxloop.sim.loop.native_lib as native_lib
 from maxloop.core.errors import UserError
 from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.cosim import Cosim
-from maxloop.sim.loop.faults import parse_fault
+from maxloop.sim.loop.faults import FAULT_KINDS, parse_fault
 from maxloop.sim.loop.spread import SOURCES
 from maxloop.sim.loop.trace import TRUTH_COLUMNS
+from maxloop.sim.plant.dissipation import DissipationObserver
 from maxloop.sim.plant.energy import GasObserver
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.gas import gas_params_of
@@ -140,19 +141,121 @@ def test_a_walk_goes_on_across_runs_and_loops():
     _same(reference, two(False, True))
 
 
-def test_runs_the_native_loop_cannot_walk_stay_in_python():
-    faulty = Cosim(PARAMS, LOOP, seed=0, faults=(parse_fault("gyro-bias:at=0.5"),))
-    assert faulty.run(max_time_s=1.0).loop == "python"
-    class EveryStep:
+# one fault of each kind, at 1 s, with the names its keys need (sim/loop/faults.py)
+_FAULT_NAMES = {"foot": "foot=outer", "encoder": "encoder=hip", "valve": "valve=front"}
+_ONE_OF_EACH = [f"{kind}:" + "".join(_FAULT_NAMES[k] + "," for k in keys if k in _FAULT_NAMES) + "at=1"
+                for kind, keys in FAULT_KINDS.items()]
+
+
+@pytest.mark.parametrize("specs", [(spec,) for spec in _ONE_OF_EACH] + [
+    ("switch-bounce:foot=inner,ms=80,at=0.5", "switch-stuck-closed:foot=inner,at=3"),  # one switch, two
+    ("push:j=-2,at=1.5", "brownout:at=2.5", "supply-drift:mpa_per_s=-0.05,at=0.5"),
+    ("switch-bounce:foot=outer,at=0.5", "encoder-noise:encoder=hip,p=0.05,at=0.5",   # a stream each
+     "uart-corrupt:p=0.01,at=1", "encoder-noise:encoder=inner_knee,at=2")])
+def test_a_faulty_walk_walks_in_the_engine_to_the_bit(specs):
+    """Every fault kind inside the engine (sim/native/faults.c; the UART's on the byte stream):
+    the Python loop's walk, and its report (when the firmware noticed, and how it ended)."""
+    faults = tuple(parse_fault(x) for x in specs)
+    kw = dict(seed=0, faults=faults, runs=((4.0, None),))
+    python, fast = _walk(False, **kw), _walk(True, **kw)
+    assert fast[1][0].loop == "native" and python[1][0].loop == "python"
+    _same(python, fast)
+    assert fast[0].faults.report() == python[0].faults.report()
+    assert [f.on for f in fast[0].faults.items] == [True] * len(faults)
+
+
+def test_a_faulty_walk_goes_on_across_runs_and_loops():
+    """The faults' state (started, noticed, frozen levels, draws) is carried across runs."""
+    def two(first_native: bool, second_native: bool):
+        faults = (parse_fault("encoder-noise:encoder=inner_knee,p=0.2,at=0.8"),
+                  parse_fault("gyro-stuck:at=1.5"), parse_fault("valve-stuck-shut:valve=back,at=2.5"))
+        cosim = Cosim(PARAMS, LOOP, seed=12, faults=faults, native=first_native)
+        a = cosim.run(max_time_s=2.0)
+        cosim.native = second_native
+        b = cosim.run(max_time_s=2.0)
+        return cosim, [a, b], None
+
+    reference = two(False, False)
+    for first, second in ((True, True), (True, False), (False, True)):
+        other = two(first, second)
+        _same(reference, other)
+        assert other[0].faults.report() == reference[0].faults.report()
+
+
+def test_the_dissipation_account_walks_in_the_engine_to_the_bit():
+    """sim/native/dissipation.c against DissipationObserver.on_step: the totals, the per-step
+    figures of the summary (booked at the heel strikes), and the account carried across two
+    runs in either loop; with the gas account beside it, as `maxloop sim --dissipation` walks."""
+    def two(first_native: bool, second_native: bool):
+        account = DissipationObserver()
+        cosim = Cosim(PARAMS, LOOP, seed=15, native=first_native, observers=[account, GasObserver(None)])
+        a = cosim.run(max_time_s=3.0)
+        cosim.native = second_native
+        b = cosim.run(max_time_s=5.0)
+        return cosim, [a, b], None
+
+    reference = two(False, False)
+    assert [r.loop for r in two(True, True)[1]] == ["native", "native"]
+    for first, second in ((True, True), (True, False), (False, True)):
+        other = two(first, second)
+        _same(reference, other)
+        mine, theirs = other[0].observers[0], reference[0].observers[0]
+        assert mine.totals == theirs.totals and mine.last_events == theirs.last_events
+        assert mine.summary(other[1][1]) == theirs.summary(reference[1][1])
+    assert reference[0].observers[0].summary(reference[1][1])["dissipation"]["steps"] > 3
+
+
+class _EveryStep:
+    """An observer of every step the engine does not walk: called back after each step."""
+
+    def __init__(self) -> None:
+        self.seen: list[tuple] = []
+
+    def on_step(self, cosim) -> None:
+        r = cosim.robot
+        self.seen.append((r.t_s, r.state, r.foot_forces_n, r.pneumatics.p_front_mpa, r.outer_latched,
+                          tuple(cosim.sensors.counts), cosim.valves.applied))
+
+
+def test_an_observer_of_every_step_is_called_back_with_the_state_of_the_step():
+    """The engine's callback slot: a Python `on_step` sees after each step what it sees in the
+    Python loop (the plant, the sensors, the valves), and a subclass of
+    an engine part that overrides `on_step` is called back too, beside the part itself."""
+    class Metered(GasObserver):
         def on_step(self, cosim):
-            pass
-    watched = Cosim(PARAMS, LOOP, seed=0, observers=[EveryStep()])
-    assert watched.run(max_time_s=1.0).loop == "python"
+            super().on_step(cosim)
+
+    def walk(native: bool):
+        observers = [_EveryStep(), GasObserver(None), Metered(None)]
+        cosim = Cosim(PARAMS, LOOP, seed=16, native=native, observers=observers)
+        result = cosim.run(max_time_s=3.0)
+        return cosim, [result], None
+
+    python, fast = walk(False), walk(True)
+    assert fast[1][0].loop == "native"
+    _same(python, fast)
+    a, b = python[0].observers, fast[0].observers
+    assert a[0].seen == b[0].seen and len(b[0].seen) == 3000
+    assert a[2].summary(python[1][0]) == b[2].summary(fast[1][0]) == b[1].summary(fast[1][0])
+
+
+class _OtherFirmware:
+    """A firmware the engine has no entry points for (the interface, not the class)."""
+
+    def __init__(self) -> None:
+        from maxloop.firmware.firmware import Firmware
+        self._fw = Firmware()
+
+    def __getattr__(self, name):
+        return getattr(self._fw, name)
+
+
+def test_runs_the_native_loop_cannot_walk_stay_in_python():
+    assert Cosim(PARAMS, LOOP, seed=0, firmware=_OtherFirmware()).run(max_time_s=1.0).loop == "python"
     plain = Cosim(PARAMS, LOOP, seed=0)
     assert plain.run(max_time_s=1.0).loop == "native"
     with pytest.raises(UserError, match="native"):
-        Cosim(PARAMS, LOOP, seed=0, native=True,
-              faults=(parse_fault("gyro-bias:at=0.5"),)).run(max_time_s=0.1)
+        Cosim(PARAMS, LOOP, seed=0, native=True, firmware=_OtherFirmware()).run(max_time_s=0.1)
 
 
 def test_the_random_blocks_are_the_single_draws():
@@ -182,15 +285,16 @@ def test_the_loaded_library_is_the_one_asked_for():
 
 
 def test_the_native_walks_pass_on_the_sanitized_build():
-    """Every walk of this file again, the native loop built with ASan and UBSan: no report,
-    the same bits."""
+    """Every walk of this file again, the parts' tests and the golden walks (every kind, and
+    `make sim`'s), the engine built with ASan and UBSan: no report, the same bits."""
     env = dict(os.environ, LD_PRELOAD=sanitizer_runtime(), MAXLOOP_NATIVE_SANITIZED="1",
                ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=86",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=87", PYTHONMALLOC="malloc")
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "tests/test_loop_native.py", "-q", "-p", "no:xdist",
+        [sys.executable, "-m", "pytest", "tests/test_loop_native.py", "tests/test_native_parts.py",
+         "tests/test_golden_walks.py", "-q", "-p", "no:xdist",
          "-p", "no:cacheprovider", "-k", "not sanitized_build"],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=1800)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 0, output[-3000:]
     assert " passed" in proc.stdout and "failed" not in proc.stdout

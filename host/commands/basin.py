@@ -19,7 +19,7 @@ from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from maxloop.host.study_options import (add_require_option, add_walk_options, check_require_names,
                                         study_gate, walk_options)
@@ -136,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
         check_available()               # the image and the shim, before any walk
         settings["target"] = args.target
     out_dir = resumable_dir(args.out, "basin", settings)
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     make_out_dir(out_dir)
     store = ResultStore(out_dir / STORE_NAME, {**settings, "fixed_point": fixed.as_dict()})
     resumed = len(store.results)
@@ -204,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
                                "body_rate_rad_s": params.end_state_sim.body_rate_rad_s},
                     prototype=_prototype(doc), measured=measured))
     except OSError as err:
-        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+        raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     doc = json.loads((out_dir / "basin.json").read_text())
     gate = basin_gate(result, fixed, uniform, requirements)

@@ -19,7 +19,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from maxloop.core.errors import UserError
+from maxloop.core.errors import UserError, os_error
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
 from maxloop.host.study_options import (add_require_option, add_walk_options, check_require_names,
                                         spread_off, study_gate, walk_options)
@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         check_available()               # the image and the shim, before any walk
         settings["target"] = args.target
     out_dir = resumable_dir(args.out, "survival", settings)
+    args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
     make_out_dir(out_dir)
     cycle_doc = {"fixed_point": fixed.as_dict(), "first_strike_x_m": cycle.first_strike_x_m,
                  "step_length_m": cycle.step_length_m, "step_s": cycle.step_s}
@@ -182,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
             from maxloop.sim.studies.basin_plots import plot_survival
             written.append(plot_survival(out_dir / "survival.png", found))
     except OSError as err:
-        raise UserError(f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+        raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     doc = json.loads((out_dir / "survival.json").read_text())
     figures = {c["kind"]: {"largest_survived": c["largest_survived_at_every_phase"],

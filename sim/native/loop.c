@@ -3,7 +3,6 @@
  * back, latches), sensors, the firmware's fast ticks, valves, the truth row, the UART, the
  * watch. `ml_loop_run` repeats it until the caller has something to do. */
 #define _POSIX_C_SOURCE 199309L   /* clock_gettime */
-#include <stddef.h>
 #include <time.h>
 
 #include "native.h"
@@ -30,7 +29,7 @@ void ml_loop_post_solve(void *arbiter, void *space, void *sink)
 }
 
 /* Robot.sync: every body's angle, rate and (hip, knees) position */
-static void read_bodies(ml_loop *m)
+void ml_loop_read_bodies(ml_loop *m)
 {
     const ml_chipmunk *cp = &m->cp;
     void *const *b = m->bodies;
@@ -99,7 +98,7 @@ static void plant_step(ml_loop *m)
     m->t_s += m->dt_s;
     m->forces_n[0] = m->impulse[0] / m->dt_s;
     m->forces_n[1] = m->impulse[1] / m->dt_s;
-    read_bodies(m);
+    ml_loop_read_bodies(m);
     latch(m, &m->outer_latched, m->pn.outer_cylinder_on, st[OUTER_THIGH_A] - st[OUTER_SHANK_A],
           m->knees[0]);
     latch(m, &m->inner_latched, m->pn.inner_cylinder_on, st[INNER_THIGH_A] - st[INNER_SHANK_A],
@@ -187,7 +186,8 @@ static int short_of(const ml_draws *d)
 static int needs_refill(const ml_loop *m)
 {
     if (short_of(&m->gyro.noise) || short_of(&m->switches[0].levels)
-        || short_of(&m->switches[1].levels) || short_of(&m->valves.delays)) {
+        || short_of(&m->switches[1].levels) || short_of(&m->valves.delays)
+        || short_of(&m->faults.levels) || short_of(&m->faults.noise)) {
         return 1;
     }
     return m->pn.event_cap - m->pn.events < ML_EVENTS_PER_STEP || m->n_rows >= m->row_cap
@@ -201,7 +201,13 @@ static uint32_t step(ml_loop *m)
     uint32_t why = 0;
     m->k++;
     plant_step(m);                                           /* plant: force elements + pymunk */
+    if (m->faults.n) {
+        ml_faults_tick(m);                                   /* faults due now act */
+    }
     read_sensors(m, pins);                                   /* sensors -> firmware inputs */
+    if (m->faults.n) {                                       /* as the faults leave them */
+        ml_faults_inputs(&m->faults, m->t_s, &m->inputs, pins, m->enc.ticks, &m->adc);
+    }
     m->status = m->fw_step_pins(pins, (uint32_t)m->enc.ticks, (uint32_t)m->inputs,
                                 (uint32_t)m->adc);           /* firmware: the step's fast ticks */
     if (ml_valves_apply(&m->valves, &m->pn, m->status, m->k, m->t_s) < 0) {
@@ -210,6 +216,9 @@ static uint32_t step(ml_loop *m)
     record(m);                                               /* the truth row */
     if (m->gas.on) {
         account_gas(m);                                      /* the gas account (an observer) */
+    }
+    if (m->dissipation.on) {
+        ml_dissipation_after_step(m);                        /* the dissipation account (one too) */
     }
     if (m->k % m->uart_steps == 0) {
         uint32_t n = m->fw_read_uart(m->uart + m->uart_len, (uint32_t)(m->uart_cap - m->uart_len));
@@ -234,6 +243,9 @@ uint32_t ml_loop_run(ml_loop *m)
         if (needs_refill(m)) {
             return ML_REFILL;
         }
+        if (m->faults.n && ml_faults_caller_due(m)) {
+            return ML_INSTANT;
+        }
         uint32_t why = step(m);
         if (why) {
             return why | (m->k >= m->k_limit ? ML_LIMIT : 0u);
@@ -245,24 +257,4 @@ uint32_t ml_loop_run(ml_loop *m)
 uint64_t ml_loop_size(void)
 {
     return sizeof(ml_loop);
-}
-
-/* the offset of every top-level field, in declaration order: sim/loop/native_lib.py checks
- * its ctypes mirror against them */
-#define ML_LOOP_FIELDS(X) X(cp) X(space) X(bodies) X(knees) X(t_s) X(dt_s) X(state) X(forces_n) \
-    X(impulse) X(max_flexion_rad) X(latch_catch_rad) X(muscle_torque_nm) X(chain_torque_nm)   \
-    X(sinks) X(outer_latched) X(inner_latched) X(muscle) X(chain) X(pn) X(switches) X(enc)     \
-    X(gyro) X(start_steps) X(valves) X(gas) X(fw_step_pins) X(fw_read_uart) X(status) X(inputs)       \
-    X(adc) X(uart) X(uart_len) X(uart_cap) X(uart_steps) X(uart_each_read) X(rows) X(n_rows)   \
-    X(row_cap) X(contact_force_n) X(floor_top_m) X(fall_hip_height_m) X(last_event_s)          \
-    X(stall_timeout_s) X(in_contact) X(fall_armed) X(stall_armed) X(every_step) X(k) X(k_limit)    \
-    X(time_space_step) X(space_step_s)
-
-uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap)
-{
-    uint64_t n = 0;
-#define ML_OFFSET(name) if (n < cap) { out[n] = offsetof(ml_loop, name); } n++;
-    ML_LOOP_FIELDS(ML_OFFSET)
-#undef ML_OFFSET
-    return n;
 }

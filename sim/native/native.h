@@ -11,8 +11,10 @@
  *
  * Python owns the state between runs: sim/loop/native.py loads it into this struct before a
  * run and stores it back after, so the Python objects (Robot, Pneumatics, the sensors,
- * Valves, the gas account) read as if the Python loop had walked. The struct is mirrored by ctypes Structures
- * in sim/loop/native_lib.py, checked against `ml_loop_size` and `ml_loop_offsets` at load.
+ * Valves, the gas account) read as if the Python loop had walked. This header is the one
+ * declaration of the struct: sim/loop/native_lib.py hands it to cffi, which reads the
+ * layout from it (so keep it plain C declarations and `#define ML_NAME NUMBER` constants),
+ * and checks `ml_loop_size` against it at load.
  */
 #ifndef MAXLOOP_NATIVE_H
 #define MAXLOOP_NATIVE_H
@@ -24,12 +26,14 @@
 #define ML_MAX_TICKS 64        /* firmware fast ticks per physics step */
 #define ML_MAX_PENDING 128     /* valve edges in flight through the solenoids' jitter */
 #define ML_EVENTS_PER_STEP 6   /* pneumatics events one step can add (4 edges, 2 strokes) */
+#define ML_MAX_FAULTS 16       /* faults injected into one walk */
 
 /* why ml_loop_run returned (bits; several at once) */
 #define ML_LIMIT 0x01u         /* k reached k_limit */
 #define ML_WATCH 0x02u         /* the gait tracker has something to look at in the last row */
 #define ML_UART 0x04u          /* UART bytes arrived and the caller wants each read */
 #define ML_REFILL 0x08u        /* a random block, the event, row or UART buffer needs the caller */
+#define ML_INSTANT 0x10u       /* a fault the caller starts is due in the next step (before it) */
 #define ML_ERROR 0x80u         /* more valve edges in flight than ML_MAX_PENDING */
 
 typedef struct { double x, y; } ml_vect;
@@ -44,6 +48,10 @@ typedef struct {
     void (*rotary_limit_set_min)(void *joint, double min);
     ml_vect (*arbiter_total_impulse)(const void *arbiter);
     ml_vect (*arbiter_normal)(const void *arbiter);
+    void (*body_apply_impulse_at_world_point)(void *body, ml_vect impulse, ml_vect point);
+    ml_vect (*body_local_to_world)(const void *body, ml_vect v);
+    ml_vect (*body_center_of_gravity)(const void *body);
+    ml_vect (*body_velocity)(const void *body);
 } ml_chipmunk;
 
 /* A block of random numbers drawn in Python from the stream that owns them (sim/plant/blocks.py
@@ -116,6 +124,50 @@ typedef struct {                  /* sim/plant/gas.py Supply, GasSystem; energy.
     double *rows;                 /* per truth row: drawn kg, exergy J, muscle work J, delivered Pa */
 } ml_gas;
 
+/* the fault kinds, in the order of sim/loop/faults.py FAULT_KINDS (which checks it) */
+enum ml_fault_kind {
+    ML_F_SWITCH_STUCK_OPEN, ML_F_SWITCH_STUCK_CLOSED, ML_F_SWITCH_CHATTER, ML_F_SWITCH_BOUNCE,
+    ML_F_ENCODER_DEAD, ML_F_ENCODER_NOISE, ML_F_GYRO_STUCK, ML_F_GYRO_BIAS, ML_F_GYRO_SATURATE,
+    ML_F_VALVE_STUCK_OPEN, ML_F_VALVE_STUCK_SHUT, ML_F_CHAIN_WEAR, ML_F_SUPPLY_DRIFT,
+    ML_F_CANISTER_EMPTY, ML_F_UART_CORRUPT, ML_F_UART_CUT, ML_F_BROWNOUT, ML_F_PUSH
+};
+
+typedef struct {                  /* one fault (sim/loop/faults.py _Injected) */
+    int64_t kind, which;          /* which: the foot (0 outer, 1 inner), encoder index or valve bit */
+    double at_s, value;           /* value: hz, ms, p, the gyro's bias in ADC codes, mpa_per_s, j */
+    int64_t on, detected, fault_code, state_after;
+    double detected_s;            /* after at_s */
+    int64_t caller_starts, caller_started;  /* its start is the caller's (the PIC's brown-out) */
+} ml_fault;
+
+typedef struct {                  /* sim/loop/faults.py Faults: a filter between the sensors and the firmware */
+    int64_t n, poll_steps, fault_none, state_fault, adc_max_code;
+    ml_fault item[ML_MAX_FAULTS];
+    int64_t frozen_adc, frozen_adc_set, enc_level[4], enc_frozen[4];
+    int64_t last_level[2], last_level_set[2];
+    double bounce_until_s[2];     /* -1: no bounce yet */
+    double supply_mpa;            /* the second stage's pressure before the faults */
+    ml_draws levels, noise;       /* switch bounce's levels (0.0 / 1.0), encoder noise's uniforms */
+    /* the firmware's reset (a brown-out) and status word, out of the run's host library */
+    void (*fw_reset)(const void *stored_params, uint32_t encoder_pins);
+    uint32_t (*fw_status)(void);
+    const void *fw_stored;        /* the parameter block the firmware resets from */
+} ml_faults;
+
+typedef struct {                  /* sim/plant/dissipation.py DissipationObserver's state */
+    double body_rad, outer_rad, inner_rad, energy_j, chain_energy_j, foot_forces_n[2];
+    int64_t latched[2];
+} ml_account_state;
+
+typedef struct {                  /* sim/plant/dissipation.py DissipationObserver */
+    double mass_kg[5], moment_kg_m2[5], gravity_m_s2, contact_force_n;
+    int64_t strike_window_steps, knee_window_steps, on;
+    /* totals in the order of its KEYS: muscle work, heel strike, knee stop, chain damping, rolling */
+    double totals_j[5];
+    ml_account_state prev;
+    int64_t strike_left, knee_left, struck[2], caught[2];
+} ml_dissipation;
+
 struct ml_loop;
 typedef struct {                  /* a foot's post-solve callback's user data */
     struct ml_loop *loop;
@@ -139,6 +191,8 @@ typedef struct ml_loop {
     int64_t start_steps;
     ml_valves valves;
     ml_gas gas;                             /* the gas account, when the walk keeps one */
+    ml_faults faults;                       /* the walk's faults (n = 0: none) */
+    ml_dissipation dissipation;             /* the dissipation account, when the walk keeps one */
     /* the firmware, out of the run's host library */
     uint32_t (*fw_step_pins)(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_t adc);
     uint32_t (*fw_read_uart)(uint8_t *buf, uint32_t cap);
@@ -162,7 +216,11 @@ typedef struct ml_loop {
 uint32_t ml_loop_run(ml_loop *m);
 void ml_loop_post_solve(void *arbiter, void *space, void *impulse_sum);
 uint64_t ml_loop_size(void);
-uint64_t ml_loop_offsets(uint64_t *out, uint64_t cap);
+void ml_loop_read_bodies(ml_loop *m);
+void ml_faults_tick(ml_loop *m);
+int ml_faults_caller_due(const ml_loop *m);
+void ml_faults_inputs(ml_faults *f, double t_s, int64_t *inputs, uint8_t *pins, int64_t n_pins,
+                      int64_t *adc);
 
 /* the parts, each the C twin of its Python module */
 double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
@@ -170,8 +228,11 @@ double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_ra
 double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_rate_rad_s,
                            double p_front_mpa, double p_back_mpa);
 double ml_chain_torque_nm(const ml_chain *c, double e_rad, double e_rate_rad_s);
+double ml_chain_energy_j(const ml_chain *c, double e_rad);
+void ml_dissipation_after_step(ml_loop *m);
 void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s);
 void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s);
+void ml_pneumatics_set_supply(ml_pneumatics *pn, double supply_mpa);
 int64_t ml_switch_update(ml_switch *s, double force_n, double t_s);
 void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins);
 int64_t ml_gyro_update(ml_gyro *g, double rate_rad_s);
