@@ -44,8 +44,8 @@ class ValveEvent:
 
 def valve_events(truth: dict[str, np.ndarray]) -> list[ValveEvent]:
     """Every change of the firmware's valve output, at the end of the step that made it."""
-    v = truth["fw_valves"].astype(np.int64)
-    t = truth["t_s"]
+    v = np.asarray(truth["fw_valves"], dtype=np.int64)     # a truth/ trace's column reads whole
+    t = np.asarray(truth["t_s"])
     idx = np.nonzero(np.diff(np.concatenate(([0], v))))[0]
     return [ValveEvent(float(t[i]), int(v[i])) for i in idx]
 

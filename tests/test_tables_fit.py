@@ -136,7 +136,7 @@ def test_csv_and_markdown_print_every_cell_unbroken(runs, capsys, tmp_path):
 def test_quiet_prints_the_verdict_line_alone(capsys, tmp_path):
     code, text = run(["sim", "--seconds", "3", "--no-plots", "--quiet", "--out", str(tmp_path / "q")], capsys)
     assert code == 0
-    assert text.strip().splitlines() == ["gate: passed (no fall)"]
+    assert text.strip().splitlines() == ["gate: passed (no fall, kept walking)"]
 
 
 STUDIES = {
