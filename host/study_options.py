@@ -35,10 +35,7 @@ def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, spread
     if inject:
         p.add_argument("--inject", action="append", default=[], metavar="SPEC",
                        help="inject a fault into every walk, KIND[:KEY=VALUE,...] (repeatable; docs/faults.md)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run the walks on Dask: a LocalCluster on this machine, or a running "
-                        "scheduler (the cluster extra; docs/basin.md \"Where the walks run\")")
-    add_cluster_options(p)
+    add_scheduler_options(p)
     if target:
         p.add_argument("--target", choices=("host", "pic"), default="host",
                        help="the firmware build every walk runs on: the host library (default) or "
@@ -47,6 +44,22 @@ def add_walk_options(p: argparse.ArgumentParser, *, target: bool = False, spread
                    help="walks run at once (default: one per CPU core)")
     if spread:
         add_spread_options(p)
+
+
+def add_scheduler_options(p: argparse.ArgumentParser) -> None:
+    """--scheduler, --worker-timeout and the TLS files: where a study's work runs, one set for
+    every study that offers Dask (the walking studies and `pointmass basin`)."""
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run the walks on Dask: a LocalCluster on this machine, or a running "
+                        "scheduler, tcp:// or tls:// (the cluster extra; docs/basin.md \"Where the walks run\")")
+    add_cluster_options(p)
+
+
+def scheduler_options(args: argparse.Namespace) -> None:
+    """Check --scheduler, --worker-timeout and the TLS files before any work (UserError)."""
+    from maxloop.sim.studies.executor import check_scheduler
+    check_scheduler(args.scheduler)
+    cluster_options(args)
 
 
 def add_cluster_options(p: argparse.ArgumentParser) -> None:
@@ -75,12 +88,10 @@ def cluster_options(args: argparse.Namespace) -> None:
 def walk_options(args: argparse.Namespace) -> tuple:
     """Check them before any walk; returns the injected faults (sim/loop/faults.py FaultSpec)."""
     from maxloop.sim.loop.faults import parse_fault
-    from maxloop.sim.studies.executor import check_scheduler
 
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs} is not a number of processes", "give --jobs 1 or more")
-    check_scheduler(args.scheduler)
-    cluster_options(args)
+    scheduler_options(args)
     spread_off(args)                 # a bad source name fails before any walk
     return tuple(parse_fault(f) for f in getattr(args, "inject", ()))
 

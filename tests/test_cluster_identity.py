@@ -3,7 +3,7 @@ another checkout, whose firmware differs in one default, is refused before it wa
 naming the worker and what differs); a worker killed mid-run changes nothing (its walks run
 again on another: the pool's result); a scheduler with no worker, or one that loses them all,
 ends with a message (exit 3), not a wait for ever; tls:// without certificates is one clear
-error."""
+error (tests/test_cluster_tls.py runs one with real certificates)."""
 from __future__ import annotations
 
 import os
@@ -36,13 +36,17 @@ class Cluster:
     """A scheduler on a free port and the workers started for it; every process it started is
     stopped at the end, by its own id."""
 
-    def __init__(self, tmp: Path) -> None:
+    def __init__(self, tmp: Path, tls: dict[str, list[str]] | None = None) -> None:
+        """`tls`: the scheduler's, the workers' and the client's TLS options (--tls-ca-file,
+        --tls-cert, --tls-key), keyed by who; None: plain tcp://."""
         self.port = _free_port()
-        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.address = f"{'tls' if tls else 'tcp'}://127.0.0.1:{self.port}"
         self.tmp = tmp
+        self.tls = tls
         self.procs: list[subprocess.Popen] = []
         self.scheduler = self._start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port",
-                                      str(self.port), "--no-dashboard"], "scheduler")
+                                      str(self.port), "--no-dashboard"]
+                                     + (["--protocol", "tls"] + tls["scheduler"] if tls else []), "scheduler")
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             try:
@@ -63,11 +67,17 @@ class Cluster:
         (no nanny: killing it kills the worker, as the out-of-memory killer would)."""
         command = [str(DASK), "worker"] if python is None else [str(python), "-m", "distributed.cli.dask_worker"]
         return self._start(command + [self.address, "--nworkers", "1", "--nthreads", "1",
-                                      "--no-nanny", "--no-dashboard"], "worker", env)
+                                      "--no-nanny", "--no-dashboard"]
+                           + (self.tls["worker"] if self.tls else []), "worker", env)
 
     def wait_for_workers(self, n: int) -> None:
         import distributed
-        with distributed.Client(self.address, timeout="20s") as client:
+        security = None
+        if self.tls:
+            ca, cert, key = self.tls["client"][1::2]
+            security = distributed.Security(tls_ca_file=ca, tls_client_cert=cert, tls_client_key=key,
+                                            require_encryption=True)
+        with distributed.Client(self.address, timeout="20s", security=security) as client:
             client.wait_for_workers(n, timeout=60)
 
     def close(self) -> None:
@@ -137,8 +147,20 @@ def test_a_worker_from_another_checkout_is_refused_before_it_walks(cluster, othe
     assert not walks.exists() or len(walks.read_text().splitlines()) <= 1    # nothing walked
 
 
+def _pool_basin(tmp_path: Path) -> Path:
+    """The basin of the process pool: the result every cluster run must give byte for byte."""
+    pool = tmp_path / "pool"
+    assert main(BASIN + ["--jobs", "2", "--out", str(pool)]) == 0
+    return pool
+
+
+def _assert_same_basin(out: Path, pool: Path) -> None:
+    for name in ("basin.csv", "basin.json"):
+        assert (out / name).read_bytes() == (pool / name).read_bytes(), name
+
+
 def test_a_worker_of_this_checkout_is_accepted_and_one_killed_mid_run_changes_nothing(cluster, tmp_path):
-    assert main(BASIN + ["--jobs", "2", "--out", str(tmp_path / "pool")]) == 0
+    pool = _pool_basin(tmp_path)
     workers = [cluster.worker(), cluster.worker()]
     cluster.wait_for_workers(2)
     out = tmp_path / "dask"
@@ -151,8 +173,7 @@ def test_a_worker_of_this_checkout_is_accepted_and_one_killed_mid_run_changes_no
     workers[0].send_signal(signal.SIGKILL)          # mid-run: its walk under way is lost
     output = proc.communicate(timeout=300)[0].decode()
     assert proc.returncode == 0, output
-    for name in ("basin.csv", "basin.json"):
-        assert (out / name).read_bytes() == (tmp_path / "pool" / name).read_bytes(), name
+    _assert_same_basin(out, pool)
 
 
 def test_a_scheduler_with_no_worker_times_out_with_a_message(cluster, tmp_path, capsys):
@@ -190,6 +211,13 @@ def test_tls_without_certificates_is_one_clear_error(tmp_path, capsys):
                          "--out", str(tmp_path / "t")])
     err = capsys.readouterr().err
     assert code == 2 and "--tls-cert, --tls-key missing" in err, err
+    # pointmass basin takes the same options (host/study_options.py add_scheduler_options)
+    code = main(["pointmass", "basin", "--cells", "2", "--scheduler", "tls://127.0.0.1:1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "no TLS certificates" in err, err
+    code = main(["pointmass", "basin", "--cells", "2", "--scheduler", "local", "--worker-timeout", "0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--worker-timeout 0" in err, err
 
 
 def test_the_dashboard_link_is_given_only_when_it_answers():

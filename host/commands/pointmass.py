@@ -26,6 +26,7 @@ from rich.table import Table
 from maxloop.core.errors import UserError, os_error
 from maxloop.sim.pointmass.params import PointMassParams, load_params, load_reference_cycle
 from maxloop.sim.pointmass.plots import plot_basin, plot_bifurcation, plot_step
+from maxloop.host.study_options import add_scheduler_options, scheduler_options
 
 console = Console()          # results; stderr while --json - holds stdout (see _with_consoles)
 status = Console(stderr=True)   # progress and "wrote ..." lines
@@ -67,8 +68,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--phi0-rate", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="phi0_rate range (default -0.80 1.40)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run on Dask: a LocalCluster here, or a running scheduler (docs/basin.md)")
+    add_scheduler_options(p)
     p.add_argument("--no-uniform-error", action="store_true",
                    help="skip the search for the largest uniform relative error")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
@@ -279,6 +279,7 @@ def _basin(args) -> int:
     if rng[0][0] <= 0:
         raise UserError("--theta0 must be above 0 (just after heel strike theta0 > 0)", "e.g. --theta0 0.2 0.6")
     grid = BasinGrid(*(tuple((float(lo), float(hi), int(n))) for (lo, hi), n in zip(rng, cells)))
+    scheduler_options(args)
     eps = None
     with Executor(args.workers, args.scheduler) as ex:
         if ex.dashboard_link:
