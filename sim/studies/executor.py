@@ -342,7 +342,7 @@ class Executor:
                 # what happened in one line instead (host/cli.py)
                 import logging
                 self._quiet = [(name, logging.getLogger(name).level)
-                               for name in ("distributed", "distributed.client", "tornado")]
+                               for name in ("distributed", "distributed.client", "tornado", "tornado.application")]
                 for name, _ in self._quiet:
                     logging.getLogger(name).setLevel(logging.CRITICAL)
                 kwargs: dict[str, Any] = {"timeout": "10s"}
