@@ -115,7 +115,7 @@ BLAS_SELECT  := levenberg or not_determined or identifiability or simulated_log_
 test: venv lib firmware pil browser
 	$(VPY) -m pytest -n 2 -q
 	@for k in $(BLAS_KERNELS); do \
-	  if ! OPENBLAS_CORETYPE=$$k $(VPY) -c "import numpy as n; n.ones((300, 300)) @ n.ones((300, 300))" 2>/dev/null; then \
+	  if ! (OPENBLAS_CORETYPE=$$k $(VPY) -c "import numpy as n; n.ones((300, 300)) @ n.ones((300, 300))") >/dev/null 2>&1; then \
 	    echo "BLAS kernel $$k: this CPU cannot run it; $(BLAS_STAND_IN) in its place"; \
 	    k=$(BLAS_STAND_IN); fi; \
 	  echo "BLAS kernel $$k: $(BLAS_TESTS)"; \
