@@ -41,6 +41,7 @@
 #include "sim_context.h"
 #include "stimuli.h"
 #include "trigger.h"
+#include "uart.h"
 
 #include "pil_shim.h"
 
@@ -474,6 +475,17 @@ void pil_reset(uint32_t encoder_pins, uint32_t tick_tcy, uint32_t ticks_per_cont
   }
   pil.cpu->rma[SFR_RCSTA].put(0);
   pil.cpu->rma[SFR_TXSTA].put(0);
+  // Nor does its baud clock: a reset leaves SPBRG's edge grid (its last edge, its pending
+  // break) as the old run left it, and the start-up's SPBRG write keeps that grid, so the
+  // telemetry's characters, and with them the main loop's cycles, fell on a phase set by
+  // the runs before (a walk differed from the same walk after another one). On the chip a
+  // reset stops the generator and enabling the port starts it: drop the old grid, so the
+  // start-up's enabling starts it afresh.
+  if (_SPBRG *brg = dynamic_cast<_SPBRG *>(&pil.cpu->rma[SFR_SPBRG])) {
+    get_cycles().clear_break(brg);
+    brg->start_cycle = brg->last_cycle = brg->future_cycle = 0;
+    brg->running = false;
+  }
   pil.cpu->reset(POR_RESET);
   pil.in_tick = pil.tick_open = false;   // a profile goes on with the next control tick
   // gpsim marks "in the interrupt routine" from the interrupt to its RETFIE and takes no
