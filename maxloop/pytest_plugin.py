@@ -76,14 +76,14 @@ def maxloop_baseline_firmware(request: pytest.FixtureRequest) -> Path:
 @pytest.fixture
 def walk(maxloop_firmware: Path) -> Callable[..., Any]:
     """`maxloop.walk` on the firmware under test."""
-    from maxloop.api import walk as walk_
+    from maxloop import walk as walk_
     return functools.partial(walk_, firmware=maxloop_firmware)
 
 
 @pytest.fixture
 def baseline_walk(maxloop_baseline_firmware: Path) -> Callable[..., Any]:
     """`maxloop.walk` on the baseline revision's firmware."""
-    from maxloop.api import walk as walk_
+    from maxloop import walk as walk_
     return functools.partial(walk_, firmware=maxloop_baseline_firmware)
 
 
@@ -91,5 +91,5 @@ def baseline_walk(maxloop_baseline_firmware: Path) -> Callable[..., Any]:
 def maxloop_assert_walk() -> Callable[..., None]:
     """`maxloop.assert_walk`: no fall (unless allowed), each requirement met, else an
     AssertionError naming the fall (kind, time, step) or the requirement that failed."""
-    from maxloop.api import assert_walk
+    from maxloop import assert_walk
     return assert_walk

@@ -255,6 +255,21 @@ def call_graph(code: dict[int, tuple[str, str]], info: MapInfo) -> CallGraph:
 
 # ---- timing in gpsim ----------------------------------------------------------------------
 
+def pin_waves(levels: list[int], start: int, period: int) -> dict[str, tuple[int, list]]:
+    """PORTD's eight pins as gpsim stimulus edges: level k of the encoders' byte from cycle
+    start + k * period (each pin low before its first edge)."""
+    waves = {}
+    for bit in range(8):
+        edges, prev = [], 0
+        for k, v in enumerate(levels):
+            b = (v >> bit) & 1
+            if b != prev:
+                edges.append((start + k * period, b))
+                prev = b
+        waves[f"portd{bit}"] = (0, edges)
+    return waves
+
+
 def encoder_waves(ticks: int, period: int, start: int, seed: int) -> dict[str, tuple[int, list]]:
     """PORTD levels changing once per fast tick: per encoder forward, backward, both channels
     (a missed edge) or still, chosen at random, so the ISR meets every branch mix."""
@@ -275,16 +290,7 @@ def encoder_waves(ticks: int, period: int, start: int, seed: int) -> dict[str, t
             elif move == "both":
                 state[i] = fwd[(p + 2) % 4]
         levels.append(sum(s << (2 * i) for i, s in enumerate(state)))
-    waves = {}
-    for bit in range(8):
-        edges, prev = [], 0
-        for k, v in enumerate(levels):
-            b = (v >> bit) & 1
-            if b != prev:
-                edges.append((start + k * period, b))
-                prev = b
-        waves[f"portd{bit}"] = (0, edges)
-    return waves
+    return pin_waves(levels, start, period)
 
 
 # The walking run: heel strikes on frame ticks under the same encoder load, so the strike's
@@ -563,16 +569,7 @@ def class_waves(start: int, period: int, wrap_phase: int) -> tuple[dict[str, tup
                     move(i, "fwd")
             levels.append(level())
             levels.append(level())
-    waves = {}
-    for bit in range(8):
-        edges, prev = [], 0
-        for k, v in enumerate(levels):
-            b = (v >> bit) & 1
-            if b != prev:
-                edges.append((start + k * period, b))
-                prev = b
-        waves[f"portd{bit}"] = (0, edges)
-    return waves, measured
+    return pin_waves(levels, start, period), measured
 
 
 def measure_isr_classes(cod: Path, info: MapInfo, fast_tick_tcy: int) -> dict:
@@ -688,20 +685,14 @@ def response_time_at(work: int, by_movers: list[int], every: int, period: int,
 
 def tick_marks(lst_path: Path) -> tuple[int, int]:
     """The control tick's first act (the ADC's GO) and its last (the PORTC write) in
-    gplink's listing, as binding/pic.py's TimingMarks finds them."""
-    line_re = re.compile(r"^([0-9a-fA-F]{6})\s+[0-9a-fA-F]{4}\s.*\t(\w+)\t([^\s;]+)\s*$")
-    go, portc = [], []
-    for line in lst_path.read_text("latin-1").splitlines():
-        m = line_re.match(line)
-        if m:
-            addr, op, arg = int(m.group(1), 16), m.group(2).upper(), m.group(3)
-            if op == "BSF" and arg == "_ADCON0,2":
-                go.append(addr)
-            elif op == "MOVWF" and arg == "_PORTC":
-                portc.append(addr)
-    if not portc or not [g for g in go if g < portc[-1]]:
-        fail(f"no ADC GO before a PORTC write in {lst_path}: cannot find the control tick")
-    return max(g for g in go if g < portc[-1]), portc[-1]
+    gplink's listing: binding/pic.py's TimingMarks, the one reader of them."""
+    from maxloop.core.errors import UserError
+    from maxloop.firmware.pic import TimingMarks
+    try:
+        marks = TimingMarks.of(lst_path.parent)
+    except UserError as err:
+        fail(f"{err}: cannot find the control tick")
+    return marks.tick_go, marks.tick_portc
 
 
 def path_bounds(code: dict, info: MapInfo, lst_path: Path, fast_tcy: int, control_tcy: int) -> dict:
