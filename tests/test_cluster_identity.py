@@ -185,20 +185,26 @@ def test_a_scheduler_with_no_worker_times_out_with_a_message(cluster, tmp_path, 
     assert time.monotonic() - t0 < 60
 
 
-def test_a_scheduler_that_loses_all_its_workers_ends_with_a_message(cluster, tmp_path):
-    worker = cluster.worker()
-    cluster.wait_for_workers(1)
-    out = tmp_path / "lost"
-    proc = subprocess.Popen(CLI + BASIN + ["--scheduler", cluster.address, "--worker-timeout", "4",
-                                           "--out", str(out)],
+def _basin_killed_after_two_walks(cluster, out: Path, worker_timeout_s: int, victim) -> tuple[int, str, Path]:
+    """A basin on the cluster whose `victim` (a worker or the scheduler) is SIGKILLed once
+    more than two walks are on disk: the command's exit code, whole output and walks file."""
+    proc = subprocess.Popen(CLI + BASIN + ["--scheduler", cluster.address, "--worker-timeout",
+                                           str(worker_timeout_s), "--out", str(out)],
                             cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     walks = out / "walks.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (walks.exists() and len(walks.read_text().splitlines()) > 2):
         time.sleep(0.05)
-    worker.send_signal(signal.SIGKILL)
-    output = proc.communicate(timeout=120)[0].decode()
-    assert proc.returncode == 3, output
+    victim.send_signal(signal.SIGKILL)
+    output = proc.communicate(timeout=180)[0].decode()
+    return proc.returncode, output, walks
+
+
+def test_a_scheduler_that_loses_all_its_workers_ends_with_a_message(cluster, tmp_path):
+    worker = cluster.worker()
+    cluster.wait_for_workers(1)
+    code, output, walks = _basin_killed_after_two_walks(cluster, tmp_path / "lost", 4, worker)
+    assert code == 3, output
     assert "lost all its workers" in output and "Traceback" not in output
     assert len(walks.read_text().splitlines()) > 2          # the walks finished are kept
 
@@ -230,17 +236,8 @@ def test_the_dashboard_link_is_given_only_when_it_answers():
 def test_a_scheduler_lost_mid_run_or_absent_is_exit_3_with_the_walks_kept(cluster, tmp_path):
     cluster.worker()
     cluster.wait_for_workers(1)
-    out = tmp_path / "dead"
-    proc = subprocess.Popen(CLI + BASIN + ["--scheduler", cluster.address, "--worker-timeout", "5",
-                                           "--out", str(out)],
-                            cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    walks = out / "walks.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (walks.exists() and len(walks.read_text().splitlines()) > 2):
-        time.sleep(0.05)
-    cluster.scheduler.send_signal(signal.SIGKILL)
-    output = proc.communicate(timeout=180)[0].decode()
-    assert proc.returncode == 3, output
+    code, output, walks = _basin_killed_after_two_walks(cluster, tmp_path / "dead", 5, cluster.scheduler)
+    assert code == 3, output
     assert "the machine failed the run" in output and "Traceback" not in output
     assert len(walks.read_text().splitlines()) > 2
     # and one that is not there at all
