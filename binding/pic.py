@@ -514,12 +514,14 @@ class PicFirmware(StatusWord):
         """What gpsim reported since the last call (e.g. "Reset on Watch Dog Timer expire")."""
         return self._lib.pil_messages().decode(errors="replace")
 
-    def clock(self, on: bool = True) -> None:
-        """Count the wall time of each step call and of gpsim's run inside it (make bench)."""
-        self._lib.pil_clock(1 if on else 0)
+    def clock(self, on: bool = True, cpu: bool = False) -> None:
+        """Count the time of each step call and of gpsim's run inside it (make bench): by the
+        wall clock, or with `cpu` by this thread's CPU clock."""
+        self._lib.pil_clock((2 if cpu else 1) if on else 0)
 
     def clock_read(self) -> tuple[int, float, float]:
-        """(step calls, seconds inside the calls, seconds of those inside gpsim's run)."""
+        """(step calls, seconds inside the calls, seconds of those inside gpsim's run), by
+        the clock `clock` chose."""
         out = (C.c_uint64 * 3)()
         self._lib.pil_clock_read(out)
         return int(out[0]), out[1] * 1e-9, out[2] * 1e-9

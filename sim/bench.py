@@ -20,10 +20,11 @@ same initial state:
 - the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md; in the engine, the
   shim's functions behind its firmware pointers), each run in a process of its own (shown as
   not built without `make firmware pil`), gpsim's own run alone (timed inside the shim: the
-  ceiling), and what its coupling costs per 1 ms step: the shim's work outside gpsim's run
-  (and the ctypes call, timed on a call that does nearly nothing, when the Python loop walks),
-  against the whole step (wall clock). Targets: at least 12x real time, coupling at most 5 %
-  of the step.
+  ceiling), both by CPU time and by the wall clock side by side in a table of their own (two
+  walks per run: the shim timed by each clock), and what its coupling costs per 1 ms step:
+  the shim's work outside gpsim's run (and the ctypes call, timed on a call that does nearly
+  nothing, when the Python loop walks), against the whole step (wall clock). Targets: at
+  least 12x real time by CPU, coupling at most 5 % of the step.
 
 - cost against walk length: `maxloop sim`'s own path (gas accounting, the truth streamed to
   the run directory, the run written) for walks of 30 s to a canister's worth, each in a
@@ -66,40 +67,72 @@ COUPLING_TARGET = 0.05    # and the coupling under 5 % of its step
 
 
 def bench_pic(sim_s: float) -> dict | None:
-    """bench_pic_coupling's figures of one walk on the PIC image, in a process of its own
-    (gpsim holds one processor per process); None if the image or the shim is not built."""
+    """The PIC image's figures (bench_pic_coupling's) of two walks, each in a process of its
+    own (gpsim holds one processor per process): the shim timed by the wall clock in one and
+    by the CPU clock in the other; None if the image or the shim is not built."""
     import json
     import subprocess
     import sys
     from maxloop.firmware.pic import PIC_BUILD_DIR, PIL_LIBRARY_PATH
     if not (PIC_BUILD_DIR / "maxloop.cod").is_file() or not PIL_LIBRARY_PATH.is_file():
         return None
-    proc = subprocess.run([sys.executable, "-m", "maxloop.sim.bench", "--pic-once", "--sim-s", str(sim_s)],
-                          capture_output=True, text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    walks = {}
+    for clock in ("wall", "cpu"):
+        proc = subprocess.run([sys.executable, "-m", "maxloop.sim.bench", "--pic-once", "--sim-s",
+                               str(sim_s), "--pic-clock", clock], capture_output=True, text=True, check=True)
+        walks[clock] = json.loads(proc.stdout.strip().splitlines()[-1])
+    wall, cpu = walks["wall"], walks["cpu"]
+    # the walk's own speeds are timed outside the shim (either walk serves: the better one),
+    # the rest from the walk whose shim used that clock
+    return {**wall, "x_cpu": max(wall["x_cpu"], cpu["x_cpu"]), "x_wall": max(wall["x_wall"], cpu["x_wall"]),
+            "gpsim_x_cpu": cpu["gpsim_x"], "gpsim_cpu_us": cpu["gpsim_us"],
+            "step_cpu_us": cpu["step_cpu_us"]}
 
 
-def bench_pic_coupling(sim_s: float) -> dict:
+def bench_pic_coupling(sim_s: float, clock: str = "wall") -> dict:
     """One closed-loop walk on the PIC image (in the engine: the shim's functions behind its
     firmware pointers): its speed, gpsim's own run alone (the ceiling), and what the coupling
     costs per 1 ms step (the shim's work outside gpsim's run, and the ctypes call when the
-    Python loop walks) against the whole step."""
+    Python loop walks) against the whole step; the shim's figures by `clock` ("wall" or
+    "cpu": the walking thread's CPU time)."""
     from maxloop.firmware.pic import PicFirmware
     params, loop = load_params(), load_loop_config()
     fw = PicFirmware()
     cosim = Cosim(params, loop, seed=0, firmware=fw)
-    fw.clock(True)
+    fw.clock(True, cpu=clock == "cpu")
     result = cosim.run(max_time_s=sim_s)
     calls, in_call_s, in_run_s = fw.clock_read()
     fw.clock(False)
     ctypes_s = fw.call_overhead_s() if result.loop == "python" else 0.0
-    step_s = result.wall_s / calls
+    step_s = (result.cpu_s if clock == "cpu" else result.wall_s) / calls
     coupling_s = (in_call_s - in_run_s) / calls + ctypes_s
     return {"x_cpu": result.speed_x_real_time_cpu, "x_wall": result.speed_x_real_time,
-            "loop": result.loop, "gpsim_x": calls * params.physics.step_s / in_run_s,
-            "steps": len(result.gait.steps), "step_us": step_s * 1e6,
+            "loop": result.loop, "clock": clock, "gpsim_x": calls * params.physics.step_s / in_run_s,
+            "steps": len(result.gait.steps), "step_us": result.wall_s / calls * 1e6,
+            "step_cpu_us": result.cpu_s / calls * 1e6,
             "gpsim_us": in_run_s / calls * 1e6, "coupling_us": coupling_s * 1e6,
             "coupling_fraction": coupling_s / step_s}
+
+
+def pic_table(runs: list[dict], repeat: int) -> Table:
+    """The PIC image in the loop and gpsim's own run alone (its ceiling), by CPU time and by
+    the wall clock side by side, each the best of the runs, beside the target."""
+    table = Table(title=f"the PIC image in gpsim (--target pic), best of {repeat}: x real time")
+    for col in ("what", "by CPU", "by the wall clock", "us of CPU per 1 ms step", "target"):
+        table.add_column(col, justify="left" if col == "what" else "right")
+    if not runs:
+        table.add_row("closed loop on the PIC image", "not built", "", "", "make firmware pil")
+        return table
+    best = {k: max(r[k] for r in runs) for k in ("x_cpu", "x_wall", "gpsim_x_cpu", "gpsim_x")}
+    for name, x_cpu, x_wall, target in (
+            (f"closed loop on the PIC image ({runs[0]['loop']} loop)", best["x_cpu"], best["x_wall"],
+             f">= {PIC_TARGET:g}"),
+            ("  gpsim's own run alone (the ceiling)", best["gpsim_x_cpu"], best["gpsim_x"], "")):
+        ok = x_cpu >= PIC_TARGET
+        mark = ("[green]" if ok else "[red]") if target else ""
+        end = mark.replace("[", "[/") if mark else ""
+        table.add_row(name, f"{mark}{x_cpu:.1f}{end}", f"{x_wall:.1f}", f"{1e3 / x_cpu:.0f}", target)
+    return table
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
@@ -249,14 +282,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pic-once", action="store_true",
                     help="one closed-loop walk on the PIC image, its figures as JSON (the PIC in "
                          "gpsim walks once per process)")
+    ap.add_argument("--pic-clock", choices=("wall", "cpu"), default="wall",
+                    help="with --pic-once: the clock the shim times its calls and gpsim's run by")
+    ap.add_argument("--pic-only", action="store_true",
+                    help="only the PIC image's table (--repeat walks, each in a process of its own)")
     args = ap.parse_args(argv)
     if args.pic_once:
         import json
-        print(json.dumps(bench_pic_coupling(args.sim_s)))
+        print(json.dumps(bench_pic_coupling(args.sim_s, args.pic_clock)))
         return 0
     console = Console()
-    pic_x = pic_wall_x = None
-    pic_best: dict = {}
+    if args.pic_only:
+        runs = [r for r in (bench_pic(args.sim_s) for _ in range(args.repeat)) if r is not None]
+        console.print(pic_table(runs, args.repeat))
+        return 0
+    pic_runs: list[dict] = []
     loop_x = loop_wall_x = python_x = gas_x = plant_x = bare_x = inloop_x = inloop_py_x = 0.0
     fault_x = dissipation_x = 0.0
     ratio_in_walk = ratio_in_walk_py = float("inf")
@@ -278,9 +318,7 @@ def main(argv: list[str] | None = None) -> int:
             inloop_py_x, ratio_in_walk_py = max(inloop_py_x, x), min(ratio_in_walk_py, walk_ratio)
             pic = bench_pic(args.sim_s)
             if pic is not None:
-                if pic_x is None or pic["x_cpu"] > pic_x:
-                    pic_best = pic
-                pic_x, pic_wall_x = max(pic_x or 0.0, pic["x_cpu"]), max(pic_wall_x or 0.0, pic["x_wall"])
+                pic_runs.append(pic)
     dt_ms = load_params().physics.step_s * 1e3
     table = Table(title=f"maxloop bench: {args.sim_s:g} s simulated at {dt_ms:g} ms steps, "
                         f"CPU time of one core, best of {args.repeat}")
@@ -300,13 +338,7 @@ def main(argv: list[str] | None = None) -> int:
             ("plant only (force elements + pymunk, Python)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
             ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),
-            ("  Space.step inside the Python loop (Python post-solve)", inloop_py_x, ""),
-            ("closed loop on the PIC image in gpsim (--target pic), "
-             + (pic_best.get("loop", "") or "not walked"), pic_x, f">= {PIC_TARGET:g}"),
-            ("  gpsim's own run alone (the ceiling; wall clock)", pic_best.get("gpsim_x") if pic_x else None, "")):
-        if x is None:
-            table.add_row(name, "not built", "", "make firmware pil")
-            continue
+            ("  Space.step inside the Python loop (Python post-solve)", inloop_py_x, "")):
         table.add_row(name, f"{x:.1f}", f"{dt_ms * 1e3 / x:.1f}", target)
     ratio = bare_x / loop_x
     table.add_row("ratio bare / closed loop", f"{ratio:.2f}", "", f"<= {RATIO_TARGET:g}")
@@ -323,10 +355,13 @@ def main(argv: list[str] | None = None) -> int:
         with console.status("walking each length in a fresh process..."):
             console.print(length_table(lengths))
         console.print(f"memory target: at most {MEMORY_TARGET_MB:g} MB at any length")
-    if pic_wall_x is not None:
+    console.print(pic_table(pic_runs, args.repeat))
+    if pic_runs:
+        pic_best = max(pic_runs, key=lambda r: r["x_cpu"])
         ok_c = pic_best["coupling_fraction"] <= COUPLING_TARGET
-        console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time; "
-                      f"per 1 ms step {pic_best['step_us']:.0f} us, gpsim's run {pic_best['gpsim_us']:.0f} us, "
+        console.print(f"the PIC image's best walk: per 1 ms step {pic_best['step_us']:.0f} us "
+                      f"({pic_best['step_cpu_us']:.0f} us of CPU), gpsim's run {pic_best['gpsim_us']:.0f} us "
+                      f"({pic_best['gpsim_cpu_us']:.0f} us of CPU), "
                       f"the coupling (the shim outside gpsim; + the ctypes call in the Python loop) {pic_best['coupling_us']:.1f} us = "
                       + ("[green]" if ok_c else "[red]")
                       + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "

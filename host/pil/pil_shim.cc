@@ -231,14 +231,16 @@ struct Pil {
   unsigned status_addr[3] = {0, 0, 0};   // RAM addresses of state, fault, flags (0 = none)
   std::string error;
   std::ostringstream messages;            // what gpsim writes to std::cout while it runs
-  // coupling cost (make bench): time inside pil_step_pins, and inside gpsim's run
+  // coupling cost (make bench): time inside pil_step_pins, and inside gpsim's run, by the
+  // wall clock or by the thread's CPU clock
   bool clocking = false;
+  clockid_t clock = CLOCK_MONOTONIC;
   uint64_t call_ns = 0, run_ns = 0, calls = 0;
 } pil;
 
 uint64_t now_ns() {
   timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
+  clock_gettime(pil.clock, &t);
   return (uint64_t)t.tv_sec * 1000000000u + (uint64_t)t.tv_nsec;
 }
 
@@ -601,6 +603,7 @@ uint32_t pil_step_pins(const uint8_t *pins, uint32_t n, uint32_t inputs, uint32_
 
 void pil_clock(int on) {
   pil.clocking = on != 0;
+  pil.clock = on == 2 ? CLOCK_THREAD_CPUTIME_ID : CLOCK_MONOTONIC;
   pil.call_ns = pil.run_ns = pil.calls = 0;
 }
 

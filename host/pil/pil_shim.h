@@ -70,7 +70,9 @@ int pil_profile(uint32_t isr_vector, uint32_t isr_retfie, uint32_t tick_go, uint
 void pil_profile_clear(void);
 uint32_t pil_profile_hist(uint32_t which, uint32_t *bins, uint32_t n, uint32_t *stats);
 /* The coupling's cost (make bench): pil_clock(1) starts counting, pil_clock_read gives calls
- * of pil_step_pins, nanoseconds inside it, nanoseconds of those inside gpsim's run. */
+ * of pil_step_pins, nanoseconds inside it, nanoseconds of those inside gpsim's run, by the
+ * wall clock; pil_clock(2) counts the same by the calling thread's CPU clock (a shared
+ * machine's load counts in the first, not in the second); pil_clock(0) stops. */
 void pil_clock(int on);
 void pil_clock_read(uint64_t *out);
 
