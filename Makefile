@@ -37,7 +37,7 @@ SIM_HASH    := $(if $(HASH_TOOL),$(BUILD)/sim/engine_source_hash.c)
 # The package's own build (meson.build), where the editable install of make venv keeps it
 MESON_BUILD := $(VENV)/meson
 
-.PHONY: FORCE all venv lib package-lib firmware pil test sim bench clean help browser
+.PHONY: FORCE all venv lib package-lib firmware pil test test-sanitized sim bench clean help browser
 
 all: lib
 
@@ -46,6 +46,7 @@ help:
 	@echo "make firmware  build the PIC16F877 image and print its resource report"
 	@echo "make pil       build the gpsim shim that runs the PIC image in the loop (--target pic)"
 	@echo "make test      everything: set-up, libraries, PIC image, pytest"
+	@echo "make test-sanitized  the whole pytest suite on the ASan/UBSan engine and firmware library"
 	@echo "make bench     simulation speed against bare pymunk; the studies' pool against Dask"
 
 venv: $(VENV)/.installed
@@ -122,6 +123,35 @@ test: venv lib firmware pil browser
 	  OPENBLAS_CORETYPE=$$k $(VPY) -m pytest -n 2 -q -p no:cacheprovider \
 	    -k "$(BLAS_SELECT)" $(BLAS_TESTS) || exit 1; \
 	done
+	$(MAKE) --no-print-directory test-sanitized SAN_TESTS="$(SAN_QUICK_TESTS)" SAN_LOG=$(BUILD)/test-sanitized-quick.log
+
+# The whole suite again with the engine and the host firmware library replaced by their
+# ASan/UBSan builds (README "Tests"; docs/architecture.md): the sanitizers' runtime preloaded
+# into every process of the run, CPython's leaks not reported (it frees nothing at exit by
+# design), the first UBSan report fatal, and every Python buffer from malloc so that ASan
+# guards the ones handed to C. The two tests that re-run part of the suite sanitized in a child
+# are that run's subset: left out here. The log's sanitizer reports fail the target too (one
+# in a child process a test started and checked less strictly would not).
+SAN_RUNTIME  = $(shell gcc -print-file-name=libasan.so):$(shell gcc -print-file-name=libubsan.so)
+SAN_ENV      = LD_PRELOAD=$(SAN_RUNTIME) MAXLOOP_NATIVE_SANITIZED=1 MAXLOOP_FW_SANITIZED=1 \
+               ASAN_OPTIONS=detect_leaks=0:abort_on_error=0:exitcode=86 \
+               UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:exitcode=87 PYTHONMALLOC=malloc
+SAN_LOG      := $(BUILD)/test-sanitized.log
+SAN_SELECT   ?= not passes_on_the_sanitized_build
+# make test's own sanitized step (the whole run is too long for it: README "Tests"): the
+# engine's parts that tests/test_loop_native.py's sanitized re-run does not walk (the faults,
+# the dissipation and gas accounts, the PIC image behind the firmware pointers), the host
+# library under each
+SAN_QUICK_TESTS := tests/test_loop_faults.py tests/test_plant_dissipation.py tests/test_gas_walk.py \
+                   tests/test_pic_engine.py
+
+test-sanitized: venv lib firmware pil browser
+	@mkdir -p $(BUILD)
+	{ $(SAN_ENV) $(VPY) -m pytest -n 2 -q -p no:cacheprovider -k "$(SAN_SELECT)" $(SAN_TESTS) 2>&1; \
+	  echo $$? > $(SAN_LOG).rc; } | tee $(SAN_LOG)
+	@test "$$(cat $(SAN_LOG).rc)" = 0 || { echo "make test-sanitized: pytest failed ($(SAN_LOG))"; exit 1; }
+	@! grep -n -E "ERROR: AddressSanitizer|runtime error:" $(SAN_LOG) || \
+	  { echo "make test-sanitized: a sanitizer report in $(SAN_LOG) (above)"; exit 1; }
 
 # headless Chromium for the report page's test (tests/test_report_html.py)
 browser:

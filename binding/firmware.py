@@ -60,9 +60,13 @@ from maxloop.core.paths import build_dir, package_file
 from maxloop.core.stale import refuse_stale
 
 # the package's library (meson.build; in an editable install its build in .venv/meson/), and
-# the Makefile's ASan/UBSan build of the same sources
-LIBRARY_PATH = package_file("maxloop.firmware", "libmaxloop.so")
+# the Makefile's ASan/UBSan build of the same sources. MAXLOOP_FW_SANITIZED=1 (`make
+# test-sanitized`, with the sanitizers' runtime preloaded) makes the ASan/UBSan build the
+# default library of the process.
+PACKAGE_LIBRARY_PATH = package_file("maxloop.firmware", "libmaxloop.so")
 SANITIZED_LIBRARY_PATH = build_dir() / "host" / "libmaxloop_san.so"
+LIBRARY_PATH = (SANITIZED_LIBRARY_PATH if os.environ.get("MAXLOOP_FW_SANITIZED") == "1"
+                else PACKAGE_LIBRARY_PATH)
 
 API_VERSION = 2
 
