@@ -138,6 +138,10 @@ SAN_ENV      = LD_PRELOAD=$(SAN_RUNTIME) MAXLOOP_NATIVE_SANITIZED=1 MAXLOOP_FW_S
                UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:exitcode=87 PYTHONMALLOC=malloc
 SAN_LOG      := $(BUILD)/test-sanitized.log
 SAN_SELECT   ?= not passes_on_the_sanitized_build
+# Left out, as they load neither sanitized library: the installed package's tests (a wheel in
+# a fresh venv has no build/ and so no sanitized builds: they failed on the missing library)
+# and the report page's (Chromium under the preloaded runtime hung: 4 failed, its processes left)
+SAN_IGNORE   := --ignore=tests/test_install.py --ignore=tests/test_report_html.py
 # make test's own sanitized step (the whole run is too long for it: README "Tests"): the
 # engine's parts that tests/test_loop_native.py's sanitized re-run does not walk (the faults,
 # the dissipation and gas accounts, the PIC image behind the firmware pointers), the host
@@ -147,7 +151,7 @@ SAN_QUICK_TESTS := tests/test_loop_faults.py tests/test_plant_dissipation.py tes
 
 test-sanitized: venv lib firmware pil browser
 	@mkdir -p $(BUILD)
-	{ $(SAN_ENV) $(VPY) -m pytest -n 2 -q -p no:cacheprovider -k "$(SAN_SELECT)" $(SAN_TESTS) 2>&1; \
+	{ $(SAN_ENV) $(VPY) -m pytest -n 2 -q -p no:cacheprovider -k "$(SAN_SELECT)" $(SAN_IGNORE) $(SAN_TESTS) 2>&1; \
 	  echo $$? > $(SAN_LOG).rc; } | tee $(SAN_LOG)
 	@test "$$(cat $(SAN_LOG).rc)" = 0 || { echo "make test-sanitized: pytest failed ($(SAN_LOG))"; exit 1; }
 	@! grep -n -E "ERROR: AddressSanitizer|runtime error:" $(SAN_LOG) || \
