@@ -51,9 +51,17 @@ class _Seen:
         self.strikes.append((strike.t_s, cosim.robot.t_s, cosim.robot.pneumatics.valves))
 
 
-def _walk(native_loop: bool, *, seed=0, loop=LOOP, runs=((8.0, None),), observer=False, **kw):
+# the knee as built, its figures all on, and a latch delay equal to the firmware's 60 ms pulse
+KNEE_AS_BUILT = PARAMS.replace(
+    knee=dataclasses.replace(PARAMS.knee, latch_play_rad=0.05, coulomb_friction_nm=0.03,
+                             viscous_damping_nms_rad=0.005),
+    latch=dataclasses.replace(PARAMS.latch, cylinder_delay_s=0.06))
+
+
+def _walk(native_loop: bool, *, seed=0, loop=LOOP, runs=((8.0, None),), observer=False,
+          params=PARAMS, **kw):
     seen = _Seen() if observer else None
-    cosim = Cosim(PARAMS, loop, seed=seed, native=native_loop,
+    cosim = Cosim(params, loop, seed=seed, native=native_loop,
                   observers=[seen] if seen else None, **kw)
     results = []
     for max_time_s, max_steps in runs:
@@ -105,7 +113,7 @@ def test_the_gas_account_walks_natively_to_the_bit():
 
 
 @pytest.mark.parametrize("case", ["spread", "no_spread", "standing", "step_target", "fall",
-                                  "rough_floor", "observer"])
+                                  "rough_floor", "observer", "knee_as_built"])
 def test_native_walk_is_the_python_walk_to_the_bit(case):
     kw = {
         "spread": dict(seed=0),
@@ -115,6 +123,7 @@ def test_native_walk_is_the_python_walk_to_the_bit(case):
         "fall": dict(seed=4, valve_mask=0x0B, runs=((10.0, None),)),   # no outer latch: it falls
         "rough_floor": dict(seed=5, floor=Floor.random(7, amplitude_m=0.0015)),
         "observer": dict(seed=6, observer=True),
+        "knee_as_built": dict(seed=7, params=KNEE_AS_BUILT),
     }[case]
     python, fast = _walk(False, **kw), _walk(True, **kw)
     assert [r.loop for r in fast[1]] == ["native"] * len(fast[1])

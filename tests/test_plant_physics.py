@@ -18,6 +18,9 @@ from maxloop.sim.plant.pneumatics import BACK, FRONT, LATCH_INNER, LATCH_OUTER, 
 from maxloop.sim.plant.robot import Robot
 
 P = load_params()
+# the knee without its friction, damping and latch play (sim/plant/knee.py; tests/test_plant_knee.py)
+IDEAL_KNEE = dataclasses.replace(P.knee, latch_play_rad=0.0, coulomb_friction_nm=0.0,
+                                 viscous_damping_nms_rad=0.0)
 
 
 def _hanging_robot(p, dt_note="", **robot_kw) -> Robot:
@@ -41,7 +44,7 @@ def test_energy_is_kept_without_muscles_impacts_friction_or_damping():
     chain spring needs a step well inside its stability limit (0.125 ms here). Tolerance: 0.5 %
     of the largest kinetic energy of the swing, over 1.5 s (about one leg swing period)."""
     chain = dataclasses.replace(P.chain, straight_damping_nms_rad=0.0, crossed_damping_nms_rad=0.0)
-    robot = _hanging_robot(P.replace(chain=chain), muscles_on=False)
+    robot = _hanging_robot(P.replace(chain=chain, knee=IDEAL_KNEE), muscles_on=False)
     e0, worst, ke_max = robot.energy_j(), 0.0, 0.0
     for _ in range(12000):
         robot.step(1.25e-4)
@@ -53,8 +56,9 @@ def test_energy_is_kept_without_muscles_impacts_friction_or_damping():
 
 def test_energy_balance_with_chain_damping_at_the_production_step():
     """At the default 1 ms step with damped chains, energy lost equals the chain dampers'
-    work (integrated c * de/dt^2): the balance is kept to 1 % of the largest kinetic energy."""
-    robot = _hanging_robot(P, muscles_on=False)
+    work (integrated c * de/dt^2): the balance is kept to 1 % of the largest kinetic energy.
+    The knees without friction, damping or play (tests/test_plant_knee.py has those)."""
+    robot = _hanging_robot(P.replace(knee=IDEAL_KNEE), muscles_on=False)
     c = robot.chain.damping_nms_rad
     e0, dissipated, worst, ke_max = robot.energy_j(), 0.0, 0.0, 0.0
     dt = P.physics.step_s
@@ -193,8 +197,8 @@ def test_knee_latch_releases_with_its_cylinder_and_catches_at_extension():
     flexes; after the valve closes the latch catches once the knee is back at full extension
     and then holds it straight. The stop is a constraint that acts once it is reached, so the
     knee may overshoot by the travel of one step at the speed it arrived with; beyond that it
-    stays within the catch band."""
-    robot = _hanging_robot(P)
+    stays within the catch band. A rigid latch (no play: tests/test_plant_knee.py has it)."""
+    robot = _hanging_robot(P.replace(knee=IDEAL_KNEE))
     dt = P.physics.step_s
     robot.set_valves(FRONT | LATCH_OUTER)
     flexed = 0.0

@@ -38,7 +38,8 @@ from maxloop.firmware.firmware import Fault, Firmware, State
 from maxloop.firmware.pic import PicFirmware
 from maxloop.sim.loop.faults import ENCODER_INDEX, FAULT_KINDS, VALVE_BITS as FAULT_VALVE_BITS
 from maxloop.firmware.signals import VALVES
-from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR, ML_MAX_PENDING,
+from maxloop.sim.loop.native_lib import (EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ML_ERROR, ML_MAX_LATCH_EDGES,
+                                         ML_MAX_PENDING,
                                          ML_INSTANT, ML_MAX_FAULTS, ML_MAX_TICKS, ML_REFILL, ML_UART, ML_WATCH, ROW_CAP, UART_CAP, address,
                                          ffi, library, point, set_function)
 from maxloop.sim.loop.trace import RAW_FIELDS
@@ -88,6 +89,19 @@ ENTRY_POINTS = ((Firmware, ("ml_step_pins", "ml_read_uart", "ml_status", "ml_res
                 (PicFirmware, ("pil_step_pins", "pil_read_uart", "pil_status", None)))
 
 
+def _put_edges(c_edges, pending) -> None:
+    """A latch cylinder's edges in flight (sim/plant/latch_cylinder.py) into the struct."""
+    for n, (due_t, level) in enumerate(pending):
+        c_edges.due_t[n], c_edges.level[n] = due_t, level
+    c_edges.pending = len(pending)
+
+
+def _take_edges(c_edges, pending) -> None:
+    """The struct's edges in flight back into the cylinder's deque."""
+    pending.clear()
+    pending.extend((c_edges.due_t[n], bool(c_edges.level[n])) for n in range(c_edges.pending))
+
+
 def _entry_points(fw: Any) -> tuple[str, str, str, str | None] | None:
     return next((names for kind, names in ENTRY_POINTS if isinstance(fw, kind)), None)
 
@@ -125,10 +139,13 @@ def eligible(cosim: Any, step_observers: list) -> bool:
     calls any other back after each step."""
     # each valve bit has at most one edge a step in flight for at most jitter_s / dt_s steps
     in_flight = VALVE_BITS * (cosim.loop.spread.valve_jitter_s / cosim.dt_s + 2)
+    # a latch valve changes at most once a step: delay / dt + 1 edges in flight to its cylinder
+    latch_edges = cosim.robot.pneumatics.delay_s / cosim.dt_s + 2
     faults, names = cosim.faults, _entry_points(cosim.fw)
     return (names is not None
             and (faults is None or len(faults.items) <= ML_MAX_FAULTS)
-            and cosim.ticks_per_step <= ML_MAX_TICKS and in_flight <= ML_MAX_PENDING)
+            and cosim.ticks_per_step <= ML_MAX_TICKS and in_flight <= ML_MAX_PENDING
+            and latch_edges <= ML_MAX_LATCH_EDGES)
 
 
 class NativeLoop:
@@ -179,7 +196,7 @@ class NativeLoop:
         m.t_s, m.dt_s = r.t_s, c.dt_s
         _put(m.state, r.state)
         _put(m.forces_n, r.foot_forces_n)
-        m.max_flexion_rad, m.latch_catch_rad = r._max_flex, r._catch
+        m.max_flexion_rad, m.latch_catch_rad, m.latch_play_rad = r._max_flex, r._catch, r.params.knee.latch_play_rad
         m.muscle_torque_nm, m.chain_torque_nm = r.muscle_torque_nm, r.chain_torque_nm
         m.outer_latched, m.inner_latched = r.outer_latched, r.inner_latched
         mu, c_mu = r.muscle, m.muscle
@@ -198,7 +215,8 @@ class NativeLoop:
             setattr(p, name, getattr(pn, name))
         p.gain = pn.gain(c.dt_s)
         p.target_front, p.target_back = pn._target_front, pn._target_back
-        p.outer_switch_t, p.inner_switch_t = pn._outer_switch_t, pn._inner_switch_t
+        _put_edges(p.outer_edges, pn.outer_cylinder.pending)
+        _put_edges(p.inner_edges, pn.inner_cylinder.pending)
         p.events = 0
         for s, sw in zip(m.switches, sens.switches):
             s.close_force_n, s.open_force_n = sw.params.close_force_n, sw.params.open_force_n
@@ -403,7 +421,8 @@ class NativeLoop:
         p = m.pn
         pn.p_front_mpa, pn.p_back_mpa = p.p_front_mpa, p.p_back_mpa
         pn._target_front, pn._target_back = p.target_front, p.target_back
-        pn._outer_switch_t, pn._inner_switch_t = p.outer_switch_t, p.inner_switch_t
+        _take_edges(p.outer_edges, pn.outer_cylinder.pending)
+        _take_edges(p.inner_edges, pn.inner_cylinder.pending)
         pn.valves = p.valves
         pn.outer_cylinder_on, pn.inner_cylinder_on = bool(p.outer_cylinder_on), bool(p.inner_cylinder_on)
         for name in ("fills_front", "fills_back", "latch_strokes_outer", "latch_strokes_inner"):

@@ -52,9 +52,10 @@ _declared, CONSTANTS = declarations(HEADER.read_text())
 ffi = cffi.FFI()
 ffi.cdef(_declared)
 # why ml_loop_run returned, and the struct's capacities (native.h)
-ML_LIMIT, ML_WATCH, ML_UART, ML_REFILL, ML_INSTANT, ML_ERROR, ML_MAX_TICKS, ML_MAX_PENDING, ML_MAX_FAULTS = (
+(ML_LIMIT, ML_WATCH, ML_UART, ML_REFILL, ML_INSTANT, ML_ERROR, ML_MAX_TICKS, ML_MAX_PENDING, ML_MAX_FAULTS,
+ ML_MAX_LATCH_EDGES) = (
     CONSTANTS[name] for name in ("ML_LIMIT", "ML_WATCH", "ML_UART", "ML_REFILL", "ML_INSTANT", "ML_ERROR",
-                                 "ML_MAX_TICKS", "ML_MAX_PENDING", "ML_MAX_FAULTS"))
+                                 "ML_MAX_TICKS", "ML_MAX_PENDING", "ML_MAX_FAULTS", "ML_MAX_LATCH_EDGES"))
 
 _library = None
 

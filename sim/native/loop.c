@@ -54,7 +54,8 @@ void ml_loop_read_bodies(ml_loop *m)
     st[INNER_SHANK_W] = cp->body_angular_velocity(b[INNER_SHANK]);
 }
 
-/* a knee latch: released while its cylinder is pressurised, catches at full extension */
+/* a knee latch: released while its cylinder is pressurised, catches at full extension with
+ * its play (sim/plant/knee.py) */
 static void latch(ml_loop *m, int64_t *latched, int64_t cylinder_on, double flexion_rad, void *knee)
 {
     if (*latched) {
@@ -63,7 +64,7 @@ static void latch(ml_loop *m, int64_t *latched, int64_t cylinder_on, double flex
             *latched = 0;
         }
     } else if (!cylinder_on && flexion_rad < m->latch_catch_rad) {
-        m->cp.rotary_limit_set_min(knee, 0.0);
+        m->cp.rotary_limit_set_min(knee, -m->latch_play_rad);
         *latched = 1;
     }
 }

@@ -27,6 +27,7 @@
 #define ML_MAX_PENDING 128     /* valve edges in flight through the solenoids' jitter */
 #define ML_EVENTS_PER_STEP 6   /* pneumatics events one step can add (4 edges, 2 strokes) */
 #define ML_MAX_FAULTS 16       /* faults injected into one walk */
+#define ML_MAX_LATCH_EDGES 64  /* valve edges in flight to one latch cylinder (delay / dt + 1) */
 
 /* why ml_loop_run returned (bits; several at once) */
 #define ML_LIMIT 0x01u         /* k reached k_limit */
@@ -72,10 +73,16 @@ typedef struct {                  /* sim/plant/chain.py ChainLinkage */
     int64_t on;
 } ml_chain;
 
+typedef struct {                  /* sim/plant/latch_cylinder.py CylinderDelay's edges in flight */
+    double due_t[ML_MAX_LATCH_EDGES];
+    int64_t level[ML_MAX_LATCH_EDGES];
+    int64_t pending;              /* oldest first */
+} ml_cylinder_edges;
+
 typedef struct {                  /* sim/plant/pneumatics.py Pneumatics */
     double supply_mpa, relief_mpa, gain, delay_s;
     double target_front, target_back, p_front_mpa, p_back_mpa;
-    double outer_switch_t, inner_switch_t;
+    ml_cylinder_edges outer_edges, inner_edges;
     int64_t valves, outer_cylinder_on, inner_cylinder_on;
     int64_t fills_front, fills_back, latch_strokes_outer, latch_strokes_inner;
     double *event_t;              /* events since the last drain: time, kind * 4 + which */
@@ -179,7 +186,7 @@ typedef struct ml_loop {
     void *space, *bodies[5], *knees[2];     /* body, outer/inner thigh, outer/inner shank */
     /* the robot (sim/plant/robot.py Robot) */
     double t_s, dt_s, state[ML_STATE_FIELDS], forces_n[2], impulse[2];
-    double max_flexion_rad, latch_catch_rad, muscle_torque_nm, chain_torque_nm;
+    double max_flexion_rad, latch_catch_rad, latch_play_rad, muscle_torque_nm, chain_torque_nm;
     ml_impulse_sink sinks[2];
     int64_t outer_latched, inner_latched;
     ml_muscle muscle;

@@ -2,7 +2,6 @@
  * sim/plant/pneumatics.py (its module text gives the model), operation for operation. Events
  * go to the caller's buffer as (time, kind * 4 + which), kind 0 fill, 1 vent, 2 latch
  * release, 3 latch return; which 0 front, 1 back, 2 outer, 3 inner. */
-#include <math.h>
 
 #include "native.h"
 #include "signals.h"
@@ -15,6 +14,36 @@ static void event(ml_pneumatics *pn, double t_s, int kind, int which)
     pn->event_t[pn->events] = t_s;
     pn->event_code[pn->events] = kind * 4 + which;
     pn->events++;
+}
+
+/* CylinderDelay.valve_edge: the cylinder follows this edge at due_t. The valve changes at most
+ * once a step, so sim/loop/native.py walks here only if delay / dt + 1 edges fit. */
+static void valve_edge(ml_cylinder_edges *e, int64_t level, double due_t)
+{
+    if (e->pending < ML_MAX_LATCH_EDGES) {
+        e->due_t[e->pending] = due_t;
+        e->level[e->pending] = level;
+        e->pending++;
+    }
+}
+
+/* CylinderDelay.step: the oldest edge due by t_end moves the cylinder; 1 if it changed */
+static int cylinder_step(ml_cylinder_edges *e, int64_t *on, double t_end)
+{
+    if (e->pending == 0 || t_end < e->due_t[0]) {
+        return 0;
+    }
+    int64_t level = e->level[0];
+    e->pending--;
+    for (int64_t i = 0; i < e->pending; i++) {
+        e->due_t[i] = e->due_t[i + 1];
+        e->level[i] = e->level[i + 1];
+    }
+    if (level == *on) {
+        return 0;
+    }
+    *on = level;
+    return 1;
 }
 
 void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s)
@@ -39,12 +68,10 @@ void ml_pneumatics_set_valves(ml_pneumatics *pn, int64_t valves, double t_s)
         pn->fills_back += on;
     }
     if (changed & VALVE_LATCH_OUTER) {
-        int on = (valves & VALVE_LATCH_OUTER) != 0;
-        pn->outer_switch_t = on != pn->outer_cylinder_on ? t_s + pn->delay_s : INFINITY;
+        valve_edge(&pn->outer_edges, (valves & VALVE_LATCH_OUTER) != 0, t_s + pn->delay_s);
     }
     if (changed & VALVE_LATCH_INNER) {
-        int on = (valves & VALVE_LATCH_INNER) != 0;
-        pn->inner_switch_t = on != pn->inner_cylinder_on ? t_s + pn->delay_s : INFINITY;
+        valve_edge(&pn->inner_edges, (valves & VALVE_LATCH_INNER) != 0, t_s + pn->delay_s);
     }
 }
 
@@ -66,15 +93,11 @@ void ml_pneumatics_step(ml_pneumatics *pn, double dt_s, double t_s)
     pn->p_front_mpa += (pn->target_front - pn->p_front_mpa) * g;
     pn->p_back_mpa += (pn->target_back - pn->p_back_mpa) * g;
     double t_end = t_s + dt_s;
-    if (t_end >= pn->outer_switch_t) {
-        pn->outer_switch_t = INFINITY;
-        pn->outer_cylinder_on = !pn->outer_cylinder_on;
+    if (cylinder_step(&pn->outer_edges, &pn->outer_cylinder_on, t_end)) {
         pn->latch_strokes_outer += pn->outer_cylinder_on;
         event(pn, t_end, pn->outer_cylinder_on ? LATCH_RELEASE : LATCH_RETURN, OUTER);
     }
-    if (t_end >= pn->inner_switch_t) {
-        pn->inner_switch_t = INFINITY;
-        pn->inner_cylinder_on = !pn->inner_cylinder_on;
+    if (cylinder_step(&pn->inner_edges, &pn->inner_cylinder_on, t_end)) {
         pn->latch_strokes_inner += pn->inner_cylinder_on;
         event(pn, t_end, pn->inner_cylinder_on ? LATCH_RELEASE : LATCH_RETURN, INNER);
     }

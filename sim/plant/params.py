@@ -124,11 +124,14 @@ class FootArcParams:
 class KneeParams:
     max_flexion_rad: float = positive()          # the knee's mechanical flexion limit
     latch_catch_rad: float = positive()          # latch engages when flexion is below this
+    latch_play_rad: float = between(0.0, 0.3)    # a latched knee flexes freely up to this
+    coulomb_friction_nm: float = between(0.0, 5.0)       # joint friction torque (sim/plant/knee.py)
+    viscous_damping_nms_rad: float = between(0.0, 5.0)   # joint damping per rad/s of knee rate
 
 
 @dataclass(frozen=True)
 class LatchParams:
-    cylinder_delay_s: float = nonneg()           # valve change -> latch released / re-armed
+    cylinder_delay_s: float = between(0.0, 0.2)  # valve edge -> latch released / re-armed
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,8 @@ Valve bits as in docs/architecture.md (FRONT, BACK, LATCH_OUTER, LATCH_INNER; th
 binding/signals.py's, re-exported here under their plant names).
 An energised muscle valve fills its muscles towards the second-stage pressure (0.6 MPa); a
 de-energised one vents them to the relief pressure (0.24 MPa). Both follow a first-order lag
-with the fitted time constant. A latch cylinder follows its valve after a fixed delay;
-pressurised = latch released.
+with the fitted time constant. A latch cylinder follows every edge of its valve a fixed delay
+later (sim/plant/latch_cylinder.py); pressurised = latch released.
 
 For the gas account (sim/plant/gas.py) this module keeps, without per-step cost:
 - `events`: a list of (t_s, kind, which) appended at every valve edge and cylinder stroke, with
@@ -25,6 +25,7 @@ from maxloop.firmware.signals import VALVE_BACK as BACK
 from maxloop.firmware.signals import VALVE_FRONT as FRONT
 from maxloop.firmware.signals import VALVE_LATCH_INNER as LATCH_INNER
 from maxloop.firmware.signals import VALVE_LATCH_OUTER as LATCH_OUTER
+from maxloop.sim.plant.latch_cylinder import CylinderDelay
 from maxloop.sim.plant.params import MaxParams
 
 
@@ -43,13 +44,27 @@ class Pneumatics:
         self._target_back = self.supply_mpa if valves & BACK else self.relief_mpa
         self.p_front_mpa = self._target_front if p_front_mpa is None else p_front_mpa
         self.p_back_mpa = self._target_back if p_back_mpa is None else p_back_mpa
-        self.outer_cylinder_on = bool(valves & LATCH_OUTER)
-        self.inner_cylinder_on = bool(valves & LATCH_INNER)
-        self._outer_switch_t = math.inf      # time at which the cylinder follows its valve
-        self._inner_switch_t = math.inf
+        self.outer_cylinder = CylinderDelay(self.delay_s, bool(valves & LATCH_OUTER))
+        self.inner_cylinder = CylinderDelay(self.delay_s, bool(valves & LATCH_INNER))
         self.events: list[tuple[float, str, str]] = []
         self.fills_front = self.fills_back = 0
         self.latch_strokes_outer = self.latch_strokes_inner = 0
+
+    @property
+    def outer_cylinder_on(self) -> bool:
+        return self.outer_cylinder.on
+
+    @outer_cylinder_on.setter
+    def outer_cylinder_on(self, on: bool) -> None:
+        self.outer_cylinder.on = on
+
+    @property
+    def inner_cylinder_on(self) -> bool:
+        return self.inner_cylinder.on
+
+    @inner_cylinder_on.setter
+    def inner_cylinder_on(self, on: bool) -> None:
+        self.inner_cylinder.on = on
 
     def set_supply_mpa(self, supply_mpa: float) -> None:
         """The pressure the second stage can deliver now (sim/plant/gas.py: it falls below 0.6 MPa
@@ -77,11 +92,9 @@ class Pneumatics:
             self.events.append((t_s, "fill" if on else "vent", "back"))
             self.fills_back += on
         if changed & LATCH_OUTER:
-            on = bool(valves & LATCH_OUTER)
-            self._outer_switch_t = t_s + self.delay_s if on != self.outer_cylinder_on else math.inf
+            self.outer_cylinder.valve_edge(bool(valves & LATCH_OUTER), t_s)
         if changed & LATCH_INNER:
-            on = bool(valves & LATCH_INNER)
-            self._inner_switch_t = t_s + self.delay_s if on != self.inner_cylinder_on else math.inf
+            self.inner_cylinder.valve_edge(bool(valves & LATCH_INNER), t_s)
 
     def gain(self, dt_s: float) -> float:
         """The fraction of the way to its target a pressure goes in dt_s."""
@@ -96,15 +109,11 @@ class Pneumatics:
         self.p_front_mpa += (self._target_front - self.p_front_mpa) * g
         self.p_back_mpa += (self._target_back - self.p_back_mpa) * g
         t_end = t_s + dt_s
-        if t_end >= self._outer_switch_t:
-            self._outer_switch_t = math.inf
-            self.outer_cylinder_on = not self.outer_cylinder_on
+        if self.outer_cylinder.step(t_end):
             self.latch_strokes_outer += self.outer_cylinder_on
             self.events.append((t_end, "latch_release" if self.outer_cylinder_on
                                 else "latch_return", "outer"))
-        if t_end >= self._inner_switch_t:
-            self._inner_switch_t = math.inf
-            self.inner_cylinder_on = not self.inner_cylinder_on
+        if self.inner_cylinder.step(t_end):
             self.latch_strokes_inner += self.inner_cylinder_on
             self.events.append((t_end, "latch_release" if self.inner_cylinder_on
                                 else "latch_return", "inner"))

@@ -33,6 +33,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 from maxloop.sim.plant.chain import ChainLinkage
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
 from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
+from maxloop.sim.plant.knee import add_knee_dissipation, latched_min_rad
 from maxloop.sim.plant.state import BodyState, InitialState
 from maxloop.sim.plant.muscle import MuscleModel
 from maxloop.sim.plant.params import MaxParams
@@ -153,12 +154,15 @@ class Robot:
                   pymunk.PivotJoint(self.body, self.inner_thigh, hip))
         for thigh, shank in ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)):
             space.add(pymunk.PivotJoint(thigh, shank, thigh.local_to_world((0.0, -lt))))
-        # knee: shank.angle - thigh.angle = -flexion in [-max_flexion, 0]; latched: [0, 0]
+        # knee: shank.angle - thigh.angle = -flexion in [-max_flexion, 0]; latched: [-play, 0]
         self._max_flex = p.knee.max_flexion_rad
         self._catch = p.knee.latch_catch_rad
+        self._latched_min = latched_min_rad(p.knee)
         self.outer_knee = pymunk.RotaryLimitJoint(self.outer_thigh, self.outer_shank, -self._max_flex, 0.0)
         self.inner_knee = pymunk.RotaryLimitJoint(self.inner_thigh, self.inner_shank, -self._max_flex, 0.0)
         space.add(self.outer_knee, self.inner_knee)
+        self.knee_dissipation = add_knee_dissipation(
+            space, p.knee, ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)))
         self.outer_latched = self.inner_latched = False
         if state.outer_knee_latched:
             self._latch(self.outer_knee, True)
@@ -216,7 +220,7 @@ class Robot:
         self._impulse[which] += abs(imp.x * n.x + imp.y * n.y)
 
     def _latch(self, knee: pymunk.RotaryLimitJoint, on: bool) -> None:
-        knee.min = 0.0 if on else -self._max_flex
+        knee.min = self._latched_min if on else -self._max_flex
 
     # ---- inputs and the step ------------------------------------------------------------
     def set_valves(self, valves_bitmask: int) -> None:
@@ -243,19 +247,20 @@ class Robot:
         self.foot_forces_n = (imp[0] / dt_s, imp[1] / dt_s)   # read by the sensors and the trace
         state = self.sync()
         # knee latches: released while the cylinder is pressurised, catch at full extension
+        # (with their play, sim/plant/knee.py)
         if self.outer_latched:
             if pn.outer_cylinder_on:
                 self.outer_knee.min = -self._max_flex
                 self.outer_latched = False
         elif not pn.outer_cylinder_on and state[OUTER_THIGH_A] - state[OUTER_SHANK_A] < self._catch:
-            self.outer_knee.min = 0.0
+            self.outer_knee.min = self._latched_min
             self.outer_latched = True
         if self.inner_latched:
             if pn.inner_cylinder_on:
                 self.inner_knee.min = -self._max_flex
                 self.inner_latched = False
         elif not pn.inner_cylinder_on and state[INNER_THIGH_A] - state[INNER_SHANK_A] < self._catch:
-            self.inner_knee.min = 0.0
+            self.inner_knee.min = self._latched_min
             self.inner_latched = True
         return state
 
