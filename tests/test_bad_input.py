@@ -41,6 +41,12 @@ def _run(argv, capsys):
     (["sim", "--params", "/dev/zero"], "is a device, not a file"),
     (["sim", "--params", "/tmp"], "is a directory"),
     (["pointmass", "basin", "--cells", "100000"], "--cells"),
+    (["sim", "--launch", "sideways"], "no such launch"),
+    (["sim", "--launch", "end-state:0.55,-1"], "not three numbers"),
+    (["sim", "--launch", "end-state:0.55,x,1"], "not three numbers"),
+    (["sim", "--launch", "end-state:0.55,nan,1"], "finite"),
+    (["sim", "--launch", "end-state:2,-0.6,1"], "not an end state"),
+    (["sim", "--launch", "end-state:0.55,-60,1"], "10 rad/s"),
 ])
 def test_a_bad_option_is_one_message(argv, words, tmp_path, capsys):
     code, err = _run([*argv, *(["--out", str(tmp_path / "o")] if argv[0] in ("sim", "sweep") else [])], capsys)

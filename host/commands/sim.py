@@ -63,8 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "in gpsim (needs make firmware pil), or both, compared (docs/pic.md)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
-    p.add_argument("--launch", choices=("push", "standing"), default="push",
-                   help="initial state: a push near the cycle, or standing (default push)")
+    p.add_argument("--launch", default="push", metavar="push|standing|end-state:PHI,PHIDOT,PSIDOT",
+                   help="initial state: a push near the cycle, standing, or just before a heel "
+                        "strike in the given end state (interleg angle rad, interleg rate and "
+                        "body rate rad/s; docs/sim.md) (default push)")
     p.add_argument("--floor", default="level", metavar="SPEC", help=FLOOR_HELP)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default runs/<timestamp>)")
@@ -114,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     console, status = result_console(args), status_console(args=args)
     check_walk_options(args)
     params = load_params(args.params)
+    args.end_state = launch_end_state(args.launch)
     loop = load_loop_config(args.params).without_spread(spread_off(args))
     status.print(loop.spread.describe())
     if args.until_empty and (args.seconds is not None or args.steps is not None):
@@ -152,6 +155,16 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.host.output import emit_json
     emit_json(args, summary)
     return code
+
+
+def launch_end_state(launch: str):
+    """The EndState of `--launch end-state:...`, None for push and standing; a bad launch is
+    one UserError."""
+    from maxloop.sim.studies.endstate import END_STATE_FORM, parse_end_state_launch
+    end = parse_end_state_launch(launch)
+    if end is None and launch not in ("push", "standing"):
+        raise UserError(f"--launch {launch}: no such launch", "give --launch push, standing or " + END_STATE_FORM)
+    return end
 
 
 def gate_exit(gate, gate_error, status: Console) -> int:
@@ -196,8 +209,16 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
         from maxloop.host.realtime import Pacer
         observers.insert(0, Pacer(args.speed))    # first: the others send once it has slept
     try:
+        start_kw = {}
+        if args.end_state is not None:
+            from maxloop.sim.studies.endstate import end_state_cosim_kw
+            start_kw = end_state_cosim_kw(params, args.end_state)
         cosim = Cosim(params, loop, seed=args.seed, launch=args.launch, floor=floor,
-                      firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults)
+                      firmware=firmware, observers=observers, truth_dir=out_dir, faults=faults,
+                      **start_kw)
+        if args.end_state is not None:
+            from maxloop.sim.studies.endstate import launch_in_progress
+            launch_in_progress(cosim)           # the firmware's launch, its latch pulse masked
         write_run_json(out_dir, {**cosim.meta(), "target": target, "provenance": prov,
                                  "complete": False})
         if target == "pic":

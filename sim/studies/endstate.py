@@ -114,25 +114,62 @@ def start_state(params, end: EndState):
     return state_from_launch(params, lp, "end_state")
 
 
+END_STATE_LAUNCH = "end-state:"     # `maxloop sim --launch end-state:PHI,PHIDOT,PSIDOT`
+END_STATE_FORM = ("end-state:PHI,PHIDOT,PSIDOT: the interleg angle (rad, 0.05..1.5), its rate and "
+                  "the body rate (rad/s), e.g. end-state:0.55,-1.15,1.03")
+END_STATE_FIX = "give --launch " + END_STATE_FORM
+
+
+def parse_end_state_launch(text: str) -> EndState | None:
+    """`end-state:PHI,PHIDOT,PSIDOT` (the study's end state: interleg angle, interleg rate, body
+    rate) as an EndState, its stance-leg rate ψ̇ + φ̇/2; None for any other launch name."""
+    if not text.startswith(END_STATE_LAUNCH):
+        return None
+    parts = text[len(END_STATE_LAUNCH):].split(",")
+    try:
+        phi, phi_rate, body_rate = (float(v) for v in parts)
+    except ValueError:
+        raise UserError(f"--launch {text}: not three numbers PHI,PHIDOT,PSIDOT", END_STATE_FIX) from None
+    if not all(math.isfinite(v) for v in (phi, phi_rate, body_rate)):
+        raise UserError(f"--launch {text}: every figure must be finite", END_STATE_FIX)
+    if not 0.05 < phi < 1.5:
+        raise UserError(f"--launch {text}: interleg angle {phi:g} rad is not an end state of a step",
+                        END_STATE_FIX)
+    if abs(phi_rate) > 10.0 or abs(body_rate) > 10.0:
+        raise UserError(f"--launch {text}: rates beyond 10 rad/s are no walking robot's", END_STATE_FIX)
+    return EndState(phi, body_rate, body_rate + 0.5 * phi_rate)
+
+
+def end_state_cosim_kw(params, end: EndState) -> dict[str, Any]:
+    """The Cosim arguments of a walk started on the section at `end`: its initial state and
+    the launch's LATCH_OUTER pulse masked (module text); `launch_in_progress` lifts the mask."""
+    from maxloop.sim.plant.pneumatics import ALL_VALVES, LATCH_OUTER
+    return {"initial": start_state(params, end), "valve_mask": ALL_VALVES & ~LATCH_OUTER}
+
+
+def launch_in_progress(c) -> None:
+    """Walk a cosim made with `end_state_cosim_kw` through the firmware's launch (START
+    debounced, its delay, the latch pulse), then give it every valve: the walk in progress."""
+    from maxloop.sim.plant.pneumatics import ALL_VALVES
+    fwp = c.fw.params
+    c.run(max_time_s=(fwp.debounce_ms + fwp.launch_delay_ms + fwp.latch_pulse_ms + 5) * 1e-3)
+    c.valves.mask = ALL_VALVES
+
+
 def walk_in_progress(doc: Mapping[str, Any], source: str, end: EndState, target: str = "host",
                      **cosim_kw: Any):
     """The closed loop started on the section at `end`, its firmware launched: the walk in
-    progress. The launch's LATCH_OUTER pulse would release the coming stance knee (module
-    text), so the valve is masked until the pulse is over; `cosim_kw` go to the Cosim (seed,
-    floor, faults); `target` "pic" walks the PIC image (this process's one processor,
-    binding/pic.py). Returns the Cosim, ready for its next `run`."""
+    progress. `cosim_kw` go to the Cosim (seed, floor, faults); `target` "pic" walks the PIC
+    image (this process's one processor, binding/pic.py). Returns the Cosim, ready for its
+    next `run`."""
     from maxloop.sim.plant.params import params_from_mapping
-    from maxloop.sim.plant.pneumatics import ALL_VALVES, LATCH_OUTER
     from maxloop.sim.studies.sweep import cosim_at
 
     if target != "host":
         from maxloop.firmware.pic import firmware_for
         cosim_kw["firmware"] = firmware_for(target)
-    start = start_state(params_from_mapping(doc, source), end)
-    c = cosim_at(doc, source, {}, initial=start, valve_mask=ALL_VALVES & ~LATCH_OUTER, **cosim_kw)
-    fwp = c.fw.params
-    c.run(max_time_s=(fwp.debounce_ms + fwp.launch_delay_ms + fwp.latch_pulse_ms + 5) * 1e-3)
-    c.valves.mask = ALL_VALVES
+    c = cosim_at(doc, source, {}, **end_state_cosim_kw(params_from_mapping(doc, source), end), **cosim_kw)
+    launch_in_progress(c)
     return c
 
 
