@@ -21,6 +21,9 @@ from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.params import load_params
 
 PARAMS = load_params()
+# the knee as built (the default file has its figures at 0, and the `knee` source scales them)
+AS_BUILT = PARAMS.replace(knee=dataclasses.replace(PARAMS.knee, latch_play_rad=0.05,
+                                                   coulomb_friction_nm=0.02, viscous_damping_nms_rad=0.005))
 LOOP = load_loop_config()
 NONE = LOOP.without_spread(SOURCES)
 RUN_S = 3.0
@@ -41,13 +44,16 @@ def test_the_file_turns_every_source_on():
 
 @pytest.mark.parametrize("source", SOURCES)
 def test_each_source_alone_moves_the_walk_and_its_seed_gives_the_same_walk_again(source, clean):
-    a = Cosim(PARAMS, only(source), seed=3).run(max_time_s=RUN_S)
+    params = AS_BUILT if source == "knee" else PARAMS
+    if source == "knee":
+        clean = Cosim(params, NONE, seed=3).run(max_time_s=RUN_S)
+    a = Cosim(params, only(source), seed=3).run(max_time_s=RUN_S)
     assert not np.array_equal(a.truth["hip_x_m"], clean.truth["hip_x_m"])
-    again = Cosim(PARAMS, only(source), seed=3).run(max_time_s=RUN_S)
+    again = Cosim(params, only(source), seed=3).run(max_time_s=RUN_S)
     for name, column in a.truth.items():
         assert np.array_equal(column, again.truth[name]), name
     assert a.uart == again.uart
-    other = Cosim(PARAMS, only(source), seed=4).run(max_time_s=RUN_S)
+    other = Cosim(params, only(source), seed=4).run(max_time_s=RUN_S)
     assert not np.array_equal(a.truth["hip_x_m"], other.truth["hip_x_m"])      # a seed is a sample
 
 
@@ -95,6 +101,22 @@ def test_the_floor_roughness_is_within_its_level_from_half_a_metre_and_keeps_a_s
     step = Floor.steps([3.0], [0.01]).roughened(np.random.default_rng(0), amp, spacing)
     assert step.height_at(2.9999) < 0.01 - amp and step.height_at(3.0002) > 0.01 - amp
     assert "roughness" in floor.name
+
+
+def test_the_knee_as_built_varies_within_its_tolerance_once_a_walk():
+    level, knee = LOOP.spread.knee_tolerance, AS_BUILT.knee
+    drawn = set()
+    for seed in range(8):
+        c = Cosim(AS_BUILT, only("knee"), seed=seed)
+        k = c.robot.params.knee
+        figures = (k.coulomb_friction_nm / knee.coulomb_friction_nm,
+                   k.viscous_damping_nms_rad / knee.viscous_damping_nms_rad,
+                   k.latch_play_rad / knee.latch_play_rad)
+        assert all(abs(f - 1.0) <= level + 1e-12 for f in figures)
+        assert c.robot.knee_dissipation[0].max_force == k.coulomb_friction_nm   # the plant's own
+        drawn.add(figures)
+    assert len(drawn) == 8 and c.params.knee == knee      # the file's figures stay as they are
+    assert Cosim(AS_BUILT, NONE, seed=3).robot.params.knee == knee
 
 
 def test_valve_edges_reach_the_plant_within_the_jitter():
@@ -164,13 +186,14 @@ def test_doc_without_changes_a_copy_only():
     off = doc_without(doc, ["floor", "bounce"])
     assert doc == keep
     spread = loop_config_from_dict(off, "x").spread
-    assert spread.on == ("launch", "valve")
+    assert spread.on == ("launch", "valve", "knee")
     assert loop_config_from_dict(without_spread(doc), "x").spread.on == ()
 
 
 @pytest.mark.parametrize("flags, on", [([], list(SOURCES)), (["--no-spread"], []),
-                                       (["--spread-off", "floor,valve"], ["launch", "bounce"]),
-                                       (["--spread-off", "floor", "--spread-off", "launch"], ["bounce", "valve"])])
+                                       (["--spread-off", "floor,valve"], ["launch", "bounce", "knee"]),
+                                       (["--spread-off", "floor", "--spread-off", "launch"],
+                                        ["bounce", "valve", "knee"])])
 def test_the_sim_flags_reach_the_walk_and_run_json(flags, on, tmp_path):
     out = tmp_path / "run"
     assert main(["sim", "--seconds", "1", "--no-plots", "--out", str(out), *flags]) == 0

@@ -15,7 +15,7 @@ time is the plant's time. The whole firmware side of a step is one C call. Until
 firmware leaves IDLE (the operator still holds the robot) the plant keeps the valves of its
 initial state. Identical seed and parameters give identical runs: the only randomness is the
 seeded sensor noise, the seeded robot's spread (launch, switch bounce, valve timing, floor
-micro-roughness: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is chosen.
+micro-roughness, the knee as built: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is chosen.
 
 `_walk` below is that diagram in Python, the reference. Walks run in its C twin, the native
 loop (sim/loop/native.py, sim/native/: the same bits, about 7x faster), whenever the run
@@ -40,7 +40,7 @@ from maxloop.sim.loop.harness import Sensors, StopRule, Valves
 from maxloop.sim.loop.launch import initial_state
 from maxloop.sim.loop.native import NativeLoop, eligible as native_eligible
 from maxloop.sim.loop.config import LoopConfig
-from maxloop.sim.loop.spread import ValveJitter, launch_rates, streams
+from maxloop.sim.loop.spread import ValveJitter, knee_as_built, launch_rates, streams
 from maxloop.sim.plant.params import MaxParams
 from maxloop.sim.plant.state import InitialState
 from maxloop.sim.plant.pneumatics import ALL_VALVES
@@ -153,7 +153,9 @@ class Cosim:
         except ValueError as err:
             raise UserError(str(err), "use --launch push or --launch standing") from None
         self.initial = start                         # the state the plant starts from
-        self.robot = Robot(params, self.floor, start)
+        plant = params if spread.knee_tolerance == 0 else params.replace(
+            knee=knee_as_built(rngs["knee"], spread.knee_tolerance, params.knee))
+        self.robot = Robot(plant, self.floor, start)
         self.fw = firmware if firmware is not None else Firmware()
         if firmware_params:
             self.fw.set_params(**firmware_params)

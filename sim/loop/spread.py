@@ -1,6 +1,6 @@
 """The robot's spread: the run-to-run variability of the real Max, drawn from the run's seed.
 
-Four sources, each with its level in `[spread]` of the parameter file (docs/sim.md, "The
+Five sources, each with its level in `[spread]` of the parameter file (docs/sim.md, "The
 robot's spread") and each off at level 0 or by name (`--spread-off SOURCE,...`, `--no-spread`):
 
 - `launch`: the operator's push (or release) is not the same twice: each leg's launch rate
@@ -12,7 +12,10 @@ robot's spread") and each off at level 0 or by name (`--spread-off SOURCE,...`, 
 - `valve`: each edge of each valve reaches the plant after a delay uniform in
   0..`valve_jitter_s` (the solenoid's response scatter), rounded to the physics step;
 - `floor`: the floor carries micro-roughness, heights uniform within +-`floor_roughness_m`
-  every `floor_spacing_m`, added to whatever floor the walk has (sim/plant/floor.py).
+  every `floor_spacing_m`, added to whatever floor the walk has (sim/plant/floor.py);
+- `knee`: the knee as built is not the same robot twice: its Coulomb friction, viscous damping
+  and latch play (`[knee]`, sim/plant/knee.py) are each scaled by its own factor uniform in
+  1 +- `knee_tolerance`, drawn once for the walk (the figures' tolerance in the parameter file).
 
 Where the randomness comes from: one `numpy.random.Generator` per source, each a child of
 `SeedSequence(seed)` at a fixed index (`STREAM`), so turning one source off, or a source
@@ -34,26 +37,27 @@ from maxloop.core.config import between, positive
 from maxloop.core.errors import UserError
 from maxloop.sim.plant.blocks import Draws
 
-SOURCES = ("launch", "bounce", "valve", "floor")
+SOURCES = ("launch", "bounce", "valve", "floor", "knee")
 DELAY_BLOCK = 256           # valve delays drawn at a time (ValveJitter)
 # the child of SeedSequence(seed) each random stream uses; never renumber (a seed's walk would change)
-STREAM = {"gyro": 0, "outer_switch": 1, "inner_switch": 2, "launch": 3, "valve": 4, "floor": 5}
+STREAM = {"gyro": 0, "outer_switch": 1, "inner_switch": 2, "launch": 3, "valve": 4, "floor": 5, "knee": 6}
 # the [spread] keys that set each source's level (a source is on when its level is above 0)
 LEVEL_KEYS = {"launch": "launch_rate_rad_s", "bounce": "switch_bounce_s",
-              "valve": "valve_jitter_s", "floor": "floor_roughness_m"}
+              "valve": "valve_jitter_s", "floor": "floor_roughness_m", "knee": "knee_tolerance"}
 SPREAD_FIX = ("give --spread-off a comma-separated list of " + ", ".join(SOURCES)
               + " (or all), e.g. --spread-off launch,floor")
 
 
 @dataclass(frozen=True)
 class SpreadParams:
-    """Levels of the four sources (`[spread]`); 0 turns a source off."""
+    """Levels of the five sources (`[spread]`); 0 turns a source off."""
 
     launch_rate_rad_s: float = between(0.0, 0.5)     # each leg's launch rate: uniform +-this
     switch_bounce_s: float = between(0.0, 0.02)      # contact bounce after every switch change
     valve_jitter_s: float = between(0.0, 0.02)       # each valve edge: extra delay uniform 0..this
     floor_roughness_m: float = between(0.0, 0.002)   # floor heights: uniform +-this ...
     floor_spacing_m: float = positive(1.0)           # ... every this far
+    knee_tolerance: float = between(0.0, 0.9)        # knee friction, damping, play: x (1 +- this)
 
     @property
     def on(self) -> tuple[str, ...]:
@@ -71,7 +75,8 @@ class SpreadParams:
         parts = {"launch": f"launch +-{self.launch_rate_rad_s:g} rad/s",
                  "bounce": f"switch bounce {self.switch_bounce_s * 1e3:g} ms",
                  "valve": f"valve jitter 0..{self.valve_jitter_s * 1e3:g} ms",
-                 "floor": f"floor +-{self.floor_roughness_m * 1e3:g} mm every {self.floor_spacing_m:g} m"}
+                 "floor": f"floor +-{self.floor_roughness_m * 1e3:g} mm every {self.floor_spacing_m:g} m",
+                 "knee": f"knee friction, damping, play +-{self.knee_tolerance * 100:g} %"}
         return "robot's spread: " + ", ".join(parts[s] for s in self.on) + " (--no-spread: off)"
 
     def as_dict(self) -> dict[str, Any]:
@@ -117,6 +122,15 @@ def launch_rates(rng: np.random.Generator, level_rad_s: float) -> tuple[float, f
     use does not depend on the level."""
     du = rng.uniform(-1.0, 1.0, 2) * level_rad_s
     return float(du[0]), float(du[1])
+
+
+def knee_as_built(rng: np.random.Generator, level: float, knee: Any) -> Any:
+    """The walk's knee (`[knee]`'s KneeParams): friction, damping and play each times its own
+    factor uniform in 1 +- level; always three draws."""
+    f = 1.0 + rng.uniform(-1.0, 1.0, 3) * level
+    return dataclasses.replace(knee, coulomb_friction_nm=knee.coulomb_friction_nm * float(f[0]),
+                               viscous_damping_nms_rad=knee.viscous_damping_nms_rad * float(f[1]),
+                               latch_play_rad=knee.latch_play_rad * float(f[2]))
 
 
 class ValveJitter:
