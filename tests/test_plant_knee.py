@@ -126,3 +126,39 @@ def test_a_latch_release_is_as_long_as_the_pulse_whatever_the_delay(delay_s):
     assert len(released) == 60 and released[0] == round(delay_s / DT) - 1
     assert [e[1] for e in pn.events] == ["latch_release", "latch_return"]
     assert pn.latch_strokes_outer == 1
+
+
+def _deterministic_walk(p, seconds: float = 20.0):
+    from maxloop.sim.loop.config import load_loop_config
+    from maxloop.sim.loop.cosim import Cosim
+    from maxloop.sim.loop.spread import SOURCES
+    import numpy as np
+    r = Cosim(p, load_loop_config().without_spread(SOURCES), seed=0).run(max_time_s=seconds)
+    t, hs = r.truth, r.gait.heel_strikes
+    flex = [float(np.max(t["outer_knee_rad"][a.index:b.index]))
+            for a, b in zip(hs[:-1], hs[1:]) if b.foot == "outer"][3:]
+    clearance = [s.min_clearance_m for s in r.gait.steady if s.swing_foot == "outer"]
+    return r.gait, float(np.mean(flex)), float(np.mean(clearance))
+
+
+def test_the_knee_as_built_bends_the_outer_knee_less_and_clears_the_floor_by_less():
+    """The study: the prototype's outer knees bend less than predicted ("friction and damping
+    in the knee joint"), which lowers the foot clearance. Measured (docs/plant.md, "The knee as
+    built, measured"): 0.643 -> 0.600 rad, 5.0 -> 2.7 mm; asserted: each at least 5 % and 1 mm
+    lower, and both walkers walk."""
+    knee = dataclasses.replace(P.knee, latch_play_rad=0.05, coulomb_friction_nm=0.02,
+                               viscous_damping_nms_rad=0.005)
+    ideal = dataclasses.replace(P.knee, latch_play_rad=0.0, coulomb_friction_nm=0.0,
+                                viscous_damping_nms_rad=0.0)
+    g0, flex0, clear0 = _deterministic_walk(P.replace(knee=ideal))
+    g1, flex1, clear1 = _deterministic_walk(P.replace(knee=knee))
+    assert not g0.fell and not g1.fell
+    assert flex1 < 0.95 * flex0 and clear1 < clear0 - 0.001
+
+
+def test_a_latch_delay_as_long_as_the_release_pulse_still_walks():
+    """At a delay equal to the firmware's 60 ms latch pulse the old cylinder model cancelled
+    every release and the walker fell within a few steps; the release now comes late, whole."""
+    p = P.replace(latch=dataclasses.replace(P.latch, cylinder_delay_s=0.06))
+    gait, flex, _ = _deterministic_walk(p)
+    assert not gait.fell and len(gait.steps) >= 20 and flex > 0.3
