@@ -4,24 +4,22 @@ Figures in simulated seconds per wall-clock second, measured in one run on one c
 same initial state:
 
 - closed loop: `Cosim.run` (plant with its force elements, sensors, firmware, valves, truth
-  recording and the online step tracker) at the configured physics step, in the native loop
-  (sim/loop/native.py, the default), and the same walk in the Python loop (`native=False`);
-  with gas accounting (as `make sim`, natively: the gas account has its C twin); with faults
-  (BENCH_FAULTS, natively: sim/native/faults.c) and with the dissipation account
-  (`--dissipation`, natively: sim/native/dissipation.c); target for those two: 150x real time;
-- plant only: `Robot.step` with muscles, chains and pneumatics, no sensors or firmware;
+  recording and the online step tracker) at the configured physics step, in the engine
+  (sim/native/, sim/loop/native.py: every walk); with gas accounting (as `make sim`); with
+  faults (BENCH_FAULTS, sim/native/faults.c) and with the dissipation account
+  (`--dissipation`, sim/native/dissipation.c); target for those two: 150x real time;
+- plant only: `Robot.step` (the engine's plant step, one Python call a step) with muscles,
+  chains and pneumatics, no sensors or firmware;
 - bare pymunk: the robot's pymunk space (same bodies, joints, feet, floor) stepped with no
   firmware, sensors or force elements (without its chains and muscles the robot collapses
   onto the floor, so this is pymunk with the same bodies, not with the same motion);
 - pymunk inside the walk: the time Chipmunk's own step (`cpSpaceStep`, the post-solve of the
   feet's contact impulses included) takes in a walking native closed loop, timed in C around
-  each call, i.e. pymunk with the same bodies *and* the same motion; and `Space.step` timed
-  the same way inside the Python loop (there the post-solve callbacks are Python's);
+  each call, i.e. pymunk with the same bodies *and* the same motion;
 - the closed loop on the PIC image in gpsim (`--target pic`, docs/pic.md; in the engine, the
   shim's functions behind its firmware pointers), each run in a process of its own (shown as
   not built without `make firmware pil`), gpsim's own run alone (timed inside the shim: the
-  ceiling), and what its coupling costs per 1 ms step: the shim's work outside gpsim's run
-  (and the ctypes call, timed on a call that does nearly nothing, when the Python loop walks),
+  ceiling), and what its coupling costs per 1 ms step: the shim's work outside gpsim's run,
   against the whole step (wall clock). Targets: at least 12x real time, coupling at most 5 %
   of the step.
 
@@ -54,7 +52,7 @@ from maxloop.sim.plant.robot import Robot
 REAL_TIME_TARGET = 20.0   # closed loop at least 20x faster than real time
 RATIO_TARGET = 3.0        # and within 3x of bare pymunk
 # The lean-loop targets (docs/architecture.md, "The hot loop"): at least 90x real time, and at
-# most 1.5x pymunk's own step inside the walk (the native loop's; the Python loop is printed too).
+# most 1.5x pymunk's own step inside the walk (the engine's).
 LEAN_REAL_TIME_TARGET = 90.0
 LEAN_RATIO_TARGET = 1.5
 PIC_TARGET = 12.0         # the PIC image in gpsim at least 12x real time, in the engine (issue 22)
@@ -82,8 +80,7 @@ def bench_pic(sim_s: float) -> dict | None:
 def bench_pic_coupling(sim_s: float) -> dict:
     """One closed-loop walk on the PIC image (in the engine: the shim's functions behind its
     firmware pointers): its speed, gpsim's own run alone (the ceiling), and what the coupling
-    costs per 1 ms step (the shim's work outside gpsim's run, and the ctypes call when the
-    Python loop walks) against the whole step."""
+    costs per 1 ms step (the shim's work outside gpsim's run) against the whole step."""
     from maxloop.firmware.pic import PicFirmware
     params, loop = load_params(), load_loop_config()
     fw = PicFirmware()
@@ -92,18 +89,17 @@ def bench_pic_coupling(sim_s: float) -> dict:
     result = cosim.run(max_time_s=sim_s)
     calls, in_call_s, in_run_s = fw.clock_read()
     fw.clock(False)
-    ctypes_s = fw.call_overhead_s() if result.loop == "python" else 0.0
     step_s = result.wall_s / calls
-    coupling_s = (in_call_s - in_run_s) / calls + ctypes_s
+    coupling_s = (in_call_s - in_run_s) / calls
     return {"x_cpu": result.speed_x_real_time_cpu, "x_wall": result.speed_x_real_time,
-            "loop": result.loop, "gpsim_x": calls * params.physics.step_s / in_run_s,
+            "gpsim_x": calls * params.physics.step_s / in_run_s,
             "steps": len(result.gait.steps), "step_us": step_s * 1e6,
             "gpsim_us": in_run_s / calls * 1e6, "coupling_us": coupling_s * 1e6,
             "coupling_fraction": coupling_s / step_s}
 
 
 def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
-                      target: str = "host", native: bool | None = None, faults: tuple[str, ...] = (),
+                      target: str = "host", faults: tuple[str, ...] = (),
                       dissipation: bool = False) -> tuple[float, float, int]:
     """(simulated s per CPU s, simulated s per wall s, steps walked) of the full loop, on the
     host library or (target "pic") on the PIC image in gpsim; with the gas account, `faults`
@@ -120,44 +116,21 @@ def bench_closed_loop(sim_s: float, seed: int = 0, gas: bool = False,
     if target == "pic":
         from maxloop.firmware.pic import PicFirmware
         firmware = PicFirmware()
-    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware, native=native,
+    cosim = Cosim(params, loop, seed=seed, observers=observers, firmware=firmware,
                   faults=tuple(parse_fault(f) for f in faults))
     result = cosim.run(max_time_s=sim_s)
     return result.speed_x_real_time_cpu, result.speed_x_real_time, len(result.gait.steps)
 
 
-class _TimedSpace:
-    """Stands in for the robot's space and times its `step` (CPU time of this thread)."""
-
-    def __init__(self, space) -> None:
-        self._space, self.cpu_s = space, 0.0
-
-    def step(self, dt: float) -> None:
-        t0 = time.thread_time()
-        self._space.step(dt)
-        self.cpu_s += time.thread_time() - t0
-
-    def __getattr__(self, name: str):
-        return getattr(self._space, name)
-
-
-def bench_pymunk_in_loop(sim_s: float, native: bool = True) -> tuple[float, float]:
+def bench_pymunk_in_loop(sim_s: float) -> tuple[float, float]:
     """(simulated s per second of pymunk's step alone inside a walking closed loop, the walk's
-    time over that step's in the same walk). Native: Chipmunk's `cpSpaceStep` timed in C
-    around each call by the monotonic clock, against the walk's wall clock; Python: `Space.step`
-    by the thread's CPU time, against the walk's."""
+    time over that step's in the same walk): Chipmunk's `cpSpaceStep` timed in C around each
+    call by the monotonic clock, against the walk's wall clock."""
     params, loop = load_params(), load_loop_config()
-    if native:
-        cosim = Cosim(params, loop, seed=0, native=True)
-        cosim.native_loop().time_space_step = True
-        result = cosim.run(max_time_s=sim_s)
-        inside_s, whole_s = cosim.native_loop().space_step_s, result.wall_s
-    else:
-        cosim = Cosim(params, loop, seed=0, native=False)
-        timed = _TimedSpace(cosim.robot.space)
-        cosim.robot.space = timed
-        result = cosim.run(max_time_s=sim_s)
-        inside_s, whole_s = timed.cpu_s, result.cpu_s
+    cosim = Cosim(params, loop, seed=0)
+    cosim.native_loop().time_space_step = True
+    result = cosim.run(max_time_s=sim_s)
+    inside_s, whole_s = cosim.native_loop().space_step_s, result.wall_s
     return result.sim_s / inside_s, whole_s / inside_s
 
 
@@ -257,16 +230,15 @@ def main(argv: list[str] | None = None) -> int:
     console = Console()
     pic_x = pic_wall_x = None
     pic_best: dict = {}
-    loop_x = loop_wall_x = python_x = gas_x = plant_x = bare_x = inloop_x = inloop_py_x = 0.0
+    loop_x = loop_wall_x = gas_x = plant_x = bare_x = inloop_x = 0.0
     fault_x = dissipation_x = 0.0
-    ratio_in_walk = ratio_in_walk_py = float("inf")
+    ratio_in_walk = float("inf")
     steps = 0
     with console.status("benchmarking (one core)...") as status:
         for rep in range(args.repeat):
             status.update(f"benchmarking (one core), run {rep + 1} of {args.repeat}...")
             x, x_wall, steps = bench_closed_loop(args.sim_s)
             loop_x, loop_wall_x = max(loop_x, x), max(loop_wall_x, x_wall)
-            python_x = max(python_x, bench_closed_loop(args.sim_s, native=False)[0])
             gas_x = max(gas_x, bench_closed_loop(args.sim_s, gas=True)[0])
             fault_x = max(fault_x, bench_closed_loop(args.sim_s, faults=BENCH_FAULTS)[0])
             dissipation_x = max(dissipation_x, bench_closed_loop(args.sim_s, dissipation=True)[0])
@@ -274,8 +246,6 @@ def main(argv: list[str] | None = None) -> int:
             bare_x = max(bare_x, bench_plant(args.sim_s, bare=True))
             x, walk_ratio = bench_pymunk_in_loop(args.sim_s)
             inloop_x, ratio_in_walk = max(inloop_x, x), min(ratio_in_walk, walk_ratio)
-            x, walk_ratio = bench_pymunk_in_loop(args.sim_s, native=False)
-            inloop_py_x, ratio_in_walk_py = max(inloop_py_x, x), min(ratio_in_walk_py, walk_ratio)
             pic = bench_pic(args.sim_s)
             if pic is not None:
                 if pic_x is None or pic["x_cpu"] > pic_x:
@@ -289,20 +259,17 @@ def main(argv: list[str] | None = None) -> int:
     table.add_column("us per step", justify="right")
     table.add_column("target", justify="right")
     for name, x, target in (
-            ("closed loop (firmware + sensors + plant + truth), native", loop_x,
+            ("closed loop (firmware + sensors + plant + truth), the engine", loop_x,
              f">= {REAL_TIME_TARGET:g}; lean >= {LEAN_REAL_TIME_TARGET:g}"),
-            ("  the same walk in the Python loop", python_x, ""),
             ("  the same + gas accounting (as make sim)", gas_x, ""),
             ("  the same with faults (" + ", ".join(BENCH_FAULTS) + ")", fault_x,
              f">= {ENGINE_WALK_TARGET:g}"),
             ("  the same with the dissipation account (--dissipation)", dissipation_x,
              f">= {ENGINE_WALK_TARGET:g}"),
-            ("plant only (force elements + pymunk, Python)", plant_x, ""),
+            ("plant only (Robot.step: the engine's plant step)", plant_x, ""),
             ("bare pymunk, same bodies", bare_x, ""),
-            ("pymunk's own step inside the walk (cpSpaceStep, native loop)", inloop_x, ""),
-            ("  Space.step inside the Python loop (Python post-solve)", inloop_py_x, ""),
-            ("closed loop on the PIC image in gpsim (--target pic), "
-             + (pic_best.get("loop", "") or "not walked"), pic_x, f">= {PIC_TARGET:g}"),
+            ("pymunk's own step inside the walk (cpSpaceStep)", inloop_x, ""),
+            ("closed loop on the PIC image in gpsim (--target pic), in the engine", pic_x, f">= {PIC_TARGET:g}"),
             ("  gpsim's own run alone (the ceiling; wall clock)", pic_best.get("gpsim_x") if pic_x else None, "")):
         if x is None:
             table.add_row(name, "not built", "", "make firmware pil")
@@ -313,8 +280,6 @@ def main(argv: list[str] | None = None) -> int:
     table.add_row("ratio closed loop / pymunk's step, in one walk", f"{ratio_in_walk:.2f}", "",
                   f"lean <= {LEAN_RATIO_TARGET:g}")
     table.add_row("  the same, across the walks above", f"{inloop_x / loop_x:.2f}", "", "")
-    table.add_row("  Python loop / its Space.step, in one walk", f"{ratio_in_walk_py:.2f}", "", "")
-    table.add_row("ratio Python loop / native loop", f"{loop_x / python_x:.2f}", "", "")
     console.print(table)
     console.print(f"closed loop by the wall clock: {loop_wall_x:.1f}x real time "
                   f"(machine load counts here); {steps} steps walked")
@@ -327,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         ok_c = pic_best["coupling_fraction"] <= COUPLING_TARGET
         console.print(f"closed loop on the PIC image by the wall clock: {pic_wall_x:.1f}x real time; "
                       f"per 1 ms step {pic_best['step_us']:.0f} us, gpsim's run {pic_best['gpsim_us']:.0f} us, "
-                      f"the coupling (the shim outside gpsim; + the ctypes call in the Python loop) {pic_best['coupling_us']:.1f} us = "
+                      f"the coupling (the shim outside gpsim) {pic_best['coupling_us']:.1f} us = "
                       + ("[green]" if ok_c else "[red]")
                       + f"{100 * pic_best['coupling_fraction']:.1f} % of the step (target <= "
                       f"{100 * COUPLING_TARGET:g} %)" + ("[/green]" if ok_c else "[/red]"))

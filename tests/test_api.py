@@ -134,7 +134,7 @@ def test_a_library_without_a_source_hash_is_refused():
 
 def test_every_library_of_the_checkout_carries_todays_source_hash():
     from maxloop.firmware.firmware import Firmware
-    from maxloop.sim.loop import native_lib
+    from maxloop.sim.plant import engine as native_lib
 
     fw = Firmware()
     assert built_hash(fw._lib, "firmware") == current_hash("firmware")

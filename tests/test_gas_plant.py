@@ -91,7 +91,7 @@ def test_gas_observer_reports_the_steady_steps_it_was_shown() -> None:
         robot.set_valves(FRONT | LATCH_OUTER if k % 2 == 0 else BACK)
         for _ in range(800):
             robot.step(cosim.dt_s)
-            obs.on_step(cosim)
+            obs.meter.after_step(cosim.dt_s)            # the engine's gas step
         strikes.append(SimpleNamespace(t_s=robot.t_s))
         obs.on_heel_strike(cosim, strikes[-1])
     gait = SimpleNamespace(heel_strikes=tuple(strikes), steady_skip_steps=1)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from maxloop.core.errors import UserError
-from maxloop.sim.plant.energy import EnergyLedger, EnergyMark, energy_report
+from maxloop.sim.plant.energy import EnergyMark, energy_report
 from maxloop.sim.plant.gas import (R_CO2_J_PER_KG_K, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER,
                      VALVE_LATCH_OUTER, GasSystem, Supply, isothermal_exergy_j, load_gas_params)
 
@@ -169,6 +169,8 @@ def test_energy_report_from_marks() -> None:
 
 
 def test_ledger_books_net_and_gross_positive_muscle_work() -> None:
+    from oracle.energy import EnergyLedger
+    from oracle.gas import GasSystem
     ledger = EnergyLedger(GasSystem(P))
     for power in (2.0, -3.0, 1.0):
         ledger.add_muscle_power(power, 0.5)

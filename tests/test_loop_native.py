@@ -1,9 +1,10 @@
-"""The native loop (sim/native/, sim/loop/native.py) walks the same bits as the Python loop.
+"""The engine (sim/native/, sim/loop/native.py) walks the same bits as the oracle walk
+(tests/oracle/walk.py: the closed loop in Python over the per-step oracles, which was the
+Python loop until the engine took every walk over).
 
-Every walk here is walked twice, `Cosim(native=False)` and `Cosim(native=True)`, and the two
-runs must agree byte for byte: every truth column, the UART stream, the gait, the run's meta,
-what observers saw, and the Python objects' state after the run (a walk walked on in the
-Python loop after a native run ends where an all-Python one does).
+Every walk here is walked both ways and the two must agree byte for byte: every truth column
+(the accounts' too), the UART stream, the heel strikes, what observers saw, and the state
+the engine's views read after the walk.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import numpy as np
 import pytest
 from fw_support import sanitizer_runtime
 
-import maxloop.sim.loop.native_lib as native_lib
+import maxloop.sim.plant.engine as native_lib
 from maxloop.core.errors import UserError
 from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.cosim import Cosim
@@ -29,6 +30,9 @@ from maxloop.sim.plant.energy import GasObserver
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.gas import gas_params_of
 from maxloop.sim.plant.params import load_params
+from oracle import dissipation as oracle_dissipation
+from oracle import energy as oracle_energy
+from oracle.walk import OracleWalk
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = load_params()
@@ -37,7 +41,7 @@ NO_SPREAD = dataclasses.replace(LOOP, spread=LOOP.spread.without(SOURCES))
 
 
 class _Seen:
-    """An observer of UART reads and heel strikes (no per-step hook: the walk stays native)."""
+    """An observer of UART reads and heel strikes (no per-step hook)."""
 
     def __init__(self) -> None:
         self.uart: list[tuple[bytes, float]] = []
@@ -51,94 +55,83 @@ class _Seen:
         self.strikes.append((strike.t_s, cosim.robot.t_s, cosim.robot.pneumatics.valves))
 
 
-def _walk(native_loop: bool, *, seed=0, loop=LOOP, runs=((8.0, None),), observer=False, **kw):
-    seen = _Seen() if observer else None
-    cosim = Cosim(PARAMS, loop, seed=seed, native=native_loop,
-                  observers=[seen] if seen else None, **kw)
-    results = []
-    for max_time_s, max_steps in runs:
-        results.append(cosim.run(max_time_s=max_time_s, max_steps=max_steps))
-    return cosim, results, seen
+class _EveryStep:
+    """An observer of every step: called back after each (the engine's callback slot)."""
+
+    def __init__(self) -> None:
+        self.seen: list[tuple] = []
+
+    def on_step(self, cosim) -> None:
+        r = cosim.robot
+        self.seen.append((r.t_s, r.state, r.foot_forces_n, r.pneumatics.p_front_mpa, r.outer_latched,
+                          tuple(cosim.sensors.counts), cosim.valves.applied))
 
 
-def _same(a, b) -> None:
-    (ca, ra, sa), (cb, rb, sb) = a, b
-    for x, y in zip(ra, rb):
-        assert set(x.truth) == set(y.truth) >= set(TRUTH_COLUMNS)
-        for name in x.truth:
-            u, v = np.asarray(x.truth[name]), np.asarray(y.truth[name])
-            assert u.dtype == v.dtype and u.tobytes() == v.tobytes(), name
-        assert x.uart == y.uart and len(x.uart) > 0
-        assert x.gait.summary() == y.gait.summary()
-        assert x.gait.heel_strikes == y.gait.heel_strikes
-        assert x.meta == y.meta
-    assert ca.status == cb.status and ca.robot.t_s == cb.robot.t_s
-    assert ca.robot.state == cb.robot.state
-    assert ca.robot.pneumatics.events == cb.robot.pneumatics.events
-    assert ca.sensors.encoders.last_counts == cb.sensors.encoders.last_counts
-    if sa is not None:
-        assert sa.uart == sb.uart and sa.strikes == sb.strikes and sa.strikes
-    for oa, ob, x, y in zip(ca.observers, cb.observers, ra, rb):
-        if isinstance(oa, GasObserver):
-            assert oa.summary(x) == ob.summary(y)
+def _both(*, seed=0, loop=LOOP, max_time_s=8.0, max_steps=None, observers=(), **kw):
+    """(engine cosim, its result), (oracle walk, its result): the same walk both ways;
+    `observers`: factories, (product class, oracle class) or one class for both."""
+    def made(which: int):
+        return [o[which]() if isinstance(o, tuple) else o() for o in observers]
+    cosim = Cosim(PARAMS, loop, seed=seed, observers=made(0), **kw)
+    result = cosim.run(max_time_s=max_time_s, max_steps=max_steps)
+    walk = OracleWalk(PARAMS, loop, seed=seed, observers=made(1), **kw)
+    return (cosim, result), (walk, walk.run(max_time_s=max_time_s, max_steps=max_steps))
 
 
-def _walk_metered(native_loop: bool, co2_kg: float | None, seconds: float):
-    cosim = Cosim(PARAMS, LOOP, seed=9, native=native_loop, observers=[GasObserver(co2_kg)])
-    result = cosim.run(max_time_s=seconds)
-    return cosim, [result], None
+def _same(engine, oracle) -> None:
+    (cosim, r), (walk, w) = engine, oracle
+    assert set(r.truth) == set(w.truth) >= set(TRUTH_COLUMNS)
+    for name in r.truth:
+        u, v = np.asarray(r.truth[name]), np.asarray(w.truth[name])
+        assert u.dtype == v.dtype and u.tobytes() == v.tobytes(), name
+    assert r.uart == w.uart and len(r.uart) > 0
+    assert r.gait.heel_strikes == tuple(w.heel_strikes) or list(r.gait.heel_strikes) == w.heel_strikes
+    assert cosim.status == w.status and cosim.robot.t_s == walk.robot.t_s
+    assert cosim.robot.state == walk.robot.state
+    assert cosim.robot.pneumatics.events == walk.robot.pneumatics.events
+    assert cosim.sensors.encoders.last_counts == walk.sensors.encoders.last_counts
+    assert cosim.valves.applied == walk.valves.applied
+    for a, b in zip(cosim.observers, walk.observers):
+        for name in ("uart", "strikes", "seen"):
+            if hasattr(a, name):
+                assert getattr(a, name) == getattr(b, name) and getattr(a, name), name
 
 
-def test_the_gas_account_walks_natively_to_the_bit():
-    """The gas account's C twin (sim/native/gas.c): a full canister, and one that fails
-    within the walk (the second stage's pressure falls, the muscles fill to less)."""
-    python, fast = _walk_metered(False, None, 6.0), _walk_metered(True, None, 6.0)
-    assert fast[1][0].loop == "native" and fast[0].native_loop().gas_observer is not None
-    _same(python, fast)
+_GAS = (lambda: GasObserver(None), lambda: oracle_energy.GasObserver(None))
+
+
+def test_the_gas_account_walks_in_the_engine_to_the_bit():
+    """The gas account (sim/native/gas.c): a full canister, and one that fails within the walk
+    (the second stage's pressure falls, the muscles fill to less)."""
+    engine, oracle = _both(seed=9, max_time_s=6.0, observers=[_GAS])
+    _same(engine, oracle)
+    assert engine[0].observers[0].summary(engine[1]) == oracle[0].observers[0].summary(engine[1])
     gas = gas_params_of(PARAMS)
     failing_kg = gas.stage2_pa * gas.canister_volume_m3 / gas.rt_j_per_kg + 0.5e-3
-    python, fast = _walk_metered(False, failing_kg, 12.0), _walk_metered(True, failing_kg, 12.0)
-    _same(python, fast)
-    supply = fast[1][0].truth["supply_mpa"]
+    failing = (lambda: GasObserver(failing_kg), lambda: oracle_energy.GasObserver(failing_kg))
+    engine, oracle = _both(seed=9, max_time_s=12.0, observers=[failing])
+    _same(engine, oracle)
+    supply = engine[1].truth["supply_mpa"]
     assert supply[0] == pytest.approx(0.6) and supply[-1] < 0.55     # it did fail
-    assert fast[0].robot.pneumatics.supply_mpa == python[0].robot.pneumatics.supply_mpa < 0.55
+    assert engine[0].robot.pneumatics.supply_mpa == oracle[0].robot.pneumatics.supply_mpa < 0.55
 
 
 @pytest.mark.parametrize("case", ["spread", "no_spread", "standing", "step_target", "fall",
                                   "rough_floor", "observer"])
-def test_native_walk_is_the_python_walk_to_the_bit(case):
+def test_the_engine_walk_is_the_oracle_walk_to_the_bit(case):
     kw = {
         "spread": dict(seed=0),
         "no_spread": dict(seed=1, loop=NO_SPREAD),
         "standing": dict(seed=2, launch="standing"),
-        "step_target": dict(seed=3, runs=((30.0, 5),)),
-        "fall": dict(seed=4, valve_mask=0x0B, runs=((10.0, None),)),   # no outer latch: it falls
+        "step_target": dict(seed=3, max_time_s=30.0, max_steps=5),
+        "fall": dict(seed=4, valve_mask=0x0B, max_time_s=10.0),   # no outer latch: it falls
         "rough_floor": dict(seed=5, floor=Floor.random(7, amplitude_m=0.0015)),
-        "observer": dict(seed=6, observer=True),
+        "observer": dict(seed=6, observers=[_Seen]),
     }[case]
-    python, fast = _walk(False, **kw), _walk(True, **kw)
-    assert [r.loop for r in fast[1]] == ["native"] * len(fast[1])
-    assert [r.loop for r in python[1]] == ["python"] * len(python[1])
-    _same(python, fast)
+    engine, oracle = _both(**kw)
+    _same(engine, oracle)
     if case == "fall":
-        assert fast[1][0].gait.fell
-
-
-def test_a_walk_goes_on_across_runs_and_loops():
-    """Two runs on one cosim (the basin's and survival's launch: a mask, then none), the
-    second in the other loop: the Python objects carry the state across."""
-    def two(first_native: bool, second_native: bool):
-        cosim = Cosim(PARAMS, LOOP, seed=8, valve_mask=0x0B, native=first_native)
-        a = cosim.run(max_time_s=0.3)
-        cosim.valve_mask = 0x0F
-        cosim.native = second_native
-        b = cosim.run(max_time_s=6.0)
-        return cosim, [a, b], None
-
-    reference = two(False, False)
-    _same(reference, two(True, True))
-    _same(reference, two(True, False))
-    _same(reference, two(False, True))
+        assert engine[1].gait.fell
 
 
 # one fault of each kind, at 1 s, with the names its keys need (sim/loop/faults.py)
@@ -154,89 +147,52 @@ _ONE_OF_EACH = [f"{kind}:" + "".join(_FAULT_NAMES[k] + "," for k in keys if k in
      "uart-corrupt:p=0.01,at=1", "encoder-noise:encoder=inner_knee,at=2")])
 def test_a_faulty_walk_walks_in_the_engine_to_the_bit(specs):
     """Every fault kind inside the engine (sim/native/faults.c; the UART's on the byte stream):
-    the Python loop's walk, and its report (when the firmware noticed, and how it ended)."""
+    the oracle's walk, and when the firmware noticed each fault and how."""
     faults = tuple(parse_fault(x) for x in specs)
-    kw = dict(seed=0, faults=faults, runs=((4.0, None),))
-    python, fast = _walk(False, **kw), _walk(True, **kw)
-    assert fast[1][0].loop == "native" and python[1][0].loop == "python"
-    _same(python, fast)
-    assert fast[0].faults.report() == python[0].faults.report()
-    assert [f.on for f in fast[0].faults.items] == [True] * len(faults)
-
-
-def test_a_faulty_walk_goes_on_across_runs_and_loops():
-    """The faults' state (started, noticed, frozen levels, draws) is carried across runs."""
-    def two(first_native: bool, second_native: bool):
-        faults = (parse_fault("encoder-noise:encoder=inner_knee,p=0.2,at=0.8"),
-                  parse_fault("gyro-stuck:at=1.5"), parse_fault("valve-stuck-shut:valve=back,at=2.5"))
-        cosim = Cosim(PARAMS, LOOP, seed=12, faults=faults, native=first_native)
-        a = cosim.run(max_time_s=2.0)
-        cosim.native = second_native
-        b = cosim.run(max_time_s=2.0)
-        return cosim, [a, b], None
-
-    reference = two(False, False)
-    for first, second in ((True, True), (True, False), (False, True)):
-        other = two(first, second)
-        _same(reference, other)
-        assert other[0].faults.report() == reference[0].faults.report()
+    engine, oracle = _both(seed=0, faults=faults, max_time_s=4.0)
+    _same(engine, oracle)
+    mine, theirs = engine[0].faults.items, oracle[0].faults.items
+    assert [(f.on, f.detected_s, f.fault_code, f.state_after) for f in mine] == \
+        [(f.on, f.detected_s, f.fault_code, f.state_after) for f in theirs]
+    assert [f.on for f in mine] == [True] * len(faults)
 
 
 def test_the_dissipation_account_walks_in_the_engine_to_the_bit():
-    """sim/native/dissipation.c against DissipationObserver.on_step: the totals, the per-step
-    figures of the summary (booked at the heel strikes), and the account carried across two
-    runs in either loop; with the gas account beside it, as `maxloop sim --dissipation` walks."""
-    def two(first_native: bool, second_native: bool):
-        account = DissipationObserver()
-        cosim = Cosim(PARAMS, LOOP, seed=15, native=first_native, observers=[account, GasObserver(None)])
-        a = cosim.run(max_time_s=3.0)
-        cosim.native = second_native
-        b = cosim.run(max_time_s=5.0)
-        return cosim, [a, b], None
-
-    reference = two(False, False)
-    assert [r.loop for r in two(True, True)[1]] == ["native", "native"]
-    for first, second in ((True, True), (True, False), (False, True)):
-        other = two(first, second)
-        _same(reference, other)
-        mine, theirs = other[0].observers[0], reference[0].observers[0]
-        assert mine.totals == theirs.totals and mine.last_events == theirs.last_events
-        assert mine.summary(other[1][1]) == theirs.summary(reference[1][1])
-    assert reference[0].observers[0].summary(reference[1][1])["dissipation"]["steps"] > 3
-
-
-class _EveryStep:
-    """An observer of every step the engine does not walk: called back after each step."""
-
-    def __init__(self) -> None:
-        self.seen: list[tuple] = []
-
-    def on_step(self, cosim) -> None:
-        r = cosim.robot
-        self.seen.append((r.t_s, r.state, r.foot_forces_n, r.pneumatics.p_front_mpa, r.outer_latched,
-                          tuple(cosim.sensors.counts), cosim.valves.applied))
+    """sim/native/dissipation.c against its oracle: the totals, the last step's events and the
+    per-step figures of the summary (booked at the heel strikes), with the gas account beside
+    it, as `maxloop sim --dissipation` walks."""
+    engine, oracle = _both(seed=15, max_time_s=8.0,
+                           observers=[(DissipationObserver, oracle_dissipation.DissipationObserver), _GAS])
+    _same(engine, oracle)
+    mine, theirs = engine[0].observers[0], oracle[0].observers[0]
+    assert mine.totals == theirs.totals and mine.last_events == theirs.last_events
+    assert mine.summary(engine[1]) == theirs.summary(engine[1])
+    assert mine.summary(engine[1])["dissipation"]["steps"] > 3
 
 
 def test_an_observer_of_every_step_is_called_back_with_the_state_of_the_step():
     """The engine's callback slot: a Python `on_step` sees after each step what it sees in the
-    Python loop (the plant, the sensors, the valves), and a subclass of
-    an engine part that overrides `on_step` is called back too, beside the part itself."""
-    class Metered(GasObserver):
-        def on_step(self, cosim):
-            super().on_step(cosim)
+    oracle walk (the plant, the sensors, the valves), beside the engine's gas account."""
+    engine, oracle = _both(seed=16, max_time_s=3.0, observers=[_EveryStep, _GAS])
+    _same(engine, oracle)
+    assert len(engine[0].observers[0].seen) == 3000
 
-    def walk(native: bool):
-        observers = [_EveryStep(), GasObserver(None), Metered(None)]
-        cosim = Cosim(PARAMS, LOOP, seed=16, native=native, observers=observers)
-        result = cosim.run(max_time_s=3.0)
-        return cosim, [result], None
 
-    python, fast = walk(False), walk(True)
-    assert fast[1][0].loop == "native"
-    _same(python, fast)
-    a, b = python[0].observers, fast[0].observers
-    assert a[0].seen == b[0].seen and len(b[0].seen) == 3000
-    assert a[2].summary(python[1][0]) == b[2].summary(fast[1][0]) == b[1].summary(fast[1][0])
+def test_a_walk_goes_on_across_runs():
+    """Two runs on one cosim (the basin's and survival's launch: a mask, then none): the
+    engine's struct carries the state across, and the second run starts where the first ended."""
+    cosim = Cosim(PARAMS, LOOP, seed=8, valve_mask=0x0B)
+    a = cosim.run(max_time_s=0.3)
+    end = cosim.robot.state
+    cosim.valves.mask = 0x0F
+    b = cosim.run(max_time_s=2.0)
+    assert a.truth["t_s"][-1] == pytest.approx(0.3) and len(b.truth["t_s"]) == 2300   # the trace goes on
+    assert end != cosim.robot.state and cosim.steps_run == 2300 and cosim.robot.t_s == pytest.approx(2.3)
+
+
+def test_two_accounts_of_a_kind_in_one_walk_are_one_clear_error():
+    with pytest.raises(UserError, match="one"):
+        Cosim(PARAMS, LOOP, seed=0, observers=[GasObserver(None), GasObserver(None)]).run(max_time_s=0.1)
 
 
 class _OtherFirmware:
@@ -250,16 +206,13 @@ class _OtherFirmware:
         return getattr(self._fw, name)
 
 
-def test_runs_the_native_loop_cannot_walk_stay_in_python():
-    assert Cosim(PARAMS, LOOP, seed=0, firmware=_OtherFirmware()).run(max_time_s=1.0).loop == "python"
-    plain = Cosim(PARAMS, LOOP, seed=0)
-    assert plain.run(max_time_s=1.0).loop == "native"
-    with pytest.raises(UserError, match="native"):
-        Cosim(PARAMS, LOOP, seed=0, native=True, firmware=_OtherFirmware()).run(max_time_s=0.1)
+def test_a_firmware_the_engine_has_no_entry_points_for_is_one_clear_error():
+    with pytest.raises(UserError, match="neither the host library nor the PIC image"):
+        Cosim(PARAMS, LOOP, seed=0, firmware=_OtherFirmware())
 
 
 def test_the_random_blocks_are_the_single_draws():
-    """The sensors draw bounce levels and valve delays in blocks that the C side can read;
+    """The streams draw bounce levels and valve delays in blocks that the engine reads;
     that gives the numbers one draw at a time gave only because numpy's bounded integers and
     uniforms consume the generator value by value. If numpy changed that, this fails."""
     one, block = np.random.default_rng(3), np.random.default_rng(3)
@@ -308,7 +261,7 @@ def test_a_walked_cosim_is_freed_as_soon_as_it_is_dropped():
     import gc
     import weakref
     cosim = Cosim(PARAMS, LOOP, seed=0, observers=[GasObserver(None)])
-    assert cosim.run(max_time_s=0.5).loop == "native"
+    assert cosim.run(max_time_s=0.5).sim_s > 0
     gone, firmware_gone = weakref.ref(cosim), weakref.ref(cosim.fw)
     enabled = gc.isenabled()
     gc.disable()

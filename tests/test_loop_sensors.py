@@ -10,8 +10,10 @@ from hypothesis import strategies as st
 
 from maxloop.core.errors import UserError
 from maxloop.sim.loop.config import DEFAULT_PARAMS_PATH, load_loop_config, loop_config_from_dict
-from maxloop.sim.plant.sensors import (EncoderParams, FootSwitch, FootSwitchParams, Gyro, GyroParams,
-                         QuadratureEncoders)
+from maxloop.sim.plant.sensors import EncoderParams, FootSwitchParams, GyroParams
+from oracle.encoder import QuadratureEncoders      # the models' per-step oracles (the engine's: test_native_parts)
+from oracle.foot_switch import FootSwitch
+from oracle.gyro import Gyro
 from maxloop.sim.plant.sensors.encoder import ENCODER_JOINT, QUADRATURE_AB, angle_to_count
 
 PARAMS = EncoderParams(counts_per_rev=2000)

@@ -15,7 +15,8 @@ from maxloop.core.errors import UserError
 from maxloop.host.cli import main
 from maxloop.sim.loop.config import load_loop_config, loop_config_from_dict
 from maxloop.sim.loop.cosim import Cosim
-from maxloop.sim.loop.spread import (LEVEL_KEYS, SOURCES, ValveJitter, doc_without, parse_sources,
+from oracle.spread import ValveJitter      # the per-step oracle (the engine's: test_native_parts)
+from maxloop.sim.loop.spread import (LEVEL_KEYS, SOURCES, doc_without, parse_sources,
                              streams, without_spread)
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.params import load_params

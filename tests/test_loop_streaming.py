@@ -48,16 +48,14 @@ def test_a_streamed_trace_equals_the_one_kept_in_memory(tmp_path):
         assert (tmp_path / "b" / path.name).read_bytes() == path.read_bytes(), path.name
 
 
-@pytest.mark.parametrize("native", [True, False])
-def test_memory_holds_at_most_a_chunk_of_raw_rows(tmp_path, native):
+def test_memory_holds_at_most_a_chunk_of_raw_rows(tmp_path):
     """While the walk goes, the raw rows held (the trace's and the gas observer's) never pass a
-    chunk, in either loop, and a streamed trace keeps no columns in memory."""
+    chunk, and a streamed trace keeps no columns in memory."""
     gas = GasObserver(None)
-    cosim = Cosim(PARAMS, LOOP, seed=2, observers=[gas], truth_dir=tmp_path, native=native)
+    cosim = Cosim(PARAMS, LOOP, seed=2, observers=[gas], truth_dir=tmp_path)
     held = []
-    result = cosim.run(max_time_s=SECONDS, progress=lambda t, steps: held.append(
+    cosim.run(max_time_s=SECONDS, progress=lambda t, steps: held.append(
         (cosim.truth.pending_rows, gas.pending_rows)))
-    assert result.loop == ("native" if native else "python")
     assert len(held) > SECONDS * 5
     assert max(h for h, _ in held) <= CHUNK_ROWS and max(g for _, g in held) <= CHUNK_ROWS
     assert cosim.truth._memory == {}, "a streamed trace keeps no columns in memory"

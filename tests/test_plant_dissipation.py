@@ -44,7 +44,7 @@ def test_off_the_floor_the_muscles_and_chain_damping_explain_every_joule():
             robot.set_valves(BACK)
         before = account.totals["muscle_work_j"]
         robot.step(P.physics.step_s)
-        account.on_step(cosim)
+        robot.lib.ml_dissipation_after_step(robot.m)      # the account's step, in the engine
         moved += abs(account.totals["muscle_work_j"] - before)
         worst = max(worst, abs(account.totals["rolling_loss_j"]))
     t = account.totals
@@ -110,7 +110,7 @@ def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
     account.on_start(cosim)
     for _ in range(1000):
         robot.step(P.physics.step_s)
-        account.on_step(cosim)
+        robot.lib.ml_dissipation_after_step(robot.m)      # the account's step, in the engine
     t = account.totals
     assert robot.outer_latched                           # it reached the stop and caught
     assert t["knee_stop_loss_j"] > 0.02                  # shank ~0.7 kg falling ~5 cm

@@ -23,14 +23,16 @@ class ImpactWatch(DissipationObserver):
 
     def on_start(self, cosim):
         super().on_start(cosim)
+        self.robot = cosim.robot
         self.before = rigid_state(self.robot)
+        self._lost_before = self._lost()
         self.events: list[dict] = []
         self._open: list[dict] = []
 
     def on_step(self, cosim):
+        """After each step, the engine's account booked (the engine's callback slot)."""
         r = self.robot
-        lost_before = self._lost()
-        super().on_step(cosim)
+        lost_before, self._lost_before = self._lost_before, self._lost()
         for e in self._open:
             e["steps_left"] -= 1
         for kind, legs in zip(("heel", "knee"), self.last_events):     # (struck, caught)

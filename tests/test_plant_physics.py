@@ -9,12 +9,13 @@ import math
 import pymunk
 import pytest
 
-from maxloop.sim.plant.chain import ChainLinkage
+from oracle.chain import ChainLinkage
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.loop.launch import initial_state, state_from_launch
-from maxloop.sim.plant.muscle import MuscleModel
+from oracle.muscle import MuscleModel
 from maxloop.sim.plant.params import load_params
-from maxloop.sim.plant.pneumatics import BACK, FRONT, LATCH_INNER, LATCH_OUTER, Pneumatics
+from maxloop.sim.plant.pneumatics import BACK, FRONT, LATCH_INNER, LATCH_OUTER
+from oracle.pneumatics import Pneumatics
 from maxloop.sim.plant.robot import Robot
 
 P = load_params()

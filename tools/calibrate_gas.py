@@ -34,8 +34,9 @@ def calibrate(time_s: float) -> tuple[float, dict]:
     params, loop = load_params(), load_loop_config().without_spread(SOURCES)   # the limit cycle's gas
     base = gas_params_of(params)
     target_mg = float(params.raw["energy"]["co2_per_step_mg"])
+    # one account a walk (the engine keeps one): the same deterministic walk once per probe
     observers = [GasObserver(gas_params=base.with_dead_volume_cm3(v)) for v in PROBE_CM3]
-    result = Cosim(params, loop, observers=observers).run(max_time_s=time_s)
+    result = [Cosim(params, loop, observers=[o]).run(max_time_s=time_s) for o in observers][0]
     if result.gait.fell or len(result.gait.steady) < 4:
         raise SystemExit(f"the default walk did not give steady steps (fell={result.gait.fell}, "
                          f"steady steps={len(result.gait.steady)}): calibrate on a walking robot")

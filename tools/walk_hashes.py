@@ -2,7 +2,8 @@
 
     .venv/bin/python tools/walk_hashes.py [--sim] [--match TEXT]
 
-prints one line per walk: its name, the loop that walked it, and the SHA-256 of its truth
+prints one line per walk: its name, the loop that walked it ("native": the engine, the one
+loop since issue 22; the column stays, as the fingerprints were recorded with it), and the SHA-256 of its truth
 columns (every column, in name order: name, dtype and bytes) and of its UART stream. The walks
 are the seven kinds tests/test_loop_native.py walks both ways (the spread on and off, a
 standing launch, a step target, a fall, a rough floor, observers of the UART and heel strikes),
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
                 extra = " dissipation " + hashlib.sha256(repr(sorted(o.totals.items())).encode()).hexdigest()[:16]
         if cosim.faults is not None:
             extra = " report " + hashlib.sha256(repr(cosim.faults.report()).encode()).hexdigest()[:16]
-        print(f"{name:28s} {'/'.join(r.loop for r in results):8s} truth {truth} uart {uart}{extra}",
+        print(f"{name:28s} {'/'.join('native' for _ in results):8s} truth {truth} uart {uart}{extra}",
               flush=True)
     if args.sim:
         with tempfile.TemporaryDirectory() as tmp:

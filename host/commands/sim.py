@@ -271,7 +271,7 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
                                 f"streamed them; `maxloop replay {out_dir}` reads it)") from None
         status.print(f"{result.sim_s:.1f} s simulated in {result.wall_s:.1f} s "
                      f"({result.speed_x_real_time:.1f}x real time; {result.speed_x_real_time_cpu:.1f}x "
-                     f"by CPU time, {result.loop} loop) on the {target} firmware; "
+                     f"by CPU time) on the {target} firmware; "
                      f"{summary['firmware']['state']}, fault {summary['firmware']['fault']}, "
                      f"{summary['firmware']['step_count']} steps counted")
         status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written if p.parent == out_dir))

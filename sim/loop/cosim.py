@@ -17,10 +17,11 @@ initial state. Identical seed and parameters give identical runs: the only rando
 seeded sensor noise, the seeded robot's spread (launch, switch bounce, valve timing, floor
 micro-roughness: sim/loop/spread.py, `[spread]`) and a seeded floor, if one is chosen.
 
-`_walk` below is that diagram in Python, the reference. Walks run in its C twin, the native
-loop (sim/loop/native.py, sim/native/: the same bits, about 7x faster), whenever the run
-allows it: any faults, observers and either firmware (the host library, the PIC image);
-only another firmware object walks in Python, or `native=False`.
+Every walk runs in the engine (sim/native/, sim/loop/native.py), whose struct holds the walk's
+state from the moment the Cosim is built: the plant, sensors, valves, faults and accounts
+here set it up and read it back. The firmware is the host library or the PIC image, behind
+the engine's function pointers. The diagram's oracle, the same loop in Python over the
+per-step oracles, is tests/oracle/walk.py (the same bits: tests/test_loop_native.py).
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ from maxloop.sim.loop.faults import Faults, FaultSpec
 from maxloop.sim.loop.gait import GaitResult, StepTracker, analyse
 from maxloop.sim.loop.harness import Sensors, StopRule, Valves
 from maxloop.sim.loop.launch import initial_state
-from maxloop.sim.loop.native import NativeLoop, eligible as native_eligible
+from maxloop.sim.loop.native import NativeLoop
 from maxloop.sim.loop.config import LoopConfig
 from maxloop.sim.loop.spread import ValveJitter, launch_rates, streams
 from maxloop.sim.plant.params import MaxParams
@@ -68,7 +69,6 @@ class RunResult:
     sim_s: float
     observers: list = field(default_factory=list)
     cpu_s: float = 0.0     # CPU time of the loop's thread (on one core; the load of others aside)
-    loop: str = "python"   # which loop walked it: "native" (sim/loop/native.py) or "python"
 
     @property
     def speed_x_real_time(self) -> float:
@@ -88,18 +88,9 @@ class _Hooks:
                 if hasattr(o, "on_start"):
                     o.on_start(cosim)
         self._cosim = cosim
-        self.step_observers = [o for o in observers if hasattr(o, "on_step")]
-        self._step = [o.on_step for o in self.step_observers]
         self._uart = [o.on_uart for o in observers if hasattr(o, "on_uart")]
         self._strike = [o.on_heel_strike for o in observers if hasattr(o, "on_heel_strike")]
-        self.wants_step, self.wants_uart, self.wants_strike = (bool(self._step), bool(self._uart),
-                                                               bool(self._strike))
-        if not self._step:
-            self.on_step = lambda: None          # the hot loop's call costs nothing then
-
-    def on_step(self) -> None:
-        for cb in self._step:
-            cb(self._cosim)
+        self.wants_uart, self.wants_strike = bool(self._uart), bool(self._strike)
 
     def on_uart(self, data: bytes, t_s: float) -> None:
         for cb in self._uart:
@@ -127,15 +118,14 @@ class Cosim:
                  firmware: Firmware | None = None, firmware_params: dict | None = None,
                  valve_mask: int = ALL_VALVES, observers: list | None = None,
                  truth_dir: Path | None = None, faults: tuple[FaultSpec, ...] = (),
-                 initial: InitialState | None = None, native: bool | None = None) -> None:
+                 initial: InitialState | None = None) -> None:
         """`truth_dir`: stream the truth trace to `truth_dir/truth/` and the UART bytes to
         `truth_dir/telemetry.bin` as the walk goes, a chunk at least every 0.5 s of wall time
         (memory stays flat at any length; a kill loses at most the last chunk); without it
         both stay in memory. `faults`:
         injected as the walk goes (sim/loop/faults.py). `initial`: start from this state
-        instead of the `launch` of the parameter file. `native`: walk in C (sim/loop/native.py:
-        the same bits, faster) or in Python; by default in C whenever the run allows it (the
-        host library's or the PIC's firmware)."""
+        instead of the `launch` of the parameter file. `firmware`: the host library (by
+        default) or the PIC image (binding/pic.py); another firmware object is a UserError."""
         self.params, self.loop, self.seed, self.launch = params, loop, seed, launch
         self.dt_s = params.physics.step_s
         if not 0.0 < self.dt_s <= 1e-3:
@@ -183,15 +173,21 @@ class Cosim:
                          if hasattr(o, "drain_truth_columns")),
             on_chunk=self._stream_uart if truth_dir is not None else None)
         self.tracker = StepTracker(loop.gait)
+        self.robot.m.status = int(State.IDLE) << 8   # the firmware's last (state << 8 | valves)
+        self._native = NativeLoop(self)             # the engine's loop part (a bad firmware: UserError)
         self.faults = Faults(tuple(faults), self, seed) if faults else None
+        if self.faults is not None:
+            self._native.start_faults()
         self.uart = bytearray()
         self._uart_file = open(truth_dir / "telemetry.bin", "wb", buffering=0) if truth_dir else None
         self._uart_streamed = 0
-        self.status = int(State.IDLE) << 8           # the firmware's last (state << 8 | valves)
         self.t_s = 0.0
         self.steps_run = 0
-        self.native = native
-        self._native: NativeLoop | None = None
+
+    @property
+    def status(self) -> int:
+        """The firmware's last status word (state << 8 | valves), as the engine read it."""
+        return int(self.robot.m.status)
 
     # ---- the run ------------------------------------------------------------------------
     def run(self, *, max_time_s: float, max_steps: int | None = None,
@@ -202,67 +198,12 @@ class Cosim:
         stop = StopRule(self.steps_run, self.dt_s, max_time_s, max_steps, self.loop.cosim.settle_after_fall_s)
         every = _Every(self.dt_s, self.loop.cosim.uart_read_every_s)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
-        native = self._walks_natively(hooks)
-        if native:
-            k = self.native_loop().walk(stop, every, hooks, progress)
-        else:
-            k = self._walk(stop, every, hooks, progress)
-        result = self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
-        result.loop = "native" if native else "python"
-        return result
+        k = self._native.walk(stop, every, hooks, progress)
+        return self._finish(k, hooks, progress, time.perf_counter() - wall0, time.thread_time() - cpu0)
 
     def native_loop(self) -> NativeLoop:
-        """This cosim's native loop (its C struct and buffers), made at its first use."""
-        if self._native is None:
-            self._native = NativeLoop(self)
+        """This cosim's loop part of the engine (its buffers; `make bench` times Chipmunk in it)."""
         return self._native
-
-    def _walks_natively(self, hooks: "_Hooks") -> bool:
-        can = native_eligible(self, hooks.step_observers)
-        if self.native and not can:
-            raise UserError("this walk cannot run in the native loop (a firmware other than the "
-                            "host library or the PIC image, more faults than it holds, or more "
-                            "valve jitter than it holds)", "walk it with native=False")
-        return can if self.native is None else self.native
-
-    def _walk(self, stop: StopRule, every: _Every, hooks: "_Hooks", progress) -> int:
-        """The loop in Python: one physics step per turn, wired as the module text draws it."""
-        plant, sensors, valves, fw_step = self.robot, self.sensors, self.valves, self.fw.step_pins_raw
-        record, tracker, floor_h, n_ticks = self.truth.append, self.tracker, self.floor_height.height, self.ticks_per_step
-        faults = self.faults
-        k, dt, status, strikes = self.steps_run, self.dt_s, self.status, len(tracker.heel_strikes)
-        while k < stop.stop_at:
-            k += 1
-            state = plant.step(dt)                                   # plant: force elements + pymunk
-            if faults is not None:
-                faults.tick(k, plant.t_s)                            # faults due now act
-            inputs, pins, adc = sensors.read(k)                      # sensors -> firmware inputs
-            if faults is not None:
-                inputs, pins, adc = faults.inputs(plant.t_s, inputs, pins, adc)
-            status = fw_step(pins, n_ticks, inputs, adc)             # firmware: the step's fast ticks
-            applied = valves.apply(status, k)                        # its valves back to the plant
-            c = sensors.counts
-            record(plant.truth_row() + (applied, status & 0xFF, inputs, adc,   # the truth row
-                                        c[0], c[1], c[2], (status >> 8) & 0xFF))
-            f_outer, f_inner = sensors.forces                        # the online gait tracker
-            tracker.update(k - 1, plant.t_s, f_outer, f_inner, state[BODY_Y] - floor_h(state[BODY_X]), self._foot_x)
-            hooks.on_step()
-            if len(tracker.heel_strikes) != strikes:
-                strikes = len(tracker.heel_strikes)
-                hooks.on_heel_strike(tracker.heel_strikes[-1])
-                if faults is not None:
-                    faults.on_heel_strike()
-                stop.after_strike(k, tracker)
-            if k % every.uart_steps == 0:
-                self._read_uart(hooks)
-            stop.check(k, tracker)
-            if k % every.progress_steps == 0:
-                if k % every.chunk_steps == 0 or self.truth.due():
-                    self.truth.flush()                               # memory does not grow
-                if progress is not None:
-                    progress(plant.t_s, tracker.steps)
-        self.status = status
-        return k
 
     def _stream_uart(self) -> None:
         """The UART bytes since the last chunk, appended to the run's telemetry.bin."""

@@ -17,7 +17,7 @@ Each fault acts where the real one would:
 - on the link: UART bytes with one bit flipped with probability `p` each, or the link cut;
 - on the firmware: a brown-out reset (it restarts in IDLE, as after power-up).
 
-`Faults` is the loop's part that applies them; its `report()` says, per fault, when it was
+`Faults` sets them up in the engine, which applies them (sim/native/faults.c); its `report()` says, per fault, when it was
 injected, whether and when the firmware raised a fault code or entered FAULT afterwards, and
 the valve byte it ended with. The walk's outcome is the gait summary's (`fell`, ...).
 """
@@ -32,6 +32,7 @@ import numpy as np
 
 from maxloop.firmware.firmware import Fault, State
 from maxloop.sim.plant.blocks import Draws
+from maxloop.sim.plant.engine import CONSTANTS, ffi, point
 from maxloop.firmware.signals import IN_INNER, IN_OUTER, VALVE_BACK, VALVE_FRONT, VALVE_LATCH_INNER, VALVE_LATCH_OUTER
 from maxloop.core.errors import UserError
 
@@ -47,6 +48,7 @@ DETECT_POLL_S = 0.01       # how often the firmware's fault code is read while f
 DRAWING_KINDS = ("switch-bounce", "encoder-noise", "uart-corrupt")
 DRAW_BLOCK = 4096          # draws per block (switch bounce and encoder noise)
 FAULT_STREAM = 0xFA017     # the fault streams' key (beside the seed)
+ML_MAX_FAULTS = CONSTANTS["ML_MAX_FAULTS"]
 
 # kind -> {key: default}; a default of None means the key must be given; str-valued keys
 # take one of the names of the matching table above
@@ -148,38 +150,66 @@ def with_value(spec: FaultSpec, key: str, value: float) -> FaultSpec:
     return dataclasses.replace(spec, args={**spec.args, key: _value(spec.kind, key, repr(value), None)})
 
 
-class _Injected:
-    """One fault's state in a walk."""
+# each fault kind's code in the engine (native.h enum ml_fault_kind: ML_F_ and the kind's name)
+_FAULT_CODES = ffi.typeof("enum ml_fault_kind").relements
+FAULT_CODE = {kind: _FAULT_CODES["ML_F_" + kind.upper().replace("-", "_")] for kind in FAULT_KINDS}
+FEET = ("outer", "inner")
 
-    def __init__(self, spec: FaultSpec) -> None:
+
+class _Injected:
+    """One fault in a walk: its spec, and its state read from the engine (`c_side`: its `ml_fault`)."""
+
+    def __init__(self, spec: FaultSpec, c_side) -> None:
         self.spec = spec
-        self.on = False
-        self.detected_s: float | None = None
-        self.fault_code: str | None = None
-        self.state_after: str | None = None
+        self._c = c_side
+
+    on = property(lambda self: bool(self._c.on), doc="whether it has started")
+
+    @property
+    def detected_s(self) -> float | None:
+        """Time from its start to the firmware's reaction, if it reacted."""
+        return self._c.detected_s if self._c.detected else None
+
+    @property
+    def fault_code(self) -> str | None:
+        return Fault(self._c.fault_code).name if self._c.detected else None
+
+    @property
+    def state_after(self) -> str | None:
+        return State(self._c.state_after).name if self._c.detected else None
 
 
 class Faults:
-    """The faults of one walk, applied where they act; `cosim` gives the plant, the
-    firmware and the sensors. Seeded: the same seed, the same faults."""
+    """The faults of one walk, written into the engine's struct (`cosim.robot.m`), which applies
+    them (sim/native/faults.c; its oracle: tests/oracle/faults.py): the plant's and the
+    firmware's at their time, the inputs' as a filter between the sensors and the firmware.
+    The link's (`uart`) act here, on the bytes the engine read, and the chain's wear at the
+    heel strikes the tracker finds. Seeded: the same seed, the same faults."""
 
     def __init__(self, specs: tuple[FaultSpec, ...], cosim: Any, seed: int) -> None:
-        self.items = [_Injected(s) for s in specs]
+        if len(specs) > ML_MAX_FAULTS:
+            raise UserError(f"{len(specs)} faults in one walk: the engine holds {ML_MAX_FAULTS}",
+                            f"inject at most {ML_MAX_FAULTS} faults into a walk")
         self.cosim = cosim
-        self.force_on = self.force_off = 0           # valve bits forced open / shut
-        self._poll_steps = max(1, int(round(DETECT_POLL_S / cosim.dt_s)))
-        self._frozen_adc: int | None = None
-        self._enc_level: dict[int, int] = {}         # encoder -> its frozen A/B pin levels
-        self._enc_frozen: dict[int, bytes] = {}      # encoder -> pin-byte translation
-        self._bounce_until: dict[str, float] = {}
-        self._last_level: dict[str, int] = {}
-        self._strikes = 0
-        p = cosim.params.pneumatics
-        self._supply_mpa = p.stage2_mpa
-        # Switch bounce and encoder noise take their draws from blocks, which the engine reads
-        # (sim/native/faults.c); the link's corruption draws per read, in Python. Each kind
-        # has a stream of its own when several are in the walk, so no kind's draws depend on
-        # when another's come.
+        m = self._m = cosim.robot.m
+        fs = m.faults
+        self.items = [_Injected(spec, fs.item[i]) for i, spec in enumerate(specs)]
+        fs.n = len(specs)
+        fs.poll_steps = max(1, int(round(DETECT_POLL_S / cosim.dt_s)))
+        fs.fault_none, fs.state_fault = int(Fault.NONE), int(State.FAULT)
+        fs.adc_max_code = cosim.sensors.gyro.params.adc_max_code
+        fs.supply_mpa = cosim.params.pneumatics.stage2_mpa
+        fs.bounce_until_s[0] = fs.bounce_until_s[1] = -1.0
+        for f in self.items:
+            kind, a, cf = f.spec.kind, f.spec.args, f._c
+            cf.kind, cf.at_s = FAULT_CODE[kind], f.spec.at_s
+            cf.which = (FEET.index(a["foot"]) if "foot" in a else ENCODER_INDEX[a["encoder"]] if "encoder" in a
+                        else VALVE_BITS[a["valve"]] if "valve" in a else 0)
+            cf.value = (self.gyro_bias_codes(a["rad_s"]) if kind == "gyro-bias"
+                        else next((float(a[k]) for k in ("hz", "ms", "p", "mpa_per_s", "j") if k in a), 0.0))
+        # Switch bounce and encoder noise take their draws from blocks, which the engine reads;
+        # the link's corruption draws per read, here. Each kind has a stream of its own when
+        # several are in the walk, so no kind's draws depend on when another's come.
         kinds = [k for k in DRAWING_KINDS if any(s.kind == k for s in specs)]
         rngs = {k: np.random.default_rng(np.random.SeedSequence(
             [seed, FAULT_STREAM] + ([DRAWING_KINDS.index(k) + 1] if len(kinds) > 1 else []))) for k in kinds}
@@ -187,76 +217,18 @@ class Faults:
         self._uart_rng = rngs.get("uart-corrupt")
         self.bounce_levels = Draws(lambda n: levels.integers(2, size=n).astype(np.float64), DRAW_BLOCK)
         self.noise = Draws(lambda n: noise.random(n), DRAW_BLOCK)
+        for c_side, draws, need in self.draws(cosim.ticks_per_step):
+            point(c_side, draws, need)
 
-    # ---- the loop's calls -----------------------------------------------------------------
-    def tick(self, k: int, t: float) -> None:
-        """Once a physics step, before the sensors are read: start faults that are due, act on
-        the plant and the firmware, and watch for the firmware's reaction."""
-        c = self.cosim
-        for f in self.items:
-            if not f.on and t >= f.spec.at_s:
-                f.on = True
-                self._start(f, t)
-            if f.on:
-                self._during(f, t)
-        if k % self._poll_steps == 0:
-            out = c.fw.outputs()
-            for f in self.items:
-                if f.on and f.detected_s is None and (out.fault != Fault.NONE or out.state == State.FAULT):
-                    f.detected_s = t - f.spec.at_s
-                    f.fault_code = out.fault.name
-                    f.state_after = out.state.name
-
-    def inputs(self, t: float, inputs: int, pins: bytes, adc: int) -> tuple[int, bytes, int]:
-        """The firmware's inputs as the faults leave them."""
-        for f in self.items:
-            if not f.on:
-                continue
-            kind, a = f.spec.kind, f.spec.args
-            if kind.startswith("switch-"):
-                bit = FOOT_BITS[a["foot"]]
-                if kind == "switch-stuck-open":
-                    inputs &= ~bit
-                elif kind == "switch-stuck-closed":
-                    inputs |= bit
-                elif kind == "switch-chatter":
-                    half = ((t - f.spec.at_s) * 2.0 * a["hz"]) % 2.0 < 1.0
-                    inputs = (inputs | bit) if half else (inputs & ~bit)
-                else:                                        # bounce after every change
-                    level = inputs & bit
-                    if level != self._last_level.get(a["foot"], level):
-                        self._bounce_until[a["foot"]] = t + a["ms"] * 1e-3
-                    self._last_level[a["foot"]] = level
-                    if t < self._bounce_until.get(a["foot"], -1.0):
-                        inputs = (inputs | bit) if self.bounce_levels.take() else (inputs & ~bit)
-            elif kind == "encoder-dead":
-                i = ENCODER_INDEX[a["encoder"]]
-                if i not in self._enc_level:             # the wire breaks: A/B keep their level
-                    self._enc_level[i] = pins[0] & (3 << (2 * i))
-                pins = pins.translate(self._frozen_pins(i))
-            elif kind == "encoder-noise":
-                i = ENCODER_INDEX[a["encoder"]]
-                take, p = self.noise.take, a["p"]
-                flips = [take() < p for _ in pins]
-                if any(flips):
-                    pins = bytes(b ^ (1 << (2 * i)) if fl else b for b, fl in zip(pins, flips))
-            elif kind == "gyro-stuck":
-                if self._frozen_adc is None:
-                    self._frozen_adc = adc
-                adc = self._frozen_adc
-            elif kind == "gyro-bias":
-                offset = self.gyro_bias_codes(a["rad_s"])
-                adc = min(self.cosim.sensors.gyro.params.adc_max_code, max(0, int(round(adc + offset))))
-            elif kind == "gyro-saturate":
-                adc = self.cosim.sensors.gyro.params.adc_max_code
-        return inputs, pins, adc
-
-    def _frozen_pins(self, i: int) -> bytes:
-        """The pin-byte translation that holds encoder i's A/B pins at their frozen levels."""
-        if i not in self._enc_frozen:
-            mask, level = 3 << (2 * i), self._enc_level[i]
-            self._enc_frozen[i] = bytes((b & ~mask) | level for b in range(256))
-        return self._enc_frozen[i]
+    def draws(self, ticks_per_step: int) -> list:
+        """(C side, its stream's draws, a step's need) of each fault stream the engine reads."""
+        fs, kinds = self._m.faults, [f.spec.kind for f in self.items]
+        out = []
+        if "switch-bounce" in kinds:
+            out.append((fs.levels, self.bounce_levels, kinds.count("switch-bounce")))
+        if "encoder-noise" in kinds:
+            out.append((fs.noise, self.noise, kinds.count("encoder-noise") * ticks_per_step))
+        return out
 
     def gyro_bias_codes(self, rad_s: float) -> float:
         """A gyro bias of rad_s in ADC codes."""
@@ -278,34 +250,11 @@ class Faults:
         return data
 
     def on_heel_strike(self) -> None:
+        """The chains' wear: their free play grows at every heel strike."""
         for f in self.items:
             if f.on and f.spec.kind == "chain-wear":
-                robot = self.cosim.robot
-                robot.chain = dataclasses.replace(
-                    robot.chain, half_slack_rad=robot.chain.half_slack_rad + 0.5 * f.spec.args["rad_per_step"])
-
-    # ---- what each fault does when it starts and while it lasts -----------------------------
-    def _start(self, f: _Injected, t: float) -> None:
-        c, kind, a = self.cosim, f.spec.kind, f.spec.args
-        if kind == "valve-stuck-open":
-            self.force_on |= VALVE_BITS[a["valve"]]
-        elif kind == "valve-stuck-shut":
-            self.force_off |= VALVE_BITS[a["valve"]]
-        elif kind == "push":
-            body = c.robot.body
-            body.apply_impulse_at_world_point((a["j"], 0.0), body.local_to_world(body.center_of_gravity))
-            c.robot.sync()
-        elif kind == "brownout":
-            c.fw.reset()
-        if kind.startswith("valve-"):
-            c.valves.force(self.force_on, self.force_off)
-
-    def _during(self, f: _Injected, t: float) -> None:
-        kind, pn = f.spec.kind, self.cosim.robot.pneumatics
-        if kind == "canister-empty":
-            pn.set_supply_mpa(0.0)
-        elif kind == "supply-drift":
-            pn.set_supply_mpa(max(0.0, self._supply_mpa + f.spec.args["mpa_per_s"] * (t - f.spec.at_s)))
+                chain = self._m.chain
+                chain.half_slack_rad = chain.half_slack_rad + 0.5 * f.spec.args["rad_per_step"]
 
     def report(self) -> list[dict[str, Any]]:
         """Per fault: what, when, whether the firmware noticed and how it ended."""

@@ -43,7 +43,6 @@ def run_section(result: RunResult) -> dict[str, Any]:
         "wall_s": round(result.wall_s, 3),
         "x_real_time": round(result.speed_x_real_time, 2),
         "x_real_time_cpu": round(result.speed_x_real_time_cpu, 2),
-        "loop": result.loop,
         "firmware": {"state": fw["state"], "fault": fw["fault"], "step_count": fw["step_count"],
                      "encoder_errors": fw["encoder_errors"]},
     }

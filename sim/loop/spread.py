@@ -32,10 +32,13 @@ import numpy as np
 
 from maxloop.core.config import between, positive
 from maxloop.core.errors import UserError
+from maxloop.firmware.signals import VALVES
 from maxloop.sim.plant.blocks import Draws
+from maxloop.sim.plant.engine import point
 
 SOURCES = ("launch", "bounce", "valve", "floor")
 DELAY_BLOCK = 256           # valve delays drawn at a time (ValveJitter)
+VALVE_BITS = len(VALVES)    # a step delays at most one edge per valve bit
 # the child of SeedSequence(seed) each random stream uses; never renumber (a seed's walk would change)
 STREAM = {"gyro": 0, "outer_switch": 1, "inner_switch": 2, "launch": 3, "valve": 4, "floor": 5}
 # the [spread] keys that set each source's level (a source is on when its level is above 0)
@@ -122,35 +125,18 @@ def launch_rates(rng: np.random.Generator, level_rad_s: float) -> tuple[float, f
 class ValveJitter:
     """The valve byte as the solenoids deliver it: every edge of every bit of the commanded
     byte arrives `delay` physics steps later, delay uniform in 0..`jitter_s`, rounded to a step.
-    Edges of one bit keep their order (a later edge never overtakes an earlier one)."""
+    Edges of one bit keep their order (a later edge never overtakes an earlier one). The
+    engine delays the edges (sim/native/valves.c; its oracle: tests/oracle/spread.py); this
+    class holds the delays' stream and the initial byte."""
 
     def __init__(self, jitter_s: float, dt_s: float, rng: np.random.Generator, initial: int) -> None:
         max_steps = jitter_s / dt_s
-        # each edge's delay in steps, DELAY_BLOCK draws at a time (the native loop reads the blocks)
+        # each edge's delay in steps, DELAY_BLOCK draws at a time (the engine reads the blocks)
         self.delays = Draws(lambda n: rng.uniform(0.0, max_steps, n), DELAY_BLOCK)
-        self.commanded = self.delivered = initial
-        self._pending: list[tuple[int, int, int]] = []   # (due step, bit mask, level 0/mask)
-        self._last_due: dict[int, int] = {}
+        self.initial = initial
 
-    def delivered_at(self, commanded: int, k: int) -> int:
-        """The byte the plant gets at physics step k while the firmware commands `commanded`."""
-        changed = commanded ^ self.commanded
-        if changed:
-            self.commanded = commanded
-            bit = 1
-            while changed >= bit:
-                if changed & bit:
-                    due = k + int(round(self.delays.take()))
-                    due = max(due, self._last_due.get(bit, due))
-                    self._last_due[bit] = due
-                    self._pending.append((due, bit, commanded & bit))
-                bit <<= 1
-        if self._pending:
-            keep = []
-            for due, bit, level in self._pending:
-                if due <= k:
-                    self.delivered = (self.delivered & ~bit) | level
-                else:
-                    keep.append((due, bit, level))
-            self._pending = keep
-        return self.delivered
+    def place(self, c_side) -> None:
+        """Into the engine's `ml_valves`: the byte delivered so far and the delays' block."""
+        c_side.commanded = c_side.delivered = self.initial
+        c_side.pending = 0
+        point(c_side.delays, self.delays, VALVE_BITS)

@@ -1,6 +1,6 @@
-/* dissipation.c - where the walker's mechanical energy goes, booked every physics step: the
- * C twin of sim/plant/dissipation.py DissipationObserver.on_step (its module text gives the
- * account), operation for operation, with Robot.energy_j (sim/plant/robot.py). */
+/* dissipation.c - where the walker's mechanical energy goes, booked every physics step (the
+ * account of sim/plant/dissipation.py's module text; its oracle: tests/oracle/dissipation.py),
+ * and the plant's mechanical energy (Robot.energy_j). */
 #include <math.h>
 
 #include "native.h"
@@ -27,7 +27,16 @@ static double energy_j(const ml_loop *m, double chain_energy_j)
     return e;
 }
 
-/* DissipationObserver._state */
+/* the plant's mechanical energy now (sim/plant/robot.py Robot.energy_j) */
+double ml_plant_energy_j(const ml_loop *m)
+{
+    const double *st = m->state;
+    return energy_j(m, m->chain.on
+                    ? ml_chain_energy_j(&m->chain, st[OUTER_THIGH_A] + st[INNER_THIGH_A] - 2.0 * st[BODY_A])
+                    : 0.0);
+}
+
+/* the account's state after a step */
 static ml_account_state account_state(const ml_loop *m)
 {
     ml_account_state s;
@@ -42,6 +51,13 @@ static ml_account_state account_state(const ml_loop *m)
     s.latched[0] = m->outer_latched;
     s.latched[1] = m->inner_latched;
     return s;
+}
+
+/* the account from the plant's state now (before the walk's first step) */
+void ml_dissipation_start(ml_loop *m)
+{
+    m->dissipation.prev = account_state(m);
+    m->dissipation.strike_left = m->dissipation.knee_left = 0;
 }
 
 void ml_dissipation_after_step(ml_loop *m)

@@ -1,7 +1,8 @@
-/* loop.c - one physics step wired as sim/loop/cosim.py wires it (its module text has the
- * diagram): plant (force elements, pneumatics, pymunk's own Chipmunk step, the bodies read
- * back, latches), sensors, the firmware's fast ticks, valves, the truth row, the UART, the
- * watch. `ml_loop_run` repeats it until the caller has something to do. */
+/* loop.c - one physics step wired as sim/loop/cosim.py's diagram draws it: plant (force
+ * elements, pneumatics, pymunk's own Chipmunk step, the bodies read back, latches), sensors,
+ * the firmware's fast ticks, valves, the truth row, the UART, the watch. `ml_loop_run`
+ * repeats it until the caller has something to do; `ml_plant_step` is the plant's part alone
+ * (sim/plant/robot.py Robot.step). */
 #define _POSIX_C_SOURCE 199309L   /* clock_gettime */
 #include <time.h>
 
@@ -68,8 +69,8 @@ static void latch(ml_loop *m, int64_t *latched, int64_t cylinder_on, double flex
     }
 }
 
-/* Robot.step: force elements, pneumatics, one Chipmunk step, the bodies read back, latches */
-static void plant_step(ml_loop *m)
+/* the plant's step: force elements, pneumatics, one Chipmunk step, the bodies read back, latches */
+void ml_plant_step(ml_loop *m)
 {
     double *st = m->state;
     double pa = st[BODY_A], pv = st[BODY_W], oa = st[OUTER_THIGH_A], ov = st[OUTER_THIGH_W],
@@ -164,13 +165,19 @@ static int watch_fires(ml_loop *m)
     return fire;
 }
 
-/* GasObserver.on_step: meter the step, and its row beside the truth row just recorded */
-static void account_gas(ml_loop *m)
+/* the gas account's step: meter the plant's last step */
+void ml_plant_gas_step(ml_loop *m)
 {
     const double *st = m->state;
-    ml_gas *g = &m->gas;
-    ml_gas_after_step(g, &m->pn, &m->muscle, st[OUTER_THIGH_A] - st[BODY_A],
+    ml_gas_after_step(&m->gas, &m->pn, &m->muscle, st[OUTER_THIGH_A] - st[BODY_A],
                       st[OUTER_THIGH_W] - st[BODY_W], m->dt_s);
+}
+
+/* the gas account's step, and its row beside the truth row just recorded */
+static void account_gas(ml_loop *m)
+{
+    const ml_gas *g = &m->gas;
+    ml_plant_gas_step(m);
     double *row = g->rows + (m->n_rows - 1) * 4;
     row[0] = g->drawn_kg;
     row[1] = g->exergy_j;
@@ -200,7 +207,7 @@ static uint32_t step(ml_loop *m)
     uint8_t pins[ML_MAX_TICKS];
     uint32_t why = 0;
     m->k++;
-    plant_step(m);                                           /* plant: force elements + pymunk */
+    ml_plant_step(m);                                        /* plant: force elements + pymunk */
     if (m->faults.n) {
         ml_faults_tick(m);                                   /* faults due now act */
     }

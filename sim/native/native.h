@@ -1,20 +1,23 @@
-/* native.h - the co-simulation's hot loop in C: the same wiring as sim/loop/cosim.py's
- * `Cosim.run`, step for step and operation for operation, so that a walk gives the same bits
- * (docs/architecture.md, "The native loop").
+/* native.h - the engine: the walk's state and its per-step physics, in C (docs/architecture.md,
+ * "The native loop").
  *
- * One `ml_loop` holds everything a physics step touches: Chipmunk's handles (pymunk's own
- * space, bodies and knee joints, and Chipmunk's functions out of pymunk's library), the force
- * elements, the pneumatics, the sensors, the valve path, the firmware's two entry points (out
- * of the host library the run's `Firmware` loaded), the gas account when the walk keeps one,
- * the truth rows, and the "watch": the conditions under which the Python side (the gait
- * tracker, the stop rule, the progress bar) has something to do. `ml_loop_run` walks until one of those comes up and says which.
+ * One `ml_loop` holds the walk's whole state, the way MuJoCo's mjData does: Chipmunk's
+ * handles (pymunk's own space, bodies and knee joints, and Chipmunk's functions out of
+ * pymunk's library), the force elements, the pneumatics, the sensors, the valve path, the
+ * firmware's entry points (the host library's or the PIC shim's), the faults, the gas and
+ * dissipation accounts when the walk keeps them, the truth rows, and the "watch": the
+ * conditions under which the Python side (the gait tracker, the stop rule, the progress bar)
+ * has something to do. `ml_loop_run` walks until one of those comes up and says which;
+ * `ml_plant_step` steps the plant alone.
  *
- * Python owns the state between runs: sim/loop/native.py loads it into this struct before a
- * run and stores it back after, so the Python objects (Robot, Pneumatics, the sensors,
- * Valves, the gas account) read as if the Python loop had walked. This header is the one
- * declaration of the struct: sim/loop/native_lib.py hands it to cffi, which reads the
- * layout from it (so keep it plain C declarations and `#define ML_NAME NUMBER` constants),
- * and checks `ml_loop_size` against it at load.
+ * The struct is the one home of that state: the Python objects (sim/plant/robot.py Robot,
+ * Pneumatics, the sensors, Valves, Faults, the accounts) write their parameters and initial
+ * state into it once, when the walk is built, and read the state back through views; they
+ * hand it blocks of random numbers and drain its event, row and UART buffers. Their per-step
+ * oracles are in tests/oracle/ (tests/test_native_parts.py). This header is the one
+ * declaration of the struct: sim/plant/engine.py hands it to cffi, which reads the layout
+ * from it (so keep it plain C declarations and `#define ML_NAME NUMBER` constants), and
+ * checks `ml_loop_size` against it at load.
  */
 #ifndef MAXLOOP_NATIVE_H
 #define MAXLOOP_NATIVE_H
@@ -38,7 +41,7 @@
 
 typedef struct { double x, y; } ml_vect;
 
-/* Chipmunk's functions, taken from pymunk's library (sim/loop/native.py). */
+/* Chipmunk's functions, taken from pymunk's library (sim/plant/robot.py). */
 typedef struct {
     void (*space_step)(void *space, double dt);
     double (*body_angle)(const void *body);
@@ -217,12 +220,16 @@ uint32_t ml_loop_run(ml_loop *m);
 void ml_loop_post_solve(void *arbiter, void *space, void *impulse_sum);
 uint64_t ml_loop_size(void);
 void ml_loop_read_bodies(ml_loop *m);
+void ml_plant_step(ml_loop *m);
+void ml_plant_gas_step(ml_loop *m);
+double ml_plant_energy_j(const ml_loop *m);
+void ml_dissipation_start(ml_loop *m);
 void ml_faults_tick(ml_loop *m);
 int ml_faults_caller_due(const ml_loop *m);
 void ml_faults_inputs(ml_faults *f, double t_s, int64_t *inputs, uint8_t *pins, int64_t n_pins,
                       int64_t *adc);
 
-/* the parts, each the C twin of its Python module */
+/* the parts (their oracles: tests/oracle/) */
 double ml_muscle_force_n(const ml_muscle *m, double stretch_m, double stretch_rate_m_s,
                          double pressure_mpa);
 double ml_muscle_torque_nm(const ml_muscle *m, double alpha_rad, double alpha_rate_rad_s,
@@ -236,6 +243,10 @@ void ml_pneumatics_set_supply(ml_pneumatics *pn, double supply_mpa);
 int64_t ml_switch_update(ml_switch *s, double force_n, double t_s);
 void ml_encoders_pins(ml_encoders *e, const double angles_rad[3], uint8_t *pins);
 int64_t ml_gyro_update(ml_gyro *g, double rate_rad_s);
+void ml_gas_refresh(ml_gas *g);
+double ml_gas_draw(ml_gas *g, double mass_kg);
+double ml_gas_update(ml_gas *g, int64_t valves, double front_pa, double back_pa,
+                     double front_contraction, double back_contraction);
 void ml_gas_after_step(ml_gas *g, ml_pneumatics *pn, const ml_muscle *mu, double alpha_rad,
                        double rate_rad_s, double dt_s);
 int64_t ml_valves_apply(ml_valves *v, ml_pneumatics *pn, int64_t status, int64_t k, double t_s);

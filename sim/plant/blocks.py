@@ -1,7 +1,6 @@
-"""Numbers kept in blocks, for both loops at once: random draws taken one by one from blocks
-drawn ahead (`Draws`), and rows gathered one by one or as whole blocks (`Rows`). The Python
-loop takes one draw, or appends one row, at a time; the native loop (sim/loop/native.py)
-reads the same draw blocks from C and hands over its rows in blocks.
+"""Numbers kept in blocks: random draws drawn ahead a block at a time (`Draws`), which the
+engine reads from C (sim/plant/engine.py `point`), and rows gathered as whole blocks or one
+by one (`Rows`), which the engine hands over in blocks (sim/loop/native.py).
 """
 from __future__ import annotations
 
@@ -12,32 +11,23 @@ import numpy as np
 
 class Draws:
     """One random stream's draws, `size` at a time (`draw(size)`: a float64 array), taken in
-    order. The numbers taken are the stream's whatever the block size or the moment a block is
-    drawn: numpy draws a block value by value (tests/test_loop_native.py checks it for the
-    draws used here)."""
+    order (by the engine, which says how far it got in `next`). The numbers taken are the
+    stream's whatever the block size or the moment a block is drawn: numpy draws a block value
+    by value (tests/test_loop_native.py checks it for the draws used here)."""
 
     def __init__(self, draw: Callable[[int], np.ndarray], size: int) -> None:
         self._draw, self._size = draw, size
-        self.block = np.zeros(0)     # the current block (the native loop reads it)
-        self.values: list[float] = []
+        self.block = np.zeros(0)     # the current block (the engine reads it)
         self.next = 0                # the next one to take
-
-    def take(self) -> float:
-        if self.next >= len(self.values):
-            self.extend()
-        value = self.values[self.next]
-        self.next += 1
-        return value
 
     @property
     def left(self) -> int:
-        return len(self.values) - self.next
+        return len(self.block) - self.next
 
     def extend(self) -> None:
         """A new block: the numbers not yet taken, then `size` more."""
         fresh = self._draw(self._size)
         self.block = np.concatenate((self.block[self.next:], fresh)) if self.left else fresh
-        self.values = self.block.tolist()
         self.next = 0
 
 

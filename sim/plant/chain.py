@@ -13,6 +13,9 @@ the same torque and act in series on e: stiffness 1/(1/k1 + 1/k2), free play s1 
 1/(1/c1 + 1/c2). The chain torque T acts as -T on the outer legs, -T on the inner legs and +2T
 on the body (an internal force: the torques sum to zero). The body's departure from the
 bisector of the legs, pitch-forward positive, is e/2.
+
+This module holds the parameters; the engine computes the torque and the elastic energy
+(sim/native/force_elements.c; its oracle: tests/oracle/chain.py).
 """
 from __future__ import annotations
 
@@ -36,17 +39,3 @@ class ChainLinkage:
         else:
             d = 0.0
         return cls(k, d, 0.5 * (c.straight_slack_rad + c.crossed_slack_rad))
-
-    def torque_nm(self, e_rad: float, e_rate_rad_s: float) -> float:
-        """Chain torque T for linkage error e (see module text); 0 inside the free play."""
-        h = self.half_slack_rad
-        if e_rad > h:
-            return self.stiffness_nm_rad * (e_rad - h) + self.damping_nms_rad * e_rate_rad_s
-        if e_rad < -h:
-            return self.stiffness_nm_rad * (e_rad + h) + self.damping_nms_rad * e_rate_rad_s
-        return 0.0
-
-    def energy_j(self, e_rad: float) -> float:
-        """Elastic energy stored in the chains."""
-        over = abs(e_rad) - self.half_slack_rad
-        return 0.5 * self.stiffness_nm_rad * over * over if over > 0.0 else 0.0

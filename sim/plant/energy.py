@@ -24,6 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from maxloop.core.errors import UserError
 from maxloop.sim.plant.blocks import Rows
 from maxloop.sim.plant.gas import GasParams, GasSystem, gas_params_of
 
@@ -63,19 +64,17 @@ class EnergyReport:
 
 
 class EnergyLedger:
-    """Running totals for one run: the gas system's account plus the muscles' work."""
+    """Running totals for one run: the gas system's account plus the muscles' work (read from
+    the engine's account, which books the muscles' power every step)."""
 
     def __init__(self, gas: GasSystem) -> None:
         self.gas = gas
-        self.muscle_work_j = 0.0            # net: the integral of F v over both groups
-        self.muscle_positive_work_j = 0.0   # gross: the integral of max(0, F v) per group
         self.marks: list[EnergyMark] = []
 
-    def add_muscle_power(self, power_w: float, dt_s: float) -> None:
-        """Book one muscle group's mechanical power over dt (tension x shortening speed)."""
-        self.muscle_work_j += power_w * dt_s
-        if power_w > 0.0:
-            self.muscle_positive_work_j += power_w * dt_s
+    muscle_work_j = property(lambda self: self.gas._c.muscle_work_j,
+                             doc="net: the integral of F v over both groups")
+    muscle_positive_work_j = property(lambda self: self.gas._c.muscle_positive_work_j,
+                                      doc="gross: the integral of max(0, F v) per group")
 
     def mark(self, time_s: float, hip_x_m: float) -> EnergyMark:
         """Record the totals now (call at each heel strike)."""
@@ -141,58 +140,47 @@ def model_weight_n(max_params: Any) -> float:
 
 
 class PlantEnergyMeter:
-    """Wires the gas account and the muscle work to the plant; call `after_step` after each
-    `Robot.step`. It reads the valve byte and muscle pressures of the pneumatics, the
-    leg-to-body angle and rate, draws gas, books the muscles' power, and hands the
-    second stage's delivered pressure back to the pneumatics (it falls when the canister
-    fails)."""
+    """Wires the gas account and the muscle work to the plant, in the plant's engine struct:
+    the engine meters every step (sim/native/gas.c: the valve byte and muscle pressures of the
+    pneumatics, the leg-to-body angle and rate; it draws gas, books the muscles' power and
+    hands the second stage's delivered pressure back to the pneumatics when the canister
+    fails). `after_step` meters one step of a plant stepped alone (`Robot.step`)."""
 
     def __init__(self, robot: Any, gas_params: GasParams, co2_kg: float | None = None) -> None:
-        self.gas = GasSystem(gas_params, co2_kg)
+        m = self._m = robot.m
+        if m.gas.on:
+            raise UserError("this walk keeps a gas account already: the engine keeps one a walk",
+                            "meter each gas parameter set in a walk of its own")
+        self._robot = robot
+        self.gas = GasSystem(gas_params, co2_kg, c_side=m.gas)
         self.ledger = EnergyLedger(self.gas)
         self._muscle = robot.muscle
-        self._pn = robot.pneumatics
-        self._outer, self._body = robot.outer_thigh, robot.body
-        self._supply_mpa = self._pn.supply_mpa
-        self._supply = self.gas.supply
-        self._book = self.ledger.add_muscle_power
-        self._fails_below_kg = (gas_params.stage2_pa * gas_params.canister_volume_m3
-                                / gas_params.rt_j_per_kg)
-        self._feed_supply()
-        pn = self._pn
-        self.gas.start(pn.valves, pn.p_front_mpa * MPA, pn.p_back_mpa * MPA,
-                       *self._muscle.contractions(self._outer.angle - self._body.angle))
-
-    def _feed_supply(self) -> None:
+        pn = robot.pneumatics
+        g = m.gas
+        g.pa_per_mpa = MPA
+        g.supply_mpa = pn.supply_mpa
+        g.fails_below_kg = gas_params.stage2_pa * gas_params.canister_volume_m3 / gas_params.rt_j_per_kg
+        g.muscle_extended_length_m = self._muscle.extended_length_m
+        g.muscle_work_j = g.muscle_positive_work_j = 0.0
         delivered_mpa = self.gas.delivered_pressure_pa / MPA
-        if delivered_mpa != self._supply_mpa:
-            self._supply_mpa = delivered_mpa
-            self._pn.set_supply_mpa(delivered_mpa)
+        if delivered_mpa != g.supply_mpa:
+            g.supply_mpa = delivered_mpa
+            pn.set_supply_mpa(delivered_mpa)
+        self.gas.start(pn.valves, pn.p_front_mpa * MPA, pn.p_back_mpa * MPA,
+                       *self._muscle.contractions(robot.outer_thigh.angle - robot.body.angle))
+        g.on = 1
 
     def after_step(self, dt_s: float) -> None:
-        pn, mu = self._pn, self._muscle
-        o, b = self._outer, self._body
-        alpha = o.angle - b.angle
-        rate = o.angular_velocity - b.angular_velocity
-        pf, pb = pn.p_front_mpa, pn.p_back_mpa
-        cf, cb = mu.contractions(alpha)
-        self.gas.update(pn.valves, pf * MPA, pb * MPA, cf, cb)
-        # FRONT shortens at arm x rate, BACK at minus that (sim/plant/muscle.py geometry)
-        r = mu.arm_m
-        v = r * rate
-        ff = mu.force_n(mu.preload_m - r * alpha, -v, pf)
-        fb = mu.force_n(mu.preload_m + r * alpha, v, pb)
-        book = self._book
-        book(ff * v, dt_s)
-        book(-fb * v, dt_s)
-        if self._supply.co2_left_kg < self._fails_below_kg:
-            self._feed_supply()
+        """Meter the plant's last step (of dt_s), in the engine."""
+        self._m.dt_s = dt_s
+        self._robot.lib.ml_plant_gas_step(self._m)
 
 
 class GasObserver:
     """The gas and energy account as an observer of sim.loop.cosim.Cosim (its Observer hooks):
-    meters every physics step, marks every heel strike, and gives summary.json its energy
-    keys (SUMMARY_KEYS at the top level, the details under "energy")."""
+    the engine meters every physics step (one account a walk); this marks every heel strike
+    and gives summary.json its energy keys (SUMMARY_KEYS at the top level, the details under
+    "energy")."""
 
     def __init__(self, co2_kg: float | None = None, gas_params: GasParams | None = None) -> None:
         """`co2_kg`: canister content at the start (default full); `gas_params`: instead of
@@ -211,20 +199,11 @@ class GasObserver:
         self.gas_params = self._gas_params_override or gas_params_of(params)
         self.meter = PlantEnergyMeter(cosim.robot, self.gas_params, self.co2_kg)
         self._weight_n = model_weight_n(params)
-        self._dt_s = cosim.dt_s
-        self._after_step = self.meter.after_step
         self._reference = dict(params.raw.get("energy", {}))
-        # per step: (drawn kg, exergy J, muscle work J, delivered Pa), cumulative; the native
-        # loop (sim/native/gas.c) hands over whole blocks of them instead (`append_block`)
+        # per step: (drawn kg, exergy J, muscle work J, delivered Pa), cumulative, in blocks
+        # from the engine (sim/native/gas.c, sim/loop/native.py)
         self._rows = Rows(4)
         self.append_block = self._rows.append_block
-        supply, ledger = self.meter.gas.supply, self.meter.ledger
-        self._row = lambda: (supply.drawn_kg, supply.exergy_j, ledger.muscle_work_j,
-                             supply.delivered_pressure_pa)
-
-    def on_step(self, cosim: Any) -> None:
-        self._after_step(self._dt_s)
-        self._rows.append(self._row())
 
     @property
     def pending_rows(self) -> int:

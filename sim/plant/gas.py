@@ -21,7 +21,9 @@ so a volume V at absolute pressure p holds m = p V / (R T). All pressures are ab
 - A latch-cylinder stroke draws bore x stroke at the delivered pressure per cylinder, once per
   switch-on of its valve; the cylinder vents to the atmosphere.
 
-The pneumatics (sim/plant/pneumatics.py) owns the muscle pressures. The hook between them is
+The engine meters every step (sim/native/gas.c; its oracle: tests/oracle/gas.py): `Supply`
+and `GasSystem` here write the account's constants and its start into the engine's struct
+and read the totals back. The pneumatics (sim/plant/pneumatics.py) owns the muscle pressures. The hook between them is
 sim.plant.energy.PlantEnergyMeter: after each plant step it calls `GasSystem.update` with the valve
 byte, the two muscle pressures and contractions, and hands `delivered_pressure_pa` to
 `Pneumatics.set_supply_mpa` once the canister can no longer hold 0.6 MPa.
@@ -38,6 +40,7 @@ from maxloop.firmware import signals
 from maxloop.firmware.signals import bit_number
 from maxloop.core.config import DEFAULT_PARAMS_PATH, check_keys
 from maxloop.core.errors import UserError
+from maxloop.sim.plant.engine import ffi, library, ref
 
 R_CO2_J_PER_KG_K = 188.9
 """Specific gas constant of CO2: R_universal 8.314 J/(mol K) / M 0.04401 kg/mol."""
@@ -240,37 +243,37 @@ def isothermal_exergy_j(mass_kg: float, p_from_pa: float, p_to_pa: float,
     return mass_kg * R_CO2_J_PER_KG_K * temperature_k * math.log(p_from_pa / p_to_pa)
 
 
+def _gas_struct():
+    """An engine gas account of its own (an `ml_gas *`), for an account outside a walk."""
+    library()
+    return ffi.new("ml_gas *")
+
+
 class Supply:
-    """The canister and its two regulator stages: mass left, pressures, gas handed out."""
+    """The engine's canister and regulators (`c_side`: an `ml_gas`, by default one of its
+    own): mass left, pressures, gas handed out."""
 
-    def __init__(self, params: GasParams, co2_kg: float | None = None) -> None:
+    def __init__(self, params: GasParams, co2_kg: float | None = None, *, c_side=None) -> None:
         self.params = params
-        self.co2_left_kg = params.canister_co2_kg if co2_kg is None else float(co2_kg)
-        if self.co2_left_kg < 0.0:
+        self._own = _gas_struct() if c_side is None else None
+        self._c = c = c_side if c_side is not None else self._own[0]
+        self.initial_co2_kg = params.canister_co2_kg if co2_kg is None else float(co2_kg)
+        if self.initial_co2_kg < 0.0:
             raise ValueError("canister content cannot be negative")
-        self.initial_co2_kg = self.co2_left_kg
-        self.drawn_kg = 0.0
-        self.exergy_j = 0.0
-        self._saturated = False
-        self._refresh()
+        c.r_j_per_kg_k, c.temperature_k, c.rt_j_per_kg = R_CO2_J_PER_KG_K, params.temperature_k, params.rt_j_per_kg
+        c.canister_volume_m3, c.saturation_pa = params.canister_volume_m3, params.saturation_pa
+        c.stage1_pa, c.stage2_pa, c.relief_pa = params.stage1_pa, params.stage2_pa, params.relief_pa
+        c.liquid_gone_below_kg = params.liquid_gone_below_kg
+        c.co2_left_kg, c.drawn_kg, c.exergy_j, c.saturated = self.initial_co2_kg, 0.0, 0.0, 0
+        library().ml_gas_refresh(ref(c))
 
-    def _refresh(self) -> None:
-        p = self.params
-        if self._saturated and self.co2_left_kg > p.liquid_gone_below_kg:
-            return                      # liquid left: every pressure as it was
-        vapour_pa = self.co2_left_kg * p.rt_j_per_kg / p.canister_volume_m3
-        self._canister_pa = min(p.saturation_pa, vapour_pa)
-        self._delivered_pa = min(p.stage2_pa, min(p.stage1_pa, self._canister_pa))
-        self._saturated = self._canister_pa >= p.saturation_pa
-
-    @property
-    def canister_pressure_pa(self) -> float:
-        return self._canister_pa
-
-    @property
-    def delivered_pressure_pa(self) -> float:
-        """What a second stage hands an open valve: 0.6 MPa, or less once the canister fails."""
-        return self._delivered_pa
+    co2_left_kg = property(lambda self: self._c.co2_left_kg)
+    drawn_kg = property(lambda self: self._c.drawn_kg)
+    exergy_j = property(lambda self: self._c.exergy_j)
+    canister_pressure_pa = property(lambda self: self._c.canister_pa)
+    delivered_pressure_pa = property(
+        lambda self: self._c.delivered_pa,
+        doc="What a second stage hands an open valve: 0.6 MPa, or less once the canister fails.")
 
     @property
     def liquid_left(self) -> bool:
@@ -278,104 +281,57 @@ class Supply:
 
     @property
     def holding_regulation(self) -> bool:
-        return self._delivered_pa >= self.params.stage2_pa
+        return self.delivered_pressure_pa >= self.params.stage2_pa
 
     def draw(self, mass_kg: float) -> float:
         """Take `mass_kg` of CO2 (or what is left); returns the mass actually taken. The gas
         is booked with the exergy of its expansion from the delivered to the relief pressure."""
-        if mass_kg <= 0.0:
-            return 0.0
-        taken = min(mass_kg, self.co2_left_kg)
-        p = self.params
-        self.exergy_j += isothermal_exergy_j(taken, self._delivered_pa, p.relief_pa,
-                                             p.temperature_k)
-        self.co2_left_kg -= taken
-        self.drawn_kg += taken
-        self._refresh()
-        return taken
+        return library().ml_gas_draw(ref(self._c), mass_kg)
 
 
 class GasSystem:
-    """Supply plus the four valve paths; fed the valve byte, muscle pressures and contractions.
+    """The supply plus the four valve paths, in the engine's struct (`c_side`: a walk's `ml_gas`,
+    by default one of its own; `update` steps it outside a walk, host/telemetry_gas.py):
+    for each open muscle valve the engine draws the rise of the gas content of that line since
+    the last step, and for each latch valve that has just switched on, one stroke of its
+    cylinders."""
 
-    `update` is called after each pneumatics step (sim.plant.energy.PlantEnergyMeter does it for
-    the plant). It draws, for each open muscle valve, the rise of the gas content of that line
-    since the last call, and for each latch valve that has just switched on, one stroke of
-    its cylinders.
-    """
-
-    def __init__(self, params: GasParams, co2_kg: float | None = None) -> None:
+    def __init__(self, params: GasParams, co2_kg: float | None = None, *, c_side=None) -> None:
         self.params = params
-        self.supply = Supply(params, co2_kg)
-        self._line_gas_kg: list[float] | None = None   # set by the first update
-        self._valves = 0
-        self.switch_on_counts = [0, 0, 0, 0]
-        self.drawn_by_valve_kg = [0.0, 0.0, 0.0, 0.0]
-        self._stroke_kg_per_pa = (params.cylinders_per_valve * params.cylinder_volume_m3
-                                  / params.rt_j_per_kg)
+        self.supply = Supply(params, co2_kg, c_side=c_side)
+        self._c = c = self.supply._c
+        self.started = False
+        c.stroke_kg_per_pa = params.cylinders_per_valve * params.cylinder_volume_m3 / params.rt_j_per_kg
         # line gas = p (A s (1 - s^2 c^2) + D), s = 1 - contraction: line_volume_m3 / (R T)
         # folded into constants, for the per-step cost
         c2 = params.extended_braid_cos ** 2
-        self._a = (params.muscles_per_valve * params.muscle_extended_volume_m3
-                   / (1.0 - c2) / params.rt_j_per_kg)
-        self._c2 = c2
-        self._d = params.dead_volume_m3 / params.rt_j_per_kg
-        self._s_min = 1.0 - params.extension_range
+        c.a = params.muscles_per_valve * params.muscle_extended_volume_m3 / (1.0 - c2) / params.rt_j_per_kg
+        c.c2 = c2
+        c.d = params.dead_volume_m3 / params.rt_j_per_kg
+        c.s_min = 1.0 - params.extension_range
 
     @property
     def delivered_pressure_pa(self) -> float:
         return self.supply.delivered_pressure_pa
 
-    @property
-    def started(self) -> bool:
-        return self._line_gas_kg is not None
-
     def start(self, valves: int, front_pressure_pa: float, back_pressure_pa: float,
               front_contraction: float, back_contraction: float) -> None:
         """Record the launch state: what the lines hold then was paid for before the run."""
-        p = self.params
-        self._line_gas_kg = [p.co2_kg(front_pressure_pa, p.line_volume_m3(front_contraction)),
-                             p.co2_kg(back_pressure_pa, p.line_volume_m3(back_contraction))]
-        self._valves = valves
+        p, c = self.params, self._c
+        c.line_gas_kg[0] = p.co2_kg(front_pressure_pa, p.line_volume_m3(front_contraction))
+        c.line_gas_kg[1] = p.co2_kg(back_pressure_pa, p.line_volume_m3(back_contraction))
+        c.valves = valves
+        self.started = True
 
     def update(self, valves: int, front_pressure_pa: float, back_pressure_pa: float,
                front_contraction: float, back_contraction: float) -> float:
-        """Account one pneumatics step; returns the CO2 drawn in it (kg).
-
+        """Account one pneumatics step (the engine's); returns the CO2 drawn in it (kg).
         Without a `start` before, the first call only records the state (draws nothing)."""
-        if self._line_gas_kg is None:
-            self.start(valves, front_pressure_pa, back_pressure_pa, front_contraction,
-                       back_contraction)
+        if not self.started:
+            self.start(valves, front_pressure_pa, back_pressure_pa, front_contraction, back_contraction)
             return 0.0
-        rising = valves & ~self._valves
-        self._valves = valves
-        drawn = 0.0
-        if rising:
-            for bit in range(len(signals.VALVES)):
-                if rising >> bit & 1:
-                    self.switch_on_counts[bit] += 1
-            for bit in LATCH_VALVES:
-                if rising >> bit & 1:
-                    got = self.supply.draw(self._stroke_kg_per_pa
-                                           * self.supply.delivered_pressure_pa)
-                    self.drawn_by_valve_kg[bit] += got
-                    drawn += got
-        a, c2, d, s_min = self._a, self._c2, self._d, self._s_min
-        line = self._line_gas_kg
-        s = 1.0 - front_contraction
-        s = s_min if s < s_min else (1.0 if s > 1.0 else s)
-        gas = front_pressure_pa * (a * s * (1.0 - s * s * c2) + d)
-        if valves & _FRONT_MASK and gas > line[0]:
-            got = self.supply.draw(gas - line[0])
-            self.drawn_by_valve_kg[VALVE_FRONT] += got
-            drawn += got
-        line[0] = gas
-        s = 1.0 - back_contraction
-        s = s_min if s < s_min else (1.0 if s > 1.0 else s)
-        gas = back_pressure_pa * (a * s * (1.0 - s * s * c2) + d)
-        if valves & _BACK_MASK and gas > line[1]:
-            got = self.supply.draw(gas - line[1])
-            self.drawn_by_valve_kg[VALVE_BACK] += got
-            drawn += got
-        line[1] = gas
-        return drawn
+        return library().ml_gas_update(ref(self._c), valves, front_pressure_pa, back_pressure_pa,
+                                       front_contraction, back_contraction)
+
+    switch_on_counts = property(lambda self: list(self._c.switch_on_counts))
+    drawn_by_valve_kg = property(lambda self: list(self._c.drawn_by_valve_kg))

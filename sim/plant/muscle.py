@@ -12,6 +12,9 @@ the published figures are on (0: they are gauge pressures; 0.1013: absolute). Be
 side that stretches it, d > preload + arm * limit) it adds a much stiffer spring and a strong
 damper: the two groups together are the +-0.35 rad leg-to-body extension stops.
 The torque on the outer legs is arm * (F_f - F_b); the body gets the opposite.
+
+This module holds the parameters; the engine computes the force and the torque every step
+(sim/native/force_elements.c; its oracle: tests/oracle/muscle.py).
 """
 from __future__ import annotations
 
@@ -41,22 +44,6 @@ class MuscleModel:
                    extended_length_m=2.0 * m.moment_arm_m * m.leg_to_body_limit_rad
                    / m.extension_range,
                    force_zero_mpa=p.muscle_model.force_zero_mpa)
-
-    def force_n(self, stretch_m: float, stretch_rate_m_s: float, pressure_mpa: float) -> float:
-        """Pull of one muscle group (N, >= 0) at this stretch, stretch rate and pressure."""
-        f = self.stiffness_per_mpa_n_m * (pressure_mpa - self.force_zero_mpa) * stretch_m
-        over = stretch_m - (self.preload_m + self.arm_m * self.limit_rad)
-        if over > 0.0:
-            f += self.end_stiffness_n_m * over + self.end_damping_n_s_m * stretch_rate_m_s
-        return f if f > 0.0 else 0.0
-
-    def torque_nm(self, alpha_rad: float, alpha_rate_rad_s: float,
-                  p_front_mpa: float, p_back_mpa: float) -> float:
-        """Torque on the outer legs (counter-clockwise +); the body receives minus this."""
-        r = self.arm_m
-        ff = self.force_n(self.preload_m - r * alpha_rad, -r * alpha_rate_rad_s, p_front_mpa)
-        fb = self.force_n(self.preload_m + r * alpha_rad, r * alpha_rate_rad_s, p_back_mpa)
-        return r * (ff - fb)
 
     def contractions(self, alpha_rad: float) -> tuple[float, float]:
         """(FRONT, BACK) contraction: 0 at maximal extension, extension_range at the other stop.

@@ -15,96 +15,98 @@ For the gas account (sim/plant/gas.py) this module keeps, without per-step cost:
 - the state `p_front_mpa`, `p_back_mpa` at every step. The muscles' volumes depend on their
   contraction: `Robot.muscle_contractions()` gives it (sim/plant/muscle.py).
 Pressures here are absolute MPa, as in the published figures.
+
+The engine steps them (sim/native/pneumatics.c; its oracle: tests/oracle/pneumatics.py):
+`Pneumatics` writes the parameters and the initial state into the engine's struct once and
+reads the state back; `events` drains the engine's event buffer.
 """
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from maxloop.firmware.signals import ALL_VALVES  # noqa: F401  (re-exported)
 from maxloop.firmware.signals import VALVE_BACK as BACK
 from maxloop.firmware.signals import VALVE_FRONT as FRONT
 from maxloop.firmware.signals import VALVE_LATCH_INNER as LATCH_INNER
 from maxloop.firmware.signals import VALVE_LATCH_OUTER as LATCH_OUTER
+from maxloop.sim.plant.engine import EVENT_CAP, EVENT_KINDS, EVENT_WHICH, ffi, library, ref
 from maxloop.sim.plant.params import MaxParams
 
 
 class Pneumatics:
-    def __init__(self, p: MaxParams, valves: int = 0, p_front_mpa: float | None = None,
+    """A view of the engine's pneumatics (the `ml_pneumatics` of the walk's struct `m`)."""
+
+    def __init__(self, p: MaxParams, m, valves: int = 0, p_front_mpa: float | None = None,
                  p_back_mpa: float | None = None) -> None:
-        self.supply_mpa = p.pneumatics.stage2_mpa
-        self.relief_mpa = p.pneumatics.relief_mpa
+        self._m, self._c, self._lib = m, m.pn, library()   # the struct's owner kept with the view
+        c_side = m.pn
         self.tau_s = p.muscle_fit.fill_time_constant_s
-        self.delay_s = p.latch.cylinder_delay_s
-        self._dt_s = -1.0
-        self._gain = 0.0
-        self.valves = valves & ALL_VALVES
+        c = c_side
+        c.supply_mpa, c.relief_mpa = p.pneumatics.stage2_mpa, p.pneumatics.relief_mpa
+        c.delay_s = p.latch.cylinder_delay_s
+        c.valves = valves & ALL_VALVES
         # pressures as given (a launch state), else settled on the valves; cylinders settled
-        self._target_front = self.supply_mpa if valves & FRONT else self.relief_mpa
-        self._target_back = self.supply_mpa if valves & BACK else self.relief_mpa
-        self.p_front_mpa = self._target_front if p_front_mpa is None else p_front_mpa
-        self.p_back_mpa = self._target_back if p_back_mpa is None else p_back_mpa
-        self.outer_cylinder_on = bool(valves & LATCH_OUTER)
-        self.inner_cylinder_on = bool(valves & LATCH_INNER)
-        self._outer_switch_t = math.inf      # time at which the cylinder follows its valve
-        self._inner_switch_t = math.inf
-        self.events: list[tuple[float, str, str]] = []
-        self.fills_front = self.fills_back = 0
-        self.latch_strokes_outer = self.latch_strokes_inner = 0
-
-    def set_supply_mpa(self, supply_mpa: float) -> None:
-        """The pressure the second stage can deliver now (sim/plant/gas.py: it falls below 0.6 MPa
-        when the canister fails); open muscle valves fill towards it from here on."""
-        self.supply_mpa = supply_mpa
-        if self.valves & FRONT:
-            self._target_front = supply_mpa
-        if self.valves & BACK:
-            self._target_back = supply_mpa
-
-    def set_valves(self, valves: int, t_s: float) -> None:
-        valves &= ALL_VALVES
-        changed = valves ^ self.valves
-        if not changed:
-            return
-        self.valves = valves
-        if changed & FRONT:
-            on = bool(valves & FRONT)
-            self._target_front = self.supply_mpa if on else self.relief_mpa
-            self.events.append((t_s, "fill" if on else "vent", "front"))
-            self.fills_front += on
-        if changed & BACK:
-            on = bool(valves & BACK)
-            self._target_back = self.supply_mpa if on else self.relief_mpa
-            self.events.append((t_s, "fill" if on else "vent", "back"))
-            self.fills_back += on
-        if changed & LATCH_OUTER:
-            on = bool(valves & LATCH_OUTER)
-            self._outer_switch_t = t_s + self.delay_s if on != self.outer_cylinder_on else math.inf
-        if changed & LATCH_INNER:
-            on = bool(valves & LATCH_INNER)
-            self._inner_switch_t = t_s + self.delay_s if on != self.inner_cylinder_on else math.inf
+        c.target_front = c.supply_mpa if valves & FRONT else c.relief_mpa
+        c.target_back = c.supply_mpa if valves & BACK else c.relief_mpa
+        c.p_front_mpa = c.target_front if p_front_mpa is None else p_front_mpa
+        c.p_back_mpa = c.target_back if p_back_mpa is None else p_back_mpa
+        c.outer_cylinder_on, c.inner_cylinder_on = bool(valves & LATCH_OUTER), bool(valves & LATCH_INNER)
+        c.outer_switch_t = c.inner_switch_t = math.inf   # time at which a cylinder follows its valve
+        self._dt_s = -1.0
+        # the engine's event buffer, drained into `events` (I/O, not state)
+        self._event_t, self._event_code = np.zeros(EVENT_CAP), np.zeros(EVENT_CAP, dtype=np.int64)
+        c.event_t = ffi.cast("double *", self._event_t.ctypes.data)
+        c.event_code = ffi.cast("int64_t *", self._event_code.ctypes.data)
+        c.event_cap, c.events = EVENT_CAP, 0
+        self._events: list[tuple[float, str, str]] = []
 
     def gain(self, dt_s: float) -> float:
         """The fraction of the way to its target a pressure goes in dt_s."""
         return 1.0 - math.exp(-dt_s / self.tau_s)
 
-    def step(self, dt_s: float, t_s: float) -> None:
-        """Advance from t_s to t_s + dt_s (exact first-order update)."""
+    def use_step(self, dt_s: float) -> None:
+        """The engine's gain for a physics step of dt_s."""
         if dt_s != self._dt_s:
             self._dt_s = dt_s
-            self._gain = self.gain(dt_s)
-        g = self._gain
-        self.p_front_mpa += (self._target_front - self.p_front_mpa) * g
-        self.p_back_mpa += (self._target_back - self.p_back_mpa) * g
-        t_end = t_s + dt_s
-        if t_end >= self._outer_switch_t:
-            self._outer_switch_t = math.inf
-            self.outer_cylinder_on = not self.outer_cylinder_on
-            self.latch_strokes_outer += self.outer_cylinder_on
-            self.events.append((t_end, "latch_release" if self.outer_cylinder_on
-                                else "latch_return", "outer"))
-        if t_end >= self._inner_switch_t:
-            self._inner_switch_t = math.inf
-            self.inner_cylinder_on = not self.inner_cylinder_on
-            self.latch_strokes_inner += self.inner_cylinder_on
-            self.events.append((t_end, "latch_release" if self.inner_cylinder_on
-                                else "latch_return", "inner"))
+            self._c.gain = self.gain(dt_s)
+
+    def set_valves(self, valves: int, t_s: float) -> None:
+        self._lib.ml_pneumatics_set_valves(ref(self._c), valves, t_s)
+
+    def set_supply_mpa(self, supply_mpa: float) -> None:
+        """The pressure the second stage can deliver now; open muscle valves fill towards it."""
+        self._lib.ml_pneumatics_set_supply(ref(self._c), supply_mpa)
+
+    def drain(self) -> None:
+        """The engine's events since the last drain, onto `events`."""
+        c = self._c
+        if c.events:
+            for t, code in zip(self._event_t[:c.events].tolist(), self._event_code[:c.events].tolist()):
+                self._events.append((t, EVENT_KINDS[code >> 2], EVENT_WHICH[code & 3]))
+            c.events = 0
+
+    @property
+    def room(self) -> int:
+        """Events the engine's buffer can still take."""
+        return self._c.event_cap - self._c.events
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        """(t_s, kind, which) of every valve edge and cylinder stroke so far."""
+        self.drain()
+        return self._events
+
+    supply_mpa = property(lambda self: self._c.supply_mpa)
+    relief_mpa = property(lambda self: self._c.relief_mpa)
+    delay_s = property(lambda self: self._c.delay_s)
+    valves = property(lambda self: int(self._c.valves))
+    p_front_mpa = property(lambda self: self._c.p_front_mpa)
+    p_back_mpa = property(lambda self: self._c.p_back_mpa)
+    outer_cylinder_on = property(lambda self: bool(self._c.outer_cylinder_on))
+    inner_cylinder_on = property(lambda self: bool(self._c.inner_cylinder_on))
+    fills_front = property(lambda self: int(self._c.fills_front))
+    fills_back = property(lambda self: int(self._c.fills_back))
+    latch_strokes_outer = property(lambda self: int(self._c.latch_strokes_outer))
+    latch_strokes_inner = property(lambda self: int(self._c.latch_strokes_inner))

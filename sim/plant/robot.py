@@ -7,19 +7,17 @@ forward positive: body pitch (0 upright, + leaning forward), thigh angles (0 han
 the knee ahead of the hip and the foot behind), their rates, the gyro's rate. Knee angles are
 flexion, >= 0, 0 at the hyperextension stop. The interleg angle is inner minus outer leg.
 
-`step(dt_s)` applies the muscle and chain torques as explicit force elements, advances the
-pneumatics, takes one pymunk step and reads the five bodies' poses and rates back once
-(`state`, see `STATE_FIELDS`); every reader of this step (the force elements of the next one, the
-latches, the sensors, the truth row) takes its figures from that read. After moving bodies by
-hand, call `sync()` so that `state` sees it.
+The walk's state lives in the engine's struct (sim/native/native.h), which the robot
+allocates: it builds the pymunk space, writes the parameters and the initial state into the
+struct once, and reads the state back through views (`state`, see `STATE_FIELDS`, `t_s`,
+the foot forces, the latches, the torques). `step(dt_s)` is the engine's plant step
+(sim/native/loop.c `ml_plant_step`: force elements, pneumatics, one Chipmunk step, the
+bodies read back, latches); its oracle is tests/oracle/robot.py. After moving bodies by hand,
+call `sync()` so that `state` sees it.
 
-`sync` and the torques go through Chipmunk's own accessors (pymunk's private cffi layer), as
-does the native loop (sim/loop/native.py, which steps this robot's space from C); measured
-here (docs/architecture.md, "The hot loop"): the twenty figures by
-`pymunk.batch.get_space_bodies` cost 2.35 us a step against 2.0 us by 15 accessor calls;
-pymunk's public `Body.torque` setter 0.61 us a call against 0.21 us, and a
-`pymunk.batch.set_space_bodies` of the torques 2.1 us; the feet's contact impulses by
-`pymunk.batch.get_space_arbiters` 2.4 us against the post-solve callbacks' ~1.5 us.
+The engine steps pymunk's own space through Chipmunk's functions and handles (pymunk's private
+cffi layer, for their addresses: pymunk's public API has no C-level handle); its contact
+impulses come from post-solve callbacks in C on the feet's collision handlers.
 """
 from __future__ import annotations
 
@@ -28,9 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import ffi as _cp_ffi
 from pymunk._chipmunk_cffi import lib as _cp
 
 from maxloop.sim.plant.chain import ChainLinkage
+from maxloop.sim.plant.engine import address, ffi, library, new_loop, ref, set_function
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
 from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
 from maxloop.sim.plant.state import BodyState, InitialState
@@ -57,10 +57,26 @@ STATE_FIELDS = ("body_a", "body_x", "body_y", "body_w", "outer_thigh_a", "outer_
 (BODY_A, BODY_X, BODY_Y, BODY_W, OUTER_THIGH_A, OUTER_THIGH_W, INNER_THIGH_A, INNER_THIGH_W,
  OUTER_SHANK_A, OUTER_SHANK_X, OUTER_SHANK_Y, OUTER_SHANK_W, INNER_SHANK_A, INNER_SHANK_X,
  INNER_SHANK_Y, INNER_SHANK_W) = range(len(STATE_FIELDS))
-# `Robot.truth_row()`: what the plant hands the truth trace after each step (sim/loop/trace.py).
+# what the plant hands the truth trace after each step (sim/loop/trace.py; loop.c `record`)
 TRUTH_ROW = (("t_s",) + STATE_FIELDS
              + ("outer_force_n", "inner_force_n", "p_front_mpa", "p_back_mpa",
                 "outer_latched", "inner_latched"))
+# the Chipmunk function behind each field of native.h's ml_chipmunk
+CHIPMUNK_FUNCTIONS = {
+    "space_step": "cpSpaceStep", "body_angle": "cpBodyGetAngle", "body_position": "cpBodyGetPosition",
+    "body_angular_velocity": "cpBodyGetAngularVelocity", "body_set_torque": "cpBodySetTorque",
+    "rotary_limit_set_min": "cpRotaryLimitJointSetMin", "arbiter_total_impulse": "cpArbiterTotalImpulse",
+    "arbiter_normal": "cpArbiterGetNormal", "body_apply_impulse_at_world_point": "cpBodyApplyImpulseAtWorldPoint",
+    "body_local_to_world": "cpBodyLocalToWorld", "body_center_of_gravity": "cpBodyGetCenterOfGravity",
+    "body_velocity": "cpBodyGetVelocity"}
+
+
+def _cp_address(cdata) -> int:
+    return int(_cp_ffi.cast("uintptr_t", cdata))
+
+
+def _void(address_: int):
+    return ffi.cast("void *", address_)
 
 
 @dataclass(frozen=True)
@@ -104,7 +120,9 @@ class Robot:
                  muscles_on: bool = True, chain_on: bool = True, floor_on: bool = True) -> None:
         p = self.params = params
         self.floor = floor
-        self.t_s = 0.0
+        self.lib = library()
+        m = self.m = new_loop()          # the walk's state (sim/native/native.h)
+        m.t_s = 0.0
         self.muscles_on, self.chain_on = muscles_on, chain_on
         space = self.space = pymunk.Space()
         space.gravity = (0.0, -p.physics.gravity_m_s2)
@@ -159,43 +177,72 @@ class Robot:
         self.outer_knee = pymunk.RotaryLimitJoint(self.outer_thigh, self.outer_shank, -self._max_flex, 0.0)
         self.inner_knee = pymunk.RotaryLimitJoint(self.inner_thigh, self.inner_shank, -self._max_flex, 0.0)
         space.add(self.outer_knee, self.inner_knee)
-        self.outer_latched = self.inner_latched = False
+        m.max_flexion_rad, m.latch_catch_rad = self._max_flex, self._catch
         if state.outer_knee_latched:
             self._latch(self.outer_knee, True)
-            self.outer_latched = True
+            m.outer_latched = 1
         if state.inner_knee_latched:
             self._latch(self.inner_knee, True)
-            self.inner_latched = True
-
+            m.inner_latched = 1
         self.floor_segments = floor.add_to(space, fr, el) if floor_on else []
-        self.muscle = MuscleModel.from_params(p)
-        self.chain = ChainLinkage.from_params(p)
-        self.pneumatics = Pneumatics(p, state.valves, state.p_front_mpa, state.p_back_mpa)
-        # the force elements' torques over the last step: muscles on the outer legs, chain T
-        self.muscle_torque_nm = self.chain_torque_nm = 0.0
-        # foot contact impulses, summed by pymunk's post-solve callbacks during each step
-        self._impulse = [0.0, 0.0]
-        self.foot_forces_n = (0.0, 0.0)        # (outer, inner) N over the last step
-        space.on_collision(FOOT_OUTER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
-                           post_solve=self._post_solve, data=0)
-        space.on_collision(FOOT_INNER_COLLISION_TYPE, FLOOR_COLLISION_TYPE,
-                           post_solve=self._post_solve, data=1)
-        # raw Chipmunk handles (body, outer thigh, inner thigh, outer shank, inner shank) for
-        # per-step reads, here and in the co-simulation's truth record: pymunk's properties
-        # wrap the same calls but build a Python object per read
+        mu, c_mu = MuscleModel.from_params(p), m.muscle
+        self.muscle = mu
+        for name in ("arm_m", "limit_rad", "stiffness_per_mpa_n_m", "end_stiffness_n_m", "preload_m",
+                     "end_damping_n_s_m", "force_zero_mpa"):
+            setattr(c_mu, name, getattr(mu, name))
+        c_mu.on = muscles_on
+        ch = ChainLinkage.from_params(p)
+        m.chain.stiffness_nm_rad, m.chain.damping_nms_rad, m.chain.half_slack_rad = (
+            ch.stiffness_nm_rad, ch.damping_nms_rad, ch.half_slack_rad)
+        m.chain.on = chain_on
+        self.pneumatics = Pneumatics(p, m, state.valves, state.p_front_mpa, state.p_back_mpa)
+        # raw Chipmunk handles (body, outer thigh, inner thigh, outer shank, inner shank)
         self.chipmunk_bodies = (self.body._body, self.outer_thigh._body, self.inner_thigh._body,
                                 self.outer_shank._body, self.inner_shank._body)
-        self.state: tuple[float, ...] = ()
+        for field, name in CHIPMUNK_FUNCTIONS.items():
+            set_function(m.cp, field, _cp_address(_cp_ffi.addressof(_cp, name)))
+        m.space = _void(_cp_address(space._space))
+        for j, body in enumerate(self.chipmunk_bodies):
+            m.bodies[j] = _void(_cp_address(body))
+        for j, knee in enumerate((self.outer_knee, self.inner_knee)):
+            m.knees[j] = _void(_cp_address(knee._constraint))
+        # the bodies' masses and moments for the plant's energy (sim/native/dissipation.c)
+        d = m.dissipation
+        for j, body in enumerate((self.body, self.outer_thigh, self.inner_thigh, self.outer_shank, self.inner_shank)):
+            d.mass_kg[j], d.moment_kg_m2[j] = body.mass, body.moment
+        d.gravity_m_s2 = p.physics.gravity_m_s2
+        # the feet's contact impulses, summed in each step by the engine's post-solve callback
+        post_solve = _cp_ffi.cast("cpCollisionPostSolveFunc", address(self.lib.ml_loop_post_solve))
+        self._handlers = []
+        for foot, ctype in enumerate((FOOT_OUTER_COLLISION_TYPE, FOOT_INNER_COLLISION_TYPE)):
+            sink = m.sinks[foot]
+            sink.loop, sink.foot = m, foot
+            h = _cp.cpSpaceAddCollisionHandler(space._space, ctype, FLOOR_COLLISION_TYPE)
+            h.postSolveFunc, h.userData = post_solve, _cp_ffi.cast("void *", address(ref(sink)))
+            self._handlers.append(h)
         self.sync()
+
+    # ---- views of the engine's state ------------------------------------------------------
+    t_s = property(lambda self: self.m.t_s, doc="the plant's time, s")
+    state = property(lambda self: tuple(self.m.state), doc="STATE_FIELDS after the last step")
+    foot_forces_n = property(lambda self: (self.m.forces_n[0], self.m.forces_n[1]),
+                             doc="(outer, inner) N over the last step")
+    outer_latched = property(lambda self: bool(self.m.outer_latched))
+    inner_latched = property(lambda self: bool(self.m.inner_latched))
+    muscle_torque_nm = property(lambda self: self.m.muscle_torque_nm,
+                                doc="the muscles' torque on the outer legs over the last step")
+    chain_torque_nm = property(lambda self: self.m.chain_torque_nm, doc="the chains' T over the last step")
+
+    @property
+    def chain(self) -> ChainLinkage:
+        """The chains' parameters as the engine has them now (a fault can wear them)."""
+        c = self.m.chain
+        return ChainLinkage(c.stiffness_nm_rad, c.damping_nms_rad, c.half_slack_rad)
 
     def sync(self) -> tuple[float, ...]:
         """Read every body's angle, rate and (hip, knees) position into `state` (STATE_FIELDS)."""
-        get_a, get_p, get_w = _cp.cpBodyGetAngle, _cp.cpBodyGetPosition, _cp.cpBodyGetAngularVelocity
-        b, o, i, os_, is_ = self.chipmunk_bodies
-        pb, pos, pis = get_p(b), get_p(os_), get_p(is_)
-        self.state = state = (get_a(b), pb.x, pb.y, get_w(b), get_a(o), get_w(o), get_a(i), get_w(i),
-                              get_a(os_), pos.x, pos.y, get_w(os_), get_a(is_), pis.x, pis.y, get_w(is_))
-        return state
+        self.lib.ml_loop_read_bodies(self.m)
+        return self.state
 
     def _foot(self, shank, ctype, flt, fr, el) -> pymunk.Poly:
         """The arc foot: a convex polygon of arc_vertices points on the arc and its chord.
@@ -211,53 +258,23 @@ class Robot:
         self.space.add(c)
         return c
 
-    def _post_solve(self, arb: pymunk.Arbiter, space: pymunk.Space, which: int) -> None:
-        imp, n = arb.total_impulse, arb.normal
-        self._impulse[which] += abs(imp.x * n.x + imp.y * n.y)
-
     def _latch(self, knee: pymunk.RotaryLimitJoint, on: bool) -> None:
         knee.min = 0.0 if on else -self._max_flex
 
     # ---- inputs and the step ------------------------------------------------------------
     def set_valves(self, valves_bitmask: int) -> None:
-        self.pneumatics.set_valves(valves_bitmask, self.t_s)
+        self.pneumatics.set_valves(valves_bitmask, self.m.t_s)
 
     def step(self, dt_s: float) -> tuple[float, ...]:
-        """Force elements, pneumatics, one pymunk step of dt_s (<= 1 ms), the bodies read
-        back, latches. Returns the new `state`."""
-        pb, po, pi, _, _ = self.chipmunk_bodies
-        set_t = _cp.cpBodySetTorque
-        pa, _, _, pv, oa, ov, ia, iv = self.state[:8]
-        pn = self.pneumatics
-        pn.step(dt_s, self.t_s)
-        tm = self.muscle.torque_nm(oa - pa, ov - pv, pn.p_front_mpa, pn.p_back_mpa) if self.muscles_on else 0.0
-        tc = self.chain.torque_nm(oa + ia - 2.0 * pa, ov + iv - 2.0 * pv) if self.chain_on else 0.0
-        set_t(po, tm - tc)
-        set_t(pi, -tc)
-        set_t(pb, 2.0 * tc - tm)
-        self.muscle_torque_nm, self.chain_torque_nm = tm, tc    # held for the step (sim/studies/dissipation.py)
-        imp = self._impulse
-        imp[0] = imp[1] = 0.0
-        self.space.step(dt_s)
-        self.t_s += dt_s
-        self.foot_forces_n = (imp[0] / dt_s, imp[1] / dt_s)   # read by the sensors and the trace
-        state = self.sync()
-        # knee latches: released while the cylinder is pressurised, catch at full extension
-        if self.outer_latched:
-            if pn.outer_cylinder_on:
-                self.outer_knee.min = -self._max_flex
-                self.outer_latched = False
-        elif not pn.outer_cylinder_on and state[OUTER_THIGH_A] - state[OUTER_SHANK_A] < self._catch:
-            self.outer_knee.min = 0.0
-            self.outer_latched = True
-        if self.inner_latched:
-            if pn.inner_cylinder_on:
-                self.inner_knee.min = -self._max_flex
-                self.inner_latched = False
-        elif not pn.inner_cylinder_on and state[INNER_THIGH_A] - state[INNER_SHANK_A] < self._catch:
-            self.inner_knee.min = 0.0
-            self.inner_latched = True
-        return state
+        """The engine's plant step of dt_s (<= 1 ms): force elements, pneumatics, one pymunk
+        step, the bodies read back, latches. Returns the new `state`."""
+        m = self.m
+        m.dt_s = dt_s
+        self.pneumatics.use_step(dt_s)
+        if self.pneumatics.room < 8:         # a step adds at most ML_EVENTS_PER_STEP events
+            self.pneumatics.drain()
+        self.lib.ml_plant_step(m)
+        return self.state
 
     # ---- what sensors and metrics read --------------------------------------------------
     def joint_angles_rad(self) -> tuple[float, float, float]:
@@ -275,12 +292,6 @@ class Robot:
     def foot_normal_force_n(self) -> tuple[float, float]:
         """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
         return self.foot_forces_n
-
-    def truth_row(self) -> tuple:
-        """This step's figures for the truth trace, named by TRUTH_ROW."""
-        pn = self.pneumatics
-        return ((self.t_s,) + self.state + self.foot_forces_n
-                + (pn.p_front_mpa, pn.p_back_mpa, self.outer_latched, self.inner_latched))
 
     def muscle_contractions(self) -> tuple[float, float]:
         """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/plant/muscle.py)."""
@@ -301,15 +312,7 @@ class Robot:
 
     def energy_j(self) -> float:
         """Kinetic + gravitational + chain elastic energy (muscle springs excluded)."""
-        g = self.params.physics.gravity_m_s2
-        e = 0.0
-        for bd in (self.body, self.outer_thigh, self.inner_thigh, self.outer_shank, self.inner_shank):
-            v = bd.velocity
-            e += 0.5 * bd.mass * (v.x * v.x + v.y * v.y) + 0.5 * bd.moment * bd.angular_velocity ** 2
-            e += bd.mass * g * bd.local_to_world(bd.center_of_gravity).y
-        if self.chain_on:
-            e += self.chain.energy_j(self.outer_thigh.angle + self.inner_thigh.angle - 2.0 * self.body.angle)
-        return e
+        return self.lib.ml_plant_energy_j(self.m)
 
     def snapshot(self) -> Snapshot:
         b, o, i = self.body, self.outer_thigh, self.inner_thigh
@@ -333,7 +336,7 @@ class Robot:
             outer_foot_height_m=oy - fl.height_at(ox), inner_foot_height_m=iy - fl.height_at(ix),
             outer_force_n=fo, inner_force_n=fi,
             bisection_error_rad=0.5 * e,
-            chain_torque_nm=self.chain.torque_nm(e, ov + iv - 2.0 * bv),
+            chain_torque_nm=self.lib.ml_chain_torque_nm(ref(self.m.chain), e, ov + iv - 2.0 * bv),
             p_front_mpa=pn.p_front_mpa, p_back_mpa=pn.p_back_mpa,
             outer_latched=self.outer_latched, inner_latched=self.inner_latched,
             valves=pn.valves)

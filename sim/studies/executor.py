@@ -130,7 +130,7 @@ def _library_paths(library: str | None) -> dict[str, str | None]:
     """The files this process's walks load: the firmware library (`library`, or this
     checkout's build when None) and the engine library of the native loop."""
     from maxloop.firmware.firmware import LIBRARY_PATH
-    from maxloop.sim.loop.native_lib import LIBRARY_PATH as ENGINE_PATH
+    from maxloop.sim.plant.engine import LIBRARY_PATH as ENGINE_PATH
     return {"firmware library": library or str(LIBRARY_PATH), "engine library": str(ENGINE_PATH)}
 
 

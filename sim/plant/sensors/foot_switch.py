@@ -6,7 +6,7 @@ contacts may bounce for `bounce_s` (the robot's spread, `[spread] switch_bounce_
 sim/loop/spread.py): during that time each sample reads a random level from a seeded
 generator, then the switch settles. `bounce_s = 0` gives a clean switch and draws nothing.
 The levels are drawn `LEVEL_BLOCK` at a time and taken in order (sim/plant/blocks.py): the
-same levels single draws would give, in blocks the native loop (sim/native/sensors.c) reads.
+same levels single draws would give, in blocks the engine (sim/native/sensors.c) reads.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from maxloop.core.config import nonneg, positive
 from maxloop.sim.plant.blocks import Draws
+from maxloop.sim.plant.engine import point
 
 LEVEL_BLOCK = 256
 
@@ -27,30 +28,22 @@ class FootSwitchParams:
 
 
 class FootSwitch:
-    """One foot switch; `update(force_n, t_s)` once per physics step returns the level."""
+    """One foot switch: its parameters and bounce levels written into the engine's
+    `ml_switch` (`c_side`), its level read back (`closed`, `settled`). The engine updates it
+    every physics step (sim/native/sensors.c; its oracle: tests/oracle/foot_switch.py)."""
 
-    def __init__(self, params: FootSwitchParams, rng: np.random.Generator,
+    def __init__(self, params: FootSwitchParams, rng: np.random.Generator, c_side,
                  closed: bool = False, bounce_s: float = 0.0) -> None:
         if not bounce_s >= 0.0:
             raise ValueError(f"bounce_s must be >= 0, got {bounce_s!r}")
         self.params = params
         self.bounce_s = bounce_s
-        self.settled = closed       # the switch's level without bounce
-        self.closed = closed        # what the firmware's pin reads
-        self._bounce_until_s = -1.0
+        self._c = c = c_side
+        c.close_force_n, c.open_force_n, c.bounce_s = params.close_force_n, params.open_force_n, bounce_s
+        c.settled = c.closed = closed
+        c.bounce_until_s = -1.0
         self.levels = Draws(lambda n: rng.integers(2, size=n).astype(np.float64), LEVEL_BLOCK)
+        point(c.levels, self.levels, 1 if bounce_s > 0.0 else 0)
 
-    def update(self, force_n: float, t_s: float) -> bool:
-        p = self.params
-        if self.settled:
-            if force_n < p.open_force_n:
-                self.settled = False
-                self._bounce_until_s = t_s + self.bounce_s
-        elif force_n > p.close_force_n:
-            self.settled = True
-            self._bounce_until_s = t_s + self.bounce_s
-        if t_s < self._bounce_until_s:
-            self.closed = self.levels.take() != 0.0
-        else:
-            self.closed = self.settled
-        return self.closed
+    settled = property(lambda self: bool(self._c.settled), doc="the switch's level without bounce")
+    closed = property(lambda self: bool(self._c.closed), doc="what the firmware's pin reads")

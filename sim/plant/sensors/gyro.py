@@ -13,6 +13,7 @@ import numpy as np
 
 from maxloop.core.config import at_least, nonneg, positive
 from maxloop.sim.plant.blocks import Draws
+from maxloop.sim.plant.engine import point
 
 _NOISE_BLOCK = 4096  # normal deviates drawn at a time: one numpy call per 4 s of walking
 
@@ -37,32 +38,24 @@ class GyroParams:
 
 
 class Gyro:
-    """One rate gyro feeding one ADC channel; `update(rate)` once per physics step."""
+    """One rate gyro feeding one ADC channel: its parameters and noise written into the
+    engine's `ml_gyro` (`c_side`), its last sample read back (`volts`, `code`). The engine
+    samples it every physics step (sim/native/sensors.c; its oracle: tests/oracle/gyro.py)."""
 
-    def __init__(self, params: GyroParams, rng: np.random.Generator) -> None:
+    def __init__(self, params: GyroParams, rng: np.random.Generator, c_side) -> None:
         self.params = params
-        # its white noise, volts, _NOISE_BLOCK draws at a time (the native loop reads the blocks)
+        # its white noise, volts, _NOISE_BLOCK draws at a time (the engine reads the blocks)
         self.noise = Draws(lambda n: rng.standard_normal(n) * params.noise_v_rms, _NOISE_BLOCK)
-        self._lo = params.null_v - params.sensitivity_v_per_rad_s * params.range_rad_s
-        self._hi = params.null_v + params.sensitivity_v_per_rad_s * params.range_rad_s
-        self._scale = (1 << params.adc_bits) / params.adc_vref_v
-        self._top = params.adc_max_code
-        self.volts = params.null_v
-        self.code = self._convert(params.null_v)
+        self._c = c = c_side
+        c.null_v, c.sensitivity_v_per_rad_s = params.null_v, params.sensitivity_v_per_rad_s
+        c.lo_v = params.null_v - params.sensitivity_v_per_rad_s * params.range_rad_s
+        c.hi_v = params.null_v + params.sensitivity_v_per_rad_s * params.range_rad_s
+        c.scale = (1 << params.adc_bits) / params.adc_vref_v
+        c.top = params.adc_max_code
+        c.volts = params.null_v
+        code = int(params.null_v * c.scale // 1)
+        c.code = 0 if code < 0 else (c.top if code > c.top else code)
+        point(c.noise, self.noise, 1)
 
-    def _convert(self, volts: float) -> int:
-        code = int(volts * self._scale // 1)
-        top = self.params.adc_max_code
-        return 0 if code < 0 else (top if code > top else code)
-
-    def update(self, rate_rad_s: float) -> int:
-        """Sample the sensor at this body rate; returns the ADC code (also kept in `code`)."""
-        p = self.params
-        volts = p.null_v + p.sensitivity_v_per_rad_s * rate_rad_s
-        volts = self._lo if volts < self._lo else (self._hi if volts > self._hi else volts)
-        volts += self.noise.take()
-        self.volts = volts
-        # int() truncates towards zero where floor would not, but both clip to code 0 there
-        code = int(volts * self._scale)
-        self.code = code = 0 if code < 0 else (self._top if code > self._top else code)
-        return code
+    volts = property(lambda self: self._c.volts, doc="the sensor's output at the last sample")
+    code = property(lambda self: int(self._c.code), doc="the ADC code of the last sample")

@@ -2,7 +2,11 @@
 read from sim/native/native.h itself: cffi parses the header's declarations (its `#define`
 constants, structs and functions), so the `ml_loop` struct's layout is written once, there.
 At load the library's own `sizeof(ml_loop)` must be the binding's (a header newer than the
-library is then one clear error, not wrong figures). sim/loop/native.py drives it.
+library is then one clear error, not wrong figures).
+
+The struct is the walk's state (native.h): the plant (sim/plant/robot.py) allocates it and
+writes its part, the loop (sim/loop/native.py) the rest, and the Python objects read it back
+through views.
 """
 from __future__ import annotations
 
@@ -15,7 +19,6 @@ import cffi
 from maxloop.core.errors import UserError
 from maxloop.core.paths import build_dir, package_file
 from maxloop.core.stale import refuse_stale
-from maxloop.sim.loop.trace import CHUNK_ROWS
 from maxloop.sim.plant.blocks import Draws
 
 HEADER = package_file("maxloop.sim", "native", "native.h")
@@ -28,7 +31,6 @@ EVENT_KINDS = ("fill", "vent", "latch_release", "latch_return")
 EVENT_WHICH = ("front", "back", "outer", "inner")
 EVENT_CAP = 4096
 UART_CAP = 1 << 18
-ROW_CAP = CHUNK_ROWS        # a truth chunk's rows: handed over at the chunk, or when full
 
 
 def declarations(header_text: str) -> tuple[str, dict[str, int]]:
@@ -73,6 +75,15 @@ def library():
                             f"{ffi.sizeof('ml_loop')})", "rebuild it: make lib")
         _library = lib
     return _library
+
+
+ref = ffi.addressof         # a pointer to a part's struct inside the walk's
+
+
+def new_loop():
+    """A zeroed engine struct (an `ml_loop *`, freed with its last reference)."""
+    library()
+    return ffi.new("ml_loop *")
 
 
 def address(cdata) -> int:

@@ -1,0 +1,110 @@
+"""Valves -> muscle pressures (first-order fill and vent) and knee-latch cylinders (delay).
+
+Valve bits as in docs/architecture.md (FRONT, BACK, LATCH_OUTER, LATCH_INNER; the masks are
+binding/signals.py's, re-exported here under their plant names).
+An energised muscle valve fills its muscles towards the second-stage pressure (0.6 MPa); a
+de-energised one vents them to the relief pressure (0.24 MPa). Both follow a first-order lag
+with the fitted time constant. A latch cylinder follows its valve after a fixed delay;
+pressurised = latch released.
+
+For the gas account (sim/plant/gas.py) this module keeps, without per-step cost:
+- `events`: a list of (t_s, kind, which) appended at every valve edge and cylinder stroke, with
+  kind in "fill", "vent" (which = "front" / "back") and "latch_release", "latch_return"
+  (which = "outer" / "inner");
+- counters `fills_front`, `fills_back`, `latch_strokes_outer`, `latch_strokes_inner`;
+- the state `p_front_mpa`, `p_back_mpa` at every step. The muscles' volumes depend on their
+  contraction: `Robot.muscle_contractions()` gives it (sim/plant/muscle.py).
+Pressures here are absolute MPa, as in the published figures.
+"""
+from __future__ import annotations
+
+import math
+
+from maxloop.firmware.signals import ALL_VALVES  # noqa: F401  (re-exported)
+from maxloop.firmware.signals import VALVE_BACK as BACK
+from maxloop.firmware.signals import VALVE_FRONT as FRONT
+from maxloop.firmware.signals import VALVE_LATCH_INNER as LATCH_INNER
+from maxloop.firmware.signals import VALVE_LATCH_OUTER as LATCH_OUTER
+from maxloop.sim.plant.params import MaxParams
+
+
+class Pneumatics:
+    def __init__(self, p: MaxParams, valves: int = 0, p_front_mpa: float | None = None,
+                 p_back_mpa: float | None = None) -> None:
+        self.supply_mpa = p.pneumatics.stage2_mpa
+        self.relief_mpa = p.pneumatics.relief_mpa
+        self.tau_s = p.muscle_fit.fill_time_constant_s
+        self.delay_s = p.latch.cylinder_delay_s
+        self._dt_s = -1.0
+        self._gain = 0.0
+        self.valves = valves & ALL_VALVES
+        # pressures as given (a launch state), else settled on the valves; cylinders settled
+        self._target_front = self.supply_mpa if valves & FRONT else self.relief_mpa
+        self._target_back = self.supply_mpa if valves & BACK else self.relief_mpa
+        self.p_front_mpa = self._target_front if p_front_mpa is None else p_front_mpa
+        self.p_back_mpa = self._target_back if p_back_mpa is None else p_back_mpa
+        self.outer_cylinder_on = bool(valves & LATCH_OUTER)
+        self.inner_cylinder_on = bool(valves & LATCH_INNER)
+        self._outer_switch_t = math.inf      # time at which the cylinder follows its valve
+        self._inner_switch_t = math.inf
+        self.events: list[tuple[float, str, str]] = []
+        self.fills_front = self.fills_back = 0
+        self.latch_strokes_outer = self.latch_strokes_inner = 0
+
+    def set_supply_mpa(self, supply_mpa: float) -> None:
+        """The pressure the second stage can deliver now (sim/plant/gas.py: it falls below 0.6 MPa
+        when the canister fails); open muscle valves fill towards it from here on."""
+        self.supply_mpa = supply_mpa
+        if self.valves & FRONT:
+            self._target_front = supply_mpa
+        if self.valves & BACK:
+            self._target_back = supply_mpa
+
+    def set_valves(self, valves: int, t_s: float) -> None:
+        valves &= ALL_VALVES
+        changed = valves ^ self.valves
+        if not changed:
+            return
+        self.valves = valves
+        if changed & FRONT:
+            on = bool(valves & FRONT)
+            self._target_front = self.supply_mpa if on else self.relief_mpa
+            self.events.append((t_s, "fill" if on else "vent", "front"))
+            self.fills_front += on
+        if changed & BACK:
+            on = bool(valves & BACK)
+            self._target_back = self.supply_mpa if on else self.relief_mpa
+            self.events.append((t_s, "fill" if on else "vent", "back"))
+            self.fills_back += on
+        if changed & LATCH_OUTER:
+            on = bool(valves & LATCH_OUTER)
+            self._outer_switch_t = t_s + self.delay_s if on != self.outer_cylinder_on else math.inf
+        if changed & LATCH_INNER:
+            on = bool(valves & LATCH_INNER)
+            self._inner_switch_t = t_s + self.delay_s if on != self.inner_cylinder_on else math.inf
+
+    def gain(self, dt_s: float) -> float:
+        """The fraction of the way to its target a pressure goes in dt_s."""
+        return 1.0 - math.exp(-dt_s / self.tau_s)
+
+    def step(self, dt_s: float, t_s: float) -> None:
+        """Advance from t_s to t_s + dt_s (exact first-order update)."""
+        if dt_s != self._dt_s:
+            self._dt_s = dt_s
+            self._gain = self.gain(dt_s)
+        g = self._gain
+        self.p_front_mpa += (self._target_front - self.p_front_mpa) * g
+        self.p_back_mpa += (self._target_back - self.p_back_mpa) * g
+        t_end = t_s + dt_s
+        if t_end >= self._outer_switch_t:
+            self._outer_switch_t = math.inf
+            self.outer_cylinder_on = not self.outer_cylinder_on
+            self.latch_strokes_outer += self.outer_cylinder_on
+            self.events.append((t_end, "latch_release" if self.outer_cylinder_on
+                                else "latch_return", "outer"))
+        if t_end >= self._inner_switch_t:
+            self._inner_switch_t = math.inf
+            self.inner_cylinder_on = not self.inner_cylinder_on
+            self.latch_strokes_inner += self.inner_cylinder_on
+            self.events.append((t_end, "latch_release" if self.inner_cylinder_on
+                                else "latch_return", "inner"))
