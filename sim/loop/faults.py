@@ -156,6 +156,22 @@ FAULT_CODE = {kind: _FAULT_CODES["ML_F_" + kind.upper().replace("-", "_")] for k
 FEET = ("outer", "inner")
 
 
+def link(items: list, rng: np.random.Generator | None, data: bytes) -> bytes:
+    """UART bytes as the link delivers them, with the link's faults that are on among `items`:
+    cut (nothing), or each byte with one bit flipped with probability p (drawn from `rng`)."""
+    for f in items:
+        if not f.on:
+            continue
+        if f.spec.kind == "uart-cut":
+            return b""
+        if f.spec.kind == "uart-corrupt" and data:
+            hit = rng.random(len(data)) < f.spec.args["p"]
+            if hit.any():
+                bits = rng.integers(0, 8, len(data))
+                data = bytes(b ^ (1 << int(n)) if h else b for b, h, n in zip(data, hit, bits))
+    return data
+
+
 class _Injected:
     """One fault in a walk: its spec, and its state read from the engine (`c_side`: its `ml_fault`)."""
 
@@ -237,17 +253,7 @@ class Faults:
 
     def uart(self, data: bytes, t: float) -> bytes:
         """The UART bytes as the link delivers them."""
-        for f in self.items:
-            if not f.on:
-                continue
-            if f.spec.kind == "uart-cut":
-                return b""
-            if f.spec.kind == "uart-corrupt" and data:
-                hit = self._uart_rng.random(len(data)) < f.spec.args["p"]
-                if hit.any():
-                    bits = self._uart_rng.integers(0, 8, len(data))
-                    data = bytes(b ^ (1 << int(n)) if h else b for b, h, n in zip(data, hit, bits))
-        return data
+        return link(self.items, self._uart_rng, data)
 
     def on_heel_strike(self) -> None:
         """The chains' wear: their free play grows at every heel strike."""

@@ -182,9 +182,12 @@ class GasObserver:
     and gives summary.json its energy keys (SUMMARY_KEYS at the top level, the details under
     "energy")."""
 
+    METER = PlantEnergyMeter         # what meters the plant (tests/oracle/energy.py: its oracle)
+
     def __init__(self, co2_kg: float | None = None, gas_params: GasParams | None = None) -> None:
         """`co2_kg`: canister content at the start (default full); `gas_params`: instead of
-        the run's parameter file (tools/calibrate_gas.py meters one walk several ways)."""
+        the run's parameter file (tools/calibrate_gas.py meters one walk several ways, a
+        walk each)."""
         self.co2_kg = co2_kg
         self._gas_params_override = gas_params
         self.meter: PlantEnergyMeter | None = None
@@ -197,7 +200,7 @@ class GasObserver:
             return
         params = cosim.params
         self.gas_params = self._gas_params_override or gas_params_of(params)
-        self.meter = PlantEnergyMeter(cosim.robot, self.gas_params, self.co2_kg)
+        self.meter = self.METER(cosim.robot, self.gas_params, self.co2_kg)
         self._weight_n = model_weight_n(params)
         self._reference = dict(params.raw.get("energy", {}))
         # per step: (drawn kg, exergy J, muscle work J, delivered Pa), cumulative, in blocks

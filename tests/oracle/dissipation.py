@@ -1,35 +1,11 @@
-"""Where the walker's mechanical energy goes: a per-step dissipation account (an observer).
-
-On level floor a steady gait gains no energy over a step, so the muscles' net work equals
-what is lost. This observer of sim.loop.cosim.Cosim splits that loss every physics step:
-
-    E = kinetic + gravitational energy of the five bodies + elastic energy of the chains
-    dE = W_muscles - D_chain - L
-
-- W_muscles: the muscle torque of the step (constant over it: an explicit force element)
-  times the change of the outer-leg-to-body angle;
-- D_chain: the chains' damping loss: minus their work on the bodies, minus the gain of their
-  elastic energy;
-- L: the rest, which pymunk's contacts and joints take. It is booked to the event of its
-  step: a **heel strike** (a foot's normal force rose through `[gait_metrics]
-  contact_force_n` within the last HEEL_STRIKE_WINDOW_STEPS steps), a **knee stop** (a knee
-  latch caught at full extension, i.e. the knee hit its stop, within KNEE_WINDOW_STEPS
-  steps), or **rolling** (everything else: the rolling contacts and the integrator; small on
-  a good run, and either sign).
-
-`summary()` gives the per-step figures over the gait's steady steps (summary.json
-"dissipation", docs/sim.md); it runs when asked for (`maxloop sim --dissipation`). The
-native loop walks its step in C (sim/native/dissipation.c, the same bits): this class's
-`on_step` is then the Python loop's, and its state is carried across by sim/loop/native.py.
-"""
+"""The oracle of the engine's dissipation account (sim/native/dissipation.c), as the Python loop
+booked it every step (the account: sim/plant/dissipation.py's module text)."""
 from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-HEEL_STRIKE_WINDOW_STEPS = 6     # an impact's contact settles within a few 1 ms steps
-KNEE_WINDOW_STEPS = 3
-KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "chain_damping_loss_j",
-        "rolling_loss_j")
+from maxloop.sim.plant.dissipation import HEEL_STRIKE_WINDOW_STEPS, KEYS, KNEE_WINDOW_STEPS
+from maxloop.sim.plant.dissipation import DissipationObserver as _Account
 
 
 class AccountState(NamedTuple):
@@ -44,9 +20,12 @@ class AccountState(NamedTuple):
     latched: tuple[bool, bool]    # (outer, inner) knee latches
 
 
-class DissipationObserver:
-    """The energy account of one run (see the module text). After each step,
-    `last_events` says which foot struck and which knee latch caught in it, (outer, inner)."""
+class DissipationObserver(_Account):
+    """The product's account (its marks and summary) with its per-step booking in Python. After
+    each step, `last_events` says which foot struck and which knee latch caught in it,
+    (outer, inner)."""
+
+    totals = last_events = None     # plain attributes here, not the product's views of the engine
 
     def __init__(self) -> None:
         self.totals = dict.fromkeys(KEYS, 0.0)
@@ -90,20 +69,6 @@ class DissipationObserver:
         t["muscle_work_j"] += w_muscle
         t["chain_damping_loss_j"] += chain_loss
         self._prev = now
-
-    def on_heel_strike(self, cosim: Any, strike: Any) -> None:
-        self._marks[strike.t_s] = dict(self.totals)
-
-    def summary(self, result: Any) -> dict[str, Any]:
-        gait = result.gait
-        marks = [self._marks[h.t_s] for h in gait.heel_strikes if h.t_s in self._marks]
-        skip = gait.steady_skip_steps if len(marks) - 1 > gait.steady_skip_steps else 0
-        marks = marks[skip:]
-        steps = len(marks) - 1
-        per_step = ({k.replace("_j", "_per_step_j"): (marks[-1][k] - marks[0][k]) / steps
-                     for k in KEYS} if steps > 0 else None)
-        return {"dissipation": {"steps": max(steps, 0), "per_step": per_step,
-                                "total": dict(self.totals)}}
 
     def _state(self) -> AccountState:
         r = self.robot

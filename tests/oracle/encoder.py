@@ -1,25 +1,6 @@
-"""Incremental quadrature encoders: joint angles -> A/B pin levels at every firmware fast tick.
-
-An encoder of `counts_per_rev` counts (4x counting: every edge of A and of B is one count)
-turns a joint angle into an integer count, `floor(angle * counts_per_rev / 2 pi)`, and the
-count into the two channel levels by its value modulo 4:
-
-    count mod 4 :   0    1    2    3
-    A B         :  0 0  1 0  1 1  0 1      (A leads B while the angle increases)
-
-Between two physics steps the angle is interpolated linearly at the firmware's fast ticks, so a
-joint that moves by at most one count per tick shows every edge; one that moves further within
-a tick changes A and B together, which the firmware rightly counts as a missed edge.
-
-The pin byte of the firmware holds encoder i on bits 2i (A) and 2i+1 (B). The 2-D model has
-three joints for four encoders: the left and right outer knee encoders see the same joint.
-
-Incremental encoders know no absolute angle: the firmware counts from 0 at its reset, when
-the pins read 00. The model places each encoder's code wheel so that it reads 00 at the
-starting pose (phase = count - initial count), so the firmware's count equals the plant's
-count since the start, and `zero_rad` (the starting angle rounded down to a count) turns a
-decoded count back into an angle within one count of the truth.
-"""
+"""The oracle of the engine's quadrature encoders (sim/native/sensors.c): joint angles to the
+A/B pin levels of every firmware fast tick, as the Python loop computed them (the model:
+sim/plant/sensors/encoder.py's module text)."""
 from __future__ import annotations
 
 import math

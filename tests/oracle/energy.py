@@ -4,12 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from maxloop.sim.plant.blocks import Rows
-from maxloop.sim.plant.energy import (MPA, REFERENCE_KEYS, SUMMARY_KEYS, EnergyMark, EnergyReport, energy_report,
-                                      model_weight_n)
-from maxloop.sim.plant.gas import GasParams, gas_params_of
+from maxloop.sim.plant.energy import MPA, EnergyMark
+from maxloop.sim.plant.energy import GasObserver as _GasObserver
+from maxloop.sim.plant.gas import GasParams
 from oracle.gas import GasSystem
 
 
@@ -86,86 +83,17 @@ class PlantEnergyMeter:
             self._feed_supply()
 
 
-class GasObserver:
-    """The gas and energy account as an observer of sim.loop.cosim.Cosim (its Observer hooks):
-    meters every physics step, marks every heel strike, and gives summary.json its energy
-    keys (SUMMARY_KEYS at the top level, the details under "energy")."""
+class GasObserver(_GasObserver):
+    """The product's gas observer over the oracle's meter, metering every step in Python."""
 
-    def __init__(self, co2_kg: float | None = None, gas_params: GasParams | None = None) -> None:
-        """`co2_kg`: canister content at the start (default full); `gas_params`: instead of
-        the run's parameter file (tools/calibrate_gas.py meters one walk several ways)."""
-        self.co2_kg = co2_kg
-        self._gas_params_override = gas_params
-        self.meter: PlantEnergyMeter | None = None
-        self._strike_marks: dict[float, EnergyMark] = {}
-        self._weight_n = 0.0
-        self._supply_min_mpa = float("inf")
+    METER = PlantEnergyMeter
 
     def on_start(self, cosim: Any) -> None:
-        if self.meter is not None:          # a further run() of the same cosim: carry on
-            return
-        params = cosim.params
-        self.gas_params = self._gas_params_override or gas_params_of(params)
-        self.meter = PlantEnergyMeter(cosim.robot, self.gas_params, self.co2_kg)
-        self._weight_n = model_weight_n(params)
-        self._dt_s = cosim.dt_s
-        self._after_step = self.meter.after_step
-        self._reference = dict(params.raw.get("energy", {}))
-        # per step: (drawn kg, exergy J, muscle work J, delivered Pa), cumulative; the native
-        # loop (sim/native/gas.c) hands over whole blocks of them instead (`append_block`)
-        self._rows = Rows(4)
-        self.append_block = self._rows.append_block
+        super().on_start(cosim)
         supply, ledger = self.meter.gas.supply, self.meter.ledger
         self._row = lambda: (supply.drawn_kg, supply.exergy_j, ledger.muscle_work_j,
                              supply.delivered_pressure_pa)
 
     def on_step(self, cosim: Any) -> None:
-        self._after_step(self._dt_s)
+        self.meter.after_step(cosim.dt_s)
         self._rows.append(self._row())
-
-    @property
-    def pending_rows(self) -> int:
-        """Rows held since the trace's last chunk."""
-        return len(self._rows)
-
-    def drain_truth_columns(self) -> dict[str, np.ndarray]:
-        """Per physics step since the last call, cumulative: the OBSERVER_COLUMNS of the gas
-        account (sim/loop/trace.py); the trace takes them at every chunk."""
-        rows = self._rows.take()
-        return {"co2_drawn_mg": rows[:, 0] * 1e6, "exergy_j": rows[:, 1],
-                "muscle_work_j": rows[:, 2], "supply_mpa": rows[:, 3] * 1e-6}
-
-    def on_heel_strike(self, cosim: Any, strike: Any) -> None:
-        body = cosim.robot.body
-        self._strike_marks[strike.t_s] = self.meter.ledger.mark(strike.t_s, body.position.x)
-
-    def report(self, gait: Any) -> EnergyReport | None:
-        """Per-step figures over the gait's steady steps (the heel strikes it kept)."""
-        marks = [self._strike_marks[h.t_s] for h in gait.heel_strikes
-                 if h.t_s in self._strike_marks]
-        skip = gait.steady_skip_steps if len(marks) - 1 > gait.steady_skip_steps else 0
-        return energy_report(marks, self._weight_n, self.gas_params.usable_co2_kg, skip)
-
-    def summary(self, result: Any) -> dict[str, Any]:
-        rep = self.report(result.gait)
-        s = self.meter.gas.supply
-        out: dict[str, Any] = {k: (getattr(rep, k) if rep is not None else None)
-                               for k in SUMMARY_KEYS}
-        out["energy"] = {
-            "per_step": rep.as_dict() if rep is not None else None,
-            "co2_total_mg": s.drawn_kg * 1e6,
-            "exergy_total_j": s.exergy_j,
-            "muscle_work_total_j": self.meter.ledger.muscle_work_j,
-            "canister_start_g": s.initial_co2_kg * 1e3,
-            "canister_left_g": s.co2_left_kg * 1e3,
-            "supply_end_mpa": s.delivered_pressure_pa / MPA,
-            "regulation_held": s.holding_regulation,
-            "valve_switch_ons": list(self.meter.gas.switch_on_counts),
-            "co2_by_valve_mg": [m * 1e6 for m in self.meter.gas.drawn_by_valve_kg],
-            "dead_volume_cm3": self.gas_params.dead_volume_m3 * 1e6,
-            "temperature_k": self.gas_params.temperature_k,
-            "reference": {k: self._reference.get(v) for k, v in REFERENCE_KEYS.items()},
-        }
-        return out
-
-

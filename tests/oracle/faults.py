@@ -12,7 +12,8 @@ import numpy as np
 
 from maxloop.firmware.firmware import Fault, State
 from maxloop.sim.loop.faults import (DETECT_POLL_S, DRAW_BLOCK, DRAWING_KINDS, ENCODER_INDEX, FAULT_STREAM,
-                                     FOOT_BITS, VALVE_BITS, FaultSpec)
+                                     FOOT_BITS, VALVE_BITS, FaultSpec, link)
+from maxloop.sim.loop.faults import Faults as _ProductFaults
 from oracle.blocks import Draws
 
 
@@ -127,23 +128,12 @@ class Faults:
         return self._enc_frozen[i]
 
     def gyro_bias_codes(self, rad_s: float) -> float:
-        """A gyro bias of rad_s in ADC codes."""
-        g = self.cosim.sensors.gyro.params
-        return rad_s * g.sensitivity_v_per_rad_s * (1 << g.adc_bits) / g.adc_vref_v
+        """A gyro bias of rad_s in ADC codes (the product's conversion)."""
+        return _ProductFaults.gyro_bias_codes(self, rad_s)
 
     def uart(self, data: bytes, t: float) -> bytes:
-        """The UART bytes as the link delivers them."""
-        for f in self.items:
-            if not f.on:
-                continue
-            if f.spec.kind == "uart-cut":
-                return b""
-            if f.spec.kind == "uart-corrupt" and data:
-                hit = self._uart_rng.random(len(data)) < f.spec.args["p"]
-                if hit.any():
-                    bits = self._uart_rng.integers(0, 8, len(data))
-                    data = bytes(b ^ (1 << int(n)) if h else b for b, h, n in zip(data, hit, bits))
-        return data
+        """The UART bytes as the link delivers them (the product's link: it runs per read)."""
+        return link(self.items, self._uart_rng, data)
 
     def on_heel_strike(self) -> None:
         for f in self.items:

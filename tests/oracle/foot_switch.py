@@ -1,13 +1,5 @@
-"""A foot switch: closed while the foot's contact normal force holds it down.
-
-The switch closes when the normal force rises above `close_force_n` and opens when it falls
-below `open_force_n` (a little hysteresis, as a real lever switch has). After every change the
-contacts may bounce for `bounce_s` (the robot's spread, `[spread] switch_bounce_s`:
-sim/loop/spread.py): during that time each sample reads a random level from a seeded
-generator, then the switch settles. `bounce_s = 0` gives a clean switch and draws nothing.
-The levels are drawn `LEVEL_BLOCK` at a time and taken in order (sim/plant/blocks.py): the
-same levels single draws would give, in blocks the native loop (sim/native/sensors.c) reads.
-"""
+"""The oracle of the engine's foot switches (sim/native/sensors.c), as the Python loop updated
+them (the model: sim/plant/sensors/foot_switch.py's module text)."""
 from __future__ import annotations
 
 import numpy as np

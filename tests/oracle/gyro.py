@@ -1,10 +1,5 @@
-"""The body's rate gyro and the PIC's 10-bit ADC that reads it.
-
-The sensor gives an analog voltage `null_v + sensitivity_v_per_rad_s * rate`, saturating at
-`range_rad_s` either way, plus white noise of `noise_v_rms` drawn from a seeded generator.
-The ADC converts 0..`adc_vref_v` into `floor(v / vref * 2**bits)`, clipped to 0..2**bits - 1,
-as the PIC16F877's successive-approximation converter does with Vref+ = `adc_vref_v`.
-"""
+"""The oracle of the engine's rate gyro and ADC (sim/native/sensors.c), as the Python loop
+sampled them (the model: sim/plant/sensors/gyro.py's module text)."""
 from __future__ import annotations
 
 import numpy as np

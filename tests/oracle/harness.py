@@ -1,13 +1,6 @@
-"""The robot's harness: which sensor feeds which firmware input, which valve bit drives the
-plant, and when the walk is over. The co-simulation (sim/loop/cosim.py) wires these parts.
-
-- `Sensors.read(k)`: after plant step k, the firmware's inputs: the switch byte (OUTER and
-  INNER foot switches, START held for the launch), one encoder pin byte per fast tick, the
-  gyro's ADC code.
-- `Valves.apply(status, k)`: the firmware's valve byte (masked) to the plant, once the
-  operator has let go of the robot (until then the plant keeps its initial valves).
-- `StopRule`: the step budget, the step target, and a fall or a stall (plus a settling time).
-"""
+"""The oracle of the engine's harness (sim/native/loop.c `read_sensors`, valves.c): the
+sensors read after each plant step and the firmware's valves applied, as the Python loop
+wired them (sim/loop/harness.py)."""
 from __future__ import annotations
 
 import numpy as np

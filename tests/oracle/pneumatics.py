@@ -1,21 +1,6 @@
-"""Valves -> muscle pressures (first-order fill and vent) and knee-latch cylinders (delay).
-
-Valve bits as in docs/architecture.md (FRONT, BACK, LATCH_OUTER, LATCH_INNER; the masks are
-binding/signals.py's, re-exported here under their plant names).
-An energised muscle valve fills its muscles towards the second-stage pressure (0.6 MPa); a
-de-energised one vents them to the relief pressure (0.24 MPa). Both follow a first-order lag
-with the fitted time constant. A latch cylinder follows its valve after a fixed delay;
-pressurised = latch released.
-
-For the gas account (sim/plant/gas.py) this module keeps, without per-step cost:
-- `events`: a list of (t_s, kind, which) appended at every valve edge and cylinder stroke, with
-  kind in "fill", "vent" (which = "front" / "back") and "latch_release", "latch_return"
-  (which = "outer" / "inner");
-- counters `fills_front`, `fills_back`, `latch_strokes_outer`, `latch_strokes_inner`;
-- the state `p_front_mpa`, `p_back_mpa` at every step. The muscles' volumes depend on their
-  contraction: `Robot.muscle_contractions()` gives it (sim/plant/muscle.py).
-Pressures here are absolute MPa, as in the published figures.
-"""
+"""The oracle of the engine's pneumatics (sim/native/pneumatics.c): valves to muscle pressures
+and latch cylinders, as the Python loop stepped them (the model: sim/plant/pneumatics.py's
+module text)."""
 from __future__ import annotations
 
 import math
