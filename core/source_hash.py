@@ -3,7 +3,7 @@
 The firmware's host library and the engine's library each carry the hash of the files they
 were compiled from (a generated C file defining `<symbol>(void)`, returning it as a string);
 the binding computes the same hash over the sources beside it and refuses a library whose
-hash differs (binding/firmware.py, sim/loop/native_lib.py).
+hash differs (binding/firmware.py, sim/plant/engine.py).
 
 Which files each library is built from is said here once (`LIBRARIES`); the build files
 ask this script: `meson.build` for its source lists (`--list NAME ROOT`: the .c files;

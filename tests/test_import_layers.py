@@ -132,6 +132,27 @@ def test_no_circle() -> None:
     assert cycle is None, "import circle: " + " -> ".join(cycle or [])
 
 
+def imports_from_tests(path: Path) -> set[str]:
+    """The top-level names under tests/ a module imports (`oracle`, `fw_model`, ...)."""
+    local = ({p.stem for p in (ROOT / "tests").glob("*.py")}
+             | {p.name for p in (ROOT / "tests").iterdir() if p.is_dir()})
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                 else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+        out |= {n.split(".")[0] for n in names} & (local | {"tests"})
+    return out
+
+
+def test_product_code_imports_nothing_of_the_tests() -> None:
+    """The per-step oracles (tests/oracle/) and the firmware's model are the tests' own: no
+    product module leans on them (nothing in the product computes a step twice)."""
+    leaning = {m: sorted(imports_from_tests(p)) for m, p in project_modules().items() if imports_from_tests(p)}
+    assert not leaning, f"product modules importing tests/: {leaning}"
+    # and the check sees such an import where there is one
+    assert "oracle" in imports_from_tests(ROOT / "tests" / "test_loop_native.py")
+
+
 # The checks above must be able to fail: they do on a graph that has what they forbid.
 def test_checker_sees_a_circle_and_a_back_arrow(tmp_path: Path) -> None:
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]

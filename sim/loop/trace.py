@@ -101,7 +101,7 @@ class TruthRecorder:
                  drains: tuple[Callable[[], dict[str, np.ndarray]], ...] = (),
                  on_chunk: Callable[[], None] | None = None) -> None:
         self._raw = Rows(len(RAW_FIELDS))       # raw rows since the last chunk
-        self.append = self._raw.append           # the Python loop's call, one row a step
+        self.append = self._raw.append           # one row at a time (the oracle walk's, tests/oracle/walk.py)
         self.append_block = self._raw.append_block   # the native loop's, whole blocks
         self._floor = floor_height
         self._feet = feet

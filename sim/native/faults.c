@@ -1,6 +1,6 @@
 /* faults.c - faults injected into a walk, inside the engine: the plant's and the firmware's at
  * their time (`ml_faults_tick`, after the plant's step), the inputs' as a filter between the
- * sensors and the firmware (`ml_faults_inputs`). The C twin of sim/loop/faults.py Faults.tick
+ * sensors and the firmware (`ml_faults_inputs`). Its oracle: tests/oracle/faults.py Faults.tick
  * and Faults.inputs, operation for operation (its module text says what each fault does);
  * the UART's act on the byte stream in Python (sim/loop/native.py), the chain's wear at the
  * heel strikes the tracker finds there. */

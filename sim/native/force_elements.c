@@ -1,6 +1,6 @@
-/* force_elements.c - the hip muscles and the bisecting chains as force elements: the C twins
- * of sim/plant/muscle.py and sim/plant/chain.py (their module texts give the physics). Each
- * expression is the Python one, in the same order, so the results are the same bits. */
+/* force_elements.c - the hip muscles and the bisecting chains as force elements (the module
+ * texts of sim/plant/muscle.py and sim/plant/chain.py give the physics). Each expression is
+ * its oracle's (tests/oracle/muscle.py, chain.py), in the same order: the same bits. */
 #include <math.h>
 
 #include "native.h"

@@ -1,5 +1,5 @@
-/* pneumatics.c - valves -> muscle pressures and latch cylinders: the C twin of
- * sim/plant/pneumatics.py (its module text gives the model), operation for operation. Events
+/* pneumatics.c - valves -> muscle pressures and latch cylinders (sim/plant/pneumatics.py's
+ * module text gives the model; its oracle: tests/oracle/pneumatics.py, the same bits). Events
  * go to the caller's buffer as (time, kind * 4 + which), kind 0 fill, 1 vent, 2 latch
  * release, 3 latch return; which 0 front, 1 back, 2 outer, 3 inner. */
 #include <math.h>

@@ -1,7 +1,7 @@
-/* sensors.c - foot switches, quadrature encoders and the gyro with its ADC: the C twins of
- * sim/plant/sensors/ (their module texts give the models), operation for operation. The
- * random draws (switch bounce, gyro noise) come in blocks from the Python streams that own
- * them, used in the same order as the Python sensors use them. */
+/* sensors.c - foot switches, quadrature encoders and the gyro with its ADC (the module texts
+ * of sim/plant/sensors/ give the models; their oracles: tests/oracle/foot_switch.py,
+ * encoder.py, gyro.py, operation for operation). The random draws (switch bounce, gyro
+ * noise) come in blocks from the Python streams that own them, used in order. */
 #include <math.h>
 #include <string.h>
 

@@ -1,6 +1,6 @@
 /* valves.c - the valve byte the plant gets: the firmware's, masked, once it has left IDLE or
- * the launch is over, each edge delayed by the solenoids' jitter if there is one. The C twin
- * of sim/loop/harness.py Valves.apply and sim/loop/spread.py ValveJitter.delivered_at. */
+ * the launch is over, each edge delayed by the solenoids' jitter if there is one. Its oracle:
+ * tests/oracle/harness.py Valves.apply and tests/oracle/spread.py ValveJitter.delivered_at. */
 #include <math.h>
 
 #include "native.h"
