@@ -36,11 +36,12 @@ def calibrate(time_s: float) -> tuple[float, dict]:
     target_mg = float(params.raw["energy"]["co2_per_step_mg"])
     # one account a walk (the engine keeps one): the same deterministic walk once per probe
     observers = [GasObserver(gas_params=base.with_dead_volume_cm3(v)) for v in PROBE_CM3]
-    result = [Cosim(params, loop, observers=[o]).run(max_time_s=time_s) for o in observers][0]
+    results = [Cosim(params, loop, observers=[o]).run(max_time_s=time_s) for o in observers]
+    result = results[0]
     if result.gait.fell or len(result.gait.steady) < 4:
         raise SystemExit(f"the default walk did not give steady steps (fell={result.gait.fell}, "
                          f"steady steps={len(result.gait.steady)}): calibrate on a walking robot")
-    per_step = [o.report(result.gait).co2_per_step_mg for o in observers]
+    per_step = [o.report(r.gait).co2_per_step_mg for o, r in zip(observers, results)]
     slope = (per_step[1] - per_step[0]) / (PROBE_CM3[1] - PROBE_CM3[0])
     dead_cm3 = PROBE_CM3[0] + (target_mg - per_step[0]) / slope
     info = {"target_mg": target_mg, "mg_per_step_at": dict(zip(PROBE_CM3, per_step)),

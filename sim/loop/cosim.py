@@ -45,7 +45,7 @@ from maxloop.sim.loop.spread import ValveJitter, launch_rates, streams
 from maxloop.sim.plant.params import MaxParams
 from maxloop.sim.plant.state import InitialState
 from maxloop.sim.plant.pneumatics import ALL_VALVES
-from maxloop.sim.plant.robot import BODY_X, BODY_Y, Robot
+from maxloop.sim.plant.robot import Robot
 from maxloop.sim.loop.trace import CHUNK_ROWS, TRUTH_DIR_NAME, TruthRecorder
 from maxloop.sim.plant.floor import FloorHeight
 from maxloop.sim.plant.geometry import FootGeometry
