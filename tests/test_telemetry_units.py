@@ -31,14 +31,18 @@ def test_default_units_are_the_plants_sensor_numbers():
 
 
 def test_rate_conversion_agrees_with_the_plants_gyro_model():
+    from maxloop.sim.plant.engine import ffi, library, point
     from maxloop.sim.plant.sensors.gyro import Gyro, GyroParams
     doc = _doc()
     params = GyroParams(**doc["sensors_model"]["gyro"])
     u = load_units()
-    # noise-free gyro: the code the plant produces converts back to within one ADC step
-    gyro = Gyro(dataclasses.replace(params, noise_v_rms=0.0), np.random.default_rng(0))
+    # noise-free gyro: the code the plant (the engine's gyro) produces converts back to within one ADC step
+    c_side = ffi.new("ml_gyro *")
+    gyro = Gyro(dataclasses.replace(params, noise_v_rms=0.0), np.random.default_rng(0), c_side[0])
+    gyro.noise.extend()                               # a block of (zero) noise for the engine to read
+    point(c_side.noise, gyro.noise, 1)
     for rate in np.linspace(-5.9, 5.9, 101):
-        code = gyro.update(float(rate))
+        code = library().ml_gyro_update(c_side, float(rate))
         back = float(u.gyro.rate_rad_s(code * 16))
         assert abs(back - rate) <= 0.5 * u.gyro.rad_s_per_code + 1e-12
         assert back == pytest.approx(params.code_to_rate_rad_s(code))
