@@ -67,14 +67,21 @@ class _EveryStep:
                           tuple(cosim.sensors.counts), cosim.valves.applied))
 
 
-def _both(*, seed=0, loop=LOOP, max_time_s=8.0, max_steps=None, observers=(), **kw):
+# the knee as built, its figures all on, and a latch delay equal to the firmware's 60 ms pulse
+KNEE_AS_BUILT = PARAMS.replace(
+    knee=dataclasses.replace(PARAMS.knee, latch_play_rad=0.05, coulomb_friction_nm=0.03,
+                             viscous_damping_nms_rad=0.005),
+    latch=dataclasses.replace(PARAMS.latch, cylinder_delay_s=0.06))
+
+
+def _both(*, seed=0, loop=LOOP, max_time_s=8.0, max_steps=None, observers=(), params=PARAMS, **kw):
     """(engine cosim, its result), (oracle walk, its result): the same walk both ways;
     `observers`: factories, (product class, oracle class) or one class for both."""
     def made(which: int):
         return [o[which]() if isinstance(o, tuple) else o() for o in observers]
-    cosim = Cosim(PARAMS, loop, seed=seed, observers=made(0), **kw)
+    cosim = Cosim(params, loop, seed=seed, observers=made(0), **kw)
     result = cosim.run(max_time_s=max_time_s, max_steps=max_steps)
-    walk = OracleWalk(PARAMS, loop, seed=seed, observers=made(1), **kw)
+    walk = OracleWalk(params, loop, seed=seed, observers=made(1), **kw)
     return (cosim, result), (walk, walk.run(max_time_s=max_time_s, max_steps=max_steps))
 
 
@@ -117,7 +124,7 @@ def test_the_gas_account_walks_in_the_engine_to_the_bit():
 
 
 @pytest.mark.parametrize("case", ["spread", "no_spread", "standing", "step_target", "fall",
-                                  "rough_floor", "observer"])
+                                  "rough_floor", "observer", "knee_as_built"])
 def test_the_engine_walk_is_the_oracle_walk_to_the_bit(case):
     kw = {
         "spread": dict(seed=0),
@@ -127,6 +134,7 @@ def test_the_engine_walk_is_the_oracle_walk_to_the_bit(case):
         "fall": dict(seed=4, valve_mask=0x0B, max_time_s=10.0),   # no outer latch: it falls
         "rough_floor": dict(seed=5, floor=Floor.random(7, amplitude_m=0.0015)),
         "observer": dict(seed=6, observers=[_Seen]),
+        "knee_as_built": dict(seed=7, params=KNEE_AS_BUILT),
     }[case]
     engine, oracle = _both(**kw)
     _same(engine, oracle)

@@ -33,7 +33,7 @@ from maxloop.firmware.signals import VALVES
 from maxloop.sim.loop.trace import CHUNK_ROWS, RAW_FIELDS
 from maxloop.sim.plant.dissipation import DissipationObserver
 from maxloop.sim.plant.energy import GasObserver
-from maxloop.sim.plant.engine import (ML_ERROR, ML_INSTANT, ML_MAX_PENDING, ML_MAX_TICKS, ML_REFILL, ML_UART,
+from maxloop.sim.plant.engine import (ML_ERROR, ML_INSTANT, ML_MAX_LATCH_EDGES, ML_MAX_PENDING, ML_MAX_TICKS, ML_REFILL, ML_UART,
                                       ML_WATCH, UART_CAP, ffi, point, set_function)
 from maxloop.sim.plant.robot import BODY_X, BODY_Y
 
@@ -101,6 +101,12 @@ class NativeLoop:
             raise UserError(f"[spread] valve_jitter_s = {cosim.loop.spread.valve_jitter_s} s holds more valve "
                             f"edges in flight than the engine's {ML_MAX_PENDING}",
                             "choose a smaller valve_jitter_s or a longer physics step")
+        # a latch valve changes at most once a step: delay / dt + 1 edges in flight to its cylinder
+        delay_s = robot.pneumatics.delay_s
+        if delay_s / cosim.dt_s + 2 > ML_MAX_LATCH_EDGES:
+            raise UserError(f"[latch] cylinder_delay_s = {delay_s} s holds more valve edges in flight "
+                            f"than the engine's {ML_MAX_LATCH_EDGES}",
+                            "choose a shorter cylinder_delay_s or a longer physics step")
         fw = cosim.fw
         step_pins, read_uart, status, reset = _entry_points(fw)
         set_function(m, "fw_step_pins", _function(fw, step_pins))

@@ -4,8 +4,8 @@ Valve bits as in docs/architecture.md (FRONT, BACK, LATCH_OUTER, LATCH_INNER; th
 binding/signals.py's, re-exported here under their plant names).
 An energised muscle valve fills its muscles towards the second-stage pressure (0.6 MPa); a
 de-energised one vents them to the relief pressure (0.24 MPa). Both follow a first-order lag
-with the fitted time constant. A latch cylinder follows its valve after a fixed delay;
-pressurised = latch released.
+with the fitted time constant. A latch cylinder follows every edge of its valve a fixed delay
+later (sim/native/pneumatics.c; its oracle tests/oracle/latch_cylinder.py); pressurised = latch released.
 
 For the gas account (sim/plant/gas.py) this module keeps, without per-step cost:
 - `events`: a list of (t_s, kind, which) appended at every valve edge and cylinder stroke, with
@@ -53,7 +53,7 @@ class Pneumatics:
         c.p_front_mpa = c.target_front if p_front_mpa is None else p_front_mpa
         c.p_back_mpa = c.target_back if p_back_mpa is None else p_back_mpa
         c.outer_cylinder_on, c.inner_cylinder_on = bool(valves & LATCH_OUTER), bool(valves & LATCH_INNER)
-        c.outer_switch_t = c.inner_switch_t = math.inf   # time at which a cylinder follows its valve
+        c.outer_edges.pending = c.inner_edges.pending = 0   # no valve edge in flight to a cylinder
         self._dt_s = -1.0
         # the engine's event buffer, drained into `events` (I/O, not state)
         self._event_t, self._event_code = np.zeros(EVENT_CAP), np.zeros(EVENT_CAP, dtype=np.int64)

@@ -33,6 +33,7 @@ from maxloop.sim.plant.chain import ChainLinkage
 from maxloop.sim.plant.engine import address, ffi, library, new_loop, ref, set_function
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
 from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
+from maxloop.sim.plant.knee import add_knee_dissipation, latched_min_rad
 from maxloop.sim.plant.state import BodyState, InitialState
 from maxloop.sim.plant.muscle import MuscleModel
 from maxloop.sim.plant.params import MaxParams
@@ -171,13 +172,16 @@ class Robot:
                   pymunk.PivotJoint(self.body, self.inner_thigh, hip))
         for thigh, shank in ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)):
             space.add(pymunk.PivotJoint(thigh, shank, thigh.local_to_world((0.0, -lt))))
-        # knee: shank.angle - thigh.angle = -flexion in [-max_flexion, 0]; latched: [0, 0]
+        # knee: shank.angle - thigh.angle = -flexion in [-max_flexion, 0]; latched: [-play, 0]
         self._max_flex = p.knee.max_flexion_rad
         self._catch = p.knee.latch_catch_rad
+        self._latched_min = latched_min_rad(p.knee)
         self.outer_knee = pymunk.RotaryLimitJoint(self.outer_thigh, self.outer_shank, -self._max_flex, 0.0)
         self.inner_knee = pymunk.RotaryLimitJoint(self.inner_thigh, self.inner_shank, -self._max_flex, 0.0)
         space.add(self.outer_knee, self.inner_knee)
-        m.max_flexion_rad, m.latch_catch_rad = self._max_flex, self._catch
+        m.max_flexion_rad, m.latch_catch_rad, m.latch_play_rad = self._max_flex, self._catch, p.knee.latch_play_rad
+        self.knee_dissipation = add_knee_dissipation(
+            space, p.knee, ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)))
         if state.outer_knee_latched:
             self._latch(self.outer_knee, True)
             m.outer_latched = 1
@@ -259,7 +263,7 @@ class Robot:
         return c
 
     def _latch(self, knee: pymunk.RotaryLimitJoint, on: bool) -> None:
-        knee.min = 0.0 if on else -self._max_flex
+        knee.min = self._latched_min if on else -self._max_flex
 
     # ---- inputs and the step ------------------------------------------------------------
     def set_valves(self, valves_bitmask: int) -> None:

@@ -16,6 +16,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from maxloop.sim.plant import robot as product
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
+from maxloop.sim.plant.knee import latched_min_rad
 from maxloop.sim.plant.params import MaxParams
 from maxloop.sim.plant.robot import (FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE, INNER_SHANK_A,
                                      INNER_SHANK_X, INNER_SHANK_Y, INNER_THIGH_A, OUTER_SHANK_A, OUTER_SHANK_X,
@@ -39,6 +40,7 @@ class Robot:
         self.outer_knee, self.inner_knee = built.outer_knee, built.inner_knee
         self.chipmunk_bodies = built.chipmunk_bodies
         self._max_flex, self._catch = params.knee.max_flexion_rad, params.knee.latch_catch_rad
+        self._latched_min = latched_min_rad(params.knee)     # the latch's play (sim/plant/knee.py)
         self.t_s = 0.0
         self.muscles_on, self.chain_on = muscles_on, chain_on
         self.outer_latched, self.inner_latched = state.outer_knee_latched, state.inner_knee_latched
@@ -71,7 +73,7 @@ class Robot:
         self._impulse[which] += abs(imp.x * n.x + imp.y * n.y)
 
     def _latch(self, knee: pymunk.RotaryLimitJoint, on: bool) -> None:
-        knee.min = 0.0 if on else -self._max_flex
+        knee.min = self._latched_min if on else -self._max_flex
 
     # ---- inputs and the step ------------------------------------------------------------
     def set_valves(self, valves_bitmask: int) -> None:
@@ -103,14 +105,14 @@ class Robot:
                 self.outer_knee.min = -self._max_flex
                 self.outer_latched = False
         elif not pn.outer_cylinder_on and state[OUTER_THIGH_A] - state[OUTER_SHANK_A] < self._catch:
-            self.outer_knee.min = 0.0
+            self.outer_knee.min = self._latched_min
             self.outer_latched = True
         if self.inner_latched:
             if pn.inner_cylinder_on:
                 self.inner_knee.min = -self._max_flex
                 self.inner_latched = False
         elif not pn.inner_cylinder_on and state[INNER_THIGH_A] - state[INNER_SHANK_A] < self._catch:
-            self.inner_knee.min = 0.0
+            self.inner_knee.min = self._latched_min
             self.inner_latched = True
         return state
 

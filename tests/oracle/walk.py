@@ -23,7 +23,7 @@ from maxloop.sim.loop.faults import FaultSpec
 from maxloop.sim.loop.gait import StepTracker
 from maxloop.sim.loop.harness import StopRule
 from maxloop.sim.loop.launch import initial_state
-from maxloop.sim.loop.spread import launch_rates, streams
+from maxloop.sim.loop.spread import launch_rates, plant_as_built, streams
 from maxloop.sim.loop.trace import CHUNK_ROWS, TruthRecorder
 from maxloop.sim.plant.floor import Floor, FloorHeight
 from maxloop.sim.plant.geometry import FootGeometry
@@ -59,7 +59,7 @@ class OracleWalk:
             self.floor = self.floor.roughened(rngs["floor"], spread.floor_roughness_m, spread.floor_spacing_m)
         start = initial_state(params, launch, launch_rates(rngs["launch"], spread.launch_rate_rad_s)
                               if spread.launch_rate_rad_s > 0 else (0.0, 0.0))
-        self.robot = Robot(params, self.floor, start)
+        self.robot = Robot(plant_as_built(params, spread, rngs["knee"]), self.floor, start)
         self.fw = firmware if firmware is not None else Firmware()
         self.fw.reset()
         self.ticks_per_step = int(round(self.fw.fast_tick_hz * self.dt_s))
