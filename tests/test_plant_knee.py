@@ -1,5 +1,5 @@
 """The knee as built (sim/plant/knee.py) and the latch cylinder's delay
-(sim/plant/latch_cylinder.py): Coulomb friction brakes a knee with its torque and holds it
+(tests/oracle/latch_cylinder.py): Coulomb friction brakes a knee with its torque and holds it
 below that torque, viscous damping decays its rate exponentially, a latched knee moves within
 the latch's play and no further, and a release pulse that reaches the cylinder late is late,
 never lost."""
@@ -11,13 +11,14 @@ import math
 import pymunk
 import pytest
 
+from maxloop.sim.plant.engine import library, new_loop, ref
 from maxloop.sim.plant.floor import Floor
 from maxloop.sim.plant.knee import add_knee_dissipation
-from maxloop.sim.plant.latch_cylinder import CylinderDelay
 from maxloop.sim.plant.params import load_params
 from maxloop.sim.plant.pneumatics import LATCH_OUTER, Pneumatics
 from maxloop.sim.loop.launch import state_from_launch
 from maxloop.sim.plant.robot import Robot
+from oracle.latch_cylinder import CylinderDelay
 
 P = load_params()
 DT = P.physics.step_s
@@ -112,14 +113,17 @@ def test_a_release_shorter_than_the_delay_arrives_late_and_whole():
 @pytest.mark.parametrize("delay_s", [0.02, 0.06, 0.08])
 def test_a_latch_release_is_as_long_as_the_pulse_whatever_the_delay(delay_s):
     """The firmware's 60 ms latch pulse through the cylinder's delay, the delay equal to the
-    pulse included (there the old model cancelled the release and every walk fell)."""
-    pn = Pneumatics(P.replace(latch=dataclasses.replace(P.latch, cylinder_delay_s=delay_s)), 0)
+    pulse included (there the old model cancelled the release and every walk fell): the
+    engine's pneumatics (sim/native/pneumatics.c), stepped alone."""
+    pn = Pneumatics(P.replace(latch=dataclasses.replace(P.latch, cylinder_delay_s=delay_s)), new_loop(), 0)
+    pn.use_step(DT)
+    step, c_side = library().ml_pneumatics_step, ref(pn._c)
     t, released = 0.0, []
     pn.set_valves(LATCH_OUTER, t)
     for k in range(300):
         if k == 60:
             pn.set_valves(0, t)
-        pn.step(DT, t)
+        step(c_side, DT, t)
         t += DT
         if pn.outer_cylinder_on:
             released.append(k)

@@ -1,4 +1,5 @@
-"""A knee-latch cylinder: it follows its valve `delay_s` later, every edge of it.
+"""The oracle of a knee-latch cylinder (sim/native/pneumatics.c valve_edge, cylinder_step):
+it follows its valve `delay_s` later, every edge of it.
 
 The valve fills or vents the cylinder through its line; the piston moves a transport delay
 after the valve's edge. A pulse shorter than the delay is still a pulse, only late: the
