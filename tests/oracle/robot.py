@@ -10,7 +10,6 @@ the five bodies' poses and rates back once (`state`), then the latches.
 """
 from __future__ import annotations
 
-import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
@@ -19,8 +18,7 @@ from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
 from maxloop.sim.plant.knee import latched_min_rad
 from maxloop.sim.plant.params import MaxParams
 from maxloop.sim.plant.robot import (FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE, INNER_SHANK_A,
-                                     INNER_SHANK_X, INNER_SHANK_Y, INNER_THIGH_A, OUTER_SHANK_A, OUTER_SHANK_X,
-                                     OUTER_SHANK_Y, OUTER_THIGH_A, BODY_W)
+                                     INNER_THIGH_A, OUTER_SHANK_A, OUTER_THIGH_A)
 from maxloop.sim.plant.state import InitialState
 from oracle.chain import ChainLinkage
 from oracle.muscle import MuscleModel
@@ -116,40 +114,18 @@ class Robot:
             self.inner_latched = True
         return state
 
-    # ---- what sensors and metrics read --------------------------------------------------
-    def joint_angles_rad(self) -> tuple[float, float, float]:
-        """(hip interleg = inner minus outer leg angle, inner knee flexion, outer knee flexion).
-
-        Leg angles forward (clockwise) positive, so interleg = outer pymunk angle - inner."""
-        st = self.state
-        oa, ia = st[OUTER_THIGH_A], st[INNER_THIGH_A]
-        return oa - ia, ia - st[INNER_SHANK_A], oa - st[OUTER_SHANK_A]
-
-    def body_rate_rad_s(self) -> float:
-        """Upper-body pitch rate, forward positive."""
-        return -self.state[BODY_W]
-
-    def foot_normal_force_n(self) -> tuple[float, float]:
-        """(outer, inner) normal contact force of each foot on the floor in the last step, N."""
-        return self.foot_forces_n
+    # ---- what sensors and metrics read: the product's readings of a state ---------------
+    joint_angles_rad = product.Robot.joint_angles_rad
+    body_rate_rad_s = product.Robot.body_rate_rad_s
+    foot_normal_force_n = product.Robot.foot_normal_force_n
+    muscle_contractions = product.Robot.muscle_contractions
+    foot_points = product.Robot.foot_points
 
     def truth_row(self) -> tuple:
         """This step's figures for the truth trace, named by TRUTH_ROW."""
         pn = self.pneumatics
         return ((self.t_s,) + self.state + self.foot_forces_n
                 + (pn.p_front_mpa, pn.p_back_mpa, self.outer_latched, self.inner_latched))
-
-    def muscle_contractions(self) -> tuple[float, float]:
-        """(FRONT, BACK) muscle contraction, 0 at maximal extension (sim/plant/muscle.py)."""
-        return self.muscle.contractions(self.outer_thigh.angle - self.body.angle)
-
-    def foot_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """Lowest point of each foot arc in the world, (outer, inner)."""
-        st = self.state
-        x, y = self.feet.lowest_points(np.array((st[OUTER_SHANK_X], st[INNER_SHANK_X])),
-                                       np.array((st[OUTER_SHANK_Y], st[INNER_SHANK_Y])),
-                                       np.array((st[OUTER_SHANK_A], st[INNER_SHANK_A])))
-        return (float(x[0]), float(y[0])), (float(x[1]), float(y[1]))
 
     def energy_j(self) -> float:
         """Kinetic + gravitational + chain elastic energy (muscle springs excluded)."""
