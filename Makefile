@@ -137,7 +137,9 @@ SAN_ENV      = LD_PRELOAD=$(SAN_RUNTIME) MAXLOOP_NATIVE_SANITIZED=1 MAXLOOP_FW_S
                ASAN_OPTIONS=detect_leaks=0:abort_on_error=0:exitcode=86 \
                UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:exitcode=87 PYTHONMALLOC=malloc
 SAN_LOG      := $(BUILD)/test-sanitized.log
-SAN_SELECT   ?= not passes_on_the_sanitized_build
+# also left out: the check that a process mapped only the sanitized engine, which holds in the
+# fresh child of tests/test_loop_native.py's re-run, not in a worker shared with other tests
+SAN_SELECT   ?= not passes_on_the_sanitized_build and not the_loaded_library_is_the_one_asked_for
 # Left out, as they load neither sanitized library: the installed package's tests (a wheel in
 # a fresh venv has no build/ and so no sanitized builds: they failed on the missing library)
 # and the report page's (Chromium under the preloaded runtime hung: 4 failed, its processes left)
