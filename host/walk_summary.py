@@ -2,7 +2,8 @@
 
 - `walk_summary(result, params, target, timing)`: the summary.json of a walk (the gait, run,
   energy and fault sections of `build_summary`, the target, the calibrated figures, the PIC's
-  cycle counts on the PIC target; docs/sim.md), before the gate's section;
+  cycle counts on the PIC target; the specific resistance of Table IV, sim/plant/resistance.py;
+  docs/sim.md), before the gate's section;
 - `timing_summary(...)`: summary.json's `pic_timing` from the PIC's cycle histograms.
 """
 from __future__ import annotations
@@ -17,7 +18,9 @@ def walk_summary(result: Any, params: Any, target: str, firmware: Any = None,
     section is added by the gate (`gate_run`, host/commands/sim.py), as are the sections of
     options like --until-empty."""
     from maxloop.sim.loop.report import build_summary
+    from maxloop.sim.plant.gas import gas_params_of
     from maxloop.sim.plant.params import calibrated_figures
+    from maxloop.sim.plant.resistance import resistance_section
 
     result.meta["target"] = target
     extra: list[dict] = [{"target": target, "calibrated": {
@@ -27,7 +30,9 @@ def walk_summary(result: Any, params: Any, target: str, firmware: Any = None,
         timing = timing if timing is not None else firmware.timing()
         extra.append({"pic_timing": timing_summary(timing, firmware.tick_tcy,
                                                    firmware.tick_tcy * firmware.ticks_per_control)})
-    return build_summary(result, extra=extra)
+    summary = build_summary(result, extra=extra)
+    summary.update(resistance_section(summary, gas_params_of(params), params.gait.specific_resistance))
+    return summary
 
 
 # What each cycle count is held against: the fast tick (the ISR must end before the next

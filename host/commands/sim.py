@@ -233,7 +233,8 @@ def walk(args: argparse.Namespace, target: str, params, loop, floor: "Floor", ma
             summary["until_empty"] = until_empty_section(summary)
         from maxloop.sim.studies.dissipation import dissipation_table_rows
         from maxloop.sim.plant.energy import energy_table_rows
-        rows = energy_table_rows(summary)
+        from maxloop.sim.plant.resistance import candidate_rows
+        rows = energy_table_rows(summary) + candidate_rows(summary)
         if args.dissipation:
             rows += dissipation_table_rows(summary)
         print_table(console, gait_table(summary, params, extra_rows=rows), args)
