@@ -15,7 +15,7 @@ from maxloop.host.gate import EXIT_INTERRUPTED, EXIT_MACHINE, EXIT_USER_ERROR
 # Each command lives in its own module under host/commands/ and exposes
 # register(subparsers) -> None, which adds its sub-parser and sets `func`.
 COMMAND_MODULES: tuple[str, ...] = ("log", "replay", "pointmass", "sim", "sweep", "stability", "basin",
-                                     "survival", "compare", "export", "pic", "fit")
+                                     "survival", "sensitivity", "compare", "export", "pic", "fit")
 
 
 class _VersionAction(argparse.Action):

@@ -138,6 +138,11 @@ def fixed_point(doc: Mapping[str, Any], source: str, seconds: float = 30.0, seed
 
     result = cosim_at(without_spread(doc), source, {}, firmware_lib=firmware_lib, seed=seed,
                       launch="push").run(max_time_s=seconds)
+    return fixed_point_of(result, source, seconds)
+
+
+def fixed_point_of(result: Any, source: str, seconds: float) -> EndState:
+    """fixed_point's mean section state, of a walk already made (a RunResult of `seconds`)."""
     if result.gait.fell:
         raise UserError(f"{source}: the walker falls from its push launch ({result.gait.fall.kind} "
                         f"at {result.gait.fall.t_s:.1f} s): it has no cycle to map",
