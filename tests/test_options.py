@@ -15,7 +15,8 @@ from maxloop.host.study_options import DEFAULT_WALK_SECONDS, walk_length
 
 # the least each command needs to parse
 BASE = {"sim": ["sim"], "sweep": ["sweep", "--set", "body.mass_kg=8"], "stability": ["stability"],
-        "basin": ["basin"], "survival": ["survival"], "compare": ["compare"], "fit": ["fit", "LOG"]}
+        "basin": ["basin"], "survival": ["survival"],
+        "sensitivity": ["sensitivity", "--set", "foot.radius_m=0.25"], "compare": ["compare"], "fit": ["fit", "LOG"]}
 WALKING = tuple(BASE)
 
 # option -> (commands that take it, {command: why it does not})
@@ -23,13 +24,16 @@ TABLE: dict[str, tuple[tuple[str, ...], dict[str, str]]] = {
     "--seconds/--steps": (("sim", "sweep", "stability", "compare"), {
         "basin": "a walk's length is its outcome: --strides",
         "survival": "a walk's length is its outcome: --steps-after",
+        "sensitivity": "a disturbed walk's length is its outcome (--steps-after); its level walk: --level-seconds",
         "fit": "the model walks as many steps as the log has"}),
     "--firmware-lib/--firmware-rev": (WALKING, {}),
     "--require": (WALKING, {}),
     "--target": (("sim", "sweep", "stability", "basin", "survival", "compare"), {
-        "fit": "the fit walks the host library it changes"}),
+        "fit": "the fit walks the host library it changes",
+        "sensitivity": "the mechanics' sensitivity, on the host build (survival --target pic for the PIC's)"}),
     "--inject": (("sim", "sweep", "stability", "basin", "survival", "compare"), {
-        "fit": "a fit's model is the healthy walker the log is fitted with"}),
+        "fit": "a fit's model is the healthy walker the log is fitted with",
+        "sensitivity": "the healthy walker's sensitivity (survival --inject for a faulty one)"}),
     "--json": (WALKING, {}),
     "--format/--quiet": (WALKING, {}),
 }

@@ -27,9 +27,12 @@ def test_counts_are_survival_walks_over_phases_and_seeds_and_a_walker_that_falls
     # com_forward +12 mm: the walker falls forward from its push launch (no cycle)
     code = main(["sensitivity", "--set", "body.com_forward_m=0.00254,0.012", "--disturbance", "step_down",
                  "--sizes", "step_down=0,0.05", "--phases", "2", "--seeds", "2", "--steps-after", "4",
-                 "--seconds", "12", "--jobs", "1", "--out", str(out), "--json", "-", "--quiet"])
-    assert code == 0
+                 "--level-seconds", "12", "--jobs", "1", "--out", str(out), "--json", "-", "--quiet",
+                 "--require", "step_down.largest_survived>=0"])
     doc = json.loads(capsys.readouterr().out)
+    # the gate takes the worst value: the one that falls survives not even the level floor
+    assert code == 1 and not doc["gate"]["passed"]
+    assert doc["gate"]["figures"]["step_down"]["largest_survived"] is None
     walks, falls = doc["rows"]
     curve = {p["size"]: p for p in walks["curves"][0]["points"]}
     assert curve[0.0]["survived"] == curve[0.0]["walks"] == 4          # 2 phases x 2 seeds

@@ -18,15 +18,23 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from maxloop.core.errors import UserError, os_error
+from maxloop.host.fwrev import add_firmware_options, choose_firmware
 from maxloop.host.outdir import make_out_dir
 from maxloop.host.output import (add_format_options, add_json_option, emit_json, print_fitted,
                                  result_console, status_console)
-from maxloop.host.study_options import add_walk_options, spread_off, walk_options
+from maxloop.host.study_options import (add_require_option, add_walk_options, check_require_names,
+                                        spread_off, study_gate, study_verdict, walk_options)
 from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, resumable_dir
+
+
+# What --require may name, per disturbance KIND (docs/gate.md): over every value, the smallest
+# "largest size survived at every phase and seed" and the lowest survival probability.
+REQUIRE_FIGURES = ("largest_survived", "probability_min")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from maxloop.sim.studies.sensitivity import DEFAULT_SIZES
+    from maxloop.sim.studies.survival import DISTURBANCES
 
     p = subparsers.add_parser("sensitivity", help="per parameter value: the gait and its survival of steps "
                                                   "and rough floors over seeds and phases",
@@ -44,15 +52,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="seeds 0..N-1: start scatter, floor heights, the spread (default 2)")
     p.add_argument("--steps-after", dest="steps_after", type=int, default=15, metavar="N",
                    help="steps after the disturbance that count as surviving (default 15)")
-    p.add_argument("--seconds", type=float, default=20.0, metavar="S",
-                   help="the level walk of each value (default 20 s)")
+    p.add_argument("--level-seconds", dest="level_seconds", type=float, default=20.0, metavar="S",
+                   help="the level walk of each value (default 20 s; not --seconds: the disturbed "
+                        "walks' length is their outcome, --steps-after)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (default sim/config/max.toml)")
     add_walk_options(p, spread=True, inject=False)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default runs/sensitivity-<digest of the settings>: "
                         "the same command resumes there)")
+    add_firmware_options(p)
     add_json_option(p, "the sensitivity document (sensitivity.json)")
+    add_require_option(p, tuple(f"{k}.{f}" for k in DISTURBANCES for f in REQUIRE_FIGURES),
+                       "the worst value's survival")
     add_format_options(p)
     p.set_defaults(func=run)
 
@@ -90,22 +102,28 @@ def run(args: argparse.Namespace) -> int:
                         "--set foot.radius_m=0.2,0.25,0.3")
     sizes = _sizes(args)
     walk_options(args)
-    if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps_after <= 500 or not 5.0 <= args.seconds <= 600.0:
+    from maxloop.host.gate import parse_requirements
+    requirements = parse_requirements(args.require)
+    check_require_names(requirements, [f"{k}.{f}" for k in sizes for f in REQUIRE_FIGURES],
+                        "the worst value's survival")
+    if args.phases < 1 or args.seeds < 1 or not 1 <= args.steps_after <= 500 or not 5.0 <= args.level_seconds <= 600.0:
         raise UserError(f"--phases {args.phases} --seeds {args.seeds} --steps-after {args.steps_after} "
-                        f"--seconds {args.seconds:g}: phases, seeds and steps need 1 or more (steps at "
+                        f"--level-seconds {args.level_seconds:g}: phases, seeds and steps need 1 or more (steps at "
                         "most 500), the level walk 5..600 s",
-                        "e.g. --phases 4 --seeds 2 --steps-after 15 --seconds 20")
+                        "e.g. --phases 4 --seeds 2 --steps-after 15 --level-seconds 20")
     source = args.params or DEFAULT_PARAMS_PATH
     doc = doc_without(read_toml(source), spread_off(args))
     axes = [parse_axis(s) for s in args.settings]
     points = check_axes(doc, str(source), axes)
-    identity = Identity.of(source)
+    choice = choose_firmware(args, log=status_console(args=args).print)
+    lib = str(choice.library)
+    identity = Identity.of(source, library=choice.library)   # every worker must see these files
     seeds = list(range(args.seeds))
     settings = {"study": "sensitivity", "params": str(source), "params_sha256": identity.params_sha256,
                 "library_sha256": identity.library_sha256,
                 "axes": [{"name": a.name, "values": list(a.values)} for a in axes],
                 "sizes": {k: list(v) for k, v in sizes.items()}, "phases": args.phases,
-                "seeds": args.seeds, "steps_after": args.steps_after, "seconds": args.seconds,
+                "seeds": args.seeds, "steps_after": args.steps_after, "level_seconds": args.level_seconds,
                 "spread_off": list(spread_off(args))}
     out_dir = resumable_dir(args.out, "sensitivity", settings)
     args.run_dir = out_dir
@@ -113,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     console, status = result_console(args), status_console(args=args)
     store = ResultStore(out_dir / STORE_NAME, settings)
     resumed = len(store.results)
-    level_keyed = [(f"level|{i}", LevelSpec(apply_point(doc, p)[0], str(source), args.seconds))
+    level_keyed = [(f"level|{i}", LevelSpec(apply_point(doc, p)[0], str(source), args.level_seconds, lib))
                    for i, p in enumerate(points)]
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]{task.description}[/bold]"), BarColumn(), MofNCompleteColumn(),
@@ -124,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             found = ex.stream(level_gait, level_keyed, store, lambda n, t: bar.update(task, completed=n))
             levels = [found[k] for k, _ in level_keyed]
             keyed = disturbed_specs(doc, str(source), points, levels, sizes, args.phases, seeds,
-                                    args.steps_after)
+                                    args.steps_after, firmware_lib=lib)
             task = bar.add_task("disturbed walks", total=len(keyed))
             results = ex.stream(walk_disturbed, keyed, store, lambda n, t: bar.update(task, completed=n))
         except KeyboardInterrupt:
@@ -139,9 +157,30 @@ def run(args: argparse.Namespace) -> int:
         written = _write(out_dir, document, rows)
     except OSError as err:
         raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
+    document["gate"] = gate = study_gate(gate_figures(rows), requirements, "the worst value's survival")
+    try:
+        (out_dir / "sensitivity.json").write_text(json.dumps(document, indent=1) + "\n")
+    except OSError as err:
+        raise os_error(err, f"cannot write to {out_dir}: {err}", "give a writable --out directory") from None
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     emit_json(args, document)
-    return 0
+    from maxloop.host.output import verdict_console
+    verdict_console().print(study_verdict(gate))       # printed under --quiet too
+    return 0 if gate["passed"] else 1
+
+
+def gate_figures(rows) -> dict:
+    """Per disturbance, over every value: the smallest largest-survived size (None if a value
+    survived not even the smallest size) and the lowest survival probability."""
+    out: dict = {}
+    for r in rows:
+        for c in r["curves"]:
+            f = out.setdefault(c["kind"], {"largest_survived": float("inf"), "probability_min": 1.0})
+            best = c["largest_survived_at_every_phase"]
+            if f["largest_survived"] is not None:
+                f["largest_survived"] = None if best is None else min(f["largest_survived"], best)
+            f["probability_min"] = min([f["probability_min"]] + [p["probability"] for p in c["points"]])
+    return out
 
 
 def _fmt(value, scale: float = 1.0, digits: int = 3) -> str:
