@@ -86,6 +86,9 @@ def runs(tmp_path_factory):
     ["basin", "--grid", "3", "--coarse", "2", "--strides", "2", "--jobs", "1", "--no-plots"],
     ["survival", "--disturbance", "step_down", "--sizes", "step_down=0,0.005", "--phases", "2",
      "--seeds", "1", "--jobs", "1", "--no-plots"],
+    ["sensitivity", "--set", "foot.radius_m=0.25,0.3", "--disturbance", "step_down,random",
+     "--sizes", "step_down=0,0.005", "--phases", "2", "--seeds", "1", "--steps-after", "3",
+     "--level-seconds", "10", "--jobs", "1"],
 ], ids=lambda a: a[0] + ("-inject" if "--inject" in a else ""))
 def test_a_walking_command_prints_tables_that_fit_80_columns(argv, caught, capsys, tmp_path):
     code, text = run(argv + ["--out", str(tmp_path / "out")], capsys)
