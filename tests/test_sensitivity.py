@@ -75,6 +75,7 @@ def test_bad_axes_are_refused_before_any_walk(setting, words):
     (["sensitivity", "--set", "foot.radius_m=0.25", "--disturbance", "wobble"], "wobble"),
     (["sensitivity", "--set", "foot.radius_m=0.25", "--sizes", "step_down=-1"], "outside"),
     (["sensitivity", "--set", "foot.radius_m=0.25", "--phases", "0"], "--phases 0"),
+    (["sensitivity", "--set", "foot.radius_m=0.2:0.3:40", "--seeds", "100"], "more than 20000"),
 ])
 def test_bad_arguments_are_one_clear_error(argv, words, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path / "x")]) == 2

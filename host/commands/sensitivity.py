@@ -30,6 +30,7 @@ from maxloop.host.study_run import STORE_NAME, executor_line, interrupted_line, 
 # What --require may name, per disturbance KIND (docs/gate.md): over every value, the smallest
 # "largest size survived at every phase and seed" and the lowest survival probability.
 REQUIRE_FIGURES = ("largest_survived", "probability_min")
+MAX_WALKS = 20_000       # refused before anything walks (about an hour of one core)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.sim.loop.spread import doc_without
     from maxloop.sim.studies.executor import Executor, Identity, ResultStore
-    from maxloop.sim.studies.sensitivity import (LevelSpec, check_axes, csv_rows, disturbed_specs,
+    from maxloop.sim.studies.sensitivity import (LevelSpec, check_axes, disturbed_specs,
                                                  level_gait, table)
     from maxloop.sim.studies.survival import walk_disturbed
     from maxloop.sim.studies.sweep import apply_point, parse_axis
@@ -115,6 +116,10 @@ def run(args: argparse.Namespace) -> int:
     doc = doc_without(read_toml(source), spread_off(args))
     axes = [parse_axis(s) for s in args.settings]
     points = check_axes(doc, str(source), axes)
+    walks = len(points) * sum(len(v) for v in sizes.values()) * args.phases * args.seeds
+    if walks > MAX_WALKS:
+        raise UserError(f"{walks} disturbed walks ({len(points)} values x sizes x {args.phases} phases x "
+                        f"{args.seeds} seeds): more than {MAX_WALKS}", "give fewer values, sizes, phases or seeds")
     choice = choose_firmware(args, log=status_console(args=args).print)
     lib = str(choice.library)
     identity = Identity.of(source, library=choice.library)   # every worker must see these files

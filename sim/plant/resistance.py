@@ -25,7 +25,6 @@ was calibrated to (docs/gas.md).
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 from maxloop.sim.plant.gas import R_CO2_J_PER_KG_K
