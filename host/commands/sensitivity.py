@@ -222,7 +222,8 @@ def _print(console, args, axes, rows) -> None:
             if len(c["points"]) > 1:
                 best = c["largest_survived_at_every_phase"]
                 cells.append("none" if best is None else f"{best * c['display_scale']:g}")
-        cells.append(", ".join(f"{n} {kind}" for kind, n in r["falls"].items()) or "none")
+        cells.append("- (no cycle: none walked)" if r["cycle"] is None
+                     else ", ".join(f"{n} {kind}" for kind, n in r["falls"].items()) or "none")
         table_rows.append((cells, None))
     steps_after = rows[0]["curves"][0]["steps_after"] if rows and rows[0]["curves"] else 0
     print_fitted(console, args, f"sensitivity: level gait (no spread) and walks surviving {steps_after} "
