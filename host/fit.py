@@ -390,7 +390,8 @@ class Fitter:
             return [self.residuals_at(z) for z in points]
 
         lsq = levenberg_marquardt(evaluate, len(self.parameters), max_iterations=max_iterations,
-                                  data_covariance=self.comparison.covariance, log=log)
+                                  data_covariance=self.comparison.covariance,
+                                  realisations=self.single_residuals, log=log)
         ident = identify(lsq.covariance_z, lsq.z, lsq.residuals, lsq.jacobian,
                          lambda points: evaluate(points, "profile"))
         steps = np.array([p.step for p in self.parameters])
@@ -420,6 +421,20 @@ class Fitter:
                 return None
             vectors.append(self.comparison.model_vector(figs))
         return np.mean(vectors, axis=0)
+
+    def single_residuals(self, points: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The residuals of each single walk behind the (walked) points' averages: one walk's
+        scatter, what the log, itself one walk, carries (least_squares.py, S_real)."""
+        c = self.comparison
+        out = []
+        for z in points:
+            for d in self.jitter:
+                figs = self._cache[_key(z + d)][0]
+                if figs is not None:
+                    r = (c.model_vector(figs) - c.mean) / c.error
+                    if np.all(np.isfinite(r)):
+                        out.append(r)
+        return out
 
     def residuals_at(self, z: np.ndarray) -> np.ndarray | None:
         v = self.model_vector_at(z)

@@ -19,10 +19,10 @@ uncertainty.
 
 The uncertainty is the least-squares estimate's response to the noise of its residuals,
 
-    cov(z) = c (J'J)^-1 J' (S_data + S_model) J (J'J)^-1
+    cov(z) = c (J'J)^-1 J' (S_data + S_real + S_model) J (J'J)^-1
 
 and not the textbook s^2 (J'J)^-1, which holds for independent residuals of equal variance.
-These are not: the points of a trace move together, and so do a step's figures. Two noises:
+These are not: the points of a trace move together, and so do a step's figures. Three noises:
 
 - S_data, the covariance of the data's means (the caller's; for a log, from its per-step
   figures, in residual units: 1 on the diagonal);
@@ -32,9 +32,19 @@ These are not: the points of a trace move together, and so do a step's figures. 
   a log of the simulator itself, the cost at the exact parameters is 1.7 over 128 residuals,
   and 50-700 a 0.06 % change away). So NOISE_PROBES points NOISE_PROBE_SIZE units from the fit
   in random (seeded) directions are walked, and S_model is the sample covariance of their
-  residuals (the smooth part moves by about 0.01 J there: nothing).
+  residuals (the smooth part moves by about 0.01 J there: nothing);
+- S_real, what the data's own realisation adds beyond S_data: the data is ONE walk, and its
+  means carry one walk's jitter. S_data sees only the part that varies from step to step; a
+  heel strike a millisecond off moves the steps after it together. The caller's
+  `realisations(probes)` gives the residuals of the single walks the probes averaged (the
+  model's one-walk scatter, S_one; without it each probe is one walk), and S_real =
+  psd(S_one - S_data), the part of S_one that S_data does not already hold (eigenvalues
+  clipped at 0): the data's variance is taken as the larger of its step scatter and a single
+  walk's scatter, direction by direction. Left out, the 2-s.d. intervals of the coverage
+  test held 33 of 40 times, the CoM's errors up to 3.7 s.d.; with it, 39 of 40 (docs/fit.md,
+  "Coverage").
 
-c = max(1, mean probe cost / trace(S_data + S_model)): the probes' cost is what the two
+c = max(1, mean probe cost / trace(S_data + S_real + S_model)): the probes' cost is what the
 noises explain when the model can match its data (c about 1) and more when it cannot, which
 widens the interval in proportion, as s^2 does in the textbook formula (reported beside it,
 `covariance_iid_z`: fitting the simulator's own log it gave the body CoM a 6 times smaller
@@ -79,7 +89,7 @@ class LeastSquaresResult:
     cost: float                      # sum of squared residuals at z
     start_cost: float
     s2: float                        # cost / (m - p) at the fitted point (the search's pick)
-    misfit: float                    # c: mean probe cost / trace(S_data + S_model)
+    misfit: float                    # c: mean probe cost / trace(S_data + S_real + S_model)
     probe_costs: list[float]
     covariance_iid_z: np.ndarray     # the textbook s^2 (J'J)^-1, for comparison
     covariance_z: np.ndarray         # the module text's (pseudo-inverse if J'J is singular)
@@ -199,12 +209,16 @@ def _inverse(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def noise_covariance(J: np.ndarray, probe_residuals: Sequence[np.ndarray],
-                     data_covariance: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    """(cov(z), c, determined) of the module text from the probes' residual vectors."""
+                     data_covariance: np.ndarray,
+                     single_residuals: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+    """(cov(z), c, determined) of the module text from the probes' residual vectors and those of
+    the single walks they averaged (None: each probe is one walk)."""
     inv, determined = _inverse(J)
     R = np.array(probe_residuals)
     s_model = np.cov(R, rowvar=False) if len(R) > 1 else np.zeros_like(data_covariance)
-    total = data_covariance + s_model
+    one = np.array(single_residuals) if single_residuals is not None else R
+    s_one = np.cov(one, rowvar=False) if len(one) > 1 else np.zeros_like(data_covariance)
+    total = data_covariance + positive_part(s_one - data_covariance) + s_model
     c = max(1.0, float(np.mean(np.sum(R * R, axis=1))) / float(np.trace(total)))
     B = np.nan_to_num(inv) @ J.T
     cov = c * (B @ total @ B.T)
@@ -213,12 +227,21 @@ def noise_covariance(J: np.ndarray, probe_residuals: Sequence[np.ndarray],
     return cov, c, determined
 
 
+def positive_part(M: np.ndarray) -> np.ndarray:
+    """M with its negative eigenvalues set to 0 (M symmetric)."""
+    w, v = np.linalg.eigh((M + M.T) / 2.0)
+    return (v * np.maximum(w, 0.0)) @ v.T
+
+
 def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarray | None = None,
+                        realisations: Callable[[Sequence[np.ndarray]], Sequence[np.ndarray]] | None = None,
                         max_iterations: int = 20,
                         log: Callable[[Iteration], None] | None = None) -> LeastSquaresResult:
     """Fit from z = 0 (module text). `evaluate(points, what)` runs one batch; `what` names it
     ("start", "Jacobian", "step", "noise") for a progress display. `data_covariance`: S_data
-    in residual units (default: the identity, independent residuals)."""
+    in residual units (default: the identity, independent residuals). `realisations(probes)`:
+    the residual vectors of the single walks behind the probes' (already evaluated) residuals,
+    for S_real (default: each probe is one walk)."""
     z = np.zeros(p)
     (r,) = evaluate([z], "start")
     walks = 1
@@ -285,7 +308,9 @@ def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarr
                         "fit from another start (--params) or fewer parameters")
     m = len(r)
     s_data = data_covariance if data_covariance is not None else np.eye(m)
-    cov, misfit, determined = noise_covariance(J, good, s_data)
+    singles = realisations([q for q, x in zip(probes, probe_r) if x is not None
+                            and math.isfinite(_cost(x))]) if realisations is not None else None
+    cov, misfit, determined = noise_covariance(J, good, s_data, singles)
     cov_iid, _, s2 = _covariance(J, cost)
     return LeastSquaresResult(z=z, residuals=r, jacobian=J, cost=cost, start_cost=start_cost, s2=s2,
                               misfit=misfit, probe_costs=probe_costs, covariance_iid_z=cov_iid,
