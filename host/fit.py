@@ -25,8 +25,10 @@ from maxloop.core.errors import UserError
 from maxloop.host.fit_identify import Identifiability, identify
 from maxloop.host.step_figures import SCALARS, STANCES, TRACES, StepFigures, step_figures
 
-# The five uncertain muscle figures and the body's fore-aft CoM (docs/plant.md, "Muscle fit").
-DEFAULT_PARAMETERS = ("muscle_fit.stiffness_per_mpa_n_m", "muscle_fit.end_stiffness_n_m",
+# The candidates of the default fitted set, of which `maxloop fit` fits those the log's figures
+# determine (host/fit_screen.py): the five uncertain muscle figures and the body's fore-aft
+# CoM (docs/plant.md, "Muscle fit").
+DEFAULT_CANDIDATES = ("muscle_fit.stiffness_per_mpa_n_m", "muscle_fit.end_stiffness_n_m",
                       "muscle_fit.preload_m", "muscle_fit.end_damping_n_s_m",
                       "muscle_fit.fill_time_constant_s", "body.com_forward_m")
 # The finite-difference step (one unit of the fit's scaled coordinates): 3 % of the start
@@ -377,17 +379,7 @@ class Fitter:
         wall0 = time.perf_counter()
 
         def evaluate(points: Sequence[np.ndarray], what: str) -> list:
-            walks = {_key(z + d): z + d for z in points for d in self.jitter}
-            todo = [(k, w) for k, w in walks.items() if k not in self._cache]
-            specs = [self.spec(w) for _, w in todo]
-
-            def tick(done: int, total: int) -> None:
-                if progress:
-                    progress(what, done, total)
-            for (k, _), res in zip(todo, executor.map(walk_model, specs, tick)):
-                self._cache[k] = res
-            self.walks += len(todo)
-            return [self.residuals_at(z) for z in points]
+            return self.evaluate(executor, points, what, progress)
 
         lsq = levenberg_marquardt(evaluate, len(self.parameters), max_iterations=max_iterations,
                                   data_covariance=self.comparison.covariance,
@@ -410,6 +402,22 @@ class Fitter:
             settings={"params": self.source, "seed": self.seed, "launch": self.launch,
                       "skip_steps": self.log.figures.skipped_steps, "steps": self.log.figures.steps,
                       "max_iterations": max_iterations, "average_walks": len(self.jitter)})
+
+    def evaluate(self, executor: Any, points: Sequence[np.ndarray], what: str,
+                 progress: Callable[[str, int, int], None] | None = None) -> list:
+        """The residual vectors at `points` (None where a walk cannot be compared), the walks
+        not yet in the cache run at once on `executor`; `what` names the batch for `progress`."""
+        walks = {_key(z + d): z + d for z in points for d in self.jitter}
+        todo = [(k, w) for k, w in walks.items() if k not in self._cache]
+        specs = [self.spec(w) for _, w in todo]
+
+        def tick(done: int, total: int) -> None:
+            if progress:
+                progress(what, done, total)
+        for (k, _), res in zip(todo, executor.map(walk_model, specs, tick)):
+            self._cache[k] = res
+        self.walks += len(todo)
+        return [self.residuals_at(z) for z in points]
 
     def model_vector_at(self, z: np.ndarray) -> np.ndarray | None:
         """The model's figures at z: the mean over the walks at z + each jitter offset (None if

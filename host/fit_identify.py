@@ -75,16 +75,23 @@ def worst_direction(cov_z: np.ndarray) -> tuple[np.ndarray, float]:
     return v, math.sqrt(max(float(w[-1]), 0.0))
 
 
-def identify(cov_z: np.ndarray, z: np.ndarray, residuals: np.ndarray, jacobian: np.ndarray,
-             evaluate: Callable[[Sequence[np.ndarray]], list["np.ndarray | None"]]) -> Identifiability:
-    """The report; `evaluate(points)` walks the profile's points (residual vectors, None where
-    the model cannot be compared)."""
-    sd = np.sqrt(np.abs(np.diag(cov_z)))
+def conditional_sd(cov_z: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Each parameter's s.d. were every other known: 1 / sqrt of the inverse covariance's
+    diagonal (nan for a parameter the figures do not see, sd nan)."""
     seen = np.isfinite(sd)
     cond = np.full(len(sd), math.nan)
     if seen.any():
         sub = cov_z[np.ix_(seen, seen)]
         cond[seen] = 1.0 / np.sqrt(np.diag(np.linalg.pinv(sub)))
+    return cond
+
+
+def identify(cov_z: np.ndarray, z: np.ndarray, residuals: np.ndarray, jacobian: np.ndarray,
+             evaluate: Callable[[Sequence[np.ndarray]], list["np.ndarray | None"]]) -> Identifiability:
+    """The report; `evaluate(points)` walks the profile's points (residual vectors, None where
+    the model cannot be compared)."""
+    sd = np.sqrt(np.abs(np.diag(cov_z)))
+    cond = conditional_sd(cov_z, sd)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_z / np.outer(sd, sd)
     v, sd_v = worst_direction(cov_z)

@@ -13,6 +13,7 @@ import numpy as np
 
 from maxloop.core.errors import UserError, os_error
 from maxloop.host.fit import FitResult
+from maxloop.host.fit_screen import MAX_INFLATION, Screening
 from maxloop.host.step_figures import PHASE_POINTS, SCALARS, STANCES, TRACES, UNITS
 
 JSON_NAME, CSV_NAME, TOML_NAME, PNG_NAME = "fit.json", "fit.csv", "fitted.toml", "fit.png"
@@ -224,6 +225,39 @@ def identifiability_lines(result: FitResult) -> list[str]:
     prof = "; ".join(f"{pt.t_sd:+g}: {pt.cost:.1f} (linear {pt.linear_cost:.1f})"
                      for pt in ident.profile)
     return [head, f"cost along it, at so many s.d.: {prof}"]
+
+
+def screening_table(screening: Screening) -> tuple[str, list, list]:
+    """(title, headers, rows) of the default set's screening, for print_fitted: every
+    candidate's s.d. and inflation with all of them, and why one was left out."""
+    first = screening.rounds[0]
+    title = (f"the default set: the candidates the figures determine at the start (s.d. under 1 "
+             f"step, inflation at most {MAX_INFLATION:g}; docs/fit.md)")
+    headers = [(col, "right" if col in ("s.d. [steps]", "inflation") else "left")
+               for col in ("candidate", "s.d. [steps]", "inflation", "fitted")]
+    rows = [([name, f"{first.sd_steps[i]:.3g}", f"{first.inflation[i]:.2f}",
+              "yes" if i in screening.kept else "left out: " + screening.why_left_out(i)], None)
+            for i, name in enumerate(screening.names)]
+    return title, headers, rows
+
+
+def screening_document(screening: Screening | None) -> dict | None:
+    """fit.json's `screening` (docs/fit.md, "The default fitted set"); None under --fit."""
+    if screening is None:
+        return None
+    from maxloop.host.fit_identify import DETERMINED_SD_STEPS
+    return _clean({
+        "rule": {"sd_steps_below": DETERMINED_SD_STEPS, "inflation_at_most": MAX_INFLATION},
+        "candidates": list(screening.names),
+        "fitted": [screening.names[i] for i in screening.kept],
+        "left_out": {screening.names[i]: screening.why_left_out(i)
+                     for i in range(len(screening.names)) if i not in screening.kept},
+        "rounds": [{"names": [screening.names[i] for i in rnd.indices],
+                    "sd_steps": list(rnd.sd_steps), "inflation": list(rnd.inflation),
+                    "left_out": None if rnd.left_out is None else screening.names[rnd.left_out]}
+                   for rnd in screening.rounds],
+        "walks": screening.walks,
+    })
 
 
 def summary_lines(result: FitResult) -> list[str]:

@@ -142,6 +142,29 @@ def test_the_identifiability_report_finds_the_direction_two_correlated_parameter
         ["determined", "weakly", "not determined", "not determined"]
 
 
+def test_the_default_set_leaves_out_a_candidate_the_figures_do_not_determine():
+    """Of three candidates, two seen almost only through their sum and one alone: one of the
+    pair is left out (inflation over 2), then the other two are kept (their inflation near 1);
+    a candidate the figures barely see (s.d. over one step) is left out whatever its
+    correlation."""
+    from maxloop.host.fit_screen import MAX_INFLATION, Screening, choose
+
+    x = np.linspace(0, 1, 50)
+    rng = np.random.default_rng(4)
+    probes = [1e-3 * rng.normal(size=x.size) for _ in range(8)]   # no model noise to speak of
+    pair = np.column_stack([10 * x, 10 * x + 0.5 * x ** 2, 10 * np.cos(3 * x)])
+    rounds = choose(pair, probes, probes, np.eye(x.size))
+    assert len(rounds) == 2 and rounds[0].left_out in (0, 1)
+    assert rounds[0].inflation[rounds[0].left_out] > MAX_INFLATION
+    assert sorted(rounds[-1].indices) == sorted({0, 1, 2} - {rounds[0].left_out})
+    assert all(s < 1 and i <= MAX_INFLATION for s, i in zip(rounds[-1].sd_steps, rounds[-1].inflation))
+    screening = Screening(("a", "b", "c"), rounds, 0)
+    assert "inflation" in screening.why_left_out(rounds[0].left_out) and screening.why_left_out(2) == ""
+    faint = np.column_stack([10 * x, 0.05 * np.cos(3 * x)])
+    rounds = choose(faint, probes, probes, np.eye(x.size))
+    assert rounds[0].left_out == 1 and rounds[0].sd_steps[1] > 1 and rounds[-1].indices == (0,)
+
+
 def test_the_fitted_file_changes_only_the_named_keys_in_their_sections():
     from maxloop.host.fit_report import with_values
     from maxloop.sim.plant.params import params_from_mapping
@@ -231,9 +254,6 @@ def _random_log(d, k):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not met yet: measured 0.825 of 40 within 2 s.d. (33; "
-                   "the CoM's errors up to -2.5 s.d.): the s.d. is about 1.3 times short "
-                   "(docs/fit.md, Coverage)")
 def test_the_fits_error_bars_hold_over_randomly_perturbed_logs(tmp_path, capsys):
     """Over 20 simulated logs of randomly perturbed robots, each fitted parameter's truth is
     within 2 of its s.d. in at least 90 % of the fits, and no s.d. is as wide as the recovery

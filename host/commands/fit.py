@@ -7,7 +7,7 @@ the same way from its own telemetry, match the log's in the least-squares sense;
 fitted values with their standard deviations and the residual of every figure, and writes
 runs/fit-<timestamp>/ with fit.json, fit.csv, fitted.toml and fit.png (docs/fit.md).
 
-  maxloop fit runs/robot-1                                   # the five muscle figures and the CoM
+  maxloop fit runs/robot-1        # of the five muscle figures and the CoM, those the log determines
   maxloop fit runs/robot-1 --fit muscle_fit.preload_m --fit body.com_forward_m:0.0005
 """
 from __future__ import annotations
@@ -37,8 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fit", dest="names", action="append", default=[], metavar="NAME[:STEP]",
                    help="a number of the parameter file to fit, SECTION.KEY, optionally with its "
                         "finite-difference step (default 3 %% of its value; body.com_forward_m "
-                        "0.5 mm); repeatable (default: the five [muscle_fit] figures and "
-                        "body.com_forward_m)")
+                        "0.5 mm); repeatable (default: of the five [muscle_fit] figures and "
+                        "body.com_forward_m, those the log's figures determine at the start)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="the model to start from, and the log's units (default sim/config/max.toml)")
     p.add_argument("--skip-steps", type=int, default=None, metavar="N",
@@ -67,9 +67,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
-    from maxloop.host.fit import DEFAULT_PARAMETERS, Fitter, check_unique, parse_parameter, read_log
+    from maxloop.host.fit import DEFAULT_CANDIDATES, Fitter, check_unique, parse_parameter, read_log
     from maxloop.host.fit_report import (fit_document, identifiability_lines, identifiability_table,
-                                         parameter_table, residual_table, summary_lines, write_fit)
+                                         parameter_table, residual_table, screening_document,
+                                         screening_table, summary_lines, write_fit)
+    from maxloop.host.fit_screen import screen
     from maxloop.host.fwrev import choose_firmware
     from maxloop.host.output import emit_json, print_fitted, result_console, status_console
     from maxloop.host.provenance import firmware_section, provenance
@@ -87,8 +89,9 @@ def run(args: argparse.Namespace) -> int:
     doc = read_toml(source)
     from maxloop.sim.studies.sweep import check_points
     check_points(doc, [{}], str(source))             # the start file loads, before anything else
-    parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_PARAMETERS)]
+    parameters = [parse_parameter(n, doc) for n in (args.names or DEFAULT_CANDIDATES)]
     check_unique(parameters)
+    screening_candidates = None if args.names else parameters    # the default set: screened
     from maxloop.host.gate import parse_requirements
     from maxloop.host.study_options import check_require_names, study_gate
     requirements = parse_requirements(args.require)
@@ -99,30 +102,46 @@ def run(args: argparse.Namespace) -> int:
     log = read_log(args.dir, doc, str(source), skip)
     console, status = result_console(args), status_console(args=args)
     choice = choose_firmware(args, log=status.print)
-    fitter = Fitter(log, doc, str(source), parameters, seed=args.seed, launch=args.launch,
-                    firmware_lib=str(choice.library),
-                    average=args.average)
+
+    def fitter_of(params: list) -> Fitter:
+        return Fitter(log, doc, str(source), params, seed=args.seed, launch=args.launch,
+                      firmware_lib=str(choice.library), average=args.average)
+    fitter = fitter_of(parameters)
     if args.out is not None:
         make_out_dir(args.out)
     out_dir = args.out or new_run_dir(RUNS_DIR, "fit-")
     args.run_dir = out_dir           # what a machine failure keeps (host/cli.py)
-    status.print(f"fitting {len(parameters)} parameter(s) to {log.figures.steps} steps of "
-                 f"{args.dir} ({log.kind}): {len(fitter.comparison.mean)} figures")
+    status.print(f"fitting {len(parameters)} parameter(s){' (those of them the figures determine)' if screening_candidates else ''} "
+                 f"to {log.figures.steps} steps of {args.dir} ({log.kind}): "
+                 f"{len(fitter.comparison.mean)} figures")
     identity = Identity.of(source, library=choice.library)
     with Executor(args.jobs, args.scheduler, identity) as ex, \
             Progress(TextColumn("[bold]fitting[/bold] {task.fields[what]:>8}"), BarColumn(),
                      MofNCompleteColumn(), TextColumn("walks, cost {task.fields[cost]}"),
                      TimeElapsedColumn(), console=status) as bar:
         task = bar.add_task("fit", total=None, what="start", cost="-")
+        walked_before = [0]          # the screening's walks, once its fitter is replaced
 
         def progress(what: str, done: int, total: int) -> None:
             # fitter.walks counts the batches done; the bar's total grows batch by batch
-            bar.update(task, completed=fitter.walks + done, total=fitter.walks + total, what=what)
+            walked = fitter.walks + walked_before[0]
+            bar.update(task, completed=walked + done, total=walked + total, what=what)
 
         def on_iteration(it) -> None:
             bar.update(task, cost=f"{it.cost:.1f} (iteration {it.iteration})")
 
+        screening = None
+        if screening_candidates:
+            screening = screen(fitter, ex, progress)
+            parameters = [screening_candidates[i] for i in screening.kept]
+            check_require_names(requirements, ["cost", "misfit", "converged"]
+                                + [f"{k}.{q.name}" for k in ("fitted", "sd") for q in parameters],
+                                "the fit (its default set, as screened: name a parameter "
+                                "with --fit to fit it)")
+            fitter, walked_before[0] = fitter_of(parameters), screening.walks
         result = fitter.run(ex, progress, max_iterations=args.max_iterations, log=on_iteration)
+    if screening is not None:
+        print_fitted(console, args, *screening_table(screening), key_width=24)
     print_fitted(console, args, *parameter_table(result), key_width=24)
     print_fitted(console, args, *residual_table(result), key_width=24)
     print_fitted(console, args, *identifiability_table(result), key_width=24)
@@ -133,10 +152,12 @@ def run(args: argparse.Namespace) -> int:
     written = write_fit(out_dir, result, Path(source))
     prov = provenance(getattr(args, "argv", None), firmware=firmware_section(choice.library, choice.origin),
                       params_path=Path(source), params_copy=None)
-    add_to_json(out_dir / "fit.json", {"provenance": prov})
+    add_to_json(out_dir / "fit.json", {"provenance": prov,
+                                       "screening": screening_document(screening)})
     status.print(f"wrote {out_dir}/: " + ", ".join(p.name for p in written))
     doc_out = fit_document(result)
     doc_out["provenance"] = prov
+    doc_out["screening"] = screening_document(screening)
     figures: dict = {"cost": result.lsq.cost, "misfit": result.lsq.misfit,
                      "converged": bool(result.lsq.converged), "fitted": {}, "sd": {}}
     for i, q in enumerate(result.parameters):      # dotted names: nested as the gate reads them
