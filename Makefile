@@ -109,8 +109,9 @@ $(PIL_LIB): host/pil/pil_shim.cc host/pil/pil_shim.h host/pil/build.sh tools/pic
 BLAS_KERNELS := Haswell SkylakeX Zen
 BLAS_STAND_IN := Sandybridge
 BLAS_TESTS   := tests/test_fit.py
-# its tests that go through BLAS: the least-squares units, the identifiability, the recovery
-BLAS_SELECT  := levenberg or not_determined or identifiability or simulated_log_was_made
+# its tests that go through BLAS: the least-squares units, the identifiability, the default
+# set's screening, the recovery
+BLAS_SELECT  := levenberg or not_determined or identifiability or leaves_out or simulated_log_was_made
 
 test: venv lib firmware pil browser
 	$(VPY) -m pytest -n 2 -q

@@ -225,6 +225,35 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
     assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
+def test_the_default_set_is_what_the_figures_determine(perturbed_log, tmp_path, capsys):
+    """`maxloop fit LOG` without --fit fits, of the six candidates, those the screening at the
+    start keeps (s.d. under a step, inflation at most 2 among the kept), says why each other
+    one was left out, and the fit then finds every kept one determined. Which are kept is the
+    log's to say (not written here: the model's physics may change); at least one is."""
+    from maxloop.host.fit import DEFAULT_CANDIDATES
+    from maxloop.host.fit_screen import MAX_INFLATION
+
+    log_dir, _ = perturbed_log
+    out = tmp_path / "fit"
+    assert main(["fit", str(log_dir), "--jobs", "2", "--skip-steps", str(SKIP_STEPS),
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "the default set" in text and "left out" in text
+    doc = json.loads((out / "fit.json").read_text())
+    scr = doc["screening"]
+    assert scr["candidates"] == list(DEFAULT_CANDIDATES)
+    assert [p["name"] for p in doc["parameters"]] == scr["fitted"] and scr["fitted"]
+    assert set(scr["left_out"]) == set(DEFAULT_CANDIDATES) - set(scr["fitted"])
+    last = scr["rounds"][-1]
+    assert last["left_out"] is None and last["names"] == scr["fitted"]
+    assert all(s < 1 and i <= MAX_INFLATION for s, i in zip(last["sd_steps"], last["inflation"]))
+    for rnd in scr["rounds"][:-1]:           # each left out candidate failed the rule when it was
+        k = rnd["names"].index(rnd["left_out"])
+        assert rnd["sd_steps"][k] >= 1 or rnd["inflation"][k] > MAX_INFLATION, rnd
+    assert all(p["verdict"] == "determined" for p in doc["identifiability"]["parameters"])
+
+
 # ---- error bars that hold -------------------------------------------------------------------
 # Short logs (12 s: about 13 steps, 4 launch steps left out, 4-5 fitted on each leg) keep 20
 # fits within a few minutes on 2 cores; the perturbations are about those of the recovery test.
