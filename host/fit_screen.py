@@ -64,8 +64,9 @@ def choose(jacobian: np.ndarray, probe_residuals: Sequence[np.ndarray],
     idx = list(range(jacobian.shape[1]))
     rounds = []
     while True:
+        # the noises alone: at the start the probes' cost is the distance to the fit's minimum
         cov, _, _ = noise_covariance(jacobian[:, idx], probe_residuals, data_covariance,
-                                     single_residuals)
+                                     single_residuals, misfit=False)
         sd = np.sqrt(np.abs(np.diag(cov)))
         infl = sd / conditional_sd(cov, sd)
         bad = [k for k in range(len(idx)) if fails(float(sd[k]), float(infl[k]))]

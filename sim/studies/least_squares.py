@@ -210,16 +210,19 @@ def _inverse(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def noise_covariance(J: np.ndarray, probe_residuals: Sequence[np.ndarray],
                      data_covariance: np.ndarray,
-                     single_residuals: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+                     single_residuals: Sequence[np.ndarray] | None = None,
+                     misfit: bool = True) -> tuple[np.ndarray, float, np.ndarray]:
     """(cov(z), c, determined) of the module text from the probes' residual vectors and those of
-    the single walks they averaged (None: each probe is one walk)."""
+    the single walks they averaged (None: each probe is one walk). `misfit` False: c = 1, the
+    noises alone (away from the minimum, as at a fit's start, the probes' cost is the distance
+    to it, not noise)."""
     inv, determined = _inverse(J)
     R = np.array(probe_residuals)
     s_model = np.cov(R, rowvar=False) if len(R) > 1 else np.zeros_like(data_covariance)
     one = np.array(single_residuals) if single_residuals is not None else R
     s_one = np.cov(one, rowvar=False) if len(one) > 1 else np.zeros_like(data_covariance)
     total = data_covariance + positive_part(s_one - data_covariance) + s_model
-    c = max(1.0, float(np.mean(np.sum(R * R, axis=1))) / float(np.trace(total)))
+    c = max(1.0, float(np.mean(np.sum(R * R, axis=1))) / float(np.trace(total))) if misfit else 1.0
     B = np.nan_to_num(inv) @ J.T
     cov = c * (B @ total @ B.T)
     for i in np.flatnonzero(~determined):
