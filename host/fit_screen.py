@@ -12,6 +12,7 @@ Six candidates cost 4 K (1 + 2 * 6 + 12) walks at --average K: 100 at the defaul
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -46,6 +47,8 @@ class Screening:
         for rnd in self.rounds:
             if rnd.left_out == i:
                 at = rnd.indices.index(i)
+                if not math.isfinite(rnd.sd_steps[at]):
+                    return "the figures do not see it (no change, or one in proportion to another's)"
                 return (f"s.d. {rnd.sd_steps[at]:.3g} steps, inflation {rnd.inflation[at]:.2f} "
                         f"beside {len(rnd.indices) - 1} other(s)")
         return ""

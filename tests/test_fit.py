@@ -250,7 +250,8 @@ def test_the_default_set_is_what_the_figures_determine(perturbed_log, tmp_path, 
     assert all(s < 1 and i <= MAX_INFLATION for s, i in zip(last["sd_steps"], last["inflation"]))
     for rnd in scr["rounds"][:-1]:           # each left out candidate failed the rule when it was
         k = rnd["names"].index(rnd["left_out"])
-        assert rnd["sd_steps"][k] >= 1 or rnd["inflation"][k] > MAX_INFLATION, rnd
+        sd, inflation = rnd["sd_steps"][k], rnd["inflation"][k]      # None: not seen at all
+        assert sd is None or sd >= 1 or inflation > MAX_INFLATION, rnd
     assert all(p["verdict"] == "determined" for p in doc["identifiability"]["parameters"])
 
 
