@@ -8,7 +8,7 @@ is kept when its s.d. is under one finite-difference step (the verdict `determin
 inflation at most MAX_INFLATION (its correlation with the others costs at most that factor:
 a pair correlated up to 0.87). While one fails, the failing candidate with the largest s.d.
 is left out and the rest are judged again, from the same walks (the Jacobian's other columns).
-Six candidates cost 4 K (1 + 2 * 6 + 12) walks at --average K: 100 at the default 4.
+Six candidates cost K (1 + 2 * 6 + 12) walks at --average K: 100 at the default 4.
 """
 from __future__ import annotations
 
@@ -93,8 +93,8 @@ def screen(fitter: Any, executor: Any,
     p = len(fitter.parameters)
     z0 = np.zeros(p)
 
-    def evaluate(points: Sequence[np.ndarray], what: str = "screen") -> list:
-        return fitter.evaluate(executor, points, "screen", progress)
+    def evaluate(points: Sequence[np.ndarray], _what: str = "") -> list:
+        return fitter.evaluate(executor, points, "screen", progress)      # one name for them all
 
     (r0,) = evaluate([z0])
     if r0 is None:
