@@ -37,8 +37,8 @@ These are not: the points of a trace move together, and so do a step's figures. 
   means carry one walk's jitter. S_data sees only the part that varies from step to step; a
   heel strike a millisecond off moves the steps after it together. The caller's
   `realisations(probes)` gives the residuals of the single walks the probes averaged (the
-  model's one-walk scatter, S_one; without it each probe is one walk), and S_real =
-  psd(S_one - S_data), the part of S_one that S_data does not already hold (eigenvalues
+  model's one-walk scatter, S_one; without it the data is not a walk of the model, e.g. a
+  study's published figures, and S_real = 0), and S_real = psd(S_one - S_data), the part of S_one that S_data does not already hold (eigenvalues
   clipped at 0): the data's variance is taken as the larger of its step scatter and a single
   walk's scatter, direction by direction. Left out, the 2-s.d. intervals of the coverage
   test held 33 of 40 times, the CoM's errors up to 3.7 s.d.; with it, 39 of 40 (docs/fit.md,
@@ -213,15 +213,17 @@ def noise_covariance(J: np.ndarray, probe_residuals: Sequence[np.ndarray],
                      single_residuals: Sequence[np.ndarray] | None = None,
                      misfit: bool = True) -> tuple[np.ndarray, float, np.ndarray]:
     """(cov(z), c, determined) of the module text from the probes' residual vectors and those of
-    the single walks they averaged (None: each probe is one walk). `misfit` False: c = 1, the
+    the single walks they averaged (None: the data is no walk of the model, S_real = 0).
+    `misfit` False: c = 1, the
     noises alone (away from the minimum, as at a fit's start, the probes' cost is the distance
     to it, not noise)."""
     inv, determined = _inverse(J)
     R = np.array(probe_residuals)
     s_model = np.cov(R, rowvar=False) if len(R) > 1 else np.zeros_like(data_covariance)
-    one = np.array(single_residuals) if single_residuals is not None else R
-    s_one = np.cov(one, rowvar=False) if len(one) > 1 else np.zeros_like(data_covariance)
-    total = data_covariance + positive_part(s_one - data_covariance) + s_model
+    s_real = np.zeros_like(data_covariance)
+    if single_residuals is not None and len(single_residuals) > 1:
+        s_real = positive_part(np.cov(np.array(single_residuals), rowvar=False) - data_covariance)
+    total = data_covariance + s_real + s_model
     c = max(1.0, float(np.mean(np.sum(R * R, axis=1))) / float(np.trace(total))) if misfit else 1.0
     B = np.nan_to_num(inv) @ J.T
     cov = c * (B @ total @ B.T)
@@ -244,7 +246,7 @@ def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarr
     ("start", "Jacobian", "step", "noise") for a progress display. `data_covariance`: S_data
     in residual units (default: the identity, independent residuals). `realisations(probes)`:
     the residual vectors of the single walks behind the probes' (already evaluated) residuals,
-    for S_real (default: each probe is one walk)."""
+    for S_real (default: none, the data is no walk of the model)."""
     z = np.zeros(p)
     (r,) = evaluate([z], "start")
     walks = 1
