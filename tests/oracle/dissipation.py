@@ -1,0 +1,78 @@
+"""The oracle of the engine's dissipation account (sim/native/dissipation.c), as the Python loop
+booked it every step (the account: sim/plant/dissipation.py's module text)."""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+from maxloop.sim.plant.dissipation import HEEL_STRIKE_WINDOW_STEPS, KEYS, KNEE_WINDOW_STEPS
+from maxloop.sim.plant.dissipation import DissipationObserver as _Account
+
+
+class AccountState(NamedTuple):
+    """What the account differences from one physics step to the next (pymunk angles)."""
+
+    body_rad: float
+    outer_rad: float
+    inner_rad: float
+    energy_j: float               # kinetic + gravitational + chain elastic (Robot.energy_j)
+    chain_energy_j: float
+    foot_forces_n: tuple[float, float]
+    latched: tuple[bool, bool]    # (outer, inner) knee latches
+
+
+class DissipationObserver(_Account):
+    """The product's account (its marks and summary) with its per-step booking in Python. After
+    each step, `last_events` says which foot struck and which knee latch caught in it,
+    (outer, inner)."""
+
+    totals = last_events = None     # plain attributes here, not the product's views of the engine
+
+    def __init__(self) -> None:
+        self.totals = dict.fromkeys(KEYS, 0.0)
+        self._marks: dict[float, dict[str, float]] = {}
+        self.last_events: tuple[tuple[bool, bool], tuple[bool, bool]] = ((False, False), (False, False))
+
+    # ---- Observer hooks (sim/loop/cosim.py) ------------------------------------------------------
+    def on_start(self, cosim: Any) -> None:
+        self.robot = cosim.robot
+        self._contact_n = cosim.loop.gait.contact_force_n
+        self._prev = self._state()
+        self._strike_left = self._knee_left = 0
+
+    def on_step(self, cosim: Any) -> None:
+        r, prev = self.robot, self._prev
+        now = self._state()
+        # the torques Robot.step held over this step, times the angles they turned through
+        d_p, d_o, d_i = now.body_rad - prev.body_rad, now.outer_rad - prev.outer_rad, now.inner_rad - prev.inner_rad
+        w_muscle = r.muscle_torque_nm * (d_o - d_p)
+        w_chain = -r.chain_torque_nm * (d_o + d_i - 2.0 * d_p)
+        # the chains' work on the bodies is minus their elastic gain minus their damping loss
+        chain_loss = -(w_chain + (now.chain_energy_j - prev.chain_energy_j))
+        # dE = W_muscles - D_chain - L, with E including the chains' elastic energy
+        loss = w_muscle - chain_loss - (now.energy_j - prev.energy_j)
+        struck = tuple(f0 < self._contact_n <= f1 for f0, f1 in zip(prev.foot_forces_n, now.foot_forces_n))
+        caught = tuple(not was and is_ for was, is_ in zip(prev.latched, now.latched))
+        self.last_events = (struck, caught)
+        if any(struck):
+            self._strike_left = HEEL_STRIKE_WINDOW_STEPS
+        if any(caught):
+            self._knee_left = KNEE_WINDOW_STEPS
+        t = self.totals
+        if self._strike_left > 0:
+            self._strike_left -= 1
+            t["heel_strike_loss_j"] += loss
+        elif self._knee_left > 0:
+            self._knee_left -= 1
+            t["knee_stop_loss_j"] += loss
+        else:
+            t["rolling_loss_j"] += loss
+        t["muscle_work_j"] += w_muscle
+        t["chain_damping_loss_j"] += chain_loss
+        self._prev = now
+
+    def _state(self) -> AccountState:
+        r = self.robot
+        pa, oa, ia = r.body.angle, r.outer_thigh.angle, r.inner_thigh.angle
+        chain_energy = r.chain.energy_j(oa + ia - 2.0 * pa) if r.chain_on else 0.0
+        return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(),
+                            (r.outer_latched, r.inner_latched))
