@@ -70,26 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _sizes(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
-    from maxloop.sim.studies.sensitivity import DEFAULT_SIZES
-    from maxloop.sim.studies.survival import DISTURBANCES, parse_sizes
-
-    kinds = [k.strip() for k in args.disturbance.split(",") if k.strip()]
-    unknown = [k for k in kinds if k not in DISTURBANCES]
-    if unknown or not kinds:
-        raise UserError(f"--disturbance {args.disturbance!r}: no such disturbance {unknown[0] if unknown else ''!r}",
-                        f"choose from {', '.join(DISTURBANCES)}")
-    sizes = {k: DEFAULT_SIZES.get(k, (0.5,)) for k in kinds}
-    for setting in args.sizes:
-        kind, values = parse_sizes(setting)
-        if kind not in sizes:
-            raise UserError(f"--sizes {setting!r}: {kind} is not among --disturbance {args.disturbance}",
-                            f"add {kind} to --disturbance")
-        sizes[kind] = values
-    return sizes
-
-
 def run(args: argparse.Namespace) -> int:
+    from maxloop.sim.studies.sensitivity import SIZES_OF
+    from maxloop.sim.studies.survival import disturbance_sizes
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.sim.loop.spread import doc_without
     from maxloop.sim.studies.executor import Executor, Identity, ResultStore
@@ -101,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.settings:
         raise UserError("sensitivity needs a parameter to vary", "give --set NAME=VALUES, e.g. "
                         "--set foot.radius_m=0.2,0.25,0.3")
-    sizes = _sizes(args)
+    sizes = disturbance_sizes(args.disturbance, args.sizes, SIZES_OF)
     walk_options(args)
     from maxloop.host.gate import parse_requirements
     requirements = parse_requirements(args.require)

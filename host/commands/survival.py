@@ -69,25 +69,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _sizes(args: argparse.Namespace) -> dict[str, tuple[float, ...]]:
-    from maxloop.sim.studies.survival import DISTURBANCES, parse_sizes
-
-    kinds = [k.strip() for k in args.disturbance.split(",") if k.strip()]
-    unknown = [k for k in kinds if k not in DISTURBANCES]
-    if unknown or not kinds:
-        raise UserError(f"--disturbance {args.disturbance!r}: no such disturbance {unknown[0] if unknown else ''!r}",
-                        f"choose from {', '.join(DISTURBANCES)}")
-    sizes = {k: tuple(DISTURBANCES[k]["sizes"]) for k in kinds}
-    for setting in args.sizes:
-        kind, values = parse_sizes(setting)
-        if kind not in sizes:
-            raise UserError(f"--sizes {setting!r}: {kind} is not among --disturbance {args.disturbance}",
-                            f"add {kind} to --disturbance")
-        sizes[kind] = values
-    return sizes
-
-
 def run(args: argparse.Namespace) -> int:
+    from maxloop.sim.studies.survival import disturbance_sizes
     from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
     from maxloop.sim.plant.params import params_from_mapping
     from maxloop.sim.loop.spread import doc_without
@@ -95,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from maxloop.sim.studies.executor import Executor, Identity, ResultStore
     from maxloop.sim.studies.survival import curves, cycle_of, survival_specs, walk_disturbed
 
-    sizes = _sizes(args)
+    sizes = disturbance_sizes(args.disturbance, args.sizes)
     faults = walk_options(args)
     from maxloop.host.gate import parse_requirements
     from maxloop.sim.studies.survival import DISTURBANCES

@@ -28,6 +28,8 @@ from maxloop.sim.studies.survival import DISTURBANCES, Cycle, SurvivalSpec, curv
 # walker survives at every phase and seed, so that a change's effect shows in both directions.
 DEFAULT_SIZES: dict[str, tuple[float, ...]] = {"step_down": (0.004,), "step_up": (0.002,),
                                                "random": (0.0015,)}
+# each disturbance's one size without --sizes: the default three's, and a push's when asked for
+SIZES_OF: dict[str, tuple[float, ...]] = {**DEFAULT_SIZES, "push": (0.5,)}
 LEVEL_FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "step_length_m", "step_frequency_hz",
                  "speed_m_s", "min_clearance_m", "body_pitch_max_rad", "interleg_at_heelstrike_rad",
                  "end_state.interleg_rate_rad_s", "end_state.body_rate_rad_s", "knee_extension_s",

@@ -198,6 +198,25 @@ def parse_sizes(setting: str) -> tuple[str, tuple[float, ...]]:
     return kind, values
 
 
+def disturbance_sizes(disturbance: str, settings: list[str],
+                      defaults: dict[str, tuple[float, ...]] | None = None) -> dict[str, tuple[float, ...]]:
+    """The sizes of each disturbance of `--disturbance K1,K2` (its default sizes, from
+    `defaults` or DISTURBANCES), each `--sizes KIND=V1,...` setting replacing its kind's."""
+    kinds = [k.strip() for k in disturbance.split(",") if k.strip()]
+    unknown = [k for k in kinds if k not in DISTURBANCES]
+    if unknown or not kinds:
+        raise UserError(f"--disturbance {disturbance!r}: no such disturbance {unknown[0] if unknown else ''!r}",
+                        f"choose from {', '.join(DISTURBANCES)}")
+    sizes = {k: tuple((defaults or {}).get(k, DISTURBANCES[k]["sizes"])) for k in kinds}
+    for setting in settings:
+        kind, values = parse_sizes(setting)
+        if kind not in sizes:
+            raise UserError(f"--sizes {setting!r}: {kind} is not among --disturbance {disturbance}",
+                            f"add {kind} to --disturbance")
+        sizes[kind] = values
+    return sizes
+
+
 def key_of(kind: str, size: float, phase_index: int, seed: int) -> str:
     return f"{kind}:{size:.9g}:{phase_index}:{seed}"
 
