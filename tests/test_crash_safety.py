@@ -17,8 +17,10 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 from maxloop.sim.loop.trace import DiskColumns, load_truth
+from maxloop.sim.plant.params import load_params
 
 CLI = [sys.executable, "-m", "maxloop.host.cli"]
+STEP_S = load_params().physics.step_s       # the default file's: a truth row a step
 
 
 def _replay(run_dir: Path, out: Path) -> subprocess.CompletedProcess:
@@ -33,32 +35,46 @@ def _streamed_rows(run_dir: Path) -> int:
         return 0
 
 
+def _kill_when(proc: subprocess.Popen, run_dir: Path, moment: tuple[str, float]) -> None:
+    """Wait for the moment, then SIGKILL: ("walked", S) once S s of the walk are streamed (a
+    kill while it walks, whatever the machine's speed), ("after run.json", S) S s of wall
+    time after run.json appears (walking, plotting or done), ("at once", 0) straight away."""
+    kind, value = moment
+    deadline = time.monotonic() + 120
+    if kind == "walked":
+        while (_streamed_rows(run_dir) * STEP_S < value and proc.poll() is None
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+    elif kind == "after run.json":
+        while not (run_dir / "run.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(value)
+    proc.send_signal(signal.SIGKILL)
+
+
 def test_a_walk_killed_at_random_moments_replays_up_to_where_it_stopped(tmp_path):
-    """Each walk is killed a random time after its run.json appears (the walk of 300 s takes
-    about 2 s here, its plots and animation some more), the first one before it can."""
+    """Walks of 300 s (a second or two here, its plots and animation some more) killed at
+    random moments: the first before it can stream anything, four while they walk (at a random
+    simulated time, so on any machine), two a random wall time after run.json appears."""
     rng = random.Random(24)
-    kills = [None] + sorted(rng.uniform(0.0, 4.0) for _ in range(6))
+    moments = ([("at once", 0.0)] + [("walked", rng.uniform(5.0, 200.0)) for _ in range(4)]
+               + [("after run.json", rng.uniform(0.0, 4.0)) for _ in range(2)])
     seen = {"partial": 0, "complete": 0, "nothing yet": 0}
-    for n, after_s in enumerate(kills):
+    for n, moment in enumerate(moments):
         run_dir = tmp_path / f"run{n}"
         proc = subprocess.Popen(CLI + ["sim", "--seconds", "300", "--out", str(run_dir)],
                                 cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        if after_s is not None:
-            deadline = time.monotonic() + 120
-            while not (run_dir / "run.json").exists() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            time.sleep(after_s)
-        proc.send_signal(signal.SIGKILL)
+        _kill_when(proc, run_dir, moment)
         proc.wait(timeout=30)
         rows = _streamed_rows(run_dir)
         replay = _replay(run_dir, tmp_path / f"replay{n}")
         assert "Traceback" not in replay.stderr, replay.stderr
         if rows == 0:
             # killed before the first chunk: nothing to replay is one clear message
-            assert replay.returncode == 2 and "fix:" in replay.stderr, (after_s, replay.stderr)
+            assert replay.returncode == 2 and "fix:" in replay.stderr, (moment, replay.stderr)
             seen["nothing yet"] += 1
             continue
-        assert replay.returncode == 0, (after_s, replay.stderr)
+        assert replay.returncode == 0, (moment, replay.stderr)
         summary = json.loads(replay.stdout)
         meta = json.loads((run_dir / "run.json").read_text())     # never half a file
         truth = load_truth(run_dir)
@@ -76,7 +92,7 @@ def test_a_walk_killed_at_random_moments_replays_up_to_where_it_stopped(tmp_path
             seen["complete"] += 1
         # no temporary file is ever left where a reader would take it for the real one
         assert not [p for p in run_dir.iterdir() if p.name.endswith(".tmp")]
-    assert seen["partial"] >= 3 and seen["nothing yet"] >= 1, seen
+    assert seen["partial"] >= 4 and seen["nothing yet"] >= 1, seen
 
 
 @pytest.fixture
