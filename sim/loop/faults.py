@@ -81,6 +81,18 @@ SPEC_FIX = ("write --inject KIND[:KEY=VALUE,...], e.g. switch-stuck-open:foot=ou
             "(kinds and keys: docs/faults.md)")
 
 
+def fault_streams(specs, seed: int, draws: type = Draws) -> tuple[Draws, Draws, np.random.Generator | None]:
+    """The walk's fault draws: switch bounce levels and encoder noise (blocks of `draws`, which
+    the engine reads) and the link corruption's generator (None without that kind). Each
+    drawing kind has a stream of its own when several are in the walk."""
+    kinds = [k for k in DRAWING_KINDS if any(s.kind == k for s in specs)]
+    rngs = {k: np.random.default_rng(np.random.SeedSequence(
+        [seed, FAULT_STREAM] + ([DRAWING_KINDS.index(k) + 1] if len(kinds) > 1 else []))) for k in kinds}
+    levels, noise = rngs.get("switch-bounce"), rngs.get("encoder-noise")
+    return (draws(lambda n: levels.integers(2, size=n).astype(np.float64), DRAW_BLOCK),
+            draws(lambda n: noise.random(n), DRAW_BLOCK), rngs.get("uart-corrupt"))
+
+
 @dataclass(frozen=True)
 class FaultSpec:
     """One fault: its kind, start time and arguments (numbers, or names of FOOT_BITS, ...)."""
@@ -226,13 +238,7 @@ class Faults:
         # Switch bounce and encoder noise take their draws from blocks, which the engine reads;
         # the link's corruption draws per read, here. Each kind has a stream of its own when
         # several are in the walk, so no kind's draws depend on when another's come.
-        kinds = [k for k in DRAWING_KINDS if any(s.kind == k for s in specs)]
-        rngs = {k: np.random.default_rng(np.random.SeedSequence(
-            [seed, FAULT_STREAM] + ([DRAWING_KINDS.index(k) + 1] if len(kinds) > 1 else []))) for k in kinds}
-        levels, noise = rngs.get("switch-bounce"), rngs.get("encoder-noise")
-        self._uart_rng = rngs.get("uart-corrupt")
-        self.bounce_levels = Draws(lambda n: levels.integers(2, size=n).astype(np.float64), DRAW_BLOCK)
-        self.noise = Draws(lambda n: noise.random(n), DRAW_BLOCK)
+        self.bounce_levels, self.noise, self._uart_rng = fault_streams(specs, seed)
         for c_side, draws, need in self.draws(cosim.ticks_per_step):
             point(c_side, draws, need)
 

@@ -8,11 +8,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-import numpy as np
-
 from maxloop.firmware.firmware import Fault, State
-from maxloop.sim.loop.faults import (DETECT_POLL_S, DRAW_BLOCK, DRAWING_KINDS, ENCODER_INDEX, FAULT_STREAM,
-                                     FOOT_BITS, VALVE_BITS, FaultSpec, link)
+from maxloop.sim.loop.faults import (DETECT_POLL_S, ENCODER_INDEX, FOOT_BITS, VALVE_BITS, FaultSpec,
+                                     fault_streams, link)
 from maxloop.sim.loop.faults import Faults as _ProductFaults
 from oracle.blocks import Draws
 
@@ -45,17 +43,7 @@ class Faults:
         self._strikes = 0
         p = cosim.params.pneumatics
         self._supply_mpa = p.stage2_mpa
-        # Switch bounce and encoder noise take their draws from blocks, which the engine reads
-        # (sim/native/faults.c); the link's corruption draws per read, in Python. Each kind
-        # has a stream of its own when several are in the walk, so no kind's draws depend on
-        # when another's come.
-        kinds = [k for k in DRAWING_KINDS if any(s.kind == k for s in specs)]
-        rngs = {k: np.random.default_rng(np.random.SeedSequence(
-            [seed, FAULT_STREAM] + ([DRAWING_KINDS.index(k) + 1] if len(kinds) > 1 else []))) for k in kinds}
-        levels, noise = rngs.get("switch-bounce"), rngs.get("encoder-noise")
-        self._uart_rng = rngs.get("uart-corrupt")
-        self.bounce_levels = Draws(lambda n: levels.integers(2, size=n).astype(np.float64), DRAW_BLOCK)
-        self.noise = Draws(lambda n: noise.random(n), DRAW_BLOCK)
+        self.bounce_levels, self.noise, self._uart_rng = fault_streams(specs, seed, Draws)
 
     # ---- the loop's calls -----------------------------------------------------------------
     def tick(self, k: int, t: float) -> None:
