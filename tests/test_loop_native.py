@@ -165,17 +165,21 @@ def test_a_faulty_walk_walks_in_the_engine_to_the_bit(specs):
     assert [f.on for f in mine] == [True] * len(faults)
 
 
-def test_the_dissipation_account_walks_in_the_engine_to_the_bit():
+@pytest.mark.parametrize("knee", ["ideal", "as_built"])
+def test_the_dissipation_account_walks_in_the_engine_to_the_bit(knee):
     """sim/native/dissipation.c against its oracle: the totals, the last step's events and the
     per-step figures of the summary (booked at the heel strikes), with the gas account beside
-    it, as `maxloop sim --dissipation` walks."""
-    engine, oracle = _both(seed=15, max_time_s=8.0,
+    it, as `maxloop sim --dissipation` walks; with the default's ideal knee and the knee as
+    built (its friction and damping booked from their constraints' impulses)."""
+    params = {"ideal": PARAMS, "as_built": KNEE_AS_BUILT}[knee]
+    engine, oracle = _both(seed=15, max_time_s=8.0, params=params,
                            observers=[(DissipationObserver, oracle_dissipation.DissipationObserver), _GAS])
     _same(engine, oracle)
     mine, theirs = engine[0].observers[0], oracle[0].observers[0]
     assert mine.totals == theirs.totals and mine.last_events == theirs.last_events
     assert mine.summary(engine[1]) == theirs.summary(engine[1])
     assert mine.summary(engine[1])["dissipation"]["steps"] > 3
+    assert (mine.totals["knee_friction_loss_j"] > 0.0) == (knee == "as_built")
 
 
 def test_an_observer_of_every_step_is_called_back_with_the_state_of_the_step():

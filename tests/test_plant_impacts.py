@@ -48,7 +48,8 @@ class ImpactWatch(DissipationObserver):
 
     def _lost(self) -> float:
         t = self.totals
-        return t["heel_strike_loss_j"] + t["knee_stop_loss_j"] + t["chain_damping_loss_j"] + t["rolling_loss_j"]
+        return (t["heel_strike_loss_j"] + t["knee_stop_loss_j"] + t["knee_friction_loss_j"]
+                + t["chain_damping_loss_j"] + t["rolling_loss_j"])
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,12 @@
 
 #include "native.h"
 
-enum { MUSCLE_WORK, HEEL_STRIKE_LOSS, KNEE_STOP_LOSS, CHAIN_DAMPING_LOSS, ROLLING_LOSS };
-enum { BODY_A = 0, OUTER_THIGH_A = 4, INNER_THIGH_A = 6 };   /* sim/plant/robot.py STATE_FIELDS */
+enum { MUSCLE_WORK, HEEL_STRIKE_LOSS, KNEE_STOP_LOSS, KNEE_FRICTION_LOSS, CHAIN_DAMPING_LOSS,
+       ROLLING_LOSS };
+enum {                            /* sim/plant/robot.py STATE_FIELDS */
+    BODY_A = 0, OUTER_THIGH_A = 4, INNER_THIGH_A = 6, OUTER_SHANK_A = 8, INNER_SHANK_A = 12
+};
+static const int THIGH_A[2] = {OUTER_THIGH_A, INNER_THIGH_A}, SHANK_A[2] = {OUTER_SHANK_A, INNER_SHANK_A};
 
 /* Robot.energy_j: kinetic + gravitational energy of the five bodies + the chains' elastic */
 static double energy_j(const ml_loop *m, double chain_energy_j)
@@ -48,6 +52,9 @@ static ml_account_state account_state(const ml_loop *m)
     s.energy_j = energy_j(m, s.chain_energy_j);
     s.foot_forces_n[0] = m->forces_n[0];
     s.foot_forces_n[1] = m->forces_n[1];
+    for (int j = 0; j < 2; j++) {
+        s.knee_rad[j] = m->state[SHANK_A[j]] - m->state[THIGH_A[j]];
+    }
     s.latched[0] = m->outer_latched;
     s.latched[1] = m->inner_latched;
     return s;
@@ -58,6 +65,28 @@ void ml_dissipation_start(ml_loop *m)
 {
     m->dissipation.prev = account_state(m);
     m->dissipation.strike_left = m->dissipation.knee_left = 0;
+}
+
+/* What knee j's friction and damping took in the step: each constraint's impulse of the step
+ * (on the shank, minus it on the thigh) times the relative rate the positions moved with in
+ * it, d_knee_rad / dt. Chipmunk integrates the positions first, with the rates of the last
+ * solve, then solves this step's impulses; that pairing is the one the muscle's work has
+ * (torque times the angle of the step), and the one that closes the account (measured,
+ * tests/test_plant_dissipation.py: the rate after the solve books 0.6 % too much). */
+static double knee_friction_loss_j(const ml_loop *m, int j, double d_knee_rad)
+{
+    double loss = 0.0;
+    if (m->knee_friction[j]) {
+        /* Chipmunk gives a motor's impulse without its sign. The brake's opposes the motion of
+         * the step: the rate the solve leaves is no guide when the knee hits its stop in the
+         * step (the stop's joint, solved first, leaves it ~0 of either sign); the motion is
+         * wrong only where the knee turns back in the step, when it moves ~0 (so does a held knee) */
+        loss += m->cp.constraint_impulse(m->knee_friction[j]) * fabs(d_knee_rad) / m->dt_s;
+    }
+    if (m->knee_damping[j]) {
+        loss -= m->cp.constraint_impulse(m->knee_damping[j]) * d_knee_rad / m->dt_s;
+    }
+    return loss;
 }
 
 void ml_dissipation_after_step(ml_loop *m)
@@ -71,7 +100,9 @@ void ml_dissipation_after_step(ml_loop *m)
     double w_muscle = m->muscle_torque_nm * (d_o - d_p);
     double w_chain = -m->chain_torque_nm * (d_o + d_i - 2.0 * d_p);
     double chain_loss = -(w_chain + (now.chain_energy_j - prev->chain_energy_j));
-    double loss = w_muscle - chain_loss - (now.energy_j - prev->energy_j);
+    double knee_loss = knee_friction_loss_j(m, 0, now.knee_rad[0] - prev->knee_rad[0])
+                     + knee_friction_loss_j(m, 1, now.knee_rad[1] - prev->knee_rad[1]);
+    double loss = w_muscle - chain_loss - knee_loss - (now.energy_j - prev->energy_j);
     int struck = 0, caught = 0;
     for (int f = 0; f < 2; f++) {
         d->struck[f] = prev->foot_forces_n[f] < d->contact_force_n
@@ -97,5 +128,6 @@ void ml_dissipation_after_step(ml_loop *m)
     }
     d->totals_j[MUSCLE_WORK] += w_muscle;
     d->totals_j[CHAIN_DAMPING_LOSS] += chain_loss;
+    d->totals_j[KNEE_FRICTION_LOSS] += knee_loss;
     d->prev = now;
 }

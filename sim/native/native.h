@@ -56,6 +56,7 @@ typedef struct {
     ml_vect (*body_local_to_world)(const void *body, ml_vect v);
     ml_vect (*body_center_of_gravity)(const void *body);
     ml_vect (*body_velocity)(const void *body);
+    double (*constraint_impulse)(const void *constraint);   /* a SimpleMotor's is |impulse| */
 } ml_chipmunk;
 
 /* A block of random numbers drawn in Python from the stream that owns them (sim/plant/blocks.py
@@ -166,14 +167,16 @@ typedef struct {                  /* sim/loop/faults.py Faults: a filter between
 
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver's state */
     double body_rad, outer_rad, inner_rad, energy_j, chain_energy_j, foot_forces_n[2];
+    double knee_rad[2];           /* (outer, inner) shank angle minus thigh angle */
     int64_t latched[2];
 } ml_account_state;
 
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver */
     double mass_kg[5], moment_kg_m2[5], gravity_m_s2, contact_force_n;
     int64_t strike_window_steps, knee_window_steps, on;
-    /* totals in the order of its KEYS: muscle work, heel strike, knee stop, chain damping, rolling */
-    double totals_j[5];
+    /* totals in the order of its KEYS: muscle work, heel strike, knee stop, knee friction,
+     * chain damping, rolling */
+    double totals_j[6];
     ml_account_state prev;
     int64_t strike_left, knee_left, struck[2], caught[2];
 } ml_dissipation;
@@ -187,6 +190,8 @@ typedef struct {                  /* a foot's post-solve callback's user data */
 typedef struct ml_loop {
     ml_chipmunk cp;
     void *space, *bodies[5], *knees[2];     /* body, outer/inner thigh, outer/inner shank */
+    /* (outer, inner) knee's friction motor and damper (sim/plant/knee.py); NULL: its figure is 0 */
+    void *knee_friction[2], *knee_damping[2];
     /* the robot (sim/plant/robot.py Robot) */
     double t_s, dt_s, state[ML_STATE_FIELDS], forces_n[2], impulse[2];
     double max_flexion_rad, latch_catch_rad, latch_play_rad, muscle_torque_nm, chain_torque_nm;

@@ -30,8 +30,8 @@ from maxloop.core.errors import UserError
 
 HEEL_STRIKE_WINDOW_STEPS = 6     # an impact's contact settles within a few 1 ms steps
 KNEE_WINDOW_STEPS = 3
-KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "chain_damping_loss_j",
-        "rolling_loss_j")
+KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "knee_friction_loss_j",
+        "chain_damping_loss_j", "rolling_loss_j")
 
 
 class DissipationObserver:

@@ -44,3 +44,13 @@ def add_knee_dissipation(space: pymunk.Space, knee: KneeParams,
             added.append(pymunk.DampedRotarySpring(thigh, shank, 0.0, 0.0, knee.viscous_damping_nms_rad))
     space.add(*added)
     return added
+
+
+def knee_dissipators(added: list[pymunk.Constraint], thigh: pymunk.Body
+                     ) -> tuple[pymunk.SimpleMotor | None, pymunk.DampedRotarySpring | None]:
+    """The (friction, damping) constraints of the knee below `thigh` out of
+    add_knee_dissipation's, None where its figure is 0 (the dissipation account reads their
+    impulses: sim/plant/dissipation.py)."""
+    def of(kind: type) -> pymunk.Constraint | None:
+        return next((c for c in added if c.a is thigh and isinstance(c, kind)), None)
+    return of(pymunk.SimpleMotor), of(pymunk.DampedRotarySpring)

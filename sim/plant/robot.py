@@ -33,7 +33,7 @@ from maxloop.sim.plant.chain import ChainLinkage
 from maxloop.sim.plant.engine import address, ffi, library, new_loop, ref, set_function
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
 from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
-from maxloop.sim.plant.knee import add_knee_dissipation, latched_min_rad
+from maxloop.sim.plant.knee import add_knee_dissipation, knee_dissipators, latched_min_rad
 from maxloop.sim.plant.state import BodyState, InitialState
 from maxloop.sim.plant.muscle import MuscleModel
 from maxloop.sim.plant.params import MaxParams
@@ -69,7 +69,7 @@ CHIPMUNK_FUNCTIONS = {
     "rotary_limit_set_min": "cpRotaryLimitJointSetMin", "arbiter_total_impulse": "cpArbiterTotalImpulse",
     "arbiter_normal": "cpArbiterGetNormal", "body_apply_impulse_at_world_point": "cpBodyApplyImpulseAtWorldPoint",
     "body_local_to_world": "cpBodyLocalToWorld", "body_center_of_gravity": "cpBodyGetCenterOfGravity",
-    "body_velocity": "cpBodyGetVelocity"}
+    "body_velocity": "cpBodyGetVelocity", "constraint_impulse": "cpConstraintGetImpulse"}
 
 
 def _cp_address(cdata) -> int:
@@ -182,6 +182,9 @@ class Robot:
         m.max_flexion_rad, m.latch_catch_rad, m.latch_play_rad = self._max_flex, self._catch, p.knee.latch_play_rad
         self.knee_dissipation = add_knee_dissipation(
             space, p.knee, ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)))
+        # (outer, inner) knee's (friction, damping) constraint or None
+        self.knee_dissipators = tuple(knee_dissipators(self.knee_dissipation, thigh)
+                                      for thigh in (self.outer_thigh, self.inner_thigh))
         if state.outer_knee_latched:
             self._latch(self.outer_knee, True)
             m.outer_latched = 1
@@ -210,6 +213,11 @@ class Robot:
             m.bodies[j] = _void(_cp_address(body))
         for j, knee in enumerate((self.outer_knee, self.inner_knee)):
             m.knees[j] = _void(_cp_address(knee._constraint))
+        for j, (friction, damping) in enumerate(self.knee_dissipators):
+            if friction is not None:
+                m.knee_friction[j] = _void(_cp_address(friction._constraint))
+            if damping is not None:
+                m.knee_damping[j] = _void(_cp_address(damping._constraint))
         # the bodies' masses and moments for the plant's energy (sim/native/dissipation.c)
         d = m.dissipation
         for j, body in enumerate((self.body, self.outer_thigh, self.inner_thigh, self.outer_shank, self.inner_shank)):

@@ -11,6 +11,7 @@ TABLE_ROWS = (("energy in: muscle work per step", "muscle_work_per_step_j", 3),
               ("  lost at heel strikes", "heel_strike_loss_per_step_j", 3),
               ("  lost in the chains' damping", "chain_damping_loss_per_step_j", 3),
               ("  lost at the knee stops", "knee_stop_loss_per_step_j", 3),
+              ("  lost in the knees' friction", "knee_friction_loss_per_step_j", 3),
               ("  lost rolling (contacts, integrator)", "rolling_loss_per_step_j", 3))
 
 

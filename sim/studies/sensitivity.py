@@ -35,7 +35,7 @@ LEVEL_FIGURES = ("steps", "fell", "fall_kind", "fall_time_s", "step_length_m", "
                  "end_state.interleg_rate_rad_s", "end_state.body_rate_rad_s", "knee_extension_s",
                  "specific_resistance")
 LOSSES = ("muscle_work_per_step_j", "heel_strike_loss_per_step_j", "knee_stop_loss_per_step_j",
-          "chain_damping_loss_per_step_j")
+          "knee_friction_loss_per_step_j", "chain_damping_loss_per_step_j")
 MAX_POINTS = 50
 
 

@@ -17,6 +17,7 @@ class AccountState(NamedTuple):
     energy_j: float               # kinetic + gravitational + chain elastic (Robot.energy_j)
     chain_energy_j: float
     foot_forces_n: tuple[float, float]
+    knee_rad: tuple[float, float]  # (outer, inner) shank angle minus thigh angle
     latched: tuple[bool, bool]    # (outer, inner) knee latches
 
 
@@ -36,6 +37,7 @@ class DissipationObserver(_Account):
     def on_start(self, cosim: Any) -> None:
         self.robot = cosim.robot
         self._contact_n = cosim.loop.gait.contact_force_n
+        self._dt_s = self.robot.params.physics.step_s
         self._prev = self._state()
         self._strike_left = self._knee_left = 0
 
@@ -48,8 +50,10 @@ class DissipationObserver(_Account):
         w_chain = -r.chain_torque_nm * (d_o + d_i - 2.0 * d_p)
         # the chains' work on the bodies is minus their elastic gain minus their damping loss
         chain_loss = -(w_chain + (now.chain_energy_j - prev.chain_energy_j))
-        # dE = W_muscles - D_chain - L, with E including the chains' elastic energy
-        loss = w_muscle - chain_loss - (now.energy_j - prev.energy_j)
+        knee_loss = (self._knee_loss(0, now.knee_rad[0] - prev.knee_rad[0])
+                     + self._knee_loss(1, now.knee_rad[1] - prev.knee_rad[1]))
+        # dE = W_muscles - D_chain - D_knee - L, with E including the chains' elastic energy
+        loss = w_muscle - chain_loss - knee_loss - (now.energy_j - prev.energy_j)
         struck = tuple(f0 < self._contact_n <= f1 for f0, f1 in zip(prev.foot_forces_n, now.foot_forces_n))
         caught = tuple(not was and is_ for was, is_ in zip(prev.latched, now.latched))
         self.last_events = (struck, caught)
@@ -68,11 +72,25 @@ class DissipationObserver(_Account):
             t["rolling_loss_j"] += loss
         t["muscle_work_j"] += w_muscle
         t["chain_damping_loss_j"] += chain_loss
+        t["knee_friction_loss_j"] += knee_loss
         self._prev = now
+
+    def _knee_loss(self, j: int, d_knee_rad: float) -> float:
+        """What knee j's friction and damping took in the step: each constraint's impulse of the
+        step on the shank times the relative rate the positions moved with, d_knee_rad / dt
+        (pymunk integrates positions first, then solves the step's impulses)."""
+        friction, damping = self.robot.knee_dissipators[j]
+        loss = 0.0
+        if friction is not None:     # Chipmunk's |impulse| of a motor: the brake opposes the motion
+            loss += friction.impulse * abs(d_knee_rad) / self._dt_s
+        if damping is not None:
+            loss -= damping.impulse * d_knee_rad / self._dt_s
+        return loss
 
     def _state(self) -> AccountState:
         r = self.robot
         pa, oa, ia = r.body.angle, r.outer_thigh.angle, r.inner_thigh.angle
         chain_energy = r.chain.energy_j(oa + ia - 2.0 * pa) if r.chain_on else 0.0
-        return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(),
+        knee = (r.outer_shank.angle - oa, r.inner_shank.angle - ia)
+        return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(), knee,
                             (r.outer_latched, r.inner_latched))

@@ -36,6 +36,7 @@ class Robot:
         self.body, self.outer_thigh, self.inner_thigh = built.body, built.outer_thigh, built.inner_thigh
         self.outer_shank, self.inner_shank = built.outer_shank, built.inner_shank
         self.outer_knee, self.inner_knee = built.outer_knee, built.inner_knee
+        self.knee_dissipators = built.knee_dissipators      # the knees' friction and damping
         self.chipmunk_bodies = built.chipmunk_bodies
         self._max_flex, self._catch = params.knee.max_flexion_rad, params.knee.latch_catch_rad
         self._latched_min = latched_min_rad(params.knee)     # the latch's play (sim/plant/knee.py)
