@@ -69,9 +69,13 @@ AS_BUILT_KNEE = dataclasses.replace(P.knee, latch_play_rad=0.05, coulomb_frictio
 
 @pytest.fixture(scope="module")
 def walk_as_built():
+    """The deterministic walker (no spread: the knee's figures as written) for 40 s."""
+    from maxloop.sim.loop.spread import SOURCES
+
     account = DissipationObserver()
-    cosim = Cosim(P.replace(knee=AS_BUILT_KNEE), LOOP, observers=[account])
-    result = cosim.run(max_time_s=30.0)
+    loop = dataclasses.replace(LOOP, spread=LOOP.spread.without(SOURCES))
+    cosim = Cosim(P.replace(knee=AS_BUILT_KNEE), loop, observers=[account])
+    result = cosim.run(max_time_s=40.0)
     return cosim, result, account
 
 
@@ -98,13 +102,12 @@ def _named_losses(per_step: dict) -> float:
 
 @pytest.mark.slow
 def test_a_steady_step_with_the_knee_as_built_loses_what_the_muscles_put_in(walk_as_built):
-    """The knee as built (play, friction, damping on; the robot's spread draws the friction and
-    damping of this walk within their tolerance): the named losses, the knees' friction and
-    damping among them, add up to the muscles' net work (asserted 0.5 %, as for the ideal
-    knee), rolling under 10 %. Measured per steady step: 0.480 J in; heel strikes 0.152, chains
-    0.181, knee stops 0.102, the knees' friction and damping 0.038, rolling 0.008 J (1.7 %;
-    without the knee's book it would be 0.046 J, 9.5 %). The book is a real loss of the gait:
-    asserted above 5 % of the muscle work (measured 7.9 %)."""
+    """The knee as built (play, friction and damping on): the named losses, the knees' friction
+    and damping among them, add up to the muscles' net work (measured: to 3e-4 of it; asserted
+    0.5 %, as for the ideal knee), rolling under 10 %. Measured per steady step (36): 0.458 J
+    in; heel strikes 0.138, chains 0.171, knee stops 0.092, the knees' friction and damping
+    0.049, rolling 0.009 J (2.0 %; without the knee's book 0.058 J, 12.7 %, would be left to
+    it). The book is a real loss of the gait: asserted above 5 % of the muscle work (10.7 %)."""
     _, result, account = walk_as_built
     d = account.summary(result)["dissipation"]
     assert not result.gait.fell and d["steps"] >= 15
@@ -119,11 +122,11 @@ def test_the_knee_book_is_the_friction_torque_times_the_knee_travel_plus_the_dam
     """The book from Chipmunk's impulses against the same loss from the knees' motion in the
     truth trace: Coulomb torque x |knee travel| (the brake slides at its torque, and a held knee
     does not move) + damping x rate^2 x dt, each knee's figures as the plant drew them.
-    Measured over the 30 s walk: 1.3524 J booked against 1.3574 J (0.4 %; the friction's part
-    alone 0.04 %, the damping's 0.7 %: Chipmunk's damper brakes the rate of its solve, the
-    estimate uses the step's mean rate). Asserted 1 %: a book without a knee, the friction or
-    the damping is off by 45 % or more, one that takes the brake's sign from the rate after
-    the solve (~0 of either sign at the knee stop's step) by 1.4 %."""
+    Measured over the 40 s walk: 2.3376 J booked against 2.3442 J (0.28 %; the estimate's
+    damping is approximate: Chipmunk's damper brakes the rate of its solve, the estimate takes
+    the step's mean rate). Asserted 1 %: a book without a knee, the friction or the damping is
+    off by 44 % or more, one that takes the brake's sign from the rate after the solve (~0 of
+    either sign at the knee stop's step) by 1.4 %."""
     import numpy as np
 
     cosim, result, account = walk_as_built

@@ -67,20 +67,19 @@ void ml_dissipation_start(ml_loop *m)
     m->dissipation.strike_left = m->dissipation.knee_left = 0;
 }
 
-/* What knee j's friction and damping took in the step: each constraint's impulse of the step
- * (on the shank, minus it on the thigh) times the relative rate the positions moved with in
- * it, d_knee_rad / dt. Chipmunk integrates the positions first, with the rates of the last
- * solve, then solves this step's impulses; that pairing is the one the muscle's work has
- * (torque times the angle of the step), and the one that closes the account (measured,
- * tests/test_plant_dissipation.py: the rate after the solve books 0.6 % too much). */
+/* What knee j's friction and damping took in the step (D_knee of sim/plant/dissipation.py's
+ * module text): each constraint's impulse of the step (on the shank, minus it on the thigh)
+ * times the relative rate the positions moved with in it, d_knee_rad / dt. Paired with the
+ * rate after the solve instead, the hung knee's account leaves 0.6 % of the book unexplained
+ * against 0.13 % (tests/test_plant_dissipation.py). */
 static double knee_friction_loss_j(const ml_loop *m, int j, double d_knee_rad)
 {
     double loss = 0.0;
     if (m->knee_friction[j]) {
         /* Chipmunk gives a motor's impulse without its sign. The brake's opposes the motion of
-         * the step: the rate the solve leaves is no guide when the knee hits its stop in the
-         * step (the stop's joint, solved first, leaves it ~0 of either sign); the motion is
-         * wrong only where the knee turns back in the step, when it moves ~0 (so does a held knee) */
+         * the step; the rate the solve leaves is no guide when the knee hits its stop in the
+         * step (the stop's joint, solved first, leaves it ~0 of either sign). The motion is a
+         * wrong guide only where the knee turns back in the step, and then it moves ~0. */
         loss += m->cp.constraint_impulse(m->knee_friction[j]) * fabs(d_knee_rad) / m->dt_s;
     }
     if (m->knee_damping[j]) {

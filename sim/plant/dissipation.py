@@ -4,12 +4,21 @@ On level floor a steady gait gains no energy over a step, so the muscles' net wo
 what is lost. This observer of sim.loop.cosim.Cosim splits that loss every physics step:
 
     E = kinetic + gravitational energy of the five bodies + elastic energy of the chains
-    dE = W_muscles - D_chain - L
+    dE = W_muscles - D_chain - D_knee - L
 
 - W_muscles: the muscle torque of the step (constant over it: an explicit force element)
   times the change of the outer-leg-to-body angle;
 - D_chain: the chains' damping loss: minus their work on the bodies, minus the gain of their
   elastic energy;
+- D_knee: what both knees' Coulomb friction and viscous damping take (one book: both are
+  the joint's own friction, a rate-independent and a rate-proportional part, and the study
+  names them together as one cause; the `[knee]` figures say which is which). Each is a
+  Chipmunk constraint (sim/plant/knee.py); its impulse of the step, times the knee's relative
+  rate the positions moved with in the step (the angle it turned / dt: Chipmunk integrates
+  the positions first, with the rates of the last solve, then solves the step's impulses),
+  as the muscle's work is its torque times the angle of the step. Chipmunk gives a motor's
+  impulse without its sign: the friction brake's opposes the knee's motion of the step. 0
+  when the figures are 0 (the default file: no constraint);
 - L: the rest, which pymunk's contacts and joints take. It is booked to the event of its
   step: a **heel strike** (a foot's normal force rose through `[gait_metrics]
   contact_force_n` within the last HEEL_STRIKE_WINDOW_STEPS steps), a **knee stop** (a knee
