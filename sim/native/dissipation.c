@@ -71,7 +71,9 @@ void ml_dissipation_start(ml_loop *m)
  * module text): each constraint's impulse of the step (on the shank, minus it on the thigh)
  * times the relative rate the positions moved with in it, d_knee_rad / dt. Paired with the
  * rate after the solve instead, the hung knee's account leaves 0.6 % of the book unexplained
- * against 0.13 % (tests/test_plant_dissipation.py). */
+ * against 0.13 % (tests/test_plant_dissipation.py). A motor's accumulated impulse is the one of
+ * the step because the step is fixed (Chipmunk starts it from the last step's times the ratio
+ * of the steps); the damper's starts from 0 every step. */
 static double knee_friction_loss_j(const ml_loop *m, int j, double d_knee_rad)
 {
     double loss = 0.0;

@@ -16,8 +16,9 @@ by the same weight x distance (the 2-D model's weight, the hip's travel: sim/pla
 - `muscle_positive_work`: the muscles' gross positive work, the integral of max(0, F v) per
   group (1.4 J): 0.037;
 - `dissipated` (with `--dissipation` only): what the heel strikes, knee stops, knees'
-  friction and damping, chains' damping and rolling take per step, the point-mass model's "impact loss / (weight x
-  distance)" = sin(gamma) of the equivalent slope (docs/pointmass.md): 0.014.
+  friction and damping, chains' damping and rolling take per step, the point-mass model's
+  "impact loss / (weight x distance)" = sin(gamma) of the equivalent slope
+  (docs/pointmass.md): 0.014.
 
 The isentropic figure assumes the regulator holds the second stage (as the exergy's booking
 does while `energy.regulation_held`); it scales with the CO2 per step, which the dead volume
