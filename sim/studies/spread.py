@@ -38,53 +38,74 @@ class SpreadWalk:
     seconds: float
 
 
-def walk_end_states(spec: SpreadWalk) -> dict[str, Any]:
-    """The end states of the walk's steps after the launch's skipped steps, and its fall."""
+def run_spread_walk(spec: SpreadWalk):
+    """The walk of `spec`: (its Cosim, its RunResult)."""
     from maxloop.sim.studies.sweep import cosim_at
 
     doc = doc_without(spec.doc, [s for s in SOURCES if s not in spec.sources])
     cosim = cosim_at(doc, spec.source, {}, seed=spec.seed)
-    result = cosim.run(max_time_s=spec.seconds)
+    return cosim, cosim.run(max_time_s=spec.seconds)
+
+
+def truth_end_states(cosim, result) -> dict[str, Any]:
+    """The truth's end states of a walk's steps after the launch's skipped steps, its fall."""
     steps = result.gait.steps[cosim.loop.gait.steady_skip_steps:]
-    return {"sources": spec.sources, "seed": spec.seed, "fell": result.gait.fell,
+    return {"fell": result.gait.fell,
             **{name: [getattr(s, attr) for s in steps] for name, attr in FIGURES}}
+
+
+def walk_end_states(spec: SpreadWalk) -> dict[str, Any]:
+    """The end states of the walk's steps after the launch's skipped steps, and its fall."""
+    cosim, result = run_spread_walk(spec)
+    return {"sources": spec.sources, "seed": spec.seed, **truth_end_states(cosim, result)}
 
 
 def spread_table(doc: Mapping[str, Any], source: str, seeds: Sequence[int], seconds: float,
                  jobs: int | None = None, progress: Callable[[int, int], None] | None = None,
-                 sets: Sequence[tuple[str, tuple[str, ...]]] = SETS) -> list[dict[str, Any]]:
-    """One row per set: name, walks, falls, steps and per figure (mean, s.d.) over the steps."""
+                 sets: Sequence[tuple[str, tuple[str, ...]]] = SETS,
+                 walk: Callable[[SpreadWalk], dict[str, Any]] = walk_end_states,
+                 figures: Sequence[str] = tuple(f for f, _ in FIGURES)) -> list[dict[str, Any]]:
+    """One row per set: name, walks, falls, steps and per figure (mean, s.d.) over the steps.
+    `walk` gives a walk's dict (`sources`, `seed`, `fell` and a list per name of `figures`;
+    host/spread_measured.py's adds the telemetry's)."""
     from maxloop.sim.studies.executor import map_walks
 
     specs = [SpreadWalk(doc, source, sources, seed, seconds) for _, sources in sets for seed in seeds]
-    walks = list(map_walks(walk_end_states, specs, jobs, progress))
+    walks = list(map_walks(walk, specs, jobs, progress))
     rows = []
     for name, sources in sets:
         mine = [w for w in walks if w["sources"] == sources]
         row: dict[str, Any] = {"set": name, "walks": len(mine), "falls": sum(w["fell"] for w in mine),
                                "steps": sum(len(w["interleg_rad"]) for w in mine)}
-        for fig, _ in FIGURES:
+        for fig in figures:
             v = np.concatenate([np.asarray(w[fig], dtype=float) for w in mine]) if mine else np.array([])
             row[fig] = (float(v.mean()), float(v.std(ddof=1))) if v.size > 1 else (float("nan"), float("nan"))
+            row[f"{fig}.n"] = int(v.size)
         rows.append(row)
     return rows
 
 
 def markdown(rows: Sequence[Mapping[str, Any]], doc: Mapping[str, Any], seeds: int, seconds: float,
-             skip: int) -> str:
-    """The table: one line per set, the prototype and the study's simulation below."""
+             skip: int, readings: Sequence[tuple[str, str]] = ()) -> str:
+    """The table: one line per set, the prototype and the study's simulation below. With
+    `readings` ((label, prefix of the row's figure keys), ...): one line per set and reading,
+    a "read from" column naming it (host/spread_measured.py: truth, telemetry, their difference)."""
     proto, sim = doc.get("end_state_prototype", {}), doc.get("end_state_sim", {})
-    head = ("| spread on | walks (falls) | steps | interleg angle (rad) | interleg rate (rad/s) "
-            "| body rate (rad/s) |\n|---|---|---|---|---|---|")
+    extra, blank = (" read from |", " |") if readings else ("", "")
+    head = (f"| spread on | walks (falls) | steps |{extra} interleg angle (rad) | interleg rate (rad/s) "
+            f"| body rate (rad/s) |\n|---|---|---|{'---|' if readings else ''}---|---|---|")
     lines = [f"End states just before heel strike, mean ± s.d. over every step after the first "
              f"{skip} of {seeds} seeds x {seconds:g} s walks from the push launch:", "", head]
     for r in rows:
-        cells = " | ".join(f"{r[f][0]:.3f} ± {r[f][1]:.3f}" for f, _ in FIGURES)
-        lines.append(f"| {r['set']} | {r['walks']} ({r['falls']}) | {r['steps']} | {cells} |")
+        for k, (label, prefix) in enumerate(readings or (("", ""),)):
+            cells = " | ".join(f"{r[prefix + f][0]:.3f} ± {r[prefix + f][1]:.3f}" for f, _ in FIGURES)
+            first = f"{r['set']} | {r['walks']} ({r['falls']})" if k == 0 else " | "
+            steps = r[f"{prefix}interleg_rad.n"] if prefix else r["steps"]
+            lines.append(f"| {first} | {steps} |{f' {label} |' if readings else ''} {cells} |")
     if proto:
-        lines.append("| **prototype (Table V)** | | | "
+        lines.append(f"| **prototype (Table V)** | | |{blank} "
                      + " | ".join(f"{proto[f][0]:.2f} ± {proto[f][1]:.2f}" for f, _ in FIGURES) + " |")
     if sim:
-        lines.append("| study's simulation (Table V) | | | "
+        lines.append(f"| study's simulation (Table V) | | |{blank} "
                      + " | ".join(f"{sim[f]:.2f}" for f, _ in FIGURES) + " |")
     return "\n".join(lines)
