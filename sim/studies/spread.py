@@ -8,6 +8,9 @@ standard deviation over all those steps of all seeds, beside Table V's prototype
 (`[end_state_prototype]`, mean and s.d. of the prototype's measured steps). Walks that fall
 are counted and their steps before the fall kept.
 
+The walk function is a parameter: host/spread_measured.py's reads each walk's telemetry too
+(tools/spread_table.py --measured), which this layer cannot (the decoder is the host's).
+
     tools/spread_table.py [--seeds 20] [--seconds 30] [--jobs 2]   # the table of docs/sim.md
 """
 from __future__ import annotations
