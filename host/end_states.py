@@ -31,14 +31,16 @@ dropped.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from maxloop.core.errors import UserError
-from maxloop.host.replay import Traces, angles_and_rate, traces_from_frames
+from maxloop.host.replay import Traces, angles_and_rate, load_recording
+from maxloop.host.sim_truth import load_truth
 from maxloop.host.step_figures import STATE_OUTER_STANCE, heel_strikes
-from maxloop.host.telemetry import IN_INNER_RAW, IN_OUTER_RAW, TELEMETRY_PERIOD_MS, decode_all
-from maxloop.host.units import Units
+from maxloop.host.telemetry import IN_INNER_RAW, IN_OUTER_RAW, TELEMETRY_PERIOD_MS
+from maxloop.host.units import Units, load_units
 
 FIGURES = ("interleg_rad", "interleg_rate_rad_s", "body_rate_rad_s")
 
@@ -91,17 +93,22 @@ def measured_end_states(tr: Traces, units: Units) -> MeasuredEndStates:
                              body_rate_rad_s=arr["body_rate_rad_s"], dropped=dropped)
 
 
-def end_states_from_telemetry(data: bytes, units: Units, source: str) -> MeasuredEndStates:
-    """Decode a telemetry byte stream (a run's telemetry.bin, a recording's bytes) and read
-    its end states; a stream with no frame or no heel strike is one UserError."""
-    frames, stats = decode_all(data)
-    if not frames:
-        raise UserError(f"{source}: no telemetry frame in {len(data)} bytes "
-                        f"({stats.crc_failures} with a bad CRC, {stats.rejected_frames} rejected)",
-                        "give the raw telemetry of a walk (telemetry.bin of a run or a recording)")
-    ends = measured_end_states(traces_from_frames(frames), units)
+def read_end_states(directory: Path | str, params: Path | str | None = None) -> MeasuredEndStates:
+    """The end states of a recording (`maxloop log --out`) or a simulation run (`maxloop sim`'s
+    runs/<time>/): units from `params` (default the run's own params.toml if it has one, else
+    the default file), a run's encoder zeros from its run.json. A directory without good
+    frames, or frames without a heel strike that has an end state, is one UserError."""
+    directory = Path(directory)
+    if params is None and (directory / "params.toml").is_file():
+        params = directory / "params.toml"
+    tr, _ = load_recording(directory)
+    units = load_units(params)
+    truth = load_truth(directory)
+    if truth is not None:
+        units = truth.units(units)
+    ends = measured_end_states(tr, units)
     if not len(ends):
-        raise UserError(f"{source}: {len(frames)} frames but no heel strike with an end state "
-                        f"({ends.dropped} dropped for gaps)",
-                        "give the telemetry of a walk of at least two steps")
+        raise UserError(f"{directory}: {len(tr)} telemetry frames but no heel strike with an end "
+                        f"state ({ends.dropped} strikes dropped for gaps in the frames)",
+                        "give the log of a walk of at least two steps")
     return ends

@@ -29,7 +29,7 @@ import pytest
 
 from maxloop.core.config import DEFAULT_PARAMS_PATH, read_toml
 from maxloop.core.errors import UserError
-from maxloop.host.end_states import end_states_from_telemetry, measured_end_states
+from maxloop.host.end_states import measured_end_states, read_end_states
 from maxloop.host.replay import traces_from_frames
 from maxloop.host.sim_truth import SimTruth
 from maxloop.host.spread_measured import pair_steps
@@ -120,39 +120,121 @@ def test_the_rate_sign_follows_the_striking_foot(walk):
         assert np.all(ends.body_rate_rad_s[mine] > 0.5)
 
 
-def test_a_log_without_frames_is_one_user_error(walk):
-    _, _, units, _ = walk
-    garbage = bytes(range(256)) * 40
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """A `maxloop sim` run directory of the deterministic walker."""
+    from maxloop.host.cli import main
+
+    d = tmp_path_factory.mktemp("end_states") / "run"
+    assert main(["sim", "--no-spread", "--seconds", "30", "--no-plots", "--out", str(d)]) == 0
+    return d
+
+
+def tool(*args: str):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "tools" / "end_states.py"
+    return subprocess.run([sys.executable, str(path), *args], capture_output=True, text=True, timeout=300)
+
+
+def test_a_runs_measured_end_states_are_its_steps(run_dir):
+    """The run directory read back: one end state per step of steps.csv, each within a frame
+    of the step's touch-down, the angle within a count and what the joint moves in that frame
+    (the legs close faster and faster up to the strike, so at most the end rate's worth)."""
+    import csv
+
+    ends = read_end_states(run_dir)
+    steps = list(csv.DictReader((run_dir / "steps.csv").open()))
+    touchdown = [float(s["start_s"]) + float(s["duration_s"]) for s in steps]
+    paired = pair_steps(touchdown, [s["swing_foot"] for s in steps], ends.strike_s, ends.striking_foot)
+    assert len(steps) >= 30 and -1 not in paired and ends.dropped == 0
+    count = 2 * math.pi / 2000
+    for s, t, j in zip(steps, touchdown, paired):
+        assert 0.0 < t - ends.frame_s[j] <= FRAME_S + TICK_S
+        assert abs(ends.interleg_rad[j] - float(s["end_interleg_rad"])) \
+            <= count + (FRAME_S + TICK_S) * abs(float(s["end_interleg_rate_rad_s"]))
+    out = tool(str(run_dir))
+    assert out.returncode == 0, out.stderr
+    assert "| both |" in out.stdout and "prototype (Table V)" in out.stdout
+
+
+def test_a_log_without_frames_is_one_user_error(tmp_path):
+    (tmp_path / "telemetry.bin").write_bytes(bytes(range(256)) * 40)
     with pytest.raises(UserError) as err:
-        end_states_from_telemetry(garbage, units, "garbage.bin")
-    assert "no telemetry frame" in err.value.cause and "garbage.bin" in err.value.cause
+        read_end_states(tmp_path)
+    assert "not one good telemetry frame" in err.value.cause
+    out = tool(str(tmp_path))
+    assert out.returncode == 2 and "fix:" in out.stderr and "Traceback" not in out.stderr
+    out = tool(str(tmp_path / "missing"))
+    assert out.returncode == 2 and "has no telemetry.bin" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_a_log_without_a_heel_strike_is_one_user_error(walk):
+def test_a_log_without_a_heel_strike_is_one_user_error(run_dir, tmp_path):
     from maxloop.host.step_figures import heel_strikes
     from maxloop.host.telemetry import FRAME_LEN
 
-    _, run, units, _ = walk
-    launch = run.uart[:FRAME_LEN * 10]                       # the first 0.2 s
+    launch = (run_dir / "telemetry.bin").read_bytes()[:FRAME_LEN * 10]    # the first 0.2 s
     assert len(heel_strikes(traces_from_frames(decode_all(launch)[0]))) == 0
+    (tmp_path / "telemetry.bin").write_bytes(launch)
     with pytest.raises(UserError) as err:
-        end_states_from_telemetry(launch, units, "short.bin")
-    assert "no heel strike" in err.value.cause and "short.bin" in err.value.cause
+        read_end_states(tmp_path)
+    assert "no heel strike" in err.value.cause and str(tmp_path) in err.value.cause
+    out = tool(str(tmp_path))
+    assert out.returncode == 2 and "no heel strike" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_a_damaged_log_loses_only_the_damaged_strikes(walk):
+def test_a_damaged_log_loses_only_the_damaged_strikes(run_dir, tmp_path):
     """Bytes flipped inside the frames: the decoder drops the damaged frames; a strike whose
-    end-state frame or the one before it is gone is dropped, every other one is read as before."""
-    _, run, units, ends = walk
-    data = bytearray(run.uart)
+    end-state frame or the one before it is gone is dropped, every other one reads as before."""
+    import shutil
+
+    ends = read_end_states(run_dir)
+    damaged = tmp_path / "run"
+    shutil.copytree(run_dir, damaged)
+    data = bytearray((damaged / "telemetry.bin").read_bytes())
     rng = np.random.default_rng(7)
     for at in rng.choice(len(data), size=40, replace=False):
         data[at] ^= 0xFF
-    got = end_states_from_telemetry(bytes(data), units, "damaged.bin")
-    assert 0 < len(got) < len(ends) + 1
-    assert len(got) >= len(ends) - 40
+    (damaged / "telemetry.bin").write_bytes(bytes(data))
+    got = read_end_states(damaged)
+    assert len(ends) - 40 <= len(got) <= len(ends)
     same = {round(t, 3): k for k, t in enumerate(ends.frame_s)}
     for k, t in enumerate(got.frame_s):
         i = same[round(t, 3)]
         assert got.interleg_rad[k] == ends.interleg_rad[i]
         assert got.interleg_rate_rad_s[k] == ends.interleg_rate_rad_s[i]
+        assert got.body_rate_rad_s[k] == ends.body_rate_rad_s[i]
+
+
+def test_the_measured_spread_table_reads_each_step_twice(tmp_path):
+    """tools/spread_table.py --measured: per set the truth, the telemetry of the same steps and
+    their difference, whose two parts add up to it."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from maxloop.host.spread_measured import TABLE_FIGURES, walk_truth_and_measured
+    from maxloop.sim.studies.spread import SpreadWalk, spread_table
+
+    doc = read_toml(DEFAULT_PARAMS_PATH)
+    w = walk_truth_and_measured(SpreadWalk(doc, str(DEFAULT_PARAMS_PATH), ("floor",), 3, 16.0))
+    n = len(w["measured.interleg_rad"])
+    assert n >= 4 and n + w["unpaired"] == len(w["interleg_rad"])
+    for f in ("interleg_rad", "interleg_rate_rad_s", "body_rate_rad_s"):
+        np.testing.assert_allclose(np.add(w[f"quantisation.{f}"], w[f"timing.{f}"]), w[f"chain.{f}"],
+                                   atol=1e-12)
+    rows = spread_table(doc, str(DEFAULT_PARAMS_PATH), [0, 1], 16.0, jobs=1, sets=(("none", ()),),
+                        walk=walk_truth_and_measured, figures=TABLE_FIGURES)
+    (none,) = rows
+    # the telemetry reads the state 10..30 ms before the strike: the legs close slower, the body turns slower
+    assert none["chain.interleg_rate_rad_s"][0] > 0 and none["chain.body_rate_rad_s"][0] < 0
+    tool = Path(__file__).resolve().parent.parent / "tools" / "spread_table.py"
+    out = subprocess.run([sys.executable, str(tool), "--measured", "--seeds", "2", "--seconds", "14",
+                          "--jobs", "1", "--floor-levels", "0.0005"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    for label in ("| truth |", "| telemetry |", "| telemetry - truth |", "| of it quantisation |",
+                  "| of it timing |"):
+        assert out.stdout.count(label) == 1, label

@@ -88,6 +88,11 @@ def spread_table(doc: Mapping[str, Any], source: str, seeds: Sequence[int], seco
     return rows
 
 
+def prototype_cells(proto: Mapping[str, Any]) -> str:
+    """Table V's prototype column (`[end_state_prototype]`) as three table cells, mean ± s.d."""
+    return " | ".join(f"{proto[f][0]:.2f} ± {proto[f][1]:.2f}" for f, _ in FIGURES)
+
+
 def markdown(rows: Sequence[Mapping[str, Any]], doc: Mapping[str, Any], seeds: int, seconds: float,
              skip: int, readings: Sequence[tuple[str, str]] = ()) -> str:
     """The table: one line per set, the prototype and the study's simulation below. With
@@ -106,8 +111,7 @@ def markdown(rows: Sequence[Mapping[str, Any]], doc: Mapping[str, Any], seeds: i
             steps = r[f"{prefix}interleg_rad.n"] if prefix else r["steps"]
             lines.append(f"| {first} | {steps} |{f' {label} |' if readings else ''} {cells} |")
     if proto:
-        lines.append(f"| **prototype (Table V)** | | |{blank} "
-                     + " | ".join(f"{proto[f][0]:.2f} ± {proto[f][1]:.2f}" for f, _ in FIGURES) + " |")
+        lines.append(f"| **prototype (Table V)** | | |{blank} {prototype_cells(proto)} |")
     if sim:
         lines.append(f"| study's simulation (Table V) | | |{blank} "
                      + " | ".join(f"{sim[f]:.2f}" for f, _ in FIGURES) + " |")
