@@ -5,7 +5,8 @@ heel strike, mean and s.d. over steps) was read from the robot's own sensors: th
 its rate by differencing, the body gyro, "just before heel strike" found from the foot switch.
 This module reads a log the same way, so a simulated walk's figures can be set beside the
 plant's truth (sim/loop/gait.py: the last physics sample before the touch-down) and the
-measurement chain's share of the scatter seen (tools/spread_table.py --measured):
+measurement chain's share of the scatter seen (tools/spread_table.py --measured), and a
+recording read as Table V's was (tools/end_states.py DIR):
 
 - A **heel strike** is the firmware changing its stance state (host/step_figures.py
   `heel_strikes`: the first frame in the new state; the debounced switch of the new stance
