@@ -100,6 +100,27 @@ def test_levenberg_marquardt_recovers_a_line_with_the_textbook_uncertainty():
     assert np.all(np.abs(fitted - true) < 3 * np.sqrt(np.diag(cov)))
 
 
+def test_a_jump_in_the_residuals_within_a_step_does_not_make_the_slope():
+    """Residuals linear in z but for a jump 0.6 of a step below the point (as the knee as
+    built makes the figures jump: docs/fit.md): the Jacobian there is the slope beside the
+    point (its sides over half the step agree), not the jump over the step; a linear model
+    without the jump keeps its unit step (4 walks for two parameters)."""
+    from maxloop.sim.studies.least_squares import jacobian
+
+    x = np.linspace(0, 1, 64)
+    jump = 40.0 * np.cos(5 * x)                      # 40 standard errors at each residual: a jump
+
+    def evaluate(points, what):
+        return [z[0] * x + z[1] * x ** 2 + (jump if z[0] < -0.6 else 0.0) for z in points]
+
+    z = np.zeros(2)
+    (r0,) = evaluate([z], "start")
+    J, walks = jacobian(evaluate, z, r0)
+    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12) and walks == 6
+    J, walks = jacobian(lambda pts, what: [p[0] * x + p[1] * x ** 2 for p in pts], z, x * 0)
+    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12) and walks == 4
+
+
 def test_a_parameter_the_residuals_do_not_see_is_not_determined():
     from maxloop.sim.studies.least_squares import levenberg_marquardt
 

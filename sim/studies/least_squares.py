@@ -6,7 +6,9 @@ z (each parameter in units of its finite-difference step, z = 0 the start), so o
 one unit is a comparable change in every parameter. Each iteration is two batches:
 
 1. the Jacobian by central differences, z +- e_i (2 p walks at once); a side that fails is
-   replaced by the other one (a one-sided difference), and both failing is an error;
+   replaced by the other one (a one-sided difference), and both failing is an error; a column
+   whose two sides disagree (a jump of the figures within the step) is taken again over half
+   the step (2 walks more each time, SIDES_AGREE);
 2. the Marquardt step dz = -(J'J + lambda diag(J'J))^-1 J'r for DAMPING_TRIALS values of
    lambda at once (lambda/10, lambda, 10 lambda); the best that lowers the cost is taken
    and its lambda kept; if none does, lambda grows 100-fold and the step is tried again
@@ -68,6 +70,18 @@ COST_TOLERANCE = 1e-4
 NOISE_PROBES = 8             # at least; two per parameter if there are more
 NOISE_PROBE_SIZE = 0.01      # units of z (a 0.03 % change of a parameter at the default 3 % step)
 PROBE_SEED = 12
+# A column's two one-sided differences farther apart in size than SIDES_AGREE times, and by
+# more than JUMP_RMS standard errors rms over the residuals (a walk's jitter is about one:
+# a parameter the figures barely see is not a jump), straddle a jump of the figures on one
+# side (a smooth function's differ by its curvature and the jitter): the column is taken
+# again over half the step, down to MIN_JACOBIAN_STEP. With the
+# knee as built, 0.6 of a 3 % step below the recovery test's fit the figures jump (the one
+# side's difference 5 times the other's), and the central difference over the jump made the
+# stiffness's column 3 times its slope beside the fit and its s.d. a third (docs/fit.md,
+# "A jump in the figures").
+SIDES_AGREE = 2.0
+JUMP_RMS = 3.0
+MIN_JACOBIAN_STEP = 0.25
 
 Evaluate = Callable[[Sequence[np.ndarray], str], list["np.ndarray | None"]]
 
@@ -161,30 +175,50 @@ def solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def jacobian(evaluate: Evaluate, z: np.ndarray, r0: np.ndarray) -> tuple[np.ndarray, int]:
-    """Central differences in z (unit steps), one batch; (J, walks)."""
+    """Central differences in z (unit steps), one batch, and for a column whose two sides
+    disagree (a jump in the figures within the step on one side) again over half the step,
+    down to MIN_JACOBIAN_STEP; (J, walks)."""
     p = len(z)
-    points = []
-    for i in range(p):
-        e = np.zeros(p)
-        e[i] = 1.0
-        points += [z + e, z - e]
-    rs = evaluate(points, "Jacobian")
-    cols = []
-    for i in range(p):
-        up, down = rs[2 * i], rs[2 * i + 1]
-        ok_up, ok_down = math.isfinite(_cost(up)), math.isfinite(_cost(down))
-        if ok_up and ok_down:
-            cols.append((up - down) / 2.0)
-        elif ok_up:
-            cols.append(up - r0)
-        elif ok_down:
-            cols.append(r0 - down)
-        else:
-            raise UserError(f"the model cannot be evaluated a step either side of parameter {i + 1} "
-                            "(it falls or stops)",
-                            "give that parameter a smaller step (NAME:STEP) or start from a "
-                            "parameter file nearer the log")
-    return np.column_stack(cols), len(points)
+    h = np.ones(p)
+    J = np.zeros((len(r0), p))
+    todo, walks = list(range(p)), 0
+    while todo:
+        points = []
+        for i in todo:
+            e = np.zeros(p)
+            e[i] = h[i]
+            points += [z + e, z - e]
+        rs = evaluate(points, "Jacobian")
+        walks += len(points)
+        again = []
+        for k, i in enumerate(todo):
+            J[:, i], smooth = _difference(rs[2 * k], rs[2 * k + 1], r0, h[i], i)
+            if not smooth and h[i] / 2.0 >= MIN_JACOBIAN_STEP:
+                h[i] /= 2.0
+                again.append(i)
+        todo = again
+    return J, walks
+
+
+def _difference(up: np.ndarray | None, down: np.ndarray | None, r0: np.ndarray, h: float,
+                i: int) -> tuple[np.ndarray, bool]:
+    """(the column i of J from the residuals h either side, whether its sides agree)."""
+    ok_up, ok_down = math.isfinite(_cost(up)), math.isfinite(_cost(down))
+    if ok_up and ok_down:
+        assert up is not None and down is not None
+        a, b = math.sqrt(_cost(up - r0)), math.sqrt(_cost(r0 - down))
+        jump = max(a, b) > SIDES_AGREE * min(a, b) and abs(a - b) > JUMP_RMS * math.sqrt(len(r0))
+        return (up - down) / (2.0 * h), not jump
+    if ok_up:
+        assert up is not None
+        return (up - r0) / h, True
+    if ok_down:
+        assert down is not None
+        return (r0 - down) / h, True
+    raise UserError(f"the model cannot be evaluated a step either side of parameter {i + 1} "
+                    "(it falls or stops)",
+                    "give that parameter a smaller step (NAME:STEP) or start from a "
+                    "parameter file nearer the log")
 
 
 def _covariance(J: np.ndarray, cost: float) -> tuple[np.ndarray, np.ndarray, float]:
