@@ -62,6 +62,7 @@ def fit_document(result: FitResult) -> dict:
                 "cost_start": lsq.start_cost, "cost": lsq.cost, "residuals": len(lsq.residuals),
                 "dof": lsq.dof, "s2": lsq.s2, "misfit": lsq.misfit,
                 "probe_costs": lsq.probe_costs,
+                "jacobian_steps": [float(h) for h in lsq.jacobian_steps_z],
                 "history": [{"iteration": it.iteration, "cost": it.cost,
                              "values": [p.value(z) for p, z in zip(result.parameters, it.z)],
                              "damping": it.damping} for it in lsq.iterations]},

@@ -102,7 +102,7 @@ def screen(fitter: Any, executor: Any,
                         "the log's steps are done)",
                         "start from a parameter file whose walker walks as long as the log "
                         "(--params), or fit a shorter log")
-    J, _ = jacobian(evaluate, z0, r0)
+    J, _, _ = jacobian(evaluate, z0, r0)
     probes = probe_points(z0)
     good = [(q, r) for q, r in zip(probes, evaluate(probes)) if r is not None]
     if len(good) < 2:

@@ -115,10 +115,12 @@ def test_a_jump_in_the_residuals_within_a_step_does_not_make_the_slope():
 
     z = np.zeros(2)
     (r0,) = evaluate([z], "start")
-    J, walks = jacobian(evaluate, z, r0)
-    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12) and walks == 6
-    J, walks = jacobian(lambda pts, what: [p[0] * x + p[1] * x ** 2 for p in pts], z, x * 0)
-    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12) and walks == 4
+    J, walks, steps = jacobian(evaluate, z, r0)
+    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12)
+    assert walks == 6 and list(steps) == [0.5, 1.0]
+    J, walks, steps = jacobian(lambda pts, what: [p[0] * x + p[1] * x ** 2 for p in pts], z, x * 0)
+    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12)
+    assert walks == 4 and list(steps) == [1.0, 1.0]
 
 
 def test_a_parameter_the_residuals_do_not_see_is_not_determined():
@@ -231,6 +233,7 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
         assert 0 < p["sd"] <= tolerance / 3, (name, p)      # an interval narrower than the tolerance
     fit = doc["fit"]
     assert fit["converged"] and fit["cost"] < fit["cost_start"] / 100
+    assert all(h in (1.0, 0.5, 0.25) for h in fit["jacobian_steps"])
     # every scalar figure within 3 of the fit's own residual scale (s2 = cost / dof: the walks'
     # jitter makes it more than 1; measured on the calibrated default 2.29, largest residual 3.3)
     scale = 3.0 * max(1.0, fit["s2"]) ** 0.5

@@ -108,6 +108,7 @@ class LeastSquaresResult:
     covariance_iid_z: np.ndarray     # the textbook s^2 (J'J)^-1, for comparison
     covariance_z: np.ndarray         # the module text's (pseudo-inverse if J'J is singular)
     determined: np.ndarray           # bool per parameter: J'J has rank in its direction
+    jacobian_steps_z: np.ndarray     # the final Jacobian's step per column (1, or less at a jump)
     iterations: list[Iteration] = field(default_factory=list)
     converged: bool = False
     stop_reason: str = ""
@@ -174,10 +175,10 @@ def solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(x)
 
 
-def jacobian(evaluate: Evaluate, z: np.ndarray, r0: np.ndarray) -> tuple[np.ndarray, int]:
+def jacobian(evaluate: Evaluate, z: np.ndarray, r0: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
     """Central differences in z (unit steps), one batch, and for a column whose two sides
     disagree (a jump in the figures within the step on one side) again over half the step,
-    down to MIN_JACOBIAN_STEP; (J, walks)."""
+    down to MIN_JACOBIAN_STEP; (J, walks, each column's step in units of z)."""
     p = len(z)
     h = np.ones(p)
     J = np.zeros((len(r0), p))
@@ -197,7 +198,7 @@ def jacobian(evaluate: Evaluate, z: np.ndarray, r0: np.ndarray) -> tuple[np.ndar
                 h[i] /= 2.0
                 again.append(i)
         todo = again
-    return J, walks
+    return J, walks, h
 
 
 def _difference(up: np.ndarray | None, down: np.ndarray | None, r0: np.ndarray, h: float,
@@ -295,7 +296,7 @@ def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarr
     history = [Iteration(0, cost, z.tolist(), damping, True)]
     if log:
         log(history[-1])
-    J, n = jacobian(evaluate, z, r)
+    J, n, steps_z = jacobian(evaluate, z, r)
     walks += n
     converged, reason = False, f"{max_iterations} iterations"
     for it in range(1, max_iterations + 1):
@@ -325,7 +326,7 @@ def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarr
         history.append(Iteration(it, cost, z.tolist(), damping, True))
         if log:
             log(history[-1])
-        J, n = jacobian(evaluate, z, r)        # at the new point: the next step, or the sd
+        J, n, steps_z = jacobian(evaluate, z, r)   # at the new point: the next step, or the sd
         walks += n
         cov, _, _ = _covariance(J, cost)
         sd = np.sqrt(np.abs(np.diag(cov)))
@@ -353,7 +354,8 @@ def levenberg_marquardt(evaluate: Evaluate, p: int, *, data_covariance: np.ndarr
     cov_iid, _, s2 = _covariance(J, cost)
     return LeastSquaresResult(z=z, residuals=r, jacobian=J, cost=cost, start_cost=start_cost, s2=s2,
                               misfit=misfit, probe_costs=probe_costs, covariance_iid_z=cov_iid,
-                              covariance_z=cov, determined=determined, iterations=history,
+                              covariance_z=cov, determined=determined, jacobian_steps_z=steps_z,
+                              iterations=history,
                               converged=converged, stop_reason=reason, evaluations=walks)
 
 
