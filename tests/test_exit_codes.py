@@ -18,12 +18,12 @@ DEFAULT = Path(__file__).resolve().parents[1] / "sim" / "config" / "max.toml"
 
 
 def stopping_params(tmp_path: Path) -> Path:
-    """The default robot with its body's CoM 6 mm behind the hip (calibrated: 2.5 mm ahead):
+    """The default robot with its body's CoM 6 mm behind the hip (calibrated: 3 mm ahead):
     it takes two steps, then stands still on both feet without falling."""
     text = DEFAULT.read_text()
-    assert "com_forward_m = 0.00254" in text
+    assert "com_forward_m = 0.00296" in text
     p = tmp_path / "behind.toml"
-    p.write_text(text.replace("com_forward_m = 0.00254", "com_forward_m = -0.006", 1))
+    p.write_text(text.replace("com_forward_m = 0.00296", "com_forward_m = -0.006", 1))
     return p
 
 

@@ -72,6 +72,9 @@ KNEE_AS_BUILT = PARAMS.replace(
     knee=dataclasses.replace(PARAMS.knee, latch_play_rad=0.05, coulomb_friction_nm=0.03,
                              viscous_damping_nms_rad=0.005),
     latch=dataclasses.replace(PARAMS.latch, cylinder_delay_s=0.06))
+# the ideal knee and rigid latch (the default's knee before it was the knee as built)
+IDEAL_KNEE = PARAMS.replace(knee=dataclasses.replace(PARAMS.knee, latch_play_rad=0.0, coulomb_friction_nm=0.0,
+                                                     viscous_damping_nms_rad=0.0))
 
 
 def _both(*, seed=0, loop=LOOP, max_time_s=8.0, max_steps=None, observers=(), params=PARAMS, **kw):
@@ -124,7 +127,7 @@ def test_the_gas_account_walks_in_the_engine_to_the_bit():
 
 
 @pytest.mark.parametrize("case", ["spread", "no_spread", "standing", "step_target", "fall",
-                                  "rough_floor", "observer", "knee_as_built"])
+                                  "rough_floor", "observer", "knee_as_built", "ideal_knee"])
 def test_the_engine_walk_is_the_oracle_walk_to_the_bit(case):
     kw = {
         "spread": dict(seed=0),
@@ -135,6 +138,7 @@ def test_the_engine_walk_is_the_oracle_walk_to_the_bit(case):
         "rough_floor": dict(seed=5, floor=Floor.random(7, amplitude_m=0.0015)),
         "observer": dict(seed=6, observers=[_Seen]),
         "knee_as_built": dict(seed=7, params=KNEE_AS_BUILT),
+        "ideal_knee": dict(seed=7, params=IDEAL_KNEE),
     }[case]
     engine, oracle = _both(**kw)
     _same(engine, oracle)
@@ -171,7 +175,7 @@ def test_the_dissipation_account_walks_in_the_engine_to_the_bit(knee):
     per-step figures of the summary (booked at the heel strikes), with the gas account beside
     it, as `maxloop sim --dissipation` walks; with the default's ideal knee and the knee as
     built (its friction and damping booked from their constraints' impulses)."""
-    params = {"ideal": PARAMS, "as_built": KNEE_AS_BUILT}[knee]
+    params = {"ideal": IDEAL_KNEE, "as_built": KNEE_AS_BUILT}[knee]
     engine, oracle = _both(seed=15, max_time_s=8.0, params=params,
                            observers=[(DissipationObserver, oracle_dissipation.DissipationObserver), _GAS])
     _same(engine, oracle)
@@ -192,8 +196,10 @@ def test_an_observer_of_every_step_is_called_back_with_the_state_of_the_step():
 
 def test_a_walk_goes_on_across_runs():
     """Two runs on one cosim (the basin's and survival's launch: a mask, then none): the
-    engine's struct carries the state across, and the second run starts where the first ended."""
-    cosim = Cosim(PARAMS, LOOP, seed=8, valve_mask=0x0B)
+    engine's struct carries the state across, and the second run starts where the first ended.
+    The ideal knee: with the knee as built, the push launch with its LATCH_OUTER pulse masked
+    keeps the swing knee straight and scuffs at 1.35 s, and the second run would end there."""
+    cosim = Cosim(IDEAL_KNEE, LOOP, seed=8, valve_mask=0x0B)
     a = cosim.run(max_time_s=0.3)
     end = cosim.robot.state
     cosim.valves.mask = 0x0F

@@ -18,16 +18,21 @@ from maxloop.sim.plant.pneumatics import BACK, FRONT
 
 P = load_params()
 LOOP = load_loop_config()
+# the ideal knee and rigid latch: the default's knee is the knee as built (play, friction, damping)
+IDEAL_KNEE = dataclasses.replace(P.knee, latch_play_rad=0.0, coulomb_friction_nm=0.0, viscous_damping_nms_rad=0.0)
+P_IDEAL = P.replace(knee=IDEAL_KNEE)
 
 
 def test_off_the_floor_the_muscles_and_chain_damping_explain_every_joule():
-    """Max hung by its hip from a frictionless pin, no floor, the knees latched: nothing but
-    the muscles and the chain dampers changes its mechanical energy (the pin and the latched
-    knees are workless), so the part booked to contacts stays at the integrator's error, here
-    under 1 % of the muscle work moved back and forth. Valves switch twice, the muscles work
-    both ways (the chain torque and its elastic energy change all the time)."""
+    """Max hung by its hip from a frictionless pin, no floor, the knees latched and ideal (no
+    play, friction or damping): nothing but the muscles and the chain dampers changes its
+    mechanical energy (the pin and the latched knees are workless), so the part booked to
+    contacts stays at the integrator's error, here under 1 % of the muscle work moved back and
+    forth. Valves switch twice, the muscles work both ways (the chain torque and its elastic
+    energy change all the time)."""
     from maxloop.sim.plant.robot import Robot
 
+    P = P_IDEAL                                          # noqa: N806 (the module's name, ideal)
     lp = dataclasses.replace(P.launch_push, stance_leg_angle_rad=-0.3, swing_leg_angle_rad=0.3,
                              stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
                              swing_knee_flexion_rad=0.0, valves=0)
@@ -56,25 +61,23 @@ def test_off_the_floor_the_muscles_and_chain_damping_explain_every_joule():
 
 @pytest.fixture(scope="module")
 def walk():
+    """The ideal knee's walk with the default's muscle figures (30 s, the robot's spread)."""
     account, gas = DissipationObserver(), GasObserver()
-    result = Cosim(P, LOOP, observers=[account, gas]).run(max_time_s=30.0)
+    result = Cosim(P_IDEAL, LOOP, observers=[account, gas]).run(max_time_s=30.0)
     return result, account.summary(result)["dissipation"], gas.summary(result)
-
-
-# the knee as built (docs/plant.md, "The knee as built, measured"): the latch's play, the
-# joint's Coulomb friction and viscous damping
-AS_BUILT_KNEE = dataclasses.replace(P.knee, latch_play_rad=0.05, coulomb_friction_nm=0.02,
-                                    viscous_damping_nms_rad=0.005)
 
 
 @pytest.fixture(scope="module")
 def walk_as_built():
-    """The deterministic walker (no spread: the knee's figures as written) for 40 s."""
+    """The default walker, its knee as built (docs/plant.md, "The knee as built, measured":
+    the latch's play, the joint's Coulomb friction and viscous damping), deterministic (no
+    spread: the knee's figures as written) for 40 s."""
     from maxloop.sim.loop.spread import SOURCES
 
+    assert P.knee.coulomb_friction_nm > 0 and P.knee.latch_play_rad > 0   # the default's knee
     account = DissipationObserver()
     loop = dataclasses.replace(LOOP, spread=LOOP.spread.without(SOURCES))
-    cosim = Cosim(P.replace(knee=AS_BUILT_KNEE), loop, observers=[account])
+    cosim = Cosim(P, loop, observers=[account])
     result = cosim.run(max_time_s=40.0)
     return cosim, result, account
 
@@ -83,8 +86,9 @@ def walk_as_built():
 def test_a_steady_step_loses_what_the_muscles_put_in(walk):
     """A limit cycle on level floor gains nothing per step: the named losses add up to the
     muscles' net work (measured: to 3e-5 of it; asserted 0.5 %, the strides' energy scatter),
-    with at most 10 % left to the rolling contacts and the integrator. Measured (default
-    walker): 0.531 J in; heel strikes 0.215, chains 0.220, knees 0.118, rolling -0.022 J."""
+    with at most 10 % left to the rolling contacts and the integrator. The ideal knee (no
+    friction to book). Measured (the ideal-knee walker, before the knee as built was the
+    default): 0.531 J in; heel strikes 0.215, chains 0.220, knees 0.118, rolling -0.022 J."""
     result, d, _ = walk
     assert not result.gait.fell and d["steps"] >= 15
     s = d["per_step"]
@@ -93,7 +97,7 @@ def test_a_steady_step_loses_what_the_muscles_put_in(walk):
     assert abs(s["rolling_loss_per_step_j"]) < 0.1 * s["muscle_work_per_step_j"]
     for key in ("heel_strike_loss_per_step_j", "chain_damping_loss_per_step_j", "knee_stop_loss_per_step_j"):
         assert s[key] > 0.05, key                        # each a real loss of the gait
-    assert s["knee_friction_loss_per_step_j"] == 0.0     # the default's knee has neither
+    assert s["knee_friction_loss_per_step_j"] == 0.0     # the ideal knee has neither
 
 
 def _named_losses(per_step: dict) -> float:
@@ -104,10 +108,12 @@ def _named_losses(per_step: dict) -> float:
 def test_a_steady_step_with_the_knee_as_built_loses_what_the_muscles_put_in(walk_as_built):
     """The knee as built (play, friction and damping on): the named losses, the knees' friction
     and damping among them, add up to the muscles' net work (measured: to 3e-4 of it; asserted
-    0.5 %, as for the ideal knee), rolling under 10 %. Measured per steady step (36): 0.458 J
-    in; heel strikes 0.138, chains 0.171, knee stops 0.092, the knees' friction and damping
-    0.049, rolling 0.009 J (2.0 %; without the knee's book 0.058 J, 12.7 %, would be left to
-    it). The book is a real loss of the gait: asserted above 5 % of the muscle work (10.7 %)."""
+    0.5 %, as for the ideal knee), rolling under 10 %. Measured per steady step (38): 0.613 J
+    in; heel strikes 0.174, chains 0.211, knee stops 0.175, the knees' friction and damping
+    0.068, rolling -0.015 J (2.4 %; without the knee's book 0.053 J, 8.6 %, would be left to
+    it; with the knee stop taken as the latch catching, which with the play comes before the
+    knee reaches its stop, 0.16 J, 26 %). The book is a real loss of the gait: asserted above
+    5 % of the muscle work (11.0 %)."""
     _, result, account = walk_as_built
     d = account.summary(result)["dissipation"]
     assert not result.gait.fell and d["steps"] >= 15
@@ -122,7 +128,7 @@ def test_the_knee_book_is_the_friction_torque_times_the_knee_travel_plus_the_dam
     """The book from Chipmunk's impulses against the same loss from the knees' motion in the
     truth trace: Coulomb torque x |knee travel| (the brake slides at its torque, and a held knee
     does not move) + damping x rate^2 x dt, each knee's figures as the plant drew them.
-    Measured over the 40 s walk: 2.3376 J booked against 2.3442 J (0.28 %; the estimate's
+    Measured over the 40 s walk: 3.3313 J booked against 3.3427 J (0.34 %; the estimate's
     damping is approximate: Chipmunk's damper brakes the rate of its solve, the estimate takes
     the step's mean rate). Asserted 1 %: a book without a knee, the friction or the damping is
     off by 44 % or more, one that takes the brake's sign from the rate after the solve (~0 of
@@ -158,7 +164,7 @@ def test_a_knee_reaching_its_stop_is_booked_as_a_knee_stop_loss():
 
     # the body's CoM on the pin: a calibrated CoM off it would tip the hung body, and its swing
     # through the chains would mix into the account of the knee alone
-    p = P.replace(body=dataclasses.replace(P.body, com_forward_m=0.0))
+    p = P_IDEAL.replace(body=dataclasses.replace(P.body, com_forward_m=0.0))   # the rigid latch
     lp = dataclasses.replace(p.launch_push, stance_leg_angle_rad=0.0, swing_leg_angle_rad=0.0,
                              stance_leg_rate_rad_s=0.0, swing_leg_rate_rad_s=0.0,
                              swing_knee_flexion_rad=0.6, valves=0)
@@ -208,8 +214,8 @@ def test_a_swinging_knee_loses_to_its_friction_and_damping_what_the_book_says():
     leaves too (the integrator). Asserted: the rest under 10 % of the book, and the book
     explains the friction's loss to 0.4 % of it (measured 0.13 %; pairing the impulse with the
     rate after the solve instead of the rate the positions moved with leaves 0.6 %)."""
-    ideal = _hung_swing(P.knee)
-    t = _hung_swing(dataclasses.replace(P.knee, coulomb_friction_nm=0.02, viscous_damping_nms_rad=0.005))
+    ideal = _hung_swing(IDEAL_KNEE)
+    t = _hung_swing(dataclasses.replace(IDEAL_KNEE, coulomb_friction_nm=0.02, viscous_damping_nms_rad=0.005))
     assert ideal["knee_friction_loss_j"] == 0.0
     assert t["knee_friction_loss_j"] > 0.012                  # more than the friction's alone
     assert abs(t["rolling_loss_j"]) < 0.1 * t["knee_friction_loss_j"]

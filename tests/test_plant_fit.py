@@ -108,7 +108,7 @@ def test_written_variant_of_the_default_changes_the_tables_not_their_mentions(tm
 
 def test_the_default_is_the_published_file_with_its_calibrated_figures():
     """Every number in which the default differs from the published file is named in its
-    [calibrated] section, and every named one differs; the clearance variant's six among them."""
+    [calibrated] section, and every named one differs; the knee-as-built variant's six among them."""
     default, published = load_params(), load_params(PUBLISHED_PATH)
     named = calibrated_figures(default)
     assert calibrated_figures(published) == {}
@@ -117,6 +117,6 @@ def test_the_default_is_the_published_file_with_its_calibrated_figures():
               if isinstance(value, (int, float)) and published.raw[section][key] != value}
     assert differ == set(named)
     tool = _fit_tool()
-    for name, value in tool.CLEARANCE_VARIANT.items():
+    for name, value in tool.KNEE_AS_BUILT_VARIANT.items():
         section = "body" if name == "com_forward_m" else "muscle_fit"
         assert named[f"{section}.{name}"][0] == value

@@ -76,5 +76,6 @@ def test_the_calibrated_figures_are_read_with_their_values():
     from maxloop.sim.plant.params import calibrated_figures
 
     named = calibrated_figures(load_params())
-    assert named["body.com_forward_m"][0] == load_params().body.com_forward_m == 0.00254
+    assert named["body.com_forward_m"][0] == load_params().body.com_forward_m == 0.00296
     assert "gas.dead_volume_cm3" in named and all(why for _, why in named.values())
+    assert named["knee.coulomb_friction_nm"][1].startswith("ESTIMATED")     # not a fitted figure

@@ -195,9 +195,15 @@ COM_VARIANT = {"stiffness_per_mpa_n_m": 9270.2, "end_stiffness_n_m": 21540.0, "p
                "end_damping_n_s_m": 50.57, "fill_time_constant_s": 0.2081, "com_forward_m": 0.00258}
 # The same figures refitted with the study's 5 mm of clearance as a target (Nelder-Mead from
 # the default's figures, 160 walks, cost with --clearance 0.005: 0.28): 5.0 mm, every gait
-# figure in its tolerance (docs/plant.md, "The foot"). The default's figures; --write-clearance-variant.
+# figure in its tolerance (docs/plant.md, "The foot"), with the ideal knee; --write-clearance-variant.
 CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409.0, "preload_m": 0.00794,
                      "end_damping_n_s_m": 57.74, "fill_time_constant_s": 0.1821, "com_forward_m": 0.00254}
+# Refitted with the knee as built (the default's [knee]: play 0.05 rad, friction 0.02 N m,
+# damping 0.005 N m s/rad), --fit --with-com --clearance 0.005 from the figures above (cost
+# 8.92 -> 0.84 in 61 walks), rounded; the end stiffness and damping not determined, kept. The
+# default's figures (docs/plant.md, "The knee as built, measured").
+KNEE_AS_BUILT_VARIANT = {**CLEARANCE_VARIANT, "stiffness_per_mpa_n_m": 9962.0, "preload_m": 0.00744,
+                         "fill_time_constant_s": 0.136, "com_forward_m": 0.00296}
 
 
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from maxloop.sim.plant.knee import catches_below_rad
 from maxloop.sim.plant.params import LaunchParams, MaxParams
 from maxloop.sim.plant.state import BodyState, InitialState
 
@@ -46,7 +47,7 @@ def state_from_launch(p: MaxParams, lp: LaunchParams, kind: str) -> InitialState
     swing_shank = BodyState(sw_knee[0], sw_knee[1], th_w - q, kvx, kvy, w_w - qd)
     psi, psid = 0.5 * (th_s + th_w), 0.5 * (w_s + w_w)
     body = BodyState(hip_x, hip_y, psi, hvx, hvy, psid)
-    latched_swing = q <= p.knee.latch_catch_rad
+    latched_swing = q < catches_below_rad(p.knee)
     if lp.stance == "inner":
         return InitialState(kind, "inner", body, swing_thigh, swing_shank, stance_thigh,
                             stance_shank, lp.valves, lp.p_front_mpa, lp.p_back_mpa, latched_swing, True)

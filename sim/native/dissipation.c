@@ -54,9 +54,8 @@ static ml_account_state account_state(const ml_loop *m)
     s.foot_forces_n[1] = m->forces_n[1];
     for (int j = 0; j < 2; j++) {
         s.knee_rad[j] = m->state[SHANK_A[j]] - m->state[THIGH_A[j]];
+        s.extended[j] = -s.knee_rad[j] < m->dissipation.stop_flexion_rad;
     }
-    s.latched[0] = m->outer_latched;
-    s.latched[1] = m->inner_latched;
     return s;
 }
 
@@ -108,7 +107,7 @@ void ml_dissipation_after_step(ml_loop *m)
     for (int f = 0; f < 2; f++) {
         d->struck[f] = prev->foot_forces_n[f] < d->contact_force_n
                     && d->contact_force_n <= now.foot_forces_n[f];
-        d->caught[f] = !prev->latched[f] && now.latched[f];
+        d->caught[f] = !prev->extended[f] && now.extended[f];
         struck |= (int)d->struck[f];
         caught |= (int)d->caught[f];
     }

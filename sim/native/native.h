@@ -168,11 +168,12 @@ typedef struct {                  /* sim/loop/faults.py Faults: a filter between
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver's state */
     double body_rad, outer_rad, inner_rad, energy_j, chain_energy_j, foot_forces_n[2];
     double knee_rad[2];           /* (outer, inner) shank angle minus thigh angle */
-    int64_t latched[2];
+    int64_t extended[2];          /* (outer, inner) knee at its full-extension stop */
 } ml_account_state;
 
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver */
     double mass_kg[5], moment_kg_m2[5], gravity_m_s2, contact_force_n;
+    double stop_flexion_rad;      /* a knee below this flexion is at its stop ([knee] latch_catch_rad) */
     int64_t strike_window_steps, knee_window_steps, on;
     /* totals in the order of its KEYS: muscle work, heel strike, knee stop, knee friction,
      * chain damping, rolling */
@@ -194,6 +195,8 @@ typedef struct ml_loop {
     void *knee_friction[2], *knee_damping[2];
     /* the robot (sim/plant/robot.py Robot) */
     double t_s, dt_s, state[ML_STATE_FIELDS], forces_n[2], impulse[2];
+    /* latch_catch_rad: a released latch catches below this flexion (sim/plant/knee.py
+     * catches_below_rad: the play included) */
     double max_flexion_rad, latch_catch_rad, latch_play_rad, muscle_torque_nm, chain_torque_nm;
     ml_impulse_sink sinks[2];
     int64_t outer_latched, inner_latched;

@@ -18,12 +18,14 @@ what is lost. This observer of sim.loop.cosim.Cosim splits that loss every physi
   the positions first, with the rates of the last solve, then solves the step's impulses),
   as the muscle's work is its torque times the angle of the step. Chipmunk gives a motor's
   impulse without its sign: the friction brake's opposes the knee's motion of the step. 0
-  when the figures are 0 (the default file: no constraint);
+  when the figures are 0 (the ideal knee: no constraint);
 - L: the rest, which pymunk's contacts and joints take. It is booked to the event of its
   step: a **heel strike** (a foot's normal force rose through `[gait_metrics]
   contact_force_n` within the last HEEL_STRIKE_WINDOW_STEPS steps), a **knee stop** (a knee
-  latch caught at full extension, i.e. the knee hit its stop, within KNEE_WINDOW_STEPS
-  steps), or **rolling** (everything else: the rolling contacts and the integrator; small on
+  reached full extension, its flexion falling below `[knee] latch_catch_rad`, i.e. it hit
+  its stop, within KNEE_WINDOW_STEPS steps: with the latch's play a latched knee hits it again
+  each time it rattles back across the play, and a latch catching within its play is not yet
+  the stop), or **rolling** (everything else: the rolling contacts and the integrator; small on
   a good run, and either sign).
 
 `summary()` gives the per-step figures over the gait's steady steps (summary.json
@@ -45,7 +47,7 @@ KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "knee_frictio
 
 class DissipationObserver:
     """The energy account of one run (see the module text). After each step,
-    `last_events` says which foot struck and which knee latch caught in it, (outer, inner)."""
+    `last_events` says which foot struck and which knee reached its stop in it, (outer, inner)."""
 
     def __init__(self) -> None:
         self._marks: dict[float, dict[str, float]] = {}
@@ -61,6 +63,7 @@ class DissipationObserver:
                             "give the walk one DissipationObserver")
         d.contact_force_n = cosim.loop.gait.contact_force_n
         d.strike_window_steps, d.knee_window_steps = HEEL_STRIKE_WINDOW_STEPS, KNEE_WINDOW_STEPS
+        d.stop_flexion_rad = robot.params.knee.latch_catch_rad
         robot.lib.ml_dissipation_start(robot.m)
         d.on = 1
 
@@ -71,7 +74,7 @@ class DissipationObserver:
 
     @property
     def last_events(self) -> tuple[tuple[bool, bool], tuple[bool, bool]]:
-        """Which foot struck and which knee latch caught in the last step, (outer, inner)."""
+        """Which foot struck and which knee reached its stop in the last step, (outer, inner)."""
         d = self._d
         if d is None:
             return (False, False), (False, False)

@@ -17,7 +17,11 @@ A figure of 0 adds no constraint, so a model without them steps the space it ste
 
 The latch's play: a latched knee's limit joint holds flexion in [0, latch_play_rad] instead of
 [0, 0] (the hook catches the shank with that much slack); `latched_min_rad` is the joint's
-lower limit then (shank angle minus thigh angle is minus the flexion).
+lower limit then (shank angle minus thigh angle is minus the flexion). A hook let go by its
+cylinder drops back into its slot wherever the shank's pin is within the slot, so a released
+latch catches again below `catches_below_rad`: the play plus `latch_catch_rad` (the ideal
+latch's "at full extension"). A release pulse shorter than the knee takes to bend through the
+play is then no release at all, as on the robot.
 """
 from __future__ import annotations
 
@@ -29,6 +33,11 @@ from maxloop.sim.plant.params import KneeParams
 def latched_min_rad(knee: KneeParams) -> float:
     """The knee limit joint's `min` while latched: flexion up to the play, no more."""
     return -knee.latch_play_rad
+
+
+def catches_below_rad(knee: KneeParams) -> float:
+    """The flexion below which a released latch catches again: anywhere within its play."""
+    return knee.latch_play_rad + knee.latch_catch_rad
 
 
 def add_knee_dissipation(space: pymunk.Space, knee: KneeParams,

@@ -33,7 +33,7 @@ from maxloop.sim.plant.chain import ChainLinkage
 from maxloop.sim.plant.engine import address, ffi, library, new_loop, ref, set_function
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
 from maxloop.sim.plant.geometry import FootGeometry, bisection_error_rad
-from maxloop.sim.plant.knee import add_knee_dissipation, knee_dissipators, latched_min_rad
+from maxloop.sim.plant.knee import add_knee_dissipation, catches_below_rad, knee_dissipators, latched_min_rad
 from maxloop.sim.plant.state import BodyState, InitialState
 from maxloop.sim.plant.muscle import MuscleModel
 from maxloop.sim.plant.params import MaxParams
@@ -174,7 +174,7 @@ class Robot:
             space.add(pymunk.PivotJoint(thigh, shank, thigh.local_to_world((0.0, -lt))))
         # knee: shank.angle - thigh.angle = -flexion in [-max_flexion, 0]; latched: [-play, 0]
         self._max_flex = p.knee.max_flexion_rad
-        self._catch = p.knee.latch_catch_rad
+        self._catch = catches_below_rad(p.knee)
         self._latched_min = latched_min_rad(p.knee)
         self.outer_knee = pymunk.RotaryLimitJoint(self.outer_thigh, self.outer_shank, -self._max_flex, 0.0)
         self.inner_knee = pymunk.RotaryLimitJoint(self.inner_thigh, self.inner_shank, -self._max_flex, 0.0)

@@ -18,12 +18,12 @@ class AccountState(NamedTuple):
     chain_energy_j: float
     foot_forces_n: tuple[float, float]
     knee_rad: tuple[float, float]  # (outer, inner) shank angle minus thigh angle
-    latched: tuple[bool, bool]    # (outer, inner) knee latches
+    extended: tuple[bool, bool]   # (outer, inner) knee at its full-extension stop
 
 
 class DissipationObserver(_Account):
     """The product's account (its marks and summary) with its per-step booking in Python. After
-    each step, `last_events` says which foot struck and which knee latch caught in it,
+    each step, `last_events` says which foot struck and which knee reached its stop in it,
     (outer, inner)."""
 
     totals = last_events = None     # plain attributes here, not the product's views of the engine
@@ -38,6 +38,7 @@ class DissipationObserver(_Account):
         self.robot = cosim.robot
         self._contact_n = cosim.loop.gait.contact_force_n
         self._dt_s = self.robot.params.physics.step_s
+        self._stop_flexion_rad = self.robot.params.knee.latch_catch_rad
         self._prev = self._state()
         self._strike_left = self._knee_left = 0
 
@@ -55,7 +56,7 @@ class DissipationObserver(_Account):
         # dE = W_muscles - D_chain - D_knee - L, with E including the chains' elastic energy
         loss = w_muscle - chain_loss - knee_loss - (now.energy_j - prev.energy_j)
         struck = tuple(f0 < self._contact_n <= f1 for f0, f1 in zip(prev.foot_forces_n, now.foot_forces_n))
-        caught = tuple(not was and is_ for was, is_ in zip(prev.latched, now.latched))
+        caught = tuple(not was and is_ for was, is_ in zip(prev.extended, now.extended))
         self.last_events = (struck, caught)
         if any(struck):
             self._strike_left = HEEL_STRIKE_WINDOW_STEPS
@@ -93,4 +94,4 @@ class DissipationObserver(_Account):
         chain_energy = r.chain.energy_j(oa + ia - 2.0 * pa) if r.chain_on else 0.0
         knee = (r.outer_shank.angle - oa, r.inner_shank.angle - ia)
         return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(), knee,
-                            (r.outer_latched, r.inner_latched))
+                            tuple(-k < self._stop_flexion_rad for k in knee))

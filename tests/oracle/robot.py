@@ -15,7 +15,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from maxloop.sim.plant import robot as product
 from maxloop.sim.plant.floor import FLOOR_COLLISION_TYPE, Floor
-from maxloop.sim.plant.knee import latched_min_rad
+from maxloop.sim.plant.knee import catches_below_rad, latched_min_rad
 from maxloop.sim.plant.params import MaxParams
 from maxloop.sim.plant.robot import (FOOT_INNER_COLLISION_TYPE, FOOT_OUTER_COLLISION_TYPE, INNER_SHANK_A,
                                      INNER_THIGH_A, OUTER_SHANK_A, OUTER_THIGH_A)
@@ -38,7 +38,7 @@ class Robot:
         self.outer_knee, self.inner_knee = built.outer_knee, built.inner_knee
         self.knee_dissipators = built.knee_dissipators      # the knees' friction and damping
         self.chipmunk_bodies = built.chipmunk_bodies
-        self._max_flex, self._catch = params.knee.max_flexion_rad, params.knee.latch_catch_rad
+        self._max_flex, self._catch = params.knee.max_flexion_rad, catches_below_rad(params.knee)
         self._latched_min = latched_min_rad(params.knee)     # the latch's play (sim/plant/knee.py)
         self.t_s = 0.0
         self.muscles_on, self.chain_on = muscles_on, chain_on
