@@ -2,6 +2,11 @@
 (sim/studies/impact.py): the model's impact losses are the published robot's, not the solver's."""
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,7 +17,23 @@ from maxloop.sim.loop.config import load_loop_config
 from maxloop.sim.loop.spread import SOURCES
 from maxloop.sim.plant.params import load_params
 
-P = load_params()
+
+
+def _ideal_knee_walker():
+    """The ideal-knee calibration (the default before the knee as built: its [knee] figures 0,
+    the muscle figures and CoM of tools/fit_muscles.py CLEARANCE_VARIANT). The plastic impact
+    is the rigid five-link model's; with the knee as built the latch's play lets the knee move
+    in the impact, and every rattle across the play is another knee stop."""
+    spec = importlib.util.spec_from_file_location("fit_muscles", ROOT / "tools" / "fit_muscles.py")
+    tool = sys.modules.setdefault("fit_muscles", importlib.util.module_from_spec(spec))
+    spec.loader.exec_module(tool)
+    p = load_params()
+    knee = dataclasses.replace(p.knee, latch_play_rad=0.0, coulomb_friction_nm=0.0, viscous_damping_nms_rad=0.0)
+    return tool.with_figures(p.replace(knee=knee), tool.CLEARANCE_VARIANT)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+P = _ideal_knee_walker()
 LOOP = load_loop_config().without_spread(SOURCES)     # the ideal impact is on a level floor
 WINDOW_STEPS = 50          # an impact and the chain ringing it excites settle within 50 ms
 

@@ -54,7 +54,6 @@ static ml_account_state account_state(const ml_loop *m)
     s.foot_forces_n[1] = m->forces_n[1];
     for (int j = 0; j < 2; j++) {
         s.knee_rad[j] = m->state[SHANK_A[j]] - m->state[THIGH_A[j]];
-        s.extended[j] = -s.knee_rad[j] < m->dissipation.stop_flexion_rad;
     }
     return s;
 }
@@ -64,6 +63,9 @@ void ml_dissipation_start(ml_loop *m)
 {
     m->dissipation.prev = account_state(m);
     m->dissipation.strike_left = m->dissipation.knee_left = 0;
+    for (int f = 0; f < 2; f++) {
+        m->dissipation.away[f] = -m->dissipation.prev.knee_rad[f] > 2.0 * m->dissipation.stop_flexion_rad;
+    }
 }
 
 /* What knee j's friction and damping took in the step (D_knee of sim/plant/dissipation.py's
@@ -107,7 +109,10 @@ void ml_dissipation_after_step(ml_loop *m)
     for (int f = 0; f < 2; f++) {
         d->struck[f] = prev->foot_forces_n[f] < d->contact_force_n
                     && d->contact_force_n <= now.foot_forces_n[f];
-        d->caught[f] = !prev->extended[f] && now.extended[f];
+        double flexion_rad = -now.knee_rad[f];
+        d->away[f] |= flexion_rad > 2.0 * d->stop_flexion_rad;
+        d->caught[f] = d->away[f] && flexion_rad < d->stop_flexion_rad;
+        d->away[f] &= !d->caught[f];
         struck |= (int)d->struck[f];
         caught |= (int)d->caught[f];
     }

@@ -168,18 +168,19 @@ typedef struct {                  /* sim/loop/faults.py Faults: a filter between
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver's state */
     double body_rad, outer_rad, inner_rad, energy_j, chain_energy_j, foot_forces_n[2];
     double knee_rad[2];           /* (outer, inner) shank angle minus thigh angle */
-    int64_t extended[2];          /* (outer, inner) knee at its full-extension stop */
 } ml_account_state;
 
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver */
     double mass_kg[5], moment_kg_m2[5], gravity_m_s2, contact_force_n;
-    double stop_flexion_rad;      /* a knee below this flexion is at its stop ([knee] latch_catch_rad) */
+    /* a knee below this flexion is at its stop ([knee] latch_catch_rad); it has left the stop
+     * once beyond twice that (sim/plant/dissipation.py) */
+    double stop_flexion_rad;
     int64_t strike_window_steps, knee_window_steps, on;
     /* totals in the order of its KEYS: muscle work, heel strike, knee stop, knee friction,
      * chain damping, rolling */
     double totals_j[6];
     ml_account_state prev;
-    int64_t strike_left, knee_left, struck[2], caught[2];
+    int64_t strike_left, knee_left, struck[2], caught[2], away[2];
 } ml_dissipation;
 
 struct ml_loop;

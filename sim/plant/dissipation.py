@@ -22,10 +22,11 @@ what is lost. This observer of sim.loop.cosim.Cosim splits that loss every physi
 - L: the rest, which pymunk's contacts and joints take. It is booked to the event of its
   step: a **heel strike** (a foot's normal force rose through `[gait_metrics]
   contact_force_n` within the last HEEL_STRIKE_WINDOW_STEPS steps), a **knee stop** (a knee
-  reached full extension, its flexion falling below `[knee] latch_catch_rad`, i.e. it hit
-  its stop, within KNEE_WINDOW_STEPS steps: with the latch's play a latched knee hits it again
-  each time it rattles back across the play, and a latch catching within its play is not yet
-  the stop), or **rolling** (everything else: the rolling contacts and the integrator; small on
+  reached full extension, its flexion falling below `[knee] latch_catch_rad` after it had
+  left the stop by more than twice that, i.e. it hit its stop, within KNEE_WINDOW_STEPS
+  steps: with the latch's play a latched knee hits it again each time it rattles back across
+  the play, and a latch catching within its play is not yet the stop; the rigid latch's own
+  give, up to 3 mrad under the stance load, is not a strike), or **rolling** (everything else: the rolling contacts and the integrator; small on
   a good run, and either sign).
 
 `summary()` gives the per-step figures over the gait's steady steps (summary.json

@@ -18,7 +18,6 @@ class AccountState(NamedTuple):
     chain_energy_j: float
     foot_forces_n: tuple[float, float]
     knee_rad: tuple[float, float]  # (outer, inner) shank angle minus thigh angle
-    extended: tuple[bool, bool]   # (outer, inner) knee at its full-extension stop
 
 
 class DissipationObserver(_Account):
@@ -41,6 +40,7 @@ class DissipationObserver(_Account):
         self._stop_flexion_rad = self.robot.params.knee.latch_catch_rad
         self._prev = self._state()
         self._strike_left = self._knee_left = 0
+        self._away = [-k > 2.0 * self._stop_flexion_rad for k in self._prev.knee_rad]
 
     def on_step(self, cosim: Any) -> None:
         r, prev = self.robot, self._prev
@@ -56,7 +56,13 @@ class DissipationObserver(_Account):
         # dE = W_muscles - D_chain - D_knee - L, with E including the chains' elastic energy
         loss = w_muscle - chain_loss - knee_loss - (now.energy_j - prev.energy_j)
         struck = tuple(f0 < self._contact_n <= f1 for f0, f1 in zip(prev.foot_forces_n, now.foot_forces_n))
-        caught = tuple(not was and is_ for was, is_ in zip(prev.extended, now.extended))
+        caught = []
+        for f in (0, 1):
+            flexion_rad = -now.knee_rad[f]
+            self._away[f] = self._away[f] or flexion_rad > 2.0 * self._stop_flexion_rad
+            caught.append(self._away[f] and flexion_rad < self._stop_flexion_rad)
+            self._away[f] = self._away[f] and not caught[f]
+        caught = tuple(caught)
         self.last_events = (struck, caught)
         if any(struck):
             self._strike_left = HEEL_STRIKE_WINDOW_STEPS
@@ -93,5 +99,4 @@ class DissipationObserver(_Account):
         pa, oa, ia = r.body.angle, r.outer_thigh.angle, r.inner_thigh.angle
         chain_energy = r.chain.energy_j(oa + ia - 2.0 * pa) if r.chain_on else 0.0
         knee = (r.outer_shank.angle - oa, r.inner_shank.angle - ia)
-        return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(), knee,
-                            tuple(-k < self._stop_flexion_rad for k in knee))
+        return AccountState(pa, oa, ia, r.energy_j(), chain_energy, r.foot_normal_force_n(), knee)
