@@ -181,7 +181,8 @@ def _print(console, args, axes, rows) -> None:
 
     headers = [(a.name, "right") for a in axes] + [
         (h, "right") for h in ("speed m/s", "step Hz", "step m", "clearance mm", "interleg rate rad/s",
-                               "body rate rad/s", "heel strike J", "knee stop J", "chains J")]
+                               "body rate rad/s", "heel strike J", "knee stop J", "knee friction J",
+                               "chains J")]
     first = rows[0]["curves"] if rows else []
     headers += [(f"{size_label(c['kind'], p['size'])}", "right") for c in first for p in c["points"]]
     headers += [(f"{c['label']}: largest at every phase ({c['display_unit']})", "right")
@@ -194,12 +195,13 @@ def _print(console, args, axes, rows) -> None:
         if lv["fell"] or lv["why_no_cycle"]:
             why = (f"fell ({lv['fall_kind']}) at {lv['fall_time_s']:.1f} s" if lv["fell"]
                    else "no cycle: " + str(lv["why_no_cycle"]))
-            cells += [why] + ["-"] * 8
+            cells += [why] + ["-"] * 9
         else:
             cells += [_fmt(lv["speed_m_s"]), _fmt(lv["step_frequency_hz"]), _fmt(lv["step_length_m"]),
                       _fmt(lv["min_clearance_m"], 1e3, 1), _fmt(lv["end_state.interleg_rate_rad_s"]),
                       _fmt(lv["end_state.body_rate_rad_s"]), _fmt(lv["heel_strike_loss_per_step_j"]),
-                      _fmt(lv["knee_stop_loss_per_step_j"]), _fmt(lv["chain_damping_loss_per_step_j"])]
+                      _fmt(lv["knee_stop_loss_per_step_j"]), _fmt(lv["knee_friction_loss_per_step_j"]),
+                      _fmt(lv["chain_damping_loss_per_step_j"])]
         cells += [f"{p['survived']}/{p['walks']}" for c in r["curves"] for p in c["points"]]
         for c in r["curves"]:
             if len(c["points"]) > 1:
