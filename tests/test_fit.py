@@ -282,7 +282,7 @@ def test_the_default_set_is_what_the_figures_determine(perturbed_log, tmp_path, 
 # ---- error bars that hold -------------------------------------------------------------------
 # Short logs (12 s: about 13 steps, 4 launch steps left out, 4-5 fitted on each leg) keep 20
 # fits (about 200 walks each, on a pool of 2 workers) to 8-13 min on this 2-core machine;
-# the perturbations are about those of the recovery test. Measured: 40 of 40 within 2 s.d. on the
+# the perturbations are about those of the recovery test. Measured: 39 of 40 within 2 s.d. on the
 # knee as built, 39 of 40 on the ideal knee
 # (docs/fit.md, "Coverage"; before the log's one-walk jitter was in the s.d., 33).
 COVERAGE_LOGS = 20
