@@ -1,6 +1,7 @@
 """Fit the five uncertain muscle figures (and the body CoM) to the study's published gait.
 
 Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com] [--clearance M]] [--fastest N]
+     [--search N [--box NAME=LO:HI] [--out PATH] [--write-best PATH]] [--end-state-table-v]
 
 `maxloop fit` fits the model to a recorded walk (docs/fit.md). The study's robot left no log,
 only its published gait figures, so this tool fits those, with the same fitting code: the
@@ -37,6 +38,11 @@ FIT_SKIP_STEPS = 6
 # weighing as much as one tolerance of a gait figure (docs/plant.md, "The foot")
 CLEARANCE_TARGET_M = 0.0
 CLEARANCE_SCALE_M = 0.001
+# --end-state-table-v: the end state's two rates weighed at the tolerances of issue 23 item 2
+# (Table V's simulation column, -0.58 rad/s +- 15 % and 1.04 rad/s +- 10 %) instead of the body
+# rate's gait tolerance and half the interleg rate's error over 0.6 rad/s
+END_STATE_AT_TABLE_V = False
+TABLE_V_SIM_FRACTION = {"interleg_rate_rad_s": 0.15, "body_rate_rad_s": 0.10}
 # finite-difference steps, as for maxloop fit (host/fit.py): 3 % of the value, the CoM 0.5 mm
 RELATIVE_STEP = 0.03
 COM_STEP_M = 0.0005
@@ -48,6 +54,11 @@ def with_figures(p: MaxParams, x: dict[str, float]) -> MaxParams:
     if "com_forward_m" in x:
         body = dataclasses.replace(body, com_forward_m=x["com_forward_m"])
     return p.replace(muscle_fit=fit, body=body)
+
+
+def end_state_tolerance(p: MaxParams, name: str) -> float:
+    """Item 2's tolerance of an end-state rate of [end_state_sim], rad/s."""
+    return TABLE_V_SIM_FRACTION[name] * abs(getattr(p.end_state_sim, name))
 
 
 def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> np.ndarray | None:
@@ -62,6 +73,14 @@ def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S)
         ref, tolerance = reference_of(p, summary_key)
         return (g[figure] - ref) / tolerance
 
+    if END_STATE_AT_TABLE_V:
+        # the end state at Table V's simulation column: each rate over its own tolerance there
+        body_rate = (g["body_rate_rad_s"] - end.body_rate_rad_s) / end_state_tolerance(p, "body_rate_rad_s")
+        interleg_rate = ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s)
+                         / end_state_tolerance(p, "interleg_rate_rad_s"))
+    else:
+        body_rate = miss("body_rate_rad_s", "end_state.body_rate_rad_s")
+        interleg_rate = 0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6)
     clearance = ([max(0.0, CLEARANCE_TARGET_M - g["min_clearance_m"]) / CLEARANCE_SCALE_M]
                  if CLEARANCE_TARGET_M > 0.0 else [])
     return np.array([
@@ -69,10 +88,10 @@ def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S)
         miss("step_frequency_hz", "step_frequency_hz"),
         miss("speed_m_s", "speed_m_s"),
         miss("interleg_at_heelstrike_rad", "interleg_at_heelstrike_rad"),
-        miss("body_rate_rad_s", "end_state.body_rate_rad_s"),
+        body_rate,
         (miss("knee_extension_s", "knee_extension_s")
          if math.isfinite(g["knee_extension_s"]) else 5.0),
-        0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6),
+        interleg_rate,
         max(0.0, g["pitch_max_rad"] - p.gait.body_pitch_max_rad) / 0.05,
         max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
         g["step_length_sd_m"] / 0.02,
@@ -102,6 +121,9 @@ def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict
     if len(st) < 4:
         return g
     s = run.gait.summary()
+    t = run.truth
+    after = t["t_s"] >= st[0].start_s
+    leg_to_body = t["outer_leg_angle_rad"] - t["body_angle_rad"]
     lengths = [m.length_m for m in st]
     durations = [m.duration_s for m in st]
     g.update({
@@ -116,6 +138,9 @@ def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict
         "pitch_max_rad": float(max(max(abs(m.body_pitch_min_rad), abs(m.body_pitch_max_rad)) for m in st)),
         "min_clearance_m": float(min(m.min_clearance_m for m in st)),
         "bisection_max_rad": float(max(m.bisection_error_max_rad for m in st)),
+        # how far the end region is (it begins at [muscles] leg_to_body_limit_rad)
+        "leg_to_body_max_rad": float(np.max(np.abs(leg_to_body[after]))),
+        "interleg_peak_rad": float(np.max(np.abs(run.truth["interleg_rad"][after]))),
         "summary": s,
     })
     return g
@@ -181,6 +206,94 @@ def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print)
     return upright
 
 
+# --search: the box of the broad search (log-uniform for the muscle figures, uniform for the
+# CoM), wider than the fit's neighbourhood: a preload up to 60 mm puts the high-pressure
+# muscle's equilibrium against its antagonist, preload / arm * (0.6 - 0.24) / (0.6 + 0.24),
+# out to the 0.35 rad stop; a softer muscle keeps the hip spring's frequency
+SEARCH_BOX = {"stiffness_per_mpa_n_m": (2e3, 2e4), "end_stiffness_n_m": (5e3, 1e6),
+              "preload_m": (0.004, 0.06), "end_damping_n_s_m": (5.0, 1e4),
+              "fill_time_constant_s": (0.05, 0.4), "com_forward_m": (-0.004, 0.008)}
+SEARCH_CLEARANCE_M = 0.003     # a candidate clears the floor by this much at least (the knee as built)
+
+
+def latin_hypercube(box: dict[str, tuple[float, float]], samples: int, seed: int) -> list[dict[str, float]]:
+    """`samples` points, each figure's range cut into that many strata with one point in each
+    (log strata for the positive muscle figures, linear for the CoM)."""
+    rng = np.random.default_rng(seed)
+    points: list[dict[str, float]] = [{} for _ in range(samples)]
+    for name, (lo, hi) in box.items():
+        u = (rng.permutation(samples) + rng.uniform(size=samples)) / samples
+        logs = name != "com_forward_m"
+        a, b = (math.log(lo), math.log(hi)) if logs else (lo, hi)
+        for point, v in zip(points, a + u * (b - a)):
+            point[name] = float(math.exp(v) if logs else v)
+    return points
+
+
+def misses(p: MaxParams, g: dict) -> list[str]:
+    """The targets of issue 23 item 2 a walk misses: Table IV's gait within its tolerances,
+    the end state within Table V's simulation column, the clearance; [] when it meets all."""
+    if g.get("fell") or "step_length_m" not in g:
+        return ["fell" if g.get("fell") else "too few steps"]
+    out = []
+    for figure, key in (("step_length_m", "step_length_m"), ("step_frequency_hz", "step_frequency_hz"),
+                        ("speed_m_s", "speed_m_s"), ("interleg_at_heelstrike_rad", "interleg_at_heelstrike_rad"),
+                        ("knee_extension_s", "knee_extension_s")):
+        ref, tolerance = reference_of(p, key)
+        if not abs(g[figure] - ref) <= tolerance:
+            out.append(figure)
+    if g["pitch_max_rad"] > p.gait.body_pitch_max_rad:
+        out.append("pitch_max_rad")
+    for name in TABLE_V_SIM_FRACTION:
+        if not abs(g[name] - getattr(p.end_state_sim, name)) <= end_state_tolerance(p, name):
+            out.append(name)
+    if g["min_clearance_m"] < SEARCH_CLEARANCE_M:
+        out.append("min_clearance_m")
+    return out
+
+
+def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed: int = 1,
+           jobs: int = 2, out: Path | None = None, log=print) -> list[tuple]:
+    """A Latin hypercube of `samples` sets of the six figures, each a 20 s walk, ranked by the
+    cost (with END_STATE_AT_TABLE_V and CLEARANCE_TARGET_M as set); every candidate is
+    written to `out` as a JSON line (its figures, its walk's, its cost and misses)."""
+    import json
+
+    from maxloop.sim.studies.executor import map_walks
+
+    points = latin_hypercube(box, samples, seed)
+    ranked = []
+    sink = out.open("w", encoding="utf-8") if out else None
+    try:
+        for x, g in zip(points, map_walks(_walk_figures, [(p.source, x) for x in points], jobs)):
+            q = with_figures(p, x)
+            c, miss_list = cost(q, g), misses(q, g)
+            ranked.append((c, x, g, miss_list))
+            if sink:
+                sink.write(json.dumps({"cost": c, "figures": x, "walk": g, "misses": miss_list}) + "\n")
+    finally:
+        if sink:
+            sink.close()
+    ranked.sort(key=lambda r: r[0])
+    walked = [r for r in ranked if r[0] < 200.0]
+    meet = [r for r in ranked if not r[3]]
+    log(f"{samples} candidates: {len(walked)} walked 20 s, {len(meet)} meet every target of item 2")
+    for c, x, g, miss_list in ranked[:10]:
+        log(f"  cost {c:.2f}: {_figures_line(g)}; misses {', '.join(miss_list) or 'none'}\n"
+            f"    " + ", ".join(f"{k} {x[k]:.6g}" for k in x))
+    return ranked
+
+
+def _figures_line(g: dict) -> str:
+    if "step_length_m" not in g:
+        return f"fell or stopped after {g['steps']} steps"
+    return (f"{g['step_length_m']:.3f} m, {g['step_frequency_hz']:.3f} Hz, {g['speed_m_s']:.3f} m/s, "
+            f"interleg {g['interleg_at_heelstrike_rad']:.3f} rad, knee {g['knee_extension_s']:.3f} s, "
+            f"pitch {g['pitch_max_rad']:.3f} rad, end state {g['interleg_rate_rad_s']:.3f} / "
+            f"{g['body_rate_rad_s']:.3f} rad/s, clearance {1e3 * g['min_clearance_m']:.1f} mm, "
+            f"leg to body {g['leg_to_body_max_rad']:.3f} rad")
+
+
 def _walk_figures(args: tuple) -> dict:
     source, x = args                 # the parameter file's path: MaxParams does not pickle
     g = walk_firmware(with_figures(load_params(source), x), FIT_WALK_S)
@@ -227,9 +340,20 @@ def main() -> int:
                     help="also aim at this least swing-foot clearance, m (e.g. 0.005: the study's 5 mm)")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
                     help="N random samples of the five figures: the fastest walkers found")
+    ap.add_argument("--end-state-table-v", action="store_true",
+                    help="weigh the end state's rates at Table V's simulation tolerances (15 %%, 10 %%)")
+    ap.add_argument("--search", type=int, default=0, metavar="N",
+                    help="N Latin-hypercube sets of the five figures and the CoM in SEARCH_BOX")
+    ap.add_argument("--box", action="append", default=[], metavar="NAME=LO:HI",
+                    help="with --search: another range for one figure (repeatable)")
+    ap.add_argument("--seed", type=int, default=1, help="with --search: the sampling seed")
+    ap.add_argument("--out", default="", metavar="PATH", help="with --search: every candidate as JSON lines")
+    ap.add_argument("--write-best", default="", metavar="PATH",
+                    help="with --search: a copy of --params with the best candidate's six figures")
     args = ap.parse_args()
-    global CLEARANCE_TARGET_M
+    global CLEARANCE_TARGET_M, END_STATE_AT_TABLE_V
     CLEARANCE_TARGET_M = args.clearance
+    END_STATE_AT_TABLE_V = args.end_state_table_v
     for path, values in ((args.write_com_variant, COM_VARIANT),
                          (args.write_clearance_variant, CLEARANCE_VARIANT)):
         if path:
@@ -243,6 +367,21 @@ def main() -> int:
     p = load_params(args.params)
     if args.fastest:
         fastest(p, args.fastest, log=lambda m: print(m, flush=True))
+        return 0
+    if args.search:
+        box = dict(SEARCH_BOX)
+        for item in args.box:
+            name, _, rng = item.partition("=")
+            lo, _, hi = rng.partition(":")
+            if name not in box:
+                raise SystemExit(f"--box {item}: unknown figure {name!r}; one of {', '.join(box)}")
+            box[name] = (float(lo), float(hi))
+        ranked = search(p, args.search, box, args.seed, args.jobs or 2,
+                        Path(args.out) if args.out else None, log=lambda m: print(m, flush=True))
+        if args.write_best and ranked[0][0] < 200.0:
+            write_variant(Path(p.source), Path(args.write_best), ranked[0][1])
+            load_params(args.write_best)
+            print(f"wrote {args.write_best}")
         return 0
     if args.fit:
         names = FIGURES + (("com_forward_m",) if args.with_com else ())
