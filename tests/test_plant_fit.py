@@ -161,3 +161,14 @@ def test_misses_names_every_target_a_walk_misses():
     assert set(tool.misses(p, off)) == {"interleg_rate_rad_s", "body_rate_rad_s",
                                          "min_clearance_m", "step_frequency_hz"}
     assert tool.misses(p, {"fell": True, "steps": 3}) == ["fell"]
+
+
+def test_a_basin_start_at_the_walkers_own_end_state_walks():
+    """--basin's start on the end-state section at the default walker's own fixed point (its
+    20 s walk's mean end state, body rate held) is the walk in progress: it walks 15 s."""
+    tool = _fit_tool()
+    p = load_params()
+    g = tool.walk_firmware(p, tool.FIT_WALK_S)
+    walked, how = tool._walk_start((p.source, {}, (g["interleg_at_heelstrike_rad"],
+                                                   g["interleg_rate_rad_s"], g["body_rate_rad_s"])))
+    assert walked, how

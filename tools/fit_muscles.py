@@ -1,7 +1,8 @@
 """Fit the five uncertain muscle figures (and the body CoM) to the study's published gait.
 
 Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com] [--clearance M]] [--fastest N]
-     [--search N [--box NAME=LO:HI] [--out PATH] [--write-best PATH]] [--end-state-table-v]
+     [--search N [--box NAME=LO:HI] [--rank cost|margin] [--out PATH] [--write-best PATH]]
+     [--basin K] [--end-state-table-v]
 
 `maxloop fit` fits the model to a recorded walk (docs/fit.md). The study's robot left no log,
 only its published gait figures, so this tool fits those, with the same fitting code: the
@@ -230,33 +231,46 @@ def latin_hypercube(box: dict[str, tuple[float, float]], samples: int, seed: int
     return points
 
 
-def misses(p: MaxParams, g: dict) -> list[str]:
-    """The targets of issue 23 item 2 a walk misses: Table IV's gait within its tolerances,
-    the end state within Table V's simulation column, the clearance; [] when it meets all."""
-    if g.get("fell") or "step_length_m" not in g:
-        return ["fell" if g.get("fell") else "too few steps"]
-    out = []
-    for figure, key in (("step_length_m", "step_length_m"), ("step_frequency_hz", "step_frequency_hz"),
-                        ("speed_m_s", "speed_m_s"), ("interleg_at_heelstrike_rad", "interleg_at_heelstrike_rad"),
-                        ("knee_extension_s", "knee_extension_s")):
-        ref, tolerance = reference_of(p, key)
-        if not abs(g[figure] - ref) <= tolerance:
-            out.append(figure)
-    if g["pitch_max_rad"] > p.gait.body_pitch_max_rad:
-        out.append("pitch_max_rad")
+def target_fractions(p: MaxParams, g: dict) -> dict[str, float]:
+    """Each target of issue 23 item 2 as the walk's share of its tolerance (<= 1: met): Table
+    IV's gait figures (|error| / tolerance), the body pitch over its 0.15 rad, the end state's
+    rates over Table V's simulation tolerances, and 3 mm over the least clearance."""
+    out = {}
+    for figure in ("step_length_m", "step_frequency_hz", "speed_m_s", "interleg_at_heelstrike_rad",
+                   "knee_extension_s"):
+        ref, tolerance = reference_of(p, figure)
+        out[figure] = abs(g[figure] - ref) / tolerance
+    out["pitch_max_rad"] = g["pitch_max_rad"] / p.gait.body_pitch_max_rad
     for name in TABLE_V_SIM_FRACTION:
-        if not abs(g[name] - getattr(p.end_state_sim, name)) <= end_state_tolerance(p, name):
-            out.append(name)
-    if g["min_clearance_m"] < SEARCH_CLEARANCE_M:
-        out.append("min_clearance_m")
+        out[name] = abs(g[name] - getattr(p.end_state_sim, name)) / end_state_tolerance(p, name)
+    clearance_m = g["min_clearance_m"]
+    out["min_clearance_m"] = SEARCH_CLEARANCE_M / clearance_m if clearance_m > 0.0 else math.inf
     return out
 
 
+def misses(p: MaxParams, g: dict) -> list[str]:
+    """The targets of item 2 (target_fractions) a walk misses; [] when it meets all."""
+    if g.get("fell") or "step_length_m" not in g:
+        return ["fell" if g.get("fell") else "too few steps"]
+    return [name for name, share in target_fractions(p, g).items() if not share <= 1.0]
+
+
+def worst_share(p: MaxParams, g: dict) -> float:
+    """The largest share of its tolerance any target of item 2 takes (inf for a fall): a
+    candidate with 0.8 meets every target with a fifth of each tolerance to spare."""
+    if g.get("fell") or "step_length_m" not in g:
+        return math.inf
+    return max(target_fractions(p, g).values())
+
+
 def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed: int = 1,
-           jobs: int = 2, out: Path | None = None, log=print) -> list[tuple]:
+           jobs: int = 2, out: Path | None = None, rank: str = "cost", basin_best: int = 0,
+           log=print) -> list[tuple]:
     """A Latin hypercube of `samples` sets of the six figures, each a 20 s walk, ranked by the
-    cost (with END_STATE_AT_TABLE_V and CLEARANCE_TARGET_M as set); every candidate is
-    written to `out` as a JSON line (its figures, its walk's, its cost and misses)."""
+    cost (with END_STATE_AT_TABLE_V and CLEARANCE_TARGET_M as set) or, rank "margin", by the
+    worst share of a tolerance (worst_share); every candidate is written to `out` as a JSON
+    line (its figures, its walk's, its cost, worst share and misses); the `basin_best` best
+    walkers' basins (`basin`) are measured and logged."""
     import json
 
     from maxloop.sim.studies.executor import map_walks
@@ -267,21 +281,71 @@ def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed
     try:
         for x, g in zip(points, map_walks(_walk_figures, [(p.source, x) for x in points], jobs)):
             q = with_figures(p, x)
-            c, miss_list = cost(q, g), misses(q, g)
-            ranked.append((c, x, g, miss_list))
+            c, share, miss_list = cost(q, g), worst_share(q, g), misses(q, g)
+            ranked.append((c, x, g, miss_list, share))
             if sink:
-                sink.write(json.dumps({"cost": c, "figures": x, "walk": g, "misses": miss_list}) + "\n")
+                sink.write(json.dumps({"cost": c, "worst_share": share, "figures": x, "walk": g,
+                                       "misses": miss_list}) + "\n")
     finally:
         if sink:
             sink.close()
-    ranked.sort(key=lambda r: r[0])
+    ranked.sort(key=(lambda r: r[4]) if rank == "margin" else (lambda r: r[0]))
     walked = [r for r in ranked if r[0] < 200.0]
     meet = [r for r in ranked if not r[3]]
     log(f"{samples} candidates: {len(walked)} walked 20 s, {len(meet)} meet every target of item 2")
-    for c, x, g, miss_list in ranked[:10]:
-        log(f"  cost {c:.2f}: {_figures_line(g)}; misses {', '.join(miss_list) or 'none'}\n"
-            f"    " + ", ".join(f"{k} {x[k]:.6g}" for k in x))
+    best = [r for r in ranked if r[0] < 200.0][:basin_best]
+    starts = basin(p, [(x, g) for _, x, g, _, _ in best], jobs) if best else []
+    for k, (c, x, g, miss_list, share) in enumerate(ranked[:max(10, basin_best)]):
+        log(f"  cost {c:.2f}, worst share {share:.2f}: {_figures_line(g)}; "
+            f"misses {', '.join(miss_list) or 'none'}"
+            + (f"; {_basin_line(starts[k])}" if k < len(starts) else "") + "\n"
+            f"    " + ", ".join(f"{name} {x[name]!r}" for name in x))
     return ranked
+
+
+# --basin: item 2's robustness, starts on the end-state section at a walker's own fixed point
+# (its 20 s walk's mean end state) with the interleg rate -2.0..0 rad/s, the body rate held
+# (issue 23: "starts at the fixed point with the interleg rate anywhere in -2.0...0 walk")
+BASIN_RATES_RAD_S = tuple(-2.0 + 0.25 * k for k in range(9))
+BASIN_WALK_S = 15.0
+
+
+def basin(p: MaxParams, candidates: list[tuple[dict, dict]], jobs: int = 2) -> list[list[tuple]]:
+    """For each (figures, 20 s walk) the starts of BASIN_RATES_RAD_S, each (interleg rate,
+    walked, how it ended): walked is no fall and no stop within BASIN_WALK_S, without the
+    robot's spread (the deterministic walker whose fixed point it is)."""
+    from maxloop.sim.studies.executor import map_walks
+
+    items = [(p.source, x, (g["interleg_at_heelstrike_rad"], rate, g["body_rate_rad_s"]))
+             for x, g in candidates for rate in BASIN_RATES_RAD_S]
+    ends = list(map_walks(_walk_start, items, jobs))
+    n = len(BASIN_RATES_RAD_S)
+    return [[(item[2][1], *end) for item, end in zip(items[k:k + n], ends[k:k + n])]
+            for k in range(0, len(items), n)]
+
+
+def _walk_start(args: tuple) -> tuple[bool, str]:
+    import tomllib
+
+    from maxloop.sim.loop.spread import without_spread
+    from maxloop.sim.studies.endstate import EndState, walk_in_progress
+    from maxloop.sim.studies.sweep import apply_point
+
+    source, x, (interleg_rad, interleg_rate_rad_s, body_rate_rad_s) = args
+    doc = without_spread(tomllib.loads(Path(source).read_text(encoding="utf-8")))
+    doc, _ = apply_point(doc, {("body." if k == "com_forward_m" else "muscle_fit.") + k: v
+                               for k, v in x.items()})
+    # with the body rate held, the stance leg's rate is body rate + interleg rate / 2
+    start = EndState(interleg_rad, body_rate_rad_s, body_rate_rad_s + 0.5 * interleg_rate_rad_s)
+    gait = walk_in_progress(doc, source, start).run(max_time_s=BASIN_WALK_S).gait
+    if gait.fall is not None:
+        return False, gait.fall.kind
+    return gait.stopped_s is None, "stopped" if gait.stopped_s is not None else "walks"
+
+
+def _basin_line(starts: list[tuple]) -> str:
+    walked = [f"{rate:+.2f}" for rate, ok, _ in starts if ok]
+    return f"basin {len(walked)} of {len(starts)} starts walk ({', '.join(walked) or 'none'})"
 
 
 def _figures_line(g: dict) -> str:
@@ -348,6 +412,11 @@ def main() -> int:
                     help="with --search: another range for one figure (repeatable)")
     ap.add_argument("--seed", type=int, default=1, help="with --search: the sampling seed")
     ap.add_argument("--out", default="", metavar="PATH", help="with --search: every candidate as JSON lines")
+    ap.add_argument("--rank", choices=("cost", "margin"), default="cost",
+                    help="with --search: best by the cost, or by the worst share of a tolerance")
+    ap.add_argument("--basin", type=int, default=0, metavar="K",
+                    help="item 2's starts at the fixed point, interleg rate -2..0 rad/s: of the file "
+                         "(any K), or with --search of its K best")
     ap.add_argument("--write-best", default="", metavar="PATH",
                     help="with --search: a copy of --params with the best candidate's six figures")
     args = ap.parse_args()
@@ -377,7 +446,8 @@ def main() -> int:
                 raise SystemExit(f"--box {item}: unknown figure {name!r}; one of {', '.join(box)}")
             box[name] = (float(lo), float(hi))
         ranked = search(p, args.search, box, args.seed, args.jobs or 2,
-                        Path(args.out) if args.out else None, log=lambda m: print(m, flush=True))
+                        Path(args.out) if args.out else None, args.rank, args.basin,
+                        log=lambda m: print(m, flush=True))
         if args.write_best and ranked[0][0] < 200.0:
             write_variant(Path(p.source), Path(args.write_best), ranked[0][1])
             load_params(args.write_best)
@@ -391,7 +461,10 @@ def main() -> int:
     g.pop("summary", None)
     print(g)
     if "step_length_m" in g:
-        print("cost", round(cost(p, g, args.walk), 2))
+        print("cost", round(cost(p, g, args.walk), 2), "misses", misses(p, g))
+        if args.basin:
+            for rate, ok, how in basin(p, [({}, g)], args.jobs or 2)[0]:
+                print(f"  start at interleg rate {rate:+.2f} rad/s: {how}")
     return 0
 
 
