@@ -163,12 +163,14 @@ def test_misses_names_every_target_a_walk_misses():
     assert tool.misses(p, {"fell": True, "steps": 3}) == ["fell"]
 
 
-def test_a_basin_start_at_the_walkers_own_end_state_walks():
-    """--basin's start on the end-state section at the default walker's own fixed point (its
-    20 s walk's mean end state, body rate held) is the walk in progress: it walks 15 s."""
+def test_the_basin_walks_the_candidates_figures():
+    """--basin's walks (the interleg-rate window of sim/studies/rate_window.py) take the
+    candidate's figures: its document has them where the file had its own, and nothing else moves."""
+    from maxloop.sim.plant.params import params_from_mapping
+
     tool = _fit_tool()
-    p = load_params()
-    g = tool.walk_firmware(p, tool.FIT_WALK_S)
-    walked, how = tool._walk_start((p.source, {}, (g["interleg_at_heelstrike_rad"],
-                                                   g["interleg_rate_rad_s"], g["body_rate_rad_s"])))
-    assert walked, how
+    x = {"preload_m": 0.0123, "com_forward_m": 0.0031}
+    path = str(CONFIG_DIR / "max.toml")
+    a, b = load_params(path), params_from_mapping(tool.doc_with_figures(path, x), path)
+    assert (b.muscle_fit.preload_m, b.body.com_forward_m) == (0.0123, 0.0031)
+    assert a.replace(body=b.body, muscle_fit=b.muscle_fit) == b.replace(source=a.source)

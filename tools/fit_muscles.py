@@ -2,7 +2,7 @@
 
 Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com] [--clearance M]] [--fastest N]
      [--search N [--box NAME=LO:HI] [--rank cost|margin] [--out PATH] [--write-best PATH]]
-     [--basin K] [--end-state-table-v]
+     [--basin K [--hold body,stance,swing]] [--end-state-table-v]
 
 `maxloop fit` fits the model to a recorded walk (docs/fit.md). The study's robot left no log,
 only its published gait figures, so this tool fits those, with the same fitting code: the
@@ -265,7 +265,7 @@ def worst_share(p: MaxParams, g: dict) -> float:
 
 def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed: int = 1,
            jobs: int = 2, out: Path | None = None, rank: str = "cost", basin_best: int = 0,
-           log=print) -> list[tuple]:
+           holds: tuple[str, ...] = ("body",), log=print) -> list[tuple]:
     """A Latin hypercube of `samples` sets of the six figures, each a 20 s walk, ranked by the
     cost (with END_STATE_AT_TABLE_V and CLEARANCE_TARGET_M as set) or, rank "margin", by the
     worst share of a tolerance (worst_share); every candidate is written to `out` as a JSON
@@ -294,7 +294,7 @@ def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed
     meet = [r for r in ranked if not r[3]]
     log(f"{samples} candidates: {len(walked)} walked 20 s, {len(meet)} meet every target of item 2")
     best = [r for r in ranked if r[0] < 200.0][:basin_best]
-    starts = basin(p, [(x, g) for _, x, g, _, _ in best], jobs) if best else []
+    starts = basin(p, [x for _, x, _, _, _ in best], holds, jobs) if best else []
     for k, (c, x, g, miss_list, share) in enumerate(ranked[:max(10, basin_best)]):
         log(f"  cost {c:.2f}, worst share {share:.2f}: {_figures_line(g)}; "
             f"misses {', '.join(miss_list) or 'none'}"
@@ -303,49 +303,46 @@ def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed
     return ranked
 
 
-# --basin: item 2's robustness, starts on the end-state section at a walker's own fixed point
-# (its 20 s walk's mean end state) with the interleg rate -2.0..0 rad/s, the body rate held
-# (issue 23: "starts at the fixed point with the interleg rate anywhere in -2.0...0 walk")
-BASIN_RATES_RAD_S = tuple(-2.0 + 0.25 * k for k in range(9))
-BASIN_WALK_S = 15.0
-
-
-def basin(p: MaxParams, candidates: list[tuple[dict, dict]], jobs: int = 2) -> list[list[tuple]]:
-    """For each (figures, 20 s walk) the starts of BASIN_RATES_RAD_S, each (interleg rate,
-    walked, how it ended): walked is no fall and no stop within BASIN_WALK_S, without the
-    robot's spread (the deterministic walker whose fixed point it is)."""
+def basin(p: MaxParams, candidates: list[dict], holds: tuple[str, ...] = ("body",),
+          jobs: int = 2) -> list[dict[str, list[dict]]]:
+    """Item 2's robustness of each set of figures: the interleg-rate window of
+    sim/studies/rate_window.py (starts at the walker's own fixed point on the end-state section,
+    the interleg rate -2.0..0 rad/s, `holds` held, the deterministic walker), per hold its rows."""
     from maxloop.sim.studies.executor import map_walks
 
-    items = [(p.source, x, (g["interleg_at_heelstrike_rad"], rate, g["body_rate_rad_s"]))
-             for x, g in candidates for rate in BASIN_RATES_RAD_S]
-    ends = list(map_walks(_walk_start, items, jobs))
-    n = len(BASIN_RATES_RAD_S)
-    return [[(item[2][1], *end) for item, end in zip(items[k:k + n], ends[k:k + n])]
-            for k in range(0, len(items), n)]
+    return list(map_walks(_rate_window, [(p.source, x, holds) for x in candidates], jobs))
 
 
-def _walk_start(args: tuple) -> tuple[bool, str]:
-    import tomllib
-
-    from maxloop.sim.loop.spread import without_spread
-    from maxloop.sim.studies.endstate import EndState, walk_in_progress
+def doc_with_figures(source: str, x: dict[str, float]) -> dict:
+    """The parameter document of `source` with the figures put in ([body] for com_forward_m,
+    [muscle_fit] for the rest): what the studies' walks take."""
+    from maxloop.core.config import read_toml
     from maxloop.sim.studies.sweep import apply_point
 
-    source, x, (interleg_rad, interleg_rate_rad_s, body_rate_rad_s) = args
-    doc = without_spread(tomllib.loads(Path(source).read_text(encoding="utf-8")))
-    doc, _ = apply_point(doc, {("body." if k == "com_forward_m" else "muscle_fit.") + k: v
-                               for k, v in x.items()})
-    # with the body rate held, the stance leg's rate is body rate + interleg rate / 2
-    start = EndState(interleg_rad, body_rate_rad_s, body_rate_rad_s + 0.5 * interleg_rate_rad_s)
-    gait = walk_in_progress(doc, source, start).run(max_time_s=BASIN_WALK_S).gait
-    if gait.fall is not None:
-        return False, gait.fall.kind
-    return gait.stopped_s is None, "stopped" if gait.stopped_s is not None else "walks"
+    doc, _ = apply_point(read_toml(Path(source)), {_dotted(k): v for k, v in x.items()})
+    return doc
 
 
-def _basin_line(starts: list[tuple]) -> str:
-    walked = [f"{rate:+.2f}" for rate, ok, _ in starts if ok]
-    return f"basin {len(walked)} of {len(starts)} starts walk ({', '.join(walked) or 'none'})"
+def _dotted(name: str) -> str:
+    return ("body." if name == "com_forward_m" else "muscle_fit.") + name
+
+
+def _rate_window(args: tuple) -> dict[str, list[dict]]:
+    from maxloop.sim.studies.basin import fixed_point
+    from maxloop.sim.studies.rate_window import rate_window
+
+    source, x, holds = args
+    doc = doc_with_figures(source, x)
+    fixed = fixed_point(doc, source)
+    return {h: rate_window(doc, source, fixed, h) for h in holds}
+
+
+def _basin_line(window: dict[str, list[dict]]) -> str:
+    parts = []
+    for hold, rows in window.items():
+        walked = [f"{r['interleg_rate_rad_s']:+.2f}" for r in rows if r["outcome"] == "walks"]
+        parts.append(f"{hold} rate held: {len(walked)} of {len(rows)} walk ({', '.join(walked) or 'none'})")
+    return "; ".join(parts)
 
 
 def _figures_line(g: dict) -> str:
@@ -382,7 +379,7 @@ def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
     [body] for com_forward_m), as `maxloop fit` writes its fitted.toml (host/fit_report.py)."""
     from maxloop.host.fit_report import with_values
 
-    dotted = {("body." if k == "com_forward_m" else "muscle_fit.") + k: v for k, v in values.items()}
+    dotted = {_dotted(k): v for k, v in values.items()}
     dst.parent.mkdir(parents=True, exist_ok=True)
     dst.write_text(with_values(src.read_text(encoding="utf-8"), dotted), encoding="utf-8")
 
@@ -415,11 +412,18 @@ def main() -> int:
     ap.add_argument("--rank", choices=("cost", "margin"), default="cost",
                     help="with --search: best by the cost, or by the worst share of a tolerance")
     ap.add_argument("--basin", type=int, default=0, metavar="K",
-                    help="item 2's starts at the fixed point, interleg rate -2..0 rad/s: of the file "
+                    help="item 2's interleg-rate window (sim/studies/rate_window.py): of the file "
                          "(any K), or with --search of its K best")
+    ap.add_argument("--hold", default="body", metavar="STATES",
+                    help="with --basin: the states held, comma-separated of body, stance, swing")
     ap.add_argument("--write-best", default="", metavar="PATH",
                     help="with --search: a copy of --params with the best candidate's six figures")
     args = ap.parse_args()
+    from maxloop.sim.studies.rate_window import HOLDS
+
+    holds = tuple(args.hold.split(","))
+    if any(h not in HOLDS for h in holds):
+        raise SystemExit(f"--hold {args.hold}: hold one of {', '.join(HOLDS)}, comma-separated")
     global CLEARANCE_TARGET_M, END_STATE_AT_TABLE_V
     CLEARANCE_TARGET_M = args.clearance
     END_STATE_AT_TABLE_V = args.end_state_table_v
@@ -446,7 +450,7 @@ def main() -> int:
                 raise SystemExit(f"--box {item}: unknown figure {name!r}; one of {', '.join(box)}")
             box[name] = (float(lo), float(hi))
         ranked = search(p, args.search, box, args.seed, args.jobs or 2,
-                        Path(args.out) if args.out else None, args.rank, args.basin,
+                        Path(args.out) if args.out else None, args.rank, args.basin, holds,
                         log=lambda m: print(m, flush=True))
         if args.write_best and ranked[0][0] < 200.0:
             write_variant(Path(p.source), Path(args.write_best), ranked[0][1])
@@ -463,8 +467,9 @@ def main() -> int:
     if "step_length_m" in g:
         print("cost", round(cost(p, g, args.walk), 2), "misses", misses(p, g))
         if args.basin:
-            for rate, ok, how in basin(p, [({}, g)], args.jobs or 2)[0]:
-                print(f"  start at interleg rate {rate:+.2f} rad/s: {how}")
+            for hold, rows in basin(p, [{}], holds, 1)[0].items():
+                print(f"{hold} rate held: " + ", ".join(f"{r['interleg_rate_rad_s']:+.2f} {r['outcome']}"
+                                                         for r in rows))
     return 0
 
 
