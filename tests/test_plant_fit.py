@@ -174,3 +174,14 @@ def test_the_basin_walks_the_candidates_figures():
     a, b = load_params(path), params_from_mapping(tool.doc_with_figures(path, x), path)
     assert (b.muscle_fit.preload_m, b.body.com_forward_m) == (0.0123, 0.0031)
     assert a.replace(body=b.body, muscle_fit=b.muscle_fit) == b.replace(source=a.source)
+
+
+def test_a_bad_search_box_is_one_error_naming_the_figures():
+    from maxloop.core.errors import UserError
+
+    tool = _fit_tool()
+    assert tool.search_box(["preload_m=0.005:0.02"])["preload_m"] == (0.005, 0.02)
+    for item in ("preload=0.005:0.02", "preload_m=0.02:0.005", "preload_m=0:0.02", "preload_m=a:b"):
+        with pytest.raises(UserError) as err:
+            tool.search_box([item])
+        assert item in err.value.cause and "preload_m" in err.value.fix

@@ -25,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from maxloop.core.errors import UserError  # noqa: E402
 from maxloop.sim.plant.params import MaxParams, load_params  # noqa: E402
 from maxloop.sim.loop.report import reference_of  # noqa: E402
 
@@ -215,6 +216,25 @@ SEARCH_BOX = {"stiffness_per_mpa_n_m": (2e3, 2e4), "end_stiffness_n_m": (5e3, 1e
               "preload_m": (0.004, 0.06), "end_damping_n_s_m": (5.0, 1e4),
               "fill_time_constant_s": (0.05, 0.4), "com_forward_m": (-0.004, 0.008)}
 SEARCH_CLEARANCE_M = 0.003     # a candidate clears the floor by this much at least (the knee as built)
+
+
+def search_box(items: list[str]) -> dict[str, tuple[float, float]]:
+    """SEARCH_BOX with the ranges of `--box NAME=LO:HI` items put in."""
+    box = dict(SEARCH_BOX)
+    for item in items:
+        name, _, rng = item.partition("=")
+        lo, _, hi = rng.partition(":")
+        try:
+            bounds = (float(lo), float(hi))
+        except ValueError:
+            bounds = (math.nan, math.nan)
+        positive = name == "com_forward_m" or bounds[0] > 0.0
+        if name not in box or not bounds[0] < bounds[1] or not positive:
+            raise UserError(f"--box {item}: " + (f"no figure {name!r}" if name not in box
+                                                  else "not a range LO:HI with LO < HI (LO > 0 for a muscle figure)"),
+                            f"give --box NAME=LO:HI with NAME one of {', '.join(box)}, e.g. --box preload_m=0.005:0.02")
+        box[name] = bounds
+    return box
 
 
 def latin_hypercube(box: dict[str, tuple[float, float]], samples: int, seed: int) -> list[dict[str, float]]:
@@ -423,7 +443,7 @@ def main() -> int:
 
     holds = tuple(args.hold.split(","))
     if any(h not in HOLDS for h in holds):
-        raise SystemExit(f"--hold {args.hold}: hold one of {', '.join(HOLDS)}, comma-separated")
+        raise UserError(f"--hold {args.hold}: no such state", f"hold one of {', '.join(HOLDS)}, comma-separated")
     global CLEARANCE_TARGET_M, END_STATE_AT_TABLE_V
     CLEARANCE_TARGET_M = args.clearance
     END_STATE_AT_TABLE_V = args.end_state_table_v
@@ -442,13 +462,7 @@ def main() -> int:
         fastest(p, args.fastest, log=lambda m: print(m, flush=True))
         return 0
     if args.search:
-        box = dict(SEARCH_BOX)
-        for item in args.box:
-            name, _, rng = item.partition("=")
-            lo, _, hi = rng.partition(":")
-            if name not in box:
-                raise SystemExit(f"--box {item}: unknown figure {name!r}; one of {', '.join(box)}")
-            box[name] = (float(lo), float(hi))
+        box = search_box(args.box)
         ranked = search(p, args.search, box, args.seed, args.jobs or 2,
                         Path(args.out) if args.out else None, args.rank, args.basin, holds,
                         log=lambda m: print(m, flush=True))
@@ -474,4 +488,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except UserError as err:                 # a bad option or parameter file: one message
+        print(f"fit_muscles: {err.cause}\n  fix: {err.fix}", file=sys.stderr)
+        sys.exit(2)
