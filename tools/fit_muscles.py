@@ -323,6 +323,9 @@ def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed
     return ranked
 
 
+NO_CYCLE = "no cycle"              # basin's entry for a walker whose fixed point cannot be found
+
+
 def basin(p: MaxParams, candidates: list[dict], holds: tuple[str, ...] = ("body",),
           jobs: int = 2) -> list[dict[str, list[dict]]]:
     """Item 2's robustness of each set of figures: the interleg-rate window of
@@ -353,11 +356,16 @@ def _rate_window(args: tuple) -> dict[str, list[dict]]:
 
     source, x, holds = args
     doc = doc_with_figures(source, x)
-    fixed = fixed_point(doc, source)
+    try:
+        fixed = fixed_point(doc, source)
+    except UserError as err:         # no cycle in 30 s (a candidate that walked 20 s can fall later)
+        return {NO_CYCLE: [{"cause": err.cause}]}
     return {h: rate_window(doc, source, fixed, h) for h in holds}
 
 
 def _basin_line(window: dict[str, list[dict]]) -> str:
+    if NO_CYCLE in window:
+        return f"no window: {window[NO_CYCLE][0]['cause']}"
     parts = []
     for hold, rows in window.items():
         walked = [f"{r['interleg_rate_rad_s']:+.2f}" for r in rows if r["outcome"] == "walks"]
@@ -481,9 +489,12 @@ def main() -> int:
     if "step_length_m" in g:
         print("cost", round(cost(p, g, args.walk), 2), "misses", misses(p, g))
         if args.basin:
-            for hold, rows in basin(p, [{}], holds, 1)[0].items():
+            window = basin(p, [{}], holds, 1)[0]
+            for hold, rows in ({} if NO_CYCLE in window else window).items():
                 print(f"{hold} rate held: " + ", ".join(f"{r['interleg_rate_rad_s']:+.2f} {r['outcome']}"
                                                          for r in rows))
+            if NO_CYCLE in window:
+                print(_basin_line(window))
     return 0
 
 
