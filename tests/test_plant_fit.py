@@ -1,11 +1,12 @@
 """The calibrated default (sim/config/max.toml) against the published figures (max_published.toml).
 
-The default file is the calibrated Max: the five muscle figures fitted together with a +2.54 mm
-fore-aft body CoM (tools/fit_muscles.py --fit --with-com --clearance 0.005) and the gas dead volume; its gait is
-checked against the issue's tolerances by tests/test_walk_level.py. Here: the calibrated figures
-are exactly those its [calibrated] section names and the tool's CLEARANCE_VARIANT (the gait fit
-with the study's 5 mm clearance as a target); COM_VARIANT (the gait-only calibration) written
-into the published file walks the reference gait over 40 s too."""
+The default file is the calibrated Max with the knee as built: the muscle figures fitted together
+with a +2.96 mm fore-aft body CoM (tools/fit_muscles.py --fit --with-com --clearance 0.005) and the
+gas dead volume, the knee's friction and damping estimated; its gait is checked against the
+issue's tolerances by tests/test_walk_level.py. Here: the calibrated figures are exactly those its
+[calibrated] section names and the tool's KNEE_AS_BUILT_VARIANT; COM_VARIANT (the gait-only
+calibration) written into the published file walks the reference gait over 40 s too, and
+TABLE_V_VARIANT written into the default Table V's simulated end state."""
 from __future__ import annotations
 
 import importlib.util
@@ -185,3 +186,26 @@ def test_a_bad_search_box_is_one_error_naming_the_figures():
         with pytest.raises(UserError) as err:
             tool.search_box([item])
         assert item in err.value.cause and "preload_m" in err.value.fix
+
+
+def test_the_table_v_variant_walks_table_ivs_gait_to_table_vs_simulated_end_state(tmp_path):
+    """tools/fit_muscles.py --write-table-v-variant: the default (the knee as built) with
+    TABLE_V_VARIANT's figures walks Table IV's gait and ends its steps in Table V's simulated
+    end state, interleg rate -0.58 +- 15 % and body rate 1.04 +- 10 % (issue 23 item 2; measured
+    over 200 s: -0.610 / 1.040 rad/s at 1.311 Hz), as the deterministic walker; the default
+    does not (-0.979 / 1.158)."""
+    path = tmp_path / "table_v.toml"
+    import subprocess
+
+    subprocess.run([sys.executable, str(ROOT / "tools" / "fit_muscles.py"), "--write-table-v-variant", str(path)],
+                   check=True, capture_output=True)
+    p = load_params(path)
+    assert p.knee == load_params().knee                     # the knee as built
+    assert calibrated_figures(p)["muscle_fit.preload_m"][1].startswith("tools/fit_muscles.py TABLE_V_VARIANT")
+    gait = Cosim(p, load_loop_config(path).without_spread(SOURCES)).run(max_time_s=40.0).gait
+    s = gait.summary()
+    assert not gait.fell and not gait.scuffs
+    _assert_reference_gait(s, p)
+    end = p.end_state_sim
+    assert s["end_state"]["interleg_rate_rad_s"] == pytest.approx(end.interleg_rate_rad_s, rel=0.15)
+    assert s["end_state"]["body_rate_rad_s"] == pytest.approx(end.body_rate_rad_s, rel=0.10)

@@ -406,6 +406,13 @@ CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409
 # default's figures (docs/plant.md, "The knee as built, measured").
 KNEE_AS_BUILT_VARIANT = {**CLEARANCE_VARIANT, "stiffness_per_mpa_n_m": 9962.0, "preload_m": 0.00744,
                          "fill_time_constant_s": 0.136, "com_forward_m": 0.00296}
+# The knee as built with Table V's simulated end state (-0.610 / 1.040 rad/s) and Table IV's
+# gait at 1.311 Hz: Levenberg-Marquardt (--fit --with-com --end-state-table-v --clearance 0.004)
+# from the best of item 2's second search (docs/plant.md, "Item 2's search"). Not the default:
+# it steps near the top of the frequency's tolerance and falls on 2 of 12 floors of +-1.0 mm
+# where the default falls on none; --write-table-v-variant.
+TABLE_V_VARIANT = {"stiffness_per_mpa_n_m": 9749.84, "end_stiffness_n_m": 704161.0, "preload_m": 0.00843887,
+                   "end_damping_n_s_m": 2147.69, "fill_time_constant_s": 0.18406, "com_forward_m": 0.00399134}
 
 
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
@@ -431,6 +438,8 @@ def main() -> int:
                     help="write a copy of sim/config/max_published.toml with the gait-only calibration's figures")
     ap.add_argument("--write-clearance-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max_published.toml with the clearance refit's (the default's) figures")
+    ap.add_argument("--write-table-v-variant", metavar="PATH", default="",
+                    help="write a copy of sim/config/max.toml (the knee as built) with Table V's end-state variant")
     ap.add_argument("--clearance", type=float, default=0.0, metavar="M",
                     help="also aim at this least swing-foot clearance, m (e.g. 0.005: the study's 5 mm)")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
@@ -471,6 +480,21 @@ def main() -> int:
             load_params(path)                         # it must still load and check
             print(f"wrote {path}: {values}")
             return 0
+    if args.write_table_v_variant:
+        from maxloop.core.config import DEFAULT_PARAMS_PATH
+
+        from maxloop.host.fit_report import marked_calibrated
+
+        dst = Path(args.write_table_v_variant)
+        write_variant(DEFAULT_PARAMS_PATH, dst, TABLE_V_VARIANT)
+        dst.write_text(marked_calibrated(dst.read_text(encoding="utf-8"),
+                                         {_dotted(k): v for k, v in TABLE_V_VARIANT.items()},
+                                         "tools/fit_muscles.py TABLE_V_VARIANT: the knee as built, fitted to the "
+                                         "study's gait and Table V's simulated end state (docs/plant.md, "
+                                         "\"Item 2's search\")"), encoding="utf-8")
+        load_params(args.write_table_v_variant)
+        print(f"wrote {args.write_table_v_variant}: {TABLE_V_VARIANT}")
+        return 0
     p = load_params(args.params)
     if args.fastest:
         fastest(p, args.fastest, log=lambda m: print(m, flush=True))
