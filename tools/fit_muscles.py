@@ -1,6 +1,8 @@
 """Fit the five uncertain muscle figures (and the body CoM) to the study's published gait.
 
 Run: .venv/bin/python tools/fit_muscles.py [--walk S] [--fit [--with-com] [--clearance M]] [--fastest N]
+     [--search N [--box NAME=LO:HI] [--rank cost|margin] [--out PATH] [--write-best PATH]]
+     [--basin K [--hold body,stance,swing]] [--end-state-table-v]
 
 `maxloop fit` fits the model to a recorded walk (docs/fit.md). The study's robot left no log,
 only its published gait figures, so this tool fits those, with the same fitting code: the
@@ -23,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from maxloop.core.errors import UserError  # noqa: E402
 from maxloop.sim.plant.params import MaxParams, load_params  # noqa: E402
 from maxloop.sim.loop.report import reference_of  # noqa: E402
 
@@ -37,6 +40,11 @@ FIT_SKIP_STEPS = 6
 # weighing as much as one tolerance of a gait figure (docs/plant.md, "The foot")
 CLEARANCE_TARGET_M = 0.0
 CLEARANCE_SCALE_M = 0.001
+# --end-state-table-v: the end state's two rates weighed at the tolerances of issue 23 item 2
+# (Table V's simulation column, -0.58 rad/s +- 15 % and 1.04 rad/s +- 10 %) instead of the body
+# rate's gait tolerance and half the interleg rate's error over 0.6 rad/s
+END_STATE_AT_TABLE_V = False
+TABLE_V_SIM_FRACTION = {"interleg_rate_rad_s": 0.15, "body_rate_rad_s": 0.10}
 # finite-difference steps, as for maxloop fit (host/fit.py): 3 % of the value, the CoM 0.5 mm
 RELATIVE_STEP = 0.03
 COM_STEP_M = 0.0005
@@ -48,6 +56,11 @@ def with_figures(p: MaxParams, x: dict[str, float]) -> MaxParams:
     if "com_forward_m" in x:
         body = dataclasses.replace(body, com_forward_m=x["com_forward_m"])
     return p.replace(muscle_fit=fit, body=body)
+
+
+def end_state_tolerance(p: MaxParams, name: str) -> float:
+    """Item 2's tolerance of an end-state rate of [end_state_sim], rad/s."""
+    return TABLE_V_SIM_FRACTION[name] * abs(getattr(p.end_state_sim, name))
 
 
 def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S) -> np.ndarray | None:
@@ -62,6 +75,14 @@ def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S)
         ref, tolerance = reference_of(p, summary_key)
         return (g[figure] - ref) / tolerance
 
+    if END_STATE_AT_TABLE_V:
+        # the end state at Table V's simulation column: each rate over its own tolerance there
+        body_rate = (g["body_rate_rad_s"] - end.body_rate_rad_s) / end_state_tolerance(p, "body_rate_rad_s")
+        interleg_rate = ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s)
+                         / end_state_tolerance(p, "interleg_rate_rad_s"))
+    else:
+        body_rate = miss("body_rate_rad_s", "end_state.body_rate_rad_s")
+        interleg_rate = 0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6)
     clearance = ([max(0.0, CLEARANCE_TARGET_M - g["min_clearance_m"]) / CLEARANCE_SCALE_M]
                  if CLEARANCE_TARGET_M > 0.0 else [])
     return np.array([
@@ -69,10 +90,10 @@ def residuals(p: MaxParams, g: dict[str, float], duration_s: float = FIT_WALK_S)
         miss("step_frequency_hz", "step_frequency_hz"),
         miss("speed_m_s", "speed_m_s"),
         miss("interleg_at_heelstrike_rad", "interleg_at_heelstrike_rad"),
-        miss("body_rate_rad_s", "end_state.body_rate_rad_s"),
+        body_rate,
         (miss("knee_extension_s", "knee_extension_s")
          if math.isfinite(g["knee_extension_s"]) else 5.0),
-        0.5 * ((g["interleg_rate_rad_s"] - end.interleg_rate_rad_s) / 0.6),
+        interleg_rate,
         max(0.0, g["pitch_max_rad"] - p.gait.body_pitch_max_rad) / 0.05,
         max(0.0, 0.002 - g["min_clearance_m"]) / 0.002,
         g["step_length_sd_m"] / 0.02,
@@ -102,6 +123,9 @@ def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict
     if len(st) < 4:
         return g
     s = run.gait.summary()
+    t = run.truth
+    after = t["t_s"] >= st[0].start_s
+    leg_to_body = t["outer_leg_angle_rad"] - t["body_angle_rad"]
     lengths = [m.length_m for m in st]
     durations = [m.duration_s for m in st]
     g.update({
@@ -116,6 +140,9 @@ def walk_firmware(p: MaxParams, duration_s: float, launch: str = "push") -> dict
         "pitch_max_rad": float(max(max(abs(m.body_pitch_min_rad), abs(m.body_pitch_max_rad)) for m in st)),
         "min_clearance_m": float(min(m.min_clearance_m for m in st)),
         "bisection_max_rad": float(max(m.bisection_error_max_rad for m in st)),
+        # how far the end region is (it begins at [muscles] leg_to_body_limit_rad)
+        "leg_to_body_max_rad": float(np.max(np.abs(leg_to_body[after]))),
+        "interleg_peak_rad": float(np.max(np.abs(run.truth["interleg_rad"][after]))),
         "summary": s,
     })
     return g
@@ -181,6 +208,181 @@ def fastest(p: MaxParams, samples: int, seed: int = 1, jobs: int = 2, log=print)
     return upright
 
 
+# --search: the box of the broad search (log-uniform for the muscle figures, uniform for the
+# CoM), wider than the fit's neighbourhood: a preload up to 60 mm puts the high-pressure
+# muscle's equilibrium against its antagonist, preload / arm * (0.6 - 0.24) / (0.6 + 0.24),
+# out to the 0.35 rad stop; a softer muscle keeps the hip spring's frequency
+SEARCH_BOX = {"stiffness_per_mpa_n_m": (2e3, 2e4), "end_stiffness_n_m": (5e3, 1e6),
+              "preload_m": (0.004, 0.06), "end_damping_n_s_m": (5.0, 1e4),
+              "fill_time_constant_s": (0.05, 0.4), "com_forward_m": (-0.004, 0.008)}
+SEARCH_CLEARANCE_M = 0.003     # a candidate clears the floor by this much at least (the knee as built)
+
+
+def search_box(items: list[str]) -> dict[str, tuple[float, float]]:
+    """SEARCH_BOX with the ranges of `--box NAME=LO:HI` items put in."""
+    box = dict(SEARCH_BOX)
+    for item in items:
+        name, _, rng = item.partition("=")
+        lo, _, hi = rng.partition(":")
+        try:
+            bounds = (float(lo), float(hi))
+        except ValueError:
+            bounds = (math.nan, math.nan)
+        positive = name == "com_forward_m" or bounds[0] > 0.0
+        if name not in box or not bounds[0] < bounds[1] or not positive:
+            raise UserError(f"--box {item}: " + (f"no figure {name!r}" if name not in box
+                                                  else "not a range LO:HI with LO < HI (LO > 0 for a muscle figure)"),
+                            f"give --box NAME=LO:HI with NAME one of {', '.join(box)}, e.g. --box preload_m=0.005:0.02")
+        box[name] = bounds
+    return box
+
+
+def latin_hypercube(box: dict[str, tuple[float, float]], samples: int, seed: int) -> list[dict[str, float]]:
+    """`samples` points, each figure's range cut into that many strata with one point in each
+    (log strata for the positive muscle figures, linear for the CoM)."""
+    rng = np.random.default_rng(seed)
+    points: list[dict[str, float]] = [{} for _ in range(samples)]
+    for name, (lo, hi) in box.items():
+        u = (rng.permutation(samples) + rng.uniform(size=samples)) / samples
+        logs = name != "com_forward_m"
+        a, b = (math.log(lo), math.log(hi)) if logs else (lo, hi)
+        for point, v in zip(points, a + u * (b - a)):
+            point[name] = float(math.exp(v) if logs else v)
+    return points
+
+
+def target_fractions(p: MaxParams, g: dict) -> dict[str, float]:
+    """Each target of issue 23 item 2 as the walk's share of its tolerance (<= 1: met): Table
+    IV's gait figures (|error| / tolerance), the body pitch over its 0.15 rad, the end state's
+    rates over Table V's simulation tolerances, and 3 mm over the least clearance."""
+    out = {}
+    for figure in ("step_length_m", "step_frequency_hz", "speed_m_s", "interleg_at_heelstrike_rad",
+                   "knee_extension_s"):
+        ref, tolerance = reference_of(p, figure)
+        out[figure] = abs(g[figure] - ref) / tolerance
+    out["pitch_max_rad"] = g["pitch_max_rad"] / p.gait.body_pitch_max_rad
+    for name in TABLE_V_SIM_FRACTION:
+        out[name] = abs(g[name] - getattr(p.end_state_sim, name)) / end_state_tolerance(p, name)
+    clearance_m = g["min_clearance_m"]
+    out["min_clearance_m"] = SEARCH_CLEARANCE_M / clearance_m if clearance_m > 0.0 else math.inf
+    return out
+
+
+def misses(p: MaxParams, g: dict) -> list[str]:
+    """The targets of item 2 (target_fractions) a walk misses; [] when it meets all."""
+    if g.get("fell") or "step_length_m" not in g:
+        return ["fell" if g.get("fell") else "too few steps"]
+    return [name for name, share in target_fractions(p, g).items() if not share <= 1.0]
+
+
+def worst_share(p: MaxParams, g: dict) -> float:
+    """The largest share of its tolerance any target of item 2 takes (inf for a fall): a
+    candidate with 0.8 meets every target with a fifth of each tolerance to spare."""
+    if g.get("fell") or "step_length_m" not in g:
+        return math.inf
+    return max(target_fractions(p, g).values())
+
+
+def search(p: MaxParams, samples: int, box: dict[str, tuple[float, float]], seed: int = 1,
+           jobs: int = 2, out: Path | None = None, rank: str = "cost", basin_best: int = 0,
+           holds: tuple[str, ...] = ("body",), log=print) -> list[tuple]:
+    """A Latin hypercube of `samples` sets of the six figures, each a 20 s walk, ranked by the
+    cost (with END_STATE_AT_TABLE_V and CLEARANCE_TARGET_M as set) or, rank "margin", by the
+    worst share of a tolerance (worst_share); every candidate is written to `out` as a JSON
+    line (its figures, its walk's, its cost, worst share and misses); the `basin_best` best
+    walkers' basins (`basin`) are measured and logged."""
+    import json
+
+    from maxloop.sim.studies.executor import map_walks
+
+    points = latin_hypercube(box, samples, seed)
+    ranked = []
+    sink = out.open("w", encoding="utf-8") if out else None
+    try:
+        for x, g in zip(points, map_walks(_walk_figures, [(p.source, x) for x in points], jobs)):
+            q = with_figures(p, x)
+            c, share, miss_list = cost(q, g), worst_share(q, g), misses(q, g)
+            ranked.append((c, x, g, miss_list, share))
+            if sink:
+                sink.write(json.dumps({"cost": c, "worst_share": share, "figures": x, "walk": g,
+                                       "misses": miss_list}) + "\n")
+    finally:
+        if sink:
+            sink.close()
+    ranked.sort(key=(lambda r: r[4]) if rank == "margin" else (lambda r: r[0]))
+    walked = [r for r in ranked if r[0] < 200.0]
+    meet = [r for r in ranked if not r[3]]
+    log(f"{samples} candidates: {len(walked)} walked 20 s, {len(meet)} meet every target of item 2")
+    best = [r for r in ranked if r[0] < 200.0][:basin_best]
+    starts = basin(p, [x for _, x, _, _, _ in best], holds, jobs) if best else []
+    for k, (c, x, g, miss_list, share) in enumerate(ranked[:max(10, basin_best)]):
+        log(f"  cost {c:.2f}, worst share {share:.2f}: {_figures_line(g)}; "
+            f"misses {', '.join(miss_list) or 'none'}"
+            + (f"; {_basin_line(starts[k])}" if k < len(starts) else "") + "\n"
+            f"    " + ", ".join(f"{name} {x[name]!r}" for name in x))
+    return ranked
+
+
+NO_CYCLE = "no cycle"              # basin's entry for a walker whose fixed point cannot be found
+
+
+def basin(p: MaxParams, candidates: list[dict], holds: tuple[str, ...] = ("body",),
+          jobs: int = 2) -> list[dict[str, list[dict]]]:
+    """Item 2's robustness of each set of figures: the interleg-rate window of
+    sim/studies/rate_window.py (starts at the walker's own fixed point on the end-state section,
+    the interleg rate -2.0..0 rad/s, `holds` held, the deterministic walker), per hold its rows."""
+    from maxloop.sim.studies.executor import map_walks
+
+    return list(map_walks(_rate_window, [(p.source, x, holds) for x in candidates], jobs))
+
+
+def doc_with_figures(source: str, x: dict[str, float]) -> dict:
+    """The parameter document of `source` with the figures put in ([body] for com_forward_m,
+    [muscle_fit] for the rest): what the studies' walks take."""
+    from maxloop.core.config import read_toml
+    from maxloop.sim.studies.sweep import apply_point
+
+    doc, _ = apply_point(read_toml(Path(source)), {_dotted(k): v for k, v in x.items()})
+    return doc
+
+
+def _dotted(name: str) -> str:
+    return ("body." if name == "com_forward_m" else "muscle_fit.") + name
+
+
+def _rate_window(args: tuple) -> dict[str, list[dict]]:
+    from maxloop.sim.studies.basin import fixed_point
+    from maxloop.sim.studies.rate_window import rate_window
+
+    source, x, holds = args
+    doc = doc_with_figures(source, x)
+    try:
+        fixed = fixed_point(doc, source)
+    except UserError as err:         # no cycle in 30 s (a candidate that walked 20 s can fall later)
+        return {NO_CYCLE: [{"cause": err.cause}]}
+    return {h: rate_window(doc, source, fixed, h) for h in holds}
+
+
+def _basin_line(window: dict[str, list[dict]]) -> str:
+    if NO_CYCLE in window:
+        return f"no window: {window[NO_CYCLE][0]['cause']}"
+    parts = []
+    for hold, rows in window.items():
+        walked = [f"{r['interleg_rate_rad_s']:+.2f}" for r in rows if r["outcome"] == "walks"]
+        parts.append(f"{hold} rate held: {len(walked)} of {len(rows)} walk ({', '.join(walked) or 'none'})")
+    return "; ".join(parts)
+
+
+def _figures_line(g: dict) -> str:
+    if "step_length_m" not in g:
+        return f"fell or stopped after {g['steps']} steps"
+    return (f"{g['step_length_m']:.3f} m, {g['step_frequency_hz']:.3f} Hz, {g['speed_m_s']:.3f} m/s, "
+            f"interleg {g['interleg_at_heelstrike_rad']:.3f} rad, knee {g['knee_extension_s']:.3f} s, "
+            f"pitch {g['pitch_max_rad']:.3f} rad, end state {g['interleg_rate_rad_s']:.3f} / "
+            f"{g['body_rate_rad_s']:.3f} rad/s, clearance {1e3 * g['min_clearance_m']:.1f} mm, "
+            f"leg to body {g['leg_to_body_max_rad']:.3f} rad")
+
+
 def _walk_figures(args: tuple) -> dict:
     source, x = args                 # the parameter file's path: MaxParams does not pickle
     g = walk_firmware(with_figures(load_params(source), x), FIT_WALK_S)
@@ -204,6 +406,13 @@ CLEARANCE_VARIANT = {"stiffness_per_mpa_n_m": 9128.0, "end_stiffness_n_m": 20409
 # default's figures (docs/plant.md, "The knee as built, measured").
 KNEE_AS_BUILT_VARIANT = {**CLEARANCE_VARIANT, "stiffness_per_mpa_n_m": 9962.0, "preload_m": 0.00744,
                          "fill_time_constant_s": 0.136, "com_forward_m": 0.00296}
+# The knee as built with Table V's simulated end state (-0.610 / 1.040 rad/s) and Table IV's
+# gait at 1.311 Hz: Levenberg-Marquardt (--fit --with-com --end-state-table-v --clearance 0.004)
+# from the best of item 2's second search (docs/plant.md, "Item 2's search"). Not the default:
+# it steps near the top of the frequency's tolerance and falls on 2 of 12 floors of +-1.0 mm
+# where the default falls on none; --write-table-v-variant.
+TABLE_V_VARIANT = {"stiffness_per_mpa_n_m": 9749.84, "end_stiffness_n_m": 704161.0, "preload_m": 0.00843887,
+                   "end_damping_n_s_m": 2147.69, "fill_time_constant_s": 0.18406, "com_forward_m": 0.00399134}
 
 
 def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
@@ -211,7 +420,7 @@ def write_variant(src: Path, dst: Path, values: dict[str, float]) -> None:
     [body] for com_forward_m), as `maxloop fit` writes its fitted.toml (host/fit_report.py)."""
     from maxloop.host.fit_report import with_values
 
-    dotted = {("body." if k == "com_forward_m" else "muscle_fit.") + k: v for k, v in values.items()}
+    dotted = {_dotted(k): v for k, v in values.items()}
     dst.parent.mkdir(parents=True, exist_ok=True)
     dst.write_text(with_values(src.read_text(encoding="utf-8"), dotted), encoding="utf-8")
 
@@ -229,13 +438,38 @@ def main() -> int:
                     help="write a copy of sim/config/max_published.toml with the gait-only calibration's figures")
     ap.add_argument("--write-clearance-variant", metavar="PATH", default="",
                     help="write a copy of sim/config/max_published.toml with the clearance refit's (the default's) figures")
+    ap.add_argument("--write-table-v-variant", metavar="PATH", default="",
+                    help="write a copy of sim/config/max.toml (the knee as built) with Table V's end-state variant")
     ap.add_argument("--clearance", type=float, default=0.0, metavar="M",
                     help="also aim at this least swing-foot clearance, m (e.g. 0.005: the study's 5 mm)")
     ap.add_argument("--fastest", type=int, default=0, metavar="N",
                     help="N random samples of the five figures: the fastest walkers found")
+    ap.add_argument("--end-state-table-v", action="store_true",
+                    help="weigh the end state's rates at Table V's simulation tolerances (15 %%, 10 %%)")
+    ap.add_argument("--search", type=int, default=0, metavar="N",
+                    help="N Latin-hypercube sets of the five figures and the CoM in SEARCH_BOX")
+    ap.add_argument("--box", action="append", default=[], metavar="NAME=LO:HI",
+                    help="with --search: another range for one figure (repeatable)")
+    ap.add_argument("--seed", type=int, default=1, help="with --search: the sampling seed")
+    ap.add_argument("--out", default="", metavar="PATH", help="with --search: every candidate as JSON lines")
+    ap.add_argument("--rank", choices=("cost", "margin"), default="cost",
+                    help="with --search: best by the cost, or by the worst share of a tolerance")
+    ap.add_argument("--basin", type=int, default=0, metavar="K",
+                    help="item 2's interleg-rate window (sim/studies/rate_window.py): of the file "
+                         "(any K), or with --search of its K best")
+    ap.add_argument("--hold", default="body", metavar="STATES",
+                    help="with --basin: the states held, comma-separated of body, stance, swing")
+    ap.add_argument("--write-best", default="", metavar="PATH",
+                    help="with --search: a copy of --params with the best candidate's six figures")
     args = ap.parse_args()
-    global CLEARANCE_TARGET_M
+    from maxloop.sim.studies.rate_window import HOLDS
+
+    holds = tuple(args.hold.split(","))
+    if any(h not in HOLDS for h in holds):
+        raise UserError(f"--hold {args.hold}: no such state", f"hold one of {', '.join(HOLDS)}, comma-separated")
+    global CLEARANCE_TARGET_M, END_STATE_AT_TABLE_V
     CLEARANCE_TARGET_M = args.clearance
+    END_STATE_AT_TABLE_V = args.end_state_table_v
     for path, values in ((args.write_com_variant, COM_VARIANT),
                          (args.write_clearance_variant, CLEARANCE_VARIANT)):
         if path:
@@ -246,9 +480,34 @@ def main() -> int:
             load_params(path)                         # it must still load and check
             print(f"wrote {path}: {values}")
             return 0
+    if args.write_table_v_variant:
+        from maxloop.core.config import DEFAULT_PARAMS_PATH
+
+        from maxloop.host.fit_report import marked_calibrated
+
+        dst = Path(args.write_table_v_variant)
+        write_variant(DEFAULT_PARAMS_PATH, dst, TABLE_V_VARIANT)
+        dst.write_text(marked_calibrated(dst.read_text(encoding="utf-8"),
+                                         {_dotted(k): v for k, v in TABLE_V_VARIANT.items()},
+                                         "tools/fit_muscles.py TABLE_V_VARIANT: the knee as built, fitted to the "
+                                         "study's gait and Table V's simulated end state (docs/plant.md, "
+                                         "\"Item 2's search\")"), encoding="utf-8")
+        load_params(args.write_table_v_variant)
+        print(f"wrote {args.write_table_v_variant}: {TABLE_V_VARIANT}")
+        return 0
     p = load_params(args.params)
     if args.fastest:
         fastest(p, args.fastest, log=lambda m: print(m, flush=True))
+        return 0
+    if args.search:
+        box = search_box(args.box)
+        ranked = search(p, args.search, box, args.seed, args.jobs or 2,
+                        Path(args.out) if args.out else None, args.rank, args.basin, holds,
+                        log=lambda m: print(m, flush=True))
+        if args.write_best and ranked[0][0] < 200.0:
+            write_variant(Path(p.source), Path(args.write_best), ranked[0][1])
+            load_params(args.write_best)
+            print(f"wrote {args.write_best}")
         return 0
     if args.fit:
         names = FIGURES + (("com_forward_m",) if args.with_com else ())
@@ -258,9 +517,20 @@ def main() -> int:
     g.pop("summary", None)
     print(g)
     if "step_length_m" in g:
-        print("cost", round(cost(p, g, args.walk), 2))
+        print("cost", round(cost(p, g, args.walk), 2), "misses", misses(p, g))
+        if args.basin:
+            window = basin(p, [{}], holds, 1)[0]
+            for hold, rows in ({} if NO_CYCLE in window else window).items():
+                print(f"{hold} rate held: " + ", ".join(f"{r['interleg_rate_rad_s']:+.2f} {r['outcome']}"
+                                                         for r in rows))
+            if NO_CYCLE in window:
+                print(_basin_line(window))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except UserError as err:                 # a bad option or parameter file: one message
+        print(f"fit_muscles: {err.cause}\n  fix: {err.fix}", file=sys.stderr)
+        sys.exit(2)
