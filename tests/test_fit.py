@@ -100,6 +100,29 @@ def test_levenberg_marquardt_recovers_a_line_with_the_textbook_uncertainty():
     assert np.all(np.abs(fitted - true) < 3 * np.sqrt(np.diag(cov)))
 
 
+def test_a_jump_in_the_residuals_within_a_step_does_not_make_the_slope():
+    """Residuals linear in z but for a jump 0.6 of a step below the point (as the knee as
+    built makes the figures jump: docs/fit.md): the Jacobian there is the slope beside the
+    point (its sides over half the step agree), not the jump over the step; a linear model
+    without the jump keeps its unit step (4 walks for two parameters)."""
+    from maxloop.sim.studies.least_squares import jacobian
+
+    x = np.linspace(0, 1, 64)
+    jump = 40.0 * np.cos(5 * x)                      # 40 standard errors at each residual: a jump
+
+    def evaluate(points, what):
+        return [z[0] * x + z[1] * x ** 2 + (jump if z[0] < -0.6 else 0.0) for z in points]
+
+    z = np.zeros(2)
+    (r0,) = evaluate([z], "start")
+    J, walks, steps = jacobian(evaluate, z, r0)
+    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12)
+    assert walks == 6 and list(steps) == [0.5, 1.0]
+    J, walks, steps = jacobian(lambda pts, what: [p[0] * x + p[1] * x ** 2 for p in pts], z, x * 0)
+    assert J == pytest.approx(np.column_stack([x, x ** 2]), abs=1e-12)
+    assert walks == 4 and list(steps) == [1.0, 1.0]
+
+
 def test_a_parameter_the_residuals_do_not_see_is_not_determined():
     from maxloop.sim.studies.least_squares import levenberg_marquardt
 
@@ -210,6 +233,7 @@ def test_a_fit_recovers_the_parameters_a_simulated_log_was_made_with(perturbed_l
         assert 0 < p["sd"] <= tolerance / 3, (name, p)      # an interval narrower than the tolerance
     fit = doc["fit"]
     assert fit["converged"] and fit["cost"] < fit["cost_start"] / 100
+    assert all(h in (1.0, 0.5, 0.25) for h in fit["jacobian_steps"])
     # every scalar figure within 3 of the fit's own residual scale (s2 = cost / dof: the walks'
     # jitter makes it more than 1; measured on the calibrated default 2.29, largest residual 3.3)
     scale = 3.0 * max(1.0, fit["s2"]) ** 0.5
@@ -258,7 +282,8 @@ def test_the_default_set_is_what_the_figures_determine(perturbed_log, tmp_path, 
 # ---- error bars that hold -------------------------------------------------------------------
 # Short logs (12 s: about 13 steps, 4 launch steps left out, 4-5 fitted on each leg) keep 20
 # fits (about 200 walks each, on a pool of 2 workers) to 8-13 min on this 2-core machine;
-# the perturbations are about those of the recovery test. Measured: 39 of 40 within 2 s.d.
+# the perturbations are about those of the recovery test. Measured: 39 of 40 within 2 s.d. on the
+# knee as built, 39 of 40 on the ideal knee
 # (docs/fit.md, "Coverage"; before the log's one-walk jitter was in the s.d., 33).
 COVERAGE_LOGS = 20
 COVERAGE_SECONDS = "12"
