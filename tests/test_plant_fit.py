@@ -1,14 +1,16 @@
 """The calibrated default (sim/config/max.toml) against the published figures (max_published.toml).
 
-The default file is the calibrated Max: the five muscle figures fitted together with a +2.54 mm
-fore-aft body CoM (tools/fit_muscles.py --fit --with-com --clearance 0.005) and the gas dead volume; its gait is
-checked against the issue's tolerances by tests/test_walk_level.py. Here: the calibrated figures
-are exactly those its [calibrated] section names and the tool's CLEARANCE_VARIANT (the gait fit
-with the study's 5 mm clearance as a target); COM_VARIANT (the gait-only calibration) written
-into the published file walks the reference gait over 40 s too."""
+The default file is the calibrated Max with the knee as built: the muscle figures fitted together
+with a +2.96 mm fore-aft body CoM (tools/fit_muscles.py --fit --with-com --clearance 0.005) and the
+gas dead volume, the knee's friction and damping estimated; its gait is checked against the
+issue's tolerances by tests/test_walk_level.py. Here: the calibrated figures are exactly those its
+[calibrated] section names and the tool's KNEE_AS_BUILT_VARIANT; COM_VARIANT (the gait-only
+calibration) written into the published file walks the reference gait over 40 s too, and
+TABLE_V_VARIANT written into the default Table V's simulated end state."""
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
 from pathlib import Path
 
@@ -120,3 +122,90 @@ def test_the_default_is_the_published_file_with_its_calibrated_figures():
     for name, value in tool.KNEE_AS_BUILT_VARIANT.items():
         section = "body" if name == "com_forward_m" else "muscle_fit"
         assert named[f"{section}.{name}"][0] == value
+
+
+# tools/fit_muscles.py --search (docs/plant.md, "Item 2's search"): the Latin hypercube puts one
+# point in each of its strata of every figure, inside the box; the end-state tolerances are
+# Table V's simulation column's (issue 23 item 2: -0.58 rad/s +- 15 %, 1.04 rad/s +- 10 %).
+def test_latin_hypercube_has_one_point_per_stratum_of_each_figure():
+    tool = _fit_tool()
+    n = 50
+    points = tool.latin_hypercube(tool.SEARCH_BOX, n, seed=3)
+    assert len(points) == n
+    for name, (lo, hi) in tool.SEARCH_BOX.items():
+        values = [pt[name] for pt in points]
+        assert all(lo <= v <= hi for v in values)
+        if name == "com_forward_m":
+            u = [(v - lo) / (hi - lo) for v in values]
+        else:
+            u = [(math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)) for v in values]
+        assert sorted(min(int(x * n), n - 1) for x in u) == list(range(n))
+
+
+def test_end_state_tolerances_are_table_v_simulation_columns():
+    tool = _fit_tool()
+    p = load_params()
+    assert tool.end_state_tolerance(p, "interleg_rate_rad_s") == pytest.approx(0.087)
+    assert tool.end_state_tolerance(p, "body_rate_rad_s") == pytest.approx(0.104)
+
+
+def test_misses_names_every_target_a_walk_misses():
+    tool = _fit_tool()
+    p = load_params()
+    g = {"fell": False, "steps": 30, "step_length_m": 0.35, "step_frequency_hz": 1.2,
+         "speed_m_s": 0.42, "interleg_at_heelstrike_rad": 0.55, "knee_extension_s": 0.5,
+         "pitch_max_rad": 0.1, "interleg_rate_rad_s": -0.58, "body_rate_rad_s": 1.04,
+         "min_clearance_m": 0.004}
+    assert tool.misses(p, g) == []
+    off = dict(g, interleg_rate_rad_s=-0.58 - 0.09, body_rate_rad_s=1.04 + 0.11,
+               min_clearance_m=0.0029, step_frequency_hz=1.33)
+    assert set(tool.misses(p, off)) == {"interleg_rate_rad_s", "body_rate_rad_s",
+                                         "min_clearance_m", "step_frequency_hz"}
+    assert tool.misses(p, {"fell": True, "steps": 3}) == ["fell"]
+
+
+def test_the_basin_walks_the_candidates_figures():
+    """--basin's walks (the interleg-rate window of sim/studies/rate_window.py) take the
+    candidate's figures: its document has them where the file had its own, and nothing else moves."""
+    from maxloop.sim.plant.params import params_from_mapping
+
+    tool = _fit_tool()
+    x = {"preload_m": 0.0123, "com_forward_m": 0.0031}
+    path = str(CONFIG_DIR / "max.toml")
+    a, b = load_params(path), params_from_mapping(tool.doc_with_figures(path, x), path)
+    assert (b.muscle_fit.preload_m, b.body.com_forward_m) == (0.0123, 0.0031)
+    assert a.replace(body=b.body, muscle_fit=b.muscle_fit) == b.replace(source=a.source)
+
+
+def test_a_bad_search_box_is_one_error_naming_the_figures():
+    from maxloop.core.errors import UserError
+
+    tool = _fit_tool()
+    assert tool.search_box(["preload_m=0.005:0.02"])["preload_m"] == (0.005, 0.02)
+    for item in ("preload=0.005:0.02", "preload_m=0.02:0.005", "preload_m=0:0.02", "preload_m=a:b"):
+        with pytest.raises(UserError) as err:
+            tool.search_box([item])
+        assert item in err.value.cause and "preload_m" in err.value.fix
+
+
+def test_the_table_v_variant_walks_table_ivs_gait_to_table_vs_simulated_end_state(tmp_path):
+    """tools/fit_muscles.py --write-table-v-variant: the default (the knee as built) with
+    TABLE_V_VARIANT's figures walks Table IV's gait and ends its steps in Table V's simulated
+    end state, interleg rate -0.58 +- 15 % and body rate 1.04 +- 10 % (issue 23 item 2; measured
+    over 200 s: -0.610 / 1.040 rad/s at 1.311 Hz), as the deterministic walker; the default
+    does not (-0.979 / 1.158)."""
+    path = tmp_path / "table_v.toml"
+    import subprocess
+
+    subprocess.run([sys.executable, str(ROOT / "tools" / "fit_muscles.py"), "--write-table-v-variant", str(path)],
+                   check=True, capture_output=True)
+    p = load_params(path)
+    assert p.knee == load_params().knee                     # the knee as built
+    assert calibrated_figures(p)["muscle_fit.preload_m"][1].startswith("tools/fit_muscles.py TABLE_V_VARIANT")
+    gait = Cosim(p, load_loop_config(path).without_spread(SOURCES)).run(max_time_s=40.0).gait
+    s = gait.summary()
+    assert not gait.fell and not gait.scuffs
+    _assert_reference_gait(s, p)
+    end = p.end_state_sim
+    assert s["end_state"]["interleg_rate_rad_s"] == pytest.approx(end.interleg_rate_rad_s, rel=0.15)
+    assert s["end_state"]["body_rate_rad_s"] == pytest.approx(end.body_rate_rad_s, rel=0.10)
