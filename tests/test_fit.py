@@ -20,12 +20,15 @@ SKIP_STEPS = 6
 
 @pytest.fixture(scope="module")
 def perturbed_log(tmp_path_factory):
-    """A simulated log of Max with stiffness -10 % and the body CoM 1.5 mm further forward
-    than the default file, sensor-noise seed 1 (the fit's model walks with seed 0)."""
+    """A simulated log of Max with stiffness -5 % and the body CoM 1.5 mm further forward
+    than the default file, sensor-noise seed 1 (the fit's model walks with seed 0). Not -10 %
+    as before the knee as built: with the latch's play that robot (and the -8 % one) falls at
+    its launch, its first swing knee, starting from rest, still within the play when the 60 ms
+    release pulse ends, caught again and straight (docs/fit.md, "Recovery")."""
     from maxloop.host.fit_report import with_values
 
     doc = read_toml(DEFAULT_PARAMS_PATH)
-    truth = {STIFFNESS: 0.9 * doc["muscle_fit"]["stiffness_per_mpa_n_m"],
+    truth = {STIFFNESS: 0.95 * doc["muscle_fit"]["stiffness_per_mpa_n_m"],
              COM: doc["body"]["com_forward_m"] + 0.0015}
     d = tmp_path_factory.mktemp("fitlog")
     params = d / "perturbed.toml"
