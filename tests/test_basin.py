@@ -137,6 +137,29 @@ def test_a_worker_with_another_library_is_refused(tmp_path):
         assert list(ex.map(abs, [-1, -2, -3])) == [1, 2, 3]
 
 
+def test_a_walk_the_pool_cannot_be_sent_is_one_clear_error_not_a_hang():
+    """A function of a module the workers cannot import (a script's, loaded by path) cannot
+    be pickled: the pool's queue fails in its feeder thread and CPython 3.11's shutdown then
+    waits for it for ever. The executor says so before it sends anything, for map and stream;
+    in this process (jobs 1) it walks."""
+    import importlib.util
+    import textwrap
+
+    spec = importlib.util.spec_from_loader("not_importable_here", loader=None)
+    mod = importlib.util.module_from_spec(spec)
+    exec(compile(textwrap.dedent("""
+        def double(x):
+            return 2 * x
+    """), "a_script.py", "exec"), mod.__dict__)
+    with Executor(2) as ex:
+        with pytest.raises(UserError, match="cannot be sent to the worker processes"):
+            list(ex.map(mod.double, [1, 2, 3]))
+        with pytest.raises(UserError, match="cannot be sent to the worker processes"):
+            ex.stream(mod.double, [("a", 1), ("b", 2)])
+    with Executor(1) as ex:
+        assert list(ex.map(mod.double, [1, 2])) == [2, 4]
+
+
 def _run_cli(argv):
     from maxloop.host.cli import main
     return main(argv)

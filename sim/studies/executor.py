@@ -36,6 +36,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickle
 import signal
 import socket
 import time
@@ -462,6 +463,22 @@ class Executor:
             raise RuntimeError("use the Executor in a with-block")
         return self._pool.submit(_checked_call, fn, item, self.identity)
 
+    def _check_sendable(self, fn: Callable, items: Sequence[Any]) -> None:
+        """A walk the pool's workers cannot be sent is one clear error before anything is
+        sent: a process pool whose queue fails to pickle a task hangs in its shutdown (CPython
+        3.11). Dask pickles with cloudpickle and reports its own failures: the pool only."""
+        if self._client is not None:
+            return
+        for what, obj in (("function", fn), ("first item", items[0] if items else None)):
+            try:
+                pickle.dumps(obj)
+            except Exception as err:             # PicklingError, AttributeError, TypeError ...
+                raise UserError(f"the walks' {what} {getattr(obj, '__qualname__', type(obj).__name__)} "
+                                f"cannot be sent to the worker processes ({type(err).__name__}: "
+                                f"{str(err).splitlines()[0][:160] if str(err) else ''})",
+                                "define it at the top level of an importable module, or walk with "
+                                "--jobs 1 (in this process)") from None
+
     def _cancel(self, futures: Iterable[Future]) -> None:
         for f in futures:
             f.cancel()
@@ -477,6 +494,7 @@ class Executor:
                     progress(done, len(items))
                 yield result
             return
+        self._check_sendable(fn, items)
         futures: list[Future] = []
         try:
             futures = [self._submit(fn, it) for it in items]
@@ -510,6 +528,7 @@ class Executor:
                 if progress:
                     progress(done, total)
             return out
+        self._check_sendable(fn, [it for _, it in todo])
         # one walk per task on the pool (a Ctrl-C loses only what runs); batches on Dask
         size = dask_batch_size(len(todo), self.jobs) if self._client is not None else 1
         pending: dict[Future, list[str]] = {}
