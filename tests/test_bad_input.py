@@ -231,6 +231,24 @@ def test_fuzz_option_parsers(spec):
             pass
 
 
+@pytest.mark.parametrize("key, value, words", [
+    ("muscles_per_valve", float("inf"), "not a number"),      # int(inf) overflowed: a traceback
+    ("cylinders_per_valve", float("nan"), "not a number"),
+    ("muscles_per_valve", 0, "1 or more"),
+    ("dead_volume_cm3", float("inf"), "not a finite number"),
+    ("temperature_k", float("nan"), "not a finite number"),
+])
+def test_a_gas_figure_that_is_no_finite_number_is_one_clear_error(key, value, words):
+    """Found by the fuzz test below (muscles_per_valve = inf: an OverflowError)."""
+    from maxloop.sim.plant.gas import gas_params_of
+    from maxloop.sim.plant.params import params_from_mapping
+
+    doc = copy.deepcopy(DOC)
+    doc["gas"][key] = value
+    with pytest.raises(UserError, match=words):
+        gas_params_of(params_from_mapping(doc, "bad.toml"))
+
+
 VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**30, 10**30),
                    st.text(max_size=5), st.booleans(), st.lists(st.integers(), max_size=3))
 

@@ -83,6 +83,14 @@ class GasParams:
     dead_volume_m3: float
 
     def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not math.isfinite(value):
+                raise UserError(f"gas parameter {name} = {value} is not a finite number",
+                                "give a finite number in the parameter file")
+        for key, count in (("gas.muscles_per_valve", self.muscles_per_valve),
+                           ("gas.cylinders_per_valve", self.cylinders_per_valve)):
+            if count < 1:
+                raise UserError(f"parameter {key} = {count} must be 1 or more", "give a whole number of 1 or more")
         positive = {
             "gas.temperature_k": self.temperature_k,
             "pneumatics.canister_co2_g": self.canister_co2_kg,
@@ -209,7 +217,7 @@ def gas_params_from_config(cfg: dict[str, Any]) -> GasParams:
         raise UserError(f"parameter file lacks {err} needed by the gas model",
                         "copy the [pneumatics], [muscles] and [gas] sections from "
                         "sim/config/max.toml") from None
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:    # int(inf) overflows
         raise UserError(f"a gas parameter is not a number: {err}",
                         "correct the [gas] section of the parameter file") from None
 
