@@ -64,7 +64,7 @@ void ml_dissipation_start(ml_loop *m)
     m->dissipation.prev = account_state(m);
     m->dissipation.strike_left = m->dissipation.knee_left = 0;
     for (int f = 0; f < 2; f++) {
-        m->dissipation.away[f] = -m->dissipation.prev.knee_rad[f] > 2.0 * m->dissipation.stop_flexion_rad;
+        m->dissipation.away[f] = -m->dissipation.prev.knee_rad[f] > m->dissipation.left_stop_flexion_rad;
     }
 }
 
@@ -110,7 +110,7 @@ void ml_dissipation_after_step(ml_loop *m)
         d->struck[f] = prev->foot_forces_n[f] < d->contact_force_n
                     && d->contact_force_n <= now.foot_forces_n[f];
         double flexion_rad = -now.knee_rad[f];
-        d->away[f] |= flexion_rad > 2.0 * d->stop_flexion_rad;
+        d->away[f] |= flexion_rad > d->left_stop_flexion_rad;
         d->caught[f] = d->away[f] && flexion_rad < d->stop_flexion_rad;
         d->away[f] &= !d->caught[f];
         struck |= (int)d->struck[f];

@@ -64,7 +64,7 @@ static void latch(ml_loop *m, int64_t *latched, int64_t cylinder_on, double flex
             m->cp.rotary_limit_set_min(knee, -m->max_flexion_rad);
             *latched = 0;
         }
-    } else if (!cylinder_on && flexion_rad < m->latch_catch_rad) {
+    } else if (!cylinder_on && flexion_rad < m->latch_catches_below_rad) {
         m->cp.rotary_limit_set_min(knee, -m->latch_play_rad);
         *latched = 1;
     }

@@ -172,9 +172,9 @@ typedef struct {                  /* sim/plant/dissipation.py DissipationObserve
 
 typedef struct {                  /* sim/plant/dissipation.py DissipationObserver */
     double mass_kg[5], moment_kg_m2[5], gravity_m_s2, contact_force_n;
-    /* a knee below this flexion is at its stop ([knee] latch_catch_rad); it has left the stop
-     * once beyond twice that (sim/plant/dissipation.py) */
-    double stop_flexion_rad;
+    /* a knee below stop_flexion_rad is at its stop ([knee] latch_catch_rad); it has left the
+     * stop once beyond left_stop_flexion_rad (sim/plant/dissipation.py) */
+    double stop_flexion_rad, left_stop_flexion_rad;
     int64_t strike_window_steps, knee_window_steps, on;
     /* totals in the order of its KEYS: muscle work, heel strike, knee stop, knee friction,
      * chain damping, rolling */
@@ -196,9 +196,9 @@ typedef struct ml_loop {
     void *knee_friction[2], *knee_damping[2];
     /* the robot (sim/plant/robot.py Robot) */
     double t_s, dt_s, state[ML_STATE_FIELDS], forces_n[2], impulse[2];
-    /* latch_catch_rad: a released latch catches below this flexion (sim/plant/knee.py
+    /* latch_catches_below_rad: a released latch catches below this flexion (sim/plant/knee.py
      * catches_below_rad: the play included) */
-    double max_flexion_rad, latch_catch_rad, latch_play_rad, muscle_torque_nm, chain_torque_nm;
+    double max_flexion_rad, latch_catches_below_rad, latch_play_rad, muscle_torque_nm, chain_torque_nm;
     ml_impulse_sink sinks[2];
     int64_t outer_latched, inner_latched;
     ml_muscle muscle;

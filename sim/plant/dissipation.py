@@ -23,7 +23,7 @@ what is lost. This observer of sim.loop.cosim.Cosim splits that loss every physi
   step: a **heel strike** (a foot's normal force rose through `[gait_metrics]
   contact_force_n` within the last HEEL_STRIKE_WINDOW_STEPS steps), a **knee stop** (a knee
   reached full extension, its flexion falling below `[knee] latch_catch_rad` after it had
-  left the stop by more than twice that, i.e. it hit its stop, within KNEE_WINDOW_STEPS
+  left the stop by more than LEFT_STOP_FACTOR times that, i.e. it hit its stop, within KNEE_WINDOW_STEPS
   steps: with the latch's play a latched knee hits it again each time it rattles back across
   the play, and a latch catching within its play is not yet the stop; the rigid latch's own
   give, up to 3 mrad under the stance load, is not a strike), or **rolling** (everything else: the rolling contacts and the integrator; small on
@@ -42,6 +42,9 @@ from maxloop.core.errors import UserError
 
 HEEL_STRIKE_WINDOW_STEPS = 6     # an impact's contact settles within a few 1 ms steps
 KNEE_WINDOW_STEPS = 3
+# a knee has left its stop once its flexion is beyond this many times [knee] latch_catch_rad
+# (above the rigid latch's own give under the stance load, up to 3 mrad)
+LEFT_STOP_FACTOR = 2.0
 KEYS = ("muscle_work_j", "heel_strike_loss_j", "knee_stop_loss_j", "knee_friction_loss_j",
         "chain_damping_loss_j", "rolling_loss_j")
 
@@ -65,6 +68,7 @@ class DissipationObserver:
         d.contact_force_n = cosim.loop.gait.contact_force_n
         d.strike_window_steps, d.knee_window_steps = HEEL_STRIKE_WINDOW_STEPS, KNEE_WINDOW_STEPS
         d.stop_flexion_rad = robot.params.knee.latch_catch_rad
+        d.left_stop_flexion_rad = LEFT_STOP_FACTOR * d.stop_flexion_rad
         robot.lib.ml_dissipation_start(robot.m)
         d.on = 1
 

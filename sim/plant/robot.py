@@ -179,7 +179,7 @@ class Robot:
         self.outer_knee = pymunk.RotaryLimitJoint(self.outer_thigh, self.outer_shank, -self._max_flex, 0.0)
         self.inner_knee = pymunk.RotaryLimitJoint(self.inner_thigh, self.inner_shank, -self._max_flex, 0.0)
         space.add(self.outer_knee, self.inner_knee)
-        m.max_flexion_rad, m.latch_catch_rad, m.latch_play_rad = self._max_flex, self._catch, p.knee.latch_play_rad
+        m.max_flexion_rad, m.latch_catches_below_rad, m.latch_play_rad = self._max_flex, self._catch, p.knee.latch_play_rad
         self.knee_dissipation = add_knee_dissipation(
             space, p.knee, ((self.outer_thigh, self.outer_shank), (self.inner_thigh, self.inner_shank)))
         # (outer, inner) knee's (friction, damping) constraint or None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-from maxloop.sim.plant.dissipation import HEEL_STRIKE_WINDOW_STEPS, KEYS, KNEE_WINDOW_STEPS
+from maxloop.sim.plant.dissipation import HEEL_STRIKE_WINDOW_STEPS, KEYS, KNEE_WINDOW_STEPS, LEFT_STOP_FACTOR
 from maxloop.sim.plant.dissipation import DissipationObserver as _Account
 
 
@@ -38,9 +38,10 @@ class DissipationObserver(_Account):
         self._contact_n = cosim.loop.gait.contact_force_n
         self._dt_s = self.robot.params.physics.step_s
         self._stop_flexion_rad = self.robot.params.knee.latch_catch_rad
+        self._left_stop_flexion_rad = LEFT_STOP_FACTOR * self._stop_flexion_rad
         self._prev = self._state()
         self._strike_left = self._knee_left = 0
-        self._away = [-k > 2.0 * self._stop_flexion_rad for k in self._prev.knee_rad]
+        self._away = [-k > self._left_stop_flexion_rad for k in self._prev.knee_rad]
 
     def on_step(self, cosim: Any) -> None:
         r, prev = self.robot, self._prev
@@ -59,7 +60,7 @@ class DissipationObserver(_Account):
         caught = []
         for f in (0, 1):
             flexion_rad = -now.knee_rad[f]
-            self._away[f] = self._away[f] or flexion_rad > 2.0 * self._stop_flexion_rad
+            self._away[f] = self._away[f] or flexion_rad > self._left_stop_flexion_rad
             caught.append(self._away[f] and flexion_rad < self._stop_flexion_rad)
             self._away[f] = self._away[f] and not caught[f]
         caught = tuple(caught)
